@@ -1,0 +1,70 @@
+"""Repetitive controllers for a gantry robot's axes: design, implementation, analysis.
+
+Implements the NMSS disturbance-observer repetitive controller with anti-windup of
+"Disturbance Observer Based Repetitive Control System with Non-minimal State Space
+Realization and Anti-windup Mechanism", its minimal-realization baseline (sec. 5.1), the
+closed-loop analysis of the loop as implemented, and a discrete plant simulator.
+Depends on numpy, scipy and python-control only.
+"""
+
+from .analysis import LoopAnalysis, analyse_loop, closed_loop_matrix
+from .base import Controller, Internals, Limits, LinearController, Snapshot
+from .design import (
+    VARIANTS,
+    MinimalDesign,
+    NMSSDesign,
+    Weights,
+    design_minimal,
+    design_nmss,
+    lqr_gain,
+    observer_gain,
+)
+from .errors import (
+    ConfigurationError,
+    ControllersError,
+    DesignError,
+    ModelError,
+    NonFiniteMeasurementError,
+    UnstableLoopError,
+)
+from .factory import minimal_controller, nmss_controller
+from .internal_model import REALIZATIONS, InternalModel
+from .minimal import MinimalObserverRepetitiveController
+from .nmss import NMSSRepetitiveController
+from .plant import DiscretePlant
+from .simulation import LoopResult, PlantSimulator, simulate_loop
+
+__all__ = [
+    "REALIZATIONS",
+    "VARIANTS",
+    "ConfigurationError",
+    "Controller",
+    "ControllersError",
+    "DesignError",
+    "DiscretePlant",
+    "Internals",
+    "InternalModel",
+    "Limits",
+    "LinearController",
+    "LoopAnalysis",
+    "LoopResult",
+    "MinimalDesign",
+    "MinimalObserverRepetitiveController",
+    "ModelError",
+    "NMSSDesign",
+    "NMSSRepetitiveController",
+    "NonFiniteMeasurementError",
+    "PlantSimulator",
+    "Snapshot",
+    "UnstableLoopError",
+    "Weights",
+    "analyse_loop",
+    "closed_loop_matrix",
+    "design_minimal",
+    "design_nmss",
+    "lqr_gain",
+    "minimal_controller",
+    "nmss_controller",
+    "observer_gain",
+    "simulate_loop",
+]

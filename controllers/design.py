@@ -1,0 +1,318 @@
+"""Control design: LQR state feedback and disturbance-observer gains (paper secs. 2, 4.2-4.3, 5).
+
+Two designs share the same weights:
+
+- :func:`design_nmss`: LQR on the non-minimal realization (A_m, B_m) and a disturbance
+  observer on (A_d, C_m B_m C_d), as in secs. 2.2-2.3.
+- :func:`design_minimal`: LQR on the minimal realization (A_p, B_p) and a full-order observer of
+  the plant state and the disturbance on (A_F, C_F), as in sec. 5.1.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .errors import DesignError
+from .internal_model import InternalModel
+from .plant import DiscretePlant
+
+__all__ = [
+    "VARIANTS",
+    "MinimalDesign",
+    "NMSSDesign",
+    "Weights",
+    "design_minimal",
+    "design_nmss",
+    "lqr_gain",
+    "observer_gain",
+]
+
+VARIANTS = ("exact", "paper")
+
+
+def _weight_matrix(name: str, value, size: int, *, definite: bool) -> np.ndarray:
+    """A scalar times identity, or a (size, size) symmetric matrix, checked (semi)definite."""
+    arr = np.asarray(value, dtype=float)
+    if arr.ndim == 0:
+        arr = float(arr) * np.eye(size)
+    if arr.shape != (size, size):
+        raise DesignError(f"{name} must be a scalar or a ({size}, {size}) matrix; got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise DesignError(f"{name} must be finite; got {arr.tolist()}")
+    if not np.allclose(arr, arr.T, rtol=1e-10, atol=1e-12):
+        raise DesignError(f"{name} must be symmetric; got {arr.tolist()}")
+    low = float(np.min(np.linalg.eigvalsh(arr)))
+    if definite and low <= 0.0:
+        raise DesignError(f"{name} must be positive definite; its smallest eigenvalue is {low:g}")
+    if not definite and low < -1e-12 * max(1.0, float(np.max(np.abs(arr)))):
+        raise DesignError(f"{name} must be positive semidefinite; its smallest eigenvalue is {low:g}")
+    return arr
+
+
+@dataclass(frozen=True)
+class Weights:
+    """LQR weights. Scalars multiply identity matrices, as in the paper.
+
+    Defaults are the paper's: Q = I, R = 1 for the state feedback (sec. 4.2) and Q = I,
+    R = 0.1 for the observer (secs. 4.3, 5.1, 5.2).
+    """
+
+    state_weight: object = 1.0
+    input_weight: object = 1.0
+    observer_state_weight: object = 1.0
+    observer_input_weight: object = 0.1
+
+
+def _check_stabilizable(A: np.ndarray, B: np.ndarray, what: str) -> None:
+    """PBH test on every mode with |lambda| >= 1: rank [A - lambda I, B] must be full."""
+    n = A.shape[0]
+    scale = max(1.0, float(np.max(np.abs(A))), float(np.max(np.abs(B))))
+    for lam in np.linalg.eigvals(A):
+        if abs(lam) < 1.0 - 1e-9:
+            continue
+        M = np.hstack((A - lam * np.eye(n), B))
+        smin = np.linalg.svd(M, compute_uv=False)[n - 1]
+        if smin < 1e-9 * scale:
+            raise DesignError(
+                f"{what} is not stabilizable: the mode at z = {complex(np.round(lam, 6))} "
+                f"(|z| = {abs(lam):.6g} >= 1) cannot be moved by the input "
+                f"(PBH rank test, smallest singular value {smin:.3g})"
+            )
+
+
+def lqr_gain(A, B, Q, R, *, what: str = "the plant") -> tuple[np.ndarray, np.ndarray]:
+    """Discrete LQR gain by python-control ``dlqr``: u = -K x minimises sum x'Qx + u'Ru.
+
+    Returns ``(K, poles)`` with K of shape (m, n) and the closed-loop poles eig(A - B K).
+    """
+    import control
+
+    A = np.atleast_2d(np.asarray(A, dtype=float))
+    B = np.asarray(B, dtype=float).reshape(A.shape[0], -1)
+    Qm = _weight_matrix("state weight Q", Q, A.shape[0], definite=False)
+    Rm = _weight_matrix("input weight R", R, B.shape[1], definite=True)
+    _check_stabilizable(A, B, what)
+    try:
+        K, _, poles = control.dlqr(A, B, Qm, Rm)
+    except (ValueError, np.linalg.LinAlgError, control.ControlArgument) as exc:
+        raise DesignError(f"LQR design failed for {what}: {exc}") from exc
+    return np.asarray(K, dtype=float), np.asarray(poles)
+
+
+def observer_gain(A, C, *, Q=None, R=None, poles=None, what: str = "the observer"):
+    """Observer gain L for x(k+1) = A x + L (y - C x): error dynamics A - L C.
+
+    Either LQR on the dual pair (A', C') with weights ``Q``, ``R`` (python-control ``dlqr``,
+    as the paper does), or pole placement on the dual when ``poles`` is given.
+    Returns ``(L, poles)`` with L of shape (n, p).
+    """
+    import control
+
+    A = np.atleast_2d(np.asarray(A, dtype=float))
+    C = np.asarray(C, dtype=float).reshape(-1, A.shape[0])
+    if poles is None:
+        Lt, err_poles = lqr_gain(A.T, C.T, Q, R, what=f"{what} (dual pair: not detectable)")
+        return Lt.T, err_poles
+    wanted = np.asarray(poles, dtype=complex).ravel()
+    if wanted.size != A.shape[0]:
+        raise DesignError(f"{what}: {A.shape[0]} observer poles are needed; got {wanted.size}")
+    if np.any(np.abs(wanted) >= 1.0):
+        raise DesignError(f"{what}: observer poles must lie inside the unit circle; got {wanted.tolist()}")
+    _check_stabilizable(A.T, C.T, f"{what} (dual pair: not detectable)")
+    try:
+        if len(np.unique(np.round(wanted, 12))) == wanted.size:
+            Lt = control.place(A.T, C.T, wanted)
+        else:
+            Lt = control.acker(A.T, C.T, wanted)
+    except (ValueError, np.linalg.LinAlgError) as exc:
+        raise DesignError(f"pole placement failed for {what}: {exc}") from exc
+    L = np.asarray(Lt, dtype=float).T
+    return L, np.linalg.eigvals(A - L @ C)
+
+
+@dataclass(frozen=True)
+class NMSSDesign:
+    """The NMSS disturbance-observer repetitive controller's design (paper secs. 2 and 3).
+
+    ``observer_gain`` and ``observer_poles`` are the paper's K_ob, designed on the pair
+    (A_d, C_m B_m C_d) = (A_d, b1 C_d). The observer actually implemented uses the
+    measurement row ``measurement_row`` (H) and gain ``implemented_gain`` (L):
+
+    - ``paper``: H = b1 C_d and L = K_ob, as printed (eq. (15)).
+    - ``exact``: H = C_d sum_i b_i A_d^(1-i) (the whole numerator acting on the disturbance
+      history) and L = b1 M^-1 K_ob with M = sum_i b_i A_d^(1-i), so that
+      A_d - L H = M^-1 (A_d - b1 K_ob C_d) M has exactly the paper's observer poles.
+    """
+
+    plant: DiscretePlant
+    internal_model: InternalModel
+    variant: str
+    weights: Weights
+    A_m: np.ndarray = field(repr=False)
+    B_m: np.ndarray = field(repr=False)
+    C_m: np.ndarray = field(repr=False)
+    state_feedback_gain: np.ndarray
+    state_feedback_poles: np.ndarray
+    A_d: np.ndarray = field(repr=False)
+    C_d: np.ndarray = field(repr=False)
+    observer_gain: np.ndarray
+    observer_poles: np.ndarray
+    measurement_row: np.ndarray = field(repr=False)
+    implemented_gain: np.ndarray = field(repr=False)
+
+
+def design_nmss(
+    plant: DiscretePlant,
+    internal_model: InternalModel,
+    *,
+    weights: Weights = Weights(),
+    variant: str = "exact",
+    observer_poles=None,
+) -> NMSSDesign:
+    """Design K by LQR on (A_m, B_m) and K_ob on (A_d, b1 C_d) (paper secs. 4.2-4.3, 5.2).
+
+    Parameters
+    ----------
+    observer_poles : sequence of complex, optional
+        Place the observer poles here instead of LQR on the dual with the observer weights.
+    """
+    if variant not in VARIANTS:
+        raise DesignError(f"variant {variant!r} is unknown; known: {', '.join(VARIANTS)}")
+    if variant == "paper" and plant.input_delay:
+        raise DesignError(
+            f"variant 'paper' needs C_m B_m = b1 != 0 at one sample, but input_delay = "
+            f"{plant.input_delay} makes it 0; use variant 'exact'"
+        )
+    A_m, B_m, C_m = plant.nmss_matrices()
+    K, sf_poles = lqr_gain(
+        A_m, B_m, weights.state_weight, weights.input_weight, what="the NMSS model (A_m, B_m)"
+    )
+    A_d, C_d = internal_model.matrices()
+    if internal_model.realization == "companion" and internal_model.order > 1:
+        internal_model.check_roots()
+    b1 = plant.b[0]
+    K_ob, ob_poles = observer_gain(
+        A_d,
+        b1 * C_d,
+        Q=weights.observer_state_weight,
+        R=weights.observer_input_weight,
+        poles=observer_poles,
+        what="the disturbance observer (A_d, C_m B_m C_d)",
+    )
+    if variant == "paper":
+        H, L = b1 * C_d, K_ob
+    else:
+        M = _numerator_on_history(plant, A_d)
+        cond = np.linalg.cond(M)
+        if not math.isfinite(cond) or cond > 1e10:
+            raise DesignError(
+                "the plant has a zero at (or next to) a mode of the internal model "
+                f"(B(e^jw) = 0, condition of B(A_d^-1) = {cond:.3g}): that disturbance "
+                "mode cannot be seen at the output and cannot be rejected"
+            )
+        H = C_d @ M
+        L = b1 * np.linalg.solve(M, K_ob)
+    return NMSSDesign(
+        plant=plant,
+        internal_model=internal_model,
+        variant=variant,
+        weights=weights,
+        A_m=A_m,
+        B_m=B_m,
+        C_m=C_m,
+        state_feedback_gain=K,
+        state_feedback_poles=sf_poles,
+        A_d=A_d,
+        C_d=C_d,
+        observer_gain=K_ob,
+        observer_poles=ob_poles,
+        measurement_row=H,
+        implemented_gain=L,
+    )
+
+
+def _numerator_on_history(plant: DiscretePlant, A_d: np.ndarray) -> np.ndarray:
+    """M = sum_i b_i A_d^(1-i) over the delayed numerator: sum_i b_i mu(k-i+1) = C_d M p(k)."""
+    inv = np.linalg.inv(A_d)
+    M = np.zeros_like(A_d)
+    power = np.eye(A_d.shape[0])
+    for bi in plant.delayed_b:
+        M += bi * power
+        power = power @ inv
+    return M
+
+
+@dataclass(frozen=True)
+class MinimalDesign:
+    """The minimal-realization observer-based repetitive controller's design (paper sec. 5.1).
+
+    u(k) = -K_p x_p^(k) - mu^(k), with x_F^ = [x_p^; p^] from the predictor observer
+    x_F^(k+1) = A_F x_F^(k) + B_F u(k) + L (e(k) - C_F x_F^(k)).
+    """
+
+    plant: DiscretePlant
+    internal_model: InternalModel
+    weights: Weights
+    A_p: np.ndarray = field(repr=False)
+    B_p: np.ndarray = field(repr=False)
+    C_p: np.ndarray = field(repr=False)
+    state_feedback_gain: np.ndarray
+    state_feedback_poles: np.ndarray
+    A_F: np.ndarray = field(repr=False)
+    B_F: np.ndarray = field(repr=False)
+    C_F: np.ndarray = field(repr=False)
+    C_d: np.ndarray = field(repr=False)
+    observer_gain: np.ndarray
+    observer_poles: np.ndarray
+
+
+def design_minimal(
+    plant: DiscretePlant,
+    internal_model: InternalModel,
+    *,
+    weights: Weights = Weights(),
+    observer_poles=None,
+) -> MinimalDesign:
+    """Design K_p by LQR on (A_p, B_p) and the observer of (A_F, C_F) (paper sec. 5.1).
+
+    A_F = [[A_p, B_p C_d], [0, A_d]], B_F = [B_p; 0], C_F = [C_p, 0]: the disturbance enters at
+    the plant input, as in eq. (18).
+    """
+    A_p, B_p, C_p = plant.canonical_matrices()
+    K_p, sf_poles = lqr_gain(
+        A_p, B_p, weights.state_weight, weights.input_weight, what="the minimal model (A_p, B_p)"
+    )
+    A_d, C_d = internal_model.matrices()
+    if internal_model.realization == "companion" and internal_model.order > 1:
+        internal_model.check_roots()
+    r, nd = A_p.shape[0], A_d.shape[0]
+    A_F = np.block([[A_p, B_p @ C_d], [np.zeros((nd, r)), A_d]])
+    B_F = np.vstack((B_p, np.zeros((nd, 1))))
+    C_F = np.hstack((C_p, np.zeros((1, nd))))
+    L, ob_poles = observer_gain(
+        A_F,
+        C_F,
+        Q=weights.observer_state_weight,
+        R=weights.observer_input_weight,
+        poles=observer_poles,
+        what="the minimal-realization observer (A_F, C_F)",
+    )
+    return MinimalDesign(
+        plant=plant,
+        internal_model=internal_model,
+        weights=weights,
+        A_p=A_p,
+        B_p=B_p,
+        C_p=C_p,
+        state_feedback_gain=K_p,
+        state_feedback_poles=sf_poles,
+        A_F=A_F,
+        B_F=B_F,
+        C_F=C_F,
+        C_d=C_d,
+        observer_gain=L,
+        observer_poles=ob_poles,
+    )

@@ -1,0 +1,62 @@
+"""The minimal-realization observer-based repetitive controller of paper sec. 5.1 (baseline).
+
+u(k) = -K_p x_p^(k) - mu^(k), with the predictor observer
+
+    x_F^(k+1) = A_F x_F^(k) + B_F u_act(k) + L (e(k) - C_F x_F^(k)),
+
+driven by the applied (saturated) input, the same saturation handling as the NMSS controller.
+"""
+
+from __future__ import annotations
+
+from .base import Limits, LinearController, linear_expression
+from .design import MinimalDesign
+
+__all__ = ["MinimalObserverRepetitiveController"]
+
+
+class MinimalObserverRepetitiveController(LinearController):
+    """Minimal-state feedback on an observer of the plant state and the disturbance.
+
+    Parameters are those of :class:`controllers.nmss.NMSSRepetitiveController`, with a
+    :class:`controllers.design.MinimalDesign`.
+    """
+
+    def __init__(
+        self,
+        design: MinimalDesign,
+        *,
+        limits: Limits = Limits(),
+        on_nonfinite: str = "raise",
+        anti_windup: bool = True,
+    ) -> None:
+        self.design = design
+        self.anti_windup = bool(anti_windup)
+        source, size = _kernel_source(design, anti_windup=self.anti_windup)
+        self._install(
+            source, size, dt=design.plant.dt, limits=limits, on_nonfinite=on_nonfinite
+        )
+
+
+def _kernel_source(design: MinimalDesign, *, anti_windup: bool) -> tuple[str, int]:
+    A_F, B_F, C_F = design.A_F, design.B_F.ravel(), design.C_F.ravel()
+    L = design.observer_gain.ravel()
+    K_p = design.state_feedback_gain.ravel()
+    C_d = design.C_d.ravel()
+    r = K_p.size
+    size = A_F.shape[0]
+    x = [f"x{i}" for i in range(size)]
+    nx = [f"n{i}" for i in range(size)]
+    drive = "ua" if anti_windup else "u"
+    lines = ["def kernel(s, e, lo, hi):", f"    {', '.join(x)}, = s"]
+    lines.append(f"    mu = {linear_expression(zip(C_d, x[r:], strict=True))}")
+    lines.append(f"    ut = {linear_expression(zip(-K_p, x[:r], strict=True))}")
+    lines.append("    u = ut - mu")
+    lines.append("    ua = lo if u < lo else (hi if u > hi else u)")
+    lines.append(f"    inn = e - ({linear_expression(zip(C_F, x, strict=True))})")
+    for i in range(size):
+        row = [(A_F[i, j], x[j]) for j in range(size)] + [(B_F[i], drive), (L[i], "inn")]
+        lines.append(f"    {nx[i]} = {linear_expression(row)}")
+    lines.append(f"    s[:] = ({', '.join(nx)},)")
+    lines.append(f"    return u, ua, mu, ut, {linear_expression(zip(C_F, nx, strict=True))}")
+    return "\n".join(lines) + "\n", size
