@@ -25,6 +25,7 @@ from .errors import (
     DesignError,
     ModelError,
     NonFiniteMeasurementError,
+    SimulationError,
     UnstableLoopError,
 )
 from .factory import minimal_controller, nmss_controller
@@ -42,8 +43,8 @@ __all__ = [
     "ControllersError",
     "DesignError",
     "DiscretePlant",
-    "Internals",
     "InternalModel",
+    "Internals",
     "Limits",
     "LinearController",
     "LoopAnalysis",
@@ -55,6 +56,7 @@ __all__ = [
     "NMSSRepetitiveController",
     "NonFiniteMeasurementError",
     "PlantSimulator",
+    "SimulationError",
     "Snapshot",
     "UnstableLoopError",
     "Weights",

@@ -15,8 +15,16 @@ from typing import NamedTuple
 import numpy as np
 
 from .errors import ConfigurationError, NonFiniteMeasurementError
+from .kernel import KernelSpec, compile_step
 
-__all__ = ["NONFINITE_POLICIES", "Controller", "Internals", "Limits", "Snapshot"]
+__all__ = [
+    "NONFINITE_POLICIES",
+    "Controller",
+    "Internals",
+    "Limits",
+    "LinearController",
+    "Snapshot",
+]
 
 NONFINITE_POLICIES = ("raise", "hold")
 
@@ -61,6 +69,9 @@ class Internals(NamedTuple):
         u_act(k) != u(k).
     fault : bool
         The measurement was non-finite and the last command was held.
+    predicted_error : float
+        The controller model's one-step prediction of e(k+1) (its innovation is
+        e(k+1) - predicted_error).
     """
 
     error: float
@@ -70,6 +81,7 @@ class Internals(NamedTuple):
     disturbance_estimate: float
     saturated: bool
     fault: bool
+    predicted_error: float
 
 
 @dataclass(frozen=True)
@@ -116,29 +128,25 @@ class Controller(ABC):
 class LinearController(Controller):
     """A controller whose unsaturated step is linear in (state, e), run by a compiled kernel.
 
-    The kernel is straight-line Python generated once from the design matrices (the same
-    technique the standard library's ``dataclasses`` uses), with every zero coefficient left
-    out: the paper's shifting data vector with no array allocation and no per-step matrix
-    work. Subclasses call :meth:`_install` with the kernel source and the state size.
-
-    The kernel signature is ``kernel(s, e, lo, hi) -> (u, u_act, mu_hat, u_tilde, e_pred)``:
-    it updates the state list ``s`` in place and returns the command, the saturated command,
-    the disturbance estimate, the intermediate control and the model's prediction of the next
-    error (used when a measurement is missing).
+    Subclasses build a :class:`controllers.kernel.KernelSpec` from their design and call
+    :meth:`_install`. The compiled source is kept in ``kernel_source`` for inspection.
     """
 
-    def _install(self, source: str, size: int, *, dt: float, limits: Limits, on_nonfinite: str):
+    def _install(self, spec: KernelSpec, *, dt: float, limits: Limits, on_nonfinite: str):
         if on_nonfinite not in NONFINITE_POLICIES:
             raise ConfigurationError(
                 f"on_nonfinite {on_nonfinite!r} is unknown; known: {', '.join(NONFINITE_POLICIES)}"
             )
-        namespace: dict = {}
-        exec(compile(source, f"<{type(self).__name__} kernel>", "exec"), namespace)
-        self.kernel_source = source
-        self._kernel = namespace["kernel"]
-        self._size = size
+        if not isinstance(limits, Limits):
+            raise ConfigurationError(f"limits must be a Limits; got {limits!r}")
+        self.kernel_spec = spec
+        self.kernel_source, self._kernel = compile_step(
+            spec, Internals, f"<{type(self).__name__} kernel>"
+        )
+        self._size = len(spec.state)
         self.dt = dt
         self.limits = limits
+        self._lo, self._hi = limits.lower, limits.upper
         self.on_nonfinite = on_nonfinite
         self.reset()
 
@@ -149,50 +157,42 @@ class LinearController(Controller):
 
     def reset(self) -> None:
         self._s = [0.0] * self._size
-        self._e = self._u = self._ua = self._mu = self._ut = 0.0
-        self._e_pred = 0.0
-        self._held = self.limits.clip(0.0)
-        self._fault = False
+        held = self.limits.clip(0.0)
+        self._internals = Internals(0.0, held, held, held, 0.0, False, False, 0.0)
 
     def step(self, measurement: float, reference: float) -> float:
         e = measurement - reference
         if math.isfinite(e):
-            self._fault = False
-            lo, hi = self.limits.lower, self.limits.upper
-        elif self.on_nonfinite == "raise":
+            self._internals = out = self._kernel(self._s, e, self._lo, self._hi, False)
+            return out[2]
+        if self.on_nonfinite == "raise":
             raise NonFiniteMeasurementError(
                 f"non-finite input to the controller: measurement = {measurement!r}, "
                 f"reference = {reference!r}; the controller state is unchanged "
                 "(configure on_nonfinite='hold' to hold the last command instead)"
             )
-        else:
-            self._fault = True
-            e = self._e_pred
-            lo = hi = self._held
-        u, ua, mu, ut, e_pred = self._kernel(self._s, e, lo, hi)
-        self._e, self._u, self._ua, self._mu, self._ut, self._e_pred = e, u, ua, mu, ut, e_pred
-        self._held = ua
-        return ua
+        last = self._internals
+        held = last.applied
+        self._internals = out = self._kernel(self._s, last.predicted_error, held, held, True)
+        return out[2]
 
     @property
     def internals(self) -> Internals:
-        return Internals(
-            self._e, self._u, self._ua, self._ut, self._mu, self._ua != self._u, self._fault
-        )
+        return self._internals
 
     def snapshot(self) -> Snapshot:
-        extra = (self._e, self._u, self._ua, self._mu, self._ut, self._e_pred, self._held)
-        return Snapshot(self._owner(), (*self._s, *extra, float(self._fault)))
+        return Snapshot(self._owner(), (*self._s, *self._internals))
 
     def restore(self, snapshot: Snapshot) -> None:
         if not isinstance(snapshot, Snapshot) or snapshot.owner != self._owner():
             got = snapshot.owner if isinstance(snapshot, Snapshot) else type(snapshot).__name__
-            raise ConfigurationError(f"snapshot of {got!r} cannot be restored into {self._owner()!r}")
-        v = snapshot.values
+            raise ConfigurationError(
+                f"snapshot of {got!r} cannot be restored into {self._owner()!r}"
+            )
         n = self._size
-        self._s = list(v[:n])
-        self._e, self._u, self._ua, self._mu, self._ut, self._e_pred, self._held = v[n : n + 7]
-        self._fault = bool(v[n + 7])
+        self._s = list(snapshot.values[:n])
+        e, u, ua, ut, mu, sat, fault, pred = snapshot.values[n:]
+        self._internals = Internals(e, u, ua, ut, mu, bool(sat), bool(fault), pred)
 
     def _owner(self) -> str:
         return f"{type(self).__name__}[{self._size}]#{id(self):x}"
@@ -202,6 +202,7 @@ class LinearController(Controller):
 
         Obtained by running the compiled kernel itself on unit states and a unit error with
         the limits removed, so it describes the controller exactly as implemented.
+        Shapes (n, n), (n, 1), (1, n), (1, 1) with n = ``state_size``.
         """
         n = self._size
         A = np.zeros((n, n))
@@ -215,7 +216,7 @@ class LinearController(Controller):
                 s[j] = 1.0
             else:
                 e = 1.0
-            u = self._kernel(s, e, -math.inf, math.inf)[0]
+            u = self._kernel(s, e, -math.inf, math.inf, False)[1]
             if j < n:
                 A[:, j] = s
                 C[0, j] = u
@@ -223,19 +224,3 @@ class LinearController(Controller):
                 B[:, 0] = s
                 D[0, 0] = u
         return A, B, C, D
-
-
-def linear_expression(pairs) -> str:
-    """Python source of sum(c * name) over (c, name) pairs, leaving out zero coefficients."""
-    terms = []
-    for c, name in pairs:
-        c = float(c)
-        if c == 0.0:
-            continue
-        if c == 1.0:
-            terms.append(name)
-        elif c == -1.0:
-            terms.append(f"-{name}")
-        else:
-            terms.append(f"{c!r}*{name}")
-    return " + ".join(terms) if terms else "0.0"

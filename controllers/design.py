@@ -39,7 +39,9 @@ def _weight_matrix(name: str, value, size: int, *, definite: bool) -> np.ndarray
     if arr.ndim == 0:
         arr = float(arr) * np.eye(size)
     if arr.shape != (size, size):
-        raise DesignError(f"{name} must be a scalar or a ({size}, {size}) matrix; got shape {arr.shape}")
+        raise DesignError(
+            f"{name} must be a scalar or a ({size}, {size}) matrix; got shape {arr.shape}"
+        )
     if not np.all(np.isfinite(arr)):
         raise DesignError(f"{name} must be finite; got {arr.tolist()}")
     if not np.allclose(arr, arr.T, rtol=1e-10, atol=1e-12):
@@ -48,7 +50,9 @@ def _weight_matrix(name: str, value, size: int, *, definite: bool) -> np.ndarray
     if definite and low <= 0.0:
         raise DesignError(f"{name} must be positive definite; its smallest eigenvalue is {low:g}")
     if not definite and low < -1e-12 * max(1.0, float(np.max(np.abs(arr)))):
-        raise DesignError(f"{name} must be positive semidefinite; its smallest eigenvalue is {low:g}")
+        raise DesignError(
+            f"{name} must be positive semidefinite; its smallest eigenvalue is {low:g}"
+        )
     return arr
 
 
@@ -120,7 +124,9 @@ def observer_gain(A, C, *, Q=None, R=None, poles=None, what: str = "the observer
     if wanted.size != A.shape[0]:
         raise DesignError(f"{what}: {A.shape[0]} observer poles are needed; got {wanted.size}")
     if np.any(np.abs(wanted) >= 1.0):
-        raise DesignError(f"{what}: observer poles must lie inside the unit circle; got {wanted.tolist()}")
+        raise DesignError(
+            f"{what}: observer poles must lie inside the unit circle; got {wanted.tolist()}"
+        )
     _check_stabilizable(A.T, C.T, f"{what} (dual pair: not detectable)")
     try:
         if len(np.unique(np.round(wanted, 12))) == wanted.size:

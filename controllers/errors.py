@@ -12,6 +12,7 @@ __all__ = [
     "DesignError",
     "ModelError",
     "NonFiniteMeasurementError",
+    "SimulationError",
     "UnstableLoopError",
 ]
 
@@ -48,3 +49,17 @@ class UnstableLoopError(DesignError):
 
 class NonFiniteMeasurementError(ControllersError, FloatingPointError):
     """A controller was given a non-finite measurement or reference and is set to raise."""
+
+
+class SimulationError(ControllersError, RuntimeError):
+    """A closed-loop simulation stopped on a fault.
+
+    Attributes
+    ----------
+    partial : controllers.simulation.LoopResult
+        The samples simulated before the fault.
+    """
+
+    def __init__(self, message: str, partial) -> None:
+        super().__init__(message)
+        self.partial = partial

@@ -94,7 +94,9 @@ class InternalModel:
         for i, w in enumerate(omegas):
             for v in omegas[i + 1 :]:
                 if abs(w - v) < 1e-9:
-                    raise ModelError(f"frequency {w} rad/sample appears twice in the internal model")
+                    raise ModelError(
+                        f"frequency {w} rad/sample appears twice in the internal model"
+                    )
 
     @classmethod
     def from_polynomial(
@@ -123,7 +125,9 @@ class InternalModel:
                     raise ModelError(f"D = {list(coeffs)} has a repeated root at z = 1")
                 dc = True
             elif abs(abs(w) - math.pi) < 1e-7:
-                raise ModelError(f"D = {list(coeffs)} has a root at z = -1 (Nyquist), not supported")
+                raise ModelError(
+                    f"D = {list(coeffs)} has a root at z = -1 (Nyquist), not supported"
+                )
             elif w > 0:
                 freqs.append(w)
         return cls(dc=dc, frequencies=tuple(sorted(freqs)), realization=realization)

@@ -9,8 +9,9 @@ driven by the applied (saturated) input, the same saturation handling as the NMS
 
 from __future__ import annotations
 
-from .base import Limits, LinearController, linear_expression
+from .base import Limits, LinearController
 from .design import MinimalDesign
+from .kernel import KernelSpec, linear_expression
 
 __all__ = ["MinimalObserverRepetitiveController"]
 
@@ -32,13 +33,15 @@ class MinimalObserverRepetitiveController(LinearController):
     ) -> None:
         self.design = design
         self.anti_windup = bool(anti_windup)
-        source, size = _kernel_source(design, anti_windup=self.anti_windup)
         self._install(
-            source, size, dt=design.plant.dt, limits=limits, on_nonfinite=on_nonfinite
+            _kernel_spec(design, anti_windup=self.anti_windup),
+            dt=design.plant.dt,
+            limits=limits,
+            on_nonfinite=on_nonfinite,
         )
 
 
-def _kernel_source(design: MinimalDesign, *, anti_windup: bool) -> tuple[str, int]:
+def _kernel_spec(design: MinimalDesign, *, anti_windup: bool) -> KernelSpec:
     A_F, B_F, C_F = design.A_F, design.B_F.ravel(), design.C_F.ravel()
     L = design.observer_gain.ravel()
     K_p = design.state_feedback_gain.ravel()
@@ -48,15 +51,19 @@ def _kernel_source(design: MinimalDesign, *, anti_windup: bool) -> tuple[str, in
     x = [f"x{i}" for i in range(size)]
     nx = [f"n{i}" for i in range(size)]
     drive = "ua" if anti_windup else "u"
-    lines = ["def kernel(s, e, lo, hi):", f"    {', '.join(x)}, = s"]
-    lines.append(f"    mu = {linear_expression(zip(C_d, x[r:], strict=True))}")
-    lines.append(f"    ut = {linear_expression(zip(-K_p, x[:r], strict=True))}")
-    lines.append("    u = ut - mu")
-    lines.append("    ua = lo if u < lo else (hi if u > hi else u)")
-    lines.append(f"    inn = e - ({linear_expression(zip(C_F, x, strict=True))})")
+    body = [
+        f"mu = {linear_expression(zip(C_d, x[r:], strict=True))}",
+        f"ut = {linear_expression(zip(-K_p, x[:r], strict=True))}",
+        "u = ut - mu",
+        "ua = lo if u < lo else (hi if u > hi else u)",
+        f"inn = e - ({linear_expression(zip(C_F, x, strict=True))})",
+    ]
     for i in range(size):
         row = [(A_F[i, j], x[j]) for j in range(size)] + [(B_F[i], drive), (L[i], "inn")]
-        lines.append(f"    {nx[i]} = {linear_expression(row)}")
-    lines.append(f"    s[:] = ({', '.join(nx)},)")
-    lines.append(f"    return u, ua, mu, ut, {linear_expression(zip(C_F, nx, strict=True))}")
-    return "\n".join(lines) + "\n", size
+        body.append(f"{nx[i]} = {linear_expression(row)}")
+    return KernelSpec(
+        state=tuple(x),
+        body=tuple(body),
+        next_state=tuple(nx),
+        prediction=linear_expression(zip(C_F, nx, strict=True)),
+    )

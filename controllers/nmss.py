@@ -26,8 +26,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import Limits, LinearController, linear_expression
+from .base import Limits, LinearController
 from .design import NMSSDesign
+from .kernel import KernelSpec, linear_expression
 
 __all__ = ["NMSSRepetitiveController"]
 
@@ -61,9 +62,11 @@ class NMSSRepetitiveController(LinearController):
     ) -> None:
         self.design = design
         self.anti_windup = bool(anti_windup)
-        source, size = _kernel_source(design, anti_windup=self.anti_windup)
         self._install(
-            source, size, dt=design.plant.dt, limits=limits, on_nonfinite=on_nonfinite
+            _kernel_spec(design, anti_windup=self.anti_windup),
+            dt=design.plant.dt,
+            limits=limits,
+            on_nonfinite=on_nonfinite,
         )
 
     @property
@@ -71,7 +74,7 @@ class NMSSRepetitiveController(LinearController):
         return self.design.variant
 
 
-def _kernel_source(design: NMSSDesign, *, anti_windup: bool) -> tuple[str, int]:
+def _kernel_spec(design: NMSSDesign, *, anti_windup: bool) -> KernelSpec:
     plant = design.plant
     a = plant.a
     b = plant.delayed_b
@@ -110,23 +113,23 @@ def _kernel_source(design: NMSSDesign, *, anti_windup: bool) -> tuple[str, int]:
     c_terms = [(ai, nm) for ai, nm in zip(a, e_names, strict=True)]
     c_terms += [(-b[0], drive)] + [(-bi, nm) for bi, nm in zip(b[1:], u_names, strict=True)]
 
-    lines = ["def kernel(s, e, lo, hi):"]
-    if state:
-        lines.append(f"    {', '.join(state)}, = s")
-    for j in range(nd):
-        lines.append(f"    p{j} = q{j} + {linear_expression([(L[j], 'e')])}")
-    lines.append(f"    mu = {linear_expression(zip(C_d, p_names, strict=True))}")
-    lines.append(f"    ut = {linear_expression(ut_terms)}")
-    lines.append("    u = ut - mu")
-    lines.append("    ua = lo if u < lo else (hi if u > hi else u)")
-    lines.append(f"    c = {linear_expression(c_terms)}")
-    lines.append(f"    inn = c - ({linear_expression(zip(H, p_names, strict=True))})")
-    new_q = []
-    for j in range(nd):
-        row = [(A_d[j, i], p_names[i]) for i in range(nd)] + [(L[j], "inn")]
-        new_q.append(linear_expression(row))
-    new_state = e_names[: n - 1] + ([f"({h0})"] + u_names[: mb - 2] if mb > 1 else []) + new_q
-    if state:
-        lines.append(f"    s[:] = ({', '.join(new_state)},)")
-    lines.append("    return u, ua, mu, ut, -inn")
-    return "\n".join(lines) + "\n", len(state)
+    body = [f"p{j} = q{j} + {linear_expression([(L[j], 'e')])}" for j in range(nd)]
+    body += [
+        f"mu = {linear_expression(zip(C_d, p_names, strict=True))}",
+        f"ut = {linear_expression(ut_terms)}",
+        "u = ut - mu",
+        "ua = lo if u < lo else (hi if u > hi else u)",
+        f"c = {linear_expression(c_terms)}",
+        f"inn = c - ({linear_expression(zip(H, p_names, strict=True))})",
+    ]
+    next_q = [
+        linear_expression([(A_d[j, i], p_names[i]) for i in range(nd)] + [(L[j], "inn")])
+        for j in range(nd)
+    ]
+    next_u = [f"({h0})", *u_names[: mb - 2]] if mb > 1 else []
+    return KernelSpec(
+        state=tuple(state),
+        body=tuple(body),
+        next_state=(*e_names[: n - 1], *next_u, *next_q),
+        prediction="-inn",
+    )

@@ -72,7 +72,9 @@ class DiscretePlant:
             raise ModelError(f"dt must be a positive finite number of seconds; got dt = {dt}")
         object.__setattr__(self, "dt", dt)
         if isinstance(self.input_delay, bool) or int(self.input_delay) != self.input_delay:
-            raise ModelError(f"input_delay must be a whole number of samples; got {self.input_delay!r}")
+            raise ModelError(
+                f"input_delay must be a whole number of samples; got {self.input_delay!r}"
+            )
         if self.input_delay < 0:
             raise ModelError(f"input_delay must be >= 0 samples; got {self.input_delay}")
         object.__setattr__(self, "input_delay", int(self.input_delay))

@@ -5,7 +5,8 @@ disturbance mu(k) (eq. (2)), and its measured output is y(k) plus seeded white n
 
     y(k+1) = -sum_i a_i y(k-i+1) + sum_i b_i (u_act + mu)(k-d-i+1),   y_meas(k) = y(k) + v(k).
 
-The update is straight-line Python compiled from the coefficients, like the controllers.
+The update is straight-line Python compiled from the coefficients, like the controllers; a
+closed loop with a :class:`controllers.base.LinearController` runs as one fused kernel.
 """
 
 from __future__ import annotations
@@ -16,11 +17,27 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .base import Controller, Limits, linear_expression
-from .errors import ConfigurationError
+from .base import Controller, Internals, Limits, LinearController
+from .errors import ConfigurationError, ControllersError, SimulationError
+from .kernel import KernelSpec, compile_loop, compile_plant, linear_expression
 from .plant import DiscretePlant
 
-__all__ = ["LoopResult", "PlantSimulator", "simulate_loop"]
+__all__ = ["LoopResult", "PlantSimulator", "SimulationError", "simulate_loop"]
+
+
+def _plant_spec(plant: DiscretePlant) -> KernelSpec:
+    a, b = plant.a, plant.delayed_b
+    ys = [f"y{i}" for i in range(len(a))]  # y(k), ..., y(k-n+1)
+    vs = [f"v{i}" for i in range(len(b))]  # u~(k), ..., u~(k-m'+1)
+    output = linear_expression(
+        [(-ai, y) for ai, y in zip(a, ys, strict=True)]
+        + [(bi, v) for bi, v in zip(b, vs, strict=True)]
+    )
+    return KernelSpec(
+        state=(*ys, *vs[1:]),
+        body=("v0 = u + mu", f"y = {output}"),
+        next_state=("y", *ys[:-1], *vs[:-1]),
+    )
 
 
 class PlantSimulator:
@@ -54,47 +71,35 @@ class PlantSimulator:
         self.limits = limits
         self.noise_std = noise_std
         self._rng = rng
-        a, b = plant.a, plant.delayed_b
-        ys = [f"y{i}" for i in range(len(a))]  # y(k), ..., y(k-n+1)
-        vs = [f"v{i}" for i in range(len(b))]  # u~(k), ..., u~(k-m'+1)
-        state = ys + vs[1:]
-        body = linear_expression(
-            [(-ai, y) for ai, y in zip(a, ys, strict=True)]
-            + [(bi, v) for bi, v in zip(b, vs, strict=True)]
+        self.spec = _plant_spec(plant)
+        self.source, self._advance = compile_plant(
+            self.spec, limits.lower, limits.upper, "<PlantSimulator>"
         )
-        src = (
-            "def advance(s, v0):\n"
-            f"    {', '.join(state)}, = s\n"
-            f"    y = {body}\n"
-            f"    s[:] = (y, {', '.join((ys[:-1] + vs[:-1]))},)\n"
-            "    return y\n"
-        ).replace("(y, ,)", "(y,)")
-        namespace: dict = {}
-        exec(compile(src, "<PlantSimulator>", "exec"), namespace)
-        self._advance = namespace["advance"]
-        self._size = len(state)
         self.reset()
 
     def reset(self) -> None:
         """All past outputs and inputs zero."""
-        self._s = [0.0] * self._size
-        self.output = 0.0
+        self._s = [0.0] * len(self.spec.state)
+
+    @property
+    def output(self) -> float:
+        """The current output y(k), noise-free."""
+        return self._s[0]
 
     def measure(self) -> float:
         """y(k) plus one fresh noise sample."""
         if self.noise_std:
-            return self.output + self.noise_std * float(self._rng.standard_normal())
-        return self.output
+            return self._s[0] + self.noise_std * float(self._rng.standard_normal())
+        return self._s[0]
 
     def advance(self, u: float, disturbance: float = 0.0) -> float:
         """Apply u(k) (clipped) plus mu(k) and return y(k+1)."""
-        self.output = self._advance(self._s, self.limits.clip(u) + disturbance)
-        return self.output
+        return self._advance(self._s, u, disturbance)
 
 
 @dataclass(frozen=True)
 class LoopResult:
-    """Time series of a closed-loop run, one entry per sample k = 0..steps-1 (arrays of float).
+    """Time series of a closed-loop run, one entry per sample k = 0..K-1 (arrays of float).
 
     ``output`` is the true y(k), ``measurement`` y(k) + noise, ``error`` the true y(k) - r(k);
     the others are the controller's internals at k (see :class:`controllers.base.Internals`).
@@ -119,7 +124,12 @@ def _series(name: str, value, steps: int) -> np.ndarray:
     if arr.ndim == 0:
         arr = np.full(steps, float(arr))
     if arr.shape != (steps,):
-        raise ConfigurationError(f"{name} must be a scalar or hold {steps} samples; got shape {arr.shape}")
+        raise ConfigurationError(
+            f"{name} must be a scalar or hold {steps} samples; got shape {arr.shape}"
+        )
+    bad = np.flatnonzero(~np.isfinite(arr))
+    if bad.size:
+        raise ConfigurationError(f"{name} must be finite; sample {bad[0]} is {arr[bad[0]]}")
     return arr
 
 
@@ -134,43 +144,97 @@ def simulate_loop(
     noise_std: float = 0.0,
     seed: int | None = None,
 ) -> LoopResult:
-    """Run ``controller`` on ``plant`` for ``steps`` samples from rest.
+    """Run ``controller`` on ``plant`` for ``steps`` samples, the plant from rest.
 
-    The plant's input limits default to the controller's. Noise comes from
+    At each sample k: measure y(k) + v(k), step the controller with r(k), apply its command
+    (clipped to the plant's input limits, by default the controller's) plus mu(k).
+    The controller continues from its current state. Noise comes from
     ``numpy.random.default_rng(seed)``: the same seed gives the same bits.
+
+    Raises
+    ------
+    SimulationError
+        When the plant output becomes non-finite or the controller raises; its ``partial``
+        attribute holds the samples before the fault.
     """
     if isinstance(steps, bool) or int(steps) != steps or steps < 1:
         raise ConfigurationError(f"steps must be a positive whole number; got {steps!r}")
     steps = int(steps)
     r = _series("reference", reference, steps)
     mu = _series("disturbance", disturbance, steps)
-    rng = np.random.default_rng(seed)
-    noise = noise_std * rng.standard_normal(steps) if noise_std else np.zeros(steps)
-    sim = PlantSimulator(plant, limits=limits or controller.limits, noise_std=0.0)
-    y = np.empty(steps)
-    out = np.empty((steps, 6))
-    step = controller.step
-    advance = sim.advance
-    rl, ml, nl = r.tolist(), mu.tolist(), noise.tolist()
-    rows = []
-    yk = 0.0
-    ys = []
-    for k in range(steps):
-        ys.append(yk)
-        step(yk + nl[k], rl[k])
-        rows.append(controller.internals)
-        yk = advance(rows[-1][2], ml[k])
-    y[:] = ys
-    out[:] = [row[:6] for row in rows]
+    noise = np.zeros(steps)
+    if noise_std:
+        noise = float(noise_std) * np.random.default_rng(seed).standard_normal(steps)
+    sim = PlantSimulator(plant, limits=limits or controller.limits)
+    if isinstance(controller, LinearController):
+        columns, fault = _run_fused(controller, sim, r, mu, noise)
+    else:
+        columns, fault = _run_stepwise(controller, sim, r, mu, noise)
+    result = _result(r, mu, noise, columns)
+    if fault is not None:
+        raise SimulationError(
+            f"closed-loop simulation stopped at sample {result.output.size} of {steps}: {fault}",
+            result,
+        )
+    return result
+
+
+def _run_fused(controller: LinearController, sim: PlantSimulator, r, mu, noise):
+    """Controller and plant kernels fused: the same arithmetic as stepping, without calls."""
+    _, run = compile_loop(controller.kernel_spec, sim.spec, "<closed loop>")
+    limits = controller.limits
+    columns, last = run(
+        controller._s,
+        sim._s,
+        r.tolist(),
+        mu.tolist(),
+        noise.tolist(),
+        limits.lower,
+        limits.upper,
+        sim.limits.lower,
+        sim.limits.upper,
+    )
+    if last is not None:
+        controller._internals = Internals(*last)
+    fault = None
+    if len(columns[0]) < r.size:
+        fault = f"the plant output became {sim.output} at sample {len(columns[0])}"
+    return columns, fault
+
+
+def _run_stepwise(controller: Controller, sim: PlantSimulator, r, mu, noise):
+    step, advance = controller.step, sim.advance
+    ys: list[float] = []
+    rows: list[Internals] = []
+    fault = None
+    y = 0.0
+    try:
+        for rk, mk, vk in zip(r.tolist(), mu.tolist(), noise.tolist(), strict=True):
+            ua = step(y + vk, rk)
+            rows.append(controller.internals)
+            ys.append(y)
+            y = advance(ua, mk)
+            if not math.isfinite(y):
+                fault = f"the plant output became {y} at sample {len(ys)}"
+                break
+    except (ArithmeticError, ControllersError) as exc:
+        fault = str(exc)
+    signals = list(zip(*rows, strict=True))[1:5] if rows else [(), (), (), ()]
+    return (ys, *signals), fault
+
+
+def _result(r, mu, noise, columns) -> LoopResult:
+    y, u, ua, ut, mh = (np.array(c, dtype=float) for c in columns)
+    k = y.size
     return LoopResult(
-        reference=r,
-        disturbance=mu,
+        reference=r[:k],
+        disturbance=mu[:k],
         output=y,
-        measurement=y + noise,
-        error=y - r,
-        command=out[:, 1],
-        applied=out[:, 2],
-        u_tilde=out[:, 3],
-        disturbance_estimate=out[:, 4],
-        saturated=out[:, 5].astype(bool),
+        measurement=y + noise[:k],
+        error=y - r[:k],
+        command=u,
+        applied=ua,
+        u_tilde=ut,
+        disturbance_estimate=mh,
+        saturated=ua != u,
     )

@@ -23,6 +23,8 @@ from .report import pole_pairs
 __all__ = [
     "CASE_STUDY_1_A",
     "CASE_STUDY_1_B_MM",
+    "CASE_STUDY_2_LIMITS",
+    "CASE_STUDY_2_NOISE_STD",
     "CASE_STUDY_2_PLANT",
     "case_study_1_plant",
     "case_study_2",
@@ -71,14 +73,16 @@ def case_study_2(*, seed: int = 0) -> tuple[dict, dict]:
         "minimal": lambda: minimal_controller(plant, model, limits=CASE_STUDY_2_LIMITS),
     }
     lo, hi = CASE_STUDY_2_PEAK_WINDOW
-    metrics: dict = {"scenario": {
-        "reference": 1.0,
-        "disturbance": "0 for k < 150, then square wave amplitude 1, half-period 150",
-        "limits": [CASE_STUDY_2_LIMITS.lower, CASE_STUDY_2_LIMITS.upper],
-        "steps": CASE_STUDY_2_STEPS,
-        "noise_std": CASE_STUDY_2_NOISE_STD,
-        "seed": seed,
-    }}
+    metrics: dict = {
+        "scenario": {
+            "reference": 1.0,
+            "disturbance": "0 for k < 150, then square wave amplitude 1, half-period 150",
+            "limits": [CASE_STUDY_2_LIMITS.lower, CASE_STUDY_2_LIMITS.upper],
+            "steps": CASE_STUDY_2_STEPS,
+            "noise_std": CASE_STUDY_2_NOISE_STD,
+            "seed": seed,
+        }
+    }
     series: dict = {}
     for scenario, noise in (("noise_free", 0.0), ("noisy", CASE_STUDY_2_NOISE_STD)):
         metrics[scenario] = {}

@@ -95,10 +95,18 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("design", help="design a controller from a model file and print JSON")
     p.add_argument("model", help="model file (TOML with [plant], [internal_model], [design])")
-    p.add_argument("--variant", choices=("exact", "paper"), default="exact",
-                   help="NMSS realization: exact separation (default) or literal as printed")
-    p.add_argument("--controller", choices=("nmss", "minimal"), default="nmss",
-                   help="NMSS disturbance-observer RC (default) or the minimal-realization one")
+    p.add_argument(
+        "--variant",
+        choices=("exact", "paper"),
+        default="exact",
+        help="NMSS realization: exact separation (default) or literal as printed",
+    )
+    p.add_argument(
+        "--controller",
+        choices=("nmss", "minimal"),
+        default="nmss",
+        help="NMSS disturbance-observer RC (default) or the minimal-realization one",
+    )
     p.set_defaults(func=_design)
 
     p = sub.add_parser("reproduce", help="reproduce a case study of the paper")

@@ -105,11 +105,15 @@ def load_model_file(path: str | Path) -> ModelFile:
             a=_number_list(path, "plant.a", pt["a"]),
             b=_number_list(path, "plant.b", pt["b"]),
             dt=_number(path, "plant.dt", pt["dt"]),
-            input_delay=_number(path, "plant.input_delay", pt.get("input_delay", 0), allow_int_only=True),
+            input_delay=_number(
+                path, "plant.input_delay", pt.get("input_delay", 0), allow_int_only=True
+            ),
         )
         harmonics = im.get("harmonics", [])
         if not isinstance(harmonics, list):
-            raise ModelFileError(f"{path}: internal_model.harmonics must be a list; got {harmonics!r}")
+            raise ModelFileError(
+                f"{path}: internal_model.harmonics must be a list; got {harmonics!r}"
+            )
         dc = im.get("dc", True)
         if not isinstance(dc, bool):
             raise ModelFileError(f"{path}: internal_model.dc must be true or false; got {dc!r}")
@@ -120,12 +124,12 @@ def load_model_file(path: str | Path) -> ModelFile:
             period=period,
             harmonics=tuple(_number(path, "internal_model.harmonics", h) for h in harmonics),
             dc=dc,
-            frequencies=tuple(_number_list(path, "internal_model.frequencies", im.get("frequencies", []))),
+            frequencies=tuple(
+                _number_list(path, "internal_model.frequencies", im.get("frequencies", []))
+            ),
             realization=im.get("realization", "companion"),
         )
-        weights = Weights(
-            **{k: _number(path, f"design.{k}", v) for k, v in ds.items()}
-        )
+        weights = Weights(**{k: _number(path, f"design.{k}", v) for k, v in ds.items()})
     except ControllersError as exc:
         raise ModelFileError(f"{path}: {exc}") from exc
     return ModelFile(path=path, plant=plant, internal_model=model, weights=weights)
