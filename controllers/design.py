@@ -135,7 +135,7 @@ def observer_gain(A, C, *, Q=None, R=None, poles=None, what: str = "the observer
             Lt = control.acker(A.T, C.T, wanted)
     except (ValueError, np.linalg.LinAlgError) as exc:
         raise DesignError(f"pole placement failed for {what}: {exc}") from exc
-    L = np.asarray(Lt, dtype=float).T
+    L = np.asarray(Lt, dtype=float).reshape(-1, A.shape[0]).T
     return L, np.linalg.eigvals(A - L @ C)
 
 

@@ -1,0 +1,123 @@
+import numpy as np
+import pytest
+
+from controllers import (
+    DesignError,
+    DiscretePlant,
+    InternalModel,
+    Weights,
+    design_minimal,
+    design_nmss,
+    observer_gain,
+)
+
+from .cases import CS1_MM, CS2, CS2_DC
+
+
+def _sorted(poles):
+    poles = np.asarray(poles, dtype=complex).ravel()
+    return poles[np.lexsort((np.imag(poles), np.real(poles)))]
+
+
+def assert_printed(actual, printed, decimals=4):
+    """``actual`` rounds to the paper's printed digits: real and imaginary parts each."""
+    actual, printed = _sorted(actual), _sorted(printed)
+    half = 0.5 * 10.0**-decimals + 1e-12
+    assert np.all(np.abs(actual.real - printed.real) <= half), (actual, printed)
+    assert np.all(np.abs(actual.imag - printed.imag) <= half), (actual, printed)
+
+
+def test_case_study_2_minimal_design_matches_the_paper():
+    # Paper sec. 5.1: K_p, its poles, the observer gain and its poles, 4 decimals.
+    d = design_minimal(CS2, CS2_DC)
+    np.testing.assert_array_equal(
+        np.round(d.state_feedback_gain.ravel(), 4), [1.3819, -0.9361, 0.1921]
+    )
+    assert_printed(d.state_feedback_poles, [0.1479 + 0.3553j, 0.1479 - 0.3553j, 0.2224])
+    gain = d.observer_gain.ravel()
+    assert round(gain[0], 2) == 2.39  # printed to two decimals
+    np.testing.assert_array_equal(np.round(gain[1:], 4), [0.9411, -0.0846, 0.5177])
+    assert_printed(d.observer_poles[np.abs(d.observer_poles - 0.499) < 1e-3], [0.499], 3)
+    assert_printed(
+        d.observer_poles[np.abs(d.observer_poles - 0.499) >= 1e-3],
+        [0.3386, 0.0257 + 0.1872j, 0.0257 - 0.1872j],
+    )
+
+
+@pytest.mark.parametrize("variant", ["exact", "paper"])
+def test_case_study_2_nmss_design_matches_the_paper(variant):
+    # Paper sec. 5.2.
+    d = design_nmss(CS2, CS2_DC, variant=variant)
+    np.testing.assert_array_equal(
+        np.round(d.state_feedback_gain.ravel(), 4), [1.2087, -0.8638, 0.1819, -0.3146, 0.0243]
+    )
+    assert_printed(d.state_feedback_poles, [0.3230 + 0.2965j, 0.3230 - 0.2965j, 0.3599, 0, 0])
+    assert round(d.observer_gain.item(), 4) == 0.9161
+    assert_printed(d.observer_poles, [0.0839])
+
+
+def test_exact_observer_has_the_paper_observer_poles():
+    # A_d - L H = M^-1 (A_d - b1 K_ob C_d) M: same eigenvalues as the paper's design.
+    model = InternalModel(period=200, harmonics=(1,), dc=True)
+    d = design_nmss(CS1_MM, model, variant="exact")
+    implemented = np.linalg.eigvals(d.A_d - d.implemented_gain @ d.measurement_row)
+    np.testing.assert_allclose(_sorted(implemented), _sorted(d.observer_poles), atol=1e-9)
+
+
+def test_observer_pole_placement_places_the_poles():
+    A = np.array([[1.0]])
+    L, poles = observer_gain(A, [[0.5]], poles=[0.2])
+    np.testing.assert_allclose(L, [[1.6]])
+    np.testing.assert_allclose(poles, [0.2])
+    model = InternalModel(period=20, harmonics=(1,), dc=True)
+    d = design_nmss(CS2, model, observer_poles=[0.0, 0.0, 0.0])  # deadbeat, repeated
+    np.testing.assert_allclose(np.abs(d.observer_poles), 0.0, atol=1e-5)
+
+
+@pytest.mark.parametrize(
+    "weights,needle",
+    [
+        (Weights(state_weight=-1.0), "positive semidefinite"),
+        (Weights(input_weight=0.0), "positive definite"),
+        (Weights(observer_input_weight=-0.1), "positive definite"),
+        (Weights(state_weight=np.ones((2, 2))), "scalar or a (5, 5) matrix"),
+        (Weights(state_weight=np.array([[1.0, 2.0], [0.0, 1.0]]) * np.ones((5, 5))[:2, :2]), "(5, 5)"),
+    ],
+)
+def test_bad_weights_are_refused(weights, needle):
+    with pytest.raises(DesignError) as info:
+        design_nmss(CS2, CS2_DC, weights=weights)
+    assert needle in str(info.value)
+
+
+def test_non_symmetric_weight_is_refused():
+    Q = np.eye(5)
+    Q[0, 1] = 1.0
+    with pytest.raises(DesignError, match="symmetric"):
+        design_nmss(CS2, CS2_DC, weights=Weights(state_weight=Q))
+
+
+def test_unstabilizable_plant_is_refused():
+    # G = (z - 2) / (z (z - 2)): the unstable pole at 2 is cancelled and cannot be moved.
+    plant = DiscretePlant(a=[-2.0], b=[1.0, -2.0], dt=1.0)
+    with pytest.raises(DesignError, match="not stabilizable.*z = \\(2"):
+        design_nmss(plant, CS2_DC)
+
+
+def test_plant_zero_on_a_mode_is_refused():
+    # B(q^-1) = 1 - q^-1 has its zero at z = 1, the DC mode: a constant disturbance is invisible.
+    plant = DiscretePlant(a=[-0.5], b=[1.0, -1.0], dt=1.0)
+    with pytest.raises(DesignError, match="zero at"):
+        design_nmss(plant, CS2_DC)
+
+
+def test_unknown_variant_lists_the_known_ones():
+    with pytest.raises(DesignError, match="known: exact, paper"):
+        design_nmss(CS2, CS2_DC, variant="literal")
+
+
+def test_paper_variant_refuses_an_input_delay():
+    plant = DiscretePlant(a=CS2.a, b=CS2.b, dt=1.0, input_delay=1)
+    with pytest.raises(DesignError, match="use variant 'exact'"):
+        design_nmss(plant, CS2_DC, variant="paper")
+    design_nmss(plant, CS2_DC, variant="exact")

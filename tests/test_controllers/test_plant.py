@@ -1,0 +1,88 @@
+import math
+
+import numpy as np
+import pytest
+from scipy import signal
+
+from controllers import DiscretePlant, ModelError
+
+from .cases import CS1_MM, CS2
+
+
+def test_case_study_2_nmss_matrices_equal_the_printed_ones():
+    # Paper sec. 5.2.
+    A_m, B_m, C_m = CS2.nmss_matrices()
+    np.testing.assert_array_equal(
+        A_m,
+        [
+            [1.9, -1.15, 0.225, -0.4, 0.03],
+            [1, 0, 0, 0, 0],
+            [0, 1, 0, 0, 0],
+            [0, 0, 0, 0, 0],
+            [0, 0, 0, 1, 0],
+        ],
+    )
+    np.testing.assert_array_equal(B_m, [[1], [0], [0], [1], [0]])
+    np.testing.assert_array_equal(C_m, [[1, 0, 0, 0, 0]])
+
+
+def test_case_study_2_minimal_matrices_equal_the_printed_ones():
+    # Paper sec. 5.1, eqs. (18)-(19).
+    A_p, B_p, C_p = CS2.canonical_matrices()
+    np.testing.assert_array_equal(A_p, [[1.9, -1.15, 0.225], [1, 0, 0], [0, 1, 0]])
+    np.testing.assert_array_equal(B_p, [[1], [0], [0]])
+    np.testing.assert_array_equal(C_p, [[1, -0.4, 0.03]])
+
+
+@pytest.mark.parametrize("n,m", [(1, 1), (2, 4), (4, 2), (7, 7)])
+def test_nmss_realization_reproduces_the_difference_equation(n, m):
+    rng = np.random.default_rng(n * 10 + m)
+    a = 0.3 * rng.standard_normal(n)
+    b = np.concatenate(([1.0], 0.3 * rng.standard_normal(m - 1)))
+    plant = DiscretePlant(a=a, b=b, dt=0.1)
+    A, B, C = plant.nmss_matrices()
+    assert A.shape == (n + m - 1, n + m - 1)
+    u = rng.standard_normal(60)
+    # Second method: the difference equation (1) by scipy's lfilter (one-sample delay).
+    y_ref = signal.lfilter(np.concatenate(([0.0], b)), np.concatenate(([1.0], a)), u)
+    x = np.zeros(n + m - 1)
+    y = []
+    for uk in u:
+        y.append(float((C @ x)[0]))
+        x = A @ x + B[:, 0] * uk
+    np.testing.assert_allclose(y, y_ref, atol=1e-12)
+
+
+def test_input_delay_shifts_the_response():
+    plant = DiscretePlant(a=[-0.5], b=[2.0], dt=0.01, input_delay=2)
+    assert plant.delayed_b == (0.0, 0.0, 2.0)
+    w = np.array([0.1, 1.0])
+    base = DiscretePlant(a=[-0.5], b=[2.0], dt=0.01)
+    np.testing.assert_allclose(plant.frequency_response(w), base.frequency_response(w) * np.exp(-2j * w))
+
+
+def test_transfer_function_matches_frequency_response():
+    w = np.linspace(0.01, 3.0, 7)
+    resp = CS1_MM.transfer_function()(np.exp(1j * w))
+    np.testing.assert_allclose(resp, CS1_MM.frequency_response(w), rtol=1e-10)
+
+
+@pytest.mark.parametrize(
+    "kwargs,needle",
+    [
+        ({"a": [0.5], "b": [0.0, 1.2], "dt": 1.0}, "b[0] (b1) must be non-zero"),
+        ({"a": [], "b": [1.0], "dt": 1.0}, "a must hold at least one coefficient"),
+        ({"a": [0.5], "b": [], "dt": 1.0}, "b must hold at least one coefficient"),
+        ({"a": [math.nan], "b": [1.0], "dt": 1.0}, "a must be finite"),
+        ({"a": [0.5], "b": [math.inf], "dt": 1.0}, "b must be finite"),
+        ({"a": [0.5], "b": [1.0], "dt": 0.0}, "dt must be a positive finite"),
+        ({"a": [0.5], "b": [1.0], "dt": 1.0, "input_delay": -1}, "input_delay must be >= 0"),
+        ({"a": [0.5], "b": [1.0], "dt": 1.0, "input_delay": 1.5}, "whole number"),
+        ({"a": ["x"], "b": [1.0], "dt": 1.0}, "a must be a sequence of numbers"),
+    ],
+)
+def test_bad_plants_are_refused_with_the_value_and_the_rule(kwargs, needle):
+    with pytest.raises(ModelError) as info:
+        DiscretePlant(**kwargs)
+    assert needle in str(info.value)
+    assert isinstance(info.value, ValueError)
