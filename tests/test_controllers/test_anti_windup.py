@@ -33,11 +33,11 @@ def _settling(errors, tol):
 
 
 BUILDERS = {
-    "nmss-exact": lambda **kw: (lambda p, m, limits: nmss_controller(p, m, limits=limits, **kw)),
+    "nmss-exact": lambda **kw: lambda p, m, limits: nmss_controller(p, m, limits=limits, **kw),
     "nmss-paper": lambda **kw: (
         lambda p, m, limits: nmss_controller(p, m, limits=limits, variant="paper", **kw)
     ),
-    "minimal": lambda **kw: (lambda p, m, limits: minimal_controller(p, m, limits=limits, **kw)),
+    "minimal": lambda **kw: lambda p, m, limits: minimal_controller(p, m, limits=limits, **kw),
 }
 
 

@@ -81,7 +81,10 @@ def test_observer_pole_placement_places_the_poles():
         (Weights(input_weight=0.0), "positive definite"),
         (Weights(observer_input_weight=-0.1), "positive definite"),
         (Weights(state_weight=np.ones((2, 2))), "scalar or a (5, 5) matrix"),
-        (Weights(state_weight=np.array([[1.0, 2.0], [0.0, 1.0]]) * np.ones((5, 5))[:2, :2]), "(5, 5)"),
+        (
+            Weights(state_weight=np.array([[1.0, 2.0], [0.0, 1.0]]) * np.ones((5, 5))[:2, :2]),
+            "(5, 5)",
+        ),
     ],
 )
 def test_bad_weights_are_refused(weights, needle):

@@ -140,7 +140,9 @@ def test_exact_loop_poles_are_those_of_the_two_designs(plant, model):
 
 def test_case_study_1_exact_radius():
     # Reference README sec. 2: about 0.73 (b in mm), about 0.9992 (b in m).
-    assert nmss_controller(CS1_MM, CS1_D).analysis.spectral_radius == pytest.approx(0.7318, abs=1e-4)
+    assert nmss_controller(CS1_MM, CS1_D).analysis.spectral_radius == pytest.approx(
+        0.7318, abs=1e-4
+    )
     assert nmss_controller(CS1_M, CS1_D).analysis.spectral_radius == pytest.approx(0.9992, abs=1e-4)
 
 

@@ -58,7 +58,9 @@ def test_input_delay_shifts_the_response():
     assert plant.delayed_b == (0.0, 0.0, 2.0)
     w = np.array([0.1, 1.0])
     base = DiscretePlant(a=[-0.5], b=[2.0], dt=0.01)
-    np.testing.assert_allclose(plant.frequency_response(w), base.frequency_response(w) * np.exp(-2j * w))
+    np.testing.assert_allclose(
+        plant.frequency_response(w), base.frequency_response(w) * np.exp(-2j * w)
+    )
 
 
 def test_transfer_function_matches_frequency_response():
