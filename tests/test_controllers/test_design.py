@@ -103,7 +103,7 @@ def test_non_symmetric_weight_is_refused():
 def test_unstabilizable_plant_is_refused():
     # G = (z - 2) / (z (z - 2)): the unstable pole at 2 is cancelled and cannot be moved.
     plant = DiscretePlant(a=[-2.0], b=[1.0, -2.0], dt=1.0)
-    with pytest.raises(DesignError, match="not stabilizable.*z = \\(2"):
+    with pytest.raises(DesignError, match=r"not stabilizable.*z = \(2"):
         design_nmss(plant, CS2_DC)
 
 

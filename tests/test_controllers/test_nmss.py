@@ -176,7 +176,7 @@ def test_non_finite_measurement_raises_and_leaves_the_state_alone():
         c.step(0.1 * k, 1.0)
     before = c.snapshot().values
     for bad in (math.nan, math.inf, -math.inf):
-        with pytest.raises(NonFiniteMeasurementError, match="measurement = nan|inf"):
+        with pytest.raises(NonFiniteMeasurementError, match=r"measurement = (nan|inf|-inf)"):
             c.step(bad, 1.0)
     with pytest.raises(NonFiniteMeasurementError):
         c.step(0.0, math.nan)
@@ -206,5 +206,5 @@ def test_bad_policy_and_limits_are_refused():
         nmss_controller(CS2, CS2_DC, on_nonfinite="ignore")
     with pytest.raises(ConfigurationError, match="lower limit must be below upper limit"):
         Limits(2.5, -2.5)
-    with pytest.raises(ConfigurationError, match="lower = 1.0, upper = 1.0"):
+    with pytest.raises(ConfigurationError, match=r"lower = 1\.0, upper = 1\.0"):
         Limits(1.0, 1.0)
