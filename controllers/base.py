@@ -200,27 +200,40 @@ class LinearController(Controller):
     def state_space(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """The unsaturated controller as x_c(k+1) = A x_c + B e, u(k) = C x_c + D e.
 
-        Obtained by running the compiled kernel itself on unit states and a unit error with
-        the limits removed, so it describes the controller exactly as implemented.
-        Shapes (n, n), (n, 1), (1, n), (1, 1) with n = ``state_size``.
+        Obtained by running the compiled kernel itself on unit states and a unit error, so it
+        describes the controller exactly as implemented. Shapes (n, n), (n, 1), (1, n),
+        (1, 1) with n = ``state_size``.
+        """
+        A_s, B_e, B_u, C, D = self.saturated_state_space()
+        return A_s + B_u @ C, B_e + B_u @ D, C, D
+
+    def saturated_state_space(self):
+        """The controller with its saturation: x_c(k+1) = A_s x_c + B_e e + B_u u_act(k),
+        u(k) = C x_c + D e, u_act = sat(u). Returns (A_s, B_e, B_u, C, D).
+
+        ``B_u`` is how the applied command drives the internal model: the anti-windup path.
+        Probed from the compiled kernel, like :meth:`state_space`.
         """
         n = self._size
-        A = np.zeros((n, n))
-        B = np.zeros((n, 1))
+        A_s = np.zeros((n, n))
+        B_e = np.zeros((n, 1))
+        B_u = np.zeros((n, 1))
         C = np.zeros((1, n))
         D = np.zeros((1, 1))
-        for j in range(n + 1):
+        for j in range(n + 2):
             s = [0.0] * n
-            e = 0.0
+            e, lo, hi = 0.0, 0.0, 0.0  # u_act pinned at 0: the update sees only (s, e)
             if j < n:
                 s[j] = 1.0
-            else:
+            elif j == n:
                 e = 1.0
-            u = self._kernel(s, e, -math.inf, math.inf, False)[1]
-            if j < n:
-                A[:, j] = s
-                C[0, j] = u
             else:
-                B[:, 0] = s
-                D[0, 0] = u
-        return A, B, C, D
+                lo = hi = 1.0  # zero state and error, u_act = 1
+            u = self._kernel(s, e, lo, hi, False)[1]
+            if j < n:
+                A_s[:, j], C[0, j] = s, u
+            elif j == n:
+                B_e[:, 0], D[0, 0] = s, u
+            else:
+                B_u[:, 0] = s
+        return A_s, B_e, B_u, C, D

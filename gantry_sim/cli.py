@@ -87,6 +87,8 @@ def _reproduce(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from .model_file import BUILTIN_MODELS
+
     parser = argparse.ArgumentParser(
         prog="gantry-sim",
         description="Repetitive control of a gantry robot: design, reproduce the paper.",
@@ -94,7 +96,11 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("design", help="design a controller from a model file and print JSON")
-    p.add_argument("model", help="model file (TOML with [plant], [internal_model], [design])")
+    p.add_argument(
+        "model",
+        help="model file (TOML with [plant], [internal_model], [design]) or a built-in model: "
+        + ", ".join(BUILTIN_MODELS),
+    )
     p.add_argument(
         "--variant",
         choices=("exact", "paper"),

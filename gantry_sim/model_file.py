@@ -31,7 +31,10 @@ from pathlib import Path
 from controllers import DiscretePlant, InternalModel, Weights
 from controllers.errors import ControllersError
 
-__all__ = ["ModelFile", "ModelFileError", "load_model_file"]
+__all__ = ["BUILTIN_MODELS", "ModelFile", "ModelFileError", "load_model_file", "resolve_model"]
+
+_BUILTIN_DIR = Path(__file__).with_name("designs")
+BUILTIN_MODELS = tuple(sorted(p.stem for p in _BUILTIN_DIR.glob("*.toml")))
 
 _SCHEMA = {
     "plant": ({"a", "b", "dt"}, {"input_delay"}),
@@ -69,9 +72,22 @@ def _number_list(path: Path, key: str, value) -> list[float]:
     return [float(_number(path, f"{key}[{i}]", v)) for i, v in enumerate(value)]
 
 
+def resolve_model(name_or_path: str | Path) -> Path:
+    """A built-in model's file by name (``case-study-2``), or the path as given."""
+    path = Path(name_or_path)
+    if path.suffix == "" and not path.exists():
+        if str(name_or_path) not in BUILTIN_MODELS:
+            raise ModelFileError(
+                f"{name_or_path}: no such model file or built-in model; built-in models: "
+                f"{', '.join(BUILTIN_MODELS)}"
+            )
+        return _BUILTIN_DIR / f"{name_or_path}.toml"
+    return path
+
+
 def load_model_file(path: str | Path) -> ModelFile:
-    """Parse and validate ``path``; every error names the file, the key and the rule."""
-    path = Path(path)
+    """Parse and validate ``path`` (or a built-in model's name); errors name file, key, rule."""
+    path = resolve_model(path)
     try:
         data = tomllib.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError as exc:

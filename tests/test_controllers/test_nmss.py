@@ -208,3 +208,16 @@ def test_bad_policy_and_limits_are_refused():
         Limits(2.5, -2.5)
     with pytest.raises(ConfigurationError, match=r"lower = 1\.0, upper = 1\.0"):
         Limits(1.0, 1.0)
+
+
+@pytest.mark.parametrize("variant", ["exact", "paper"])
+def test_saturated_state_space_reproduces_the_controller(variant):
+    c = nmss_controller(CS2, CS2_DC, variant=variant, limits=Limits(-0.5, 0.5))
+    A_s, B_e, B_u, C, D = c.saturated_state_space()
+    x = np.zeros(c.state_size)
+    for e in np.random.default_rng(4).standard_normal(200):
+        u = (C @ x)[0] + D[0, 0] * e
+        ua = min(max(u, -0.5), 0.5)
+        x = A_s @ x + B_e[:, 0] * e + B_u[:, 0] * ua
+        assert c.step(e, 0.0) == pytest.approx(ua, abs=1e-12)
+    np.testing.assert_allclose(c.snapshot().values[: c.state_size], x, atol=1e-12)

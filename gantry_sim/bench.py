@@ -1,0 +1,165 @@
+"""Benchmarks: measured speeds, each as a ratio against a baseline timed in the same run.
+
+Run them with ``python scripts/bench_controllers.py`` (and, later, ``gantry-sim bench``).
+Timings take the best of several repeats, the usual way to reduce the noise of a shared
+machine; ratios compare runs made seconds apart on the same machine.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+from controllers import (
+    InternalModel,
+    Limits,
+    LinearController,
+    minimal_controller,
+    nmss_controller,
+    simulate_loop,
+)
+
+from .case_studies import (
+    CASE_STUDY_2_LIMITS,
+    CASE_STUDY_2_PLANT,
+    case_study_1_plant,
+    case_study_2_disturbance,
+)
+
+__all__ = ["bench_controllers"]
+
+
+def _best(fn: Callable[[], object], repeats: int) -> float:
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def _numpy_step(controller: LinearController) -> Callable[[float], float]:
+    """Baseline: the same controller as numpy matrix products, the usual way to write it:
+    u = C x + D e, u_act = sat(u), x' = A_s x + B_e e + B_u u_act."""
+    A_s, B_e, B_u, C, D = controller.saturated_state_space()
+    B_e, B_u, C, D = B_e[:, 0], B_u[:, 0], C[0], D[0, 0]
+    x = np.zeros(A_s.shape[0])
+    lo, hi = controller.limits.lower, controller.limits.upper
+
+    def step(e: float) -> float:
+        nonlocal x
+        u = float(C @ x + D * e)
+        ua = min(max(u, lo), hi)
+        x = A_s @ x + B_e * e + B_u * ua
+        return ua
+
+    return step
+
+
+def _per_step_us(controller: LinearController, steps: int, repeats: int) -> tuple[float, float]:
+    errors = np.random.default_rng(0).standard_normal(steps).tolist()
+    step = controller.step
+
+    def ours():
+        for e in errors:
+            step(e, 0.0)
+
+    base_step = _numpy_step(controller)
+
+    def baseline():
+        for e in errors:
+            base_step(e)
+
+    return _best(ours, repeats) / steps * 1e6, _best(baseline, repeats) / steps * 1e6
+
+
+def _python_control_loop(controller: LinearController, steps: int) -> Callable[[], object]:
+    """The case study 2 loop built from python-control systems, the same controller inside."""
+    import control as ct
+
+    kernel = controller._kernel
+    lo, hi = controller.limits.lower, controller.limits.upper
+
+    def update(t, x, u, params):
+        s = list(x)
+        kernel(s, u[0] - u[1], lo, hi, False)
+        return np.array(s)
+
+    def output(t, x, u, params):
+        return np.array([kernel(list(x), u[0] - u[1], lo, hi, False)[2]])
+
+    ctrl = ct.nlsys(
+        update, output, inputs=["y", "r"], outputs=["u"], states=controller.state_size, dt=1
+    )
+    A, B, C, D = ct.ssdata(ct.tf2ss(CASE_STUDY_2_PLANT.transfer_function()))
+    plant = ct.ss(A, B, C, D, dt=1, inputs=["v"], outputs=["y"])
+    junction = ct.summing_junction(inputs=["u", "mu"], output="v", dt=1)
+    loop = ct.interconnect([ctrl, plant, junction], inplist=["r", "mu"], outlist=["y", "u"], dt=1)
+    T = np.arange(steps)
+    U = np.vstack((np.ones(steps), [case_study_2_disturbance(k) for k in T]))
+    return lambda: ct.input_output_response(loop, T, U)
+
+
+def bench_controllers(*, steps: int = 20000, loop_steps: int = 10000, repeats: int = 5) -> dict:
+    """Per-step cost of each controller and the case study 2 loop's speed-up.
+
+    Returns a dict: ``controller_step_us[name]`` (this project's step, microseconds),
+    ``numpy_step_us[name]`` (baseline), ``case_study_2_loop_s`` and
+    ``case_study_2_input_output_response_s`` (python-control, same loop, same run) and
+    ``case_study_2_speedup_vs_python_control``.
+    """
+    x_axis = case_study_1_plant("mm")
+    three = dict(period=200, harmonics=(1, 2, 3), dc=True)
+    limits = Limits(-10.0, 10.0)
+    cs2_dc = InternalModel(dc=True)
+    controllers = {
+        "nmss-exact cs1 dc+3h modal": nmss_controller(
+            x_axis, InternalModel(**three, realization="modal"), limits=limits
+        ),
+        "nmss-exact cs1 dc+3h companion": nmss_controller(
+            x_axis, InternalModel(**three), limits=limits
+        ),
+        "nmss-exact cs1 dc+20h modal": nmss_controller(
+            x_axis,
+            InternalModel(period=200, harmonics=tuple(range(1, 21)), realization="modal"),
+            limits=limits,
+        ),
+        "minimal cs1 dc+3h modal": minimal_controller(
+            x_axis, InternalModel(**three, realization="modal"), limits=limits
+        ),
+        "nmss-exact cs2": nmss_controller(CASE_STUDY_2_PLANT, cs2_dc, limits=CASE_STUDY_2_LIMITS),
+        "nmss-paper cs2": nmss_controller(
+            CASE_STUDY_2_PLANT, cs2_dc, limits=CASE_STUDY_2_LIMITS, variant="paper"
+        ),
+        "minimal cs2": minimal_controller(CASE_STUDY_2_PLANT, cs2_dc, limits=CASE_STUDY_2_LIMITS),
+    }
+    ours, baseline = {}, {}
+    for name, controller in controllers.items():
+        ours[name], baseline[name] = _per_step_us(controller, steps, repeats)
+
+    # Both loops are built before the clock starts; each run starts from rest.
+    c = nmss_controller(CASE_STUDY_2_PLANT, cs2_dc, limits=CASE_STUDY_2_LIMITS)
+
+    def our_loop():
+        c.reset()
+        simulate_loop(
+            CASE_STUDY_2_PLANT,
+            c,
+            steps=loop_steps,
+            reference=1.0,
+            disturbance=case_study_2_disturbance,
+        )
+
+    loop_s = _best(our_loop, repeats)
+    reference_c = nmss_controller(CASE_STUDY_2_PLANT, cs2_dc, limits=CASE_STUDY_2_LIMITS)
+    ioresp_s = _best(_python_control_loop(reference_c, loop_steps), 2)
+    return {
+        "controller_step_us": ours,
+        "numpy_step_us": baseline,
+        "case_study_2_loop_steps": loop_steps,
+        "case_study_2_loop_s": loop_s,
+        "case_study_2_input_output_response_s": ioresp_s,
+        "case_study_2_speedup_vs_python_control": ioresp_s / loop_s,
+    }

@@ -1,0 +1,123 @@
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from gantry_sim.cli import main
+
+
+def _design(capsys, *args):
+    code = main(["design", *args])
+    out = capsys.readouterr()
+    return code, (json.loads(out.out) if out.out else None), out.err
+
+
+KEYS = {
+    "state_feedback_gain",
+    "observer_gain",
+    "state_feedback_poles",
+    "observer_poles",
+    "closed_loop_poles",
+    "spectral_radius",
+}
+
+
+def test_design_case_study_1_literal_is_reported_unstable(capsys):
+    # Reference README sec. 2: the literal realization, b in mm: spectral radius about 1.19.
+    code, out, err = _design(capsys, "case-study-1-mm", "--variant", "paper")
+    assert code == 1
+    assert KEYS <= set(out)
+    assert out["spectral_radius"] == pytest.approx(1.194, abs=1e-3)
+    assert "UNSTABLE" in err and "1.194" in err
+
+
+def test_design_case_study_1_exact_has_the_two_designs_poles(capsys):
+    code, out, err = _design(capsys, "case-study-1-mm")
+    assert code == 0 and err == ""
+    assert out["spectral_radius"] == pytest.approx(0.7318, abs=1e-4)
+    loop = np.array([complex(*p) for p in out["closed_loop_poles"]])
+    design = [complex(*p) for p in out["state_feedback_poles"] + out["observer_poles"]]
+    for p in design:
+        if abs(p) > 0.05:
+            assert np.min(np.abs(loop - p)) < 1e-6
+    assert len(out["state_feedback_gain"]) == 13 and len(out["observer_gain"]) == 3
+
+
+def test_design_case_study_2_prints_the_papers_gains(capsys):
+    code, out, _ = _design(capsys, "case-study-2")
+    assert code == 0
+    np.testing.assert_array_equal(
+        np.round(out["state_feedback_gain"], 4), [1.2087, -0.8638, 0.1819, -0.3146, 0.0243]
+    )
+    assert round(out["observer_gain"][0], 4) == 0.9161
+    code, out, _ = _design(capsys, "case-study-2", "--controller", "minimal")
+    np.testing.assert_array_equal(
+        np.round(out["state_feedback_gain"], 4), [1.3819, -0.9361, 0.1921]
+    )
+
+
+def _model(tmp_path, text):
+    path = tmp_path / "model.toml"
+    path.write_text(text)
+    return str(path)
+
+
+GOOD = """
+[plant]
+a = [-1.9, 1.15, -0.225]
+b = [1.0, -0.4, 0.03]
+dt = 1.0
+[internal_model]
+dc = true
+"""
+
+
+@pytest.mark.parametrize(
+    "text,needle",
+    [
+        (GOOD.replace("dt = 1.0", "dt = 1.0\ngain = 2"), "unknown key plant.gain"),
+        (GOOD + "[extra]\n", "unknown table [extra]"),
+        (GOOD.replace("b = [1.0, -0.4, 0.03]", "b = [0.0, 1.0]"), "b[0] (b1) must be non-zero"),
+        (GOOD.replace("dt = 1.0\n", ""), "missing key plant.dt"),
+        (GOOD.replace("dc = true", "period = 10\nharmonics = [5]"), "harmonic 5"),
+        (GOOD + "[design]\ninput_weight = -1.0\n", "positive definite"),
+        (GOOD.replace("a = [-1.9, 1.15, -0.225]", 'a = "x"'), "plant.a must be a list"),
+        ("[plant\n", "not valid TOML"),
+    ],
+)
+def test_bad_model_files_name_the_file_and_the_rule(tmp_path, capsys, text, needle):
+    path = _model(tmp_path, text)
+    code, out, err = _design(capsys, path)
+    assert code == 2 and out is None
+    assert needle in err
+    if "TOML" not in needle and "positive" not in needle:
+        assert path in err
+
+
+def test_reproduce_case_study_2_writes_the_papers_peaks(tmp_path):
+    # Through the installed console script, as a user runs it.
+    run = subprocess.run(
+        [sys.executable, "-m", "gantry_sim", "reproduce", "case-study-2", "--out", str(tmp_path)],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    assert "NMSS 2.00 at 301" in run.stdout
+    metrics = json.loads((tmp_path / "metrics.json").read_text())
+    nf = metrics["noise_free"]
+    # Paper sec. 5.4: 2.00 at sample 301 (NMSS), 5.00 at 302 (minimal).
+    assert round(nf["nmss"]["peak_abs_error"], 2) == 2.00 and nf["nmss"]["peak_sample"] == 301
+    assert round(nf["minimal"]["peak_abs_error"], 2) == 5.00
+    assert nf["minimal"]["peak_sample"] == 302
+    for scenario in ("noise_free", "noisy"):
+        for d in ("nmss", "minimal"):
+            entry = metrics[scenario][d]
+            assert {"state_feedback_gain", "observer_gain", "peak_abs_error", "peak_sample"} <= set(
+                entry
+            )
+    assert round(metrics["noisy"]["nmss"]["observer_gain"][0], 4) == 0.9161
+    # With noise the peaks stay near the noise-free ones (noise standard deviation 0.01).
+    assert abs(metrics["noisy"]["nmss"]["peak_abs_error"] - 2.0) < 0.05
+    assert abs(metrics["noisy"]["minimal"]["peak_abs_error"] - 5.0) < 0.1
