@@ -1,0 +1,208 @@
+"""The MuJoCo gantry: the one module that knows MuJoCo indices.
+
+Everything else asks by axis name (``"x"``, ``"y"``, ``"z"``) or part number, the way
+dm_control's suites give their ``Physics`` named accessors.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+__all__ = ["AXES", "MODEL_DIR", "GantryPhysics", "PhysicsDivergence"]
+
+AXES = ("x", "y", "z")
+MODEL_DIR = Path(__file__).resolve().parent.parent / "models"
+SCENE = MODEL_DIR / "scene.xml"
+_PARKED_HEIGHT = 0.5  # m: parked parts float here, gravity compensated, touching nothing
+_WARNINGS = ("mjWARN_BADQACC", "mjWARN_BADQPOS", "mjWARN_BADQVEL")
+
+
+class PhysicsDivergence(RuntimeError):
+    """The physics diverged (MuJoCo bad qacc/qpos/qvel or a non-finite state)."""
+
+    def __init__(self, message: str, axis: str | None, time: float) -> None:
+        super().__init__(message)
+        self.axis = axis
+        self.time = time
+
+
+class GantryPhysics:
+    """A compiled gantry scene with named access to axes, parts and the gripper.
+
+    Parameters
+    ----------
+    path : path of the MJCF scene (default ``models/scene.xml``).
+    """
+
+    def __init__(self, path: str | Path = SCENE) -> None:
+        self.path = Path(path)
+        self.model = mujoco.MjModel.from_xml_path(str(self.path))
+        self.data = mujoco.MjData(self.model)
+        m = self.model
+        name = mujoco.mj_name2id
+        obj = mujoco.mjtObj
+        self._actuator = {a: name(m, obj.mjOBJ_ACTUATOR, f"{a}_drive") for a in AXES}
+        self._sensor = {
+            a: int(m.sensor_adr[name(m, obj.mjOBJ_SENSOR, f"{a}_position")]) for a in AXES
+        }
+        self._axis_dofs = {a: [] for a in AXES}
+        for j in range(m.njnt):
+            jname = mujoco.mj_id2name(m, obj.mjOBJ_JOINT, j) or ""
+            if jname[:2] in ("x_", "y_", "z_"):
+                self._axis_dofs[jname[0]].append(int(m.jnt_dofadr[j]))
+        self.parts = []
+        while name(m, obj.mjOBJ_BODY, f"part_{len(self.parts)}") >= 0:
+            i = len(self.parts)
+            body = name(m, obj.mjOBJ_BODY, f"part_{i}")
+            joint = name(m, obj.mjOBJ_JOINT, f"part_{i}_free")
+            self.parts.append(
+                {
+                    "body": body,
+                    "qpos": int(m.jnt_qposadr[joint]),
+                    "dof": int(m.jnt_dofadr[joint]),
+                    "weld": name(m, obj.mjOBJ_EQUALITY, f"grasp_{i}"),
+                    "parked": m.body_pos[body].copy(),
+                }
+            )
+        self._gripper_body = name(m, obj.mjOBJ_BODY, "z_carriage")
+        self._gripper_site = name(m, obj.mjOBJ_SITE, "gripper")
+        self._arrival_site = name(m, obj.mjOBJ_SITE, "part_arrival")
+        self._bin_site = name(m, obj.mjOBJ_SITE, "bin_center")
+        self._home = name(m, obj.mjOBJ_KEY, "home")
+        self.reset()
+
+    # -- time and stepping --------------------------------------------------------------
+    @property
+    def timestep(self) -> float:
+        return float(self.model.opt.timestep)
+
+    @property
+    def time(self) -> float:
+        return float(self.data.time)
+
+    def substeps(self, control_dt: float) -> int:
+        """Physics steps per control period; the period must be a whole number of them."""
+        n = control_dt / self.timestep
+        if n < 1 or abs(n - round(n)) > 1e-9 * n:
+            raise ValueError(
+                f"the control period {control_dt} s must be a whole multiple of the physics "
+                f"timestep {self.timestep} s (set in {self.path.name})"
+            )
+        return int(round(n))
+
+    def reset(self) -> None:
+        """The ``home`` keyframe: axes at zero, parts parked, grasps off."""
+        mujoco.mj_resetDataKeyframe(self.model, self.data, self._home)
+        self.data.eq_active[:] = 0
+        for i in range(len(self.parts)):
+            self.park(i)
+        self._warnings = self._warning_counts()
+        mujoco.mj_forward(self.model, self.data)
+
+    def step(self, n: int) -> None:
+        """Advance ``n`` physics steps with the current drive inputs; raise on divergence."""
+        mujoco.mj_step(self.model, self.data, nstep=n)
+        counts = self._warning_counts()
+        state_ok = np.all(np.isfinite(self.data.qpos)) and np.all(np.isfinite(self.data.qvel))
+        if counts != self._warnings or not state_ok:
+            raise self._divergence(counts)
+
+    def _warning_counts(self) -> tuple[int, ...]:
+        return tuple(
+            int(self.data.warning[getattr(mujoco.mjtWarning, w)].number) for w in _WARNINGS
+        )
+
+    def _divergence(self, counts) -> PhysicsDivergence:
+        what = [w[7:].lower() for w, c, o in zip(_WARNINGS, counts, self._warnings, strict=True)
+                if c != o] or ["non-finite state"]
+        axis = None
+        worst = -1.0
+        for a, dofs in self._axis_dofs.items():
+            v = np.concatenate((self.data.qvel[dofs], self.data.qacc[dofs]))
+            size = math.inf if not np.all(np.isfinite(v)) else float(np.max(np.abs(v)))
+            if size > worst:
+                axis, worst = a, size
+        return PhysicsDivergence(
+            f"physics diverged at t = {self.time:.4f} s on axis {axis} "
+            f"({', '.join(what)}; largest velocity or acceleration of that axis: {worst:.3g})",
+            axis,
+            self.time,
+        )
+
+    # -- axes ---------------------------------------------------------------------------
+    def position(self, axis: str) -> float:
+        """The axis's measured position (m), from its ``<axis>_position`` sensor."""
+        return float(self.data.sensordata[self._sensor[axis]])
+
+    def set_drive(self, axis: str, volts: float) -> None:
+        """Set the axis's drive input (V); MuJoCo clamps it to the actuator's ctrlrange."""
+        self.data.ctrl[self._actuator[axis]] = volts
+
+    def drive(self, axis: str) -> float:
+        return float(self.data.ctrl[self._actuator[axis]])
+
+    def drive_range(self, axis: str) -> tuple[float, float]:
+        lo, hi = self.model.actuator_ctrlrange[self._actuator[axis]]
+        return float(lo), float(hi)
+
+    def actuator_index(self, axis: str) -> int:
+        return int(self._actuator[axis])
+
+    def sensor_index(self, axis: str) -> int:
+        return self._sensor[axis]
+
+    # -- gripper and parts --------------------------------------------------------------
+    def gripper_position(self) -> np.ndarray:
+        return self.data.site_xpos[self._gripper_site].copy()
+
+    def arrival_position(self) -> np.ndarray:
+        return self.model.site_pos[self._arrival_site].copy()
+
+    def bin_position(self) -> np.ndarray:
+        return self.model.site_pos[self._bin_site].copy()
+
+    def part_position(self, i: int) -> np.ndarray:
+        return self.data.xpos[self.parts[i]["body"]].copy()
+
+    def _set_part_pose(self, i: int, pos, floating: bool) -> None:
+        p = self.parts[i]
+        self.data.qpos[p["qpos"] : p["qpos"] + 3] = pos
+        self.data.qpos[p["qpos"] + 3 : p["qpos"] + 7] = (1.0, 0.0, 0.0, 0.0)
+        self.data.qvel[p["dof"] : p["dof"] + 6] = 0.0
+        self.model.body_gravcomp[p["body"]] = 1.0 if floating else 0.0
+
+    def park(self, i: int) -> None:
+        """Move part ``i`` out of the scene: floating beside the rig, touching nothing."""
+        self.release(i)
+        self._set_part_pose(i, self.parts[i]["parked"], floating=True)
+
+    def place_at_arrival(self, i: int) -> None:
+        """Put part ``i`` on the conveyor at the arrival spot, at rest, under gravity."""
+        self._set_part_pose(i, self.arrival_position(), floating=False)
+        mujoco.mj_forward(self.model, self.data)
+
+    def grasp(self, i: int) -> None:
+        """Weld part ``i`` to the gripper where it is now (relative pose written first)."""
+        p = self.parts[i]
+        mujoco.mj_forward(self.model, self.data)
+        g = self._gripper_body
+        # eq_data of a weld: anchor (3), relpose position (3), relpose quaternion (4), torquescale.
+        rel = self.data.xmat[g].reshape(3, 3).T @ (self.data.xpos[p["body"]] - self.data.xpos[g])
+        quat = np.zeros(4)
+        neg = np.zeros(4)
+        mujoco.mju_negQuat(neg, self.data.xquat[g])
+        mujoco.mju_mulQuat(quat, neg, self.data.xquat[p["body"]])
+        self.model.eq_data[p["weld"], 0:3] = 0.0
+        self.model.eq_data[p["weld"], 3:6] = rel
+        self.model.eq_data[p["weld"], 6:10] = quat
+        self.data.eq_active[p["weld"]] = 1
+
+    def release(self, i: int) -> None:
+        self.data.eq_active[self.parts[i]["weld"]] = 0
+
+    def grasped(self, i: int) -> bool:
+        return bool(self.data.eq_active[self.parts[i]["weld"]])

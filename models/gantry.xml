@@ -1,0 +1,203 @@
+<!--
+  Three-axis gantry robot with a conveyor, after the pick-and-place rig of the paper
+  (a gantry whose X axis runs along a conveyor, Y across it, Z vertical).
+
+  Each axis is a carriage on a slide joint driven by a velocity servo (force = kf * drive
+  - kv * velocity, the drive input in volts) carrying bodies on slide joints with stiffness
+  and damping: the flexible modes of the rig. The numbers are fitted to the rig's axis models
+  by scripts/fit_axis_mechanics.py; models/README.md lists each with its source.
+  Measured positions are fixed tendons summing joint positions (metres).
+-->
+<mujoco model="gantry">
+  <compiler angle="radian" autolimits="true"/>
+
+  <!-- 0.5 ms: the axes match their models within 0.6 dB and 3.3 degrees up to 40 Hz (1 ms: 5 degrees).
+       No auto-reset: a diverging run must stop with an error, never restart silently. -->
+  <option timestep="0.0005" integrator="implicitfast">
+    <flag autoreset="disable"/>
+  </option>
+
+  <default>
+    <default class="gantry">
+      <geom contype="0" conaffinity="0" group="1"/>
+      <joint type="slide" limited="false" armature="0"/>
+      <default class="x">
+        <joint axis="1 0 0"/>
+        <geom rgba="0.55 0.57 0.62 1"/>
+      </default>
+      <default class="y">
+        <joint axis="0 1 0"/>
+        <geom rgba="0.35 0.47 0.70 1"/>
+      </default>
+      <default class="z">
+        <joint axis="0 0 1"/>
+        <geom rgba="0.80 0.50 0.20 1"/>
+      </default>
+      <default class="absorber">
+        <geom type="box" rgba="0.3 0.3 0.3 0.4" group="2"/>
+      </default>
+    </default>
+    <default class="part">
+      <geom type="box" size="0.01 0.01 0.01" mass="0.01" rgba="0.85 0.2 0.2 1" friction="1 0.01 0.001"
+        contype="1" conaffinity="1" condim="3"/>
+    </default>
+    <default class="fixture">
+      <geom contype="1" conaffinity="1" rgba="0.25 0.25 0.27 1" friction="1 0.01 0.001"/>
+    </default>
+  </default>
+
+  <worldbody>
+    <!-- Conveyor: a static belt whose surface moves at the rig's 0.0575 m/s along X. -->
+    <geom name="conveyor_belt" class="fixture" type="box" size="0.6 0.05 0.01" pos="0.1 0.35 0.09"
+      surfacevel="0.0575 0 0" rgba="0.15 0.15 0.15 1"/>
+    <geom name="conveyor_frame_left" class="fixture" type="box" size="0.6 0.005 0.02"
+      pos="0.1 0.295 0.09" rgba="0.5 0.5 0.5 1"/>
+    <geom name="conveyor_frame_right" class="fixture" type="box" size="0.6 0.005 0.02"
+      pos="0.1 0.405 0.09" rgba="0.5 0.5 0.5 1"/>
+    <!-- Bin beside the conveyor, under the gantry's home position. -->
+    <geom name="bin_floor" class="fixture" type="box" size="0.06 0.06 0.005" pos="0 0.2 0.005"/>
+    <geom name="bin_wall_xm" class="fixture" type="box" size="0.005 0.06 0.03" pos="-0.065 0.2 0.03"/>
+    <geom name="bin_wall_xp" class="fixture" type="box" size="0.005 0.06 0.03" pos="0.065 0.2 0.03"/>
+    <geom name="bin_wall_ym" class="fixture" type="box" size="0.06 0.005 0.03" pos="0 0.135 0.03"/>
+    <geom name="bin_wall_yp" class="fixture" type="box" size="0.06 0.005 0.03" pos="0 0.265 0.03"/>
+    <site name="bin_center" pos="0 0.2 0.01" size="0.005"/>
+    <site name="part_arrival" pos="-0.08625 0.35 0.111" size="0.005"/>
+
+    <!-- X axis: carriage (20 kg) and its flexible frame, bridge and tuned mass. -->
+    <body name="x_carriage" childclass="x" pos="0 0.2 0.45">
+      <inertial pos="0 0 0" mass="20" diaginertia="0.5 0.5 0.5"/>
+      <joint name="x_carriage" class="x"/>
+      <geom name="x_carriage_geom" class="x" type="box" size="0.04 0.3 0.02"/>
+      <body name="x_frame" pos="0 0 0.03">
+        <inertial pos="0 0 0" mass="13.537" diaginertia="0.3 0.3 0.3"/>
+        <joint name="x_frame" class="x" stiffness="804073" damping="6785.87"/>
+        <geom name="x_frame_geom" class="x" type="box" size="0.03 0.28 0.01"/>
+        <body name="x_absorber" pos="0 -0.25 0.03">
+          <inertial pos="0 0 0" mass="29.8494" diaginertia="0.5 0.5 0.5"/>
+          <joint name="x_absorber" class="x" stiffness="636644" damping="913.634"/>
+          <geom name="x_absorber_geom" class="absorber" size="0.03 0.03 0.02"/>
+        </body>
+        <!-- The bridge carries the Y and Z axes: 4.70 kg of its own, 15 kg with them. -->
+        <body name="x_bridge" pos="0 0 0.03">
+          <inertial pos="0 0 0" mass="4.6951" diaginertia="0.2 0.2 0.2"/>
+          <joint name="x_bridge" class="x" stiffness="4.12696e6" damping="789.636"/>
+          <geom name="x_bridge_geom" class="x" type="box" size="0.02 0.3 0.015"/>
+
+          <!-- Y axis: carriage (3 kg), head (4 kg with the Z axis) and two tuned masses. -->
+          <body name="y_carriage" childclass="y" pos="0 0 -0.06">
+            <inertial pos="0 0 0" mass="3" diaginertia="0.05 0.05 0.05"/>
+            <joint name="y_carriage" class="y"/>
+            <geom name="y_carriage_geom" class="y" type="box" size="0.05 0.04 0.02"/>
+            <body name="y_head" pos="0 0 -0.03">
+              <inertial pos="0 0 0" mass="2.45" diaginertia="0.03 0.03 0.03"/>
+              <joint name="y_head" class="y" stiffness="702517" damping="1761.66"/>
+              <geom name="y_head_geom" class="y" type="box" size="0.04 0.03 0.01"/>
+              <body name="y_absorber_a" pos="0.06 0 0">
+                <inertial pos="0 0 0" mass="2.82847" diaginertia="0.02 0.02 0.02"/>
+                <joint name="y_absorber_a" class="y" stiffness="89670.4" damping="694.212"/>
+                <geom name="y_absorber_a_geom" class="absorber" size="0.015 0.015 0.015"/>
+              </body>
+              <body name="y_absorber_b" pos="-0.06 0 0">
+                <inertial pos="0 0 0" mass="0.468554" diaginertia="0.005 0.005 0.005"/>
+                <joint name="y_absorber_b" class="y" stiffness="127663" damping="43.0947"/>
+                <geom name="y_absorber_b_geom" class="absorber" size="0.01 0.01 0.01"/>
+              </body>
+
+              <!-- Z axis, counterbalanced: carriage (1.5 kg) with the gripper, quill (50 g)
+                   carrying the position encoder. -->
+              <body name="z_carriage" childclass="z" pos="0 0 -0.292" gravcomp="1">
+                <inertial pos="0 0 0" mass="1.5" diaginertia="0.01 0.01 0.01"/>
+                <joint name="z_carriage" class="z"/>
+                <geom name="z_carriage_geom" class="z" type="box" size="0.012 0.012 0.1" pos="0 0 0.1"/>
+                <geom name="gripper_pad" class="z" type="cylinder" size="0.008 0.004" pos="0 0 -0.004"
+                  rgba="0.1 0.1 0.1 1"/>
+                <site name="gripper" pos="0 0 -0.008" size="0.004"/>
+                <body name="z_quill" pos="0.02 0 0.05" gravcomp="1">
+                  <inertial pos="0 0 0" mass="0.05" diaginertia="1e-4 1e-4 1e-4"/>
+                  <joint name="z_quill" class="z" stiffness="37.584" damping="16.7045"/>
+                  <geom name="z_quill_geom" class="z" type="box" size="0.004 0.004 0.03"/>
+                </body>
+              </body>
+            </body>
+          </body>
+        </body>
+      </body>
+    </body>
+
+    <!-- Parts: a pool parked in the air beside the rig (gravity compensated while parked);
+         each cycle one is placed at the arrival spot, and a placed one is parked again. -->
+    <body name="part_0" pos="-0.60 -0.3 0.5" gravcomp="1">
+      <freejoint name="part_0_free"/>
+      <geom name="part_0_geom" class="part"/>
+    </body>
+    <body name="part_1" pos="-0.55 -0.3 0.5" gravcomp="1">
+      <freejoint name="part_1_free"/>
+      <geom name="part_1_geom" class="part"/>
+    </body>
+    <body name="part_2" pos="-0.50 -0.3 0.5" gravcomp="1">
+      <freejoint name="part_2_free"/>
+      <geom name="part_2_geom" class="part"/>
+    </body>
+    <body name="part_3" pos="-0.45 -0.3 0.5" gravcomp="1">
+      <freejoint name="part_3_free"/>
+      <geom name="part_3_geom" class="part"/>
+    </body>
+    <body name="part_4" pos="-0.40 -0.3 0.5" gravcomp="1">
+      <freejoint name="part_4_free"/>
+      <geom name="part_4_geom" class="part"/>
+    </body>
+    <body name="part_5" pos="-0.35 -0.3 0.5" gravcomp="1">
+      <freejoint name="part_5_free"/>
+      <geom name="part_5_geom" class="part"/>
+    </body>
+  </worldbody>
+
+  <equality>
+    <!-- Grasp: switched on at the pick after writing the current relative pose. -->
+    <weld name="grasp_0" body1="z_carriage" body2="part_0" active="false"/>
+    <weld name="grasp_1" body1="z_carriage" body2="part_1" active="false"/>
+    <weld name="grasp_2" body1="z_carriage" body2="part_2" active="false"/>
+    <weld name="grasp_3" body1="z_carriage" body2="part_3" active="false"/>
+    <weld name="grasp_4" body1="z_carriage" body2="part_4" active="false"/>
+    <weld name="grasp_5" body1="z_carriage" body2="part_5" active="false"/>
+  </equality>
+
+  <tendon>
+    <!-- Measured positions: the sum of the joint positions up to the measured body. -->
+    <fixed name="x_measured">
+      <joint joint="x_carriage" coef="1"/>
+      <joint joint="x_frame" coef="1"/>
+      <joint joint="x_bridge" coef="1"/>
+    </fixed>
+    <fixed name="y_measured">
+      <joint joint="y_carriage" coef="1"/>
+      <joint joint="y_head" coef="1"/>
+    </fixed>
+    <fixed name="z_measured">
+      <joint joint="z_carriage" coef="1"/>
+      <joint joint="z_quill" coef="1"/>
+    </fixed>
+    <!-- The Z drive's force and velocity feedback act on the carriage and, weakly, the quill. -->
+    <fixed name="z_drive_line">
+      <joint joint="z_carriage" coef="1"/>
+      <joint joint="z_quill" coef="0.105401"/>
+    </fixed>
+  </tendon>
+
+  <actuator>
+    <!-- Velocity servos: force = kf * act - kv * velocity; act is the drive input (V), after a
+         first-order lag standing for the drive's delay on Y and Z. Drive range +-10 V. -->
+    <general name="x_drive" joint="x_carriage" ctrlrange="-10 10" gainprm="82404.1"
+      biastype="affine" biasprm="0 0 -1.0165e6"/>
+    <general name="y_drive" joint="y_carriage" ctrlrange="-10 10" dyntype="filterexact" actearly="true"
+      dynprm="0.000726" gainprm="76858.2" biastype="affine" biasprm="0 0 -510000"/>
+    <general name="z_drive" tendon="z_drive_line" ctrlrange="-10 10" dyntype="filterexact" actearly="true"
+      dynprm="0.000746" gainprm="15.899" biastype="affine" biasprm="0 0 -785.748"/>
+  </actuator>
+
+  <sensor>
+    <tendonpos name="x_position" tendon="x_measured"/>
+    <tendonpos name="y_position" tendon="y_measured"/>
+    <tendonpos name="z_position" tendon="z_measured"/>
+  </sensor>
+</mujoco>
