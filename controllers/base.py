@@ -167,8 +167,8 @@ class LinearController(Controller):
             return out[2]
         if self.on_nonfinite == "raise":
             raise NonFiniteMeasurementError(
-                f"non-finite input to the controller: measurement = {measurement!r}, "
-                f"reference = {reference!r}; the controller state is unchanged "
+                f"non-finite input to the controller: measurement = {float(measurement)}, "
+                f"reference = {float(reference)}; the controller state is unchanged "
                 "(configure on_nonfinite='hold' to hold the last command instead)"
             )
         last = self._internals

@@ -27,8 +27,8 @@ __all__ = [
     "DRIVE_LIMITS",
     "AxisModel",
     "axis_weights",
-    "reference_plant",
     "reference_nmss_controller",
+    "reference_plant",
 ]
 
 AXES = ("x", "y", "z")
@@ -115,16 +115,28 @@ def reference_plant(axis: str, dt: float = CONTROL_DT) -> DiscretePlant:
     return DiscretePlant(a=a, b=b[lead:], dt=dt, input_delay=int(lead))
 
 
-def axis_weights(plant: DiscretePlant) -> Weights:
-    """The paper's weights (Q = I, R = 1; observer Q = I, R = 0.1) with the position in mm.
+# LQR weights of the gantry's axis controllers (positions in m, drive in V). The paper's
+# weights do not transfer: read in metres they give a loop of spectral radius 0.9992 on the
+# X axis; read in millimetres (past errors weighted 1e6 per m^2) they make the Y loop lose its
+# robustness near the Nyquist frequency and amplify the 10 um sensor noise about tenfold.
+# These weigh past errors by 1e3 per m^2 and the observer's measurement by 1e-4: per-cycle
+# RMS errors of about 8, 21 and 14 um on X, Y, Z in pick-and-place with 10 um sensor noise
+# (tests/test_gantry_sim/test_pick_and_place.py).
+ERROR_WEIGHT = 1e3
+OBSERVER_MEASUREMENT_WEIGHT = 1e-4
 
-    The controllers measure metres; weighting the past errors by 1e6 (1/m^2) and the observer
-    measurement noise by 1e-6 gives the same design as the paper's with positions in mm.
-    """
+
+def axis_weights(plant: DiscretePlant) -> Weights:
+    """LQR weights for an axis: ``ERROR_WEIGHT`` on each past error, 1 on past inputs and on
+    the command, identity and ``OBSERVER_MEASUREMENT_WEIGHT`` for the observer."""
     n, m = plant.n, len(plant.delayed_b)
-    q = np.diag(np.concatenate((np.full(n, 1e6), np.ones(m - 1))))
-    return Weights(state_weight=q, input_weight=1.0, observer_state_weight=1.0,
-                   observer_input_weight=0.1 * 1e-6)
+    q = np.diag(np.concatenate((np.full(n, ERROR_WEIGHT), np.ones(m - 1))))
+    return Weights(
+        state_weight=q,
+        input_weight=1.0,
+        observer_state_weight=1.0,
+        observer_input_weight=OBSERVER_MEASUREMENT_WEIGHT,
+    )
 
 
 def default_internal_model(harmonics: int = 10, period: int = 200) -> InternalModel:

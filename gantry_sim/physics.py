@@ -92,7 +92,7 @@ class GantryPhysics:
                 f"the control period {control_dt} s must be a whole multiple of the physics "
                 f"timestep {self.timestep} s (set in {self.path.name})"
             )
-        return int(round(n))
+        return round(n)
 
     def reset(self) -> None:
         """The ``home`` keyframe: axes at zero, parts parked, grasps off."""
@@ -106,6 +106,10 @@ class GantryPhysics:
     def step(self, n: int) -> None:
         """Advance ``n`` physics steps with the current drive inputs; raise on divergence."""
         mujoco.mj_step(self.model, self.data, nstep=n)
+        # mj_step leaves sensordata at the state before its last timestep; recompute the
+        # position stage so that the sensors read the state at the current time.
+        mujoco.mj_fwdPosition(self.model, self.data)
+        mujoco.mj_sensorPos(self.model, self.data)
         counts = self._warning_counts()
         state_ok = np.all(np.isfinite(self.data.qpos)) and np.all(np.isfinite(self.data.qvel))
         if counts != self._warnings or not state_ok:
@@ -117,8 +121,11 @@ class GantryPhysics:
         )
 
     def _divergence(self, counts) -> PhysicsDivergence:
-        what = [w[7:].lower() for w, c, o in zip(_WARNINGS, counts, self._warnings, strict=True)
-                if c != o] or ["non-finite state"]
+        what = [
+            w[7:].lower()
+            for w, c, o in zip(_WARNINGS, counts, self._warnings, strict=True)
+            if c != o
+        ] or ["non-finite state"]
         axis = None
         worst = -1.0
         for a, dofs in self._axis_dofs.items():
@@ -135,7 +142,7 @@ class GantryPhysics:
 
     # -- axes ---------------------------------------------------------------------------
     def position(self, axis: str) -> float:
-        """The axis's measured position (m), from its ``<axis>_position`` sensor."""
+        """The axis's measured position (m) now, from its ``<axis>_position`` sensor."""
         return float(self.data.sensordata[self._sensor[axis]])
 
     def set_drive(self, axis: str, volts: float) -> None:

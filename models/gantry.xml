@@ -50,9 +50,9 @@
     <!-- Conveyor: a static belt whose surface moves at the rig's 0.0575 m/s along X. -->
     <geom name="conveyor_belt" class="fixture" type="box" size="0.6 0.05 0.01" pos="0.1 0.35 0.09"
       surfacevel="0.0575 0 0" rgba="0.15 0.15 0.15 1"/>
-    <geom name="conveyor_frame_left" class="fixture" type="box" size="0.6 0.005 0.02"
+    <geom name="conveyor_frame_left" class="gantry" type="box" size="0.6 0.005 0.02"
       pos="0.1 0.295 0.09" rgba="0.5 0.5 0.5 1"/>
-    <geom name="conveyor_frame_right" class="fixture" type="box" size="0.6 0.005 0.02"
+    <geom name="conveyor_frame_right" class="gantry" type="box" size="0.6 0.005 0.02"
       pos="0.1 0.405 0.09" rgba="0.5 0.5 0.5 1"/>
     <!-- Bin beside the conveyor, under the gantry's home position. -->
     <geom name="bin_floor" class="fixture" type="box" size="0.06 0.06 0.005" pos="0 0.2 0.005"/>
@@ -61,7 +61,7 @@
     <geom name="bin_wall_ym" class="fixture" type="box" size="0.06 0.005 0.03" pos="0 0.135 0.03"/>
     <geom name="bin_wall_yp" class="fixture" type="box" size="0.06 0.005 0.03" pos="0 0.265 0.03"/>
     <site name="bin_center" pos="0 0.2 0.01" size="0.005"/>
-    <site name="part_arrival" pos="-0.08625 0.35 0.111" size="0.005"/>
+    <site name="part_arrival" pos="-0.01725 0.35 0.111" size="0.005"/>
 
     <!-- X axis: carriage (20 kg) and its flexible frame, bridge and tuned mass. -->
     <body name="x_carriage" childclass="x" pos="0 0.2 0.45">
@@ -142,14 +142,6 @@
       <freejoint name="part_3_free"/>
       <geom name="part_3_geom" class="part"/>
     </body>
-    <body name="part_4" pos="-0.40 -0.3 0.5" gravcomp="1">
-      <freejoint name="part_4_free"/>
-      <geom name="part_4_geom" class="part"/>
-    </body>
-    <body name="part_5" pos="-0.35 -0.3 0.5" gravcomp="1">
-      <freejoint name="part_5_free"/>
-      <geom name="part_5_geom" class="part"/>
-    </body>
   </worldbody>
 
   <equality>
@@ -158,8 +150,6 @@
     <weld name="grasp_1" body1="z_carriage" body2="part_1" active="false"/>
     <weld name="grasp_2" body1="z_carriage" body2="part_2" active="false"/>
     <weld name="grasp_3" body1="z_carriage" body2="part_3" active="false"/>
-    <weld name="grasp_4" body1="z_carriage" body2="part_4" active="false"/>
-    <weld name="grasp_5" body1="z_carriage" body2="part_5" active="false"/>
   </equality>
 
   <tendon>

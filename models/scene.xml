@@ -17,10 +17,11 @@
 
   <worldbody>
     <light pos="0 0 1.5" dir="0 0 -1" directional="true"/>
-    <geom name="floor" size="0 0 0.05" type="plane" material="groundplane" contype="1" conaffinity="1"/>
+    <!-- Visual only: nothing in the task reaches the floor (missed parts are parked). -->
+    <geom name="floor" size="0 0 0.05" type="plane" material="groundplane" contype="0" conaffinity="0"/>
   </worldbody>
 
   <keyframe>
-    <key name="home" qpos="0 0 0 0 0 0 0 0 0 0 -0.6 -0.3 0.5 1 0 0 0 -0.55 -0.3 0.5 1 0 0 0 -0.5 -0.3 0.5 1 0 0 0 -0.45 -0.3 0.5 1 0 0 0 -0.4 -0.3 0.5 1 0 0 0 -0.35 -0.3 0.5 1 0 0 0"/>
+    <key name="home" qpos="0 0 0 0 0 0 0 0 0 0 -0.6 -0.3 0.5 1 0 0 0 -0.55 -0.3 0.5 1 0 0 0 -0.5 -0.3 0.5 1 0 0 0 -0.45 -0.3 0.5 1 0 0 0"/>
   </keyframe>
 </mujoco>

@@ -51,14 +51,37 @@ Z = dict(
 TOPOLOGY = {
     # Measured body (link) on a frame that also carries a tuned absorber: the absorber gives
     # the complex zeros, the frame spring and damper the real zero.
-    "x": dict(bodies=[("carriage", None, 20.0), ("frame", 0, None), ("bridge", 1, 15.0),
-                      ("absorber", 1, None)], measured=2, model=X, lag=0.0),
-    "y": dict(bodies=[("carriage", None, 3.0), ("head", 0, 4.0), ("absorber_a", 1, None),
-                      ("absorber_b", 1, None)], measured=1, model=Y, lag=Y["delay"]),
+    "x": dict(
+        bodies=[
+            ("carriage", None, 20.0),
+            ("frame", 0, None),
+            ("bridge", 1, 15.0),
+            ("absorber", 1, None),
+        ],
+        measured=2,
+        model=X,
+        lag=0.0,
+    ),
+    "y": dict(
+        bodies=[
+            ("carriage", None, 3.0),
+            ("head", 0, 4.0),
+            ("absorber_a", 1, None),
+            ("absorber_b", 1, None),
+        ],
+        measured=1,
+        model=Y,
+        lag=Y["delay"],
+    ),
     # The drive's force and velocity feedback act through a tendon q0 + beta q1 (the servo
     # reads the quill as well as the carriage): the lead of the Z model needs that.
-    "z": dict(bodies=[("carriage", None, 1.5), ("quill", 0, None)], measured=1, model=Z,
-              lag=Z["delay"], drive_tendon=True),
+    "z": dict(
+        bodies=[("carriage", None, 1.5), ("quill", 0, None)],
+        measured=1,
+        model=Z,
+        lag=Z["delay"],
+        drive_tendon=True,
+    ),
 }
 
 
@@ -83,7 +106,6 @@ class Axis:
                 self.J[i, p] = 1.0
                 p = bodies[p][1]
         self.out = self.J[spec["measured"]].copy()
-        self.partial = spec.get("partial", False)
         self.drive_tendon = spec.get("drive_tendon", False)
         self.free_mass = [i for i, (_, par, m) in enumerate(bodies) if m is None]
 
@@ -101,8 +123,6 @@ class Axis:
             k[i], d[i] = rest.pop(0), rest.pop(0)
         d[0] = kv
         out = self.out.copy()
-        if self.partial:  # the measured joint's coefficient alpha in (0, 1)
-            out[self.spec["measured"]] = 1.0 / (1.0 + rest.pop(0))
         drive = np.zeros(n)
         drive[0] = 1.0
         if self.drive_tendon:  # the drive tendon's coefficient on joint 1 (any sign)
@@ -132,7 +152,9 @@ def fit(name, seed=0, trials=40):
 
     def residual(theta):
         q = axis.response(theta, w) / G
-        return np.concatenate([weight * 20 * np.log10(np.abs(q)), weight * np.angle(q, deg=True) / 5])
+        return np.concatenate(
+            [weight * 20 * np.log10(np.abs(q)), weight * np.angle(q, deg=True) / 5]
+        )
 
     rng = np.random.default_rng(seed)
     vc = abs(G[0] * 1j * w[0])
@@ -146,8 +168,6 @@ def fit(name, seed=0, trials=40):
             om = rng.uniform(50, 1000)
             ks = total * om**2 * rng.uniform(0.1, 1.0)
             theta += [ks, ks / rng.uniform(50, 2000)]
-        if axis.partial:
-            theta.append(rng.uniform(0.2, 5.0))
         if axis.drive_tendon:
             theta.append(np.exp(rng.uniform(-2.0, 2.0)))
         # The servo's velocity gain is bounded to what a drive can give: kv/mass <= 3e4 1/s.
@@ -172,11 +192,16 @@ def fit(name, seed=0, trials=40):
     _, db, ph, theta = best
     kv, kf, masses, k, d, out, drive = axis.unpack(theta)
     print(f"axis {name}: fit over 0.5-40 Hz: {db:.3f} dB, {ph:.3f} deg")
-    print(f"  servo: kv = {kv:.6g} N s/m, kf = {kf:.6g} N/V (velocity constant {kf / kv:.5g} (m/s)/V)"
-          f", drive lag {spec['lag'] * 1e3:.3f} ms")
+    print(
+        f"  servo: kv = {kv:.6g} N s/m, kf = {kf:.6g} N/V (velocity constant {kf / kv:.5g} (m/s)/V)"
+        f", drive lag {spec['lag'] * 1e3:.3f} ms"
+    )
     for i, (bname, parent, _) in enumerate(spec["bodies"]):
-        print(f"  {bname}: mass {masses[i]:.6g} kg, stiffness {k[i]:.6g} N/m, damping {d[i]:.6g} N s/m"
-              + (f" (on {spec['bodies'][parent][0]})" if parent is not None else ""))
+        print(
+            f"  {bname}: mass {masses[i]:.6g} kg, stiffness {k[i]:.6g} N/m, "
+            f"damping {d[i]:.6g} N s/m"
+            + (f" (on {spec['bodies'][parent][0]})" if parent is not None else "")
+        )
     print(f"  measured position: joint coefficients {np.round(out, 6).tolist()}")
     print(f"  drive tendon: joint coefficients {np.round(drive, 6).tolist()}")
     return axis, theta

@@ -1,0 +1,53 @@
+"""Frequency responses of the MuJoCo gantry's axes from the model itself.
+
+``mujoco.mjd_transitionFD`` linearizes one physics timestep about the home keyframe:
+x(k+1) = A x(k) + B u(k), y(k) = C x(k) + D u(k). The axis's response from its drive input
+to its measured position is that discrete system's, evaluated on the unit circle; the
+half-timestep delay that a zero-order hold adds is removed, so the result compares directly
+with a continuous model.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from .physics import AXES, GantryPhysics
+
+__all__ = ["axis_frequency_response", "linearize"]
+
+
+def linearize(physics: GantryPhysics, eps: float = 1e-6):
+    """(A, B, C, D) of one physics timestep about the ``home`` keyframe, centred differences."""
+    physics.reset()
+    m, d = physics.model, physics.data
+    nx = 2 * m.nv + m.na
+    A = np.zeros((nx, nx))
+    B = np.zeros((nx, m.nu))
+    C = np.zeros((m.nsensordata, nx))
+    D = np.zeros((m.nsensordata, m.nu))
+    mujoco.mjd_transitionFD(m, d, eps, True, A, B, C, D)
+    return A, B, C, D
+
+
+def axis_frequency_response(
+    axis: str, freq_hz: np.ndarray, physics: GantryPhysics | None = None
+) -> np.ndarray:
+    """Complex response (m/V) of ``axis`` from ``<axis>_drive`` to ``<axis>_position``."""
+    if axis not in AXES:
+        raise ValueError(f"axis {axis!r} is unknown; known: {', '.join(AXES)}")
+    physics = physics or GantryPhysics()
+    A, B, C, D = linearize(physics)
+    u = physics.actuator_index(axis)
+    y = physics.sensor_index(axis)
+    h = physics.timestep
+    freq_hz = np.asarray(freq_hz, dtype=float)
+    nyquist = 0.5 / h
+    if np.any(freq_hz <= 0) or np.any(freq_hz >= nyquist):
+        raise ValueError(f"frequencies must lie in (0, {nyquist:g}) Hz for timestep {h} s")
+    eye = np.eye(A.shape[0])
+    out = []
+    for f in freq_hz:
+        z = np.exp(2j * np.pi * f * h)
+        out.append(C[y] @ np.linalg.solve(z * eye - A, B[:, u]) + D[y, u])
+    return np.array(out) * np.exp(1j * np.pi * freq_hz * h)

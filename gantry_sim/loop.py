@@ -1,0 +1,168 @@
+"""The closed loop on the MuJoCo gantry: one controller per axis at the control period.
+
+Each control period: read each axis's sensor (plus seeded noise), step its controller, apply
+its command (zero-order hold) plus any input disturbance, step the physics the number of
+timesteps that make one control period, then run the task's events. The drive saturates at
+the actuator's ctrlrange.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+
+import numpy as np
+
+from controllers import Controller, ControllersError
+
+from .physics import AXES, GantryPhysics, PhysicsDivergence
+from .task import TaskCounts, TaskEvent, TaskRunner, TaskSpec
+
+__all__ = ["AxisSeries", "GantryRun", "GantryRunError", "run_gantry"]
+
+DEFAULT_NOISE_STD = 10e-6  # m: measurement noise per axis (10 micrometres)
+
+
+@dataclass(frozen=True)
+class AxisSeries:
+    """One axis's time series, one entry per control sample (arrays)."""
+
+    reference: np.ndarray
+    measurement: np.ndarray
+    error: np.ndarray  # true position - reference (the measurement less its noise)
+    command: np.ndarray
+    applied: np.ndarray
+    disturbance_estimate: np.ndarray
+    u_tilde: np.ndarray
+    saturated: np.ndarray
+    fault: np.ndarray  # the controller held its command on a non-finite measurement
+    disturbance: np.ndarray
+
+    def rms_by_cycle(self, samples_per_cycle: int) -> np.ndarray:
+        """RMS of the error over each complete cycle."""
+        n = self.error.size // samples_per_cycle
+        e = self.error[: n * samples_per_cycle].reshape(n, samples_per_cycle)
+        return np.sqrt(np.mean(e**2, axis=1))
+
+
+@dataclass(frozen=True)
+class GantryRun:
+    """A run's series per axis, its task events and counts."""
+
+    time: np.ndarray
+    axes: dict[str, AxisSeries]
+    events: list[TaskEvent]
+    counts: TaskCounts
+    task: TaskSpec
+
+
+class GantryRunError(RuntimeError):
+    """A run stopped on a fault; ``partial`` holds everything up to it."""
+
+    def __init__(self, message: str, partial: GantryRun) -> None:
+        super().__init__(message)
+        self.partial = partial
+
+
+Disturbance = Callable[[float], float]
+
+
+def run_gantry(
+    controllers: Mapping[str, Controller],
+    *,
+    cycles: int | None = None,
+    duration: float | None = None,
+    task: TaskSpec = TaskSpec(),
+    noise_std: float | Mapping[str, float] = DEFAULT_NOISE_STD,
+    disturbances: Mapping[str, Disturbance] | None = None,
+    seed: int = 0,
+    physics: GantryPhysics | None = None,
+) -> GantryRun:
+    """Run the pick-and-place task for ``cycles`` cycles (or ``duration`` seconds).
+
+    ``controllers`` maps each axis name to a controller designed for the task's control
+    period. Noise is ``numpy.random.default_rng(seed)``: the same seed, the same bits.
+    Disturbances map an axis to a function of time giving volts added to its drive input.
+    """
+    if set(controllers) != set(AXES):
+        raise ValueError(f"controllers must be given for axes {AXES}; got {sorted(controllers)}")
+    for axis, c in controllers.items():
+        if abs(c.dt - task.control_dt) > 1e-12:
+            raise ValueError(
+                f"the {axis} controller is designed for {c.dt} s but the task runs at "
+                f"{task.control_dt} s"
+            )
+    N = task.samples_per_cycle
+    if (cycles is None) == (duration is None):
+        raise ValueError("give exactly one of cycles and duration")
+    steps = cycles * N if cycles is not None else round(duration / task.control_dt)
+    if steps < 1:
+        raise ValueError(f"the run must last at least one control period; got {steps} samples")
+    stds = {
+        a: float(noise_std if not isinstance(noise_std, Mapping) else noise_std.get(a, 0.0))
+        for a in AXES
+    }
+    for a, s in stds.items():
+        if not (math.isfinite(s) and s >= 0):
+            raise ValueError(f"noise standard deviation of axis {a} must be >= 0; got {s}")
+    disturbances = dict(disturbances or {})
+    ph = physics or GantryPhysics()
+    ph.reset()
+    substeps = ph.substeps(task.control_dt)
+    runner = TaskRunner(task, ph)
+    refs = {a: r.tolist() for a, r in task.references().items()}
+    noise = np.random.default_rng(seed).standard_normal((steps, len(AXES))).tolist()
+    cols = {a: np.zeros((steps, 10)) for a in AXES}
+    done = 0
+    fault = None
+    try:
+        for k in range(steps):
+            t = k * task.control_dt
+            for j, a in enumerate(AXES):
+                r = refs[a][k % N]
+                true = ph.position(a)
+                y = true + stds[a] * noise[k][j]
+                c = controllers[a]
+                c.step(y, r)
+                i = c.internals
+                d = disturbances[a](t) if a in disturbances else 0.0
+                ph.set_drive(a, i.applied + d)
+                cols[a][k] = (
+                    r,
+                    y,
+                    true - r,
+                    i.command,
+                    i.applied,
+                    i.disturbance_estimate,
+                    i.u_tilde,
+                    i.saturated,
+                    i.fault,
+                    d,
+                )
+            done = k + 1
+            ph.step(substeps)
+            runner.update(k + 1)
+    except PhysicsDivergence as exc:
+        fault = str(exc)
+    except ControllersError as exc:
+        fault = f"controller fault at t = {done * task.control_dt:.2f} s: {exc}"
+    except KeyboardInterrupt:
+        fault = f"interrupted at t = {done * task.control_dt:.2f} s"
+    run = GantryRun(
+        time=np.arange(done) * task.control_dt,
+        axes={a: _series(cols[a][:done]) for a in AXES},
+        events=list(runner.events),
+        counts=runner.counts,
+        task=task,
+    )
+    if fault is not None:
+        raise GantryRunError(fault, run)
+    return run
+
+
+def _series(table: np.ndarray) -> AxisSeries:
+    cols = [table[:, j].copy() for j in range(table.shape[1])]
+    cols[7] = cols[7].astype(bool)
+    cols[8] = cols[8].astype(bool)
+    return AxisSeries(*cols)

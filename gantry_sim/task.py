@@ -1,0 +1,198 @@
+"""The pick-and-place task: periodic per-axis references synchronised with the conveyor, and
+the grasp, release and counting of parts.
+
+One cycle (default 2 s, 200 samples at 100 Hz), after the rig's trajectories (reference
+README sec. 4): the gripper leaves the bin (all axes at 0) lifted by ``lift``, crosses to the
+conveyor, comes down onto the part and, for ``match_window`` seconds around ``pick_time``,
+moves along X at the conveyor's speed while it takes the part from the moving belt; it then
+returns, lifted, and releases the part over the bin at the end of the cycle.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = ["TaskCounts", "TaskEvent", "TaskRunner", "TaskSpec", "quintic"]
+
+
+def quintic(t: np.ndarray, t0: float, t1: float, p0, p1) -> np.ndarray:
+    """Position on [t0, t1] of the quintic with boundary (position, velocity, acceleration)
+    ``p0`` and ``p1``, each a tuple (x, v, a)."""
+    T = t1 - t0
+    x0, v0, a0 = p0
+    x1, v1, a1 = p1
+    # Coefficients of x(s), s = t - t0, matching the six boundary values.
+    c0, c1, c2 = x0, v0, a0 / 2.0
+    M = np.array(
+        [[T**3, T**4, T**5], [3 * T**2, 4 * T**3, 5 * T**4], [6 * T, 12 * T**2, 20 * T**3]]
+    )
+    rhs = np.array([x1 - (c0 + c1 * T + c2 * T**2), v1 - (c1 + 2 * c2 * T), a1 - 2 * c2])
+    c3, c4, c5 = np.linalg.solve(M, rhs)
+    s = np.asarray(t) - t0
+    return c0 + c1 * s + c2 * s**2 + c3 * s**3 + c4 * s**4 + c5 * s**5
+
+
+@dataclass(frozen=True)
+class TaskSpec:
+    """A pick-and-place cycle. Positions are axis coordinates (m) relative to home.
+
+    Defaults are the rig's: conveyor 0.0575 m/s, pick 28.75 mm along X and 150 mm across
+    (Y), 10 mm lift, 2 s cycle (reference README sec. 4).
+    """
+
+    conveyor_speed: float = 0.0575
+    cycle_period: float = 2.0
+    control_dt: float = 0.01
+    pick_x: float = 0.02875
+    pick_y: float = 0.15
+    lift: float = 0.01
+    pick_time: float = 1.0
+    match_window: float = 0.1
+    capture_radius: float = 0.004  # m: a part this close to the gripper at the pick is taken
+
+    def __post_init__(self) -> None:
+        for name in (
+            "conveyor_speed",
+            "cycle_period",
+            "control_dt",
+            "lift",
+            "match_window",
+            "capture_radius",
+        ):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"task {name} must be a positive number; got {value}")
+        n = self.cycle_period / self.control_dt
+        if abs(n - round(n)) > 1e-9 * n or round(n) < 4:
+            raise ValueError(
+                f"task cycle_period {self.cycle_period} s must be a whole number (>= 4) of "
+                f"control periods of {self.control_dt} s"
+            )
+        w = self.match_window / 2
+        if not (w < self.pick_time < self.cycle_period - w):
+            raise ValueError(
+                f"task pick_time {self.pick_time} s must leave half the match window "
+                f"({w} s) on each side inside the cycle of {self.cycle_period} s"
+            )
+
+    @property
+    def samples_per_cycle(self) -> int:
+        return round(self.cycle_period / self.control_dt)
+
+    def references(self) -> dict[str, np.ndarray]:
+        """One cycle of per-axis references at the control period, samples 0..N-1 (m)."""
+        N = self.samples_per_cycle
+        t = np.arange(N) * self.control_dt
+        T, v, w = self.cycle_period, self.conveyor_speed, self.match_window / 2
+        t1, t2 = self.pick_time - w, self.pick_time + w
+        rest = (0.0, 0.0, 0.0)
+        x = np.empty(N)
+        a, b, c = t < t1, (t >= t1) & (t <= t2), t > t2
+        x[a] = quintic(t[a], 0.0, t1, rest, (self.pick_x - v * w, v, 0.0))
+        x[b] = self.pick_x + v * (t[b] - self.pick_time)
+        x[c] = quintic(t[c], t2, T, (self.pick_x + v * w, v, 0.0), rest)
+        y = np.empty(N)
+        at_pick = (self.pick_y, 0.0, 0.0)
+        y[a] = quintic(t[a], 0.0, t1, rest, at_pick)
+        y[b] = self.pick_y
+        y[c] = quintic(t[c], t2, T, at_pick, rest)
+        z = np.zeros(N)
+        top = (self.lift, 0.0, 0.0)
+        for lo, hi in ((0.0, t1), (t2, T)):
+            mid = (lo + hi) / 2
+            up = (t >= lo) & (t < mid)
+            down = (t >= mid) & (t <= hi)
+            z[up] = quintic(t[up], lo, mid, rest, top)
+            z[down] = quintic(t[down], mid, hi, top, rest)
+        return {"x": x, "y": y, "z": z}
+
+
+@dataclass(frozen=True)
+class TaskEvent:
+    time: float
+    kind: str  # "arrived", "picked", "placed", "missed"
+    part: int
+
+
+@dataclass
+class TaskCounts:
+    arrived: int = 0
+    picked: int = 0
+    placed: int = 0
+    missed: int = 0
+
+
+@dataclass
+class TaskRunner:
+    """Runs the task's events on a :class:`gantry_sim.physics.GantryPhysics` each sample."""
+
+    spec: TaskSpec
+    physics: object
+    counts: TaskCounts = field(default_factory=TaskCounts)
+    events: list[TaskEvent] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        ph = self.physics
+        self._state = ["parked"] * len(ph.parts)
+        self._home = ph.gripper_position() - np.array([0.0, 0.0, 0.0])
+        arrival_x = ph.arrival_position()[0] - self._home[0]
+        lead = (self.spec.pick_x - arrival_x) / self.spec.conveyor_speed
+        if not 0 < lead < self.spec.pick_time:
+            raise ValueError(
+                f"parts arrive {arrival_x:.4f} m along X and need {lead:.3f} s to reach the "
+                f"pick at {self.spec.pick_x} m: that must be between 0 and pick_time "
+                f"{self.spec.pick_time} s"
+            )
+        dt = self.spec.control_dt
+        self._k_arrive = round((self.spec.pick_time - lead) / dt)
+        self._k_pick = round(self.spec.pick_time / dt)
+        self._bin = ph.bin_position()
+
+    def _log(self, k: int, kind: str, part: int) -> None:
+        self.events.append(TaskEvent(round(k * self.spec.control_dt, 10), kind, part))
+        setattr(self.counts, kind, getattr(self.counts, kind) + 1)
+
+    def update(self, k: int) -> None:
+        """Handle the events due at sample ``k`` (time k * control_dt), after the physics."""
+        ph = self.physics
+        phase = k % self.spec.samples_per_cycle
+        if phase == 0 and k > 0:
+            for i, s in enumerate(self._state):
+                if s == "held":
+                    ph.release(i)
+                    self._state[i] = "falling"
+        if phase == self._k_arrive:
+            free = [i for i, s in enumerate(self._state) if s == "parked"]
+            if not free:
+                raise RuntimeError(
+                    f"no parked part left for the arrival at t = {k * self.spec.control_dt} s"
+                )
+            ph.place_at_arrival(free[0])
+            self._state[free[0]] = "on_belt"
+            self._log(k, "arrived", free[0])
+        if phase == self._k_pick:
+            grip = ph.gripper_position()
+            for i, s in enumerate(self._state):
+                if s == "on_belt":
+                    top = ph.part_position(i) + np.array([0.0, 0.0, 0.01])
+                    if np.linalg.norm(top - grip) <= self.spec.capture_radius:
+                        ph.grasp(i)
+                        self._state[i] = "held"
+                        self._log(k, "picked", i)
+        for i, s in enumerate(self._state):
+            if s == "on_belt":
+                pos = ph.part_position(i)
+                if pos[0] - self._home[0] > self.spec.pick_x + 0.03 or pos[2] < 0.05:
+                    ph.park(i)
+                    self._state[i] = "parked"
+                    self._log(k, "missed", i)
+            elif s == "falling":
+                pos = ph.part_position(i)
+                if pos[2] < 0.04:  # landed: in the bin, or beside it
+                    inside = np.all(np.abs(pos[:2] - self._bin[:2]) < 0.06)
+                    ph.park(i)
+                    self._state[i] = "parked"
+                    self._log(k, "placed" if inside else "missed", i)

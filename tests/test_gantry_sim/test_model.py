@@ -1,0 +1,91 @@
+"""The MJCF gantry: axis dynamics against the rig's models, and model hygiene."""
+
+import mujoco
+import numpy as np
+import pytest
+
+from gantry_sim.axes import AXIS_MODELS
+from gantry_sim.linearize import axis_frequency_response
+from gantry_sim.physics import MODEL_DIR, GantryPhysics
+
+FREQS = np.geomspace(0.5, 40.0, 40)
+
+
+@pytest.fixture(scope="module")
+def physics():
+    return GantryPhysics()
+
+
+@pytest.mark.parametrize("axis", ["x", "y", "z"])
+def test_axis_matches_its_reference_model(physics, axis):
+    # Issue 3: within 1 dB and 5 degrees from 0.5 to 40 Hz (X: G_x of reference README sec. 2;
+    # Y, Z: the shapes of sec. 3 with the velocity constants of gantry_sim/axes.py).
+    got = axis_frequency_response(axis, FREQS, physics)
+    want = AXIS_MODELS[axis].response(FREQS)
+    ratio = got / want
+    assert np.max(np.abs(20 * np.log10(np.abs(ratio)))) < 1.0
+    assert np.max(np.abs(np.angle(ratio, deg=True))) < 5.0
+
+
+def test_frequency_response_refuses_frequencies_past_nyquist(physics):
+    with pytest.raises(ValueError, match="must lie in"):
+        axis_frequency_response("x", [2000.0], physics)
+
+
+@pytest.mark.parametrize("scene", ["scene.xml", "gantry.xml"])
+def test_scene_steps_60_s_of_random_controls_without_warnings(scene):
+    model = mujoco.MjModel.from_xml_path(str(MODEL_DIR / scene))
+    data = mujoco.MjData(model)
+    rng = np.random.default_rng(0)
+    lo, hi = model.actuator_ctrlrange.T
+    steps_per_change = round(0.05 / model.opt.timestep)
+    for _ in range(int(60.0 / 0.05)):
+        data.ctrl[:] = rng.uniform(lo, hi)
+        mujoco.mj_step(model, data, nstep=steps_per_change)
+    assert data.time == pytest.approx(60.0)
+    assert all(w.number == 0 for w in data.warning), [w.number for w in data.warning]
+    assert np.all(np.isfinite(data.qpos))
+
+
+def test_every_element_is_named_and_home_exists():
+    model = mujoco.MjModel.from_xml_path(str(MODEL_DIR / "scene.xml"))
+    kinds = {
+        "body": (mujoco.mjtObj.mjOBJ_BODY, model.nbody),
+        "joint": (mujoco.mjtObj.mjOBJ_JOINT, model.njnt),
+        "actuator": (mujoco.mjtObj.mjOBJ_ACTUATOR, model.nu),
+        "sensor": (mujoco.mjtObj.mjOBJ_SENSOR, model.nsensor),
+    }
+    for kind, (obj, count) in kinds.items():
+        for i in range(1 if kind == "body" else 0, count):  # body 0 is the world
+            assert mujoco.mj_id2name(model, obj, i), f"{kind} {i} has no name"
+    assert mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, "home") >= 0
+    for axis in "xyz":
+        assert mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, f"{axis}_drive") >= 0
+        assert mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR, f"{axis}_position") >= 0
+
+
+def test_conveyor_carries_a_part_at_its_speed(physics):
+    physics.reset()
+    physics.place_at_arrival(0)
+    physics.step(2000)  # 1 s: the part picks up the belt's speed
+    x0 = physics.part_position(0)[0]
+    physics.step(2000)
+    speed = (physics.part_position(0)[0] - x0) / 1.0
+    assert speed == pytest.approx(0.0575, rel=0.01)  # the rig's conveyor speed
+
+
+def test_grasp_keeps_the_part_where_it_was(physics):
+    physics.reset()
+    physics.place_at_arrival(1)
+    physics.step(400)
+    before = physics.part_position(1) - physics.gripper_position()
+    physics.grasp(1)
+    physics.set_drive("z", 1.0)  # lift
+    physics.step(400)
+    after = physics.part_position(1) - physics.gripper_position()
+    assert physics.position("z") > 0.002
+    np.testing.assert_allclose(after, before, atol=5e-4)  # no snap to the compile-time pose
+    physics.release(1)
+    physics.set_drive("z", 0.0)
+    physics.step(1000)
+    assert physics.part_position(1)[2] < physics.gripper_position()[2] - 0.005  # it fell

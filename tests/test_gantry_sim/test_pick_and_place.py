@@ -1,0 +1,101 @@
+"""The closed loop on the MuJoCo gantry: pick and place, determinism, faults."""
+
+import math
+
+import mujoco
+import numpy as np
+import pytest
+
+from gantry_sim.axes import AXES, reference_nmss_controller
+from gantry_sim.loop import GantryRunError, run_gantry
+from gantry_sim.physics import GantryPhysics
+
+
+def _controllers(**options):
+    return {a: reference_nmss_controller(a, **options) for a in AXES}
+
+
+@pytest.fixture(scope="module")
+def thirty_cycles():
+    return run_gantry(_controllers(), cycles=30, seed=0)
+
+
+@pytest.mark.slow
+def test_thirty_cycles_pick_every_part_after_the_fifth(thirty_cycles):
+    run = thirty_cycles
+    assert run.counts.arrived == 30
+    picks = [e for e in run.events if e.kind == "picked"]
+    places = [e for e in run.events if e.kind == "placed"]
+    cycle = run.task.cycle_period
+    # Every cycle after the first 5 picks its part from the moving belt and places it
+    # (the last part is still in the gripper when the run ends).
+    for c in range(5, 30):
+        assert any(c * cycle <= e.time < (c + 1) * cycle for e in picks), f"cycle {c}: no pick"
+    for c in range(5, 29):
+        assert any((c + 1) * cycle <= e.time < (c + 2) * cycle for e in places), f"cycle {c}"
+    assert run.counts.missed == 0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("axis", AXES)
+def test_per_cycle_error_falls_to_a_fifth_and_stays(thirty_cycles, axis):
+    rms = thirty_cycles.axes[axis].rms_by_cycle(thirty_cycles.task.samples_per_cycle)
+    assert rms[-1] <= rms[0] / 5
+    floor = np.median(rms[-10:])
+    # Falls cycle by cycle while learning (above twice the final level), then stays at the
+    # level set by the 10 um sensor noise.
+    learning = np.flatnonzero(rms > 2 * floor)
+    assert learning.size and np.all(np.diff(rms[: learning[-1] + 2]) < 0)
+    assert np.all(rms[learning[-1] + 1 :] < 2 * floor)
+    # The saturation limits are never reached in the task (drive +-10 V).
+    assert not thirty_cycles.axes[axis].saturated.any()
+
+
+def test_same_seed_same_bits_other_seed_differs():
+    a = run_gantry(_controllers(), cycles=2, seed=3)
+    b = run_gantry(_controllers(), cycles=2, seed=3)
+    c = run_gantry(_controllers(), cycles=2, seed=4)
+    for axis in AXES:
+        np.testing.assert_array_equal(a.axes[axis].measurement, b.axes[axis].measurement)
+        np.testing.assert_array_equal(a.axes[axis].applied, b.axes[axis].applied)
+        assert not np.array_equal(a.axes[axis].measurement, c.axes[axis].measurement)
+    assert a.events == b.events
+
+
+def test_diverging_physics_stops_with_the_axis_and_the_time():
+    physics = GantryPhysics()
+    joint = mujoco.mj_name2id(physics.model, mujoco.mjtObj.mjOBJ_JOINT, "y_head")
+    physics.model.jnt_stiffness[joint] *= 1e9  # an explicit spring far past stability
+    with pytest.raises(GantryRunError) as info:
+        run_gantry(_controllers(), cycles=1, physics=physics)
+    message = str(info.value)
+    assert "physics diverged" in message and "axis y" in message
+    assert "t = 0.0" in message
+    partial = info.value.partial
+    assert partial.time.size >= 0 and all(
+        partial.axes[a].error.size == partial.time.size for a in AXES
+    )
+
+
+class DropOut(GantryPhysics):
+    """The X sensor reads NaN for one control period at t = 0.5 s."""
+
+    def position(self, axis):
+        value = super().position(axis)
+        if axis == "x" and abs(self.time - 0.5) < 1e-9:
+            return math.nan
+        return value
+
+
+def test_non_finite_sensor_with_raising_controllers_stops_the_run():
+    with pytest.raises(GantryRunError, match=r"controller fault at t = 0\.50 s.*measurement = nan"):
+        run_gantry(_controllers(), cycles=1, physics=DropOut())
+
+
+def test_non_finite_sensor_with_holding_controllers_holds_and_flags():
+    run = run_gantry(_controllers(on_nonfinite="hold"), cycles=1, physics=DropOut())
+    x = run.axes["x"]
+    k = 50
+    assert x.fault[k] and not x.fault[k - 1] and not x.fault[k + 1]
+    assert x.applied[k] == x.applied[k - 1]
+    assert np.all(np.isfinite(x.applied))
