@@ -113,7 +113,7 @@ def run_gantry(
     runner = TaskRunner(task, ph)
     refs = {a: r.tolist() for a, r in task.references().items()}
     noise = np.random.default_rng(seed).standard_normal((steps, len(AXES))).tolist()
-    cols = {a: np.zeros((steps, 10)) for a in AXES}
+    rows = {a: [] for a in AXES}
     done = 0
     fault = None
     try:
@@ -128,17 +128,19 @@ def run_gantry(
                 i = c.internals
                 d = disturbances[a](t) if a in disturbances else 0.0
                 ph.set_drive(a, i.applied + d)
-                cols[a][k] = (
-                    r,
-                    y,
-                    true - r,
-                    i.command,
-                    i.applied,
-                    i.disturbance_estimate,
-                    i.u_tilde,
-                    i.saturated,
-                    i.fault,
-                    d,
+                rows[a].append(
+                    (
+                        r,
+                        y,
+                        true - r,
+                        i.command,
+                        i.applied,
+                        i.disturbance_estimate,
+                        i.u_tilde,
+                        i.saturated,
+                        i.fault,
+                        d,
+                    )
                 )
             done = k + 1
             ph.step(substeps)
@@ -151,7 +153,7 @@ def run_gantry(
         fault = f"interrupted at t = {done * task.control_dt:.2f} s"
     run = GantryRun(
         time=np.arange(done) * task.control_dt,
-        axes={a: _series(cols[a][:done]) for a in AXES},
+        axes={a: _series(np.array(rows[a][:done], dtype=float).reshape(done, 10)) for a in AXES},
         events=list(runner.events),
         counts=runner.counts,
         task=task,

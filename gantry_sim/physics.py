@@ -73,6 +73,7 @@ class GantryPhysics:
         self._arrival_site = name(m, obj.mjOBJ_SITE, "part_arrival")
         self._bin_site = name(m, obj.mjOBJ_SITE, "bin_center")
         self._home = name(m, obj.mjOBJ_KEY, "home")
+        self._warning_stats = [self.data.warning[getattr(mujoco.mjtWarning, w)] for w in _WARNINGS]
         self.reset()
 
     # -- time and stepping --------------------------------------------------------------
@@ -105,20 +106,21 @@ class GantryPhysics:
 
     def step(self, n: int) -> None:
         """Advance ``n`` physics steps with the current drive inputs; raise on divergence."""
-        mujoco.mj_step(self.model, self.data, nstep=n)
+        m, d = self.model, self.data
+        mujoco.mj_step(m, d, nstep=n)
         # mj_step leaves sensordata at the state before its last timestep; recompute the
-        # position stage so that the sensors read the state at the current time.
-        mujoco.mj_fwdPosition(self.model, self.data)
-        mujoco.mj_sensorPos(self.model, self.data)
+        # position sensors (kinematics, tendons) so that they read the current state.
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_tendon(m, d)
+        mujoco.mj_sensorPos(m, d)
+        # MuJoCo checks qpos, qvel and qacc for non-finite or huge values every step and
+        # counts a warning (auto-reset is disabled in the model).
         counts = self._warning_counts()
-        state_ok = np.all(np.isfinite(self.data.qpos)) and np.all(np.isfinite(self.data.qvel))
-        if counts != self._warnings or not state_ok:
+        if counts != self._warnings:
             raise self._divergence(counts)
 
     def _warning_counts(self) -> tuple[int, ...]:
-        return tuple(
-            int(self.data.warning[getattr(mujoco.mjtWarning, w)].number) for w in _WARNINGS
-        )
+        return tuple(w.number for w in self._warning_stats)
 
     def _divergence(self, counts) -> PhysicsDivergence:
         what = [

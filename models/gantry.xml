@@ -11,9 +11,10 @@
 <mujoco model="gantry">
   <compiler angle="radian" autolimits="true"/>
 
-  <!-- 0.5 ms: the axes match their models within 0.6 dB and 3.3 degrees up to 40 Hz (1 ms: 5 degrees).
-       No auto-reset: a diverging run must stop with an error, never restart silently. -->
-  <option timestep="0.0005" integrator="implicitfast">
+  <!-- 1 ms, implicitfast: the axes match their models within 0.9 dB and 4.1 degrees from 0.5 to
+       40 Hz (tests/test_gantry_sim/test_model.py). No auto-reset: a diverging run must stop with
+       an error, never restart silently. -->
+  <option timestep="0.001" integrator="implicitfast">
     <flag autoreset="disable"/>
   </option>
 
@@ -175,14 +176,16 @@
   </tendon>
 
   <actuator>
-    <!-- Velocity servos: force = kf * act - kv * velocity; act is the drive input (V), after a
-         first-order lag standing for the drive's delay on Y and Z. Drive range +-10 V. -->
+    <!-- Velocity servos: force = kf * act - kv * velocity; act is the drive input (V), on Y and Z
+         after a first-order lag standing for the drive's delay (0.726 and 0.746 ms in the
+         models), set to 0.95 ms so that the axes at the 1 ms timestep match the models' phase
+         (the integrator leads by a few degrees at 40 Hz). Drive range +-10 V. -->
     <general name="x_drive" joint="x_carriage" ctrlrange="-10 10" gainprm="82404.1"
       biastype="affine" biasprm="0 0 -1.0165e6"/>
     <general name="y_drive" joint="y_carriage" ctrlrange="-10 10" dyntype="filterexact" actearly="true"
-      dynprm="0.000726" gainprm="76858.2" biastype="affine" biasprm="0 0 -510000"/>
+      dynprm="0.00095" gainprm="76858.2" biastype="affine" biasprm="0 0 -510000"/>
     <general name="z_drive" tendon="z_drive_line" ctrlrange="-10 10" dyntype="filterexact" actearly="true"
-      dynprm="0.000746" gainprm="15.899" biastype="affine" biasprm="0 0 -785.748"/>
+      dynprm="0.00095" gainprm="15.899" biastype="affine" biasprm="0 0 -785.748"/>
   </actuator>
 
   <sensor>

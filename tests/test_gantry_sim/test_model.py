@@ -67,9 +67,10 @@ def test_every_element_is_named_and_home_exists():
 def test_conveyor_carries_a_part_at_its_speed(physics):
     physics.reset()
     physics.place_at_arrival(0)
-    physics.step(2000)  # 1 s: the part picks up the belt's speed
+    second = physics.substeps(1.0)
+    physics.step(second)  # the part picks up the belt's speed
     x0 = physics.part_position(0)[0]
-    physics.step(2000)
+    physics.step(second)
     speed = (physics.part_position(0)[0] - x0) / 1.0
     assert speed == pytest.approx(0.0575, rel=0.01)  # the rig's conveyor speed
 
@@ -77,15 +78,15 @@ def test_conveyor_carries_a_part_at_its_speed(physics):
 def test_grasp_keeps_the_part_where_it_was(physics):
     physics.reset()
     physics.place_at_arrival(1)
-    physics.step(400)
+    physics.step(physics.substeps(0.2))
     before = physics.part_position(1) - physics.gripper_position()
     physics.grasp(1)
     physics.set_drive("z", 1.0)  # lift
-    physics.step(400)
+    physics.step(physics.substeps(0.2))
     after = physics.part_position(1) - physics.gripper_position()
     assert physics.position("z") > 0.002
     np.testing.assert_allclose(after, before, atol=5e-4)  # no snap to the compile-time pose
     physics.release(1)
     physics.set_drive("z", 0.0)
-    physics.step(1000)
+    physics.step(physics.substeps(0.5))
     assert physics.part_position(1)[2] < physics.gripper_position()[2] - 0.005  # it fell
