@@ -163,3 +163,53 @@ def bench_controllers(*, steps: int = 20000, loop_steps: int = 10000, repeats: i
         "case_study_2_input_output_response_s": ioresp_s,
         "case_study_2_speedup_vs_python_control": ioresp_s / loop_s,
     }
+
+
+def bench_gantry(*, duration: float = 60.0, repeats: int = 3) -> dict:
+    """Real-time factor of a pick-and-place run against bare physics loops, same run.
+
+    ``bare``: the same model stepped with constant controls, the parts parked (no contact).
+    ``bare_belt``: likewise with one part riding the conveyor (the contacts the task has
+    about 40 % of the time). The gantry run has three NMSS controllers and the task, no
+    logging. Best of ``repeats`` for each.
+    """
+    import mujoco
+
+    from .axes import AXES, CONTROL_DT, reference_nmss_controller
+    from .loop import run_gantry
+    from .physics import GantryPhysics
+
+    physics = GantryPhysics()
+    m, d = physics.model, physics.data
+    substeps = physics.substeps(CONTROL_DT)
+    periods = round(duration / CONTROL_DT)
+
+    def bare(with_part: bool):
+        def run():
+            physics.reset()
+            if with_part:
+                physics.place_at_arrival(0)
+            d.ctrl[:] = 0.0
+            for _ in range(periods):
+                mujoco.mj_step(m, d, nstep=substeps)
+
+        return run
+
+    controllers = {a: reference_nmss_controller(a) for a in AXES}
+
+    def gantry():
+        for c in controllers.values():
+            c.reset()
+        run_gantry(controllers, duration=duration, physics=physics)
+
+    bare_s = _best(bare(False), repeats)
+    belt_s = _best(bare(True), repeats)
+    run_s = _best(gantry, repeats)
+    return {
+        "duration_s": duration,
+        "bare_realtime_factor": duration / bare_s,
+        "bare_belt_realtime_factor": duration / belt_s,
+        "gantry_realtime_factor": duration / run_s,
+        "gantry_overhead_ratio": bare_s / run_s,
+        "gantry_belt_ratio": belt_s / run_s,
+    }

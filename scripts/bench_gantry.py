@@ -1,0 +1,35 @@
+"""Real-time factor of a 60 s pick-and-place run with three NMSS controllers (no logging),
+and its ratio to a bare physics loop of the same model with constant controls, measured in
+the same run. Usage: python scripts/bench_gantry.py [--json FILE]
+Targets (issue 3): at least 50 times real time, ratio at least 0.6.
+"""
+
+import argparse
+import json
+
+from gantry_sim.bench import bench_gantry
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--json", help="also write the figures to this file")
+    args = parser.parse_args()
+    r = bench_gantry()
+    rows = [
+        ("bare physics loop (constant controls, parts parked)", "bare_realtime_factor"),
+        ("bare physics loop with one part riding the belt", "bare_belt_realtime_factor"),
+        ("pick-and-place, 3 NMSS controllers, 60 s", "gantry_realtime_factor"),
+    ]
+    for label, key in rows:
+        print(f"{label:52s} {r[key]:6.0f}x real time")
+    print(
+        f"ratio to the bare loop: {r['gantry_overhead_ratio']:.2f}; "
+        f"to the bare loop with a part on the belt: {r['gantry_belt_ratio']:.2f}"
+    )
+    if args.json:
+        with open(args.json, "w", encoding="utf-8") as f:
+            json.dump(r, f, indent=2)
+
+
+if __name__ == "__main__":
+    main()
