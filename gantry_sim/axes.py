@@ -158,6 +158,31 @@ def reference_nmss_controller(axis: str, *, harmonics: int = 10, **options):
     )
 
 
+def identified_nmss_controller(axis: str, *, harmonics: int = 10, directory=None, **options):
+    """An NMSS repetitive controller for ``axis`` designed from its identified model.
+
+    The models ship in ``gantry_sim/identified/<axis>/model.json`` (``gantry-sim identify``
+    writes them); the controller never sees the simulator's true parameters.
+    """
+    from .identify import IDENTIFIED_DIR, load_identified
+
+    plant, doc = load_identified(axis, directory or IDENTIFIED_DIR)
+    controller = nmss_controller(
+        plant,
+        default_internal_model(harmonics),
+        weights=axis_weights(plant),
+        limits=DRIVE_LIMITS,
+        **options,
+    )
+    controller.model_provenance = doc["provenance"]
+    return controller
+
+
+def default_controllers(**options) -> dict:
+    """One NMSS repetitive controller per axis, from the identified models (the default)."""
+    return {a: identified_nmss_controller(a, **options) for a in AXES}
+
+
 def _model(axis: str) -> AxisModel:
     if axis not in AXIS_MODELS:
         raise ValueError(f"axis {axis!r} is unknown; known: {', '.join(AXES)}")

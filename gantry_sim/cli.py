@@ -5,6 +5,8 @@ Commands:
 - ``design MODEL.toml [--variant exact|paper] [--controller nmss|minimal]``: design a
   controller from a model file and print its gains, poles and the implemented loop's poles as
   JSON. Exits 1, after printing, when the implemented loop is unstable.
+- ``identify [--axis x|y|z|all] --out DIR``: sine-stream frequency-response tests of the
+  simulated axes, fitted models, DIR/<axis>/frf.csv and DIR/<axis>/model.json.
 - ``reproduce case-study-2 --out DIR``: the paper's case study 2, metrics in DIR/metrics.json.
 
 Exit codes: 0 success, 1 unstable design, 2 bad input.
@@ -86,6 +88,41 @@ def _reproduce(args: argparse.Namespace) -> int:
     return 0
 
 
+def _identify(args: argparse.Namespace) -> int:
+    import time
+
+    from .fit import FitError
+    from .identify import SineTest, identify_axis, save_identified
+    from .physics import AXES, GantryPhysics
+
+    axes = AXES if args.axis == "all" else (args.axis,)
+    physics = GantryPhysics()
+    progress = sys.stderr.isatty()
+    for axis in axes:
+        if progress:
+            print(
+                f"identifying axis {axis}: sine tests and fit ...",
+                end="",
+                flush=True,
+                file=sys.stderr,
+            )
+        t0 = time.perf_counter()
+        try:
+            ident = identify_axis(axis, test=SineTest(seed=args.seed), physics=physics)
+        except FitError as exc:
+            print(f"\ngantry-sim identify: axis {axis}: {exc}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+        path = save_identified(ident, Path(args.out) / axis)
+        if progress:
+            print(f" done in {time.perf_counter() - t0:.1f} s", file=sys.stderr)
+        err = ident.provenance["fit_error"]
+        print(
+            f"axis {axis}: {len(ident.frf.freq_hz)} frequencies, fit error "
+            f"{err['max_db']:.3f} dB, {err['max_deg']:.3f} deg; model in {path}"
+        )
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from .model_file import BUILTIN_MODELS
 
@@ -114,6 +151,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="NMSS disturbance-observer RC (default) or the minimal-realization one",
     )
     p.set_defaults(func=_design)
+
+    p = sub.add_parser("identify", help="frequency-response tests and model fit of the axes")
+    p.add_argument("--axis", choices=("x", "y", "z", "all"), default="all")
+    p.add_argument("--out", required=True, help="output directory (DIR/<axis>/frf.csv, model.json)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the sensor noise (default 0)")
+    p.set_defaults(func=_identify)
 
     p = sub.add_parser("reproduce", help="reproduce a case study of the paper")
     p.add_argument("case", choices=("case-study-2",))

@@ -70,18 +70,18 @@
       <joint name="x_carriage" class="x"/>
       <geom name="x_carriage_geom" class="x" type="box" size="0.04 0.3 0.02"/>
       <body name="x_frame" pos="0 0 0.03">
-        <inertial pos="0 0 0" mass="13.537" diaginertia="0.3 0.3 0.3"/>
-        <joint name="x_frame" class="x" stiffness="804073" damping="6785.87"/>
+        <inertial pos="0 0 0" mass="8.782" diaginertia="0.3 0.3 0.3"/>
+        <joint name="x_frame" class="x" stiffness="767798" damping="6074.35"/>
         <geom name="x_frame_geom" class="x" type="box" size="0.03 0.28 0.01"/>
         <body name="x_absorber" pos="0 -0.25 0.03">
-          <inertial pos="0 0 0" mass="29.8494" diaginertia="0.5 0.5 0.5"/>
-          <joint name="x_absorber" class="x" stiffness="636644" damping="913.634"/>
+          <inertial pos="0 0 0" mass="27.9638" diaginertia="0.5 0.5 0.5"/>
+          <joint name="x_absorber" class="x" stiffness="606104" damping="908.871"/>
           <geom name="x_absorber_geom" class="absorber" size="0.03 0.03 0.02"/>
         </body>
         <!-- The bridge carries the Y and Z axes: 4.70 kg of its own, 15 kg with them. -->
         <body name="x_bridge" pos="0 0 0.03">
           <inertial pos="0 0 0" mass="4.6951" diaginertia="0.2 0.2 0.2"/>
-          <joint name="x_bridge" class="x" stiffness="4.12696e6" damping="789.636"/>
+          <joint name="x_bridge" class="x" stiffness="3.2661e6" damping="178.386"/>
           <geom name="x_bridge_geom" class="x" type="box" size="0.02 0.3 0.015"/>
 
           <!-- Y axis: carriage (3 kg), head (4 kg with the Z axis) and two tuned masses. -->
@@ -90,7 +90,7 @@
             <joint name="y_carriage" class="y"/>
             <geom name="y_carriage_geom" class="y" type="box" size="0.05 0.04 0.02"/>
             <body name="y_head" pos="0 0 -0.03">
-              <inertial pos="0 0 0" mass="2.45" diaginertia="0.03 0.03 0.03"/>
+              <inertial pos="0 0 0" mass="2.4670" diaginertia="0.03 0.03 0.03"/>
               <joint name="y_head" class="y" stiffness="702517" damping="1761.66"/>
               <geom name="y_head_geom" class="y" type="box" size="0.04 0.03 0.01"/>
               <body name="y_absorber_a" pos="0.06 0 0">
@@ -104,7 +104,7 @@
                 <geom name="y_absorber_b_geom" class="absorber" size="0.01 0.01 0.01"/>
               </body>
 
-              <!-- Z axis, counterbalanced: carriage (1.5 kg) with the gripper, quill (50 g)
+              <!-- Z axis, counterbalanced: carriage (1.5 kg) with the gripper, quill (33 g)
                    carrying the position encoder. -->
               <body name="z_carriage" childclass="z" pos="0 0 -0.292" gravcomp="1">
                 <inertial pos="0 0 0" mass="1.5" diaginertia="0.01 0.01 0.01"/>
@@ -114,8 +114,8 @@
                   rgba="0.1 0.1 0.1 1"/>
                 <site name="gripper" pos="0 0 -0.008" size="0.004"/>
                 <body name="z_quill" pos="0.02 0 0.05" gravcomp="1">
-                  <inertial pos="0 0 0" mass="0.05" diaginertia="1e-4 1e-4 1e-4"/>
-                  <joint name="z_quill" class="z" stiffness="37.584" damping="16.7045"/>
+                  <inertial pos="0 0 0" mass="0.0329949" diaginertia="1e-4 1e-4 1e-4"/>
+                  <joint name="z_quill" class="z" stiffness="52.7351" damping="16.952"/>
                   <geom name="z_quill_geom" class="z" type="box" size="0.004 0.004 0.03"/>
                 </body>
               </body>
@@ -180,12 +180,12 @@
          after a first-order lag standing for the drive's delay (0.726 and 0.746 ms in the
          models), set to 0.95 ms so that the axes at the 1 ms timestep match the models' phase
          (the integrator leads by a few degrees at 40 Hz). Drive range +-10 V. -->
-    <general name="x_drive" joint="x_carriage" ctrlrange="-10 10" gainprm="82404.1"
-      biastype="affine" biasprm="0 0 -1.0165e6"/>
+    <general name="x_drive" joint="x_carriage" ctrlrange="-10 10" gainprm="25180.4"
+      biastype="affine" biasprm="0 0 -309912"/>
     <general name="y_drive" joint="y_carriage" ctrlrange="-10 10" dyntype="filterexact" actearly="true"
       dynprm="0.00095" gainprm="76858.2" biastype="affine" biasprm="0 0 -510000"/>
     <general name="z_drive" tendon="z_drive_line" ctrlrange="-10 10" dyntype="filterexact" actearly="true"
-      dynprm="0.00095" gainprm="15.899" biastype="affine" biasprm="0 0 -785.748"/>
+      dynprm="0.00206941" gainprm="19.4759" biastype="affine" biasprm="0 0 -954.647"/>
   </actuator>
 
   <sensor>

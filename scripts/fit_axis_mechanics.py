@@ -207,6 +207,103 @@ def fit(name, seed=0, trials=40):
     return axis, theta
 
 
+def refine(name):
+    """Adjust the MJCF axis's parameters so that the simulated axis matches its model."""
+    import mujoco
+
+    from gantry_sim.linearize import axis_frequency_response
+    from gantry_sim.physics import GantryPhysics
+
+    ph = GantryPhysics()
+    m = ph.model
+    obj = mujoco.mjtObj
+    act = ph.actuator_index(name)
+    measured = {"x": "x_bridge", "y": "y_head", "z": None}[name]
+    joints = [
+        j
+        for j in range(m.njnt)
+        if (mujoco.mj_id2name(m, obj.mjOBJ_JOINT, j) or "").startswith(name + "_")
+        and not mujoco.mj_id2name(m, obj.mjOBJ_JOINT, j).endswith("_carriage")
+    ]
+    # (label, getter, setter) of each parameter, all scaled by exp(theta).
+    params = [
+        (
+            "kv (biasprm[2], negated)",
+            lambda: -m.actuator_biasprm[act, 2],
+            lambda v: m.actuator_biasprm.__setitem__((act, 2), -v),
+        ),
+        (
+            "kf (gainprm[0])",
+            lambda: m.actuator_gainprm[act, 0],
+            lambda v: m.actuator_gainprm.__setitem__((act, 0), v),
+        ),
+    ]
+    if m.actuator_dyntype[act] != 0:
+        params.append(
+            (
+                "lag (dynprm[0])",
+                lambda: m.actuator_dynprm[act, 0],
+                lambda v: m.actuator_dynprm.__setitem__((act, 0), v),
+            )
+        )
+    for j in joints:
+        jn = mujoco.mj_id2name(m, obj.mjOBJ_JOINT, j)
+        body, dof = m.jnt_bodyid[j], m.jnt_dofadr[j]
+        if jn != measured:
+            params.append(
+                (
+                    f"{jn} mass",
+                    lambda b=body: m.body_mass[b],
+                    lambda v, b=body: m.body_mass.__setitem__(b, v),
+                )
+            )
+        params.append(
+            (
+                f"{jn} stiffness",
+                lambda j=j: m.jnt_stiffness[j],
+                lambda v, j=j: m.jnt_stiffness.__setitem__(j, v),
+            )
+        )
+        params.append(
+            (
+                f"{jn} damping",
+                lambda d=dof: m.dof_damping[d],
+                lambda v, d=dof: m.dof_damping.__setitem__(d, v),
+            )
+        )
+    x0 = np.array([g() for _, g, _ in params])
+    f = np.geomspace(0.5, 100.0, 70)
+    from gantry_sim.axes import AXIS_MODELS
+
+    G = AXIS_MODELS[name].response(f)
+    weight = np.where(f <= 40, 1.0, 0.4)
+
+    def residual(theta):
+        for (_, _, setter), v in zip(params, x0 * np.exp(theta), strict=True):
+            setter(v)
+        q = axis_frequency_response(name, f, ph) / G
+        return np.concatenate(
+            (weight * 20 * np.log10(np.abs(q)), weight * np.angle(q, deg=True) / 5)
+        )
+
+    sol = least_squares(residual, np.zeros(len(params)), method="trf", max_nfev=400, diff_step=1e-3)
+    residual(sol.x)
+    q = axis_frequency_response(name, f, ph) / G
+    band = f <= 40
+    print(
+        f"axis {name} as simulated at {ph.timestep * 1e3:g} ms, 0.5-40 Hz: "
+        f"{np.max(np.abs(20 * np.log10(np.abs(q[band])))):.3f} dB, "
+        f"{np.max(np.abs(np.angle(q[band], deg=True))):.3f} deg"
+    )
+    for (label, getter, _), _v in zip(params, x0, strict=True):
+        print(f"  {label}: {getter():.6g}")
+
+
 if __name__ == "__main__":
-    for name in sys.argv[1:] or ["x", "y", "z"]:
-        fit(name)
+    args = sys.argv[1:]
+    if args and args[0] == "--refine":
+        for name in args[1:] or ["x", "y", "z"]:
+            refine(name)
+    else:
+        for name in args or ["x", "y", "z"]:
+            fit(name)

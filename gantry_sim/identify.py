@@ -1,0 +1,248 @@
+"""Frequency-response tests of the simulated axes, 7th-order fits, and the models' files.
+
+As on the rig: each axis in turn is driven by a stream of sine tests (the other axes held
+still at zero drive), the settling part of each test is discarded, and the response is
+estimated by least squares on the rest, with a constant and a linear trend removed (the axis
+integrates its drive, so a transient leaves an offset and noise a drift). The amplitude of
+each test is set from a first short constant-drive test of the axis's velocity constant, to
+keep the travel and the drive within bounds. All tests of an axis run in one multi-threaded
+``mujoco.rollout``.
+"""
+
+from __future__ import annotations
+
+import datetime
+import json
+import math
+import os
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import mujoco
+import numpy as np
+from mujoco import rollout
+
+from controllers import DiscretePlant
+
+from .fit import FittedModel, fit_transfer_function
+from .physics import AXES, GantryPhysics
+
+__all__ = [
+    "DEFAULT_ORDERS",
+    "FrequencyResponse",
+    "IdentifiedAxis",
+    "SineTest",
+    "discretize",
+    "estimate_frequency_response",
+    "identify_axis",
+    "load_identified",
+    "save_identified",
+]
+
+# (poles, zeros), one pole at the origin. X: 7 poles as the authors fitted, 3 zeros as G_x.
+# Y: its model's 15.5 Hz pole pair and zero pair nearly cancel (1.4 % apart) and cannot be
+# seen in a response test; a 7-pole fit puts them anywhere, unstable included, so 5 poles and
+# 3 zeros. Z: 4 poles and 2 zeros, as its model.
+DEFAULT_ORDERS = {"x": (7, 3), "y": (5, 3), "z": (4, 2)}
+IDENTIFIED_DIR = Path(__file__).with_name("identified")
+
+
+@dataclass(frozen=True)
+class SineTest:
+    """A stream of sine tests on one axis."""
+
+    freq_hz: tuple[float, ...] = tuple(np.geomspace(0.5, 40.0, 30).round(6))
+    max_travel: float = 2e-3  # m, position amplitude at most (from the velocity constant)
+    max_drive: float = 2.0  # V
+    settle_periods: float = 3.0
+    settle_min_s: float = 0.5
+    measure_periods: float = 4.0
+    measure_min_s: float = 1.0
+    noise_std: float = 10e-6  # m, sensor noise as in the runs
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        f = np.asarray(self.freq_hz, dtype=float)
+        if f.size < 2 or np.any(f <= 0) or np.any(np.diff(f) <= 0):
+            raise ValueError(f"test frequencies must be positive and increasing; got {f.tolist()}")
+
+
+@dataclass(frozen=True)
+class FrequencyResponse:
+    axis: str
+    freq_hz: np.ndarray
+    response: np.ndarray  # complex, m/V
+    amplitude_v: np.ndarray
+    sample_rate: float
+    velocity_constant: float
+
+
+def _initial_state(physics: GantryPhysics) -> np.ndarray:
+    physics.reset()
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    state = np.zeros(mujoco.mj_stateSize(physics.model, spec))
+    mujoco.mj_getState(physics.model, physics.data, state, spec)
+    return state
+
+
+def _rollout(physics: GantryPhysics, controls: np.ndarray) -> np.ndarray:
+    """Sensor data of open-loop runs from home: controls (nbatch, nstep, nu)."""
+    state0 = _initial_state(physics)
+    nthread = max(1, min(os.cpu_count() or 1, controls.shape[0]))
+    datas = [mujoco.MjData(physics.model) for _ in range(nthread)]
+    _, sensordata = rollout.rollout(physics.model, datas, state0[None], controls)
+    return sensordata
+
+
+def estimate_frequency_response(
+    axis: str, test: SineTest = SineTest(), physics: GantryPhysics | None = None
+) -> FrequencyResponse:
+    """Sine-stream estimate of ``axis``'s response from drive (V) to measured position (m)."""
+    if axis not in AXES:
+        raise ValueError(f"axis {axis!r} is unknown; known: {', '.join(AXES)}")
+    physics = physics or GantryPhysics()
+    m = physics.model
+    h = physics.timestep
+    u_col, y_col = physics.actuator_index(axis), physics.sensor_index(axis)
+    rng = np.random.default_rng(test.seed)
+    f = np.asarray(test.freq_hz, dtype=float)
+    if np.any(f >= 0.5 / h):
+        raise ValueError(f"test frequencies must lie below the physics Nyquist {0.5 / h:g} Hz")
+    # Velocity constant from 0.5 s at a constant 0.2 V (slope over the last 0.2 s).
+    n0 = round(0.5 / h)
+    ramp = np.zeros((1, n0, m.nu))
+    ramp[0, :, u_col] = 0.2
+    y0 = _rollout(physics, ramp)[0, :, y_col]
+    k = round(0.2 / h)
+    vc = abs((y0[-1] - y0[-1 - k]) / (k * h) / 0.2)
+    w = 2 * np.pi * f
+    amp = np.minimum(test.max_drive, test.max_travel * w / vc)
+    settle = np.maximum(test.settle_periods / f, test.settle_min_s)
+    periods = np.ceil(np.maximum(test.measure_periods, test.measure_min_s * f))
+    n_settle = np.round(settle / h).astype(int)
+    n_total = n_settle + np.round(periods / f / h).astype(int)
+    nstep = int(n_total.max())
+    t = np.arange(nstep) * h
+    controls = np.zeros((f.size, nstep, m.nu))
+    for i in range(f.size):
+        controls[i, : n_total[i], u_col] = amp[i] * np.cos(w[i] * t[: n_total[i]])
+    sensors = _rollout(physics, controls)
+    response = np.empty(f.size, dtype=complex)
+    for i in range(f.size):
+        sl = slice(n_settle[i], n_total[i])
+        tt = t[sl]
+        y = sensors[i, sl, y_col] + test.noise_std * rng.standard_normal(tt.size)
+        X = np.column_stack((np.cos(w[i] * tt), np.sin(w[i] * tt), np.ones_like(tt), tt))
+        (a, b, _, _), *_ = np.linalg.lstsq(X, y, rcond=None)
+        # y = Re(Y e^{jwt}); the input is held over each timestep, which delays it by half a
+        # step: removed, to compare with G(jw).
+        response[i] = (a - 1j * b) / amp[i] * np.exp(1j * w[i] * h * 0.5)
+    return FrequencyResponse(axis, f, response, amp, 1.0 / h, vc)
+
+
+def discretize(model: FittedModel, dt: float) -> DiscretePlant:
+    """Zero-order-hold discretization (python-control) as eq. (1), b in m/V."""
+    import control
+
+    G = control.zpk(list(model.zeros), list(model.poles), model.gain)
+    Gd = control.c2d(control.tf(G), dt, method="zoh")
+    num = np.real(np.atleast_1d(np.squeeze(Gd.num[0][0])))
+    den = np.real(np.atleast_1d(np.squeeze(Gd.den[0][0])))
+    num, den = num / den[0], den / den[0]
+    b = np.concatenate((np.zeros(len(den) - 1 - len(num)), num))
+    lead = int(np.flatnonzero(np.abs(b) > 1e-14 * np.max(np.abs(b)))[0])
+    return DiscretePlant(a=den[1:], b=b[lead:], dt=dt, input_delay=lead)
+
+
+@dataclass(frozen=True)
+class IdentifiedAxis:
+    axis: str
+    frf: FrequencyResponse
+    model: FittedModel
+    plant: DiscretePlant
+    provenance: dict = field(default_factory=dict)
+
+
+def identify_axis(
+    axis: str,
+    *,
+    test: SineTest = SineTest(),
+    orders: tuple[int, int] | None = None,
+    dt: float = 0.01,
+    physics: GantryPhysics | None = None,
+) -> IdentifiedAxis:
+    """Sine-stream test, fit (``orders`` = (poles, zeros), one pole at the origin) and ZOH."""
+    physics = physics or GantryPhysics()
+    frf = estimate_frequency_response(axis, test, physics)
+    poles, zeros = orders or DEFAULT_ORDERS[axis]
+    model = fit_transfer_function(
+        frf.freq_hz, frf.response, poles=poles, zeros=zeros, sample_rate=frf.sample_rate
+    )
+    plant = discretize(model, dt)
+    provenance = {
+        "date": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
+        "model_file": str(physics.path.name),
+        "physics_timestep_s": physics.timestep,
+        "test": {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(test).items()},
+        "amplitude_v": frf.amplitude_v.tolist(),
+        "velocity_constant_estimate": frf.velocity_constant,
+        "orders": {"poles": poles, "zeros": zeros, "integrator": True},
+        "fit_error": {
+            "max_db": model.max_error_db,
+            "max_deg": model.max_error_deg,
+            "rms_db": model.rms_error_db,
+        },
+    }
+    return IdentifiedAxis(axis, frf, model, plant, provenance)
+
+
+def _pairs(values) -> list[list[float]]:
+    return [[float(np.real(v)), float(np.imag(v))] for v in np.asarray(values).ravel()]
+
+
+def save_identified(ident: IdentifiedAxis, out_dir: Path) -> Path:
+    """Write ``out_dir/frf.csv`` and ``out_dir/model.json``; returns the model file."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    frf = ident.frf
+    lines = ["freq_hz,magnitude,phase_deg"]
+    lines += [
+        f"{f:.6g},{abs(r):.9g},{math.degrees(np.angle(r)):.6f}"
+        for f, r in zip(frf.freq_hz, frf.response, strict=True)
+    ]
+    (out_dir / "frf.csv").write_text("\n".join(lines) + "\n", encoding="utf-8")
+    doc = {
+        "axis": ident.axis,
+        "continuous": {
+            "zeros": _pairs(ident.model.zeros),
+            "poles": _pairs(ident.model.poles),
+            "gain": ident.model.gain,
+        },
+        "discrete": {
+            "a": list(ident.plant.a),
+            "b": list(ident.plant.b),
+            "dt": ident.plant.dt,
+            "input_delay": ident.plant.input_delay,
+        },
+        "provenance": ident.provenance,
+    }
+    path = out_dir / "model.json"
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
+    tmp.replace(path)
+    return path
+
+
+def load_identified(axis: str, directory: Path = IDENTIFIED_DIR) -> tuple[DiscretePlant, dict]:
+    """The discrete plant of an identified axis and its model file's contents."""
+    path = Path(directory) / axis / "model.json"
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+        dd = doc["discrete"]
+        plant = DiscretePlant(a=dd["a"], b=dd["b"], dt=dd["dt"], input_delay=dd["input_delay"])
+    except FileNotFoundError as exc:
+        raise FileNotFoundError(
+            f"{path}: no identified model for axis {axis} (run gantry-sim identify)"
+        ) from exc
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ValueError(f"{path}: not a valid identified model: {exc}") from exc
+    return plant, doc
