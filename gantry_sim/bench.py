@@ -213,3 +213,22 @@ def bench_gantry(*, duration: float = 60.0, repeats: int = 3) -> dict:
         "gantry_overhead_ratio": bare_s / run_s,
         "gantry_belt_ratio": belt_s / run_s,
     }
+
+
+def bench_identify(*, repeats: int = 1) -> dict:
+    """Wall time of a full three-axis identification (sine tests, fits, discretization)."""
+    from .identify import identify_axis
+    from .physics import AXES, GantryPhysics
+
+    physics = GantryPhysics()
+    results = {}
+
+    def run():
+        for a in AXES:
+            results[a] = identify_axis(a, physics=physics)
+
+    wall = _best(run, repeats)
+    return {
+        "identify_all_wall_s": wall,
+        "fit_error": {a: r.provenance["fit_error"] for a, r in results.items()},
+    }

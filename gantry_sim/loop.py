@@ -17,7 +17,7 @@ import numpy as np
 from controllers import Controller, ControllersError
 
 from .physics import AXES, GantryPhysics, PhysicsDivergence
-from .task import TaskCounts, TaskEvent, TaskRunner, TaskSpec
+from .task import TaskCounts, TaskError, TaskEvent, TaskRunner, TaskSpec
 
 __all__ = ["AxisSeries", "GantryRun", "GantryRunError", "run_gantry"]
 
@@ -145,7 +145,7 @@ def run_gantry(
             done = k + 1
             ph.step(substeps)
             runner.update(k + 1)
-    except PhysicsDivergence as exc:
+    except (PhysicsDivergence, TaskError) as exc:
         fault = str(exc)
     except ControllersError as exc:
         fault = f"controller fault at t = {done * task.control_dt:.2f} s: {exc}"

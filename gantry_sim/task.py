@@ -15,7 +15,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["TaskCounts", "TaskEvent", "TaskRunner", "TaskSpec", "quintic"]
+__all__ = ["TaskCounts", "TaskError", "TaskEvent", "TaskRunner", "TaskSpec", "quintic"]
+
+
+class TaskError(RuntimeError):
+    """The task cannot go on (no part left to bring in)."""
 
 
 def quintic(t: np.ndarray, t0: float, t1: float, p0, p1) -> np.ndarray:
@@ -167,8 +171,9 @@ class TaskRunner:
         if phase == self._k_arrive:
             free = [i for i, s in enumerate(self._state) if s == "parked"]
             if not free:
-                raise RuntimeError(
-                    f"no parked part left for the arrival at t = {k * self.spec.control_dt} s"
+                raise TaskError(
+                    f"no parked part left for the arrival at t = {k * self.spec.control_dt:.2f} s"
+                    f" (all {len(self._state)} parts are on the belt, held or falling)"
                 )
             ph.place_at_arrival(free[0])
             self._state[free[0]] = "on_belt"
