@@ -6,9 +6,10 @@ case study 2 loop at least 100 times faster than python-control's input_output_r
 """
 
 import argparse
-import json
+from pathlib import Path
 
 from gantry_sim.bench import bench_controllers
+from gantry_sim.report import write_json
 
 
 def main() -> None:
@@ -27,8 +28,7 @@ def main() -> None:
         f"speed-up {r['case_study_2_speedup_vs_python_control']:.0f}x"
     )
     if args.json:
-        with open(args.json, "w", encoding="utf-8") as f:
-            json.dump(r, f, indent=2)
+        write_json(r, Path(args.json))
 
 
 if __name__ == "__main__":

@@ -5,9 +5,10 @@ Targets (issue 3): at least 50 times real time, ratio at least 0.6.
 """
 
 import argparse
-import json
+from pathlib import Path
 
 from gantry_sim.bench import bench_gantry
+from gantry_sim.report import write_json
 
 
 def main() -> None:
@@ -27,8 +28,7 @@ def main() -> None:
         f"to the bare loop with a part on the belt: {r['gantry_belt_ratio']:.2f}"
     )
     if args.json:
-        with open(args.json, "w", encoding="utf-8") as f:
-            json.dump(r, f, indent=2)
+        write_json(r, Path(args.json))
 
 
 if __name__ == "__main__":
