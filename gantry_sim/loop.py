@@ -116,19 +116,26 @@ def run_gantry(
     rows = {a: [] for a in AXES}
     done = 0
     fault = None
+    # Per axis, in the loop's order: reference cycle, noise level, controller, disturbance.
+    lanes = [
+        (j, a, refs[a], stds[a], controllers[a], disturbances.get(a), rows[a])
+        for j, a in enumerate(AXES)
+    ]
+    position, set_drive = ph.position, ph.set_drive
     try:
         for k in range(steps):
             t = k * task.control_dt
-            for j, a in enumerate(AXES):
-                r = refs[a][k % N]
-                true = ph.position(a)
-                y = true + stds[a] * noise[k][j]
-                c = controllers[a]
+            phase = k % N
+            noise_k = noise[k]
+            for j, a, ref, std, c, dist, out in lanes:
+                r = ref[phase]
+                true = position(a)
+                y = true + std * noise_k[j]
                 c.step(y, r)
                 i = c.internals
-                d = disturbances[a](t) if a in disturbances else 0.0
-                ph.set_drive(a, i.applied + d)
-                rows[a].append(
+                d = dist(t) if dist is not None else 0.0
+                set_drive(a, i.applied + d)
+                out.append(
                     (
                         r,
                         y,
