@@ -2,6 +2,9 @@
 
 Commands:
 
+- ``run SCENARIO [--out DIR] [--rrd FILE] [--seed N] [--cycles N]``: a headless pick-and-place
+  run with the default controllers; DIR/summary.json and an optional rerun recording. Exits
+  130 on SIGINT and 143 on SIGTERM, after writing both for the part simulated.
 - ``design MODEL.toml [--variant exact|paper] [--controller nmss|minimal]``: design a
   controller from a model file and print its gains, poles and the implemented loop's poles as
   JSON. Exits 1, after printing, when the implemented loop is unstable.
@@ -9,7 +12,7 @@ Commands:
   simulated axes, fitted models, DIR/<axis>/frf.csv and DIR/<axis>/model.json.
 - ``reproduce case-study-2 --out DIR``: the paper's case study 2, metrics in DIR/metrics.json.
 
-Exit codes: 0 success, 1 unstable design, 2 bad input.
+Exit codes: 0 success, 1 unstable design or a run fault, 2 bad input, 130/143 interrupted.
 """
 
 from __future__ import annotations
@@ -123,6 +126,133 @@ def _identify(args: argparse.Namespace) -> int:
     return 0
 
 
+SCENARIOS = {"pick-and-place": {"cycles": 30}}
+_SIGNAL_EXIT = {"SIGINT": 130, "SIGTERM": 143}
+
+
+def _summary(run, wall: float, stopped: str | None, seed: int) -> dict:
+    import numpy as np
+
+    axes = {}
+    for a, series in run.axes.items():
+        e = series.error
+        axes[a] = {
+            "rms_error": float(np.sqrt(np.mean(e**2))) if e.size else None,
+            "rms_error_by_cycle": series.rms_by_cycle(run.task.samples_per_cycle).tolist(),
+            "max_abs_error": float(np.max(np.abs(e))) if e.size else None,
+            "max_abs_command": float(np.max(np.abs(series.command))) if e.size else None,
+            "saturated_fraction": float(np.mean(series.saturated)) if e.size else None,
+        }
+    sim = float(run.time.size * run.task.control_dt)
+    c = run.counts
+    return {
+        "axes": axes,
+        "task": {
+            "parts_arrived": c.arrived,
+            "parts_picked": c.picked,
+            "parts_placed": c.placed,
+            "parts_missed": c.missed,
+        },
+        "sim_time_s": sim,
+        "wall_time_s": wall,
+        "realtime_factor": sim / wall if wall > 0 else None,
+        "seed": seed,
+        "complete": stopped is None,
+        "stopped": stopped,
+    }
+
+
+def _run(args: argparse.Namespace) -> int:
+    import signal
+    import time
+
+    from .axes import DRIVE_LIMITS, default_controllers
+    from .loop import GantryRunError, run_gantry
+    from .report import write_json
+
+    if args.scenario not in SCENARIOS:
+        print(
+            f"gantry-sim run: unknown scenario {args.scenario!r}; known: {', '.join(SCENARIOS)}",
+            file=sys.stderr,
+        )
+        return EXIT_BAD_INPUT
+    cycles = args.cycles if args.cycles is not None else SCENARIOS[args.scenario]["cycles"]
+    if cycles < 1:
+        print(f"gantry-sim run: --cycles must be at least 1; got {cycles}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    received: list[str] = []
+
+    def on_signal(signum, frame):
+        received.append(signal.Signals(signum).name)
+        raise KeyboardInterrupt
+
+    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    show = sys.stderr.isatty()
+
+    def progress(done: int, total: int) -> None:
+        width = 30
+        filled = width * done // total
+        print(
+            f"\r[{'#' * filled}{'.' * (width - filled)}] {done // 200}/{total // 200} cycles",
+            end="",
+            file=sys.stderr,
+            flush=True,
+        )
+
+    stopped = None
+    t0 = time.perf_counter()
+    try:
+        controllers = default_controllers()
+        try:
+            run = run_gantry(
+                controllers, cycles=cycles, seed=args.seed, progress=progress if show else None
+            )
+        except GantryRunError as exc:
+            run, stopped = exc.partial, str(exc)
+            if received:
+                stopped = (
+                    f"interrupted by {received[0]} at t = "
+                    f"{run.time.size * run.task.control_dt:.2f} s"
+                )
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+    wall = time.perf_counter() - t0
+    if show:
+        print(file=sys.stderr)
+    code = _SIGNAL_EXIT.get(received[0], 1) if received else (1 if stopped else 0)
+    summary = _summary(run, wall, stopped, args.seed)
+    try:
+        out = write_json(summary, Path(args.out) / "summary.json")
+    except OSError as exc:
+        print(f"gantry-sim run: cannot write the summary: {exc}", file=sys.stderr)
+        code = code or 1
+        out = None
+    if args.rrd:
+        from .recording import write_recording
+
+        try:
+            write_recording(
+                run,
+                args.rrd,
+                drive_limits=(DRIVE_LIMITS.lower, DRIVE_LIMITS.upper),
+                note=stopped or "",
+            )
+        except Exception as exc:  # rerun reports a full disk as its own error type
+            print(f"gantry-sim run: cannot write the recording {args.rrd}: {exc}", file=sys.stderr)
+            code = code or 1
+    if stopped:
+        print(f"gantry-sim run: {stopped}", file=sys.stderr)
+    c = run.counts
+    print(
+        f"{args.scenario}: {run.time.size * 0.01:.2f} s simulated in {wall:.2f} s; parts "
+        f"arrived {c.arrived}, picked {c.picked}, placed {c.placed}, missed {c.missed}"
+        + (f"; summary in {out}" if out else "")
+        + (f"; recording in {args.rrd}" if args.rrd else "")
+    )
+    return code
+
+
 def build_parser() -> argparse.ArgumentParser:
     from .model_file import BUILTIN_MODELS
 
@@ -131,6 +261,14 @@ def build_parser() -> argparse.ArgumentParser:
         description="Repetitive control of a gantry robot: design, reproduce the paper.",
     )
     sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("run", help="a headless gantry run, with an optional rerun recording")
+    p.add_argument("scenario", help="built-in scenario: " + ", ".join(SCENARIOS))
+    p.add_argument("--out", default="runs/latest", help="output directory (summary.json)")
+    p.add_argument("--rrd", help="write a rerun recording to this file")
+    p.add_argument("--seed", type=int, default=0, help="seed of the sensor noise (default 0)")
+    p.add_argument("--cycles", type=int, help="number of 2 s cycles (default: the scenario's)")
+    p.set_defaults(func=_run)
 
     p = sub.add_parser("design", help="design a controller from a model file and print JSON")
     p.add_argument(

@@ -78,12 +78,15 @@ def run_gantry(
     disturbances: Mapping[str, Disturbance] | None = None,
     seed: int = 0,
     physics: GantryPhysics | None = None,
+    progress: Callable[[int, int], None] | None = None,
 ) -> GantryRun:
     """Run the pick-and-place task for ``cycles`` cycles (or ``duration`` seconds).
 
     ``controllers`` maps each axis name to a controller designed for the task's control
     period. Noise is ``numpy.random.default_rng(seed)``: the same seed, the same bits.
     Disturbances map an axis to a function of time giving volts added to its drive input.
+    ``progress(done, total)`` is called at the end of each cycle. An interrupt
+    (KeyboardInterrupt) ends the run like a fault: ``GantryRunError`` with the partial run.
     """
     if set(controllers) != set(AXES):
         raise ValueError(f"controllers must be given for axes {AXES}; got {sorted(controllers)}")
@@ -152,6 +155,8 @@ def run_gantry(
             done = k + 1
             ph.step(substeps)
             runner.update(k + 1)
+            if progress is not None and done % N == 0:
+                progress(done, steps)
     except (PhysicsDivergence, TaskError) as exc:
         fault = str(exc)
     except ControllersError as exc:

@@ -1,0 +1,113 @@
+"""Rerun recordings of gantry runs: the one module that knows rerun.
+
+A run is recorded after it is simulated (or after a fault or an interrupt stopped it), from
+its arrays, with buffered ``send_columns`` on the ``time`` timeline: logging observes the
+run and never takes part in it. Entity paths are the constants below.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+
+from .loop import GantryRun
+from .physics import AXES
+
+__all__ = ["APPLICATION_ID", "entity", "write_recording"]
+
+APPLICATION_ID = "gantry-sim"
+TIMELINE = "time"
+EVENTS = "events"
+SERIES = {
+    "reference": "position/reference",
+    "measurement": "position/measured",
+    "error": "error",
+    "command": "input/command",
+    "applied": "input/applied",
+    "disturbance_estimate": "disturbance_estimate",
+}
+RMS_BY_CYCLE = "rms_error_by_cycle"
+LIMITS = ("input/limit_lower", "input/limit_upper")
+
+
+def entity(axis: str, name: str) -> str:
+    """Entity path of an axis's series, e.g. ``entity("x", "error") == "axes/x/error"``."""
+    return f"axes/{axis}/{name}"
+
+
+def _blueprint() -> rrb.Blueprint:
+    columns = []
+    for a in AXES:
+        columns.append(
+            rrb.Vertical(
+                rrb.TimeSeriesView(
+                    origin=f"axes/{a}/position", name=f"{a}: reference and measured"
+                ),
+                rrb.TimeSeriesView(origin=entity(a, "error"), name=f"{a}: tracking error"),
+                rrb.TimeSeriesView(origin=f"axes/{a}/input", name=f"{a}: command, applied, limits"),
+                rrb.TimeSeriesView(
+                    origin=entity(a, "disturbance_estimate"), name=f"{a}: disturbance estimate"
+                ),
+                rrb.TimeSeriesView(origin=entity(a, RMS_BY_CYCLE), name=f"{a}: RMS error by cycle"),
+                name=f"axis {a}",
+            )
+        )
+    return rrb.Blueprint(
+        rrb.Vertical(
+            rrb.Horizontal(*columns),
+            rrb.TextLogView(origin=EVENTS, name="task events"),
+            row_shares=[5, 1],
+        ),
+        collapse_panels=True,
+    )
+
+
+def write_recording(
+    run: GantryRun, path: str | Path, *, drive_limits: tuple[float, float], note: str = ""
+) -> Path:
+    """Write ``run`` to the ``.rrd`` file ``path`` (buffered columns, then flushed).
+
+    Raises OSError (or rerun's error) when the file cannot be written, e.g. a full disk.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    rec = rr.RecordingStream(APPLICATION_ID)
+    rec.save(str(path))
+    rec.send_blueprint(_blueprint())
+    time = rr.TimeColumn(TIMELINE, duration=run.time)
+    n = run.time.size
+    for a in AXES:
+        series = run.axes[a]
+        for field, name in SERIES.items():
+            rec.send_columns(
+                entity(a, name),
+                indexes=[time],
+                columns=rr.Scalars.columns(scalars=getattr(series, field)),
+            )
+        for limit, name in zip(drive_limits, LIMITS, strict=True):
+            rec.send_columns(
+                entity(a, name),
+                indexes=[time],
+                columns=rr.Scalars.columns(scalars=np.full(n, limit)),
+            )
+        N = run.task.samples_per_cycle
+        rms = series.rms_by_cycle(N)
+        if rms.size:
+            ends = rr.TimeColumn(
+                TIMELINE, duration=(np.arange(rms.size) + 1) * run.task.cycle_period
+            )
+            rec.send_columns(
+                entity(a, RMS_BY_CYCLE), indexes=[ends], columns=rr.Scalars.columns(scalars=rms)
+            )
+    if run.events:
+        times = rr.TimeColumn(TIMELINE, duration=[e.time for e in run.events])
+        texts = [f"part {e.part} {e.kind}" for e in run.events]
+        rec.send_columns(EVENTS, indexes=[times], columns=rr.TextLog.columns(text=texts))
+    if note:
+        rec.log(EVENTS, rr.TextLog(note, level="WARN"), static=True)
+    rec.flush()
+    rec.disconnect()
+    return path

@@ -1,0 +1,142 @@
+"""`gantry-sim run`: summary, rerun recording, interruption."""
+
+import json
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+import rerun.chunk as rc
+
+from gantry_sim.axes import default_controllers
+from gantry_sim.cli import main
+from gantry_sim.loop import run_gantry
+from gantry_sim.recording import SERIES, entity
+
+
+def _series(path):
+    """Every scalar series of the recording, by entity path."""
+    out = {}
+    for chunk in rc.RrdReader(str(path)).stream().to_chunks():
+        batch = chunk.to_record_batch()
+        if "Scalars:scalars" in batch.schema.names:
+            values = np.array(batch.column("Scalars:scalars").to_pylist(), dtype=float).ravel()
+            out[chunk.entity_path.lstrip("/")] = np.concatenate(
+                (out.get(chunk.entity_path.lstrip("/"), np.array([])), values)
+            )
+    return out
+
+
+@pytest.fixture(scope="module")
+def recorded(tmp_path_factory):
+    d = tmp_path_factory.mktemp("run")
+    code = main(
+        [
+            "run",
+            "pick-and-place",
+            "--cycles",
+            "3",
+            "--seed",
+            "7",
+            "--out",
+            str(d / "a"),
+            "--rrd",
+            str(d / "a.rrd"),
+        ]
+    )
+    assert code == 0
+    return d
+
+
+def test_recording_holds_the_runs_arrays(recorded):
+    run = run_gantry(default_controllers(), cycles=3, seed=7)
+    series = _series(recorded / "a.rrd")
+    for axis, s in run.axes.items():
+        for field, name in SERIES.items():
+            np.testing.assert_array_equal(
+                series[entity(axis, name)], getattr(s, field), err_msg=name
+            )
+
+
+def test_recording_has_the_per_axis_blueprint(recorded):
+    reader = rc.RrdReader(str(recorded / "a.rrd"))
+    names = set()
+    for chunk in reader.stream(store=reader.blueprints()[0]).to_chunks():
+        batch = chunk.to_record_batch()
+        for column in batch.schema.names:
+            if column.endswith(":display_name"):
+                names |= {
+                    v[0] if isinstance(v, list) else v
+                    for v in batch.column(column).to_pylist()
+                    if v
+                }
+    for axis in "xyz":
+        for view in (
+            "reference and measured",
+            "tracking error",
+            "command, applied, limits",
+            "disturbance estimate",
+            "RMS error by cycle",
+        ):
+            assert f"{axis}: {view}" in names
+
+
+def test_summary_is_the_same_with_and_without_a_recording(recorded, tmp_path):
+    assert (
+        main(["run", "pick-and-place", "--cycles", "3", "--seed", "7", "--out", str(tmp_path)]) == 0
+    )
+    a = json.loads((recorded / "a" / "summary.json").read_text())
+    b = json.loads((tmp_path / "summary.json").read_text())
+    for doc in (a, b):
+        doc.pop("wall_time_s")
+        doc.pop("realtime_factor")
+    assert a == b
+    assert a["task"]["parts_picked"] == 3 and a["complete"]
+    assert set(a["axes"]["x"]) == {
+        "rms_error",
+        "rms_error_by_cycle",
+        "max_abs_error",
+        "max_abs_command",
+        "saturated_fraction",
+    }
+
+
+def test_unknown_scenario_lists_the_known_ones(capsys):
+    assert main(["run", "pick-n-place"]) == 2
+    assert "known: pick-and-place" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("sig,code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_interrupt_leaves_a_valid_recording_and_the_partial_summary(tmp_path, sig, code):
+    rrd = tmp_path / "run.rrd"
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "gantry_sim",
+            "run",
+            "pick-and-place",
+            "--cycles",
+            "500",
+            "--out",
+            str(tmp_path),
+            "--rrd",
+            str(rrd),
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    time.sleep(4.0)  # past start-up (imports, design), into the run
+    proc.send_signal(sig)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == code, err
+    assert f"interrupted by {sig.name}" in err
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert not summary["complete"] and summary["sim_time_s"] > 0
+    series = _series(rrd)  # the file reads back: a valid recording
+    n = round(summary["sim_time_s"] / 0.01)
+    assert series[entity("x", "error")].size == n
