@@ -2,7 +2,8 @@
 
 Implements the NMSS disturbance-observer repetitive controller with anti-windup of
 "Disturbance Observer Based Repetitive Control System with Non-minimal State Space
-Realization and Anti-windup Mechanism", its minimal-realization baseline (sec. 5.1), the
+Realization and Anti-windup Mechanism", its minimal-realization baseline (sec. 5.1), a PID
+and a plug-in repetitive controller as further baselines, the
 closed-loop analysis of the loop as implemented, and a discrete plant simulator.
 Depends on numpy, scipy and python-control only.
 """
@@ -32,7 +33,9 @@ from .factory import minimal_controller, nmss_controller
 from .internal_model import REALIZATIONS, InternalModel
 from .minimal import MinimalObserverRepetitiveController
 from .nmss import NMSSRepetitiveController
+from .pid import PIDController
 from .plant import DiscretePlant
+from .plugin_rc import PlugInRepetitiveController
 from .simulation import LoopResult, PlantSimulator, simulate_loop
 
 __all__ = [
@@ -55,7 +58,9 @@ __all__ = [
     "NMSSDesign",
     "NMSSRepetitiveController",
     "NonFiniteMeasurementError",
+    "PIDController",
     "PlantSimulator",
+    "PlugInRepetitiveController",
     "SimulationError",
     "Snapshot",
     "UnstableLoopError",

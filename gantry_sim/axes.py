@@ -139,6 +139,20 @@ def axis_weights(plant: DiscretePlant) -> Weights:
     )
 
 
+def minimal_weights(plant: DiscretePlant) -> Weights:
+    """Weights of the minimal-realization design with the same meaning as :func:`axis_weights`:
+    ``ERROR_WEIGHT`` on the output (Q = q C_p' C_p, plus 1e-12 I for definiteness), 1 on the
+    command, and the observer as in :func:`axis_weights`."""
+    _, _, C = plant.canonical_matrices()
+    q = ERROR_WEIGHT * (C.T @ C) + 1e-12 * np.eye(C.shape[1])
+    return Weights(
+        state_weight=q,
+        input_weight=1.0,
+        observer_state_weight=1.0,
+        observer_input_weight=OBSERVER_MEASUREMENT_WEIGHT,
+    )
+
+
 def default_internal_model(harmonics: int = 10, period: int = 200) -> InternalModel:
     """DC and the first ``harmonics`` harmonics of the 2 s cycle, in the modal form."""
     return InternalModel(

@@ -2,9 +2,10 @@
 
 Commands:
 
-- ``run SCENARIO [--out DIR] [--rrd FILE] [--seed N] [--cycles N]``: a headless pick-and-place
-  run with the default controllers; DIR/summary.json and an optional rerun recording. Exits
-  130 on SIGINT and 143 on SIGTERM, after writing both for the part simulated.
+- ``run SCENARIO [--out DIR] [--rrd FILE] [--seed N] [--cycles N]
+  [--controller AXIS=KIND]...``: a headless pick-and-place run, NMSS controllers by default;
+  DIR/summary.json and an optional rerun recording. Exits 130 on SIGINT and 143 on SIGTERM,
+  after writing both for the part simulated.
 - ``design MODEL.toml [--variant exact|paper] [--controller nmss|minimal]``: design a
   controller from a model file and print its gains, poles and the implemented loop's poles as
   JSON. Exits 1, after printing, when the implemented loop is unstable.
@@ -166,7 +167,8 @@ def _run(args: argparse.Namespace) -> int:
     import signal
     import time
 
-    from .axes import DRIVE_LIMITS, default_controllers
+    from .axes import AXES, DRIVE_LIMITS
+    from .kinds import KINDS, build_controller
     from .loop import GantryRunError, run_gantry
     from .report import write_json
 
@@ -180,6 +182,24 @@ def _run(args: argparse.Namespace) -> int:
     if cycles < 1:
         print(f"gantry-sim run: --cycles must be at least 1; got {cycles}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    kinds = dict.fromkeys(AXES, "nmss")
+    for item in args.controller:
+        axis, _, kind = item.partition("=")
+        if axis not in AXES or not kind:
+            print(
+                f"gantry-sim run: --controller {item!r} must be AXIS=KIND with AXIS one of "
+                f"{', '.join(AXES)}",
+                file=sys.stderr,
+            )
+            return EXIT_BAD_INPUT
+        if kind not in KINDS:
+            print(
+                f"gantry-sim run: --controller {item!r}: unknown kind {kind!r}; known: "
+                f"{', '.join(KINDS)}",
+                file=sys.stderr,
+            )
+            return EXIT_BAD_INPUT
+        kinds[axis] = kind
     received: list[str] = []
 
     def on_signal(signum, frame):
@@ -202,7 +222,7 @@ def _run(args: argparse.Namespace) -> int:
     stopped = None
     t0 = time.perf_counter()
     try:
-        controllers = default_controllers()
+        controllers = {a: build_controller(k, a) for a, k in kinds.items()}
         try:
             run = run_gantry(
                 controllers, cycles=cycles, seed=args.seed, progress=progress if show else None
@@ -222,6 +242,7 @@ def _run(args: argparse.Namespace) -> int:
         print(file=sys.stderr)
     code = _SIGNAL_EXIT.get(received[0], 1) if received else (1 if stopped else 0)
     summary = _summary(run, wall, stopped, args.seed)
+    summary["controllers"] = kinds
     try:
         out = write_json(summary, Path(args.out) / "summary.json")
     except OSError as exc:
@@ -268,6 +289,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--rrd", help="write a rerun recording to this file")
     p.add_argument("--seed", type=int, default=0, help="seed of the sensor noise (default 0)")
     p.add_argument("--cycles", type=int, help="number of 2 s cycles (default: the scenario's)")
+    p.add_argument(
+        "--controller",
+        action="append",
+        default=[],
+        metavar="AXIS=KIND",
+        help="controller of an axis (repeatable): nmss (default), nmss-paper, "
+        "minimal, pid, plugin-rc",
+    )
     p.set_defaults(func=_run)
 
     p = sub.add_parser("design", help="design a controller from a model file and print JSON")

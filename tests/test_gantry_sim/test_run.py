@@ -140,3 +140,59 @@ def test_interrupt_leaves_a_valid_recording_and_the_partial_summary(tmp_path, si
     series = _series(rrd)  # the file reads back: a valid recording
     n = round(summary["sim_time_s"] / 0.01)
     assert series[entity("x", "error")].size == n
+
+
+def test_controller_option_swaps_only_that_axis(tmp_path):
+    base, swapped = tmp_path / "base.rrd", tmp_path / "pid.rrd"
+    assert (
+        main(
+            [
+                "run",
+                "pick-and-place",
+                "--cycles",
+                "1",
+                "--out",
+                str(tmp_path / "b"),
+                "--rrd",
+                str(base),
+            ]
+        )
+        == 0
+    )
+    assert (
+        main(
+            [
+                "run",
+                "pick-and-place",
+                "--cycles",
+                "1",
+                "--out",
+                str(tmp_path / "p"),
+                "--rrd",
+                str(swapped),
+                "--controller",
+                "x=pid",
+            ]
+        )
+        == 0
+    )
+    summary = json.loads((tmp_path / "p" / "summary.json").read_text())
+    assert summary["controllers"] == {"x": "pid", "y": "nmss", "z": "nmss"}
+    a, b = _series(base), _series(swapped)
+    before_pick = slice(0, 100)  # the axes are independent until a part is grasped at 1 s
+    applied = entity("x", SERIES["applied"])
+    assert not np.array_equal(a[applied], b[applied])
+    for axis in "yz":
+        for name in SERIES.values():
+            np.testing.assert_array_equal(
+                a[entity(axis, name)][before_pick], b[entity(axis, name)][before_pick]
+            )
+
+
+@pytest.mark.parametrize(
+    "option,needle",
+    [("w=pid", "AXIS one of x, y, z"), ("x=lqg", "unknown kind 'lqg'; known: nmss, nmss-paper")],
+)
+def test_bad_controller_option_is_refused(capsys, option, needle):
+    assert main(["run", "pick-and-place", "--controller", option]) == 2
+    assert needle in capsys.readouterr().err

@@ -1,0 +1,93 @@
+"""Controller kinds any axis can take, built from the axis's identified model.
+
+``build_controller(kind, axis)`` designs a controller of that kind for the axis:
+
+- ``nmss``: the NMSS disturbance-observer repetitive controller, exact realization (default).
+- ``nmss-paper``: the same, literal realization as printed.
+- ``minimal``: the minimal-realization observer repetitive controller (paper sec. 5.1).
+- ``pid``: PID with back-calculation anti-windup, crossover about 3 Hz.
+- ``plugin-rc``: a classic plug-in repetitive controller (period delay, low-pass Q) around
+  that PID.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from controllers import (
+    Controller,
+    DiscretePlant,
+    PIDController,
+    PlugInRepetitiveController,
+    minimal_controller,
+    nmss_controller,
+)
+
+from .axes import DRIVE_LIMITS, axis_weights, default_internal_model, minimal_weights
+from .identify import IDENTIFIED_DIR, load_identified
+
+__all__ = ["KINDS", "build_controller", "pid_for"]
+
+PID_CROSSOVER_HZ = 3.0
+
+
+def pid_for(plant: DiscretePlant, **options) -> PIDController:
+    """A PID for an integrating axis: kp = wc / Kv (velocity constant Kv from the model),
+    ki = kp wc / 4, no derivative; wc = 2 pi 3 Hz."""
+    w = 1e-4  # rad/sample: low enough that the integrator dominates
+    kv = abs(plant.frequency_response(np.array([w]))[0]) * w / plant.dt
+    wc = 2 * math.pi * PID_CROSSOVER_HZ
+    kp = wc / kv
+    return PIDController(kp=kp, ki=kp * wc / 4, dt=plant.dt, limits=DRIVE_LIMITS, **options)
+
+
+def _nmss(plant, variant, options):
+    return nmss_controller(
+        plant,
+        default_internal_model(options.pop("harmonics", 10)),
+        weights=axis_weights(plant),
+        limits=DRIVE_LIMITS,
+        variant=variant,
+        **options,
+    )
+
+
+def _minimal(plant, options):
+    return minimal_controller(
+        plant,
+        default_internal_model(options.pop("harmonics", 10)),
+        weights=minimal_weights(plant),
+        limits=DRIVE_LIMITS,
+        **options,
+    )
+
+
+def _plugin(plant, options):
+    inner = pid_for(plant)
+    return PlugInRepetitiveController(
+        inner,
+        period=options.pop("period", 200),
+        gain=options.pop("gain", 0.5 * inner.gains["kp"]),
+        lead=options.pop("lead", 2),
+        limits=DRIVE_LIMITS,
+        **options,
+    )
+
+
+KINDS = {
+    "nmss": lambda plant, options: _nmss(plant, "exact", options),
+    "nmss-paper": lambda plant, options: _nmss(plant, "paper", options),
+    "minimal": _minimal,
+    "pid": lambda plant, options: pid_for(plant, **options),
+    "plugin-rc": _plugin,
+}
+
+
+def build_controller(kind: str, axis: str, *, directory=IDENTIFIED_DIR, **options) -> Controller:
+    """A controller of ``kind`` for ``axis``, designed from the axis's identified model."""
+    if kind not in KINDS:
+        raise ValueError(f"controller kind {kind!r} is unknown; known: {', '.join(KINDS)}")
+    plant, _ = load_identified(axis, directory)
+    return KINDS[kind](plant, dict(options))
