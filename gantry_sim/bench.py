@@ -232,3 +232,44 @@ def bench_identify(*, repeats: int = 1) -> dict:
         "identify_all_wall_s": wall,
         "fit_error": {a: r.provenance["fit_error"] for a, r in results.items()},
     }
+
+
+def bench_recording(*, duration: float = 60.0, repeats: int = 3) -> dict:
+    """Wall time of a pick-and-place run with its rerun recording against without.
+
+    Each repeat times a run, then the writing of its recording (buffered columns, flush,
+    read-back check); the ratio (run + recording) / run is the median over repeats, so that
+    the machine's run-to-run noise does not enter it.
+    """
+    import tempfile
+    import time
+    from pathlib import Path
+
+    from .axes import DRIVE_LIMITS, default_controllers
+    from .loop import run_gantry
+    from .physics import GantryPhysics
+    from .recording import write_recording
+
+    physics = GantryPhysics()
+    controllers = default_controllers()
+    ratios, runs, writes = [], [], []
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "run.rrd"
+        for _ in range(repeats):
+            for c in controllers.values():
+                c.reset()
+            t0 = time.perf_counter()
+            run = run_gantry(controllers, duration=duration, physics=physics)
+            t1 = time.perf_counter()
+            write_recording(run, path, drive_limits=(DRIVE_LIMITS.lower, DRIVE_LIMITS.upper))
+            t2 = time.perf_counter()
+            runs.append(t1 - t0)
+            writes.append(t2 - t1)
+            ratios.append((t2 - t0) / (t1 - t0))
+        size = path.stat().st_size
+    return {
+        "run_s": float(np.median(runs)),
+        "recording_write_s": float(np.median(writes)),
+        "recording_overhead_ratio": float(np.median(ratios)),
+        "recording_bytes": size,
+    }

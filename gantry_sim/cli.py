@@ -269,7 +269,7 @@ def _run(args: argparse.Namespace) -> int:
         f"{args.scenario}: {run.time.size * 0.01:.2f} s simulated in {wall:.2f} s; parts "
         f"arrived {c.arrived}, picked {c.picked}, placed {c.placed}, missed {c.missed}"
         + (f"; summary in {out}" if out else "")
-        + (f"; recording in {args.rrd}" if args.rrd else "")
+        + (f"; recording in {recorded}" if recorded else "")
     )
     return code
 

@@ -70,7 +70,8 @@ def write_recording(
 ) -> Path:
     """Write ``run`` to the ``.rrd`` file ``path`` (buffered columns, then flushed).
 
-    Raises OSError (or rerun's error) when the file cannot be written, e.g. a full disk.
+    The file is read back before returning. Raises OSError (or rerun's error) when it cannot
+    be written or does not read back, e.g. on a full disk.
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -110,4 +111,18 @@ def write_recording(
         rec.log(EVENTS, rr.TextLog(note, level="WARN"), static=True)
     rec.flush()
     rec.disconnect()
+    _verify(path)
     return path
+
+
+def _verify(path: Path) -> None:
+    """Read the file back: a full disk can leave a short file without any error on writing."""
+    import rerun.chunk
+
+    try:
+        reader = rerun.chunk.RrdReader(str(path))
+        ok = any(s.application_id == APPLICATION_ID for s in reader.recordings())
+    except (RuntimeError, OSError) as exc:
+        raise OSError(f"{path} does not read back as a recording: {exc}") from exc
+    if not ok:
+        raise OSError(f"{path} holds no {APPLICATION_ID} recording after writing")

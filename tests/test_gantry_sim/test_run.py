@@ -196,3 +196,16 @@ def test_controller_option_swaps_only_that_axis(tmp_path):
 def test_bad_controller_option_is_refused(capsys, option, needle):
     assert main(["run", "pick-and-place", "--controller", option]) == 2
     assert needle in capsys.readouterr().err
+
+
+@pytest.mark.skipif(not __import__("os").path.exists("/dev/full"), reason="needs /dev/full")
+def test_a_full_disk_stops_with_a_message_and_keeps_the_summary(tmp_path, capsys):
+    code = main(
+        ["run", "pick-and-place", "--cycles", "1", "--out", str(tmp_path), "--rrd", "/dev/full"]
+    )
+    captured = capsys.readouterr()
+    assert code == 1
+    assert "cannot write the recording /dev/full" in captured.err
+    assert "No space left on device" in captured.err
+    assert "recording in" not in captured.out
+    assert json.loads((tmp_path / "summary.json").read_text())["complete"]
