@@ -213,7 +213,7 @@ def _run(args: argparse.Namespace) -> int:
         width = 30
         filled = width * done // total
         print(
-            f"\r[{'#' * filled}{'.' * (width - filled)}] {done // 200}/{total // 200} cycles",
+            f"\r[{'#' * filled}{'.' * (width - filled)}] {done}/{total} samples",
             end="",
             file=sys.stderr,
             flush=True,
@@ -249,11 +249,12 @@ def _run(args: argparse.Namespace) -> int:
         print(f"gantry-sim run: cannot write the summary: {exc}", file=sys.stderr)
         code = code or 1
         out = None
+    recorded = None
     if args.rrd:
         from .recording import write_recording
 
         try:
-            write_recording(
+            recorded = write_recording(
                 run,
                 args.rrd,
                 drive_limits=(DRIVE_LIMITS.lower, DRIVE_LIMITS.upper),
@@ -266,7 +267,8 @@ def _run(args: argparse.Namespace) -> int:
         print(f"gantry-sim run: {stopped}", file=sys.stderr)
     c = run.counts
     print(
-        f"{args.scenario}: {run.time.size * 0.01:.2f} s simulated in {wall:.2f} s; parts "
+        f"{args.scenario}: {run.time.size * run.task.control_dt:.2f} s simulated in {wall:.2f} s; "
+        f"parts "
         f"arrived {c.arrived}, picked {c.picked}, placed {c.placed}, missed {c.missed}"
         + (f"; summary in {out}" if out else "")
         + (f"; recording in {recorded}" if recorded else "")
