@@ -55,6 +55,7 @@ class GantryRun:
     events: list[TaskEvent]
     counts: TaskCounts
     task: TaskSpec
+    scene: dict  # "bodies": names, "position": (K, n, 3), "quaternion": (K, n, 4) w-first
 
 
 class GantryRunError(RuntimeError):
@@ -125,6 +126,7 @@ def run_gantry(
         for j, a in enumerate(AXES)
     ]
     position, set_drive = ph.position, ph.set_drive
+    poses = []
     try:
         for k in range(steps):
             t = k * task.control_dt
@@ -152,6 +154,7 @@ def run_gantry(
                         d,
                     )
                 )
+            poses.append(ph.scene_pose())
             done = k + 1
             ph.step(substeps)
             runner.update(k + 1)
@@ -169,6 +172,12 @@ def run_gantry(
         events=list(runner.events),
         counts=runner.counts,
         task=task,
+        scene={
+            "bodies": ph.scene_bodies(),
+            "geometry": ph.scene_geometry(),
+            "position": np.array([p for p, _ in poses[:done]]).reshape(done, -1, 3),
+            "quaternion": np.array([q for _, q in poses[:done]]).reshape(done, -1, 4),
+        },
     )
     if fault is not None:
         raise GantryRunError(fault, run)

@@ -73,6 +73,9 @@ class GantryPhysics:
         self._arrival_site = name(m, obj.mjOBJ_SITE, "part_arrival")
         self._bin_site = name(m, obj.mjOBJ_SITE, "bin_center")
         self._home = name(m, obj.mjOBJ_KEY, "home")
+        self._scene_ids = sorted(
+            {int(b) for b in m.geom_bodyid if b != 0 and m.body_mocapid[b] < 0}
+        )
         self._warning_stats = [self.data.warning[getattr(mujoco.mjtWarning, w)] for w in _WARNINGS]
         self.reset()
 
@@ -163,6 +166,47 @@ class GantryPhysics:
 
     def sensor_index(self, axis: str) -> int:
         return self._sensor[axis]
+
+    # -- scene, for recordings ------------------------------------------------------------
+    def scene_geometry(self) -> list[dict]:
+        """Every box and cylinder geom: its body, name, kind, size, local pose and colour.
+
+        Sizes as MuJoCo gives them (half sizes; cylinder radius and half length); quaternions
+        (w, x, y, z).
+        """
+        m = self.model
+        obj = mujoco.mjtObj
+        kinds = {
+            int(mujoco.mjtGeom.mjGEOM_BOX): "box",
+            int(mujoco.mjtGeom.mjGEOM_CYLINDER): "cylinder",
+        }
+        out = []
+        for g in range(m.ngeom):
+            kind = kinds.get(int(m.geom_type[g]))
+            if kind is None:
+                continue
+            body = int(m.geom_bodyid[g])
+            out.append(
+                {
+                    "body": mujoco.mj_id2name(m, obj.mjOBJ_BODY, body) or "world",
+                    "name": mujoco.mj_id2name(m, obj.mjOBJ_GEOM, g) or f"geom_{g}",
+                    "kind": kind,
+                    "size": m.geom_size[g].copy(),
+                    "pos": m.geom_pos[g].copy(),
+                    "quat": m.geom_quat[g].copy(),
+                    "rgba": m.geom_rgba[g].copy(),
+                }
+            )
+        return out
+
+    def scene_bodies(self) -> list[str]:
+        """Names of the moving bodies that carry geometry, in the order of :meth:`scene_pose`."""
+        return [mujoco.mj_id2name(self.model, mujoco.mjtObj.mjOBJ_BODY, b) for b in self._scene_ids]
+
+    def scene_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """World positions (n, 3) and quaternions (n, 4; w, x, y, z) of :meth:`scene_bodies`."""
+        ids = self._scene_ids
+        return self.data.xpos[ids].copy(), self.data.xquat[ids].copy()
 
     # -- gripper and parts --------------------------------------------------------------
     def gripper_position(self) -> np.ndarray:

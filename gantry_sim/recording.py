@@ -30,6 +30,7 @@ SERIES = {
     "disturbance_estimate": "disturbance_estimate",
 }
 RMS_BY_CYCLE = "rms_error_by_cycle"
+SCENE = "scene"
 LIMITS = ("input/limit_lower", "input/limit_upper")
 
 
@@ -56,13 +57,66 @@ def _blueprint() -> rrb.Blueprint:
             )
         )
     return rrb.Blueprint(
-        rrb.Vertical(
-            rrb.Horizontal(*columns),
-            rrb.TextLogView(origin=EVENTS, name="task events"),
-            row_shares=[5, 1],
+        rrb.Tabs(
+            rrb.Vertical(
+                rrb.Horizontal(*columns),
+                rrb.TextLogView(origin=EVENTS, name="task events"),
+                row_shares=[5, 1],
+                name="axes",
+            ),
+            rrb.Spatial3DView(origin=SCENE, name="gantry"),
         ),
         collapse_panels=True,
     )
+
+
+def _xyzw(quat_wxyz) -> np.ndarray:
+    return np.asarray(quat_wxyz)[..., [1, 2, 3, 0]]
+
+
+def _colors(geoms) -> list:
+    return [(np.asarray(g["rgba"]) * 255).astype(np.uint8) for g in geoms]
+
+
+def _log_scene(rec: rr.RecordingStream, run: GantryRun, time: rr.TimeColumn) -> None:
+    """The MJCF's boxes and cylinders, and each body's pose over time (MuJoCo world frame)."""
+    scene = run.scene
+    by_body: dict[str, list[dict]] = {}
+    for g in scene["geometry"]:
+        by_body.setdefault(g["body"], []).append(g)
+    for body, geoms in by_body.items():
+        path = f"{SCENE}/{body}"
+        boxes = [g for g in geoms if g["kind"] == "box"]
+        cylinders = [g for g in geoms if g["kind"] == "cylinder"]
+        if boxes:
+            shapes = rr.Boxes3D(
+                half_sizes=[g["size"] for g in boxes],
+                centers=[g["pos"] for g in boxes],
+                quaternions=[_xyzw(g["quat"]) for g in boxes],
+                colors=_colors(boxes),
+                fill_mode="solid",
+            )
+            rec.log(f"{path}/boxes", shapes, static=True)
+        if cylinders:
+            shapes = rr.Cylinders3D(
+                lengths=[2 * g["size"][1] for g in cylinders],
+                radii=[g["size"][0] for g in cylinders],
+                centers=[g["pos"] for g in cylinders],
+                quaternions=[_xyzw(g["quat"]) for g in cylinders],
+                colors=_colors(cylinders),
+                fill_mode="solid",
+            )
+            rec.log(f"{path}/cylinders", shapes, static=True)
+    if not scene["position"].size:
+        return
+    for i, body in enumerate(scene["bodies"]):
+        rec.send_columns(
+            f"{SCENE}/{body}",
+            indexes=[time],
+            columns=rr.Transform3D.columns(
+                translation=scene["position"][:, i], quaternion=_xyzw(scene["quaternion"][:, i])
+            ),
+        )
 
 
 def write_recording(
@@ -80,6 +134,8 @@ def write_recording(
     rec.send_blueprint(_blueprint())
     time = rr.TimeColumn(TIMELINE, duration=run.time)
     n = run.time.size
+    rec.log(SCENE, rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+    _log_scene(rec, run, time)
     for a in AXES:
         series = run.axes[a]
         for field, name in SERIES.items():

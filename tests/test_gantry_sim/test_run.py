@@ -209,3 +209,20 @@ def test_a_full_disk_stops_with_a_message_and_keeps_the_summary(tmp_path, capsys
     assert "No space left on device" in captured.err
     assert "recording in" not in captured.out
     assert json.loads((tmp_path / "summary.json").read_text())["complete"]
+
+
+def test_recording_has_the_3d_scene_in_motion(recorded):
+    run = run_gantry(default_controllers(), cycles=3, seed=7)
+    reader = rc.RrdReader(str(recorded / "a.rrd"))
+    translations, shapes = {}, set()
+    for chunk in reader.stream().to_chunks():
+        batch = chunk.to_record_batch()
+        path = chunk.entity_path.lstrip("/")
+        if "Transform3D:translation" in batch.schema.names:
+            translations[path] = np.array(batch.column("Transform3D:translation").to_pylist())
+        if any(n.startswith(("Boxes3D:", "Cylinders3D:")) for n in batch.schema.names):
+            shapes.add(path)
+    for i, body in enumerate(run.scene["bodies"]):
+        got = translations[f"scene/{body}"].reshape(-1, 3)
+        np.testing.assert_allclose(got, run.scene["position"][:, i], rtol=0, atol=1e-6)
+    assert {"scene/world/boxes", "scene/z_carriage/cylinders", "scene/part_0/boxes"} <= shapes
