@@ -117,6 +117,14 @@ class Controller(ABC):
         """Signals of the last step."""
 
     @abstractmethod
+    def track(self, measurement: float, reference: float, applied: float) -> None:
+        """Advance one sample while another controller drives the actuator with ``applied``.
+
+        The controller's memory (past inputs, observer, integrators) then holds the loop's
+        actual history, so that switching to it later is bumpless.
+        """
+
+    @abstractmethod
     def snapshot(self) -> Snapshot:
         """A copy of the full internal state."""
 
@@ -175,6 +183,13 @@ class LinearController(Controller):
         held = last.applied
         self._internals = out = self._kernel(self._s, last.predicted_error, held, held, True)
         return out[2]
+
+    def track(self, measurement: float, reference: float, applied: float) -> None:
+        e = measurement - reference
+        if not math.isfinite(e):
+            e = self._internals.predicted_error
+        # Pinning the limits to the applied command drives the memory with what was applied.
+        self._internals = self._kernel(self._s, e, applied, applied, False)
 
     @property
     def internals(self) -> Internals:

@@ -77,17 +77,26 @@ class PlugInRepetitiveController(Controller):
         self._internals = Internals(0.0, held, held, held, 0.0, False, False, 0.0)
 
     def step(self, measurement: float, reference: float) -> float:
+        return self._advance(measurement, reference, None)
+
+    def track(self, measurement: float, reference: float, applied: float) -> None:
+        self._advance(measurement, reference, applied)
+
+    def _advance(self, measurement: float, reference: float, applied: float | None) -> float:
         e = measurement - reference
         fault = not math.isfinite(e)
         if fault:
-            if self.on_nonfinite == "raise":
+            if self.on_nonfinite == "raise" and applied is None:
                 raise NonFiniteMeasurementError(
                     f"non-finite input to the controller: measurement = {float(measurement)}, "
                     f"reference = {float(reference)}; the controller state is unchanged"
                 )
             e = self._internals.error
         self._e.append(e)
-        self.inner.step(e, 0.0)
+        if applied is None:
+            self.inner.step(e, 0.0)
+        else:
+            self.inner.track(e, 0.0, applied - self._last_v())
         u_fb = self.inner.internals.command  # the inner feedback, unsaturated
         N, m, h, kr = self.period, self.lead, self._half, self.gain
         V, E = self._v, self._e
@@ -97,10 +106,21 @@ class PlugInRepetitiveController(Controller):
             back = N - i + h
             v += qi * (V[-back] - kr * E[-1 - (back - m)])
         u = u_fb + v
-        ua = self._internals.applied if fault else self.limits.clip(u)
+        if applied is not None:
+            ua = applied
+        else:
+            ua = self._internals.applied if fault else self.limits.clip(u)
         V.append(ua - u_fb if ua != u else v)  # anti-windup: remember what was applied
         self._internals = Internals(e, u, ua, u, -v, ua != u, fault, e)
         return ua
+
+    def _last_v(self) -> float:
+        """The memory's output for the coming sample, for tracking the inner controller."""
+        N, m, h, kr = self.period, self.lead, self._half, self.gain
+        V, E = self._v, self._e
+        return sum(
+            qi * (V[-(N - i + h)] - kr * E[-1 - (N - i + h - m)]) for i, qi in enumerate(self.q)
+        )
 
     @property
     def internals(self) -> Internals:

@@ -169,7 +169,7 @@ def _run(args: argparse.Namespace) -> int:
 
     from .axes import AXES, DRIVE_LIMITS
     from .kinds import KINDS, build_controller
-    from .loop import GantryRunError, run_gantry
+    from .loop import GantryRunError, Switch, run_gantry
     from .report import write_json
 
     if args.scenario not in SCENARIOS:
@@ -200,6 +200,22 @@ def _run(args: argparse.Namespace) -> int:
             )
             return EXIT_BAD_INPUT
         kinds[axis] = kind
+    planned = []
+    for item in args.switch:
+        head, _, when = item.partition("@")
+        axis, _, kind = head.partition("=")
+        try:
+            at = float(when)
+        except ValueError:
+            at = float("nan")
+        if axis not in AXES or kind not in KINDS or not at >= 0:
+            print(
+                f"gantry-sim run: --switch {item!r} must be AXIS=KIND@SECONDS with AXIS one of "
+                f"{', '.join(AXES)}, KIND one of {', '.join(KINDS)}, SECONDS >= 0",
+                file=sys.stderr,
+            )
+            return EXIT_BAD_INPUT
+        planned.append((axis, kind, at))
     received: list[str] = []
 
     def on_signal(signum, frame):
@@ -223,9 +239,17 @@ def _run(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     try:
         controllers = {a: build_controller(k, a) for a, k in kinds.items()}
+        switches = [
+            Switch(axis, at, build_controller(kind, axis), name=f"{kinds[axis]} -> {kind}")
+            for axis, kind, at in planned
+        ]
         try:
             run = run_gantry(
-                controllers, cycles=cycles, seed=args.seed, progress=progress if show else None
+                controllers,
+                cycles=cycles,
+                seed=args.seed,
+                progress=progress if show else None,
+                switches=switches,
             )
         except GantryRunError as exc:
             run, stopped = exc.partial, str(exc)
@@ -243,6 +267,10 @@ def _run(args: argparse.Namespace) -> int:
     code = _SIGNAL_EXIT.get(received[0], 1) if received else (1 if stopped else 0)
     summary = _summary(run, wall, stopped, args.seed)
     summary["controllers"] = kinds
+    summary["switches"] = [
+        {"axis": r.axis, "time_s": r.time, "change": r.name, "command_jump": r.command_jump}
+        for r in run.switches
+    ]
     try:
         out = write_json(summary, Path(args.out) / "summary.json")
     except OSError as exc:
@@ -298,6 +326,13 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="AXIS=KIND",
         help="controller of an axis (repeatable): nmss (default), nmss-paper, "
         "minimal, pid, plugin-rc",
+    )
+    p.add_argument(
+        "--switch",
+        action="append",
+        default=[],
+        metavar="AXIS=KIND@SECONDS",
+        help="hand an axis over to another controller during the run, bumpless (repeatable)",
     )
     p.set_defaults(func=_run)
 

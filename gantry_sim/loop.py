@@ -9,7 +9,7 @@ the actuator's ctrlrange.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -19,7 +19,7 @@ from controllers import Controller, ControllersError
 from .physics import AXES, GantryPhysics, PhysicsDivergence
 from .task import TaskCounts, TaskError, TaskEvent, TaskRunner, TaskSpec
 
-__all__ = ["AxisSeries", "GantryRun", "GantryRunError", "run_gantry"]
+__all__ = ["AxisSeries", "GantryRun", "GantryRunError", "Switch", "SwitchRecord", "run_gantry"]
 
 DEFAULT_NOISE_STD = 10e-6  # m: measurement noise per axis (10 micrometres)
 
@@ -55,7 +55,29 @@ class GantryRun:
     events: list[TaskEvent]
     counts: TaskCounts
     task: TaskSpec
+    switches: list[SwitchRecord]
     scene: dict  # "bodies": names, "position": (K, n, 3), "quaternion": (K, n, 4) w-first
+
+
+@dataclass(frozen=True)
+class Switch:
+    """At ``time`` (s), ``axis`` hands over to ``controller``. Until then the incoming
+    controller tracks the loop (its memory follows the applied command), so the handover is
+    bumpless; ``bumpless=False`` starts it cold instead, for comparison."""
+
+    axis: str
+    time: float
+    controller: Controller
+    name: str = ""
+    bumpless: bool = True
+
+
+@dataclass(frozen=True)
+class SwitchRecord:
+    axis: str
+    time: float
+    name: str
+    command_jump: float  # |u_act(k) - u_act(k-1)| at the switch, V
 
 
 class GantryRunError(RuntimeError):
@@ -80,6 +102,7 @@ def run_gantry(
     seed: int = 0,
     physics: GantryPhysics | None = None,
     progress: Callable[[int, int], None] | None = None,
+    switches: Sequence[Switch] = (),
 ) -> GantryRun:
     """Run the pick-and-place task for ``cycles`` cycles (or ``duration`` seconds).
 
@@ -120,9 +143,18 @@ def run_gantry(
     rows = {a: [] for a in AXES}
     done = 0
     fault = None
+    for sw in switches:
+        if sw.axis not in AXES:
+            raise ValueError(f"switch axis {sw.axis!r} is unknown; known: {', '.join(AXES)}")
+        if abs(sw.controller.dt - task.control_dt) > 1e-12:
+            raise ValueError(
+                f"the controller switched in on {sw.axis} is not designed for {task.control_dt} s"
+            )
+    pending = sorted(switches, key=lambda sw: sw.time)
+    records: list[SwitchRecord] = []
     # Per axis, in the loop's order: reference cycle, noise level, controller, disturbance.
     lanes = [
-        (j, a, refs[a], stds[a], controllers[a], disturbances.get(a), rows[a])
+        [j, a, refs[a], stds[a], controllers[a], disturbances.get(a), rows[a]]
         for j, a in enumerate(AXES)
     ]
     position, set_drive = ph.position, ph.set_drive
@@ -132,6 +164,11 @@ def run_gantry(
             t = k * task.control_dt
             phase = k % N
             noise_k = noise[k]
+            switched = []
+            while pending and t >= pending[0].time - 1e-12:
+                sw = pending.pop(0)
+                lanes[AXES.index(sw.axis)][4] = sw.controller
+                switched.append(sw)
             for j, a, ref, std, c, dist, out in lanes:
                 r = ref[phase]
                 true = position(a)
@@ -154,6 +191,15 @@ def run_gantry(
                         d,
                     )
                 )
+            for sw in switched:
+                out = rows[sw.axis]
+                jump = abs(out[-1][4] - out[-2][4]) if len(out) > 1 else abs(out[-1][4])
+                records.append(SwitchRecord(sw.axis, t, sw.name, jump))
+            for sw in pending:  # incoming controllers follow the loop until their turn
+                if sw.bumpless:
+                    lane = lanes[AXES.index(sw.axis)]
+                    last = lane[6][-1]
+                    sw.controller.track(last[1], last[0], last[4])
             poses.append(ph.scene_pose())
             done = k + 1
             ph.step(substeps)
@@ -172,6 +218,7 @@ def run_gantry(
         events=list(runner.events),
         counts=runner.counts,
         task=task,
+        switches=records,
         scene={
             "bodies": ph.scene_bodies(),
             "geometry": ph.scene_geometry(),

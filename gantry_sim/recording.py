@@ -159,10 +159,17 @@ def write_recording(
             rec.send_columns(
                 entity(a, RMS_BY_CYCLE), indexes=[ends], columns=rr.Scalars.columns(scalars=rms)
             )
-    if run.events:
-        times = rr.TimeColumn(TIMELINE, duration=[e.time for e in run.events])
-        texts = [f"part {e.part} {e.kind}" for e in run.events]
-        rec.send_columns(EVENTS, indexes=[times], columns=rr.TextLog.columns(text=texts))
+    entries = [(e.time, f"part {e.part} {e.kind}") for e in run.events]
+    entries += [
+        (s.time, f"axis {s.axis} controller switch {s.name}: command jump {s.command_jump:.4g} V")
+        for s in run.switches
+    ]
+    entries.sort(key=lambda item: item[0])
+    if entries:
+        times = rr.TimeColumn(TIMELINE, duration=[t for t, _ in entries])
+        rec.send_columns(
+            EVENTS, indexes=[times], columns=rr.TextLog.columns(text=[x for _, x in entries])
+        )
     if note:
         rec.log(EVENTS, rr.TextLog(note, level="WARN"), static=True)
     rec.flush()

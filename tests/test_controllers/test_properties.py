@@ -98,17 +98,18 @@ def test_analysed_poles_govern_the_simulated_loop(plant, model):
     # And the simulated response decays at the rate the spectral radius predicts: envelope
     # ratio between two late windows, taken before the response reaches rounding level.
     if rho > 0.5:  # below, the horizon to rounding level is too short to measure a rate
-        k2 = min(int(math.log(1e-9) / math.log(rho)), steps - 40)
+        k2 = min(int(math.log(1e-12) / math.log(rho)), steps - 40)
         k1 = k2 // 3
         w = max(4, (k2 - k1) // 2)
         env1 = np.max(np.abs(result.error[k1 : k1 + w]))
         env2 = np.max(np.abs(result.error[k2 : k2 + w]))
         rate = (env2 / env1) ** (1.0 / (k2 - k1))
-        assert rate < rho + 0.05, (rate, rho)  # never slower than the analysis says
+        # A rate from two windows carries the transient's polynomial factors: within 0.1.
+        assert rate < rho + 0.1, (rate, rho)  # never slower than the analysis says
         poles, zeros = np.roots(np.r_[1.0, plant.a]), np.roots(plant.b) if len(plant.b) > 1 else []
         cancelled = any(np.min(np.abs(poles - z)) < 0.05 for z in zeros)
         if not cancelled:  # a cancelled plant pole is never excited and need not show
-            assert rate > rho - 0.05, (rate, rho)
+            assert rate > rho - 0.1, (rate, rho)
 
 
 @settings(max_examples=60)

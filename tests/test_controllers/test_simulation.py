@@ -29,6 +29,9 @@ class Stepwise(Controller):
     def step(self, measurement, reference):
         return self.inner.step(measurement, reference)
 
+    def track(self, measurement, reference, applied):
+        self.inner.track(measurement, reference, applied)
+
     @property
     def internals(self):
         return self.inner.internals
