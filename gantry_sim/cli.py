@@ -127,7 +127,6 @@ def _identify(args: argparse.Namespace) -> int:
     return 0
 
 
-SCENARIOS = {"pick-and-place": {"cycles": 30}}
 _SIGNAL_EXIT = {"SIGINT": 130, "SIGTERM": 143}
 
 
@@ -171,18 +170,19 @@ def _run(args: argparse.Namespace) -> int:
     from .kinds import KINDS, build_controller
     from .loop import GantryRunError, Switch, run_gantry
     from .report import write_json
+    from .scenario import ScenarioError, load_scenario
 
-    if args.scenario not in SCENARIOS:
-        print(
-            f"gantry-sim run: unknown scenario {args.scenario!r}; known: {', '.join(SCENARIOS)}",
-            file=sys.stderr,
-        )
+    try:
+        scenario = load_scenario(args.scenario)
+    except ScenarioError as exc:
+        print(f"gantry-sim run: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    cycles = args.cycles if args.cycles is not None else SCENARIOS[args.scenario]["cycles"]
-    if cycles < 1:
+    cycles = args.cycles if args.cycles is not None else scenario.cycles
+    if cycles is not None and cycles < 1:
         print(f"gantry-sim run: --cycles must be at least 1; got {cycles}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    kinds = dict.fromkeys(AXES, "nmss")
+    seed = args.seed if args.seed is not None else scenario.seed
+    kinds = dict(scenario.controllers)
     for item in args.controller:
         axis, _, kind = item.partition("=")
         if axis not in AXES or not kind:
@@ -200,7 +200,7 @@ def _run(args: argparse.Namespace) -> int:
             )
             return EXIT_BAD_INPUT
         kinds[axis] = kind
-    planned = []
+    planned = list(scenario.switches)
     for item in args.switch:
         head, _, when = item.partition("@")
         axis, _, kind = head.partition("=")
@@ -215,7 +215,7 @@ def _run(args: argparse.Namespace) -> int:
                 file=sys.stderr,
             )
             return EXIT_BAD_INPUT
-        planned.append((axis, kind, at))
+        planned.append((axis, at, kind))
     received: list[str] = []
 
     def on_signal(signum, frame):
@@ -238,16 +238,27 @@ def _run(args: argparse.Namespace) -> int:
     stopped = None
     t0 = time.perf_counter()
     try:
-        controllers = {a: build_controller(k, a) for a, k in kinds.items()}
+
+        def make(kind, axis):
+            options = {}
+            if axis in scenario.harmonics and kind in ("nmss", "nmss-paper", "minimal"):
+                options["harmonics"] = scenario.harmonics[axis]
+            return build_controller(kind, axis, **options)
+
+        controllers = {a: make(k, a) for a, k in kinds.items()}
         switches = [
-            Switch(axis, at, build_controller(kind, axis), name=f"{kinds[axis]} -> {kind}")
-            for axis, kind, at in planned
+            Switch(axis, at, make(kind, axis), name=f"{kinds[axis]} -> {kind}")
+            for axis, at, kind in planned
         ]
         try:
             run = run_gantry(
                 controllers,
                 cycles=cycles,
-                seed=args.seed,
+                duration=None if cycles is not None else scenario.duration_s,
+                task=scenario.task,
+                noise_std=scenario.noise_std,
+                disturbances=scenario.disturbances,
+                seed=seed,
                 progress=progress if show else None,
                 switches=switches,
             )
@@ -265,7 +276,8 @@ def _run(args: argparse.Namespace) -> int:
     if show:
         print(file=sys.stderr)
     code = _SIGNAL_EXIT.get(received[0], 1) if received else (1 if stopped else 0)
-    summary = _summary(run, wall, stopped, args.seed)
+    summary = _summary(run, wall, stopped, seed)
+    summary["scenario"] = scenario.name
     summary["controllers"] = kinds
     summary["switches"] = [
         {"axis": r.axis, "time_s": r.time, "change": r.name, "command_jump": r.command_jump}
@@ -306,6 +318,7 @@ def _run(args: argparse.Namespace) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     from .model_file import BUILTIN_MODELS
+    from .scenario import BUILTIN_SCENARIOS
 
     parser = argparse.ArgumentParser(
         prog="gantry-sim",
@@ -314,10 +327,13 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("run", help="a headless gantry run, with an optional rerun recording")
-    p.add_argument("scenario", help="built-in scenario: " + ", ".join(SCENARIOS))
+    p.add_argument(
+        "scenario",
+        help="scenario file (TOML) or built-in scenario: " + ", ".join(BUILTIN_SCENARIOS),
+    )
     p.add_argument("--out", default="runs/latest", help="output directory (summary.json)")
     p.add_argument("--rrd", help="write a rerun recording to this file")
-    p.add_argument("--seed", type=int, default=0, help="seed of the sensor noise (default 0)")
+    p.add_argument("--seed", type=int, help="seed of the sensor noise (default: the scenario's)")
     p.add_argument("--cycles", type=int, help="number of 2 s cycles (default: the scenario's)")
     p.add_argument(
         "--controller",

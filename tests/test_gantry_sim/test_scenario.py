@@ -1,0 +1,86 @@
+"""Scenario files: built-ins, validation, and the disturbance-rejection scenario."""
+
+import json
+
+import numpy as np
+import pytest
+
+from gantry_sim.cli import main
+from gantry_sim.scenario import BUILTIN_SCENARIOS, ScenarioError, load_scenario
+
+
+def test_builtin_scenarios_load():
+    assert {"pick-and-place", "disturbance-rejection"} <= set(BUILTIN_SCENARIOS)
+    for name in BUILTIN_SCENARIOS:
+        scenario = load_scenario(name)
+        assert scenario.name == name and scenario.description
+
+
+def test_disturbances_are_the_described_signals():
+    d = load_scenario("disturbance-rejection").disturbances
+    assert d["x"](9.99) == 0.0 and d["x"](10.0) == 0.5
+    assert d["y"](20.5) == 0.3 and d["y"](21.5) == -0.3
+    assert d["z"](0.25) == pytest.approx(0.2 * np.sin(np.pi / 4) + 0.1 * np.sin(3 * np.pi / 4))
+
+
+GOOD = """
+[scenario]
+description = "test"
+cycles = 2
+[axes.x]
+controller = "nmss"
+"""
+
+
+@pytest.mark.parametrize(
+    "text,needle",
+    [
+        (GOOD + "[extra]\n", "unknown key extra; known: axes, noise, scenario, switch, task"),
+        (GOOD.replace("cycles = 2", "cycles = 2\nspeed = 3"), "unknown key scenario.speed"),
+        (GOOD.replace('"nmss"', '"lqg"'), "axes.x.controller 'lqg' is unknown; known: nmss"),
+        (GOOD.replace("cycles = 2", "cycles = 0"), "scenario.cycles must be positive"),
+        (GOOD.replace("cycles = 2", "cycles = 2.5"), "scenario.cycles must be a whole number"),
+        (GOOD + "[axes.w]\n", "unknown key axes.w"),
+        (GOOD + 'disturbance = { kind = "ramp" }\n', "kind must be one of step, square, sines"),
+        (GOOD + 'disturbance = { kind = "step", amp = 1 }\n', "unknown key axes.x.disturbance.amp"),
+        (GOOD + "[task]\ncycle_period = 2.005\n", "whole number (>= 4) of control periods"),
+        (
+            GOOD + '[[switch]]\naxis = "x"\nat_s = -1\ncontroller = "pid"\n',
+            "switch[0].at_s must be >= 0",
+        ),
+        ("[scenario\n", "cannot be read as TOML"),
+    ],
+)
+def test_bad_scenarios_name_the_file_and_the_key(tmp_path, text, needle):
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(path)
+    assert str(path) in str(info.value) and needle in str(info.value)
+
+
+def test_unknown_scenario_name_lists_the_builtins():
+    with pytest.raises(ScenarioError, match="built-in: disturbance-rejection, pick-and-place"):
+        load_scenario("pick-n-place")
+
+
+def test_a_scenario_file_runs_with_its_switch(tmp_path):
+    path = tmp_path / "mine.toml"
+    path.write_text(GOOD + '[[switch]]\naxis = "x"\nat_s = 3.0\ncontroller = "pid"\n')
+    assert main(["run", str(path), "--out", str(tmp_path / "out")]) == 0
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert summary["scenario"] == "mine" and summary["sim_time_s"] == pytest.approx(4.0)
+    assert summary["switches"][0]["change"] == "nmss -> pid"
+
+
+@pytest.mark.slow
+def test_disturbance_rejection_recovers_on_every_axis(tmp_path):
+    assert main(["run", "disturbance-rejection", "--out", str(tmp_path)]) == 0
+    axes = json.loads((tmp_path / "summary.json").read_text())["axes"]
+    x = np.array(axes["x"]["rms_error_by_cycle"])
+    assert x[5] > 1e-3 and np.all(x[8:] < 20e-6)  # the step at 10 s, rejected in 3 cycles
+    z = np.array(axes["z"]["rms_error_by_cycle"])
+    assert np.all(z[4:] < 25e-6)  # harmonics 1 and 3, in the internal model
+    y = np.array(axes["y"]["rms_error_by_cycle"])
+    # The square wave from 20 s: its harmonics above the model's tenth remain (about 0.17 mm).
+    assert y[10] > 4 * y[13] and np.all(y[13:] < 250e-6)
