@@ -170,13 +170,15 @@ def _run(args: argparse.Namespace) -> int:
     from .kinds import KINDS, build_controller
     from .loop import GantryRunError, Switch, run_gantry
     from .report import write_json
-    from .scenario import ScenarioError, load_scenario
+    from .scenario import LoopScenario, ScenarioError, load_scenario
 
     try:
         scenario = load_scenario(args.scenario)
     except ScenarioError as exc:
         print(f"gantry-sim run: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    if isinstance(scenario, LoopScenario):
+        return _run_loop(args, scenario)
     cycles = args.cycles if args.cycles is not None else scenario.cycles
     if cycles is not None and cycles < 1:
         print(f"gantry-sim run: --cycles must be at least 1; got {cycles}", file=sys.stderr)
@@ -312,6 +314,134 @@ def _run(args: argparse.Namespace) -> int:
         f"arrived {c.arrived}, picked {c.picked}, placed {c.placed}, missed {c.missed}"
         + (f"; summary in {out}" if out else "")
         + (f"; recording in {recorded}" if recorded else "")
+    )
+    return code
+
+
+def _run_loop(args: argparse.Namespace, scenario) -> int:
+    """A transfer-function scenario: simulate_loop, summary, optional recording."""
+    import time
+
+    import numpy as np
+
+    from controllers import (
+        ControllersError,
+        Limits,
+        SimulationError,
+        minimal_controller,
+        nmss_controller,
+        simulate_loop,
+    )
+
+    from .report import write_json
+    from .scenario import TF_KINDS
+
+    kind = scenario.kind
+    for item in args.controller:
+        axis, _, k = item.partition("=")
+        if axis != scenario.axis or k not in TF_KINDS:
+            print(
+                f"gantry-sim run: --controller {item!r} must be {scenario.axis}=KIND with KIND "
+                f"one of {', '.join(TF_KINDS)} for this scenario",
+                file=sys.stderr,
+            )
+            return EXIT_BAD_INPUT
+        kind = k
+    if args.switch or args.cycles is not None:
+        print("gantry-sim run: --switch and --cycles apply to gantry scenarios", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    seed = args.seed if args.seed is not None else scenario.seed
+    limits = Limits(*scenario.limits)
+    try:
+        if kind == "minimal":
+            controller = minimal_controller(
+                scenario.plant, scenario.internal_model, weights=scenario.weights, limits=limits
+            )
+        else:
+            controller = nmss_controller(
+                scenario.plant,
+                scenario.internal_model,
+                weights=scenario.weights,
+                limits=limits,
+                variant="paper" if kind == "nmss-paper" else "exact",
+            )
+    except ControllersError as exc:
+        print(f"gantry-sim run: {scenario.name}: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    n = scenario.steps
+    reference = scenario.reference
+    if isinstance(reference, np.ndarray):
+        reference = np.resize(reference, n)
+    dist = scenario.disturbance
+    disturbance = 0.0 if dist is None else [dist(k * scenario.plant.dt) for k in range(n)]
+    t0 = time.perf_counter()
+    stopped = None
+    try:
+        result = simulate_loop(
+            scenario.plant,
+            controller,
+            steps=n,
+            reference=reference,
+            disturbance=disturbance,
+            noise_std=scenario.noise_std,
+            seed=seed,
+        )
+    except SimulationError as exc:
+        result, stopped = exc.partial, str(exc)
+    wall = time.perf_counter() - t0
+    e = result.error
+    cycle = scenario.cycle_samples
+    by_cycle = (
+        np.sqrt(np.mean(e[: e.size // cycle * cycle].reshape(-1, cycle) ** 2, axis=1))
+        if cycle
+        else np.array([])
+    )
+    sim = float(e.size * scenario.plant.dt)
+    summary = {
+        "scenario": scenario.name,
+        "axes": {
+            scenario.axis: {
+                "rms_error": float(np.sqrt(np.mean(e**2))),
+                "rms_error_by_cycle": by_cycle.tolist(),
+                "max_abs_error": float(np.max(np.abs(e))),
+                "max_abs_command": float(np.max(np.abs(result.command))),
+                "saturated_fraction": float(np.mean(result.saturated)),
+            }
+        },
+        "task": None,
+        "controllers": {scenario.axis: kind},
+        "spectral_radius": controller.analysis.spectral_radius,
+        "sim_time_s": sim,
+        "wall_time_s": wall,
+        "realtime_factor": sim / wall if wall > 0 else None,
+        "seed": seed,
+        "complete": stopped is None,
+        "stopped": stopped,
+    }
+    code = 1 if stopped else 0
+    out = write_json(summary, Path(args.out) / "summary.json")
+    recorded = None
+    if args.rrd:
+        from .recording import write_loop_recording
+
+        try:
+            recorded = write_loop_recording(
+                result,
+                args.rrd,
+                axis=scenario.axis,
+                dt=scenario.plant.dt,
+                limits=scenario.limits,
+                samples_per_cycle=cycle,
+                note=stopped or "",
+            )
+        except Exception as exc:  # rerun reports a full disk as its own error type
+            print(f"gantry-sim run: cannot write the recording {args.rrd}: {exc}", file=sys.stderr)
+            code = code or 1
+    if stopped:
+        print(f"gantry-sim run: {stopped}", file=sys.stderr)
+    print(
+        f"{scenario.name}: {n} samples, RMS error {summary['axes'][scenario.axis]['rms_error']:.4g}"
+        f"; summary in {out}" + (f"; recording in {recorded}" if recorded else "")
     )
     return code
 

@@ -16,7 +16,7 @@ import rerun.blueprint as rrb
 from .loop import GantryRun
 from .physics import AXES
 
-__all__ = ["APPLICATION_ID", "entity", "write_recording"]
+__all__ = ["APPLICATION_ID", "entity", "write_loop_recording", "write_recording"]
 
 APPLICATION_ID = "gantry-sim"
 TIMELINE = "time"
@@ -39,9 +39,9 @@ def entity(axis: str, name: str) -> str:
     return f"axes/{axis}/{name}"
 
 
-def _blueprint() -> rrb.Blueprint:
+def _blueprint(axes=AXES, *, with_scene: bool = True) -> rrb.Blueprint:
     columns = []
-    for a in AXES:
+    for a in axes:
         columns.append(
             rrb.Vertical(
                 rrb.TimeSeriesView(
@@ -56,18 +56,15 @@ def _blueprint() -> rrb.Blueprint:
                 name=f"axis {a}",
             )
         )
-    return rrb.Blueprint(
-        rrb.Tabs(
-            rrb.Vertical(
-                rrb.Horizontal(*columns),
-                rrb.TextLogView(origin=EVENTS, name="task events"),
-                row_shares=[5, 1],
-                name="axes",
-            ),
-            rrb.Spatial3DView(origin=SCENE, name="gantry"),
-        ),
-        collapse_panels=True,
+    panels = rrb.Vertical(
+        rrb.Horizontal(*columns),
+        rrb.TextLogView(origin=EVENTS, name="task events"),
+        row_shares=[5, 1],
+        name="axes",
     )
+    if with_scene:
+        panels = rrb.Tabs(panels, rrb.Spatial3DView(origin=SCENE, name="gantry"))
+    return rrb.Blueprint(panels, collapse_panels=True)
 
 
 def _xyzw(quat_wxyz) -> np.ndarray:
@@ -122,51 +119,98 @@ def _log_scene(rec: rr.RecordingStream, run: GantryRun, time: rr.TimeColumn) -> 
 def write_recording(
     run: GantryRun, path: str | Path, *, drive_limits: tuple[float, float], note: str = ""
 ) -> Path:
-    """Write ``run`` to the ``.rrd`` file ``path`` (buffered columns, then flushed).
+    """Write a gantry run to the ``.rrd`` file ``path`` (buffered columns, then flushed).
 
     The file is read back before returning. Raises OSError (or rerun's error) when it cannot
     be written or does not read back, e.g. on a full disk.
     """
+    entries = [(e.time, f"part {e.part} {e.kind}") for e in run.events]
+    entries += [
+        (s.time, f"axis {s.axis} controller switch {s.name}: command jump {s.command_jump:.4g} V")
+        for s in run.switches
+    ]
+    return _write(
+        path,
+        run.time,
+        run.axes,
+        samples_per_cycle=run.task.samples_per_cycle,
+        limits=drive_limits,
+        entries=entries,
+        note=note,
+        scene=run,
+    )
+
+
+def write_loop_recording(
+    result,
+    path: str | Path,
+    *,
+    axis: str,
+    dt: float,
+    limits: tuple[float, float],
+    samples_per_cycle: int | None = None,
+    note: str = "",
+) -> Path:
+    """Write a transfer-function loop (:class:`controllers.LoopResult`) as one axis ``axis``."""
+    time = np.arange(result.output.size) * dt
+    return _write(
+        path,
+        time,
+        {axis: result},
+        samples_per_cycle=samples_per_cycle,
+        limits=limits,
+        entries=[],
+        note=note,
+        scene=None,
+        axes=(axis,),
+    )
+
+
+def _rms_by_cycle(error: np.ndarray, n: int) -> np.ndarray:
+    k = error.size // n
+    return np.sqrt(np.mean(error[: k * n].reshape(k, n) ** 2, axis=1)) if k else np.array([])
+
+
+def _write(
+    path, t, series_by_axis, *, samples_per_cycle, limits, entries, note, scene, axes=AXES
+) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     rec = rr.RecordingStream(APPLICATION_ID)
     rec.save(str(path))
-    rec.send_blueprint(_blueprint())
-    time = rr.TimeColumn(TIMELINE, duration=run.time)
-    n = run.time.size
-    rec.log(SCENE, rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-    _log_scene(rec, run, time)
-    for a in AXES:
-        series = run.axes[a]
+    rec.send_blueprint(_blueprint(axes, with_scene=scene is not None))
+    time = rr.TimeColumn(TIMELINE, duration=t)
+    n = t.size
+    if scene is not None:
+        rec.log(SCENE, rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        _log_scene(rec, scene, time)
+    dt = float(t[1] - t[0]) if n > 1 else 0.0
+    for a, series in series_by_axis.items():
         for field, name in SERIES.items():
             rec.send_columns(
                 entity(a, name),
                 indexes=[time],
                 columns=rr.Scalars.columns(scalars=getattr(series, field)),
             )
-        for limit, name in zip(drive_limits, LIMITS, strict=True):
-            rec.send_columns(
-                entity(a, name),
-                indexes=[time],
-                columns=rr.Scalars.columns(scalars=np.full(n, limit)),
-            )
-        N = run.task.samples_per_cycle
-        rms = series.rms_by_cycle(N)
-        if rms.size:
-            ends = rr.TimeColumn(
-                TIMELINE, duration=(np.arange(rms.size) + 1) * run.task.cycle_period
-            )
-            rec.send_columns(
-                entity(a, RMS_BY_CYCLE), indexes=[ends], columns=rr.Scalars.columns(scalars=rms)
-            )
-    entries = [(e.time, f"part {e.part} {e.kind}") for e in run.events]
-    entries += [
-        (s.time, f"axis {s.axis} controller switch {s.name}: command jump {s.command_jump:.4g} V")
-        for s in run.switches
-    ]
-    entries.sort(key=lambda item: item[0])
+        for limit, name in zip(limits, LIMITS, strict=True):
+            if np.isfinite(limit):
+                rec.send_columns(
+                    entity(a, name),
+                    indexes=[time],
+                    columns=rr.Scalars.columns(scalars=np.full(n, limit)),
+                )
+        if samples_per_cycle:
+            rms = _rms_by_cycle(np.asarray(series.error), samples_per_cycle)
+            if rms.size:
+                ends = rr.TimeColumn(
+                    TIMELINE, duration=(np.arange(rms.size) + 1) * samples_per_cycle * dt
+                )
+                rec.send_columns(
+                    entity(a, RMS_BY_CYCLE), indexes=[ends], columns=rr.Scalars.columns(scalars=rms)
+                )
+    entries = sorted(entries, key=lambda item: item[0])
     if entries:
-        times = rr.TimeColumn(TIMELINE, duration=[t for t, _ in entries])
+        times = rr.TimeColumn(TIMELINE, duration=[x for x, _ in entries])
         rec.send_columns(
             EVENTS, indexes=[times], columns=rr.TextLog.columns(text=[x for _, x in entries])
         )

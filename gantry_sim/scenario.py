@@ -25,12 +25,21 @@ from .kinds import KINDS
 from .physics import AXES
 from .task import TaskSpec
 
-__all__ = ["BUILTIN_SCENARIOS", "Scenario", "ScenarioError", "load_scenario"]
+__all__ = [
+    "BUILTIN_SCENARIOS",
+    "LoopScenario",
+    "Scenario",
+    "ScenarioError",
+    "load_scenario",
+]
 
 SCENARIO_DIR = Path(__file__).with_name("scenarios")
 BUILTIN_SCENARIOS = tuple(sorted(p.stem for p in SCENARIO_DIR.glob("*.toml")))
 _TABLES = {"scenario", "noise", "task", "axes", "switch"}
-_SCENARIO_KEYS = {"description", "cycles", "duration_s", "seed"}
+_TF_TABLES = {"scenario", "noise", "plant", "controller", "reference", "disturbance"}
+_SCENARIO_KEYS = {"description", "cycles", "duration_s", "seed", "plant"}
+_TF_SCENARIO_KEYS = {"description", "steps", "seed", "plant", "axis", "cycle_samples"}
+TF_KINDS = ("nmss", "nmss-paper", "minimal")
 _AXIS_KEYS = {"controller", "harmonics", "disturbance"}
 _DISTURBANCE_KEYS = {
     "step": {"kind", "amplitude", "start_s"},
@@ -83,6 +92,26 @@ class Scenario:
     harmonics: dict = field(default_factory=dict)
     disturbances: dict = field(default_factory=dict)
     switches: tuple[tuple[str, float, str], ...] = ()
+
+
+@dataclass(frozen=True)
+class LoopScenario:
+    """A transfer-function plant of eq. (1) in closed loop (the paper's case studies)."""
+
+    name: str
+    description: str
+    steps: int
+    seed: int
+    noise_std: float
+    axis: str
+    plant: object  # controllers.DiscretePlant
+    kind: str
+    internal_model: object  # controllers.InternalModel
+    weights: object  # controllers.Weights
+    limits: tuple[float, float]
+    reference: object  # float or array of one cycle
+    disturbance: Disturbance | None
+    cycle_samples: int | None = None
 
 
 def _fail(path, msg):
@@ -157,8 +186,13 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         _fail(path, "no such scenario file")
     except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
         _fail(path, f"cannot be read as TOML: {exc}")
-    _unknown(path, "", data, _TABLES)
     sc = data.get("scenario", {})
+    plant_kind = sc.get("plant", "gantry") if isinstance(sc, dict) else "gantry"
+    if plant_kind == "transfer-function":
+        return _load_loop(path, data)
+    if plant_kind != "gantry":
+        _fail(path, f"scenario.plant must be 'gantry' or 'transfer-function'; got {plant_kind!r}")
+    _unknown(path, "", data, _TABLES)
     _unknown(path, "scenario.", sc, _SCENARIO_KEYS)
     if "cycles" in sc and "duration_s" in sc:
         _fail(path, "give scenario.cycles or scenario.duration_s, not both")
@@ -225,4 +259,90 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         harmonics=harmonics,
         disturbances=disturbances,
         switches=tuple(switches),
+    )
+
+
+def _load_loop(path: Path, data: dict) -> LoopScenario:
+    from controllers import ControllersError, DiscretePlant, InternalModel, Weights
+
+    _unknown(path, "", data, _TF_TABLES)
+    sc = data["scenario"]
+    _unknown(path, "scenario.", sc, _TF_SCENARIO_KEYS)
+    pt = data.get("plant")
+    if not isinstance(pt, dict):
+        _fail(path, "a transfer-function scenario needs a [plant] table with a, b, dt")
+    _unknown(path, "plant.", pt, {"a", "b", "dt", "input_delay"})
+    ct = data.get("controller", {})
+    _unknown(path, "controller.", ct, {"kind", "lower", "upper", "internal_model", "design"})
+    kind = ct.get("kind", "nmss")
+    if kind not in TF_KINDS:
+        _fail(
+            path,
+            f"controller.kind {kind!r} is unknown for a transfer-function plant; known: "
+            f"{', '.join(TF_KINDS)}",
+        )
+    im = ct.get("internal_model", {"dc": True})
+    _unknown(
+        path,
+        "controller.internal_model.",
+        im,
+        {"period", "harmonics", "dc", "frequencies", "realization"},
+    )
+    ds = ct.get("design", {})
+    _unknown(path, "controller.design.", ds, {f.name for f in dataclasses.fields(Weights)})
+    try:
+        plant = DiscretePlant(
+            a=pt.get("a", []),
+            b=pt.get("b", []),
+            dt=pt.get("dt", 0.0),
+            input_delay=pt.get("input_delay", 0),
+        )
+        model = InternalModel(
+            period=im.get("period"),
+            harmonics=tuple(im.get("harmonics", ())),
+            dc=im.get("dc", True),
+            frequencies=tuple(im.get("frequencies", ())),
+            realization=im.get("realization", "companion"),
+        )
+        weights = Weights(**{k: _num(path, f"controller.design.{k}", v) for k, v in ds.items()})
+    except (ControllersError, TypeError) as exc:
+        _fail(path, str(exc))
+    lo = _num(path, "controller.lower", ct.get("lower", -math.inf)) if "lower" in ct else -math.inf
+    hi = _num(path, "controller.upper", ct.get("upper", math.inf)) if "upper" in ct else math.inf
+    if not lo < hi:
+        _fail(path, f"controller.lower must be below controller.upper; got {lo}, {hi}")
+    ref = data.get("reference", {"kind": "constant", "value": 0.0})
+    rkind = ref.get("kind")
+    if rkind == "constant":
+        _unknown(path, "reference.", ref, {"kind", "value"})
+        reference = float(_num(path, "reference.value", ref.get("value", 0.0)))
+    elif rkind == "task":
+        _unknown(path, "reference.", ref, {"kind", "axis", "scale"})
+        if ref.get("axis") not in AXES:
+            _fail(path, f"reference.axis must be one of {', '.join(AXES)}; got {ref.get('axis')!r}")
+        scale = _num(path, "reference.scale", ref.get("scale", 1.0))
+        reference = TaskSpec(control_dt=plant.dt).references()[ref["axis"]] * scale
+    else:
+        _fail(path, f"reference.kind must be 'constant' or 'task'; got {rkind!r}")
+    dist = _disturbance(path, "disturbance", data["disturbance"]) if "disturbance" in data else None
+    noise = data.get("noise", {})
+    _unknown(path, "noise.", noise, {"std"})
+    cycle = sc.get("cycle_samples")
+    return LoopScenario(
+        name=path.stem,
+        description=str(sc.get("description", "")),
+        steps=_num(path, "scenario.steps", sc.get("steps", 0), integer=True, positive=True),
+        seed=_num(path, "scenario.seed", sc.get("seed", 0), integer=True, nonneg=True),
+        noise_std=_num(path, "noise.std", noise.get("std", 0.0), nonneg=True),
+        axis=str(sc.get("axis", "plant")),
+        plant=plant,
+        kind=kind,
+        internal_model=model,
+        weights=weights,
+        limits=(lo, hi),
+        reference=reference,
+        disturbance=dist,
+        cycle_samples=_num(path, "scenario.cycle_samples", cycle, integer=True, positive=True)
+        if cycle is not None
+        else None,
     )

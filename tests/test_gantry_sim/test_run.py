@@ -105,7 +105,9 @@ def test_summary_is_the_same_with_and_without_a_recording(recorded, tmp_path):
 
 def test_unknown_scenario_lists_the_known_ones(capsys):
     assert main(["run", "pick-n-place"]) == 2
-    assert "built-in: disturbance-rejection, pick-and-place" in capsys.readouterr().err
+    assert "built-in: case-study-1, case-study-2, disturbance-rejection, pick-and-place" in (
+        capsys.readouterr().err
+    )
 
 
 @pytest.mark.slow

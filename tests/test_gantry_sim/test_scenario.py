@@ -10,7 +10,9 @@ from gantry_sim.scenario import BUILTIN_SCENARIOS, ScenarioError, load_scenario
 
 
 def test_builtin_scenarios_load():
-    assert {"pick-and-place", "disturbance-rejection"} <= set(BUILTIN_SCENARIOS)
+    assert {"pick-and-place", "disturbance-rejection", "case-study-1", "case-study-2"} <= set(
+        BUILTIN_SCENARIOS
+    )
     for name in BUILTIN_SCENARIOS:
         scenario = load_scenario(name)
         assert scenario.name == name and scenario.description
@@ -60,7 +62,10 @@ def test_bad_scenarios_name_the_file_and_the_key(tmp_path, text, needle):
 
 
 def test_unknown_scenario_name_lists_the_builtins():
-    with pytest.raises(ScenarioError, match="built-in: disturbance-rejection, pick-and-place"):
+    with pytest.raises(
+        ScenarioError,
+        match="built-in: case-study-1, case-study-2, disturbance-rejection, pick-and-place",
+    ):
         load_scenario("pick-n-place")
 
 
@@ -84,3 +89,49 @@ def test_disturbance_rejection_recovers_on_every_axis(tmp_path):
     y = np.array(axes["y"]["rms_error_by_cycle"])
     # The square wave from 20 s: its harmonics above the model's tenth remain (about 0.17 mm).
     assert y[10] > 4 * y[13] and np.all(y[13:] < 250e-6)
+
+
+def test_case_study_2_scenario_runs_the_papers_loop(tmp_path):
+    from gantry_sim.case_studies import case_study_2
+
+    for kind in ("nmss", "minimal"):
+        out = tmp_path / kind
+        assert (
+            main(
+                [
+                    "run",
+                    "case-study-2",
+                    "--controller",
+                    f"plant={kind}",
+                    "--out",
+                    str(out),
+                    "--rrd",
+                    str(out / "run.rrd"),
+                ]
+            )
+            == 0
+        )
+        summary = json.loads((out / "summary.json").read_text())
+        assert summary["controllers"] == {"plant": kind} and summary["task"] is None
+    _, series = case_study_2(seed=0)
+    # The scenario is the reproduction's noisy run: same loop, same noise, same numbers.
+    nmss = json.loads((tmp_path / "nmss" / "summary.json").read_text())["axes"]["plant"]
+    assert nmss["max_abs_error"] == pytest.approx(np.max(np.abs(series[("noisy", "nmss")].error)))
+    minimal = json.loads((tmp_path / "minimal" / "summary.json").read_text())["axes"]["plant"]
+    assert minimal["max_abs_error"] > 2 * nmss["max_abs_error"]
+
+
+def test_case_study_1_scenario_tracks_the_x_trajectory(tmp_path):
+    assert main(["run", "case-study-1", "--out", str(tmp_path)]) == 0
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    x = summary["axes"]["x"]
+    assert summary["spectral_radius"] == pytest.approx(0.7318, abs=1e-4)
+    assert len(x["rms_error_by_cycle"]) == 20
+    # mm: the loop (radius 0.73) learns within the first cycle; with the 0.01 mm noise and the
+    # trajectory's harmonics beyond the fundamental, every cycle stays near 0.05 mm.
+    assert max(x["rms_error_by_cycle"]) < 0.08
+
+
+def test_transfer_function_scenario_refuses_gantry_options(capsys):
+    assert main(["run", "case-study-2", "--controller", "x=pid"]) == 2
+    assert "must be plant=KIND" in capsys.readouterr().err
