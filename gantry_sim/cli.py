@@ -260,6 +260,7 @@ def _run(args: argparse.Namespace) -> int:
                 task=scenario.task,
                 noise_std=scenario.noise_std,
                 disturbances=scenario.disturbances,
+                payload=scenario.payload,
                 seed=seed,
                 progress=progress if show else None,
                 switches=switches,

@@ -103,12 +103,14 @@ def run_gantry(
     physics: GantryPhysics | None = None,
     progress: Callable[[int, int], None] | None = None,
     switches: Sequence[Switch] = (),
+    payload: tuple[float, float] | None = None,
 ) -> GantryRun:
     """Run the pick-and-place task for ``cycles`` cycles (or ``duration`` seconds).
 
     ``controllers`` maps each axis name to a controller designed for the task's control
     period. Noise is ``numpy.random.default_rng(seed)``: the same seed, the same bits.
     Disturbances map an axis to a function of time giving volts added to its drive input.
+    ``payload = (time, mass)`` adds ``mass`` kg to the gripper at ``time`` s, unbalanced.
     ``progress(done, total)`` is called at the end of each cycle. An interrupt
     (KeyboardInterrupt) ends the run like a fault: ``GantryRunError`` with the partial run.
     """
@@ -164,6 +166,8 @@ def run_gantry(
             t = k * task.control_dt
             phase = k % N
             noise_k = noise[k]
+            if payload is not None and abs(t - payload[0]) < 0.5 * task.control_dt:
+                ph.set_payload(payload[1])
             switched = []
             while pending and t >= pending[0].time - 1e-12:
                 sw = pending.pop(0)

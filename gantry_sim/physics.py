@@ -70,6 +70,7 @@ class GantryPhysics:
             )
         self._gripper_body = name(m, obj.mjOBJ_BODY, "z_carriage")
         self._gripper_site = name(m, obj.mjOBJ_SITE, "gripper")
+        self._gripper_mass = float(m.body_mass[self._gripper_body])
         self._arrival_site = name(m, obj.mjOBJ_SITE, "part_arrival")
         self._bin_site = name(m, obj.mjOBJ_SITE, "bin_center")
         self._home = name(m, obj.mjOBJ_KEY, "home")
@@ -101,6 +102,7 @@ class GantryPhysics:
     def reset(self) -> None:
         """The ``home`` keyframe: axes at zero, parts parked, grasps off."""
         mujoco.mj_resetDataKeyframe(self.model, self.data, self._home)
+        self.set_payload(0.0)
         self.data.eq_active[:] = 0
         for i in range(len(self.parts)):
             self.park(i)
@@ -166,6 +168,18 @@ class GantryPhysics:
 
     def sensor_index(self, axis: str) -> int:
         return self._sensor[axis]
+
+    # -- payload ---------------------------------------------------------------------------
+    def set_payload(self, mass: float) -> None:
+        """Add ``mass`` kg to the Z carriage (the gripper), not counterbalanced: its weight
+        loads the Z drive and its inertia all three axes. 0 restores the model."""
+        if not (np.isfinite(mass) and mass >= 0):
+            raise ValueError(f"payload mass must be >= 0 kg; got {mass}")
+        b = self._gripper_body
+        base = self._gripper_mass
+        self.model.body_mass[b] = base + mass
+        # gravcomp = 1 balanced the carriage alone; the payload's weight stays unbalanced.
+        self.model.body_gravcomp[b] = base / (base + mass)
 
     # -- scene, for recordings ------------------------------------------------------------
     def scene_geometry(self) -> list[dict]:

@@ -11,6 +11,7 @@ file, the key and the rule; an unknown key is an error.
     [axes.x]     controller (a kind of gantry_sim.kinds), harmonics,
                  disturbance = {kind = "step" | "square" | "sines", ...}
     [[switch]]   axis, at_s, controller
+    [payload]    mass_kg, at_s: mass added to the gripper, unbalanced
 """
 
 from __future__ import annotations
@@ -35,7 +36,7 @@ __all__ = [
 
 SCENARIO_DIR = Path(__file__).with_name("scenarios")
 BUILTIN_SCENARIOS = tuple(sorted(p.stem for p in SCENARIO_DIR.glob("*.toml")))
-_TABLES = {"scenario", "noise", "task", "axes", "switch"}
+_TABLES = {"scenario", "noise", "task", "axes", "switch", "payload"}
 _TF_TABLES = {"scenario", "noise", "plant", "controller", "reference", "disturbance"}
 _SCENARIO_KEYS = {"description", "cycles", "duration_s", "seed", "plant"}
 _TF_SCENARIO_KEYS = {"description", "steps", "seed", "plant", "axis", "cycle_samples"}
@@ -92,6 +93,7 @@ class Scenario:
     harmonics: dict = field(default_factory=dict)
     disturbances: dict = field(default_factory=dict)
     switches: tuple[tuple[str, float, str], ...] = ()
+    payload: tuple[float, float] | None = None  # (time s, mass kg) added to the gripper
 
 
 @dataclass(frozen=True)
@@ -247,6 +249,14 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         switches.append(
             (sw["axis"], _num(path, f"{where}.at_s", sw.get("at_s"), nonneg=True), sw["controller"])
         )
+    payload = None
+    if "payload" in data:
+        pl = data["payload"]
+        _unknown(path, "payload.", pl, {"mass_kg", "at_s"})
+        payload = (
+            _num(path, "payload.at_s", pl.get("at_s", 0.0), nonneg=True),
+            _num(path, "payload.mass_kg", pl.get("mass_kg", 0.0), nonneg=True),
+        )
     return Scenario(
         name=path.stem,
         description=str(sc.get("description", "")),
@@ -259,6 +269,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         harmonics=harmonics,
         disturbances=disturbances,
         switches=tuple(switches),
+        payload=payload,
     )
 
 

@@ -99,3 +99,17 @@ def test_non_finite_sensor_with_holding_controllers_holds_and_flags():
     assert x.fault[k] and not x.fault[k - 1] and not x.fault[k + 1]
     assert x.applied[k] == x.applied[k - 1]
     assert np.all(np.isfinite(x.applied))
+
+
+def test_payload_loads_the_z_drive_and_is_rejected():
+    physics = GantryPhysics()
+    loaded = run_gantry(_controllers(), cycles=4, physics=physics, payload=(3.0, 0.05), seed=0)
+    plain = run_gantry(_controllers(), cycles=4, physics=physics, seed=0)
+    # Unbalanced 50 g: the Z command rises by what holds its weight through the drive's gain,
+    # 0.05 kg * 9.81 m/s^2 / 19.4759 N/V = 0.025 V (models/gantry.xml).
+    steady = slice(400, 800)
+    shift = np.mean(loaded.axes["z"].applied[steady] - plain.axes["z"].applied[steady])
+    assert shift == pytest.approx(0.05 * 9.81 / 19.4759, rel=0.1)
+    assert np.max(np.abs(loaded.axes["z"].error[700:])) < 1e-4
+    physics.reset()
+    assert physics.model.body_gravcomp[physics._gripper_body] == 1.0

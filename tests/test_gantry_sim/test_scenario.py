@@ -37,7 +37,10 @@ controller = "nmss"
 @pytest.mark.parametrize(
     "text,needle",
     [
-        (GOOD + "[extra]\n", "unknown key extra; known: axes, noise, scenario, switch, task"),
+        (
+            GOOD + "[extra]\n",
+            "unknown key extra; known: axes, noise, payload, scenario, switch, task",
+        ),
         (GOOD.replace("cycles = 2", "cycles = 2\nspeed = 3"), "unknown key scenario.speed"),
         (GOOD.replace('"nmss"', '"lqg"'), "axes.x.controller 'lqg' is unknown; known: nmss"),
         (GOOD.replace("cycles = 2", "cycles = 0"), "scenario.cycles must be positive"),
@@ -85,7 +88,8 @@ def test_disturbance_rejection_recovers_on_every_axis(tmp_path):
     x = np.array(axes["x"]["rms_error_by_cycle"])
     assert x[5] > 1e-3 and np.all(x[8:] < 20e-6)  # the step at 10 s, rejected in 3 cycles
     z = np.array(axes["z"]["rms_error_by_cycle"])
-    assert np.all(z[4:] < 25e-6)  # harmonics 1 and 3, in the internal model
+    assert np.all(z[4:] < 30e-6)  # harmonics 1 and 3, in the internal model
+    assert max(z[15:17]) > 1.3 * z[13] and z[18] < 20e-6  # the 50 g payload at 30 s, rejected
     y = np.array(axes["y"]["rms_error_by_cycle"])
     # The square wave from 20 s: its harmonics above the model's tenth remain (about 0.17 mm).
     assert y[10] > 4 * y[13] and np.all(y[13:] < 250e-6)
