@@ -162,6 +162,18 @@ def _summary(run, wall: float, stopped: str | None, seed: int) -> dict:
     }
 
 
+def _spawn_viewer(path) -> None:
+    """Open ``path`` in the rerun viewer (the ``rerun`` command of rerun-sdk), detached."""
+    import shutil
+    import subprocess
+
+    viewer = shutil.which("rerun") or str(Path(sys.executable).with_name("rerun"))
+    try:
+        subprocess.Popen([viewer, str(path)], start_new_session=True)
+    except OSError as exc:
+        print(f"gantry-sim run: cannot start the rerun viewer ({viewer}): {exc}", file=sys.stderr)
+
+
 def _run(args: argparse.Namespace) -> int:
     import signal
     import time
@@ -306,6 +318,10 @@ def _run(args: argparse.Namespace) -> int:
         except Exception as exc:  # rerun reports a full disk as its own error type
             print(f"gantry-sim run: cannot write the recording {args.rrd}: {exc}", file=sys.stderr)
             code = code or 1
+    if args.spawn and recorded:
+        _spawn_viewer(recorded)
+    elif args.spawn:
+        print("gantry-sim run: --spawn needs --rrd FILE", file=sys.stderr)
     if stopped:
         print(f"gantry-sim run: {stopped}", file=sys.stderr)
     c = run.counts
@@ -438,6 +454,8 @@ def _run_loop(args: argparse.Namespace, scenario) -> int:
         except Exception as exc:  # rerun reports a full disk as its own error type
             print(f"gantry-sim run: cannot write the recording {args.rrd}: {exc}", file=sys.stderr)
             code = code or 1
+    if args.spawn and recorded:
+        _spawn_viewer(recorded)
     if stopped:
         print(f"gantry-sim run: {stopped}", file=sys.stderr)
     print(
@@ -480,6 +498,9 @@ def build_parser() -> argparse.ArgumentParser:
         default=[],
         metavar="AXIS=KIND@SECONDS",
         help="hand an axis over to another controller during the run, bumpless (repeatable)",
+    )
+    p.add_argument(
+        "--spawn", action="store_true", help="open the recording in the rerun viewer afterwards"
     )
     p.set_defaults(func=_run)
 
