@@ -257,7 +257,9 @@ def _run(args: argparse.Namespace) -> int:
             options = {}
             if axis in scenario.harmonics and kind in ("nmss", "nmss-paper", "minimal"):
                 options["harmonics"] = scenario.harmonics[axis]
-            return build_controller(kind, axis, **options)
+            return build_controller(
+                kind, axis, model=scenario.models.get(axis, "identified"), **options
+            )
 
         controllers = {a: make(k, a) for a, k in kinds.items()}
         switches = [

@@ -25,10 +25,16 @@ from controllers import (
     nmss_controller,
 )
 
-from .axes import DRIVE_LIMITS, axis_weights, default_internal_model, minimal_weights
+from .axes import (
+    DRIVE_LIMITS,
+    axis_weights,
+    default_internal_model,
+    minimal_weights,
+    reference_plant,
+)
 from .identify import IDENTIFIED_DIR, load_identified
 
-__all__ = ["KINDS", "build_controller", "pid_for"]
+__all__ = ["KINDS", "MODELS", "build_controller", "pid_for"]
 
 PID_CROSSOVER_HZ = 3.0
 
@@ -85,9 +91,21 @@ KINDS = {
 }
 
 
-def build_controller(kind: str, axis: str, *, directory=IDENTIFIED_DIR, **options) -> Controller:
-    """A controller of ``kind`` for ``axis``, designed from the axis's identified model."""
+MODELS = ("identified", "reference")
+
+
+def build_controller(
+    kind: str, axis: str, *, model: str = "identified", directory=IDENTIFIED_DIR, **options
+) -> Controller:
+    """A controller of ``kind`` for ``axis``, designed from the axis's ``identified`` model
+    (``gantry_sim/identified``, the default) or its ``reference`` model (the rig's published
+    model, gantry_sim.axes.AXIS_MODELS)."""
     if kind not in KINDS:
         raise ValueError(f"controller kind {kind!r} is unknown; known: {', '.join(KINDS)}")
-    plant, _ = load_identified(axis, directory)
+    if model == "identified":
+        plant, _ = load_identified(axis, directory)
+    elif model == "reference":
+        plant = reference_plant(axis)
+    else:
+        raise ValueError(f"model {model!r} is unknown; known: {', '.join(MODELS)}")
     return KINDS[kind](plant, dict(options))

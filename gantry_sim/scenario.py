@@ -8,7 +8,8 @@ file, the key and the rule; an unknown key is an error.
     [scenario]   description, cycles | duration_s, seed
     [noise]      std (m)
     [task]       any field of gantry_sim.task.TaskSpec
-    [axes.x]     controller (a kind of gantry_sim.kinds), harmonics,
+    [axes.x]     controller (a kind of gantry_sim.kinds), model ("identified" or
+                 "reference": what the controller is designed from), harmonics,
                  disturbance = {kind = "step" | "square" | "sines", ...}
     [[switch]]   axis, at_s, controller
     [payload]    mass_kg, at_s: mass added to the gripper, unbalanced
@@ -22,7 +23,7 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .kinds import KINDS
+from .kinds import KINDS, MODELS
 from .physics import AXES
 from .task import TaskSpec
 
@@ -41,7 +42,7 @@ _TF_TABLES = {"scenario", "noise", "plant", "controller", "reference", "disturba
 _SCENARIO_KEYS = {"description", "cycles", "duration_s", "seed", "plant"}
 _TF_SCENARIO_KEYS = {"description", "steps", "seed", "plant", "axis", "cycle_samples"}
 TF_KINDS = ("nmss", "nmss-paper", "minimal")
-_AXIS_KEYS = {"controller", "harmonics", "disturbance"}
+_AXIS_KEYS = {"controller", "harmonics", "disturbance", "model"}
 _DISTURBANCE_KEYS = {
     "step": {"kind", "amplitude", "start_s"},
     "square": {"kind", "amplitude", "period_s", "start_s"},
@@ -91,6 +92,7 @@ class Scenario:
     task: TaskSpec = field(default_factory=TaskSpec)
     controllers: dict = field(default_factory=lambda: dict.fromkeys(AXES, "nmss"))
     harmonics: dict = field(default_factory=dict)
+    models: dict = field(default_factory=dict)  # axis -> "identified" | "reference"
     disturbances: dict = field(default_factory=dict)
     switches: tuple[tuple[str, float, str], ...] = ()
     payload: tuple[float, float] | None = None  # (time s, mass kg) added to the gripper
@@ -221,13 +223,20 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         _fail(path, str(exc))
     axes_body = data.get("axes", {})
     _unknown(path, "axes.", axes_body, set(AXES))
-    controllers, harmonics, disturbances = dict.fromkeys(AXES, "nmss"), {}, {}
+    controllers, harmonics, disturbances, models = dict.fromkeys(AXES, "nmss"), {}, {}, {}
     for axis, body in axes_body.items():
         _unknown(path, f"axes.{axis}.", body, _AXIS_KEYS)
         kind = body.get("controller", "nmss")
         if kind not in KINDS:
             _fail(path, f"axes.{axis}.controller {kind!r} is unknown; known: {', '.join(KINDS)}")
         controllers[axis] = kind
+        if "model" in body:
+            if body["model"] not in MODELS:
+                _fail(
+                    path,
+                    f"axes.{axis}.model {body['model']!r} is unknown; known: {', '.join(MODELS)}",
+                )
+            models[axis] = body["model"]
         if "harmonics" in body:
             harmonics[axis] = _num(
                 path, f"axes.{axis}.harmonics", body["harmonics"], integer=True, positive=True
@@ -267,6 +276,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         task=task,
         controllers=controllers,
         harmonics=harmonics,
+        models=models,
         disturbances=disturbances,
         switches=tuple(switches),
         payload=payload,

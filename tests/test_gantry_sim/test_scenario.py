@@ -139,3 +139,16 @@ def test_case_study_1_scenario_tracks_the_x_trajectory(tmp_path):
 def test_transfer_function_scenario_refuses_gantry_options(capsys):
     assert main(["run", "case-study-2", "--controller", "x=pid"]) == 2
     assert "must be plant=KIND" in capsys.readouterr().err
+
+
+def test_an_axis_can_be_designed_from_its_reference_model(tmp_path):
+    path = tmp_path / "ref.toml"
+    path.write_text(GOOD.replace('controller = "nmss"', 'controller = "nmss"\nmodel = "reference"'))
+    assert load_scenario(path).models == {"x": "reference"}
+    assert main(["run", str(path), "--out", str(tmp_path / "out")]) == 0
+    bad = tmp_path / "bad.toml"
+    bad.write_text(GOOD.replace('controller = "nmss"', 'controller = "nmss"\nmodel = "true"'))
+    with pytest.raises(
+        ScenarioError, match="model 'true' is unknown; known: identified, reference"
+    ):
+        load_scenario(bad)
