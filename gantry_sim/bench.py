@@ -58,14 +58,16 @@ def _numpy_step(controller: LinearController) -> Callable[[float], float]:
     return step
 
 
-def _per_step_us(controller: LinearController, steps: int, repeats: int) -> tuple[float, float]:
-    errors = np.random.default_rng(0).standard_normal(steps).tolist()
+def _per_step_us(controller, steps: int, repeats: int) -> tuple[float, float | None]:
+    errors = (1e-4 * np.random.default_rng(0).standard_normal(steps)).tolist()
     step = controller.step
 
     def ours():
         for e in errors:
             step(e, 0.0)
 
+    if not isinstance(controller, LinearController):
+        return _best(ours, repeats) / steps * 1e6, None
     base_step = _numpy_step(controller)
 
     def baseline():
@@ -135,6 +137,10 @@ def bench_controllers(*, steps: int = 20000, loop_steps: int = 10000, repeats: i
         ),
         "minimal cs2": minimal_controller(CASE_STUDY_2_PLANT, cs2_dc, limits=CASE_STUDY_2_LIMITS),
     }
+    from .kinds import build_controller
+
+    for kind in ("nmss", "minimal", "pid", "plugin-rc"):
+        controllers[f"{kind} gantry x (identified model)"] = build_controller(kind, "x")
     ours, baseline = {}, {}
     for name, controller in controllers.items():
         ours[name], baseline[name] = _per_step_us(controller, steps, repeats)
@@ -272,4 +278,28 @@ def bench_recording(*, duration: float = 60.0, repeats: int = 3) -> dict:
         "recording_write_s": float(np.median(writes)),
         "recording_overhead_ratio": float(np.median(ratios)),
         "recording_bytes": size,
+    }
+
+
+def bench_all() -> dict:
+    """Every benchmark of the project, with the keys of ``gantry-sim bench``'s bench.json."""
+    controllers = bench_controllers()
+    gantry = bench_gantry()
+    recording = bench_recording()
+    identify = bench_identify()
+    return {
+        "controller_step_us": controllers["controller_step_us"],
+        "case_study_2_speedup_vs_python_control": controllers[
+            "case_study_2_speedup_vs_python_control"
+        ],
+        "gantry_realtime_factor": gantry["gantry_realtime_factor"],
+        "gantry_overhead_ratio": gantry["gantry_overhead_ratio"],
+        "recording_overhead_ratio": recording["recording_overhead_ratio"],
+        "identify_all_wall_s": identify["identify_all_wall_s"],
+        "details": {
+            "controllers": controllers,
+            "gantry": gantry,
+            "recording": recording,
+            "identify": identify,
+        },
     }

@@ -12,6 +12,7 @@ Commands:
 - ``identify [--axis x|y|z|all] --out DIR``: sine-stream frequency-response tests of the
   simulated axes, fitted models, DIR/<axis>/frf.csv and DIR/<axis>/model.json.
 - ``reproduce case-study-2 --out DIR``: the paper's case study 2, metrics in DIR/metrics.json.
+- ``bench --out DIR``: every benchmark, figures in DIR/bench.json.
 
 Exit codes: 0 success, 1 unstable design or a run fault, 2 bad input, 130/143 interrupted.
 """
@@ -467,6 +468,32 @@ def _run_loop(args: argparse.Namespace, scenario) -> int:
     return code
 
 
+def _bench(args: argparse.Namespace) -> int:
+    import time
+
+    from .bench import bench_all
+    from .report import write_json
+
+    t0 = time.perf_counter()
+    results = bench_all()
+    results["wall_time_s"] = time.perf_counter() - t0
+    path = write_json(results, Path(args.out) / "bench.json")
+    print(
+        "controller step (us): "
+        + ", ".join(f"{k} {v:.2f}" for k, v in results["controller_step_us"].items())
+    )
+    speedup = results["case_study_2_speedup_vs_python_control"]
+    print(f"case study 2 loop vs python-control: {speedup:.0f}x")
+    print(
+        f"gantry: {results['gantry_realtime_factor']:.0f}x real time, ratio to bare physics "
+        f"{results['gantry_overhead_ratio']:.2f}"
+    )
+    print(f"recording overhead ratio: {results['recording_overhead_ratio']:.3f}")
+    print(f"three-axis identification: {results['identify_all_wall_s']:.1f} s")
+    print(f"all in {results['wall_time_s']:.0f} s; figures in {path}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from .model_file import BUILTIN_MODELS
     from .scenario import BUILTIN_SCENARIOS
@@ -531,6 +558,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="output directory (DIR/<axis>/frf.csv, model.json)")
     p.add_argument("--seed", type=int, default=0, help="seed of the sensor noise (default 0)")
     p.set_defaults(func=_identify)
+
+    p = sub.add_parser("bench", help="run every benchmark and write DIR/bench.json")
+    p.add_argument("--out", required=True, help="output directory (bench.json)")
+    p.set_defaults(func=_bench)
 
     p = sub.add_parser("reproduce", help="reproduce a case study of the paper")
     p.add_argument("case", choices=("case-study-2",))

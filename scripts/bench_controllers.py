@@ -17,10 +17,13 @@ def main() -> None:
     parser.add_argument("--json", help="also write the figures to this file")
     args = parser.parse_args()
     r = bench_controllers()
-    print(f"{'controller':34s} {'step us':>8s} {'numpy us':>9s} {'ratio':>6s}")
+    print(f"{'controller':40s} {'step us':>8s} {'numpy us':>9s} {'ratio':>6s}")
     for name, us in r["controller_step_us"].items():
         base = r["numpy_step_us"][name]
-        print(f"{name:34s} {us:8.2f} {base:9.2f} {base / us:6.1f}")
+        if base is None:
+            print(f"{name:40s} {us:8.2f} {'-':>9s} {'-':>6s}")
+        else:
+            print(f"{name:40s} {us:8.2f} {base:9.2f} {base / us:6.1f}")
     print(
         f"case study 2 loop, {r['case_study_2_loop_steps']} steps: "
         f"{r['case_study_2_loop_s'] * 1e3:.1f} ms; python-control input_output_response: "

@@ -121,3 +121,22 @@ def test_reproduce_case_study_2_writes_the_papers_peaks(tmp_path):
     # With noise the peaks stay near the noise-free ones (noise standard deviation 0.01).
     assert abs(metrics["noisy"]["nmss"]["peak_abs_error"] - 2.0) < 0.05
     assert abs(metrics["noisy"]["minimal"]["peak_abs_error"] - 5.0) < 0.1
+
+
+@pytest.mark.slow
+def test_bench_writes_every_figure(tmp_path):
+    # The figures themselves are machine-dependent; here only that they are all measured.
+    assert main(["bench", "--out", str(tmp_path)]) == 0
+    bench = json.loads((tmp_path / "bench.json").read_text())
+    for key in (
+        "case_study_2_speedup_vs_python_control",
+        "gantry_realtime_factor",
+        "gantry_overhead_ratio",
+        "recording_overhead_ratio",
+        "identify_all_wall_s",
+    ):
+        assert bench[key] > 0
+    kinds = " ".join(bench["controller_step_us"])
+    for kind in ("nmss", "nmss-paper", "minimal", "pid", "plugin-rc"):
+        assert kind in kinds
+    assert all(v > 0 for v in bench["controller_step_us"].values())
