@@ -11,7 +11,8 @@ Commands:
   JSON. Exits 1, after printing, when the implemented loop is unstable.
 - ``identify [--axis x|y|z|all] --out DIR``: sine-stream frequency-response tests of the
   simulated axes, fitted models, DIR/<axis>/frf.csv and DIR/<axis>/model.json.
-- ``reproduce case-study-2 --out DIR``: the paper's case study 2, metrics in DIR/metrics.json.
+- ``reproduce case-study-1|case-study-2|all --out DIR``: the paper's case studies, metrics in
+  DIR/metrics.json, figures (with matplotlib) and rerun recordings.
 - ``bench --out DIR``: every benchmark, figures in DIR/bench.json.
 
 Exit codes: 0 success, 1 unstable design or a run fault, 2 bad input, 130/143 interrupted.
@@ -79,18 +80,97 @@ def _design(args: argparse.Namespace) -> int:
 
 
 def _reproduce(args: argparse.Namespace) -> int:
-    from .case_studies import case_study_2
+    cases = ("case-study-1", "case-study-2") if args.case == "all" else (args.case,)
+    for case in cases:
+        out = Path(args.out) / case if args.case == "all" else Path(args.out)
+        if case == "case-study-2":
+            _reproduce_cs2(out, args.seed)
+        else:
+            _reproduce_cs1(out, args.seed)
+    return 0
+
+
+def _figures_note() -> str:
+    return "figures skipped: install the figures extra (pip install -e '.[figures]')"
+
+
+def _reproduce_cs2(out: Path, seed: int) -> None:
+    from . import figures
+    from .case_studies import CASE_STUDY_2_LIMITS, case_study_2
+    from .recording import write_loop_recording
     from .report import write_json
 
-    metrics, _ = case_study_2(seed=args.seed)
-    path = write_json(metrics, Path(args.out) / "metrics.json")
+    metrics, series = case_study_2(seed=seed)
+    written = []
+    if figures.available():
+        noisy = {d: series[("noisy", d)] for d in ("nmss", "minimal")}
+        out.mkdir(parents=True, exist_ok=True)
+        written += [
+            figures.figure_3(noisy, out / "figure_3.png"),
+            figures.figure_4(noisy, out / "figure_4.png"),
+        ]
+    metrics["figures"] = [p.name for p in written] or _figures_note()
+    path = write_json(metrics, out / "metrics.json")
+    limits = (CASE_STUDY_2_LIMITS.lower, CASE_STUDY_2_LIMITS.upper)
+    for d in ("nmss", "minimal"):
+        write_loop_recording(
+            series[("noisy", d)], out / f"case-study-2-{d}.rrd", axis="plant", dt=1.0, limits=limits
+        )
     nf = metrics["noise_free"]
     print(
         f"case study 2: noise-free peak |e| NMSS {nf['nmss']['peak_abs_error']:.2f} at "
         f"{nf['nmss']['peak_sample']}, minimal {nf['minimal']['peak_abs_error']:.2f} at "
         f"{nf['minimal']['peak_sample']}; metrics in {path}"
     )
-    return 0
+
+
+def _reproduce_cs1(out: Path, seed: int) -> None:
+    import numpy as np
+
+    from . import figures
+    from .axes import default_controllers
+    from .loop import run_gantry
+    from .recording import write_loop_recording
+    from .report import write_json
+    from .studies import anti_windup_study, case_study_1, harmonics_study, rig_trajectories
+
+    metrics, series = case_study_1(seed=seed)
+    metrics["harmonics_study"] = harmonics_study(seed=seed)
+    metrics["anti_windup_study"] = anti_windup_study()
+    run = run_gantry(default_controllers(), cycles=20, seed=seed, references=rig_trajectories())
+    rms = run.axes["x"].rms_by_cycle(200)
+    metrics["mujoco_x_rig_trajectory"] = {
+        "cycles": 20,
+        "controllers": "nmss from the identified models",
+        "rms_error_by_cycle_m": rms.tolist(),
+        "steady_rms_error_m": float(np.sqrt(np.mean(run.axes["x"].error[-1000:] ** 2))),
+        "parts_picked": run.counts.picked,
+        "parts_missed": run.counts.missed,
+    }
+    written = []
+    if figures.available():
+        out.mkdir(parents=True, exist_ok=True)
+        written.append(
+            figures.figure_2(series[("mm", "exact", "noisy")], 0.01, out / "figure_2.png")
+        )
+    metrics["figures"] = [p.name for p in written] or _figures_note()
+    path = write_json(metrics, out / "metrics.json")
+    write_loop_recording(
+        series[("mm", "exact", "noisy")],
+        out / "case-study-1.rrd",
+        axis="x",
+        dt=0.01,
+        limits=(-np.inf, np.inf),
+        samples_per_cycle=200,
+    )
+    rows = metrics["harmonics_study"]["rows"]
+    best = min(rows, key=lambda r: r.get("steady_rms_error_noisy_mm", np.inf))
+    print(
+        f"case study 1: spectral radius mm/paper {metrics['mm/paper']['spectral_radius']:.4f}, "
+        f"mm/exact {metrics['mm/exact']['spectral_radius']:.4f}; steady RMS error with noise "
+        f"{metrics['mm/exact']['steady_rms_error_noisy']:.4f} mm; fewest-error harmonic count "
+        f"under noise: {best['harmonics']}; metrics in {path}"
+    )
 
 
 def _identify(args: argparse.Namespace) -> int:
@@ -564,7 +644,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_bench)
 
     p = sub.add_parser("reproduce", help="reproduce a case study of the paper")
-    p.add_argument("case", choices=("case-study-2",))
+    p.add_argument("case", choices=("case-study-1", "case-study-2", "all"))
     p.add_argument("--out", required=True, help="output directory (metrics.json)")
     p.add_argument("--seed", type=int, default=0, help="seed of the output noise (default 0)")
     p.set_defaults(func=_reproduce)

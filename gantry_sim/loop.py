@@ -104,12 +104,15 @@ def run_gantry(
     progress: Callable[[int, int], None] | None = None,
     switches: Sequence[Switch] = (),
     payload: tuple[float, float] | None = None,
+    references: Mapping[str, np.ndarray] | None = None,
 ) -> GantryRun:
     """Run the pick-and-place task for ``cycles`` cycles (or ``duration`` seconds).
 
     ``controllers`` maps each axis name to a controller designed for the task's control
     period. Noise is ``numpy.random.default_rng(seed)``: the same seed, the same bits.
     Disturbances map an axis to a function of time giving volts added to its drive input.
+    ``references`` replaces the task's one-cycle reference of some axes (arrays of
+    ``task.samples_per_cycle`` samples, m); the task's events keep their times.
     ``payload = (time, mass)`` adds ``mass`` kg to the gripper at ``time`` s, unbalanced.
     ``progress(done, total)`` is called at the end of each cycle. An interrupt
     (KeyboardInterrupt) ends the run like a fault: ``GantryRunError`` with the partial run.
@@ -141,6 +144,11 @@ def run_gantry(
     substeps = ph.substeps(task.control_dt)
     runner = TaskRunner(task, ph)
     refs = {a: r.tolist() for a, r in task.references().items()}
+    for a, r in (references or {}).items():
+        r = np.asarray(r, dtype=float)
+        if a not in AXES or r.shape != (N,) or not np.all(np.isfinite(r)):
+            raise ValueError(f"reference of axis {a!r} must be {N} finite samples (one cycle)")
+        refs[a] = r.tolist()
     noise = np.random.default_rng(seed).standard_normal((steps, len(AXES))).tolist()
     rows = {a: [] for a in AXES}
     done = 0
