@@ -211,6 +211,18 @@ def _identify(args: argparse.Namespace) -> int:
 _SIGNAL_EXIT = {"SIGINT": 130, "SIGTERM": 143}
 
 
+def _run_facts(sim: float, wall: float, seed: int, stopped: str | None) -> dict:
+    """The summary's entries every run has."""
+    return {
+        "sim_time_s": sim,
+        "wall_time_s": wall,
+        "realtime_factor": sim / wall if wall > 0 else None,
+        "seed": seed,
+        "complete": stopped is None,
+        "stopped": stopped,
+    }
+
+
 def _summary(run, wall: float, stopped: str | None, seed: int) -> dict:
     import numpy as np
 
@@ -234,12 +246,7 @@ def _summary(run, wall: float, stopped: str | None, seed: int) -> dict:
             "parts_placed": c.placed,
             "parts_missed": c.missed,
         },
-        "sim_time_s": sim,
-        "wall_time_s": wall,
-        "realtime_factor": sim / wall if wall > 0 else None,
-        "seed": seed,
-        "complete": stopped is None,
-        "stopped": stopped,
+        **_run_facts(sim, wall, seed, stopped),
     }
 
 
@@ -253,6 +260,23 @@ def _spawn_viewer(path) -> None:
         subprocess.Popen([viewer, str(path)], start_new_session=True)
     except OSError as exc:
         print(f"gantry-sim run: cannot start the rerun viewer ({viewer}): {exc}", file=sys.stderr)
+
+
+def _record(args: argparse.Namespace, write):
+    """Write the run's recording with ``write(path)`` when ``--rrd`` is given, then open the
+    viewer on ``--spawn``. Returns the path written, or None (a failure is reported)."""
+    if not args.rrd:
+        if args.spawn:
+            print("gantry-sim run: --spawn needs --rrd FILE", file=sys.stderr)
+        return None
+    try:
+        recorded = write(args.rrd)
+    except Exception as exc:  # rerun reports a full disk as its own error type
+        print(f"gantry-sim run: cannot write the recording {args.rrd}: {exc}", file=sys.stderr)
+        return None
+    if args.spawn:
+        _spawn_viewer(recorded)
+    return recorded
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -387,24 +411,16 @@ def _run(args: argparse.Namespace) -> int:
         print(f"gantry-sim run: cannot write the summary: {exc}", file=sys.stderr)
         code = code or 1
         out = None
-    recorded = None
-    if args.rrd:
-        from .recording import write_recording
+    from .recording import write_recording
 
-        try:
-            recorded = write_recording(
-                run,
-                args.rrd,
-                drive_limits=(DRIVE_LIMITS.lower, DRIVE_LIMITS.upper),
-                note=stopped or "",
-            )
-        except Exception as exc:  # rerun reports a full disk as its own error type
-            print(f"gantry-sim run: cannot write the recording {args.rrd}: {exc}", file=sys.stderr)
-            code = code or 1
-    if args.spawn and recorded:
-        _spawn_viewer(recorded)
-    elif args.spawn:
-        print("gantry-sim run: --spawn needs --rrd FILE", file=sys.stderr)
+    recorded = _record(
+        args,
+        lambda path: write_recording(
+            run, path, drive_limits=(DRIVE_LIMITS.lower, DRIVE_LIMITS.upper), note=stopped or ""
+        ),
+    )
+    if args.rrd and recorded is None:
+        code = code or 1
     if stopped:
         print(f"gantry-sim run: {stopped}", file=sys.stderr)
     c = run.counts
@@ -511,34 +527,26 @@ def _run_loop(args: argparse.Namespace, scenario) -> int:
         "task": None,
         "controllers": {scenario.axis: kind},
         "spectral_radius": controller.analysis.spectral_radius,
-        "sim_time_s": sim,
-        "wall_time_s": wall,
-        "realtime_factor": sim / wall if wall > 0 else None,
-        "seed": seed,
-        "complete": stopped is None,
-        "stopped": stopped,
+        **_run_facts(sim, wall, seed, stopped),
     }
     code = 1 if stopped else 0
     out = write_json(summary, Path(args.out) / "summary.json")
-    recorded = None
-    if args.rrd:
-        from .recording import write_loop_recording
+    from .recording import write_loop_recording
 
-        try:
-            recorded = write_loop_recording(
-                result,
-                args.rrd,
-                axis=scenario.axis,
-                dt=scenario.plant.dt,
-                limits=scenario.limits,
-                samples_per_cycle=cycle,
-                note=stopped or "",
-            )
-        except Exception as exc:  # rerun reports a full disk as its own error type
-            print(f"gantry-sim run: cannot write the recording {args.rrd}: {exc}", file=sys.stderr)
-            code = code or 1
-    if args.spawn and recorded:
-        _spawn_viewer(recorded)
+    recorded = _record(
+        args,
+        lambda path: write_loop_recording(
+            result,
+            path,
+            axis=scenario.axis,
+            dt=scenario.plant.dt,
+            limits=scenario.limits,
+            samples_per_cycle=cycle,
+            note=stopped or "",
+        ),
+    )
+    if args.rrd and recorded is None:
+        code = code or 1
     if stopped:
         print(f"gantry-sim run: {stopped}", file=sys.stderr)
     print(
