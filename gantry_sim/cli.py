@@ -302,6 +302,7 @@ def _run(args: argparse.Namespace) -> int:
         return EXIT_BAD_INPUT
     seed = args.seed if args.seed is not None else scenario.seed
     kinds = dict(scenario.controllers)
+    kinds_in_file = dict(scenario.controllers)
     for item in args.controller:
         axis, _, kind = item.partition("=")
         if axis not in AXES or not kind:
@@ -359,14 +360,21 @@ def _run(args: argparse.Namespace) -> int:
     try:
 
         def make(kind, axis):
-            options = {}
+            options = dict(scenario.params.get(axis, {})) if kind == kinds_in_file[axis] else {}
             if axis in scenario.harmonics and kind in ("nmss", "nmss-paper", "minimal"):
                 options["harmonics"] = scenario.harmonics[axis]
             return build_controller(
                 kind, axis, model=scenario.models.get(axis, "identified"), **options
             )
 
-        controllers = {a: make(k, a) for a, k in kinds.items()}
+        try:
+            controllers = {a: make(k, a) for a, k in kinds.items()}
+        except (TypeError, ValueError) as exc:
+            print(
+                f"gantry-sim run: {scenario.name}: cannot build the controllers: {exc}",
+                file=sys.stderr,
+            )
+            return EXIT_BAD_INPUT
         switches = [
             Switch(axis, at, make(kind, axis), name=f"{kinds[axis]} -> {kind}")
             for axis, at, kind in planned

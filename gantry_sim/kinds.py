@@ -40,13 +40,14 @@ PID_CROSSOVER_HZ = 3.0
 
 
 def pid_for(plant: DiscretePlant, **options) -> PIDController:
-    """A PID for an integrating axis: kp = wc / Kv (velocity constant Kv from the model),
-    ki = kp wc / 4, no derivative; wc = 2 pi 3 Hz."""
+    """A PID for an integrating axis: by default kp = wc / Kv (velocity constant Kv from the
+    model), ki = kp wc / 4, no derivative, wc = 2 pi 3 Hz; ``options`` override any gain."""
     w = 1e-4  # rad/sample: low enough that the integrator dominates
     kv = abs(plant.frequency_response(np.array([w]))[0]) * w / plant.dt
     wc = 2 * math.pi * PID_CROSSOVER_HZ
     kp = wc / kv
-    return PIDController(kp=kp, ki=kp * wc / 4, dt=plant.dt, limits=DRIVE_LIMITS, **options)
+    gains = {"kp": kp, "ki": kp * wc / 4, **options}
+    return PIDController(dt=plant.dt, limits=DRIVE_LIMITS, **gains)
 
 
 def _nmss(plant, variant, options):
@@ -102,6 +103,10 @@ def build_controller(
     model, gantry_sim.axes.AXIS_MODELS)."""
     if kind not in KINDS:
         raise ValueError(f"controller kind {kind!r} is unknown; known: {', '.join(KINDS)}")
+    if kind == "plugin-rc" and "lead" in options:
+        options["lead"] = int(options["lead"])
+    if kind == "plugin-rc" and "period" in options:
+        options["period"] = int(options["period"])
     if model == "identified":
         plant, _ = load_identified(axis, directory)
     elif model == "reference":

@@ -10,6 +10,8 @@ file, the key and the rule; an unknown key is an error.
     [task]       any field of gantry_sim.task.TaskSpec
     [axes.x]     controller (a kind of gantry_sim.kinds), model ("identified" or
                  "reference": what the controller is designed from), harmonics,
+                 params = {...} (options of the kind: kp, ki, kd for pid; gain, lead,
+                 period for plugin-rc),
                  disturbance = {kind = "step" | "square" | "sines", ...}
     [[switch]]   axis, at_s, controller
     [payload]    mass_kg, at_s: mass added to the gripper, unbalanced
@@ -42,7 +44,7 @@ _TF_TABLES = {"scenario", "noise", "plant", "controller", "reference", "disturba
 _SCENARIO_KEYS = {"description", "cycles", "duration_s", "seed", "plant"}
 _TF_SCENARIO_KEYS = {"description", "steps", "seed", "plant", "axis", "cycle_samples"}
 TF_KINDS = ("nmss", "nmss-paper", "minimal")
-_AXIS_KEYS = {"controller", "harmonics", "disturbance", "model"}
+_AXIS_KEYS = {"controller", "harmonics", "disturbance", "model", "params"}
 _DISTURBANCE_KEYS = {
     "step": {"kind", "amplitude", "start_s"},
     "square": {"kind", "amplitude", "period_s", "start_s"},
@@ -93,6 +95,7 @@ class Scenario:
     controllers: dict = field(default_factory=lambda: dict.fromkeys(AXES, "nmss"))
     harmonics: dict = field(default_factory=dict)
     models: dict = field(default_factory=dict)  # axis -> "identified" | "reference"
+    params: dict = field(default_factory=dict)  # axis -> options of the controller kind
     disturbances: dict = field(default_factory=dict)
     switches: tuple[tuple[str, float, str], ...] = ()
     payload: tuple[float, float] | None = None  # (time s, mass kg) added to the gripper
@@ -224,6 +227,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     axes_body = data.get("axes", {})
     _unknown(path, "axes.", axes_body, set(AXES))
     controllers, harmonics, disturbances, models = dict.fromkeys(AXES, "nmss"), {}, {}, {}
+    params: dict = {}
     for axis, body in axes_body.items():
         _unknown(path, f"axes.{axis}.", body, _AXIS_KEYS)
         kind = body.get("controller", "nmss")
@@ -237,6 +241,12 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
                     f"axes.{axis}.model {body['model']!r} is unknown; known: {', '.join(MODELS)}",
                 )
             models[axis] = body["model"]
+        if "params" in body:
+            if not isinstance(body["params"], dict):
+                _fail(path, f"axes.{axis}.params must be a table; got {body['params']!r}")
+            params[axis] = {
+                k: _num(path, f"axes.{axis}.params.{k}", v) for k, v in body["params"].items()
+            }
         if "harmonics" in body:
             harmonics[axis] = _num(
                 path, f"axes.{axis}.harmonics", body["harmonics"], integer=True, positive=True
@@ -277,6 +287,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         controllers=controllers,
         harmonics=harmonics,
         models=models,
+        params=params,
         disturbances=disturbances,
         switches=tuple(switches),
         payload=payload,

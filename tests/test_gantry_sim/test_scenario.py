@@ -152,3 +152,27 @@ def test_an_axis_can_be_designed_from_its_reference_model(tmp_path):
         ScenarioError, match="model 'true' is unknown; known: identified, reference"
     ):
         load_scenario(bad)
+
+
+def test_controller_params_reach_the_controller(tmp_path):
+    path = tmp_path / "pid.toml"
+    path.write_text(
+        GOOD.replace('controller = "nmss"', 'controller = "pid"\nparams = { kp = 50.0, ki = 0.0 }')
+    )
+    assert load_scenario(path).params == {"x": {"kp": 50.0, "ki": 0.0}}
+    assert main(["run", str(path), "--out", str(tmp_path / "out")]) == 0
+    bad = tmp_path / "bad.toml"
+    bad.write_text(
+        GOOD.replace('controller = "nmss"', 'controller = "pid"\nparams = { gain = 1.0 }')
+    )
+    assert main(["run", str(bad), "--out", str(tmp_path / "out2")]) == 2
+
+
+def test_kind_options_override_the_defaults():
+    from gantry_sim.kinds import build_controller
+
+    assert build_controller("pid", "x", kp=50.0).gains["kp"] == 50.0
+    rc = build_controller("plugin-rc", "x", gain=3.0, lead=4.0)
+    assert rc.gain == 3.0 and rc.lead == 4
+    with pytest.raises(ValueError, match="known: nmss, nmss-paper, minimal, pid, plugin-rc"):
+        build_controller("lqg", "x")
