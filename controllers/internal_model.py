@@ -190,9 +190,11 @@ class InternalModel:
         eig = np.linalg.eigvals(A)
         off = eig[np.abs(np.abs(eig) - 1.0) > tol]
         if off.size:
+            shown = [complex(np.round(z, 6)) for z in off[np.argsort(-np.abs(off))][:3]]
             raise ModelError(
-                f"the {self.realization} realization of D has eigenvalues off the unit circle "
-                f"(tolerance {tol}): {[complex(np.round(z, 8)) for z in off]}; "
-                "use realization='modal' for many harmonics"
+                f"the {self.realization} realization of D has {off.size} of its {eig.size} "
+                f"eigenvalues off the unit circle (tolerance {tol}), e.g. {shown}: the "
+                "companion form is too ill-conditioned for this many modes; use "
+                "realization='modal'"
             )
         return eig

@@ -124,3 +124,13 @@ def test_paper_variant_refuses_an_input_delay():
     with pytest.raises(DesignError, match="use variant 'exact'"):
         design_nmss(plant, CS2_DC, variant="paper")
     design_nmss(plant, CS2_DC, variant="exact")
+
+
+def test_companion_form_with_twenty_harmonics_is_refused_with_the_remedy():
+    from controllers import ModelError
+
+    many = InternalModel(period=200, harmonics=tuple(range(1, 21)))
+    with pytest.raises(ModelError, match="use realization='modal'"):
+        design_nmss(CS1_MM, many)
+    modal = InternalModel(period=200, harmonics=tuple(range(1, 21)), realization="modal")
+    assert design_nmss(CS1_MM, modal).observer_poles.size == 41  # DC and 20 pairs
