@@ -171,13 +171,13 @@ def bench_controllers(*, steps: int = 20000, loop_steps: int = 10000, repeats: i
     }
 
 
-def bench_gantry(*, duration: float = 60.0, repeats: int = 3) -> dict:
+def bench_gantry(*, duration: float = 60.0, repeats: int = 5) -> dict:
     """Real-time factor of a pick-and-place run against bare physics loops, same run.
 
     ``bare``: the same model stepped with constant controls, the parts parked (no contact).
     ``bare_belt``: likewise with one part riding the conveyor (the contacts the task has
     about 40 % of the time). The gantry run has three NMSS controllers and the task, no
-    logging. Best of ``repeats`` for each.
+    logging.
     """
     import mujoco
 
@@ -208,16 +208,22 @@ def bench_gantry(*, duration: float = 60.0, repeats: int = 3) -> dict:
             c.reset()
         run_gantry(controllers, duration=duration, physics=physics)
 
-    bare_s = _best(bare(False), repeats)
-    belt_s = _best(bare(True), repeats)
-    run_s = _best(gantry, repeats)
+    # Interleaved: each repeat times the three loops back to back, and the ratios are the
+    # medians over repeats, so that the machine's drifts do not fall between them.
+    times = {"bare": [], "belt": [], "run": []}
+    for _ in range(repeats):
+        for key, fn in (("bare", bare(False)), ("belt", bare(True)), ("run", gantry)):
+            t0 = time.perf_counter()
+            fn()
+            times[key].append(time.perf_counter() - t0)
+    bare_t, belt_t, run_t = (np.array(times[k]) for k in ("bare", "belt", "run"))
     return {
         "duration_s": duration,
-        "bare_realtime_factor": duration / bare_s,
-        "bare_belt_realtime_factor": duration / belt_s,
-        "gantry_realtime_factor": duration / run_s,
-        "gantry_overhead_ratio": bare_s / run_s,
-        "gantry_belt_ratio": belt_s / run_s,
+        "bare_realtime_factor": duration / float(np.median(bare_t)),
+        "bare_belt_realtime_factor": duration / float(np.median(belt_t)),
+        "gantry_realtime_factor": duration / float(np.median(run_t)),
+        "gantry_overhead_ratio": float(np.median(bare_t / run_t)),
+        "gantry_belt_ratio": float(np.median(belt_t / run_t)),
     }
 
 
