@@ -31,10 +31,12 @@ from pathlib import Path
 from controllers import DiscretePlant, InternalModel, Weights
 from controllers.errors import ControllersError
 
+from .builtin import builtin_names, resolve
+
 __all__ = ["BUILTIN_MODELS", "ModelFile", "ModelFileError", "load_model_file", "resolve_model"]
 
 _BUILTIN_DIR = Path(__file__).with_name("designs")
-BUILTIN_MODELS = tuple(sorted(p.stem for p in _BUILTIN_DIR.glob("*.toml")))
+BUILTIN_MODELS = builtin_names(_BUILTIN_DIR)
 
 _SCHEMA = {
     "plant": ({"a", "b", "dt"}, {"input_delay"}),
@@ -74,15 +76,7 @@ def _number_list(path: Path, key: str, value) -> list[float]:
 
 def resolve_model(name_or_path: str | Path) -> Path:
     """A built-in model's file by name (``case-study-2``), or the path as given."""
-    path = Path(name_or_path)
-    if path.suffix == "" and not path.exists():
-        if str(name_or_path) not in BUILTIN_MODELS:
-            raise ModelFileError(
-                f"{name_or_path}: no such model file or built-in model; built-in models: "
-                f"{', '.join(BUILTIN_MODELS)}"
-            )
-        return _BUILTIN_DIR / f"{name_or_path}.toml"
-    return path
+    return resolve(name_or_path, _BUILTIN_DIR, "model", ModelFileError)
 
 
 def load_model_file(path: str | Path) -> ModelFile:

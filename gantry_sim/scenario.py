@@ -25,6 +25,7 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from .builtin import builtin_names, resolve
 from .kinds import KINDS, MODELS
 from .physics import AXES
 from .task import TaskSpec
@@ -38,7 +39,7 @@ __all__ = [
 ]
 
 SCENARIO_DIR = Path(__file__).with_name("scenarios")
-BUILTIN_SCENARIOS = tuple(sorted(p.stem for p in SCENARIO_DIR.glob("*.toml")))
+BUILTIN_SCENARIOS = builtin_names(SCENARIO_DIR)
 _TABLES = {"scenario", "noise", "task", "axes", "switch", "payload"}
 _TF_TABLES = {"scenario", "noise", "plant", "controller", "reference", "disturbance"}
 _SCENARIO_KEYS = {"description", "cycles", "duration_s", "seed", "plant"}
@@ -179,14 +180,7 @@ def _disturbance(path, key, body) -> Disturbance:
 
 def load_scenario(name_or_path: str | Path) -> Scenario:
     """A built-in scenario by name, or a scenario file; every error names the file and key."""
-    path = Path(name_or_path)
-    if path.suffix == "" and not path.exists():
-        if str(name_or_path) not in BUILTIN_SCENARIOS:
-            raise ScenarioError(
-                f"{name_or_path}: no such scenario file or built-in scenario; built-in: "
-                f"{', '.join(BUILTIN_SCENARIOS)}"
-            )
-        path = SCENARIO_DIR / f"{name_or_path}.toml"
+    path = resolve(name_or_path, SCENARIO_DIR, "scenario", ScenarioError)
     try:
         data = tomllib.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:

@@ -1,0 +1,25 @@
+"""Built-in files (design models, scenarios) found by name, or a path as given."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+__all__ = ["builtin_names", "resolve"]
+
+
+def builtin_names(directory: Path) -> tuple[str, ...]:
+    """Names of the TOML files in ``directory``, without the suffix."""
+    return tuple(sorted(p.stem for p in directory.glob("*.toml")))
+
+
+def resolve(name_or_path: str | Path, directory: Path, what: str, error: type[Exception]) -> Path:
+    """``directory/<name>.toml`` for a built-in name, else the path; ``error`` names both."""
+    path = Path(name_or_path)
+    if path.suffix or path.exists():
+        return path
+    names = builtin_names(directory)
+    if str(name_or_path) not in names:
+        raise error(
+            f"{name_or_path}: no such {what} file or built-in {what}; built-in: {', '.join(names)}"
+        )
+    return directory / f"{name_or_path}.toml"
