@@ -26,6 +26,7 @@ __all__ = [
     "CONTROL_DT",
     "DRIVE_LIMITS",
     "AxisModel",
+    "axis_nmss_controller",
     "axis_weights",
     "reference_nmss_controller",
     "reference_plant",
@@ -160,9 +161,9 @@ def default_internal_model(harmonics: int = 10, period: int = 200) -> InternalMo
     )
 
 
-def reference_nmss_controller(axis: str, *, harmonics: int = 10, **options):
-    """An NMSS repetitive controller for ``axis`` designed from its reference model."""
-    plant = reference_plant(axis)
+def axis_nmss_controller(plant: DiscretePlant, *, harmonics: int = 10, **options):
+    """The gantry's NMSS repetitive controller for an axis model: DC and ``harmonics``
+    harmonics of the cycle (modal), :func:`axis_weights`, the drive's limits."""
     return nmss_controller(
         plant,
         default_internal_model(harmonics),
@@ -172,7 +173,12 @@ def reference_nmss_controller(axis: str, *, harmonics: int = 10, **options):
     )
 
 
-def identified_nmss_controller(axis: str, *, harmonics: int = 10, directory=None, **options):
+def reference_nmss_controller(axis: str, **options):
+    """An NMSS repetitive controller for ``axis`` designed from its reference model."""
+    return axis_nmss_controller(reference_plant(axis), **options)
+
+
+def identified_nmss_controller(axis: str, *, directory=None, **options):
     """An NMSS repetitive controller for ``axis`` designed from its identified model.
 
     The models ship in ``gantry_sim/identified/<axis>/model.json`` (``gantry-sim identify``
@@ -180,16 +186,8 @@ def identified_nmss_controller(axis: str, *, harmonics: int = 10, directory=None
     """
     from .identify import IDENTIFIED_DIR, load_identified
 
-    plant, doc = load_identified(axis, directory or IDENTIFIED_DIR)
-    controller = nmss_controller(
-        plant,
-        default_internal_model(harmonics),
-        weights=axis_weights(plant),
-        limits=DRIVE_LIMITS,
-        **options,
-    )
-    controller.model_provenance = doc["provenance"]
-    return controller
+    plant, _ = load_identified(axis, directory or IDENTIFIED_DIR)
+    return axis_nmss_controller(plant, **options)
 
 
 def default_controllers(**options) -> dict:

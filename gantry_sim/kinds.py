@@ -22,12 +22,11 @@ from controllers import (
     PIDController,
     PlugInRepetitiveController,
     minimal_controller,
-    nmss_controller,
 )
 
 from .axes import (
     DRIVE_LIMITS,
-    axis_weights,
+    axis_nmss_controller,
     default_internal_model,
     minimal_weights,
     reference_plant,
@@ -51,14 +50,7 @@ def pid_for(plant: DiscretePlant, **options) -> PIDController:
 
 
 def _nmss(plant, variant, options):
-    return nmss_controller(
-        plant,
-        default_internal_model(options.pop("harmonics", 10)),
-        weights=axis_weights(plant),
-        limits=DRIVE_LIMITS,
-        variant=variant,
-        **options,
-    )
+    return axis_nmss_controller(plant, variant=variant, **options)
 
 
 def _minimal(plant, options):
