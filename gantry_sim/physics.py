@@ -158,10 +158,8 @@ class GantryPhysics:
         """Set the axis's drive input (V); MuJoCo clamps it to the actuator's ctrlrange."""
         self.data.ctrl[self._actuator[axis]] = volts
 
-    def drive(self, axis: str) -> float:
-        return float(self.data.ctrl[self._actuator[axis]])
-
     def drive_range(self, axis: str) -> tuple[float, float]:
+        """The actuator's ctrlrange (V)."""
         lo, hi = self.model.actuator_ctrlrange[self._actuator[axis]]
         return float(lo), float(hi)
 
@@ -274,6 +272,3 @@ class GantryPhysics:
 
     def release(self, i: int) -> None:
         self.data.eq_active[self.parts[i]["weld"]] = 0
-
-    def grasped(self, i: int) -> bool:
-        return bool(self.data.eq_active[self.parts[i]["weld"]])

@@ -5,7 +5,6 @@ model against tracking error and noise amplification; anti-windup after long sat
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
@@ -138,7 +137,3 @@ def anti_windup_study() -> dict:
             "max_abs_disturbance_estimate": float(np.max(np.abs(r.disturbance_estimate))),
         }
     return out
-
-
-def _fmt(x: float) -> str:
-    return "unstable" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.4g}"

@@ -141,7 +141,7 @@ class TaskRunner:
     def __post_init__(self) -> None:
         ph = self.physics
         self._state = ["parked"] * len(ph.parts)
-        self._home = ph.gripper_position() - np.array([0.0, 0.0, 0.0])
+        self._home = ph.gripper_position()
         arrival_x = ph.arrival_position()[0] - self._home[0]
         lead = (self.spec.pick_x - arrival_x) / self.spec.conveyor_speed
         if not 0 < lead < self.spec.pick_time:

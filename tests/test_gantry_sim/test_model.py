@@ -90,3 +90,11 @@ def test_grasp_keeps_the_part_where_it_was(physics):
     physics.set_drive("z", 0.0)
     physics.step(physics.substeps(0.5))
     assert physics.part_position(1)[2] < physics.gripper_position()[2] - 0.005  # it fell
+
+
+def test_controllers_saturate_at_the_actuators_range(physics):
+    # gantry_sim.axes.DRIVE_LIMITS repeats the MJCF's ctrlrange for designs made without a model.
+    from gantry_sim.axes import DRIVE_LIMITS
+
+    for axis in "xyz":
+        assert physics.drive_range(axis) == (DRIVE_LIMITS.lower, DRIVE_LIMITS.upper)

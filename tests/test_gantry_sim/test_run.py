@@ -144,40 +144,16 @@ def test_interrupt_leaves_a_valid_recording_and_the_partial_summary(tmp_path, si
     assert series[entity("x", "error")].size == n
 
 
+def _one_cycle(out, rrd, *options):
+    return main(
+        ["run", "pick-and-place", "--cycles", "1", "--out", str(out), "--rrd", str(rrd), *options]
+    )
+
+
 def test_controller_option_swaps_only_that_axis(tmp_path):
     base, swapped = tmp_path / "base.rrd", tmp_path / "pid.rrd"
-    assert (
-        main(
-            [
-                "run",
-                "pick-and-place",
-                "--cycles",
-                "1",
-                "--out",
-                str(tmp_path / "b"),
-                "--rrd",
-                str(base),
-            ]
-        )
-        == 0
-    )
-    assert (
-        main(
-            [
-                "run",
-                "pick-and-place",
-                "--cycles",
-                "1",
-                "--out",
-                str(tmp_path / "p"),
-                "--rrd",
-                str(swapped),
-                "--controller",
-                "x=pid",
-            ]
-        )
-        == 0
-    )
+    assert _one_cycle(tmp_path / "b", base) == 0
+    assert _one_cycle(tmp_path / "p", swapped, "--controller", "x=pid") == 0
     summary = json.loads((tmp_path / "p" / "summary.json").read_text())
     assert summary["controllers"] == {"x": "pid", "y": "nmss", "z": "nmss"}
     a, b = _series(base), _series(swapped)
