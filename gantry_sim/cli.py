@@ -224,18 +224,10 @@ def _run_facts(sim: float, wall: float, seed: int, stopped: str | None) -> dict:
 
 
 def _summary(run, wall: float, stopped: str | None, seed: int) -> dict:
-    import numpy as np
 
-    axes = {}
-    for a, series in run.axes.items():
-        e = series.error
-        axes[a] = {
-            "rms_error": float(np.sqrt(np.mean(e**2))) if e.size else None,
-            "rms_error_by_cycle": series.rms_by_cycle(run.task.samples_per_cycle).tolist(),
-            "max_abs_error": float(np.max(np.abs(e))) if e.size else None,
-            "max_abs_command": float(np.max(np.abs(series.command))) if e.size else None,
-            "saturated_fraction": float(np.mean(series.saturated)) if e.size else None,
-        }
+    from .report import axis_stats
+
+    axes = {a: axis_stats(series, run.task.samples_per_cycle) for a, series in run.axes.items()}
     sim = float(run.time.size * run.task.control_dt)
     c = run.counts
     return {
@@ -457,7 +449,7 @@ def _run_loop(args: argparse.Namespace, scenario) -> int:
         simulate_loop,
     )
 
-    from .report import write_json
+    from .report import axis_stats, write_json
     from .scenario import TF_KINDS
 
     kind = scenario.kind
@@ -515,23 +507,10 @@ def _run_loop(args: argparse.Namespace, scenario) -> int:
     wall = time.perf_counter() - t0
     e = result.error
     cycle = scenario.cycle_samples
-    by_cycle = (
-        np.sqrt(np.mean(e[: e.size // cycle * cycle].reshape(-1, cycle) ** 2, axis=1))
-        if cycle
-        else np.array([])
-    )
     sim = float(e.size * scenario.plant.dt)
     summary = {
         "scenario": scenario.name,
-        "axes": {
-            scenario.axis: {
-                "rms_error": float(np.sqrt(np.mean(e**2))),
-                "rms_error_by_cycle": by_cycle.tolist(),
-                "max_abs_error": float(np.max(np.abs(e))),
-                "max_abs_command": float(np.max(np.abs(result.command))),
-                "saturated_fraction": float(np.mean(result.saturated)),
-            }
-        },
+        "axes": {scenario.axis: axis_stats(result, cycle)},
         "task": None,
         "controllers": {scenario.axis: kind},
         "spectral_radius": controller.analysis.spectral_radius,

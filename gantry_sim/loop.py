@@ -17,6 +17,7 @@ import numpy as np
 from controllers import Controller, ControllersError
 
 from .physics import AXES, GantryPhysics, PhysicsDivergence
+from .report import rms_by_cycle
 from .task import TaskCounts, TaskError, TaskEvent, TaskRunner, TaskSpec
 
 __all__ = ["AxisSeries", "GantryRun", "GantryRunError", "Switch", "SwitchRecord", "run_gantry"]
@@ -41,9 +42,7 @@ class AxisSeries:
 
     def rms_by_cycle(self, samples_per_cycle: int) -> np.ndarray:
         """RMS of the error over each complete cycle."""
-        n = self.error.size // samples_per_cycle
-        e = self.error[: n * samples_per_cycle].reshape(n, samples_per_cycle)
-        return np.sqrt(np.mean(e**2, axis=1))
+        return rms_by_cycle(self.error, samples_per_cycle)
 
 
 @dataclass(frozen=True)

@@ -15,6 +15,7 @@ import rerun.blueprint as rrb
 
 from .loop import GantryRun
 from .physics import AXES
+from .report import rms_by_cycle
 
 __all__ = ["APPLICATION_ID", "entity", "write_loop_recording", "write_recording"]
 
@@ -166,11 +167,6 @@ def write_loop_recording(
     )
 
 
-def _rms_by_cycle(error: np.ndarray, n: int) -> np.ndarray:
-    k = error.size // n
-    return np.sqrt(np.mean(error[: k * n].reshape(k, n) ** 2, axis=1)) if k else np.array([])
-
-
 def _write(
     path, t, series_by_axis, *, samples_per_cycle, limits, entries, note, scene, axes=AXES
 ) -> Path:
@@ -200,7 +196,7 @@ def _write(
                     columns=rr.Scalars.columns(scalars=np.full(n, limit)),
                 )
         if samples_per_cycle:
-            rms = _rms_by_cycle(np.asarray(series.error), samples_per_cycle)
+            rms = rms_by_cycle(series.error, samples_per_cycle)
             if rms.size:
                 ends = rr.TimeColumn(
                     TIMELINE, duration=(np.arange(rms.size) + 1) * samples_per_cycle * dt
