@@ -1,8 +1,9 @@
 """Benchmarks: measured speeds, each as a ratio against a baseline timed in the same run.
 
-Run them with ``python scripts/bench_controllers.py`` (and, later, ``gantry-sim bench``).
-Timings take the best of several repeats, the usual way to reduce the noise of a shared
-machine; ratios compare runs made seconds apart on the same machine.
+Run them all with ``gantry-sim bench``, or one by one with ``python scripts/bench_*.py``.
+Per-step timings take the best of several repeats, the usual way to reduce the noise of a
+shared machine; the gantry's and the recording's ratios are medians of per-repeat ratios of
+loops timed back to back, so that the machine's drifts do not fall between them.
 """
 
 from __future__ import annotations
@@ -171,13 +172,45 @@ def bench_controllers(*, steps: int = 20000, loop_steps: int = 10000, repeats: i
     }
 
 
+def replay_physics(run, physics) -> list:
+    """Step ``physics`` through the physics of ``run`` with no controller: each control
+    period's drive inputs as the run applied them, the task's events as it ran them.
+
+    The same physics work as the run (contacts on the belt, the grasp's weld), without the
+    controllers and the loop around them; it reproduces the run's states bit for bit (tested),
+    so a ratio against it measures what the loop itself costs. Runs with a payload change are
+    not replayed (the payload is not part of the run's record). Returns the task's events.
+    """
+    from .physics import AXES
+    from .task import TaskRunner
+
+    substeps = physics.substeps(run.task.control_dt)
+    drives = np.stack([run.axes[a].applied + run.axes[a].disturbance for a in AXES], axis=1)
+    physics.reset()
+    runner = TaskRunner(run.task, physics)
+    set_drive = physics.set_drive
+    for k, (ux, uy, uz) in enumerate(drives.tolist()):
+        set_drive("x", ux)
+        set_drive("y", uy)
+        set_drive("z", uz)
+        physics.step(substeps)
+        runner.update(k + 1)
+    return runner.events
+
+
 def bench_gantry(*, duration: float = 60.0, repeats: int = 5) -> dict:
     """Real-time factor of a pick-and-place run against bare physics loops, same run.
 
-    ``bare``: the same model stepped with constant controls, the parts parked (no contact).
-    ``bare_belt``: likewise with one part riding the conveyor (the contacts the task has
-    about 40 % of the time). The gantry run has three NMSS controllers and the task, no
-    logging.
+    ``bare``: the same model stepped with constant (zero) controls, the parts parked: the
+    issue's baseline, which has none of the task's contacts or grasps. ``replay``: the run's
+    own physics (its drive inputs and task events, :func:`replay_physics`) with no controller.
+    The gantry run has three NMSS controllers and the task, no logging. Each repeat times the
+    three back to back; ratios are medians over repeats of per-repeat ratios, so that the
+    machine's drifts do not fall between them.
+
+    ``gantry_overhead_ratio`` = bare / run (issue 3's figure); ``gantry_replay_ratio`` =
+    replay / run (the loop's own cost); ``task_physics_ratio`` = bare / replay, the most any
+    loop around this task's physics could reach against the bare loop.
     """
     import mujoco
 
@@ -189,41 +222,40 @@ def bench_gantry(*, duration: float = 60.0, repeats: int = 5) -> dict:
     m, d = physics.model, physics.data
     substeps = physics.substeps(CONTROL_DT)
     periods = round(duration / CONTROL_DT)
-
-    def bare(with_part: bool):
-        def run():
-            physics.reset()
-            if with_part:
-                physics.place_at_arrival(0)
-            d.ctrl[:] = 0.0
-            for _ in range(periods):
-                mujoco.mj_step(m, d, nstep=substeps)
-
-        return run
-
     controllers = {a: reference_nmss_controller(a) for a in AXES}
+    recorded = {}
+
+    def bare():
+        physics.reset()
+        d.ctrl[:] = 0.0
+        for _ in range(periods):
+            mujoco.mj_step(m, d, nstep=substeps)
 
     def gantry():
         for c in controllers.values():
             c.reset()
-        run_gantry(controllers, duration=duration, physics=physics)
+        recorded["run"] = run_gantry(controllers, duration=duration, physics=physics)
 
-    # Interleaved: each repeat times the three loops back to back, and the ratios are the
-    # medians over repeats, so that the machine's drifts do not fall between them.
-    times = {"bare": [], "belt": [], "run": []}
+    def replay():
+        replay_physics(recorded["run"], physics)
+
+    times = {"bare": [], "run": [], "replay": []}
     for _ in range(repeats):
-        for key, fn in (("bare", bare(False)), ("belt", bare(True)), ("run", gantry)):
+        for key, fn in (("bare", bare), ("run", gantry), ("replay", replay)):
             t0 = time.perf_counter()
             fn()
             times[key].append(time.perf_counter() - t0)
-    bare_t, belt_t, run_t = (np.array(times[k]) for k in ("bare", "belt", "run"))
+    bare_t, run_t, replay_t = (np.array(times[k]) for k in ("bare", "run", "replay"))
     return {
         "duration_s": duration,
+        "repeats": repeats,
         "bare_realtime_factor": duration / float(np.median(bare_t)),
-        "bare_belt_realtime_factor": duration / float(np.median(belt_t)),
+        "replay_realtime_factor": duration / float(np.median(replay_t)),
         "gantry_realtime_factor": duration / float(np.median(run_t)),
         "gantry_overhead_ratio": float(np.median(bare_t / run_t)),
-        "gantry_belt_ratio": float(np.median(belt_t / run_t)),
+        "gantry_replay_ratio": float(np.median(replay_t / run_t)),
+        "task_physics_ratio": float(np.median(bare_t / replay_t)),
+        "loop_us_per_period": float(np.median(run_t - replay_t)) / periods * 1e6,
     }
 
 
@@ -300,6 +332,8 @@ def bench_all() -> dict:
         ],
         "gantry_realtime_factor": gantry["gantry_realtime_factor"],
         "gantry_overhead_ratio": gantry["gantry_overhead_ratio"],
+        "gantry_replay_ratio": gantry["gantry_replay_ratio"],
+        "task_physics_ratio": gantry["task_physics_ratio"],
         "recording_overhead_ratio": recording["recording_overhead_ratio"],
         "identify_all_wall_s": identify["identify_all_wall_s"],
         "details": {

@@ -560,8 +560,10 @@ def _bench(args: argparse.Namespace) -> int:
     speedup = results["case_study_2_speedup_vs_python_control"]
     print(f"case study 2 loop vs python-control: {speedup:.0f}x")
     print(
-        f"gantry: {results['gantry_realtime_factor']:.0f}x real time, ratio to bare physics "
-        f"{results['gantry_overhead_ratio']:.2f}"
+        f"gantry: {results['gantry_realtime_factor']:.0f}x real time; ratio to the bare physics "
+        f"loop {results['gantry_overhead_ratio']:.2f}, to the run's physics replayed "
+        f"{results['gantry_replay_ratio']:.2f} "
+        f"(bare / replayed: {results['task_physics_ratio']:.2f})"
     )
     print(f"recording overhead ratio: {results['recording_overhead_ratio']:.3f}")
     print(f"three-axis identification: {results['identify_all_wall_s']:.1f} s")

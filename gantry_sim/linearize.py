@@ -26,7 +26,13 @@ def linearize(physics: GantryPhysics, eps: float = 1e-6):
     B = np.zeros((nx, m.nu))
     C = np.zeros((m.nsensordata, nx))
     D = np.zeros((m.nsensordata, m.nu))
-    mujoco.mjd_transitionFD(m, d, eps, True, A, B, C, D)
+    # Finite differences do not support sleeping bodies (the parked parts): all stay awake.
+    flags = m.opt.enableflags
+    m.opt.enableflags = flags & ~int(mujoco.mjtEnableBit.mjENBL_SLEEP)
+    try:
+        mujoco.mjd_transitionFD(m, d, eps, True, A, B, C, D)
+    finally:
+        m.opt.enableflags = flags
     return A, B, C, D
 
 

@@ -11,16 +11,25 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
+from itertools import chain
 
 import numpy as np
 
-from controllers import Controller, ControllersError
+from controllers import Controller, ControllersError, Internals
 
 from .physics import AXES, GantryPhysics, PhysicsDivergence
 from .report import rms_by_cycle
 from .task import TaskCounts, TaskError, TaskEvent, TaskRunner, TaskSpec
 
-__all__ = ["AxisSeries", "GantryRun", "GantryRunError", "Switch", "SwitchRecord", "run_gantry"]
+__all__ = [
+    "AxisSeries",
+    "GantryRun",
+    "GantryRunError",
+    "Scene",
+    "Switch",
+    "SwitchRecord",
+    "run_gantry",
+]
 
 DEFAULT_NOISE_STD = 10e-6  # m: measurement noise per axis (10 micrometres)
 
@@ -55,7 +64,32 @@ class GantryRun:
     counts: TaskCounts
     task: TaskSpec
     switches: list[SwitchRecord]
-    scene: dict  # "bodies": names, "position": (K, n, 3), "quaternion": (K, n, 4) w-first
+    scene: Scene
+
+
+class Scene(Mapping):
+    """A run's 3D scene: ``"bodies"`` (names), ``"geometry"`` (their boxes and cylinders),
+    ``"position"`` (K, n, 3) and ``"quaternion"`` (K, n, 4; w first) of each body at each
+    sample. The poses are computed from the recorded states on first use, so that runs
+    without a recording do not pay for them."""
+
+    def __init__(self, physics: GantryPhysics, states: np.ndarray) -> None:
+        self._items = {"bodies": physics.scene_bodies(), "geometry": physics.scene_geometry()}
+        self._physics, self._states = physics, states
+
+    def __getitem__(self, key: str):
+        if key in ("position", "quaternion") and key not in self._items:
+            pos, quat = self._physics.scene_poses(self._states)
+            self._items.update(position=pos, quaternion=quat)
+        if key not in ("bodies", "geometry", "position", "quaternion"):
+            raise KeyError(key)
+        return self._items[key]
+
+    def __iter__(self):
+        return iter(("bodies", "geometry", "position", "quaternion"))
+
+    def __len__(self) -> int:
+        return 4
 
 
 @dataclass(frozen=True)
@@ -149,7 +183,10 @@ def run_gantry(
             raise ValueError(f"reference of axis {a!r} must be {N} finite samples (one cycle)")
         refs[a] = r.tolist()
     noise = np.random.default_rng(seed).standard_normal((steps, len(AXES))).tolist()
-    rows = {a: [] for a in AXES}
+    # Per axis, what the loop measured (reference, measurement, true position, disturbance)
+    # and what its controller reported (its Internals), one entry per sample.
+    signals = {a: [] for a in AXES}
+    internals = {a: [] for a in AXES}
     done = 0
     fault = None
     for sw in switches:
@@ -161,26 +198,32 @@ def run_gantry(
             )
     pending = sorted(switches, key=lambda sw: sw.time)
     records: list[SwitchRecord] = []
-    # Per axis, in the loop's order: reference cycle, noise level, controller, disturbance.
+    # Per axis, in the loop's order: noise column, axis, reference cycle, noise level,
+    # controller, disturbance, and where its samples go.
     lanes = [
-        [j, a, refs[a], stds[a], controllers[a], disturbances.get(a), rows[a]]
+        [j, a, refs[a], stds[a], controllers[a], disturbances.get(a), signals[a], internals[a]]
         for j, a in enumerate(AXES)
     ]
     position, set_drive = ph.position, ph.set_drive
-    poses = []
+    qpos = ph.qpos
+    states = np.empty((steps, qpos.size))  # the scene's pose at each sample, for recordings
+    dt = task.control_dt
+    payload_k = round(payload[0] / dt) if payload is not None else -1
     try:
         for k in range(steps):
-            t = k * task.control_dt
+            t = k * dt
             phase = k % N
             noise_k = noise[k]
-            if payload is not None and abs(t - payload[0]) < 0.5 * task.control_dt:
+            if k == payload_k:
                 ph.set_payload(payload[1])
-            switched = []
-            while pending and t >= pending[0].time - 1e-12:
-                sw = pending.pop(0)
-                lanes[AXES.index(sw.axis)][4] = sw.controller
-                switched.append(sw)
-            for j, a, ref, std, c, dist, out in lanes:
+            switched = ()
+            if pending:
+                switched = []
+                while pending and t >= pending[0].time - 1e-12:
+                    sw = pending.pop(0)
+                    lanes[AXES.index(sw.axis)][4] = sw.controller
+                    switched.append(sw)
+            for j, a, ref, std, c, dist, sig, ints in lanes:
                 r = ref[phase]
                 true = position(a)
                 y = true + std * noise_k[j]
@@ -188,62 +231,56 @@ def run_gantry(
                 i = c.internals
                 d = dist(t) if dist is not None else 0.0
                 set_drive(a, i.applied + d)
-                out.append(
-                    (
-                        r,
-                        y,
-                        true - r,
-                        i.command,
-                        i.applied,
-                        i.disturbance_estimate,
-                        i.u_tilde,
-                        i.saturated,
-                        i.fault,
-                        d,
-                    )
-                )
+                sig.append((r, y, true, d))
+                ints.append(i)
             for sw in switched:
-                out = rows[sw.axis]
-                jump = abs(out[-1][4] - out[-2][4]) if len(out) > 1 else abs(out[-1][4])
+                ints = internals[sw.axis]
+                jump = abs(ints[-1].applied - ints[-2].applied) if k else abs(ints[-1].applied)
                 records.append(SwitchRecord(sw.axis, t, sw.name, jump))
             for sw in pending:  # incoming controllers follow the loop until their turn
                 if sw.bumpless:
-                    lane = lanes[AXES.index(sw.axis)]
-                    last = lane[6][-1]
-                    sw.controller.track(last[1], last[0], last[4])
-            poses.append(ph.scene_pose())
+                    r, y, _, _ = signals[sw.axis][-1]
+                    sw.controller.track(y, r, internals[sw.axis][-1].applied)
+            states[k] = qpos
             done = k + 1
             ph.step(substeps)
-            runner.update(k + 1)
+            runner.update(done)
             if progress is not None and done % N == 0:
                 progress(done, steps)
     except (PhysicsDivergence, TaskError) as exc:
         fault = str(exc)
     except ControllersError as exc:
-        fault = f"controller fault at t = {done * task.control_dt:.2f} s: {exc}"
+        fault = f"controller fault at t = {done * dt:.2f} s: {exc}"
     except KeyboardInterrupt:
-        fault = f"interrupted at t = {done * task.control_dt:.2f} s"
+        fault = f"interrupted at t = {done * dt:.2f} s"
     run = GantryRun(
-        time=np.arange(done) * task.control_dt,
-        axes={a: _series(np.array(rows[a][:done], dtype=float).reshape(done, 10)) for a in AXES},
+        time=np.arange(done) * dt,
+        axes={a: _series(signals[a][:done], internals[a][:done]) for a in AXES},
         events=list(runner.events),
         counts=runner.counts,
         task=task,
         switches=records,
-        scene={
-            "bodies": ph.scene_bodies(),
-            "geometry": ph.scene_geometry(),
-            "position": np.array([p for p, _ in poses[:done]]).reshape(done, -1, 3),
-            "quaternion": np.array([q for _, q in poses[:done]]).reshape(done, -1, 4),
-        },
+        scene=Scene(ph, states[:done]),
     )
     if fault is not None:
         raise GantryRunError(fault, run)
     return run
 
 
-def _series(table: np.ndarray) -> AxisSeries:
-    cols = [table[:, j].copy() for j in range(table.shape[1])]
-    cols[7] = cols[7].astype(bool)
-    cols[8] = cols[8].astype(bool)
-    return AxisSeries(*cols)
+def _series(signals: list, internals: list) -> AxisSeries:
+    n, width = len(signals), len(Internals._fields)
+    sig = np.fromiter(chain.from_iterable(signals), float, count=4 * n).reshape(n, 4)
+    ints = np.fromiter(chain.from_iterable(internals), float, count=width * n).reshape(n, width)
+    col = {f: ints[:, j].copy() for j, f in enumerate(Internals._fields)}
+    return AxisSeries(
+        reference=sig[:, 0].copy(),
+        measurement=sig[:, 1].copy(),
+        error=sig[:, 2] - sig[:, 0],  # true position - reference
+        command=col["command"],
+        applied=col["applied"],
+        disturbance_estimate=col["disturbance_estimate"],
+        u_tilde=col["u_tilde"],
+        saturated=col["saturated"].astype(bool),
+        fault=col["fault"].astype(bool),
+        disturbance=sig[:, 3].copy(),
+    )

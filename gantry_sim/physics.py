@@ -80,6 +80,7 @@ class GantryPhysics:
         self._scene_ids = slice(ids[0], ids[-1] + 1) if contiguous else np.array(ids)
         self._scene_list = ids
         self._warning_stats = [self.data.warning[getattr(mujoco.mjtWarning, w)] for w in _WARNINGS]
+        self._scratch = mujoco.MjData(m)  # for poses computed from a recorded state
         self.reset()
 
     # -- time and stepping --------------------------------------------------------------
@@ -109,6 +110,7 @@ class GantryPhysics:
         for i in range(len(self.parts)):
             self.park(i)
         self._warnings = self._warning_counts()
+        self._warning_total = sum(self._warnings)
         mujoco.mj_forward(self.model, self.data)
 
     def step(self, n: int) -> None:
@@ -122,9 +124,9 @@ class GantryPhysics:
         mujoco.mj_sensorPos(m, d)
         # MuJoCo checks qpos, qvel and qacc for non-finite or huge values every step and
         # counts a warning (auto-reset is disabled in the model).
-        counts = self._warning_counts()
-        if counts != self._warnings:
-            raise self._divergence(counts)
+        w_pos, w_vel, w_acc = self._warning_stats
+        if w_pos.number + w_vel.number + w_acc.number != self._warning_total:
+            raise self._divergence(self._warning_counts())
 
     def _warning_counts(self) -> tuple[int, ...]:
         return tuple(w.number for w in self._warning_stats)
@@ -219,10 +221,27 @@ class GantryPhysics:
             mujoco.mj_id2name(self.model, mujoco.mjtObj.mjOBJ_BODY, b) for b in self._scene_list
         ]
 
-    def scene_pose(self) -> tuple[np.ndarray, np.ndarray]:
-        """World positions (n, 3) and quaternions (n, 4; w, x, y, z) of :meth:`scene_bodies`."""
-        ids = self._scene_ids
-        return self.data.xpos[ids].copy(), self.data.xquat[ids].copy()
+    @property
+    def qpos(self) -> np.ndarray:
+        """The generalized positions now (a live view; copy it to keep it): the whole scene's
+        pose, as :meth:`scene_poses` reads it back."""
+        return self.data.qpos
+
+    def scene_poses(self, qpos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """World positions (K, n, 3) and quaternions (K, n, 4; w, x, y, z) of
+        :meth:`scene_bodies`, for each of K recorded states ``qpos`` (K, nq)."""
+        qpos = np.asarray(qpos, dtype=float)
+        if qpos.ndim != 2 or qpos.shape[1] != self.model.nq:
+            raise ValueError(f"qpos must be (K, {self.model.nq}); got shape {qpos.shape}")
+        m, d, ids = self.model, self._scratch, self._scene_ids
+        n = len(self._scene_list)
+        pos, quat = np.empty((len(qpos), n, 3)), np.empty((len(qpos), n, 4))
+        for k, q in enumerate(qpos):
+            d.qpos[:] = q
+            mujoco.mj_kinematics(m, d)
+            pos[k] = d.xpos[ids]
+            quat[k] = d.xquat[ids]
+        return pos, quat
 
     # -- gripper and parts --------------------------------------------------------------
     def gripper_position(self) -> np.ndarray:

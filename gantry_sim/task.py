@@ -153,7 +153,9 @@ class TaskRunner:
         dt = self.spec.control_dt
         self._k_arrive = round((self.spec.pick_time - lead) / dt)
         self._k_pick = round(self.spec.pick_time / dt)
-        self._bin = ph.bin_position()
+        self._bin = tuple(ph.bin_position()[:2].tolist())
+        # A part on the belt this far along X (world) has passed the pick: missed.
+        self._missed_beyond = float(self._home[0]) + self.spec.pick_x + 0.03
 
     def _log(self, k: int, kind: str, part: int) -> None:
         self.events.append(TaskEvent(round(k * self.spec.control_dt, 10), kind, part))
@@ -162,42 +164,46 @@ class TaskRunner:
     def update(self, k: int) -> None:
         """Handle the events due at sample ``k`` (time k * control_dt), after the physics."""
         ph = self.physics
+        state = self._state
         phase = k % self.spec.samples_per_cycle
         if phase == 0 and k > 0:
-            for i, s in enumerate(self._state):
+            for i, s in enumerate(state):
                 if s == "held":
                     ph.release(i)
-                    self._state[i] = "falling"
+                    state[i] = "falling"
         if phase == self._k_arrive:
-            free = [i for i, s in enumerate(self._state) if s == "parked"]
+            free = [i for i, s in enumerate(state) if s == "parked"]
             if not free:
                 raise TaskError(
                     f"no parked part left for the arrival at t = {k * self.spec.control_dt:.2f} s"
-                    f" (all {len(self._state)} parts are on the belt, held or falling)"
+                    f" (all {len(state)} parts are on the belt, held or falling)"
                 )
             ph.place_at_arrival(free[0])
-            self._state[free[0]] = "on_belt"
+            state[free[0]] = "on_belt"
             self._log(k, "arrived", free[0])
         if phase == self._k_pick:
             grip = ph.gripper_position()
-            for i, s in enumerate(self._state):
+            for i, s in enumerate(state):
                 if s == "on_belt":
                     top = ph.part_position(i) + np.array([0.0, 0.0, 0.01])
                     if np.linalg.norm(top - grip) <= self.spec.capture_radius:
                         ph.grasp(i)
-                        self._state[i] = "held"
+                        state[i] = "held"
                         self._log(k, "picked", i)
-        for i, s in enumerate(self._state):
+        # Every sample: a part on the belt that passed the pick or fell off is missed; a
+        # falling part that landed is placed (in the bin) or missed (beside it).
+        for i, s in enumerate(state):
             if s == "on_belt":
-                pos = ph.part_position(i)
-                if pos[0] - self._home[0] > self.spec.pick_x + 0.03 or pos[2] < 0.05:
+                x, _, z = ph.part_position(i).tolist()
+                if x > self._missed_beyond or z < 0.05:
                     ph.park(i)
-                    self._state[i] = "parked"
+                    state[i] = "parked"
                     self._log(k, "missed", i)
             elif s == "falling":
-                pos = ph.part_position(i)
-                if pos[2] < 0.04:  # landed: in the bin, or beside it
-                    inside = np.all(np.abs(pos[:2] - self._bin[:2]) < 0.06)
+                x, y, z = ph.part_position(i).tolist()
+                if z < 0.04:  # landed: in the bin, or beside it
+                    bx, by = self._bin
+                    inside = abs(x - bx) < 0.06 and abs(y - by) < 0.06
                     ph.park(i)
-                    self._state[i] = "parked"
+                    state[i] = "parked"
                     self._log(k, "placed" if inside else "missed", i)

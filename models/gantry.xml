@@ -15,7 +15,7 @@
        40 Hz (tests/test_gantry_sim/test_model.py). No auto-reset: a diverging run must stop with
        an error, never restart silently. -->
   <option timestep="0.001" integrator="implicitfast">
-    <flag autoreset="disable"/>
+    <flag autoreset="disable" sleep="enable"/>
   </option>
 
   <default>

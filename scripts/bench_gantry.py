@@ -1,7 +1,8 @@
 """Real-time factor of a 60 s pick-and-place run with three NMSS controllers (no logging),
-and its ratio to a bare physics loop of the same model with constant controls, measured in
-the same run. Usage: python scripts/bench_gantry.py [--json FILE]
-Targets (issue 3): at least 50 times real time, ratio at least 0.6.
+and its ratios to a bare physics loop of the same model with constant controls and to the
+run's own physics replayed without controllers, measured in the same run.
+Usage: python scripts/bench_gantry.py [--json FILE]
+Targets (issue 3): at least 50 times real time, ratio to the bare loop at least 0.6.
 """
 
 import argparse
@@ -18,14 +19,17 @@ def main() -> None:
     r = bench_gantry()
     rows = [
         ("bare physics loop (constant controls, parts parked)", "bare_realtime_factor"),
-        ("bare physics loop with one part riding the belt", "bare_belt_realtime_factor"),
+        ("the run's physics replayed, no controllers", "replay_realtime_factor"),
         ("pick-and-place, 3 NMSS controllers, 60 s", "gantry_realtime_factor"),
     ]
     for label, key in rows:
         print(f"{label:52s} {r[key]:6.0f}x real time")
+    print(f"ratio to the bare loop (issue 3's figure):        {r['gantry_overhead_ratio']:.2f}")
+    print(f"ratio to the replayed physics (the loop's cost):  {r['gantry_replay_ratio']:.2f}")
+    print(f"bare loop / replayed physics (ceiling of the first): {r['task_physics_ratio']:.2f}")
     print(
-        f"ratio to the bare loop: {r['gantry_overhead_ratio']:.2f}; "
-        f"to the bare loop with a part on the belt: {r['gantry_belt_ratio']:.2f}"
+        f"loop cost: {r['loop_us_per_period']:.0f} us per control period (medians of "
+        f"{r['repeats']} interleaved repeats)"
     )
     if args.json:
         write_json(r, Path(args.json))

@@ -132,6 +132,8 @@ def test_bench_writes_every_figure(tmp_path):
         "case_study_2_speedup_vs_python_control",
         "gantry_realtime_factor",
         "gantry_overhead_ratio",
+        "gantry_replay_ratio",
+        "task_physics_ratio",
         "recording_overhead_ratio",
         "identify_all_wall_s",
     ):

@@ -62,6 +62,79 @@ def test_same_seed_same_bits_other_seed_differs():
     assert a.events == b.events
 
 
+def _series_equal(a, b):
+    for axis in AXES:
+        for field in a.axes[axis].__dataclass_fields__:
+            np.testing.assert_array_equal(
+                getattr(a.axes[axis], field), getattr(b.axes[axis], field), err_msg=field
+            )
+    assert a.events == b.events
+
+
+def test_sleeping_parked_parts_change_no_result():
+    # The model lets bodies at rest sleep (the parked parts): a run must be the same, bit for
+    # bit, as one with sleeping disabled, and the parked parts must really be asleep.
+    physics = GantryPhysics()
+    asleep = []
+
+    class Watch(GantryPhysics):
+        def step(self, n):
+            super().step(n)
+            asleep.append([int(self.data.body_awake[p["body"]]) for p in self.parts])
+
+    watched = Watch()
+    with_sleep = run_gantry(_controllers(), cycles=2, seed=5, physics=watched)
+    flags = physics.model.opt.enableflags
+    assert flags & int(mujoco.mjtEnableBit.mjENBL_SLEEP)
+    physics.model.opt.enableflags = flags & ~int(mujoco.mjtEnableBit.mjENBL_SLEEP)
+    without = run_gantry(_controllers(), cycles=2, seed=5, physics=physics)
+    _series_equal(with_sleep, without)
+    np.testing.assert_array_equal(with_sleep.scene["position"], without.scene["position"])
+    asleep = np.array(asleep)
+    sleeping = int(mujoco.mjtSleepState.mjS_ASLEEP)
+    # Parts 1-3 stay parked all run: asleep after their first few steps, to the end.
+    assert np.all(asleep[5:, 1:] == sleeping)
+    # Part 0 is awake from its arrival (t = 0.2 s) until it is parked in the bin again.
+    assert np.all(asleep[20:200, 0] != sleeping)
+
+
+def test_replayed_physics_reproduces_the_run():
+    # The benchmark's baseline steps the run's drive inputs and task events with no
+    # controller: it must be the same physics, bit for bit.
+    from gantry_sim.bench import replay_physics
+
+    physics = GantryPhysics()
+    run = run_gantry(_controllers(), cycles=2, seed=2, physics=physics)
+    final = physics.qpos.copy()
+    events = replay_physics(run, physics)
+    np.testing.assert_array_equal(physics.qpos, final)
+    assert events == run.events
+
+
+def test_scene_poses_follow_the_parts_through_their_events():
+    physics = GantryPhysics()
+    run = run_gantry(_controllers(), cycles=2, seed=0, physics=physics)
+    body = run.scene["bodies"].index("part_0")
+    position = run.scene["position"][:, body]
+    dt = run.task.control_dt
+    arrived = next(e for e in run.events if e.kind == "arrived" and e.part == 0)
+    placed = next(e for e in run.events if e.kind == "placed" and e.part == 0)
+    np.testing.assert_allclose(
+        position[round(arrived.time / dt)], physics.arrival_position(), rtol=0, atol=1e-12
+    )
+    # Once placed, the part is parked again, at rest where the model keeps it.
+    parked = physics.model.body_pos[physics.parts[0]["body"]]
+    np.testing.assert_allclose(position[round(placed.time / dt)], parked, rtol=0, atol=1e-9)
+    # Held between the pick and the release (t = 2 s), it moves with the gripper while the
+    # gripper travels centimetres: the weld (MuJoCo's default softness) lets it sway 0.5 mm.
+    picked = next(e for e in run.events if e.kind == "picked" and e.part == 0)
+    held = slice(round(picked.time / dt) + 1, round(2.0 / dt))
+    gripper = run.scene["position"][held, run.scene["bodies"].index("z_carriage")]
+    offset = position[held] - gripper
+    assert np.ptp(gripper, axis=0).max() > 0.02
+    assert np.ptp(offset, axis=0).max() < 1e-3
+
+
 def test_diverging_physics_stops_with_the_axis_and_the_time():
     physics = GantryPhysics()
     joint = mujoco.mj_name2id(physics.model, mujoco.mjtObj.mjOBJ_JOINT, "y_head")
