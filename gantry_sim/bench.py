@@ -198,7 +198,7 @@ def replay_physics(run, physics) -> list:
     return runner.events
 
 
-def bench_gantry(*, duration: float = 60.0, repeats: int = 5) -> dict:
+def bench_gantry(*, duration: float = 60.0, repeats: int = 7) -> dict:
     """Real-time factor of a pick-and-place run against bare physics loops, same run.
 
     ``bare``: the same model stepped with constant (zero) controls, the parts parked: the
