@@ -94,8 +94,11 @@ def test_sleeping_parked_parts_change_no_result():
     sleeping = int(mujoco.mjtSleepState.mjS_ASLEEP)
     # Parts 1-3 stay parked all run: asleep after their first few steps, to the end.
     assert np.all(asleep[5:, 1:] == sleeping)
-    # Part 0 is awake from its arrival (t = 0.2 s) until it is parked in the bin again.
+    # Part 0 is awake from its arrival (t = 0.2 s) until it is parked in the bin again; parked
+    # at 2.12 s, it falls asleep, and wakes when it is put on the belt again at 2.2 s.
     assert np.all(asleep[20:200, 0] != sleeping)
+    assert asleep[219, 0] == sleeping
+    assert np.all(asleep[220:400, 0] != sleeping)
 
 
 def test_replayed_physics_reproduces_the_run():
