@@ -14,7 +14,7 @@
   <!-- 1 ms, implicitfast: the axes match their models within 0.9 dB and 4.1 degrees from 0.5 to
        40 Hz (tests/test_gantry_sim/test_model.py). No auto-reset: a diverging run must stop with
        an error, never restart silently. Sleep: bodies at rest (the parked parts) are skipped
-       until moved, which changes no result (tested) and saves a fifth of a physics step. -->
+       until moved, which changes no result (tested) and makes a run about 1.1x faster. -->
   <option timestep="0.001" integrator="implicitfast">
     <flag autoreset="disable" sleep="enable"/>
   </option>
