@@ -73,23 +73,25 @@ class Scene(Mapping):
     sample. The poses are computed from the recorded states on first use, so that runs
     without a recording do not pay for them."""
 
+    _KEYS = ("bodies", "geometry", "position", "quaternion")
+
     def __init__(self, physics: GantryPhysics, states: np.ndarray) -> None:
         self._items = {"bodies": physics.scene_bodies(), "geometry": physics.scene_geometry()}
         self._physics, self._states = physics, states
 
     def __getitem__(self, key: str):
-        if key in ("position", "quaternion") and key not in self._items:
+        if key not in self._KEYS:
+            raise KeyError(key)
+        if key not in self._items:  # the poses, on first use
             pos, quat = self._physics.scene_poses(self._states)
             self._items.update(position=pos, quaternion=quat)
-        if key not in ("bodies", "geometry", "position", "quaternion"):
-            raise KeyError(key)
         return self._items[key]
 
     def __iter__(self):
-        return iter(("bodies", "geometry", "position", "quaternion"))
+        return iter(self._KEYS)
 
     def __len__(self) -> int:
-        return 4
+        return len(self._KEYS)
 
 
 @dataclass(frozen=True)
@@ -216,13 +218,11 @@ def run_gantry(
             noise_k = noise[k]
             if k == payload_k:
                 ph.set_payload(payload[1])
-            switched = ()
-            if pending:
-                switched = []
-                while pending and t >= pending[0].time - 1e-12:
-                    sw = pending.pop(0)
-                    lanes[AXES.index(sw.axis)][4] = sw.controller
-                    switched.append(sw)
+            switched = []
+            while pending and t >= pending[0].time - 1e-12:
+                sw = pending.pop(0)
+                lanes[AXES.index(sw.axis)][4] = sw.controller
+                switched.append(sw)
             for j, a, ref, std, c, dist, sig, ints in lanes:
                 r = ref[phase]
                 true = position(a)
