@@ -198,7 +198,7 @@ def replay_physics(run, physics) -> list:
     return runner.events
 
 
-def bench_gantry(*, duration: float = 60.0, repeats: int = 7) -> dict:
+def bench_gantry(*, duration: float = 60.0, repeats: int = 7, sleep: bool = True) -> dict:
     """Real-time factor of a pick-and-place run against bare physics loops, same run.
 
     ``bare``: the same model stepped with constant (zero) controls, the parts parked: the
@@ -210,7 +210,8 @@ def bench_gantry(*, duration: float = 60.0, repeats: int = 7) -> dict:
 
     ``gantry_overhead_ratio`` = bare / run (issue 3's figure); ``gantry_replay_ratio`` =
     replay / run (the loop's own cost); ``task_physics_ratio`` = bare / replay, the most any
-    loop around this task's physics could reach against the bare loop.
+    loop around this task's physics could reach against the bare loop. ``sleep=False``
+    times all three with the model's sleeping disabled, for comparison.
     """
     import mujoco
 
@@ -220,6 +221,8 @@ def bench_gantry(*, duration: float = 60.0, repeats: int = 7) -> dict:
 
     physics = GantryPhysics()
     m, d = physics.model, physics.data
+    if not sleep:
+        m.opt.enableflags &= ~int(mujoco.mjtEnableBit.mjENBL_SLEEP)
     substeps = physics.substeps(CONTROL_DT)
     periods = round(duration / CONTROL_DT)
     controllers = {a: reference_nmss_controller(a) for a in AXES}

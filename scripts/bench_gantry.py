@@ -1,7 +1,7 @@
 """Real-time factor of a 60 s pick-and-place run with three NMSS controllers (no logging),
 and its ratios to a bare physics loop of the same model with constant controls and to the
 run's own physics replayed without controllers, measured in the same run.
-Usage: python scripts/bench_gantry.py [--json FILE]
+Usage: python scripts/bench_gantry.py [--json FILE] [--without-sleep]
 Targets (issue 3): at least 50 times real time, ratio to the bare loop at least 0.6.
 """
 
@@ -15,8 +15,11 @@ from gantry_sim.report import write_json
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--json", help="also write the figures to this file")
+    parser.add_argument(
+        "--without-sleep", action="store_true", help="disable the model's sleeping bodies"
+    )
     args = parser.parse_args()
-    r = bench_gantry()
+    r = bench_gantry(sleep=not args.without_sleep)
     rows = [
         ("bare physics loop (constant controls, parts parked)", "bare_realtime_factor"),
         ("the run's physics replayed, no controllers", "replay_realtime_factor"),
