@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -137,7 +138,10 @@ class LinearController(Controller):
     """A controller whose unsaturated step is linear in (state, e), run by a compiled kernel.
 
     Subclasses build a :class:`controllers.kernel.KernelSpec` from their design and call
-    :meth:`_install`. The compiled source is kept in ``kernel_source`` for inspection.
+    :meth:`_install`. The spec is kept in ``kernel_spec`` and the compiled source in
+    ``kernel_source`` for inspection; :attr:`kernel` is the compiled step itself, and
+    :attr:`state` with :meth:`resume` let a caller run it outside the controller (as the
+    fused closed loop of :func:`controllers.simulation.simulate_loop` does).
     """
 
     def _install(self, spec: KernelSpec, *, dt: float, limits: Limits, on_nonfinite: str):
@@ -149,7 +153,7 @@ class LinearController(Controller):
             raise ConfigurationError(f"limits must be a Limits; got {limits!r}")
         self.kernel_spec = spec
         self.kernel_source, self._kernel = compile_step(
-            spec, Internals, f"<{type(self).__name__} kernel>"
+            spec, Internals, f"{type(self).__name__} kernel"
         )
         self._size = len(spec.state)
         self.dt = dt
@@ -159,9 +163,36 @@ class LinearController(Controller):
         self.reset()
 
     @property
+    def kernel(self) -> Callable[[list, float, float, float, bool], Internals]:
+        """The compiled step ``kernel(s, e, lo, hi, fault) -> Internals``.
+
+        Advances the state list ``s`` (``state_size`` floats, in the order of
+        ``kernel_spec.state``) by one sample in place, from the error ``e`` with the command
+        clipped to [lo, hi], and returns that sample's signals with ``fault`` as given. It
+        works on ``s`` only: the controller's own state is untouched.
+        """
+        return self._kernel
+
+    @property
     def state_size(self) -> int:
         """Number of controller states (past errors, past inputs, observer states)."""
         return self._size
+
+    @property
+    def state(self) -> tuple[float, ...]:
+        """The controller state, in the order of ``kernel_spec.state`` (a copy)."""
+        return tuple(self._s)
+
+    def resume(self, state: Sequence[float], internals: Internals) -> None:
+        """Continue from ``state`` (ordered as :attr:`state`), ``internals`` being the
+        signals of the last step: hands back the result of running :attr:`kernel` outside
+        the controller."""
+        if len(state) != self._size:
+            raise ConfigurationError(f"state must hold {self._size} values; got {len(state)}")
+        if not isinstance(internals, Internals):
+            raise ConfigurationError(f"internals must be an Internals; got {internals!r}")
+        self._s = [float(x) for x in state]
+        self._internals = internals
 
     def reset(self) -> None:
         self._s = [0.0] * self._size

@@ -7,54 +7,71 @@ compiled (the technique the standard library's ``dataclasses`` uses for ``__init
 paper's shifting data vector becomes a renaming of locals: no allocation, no per-step
 matrix work.
 
-A :class:`KernelSpec` holds the pieces; :func:`compile_step` turns it into a one-step
-function and :func:`compile_loop` fuses a controller and a plant into one closed-loop run.
+A :class:`KernelSpec` describes one sample as structured rows, never as text. A sum is a
+tuple of ``(coefficient, name)`` terms, written with ``repr`` of each float coefficient
+(which round-trips exactly), unit coefficients bare, zero terms dropped and ``0.0`` when no
+term is left. Each row is one statement:
+
+=================================  =========================================================
+row                                statement
+=================================  =========================================================
+``Linear(t, terms)``               ``t = c1*x1 + c2*x2 + ...``
+``Subtracted(t, terms, base=b)``   ``t = b - (c1*x1 + ...)``; without a base ``t = -(...)``
+``Difference(t, a, b)``            ``t = a - b``
+``Clip(t, x, lo, hi)``             ``t = lo if x < lo else (hi if x > hi else x)``
+=================================  =========================================================
+
+The next state and a controller's prediction are expressions: a name, a sum, or a
+:class:`Grouped` sum (written in parentheses). Fusing a controller and a plant renames the
+plant's names row by row.
+
+:func:`compile_step` turns a spec into a one-step function, :func:`compile_plant` into a
+plant update and :func:`compile_loop` fuses a controller and a plant into one closed-loop
+run. Every generated source is registered with :mod:`linecache` under a unique file name
+(such as ``<NMSSRepetitiveController kernel 3>``), so a traceback through a kernel shows
+the generated line; the entry is dropped when the compiled function is.
 """
 
 from __future__ import annotations
 
-import re
+import itertools
+import linecache
+import weakref
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 
-__all__ = ["KernelSpec", "compile_loop", "compile_plant", "compile_step", "linear_expression"]
+__all__ = [
+    "Clip",
+    "Difference",
+    "Grouped",
+    "KernelSpec",
+    "Linear",
+    "Subtracted",
+    "compile_loop",
+    "compile_plant",
+    "compile_step",
+    "linear_expression",
+]
+
+Terms = tuple[tuple[float, str], ...]
 
 # Names every controller body defines: the command u, the applied command ua, the
 # disturbance estimate mu, the intermediate control ut (u~ = u + mu).
 _SIGNALS = "(e, u, ua, ut, mu, ua != u, fault, {pred})"
 
-
-@dataclass(frozen=True)
-class KernelSpec:
-    """One sample of a linear state machine, as source lines.
-
-    Attributes
-    ----------
-    state : tuple of str
-        Names of the state variables, in the order of the state list.
-    body : tuple of str
-        Statements (no indentation) computing from the state, the input and the limits
-        ``lo``/``hi``; for a controller the input is ``e`` and the body defines
-        ``u, ua, mu, ut``; for a plant the inputs are ``u`` and ``mu`` and it defines ``y``.
-    next_state : tuple of str
-        Expressions of the next state, same length as ``state``.
-    prediction : str
-        Controller: expression of the model's prediction of the next error.
-    """
-
-    state: tuple[str, ...]
-    body: tuple[str, ...]
-    next_state: tuple[str, ...]
-    prediction: str = "0.0"
-
-    def __post_init__(self) -> None:
-        if len(self.state) != len(self.next_state):
-            raise ValueError(
-                f"kernel has {len(self.state)} states but {len(self.next_state)} next-state "
-                "expressions"
-            )
+# Numbers the generated sources, so that each has its own linecache entry.
+_serial = itertools.count(1)
 
 
-def linear_expression(pairs) -> str:
+def _terms(pairs: Iterable[tuple[float, str]]) -> Terms:
+    return tuple((float(c), name) for c, name in pairs)
+
+
+def _renamed(terms: Terms, names: Mapping[str, str]) -> Terms:
+    return tuple((c, names.get(name, name)) for c, name in terms)
+
+
+def linear_expression(pairs: Iterable[tuple[float, str]]) -> str:
     """Python source of sum(c * name) over (c, name) pairs, leaving out zero coefficients.
 
     Coefficients are written with ``repr`` of a Python float, which round-trips exactly.
@@ -73,44 +90,229 @@ def linear_expression(pairs) -> str:
     return " + ".join(terms) if terms else "0.0"
 
 
-def _tuple(names) -> str:
-    return f"({', '.join(names)},)" if names else "()"
+@dataclass(frozen=True)
+class Linear:
+    """The row ``target = c1*x1 + c2*x2 + ...``.
+
+    Parameters
+    ----------
+    target : str
+        Name assigned.
+    terms : iterable of (float, str)
+        The ``(c, x)`` pairs, stored as a tuple of (float, str).
+    """
+
+    target: str
+    terms: Terms
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "terms", _terms(self.terms))
+
+    def source(self) -> str:
+        """The statement, without indentation."""
+        return f"{self.target} = {linear_expression(self.terms)}"
+
+    def renamed(self, names: Mapping[str, str]) -> Linear:
+        """The same row with every name found in ``names`` replaced."""
+        return Linear(names.get(self.target, self.target), _renamed(self.terms, names))
 
 
-def _compile(source: str, name: str, filename: str, namespace: dict):
+@dataclass(frozen=True)
+class Subtracted:
+    """The row ``target = base - (c1*x1 + ...)``, or ``target = -(c1*x1 + ...)`` when
+    ``base`` is None: the sum is formed first, then subtracted (an innovation, a negated
+    sum).
+
+    Parameters
+    ----------
+    target : str
+        Name assigned.
+    terms : iterable of (float, str)
+        The ``(c, x)`` pairs of the subtracted sum.
+    base : str, optional
+        Name the sum is subtracted from.
+    """
+
+    target: str
+    terms: Terms
+    base: str | None = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "terms", _terms(self.terms))
+
+    def source(self) -> str:
+        """The statement, without indentation."""
+        group = f"({linear_expression(self.terms)})"
+        if self.base is None:
+            return f"{self.target} = -{group}"
+        return f"{self.target} = {self.base} - {group}"
+
+    def renamed(self, names: Mapping[str, str]) -> Subtracted:
+        """The same row with every name found in ``names`` replaced."""
+        base = None if self.base is None else names.get(self.base, self.base)
+        return Subtracted(names.get(self.target, self.target), _renamed(self.terms, names), base)
+
+
+@dataclass(frozen=True)
+class Difference:
+    """The row ``target = left - right`` (e.g. u = u~ - mu^)."""
+
+    target: str
+    left: str
+    right: str
+
+    def source(self) -> str:
+        """The statement, without indentation."""
+        return f"{self.target} = {self.left} - {self.right}"
+
+    def renamed(self, names: Mapping[str, str]) -> Difference:
+        """The same row with every name found in ``names`` replaced."""
+        return Difference(*(names.get(n, n) for n in (self.target, self.left, self.right)))
+
+
+@dataclass(frozen=True)
+class Clip:
+    """The row ``target = lo if value < lo else (hi if value > hi else value)``: saturation
+    of ``value`` to the limits held by the names ``lo`` and ``hi``."""
+
+    target: str
+    value: str
+    lo: str
+    hi: str
+
+    def source(self) -> str:
+        """The statement, without indentation."""
+        t, x, lo, hi = self.target, self.value, self.lo, self.hi
+        return f"{t} = {lo} if {x} < {lo} else ({hi} if {x} > {hi} else {x})"
+
+    def renamed(self, names: Mapping[str, str]) -> Clip:
+        """The same row with every name found in ``names`` replaced."""
+        return Clip(*(names.get(n, n) for n in (self.target, self.value, self.lo, self.hi)))
+
+
+Row = Linear | Subtracted | Difference | Clip
+
+
+@dataclass(frozen=True)
+class Grouped:
+    """A sum written in parentheses, ``(c1*x1 + ...)``, as a next-state entry."""
+
+    terms: Terms
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "terms", _terms(self.terms))
+
+
+Expression = str | Terms | Grouped
+
+
+def _expression(value) -> Expression:
+    """A name, a :class:`Grouped` sum, or any iterable of (c, x) pairs as a sum."""
+    return value if isinstance(value, str | Grouped) else _terms(value)
+
+
+def _render(expr: Expression) -> str:
+    if isinstance(expr, str):
+        return expr
+    if isinstance(expr, Grouped):
+        return f"({linear_expression(expr.terms)})"
+    return linear_expression(expr)
+
+
+def _rename(expr: Expression, names: Mapping[str, str]) -> Expression:
+    if isinstance(expr, str):
+        return names.get(expr, expr)
+    if isinstance(expr, Grouped):
+        return Grouped(_renamed(expr.terms, names))
+    return _renamed(expr, names)
+
+
+@dataclass(frozen=True)
+class KernelSpec:
+    """One sample of a linear state machine, as structured rows.
+
+    Attributes
+    ----------
+    state : tuple of str
+        Names of the state variables, in the order of the state list.
+    rows : tuple of Linear, Subtracted, Difference or Clip
+        Statements computing from the state, the input and the limits ``lo``/``hi``; for a
+        controller the input is ``e`` and the rows define ``u, ua, mu, ut``; for a plant the
+        inputs are ``u`` and ``mu`` and the rows define ``y``.
+    next_state : tuple of expressions
+        The next state, same length as ``state``: each a name, a sum (an iterable of
+        ``(c, x)`` pairs) or a :class:`Grouped` sum.
+    prediction : expression
+        Controller: the model's prediction of the next error (default ``0.0``).
+    """
+
+    state: tuple[str, ...]
+    rows: tuple[Row, ...]
+    next_state: tuple[Expression, ...]
+    prediction: Expression = ()
+
+    def __post_init__(self) -> None:
+        if len(self.state) != len(self.next_state):
+            raise ValueError(
+                f"kernel has {len(self.state)} states but {len(self.next_state)} next-state "
+                "expressions"
+            )
+        object.__setattr__(self, "state", tuple(self.state))
+        object.__setattr__(self, "rows", tuple(self.rows))
+        object.__setattr__(self, "next_state", tuple(_expression(x) for x in self.next_state))
+        object.__setattr__(self, "prediction", _expression(self.prediction))
+
+    @property
+    def assigned(self) -> tuple[str, ...]:
+        """Names the rows assign, in order."""
+        return tuple(row.target for row in self.rows)
+
+
+def _tuple(exprs: Iterable[Expression]) -> str:
+    parts = [_render(x) for x in exprs]
+    return f"({', '.join(parts)},)" if parts else "()"
+
+
+def _compile(source: str, name: str, label: str, namespace: dict) -> Callable:
+    """Compile ``source`` as ``<label N>``, registered with linecache, and return ``name``."""
+    filename = f"<{label} {next(_serial)}>"
+    linecache.cache[filename] = (len(source), None, source.splitlines(True), filename)
     exec(compile(source, filename, "exec"), namespace)
-    return namespace[name]
+    function = namespace.pop(name)  # no cycle through its own globals: freed by refcount
+    weakref.finalize(function, linecache.cache.pop, filename, None).atexit = False
+    return function
 
 
-def compile_step(spec: KernelSpec, internals_type, filename: str):
+def compile_step(spec: KernelSpec, internals_type: type, label: str) -> tuple[str, Callable]:
     """``kernel(s, e, lo, hi, fault) -> internals_type``: one controller sample.
 
-    Updates the state list ``s`` in place. Returns the source and the function.
+    Updates the state list ``s`` in place. Returns the source and the function, compiled
+    under the file name ``<label N>``.
     """
     lines = ["def kernel(s, e, lo, hi, fault):"]
     if spec.state:
         lines.append(f"    {', '.join(spec.state)}, = s")
-    lines += [f"    {line}" for line in spec.body]
+    lines += [f"    {row.source()}" for row in spec.rows]
     lines.append(f"    s[:] = {_tuple(spec.next_state)}")
-    lines.append(f"    return _new(Internals, {_SIGNALS.format(pred=spec.prediction)})")
+    lines.append(f"    return _new(Internals, {_SIGNALS.format(pred=_render(spec.prediction))})")
     source = "\n".join(lines) + "\n"
     namespace = {"_new": tuple.__new__, "Internals": internals_type}
-    return source, _compile(source, "kernel", filename, namespace)
+    return source, _compile(source, "kernel", label, namespace)
 
 
-def compile_plant(spec: KernelSpec, lo: float, hi: float, filename: str):
+def compile_plant(spec: KernelSpec, lo: float, hi: float, label: str) -> tuple[str, Callable]:
     """``advance(s, u, mu) -> y``: one plant sample, input clipped to [lo, hi]."""
-    lines = ["def advance(s, u, mu):", "    u = lo if u < lo else (hi if u > hi else u)"]
+    lines = ["def advance(s, u, mu):", f"    {Clip('u', 'u', 'lo', 'hi').source()}"]
     if spec.state:
         lines.append(f"    {', '.join(spec.state)}, = s")
-    lines += [f"    {line}" for line in spec.body]
+    lines += [f"    {row.source()}" for row in spec.rows]
     lines.append(f"    s[:] = {_tuple(spec.next_state)}")
     lines.append("    return y")
     source = "\n".join(lines) + "\n"
-    return source, _compile(source, "advance", filename, {"lo": lo, "hi": hi})
+    return source, _compile(source, "advance", label, {"lo": lo, "hi": hi})
 
 
-def compile_loop(controller: KernelSpec, plant: KernelSpec, filename: str):
+def compile_loop(controller: KernelSpec, plant: KernelSpec, label: str) -> tuple[str, Callable]:
     """A closed loop of a controller kernel and a plant kernel, fused into one function.
 
     ``run(cs, ps, rs, ms, vs, lo, hi, plo, phi) -> (columns, last)``: from controller state
@@ -121,15 +323,11 @@ def compile_loop(controller: KernelSpec, plant: KernelSpec, filename: str):
     last sample; the run stops early if y becomes non-finite.
     The arithmetic is the same, term for term, as calling the two step kernels in turn.
     """
-    assigned = [line.split("=", 1)[0].strip() for line in plant.body]
-    ren = {name: f"P_{name}" for name in (*plant.state, *assigned, "y", "u", "mu")}
+    ren = {name: f"P_{name}" for name in (*plant.state, *plant.assigned, "y", "u", "mu")}
     pstate = tuple(ren[n] for n in plant.state)
-
-    def prefixed(text: str) -> str:
-        return re.sub(r"\b[A-Za-z_]\w*\b", lambda m: ren.get(m.group(0), m.group(0)), text)
-
-    pbody = [prefixed(line) for line in plant.body]
-    pnext = [prefixed(x) for x in plant.next_state]
+    prows = [row.renamed(ren) for row in plant.rows]
+    pnext = [_rename(x, ren) for x in plant.next_state]
+    measured = ren[plant.state[0]]
     lines = ["def run(cs, ps, rs, ms, vs, lo, hi, plo, phi):", "    fault = False"]
     if controller.state:
         lines.append(f"    {', '.join(controller.state)}, = cs")
@@ -140,24 +338,24 @@ def compile_loop(controller: KernelSpec, plant: KernelSpec, filename: str):
     lines += [
         "    last = None",
         "    for r, m, v in zip(rs, ms, vs):",
-        f"        e = {ren[plant.state[0]]} + v - r",
+        f"        e = {measured} + v - r",
     ]
-    lines += [f"        {line}" for line in controller.body]
-    lines.append(f"        keep_y({ren[plant.state[0]]})")
+    lines += [f"        {row.source()}" for row in controller.rows]
+    lines.append(f"        keep_y({measured})")
     lines += [f"        keep_{c}({c})" for c in cols[1:]]
     if controller.state:
         lines.append(f"        {', '.join(controller.state)}, = {_tuple(controller.next_state)}")
-    lines.append("        P_u = plo if ua < plo else (phi if ua > phi else ua)")
-    lines.append("        P_mu = m")
-    lines += [f"        {line}" for line in pbody]
+    lines.append(f"        {Clip(ren['u'], 'ua', 'plo', 'phi').source()}")
+    lines.append(f"        {Linear(ren['mu'], [(1.0, 'm')]).source()}")
+    lines += [f"        {row.source()}" for row in prows]
     lines.append(f"        {', '.join(pstate)}, = {_tuple(pnext)}")
-    lines.append("        if P_y - P_y != 0.0:")
+    lines.append(f"        if {ren['y']} - {ren['y']} != 0.0:")
     lines.append("            break")
     lines.append("    if c_u:")
-    lines.append(f"        last = {_SIGNALS.format(pred=controller.prediction)}")
+    lines.append(f"        last = {_SIGNALS.format(pred=_render(controller.prediction))}")
     if controller.state:
         lines.append(f"    cs[:] = {_tuple(controller.state)}")
     lines.append(f"    ps[:] = {_tuple(pstate)}")
     lines.append(f"    return ({', '.join('c_' + c for c in cols)}), last")
     source = "\n".join(lines) + "\n"
-    return source, _compile(source, "run", filename, {})
+    return source, _compile(source, "run", label, {})

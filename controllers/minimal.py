@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from .base import Limits, LinearController
 from .design import MinimalDesign
-from .kernel import KernelSpec, linear_expression
+from .kernel import Clip, Difference, KernelSpec, Linear, Subtracted
 
 __all__ = ["MinimalObserverRepetitiveController"]
 
@@ -51,19 +51,19 @@ def _kernel_spec(design: MinimalDesign, *, anti_windup: bool) -> KernelSpec:
     x = [f"x{i}" for i in range(size)]
     nx = [f"n{i}" for i in range(size)]
     drive = "ua" if anti_windup else "u"
-    body = [
-        f"mu = {linear_expression(zip(C_d, x[r:], strict=True))}",
-        f"ut = {linear_expression(zip(-K_p, x[:r], strict=True))}",
-        "u = ut - mu",
-        "ua = lo if u < lo else (hi if u > hi else u)",
-        f"inn = e - ({linear_expression(zip(C_F, x, strict=True))})",
+    rows = [
+        Linear("mu", zip(C_d, x[r:], strict=True)),
+        Linear("ut", zip(-K_p, x[:r], strict=True)),
+        Difference("u", "ut", "mu"),
+        Clip("ua", "u", "lo", "hi"),
+        Subtracted("inn", zip(C_F, x, strict=True), base="e"),
     ]
     for i in range(size):
         row = [(A_F[i, j], x[j]) for j in range(size)] + [(B_F[i], drive), (L[i], "inn")]
-        body.append(f"{nx[i]} = {linear_expression(row)}")
+        rows.append(Linear(nx[i], row))
     return KernelSpec(
         state=tuple(x),
-        body=tuple(body),
+        rows=tuple(rows),
         next_state=tuple(nx),
-        prediction=linear_expression(zip(C_F, nx, strict=True)),
+        prediction=zip(C_F, nx, strict=True),
     )

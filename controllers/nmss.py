@@ -28,7 +28,7 @@ import numpy as np
 
 from .base import Limits, LinearController
 from .design import NMSSDesign
-from .kernel import KernelSpec, linear_expression
+from .kernel import Clip, Difference, Grouped, KernelSpec, Linear, Subtracted
 
 __all__ = ["NMSSRepetitiveController"]
 
@@ -108,28 +108,25 @@ def _kernel_spec(design: NMSSDesign, *, anti_windup: bool) -> KernelSpec:
 
     drive = "ua" if anti_windup else "u"
     # History slot k: the applied input ('exact'), or u~^(k) = u_act(k) + mu^(k) ('paper').
-    h0 = drive if exact else f"{drive} + mu"
+    history = Grouped([(1.0, drive)] if exact else [(1.0, drive), (1.0, "mu")])
     # c(k) = e(k+1) - z(k+1): known part of the observer measurement, eq. (9) / (15).
     c_terms = [(ai, nm) for ai, nm in zip(a, e_names, strict=True)]
     c_terms += [(-b[0], drive)] + [(-bi, nm) for bi, nm in zip(b[1:], u_names, strict=True)]
 
-    body = [f"p{j} = q{j} + {linear_expression([(L[j], 'e')])}" for j in range(nd)]
-    body += [
-        f"mu = {linear_expression(zip(C_d, p_names, strict=True))}",
-        f"ut = {linear_expression(ut_terms)}",
-        "u = ut - mu",
-        "ua = lo if u < lo else (hi if u > hi else u)",
-        f"c = {linear_expression(c_terms)}",
-        f"inn = c - ({linear_expression(zip(H, p_names, strict=True))})",
+    rows = [Linear(f"p{j}", [(1.0, f"q{j}"), (L[j], "e")]) for j in range(nd)]
+    rows += [
+        Linear("mu", zip(C_d, p_names, strict=True)),
+        Linear("ut", ut_terms),
+        Difference("u", "ut", "mu"),
+        Clip("ua", "u", "lo", "hi"),
+        Linear("c", c_terms),
+        Subtracted("inn", zip(H, p_names, strict=True), base="c"),
     ]
-    next_q = [
-        linear_expression([(A_d[j, i], p_names[i]) for i in range(nd)] + [(L[j], "inn")])
-        for j in range(nd)
-    ]
-    next_u = [f"({h0})", *u_names[: mb - 2]] if mb > 1 else []
+    next_q = [[(A_d[j, i], p_names[i]) for i in range(nd)] + [(L[j], "inn")] for j in range(nd)]
+    next_u = [history, *u_names[: mb - 2]] if mb > 1 else []
     return KernelSpec(
         state=tuple(state),
-        body=tuple(body),
+        rows=tuple(rows),
         next_state=(*e_names[: n - 1], *next_u, *next_q),
-        prediction="-inn",
+        prediction=[(-1.0, "inn")],
     )

@@ -16,7 +16,7 @@ import math
 
 from .base import Limits, LinearController
 from .errors import ConfigurationError
-from .kernel import KernelSpec, linear_expression
+from .kernel import Clip, KernelSpec, Linear, Subtracted
 
 __all__ = ["PIDController"]
 
@@ -66,22 +66,20 @@ class PIDController(LinearController):
         }
         a = math.exp(-dt / tf)
         g = kd * (1 - a) / dt
-        body = (
-            f"d = {linear_expression([(a, 'd1'), (g, 'e'), (-g, 'e1')])}",
-            f"ut = -({linear_expression([(kp, 'e'), (1.0, 'i1'), (1.0, 'd')])})",
-            "mu = 0.0",
-            "u = ut",
-            "ua = lo if u < lo else (hi if u > hi else u)",
+        rows = (
+            Linear("d", [(a, "d1"), (g, "e"), (-g, "e1")]),
+            Subtracted("ut", [(kp, "e"), (1.0, "i1"), (1.0, "d")]),
+            Linear("mu", []),
+            Linear("u", [(1.0, "ut")]),
+            Clip("ua", "u", "lo", "hi"),
         )
         spec = KernelSpec(
             state=("e1", "d1", "i1"),
-            body=body,
+            rows=rows,
             next_state=(
                 "e",
                 "d",
-                linear_expression(
-                    [(1.0, "i1"), (ki * dt, "e"), (-tracking_gain, "ua"), (tracking_gain, "u")]
-                ),
+                [(1.0, "i1"), (ki * dt, "e"), (-tracking_gain, "ua"), (tracking_gain, "u")],
             ),
             # Without a plant model, the best guess of the next error is the last one.
             prediction="e",

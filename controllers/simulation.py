@@ -19,7 +19,7 @@ import numpy as np
 
 from .base import Controller, Internals, Limits, LinearController
 from .errors import ConfigurationError, ControllersError, SimulationError
-from .kernel import KernelSpec, compile_loop, compile_plant, linear_expression
+from .kernel import KernelSpec, Linear, compile_loop, compile_plant
 from .plant import DiscretePlant
 
 __all__ = ["LoopResult", "PlantSimulator", "SimulationError", "simulate_loop"]
@@ -29,13 +29,11 @@ def _plant_spec(plant: DiscretePlant) -> KernelSpec:
     a, b = plant.a, plant.delayed_b
     ys = [f"y{i}" for i in range(len(a))]  # y(k), ..., y(k-n+1)
     vs = [f"v{i}" for i in range(len(b))]  # u~(k), ..., u~(k-m'+1)
-    output = linear_expression(
-        [(-ai, y) for ai, y in zip(a, ys, strict=True)]
-        + [(bi, v) for bi, v in zip(b, vs, strict=True)]
-    )
+    output = [(-ai, y) for ai, y in zip(a, ys, strict=True)]
+    output += [(bi, v) for bi, v in zip(b, vs, strict=True)]
     return KernelSpec(
         state=(*ys, *vs[1:]),
-        body=("v0 = u + mu", f"y = {output}"),
+        rows=(Linear("v0", [(1.0, "u"), (1.0, "mu")]), Linear("y", output)),
         next_state=("y", *ys[:-1], *vs[:-1]),
     )
 
@@ -73,7 +71,7 @@ class PlantSimulator:
         self._rng = rng
         self.spec = _plant_spec(plant)
         self.source, self._advance = compile_plant(
-            self.spec, limits.lower, limits.upper, "<PlantSimulator>"
+            self.spec, limits.lower, limits.upper, "PlantSimulator"
         )
         self.reset()
 
@@ -165,10 +163,11 @@ def simulate_loop(
     noise = np.zeros(steps)
     if noise_std:
         noise = float(noise_std) * np.random.default_rng(seed).standard_normal(steps)
-    sim = PlantSimulator(plant, limits=limits or controller.limits)
+    limits = limits or controller.limits
     if isinstance(controller, LinearController):
-        columns, fault = _run_fused(controller, sim, r, mu, noise)
+        columns, fault = _run_fused(controller, plant, limits, r, mu, noise)
     else:
+        sim = PlantSimulator(plant, limits=limits)
         columns, fault = _run_stepwise(controller, sim, r, mu, noise)
     result = _result(r, mu, noise, columns)
     if fault is not None:
@@ -179,26 +178,27 @@ def simulate_loop(
     return result
 
 
-def _run_fused(controller: LinearController, sim: PlantSimulator, r, mu, noise):
+def _run_fused(controller: LinearController, plant: DiscretePlant, limits: Limits, r, mu, noise):
     """Controller and plant kernels fused: the same arithmetic as stepping, without calls."""
-    _, run = compile_loop(controller.kernel_spec, sim.spec, "<closed loop>")
-    limits = controller.limits
+    spec = _plant_spec(plant)
+    _, run = compile_loop(controller.kernel_spec, spec, "closed loop")
+    cs = list(controller.state)
+    ps = [0.0] * len(spec.state)  # the plant from rest
     columns, last = run(
-        controller._s,
-        sim._s,
+        cs,
+        ps,
         r.tolist(),
         mu.tolist(),
         noise.tolist(),
+        controller.limits.lower,
+        controller.limits.upper,
         limits.lower,
         limits.upper,
-        sim.limits.lower,
-        sim.limits.upper,
     )
-    if last is not None:
-        controller._internals = Internals(*last)
+    controller.resume(cs, Internals(*last))
     fault = None
     if len(columns[0]) < r.size:
-        fault = f"the plant output became {sim.output} at sample {len(columns[0])}"
+        fault = f"the plant output became {ps[0]} at sample {len(columns[0])}"
     return columns, fault
 
 

@@ -98,7 +98,7 @@ def test_loop_matches_python_control_input_output_response():
     import control as ct
 
     c = nmss_controller(CS2, CS2_DC, limits=CS2_LIMITS)
-    kernel = c._kernel
+    kernel = c.kernel
     steps = 400
 
     def update(t, x, u, params):

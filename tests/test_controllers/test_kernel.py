@@ -1,0 +1,148 @@
+import gc
+import linecache
+import traceback
+
+import pytest
+
+from controllers import (
+    ConfigurationError,
+    Limits,
+    PIDController,
+    PlantSimulator,
+    nmss_controller,
+)
+from controllers.kernel import (
+    Clip,
+    Difference,
+    Grouped,
+    KernelSpec,
+    Linear,
+    Subtracted,
+    compile_loop,
+    compile_step,
+)
+
+from .cases import CS2, CS2_DC, CS2_LIMITS
+
+SATURATION = "ua = lo if u < lo else (hi if u > hi else u)"
+
+
+def test_rows_render_as_python_statements():
+    assert Linear("y", [(2.5, "a"), (0.0, "b"), (1.0, "c"), (-1.0, "d")]).source() == (
+        "y = 2.5*a + c + -d"
+    )
+    assert Linear("mu", []).source() == "mu = 0.0"
+    assert Subtracted("inn", [(0.5, "p0"), (-2.0, "p1")], base="c").source() == (
+        "inn = c - (0.5*p0 + -2.0*p1)"
+    )
+    assert Subtracted("ut", [(3.0, "e"), (1.0, "i1")]).source() == "ut = -(3.0*e + i1)"
+    assert Difference("u", "ut", "mu").source() == "u = ut - mu"
+    assert Clip("ua", "u", "lo", "hi").source() == SATURATION
+
+
+def test_renaming_replaces_names_not_text():
+    # "e" must not be renamed inside "e1" nor inside the coefficient 1e-05.
+    names = {"e": "P_e", "u": "P_u", "lo": "P_lo"}
+    assert Linear("u", [(1e-05, "e"), (2.0, "e1")]).renamed(names).source() == (
+        "P_u = 1e-05*P_e + 2.0*e1"
+    )
+    assert Clip("u", "u", "lo", "hi").renamed(names).source() == (
+        "P_u = P_lo if P_u < P_lo else (hi if P_u > hi else P_u)"
+    )
+
+
+def test_spec_renders_the_step():
+    spec = KernelSpec(
+        state=("x",),
+        rows=(
+            Linear("ut", [(-2.0, "x")]),
+            Linear("mu", []),
+            Linear("u", [(1.0, "ut")]),
+            Clip("ua", "u", "lo", "hi"),
+        ),
+        next_state=(Grouped([(0.5, "x"), (1.0, "ua")]),),
+        prediction=[(3.0, "x")],
+    )
+    source, kernel = compile_step(spec, tuple, "test kernel")
+    assert source == (
+        "def kernel(s, e, lo, hi, fault):\n"
+        "    x, = s\n"
+        "    ut = -2.0*x\n"
+        "    mu = 0.0\n"
+        "    u = ut\n"
+        f"    {SATURATION}\n"
+        "    s[:] = ((0.5*x + ua),)\n"
+        "    return _new(Internals, (e, u, ua, ut, mu, ua != u, fault, 3.0*x))\n"
+    )
+    s = [1.0]
+    assert kernel(s, 0.0, -1.5, 1.5, False) == (0.0, -2.0, -1.5, -2.0, 0.0, True, False, 3.0)
+    assert s == [-1.0]
+
+
+def test_spec_refuses_a_next_state_of_the_wrong_length():
+    with pytest.raises(ValueError, match="kernel has 2 states but 1 next-state"):
+        KernelSpec(state=("a", "b"), rows=(), next_state=("a",))
+
+
+def _raised(call) -> tuple[BaseException, str]:
+    with pytest.raises(TypeError) as info:
+        call()
+    return info.value, "".join(traceback.format_exception(info.value))
+
+
+def test_traceback_through_a_controller_kernel_shows_the_generated_line():
+    c = nmss_controller(CS2, CS2_DC, limits=CS2_LIMITS)
+    # A limit that is not a number fails in the saturation row.
+    exc, text = _raised(lambda: c.kernel([0.0] * c.state_size, 0.1, "low", 1.0, False))
+    frame = traceback.extract_tb(exc.__traceback__)[-1]
+    assert frame.filename.startswith("<NMSSRepetitiveController kernel ")
+    assert frame.line == SATURATION
+    assert f"    {SATURATION}\n" in text
+
+
+def test_each_kernel_has_its_own_file_name():
+    a = PIDController(kp=1.0, ki=2.0, dt=0.01)
+    b = PIDController(kp=3.0, dt=0.01)
+    fa, fb = a.kernel.__code__.co_filename, b.kernel.__code__.co_filename
+    assert fa != fb
+    assert "".join(linecache.getlines(fa)) == a.kernel_source
+    assert "".join(linecache.getlines(fb)) == b.kernel_source
+    del a
+    gc.collect()
+    assert fa not in linecache.cache
+    assert fb in linecache.cache
+
+
+def test_traceback_through_the_plant_and_the_fused_loop_shows_the_generated_line():
+    sim = PlantSimulator(CS2, limits=Limits(-1.0, 1.0))
+    _, text = _raised(lambda: sim.advance("x"))
+    assert "    u = lo if u < lo else (hi if u > hi else u)\n" in text
+    c = nmss_controller(CS2, CS2_DC, limits=CS2_LIMITS)
+    plant = PlantSimulator(CS2).spec
+    _, run = compile_loop(c.kernel_spec, plant, "closed loop")
+    cs, ps = list(c.state), [0.0] * len(plant.state)
+    exc, text = _raised(lambda: run(cs, ps, ["r"], [0.0], [0.0], -1.0, 1.0, -1.0, 1.0))
+    assert traceback.extract_tb(exc.__traceback__)[-1].filename.startswith("<closed loop ")
+    assert "    e = P_y0 + v - r\n" in text
+
+
+def test_kernel_run_outside_then_resumed_equals_stepping():
+    stepped = nmss_controller(CS2, CS2_DC, limits=CS2_LIMITS)
+    outside = nmss_controller(CS2, CS2_DC, limits=CS2_LIMITS)
+    s = list(outside.state)
+    for k in range(40):
+        y = 0.1 * k - 1.0
+        stepped.step(y, 1.0)
+        last = outside.kernel(s, y - 1.0, -2.5, 2.5, False)
+    assert outside.state == (0.0,) * outside.state_size  # the kernel left it alone
+    assert tuple(s) == stepped.state
+    outside.resume(s, last)
+    assert outside.state == tuple(s)
+    assert outside.internals == stepped.internals
+    assert outside.snapshot().values == stepped.snapshot().values
+
+
+def test_resume_refuses_a_state_of_the_wrong_size():
+    c = nmss_controller(CS2, CS2_DC)
+    with pytest.raises(ConfigurationError, match=f"state must hold {c.state_size} values"):
+        c.resume([0.0], c.internals)
