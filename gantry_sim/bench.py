@@ -22,7 +22,7 @@ from controllers import (
     simulate_loop,
 )
 
-from .case_studies import (
+from .paper.case_studies import (
     CASE_STUDY_2_LIMITS,
     CASE_STUDY_2_PLANT,
     case_study_1_plant,
@@ -138,7 +138,7 @@ def bench_controllers(*, steps: int = 20000, loop_steps: int = 10000, repeats: i
         ),
         "minimal cs2": minimal_controller(CASE_STUDY_2_PLANT, cs2_dc, limits=CASE_STUDY_2_LIMITS),
     }
-    from .kinds import build_controller
+    from .design.kinds import build_controller
 
     for kind in ("nmss", "minimal", "pid", "plugin-rc"):
         controllers[f"{kind} gantry x (identified model)"] = build_controller(kind, "x")
@@ -181,8 +181,8 @@ def replay_physics(run, physics) -> list:
     so a ratio against it measures what the loop itself costs. Runs with a payload change are
     not replayed (the payload is not part of the run's record). Returns the task's events.
     """
-    from .physics import AXES
-    from .task import TaskRunner
+    from .rig.mjcf import AXES
+    from .rig.task import TaskRunner
 
     substeps = physics.substeps(run.task.control_dt)
     drives = np.stack([run.axes[a].applied + run.axes[a].disturbance for a in AXES], axis=1)
@@ -215,9 +215,11 @@ def bench_gantry(*, duration: float = 60.0, repeats: int = 7, sleep: bool = True
     """
     import mujoco
 
-    from .axes import AXES, CONTROL_DT, reference_nmss_controller
-    from .loop import run_gantry
-    from .physics import GantryPhysics
+    from .design.kinds import reference_nmss_controller
+    from .rig.mjcf import AXES
+    from .rig.physics import GantryPhysics
+    from .rig.run import run_gantry
+    from .rig.task import CONTROL_DT
 
     physics = GantryPhysics()
     m, d = physics.model, physics.data
@@ -264,8 +266,9 @@ def bench_gantry(*, duration: float = 60.0, repeats: int = 7, sleep: bool = True
 
 def bench_identify(*, repeats: int = 1) -> dict:
     """Wall time of a full three-axis identification (sine tests, fits, discretization)."""
-    from .identify import identify_axis
-    from .physics import AXES, GantryPhysics
+    from .identification.sine_test import identify_axis
+    from .rig.mjcf import AXES
+    from .rig.physics import GantryPhysics
 
     physics = GantryPhysics()
     results = {}
@@ -292,10 +295,11 @@ def bench_recording(*, duration: float = 60.0, repeats: int = 3) -> dict:
     import time
     from pathlib import Path
 
-    from .axes import DRIVE_LIMITS, default_controllers
-    from .loop import run_gantry
-    from .physics import GantryPhysics
-    from .recording import write_recording
+    from .design.kinds import default_controllers
+    from .output.recording import write_recording
+    from .rig.mjcf import drive_range
+    from .rig.physics import GantryPhysics
+    from .rig.run import run_gantry
 
     physics = GantryPhysics()
     controllers = default_controllers()
@@ -308,7 +312,7 @@ def bench_recording(*, duration: float = 60.0, repeats: int = 3) -> dict:
             t0 = time.perf_counter()
             run = run_gantry(controllers, duration=duration, physics=physics)
             t1 = time.perf_counter()
-            write_recording(run, path, drive_limits=(DRIVE_LIMITS.lower, DRIVE_LIMITS.upper))
+            write_recording(run, path, drive_limits=drive_range("x"))
             t2 = time.perf_counter()
             runs.append(t1 - t0)
             writes.append(t2 - t1)

@@ -9,7 +9,7 @@ import argparse
 from pathlib import Path
 
 from gantry_sim.bench import bench_gantry
-from gantry_sim.report import write_json
+from gantry_sim.output.summary import write_json
 
 
 def main() -> None:

@@ -211,8 +211,8 @@ def refine(name):
     """Adjust the MJCF axis's parameters so that the simulated axis matches its model."""
     import mujoco
 
-    from gantry_sim.linearize import axis_frequency_response
-    from gantry_sim.physics import GantryPhysics
+    from gantry_sim.identification.linearize import axis_frequency_response
+    from gantry_sim.rig.physics import GantryPhysics
 
     ph = GantryPhysics()
     m = ph.model
@@ -273,7 +273,7 @@ def refine(name):
         )
     x0 = np.array([g() for _, g, _ in params])
     f = np.geomspace(0.5, 100.0, 70)
-    from gantry_sim.axes import AXIS_MODELS
+    from gantry_sim.rig.axis_models import AXIS_MODELS
 
     G = AXIS_MODELS[name].response(f)
     weight = np.where(f <= 40, 1.0, 0.4)

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from gantry_sim.fit import FitError, fit_transfer_function
+from gantry_sim.identification.fit import FitError, fit_transfer_function
 
 
 def pair(wn, zeta):

@@ -6,18 +6,19 @@ import numpy as np
 import pytest
 
 from controllers import DiscretePlant
-from gantry_sim.axes import AXES, AXIS_MODELS, default_controllers
-from gantry_sim.case_studies import CASE_STUDY_1_A, CASE_STUDY_1_B_MM
-from gantry_sim.identify import (
+from gantry_sim.design.kinds import default_controllers
+from gantry_sim.identification.linearize import axis_frequency_response
+from gantry_sim.identification.sine_test import (
     SineTest,
     estimate_frequency_response,
     identify_axis,
-    load_identified,
-    save_identified,
 )
-from gantry_sim.linearize import axis_frequency_response
-from gantry_sim.loop import run_gantry
-from gantry_sim.physics import GantryPhysics
+from gantry_sim.identification.store import load_identified, save_identified
+from gantry_sim.paper.case_studies import CASE_STUDY_1_A, CASE_STUDY_1_B_MM
+from gantry_sim.rig.axis_models import AXIS_MODELS
+from gantry_sim.rig.mjcf import AXES
+from gantry_sim.rig.physics import GantryPhysics
+from gantry_sim.rig.run import run_gantry
 
 
 @pytest.fixture(scope="module")

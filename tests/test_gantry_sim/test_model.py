@@ -4,9 +4,10 @@ import mujoco
 import numpy as np
 import pytest
 
-from gantry_sim.axes import AXIS_MODELS
-from gantry_sim.linearize import axis_frequency_response
-from gantry_sim.physics import MODEL_DIR, GantryPhysics
+from gantry_sim.identification.linearize import axis_frequency_response
+from gantry_sim.rig.axis_models import AXIS_MODELS
+from gantry_sim.rig.mjcf import MODEL_DIR
+from gantry_sim.rig.physics import GantryPhysics
 
 FREQS = np.geomspace(0.5, 40.0, 40)
 
@@ -93,8 +94,13 @@ def test_grasp_keeps_the_part_where_it_was(physics):
 
 
 def test_controllers_saturate_at_the_actuators_range(physics):
-    # gantry_sim.axes.DRIVE_LIMITS repeats the MJCF's ctrlrange for designs made without a model.
-    from gantry_sim.axes import DRIVE_LIMITS
+    # The drive limits are read from the MJCF's text without compiling it; the compiled model
+    # must agree, and every controller kind must saturate there.
+    from gantry_sim.design.kinds import KINDS, build_controller, drive_limits
 
     for axis in "xyz":
-        assert physics.drive_range(axis) == (DRIVE_LIMITS.lower, DRIVE_LIMITS.upper)
+        limits = drive_limits(axis)
+        assert physics.drive_range(axis) == (limits.lower, limits.upper)
+        for kind in KINDS:
+            c = build_controller(kind, axis)
+            assert (c.limits.lower, c.limits.upper) == physics.drive_range(axis)

@@ -6,9 +6,10 @@ import mujoco
 import numpy as np
 import pytest
 
-from gantry_sim.axes import AXES, reference_nmss_controller
-from gantry_sim.loop import GantryRunError, run_gantry
-from gantry_sim.physics import GantryPhysics
+from gantry_sim.design.kinds import reference_nmss_controller
+from gantry_sim.rig.mjcf import AXES
+from gantry_sim.rig.physics import GantryPhysics
+from gantry_sim.rig.run import GantryRunError, run_gantry
 
 
 def _controllers(**options):

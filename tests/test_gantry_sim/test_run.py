@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 import rerun.chunk as rc
 
-from gantry_sim.axes import default_controllers
 from gantry_sim.cli import main
-from gantry_sim.loop import run_gantry
-from gantry_sim.recording import SERIES, entity
+from gantry_sim.design.kinds import default_controllers
+from gantry_sim.output.recording import SERIES, entity
+from gantry_sim.rig.run import run_gantry
 
 
 def _series(path):
@@ -90,8 +90,8 @@ def test_summary_is_the_same_with_and_without_a_recording(recorded, tmp_path):
     a = json.loads((recorded / "a" / "summary.json").read_text())
     b = json.loads((tmp_path / "summary.json").read_text())
     for doc in (a, b):
-        doc.pop("wall_time_s")
-        doc.pop("realtime_factor")
+        for key in ("wall_time_s", "setup_s", "loop_s", "realtime_factor"):
+            doc.pop(key)
     assert a == b
     assert a["task"]["parts_picked"] == 3 and a["complete"]
     assert set(a["axes"]["x"]) == {

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from gantry_sim.cli import main
-from gantry_sim.scenario import BUILTIN_SCENARIOS, ScenarioError, load_scenario
+from gantry_sim.config.scenario import BUILTIN_SCENARIOS, ScenarioError, load_scenario
 
 
 def test_builtin_scenarios_load():
@@ -96,7 +96,7 @@ def test_disturbance_rejection_recovers_on_every_axis(tmp_path):
 
 
 def test_case_study_2_scenario_runs_the_papers_loop(tmp_path):
-    from gantry_sim.case_studies import case_study_2
+    from gantry_sim.paper.case_studies import case_study_2
 
     for kind in ("nmss", "minimal"):
         out = tmp_path / kind
@@ -169,10 +169,14 @@ def test_controller_params_reach_the_controller(tmp_path):
 
 
 def test_kind_options_override_the_defaults():
-    from gantry_sim.kinds import build_controller
+    from gantry_sim.design.kinds import build_controller
 
     assert build_controller("pid", "x", kp=50.0).gains["kp"] == 50.0
-    rc = build_controller("plugin-rc", "x", gain=3.0, lead=4.0)
+    rc = build_controller("plugin-rc", "x", gain=3.0, lead=4)
     assert rc.gain == 3.0 and rc.lead == 4
+    with pytest.raises(ValueError, match="option lead of 'plugin-rc' must be a whole number"):
+        build_controller("plugin-rc", "x", lead=4.0)
+    with pytest.raises(ValueError, match="takes no option 'kp'"):
+        build_controller("nmss", "x", kp=1.0)
     with pytest.raises(ValueError, match="known: nmss, nmss-paper, minimal, pid, plugin-rc"):
         build_controller("lqg", "x")

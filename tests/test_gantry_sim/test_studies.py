@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from gantry_sim.cli import main
-from gantry_sim.studies import (
+from gantry_sim.paper.studies import (
     anti_windup_study,
     case_study_1,
     harmonics_study,

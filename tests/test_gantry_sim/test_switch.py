@@ -5,10 +5,10 @@ import json
 import numpy as np
 import pytest
 
-from gantry_sim.axes import AXES
 from gantry_sim.cli import main
-from gantry_sim.kinds import build_controller
-from gantry_sim.loop import Switch, run_gantry
+from gantry_sim.design.kinds import build_controller
+from gantry_sim.rig import Switch, run_gantry
+from gantry_sim.rig.mjcf import AXES
 
 
 def _run(kind, bumpless):

@@ -13,9 +13,8 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from .loop import GantryRun
-from .physics import AXES
-from .report import rms_by_cycle
+from ..rig.mjcf import AXES
+from ..rig.run import GantryRun, rms_by_cycle
 
 __all__ = ["APPLICATION_ID", "entity", "write_loop_recording", "write_recording"]
 

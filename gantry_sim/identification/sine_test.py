@@ -1,4 +1,4 @@
-"""Frequency-response tests of the simulated axes, 7th-order fits, and the models' files.
+"""Frequency-response tests of the simulated axes and their 7th-order fits.
 
 As on the rig: each axis in turn is driven by a stream of sine tests (the other axes held
 still at zero drive), the settling part of each test is discarded, and the response is
@@ -12,11 +12,8 @@ keep the travel and the drive within bounds. All tests of an axis run in one mul
 from __future__ import annotations
 
 import datetime
-import json
-import math
 import os
 from dataclasses import asdict, dataclass, field
-from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -24,8 +21,10 @@ from mujoco import rollout
 
 from controllers import DiscretePlant
 
+from ..rig.axis_models import zoh
+from ..rig.physics import AXES, GantryPhysics
+from ..rig.task import CONTROL_DT
 from .fit import FittedModel, fit_transfer_function
-from .physics import AXES, GantryPhysics
 
 __all__ = [
     "DEFAULT_ORDERS",
@@ -35,8 +34,6 @@ __all__ = [
     "discretize",
     "estimate_frequency_response",
     "identify_axis",
-    "load_identified",
-    "save_identified",
 ]
 
 # (poles, zeros), one pole at the origin. X: 7 poles as the authors fitted, 3 zeros as G_x.
@@ -44,7 +41,6 @@ __all__ = [
 # seen in a response test; a 7-pole fit puts them anywhere, unstable included, so 5 poles and
 # 3 zeros. Z: 4 poles and 2 zeros, as its model.
 DEFAULT_ORDERS = {"x": (7, 3), "y": (5, 3), "z": (4, 2)}
-IDENTIFIED_DIR = Path(__file__).with_name("identified")
 
 
 @dataclass(frozen=True)
@@ -142,16 +138,7 @@ def estimate_frequency_response(
 
 def discretize(model: FittedModel, dt: float) -> DiscretePlant:
     """Zero-order-hold discretization (python-control) as eq. (1), b in m/V."""
-    import control
-
-    G = control.zpk(list(model.zeros), list(model.poles), model.gain)
-    Gd = control.c2d(control.tf(G), dt, method="zoh")
-    num = np.real(np.atleast_1d(np.squeeze(Gd.num[0][0])))
-    den = np.real(np.atleast_1d(np.squeeze(Gd.den[0][0])))
-    num, den = num / den[0], den / den[0]
-    b = np.concatenate((np.zeros(len(den) - 1 - len(num)), num))
-    lead = int(np.flatnonzero(np.abs(b) > 1e-14 * np.max(np.abs(b)))[0])
-    return DiscretePlant(a=den[1:], b=b[lead:], dt=dt, input_delay=lead)
+    return zoh(model.zeros, model.poles, model.gain, dt)
 
 
 @dataclass(frozen=True)
@@ -168,7 +155,7 @@ def identify_axis(
     *,
     test: SineTest = SineTest(),
     orders: tuple[int, int] | None = None,
-    dt: float = 0.01,
+    dt: float = CONTROL_DT,
     physics: GantryPhysics | None = None,
 ) -> IdentifiedAxis:
     """Sine-stream test, fit (``orders`` = (poles, zeros), one pole at the origin) and ZOH."""
@@ -194,55 +181,3 @@ def identify_axis(
         },
     }
     return IdentifiedAxis(axis, frf, model, plant, provenance)
-
-
-def _pairs(values) -> list[list[float]]:
-    return [[float(np.real(v)), float(np.imag(v))] for v in np.asarray(values).ravel()]
-
-
-def save_identified(ident: IdentifiedAxis, out_dir: Path) -> Path:
-    """Write ``out_dir/frf.csv`` and ``out_dir/model.json``; returns the model file."""
-    out_dir.mkdir(parents=True, exist_ok=True)
-    frf = ident.frf
-    lines = ["freq_hz,magnitude,phase_deg"]
-    lines += [
-        f"{f:.6g},{abs(r):.9g},{math.degrees(np.angle(r)):.6f}"
-        for f, r in zip(frf.freq_hz, frf.response, strict=True)
-    ]
-    (out_dir / "frf.csv").write_text("\n".join(lines) + "\n", encoding="utf-8")
-    doc = {
-        "axis": ident.axis,
-        "continuous": {
-            "zeros": _pairs(ident.model.zeros),
-            "poles": _pairs(ident.model.poles),
-            "gain": ident.model.gain,
-        },
-        "discrete": {
-            "a": list(ident.plant.a),
-            "b": list(ident.plant.b),
-            "dt": ident.plant.dt,
-            "input_delay": ident.plant.input_delay,
-        },
-        "provenance": ident.provenance,
-    }
-    path = out_dir / "model.json"
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
-    tmp.replace(path)
-    return path
-
-
-def load_identified(axis: str, directory: Path = IDENTIFIED_DIR) -> tuple[DiscretePlant, dict]:
-    """The discrete plant of an identified axis and its model file's contents."""
-    path = Path(directory) / axis / "model.json"
-    try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
-        dd = doc["discrete"]
-        plant = DiscretePlant(a=dd["a"], b=dd["b"], dt=dd["dt"], input_delay=dd["input_delay"])
-    except FileNotFoundError as exc:
-        raise FileNotFoundError(
-            f"{path}: no identified model for axis {axis} (run gantry-sim identify)"
-        ) from exc
-    except (KeyError, TypeError, ValueError) as exc:
-        raise ValueError(f"{path}: not a valid identified model: {exc}") from exc
-    return plant, doc

@@ -15,7 +15,17 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["TaskCounts", "TaskError", "TaskEvent", "TaskRunner", "TaskSpec", "quintic"]
+__all__ = [
+    "CONTROL_DT",
+    "TaskCounts",
+    "TaskError",
+    "TaskEvent",
+    "TaskRunner",
+    "TaskSpec",
+    "quintic",
+]
+
+CONTROL_DT = 0.01  # s: the rig's control period, 100 Hz (paper sec. 4.1)
 
 
 class TaskError(RuntimeError):
@@ -49,7 +59,7 @@ class TaskSpec:
 
     conveyor_speed: float = 0.0575
     cycle_period: float = 2.0
-    control_dt: float = 0.01
+    control_dt: float = CONTROL_DT
     pick_x: float = 0.02875
     pick_y: float = 0.15
     lift: float = 0.01
@@ -131,7 +141,7 @@ class TaskCounts:
 
 @dataclass
 class TaskRunner:
-    """Runs the task's events on a :class:`gantry_sim.physics.GantryPhysics` each sample."""
+    """Runs the task's events on a :class:`gantry_sim.rig.physics.GantryPhysics` each sample."""
 
     spec: TaskSpec
     physics: object

@@ -12,7 +12,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from .physics import AXES, GantryPhysics
+from ..rig.physics import AXES, GantryPhysics
 
 __all__ = ["axis_frequency_response", "linearize"]
 

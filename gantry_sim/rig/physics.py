@@ -12,11 +12,10 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from .mjcf import AXES, MODEL_DIR, SCENE
+
 __all__ = ["AXES", "MODEL_DIR", "GantryPhysics", "PhysicsDivergence"]
 
-AXES = ("x", "y", "z")
-MODEL_DIR = Path(__file__).resolve().parent.parent / "models"
-SCENE = MODEL_DIR / "scene.xml"
 _PARKED_HEIGHT = 0.5  # m: parked parts float here, gravity compensated, touching nothing
 _WARNINGS = ("mjWARN_BADQACC", "mjWARN_BADQPOS", "mjWARN_BADQVEL")
 
@@ -35,7 +34,8 @@ class GantryPhysics:
 
     Parameters
     ----------
-    path : path of the MJCF scene (default ``models/scene.xml``).
+    path : path of the MJCF scene (default: the packaged ``scene.xml``, see
+        :mod:`gantry_sim.rig.mjcf`).
     """
 
     def __init__(self, path: str | Path = SCENE) -> None:

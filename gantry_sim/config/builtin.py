@@ -4,7 +4,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
-__all__ = ["builtin_names", "resolve"]
+__all__ = ["DESIGN_DIR", "SCENARIO_DIR", "builtin_names", "resolve"]
+
+SCENARIO_DIR = Path(__file__).with_name("scenarios")  # built-in scenarios, run by name
+DESIGN_DIR = Path(__file__).with_name("designs")  # built-in design models, by name
 
 
 def builtin_names(directory: Path) -> tuple[str, ...]:

@@ -25,10 +25,10 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .builtin import builtin_names, resolve
-from .kinds import KINDS, MODELS
-from .physics import AXES
-from .task import TaskSpec
+from ..design.kinds import KINDS, MODEL_KINDS, MODELS
+from ..rig.mjcf import AXES
+from ..rig.task import TaskSpec
+from .builtin import SCENARIO_DIR, builtin_names, resolve
 
 __all__ = [
     "BUILTIN_SCENARIOS",
@@ -38,13 +38,11 @@ __all__ = [
     "load_scenario",
 ]
 
-SCENARIO_DIR = Path(__file__).with_name("scenarios")
 BUILTIN_SCENARIOS = builtin_names(SCENARIO_DIR)
 _TABLES = {"scenario", "noise", "task", "axes", "switch", "payload"}
 _TF_TABLES = {"scenario", "noise", "plant", "controller", "reference", "disturbance"}
 _SCENARIO_KEYS = {"description", "cycles", "duration_s", "seed", "plant"}
 _TF_SCENARIO_KEYS = {"description", "steps", "seed", "plant", "axis", "cycle_samples"}
-TF_KINDS = ("nmss", "nmss-paper", "minimal")
 _AXIS_KEYS = {"controller", "harmonics", "disturbance", "model", "params"}
 _DISTURBANCE_KEYS = {
     "step": {"kind", "amplitude", "start_s"},
@@ -301,11 +299,11 @@ def _load_loop(path: Path, data: dict) -> LoopScenario:
     ct = data.get("controller", {})
     _unknown(path, "controller.", ct, {"kind", "lower", "upper", "internal_model", "design"})
     kind = ct.get("kind", "nmss")
-    if kind not in TF_KINDS:
+    if kind not in MODEL_KINDS:
         _fail(
             path,
             f"controller.kind {kind!r} is unknown for a transfer-function plant; known: "
-            f"{', '.join(TF_KINDS)}",
+            f"{', '.join(MODEL_KINDS)}",
         )
     im = ct.get("internal_model", {"dc": True})
     _unknown(

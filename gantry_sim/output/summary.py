@@ -1,4 +1,5 @@
-"""JSON output shared by the commands: pole lists and atomic file writes."""
+"""Run summaries and JSON output shared by the commands: per-axis figures, pole lists,
+atomic file writes."""
 
 from __future__ import annotations
 
@@ -7,7 +8,9 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["axis_stats", "pole_pairs", "rms_by_cycle", "write_json"]
+from ..rig.run import rms_by_cycle
+
+__all__ = ["axis_stats", "pole_pairs", "rms_by_cycle", "run_facts", "write_json"]
 
 
 def pole_pairs(poles) -> list[list[float]]:
@@ -22,17 +25,6 @@ def write_json(data: dict, path: Path) -> Path:
     tmp.write_text(json.dumps(data, indent=2, allow_nan=False) + "\n", encoding="utf-8")
     tmp.replace(path)
     return path
-
-
-def rms_by_cycle(error, samples_per_cycle: int) -> np.ndarray:
-    """RMS of ``error`` over each complete cycle of ``samples_per_cycle`` samples."""
-    error = np.asarray(error, dtype=float)
-    k = error.size // samples_per_cycle
-    if not k:
-        return np.array([])
-    return np.sqrt(
-        np.mean(error[: k * samples_per_cycle].reshape(k, samples_per_cycle) ** 2, axis=1)
-    )
 
 
 def axis_stats(series, samples_per_cycle: int | None) -> dict:
@@ -50,4 +42,22 @@ def axis_stats(series, samples_per_cycle: int | None) -> dict:
         "max_abs_error": float(np.max(np.abs(e))),
         "max_abs_command": float(np.max(np.abs(series.command))),
         "saturated_fraction": float(np.mean(series.saturated)),
+    }
+
+
+def run_facts(
+    sim_s: float, *, seed: int, stopped: str | None, setup_s: float, loop_s: float, wall_s: float
+) -> dict:
+    """The summary's entries every run has: simulated time, the wall time split into set-up
+    (designing controllers, compiling the model) and the loop, the real-time factor of the
+    loop, the seed and whether the run completed."""
+    return {
+        "sim_time_s": sim_s,
+        "wall_time_s": wall_s,
+        "setup_s": setup_s,
+        "loop_s": loop_s,
+        "realtime_factor": sim_s / loop_s if loop_s > 0 else None,
+        "seed": seed,
+        "complete": stopped is None,
+        "stopped": stopped,
     }

@@ -18,7 +18,7 @@ from controllers import (
     simulate_loop,
 )
 
-from .report import pole_pairs
+from ..output.summary import pole_pairs
 
 __all__ = [
     "CASE_STUDY_1_A",

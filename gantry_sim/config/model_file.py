@@ -31,12 +31,11 @@ from pathlib import Path
 from controllers import DiscretePlant, InternalModel, Weights
 from controllers.errors import ControllersError
 
-from .builtin import builtin_names, resolve
+from .builtin import DESIGN_DIR, builtin_names, resolve
 
 __all__ = ["BUILTIN_MODELS", "ModelFile", "ModelFileError", "load_model_file", "resolve_model"]
 
-_BUILTIN_DIR = Path(__file__).with_name("designs")
-BUILTIN_MODELS = builtin_names(_BUILTIN_DIR)
+BUILTIN_MODELS = builtin_names(DESIGN_DIR)
 
 _SCHEMA = {
     "plant": ({"a", "b", "dt"}, {"input_delay"}),
@@ -76,7 +75,7 @@ def _number_list(path: Path, key: str, value) -> list[float]:
 
 def resolve_model(name_or_path: str | Path) -> Path:
     """A built-in model's file by name (``case-study-2``), or the path as given."""
-    return resolve(name_or_path, _BUILTIN_DIR, "model", ModelFileError)
+    return resolve(name_or_path, DESIGN_DIR, "model", ModelFileError)
 
 
 def load_model_file(path: str | Path) -> ModelFile:

@@ -1,0 +1,32 @@
+"""The ``gantry-sim`` command line: a parser (:mod:`.parser`) and one small module per
+command (:mod:`.run`, :mod:`.design`, :mod:`.identify`, :mod:`.reproduce`, :mod:`.bench`) that
+calls library code. A command's module is imported only when it runs, so ``--help`` and
+``--version`` load neither MuJoCo nor the controllers.
+
+Exit codes: 0 success; 1 a run fault, an unstable design, a failed write; 2 bad input;
+130 and 143 interrupted by SIGINT and SIGTERM.
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+
+from .common import EXIT_BAD_INPUT, EXIT_FAULT, EXIT_SIGNAL, interrupt_exit
+from .parser import build_parser
+
+__all__ = ["EXIT_BAD_INPUT", "EXIT_FAULT", "EXIT_SIGNAL", "build_parser", "main"]
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run ``gantry-sim`` with ``argv`` (default: the process's arguments); return the exit
+    code."""
+    args = build_parser().parse_args(argv)
+    with interrupt_exit() as received:
+        try:
+            module = importlib.import_module(f"gantry_sim.cli.{args.command}")
+            return module.main(args)
+        except KeyboardInterrupt:
+            signame = received[0] if received else "SIGINT"
+            print(f"gantry-sim {args.command}: interrupted by {signame}", file=sys.stderr)
+            return EXIT_SIGNAL[signame]

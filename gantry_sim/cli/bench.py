@@ -1,0 +1,41 @@
+"""``gantry-sim bench``: every benchmark, figures in DIR/bench.json."""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+__all__ = ["main"]
+
+
+def main(args: argparse.Namespace) -> int:
+    from ..bench import bench_all
+    from ..output.summary import write_json
+
+    t0 = time.perf_counter()
+    results = bench_all()
+    results["wall_time_s"] = time.perf_counter() - t0
+    path = write_json(results, Path(args.out) / "bench.json")
+    print(
+        "controller step (us): "
+        + ", ".join(f"{k} {v:.2f}" for k, v in results["controller_step_us"].items())
+    )
+    speedup = results["case_study_2_speedup_vs_python_control"]
+    print(f"case study 2 loop vs python-control: {speedup:.0f}x")
+    print(
+        f"gantry: {results['gantry_realtime_factor']:.0f}x real time; ratio to the bare physics "
+        f"loop {results['gantry_overhead_ratio']:.2f}, to the run's physics replayed "
+        f"{results['gantry_replay_ratio']:.2f} "
+        f"(bare / replayed: {results['task_physics_ratio']:.2f})"
+    )
+    print(f"recording overhead ratio: {results['recording_overhead_ratio']:.3f}")
+    print(f"three-axis identification: {results['identify_all_wall_s']:.1f} s")
+    if "startup" in results:
+        s = results["startup"]
+        print(
+            f"start-up: gantry-sim --help {s['help_s']:.2f} s, a 1-cycle run "
+            f"{s['one_cycle_run_s']:.2f} s (medians of {s['repeats']})"
+        )
+    print(f"all in {results['wall_time_s']:.0f} s; figures in {path}")
+    return 0

@@ -1,0 +1,57 @@
+"""What the commands share: exit codes, signal handling, messages."""
+
+from __future__ import annotations
+
+import contextlib
+import signal
+import sys
+from collections.abc import Iterator
+
+__all__ = [
+    "EXIT_BAD_INPUT",
+    "EXIT_FAULT",
+    "EXIT_SIGNAL",
+    "fail",
+    "interrupt_exit",
+    "signal_received",
+]
+
+EXIT_FAULT = 1  # a run fault, an unstable design, a failed write
+EXIT_BAD_INPUT = 2
+EXIT_SIGNAL = {"SIGINT": 130, "SIGTERM": 143}
+
+
+def fail(command: str, message: str, code: int = EXIT_BAD_INPUT) -> int:
+    """Print ``gantry-sim COMMAND: message`` on stderr and return ``code``."""
+    print(f"gantry-sim {command}: {message}", file=sys.stderr)
+    return code
+
+
+_received: list[str] = []
+
+
+def signal_received() -> str | None:
+    """The first of SIGINT and SIGTERM received inside :func:`interrupt_exit`, or None."""
+    return _received[0] if _received else None
+
+
+@contextlib.contextmanager
+def interrupt_exit() -> Iterator[list[str]]:
+    """SIGINT and SIGTERM raise KeyboardInterrupt while the block runs; the list it yields
+    holds the names of the signals received (to choose exit 130 or 143)."""
+    received = _received
+    received.clear()
+
+    def on_signal(signum, frame):
+        received.append(signal.Signals(signum).name)
+        raise KeyboardInterrupt
+
+    try:
+        previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    except ValueError:  # not the main thread: leave the handlers alone
+        previous = {}
+    try:
+        yield received
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)

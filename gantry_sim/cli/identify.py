@@ -1,0 +1,50 @@
+"""``gantry-sim identify``: sine-stream frequency-response tests of the simulated axes and the
+fitted models, DIR/<axis>/frf.csv and DIR/<axis>/model.json."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from .common import EXIT_FAULT, fail
+
+__all__ = ["main"]
+
+
+def main(args: argparse.Namespace) -> int:
+    from ..identification.fit import FitError
+    from ..identification.sine_test import SineTest, identify_axis
+    from ..identification.store import save_identified
+    from ..rig.mjcf import AXES
+    from ..rig.physics import GantryPhysics
+
+    axes = AXES if args.axis == "all" else (args.axis,)
+    physics = GantryPhysics()
+    progress = sys.stderr.isatty()
+    for axis in axes:
+        if progress:
+            print(
+                f"identifying axis {axis}: sine tests and fit ...",
+                end="",
+                flush=True,
+                file=sys.stderr,
+            )
+        t0 = time.perf_counter()
+        try:
+            ident = identify_axis(axis, test=SineTest(seed=args.seed), physics=physics)
+        except FitError as exc:
+            return fail("identify", f"axis {axis}: {exc}")
+        try:
+            path = save_identified(ident, Path(args.out) / axis)
+        except OSError as exc:
+            return fail("identify", f"cannot write {Path(args.out) / axis}: {exc}", EXIT_FAULT)
+        if progress:
+            print(f" done in {time.perf_counter() - t0:.1f} s", file=sys.stderr)
+        err = ident.provenance["fit_error"]
+        print(
+            f"axis {axis}: {len(ident.frf.freq_hz)} frequencies, fit error "
+            f"{err['max_db']:.3f} dB, {err['max_deg']:.3f} deg; model in {path}"
+        )
+    return 0

@@ -1,0 +1,86 @@
+"""The reproductions ``gantry-sim reproduce`` writes: each case study's metrics.json, the
+equivalents of the paper's figures (with the figures extra) and rerun recordings."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ..output import figures
+from ..output.summary import write_json
+from .case_studies import CASE_STUDY_2_LIMITS, case_study_2
+from .studies import (
+    N,
+    anti_windup_study,
+    case_study_1,
+    harmonics_study,
+    rig_trajectories,
+)
+
+__all__ = ["reproduce_case_study_1", "reproduce_case_study_2"]
+
+FIGURES_NOTE = "figures skipped: install the figures extra (pip install -e '.[figures]')"
+
+
+def reproduce_case_study_2(out: Path, *, seed: int = 0) -> tuple[dict, Path]:
+    """Case study 2 (paper sec. 5): metrics, Figs. 3 and 4, a recording of each design."""
+    from ..output.recording import write_loop_recording
+
+    metrics, series = case_study_2(seed=seed)
+    written = []
+    if figures.available():
+        noisy = {d: series[("noisy", d)] for d in ("nmss", "minimal")}
+        out.mkdir(parents=True, exist_ok=True)
+        written += [
+            figures.figure_3(noisy, out / "figure_3.png"),
+            figures.figure_4(noisy, out / "figure_4.png"),
+        ]
+    metrics["figures"] = [p.name for p in written] or FIGURES_NOTE
+    path = write_json(metrics, out / "metrics.json")
+    limits = (CASE_STUDY_2_LIMITS.lower, CASE_STUDY_2_LIMITS.upper)
+    for d in ("nmss", "minimal"):
+        write_loop_recording(
+            series[("noisy", d)], out / f"case-study-2-{d}.rrd", axis="plant", dt=1.0, limits=limits
+        )
+    return metrics, path
+
+
+def reproduce_case_study_1(out: Path, *, seed: int = 0) -> tuple[dict, Path]:
+    """Case study 1 (paper sec. 4) in both readings and realizations, the harmonics and
+    anti-windup studies, and the MuJoCo X axis on the rig's trajectory; Fig. 2, a recording."""
+    from ..design.kinds import default_controllers
+    from ..output.recording import write_loop_recording
+    from ..rig.run import run_gantry
+
+    metrics, series = case_study_1(seed=seed)
+    metrics["harmonics_study"] = harmonics_study(seed=seed)
+    metrics["anti_windup_study"] = anti_windup_study()
+    cycles = 20
+    run = run_gantry(default_controllers(), cycles=cycles, seed=seed, references=rig_trajectories())
+    rms = run.axes["x"].rms_by_cycle(N)
+    metrics["mujoco_x_rig_trajectory"] = {
+        "cycles": cycles,
+        "controllers": "nmss from the identified models",
+        "rms_error_by_cycle_m": rms.tolist(),
+        "steady_rms_error_m": float(np.sqrt(np.mean(run.axes["x"].error[-5 * N :] ** 2))),
+        "parts_picked": run.counts.picked,
+        "parts_missed": run.counts.missed,
+    }
+    written = []
+    if figures.available():
+        out.mkdir(parents=True, exist_ok=True)
+        written.append(
+            figures.figure_2(series[("mm", "exact", "noisy")], 0.01, out / "figure_2.png")
+        )
+    metrics["figures"] = [p.name for p in written] or FIGURES_NOTE
+    path = write_json(metrics, out / "metrics.json")
+    write_loop_recording(
+        series[("mm", "exact", "noisy")],
+        out / "case-study-1.rrd",
+        axis="x",
+        dt=0.01,
+        limits=(-np.inf, np.inf),
+        samples_per_cycle=N,
+    )
+    return metrics, path

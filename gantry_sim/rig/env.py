@@ -1,0 +1,306 @@
+"""The steppable gantry environment: one controller per axis, one control period per step.
+
+In the manner of dm_control's ``Environment``: :class:`GantryEnv` owns the physics
+(:class:`gantry_sim.rig.physics.GantryPhysics`), the task
+(:class:`gantry_sim.rig.task.TaskRunner`) and the effects (:mod:`gantry_sim.rig.effects`);
+:meth:`GantryEnv.reset` starts a run, :meth:`GantryEnv.step` advances exactly one control
+period and returns what happened in it. Each period k (time t = k dt):
+
+1. the effects' ``begin_period`` hooks (payload changes, controller switches);
+2. per axis, in :data:`gantry_sim.rig.mjcf.AXES` order: the reference r(k) of the task's
+   cycle, the position sensor read and passed through the effects' ``measure`` hooks (noise),
+   the axis's controller stepped, its applied command plus the effects' ``drive`` volts set
+   as the drive input (held for the period; MuJoCo clamps it to the actuator's ctrlrange);
+3. the effects' ``end_period`` hooks, with the period's sample;
+4. the physics stepped through one control period, then the task's events.
+
+Anything that drives the gantry one sample at a time (a viewer, a learning agent, a
+hardware-in-the-loop bridge, a test) steps the environment; :func:`gantry_sim.rig.run.
+run_gantry` is the batch driver over it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import NamedTuple
+
+import numpy as np
+
+from controllers import Controller
+
+from .effects import DEFAULT_NOISE_STD, Effect, SensorNoise, SwitchRecord
+from .mjcf import AXES
+from .physics import GantryPhysics
+from .task import TaskCounts, TaskEvent, TaskRunner, TaskSpec
+
+__all__ = ["AxisSample", "GantryEnv", "Sample"]
+
+_new = tuple.__new__
+
+
+class AxisSample(NamedTuple):
+    """One axis in one control period.
+
+    ``position`` is the true (noise-free) position the sensor read before the effects,
+    ``measurement`` what the controller was given; ``disturbance`` the volts the effects added
+    to the drive input, which received ``applied + disturbance``. The remaining fields are the
+    controller's :class:`controllers.Internals` of the period (``controller_error`` is its
+    e(k), the model's prediction when it held its command on a fault).
+    """
+
+    reference: float  # m
+    measurement: float  # m
+    position: float  # m
+    disturbance: float  # V
+    controller_error: float  # m
+    command: float  # V, before saturation
+    applied: float  # V, sent to the drive
+    u_tilde: float  # V
+    disturbance_estimate: float  # V at the drive
+    saturated: bool
+    fault: bool
+    predicted_error: float  # m
+
+    @property
+    def error(self) -> float:
+        """Tracking error: true position - reference (m)."""
+        return self.position - self.reference
+
+
+class Sample(NamedTuple):
+    """What :meth:`GantryEnv.step` returns: period ``index``, its ``time`` (s), each axis's
+    :class:`AxisSample` by name, and the task's events of the period (after its physics)."""
+
+    index: int
+    time: float
+    axes: dict[str, AxisSample]
+    events: tuple[TaskEvent, ...]
+
+
+class GantryEnv:
+    """The gantry rig in closed loop with one controller per axis, stepped one period at a time.
+
+    Parameters
+    ----------
+    controllers : mapping of axis name to controllers.Controller
+        One per axis of :data:`gantry_sim.rig.mjcf.AXES`, each designed for the task's control
+        period.
+    task : TaskSpec
+        The pick-and-place cycle (its control period is the environment's step).
+    noise_std : float or mapping of axis name to float
+        Standard deviation (m) of each position sensor's noise: a :class:`SensorNoise` effect,
+        the first of the effects.
+    effects : sequence of Effect
+        Further effects, acting in this order (:mod:`gantry_sim.rig.effects`).
+    references : mapping of axis name to array, optional
+        Replaces the task's one-cycle reference of some axes (``task.samples_per_cycle``
+        finite samples, m); the task's events keep their times.
+    physics : GantryPhysics, optional
+        The compiled MJCF to use (default: a new one of the packaged scene).
+    seed : int
+        Seed of the first run; :meth:`reset` may give another.
+
+    Examples
+    --------
+    >>> from gantry_sim import GantryEnv, default_controllers
+    >>> env = GantryEnv(default_controllers())
+    >>> sample = env.reset()  # doctest: +SKIP
+    >>> sample = env.step()
+    >>> sample.axes["x"].error  # doctest: +SKIP
+    """
+
+    def __init__(
+        self,
+        controllers: Mapping[str, Controller],
+        *,
+        task: TaskSpec = TaskSpec(),
+        noise_std: float | Mapping[str, float] = DEFAULT_NOISE_STD,
+        effects: Sequence[Effect] = (),
+        references: Mapping[str, np.ndarray] | None = None,
+        physics: GantryPhysics | None = None,
+        seed: int = 0,
+    ) -> None:
+        if not isinstance(task, TaskSpec):
+            raise TypeError(f"task must be a TaskSpec; got {type(task).__name__}")
+        if set(controllers) != set(AXES):
+            raise ValueError(
+                f"controllers must be given for axes {AXES}; got {sorted(controllers)}"
+            )
+        for axis, c in controllers.items():
+            self._check_controller(axis, c, task)
+        for e in effects:
+            if not isinstance(e, Effect):
+                raise TypeError(f"effects must be gantry_sim.rig.effects.Effect; got {e!r}")
+            if hasattr(e, "controller"):
+                self._check_controller(getattr(e, "axis", "?"), e.controller, task)
+        N = task.samples_per_cycle
+        refs = {a: r.tolist() for a, r in task.references().items()}
+        for a, r in (references or {}).items():
+            r = np.asarray(r, dtype=float)
+            if a not in AXES or r.shape != (N,) or not np.all(np.isfinite(r)):
+                raise ValueError(f"reference of axis {a!r} must be {N} finite samples (one cycle)")
+            refs[a] = r.tolist()
+        self.task = task
+        self.physics = physics or GantryPhysics()
+        self._substeps = self.physics.substeps(task.control_dt)
+        self._initial = dict(controllers)
+        self._references = refs
+        self.effects: tuple[Effect, ...] = (SensorNoise(noise_std), *effects)
+        hooks = [(e, e.hooks()) for e in self.effects]
+        self._resets = [e.reset for e, h in hooks if "reset" in h]
+        self._begin = [e.begin_period for e, h in hooks if "begin_period" in h]
+        self._end = [e.end_period for e, h in hooks if "end_period" in h]
+        measure = [e.measure for e, h in hooks if "measure" in h]
+        drives = {
+            a: [e.drive for e, h in hooks if "drive" in h and getattr(e, "axis", a) == a]
+            for a in AXES
+        }
+        # Per axis, in the loop's order: number, name, reference cycle, measurement and
+        # drive hooks.
+        self._lanes = [
+            (j, a, refs[a], tuple(measure), _summed(a, drives[a])) for j, a in enumerate(AXES)
+        ]
+        self._seed = seed
+        self.reset(seed)
+
+    @staticmethod
+    def _check_controller(axis: str, c: object, task: TaskSpec) -> None:
+        if not isinstance(c, Controller):
+            raise TypeError(
+                f"the {axis} controller must be a controllers.Controller; got {type(c).__name__}"
+            )
+        if abs(c.dt - task.control_dt) > 1e-12:
+            raise ValueError(
+                f"the {axis} controller is designed for {c.dt} s but the task runs at "
+                f"{task.control_dt} s"
+            )
+
+    # -- a run ----------------------------------------------------------------------------
+    def reset(self, seed: int | None = None) -> None:
+        """Start a run: the physics at its ``home`` keyframe, the task's parts parked, every
+        controller (the initial ones and those the effects switch in) reset, the effects at
+        their start with ``seed`` (default: the last run's)."""
+        if seed is not None:
+            if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+                raise ValueError(f"seed must be a whole number >= 0; got {seed!r}")
+            self._seed = seed
+        self.physics.reset()
+        self._runner = TaskRunner(self.task, self.physics)
+        self._controllers = [self._initial[a] for a in AXES]
+        for c in self._controllers:
+            c.reset()
+        self._switches: list[SwitchRecord] = []
+        for reset in self._resets:
+            reset(self, self._seed)
+        self._k = 0
+        self._pending: Sample | None = None
+        self._stopped: str | None = None
+
+    def step(self) -> Sample:
+        """Advance exactly one control period and return its :class:`Sample`.
+
+        Raises what stops the run (``controllers.ControllersError`` from a controller,
+        ``PhysicsDivergence``, ``TaskError``), after which the environment refuses to step
+        until :meth:`reset`; :attr:`partial_sample` then holds the period's sample when the
+        controllers had completed it.
+        """
+        if self._stopped is not None:
+            raise RuntimeError(f"the run stopped ({self._stopped}); call reset() to start again")
+        k = self._k
+        dt = self.task.control_dt
+        t = k * dt
+        ph = self.physics
+        try:
+            for begin in self._begin:
+                begin(self, k, t)
+            phase = k % self.task.samples_per_cycle
+            position, set_drive = ph.position, ph.set_drive
+            controllers = self._controllers
+            axes = {}
+            for j, a, ref, measure, drive in self._lanes:
+                r = ref[phase]
+                true = position(a)
+                y = true
+                for m in measure:
+                    y = m(j, k, y)
+                c = controllers[j]
+                c.step(y, r)
+                i = c.internals
+                d = drive(t) if drive is not None else 0.0
+                set_drive(a, i.applied + d)
+                axes[a] = _new(AxisSample, (r, y, true, d, *i))
+            sample = self._pending = _new(Sample, (k, t, axes, ()))
+            for end in self._end:
+                end(self, k, sample)
+            n_events = len(self._runner.events)
+            ph.step(self._substeps)
+            self._k = k + 1
+            self._runner.update(k + 1)
+        except BaseException as exc:
+            self._stopped = f"{type(exc).__name__} at t = {t:.2f} s"
+            raise
+        self._pending = None
+        events = self._runner.events
+        if len(events) == n_events:
+            return sample
+        return _new(Sample, (k, t, axes, tuple(events[n_events:])))
+
+    # -- what effects and drivers read and change --------------------------------------------
+    @property
+    def partial_sample(self) -> Sample | None:
+        """After a step that raised: its sample, if every controller had stepped."""
+        return self._pending
+
+    @property
+    def index(self) -> int:
+        """The number of periods stepped since :meth:`reset`."""
+        return self._k
+
+    @property
+    def time(self) -> float:
+        """Time of the next period (s)."""
+        return self._k * self.task.control_dt
+
+    @property
+    def seed(self) -> int:
+        return self._seed
+
+    @property
+    def controllers(self) -> dict[str, Controller]:
+        """The controller driving each axis now."""
+        return dict(zip(AXES, self._controllers, strict=True))
+
+    def set_controller(self, axis: str, controller: Controller) -> None:
+        """Hand ``axis`` over to ``controller`` from the coming period on."""
+        if axis not in AXES:
+            raise ValueError(f"axis {axis!r} is unknown; known: {', '.join(AXES)}")
+        self._check_controller(axis, controller, self.task)
+        self._controllers[AXES.index(axis)] = controller
+
+    def record_switch(self, record: SwitchRecord) -> None:
+        self._switches.append(record)
+
+    @property
+    def switches(self) -> list[SwitchRecord]:
+        """Controller switches so far, in order."""
+        return list(self._switches)
+
+    @property
+    def events(self) -> list[TaskEvent]:
+        """The task's events so far."""
+        return list(self._runner.events)
+
+    @property
+    def counts(self) -> TaskCounts:
+        """Parts arrived, picked, placed and missed so far."""
+        return self._runner.counts
+
+
+def _summed(axis: str, drives: list):
+    """One function of time for an axis's drive hooks: None, the hook itself, or their sum."""
+    if not drives:
+        return None
+    if len(drives) == 1:
+        (drive,) = drives
+        return lambda t: drive(axis, t)
+    return lambda t: sum(d(axis, t) for d in drives)

@@ -1,0 +1,235 @@
+"""Batch runs of the gantry: :func:`run_gantry` steps a :class:`gantry_sim.rig.env.GantryEnv`
+through a whole run and gathers its samples into arrays (:class:`GantryRun`)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from itertools import chain
+
+import numpy as np
+
+from controllers import Controller, ControllersError
+
+from .effects import DEFAULT_NOISE_STD, Effect, InputDisturbance, PayloadChange, Switch
+from .effects import SwitchRecord as SwitchRecord
+from .env import AxisSample, GantryEnv
+from .mjcf import AXES
+from .physics import GantryPhysics, PhysicsDivergence
+from .task import TaskCounts, TaskError, TaskEvent, TaskSpec
+
+__all__ = [
+    "AxisSeries",
+    "GantryRun",
+    "GantryRunError",
+    "Scene",
+    "drive_env",
+    "rms_by_cycle",
+    "run_gantry",
+]
+
+
+def rms_by_cycle(error, samples_per_cycle: int) -> np.ndarray:
+    """RMS of ``error`` over each complete cycle of ``samples_per_cycle`` samples."""
+    error = np.asarray(error, dtype=float)
+    k = error.size // samples_per_cycle
+    if not k:
+        return np.array([])
+    return np.sqrt(
+        np.mean(error[: k * samples_per_cycle].reshape(k, samples_per_cycle) ** 2, axis=1)
+    )
+
+
+@dataclass(frozen=True)
+class AxisSeries:
+    """One axis's time series, one entry per control sample (arrays)."""
+
+    reference: np.ndarray
+    measurement: np.ndarray
+    error: np.ndarray  # true position - reference (the measurement less its noise)
+    command: np.ndarray
+    applied: np.ndarray
+    disturbance_estimate: np.ndarray
+    u_tilde: np.ndarray
+    saturated: np.ndarray
+    fault: np.ndarray  # the controller held its command on a non-finite measurement
+    disturbance: np.ndarray
+
+    def rms_by_cycle(self, samples_per_cycle: int) -> np.ndarray:
+        """RMS of the error over each complete cycle."""
+        return rms_by_cycle(self.error, samples_per_cycle)
+
+
+@dataclass(frozen=True)
+class GantryRun:
+    """A run's series per axis, its task events and counts."""
+
+    time: np.ndarray
+    axes: dict[str, AxisSeries]
+    events: list[TaskEvent]
+    counts: TaskCounts
+    task: TaskSpec
+    switches: list[SwitchRecord]
+    scene: Scene
+
+
+class Scene(Mapping):
+    """A run's 3D scene: ``"bodies"`` (names), ``"geometry"`` (their boxes and cylinders),
+    ``"position"`` (K, n, 3) and ``"quaternion"`` (K, n, 4; w first) of each body at each
+    sample. The poses are computed from the recorded states on first use, so that runs
+    without a recording do not pay for them."""
+
+    _KEYS = ("bodies", "geometry", "position", "quaternion")
+
+    def __init__(self, physics: GantryPhysics, states: np.ndarray) -> None:
+        self._items = {"bodies": physics.scene_bodies(), "geometry": physics.scene_geometry()}
+        self._physics, self._states = physics, states
+
+    def __getitem__(self, key: str):
+        if key not in self._KEYS:
+            raise KeyError(key)
+        if key not in self._items:  # the poses, on first use
+            pos, quat = self._physics.scene_poses(self._states)
+            self._items.update(position=pos, quaternion=quat)
+        return self._items[key]
+
+    def __iter__(self):
+        return iter(self._KEYS)
+
+    def __len__(self) -> int:
+        return len(self._KEYS)
+
+
+class GantryRunError(RuntimeError):
+    """A run stopped on a fault; ``partial`` holds everything up to it."""
+
+    def __init__(self, message: str, partial: GantryRun) -> None:
+        super().__init__(message)
+        self.partial = partial
+
+
+def run_gantry(
+    controllers: Mapping[str, Controller],
+    *,
+    cycles: int | None = None,
+    duration: float | None = None,
+    task: TaskSpec = TaskSpec(),
+    noise_std: float | Mapping[str, float] = DEFAULT_NOISE_STD,
+    disturbances: Mapping[str, Callable[[float], float]] | None = None,
+    seed: int = 0,
+    physics: GantryPhysics | None = None,
+    progress: Callable[[int, int], None] | None = None,
+    switches: Sequence[Switch] = (),
+    payload: tuple[float, float] | None = None,
+    references: Mapping[str, np.ndarray] | None = None,
+    effects: Sequence[Effect] = (),
+) -> GantryRun:
+    """Run the pick-and-place task for ``cycles`` cycles (or ``duration`` seconds).
+
+    A thin driver over :class:`gantry_sim.rig.env.GantryEnv`, which it builds with the
+    effects these arguments name, in this order: the sensor noise, the input ``disturbances``
+    (axis to volts as a function of time), the ``payload = (time, mass)`` change, the
+    ``switches`` (by time), then ``effects``. ``controllers`` maps each axis to a controller
+    designed for the task's control period; the environment resets them. Noise is
+    ``numpy.random.default_rng(seed)``: the same seed, the same bits. ``references`` replaces
+    the task's one-cycle reference of some axes. ``progress(done, total)`` is called at the end
+    of each cycle. A fault (a controller's, diverging physics, the task's) or an interrupt
+    (KeyboardInterrupt) ends the run with ``GantryRunError``, whose ``partial`` holds the run up
+    to it.
+    """
+    N = task.samples_per_cycle
+    if (cycles is None) == (duration is None):
+        raise ValueError("give exactly one of cycles and duration")
+    steps = cycles * N if cycles is not None else round(duration / task.control_dt)
+    if steps < 1:
+        raise ValueError(f"the run must last at least one control period; got {steps} samples")
+    composed: list[Effect] = [InputDisturbance(a, f) for a, f in (disturbances or {}).items()]
+    if payload is not None:
+        composed.append(PayloadChange(*payload))
+    composed += sorted(switches, key=lambda sw: sw.time)
+    composed += effects
+    env = GantryEnv(
+        controllers,
+        task=task,
+        noise_std=noise_std,
+        effects=composed,
+        references=references,
+        physics=physics,
+        seed=seed,
+    )
+    return drive_env(env, steps, progress=progress)
+
+
+def drive_env(
+    env: GantryEnv, steps: int, *, progress: Callable[[int, int], None] | None = None
+) -> GantryRun:
+    """Reset ``env`` and step it ``steps`` control periods, gathering the run's arrays.
+
+    ``progress(done, total)`` is called at the end of each cycle. A fault (a controller's,
+    diverging physics, the task's) or an interrupt (KeyboardInterrupt) ends the run with
+    ``GantryRunError``, whose ``partial`` holds the run up to it.
+    """
+    if isinstance(steps, bool) or not isinstance(steps, int) or steps < 1:
+        raise ValueError(f"the run must last at least one control period; got {steps!r} samples")
+    env.reset()
+    task = env.task
+    N = task.samples_per_cycle
+    ph = env.physics
+    qpos = ph.qpos
+    states = np.empty((steps, qpos.size))  # the scene's pose at each sample, for recordings
+    rows: list[dict[str, AxisSample]] = []
+    keep = rows.append
+    step = env.step
+    fault = None
+    try:
+        for k in range(steps):
+            states[k] = qpos
+            keep(step().axes)
+            if progress is not None and (k + 1) % N == 0:
+                progress(k + 1, steps)
+    except (PhysicsDivergence, TaskError) as exc:
+        fault = str(exc)
+    except ControllersError as exc:
+        fault = f"controller fault at t = {len(rows) * task.control_dt:.2f} s: {exc}"
+    except KeyboardInterrupt:
+        fault = f"interrupted at t = {len(rows) * task.control_dt:.2f} s"
+    if fault is not None and env.partial_sample is not None:
+        keep(env.partial_sample.axes)  # the controllers completed the period that failed
+    done = len(rows)
+    run = GantryRun(
+        time=np.arange(done) * task.control_dt,
+        axes={a: _series([r[a] for r in rows]) for a in AXES},
+        events=env.events,
+        counts=env.counts,
+        task=task,
+        switches=env.switches,
+        scene=Scene(ph, states[:done]),
+    )
+    if fault is not None:
+        raise GantryRunError(fault, run)
+    return run
+
+
+_WIDTH = len(AxisSample._fields)
+_COLUMN = {f: j for j, f in enumerate(AxisSample._fields)}
+
+
+def _series(samples: list[AxisSample]) -> AxisSeries:
+    n = len(samples)
+    cols = np.fromiter(chain.from_iterable(samples), float, count=_WIDTH * n).reshape(n, _WIDTH)
+
+    def col(name: str) -> np.ndarray:
+        return cols[:, _COLUMN[name]].copy()
+
+    return AxisSeries(
+        reference=col("reference"),
+        measurement=col("measurement"),
+        error=cols[:, _COLUMN["position"]] - cols[:, _COLUMN["reference"]],
+        command=col("command"),
+        applied=col("applied"),
+        disturbance_estimate=col("disturbance_estimate"),
+        u_tilde=col("u_tilde"),
+        saturated=col("saturated").astype(bool),
+        fault=col("fault").astype(bool),
+        disturbance=col("disturbance"),
+    )
