@@ -82,7 +82,7 @@ def _python_control_loop(controller: LinearController, steps: int) -> Callable[[
     """The case study 2 loop built from python-control systems, the same controller inside."""
     import control as ct
 
-    kernel = controller._kernel
+    kernel = controller.kernel
     lo, hi = controller.limits.lower, controller.limits.upper
 
     def update(t, x, u, params):

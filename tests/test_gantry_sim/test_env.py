@@ -1,0 +1,150 @@
+"""The steppable environment: stepping it by hand gives run_gantry's series bit for bit; the
+effects act at their points of the period; a run restarts with reset."""
+
+import numpy as np
+import pytest
+
+from controllers import NonFiniteMeasurementError
+from gantry_sim import GantryEnv, build_controller, default_controllers, run_gantry
+from gantry_sim.config import load_scenario
+from gantry_sim.rig import (
+    AXES,
+    Effect,
+    InputDisturbance,
+    PayloadChange,
+    Switch,
+    TaskSpec,
+)
+
+FIELDS = ("reference", "measurement", "command", "applied", "disturbance_estimate", "u_tilde")
+
+
+def _effects():
+    sc = load_scenario("disturbance-rejection")
+    return sc, [
+        *(InputDisturbance(a, f) for a, f in sc.disturbances.items()),
+        PayloadChange(3.0, 0.05),
+        Switch("x", 2.5, build_controller("pid", "x"), name="nmss -> pid"),
+    ]
+
+
+def test_stepping_by_hand_gives_run_gantrys_series_bit_for_bit():
+    sc, effects = _effects()
+    steps = 4 * TaskSpec().samples_per_cycle
+    run = run_gantry(
+        default_controllers(),
+        cycles=4,
+        seed=5,
+        disturbances=sc.disturbances,
+        payload=(3.0, 0.05),
+        switches=[effects[-1]],
+    )
+    _, effects = _effects()  # fresh controllers for the switch
+    env = GantryEnv(default_controllers(), effects=effects, seed=5)
+    samples = [env.step() for _ in range(steps)]
+    for a in AXES:
+        series = run.axes[a]
+        for f in FIELDS:
+            np.testing.assert_array_equal(
+                [getattr(s.axes[a], f) for s in samples], getattr(series, f)
+            )
+        np.testing.assert_array_equal([s.axes[a].error for s in samples], series.error)
+        np.testing.assert_array_equal([s.axes[a].disturbance for s in samples], series.disturbance)
+        np.testing.assert_array_equal([s.axes[a].saturated for s in samples], series.saturated)
+    np.testing.assert_array_equal([s.time for s in samples], run.time)
+    events = [e for s in samples for e in s.events]
+    assert events == run.events and len(events) > 8
+    assert env.switches == run.switches and env.switches[0].name == "nmss -> pid"
+    assert env.controllers["x"] is effects[-1].controller
+
+
+def test_reset_starts_the_same_run_again_and_a_new_seed_another():
+    env = GantryEnv(default_controllers(), seed=1)
+    first = [env.step().axes["y"].measurement for _ in range(300)]
+    env.reset()
+    again = [env.step().axes["y"].measurement for _ in range(300)]
+    env.reset(seed=2)
+    other = [env.step().axes["y"].measurement for _ in range(300)]
+    assert first == again
+    assert first != other
+    assert env.index == 300 and env.time == pytest.approx(3.0)
+
+
+class _Probe(Effect):
+    """Logs the hooks in the order the environment calls them, offsets the Y measurement by
+    1 mm and adds 0.25 V to the Z drive."""
+
+    def __init__(self):
+        self.calls = []
+
+    def reset(self, env, seed):
+        self.calls.append(("reset", seed))
+
+    def begin_period(self, env, k, t):
+        self.calls.append(("begin", k))
+
+    def measure(self, j, k, value):
+        self.calls.append(("measure", AXES[j]))
+        return value + (1e-3 if AXES[j] == "y" else 0.0)
+
+    def drive(self, axis, t):
+        self.calls.append(("drive", axis))
+        return 0.25 if axis == "z" else 0.0
+
+    def end_period(self, env, k, sample):
+        self.calls.append(("end", k, sample.index))
+
+
+def test_effects_act_at_their_points_of_the_period():
+    probe = _Probe()
+    env = GantryEnv(default_controllers(), noise_std=0.0, effects=[probe], seed=4)
+    assert probe.calls == [("reset", 4)]  # the environment starts its first run
+    probe.calls.clear()
+    sample = env.step()
+    # Per axis: the sensor, then (after the controller) the drive; the end hook sees the period.
+    assert probe.calls == [
+        ("begin", 0),
+        ("measure", "x"),
+        ("drive", "x"),
+        ("measure", "y"),
+        ("drive", "y"),
+        ("measure", "z"),
+        ("drive", "z"),
+        ("end", 0, 0),
+    ]
+    y, z = sample.axes["y"], sample.axes["z"]
+    assert y.measurement == y.position + 1e-3  # noise off: the probe's offset alone
+    assert z.disturbance == 0.25 and sample.axes["x"].disturbance == 0.0
+    # The drive input received applied + disturbance: the Z carriage is pushed by 0.25 V.
+    assert env.physics.data.ctrl[env.physics.actuator_index("z")] == z.applied + 0.25
+
+
+def test_a_fault_stops_the_environment_until_reset():
+    class Blind(Effect):
+        def measure(self, j, k, value):
+            return float("nan") if k == 5 and j == 1 else value
+
+    env = GantryEnv(default_controllers(), effects=[Blind()])
+    for _ in range(5):
+        env.step()
+    with pytest.raises(NonFiniteMeasurementError):
+        env.step()
+    assert env.partial_sample is None  # the Y controller did not complete the period
+    with pytest.raises(RuntimeError, match="call reset"):
+        env.step()
+    env.reset()
+    assert env.step().index == 0
+
+
+def test_bad_construction_is_refused_with_the_rule():
+    controllers = default_controllers()
+    with pytest.raises(ValueError, match="controllers must be given for axes"):
+        GantryEnv({"x": controllers["x"]})
+    with pytest.raises(TypeError, match="must be a controllers.Controller"):
+        GantryEnv({**controllers, "z": object()})
+    with pytest.raises(TypeError, match="effects must be"):
+        GantryEnv(controllers, effects=[lambda t: 0.0])
+    with pytest.raises(ValueError, match="designed for 0.01 s but the task runs at 0.02 s"):
+        GantryEnv(controllers, task=TaskSpec(control_dt=0.02))
+    with pytest.raises(ValueError, match="seed must be a whole number"):
+        GantryEnv(controllers).reset(seed=-1)
