@@ -5,7 +5,8 @@ Implements the NMSS disturbance-observer repetitive controller with anti-windup 
 Realization and Anti-windup Mechanism", its minimal-realization baseline (sec. 5.1), a PID
 and a plug-in repetitive controller as further baselines, the
 closed-loop analysis of the loop as implemented, and a discrete plant simulator.
-Depends on numpy, scipy and python-control only.
+Depends on numpy and scipy; python-control is imported only where it is the method (observer
+pole placement) or the interface (``DiscretePlant.transfer_function``).
 """
 
 from .analysis import LoopAnalysis, analyse_loop, closed_loop_matrix

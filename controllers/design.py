@@ -88,33 +88,64 @@ def _check_stabilizable(A: np.ndarray, B: np.ndarray, what: str) -> None:
 
 
 def lqr_gain(A, B, Q, R, *, what: str = "the plant") -> tuple[np.ndarray, np.ndarray]:
-    """Discrete LQR gain by python-control ``dlqr``: u = -K x minimises sum x'Qx + u'Ru.
+    """Discrete LQR gain: u = -K x minimises sum x'Qx + u'Ru.
 
-    Returns ``(K, poles)`` with K of shape (m, n) and the closed-loop poles eig(A - B K).
+    Solves the discrete algebraic Riccati equation for P with scipy's
+    ``solve_discrete_are`` and forms K = (B'PB + R)^-1 B'PA, in the same operations as
+    python-control's ``dlqr`` (its scipy method, cross weight N = 0), so the gains are
+    python-control's to the last bit without importing it.
+
+    Parameters
+    ----------
+    A : array_like, shape (n, n)
+    B : array_like, shape (n, m)
+    Q : float or array_like, shape (n, n)
+        State weight, symmetric positive semidefinite (a scalar times identity).
+    R : float or array_like, shape (m, m)
+        Input weight, symmetric positive definite.
+    what : str
+        What (A, B) is, for the error messages.
+
+    Returns
+    -------
+    K : ndarray, shape (m, n)
+    poles : ndarray of complex, shape (n,)
+        The closed-loop poles eig(A - B K).
+
+    Raises
+    ------
+    DesignError
+        When a weight is malformed, (A, B) is not stabilizable or the Riccati equation has
+        no stabilizing solution.
     """
-    import control
+    from scipy.linalg import eigvals, solve, solve_discrete_are
 
     A = np.atleast_2d(np.asarray(A, dtype=float))
     B = np.asarray(B, dtype=float).reshape(A.shape[0], -1)
     Qm = _weight_matrix("state weight Q", Q, A.shape[0], definite=False)
     Rm = _weight_matrix("input weight R", R, B.shape[1], definite=True)
     _check_stabilizable(A, B, what)
+    for name, M in (("Q", Qm), ("R", Rm)):
+        # dlqr's own symmetry test, stricter than _weight_matrix's: M - M' below epsilon.
+        if not np.all(M - M.T < np.finfo(float).eps):
+            raise DesignError(f"LQR design failed for {what}: {name} must be a symmetric matrix")
+    N = np.zeros((A.shape[0], B.shape[1]))
     try:
-        K, _, poles = control.dlqr(A, B, Qm, Rm)
-    except (ValueError, np.linalg.LinAlgError, control.ControlArgument) as exc:
+        P = solve_discrete_are(A, B, Qm, Rm, s=N)
+        K = solve(B.T @ P @ B + Rm, B.T @ P @ A + N.T)
+    except (ValueError, np.linalg.LinAlgError) as exc:
         raise DesignError(f"LQR design failed for {what}: {exc}") from exc
-    return np.asarray(K, dtype=float), np.asarray(poles)
+    return K, eigvals(A - B @ K)
 
 
 def observer_gain(A, C, *, Q=None, R=None, poles=None, what: str = "the observer"):
     """Observer gain L for x(k+1) = A x + L (y - C x): error dynamics A - L C.
 
-    Either LQR on the dual pair (A', C') with weights ``Q``, ``R`` (python-control ``dlqr``,
-    as the paper does), or pole placement on the dual when ``poles`` is given.
+    Either LQR on the dual pair (A', C') with weights ``Q``, ``R`` (:func:`lqr_gain`, the
+    gains of python-control's ``dlqr`` as the paper uses), or pole placement on the dual by
+    python-control's ``place`` (``acker`` for repeated poles) when ``poles`` is given.
     Returns ``(L, poles)`` with L of shape (n, p).
     """
-    import control
-
     A = np.atleast_2d(np.asarray(A, dtype=float))
     C = np.asarray(C, dtype=float).reshape(-1, A.shape[0])
     if poles is None:
@@ -128,6 +159,8 @@ def observer_gain(A, C, *, Q=None, R=None, poles=None, what: str = "the observer
             f"{what}: observer poles must lie inside the unit circle; got {wanted.tolist()}"
         )
     _check_stabilizable(A.T, C.T, f"{what} (dual pair: not detectable)")
+    import control
+
     try:
         if len(np.unique(np.round(wanted, 12))) == wanted.size:
             Lt = control.place(A.T, C.T, wanted)

@@ -1,3 +1,6 @@
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 
@@ -8,10 +11,15 @@ from controllers import (
     Weights,
     design_minimal,
     design_nmss,
+    lqr_gain,
     observer_gain,
 )
 
-from .cases import CS1_MM, CS2, CS2_DC
+from .cases import CS1_D, CS1_M, CS1_MM, CS2, CS2_DC
+
+TEN_HARMONICS = InternalModel(
+    period=200, harmonics=tuple(range(1, 11)), dc=True, realization="modal"
+)
 
 
 def _sorted(poles):
@@ -93,6 +101,66 @@ def test_bad_weights_are_refused(weights, needle):
     assert needle in str(info.value)
 
 
+def _dlqr_gain(A, B, Q, R):
+    import control
+
+    n, m = B.shape
+    Q = Q * np.eye(n) if np.ndim(Q) == 0 else Q
+    R = R * np.eye(m) if np.ndim(R) == 0 else R
+    return control.dlqr(A, B, Q, R)[0]
+
+
+def _assert_gain(K, expected):
+    np.testing.assert_allclose(K, expected, rtol=1e-12, atol=1e-12 * np.max(np.abs(expected)))
+
+
+@pytest.mark.parametrize(
+    "plant,internal_model",
+    [
+        (CS1_MM, CS1_D),
+        (CS1_M, CS1_D),
+        (CS2, CS2_DC),
+        (CS1_MM, TEN_HARMONICS),
+        (CS1_M, TEN_HARMONICS),
+        (CS2, TEN_HARMONICS),
+    ],
+    ids=["cs1-mm", "cs1-m", "cs2", "cs1-mm-10h", "cs1-m-10h", "cs2-10h"],
+)
+def test_lqr_gains_are_python_controls_dlqr(plant, internal_model):
+    w = Weights()
+    nmss = design_nmss(plant, internal_model, weights=w)
+    _assert_gain(
+        nmss.state_feedback_gain, _dlqr_gain(nmss.A_m, nmss.B_m, w.state_weight, w.input_weight)
+    )
+    b1_C_d = plant.b[0] * nmss.C_d
+    expected = _dlqr_gain(nmss.A_d.T, b1_C_d.T, w.observer_state_weight, w.observer_input_weight)
+    _assert_gain(nmss.observer_gain, expected.T)
+    minimal = design_minimal(plant, internal_model, weights=w)
+    _assert_gain(
+        minimal.state_feedback_gain,
+        _dlqr_gain(minimal.A_p, minimal.B_p, w.state_weight, w.input_weight),
+    )
+    expected = _dlqr_gain(
+        minimal.A_F.T, minimal.C_F.T, w.observer_state_weight, w.observer_input_weight
+    )
+    _assert_gain(minimal.observer_gain, expected.T)
+
+
+def test_lqr_poles_are_those_of_the_closed_loop():
+    A, B, _ = CS2.nmss_matrices()
+    K, poles = lqr_gain(A, B, 1.0, 1.0)
+    np.testing.assert_allclose(_sorted(poles), _sorted(np.linalg.eigvals(A - B @ K)), atol=1e-12)
+    assert np.max(np.abs(poles)) < 1.0
+
+
+def test_slightly_asymmetric_weight_is_refused_as_dlqr_refuses_it():
+    # Within _weight_matrix's tolerance, but above machine epsilon: dlqr's own test.
+    Q = np.eye(5)
+    Q[0, 1] = 1e-13
+    with pytest.raises(DesignError, match=r"LQR design failed for .*: Q must be a symmetric"):
+        design_nmss(CS2, CS2_DC, weights=Weights(state_weight=Q))
+
+
 def test_non_symmetric_weight_is_refused():
     Q = np.eye(5)
     Q[0, 1] = 1.0
@@ -134,3 +202,17 @@ def test_companion_form_with_twenty_harmonics_is_refused_with_the_remedy():
         design_nmss(CS1_MM, many)
     modal = InternalModel(period=200, harmonics=tuple(range(1, 21)), realization="modal")
     assert design_nmss(CS1_MM, modal).observer_poles.size == 41  # DC and 20 pairs
+
+
+def test_designing_a_controller_imports_neither_python_control_nor_scipy_signal():
+    code = (
+        "import sys\n"
+        "from controllers import DiscretePlant, InternalModel\n"
+        "from controllers import minimal_controller, nmss_controller\n"
+        "plant = DiscretePlant(a=(-1.9, 1.15, -0.225), b=(1.0, -0.4, 0.03), dt=1.0)\n"
+        "nmss_controller(plant, InternalModel(dc=True))\n"
+        "minimal_controller(plant, InternalModel(dc=True))\n"
+        "print(sorted(m for m in ('control', 'scipy.signal', 'matplotlib') if m in sys.modules))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"
