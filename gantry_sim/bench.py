@@ -326,12 +326,57 @@ def bench_recording(*, duration: float = 60.0, repeats: int = 3) -> dict:
     }
 
 
+def _command() -> list[str]:
+    """The ``gantry-sim`` console script of this interpreter's environment, else
+    ``python -m gantry_sim``."""
+    import shutil
+    import sys
+    from pathlib import Path
+
+    script = Path(sys.executable).with_name("gantry-sim")
+    if script.exists():
+        return [str(script)]
+    found = shutil.which("gantry-sim")
+    return [found] if found else [sys.executable, "-m", "gantry_sim"]
+
+
+def bench_startup(*, repeats: int = 5) -> dict:
+    """End-to-end wall time of ``gantry-sim --help`` and of ``gantry-sim run pick-and-place
+    --cycles 1`` (2 s simulated, summary written), each in a fresh process, against the
+    interpreter's own start-up (``python -c pass``) timed in the same rounds. Medians and
+    ranges over ``repeats`` interleaved rounds. Issue targets: at most 0.3 s and 1.0 s."""
+    import subprocess
+    import sys
+    import tempfile
+
+    command = _command()
+    times: dict[str, list[float]] = {"python": [], "help": [], "run": []}
+    with tempfile.TemporaryDirectory() as tmp:
+        runs = {
+            "python": [sys.executable, "-c", "pass"],
+            "help": [*command, "--help"],
+            "run": [*command, "run", "pick-and-place", "--cycles", "1", "--out", tmp],
+        }
+        for _ in range(repeats):
+            for key, argv in runs.items():
+                t0 = time.perf_counter()
+                subprocess.run(argv, check=True, capture_output=True, cwd=tmp)
+                times[key].append(time.perf_counter() - t0)
+    out: dict = {"repeats": repeats, "command": " ".join(command)}
+    for key, label in (("python", "python_s"), ("help", "help_s"), ("run", "one_cycle_run_s")):
+        values = np.array(times[key])
+        out[label] = float(np.median(values))
+        out[label.replace("_s", "_range_s")] = [float(values.min()), float(values.max())]
+    return out
+
+
 def bench_all() -> dict:
     """Every benchmark of the project, with the keys of ``gantry-sim bench``'s bench.json."""
     controllers = bench_controllers()
     gantry = bench_gantry()
     recording = bench_recording()
     identify = bench_identify()
+    startup = bench_startup()
     return {
         "controller_step_us": controllers["controller_step_us"],
         "case_study_2_speedup_vs_python_control": controllers[
@@ -343,6 +388,7 @@ def bench_all() -> dict:
         "task_physics_ratio": gantry["task_physics_ratio"],
         "recording_overhead_ratio": recording["recording_overhead_ratio"],
         "identify_all_wall_s": identify["identify_all_wall_s"],
+        "startup": startup,
         "details": {
             "controllers": controllers,
             "gantry": gantry,
