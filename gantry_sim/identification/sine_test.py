@@ -22,6 +22,7 @@ from mujoco import rollout
 from controllers import DiscretePlant
 
 from ..rig.axis_models import zoh
+from ..rig.effects import DEFAULT_NOISE_STD
 from ..rig.physics import AXES, GantryPhysics
 from ..rig.task import CONTROL_DT
 from .fit import FittedModel, fit_transfer_function
@@ -54,7 +55,7 @@ class SineTest:
     settle_min_s: float = 0.5
     measure_periods: float = 4.0
     measure_min_s: float = 1.0
-    noise_std: float = 10e-6  # m, sensor noise as in the runs
+    noise_std: float = DEFAULT_NOISE_STD  # m, sensor noise as in the runs
     seed: int = 0
 
     def __post_init__(self) -> None:

@@ -9,6 +9,7 @@ import numpy as np
 
 from ..output import figures
 from ..output.summary import write_json
+from ..rig.task import CONTROL_DT
 from .case_studies import CASE_STUDY_2_LIMITS, case_study_2
 from .studies import (
     N,
@@ -71,7 +72,7 @@ def reproduce_case_study_1(out: Path, *, seed: int = 0) -> tuple[dict, Path]:
     if figures.available():
         out.mkdir(parents=True, exist_ok=True)
         written.append(
-            figures.figure_2(series[("mm", "exact", "noisy")], 0.01, out / "figure_2.png")
+            figures.figure_2(series[("mm", "exact", "noisy")], CONTROL_DT, out / "figure_2.png")
         )
     metrics["figures"] = [p.name for p in written] or FIGURES_NOTE
     path = write_json(metrics, out / "metrics.json")
@@ -79,7 +80,7 @@ def reproduce_case_study_1(out: Path, *, seed: int = 0) -> tuple[dict, Path]:
         series[("mm", "exact", "noisy")],
         out / "case-study-1.rrd",
         axis="x",
-        dt=0.01,
+        dt=CONTROL_DT,
         limits=(-np.inf, np.inf),
         samples_per_cycle=N,
     )

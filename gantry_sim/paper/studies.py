@@ -18,6 +18,7 @@ from controllers import (
     simulate_loop,
 )
 
+from ..rig.task import TaskSpec
 from .case_studies import CASE_STUDY_2_PLANT, case_study_1_plant
 
 __all__ = [
@@ -29,7 +30,7 @@ __all__ = [
 ]
 
 RIG_TRAJECTORIES = Path(__file__).with_name("data") / "rig_reference_trajectories_100Hz.csv"
-N = 200  # samples per 2 s cycle at 100 Hz
+N = TaskSpec().samples_per_cycle  # 200 samples per 2 s cycle at 100 Hz
 PAPER_NOISE_MM = 0.01  # paper sec. 4.4: output noise standard deviation 0.01 (mm reading)
 
 
