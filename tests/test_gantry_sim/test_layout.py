@@ -1,0 +1,70 @@
+"""The package layout as the README describes it: layered imports with no cycles, one module
+that imports rerun, the controllers free of the simulator."""
+
+import ast
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+LAYERS = ("rig", "identification", "design", "config", "output", "paper", "runs", "bench", "cli")
+
+
+def _imports(path: Path) -> set[str]:
+    """Absolute names of every module ``path`` imports, at any depth of the file."""
+    package = ".".join(path.relative_to(ROOT).with_suffix("").parts)
+    if path.name == "__init__.py":
+        package += ".__init__"
+    out = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            out |= {a.name for a in node.names}
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package.split(".")[: -node.level]
+                name = ".".join([*base, node.module] if node.module else base)
+            else:
+                name = node.module
+            out.add(name)
+            out |= {f"{name}.{a.name}" for a in node.names}
+    return out
+
+
+def _layer(module: str) -> str | None:
+    parts = module.split(".")
+    if parts[0] != "gantry_sim" or len(parts) < 2:
+        return None
+    return parts[1] if parts[1] in LAYERS else None
+
+
+def test_gantry_sim_imports_only_its_own_layer_and_those_below():
+    bad = []
+    for path in (ROOT / "gantry_sim").rglob("*.py"):
+        here = _layer(".".join(path.relative_to(ROOT).with_suffix("").parts))
+        if here is None:
+            continue  # gantry_sim/__init__.py and __main__.py: lazy re-exports, the entry point
+        for name in _imports(path):
+            there = _layer(name)
+            if there is not None and LAYERS.index(there) > LAYERS.index(here):
+                bad.append(f"{path.relative_to(ROOT)} ({here}) imports {name} ({there})")
+    assert not bad, "\n".join(sorted(bad))
+
+
+def test_controllers_never_import_the_simulator():
+    for path in (ROOT / "controllers").rglob("*.py"):
+        names = _imports(path)
+        assert not any(n.split(".")[0] in ("gantry_sim", "mujoco", "rerun") for n in names), path
+
+
+def test_one_module_imports_rerun_and_one_reads_mujoco_indices():
+    rerun = sorted(
+        str(p.relative_to(ROOT))
+        for p in (ROOT / "gantry_sim").rglob("*.py")
+        if any(n.split(".")[0] == "rerun" for n in _imports(p))
+    )
+    assert rerun == ["gantry_sim/output/recording.py"]
+    # MuJoCo indices (name lookups) are made in the physics module alone.
+    lookups = sorted(
+        str(p.relative_to(ROOT))
+        for p in (ROOT / "gantry_sim").rglob("*.py")
+        if "mj_name2id" in p.read_text() or "mj_id2name" in p.read_text()
+    )
+    assert lookups == ["gantry_sim/rig/physics.py"]
