@@ -55,7 +55,7 @@ __all__ = [
 
 Terms = tuple[tuple[float, str], ...]
 
-# Names every controller body defines: the command u, the applied command ua, the
+# Names every controller's rows define: the command u, the applied command ua, the
 # disturbance estimate mu, the intermediate control ut (u~ = u + mu).
 _SIGNALS = "(e, u, ua, ut, mu, ua != u, fault, {pred})"
 
