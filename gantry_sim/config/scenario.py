@@ -2,36 +2,64 @@
 
 A scenario names the run's length, noise, task and, per axis, the controller kind and an
 optional input disturbance (volts at the drive), and may schedule controller switches.
-Built-in scenarios ship in ``gantry_sim/scenarios`` and run by name. Validation names the
-file, the key and the rule; an unknown key is an error.
+Built-in scenarios ship in ``gantry_sim/config/scenarios`` and run by name. The file is read
+with the configuration schema (:mod:`.schema`): every error names the file, the key path and
+the rule; an unknown table or key is an error, and no value is coerced.
 
     [scenario]   description, cycles | duration_s, seed
     [noise]      std (m)
-    [task]       any field of gantry_sim.task.TaskSpec
-    [axes.x]     controller (a kind of gantry_sim.kinds), model ("identified" or
+    [task]       any field of gantry_sim.rig.task.TaskSpec
+    [axes.x]     controller (a kind of gantry_sim.design.kinds), model ("identified" or
                  "reference": what the controller is designed from), harmonics,
                  params = {...} (options of the kind: kp, ki, kd for pid; gain, lead,
                  period for plugin-rc),
                  disturbance = {kind = "step" | "square" | "sines", ...}
     [[switch]]   axis, at_s, controller
     [payload]    mass_kg, at_s: mass added to the gripper, unbalanced
+
+A transfer-function scenario (``scenario.plant = "transfer-function"``) has ``steps``,
+``axis``, ``cycle_samples`` under ``[scenario]``, a ``[plant]`` table (shared with model files,
+:mod:`.shared`), ``[controller]`` (kind, lower, upper, internal_model, design),
+``[reference]`` and ``[disturbance]``.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from ..design.kinds import KINDS, MODEL_KINDS, MODELS
+from ..design.kinds import KINDS, MODEL_KINDS, MODELS, SAMPLES_PER_CYCLE, kind_options
 from ..rig.mjcf import AXES
 from ..rig.task import TaskSpec
 from .builtin import SCENARIO_DIR, builtin_names, resolve
+from .schema import (
+    Choice,
+    Depends,
+    Field,
+    Items,
+    Number,
+    OneOf,
+    SchemaError,
+    String,
+    Table,
+    Tables,
+    Tagged,
+    Whole,
+    one_kind,
+    read_document,
+    show,
+)
+from .shared import DESIGN, INTERNAL_MODEL, PLANT, internal_model_from, plant_from, weights_from
 
 __all__ = [
     "BUILTIN_SCENARIOS",
+    "GANTRY_SCENARIO",
+    "MAX_CYCLE_SAMPLES",
+    "MAX_RUN_SAMPLES",
+    "TRANSFER_FUNCTION_SCENARIO",
     "LoopScenario",
     "Scenario",
     "ScenarioError",
@@ -39,16 +67,12 @@ __all__ = [
 ]
 
 BUILTIN_SCENARIOS = builtin_names(SCENARIO_DIR)
-_TABLES = {"scenario", "noise", "task", "axes", "switch", "payload"}
-_TF_TABLES = {"scenario", "noise", "plant", "controller", "reference", "disturbance"}
-_SCENARIO_KEYS = {"description", "cycles", "duration_s", "seed", "plant"}
-_TF_SCENARIO_KEYS = {"description", "steps", "seed", "plant", "axis", "cycle_samples"}
-_AXIS_KEYS = {"controller", "harmonics", "disturbance", "model", "params"}
-_DISTURBANCE_KEYS = {
-    "step": {"kind", "amplitude", "start_s"},
-    "square": {"kind", "amplitude", "period_s", "start_s"},
-    "sines": {"kind", "amplitudes", "frequencies_hz", "phases_deg", "start_s"},
-}
+MAX_RUN_SAMPLES = 1_000_000  # a run's length, control periods (2.8 h of the rig at 100 Hz)
+MAX_CYCLE_SAMPLES = 100_000  # samples per cycle of the task
+# The gantry controllers' internal model holds harmonics h of their 200-sample cycle with
+# 2 h < 200 (gantry_sim.design.kinds.default_internal_model).
+MAX_AXIS_HARMONICS = (SAMPLES_PER_CYCLE - 1) // 2
+MAX_OPTION = 1_000_000  # a kind's whole-number options (samples of a period, of a lead)
 
 
 class ScenarioError(ValueError):
@@ -120,253 +144,320 @@ class LoopScenario:
     cycle_samples: int | None = None
 
 
-def _fail(path, msg):
-    raise ScenarioError(f"{path}: {msg}")
+# --- The schema ------------------------------------------------------------------------------
 
+_PLANT_KINDS = ("gantry", "transfer-function")
+_DESCRIPTION = Field(String(), default="")
+_SEED = Field(Whole(minimum=0), default=0)
+_START = Field(Number(minimum=0), default=0.0)
+_LIST = Items(Number())
 
-def _num(path, key, v, *, integer=False, positive=False, nonneg=False):
-    if (
-        isinstance(v, bool)
-        or not isinstance(v, (int, float))
-        or (integer and not isinstance(v, int))
-    ):
-        _fail(path, f"{key} must be {'a whole number' if integer else 'a number'}; got {v!r}")
-    if not math.isfinite(v) or (positive and v <= 0) or (nonneg and v < 0):
-        rule = "positive" if positive else ">= 0" if nonneg else "finite"
-        _fail(path, f"{key} must be {rule}; got {v}")
-    return v
-
-
-def _unknown(path, where, body, known):
-    for key in body:
-        if key not in known:
-            _fail(path, f"unknown key {where}{key}; known: {', '.join(sorted(known))}")
-
-
-def _disturbance(path, key, body) -> Disturbance:
-    if not isinstance(body, dict) or body.get("kind") not in _DISTURBANCE_KEYS:
-        _fail(
-            path,
-            f"{key}.kind must be one of {', '.join(_DISTURBANCE_KEYS)}; got "
-            f"{body.get('kind') if isinstance(body, dict) else body!r}",
-        )
-    kind = body["kind"]
-    _unknown(path, f"{key}.", body, _DISTURBANCE_KEYS[kind])
-    args = {
-        "kind": kind,
-        "start_s": _num(path, f"{key}.start_s", body.get("start_s", 0.0), nonneg=True),
+DISTURBANCE = Tagged(
+    {
+        "step": Table(
+            {"kind": one_kind("step"), "amplitude": Field(Number(), default=0.0), "start_s": _START}
+        ),
+        "square": Table(
+            {
+                "kind": one_kind("square"),
+                "amplitude": Field(Number(), default=0.0),
+                "period_s": Field(Number(minimum=0, exclusive=True), default=1.0),
+                "start_s": _START,
+            }
+        ),
+        "sines": Table(
+            {
+                "kind": one_kind("sines"),
+                "amplitudes": Field(_LIST, default=()),
+                "frequencies_hz": Field(_LIST, default=()),
+                "phases_deg": Field(_LIST, default=()),
+                "start_s": _START,
+            }
+        ),
     }
-    if kind in ("step", "square"):
-        args["amplitude"] = _num(path, f"{key}.amplitude", body.get("amplitude", 0.0))
-    if kind == "square":
-        args["period_s"] = _num(path, f"{key}.period_s", body.get("period_s", 1.0), positive=True)
-    if kind == "sines":
-        for name in ("amplitudes", "frequencies_hz", "phases_deg"):
-            values = body.get(name, [])
-            if not isinstance(values, list):
-                _fail(path, f"{key}.{name} must be a list of numbers; got {values!r}")
-            args[name] = tuple(_num(path, f"{key}.{name}", v) for v in values)
-        if len(args["amplitudes"]) != len(args["frequencies_hz"]) or (
-            args["phases_deg"] and len(args["phases_deg"]) != len(args["amplitudes"])
+)
+
+_HARMONICS = Whole(minimum=1, maximum=MAX_AXIS_HARMONICS)
+
+
+@functools.cache
+def _params(kind: str) -> Table:
+    """The options a controller kind takes (gantry_sim.design.kinds.kind_options)."""
+    known, integers = kind_options(kind)
+    return Table(
+        {
+            name: Field(
+                _HARMONICS
+                if name == "harmonics"
+                else Whole(minimum=0, maximum=MAX_OPTION)
+                if name in integers
+                else Number()
+            )
+            for name in sorted(known)
+        }
+    )
+
+
+_AXIS = Table(
+    {
+        "controller": Field(Choice(tuple(KINDS)), default="nmss"),
+        "model": Field(Choice(MODELS)),
+        "harmonics": Field(_HARMONICS),
+        "params": Field(Depends("controller", _params)),
+        "disturbance": Field(DISTURBANCE),
+    }
+)
+
+GANTRY_SCENARIO = Table(
+    {
+        "scenario": Field(
+            Table(
+                {
+                    "description": _DESCRIPTION,
+                    "plant": Field(Choice(("gantry",)), default="gantry"),
+                    "cycles": Field(Whole(minimum=1, maximum=MAX_RUN_SAMPLES)),
+                    "duration_s": Field(Number(minimum=0, exclusive=True)),
+                    "seed": _SEED,
+                },
+                one_of=(OneOf((("cycles",), ("duration_s",))),),
+            ),
+            default={},
+        ),
+        "noise": Field(Table({"std": Field(Number(minimum=0), default=10e-6)}), default={}),
+        "task": Field(
+            Table({f.name: Field(Number()) for f in dataclasses.fields(TaskSpec)}), default={}
+        ),
+        "axes": Field(Table({axis: Field(_AXIS) for axis in AXES}), default={}),
+        "switch": Field(
+            Tables(
+                Table(
+                    {
+                        "axis": Field(Choice(AXES), required=True),
+                        "at_s": Field(Number(minimum=0), required=True),
+                        "controller": Field(Choice(tuple(KINDS)), required=True),
+                    }
+                )
+            ),
+            default=(),
+        ),
+        "payload": Field(
+            Table(
+                {
+                    "mass_kg": Field(Number(minimum=0), default=0.0),
+                    "at_s": Field(Number(minimum=0), default=0.0),
+                }
+            )
+        ),
+    }
+)
+
+_REFERENCE = Tagged(
+    {
+        "constant": Table({"kind": one_kind("constant"), "value": Field(Number(), default=0.0)}),
+        "task": Table(
+            {
+                "kind": one_kind("task"),
+                "axis": Field(Choice(AXES), required=True),
+                "scale": Field(Number(), default=1.0),
+            }
+        ),
+    }
+)
+
+TRANSFER_FUNCTION_SCENARIO = Table(
+    {
+        "scenario": Field(
+            Table(
+                {
+                    "description": _DESCRIPTION,
+                    "plant": Field(Choice(("transfer-function",)), required=True),
+                    "steps": Field(Whole(minimum=1, maximum=MAX_RUN_SAMPLES), required=True),
+                    "seed": _SEED,
+                    "axis": Field(
+                        String(r"[A-Za-z0-9_-]+", "a name of letters, digits, - and _"),
+                        default="plant",
+                    ),
+                    "cycle_samples": Field(Whole(minimum=1, maximum=MAX_RUN_SAMPLES)),
+                }
+            ),
+            required=True,
+        ),
+        "noise": Field(Table({"std": Field(Number(minimum=0), default=0.0)}), default={}),
+        "plant": Field(PLANT, required=True),
+        "controller": Field(
+            Table(
+                {
+                    "kind": Field(Choice(MODEL_KINDS), default="nmss"),
+                    "lower": Field(Number()),
+                    "upper": Field(Number()),
+                    "internal_model": Field(INTERNAL_MODEL, default={}),
+                    "design": Field(DESIGN, default={}),
+                }
+            ),
+            default={},
+        ),
+        "reference": Field(_REFERENCE, default={"kind": "constant"}),
+        "disturbance": Field(DISTURBANCE),
+    }
+)
+
+
+# --- Reading ---------------------------------------------------------------------------------
+
+
+def _fail(key: str, rule: str):
+    raise SchemaError(f"{key} {rule}" if key else rule, key)
+
+
+def _disturbance(body: dict, where: str) -> Disturbance:
+    if body["kind"] == "sines":
+        n = len(body["amplitudes"])
+        if len(body["frequencies_hz"]) != n or (
+            body["phases_deg"] and len(body["phases_deg"]) != n
         ):
             _fail(
-                path,
-                f"{key}: amplitudes, frequencies_hz (and phases_deg) must have one entry per sine",
+                where,
+                "must give one entry per sine in amplitudes, frequencies_hz (and phases_deg); "
+                f"got {n}, {len(body['frequencies_hz'])} (and {len(body['phases_deg'])})",
             )
-    return Disturbance(**args)
+    return Disturbance(**body)
 
 
-def load_scenario(name_or_path: str | Path) -> Scenario:
+def _task_message(message: str) -> str:
+    """TaskSpec's "task cycle_period 2.005 s must ..." as "task.cycle_period 2.005 s must ..."."""
+    for f in dataclasses.fields(TaskSpec):
+        if message.startswith(f"task {f.name} "):
+            return f"task.{f.name} {message.removeprefix(f'task {f.name} ')}"
+    return f"task: {message}"
+
+
+def _task(body: dict, **fields) -> TaskSpec:
+    try:
+        task = TaskSpec(**body, **fields)
+    except ValueError as exc:
+        _fail("", _task_message(str(exc)))
+    except ArithmeticError:
+        task = {f.name: f.default for f in dataclasses.fields(TaskSpec)} | body | fields
+        _fail(
+            "",
+            "task cycle_period / control_dt must be a whole number of samples; got "
+            f"{show(task['cycle_period'])} s / {show(task['control_dt'])} s",
+        )
+    if task.samples_per_cycle > MAX_CYCLE_SAMPLES:
+        _fail(
+            "",
+            f"task cycle_period / control_dt must be at most {MAX_CYCLE_SAMPLES} samples per "
+            f"cycle; got {task.cycle_period} s / {task.control_dt} s = {task.samples_per_cycle}",
+        )
+    return task
+
+
+def load_scenario(name_or_path: str | Path) -> Scenario | LoopScenario:
     """A built-in scenario by name, or a scenario file; every error names the file and key."""
     path = resolve(name_or_path, SCENARIO_DIR, "scenario", ScenarioError)
     try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        _fail(path, "no such scenario file")
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
-        _fail(path, f"cannot be read as TOML: {exc}")
-    sc = data.get("scenario", {})
-    plant_kind = sc.get("plant", "gantry") if isinstance(sc, dict) else "gantry"
-    if plant_kind == "transfer-function":
-        return _load_loop(path, data)
-    if plant_kind != "gantry":
-        _fail(path, f"scenario.plant must be 'gantry' or 'transfer-function'; got {plant_kind!r}")
-    _unknown(path, "", data, _TABLES)
-    _unknown(path, "scenario.", sc, _SCENARIO_KEYS)
-    if "cycles" in sc and "duration_s" in sc:
-        _fail(path, "give scenario.cycles or scenario.duration_s, not both")
-    cycles = (
-        _num(path, "scenario.cycles", sc["cycles"], integer=True, positive=True)
-        if "cycles" in sc
-        else None
-    )
-    duration = (
-        _num(path, "scenario.duration_s", sc["duration_s"], positive=True)
-        if "duration_s" in sc
-        else None
-    )
+        data = read_document(path, "scenario")
+        sc = data.get("scenario")
+        plant = sc.get("plant", "gantry") if isinstance(sc, dict) else "gantry"
+        Choice(_PLANT_KINDS).check(plant, ("scenario", "plant"))
+        if plant == "transfer-function":
+            return _loop(path, TRANSFER_FUNCTION_SCENARIO.check(data, ()))
+        return _gantry(path, GANTRY_SCENARIO.check(data, ()))
+    except SchemaError as exc:
+        raise ScenarioError(f"{path}: {exc}") from None
+
+
+def _gantry(path: Path, doc: dict) -> Scenario:
+    sc = doc["scenario"]
+    task = _task(doc["task"])
+    cycles, duration = sc.get("cycles"), sc.get("duration_s")
     if cycles is None and duration is None:
         cycles = 30
-    noise = data.get("noise", {})
-    _unknown(path, "noise.", noise, {"std"})
-    task_fields = {f.name for f in dataclasses.fields(TaskSpec)}
-    task_body = data.get("task", {})
-    _unknown(path, "task.", task_body, task_fields)
-    try:
-        task = TaskSpec(**{k: _num(path, f"task.{k}", v) for k, v in task_body.items()})
-    except ValueError as exc:
-        _fail(path, str(exc))
-    axes_body = data.get("axes", {})
-    _unknown(path, "axes.", axes_body, set(AXES))
-    controllers, harmonics, disturbances, models = dict.fromkeys(AXES, "nmss"), {}, {}, {}
-    params: dict = {}
-    for axis, body in axes_body.items():
-        _unknown(path, f"axes.{axis}.", body, _AXIS_KEYS)
-        kind = body.get("controller", "nmss")
-        if kind not in KINDS:
-            _fail(path, f"axes.{axis}.controller {kind!r} is unknown; known: {', '.join(KINDS)}")
-        controllers[axis] = kind
+    n = task.samples_per_cycle
+    if cycles is not None and cycles * n > MAX_RUN_SAMPLES:
+        _fail(
+            "scenario.cycles",
+            f"must be at most {MAX_RUN_SAMPLES // n} (a run of at most {MAX_RUN_SAMPLES} "
+            f"samples of {n} a cycle); got {cycles}",
+        )
+    if duration is not None and not 0.5 <= duration / task.control_dt < MAX_RUN_SAMPLES + 0.5:
+        _fail(
+            "scenario.duration_s",
+            f"must last at least one control period ({task.control_dt} s) and at most "
+            f"{MAX_RUN_SAMPLES} of them; got {show(duration)}",
+        )
+    controllers, harmonics, models, params, disturbances = (
+        dict.fromkeys(AXES, "nmss"),
+        {},
+        {},
+        {},
+        {},
+    )
+    for axis, body in doc["axes"].items():
+        controllers[axis] = body["controller"]
         if "model" in body:
-            if body["model"] not in MODELS:
-                _fail(
-                    path,
-                    f"axes.{axis}.model {body['model']!r} is unknown; known: {', '.join(MODELS)}",
-                )
             models[axis] = body["model"]
-        if "params" in body:
-            if not isinstance(body["params"], dict):
-                _fail(path, f"axes.{axis}.params must be a table; got {body['params']!r}")
-            params[axis] = {
-                k: _num(path, f"axes.{axis}.params.{k}", v) for k, v in body["params"].items()
-            }
         if "harmonics" in body:
-            harmonics[axis] = _num(
-                path, f"axes.{axis}.harmonics", body["harmonics"], integer=True, positive=True
-            )
+            harmonics[axis] = body["harmonics"]
+        if "params" in body:
+            params[axis] = body["params"]
         if "disturbance" in body:
-            disturbances[axis] = _disturbance(path, f"axes.{axis}.disturbance", body["disturbance"])
-    switches = []
-    for i, sw in enumerate(data.get("switch", [])):
-        where = f"switch[{i}]"
-        _unknown(path, f"{where}.", sw, {"axis", "at_s", "controller"})
-        if sw.get("axis") not in AXES:
-            _fail(path, f"{where}.axis must be one of {', '.join(AXES)}; got {sw.get('axis')!r}")
-        if sw.get("controller") not in KINDS:
-            _fail(
-                path,
-                f"{where}.controller must be one of {', '.join(KINDS)}; got "
-                f"{sw.get('controller')!r}",
-            )
-        switches.append(
-            (sw["axis"], _num(path, f"{where}.at_s", sw.get("at_s"), nonneg=True), sw["controller"])
-        )
-    payload = None
-    if "payload" in data:
-        pl = data["payload"]
-        _unknown(path, "payload.", pl, {"mass_kg", "at_s"})
-        payload = (
-            _num(path, "payload.at_s", pl.get("at_s", 0.0), nonneg=True),
-            _num(path, "payload.mass_kg", pl.get("mass_kg", 0.0), nonneg=True),
-        )
+            disturbances[axis] = _disturbance(body["disturbance"], f"axes.{axis}.disturbance")
+    payload = doc.get("payload")
     return Scenario(
         name=path.stem,
-        description=str(sc.get("description", "")),
+        description=sc["description"],
         cycles=cycles,
         duration_s=duration,
-        seed=_num(path, "scenario.seed", sc.get("seed", 0), integer=True, nonneg=True),
-        noise_std=_num(path, "noise.std", noise.get("std", 10e-6), nonneg=True),
+        seed=sc["seed"],
+        noise_std=doc["noise"]["std"],
         task=task,
         controllers=controllers,
         harmonics=harmonics,
         models=models,
         params=params,
         disturbances=disturbances,
-        switches=tuple(switches),
-        payload=payload,
+        switches=tuple((s["axis"], s["at_s"], s["controller"]) for s in doc["switch"]),
+        payload=None if payload is None else (payload["at_s"], payload["mass_kg"]),
     )
 
 
-def _load_loop(path: Path, data: dict) -> LoopScenario:
-    from controllers import ControllersError, DiscretePlant, InternalModel, Weights
-
-    _unknown(path, "", data, _TF_TABLES)
-    sc = data["scenario"]
-    _unknown(path, "scenario.", sc, _TF_SCENARIO_KEYS)
-    pt = data.get("plant")
-    if not isinstance(pt, dict):
-        _fail(path, "a transfer-function scenario needs a [plant] table with a, b, dt")
-    _unknown(path, "plant.", pt, {"a", "b", "dt", "input_delay"})
-    ct = data.get("controller", {})
-    _unknown(path, "controller.", ct, {"kind", "lower", "upper", "internal_model", "design"})
-    kind = ct.get("kind", "nmss")
-    if kind not in MODEL_KINDS:
-        _fail(
-            path,
-            f"controller.kind {kind!r} is unknown for a transfer-function plant; known: "
-            f"{', '.join(MODEL_KINDS)}",
-        )
-    im = ct.get("internal_model", {"dc": True})
-    _unknown(
-        path,
-        "controller.internal_model.",
-        im,
-        {"period", "harmonics", "dc", "frequencies", "realization"},
-    )
-    ds = ct.get("design", {})
-    _unknown(path, "controller.design.", ds, {f.name for f in dataclasses.fields(Weights)})
-    try:
-        plant = DiscretePlant(
-            a=pt.get("a", []),
-            b=pt.get("b", []),
-            dt=pt.get("dt", 0.0),
-            input_delay=pt.get("input_delay", 0),
-        )
-        model = InternalModel(
-            period=im.get("period"),
-            harmonics=tuple(im.get("harmonics", ())),
-            dc=im.get("dc", True),
-            frequencies=tuple(im.get("frequencies", ())),
-            realization=im.get("realization", "companion"),
-        )
-        weights = Weights(**{k: _num(path, f"controller.design.{k}", v) for k, v in ds.items()})
-    except (ControllersError, TypeError) as exc:
-        _fail(path, str(exc))
-    lo = _num(path, "controller.lower", ct.get("lower", -math.inf)) if "lower" in ct else -math.inf
-    hi = _num(path, "controller.upper", ct.get("upper", math.inf)) if "upper" in ct else math.inf
+def _loop(path: Path, doc: dict) -> LoopScenario:
+    sc, ct, ref = doc["scenario"], doc["controller"], doc["reference"]
+    plant = plant_from(doc["plant"])
+    model = internal_model_from(ct["internal_model"], "controller.internal_model")
+    weights = weights_from(ct["design"], "controller.design")
+    lo, hi = ct.get("lower", -math.inf), ct.get("upper", math.inf)
     if not lo < hi:
-        _fail(path, f"controller.lower must be below controller.upper; got {lo}, {hi}")
-    ref = data.get("reference", {"kind": "constant", "value": 0.0})
-    rkind = ref.get("kind")
-    if rkind == "constant":
-        _unknown(path, "reference.", ref, {"kind", "value"})
-        reference = float(_num(path, "reference.value", ref.get("value", 0.0)))
-    elif rkind == "task":
-        _unknown(path, "reference.", ref, {"kind", "axis", "scale"})
-        if ref.get("axis") not in AXES:
-            _fail(path, f"reference.axis must be one of {', '.join(AXES)}; got {ref.get('axis')!r}")
-        scale = _num(path, "reference.scale", ref.get("scale", 1.0))
-        reference = TaskSpec(control_dt=plant.dt).references()[ref["axis"]] * scale
+        _fail("controller.lower", f"must be below controller.upper; got {lo}, {hi}")
+    if ref["kind"] == "constant":
+        reference = ref["value"]
     else:
-        _fail(path, f"reference.kind must be 'constant' or 'task'; got {rkind!r}")
-    dist = _disturbance(path, "disturbance", data["disturbance"]) if "disturbance" in data else None
-    noise = data.get("noise", {})
-    _unknown(path, "noise.", noise, {"std"})
-    cycle = sc.get("cycle_samples")
+        try:
+            task = _task({}, control_dt=plant.dt)
+        except SchemaError:
+            cycle = TaskSpec().cycle_period
+            _fail(
+                "plant.dt",
+                f'must divide the task\'s {cycle} s cycle (reference.kind = "task") into a '
+                f"whole number of samples, at least 4 and at most {MAX_CYCLE_SAMPLES}; "
+                f"got {show(plant.dt)}",
+            )
+        reference = task.references()[ref["axis"]] * ref["scale"]
+    dist = doc.get("disturbance")
     return LoopScenario(
         name=path.stem,
-        description=str(sc.get("description", "")),
-        steps=_num(path, "scenario.steps", sc.get("steps", 0), integer=True, positive=True),
-        seed=_num(path, "scenario.seed", sc.get("seed", 0), integer=True, nonneg=True),
-        noise_std=_num(path, "noise.std", noise.get("std", 0.0), nonneg=True),
-        axis=str(sc.get("axis", "plant")),
+        description=sc["description"],
+        steps=sc["steps"],
+        seed=sc["seed"],
+        noise_std=doc["noise"]["std"],
+        axis=sc["axis"],
         plant=plant,
-        kind=kind,
+        kind=ct["kind"],
         internal_model=model,
         weights=weights,
         limits=(lo, hi),
         reference=reference,
-        disturbance=dist,
-        cycle_samples=_num(path, "scenario.cycle_samples", cycle, integer=True, positive=True)
-        if cycle is not None
-        else None,
+        disturbance=None if dist is None else _disturbance(dist, "disturbance"),
+        cycle_samples=sc.get("cycle_samples"),
     )

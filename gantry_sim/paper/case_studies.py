@@ -3,6 +3,10 @@
 Sources: paper sec. 4.1 (case study 1, X axis of the gantry) and sec. 5 (case study 2); the
 scenario of case study 2 is the one that reproduces the paper's sentences on Fig. 3 exactly
 (peak 2.00 at sample 301 for the NMSS controller, 5.00 at 302 for the minimal one).
+
+Each printed model is written once, in ``data/case-study-1.toml`` and ``data/case-study-2.toml``
+(a ``[plant]`` table with a, b, dt); the constants below, model files and transfer-function
+scenarios (``[plant] paper = "case-study-1"``) all read it from there.
 """
 
 from __future__ import annotations
@@ -18,6 +22,7 @@ from controllers import (
     simulate_loop,
 )
 
+from ..config.shared import printed_model
 from ..output.summary import pole_pairs
 
 __all__ = [
@@ -32,11 +37,11 @@ __all__ = [
 ]
 
 # Paper sec. 4.1: 10 ms ZOH discretization of the X-axis model, position in mm (b in mm/V).
-CASE_STUDY_1_A = (-1.5314, 0.9717, -0.3821, -0.0056, -0.0557, 0.0036, -0.0005)
-CASE_STUDY_1_B_MM = (0.5174, -0.0108, 0.2863, 0.1053, -0.0816, 0.0081, -0.0006)
+CASE_STUDY_1_A, CASE_STUDY_1_B_MM, CASE_STUDY_1_DT = printed_model("case-study-1")
 
 # Paper sec. 5: G = (1 - 0.1 z^-1)(1 - 0.3 z^-1) / ((1 - 0.5 z^-1)^2 (1 - 0.9 z^-1)).
-CASE_STUDY_2_PLANT = DiscretePlant(a=(-1.9, 1.15, -0.225), b=(1.0, -0.4, 0.03), dt=1.0)
+_a, _b, _dt = printed_model("case-study-2")
+CASE_STUDY_2_PLANT = DiscretePlant(a=_a, b=_b, dt=_dt)
 CASE_STUDY_2_LIMITS = Limits(-2.5, 2.5)  # paper sec. 5.3
 CASE_STUDY_2_STEPS = 600
 CASE_STUDY_2_NOISE_STD = 0.01  # paper sec. 5.3
@@ -49,7 +54,7 @@ def case_study_1_plant(units: str = "mm") -> DiscretePlant:
     if units not in scale:
         raise ValueError(f"units {units!r} is unknown; known: mm, m")
     b = tuple(bi * scale[units] for bi in CASE_STUDY_1_B_MM)
-    return DiscretePlant(a=CASE_STUDY_1_A, b=b, dt=0.01)
+    return DiscretePlant(a=CASE_STUDY_1_A, b=b, dt=CASE_STUDY_1_DT)
 
 
 def case_study_2_disturbance(k: int) -> float:

@@ -82,7 +82,7 @@ dc = true
         (GOOD.replace("b = [1.0, -0.4, 0.03]", "b = [0.0, 1.0]"), "b[0] (b1) must be non-zero"),
         (GOOD.replace("dt = 1.0\n", ""), "missing key plant.dt"),
         (GOOD.replace("dc = true", "period = 10\nharmonics = [5]"), "harmonic 5"),
-        (GOOD + "[design]\ninput_weight = -1.0\n", "positive definite"),
+        (GOOD + "[design]\ninput_weight = -1.0\n", "design.input_weight must be positive"),
         (GOOD.replace("a = [-1.9, 1.15, -0.225]", 'a = "x"'), "plant.a must be a list"),
         ("[plant\n", "not valid TOML"),
     ],
@@ -92,8 +92,7 @@ def test_bad_model_files_name_the_file_and_the_rule(tmp_path, capsys, text, need
     code, out, err = _design(capsys, path)
     assert code == 2 and out is None
     assert needle in err
-    if "TOML" not in needle and "positive" not in needle:
-        assert path in err
+    assert path in err
 
 
 def test_reproduce_case_study_2_writes_the_papers_peaks(tmp_path):

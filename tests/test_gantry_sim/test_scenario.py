@@ -39,10 +39,13 @@ controller = "nmss"
     [
         (
             GOOD + "[extra]\n",
-            "unknown key extra; known: axes, noise, payload, scenario, switch, task",
+            "unknown table [extra]; known: axes, noise, payload, scenario, switch, task",
         ),
         (GOOD.replace("cycles = 2", "cycles = 2\nspeed = 3"), "unknown key scenario.speed"),
-        (GOOD.replace('"nmss"', '"lqg"'), "axes.x.controller 'lqg' is unknown; known: nmss"),
+        (
+            GOOD.replace('"nmss"', '"lqg"'),
+            'axes.x.controller must be one of nmss, nmss-paper, minimal, pid, plugin-rc; got "lqg"',
+        ),
         (GOOD.replace("cycles = 2", "cycles = 0"), "scenario.cycles must be positive"),
         (GOOD.replace("cycles = 2", "cycles = 2.5"), "scenario.cycles must be a whole number"),
         (GOOD + "[axes.w]\n", "unknown key axes.w"),
@@ -53,7 +56,7 @@ controller = "nmss"
             GOOD + '[[switch]]\naxis = "x"\nat_s = -1\ncontroller = "pid"\n',
             "switch[0].at_s must be >= 0",
         ),
-        ("[scenario\n", "cannot be read as TOML"),
+        ("[scenario\n", "not valid TOML"),
     ],
 )
 def test_bad_scenarios_name_the_file_and_the_key(tmp_path, text, needle):
@@ -149,7 +152,7 @@ def test_an_axis_can_be_designed_from_its_reference_model(tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text(GOOD.replace('controller = "nmss"', 'controller = "nmss"\nmodel = "true"'))
     with pytest.raises(
-        ScenarioError, match="model 'true' is unknown; known: identified, reference"
+        ScenarioError, match='axes.x.model must be one of identified, reference; got "true"'
     ):
         load_scenario(bad)
 
