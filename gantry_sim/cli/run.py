@@ -41,9 +41,9 @@ def _progress(done: int, total: int) -> None:
 
 
 def _gantry(args: argparse.Namespace, scenario, t0: float) -> int:
-    from controllers import ControllersError
-
-    from ..runs.gantry import gantry_summary, plan_gantry, run_plan
+    from ..config.builtin import SCENARIO_DIR, resolve
+    from ..output.rundir import RunDirectory, RunDirectoryError, check_outputs
+    from ..runs.gantry import plan_gantry
 
     try:
         plan = plan_gantry(
@@ -53,51 +53,127 @@ def _gantry(args: argparse.Namespace, scenario, t0: float) -> int:
             controllers=args.controller,
             switches=args.switch,
         )
+        check_outputs(
+            Path(args.out),
+            rrd=Path(args.rrd) if args.rrd else None,
+            inputs=[resolve(args.scenario, SCENARIO_DIR, "scenario", ValueError)],
+        )
     except ValueError as exc:
         return fail("run", str(exc))
-    show = sys.stderr.isatty()
+    command = " ".join(["gantry-sim", *sys.argv[1:]]) if sys.argv else "gantry-sim run"
     try:
-        result = run_plan(plan, progress=_progress if show else None)
+        rundir = RunDirectory(args.out, command=command).open()
+    except RunDirectoryError as exc:
+        return fail("run", str(exc))
+    try:
+        return _stream(args, plan, rundir, t0)
+    finally:
+        rundir.close()
+
+
+def _stream(args: argparse.Namespace, plan, rundir, t0: float) -> int:
+    """Build the plan's run and stream it into ``rundir``; every way it ends writes the
+    summary and the status."""
+    from controllers import ControllersError
+
+    from ..output.recording import RecordingError, RecordingWriter
+    from ..runs.gantry import build_env, empty_result, gantry_summary, stream_plan
+
+    recording = None
+    recorded: dict | None = None
+    t_setup = time.perf_counter()
+    try:
+        env = build_env(plan)
+    except KeyboardInterrupt:
+        signame = signal_received() or "SIGINT"
+        result = empty_result(
+            plan,
+            f"interrupted by {signame} during the set-up",
+            setup_s=time.perf_counter() - t_setup,
+        )
+        summary = gantry_summary(plan, result, wall_s=time.perf_counter() - t0)
+        _finish(rundir, summary)
+        return fail("run", result.stopped, EXIT_SIGNAL[signame])
     except (ControllersError, ValueError, FileNotFoundError) as exc:
-        return fail("run", f"{scenario.name}: cannot build the run: {exc}")
-    if show:
-        print(file=sys.stderr)
-    run, stopped = result.run, result.stopped
-    signame = signal_received()
-    if stopped and signame:
-        stopped = f"interrupted by {signame} at t = {run.time.size * run.task.control_dt:.2f} s"
-        result = replace(result, stopped=stopped)
-    summary = gantry_summary(plan, result, wall_s=time.perf_counter() - t0)
-    code = (EXIT_SIGNAL[signame] if signame else EXIT_FAULT) if stopped else 0
-    out = _write_summary(args, summary)
-    if out is None:
-        code = code or EXIT_FAULT
-    recorded = None
+        message = f"{plan.scenario.name}: cannot build the run: {exc}"
+        result = empty_result(plan, message, setup_s=time.perf_counter() - t_setup)
+        _finish(rundir, gantry_summary(plan, result, wall_s=time.perf_counter() - t0))
+        return fail("run", message)
+    setup_s = time.perf_counter() - t_setup
     if args.rrd:
         from ..design.kinds import drive_limits
-        from ..output.recording import write_recording
 
         limits = drive_limits("x")
-        recorded = _record(
-            args,
-            lambda path: write_recording(
-                run, path, drive_limits=(limits.lower, limits.upper), note=stopped or ""
-            ),
+        try:
+            recording = RecordingWriter(
+                args.rrd,
+                limits=(limits.lower, limits.upper),
+                samples_per_cycle=plan.scenario.task.samples_per_cycle,
+                scene=(env.physics.scene_bodies(), env.physics.scene_geometry()),
+            )
+        except (RecordingError, OSError) as exc:
+            result = empty_result(plan, str(exc), setup_s=setup_s)
+            _finish(rundir, gantry_summary(plan, result, wall_s=time.perf_counter() - t0))
+            return fail("run", str(exc))
+    show = sys.stderr.isatty()
+    try:
+        result = stream_plan(
+            plan, rundir.path, recording=recording, progress=_progress if show else None, env=env
         )
-        code = code or (EXIT_FAULT if recorded is None else 0)
-    elif args.spawn:
+    except OSError as exc:  # the series could not be written (a full disk)
+        if recording is not None:
+            recording.abandon()
+        message = f"cannot write the run's series into {rundir.path}: {exc}"
+        result = empty_result(plan, message, setup_s=setup_s)
+        _finish(rundir, gantry_summary(plan, result, wall_s=time.perf_counter() - t0))
+        return fail("run", message, EXIT_FAULT)
+    result = replace(result, setup_s=setup_s)
+    if show:
+        print(file=sys.stderr)
+    stopped = result.stopped
+    signame = signal_received()
+    if stopped and signame:
+        stopped = (
+            f"interrupted by {signame} at t = {result.time.size * result.task.control_dt:.2f} s"
+        )
+        result = replace(result, stopped=stopped)
+    code = (EXIT_SIGNAL[signame] if signame else EXIT_FAULT) if stopped else 0
+    if recording is not None:
+        try:
+            path = recording.close(stopped or "")
+            recorded = {"path": str(path), "verified": True, "error": None}
+        except RecordingError as exc:
+            print(f"gantry-sim run: {exc}", file=sys.stderr)
+            recorded = {"path": str(recording.partial), "verified": False, "error": str(exc)}
+            code = code or EXIT_FAULT
+    summary = gantry_summary(plan, result, wall_s=time.perf_counter() - t0)
+    summary["recording"] = recorded
+    out = _finish(rundir, summary)
+    if out is None:
+        code = code or EXIT_FAULT
+    if args.spawn and recorded and recorded["verified"]:
+        _spawn_viewer(recorded["path"])
+    elif args.spawn and not args.rrd:
         print("gantry-sim run: --spawn needs --rrd FILE", file=sys.stderr)
     if stopped:
         print(f"gantry-sim run: {stopped}", file=sys.stderr)
-    c = run.counts
+    c = result.counts
     print(
         f"{args.scenario}: {summary['sim_time_s']:.2f} s simulated in "
         f"{summary['wall_time_s']:.2f} s; parts arrived {c.arrived}, picked {c.picked}, "
         f"placed {c.placed}, missed {c.missed}"
         + (f"; summary in {out}" if out else "")
-        + (f"; recording in {recorded}" if recorded else "")
+        + (f"; recording in {recorded['path']}" if recorded and recorded["verified"] else "")
     )
     return code
+
+
+def _finish(rundir, summary: dict) -> Path | None:
+    try:
+        return rundir.finish(summary)
+    except (OSError, ValueError) as exc:
+        print(f"gantry-sim run: cannot write the summary: {exc}", file=sys.stderr)
+        return None
 
 
 def _transfer_function(args: argparse.Namespace, scenario, t0: float) -> int:

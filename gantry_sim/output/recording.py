@@ -1,12 +1,20 @@
 """Rerun recordings of gantry runs: the one module that knows rerun.
 
-A run is recorded after it is simulated (or after a fault or an interrupt stopped it), from
-its arrays, with buffered ``send_columns`` on the ``time`` timeline: logging observes the
-run and never takes part in it. Entity paths are the constants below.
+A :class:`RecordingWriter` writes a recording chunk by chunk while a run is simulated (or a
+whole run at once, :func:`write_recording`), with ``send_columns`` on the ``time`` timeline:
+logging observes the run and never takes part in it. The file is written as ``NAME.rrd.partial``
+and renamed to ``NAME.rrd`` once closed and read back; a recording that fails to write or to
+verify stays at ``NAME.rrd.partial``. A run killed outright leaves ``NAME.rrd.partial`` with
+every chunk it flushed: a file without rerun's footer, which ``rerun.chunk.RrdReader`` and the
+viewer read (``rerun rrd verify`` reports the missing footer). Entity paths are the constants
+below.
 """
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
+import os
 from pathlib import Path
 
 import numpy as np
@@ -16,7 +24,16 @@ import rerun.blueprint as rrb
 from ..rig.mjcf import AXES
 from ..rig.run import GantryRun, rms_by_cycle
 
-__all__ = ["APPLICATION_ID", "entity", "write_loop_recording", "write_recording"]
+__all__ = [
+    "APPLICATION_ID",
+    "RecordingError",
+    "RecordingWriter",
+    "entity",
+    "gantry_entries",
+    "partial_path",
+    "write_loop_recording",
+    "write_recording",
+]
 
 APPLICATION_ID = "gantry-sim"
 TIMELINE = "time"
@@ -30,6 +47,7 @@ SERIES = {
     "disturbance_estimate": "disturbance_estimate",
 }
 RMS_BY_CYCLE = "rms_error_by_cycle"
+FLUSH_TIMEOUT_S = 60.0  # a flush that takes longer stops the recording (its writer is stuck)
 SCENE = "scene"
 LIMITS = ("input/limit_lower", "input/limit_upper")
 
@@ -75,11 +93,10 @@ def _colors(geoms) -> list:
     return [(np.asarray(g["rgba"]) * 255).astype(np.uint8) for g in geoms]
 
 
-def _log_scene(rec: rr.RecordingStream, run: GantryRun, time: rr.TimeColumn) -> None:
-    """The MJCF's boxes and cylinders, and each body's pose over time (MuJoCo world frame)."""
-    scene = run.scene
+def _log_geometry(rec: rr.RecordingStream, geometry: list[dict]) -> None:
+    """The MJCF's boxes and cylinders, static, under each body's entity (MuJoCo world frame)."""
     by_body: dict[str, list[dict]] = {}
-    for g in scene["geometry"]:
+    for g in geometry:
         by_body.setdefault(g["body"], []).append(g)
     for body, geoms in by_body.items():
         path = f"{SCENE}/{body}"
@@ -104,41 +121,206 @@ def _log_scene(rec: rr.RecordingStream, run: GantryRun, time: rr.TimeColumn) -> 
                 fill_mode="solid",
             )
             rec.log(f"{path}/cylinders", shapes, static=True)
-    if not scene["position"].size:
-        return
-    for i, body in enumerate(scene["bodies"]):
-        rec.send_columns(
-            f"{SCENE}/{body}",
-            indexes=[time],
-            columns=rr.Transform3D.columns(
-                translation=scene["position"][:, i], quaternion=_xyzw(scene["quaternion"][:, i])
-            ),
-        )
+
+
+def partial_path(path: str | Path) -> Path:
+    """Where the recording of ``path`` is written until it is complete and verified."""
+    path = Path(path)
+    return path.with_name(path.name + ".partial")
+
+
+class RecordingError(OSError):
+    """A recording could not be written, closed or verified; it stays at its partial path."""
+
+
+class RecordingWriter:
+    """A recording written chunk by chunk.
+
+    Parameters
+    ----------
+    path : the ``.rrd`` file to write (through ``path.rrd.partial``).
+    axes : the axes recorded (gantry axes, or a transfer-function plant's one axis).
+    limits : the drive limits (V) drawn with the commands.
+    samples_per_cycle : for the per-cycle RMS error series, if the run has cycles.
+    scene : (bodies, geometry) of the 3D scene, or None for a run without one.
+    """
+
+    def __init__(
+        self,
+        path: str | Path,
+        *,
+        axes=AXES,
+        limits: tuple[float, float],
+        samples_per_cycle: int | None = None,
+        scene: tuple[list[str], list[dict]] | None = None,
+    ) -> None:
+        self.path = Path(path)
+        self.partial = partial_path(self.path)
+        self.axes = tuple(axes)
+        self.limits = limits
+        self.samples_per_cycle = samples_per_cycle
+        self._bodies = scene[0] if scene is not None else None
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._lock_path = self.path.with_name(self.path.name + ".lock")
+        self._lock = os.open(self._lock_path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(self._lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            os.close(self._lock)
+            raise RecordingError(
+                f"{self.path} is being written by another live run; choose another --rrd"
+            ) from None
+        rec = self._rec = rr.RecordingStream(APPLICATION_ID)
+        rec.save(str(self.partial))
+        rec.send_blueprint(_blueprint(self.axes, with_scene=scene is not None))
+        if scene is not None:
+            rec.log(SCENE, rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+            _log_geometry(rec, scene[1])
+        self._pending_error = {a: np.array([]) for a in self.axes}
+        self._cycles = 0
+        self._dt = 0.0
+        self.error: str | None = None  # why the recording stopped being written, if it did
+
+    def append(self, t: np.ndarray, series_by_axis, *, entries=(), poses=None) -> None:
+        """Log one chunk: sample times ``t`` (s), per axis its series (objects with the
+        fields of :data:`SERIES`), text entries ``(time, text)`` and the scene's ``poses``
+        (positions (K, n, 3), quaternions (K, n, 4; w first)) at those times.
+
+        A chunk that cannot be written (a full disk) stops the recording, not the run: later
+        chunks are dropped and :meth:`close` raises RecordingError with the reason."""
+        if self.error is not None:
+            return
+        try:
+            self._append(t, series_by_axis, entries, poses)
+        except Exception as exc:  # rerun reports a failed file writer as RuntimeError
+            self.error = f"{type(exc).__name__}: {exc}"
+            self.abandon()
+
+    def _append(self, t, series_by_axis, entries, poses) -> None:
+        rec = self._rec
+        n = t.size
+        if not n:
+            return
+        if n > 1:
+            self._dt = float(t[1] - t[0])
+        time = rr.TimeColumn(TIMELINE, duration=t)
+        if poses is not None and self._bodies:
+            pos, quat = poses
+            for i, body in enumerate(self._bodies):
+                rec.send_columns(
+                    f"{SCENE}/{body}",
+                    indexes=[time],
+                    columns=rr.Transform3D.columns(
+                        translation=pos[:, i], quaternion=_xyzw(quat[:, i])
+                    ),
+                )
+        for a, series in series_by_axis.items():
+            for field, name in SERIES.items():
+                rec.send_columns(
+                    entity(a, name),
+                    indexes=[time],
+                    columns=rr.Scalars.columns(scalars=getattr(series, field)),
+                )
+            for limit, name in zip(self.limits, LIMITS, strict=True):
+                if np.isfinite(limit):
+                    rec.send_columns(
+                        entity(a, name),
+                        indexes=[time],
+                        columns=rr.Scalars.columns(scalars=np.full(n, limit)),
+                    )
+        self._per_cycle(t, series_by_axis)
+        entries = sorted(entries, key=lambda item: item[0])
+        if entries:
+            times = rr.TimeColumn(TIMELINE, duration=[x for x, _ in entries])
+            rec.send_columns(
+                EVENTS, indexes=[times], columns=rr.TextLog.columns(text=[x for _, x in entries])
+            )
+        rec.flush(timeout_sec=FLUSH_TIMEOUT_S)
+
+    def _per_cycle(self, t: np.ndarray, series_by_axis) -> None:
+        N = self.samples_per_cycle
+        if not N:
+            return
+        done = 0
+        for a, series in series_by_axis.items():
+            e = np.concatenate((self._pending_error[a], np.asarray(series.error, dtype=float)))
+            rms = rms_by_cycle(e, N)
+            self._pending_error[a] = e[rms.size * N :]
+            if rms.size:
+                ends = rr.TimeColumn(
+                    TIMELINE,
+                    duration=(self._cycles + np.arange(rms.size) + 1) * N * self._dt,
+                )
+                self._rec.send_columns(
+                    entity(a, RMS_BY_CYCLE), indexes=[ends], columns=rr.Scalars.columns(scalars=rms)
+                )
+            done = rms.size
+        self._cycles += done
+
+    def close(self, note: str = "") -> Path:
+        """Finish the file, read it back, and rename it to its final path. Raises
+        RecordingError (the file left at its partial path) when any of it fails."""
+        try:
+            if self.error is not None:
+                raise OSError(f"writing stopped: {self.error}")
+            if note:
+                self._rec.log(EVENTS, rr.TextLog(note, level="WARN"), static=True)
+            self._rec.flush(timeout_sec=FLUSH_TIMEOUT_S)
+            self._rec.disconnect()
+            _verify(self.partial)
+            os.replace(self.partial, self.path)
+        except Exception as exc:  # rerun reports a full disk as its own error type
+            raise RecordingError(
+                f"cannot write the recording {self.path} (kept as {self.partial.name}): {exc}"
+            ) from exc
+        finally:
+            self._release()
+        return self.path
+
+    def abandon(self) -> None:
+        """Stop writing, leaving what was flushed at the partial path."""
+        with contextlib.suppress(Exception):
+            self._rec.disconnect()
+        self._release()
+
+    def _release(self) -> None:
+        if self._lock is not None:
+            with contextlib.suppress(OSError):
+                os.unlink(self._lock_path)
+            os.close(self._lock)
+            self._lock = None
+
+
+def gantry_entries(events, switches) -> list[tuple[float, str]]:
+    """The text log's entries of a run's task events and controller switches."""
+    out = [(e.time, f"part {e.part} {e.kind}") for e in events]
+    out += [
+        (s.time, f"axis {s.axis} controller switch {s.name}: command jump {s.command_jump:.4g} V")
+        for s in switches
+    ]
+    return out
 
 
 def write_recording(
     run: GantryRun, path: str | Path, *, drive_limits: tuple[float, float], note: str = ""
 ) -> Path:
-    """Write a gantry run to the ``.rrd`` file ``path`` (buffered columns, then flushed).
-
-    The file is read back before returning. Raises OSError (or rerun's error) when it cannot
-    be written or does not read back, e.g. on a full disk.
-    """
-    entries = [(e.time, f"part {e.part} {e.kind}") for e in run.events]
-    entries += [
-        (s.time, f"axis {s.axis} controller switch {s.name}: command jump {s.command_jump:.4g} V")
-        for s in run.switches
-    ]
-    return _write(
+    """Write a whole gantry run to the ``.rrd`` file ``path``; read back before returning.
+    Raises RecordingError (an OSError) when it cannot be written or does not read back."""
+    scene = run.scene
+    writer = RecordingWriter(
         path,
-        run.time,
-        run.axes,
-        samples_per_cycle=run.task.samples_per_cycle,
         limits=drive_limits,
-        entries=entries,
-        note=note,
-        scene=run,
+        samples_per_cycle=run.task.samples_per_cycle,
+        scene=(scene["bodies"], scene["geometry"]),
     )
+    try:
+        poses = (scene["position"], scene["quaternion"]) if run.time.size else None
+        entries = gantry_entries(run.events, run.switches)
+        writer.append(run.time, run.axes, entries=entries, poses=poses)
+    except BaseException:
+        writer.abandon()
+        raise
+    return writer.close(note)
 
 
 def write_loop_recording(
@@ -152,69 +334,13 @@ def write_loop_recording(
     note: str = "",
 ) -> Path:
     """Write a transfer-function loop (:class:`controllers.LoopResult`) as one axis ``axis``."""
-    time = np.arange(result.output.size) * dt
-    return _write(
-        path,
-        time,
-        {axis: result},
-        samples_per_cycle=samples_per_cycle,
-        limits=limits,
-        entries=[],
-        note=note,
-        scene=None,
-        axes=(axis,),
-    )
-
-
-def _write(
-    path, t, series_by_axis, *, samples_per_cycle, limits, entries, note, scene, axes=AXES
-) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    rec = rr.RecordingStream(APPLICATION_ID)
-    rec.save(str(path))
-    rec.send_blueprint(_blueprint(axes, with_scene=scene is not None))
-    time = rr.TimeColumn(TIMELINE, duration=t)
-    n = t.size
-    if scene is not None:
-        rec.log(SCENE, rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-        _log_scene(rec, scene, time)
-    dt = float(t[1] - t[0]) if n > 1 else 0.0
-    for a, series in series_by_axis.items():
-        for field, name in SERIES.items():
-            rec.send_columns(
-                entity(a, name),
-                indexes=[time],
-                columns=rr.Scalars.columns(scalars=getattr(series, field)),
-            )
-        for limit, name in zip(limits, LIMITS, strict=True):
-            if np.isfinite(limit):
-                rec.send_columns(
-                    entity(a, name),
-                    indexes=[time],
-                    columns=rr.Scalars.columns(scalars=np.full(n, limit)),
-                )
-        if samples_per_cycle:
-            rms = rms_by_cycle(series.error, samples_per_cycle)
-            if rms.size:
-                ends = rr.TimeColumn(
-                    TIMELINE, duration=(np.arange(rms.size) + 1) * samples_per_cycle * dt
-                )
-                rec.send_columns(
-                    entity(a, RMS_BY_CYCLE), indexes=[ends], columns=rr.Scalars.columns(scalars=rms)
-                )
-    entries = sorted(entries, key=lambda item: item[0])
-    if entries:
-        times = rr.TimeColumn(TIMELINE, duration=[x for x, _ in entries])
-        rec.send_columns(
-            EVENTS, indexes=[times], columns=rr.TextLog.columns(text=[x for _, x in entries])
-        )
-    if note:
-        rec.log(EVENTS, rr.TextLog(note, level="WARN"), static=True)
-    rec.flush()
-    rec.disconnect()
-    _verify(path)
-    return path
+    writer = RecordingWriter(path, axes=(axis,), limits=limits, samples_per_cycle=samples_per_cycle)
+    try:
+        writer.append(np.arange(result.output.size) * dt, {axis: result})
+    except BaseException:
+        writer.abandon()
+        raise
+    return writer.close(note)
 
 
 def _verify(path: Path) -> None:

@@ -3,14 +3,15 @@ atomic file writes."""
 
 from __future__ import annotations
 
-import json
+import math
 from pathlib import Path
 
 import numpy as np
 
 from ..rig.run import rms_by_cycle
+from .rundir import atomic_write_json
 
-__all__ = ["axis_stats", "pole_pairs", "rms_by_cycle", "run_facts", "write_json"]
+__all__ = ["axis_stats", "finite_or_none", "pole_pairs", "rms_by_cycle", "run_facts", "write_json"]
 
 
 def pole_pairs(poles) -> list[list[float]]:
@@ -19,12 +20,9 @@ def pole_pairs(poles) -> list[list[float]]:
 
 
 def write_json(data: dict, path: Path) -> Path:
-    """Write ``data`` to ``path`` through a temporary file, so a failure leaves no half file."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(data, indent=2, allow_nan=False) + "\n", encoding="utf-8")
-    tmp.replace(path)
-    return path
+    """Write ``data`` to ``path`` through a unique temporary file renamed into place, so a
+    failure leaves no half file (:func:`gantry_sim.output.rundir.atomic_write_json`)."""
+    return atomic_write_json(Path(path), data)
 
 
 def axis_stats(series, samples_per_cycle: int | None) -> dict:
@@ -36,13 +34,20 @@ def axis_stats(series, samples_per_cycle: int | None) -> dict:
             ("rms_error", "max_abs_error", "max_abs_command", "saturated_fraction"), None
         ) | {"rms_error_by_cycle": []}
     by_cycle = rms_by_cycle(e, samples_per_cycle) if samples_per_cycle else np.array([])
-    return {
-        "rms_error": float(np.sqrt(np.mean(e**2))),
-        "rms_error_by_cycle": by_cycle.tolist(),
-        "max_abs_error": float(np.max(np.abs(e))),
-        "max_abs_command": float(np.max(np.abs(series.command))),
-        "saturated_fraction": float(np.mean(series.saturated)),
-    }
+    with np.errstate(over="ignore", invalid="ignore"):
+        return {
+            "rms_error": finite_or_none(np.sqrt(np.mean(e**2))),
+            "rms_error_by_cycle": [finite_or_none(x) for x in by_cycle],
+            "max_abs_error": finite_or_none(np.max(np.abs(e))),
+            "max_abs_command": finite_or_none(np.max(np.abs(series.command))),
+            "saturated_fraction": float(np.mean(series.saturated)),
+        }
+
+
+def finite_or_none(x) -> float | None:
+    """``x`` as a float, or None (JSON null) when it is not finite: a diverged run's figures."""
+    x = float(x)
+    return x if math.isfinite(x) else None
 
 
 def run_facts(

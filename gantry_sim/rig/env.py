@@ -290,6 +290,14 @@ class GantryEnv:
         """The task's events so far."""
         return list(self._runner.events)
 
+    def events_since(self, n: int) -> list[TaskEvent]:
+        """The task's events after the first ``n``."""
+        return self._runner.events[n:]
+
+    def switches_since(self, n: int) -> list[SwitchRecord]:
+        """The controller switches after the first ``n``."""
+        return self._switches[n:]
+
     @property
     def counts(self) -> TaskCounts:
         """Parts arrived, picked, placed and missed so far."""

@@ -26,6 +26,7 @@ __all__ = [
     "drive_env",
     "rms_by_cycle",
     "run_gantry",
+    "series_of",
 ]
 
 
@@ -198,7 +199,7 @@ def drive_env(
     done = len(rows)
     run = GantryRun(
         time=np.arange(done) * task.control_dt,
-        axes={a: _series([r[a] for r in rows]) for a in AXES},
+        axes={a: series_of([r[a] for r in rows]) for a in AXES},
         events=env.events,
         counts=env.counts,
         task=task,
@@ -214,7 +215,8 @@ _WIDTH = len(AxisSample._fields)
 _COLUMN = {f: j for j, f in enumerate(AxisSample._fields)}
 
 
-def _series(samples: list[AxisSample]) -> AxisSeries:
+def series_of(samples: list[AxisSample]) -> AxisSeries:
+    """One axis's samples as arrays."""
     n = len(samples)
     cols = np.fromiter(chain.from_iterable(samples), float, count=_WIDTH * n).reshape(n, _WIDTH)
 

@@ -7,17 +7,35 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from controllers import ControllersError
 
 from ..config.scenario import Scenario
 from ..design.kinds import KINDS, build_controller
+from ..output.recording import RecordingWriter, gantry_entries
+from ..output.stream import SeriesWriter, read_series
 from ..output.summary import axis_stats, run_facts
-from ..rig.effects import InputDisturbance, PayloadChange, Switch
+from ..rig.effects import InputDisturbance, PayloadChange, Switch, SwitchRecord
 from ..rig.env import GantryEnv
 from ..rig.mjcf import AXES
-from ..rig.run import GantryRun, GantryRunError, drive_env
+from ..rig.physics import PhysicsDivergence
+from ..rig.run import AxisSeries, GantryRunError, drive_env, series_of
+from ..rig.task import TaskCounts, TaskError, TaskSpec
 from .overrides import parse_controller, parse_switch
 
-__all__ = ["GantryPlan", "GantryResult", "build_env", "gantry_summary", "plan_gantry", "run_plan"]
+__all__ = [
+    "GantryPlan",
+    "GantryResult",
+    "build_env",
+    "empty_result",
+    "gantry_summary",
+    "plan_gantry",
+    "run_plan",
+    "stream_plan",
+]
 
 _HARMONIC_KINDS = ("nmss", "nmss-paper", "minimal")
 
@@ -111,8 +129,15 @@ def build_env(plan: GantryPlan) -> GantryEnv:
 
 @dataclass(frozen=True)
 class GantryResult:
-    run: GantryRun
-    stopped: str | None  # why the run stopped early, or None
+    """What a run left: its series per axis (in memory or read back from its directory), its
+    length, the task's counts, the switches, why it stopped early (or None), and timings."""
+
+    time: np.ndarray
+    axes: dict[str, AxisSeries]
+    counts: TaskCounts
+    switches: list[SwitchRecord]
+    task: TaskSpec
+    stopped: str | None
     setup_s: float  # designing the controllers and compiling the MJCF
     loop_s: float  # the simulation
 
@@ -120,9 +145,8 @@ class GantryResult:
 def run_plan(
     plan: GantryPlan, *, progress: Callable[[int, int], None] | None = None
 ) -> GantryResult:
-    """Design the plan's controllers, build its environment and run it. A fault or an
-    interrupt during the run ends it early (``stopped`` says why; the run holds what was
-    simulated); an interrupt during the set-up propagates."""
+    """Design the plan's controllers, build its environment and run it in memory. A fault or
+    an interrupt during the run ends it early (``stopped`` says why)."""
     t0 = time.perf_counter()
     env = build_env(plan)
     t1 = time.perf_counter()
@@ -131,17 +155,112 @@ def run_plan(
         run = drive_env(env, plan.steps, progress=progress)
     except GantryRunError as exc:
         run, stopped = exc.partial, str(exc)
-    return GantryResult(run, stopped, t1 - t0, time.perf_counter() - t1)
+    return GantryResult(
+        run.time,
+        run.axes,
+        run.counts,
+        run.switches,
+        run.task,
+        stopped,
+        t1 - t0,
+        time.perf_counter() - t1,
+    )
+
+
+def stream_plan(
+    plan: GantryPlan,
+    directory: Path,
+    *,
+    recording: RecordingWriter | None = None,
+    progress: Callable[[int, int], None] | None = None,
+    env: GantryEnv | None = None,
+) -> GantryResult:
+    """Run the plan streaming to ``directory`` one cycle at a time (:mod:`gantry_sim.output.
+    stream`) and to ``recording``, holding no more than a cycle in memory; the result's
+    series are read back from the directory. ``env`` is the plan's environment if already
+    built (:func:`build_env`); its set-up time then counts as zero here."""
+    t0 = time.perf_counter()
+    env = env or build_env(plan)
+    t1 = time.perf_counter()
+    task = env.task
+    N, dt, steps = task.samples_per_cycle, task.control_dt, plan.steps
+    writer = SeriesWriter(directory, samples_per_cycle=N, dt=dt)
+    ph = env.physics
+    qpos = ph.qpos
+    stopped = None
+    k = n_events = n_switches = 0
+    env.reset()
+    try:
+        while k < steps and stopped is None:
+            n = min(N, steps - k)
+            rows: dict[str, list] = {a: [] for a in AXES}
+            keep = [rows[a].append for a in AXES]
+            states = np.empty((n, qpos.size)) if recording is not None else None
+            step = env.step
+            try:
+                for i in range(n):
+                    if states is not None:
+                        states[i] = qpos
+                    axes = step().axes
+                    for a, add in zip(AXES, keep, strict=True):
+                        add(axes[a])
+            except (PhysicsDivergence, TaskError) as exc:
+                stopped = str(exc)
+            except ControllersError as exc:
+                stopped = f"controller fault at t = {(k + len(rows['x'])) * dt:.2f} s: {exc}"
+            except KeyboardInterrupt:
+                stopped = f"interrupted at t = {(k + len(rows['x'])) * dt:.2f} s"
+            if stopped is not None and env.partial_sample is not None:
+                for a in AXES:
+                    rows[a].append(env.partial_sample.axes[a])
+            m = len(rows["x"])
+            t = (k + np.arange(m)) * dt
+            events = env.events_since(n_events)
+            switches = env.switches_since(n_switches)
+            n_events += len(events)
+            n_switches += len(switches)
+            writer.append(t, rows, [*events, *switches], env.counts)
+            if recording is not None and m:
+                series = {a: series_of(rows[a]) for a in AXES}
+                recording.append(
+                    t,
+                    series,
+                    entries=gantry_entries(events, switches),
+                    poses=ph.scene_poses(states[:m]),
+                )
+            k += m
+            if progress is not None and m == N:
+                progress(k, steps)
+    finally:
+        writer.close()
+    t2 = time.perf_counter()
+    times, axes = read_series(directory)
+    return GantryResult(times, axes, env.counts, env.switches, task, stopped, t1 - t0, t2 - t1)
+
+
+def empty_result(plan: GantryPlan, stopped: str, *, setup_s: float = 0.0) -> GantryResult:
+    """The result of a run that stopped before it simulated anything (``stopped`` says why)."""
+    empty = series_of([])
+    return GantryResult(
+        np.array([]),
+        dict.fromkeys(AXES, empty),
+        TaskCounts(),
+        [],
+        plan.scenario.task,
+        stopped,
+        setup_s,
+        0.0,
+    )
 
 
 def gantry_summary(plan: GantryPlan, result: GantryResult, *, wall_s: float) -> dict:
     """The run's summary: per-axis figures, the task's counts, switches and timings."""
-    run = result.run
-    c = run.counts
-    sim = float(run.time.size * run.task.control_dt)
+    c = result.counts
+    task = result.task
+    sim = float(result.time.size * task.control_dt)
     return {
         "scenario": plan.scenario.name,
-        "axes": {a: axis_stats(s, run.task.samples_per_cycle) for a, s in run.axes.items()},
+        "axes": {a: axis_stats(s, task.samples_per_cycle) for a, s in result.axes.items()},
         "task": {
             "parts_arrived": c.arrived,
             "parts_picked": c.picked,
@@ -151,7 +270,7 @@ def gantry_summary(plan: GantryPlan, result: GantryResult, *, wall_s: float) -> 
         "controllers": dict(plan.kinds),
         "switches": [
             {"axis": r.axis, "time_s": r.time, "change": r.name, "command_jump": r.command_jump}
-            for r in run.switches
+            for r in result.switches
         ],
         **run_facts(
             sim,

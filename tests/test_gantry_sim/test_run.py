@@ -90,7 +90,7 @@ def test_summary_is_the_same_with_and_without_a_recording(recorded, tmp_path):
     a = json.loads((recorded / "a" / "summary.json").read_text())
     b = json.loads((tmp_path / "summary.json").read_text())
     for doc in (a, b):
-        for key in ("wall_time_s", "setup_s", "loop_s", "realtime_factor"):
+        for key in ("wall_time_s", "setup_s", "loop_s", "realtime_factor", "recording"):
             doc.pop(key)
     assert a == b
     assert a["task"]["parts_picked"] == 3 and a["complete"]
@@ -176,17 +176,57 @@ def test_bad_controller_option_is_refused(capsys, option, needle):
     assert needle in capsys.readouterr().err
 
 
-@pytest.mark.skipif(not __import__("os").path.exists("/dev/full"), reason="needs /dev/full")
-def test_a_full_disk_stops_with_a_message_and_keeps_the_summary(tmp_path, capsys):
-    code = main(
-        ["run", "pick-and-place", "--cycles", "1", "--out", str(tmp_path), "--rrd", "/dev/full"]
+RUN = (sys.executable, "-m", "gantry_sim", "run", "pick-and-place")
+
+
+def _limited(limit_bytes):
+    """A child process whose files cannot grow past ``limit_bytes`` (RLIMIT_FSIZE): writes
+    past it fail with EFBIG, as on a full disk, with no root needed."""
+    import resource
+
+    def setup():
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit_bytes, limit_bytes))
+
+    return setup
+
+
+def test_a_full_disk_during_the_recording_keeps_the_summary_and_the_partial_file(tmp_path):
+    out, rrd = tmp_path / "out", tmp_path / "run.rrd"
+    proc = subprocess.run(
+        [*RUN, "--cycles", "12", "--out", str(out), "--rrd", str(rrd)],
+        capture_output=True,
+        text=True,
+        preexec_fn=_limited(1_500_000),  # the recording passes it after about 5 cycles
+        timeout=120,
     )
-    captured = capsys.readouterr()
-    assert code == 1
-    assert "cannot write the recording /dev/full" in captured.err
-    assert "No space left on device" in captured.err
-    assert "recording in" not in captured.out
-    assert json.loads((tmp_path / "summary.json").read_text())["complete"]
+    assert proc.returncode == 1, proc.stderr
+    assert "cannot write the recording" in proc.stderr and "Traceback" not in proc.stderr
+    assert not rrd.exists()  # never a truncated file at the final path
+    assert (tmp_path / "run.rrd.partial").exists()
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["complete"] and summary["sim_time_s"] == pytest.approx(24.0)
+    assert summary["recording"]["verified"] is False and summary["recording"]["error"]
+    assert summary["recording"]["path"].endswith("run.rrd.partial")
+    assert json.loads((out / "status.json").read_text())["state"] == "complete"
+
+
+def test_a_full_disk_for_the_series_stops_the_run_with_its_summary(tmp_path):
+    out = tmp_path / "out"
+    proc = subprocess.run(
+        [*RUN, "--cycles", "30", "--out", str(out)],
+        capture_output=True,
+        text=True,
+        preexec_fn=_limited(400_000),  # series.f64 grows by about 58 kB a cycle
+        timeout=120,
+    )
+    assert proc.returncode == 1, proc.stderr
+    assert "cannot write the run's series" in proc.stderr and "Traceback" not in proc.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert not summary["complete"] and "series" in summary["stopped"]
+    cycles = (out / "cycles.jsonl").read_text().splitlines()
+    assert 3 <= len(cycles) < 30  # every cycle written before the disk filled
+    assert [json.loads(c)["cycle"] for c in cycles] == list(range(1, len(cycles) + 1))
 
 
 def test_recording_has_the_3d_scene_in_motion(recorded):
@@ -197,7 +237,8 @@ def test_recording_has_the_3d_scene_in_motion(recorded):
         batch = chunk.to_record_batch()
         path = chunk.entity_path.lstrip("/")
         if "Transform3D:translation" in batch.schema.names:
-            translations[path] = np.array(batch.column("Transform3D:translation").to_pylist())
+            values = np.array(batch.column("Transform3D:translation").to_pylist()).reshape(-1, 3)
+            translations[path] = np.concatenate((translations.get(path, np.empty((0, 3))), values))
         if any(n.startswith(("Boxes3D:", "Cylinders3D:")) for n in batch.schema.names):
             shapes.add(path)
     for i, body in enumerate(run.scene["bodies"]):
