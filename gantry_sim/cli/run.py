@@ -179,76 +179,76 @@ def _finish(rundir, summary: dict) -> Path | None:
 def _transfer_function(args: argparse.Namespace, scenario, t0: float) -> int:
     from controllers import ControllersError
 
+    from ..config.builtin import SCENARIO_DIR, resolve
+    from ..output.recording import RecordingError, write_loop_recording
+    from ..output.rundir import RunDirectory, RunDirectoryError, check_outputs
     from ..runs.transfer_function import run_transfer_function, transfer_function_summary
 
     if args.switch or args.cycles is not None:
         return fail("run", "--switch and --cycles apply to gantry scenarios")
     try:
-        outcome = run_transfer_function(scenario, seed=args.seed, controllers=args.controller)
-    except ControllersError as exc:
-        return fail("run", f"{scenario.name}: {exc}")
-    except ValueError as exc:
-        return fail("run", f"--controller {exc} for this scenario")
-    seed = scenario.seed if args.seed is None else args.seed
-    summary = transfer_function_summary(
-        scenario, outcome, seed=seed, wall_s=time.perf_counter() - t0
-    )
-    code = EXIT_FAULT if outcome.stopped else 0
-    out = _write_summary(args, summary)
-    if out is None:
-        code = code or EXIT_FAULT
-    recorded = None
-    if args.rrd:
-        from ..output.recording import write_loop_recording
-
-        recorded = _record(
-            args,
-            lambda path: write_loop_recording(
-                outcome.result,
-                path,
-                axis=scenario.axis,
-                dt=scenario.plant.dt,
-                limits=scenario.limits,
-                samples_per_cycle=scenario.cycle_samples,
-                note=outcome.stopped or "",
-            ),
+        check_outputs(
+            Path(args.out),
+            rrd=Path(args.rrd) if args.rrd else None,
+            inputs=[resolve(args.scenario, SCENARIO_DIR, "scenario", ValueError)],
         )
-        code = code or (EXIT_FAULT if recorded is None else 0)
-    elif args.spawn:
+        rundir = RunDirectory(args.out, command=" ".join(["gantry-sim", *sys.argv[1:]])).open()
+    except (ValueError, RunDirectoryError) as exc:
+        return fail("run", str(exc))
+    try:
+        try:
+            outcome = run_transfer_function(scenario, seed=args.seed, controllers=args.controller)
+        except ControllersError as exc:
+            message = f"{scenario.name}: {exc}"
+            _finish(rundir, {"scenario": scenario.name, "complete": False, "stopped": message})
+            return fail("run", message)
+        except ValueError as exc:
+            message = f"--controller {exc} for this scenario"
+            _finish(rundir, {"scenario": scenario.name, "complete": False, "stopped": message})
+            return fail("run", message)
+        stopped = outcome.stopped
+        code = EXIT_FAULT if stopped else 0
+        recorded = None
+        if args.rrd:
+            try:
+                path = write_loop_recording(
+                    outcome.result,
+                    args.rrd,
+                    axis=scenario.axis,
+                    dt=scenario.plant.dt,
+                    limits=scenario.limits,
+                    samples_per_cycle=scenario.cycle_samples,
+                    note=stopped or "",
+                )
+                recorded = {"path": str(path), "verified": True, "error": None}
+            except (RecordingError, OSError) as exc:
+                print(f"gantry-sim run: {exc}", file=sys.stderr)
+                recorded = {"path": str(args.rrd), "verified": False, "error": str(exc)}
+                code = code or EXIT_FAULT
+        seed = scenario.seed if args.seed is None else args.seed
+        summary = transfer_function_summary(
+            scenario, outcome, seed=seed, wall_s=time.perf_counter() - t0
+        )
+        summary["recording"] = recorded
+        out = _finish(rundir, summary)
+        if out is None:
+            code = code or EXIT_FAULT
+    finally:
+        rundir.close()
+    if args.spawn and recorded and recorded["verified"]:
+        _spawn_viewer(recorded["path"])
+    elif args.spawn and not args.rrd:
         print("gantry-sim run: --spawn needs --rrd FILE", file=sys.stderr)
-    if outcome.stopped:
-        print(f"gantry-sim run: {outcome.stopped}", file=sys.stderr)
+    if stopped:
+        print(f"gantry-sim run: {stopped}", file=sys.stderr)
     rms = summary["axes"][scenario.axis]["rms_error"]
     print(
         f"{scenario.name}: {outcome.result.error.size} samples, RMS error "
         + (f"{rms:.4g}" if rms is not None else "-")
         + (f"; summary in {out}" if out else "")
-        + (f"; recording in {recorded}" if recorded else "")
+        + (f"; recording in {recorded['path']}" if recorded and recorded["verified"] else "")
     )
     return code
-
-
-def _write_summary(args: argparse.Namespace, summary: dict) -> Path | None:
-    from ..output.summary import write_json
-
-    try:
-        return write_json(summary, Path(args.out) / "summary.json")
-    except (OSError, ValueError) as exc:
-        print(f"gantry-sim run: cannot write the summary: {exc}", file=sys.stderr)
-        return None
-
-
-def _record(args: argparse.Namespace, write) -> Path | None:
-    """Write the run's recording with ``write(path)``, then open the viewer on ``--spawn``.
-    Returns the path written, or None (the failure is reported)."""
-    try:
-        recorded = write(args.rrd)
-    except Exception as exc:  # rerun reports a full disk as its own error type
-        print(f"gantry-sim run: cannot write the recording {args.rrd}: {exc}", file=sys.stderr)
-        return None
-    if args.spawn:
-        _spawn_viewer(recorded)
-    return recorded
 
 
 def _spawn_viewer(path) -> None:

@@ -1,0 +1,184 @@
+"""Runs that are killed, raced, interrupted or diverge leave a directory that tells the truth."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+import rerun.chunk as rc
+
+from gantry_sim.cli import main
+from gantry_sim.output.rundir import read_status
+
+RUN = (sys.executable, "-m", "gantry_sim", "run", "pick-and-place")
+N = 200  # samples per cycle
+
+
+def _wait_for(predicate, timeout=60.0):
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout:
+        if predicate():
+            return True
+        time.sleep(0.05)
+    return False
+
+
+def _recorded_rows(path) -> int:
+    rows = 0
+    for chunk in rc.RrdReader(str(path)).stream().to_chunks():
+        if chunk.entity_path.lstrip("/") == "axes/x/error":
+            rows += chunk.to_record_batch().num_rows
+    return rows
+
+
+def _cycles(out) -> list[dict]:
+    """The per-cycle file's complete lines (a kill may cut the last one short)."""
+    text = (out / "cycles.jsonl").read_text()
+    lines = text.split("\n")
+    complete = lines[:-1]  # the part after the last newline is not a whole line
+    return [json.loads(line) for line in complete]
+
+
+@pytest.mark.slow
+def test_a_run_killed_at_any_moment_leaves_the_truth(tmp_path):
+    out, rrd = tmp_path / "out", tmp_path / "run.rrd"
+    # An earlier, complete run in the same directory: its results must not pass for the next's.
+    assert main(["run", "pick-and-place", "--cycles", "1", "--out", str(out)]) == 0
+    moments = np.random.default_rng(11).uniform(0.2, 4.0, size=6)
+    for moment in sorted(moments):
+        proc = subprocess.Popen(
+            [*RUN, "--cycles", "400", "--out", str(out), "--rrd", str(rrd)],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
+        time.sleep(moment)
+        proc.kill()
+        proc.wait()
+        status = read_status(out)
+        if status["pid"] != proc.pid:
+            # Killed while starting, before it took the directory: what is there is still
+            # an earlier run's, and says so (its own pid, its own state).
+            assert status["state"] in ("complete", "killed"), moment
+            continue
+        assert not (out / "summary.json").exists(), moment  # the earlier run's is gone
+        assert status["state"] == "killed", moment
+        if not (out / "cycles.jsonl").exists():
+            continue  # killed during the set-up
+        cycles = _cycles(out)
+        assert [c["cycle"] for c in cycles] == list(range(1, len(cycles) + 1))
+        rows = (out / "series.f64").stat().st_size // (8 * 37)
+        assert rows >= N * len(cycles)
+        if (tmp_path / "run.rrd.partial").exists():
+            recorded = _recorded_rows(tmp_path / "run.rrd.partial")
+            assert recorded % N == 0 and recorded >= N * (len(cycles) - 1), moment
+        assert not rrd.exists()  # never an unfinished recording at the final path
+
+
+@pytest.mark.slow
+def test_a_second_run_on_a_live_runs_directory_is_refused(tmp_path, capsys):
+    out = tmp_path / "out"
+    first = subprocess.Popen(
+        [*RUN, "--cycles", "300", "--out", str(out), "--rrd", str(tmp_path / "a.rrd")],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    try:
+        assert _wait_for(lambda: (tmp_path / "a.rrd.partial").exists())  # recording, past set-up
+        assert main(["run", "pick-and-place", "--cycles", "1", "--out", str(out)]) == 2
+        err = capsys.readouterr().err
+        assert f"held by a live run: pid {first.pid}" in err
+        # Another directory but the same recording: refused too, the live one untouched.
+        code = main(
+            ["run", "pick-and-place", "--cycles", "1", "--out", str(tmp_path / "b")]
+            + ["--rrd", str(tmp_path / "a.rrd")]
+        )
+        assert code == 2
+        assert "being written by another live run" in capsys.readouterr().err
+        assert read_status(tmp_path / "b")["state"] == "stopped"
+    finally:
+        first.kill()
+        first.wait()
+    # The killed run's lock does not stay stuck: the directory is free again.
+    assert read_status(out)["state"] == "killed"
+    assert main(["run", "pick-and-place", "--cycles", "1", "--out", str(out)]) == 0
+    assert read_status(out)["state"] == "complete"
+
+
+@pytest.mark.parametrize("sig,code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_a_signal_during_the_set_up_exits_cleanly_with_a_summary(tmp_path, sig, code):
+    out = tmp_path / "out"
+    proc = subprocess.Popen(
+        [*RUN, "--cycles", "5", "--out", str(out)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    # As soon as the run holds its directory, it is designing its controllers.
+    assert _wait_for(lambda: (read_status(out) or {}).get("state") == "running", timeout=30)
+    proc.send_signal(sig)
+    _, err = proc.communicate(timeout=60)
+    if proc.returncode == 0:
+        pytest.skip("the set-up finished before the signal arrived")
+    assert proc.returncode == code, err
+    assert "Traceback" not in err and f"interrupted by {sig.name}" in err
+    summary = json.loads((out / "summary.json").read_text())
+    assert not summary["complete"] and f"interrupted by {sig.name}" in summary["stopped"]
+    assert read_status(out)["state"] == "stopped"
+
+
+def test_outputs_that_are_inputs_or_each_other_are_refused(tmp_path, capsys):
+    scenario = tmp_path / "mine.toml"
+    scenario.write_text("[scenario]\ncycles = 1\n")
+    cases = [
+        (["--out", str(tmp_path), "--rrd", str(tmp_path / "summary.json")], "run's own summary"),
+        (["--out", str(tmp_path / "o"), "--rrd", str(scenario)], "is an input of the run"),
+        (["--out", str(tmp_path / "o"), "--rrd", str(tmp_path / "o")], "is the output directory"),
+        (["--out", str(scenario)], "exists and is not a directory"),
+        (["--out", str(tmp_path / "o"), "--rrd", "/dev/null"], "is not a regular file"),
+        (["--out", str(tmp_path / "o"), "--rrd", ""], "must not be empty"),
+    ]
+    for options, needle in cases:
+        with pytest.raises(SystemExit) if needle == "must not be empty" else _nothing():
+            assert main(["run", str(scenario), *options]) == 2, options
+        assert needle in capsys.readouterr().err, options
+    assert scenario.read_text() == "[scenario]\ncycles = 1\n"
+
+
+class _nothing:
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        return False
+
+
+def test_a_diverging_transfer_function_run_writes_its_summary_with_nulls(tmp_path, capsys):
+    # An unstable plant the saturated drive cannot hold: the output grows without bound.
+    path = tmp_path / "diverge.toml"
+    path.write_text(
+        "[scenario]\nplant = 'transfer-function'\nsteps = 20000\n"
+        "[plant]\na = [-1.5]\nb = [1.0]\ndt = 1.0\n"
+        "[controller]\nkind = 'nmss'\nlower = -0.1\nupper = 0.1\n"
+        "[reference]\nkind = 'constant'\nvalue = 100.0\n"
+    )
+    out = tmp_path / "out"
+    assert main(["run", str(path), "--out", str(out)]) == 1
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and "stopped at sample" in err
+    summary = json.loads((out / "summary.json").read_text())
+    assert (
+        not summary["complete"]
+        and "non-finite" in summary["stopped"]
+        or "became" in (summary["stopped"])
+    )
+    assert summary["axes"]["plant"]["rms_error"] is None  # overflowed: null, not inf
+    assert read_status(out)["state"] == "stopped"
+
+
+def test_killed_status_is_told_from_a_live_one(tmp_path):
+    (tmp_path / "status.json").write_text(json.dumps({"state": "running", "pid": os.getpid()}))
+    assert read_status(tmp_path)["state"] == "killed"  # nobody holds the lock
