@@ -73,6 +73,7 @@ MAX_CYCLE_SAMPLES = 100_000  # samples per cycle of the task
 # 2 h < 200 (gantry_sim.design.kinds.default_internal_model).
 MAX_AXIS_HARMONICS = (SAMPLES_PER_CYCLE - 1) // 2
 MAX_OPTION = 1_000_000  # a kind's whole-number options (samples of a period, of a lead)
+MIN_PERIOD_S = 1e-6  # a square wave's period (its half is a divisor: never 0.0)
 
 
 class ScenarioError(ValueError):
@@ -161,7 +162,7 @@ DISTURBANCE = Tagged(
             {
                 "kind": one_kind("square"),
                 "amplitude": Field(Number(), default=0.0),
-                "period_s": Field(Number(minimum=0, exclusive=True), default=1.0),
+                "period_s": Field(Number(minimum=MIN_PERIOD_S), default=1.0),
                 "start_s": _START,
             }
         ),

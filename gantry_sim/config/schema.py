@@ -209,13 +209,17 @@ class Whole(Spec):
     @property
     def rule(self) -> str:
         low = None if self.minimum == INT64[0] else self.minimum
-        return _bounds_rule(low, False, self.maximum, whole=True)
+        high = None if self.maximum == INT64[1] else self.maximum
+        return _bounds_rule(low, False, high, whole=True)
 
     def check(self, value, path):
         if isinstance(value, bool) or not isinstance(value, int):
             _fail(path, "must be a whole number", value)
-        if not self.minimum <= value <= self.maximum:
+        low, high = self.minimum, self.maximum
+        if (value < low and low != INT64[0]) or (value > high and high != INT64[1]):
             _fail(path, f"must be {self.rule}", value)
+        if not INT64[0] <= value <= INT64[1]:
+            _fail(path, f"must be a 64-bit integer (at most {INT64[1]} in size)", value)
         return value
 
 
