@@ -1,5 +1,5 @@
-import sys
+"""``python -m gantry_sim``: the ``gantry-sim`` command."""
 
-from .cli import main
+from .cli import entry
 
-sys.exit(main())
+entry()

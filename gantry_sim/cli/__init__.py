@@ -10,12 +10,13 @@ Exit codes: 0 success; 1 a run fault, an unstable design, a failed write; 2 bad 
 from __future__ import annotations
 
 import importlib
+import os
 import sys
 
-from .common import EXIT_BAD_INPUT, EXIT_FAULT, EXIT_SIGNAL, interrupt_exit
+from .common import EXIT_BAD_INPUT, EXIT_FAULT, EXIT_SIGNAL, interrupt_exit, signal_received
 from .parser import build_parser
 
-__all__ = ["EXIT_BAD_INPUT", "EXIT_FAULT", "EXIT_SIGNAL", "build_parser", "main"]
+__all__ = ["EXIT_BAD_INPUT", "EXIT_FAULT", "EXIT_SIGNAL", "build_parser", "entry", "main"]
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -30,3 +31,19 @@ def main(argv: list[str] | None = None) -> int:
             signame = received[0] if received else "SIGINT"
             print(f"gantry-sim {args.command}: interrupted by {signame}", file=sys.stderr)
             return EXIT_SIGNAL[signame]
+
+
+def entry() -> None:
+    """The ``gantry-sim`` console script: :func:`main`, then exit with its code.
+
+    After SIGINT or SIGTERM the process ends with ``os._exit``, once its output is flushed:
+    an interrupt that arrived inside a C extension's embedded Python code makes CPython end a
+    process that handled it by killing itself with SIGINT (exit status -2) instead of
+    returning the chosen 130 or 143.
+    """
+    code = main()
+    if signal_received() is not None:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    sys.exit(code)

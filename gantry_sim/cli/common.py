@@ -14,6 +14,7 @@ __all__ = [
     "fail",
     "interrupt_exit",
     "signal_received",
+    "signals_deferred",
 ]
 
 EXIT_FAULT = 1  # a run fault, an unstable design, a failed write
@@ -55,3 +56,14 @@ def interrupt_exit() -> Iterator[list[str]]:
     finally:
         for s, handler in previous.items():
             signal.signal(s, handler)
+
+
+@contextlib.contextmanager
+def signals_deferred() -> Iterator[None]:
+    """SIGINT and SIGTERM wait until the block is done (then arrive as usual)."""
+    signals = {signal.SIGINT, signal.SIGTERM}
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, signals)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)

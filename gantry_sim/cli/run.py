@@ -11,7 +11,7 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
-from .common import EXIT_FAULT, EXIT_SIGNAL, fail, signal_received
+from .common import EXIT_FAULT, EXIT_SIGNAL, fail, signal_received, signals_deferred
 
 __all__ = ["main"]
 
@@ -61,12 +61,23 @@ def _gantry(args: argparse.Namespace, scenario, t0: float) -> int:
     except ValueError as exc:
         return fail("run", str(exc))
     command = " ".join(["gantry-sim", *sys.argv[1:]]) if sys.argv else "gantry-sim run"
+    rundir = RunDirectory(args.out, command=command)
     try:
-        rundir = RunDirectory(args.out, command=command).open()
+        with signals_deferred():  # the directory is marked running only as a whole
+            rundir.open()
+        return _stream(args, plan, rundir, t0)
     except RunDirectoryError as exc:
         return fail("run", str(exc))
-    try:
-        return _stream(args, plan, rundir, t0)
+    except KeyboardInterrupt:
+        # Between the steps that handle it themselves: the directory still tells the truth.
+        from ..runs.gantry import empty_result, gantry_summary
+
+        signame = signal_received() or "SIGINT"
+        stopped = f"interrupted by {signame} before the run started"
+        if rundir.started:
+            result = empty_result(plan, stopped)
+            _finish(rundir, gantry_summary(plan, result, wall_s=time.perf_counter() - t0))
+        return fail("run", stopped, EXIT_SIGNAL[signame])
     finally:
         rundir.close()
 

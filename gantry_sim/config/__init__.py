@@ -1,6 +1,7 @@
 """Configuration: scenario files (:mod:`.scenario`) and controller-design model files
-(:mod:`.model_file`), read with one schema, and the built-in ones (:mod:`.builtin`,
-``scenarios/`` and ``designs/``). Names import on first use."""
+(:mod:`.model_file`), read with one schema (:mod:`.schema`; the tables both formats share,
+``[plant]``, ``[internal_model]``, ``[design]``, declared once in :mod:`.shared`), and the
+built-in ones (:mod:`.builtin`, ``scenarios/`` and ``designs/``). Names import on first use."""
 
 from __future__ import annotations
 

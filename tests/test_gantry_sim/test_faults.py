@@ -81,6 +81,7 @@ def test_a_run_killed_at_any_moment_leaves_the_truth(tmp_path):
 @pytest.mark.slow
 def test_a_second_run_on_a_live_runs_directory_is_refused(tmp_path, capsys):
     out = tmp_path / "out"
+    RRD = str(tmp_path / "a.rrd")
     first = subprocess.Popen(
         [*RUN, "--cycles", "300", "--out", str(out), "--rrd", str(tmp_path / "a.rrd")],
         stdout=subprocess.DEVNULL,
@@ -93,8 +94,7 @@ def test_a_second_run_on_a_live_runs_directory_is_refused(tmp_path, capsys):
         assert f"held by a live run: pid {first.pid}" in err
         # Another directory but the same recording: refused too, the live one untouched.
         code = main(
-            ["run", "pick-and-place", "--cycles", "1", "--out", str(tmp_path / "b")]
-            + ["--rrd", str(tmp_path / "a.rrd")]
+            ["run", "pick-and-place", "--cycles", "1", "--out", str(tmp_path / "b"), "--rrd", RRD]
         )
         assert code == 2
         assert "being written by another live run" in capsys.readouterr().err
@@ -170,11 +170,7 @@ def test_a_diverging_transfer_function_run_writes_its_summary_with_nulls(tmp_pat
     err = capsys.readouterr().err
     assert "Traceback" not in err and "stopped at sample" in err
     summary = json.loads((out / "summary.json").read_text())
-    assert (
-        not summary["complete"]
-        and "non-finite" in summary["stopped"]
-        or "became" in (summary["stopped"])
-    )
+    assert not summary["complete"] and "the plant output became" in summary["stopped"]
     assert summary["axes"]["plant"]["rms_error"] is None  # overflowed: null, not inf
     assert read_status(out)["state"] == "stopped"
 
