@@ -152,7 +152,7 @@ def test_an_axis_can_be_designed_from_its_reference_model(tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text(GOOD.replace('controller = "nmss"', 'controller = "nmss"\nmodel = "true"'))
     with pytest.raises(
-        ScenarioError, match='axes.x.model must be one of identified, reference; got "true"'
+        ScenarioError, match=r'axes\.x\.model must be one of identified, reference; got "true"'
     ):
         load_scenario(bad)
 
