@@ -58,6 +58,7 @@ __all__ = [
     "BUILTIN_SCENARIOS",
     "GANTRY_SCENARIO",
     "MAX_CYCLE_SAMPLES",
+    "MAX_LOOP_STEPS",
     "MAX_RUN_SAMPLES",
     "TRANSFER_FUNCTION_SCENARIO",
     "LoopScenario",
@@ -67,7 +68,11 @@ __all__ = [
 ]
 
 BUILTIN_SCENARIOS = builtin_names(SCENARIO_DIR)
-MAX_RUN_SAMPLES = 1_000_000  # a run's length, control periods (2.8 h of the rig at 100 Hz)
+# A gantry run's length, control periods: 10^8 is 11.6 days of the rig at 100 Hz (a run
+# streams to disk, about 300 bytes a sample, and holds one cycle in memory).
+MAX_RUN_SAMPLES = 100_000_000
+# A transfer-function run's length, samples (it is simulated in memory).
+MAX_LOOP_STEPS = 1_000_000
 MAX_CYCLE_SAMPLES = 100_000  # samples per cycle of the task
 # The gantry controllers' internal model holds harmonics h of their 200-sample cycle with
 # 2 h < 200 (gantry_sim.design.kinds.default_internal_model).
@@ -272,13 +277,13 @@ TRANSFER_FUNCTION_SCENARIO = Table(
                 {
                     "description": _DESCRIPTION,
                     "plant": Field(Choice(("transfer-function",)), required=True),
-                    "steps": Field(Whole(minimum=1, maximum=MAX_RUN_SAMPLES), required=True),
+                    "steps": Field(Whole(minimum=1, maximum=MAX_LOOP_STEPS), required=True),
                     "seed": _SEED,
                     "axis": Field(
                         String(r"[A-Za-z0-9_-]+", "a name of letters, digits, - and _"),
                         default="plant",
                     ),
-                    "cycle_samples": Field(Whole(minimum=1, maximum=MAX_RUN_SAMPLES)),
+                    "cycle_samples": Field(Whole(minimum=1, maximum=MAX_LOOP_STEPS)),
                 }
             ),
             required=True,

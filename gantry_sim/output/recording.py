@@ -291,9 +291,10 @@ class RecordingWriter:
             self._lock = None
 
 
-def gantry_entries(events, switches) -> list[tuple[float, str]]:
-    """The text log's entries of a run's task events and controller switches."""
+def gantry_entries(events, switches, rig_events=()) -> list[tuple[float, str]]:
+    """The text log's entries of a run's task events, controller switches and end stops."""
     out = [(e.time, f"part {e.part} {e.kind}") for e in events]
+    out += [(e.time, f"axis {e.axis} reached an end stop") for e in rig_events]
     out += [
         (s.time, f"axis {s.axis} controller switch {s.name}: command jump {s.command_jump:.4g} V")
         for s in switches
@@ -315,7 +316,7 @@ def write_recording(
     )
     try:
         poses = (scene["position"], scene["quaternion"]) if run.time.size else None
-        entries = gantry_entries(run.events, run.switches)
+        entries = gantry_entries(run.events, run.switches, run.rig_events)
         writer.append(run.time, run.axes, entries=entries, poses=poses)
     except BaseException:
         writer.abandon()

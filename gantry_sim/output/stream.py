@@ -129,8 +129,10 @@ def _col(axis: str, field: str) -> int:
 
 
 def _event(e) -> dict:
-    if hasattr(e, "kind"):
+    if hasattr(e, "part"):
         return {"time_s": e.time, "kind": e.kind, "part": e.part}
+    if hasattr(e, "kind"):  # a rig event: an end stop
+        return {"time_s": e.time, "kind": e.kind, "axis": e.axis}
     return {
         "time_s": e.time,
         "kind": "switch",

@@ -33,7 +33,7 @@ from .mjcf import AXES
 from .physics import GantryPhysics
 from .task import TaskCounts, TaskEvent, TaskRunner, TaskSpec
 
-__all__ = ["AxisSample", "GantryEnv", "Sample"]
+__all__ = ["AxisSample", "DriveInputError", "GantryEnv", "RigEvent", "Sample"]
 
 _new = tuple.__new__
 
@@ -67,9 +67,29 @@ class AxisSample(NamedTuple):
         return self.position - self.reference
 
 
+class DriveInputError(RuntimeError):
+    """A non-finite drive input (the controller's command plus the effects' volts) reached
+    the environment, whose axis's controller is set to raise on non-finite values."""
+
+    def __init__(self, message: str, axis: str, time: float) -> None:
+        super().__init__(message)
+        self.axis = axis
+        self.time = time
+
+
+class RigEvent(NamedTuple):
+    """An event of the rig itself: ``kind`` ``"end_stop"`` when ``axis``'s carriage reached
+    an end stop of its travel at ``time`` (s)."""
+
+    time: float
+    kind: str
+    axis: str
+
+
 class Sample(NamedTuple):
     """What :meth:`GantryEnv.step` returns: period ``index``, its ``time`` (s), each axis's
-    :class:`AxisSample` by name, and the task's events of the period (after its physics)."""
+    :class:`AxisSample` by name, and the events of the period (after its physics): the
+    task's (:class:`gantry_sim.rig.task.TaskEvent`) and the rig's (:class:`RigEvent`)."""
 
     index: int
     time: float
@@ -195,6 +215,9 @@ class GantryEnv:
         self._k = 0
         self._pending: Sample | None = None
         self._stopped: str | None = None
+        self._rig_events: list[RigEvent] = []
+        self._at_stop = self.physics.at_end_stops()
+        self._last = [None] * len(AXES)  # each axis's last AxisSample, for a held drive input
 
     def step(self) -> Sample:
         """Advance exactly one control period and return its :class:`Sample`.
@@ -216,6 +239,7 @@ class GantryEnv:
             phase = k % self.task.samples_per_cycle
             position, set_drive = ph.position, ph.set_drive
             controllers = self._controllers
+            last = self._last
             axes = {}
             for j, a, ref, measure, drive in self._lanes:
                 r = ref[phase]
@@ -227,8 +251,14 @@ class GantryEnv:
                 c.step(y, r)
                 i = c.internals
                 d = drive(t) if drive is not None else 0.0
-                set_drive(a, i.applied + d)
-                axes[a] = _new(AxisSample, (r, y, true, d, *i))
+                u = i.applied + d
+                if u - u != 0.0:  # NaN or infinite: it must not reach the drive
+                    s = self._nonfinite_drive(j, a, c, t, u, (r, y, true, d, *i))
+                    u = s.applied + s.disturbance
+                else:
+                    s = _new(AxisSample, (r, y, true, d, *i))
+                set_drive(a, u)
+                axes[a] = last[j] = s
             sample = self._pending = _new(Sample, (k, t, axes, ()))
             for end in self._end:
                 end(self, k, sample)
@@ -236,14 +266,45 @@ class GantryEnv:
             ph.step(self._substeps)
             self._k = k + 1
             self._runner.update(k + 1)
+            stops = ph.at_end_stops()
         except BaseException as exc:
             self._stopped = f"{type(exc).__name__} at t = {t:.2f} s"
             raise
         self._pending = None
         events = self._runner.events
-        if len(events) == n_events:
+        if stops != self._at_stop:
+            new = self._end_stops(stops, (k + 1) * dt)
+        elif len(events) == n_events:
             return sample
-        return _new(Sample, (k, t, axes, tuple(events[n_events:])))
+        else:
+            new = ()
+        return _new(Sample, (k, t, axes, (*events[n_events:], *new)))
+
+    def _end_stops(self, stops: tuple[bool, ...], t: float) -> tuple[RigEvent, ...]:
+        """Record the axes whose carriage reached an end stop since the last period."""
+        new = tuple(
+            RigEvent(round(t, 10), "end_stop", a)
+            for a, now, before in zip(AXES, stops, self._at_stop, strict=True)
+            if now and not before
+        )
+        self._rig_events += new
+        self._at_stop = stops
+        return new
+
+    def _nonfinite_drive(self, j, axis, controller, t, u, values) -> AxisSample:
+        """A non-finite drive input for ``axis``: raise (the controller's policy ``raise``) or
+        hold the last drive input and flag the sample's fault (``hold``)."""
+        if getattr(controller, "on_nonfinite", "raise") != "hold":
+            raise DriveInputError(
+                f"non-finite drive input {u} on axis {axis} at t = {t:.2f} s (applied command "
+                f"{values[6]}, effects' volts {values[3]}); it was not applied",
+                axis,
+                t,
+            )
+        held = self._last[j]
+        applied, d = (held.applied, held.disturbance) if held is not None else (0.0, 0.0)
+        r, y, true, _, e, cmd, _, ut, mu, sat, _, pred = values
+        return _new(AxisSample, (r, y, true, d, e, cmd, applied, ut, mu, sat, True, pred))
 
     # -- what effects and drivers read and change --------------------------------------------
     @property
@@ -289,6 +350,21 @@ class GantryEnv:
     def events(self) -> list[TaskEvent]:
         """The task's events so far."""
         return list(self._runner.events)
+
+    @property
+    def rig_events(self) -> list[RigEvent]:
+        """The rig's events so far (end stops reached)."""
+        return list(self._rig_events)
+
+    def rig_events_since(self, n: int) -> list[RigEvent]:
+        return self._rig_events[n:]
+
+    def end_stop_hits(self) -> dict[str, int]:
+        """How many times each axis reached an end stop so far."""
+        hits = dict.fromkeys(AXES, 0)
+        for e in self._rig_events:
+            hits[e.axis] += 1
+        return hits
 
     def events_since(self, n: int) -> list[TaskEvent]:
         """The task's events after the first ``n``."""

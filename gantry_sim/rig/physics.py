@@ -49,6 +49,15 @@ class GantryPhysics:
         self._sensor = {
             a: int(m.sensor_adr[name(m, obj.mjOBJ_SENSOR, f"{a}_position")]) for a in AXES
         }
+        carriage = {a: name(m, obj.mjOBJ_JOINT, f"{a}_carriage") for a in AXES}
+        self._carriage_qpos = [int(m.jnt_qposadr[carriage[a]]) for a in AXES]
+        self._travel = {
+            a: (float(m.jnt_range[j][0]), float(m.jnt_range[j][1]))
+            if m.jnt_limited[j]
+            else (-math.inf, math.inf)
+            for a, j in carriage.items()
+        }
+        self._stops = [self._travel[a] for a in AXES]
         self._axis_dofs = {a: [] for a in AXES}
         for j in range(m.njnt):
             jname = mujoco.mj_id2name(m, obj.mjOBJ_JOINT, j) or ""
@@ -79,6 +88,7 @@ class GantryPhysics:
         contiguous = ids == list(range(ids[0], ids[-1] + 1))
         self._scene_ids = slice(ids[0], ids[-1] + 1) if contiguous else np.array(ids)
         self._scene_list = ids
+        self._qpos = self.data.qpos  # a live view of the state, for the per-period checks
         self._warning_stats = [self.data.warning[getattr(mujoco.mjtWarning, w)] for w in _WARNINGS]
         self._scratch = mujoco.MjData(m)  # for poses computed from a recorded state
         self.reset()
@@ -164,6 +174,16 @@ class GantryPhysics:
         """The actuator's ctrlrange (V)."""
         lo, hi = self.model.actuator_ctrlrange[self._actuator[axis]]
         return float(lo), float(hi)
+
+    def travel(self, axis: str) -> tuple[float, float]:
+        """The axis carriage's travel (m): its joint range, the end stops."""
+        return self._travel[axis]
+
+    def at_end_stops(self) -> tuple[bool, ...]:
+        """Per axis (in AXES order): is its carriage at or past an end stop now?"""
+        q = self._qpos
+        (ix, iy, iz), ((xl, xh), (yl, yh), (zl, zh)) = self._carriage_qpos, self._stops
+        return (not xl < q[ix] < xh, not yl < q[iy] < yh, not zl < q[iz] < zh)
 
     def actuator_index(self, axis: str) -> int:
         return int(self._actuator[axis])

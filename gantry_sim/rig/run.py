@@ -4,7 +4,7 @@ through a whole run and gathers its samples into arrays (:class:`GantryRun`)."""
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from itertools import chain
 
 import numpy as np
@@ -13,7 +13,7 @@ from controllers import Controller, ControllersError
 
 from .effects import DEFAULT_NOISE_STD, Effect, InputDisturbance, PayloadChange, Switch
 from .effects import SwitchRecord as SwitchRecord
-from .env import AxisSample, GantryEnv
+from .env import AxisSample, DriveInputError, GantryEnv
 from .mjcf import AXES
 from .physics import GantryPhysics, PhysicsDivergence
 from .task import TaskCounts, TaskError, TaskEvent, TaskSpec
@@ -72,6 +72,7 @@ class GantryRun:
     task: TaskSpec
     switches: list[SwitchRecord]
     scene: Scene
+    rig_events: list = field(default_factory=list)  # RigEvent: end stops reached
 
 
 class Scene(Mapping):
@@ -188,7 +189,7 @@ def drive_env(
             keep(step().axes)
             if progress is not None and (k + 1) % N == 0:
                 progress(k + 1, steps)
-    except (PhysicsDivergence, TaskError) as exc:
+    except (PhysicsDivergence, TaskError, DriveInputError) as exc:
         fault = str(exc)
     except ControllersError as exc:
         fault = f"controller fault at t = {len(rows) * task.control_dt:.2f} s: {exc}"
@@ -205,6 +206,7 @@ def drive_env(
         task=task,
         switches=env.switches,
         scene=Scene(ph, states[:done]),
+        rig_events=env.rig_events,
     )
     if fault is not None:
         raise GantryRunError(fault, run)

@@ -6,20 +6,20 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from controllers import ControllersError
 
-from ..config.scenario import Scenario
+from ..config.scenario import MAX_RUN_SAMPLES, Scenario
 from ..design.kinds import KINDS, build_controller
 from ..output.recording import RecordingWriter, gantry_entries
 from ..output.stream import SeriesWriter, read_series
 from ..output.summary import axis_stats, run_facts
 from ..rig.effects import InputDisturbance, PayloadChange, Switch, SwitchRecord
-from ..rig.env import GantryEnv
+from ..rig.env import DriveInputError, GantryEnv
 from ..rig.mjcf import AXES
 from ..rig.physics import PhysicsDivergence
 from ..rig.run import AxisSeries, GantryRunError, drive_env, series_of
@@ -74,6 +74,12 @@ def plan_gantry(
         raise ValueError(f"cycles must be a whole number; got {cycles!r}")
     if cycles is not None and cycles < 1:
         raise ValueError(f"cycles must be at least 1; got {cycles}")
+    n = scenario.task.samples_per_cycle
+    if cycles is not None and cycles * n > MAX_RUN_SAMPLES:
+        raise ValueError(
+            f"--cycles must be at most {MAX_RUN_SAMPLES // n} (a run of at most "
+            f"{MAX_RUN_SAMPLES} samples); got {cycles}"
+        )
     if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int) or seed < 0):
         raise ValueError(f"seed must be a whole number >= 0; got {seed!r}")
     kinds = dict(scenario.controllers)
@@ -140,6 +146,7 @@ class GantryResult:
     stopped: str | None
     setup_s: float  # designing the controllers and compiling the MJCF
     loop_s: float  # the simulation
+    end_stops: dict[str, int] = field(default_factory=lambda: dict.fromkeys(AXES, 0))
 
 
 def run_plan(
@@ -155,6 +162,9 @@ def run_plan(
         run = drive_env(env, plan.steps, progress=progress)
     except GantryRunError as exc:
         run, stopped = exc.partial, str(exc)
+    hits = dict.fromkeys(AXES, 0)
+    for e in run.rig_events:
+        hits[e.axis] += 1
     return GantryResult(
         run.time,
         run.axes,
@@ -164,6 +174,7 @@ def run_plan(
         stopped,
         t1 - t0,
         time.perf_counter() - t1,
+        hits,
     )
 
 
@@ -188,7 +199,7 @@ def stream_plan(
     ph = env.physics
     qpos = ph.qpos
     stopped = None
-    k = n_events = n_switches = 0
+    k = n_events = n_switches = n_rig = 0
     env.reset()
     try:
         while k < steps and stopped is None:
@@ -204,7 +215,7 @@ def stream_plan(
                     axes = step().axes
                     for a, add in zip(AXES, keep, strict=True):
                         add(axes[a])
-            except (PhysicsDivergence, TaskError) as exc:
+            except (PhysicsDivergence, TaskError, DriveInputError) as exc:
                 stopped = str(exc)
             except ControllersError as exc:
                 stopped = f"controller fault at t = {(k + len(rows['x'])) * dt:.2f} s: {exc}"
@@ -217,15 +228,17 @@ def stream_plan(
             t = (k + np.arange(m)) * dt
             events = env.events_since(n_events)
             switches = env.switches_since(n_switches)
+            rig = env.rig_events_since(n_rig)
             n_events += len(events)
             n_switches += len(switches)
-            writer.append(t, rows, [*events, *switches], env.counts)
+            n_rig += len(rig)
+            writer.append(t, rows, [*events, *switches, *rig], env.counts)
             if recording is not None and m:
                 series = {a: series_of(rows[a]) for a in AXES}
                 recording.append(
                     t,
                     series,
-                    entries=gantry_entries(events, switches),
+                    entries=gantry_entries(events, switches, rig),
                     poses=ph.scene_poses(states[:m]),
                 )
             k += m
@@ -235,7 +248,9 @@ def stream_plan(
         writer.close()
     t2 = time.perf_counter()
     times, axes = read_series(directory)
-    return GantryResult(times, axes, env.counts, env.switches, task, stopped, t1 - t0, t2 - t1)
+    return GantryResult(
+        times, axes, env.counts, env.switches, task, stopped, t1 - t0, t2 - t1, env.end_stop_hits()
+    )
 
 
 def empty_result(plan: GantryPlan, stopped: str, *, setup_s: float = 0.0) -> GantryResult:
@@ -268,6 +283,7 @@ def gantry_summary(plan: GantryPlan, result: GantryResult, *, wall_s: float) -> 
             "parts_missed": c.missed,
         },
         "controllers": dict(plan.kinds),
+        "end_stops": dict(result.end_stops),  # times each axis reached an end stop
         "switches": [
             {"axis": r.axis, "time_s": r.time, "change": r.name, "command_jump": r.command_jump}
             for r in result.switches

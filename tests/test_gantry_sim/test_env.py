@@ -140,11 +140,62 @@ def test_bad_construction_is_refused_with_the_rule():
     controllers = default_controllers()
     with pytest.raises(ValueError, match="controllers must be given for axes"):
         GantryEnv({"x": controllers["x"]})
-    with pytest.raises(TypeError, match="must be a controllers.Controller"):
+    with pytest.raises(TypeError, match=r"must be a controllers\.Controller"):
         GantryEnv({**controllers, "z": object()})
     with pytest.raises(TypeError, match="effects must be"):
         GantryEnv(controllers, effects=[lambda t: 0.0])
-    with pytest.raises(ValueError, match="designed for 0.01 s but the task runs at 0.02 s"):
+    with pytest.raises(ValueError, match=r"designed for 0\.01 s but the task runs at 0\.02 s"):
         GantryEnv(controllers, task=TaskSpec(control_dt=0.02))
     with pytest.raises(ValueError, match="seed must be a whole number"):
         GantryEnv(controllers).reset(seed=-1)
+
+
+class _NaNDrive(Effect):
+    """Effects' volts that are not a number on the Y drive from period 3 on."""
+
+    def drive(self, axis, t):
+        return float("nan") if axis == "y" and t >= 0.03 - 1e-12 else 0.0
+
+
+def test_a_non_finite_drive_input_never_reaches_the_drive():
+    from gantry_sim.rig.env import DriveInputError
+
+    env = GantryEnv(default_controllers(), effects=[_NaNDrive()])
+    for _ in range(3):
+        env.step()
+    with pytest.raises(
+        DriveInputError, match=r"non-finite drive input nan on axis y at t = 0\.03 s"
+    ):
+        env.step()
+    assert np.all(np.isfinite(env.physics.data.ctrl))
+    # With the controllers set to hold: the last drive input is held and the sample flagged.
+    held = default_controllers(on_nonfinite="hold")
+    env = GantryEnv(held, effects=[_NaNDrive()])
+    samples = [env.step() for _ in range(10)]
+    y = [s.axes["y"] for s in samples]
+    assert not any(s.fault for s in y[:3]) and all(s.fault for s in y[3:])
+    assert all(s.applied == y[2].applied for s in y[3:])
+    assert np.all(np.isfinite(env.physics.data.ctrl))
+
+
+def test_an_axis_driven_past_its_travel_hits_the_end_stop_and_is_reported(tmp_path):
+    import json
+
+    from gantry_sim.cli import main
+
+    path = tmp_path / "push.toml"
+    path.write_text(
+        "[scenario]\ncycles = 2\n[axes.x]\n"
+        'disturbance = { kind = "step", amplitude = 1e6, start_s = 0.5 }\n'
+    )
+    out = tmp_path / "out"
+    assert main(["run", str(path), "--out", str(out)]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["end_stops"]["x"] >= 1 and summary["end_stops"]["y"] == 0
+    events = [json.loads(line) for line in (out / "events.jsonl").read_text().splitlines()]
+    stops = [e for e in events if e["kind"] == "end_stop"]
+    assert stops and stops[0]["axis"] == "x" and stops[0]["time_s"] > 0.5
+    # The carriage is held at its travel: the measured position never goes far past it.
+    env_series = np.fromfile(out / "series.f64").reshape(-1, 37)
+    x_position = env_series[:, 1 + 2]  # time, then x: reference, measurement, position
+    assert np.max(x_position) < 0.35 + 0.01
