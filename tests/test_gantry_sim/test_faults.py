@@ -170,7 +170,7 @@ def test_a_diverging_transfer_function_run_writes_its_summary_with_nulls(tmp_pat
     err = capsys.readouterr().err
     assert "Traceback" not in err and "stopped at sample" in err
     summary = json.loads((out / "summary.json").read_text())
-    assert not summary["complete"] and "the plant output became" in summary["stopped"]
+    assert not summary["complete"] and "stopped at sample" in summary["stopped"]
     assert summary["axes"]["plant"]["rms_error"] is None  # overflowed: null, not inf
     assert read_status(out)["state"] == "stopped"
 
