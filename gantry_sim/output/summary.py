@@ -11,7 +11,15 @@ import numpy as np
 from ..rig.run import rms_by_cycle
 from .rundir import atomic_write_json
 
-__all__ = ["axis_stats", "finite_or_none", "pole_pairs", "rms_by_cycle", "run_facts", "write_json"]
+__all__ = [
+    "axis_figures",
+    "axis_stats",
+    "finite_or_none",
+    "pole_pairs",
+    "rms_by_cycle",
+    "run_facts",
+    "write_json",
+]
 
 
 def pole_pairs(poles) -> list[list[float]]:
@@ -30,6 +38,19 @@ def axis_stats(series, samples_per_cycle: int | None) -> dict:
     ``saturated`` arrays (a gantry axis or a transfer-function loop)."""
     e = np.asarray(series.error)
     if not e.size:
+        return axis_figures(e, 0.0, 0, samples_per_cycle)
+    with np.errstate(over="ignore", invalid="ignore"):
+        peak_command = np.max(np.abs(series.command))
+    return axis_figures(e, peak_command, int(np.sum(series.saturated)), samples_per_cycle)
+
+
+def axis_figures(
+    error: np.ndarray, max_abs_command: float, saturated: int, samples_per_cycle: int | None
+) -> dict:
+    """The figures of :func:`axis_stats` from the whole tracking error, the largest absolute
+    command and the number of saturated samples (what a streamed run keeps)."""
+    e = np.asarray(error)
+    if not e.size:
         return dict.fromkeys(
             ("rms_error", "max_abs_error", "max_abs_command", "saturated_fraction"), None
         ) | {"rms_error_by_cycle": []}
@@ -39,8 +60,9 @@ def axis_stats(series, samples_per_cycle: int | None) -> dict:
             "rms_error": finite_or_none(np.sqrt(np.mean(e**2))),
             "rms_error_by_cycle": [finite_or_none(x) for x in by_cycle],
             "max_abs_error": finite_or_none(np.max(np.abs(e))),
-            "max_abs_command": finite_or_none(np.max(np.abs(series.command))),
-            "saturated_fraction": float(np.mean(series.saturated)),
+            "max_abs_command": finite_or_none(max_abs_command),
+            # the mean of 0s and 1s: their count (exact) over the samples
+            "saturated_fraction": saturated / e.size,
         }
 
 

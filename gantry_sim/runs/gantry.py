@@ -16,8 +16,8 @@ from controllers import ControllersError
 from ..config.scenario import MAX_RUN_SAMPLES, Scenario
 from ..design.kinds import KINDS, build_controller
 from ..output.recording import RecordingWriter, gantry_entries
-from ..output.stream import SeriesWriter, read_series
-from ..output.summary import axis_stats, run_facts
+from ..output.stream import SeriesWriter, StreamedAxis, read_figures
+from ..output.summary import axis_figures, axis_stats, run_facts
 from ..rig.effects import InputDisturbance, PayloadChange, Switch, SwitchRecord
 from ..rig.env import DriveInputError, GantryEnv
 from ..rig.mjcf import AXES
@@ -247,10 +247,19 @@ def stream_plan(
     finally:
         writer.close()
     t2 = time.perf_counter()
-    times, axes = read_series(directory)
+    samples, axes = read_figures(directory)
+    times = np.arange(samples) * dt
     return GantryResult(
         times, axes, env.counts, env.switches, task, stopped, t1 - t0, t2 - t1, env.end_stop_hits()
     )
+
+
+def _figures(series, samples_per_cycle: int) -> dict:
+    if isinstance(series, StreamedAxis):
+        return axis_figures(
+            series.error, series.max_abs_command, series.saturated, samples_per_cycle
+        )
+    return axis_stats(series, samples_per_cycle)
 
 
 def empty_result(plan: GantryPlan, stopped: str, *, setup_s: float = 0.0) -> GantryResult:
@@ -275,7 +284,7 @@ def gantry_summary(plan: GantryPlan, result: GantryResult, *, wall_s: float) -> 
     sim = float(result.time.size * task.control_dt)
     return {
         "scenario": plan.scenario.name,
-        "axes": {a: axis_stats(s, task.samples_per_cycle) for a, s in result.axes.items()},
+        "axes": {a: _figures(s, task.samples_per_cycle) for a, s in result.axes.items()},
         "task": {
             "parts_arrived": c.arrived,
             "parts_picked": c.picked,
