@@ -1,5 +1,6 @@
 """``gantry-sim design MODEL``: design a controller from a model file and print its gains, the
-poles of each design and of the loop as implemented, as JSON."""
+poles of each design and of the loop as implemented, and the loop's classical margins
+(:func:`controllers.stability_margins`; null where a margin is infinite), as JSON."""
 
 from __future__ import annotations
 
@@ -13,7 +14,7 @@ __all__ = ["main"]
 
 
 def main(args: argparse.Namespace) -> int:
-    from controllers import ControllersError
+    from controllers import ControllersError, stability_margins
 
     from ..config.model_file import ModelFileError, load_model_file
     from ..design.kinds import build_model_controller
@@ -43,7 +44,8 @@ def main(args: argparse.Namespace) -> int:
     }
     if args.controller == "nmss":
         out["implemented_observer_gain"] = design.implemented_gain.ravel().tolist()
-    print(json.dumps(out, indent=2))
+    out.update(stability_margins(model.plant, controller).as_dict())
+    print(json.dumps(out, indent=2, allow_nan=False))
     if not analysis.stable:
         print(
             f"gantry-sim design: warning: the implemented loop is UNSTABLE "

@@ -38,6 +38,10 @@ __all__ = [
 ]
 
 _HARMONIC_KINDS = ("nmss", "nmss-paper", "minimal")
+# Cycles logged to the recording at a time: rerun keeps about 1.5 kB per chunk for the file's
+# footer, 42 chunks a chunk of cycles; 10 cycles at a time hold the memory a 3000-cycle
+# recording adds to about 20 MB. A killed run's recording lacks at most these last cycles.
+RECORDING_CYCLES = 10
 
 
 @dataclass(frozen=True)
@@ -187,9 +191,10 @@ def stream_plan(
     env: GantryEnv | None = None,
 ) -> GantryResult:
     """Run the plan streaming to ``directory`` one cycle at a time (:mod:`gantry_sim.output.
-    stream`) and to ``recording``, holding no more than a cycle in memory; the result's
-    series are read back from the directory. ``env`` is the plan's environment if already
-    built (:func:`build_env`); its set-up time then counts as zero here."""
+    stream`) and to ``recording`` :data:`RECORDING_CYCLES` cycles at a time, holding no more
+    than that in memory; the result's figures are read back from the directory. ``env`` is
+    the plan's environment if already built (:func:`build_env`); its set-up time then counts
+    as zero here."""
     t0 = time.perf_counter()
     env = env or build_env(plan)
     t1 = time.perf_counter()
@@ -200,6 +205,7 @@ def stream_plan(
     qpos = ph.qpos
     stopped = None
     k = n_events = n_switches = n_rig = 0
+    held: list = []  # cycles not yet in the recording
     env.reset()
     try:
         while k < steps and stopped is None:
@@ -232,26 +238,38 @@ def stream_plan(
             n_events += len(events)
             n_switches += len(switches)
             n_rig += len(rig)
-            writer.append(t, rows, [*events, *switches, *rig], env.counts)
-            if recording is not None and m:
-                series = {a: series_of(rows[a]) for a in AXES}
-                recording.append(
-                    t,
-                    series,
-                    entries=gantry_entries(events, switches, rig),
-                    poses=ph.scene_poses(states[:m]),
-                )
+            try:
+                writer.append(t, rows, [*events, *switches, *rig], env.counts)
+                if recording is not None and m:
+                    held.append((t, rows, gantry_entries(events, switches, rig), states[:m]))
+                    if len(held) >= RECORDING_CYCLES or stopped is not None or k + m >= steps:
+                        _record(recording, held, ph)
+            except KeyboardInterrupt:
+                # While the chunk was being written: what is on disk is whole rows and lines.
+                stopped = stopped or f"interrupted at t = {(k + m) * dt:.2f} s"
             k += m
             if progress is not None and m == N:
                 progress(k, steps)
     finally:
         writer.close()
+        if recording is not None and held and stopped is not None:
+            _record(recording, held, ph)
     t2 = time.perf_counter()
     samples, axes = read_figures(directory)
     times = np.arange(samples) * dt
     return GantryResult(
         times, axes, env.counts, env.switches, task, stopped, t1 - t0, t2 - t1, env.end_stop_hits()
     )
+
+
+def _record(recording: RecordingWriter, held: list, physics) -> None:
+    """Log the held cycles to the recording as one chunk per entity, and forget them."""
+    t = np.concatenate([h[0] for h in held])
+    series = {a: series_of([s for h in held for s in h[1][a]]) for a in AXES}
+    entries = [e for h in held for e in h[2]]
+    states = np.concatenate([h[3] for h in held])
+    recording.append(t, series, entries=entries, poses=physics.scene_poses(states))
+    held.clear()
 
 
 def _figures(series, samples_per_cycle: int) -> dict:
