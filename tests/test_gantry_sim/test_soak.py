@@ -1,0 +1,65 @@
+"""A soak run: 10^6 control periods (5000 cycles, 2.8 h of the rig) stream to disk with flat
+memory and end with a complete, consistent directory."""
+
+import json
+import subprocess
+import sys
+import time
+
+import pytest
+
+from gantry_sim.output.rundir import read_status
+
+RUN = (sys.executable, "-m", "gantry_sim", "run", "pick-and-place")
+PERIODS = 1_000_000
+CYCLES = PERIODS // 200
+
+
+def _rss_mb(pid: int) -> float | None:
+    try:
+        with open(f"/proc/{pid}/status") as f:
+            for line in f:
+                if line.startswith("VmRSS:"):
+                    return int(line.split()[1]) / 1024.0
+    except OSError:
+        return None
+    return None
+
+
+def _cycles_done(out) -> int:
+    try:
+        return (out / "cycles.jsonl").read_bytes().count(b"\n")
+    except OSError:
+        return 0
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_a_million_control_periods_stream_with_flat_memory(tmp_path):
+    out = tmp_path / "out"
+    proc = subprocess.Popen(
+        [*RUN, "--cycles", str(CYCLES), "--out", str(out)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    samples = []  # (cycles done, RSS MB) while the run streams
+    while proc.poll() is None:
+        done, rss = _cycles_done(out), _rss_mb(proc.pid)
+        if rss is not None and 0 < done < CYCLES:
+            samples.append((done, rss))
+        time.sleep(0.5)
+    _, err = proc.communicate()
+    assert proc.returncode == 0, err
+    early = [rss for done, rss in samples if CYCLES * 0.05 <= done <= CYCLES * 0.15]
+    late = [rss for done, rss in samples if done >= CYCLES * 0.85]
+    assert early and late
+    growth = max(late) - min(early)
+    print(f"RSS {min(early):.1f} MB at 5-15 % of the run, at most {max(late):.1f} MB after 85 %")
+    assert growth < 10.0, f"memory grew by {growth:.1f} MB over the run"
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["complete"] and summary["sim_time_s"] == pytest.approx(PERIODS * 0.01)
+    assert summary["task"]["parts_placed"] >= CYCLES - 1 and summary["task"]["parts_missed"] == 0
+    assert (out / "series.f64").stat().st_size == PERIODS * 37 * 8
+    assert _cycles_done(out) == CYCLES
+    assert read_status(out)["state"] == "complete"
