@@ -153,12 +153,33 @@ class TaskRunner:
         self._state = ["parked"] * len(ph.parts)
         self._home = ph.gripper_position()
         arrival_x = ph.arrival_position()[0] - self._home[0]
-        lead = (self.spec.pick_x - arrival_x) / self.spec.conveyor_speed
-        if not 0 < lead < self.spec.pick_time:
+        spec = self.spec
+        travel = {a: ph.travel(a) for a in ("x", "y", "z")}
+        for name, axis, value in (
+            ("pick_x", "x", spec.pick_x),
+            ("pick_y", "y", spec.pick_y),
+            ("lift", "z", spec.lift),
+        ):
+            lo, hi = travel[axis]
+            if not lo < value < hi:
+                raise ValueError(
+                    f"task {name} {value} m lies outside the {axis} axis's travel, "
+                    f"{lo} to {hi} m (its end stops in the MJCF)"
+                )
+        if spec.pick_x <= arrival_x:
             raise ValueError(
-                f"parts arrive {arrival_x:.4f} m along X and need {lead:.3f} s to reach the "
-                f"pick at {self.spec.pick_x} m: that must be between 0 and pick_time "
-                f"{self.spec.pick_time} s"
+                f"task pick_x {spec.pick_x} m must lie downstream of where parts arrive on the "
+                f"belt, {arrival_x:.5f} m along X"
+            )
+        lead = (spec.pick_x - arrival_x) / spec.conveyor_speed
+        if not lead < spec.pick_time:
+            fastest = (spec.pick_x - arrival_x) / spec.pick_time
+            raise ValueError(
+                f"task conveyor_speed {spec.conveyor_speed} m/s is too slow: a part needs "
+                f"{lead:.3f} s to ride from its arrival ({arrival_x:.5f} m along X) to the "
+                f"pick at {spec.pick_x} m, longer than pick_time {spec.pick_time} s; the "
+                f"conveyor must run faster than {fastest:.5g} m/s (or the pick lie closer, or "
+                "later in the cycle)"
             )
         dt = self.spec.control_dt
         self._k_arrive = round((self.spec.pick_time - lead) / dt)

@@ -96,6 +96,39 @@ def plan_gantry(
         planned.append((axis, at, kind))
     planned = [(a, float(at), k) for a, at, k in planned]
     planned.sort(key=lambda s: s[1])
+    task = scenario.task
+    if cycles is None:
+        length_s = (
+            scenario.cycles * task.cycle_period
+            if scenario.cycles is not None
+            else scenario.duration_s
+        )
+    else:
+        length_s = cycles * task.cycle_period
+    for i, (axis, at, kind) in enumerate(planned):
+        if at >= length_s:
+            raise ValueError(
+                f"the switch of axis {axis} to {kind} at {at} s is not inside the run, which "
+                f"lasts {length_s} s"
+            )
+        for axis2, at2, kind2 in planned[i + 1 :]:
+            if axis2 == axis and abs(at2 - at) < task.control_dt:
+                raise ValueError(
+                    f"axis {axis} is switched to {kind} at {at} s and to {kind2} at {at2} s: "
+                    f"two switches of one axis in one control period ({task.control_dt} s) "
+                    "conflict"
+                )
+    if scenario.payload is not None and scenario.payload[0] >= length_s:
+        raise ValueError(
+            f"the payload change at {scenario.payload[0]} s is not inside the run, which lasts "
+            f"{length_s} s"
+        )
+    for axis, d in scenario.disturbances.items():
+        if d.start_s >= length_s:
+            raise ValueError(
+                f"the disturbance of axis {axis} starts at {d.start_s} s, after the run, which "
+                f"lasts {length_s} s"
+            )
     if cycles is None:
         cycles, duration = scenario.cycles, scenario.duration_s
     else:

@@ -1,0 +1,112 @@
+"""Bad input on the command line is refused with exit 2 and a message naming the value and
+the rule, before anything runs; nothing ends in a traceback."""
+
+import json
+import os
+
+import pytest
+
+from gantry_sim.cli import main
+
+RUN = ["run", "pick-and-place"]
+
+
+def _scenario(tmp_path, text):
+    path = tmp_path / "s.toml"
+    path.write_text(text)
+    return str(path)
+
+
+@pytest.mark.parametrize(
+    "argv,needle",
+    [
+        (
+            [*RUN, "--cycles", "2", "--switch", "x=pid@5"],
+            "is not inside the run, which lasts 4.0 s",
+        ),
+        (
+            [*RUN, "--cycles", "3", "--switch", "x=pid@3", "--switch", "x=minimal@3.001"],
+            "two switches of one axis in one control period",
+        ),
+        ([*RUN, "--switch", "x=pid@-1"], "SECONDS a finite number >= 0"),
+        ([*RUN, "--switch", "x=pid@nan"], "SECONDS a finite number >= 0"),
+        ([*RUN, "--switch", "x=pid"], "must be AXIS=KIND@SECONDS"),
+        ([*RUN, "--controller", "x"], "must be AXIS=KIND"),
+        ([*RUN, "--controller", "q=pid"], "AXIS one of x, y, z"),
+        ([*RUN, "--cycles", "600000"], "--cycles must be at most 500000"),
+        (["run", "case-study-2", "--cycles", "3"], "apply to gantry scenarios"),
+        (["run", "case-study-2", "--controller", "plant=pid"], "unknown kind 'pid'"),
+    ],
+)
+def test_bad_options_are_refused(capsys, tmp_path, argv, needle):
+    assert main([*argv, "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert needle in err and "Traceback" not in err
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        [*RUN, "--seed", "-1"],
+        [*RUN, "--seed", "1.5"],
+        [*RUN, "--cycles", "0"],
+        [*RUN, "--cycles", "two"],
+        [*RUN, "--rrd", ""],
+        [*RUN, "--out", ""],
+        ["identify", "--axis", "w", "--out", "x"],
+        ["reproduce", "case-study-3", "--out", "x"],
+        ["design"],
+    ],
+)
+def test_malformed_flags_exit_2_with_usage(capsys, argv):
+    with pytest.raises(SystemExit) as exit_:
+        main(argv)
+    assert exit_.value.code == 2
+    assert "usage: gantry-sim" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    "text,needle",
+    [
+        ("[task]\nconveyor_speed = 0.01\n", "the conveyor must run faster than 0.046 m/s"),
+        ("[task]\npick_y = 0.5\n", "pick_y 0.5 m lies outside the y axis's travel"),
+        ("[task]\npick_x = -0.05\n", "must lie downstream of where parts arrive"),
+        ("[task]\ncontrol_dt = 0.02\n", "designed for 0.01 s but the task runs at 0.02 s"),
+        ("[task]\ncontrol_dt = 0.0105\n", "must be a whole number (>= 4) of control periods"),
+        ("[task]\ncontrol_dt = 0.0025\ncycle_period = 2.0\n", "designed for 0.01 s"),
+        ("[scenario]\ncycles = 2\n[payload]\nmass_kg = 0.1\nat_s = 9.0\n", "not inside the run"),
+        (
+            '[scenario]\ncycles = 2\n[axes.x]\ndisturbance = { kind = "step", start_s = 5.0 }\n',
+            "starts at 5.0 s, after the run",
+        ),
+    ],
+)
+def test_infeasible_tasks_and_times_outside_the_run_are_refused(capsys, tmp_path, text, needle):
+    out = tmp_path / "out"
+    assert main(["run", _scenario(tmp_path, text), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert needle in err and "Traceback" not in err
+    if (out / "summary.json").exists():  # refused after taking the directory: it says so
+        assert not json.loads((out / "summary.json").read_text())["complete"]
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root writes anywhere")
+def test_unwritable_outputs_of_identify_and_reproduce(capsys, tmp_path):
+    locked = tmp_path / "locked"
+    locked.mkdir(mode=0o500)
+    assert main(["reproduce", "case-study-2", "--out", str(locked / "cs2")]) == 1
+    assert "cannot write into" in capsys.readouterr().err
+
+
+def test_an_output_path_under_a_file_is_refused(capsys, tmp_path):
+    # Root or not: a directory cannot be made below a regular file.
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    assert main(["reproduce", "case-study-2", "--out", str(blocker / "cs2")]) == 1
+    err = capsys.readouterr().err
+    assert "cannot write into" in err and "Traceback" not in err
+    assert main(["identify", "--axis", "z", "--out", str(blocker / "id")]) == 1
+    err = capsys.readouterr().err
+    assert "cannot write" in err and "Traceback" not in err
+    assert main([*RUN, "--out", str(blocker / "out")]) == 2
+    assert "Traceback" not in capsys.readouterr().err
