@@ -60,6 +60,8 @@ def _gantry(args: argparse.Namespace, scenario, t0: float) -> int:
         )
     except ValueError as exc:
         return fail("run", str(exc))
+    for note in plan.notes:
+        print(f"gantry-sim run: note: {note}", file=sys.stderr)
     command = " ".join(["gantry-sim", *sys.argv[1:]]) if sys.argv else "gantry-sim run"
     rundir = RunDirectory(args.out, command=command)
     try:
@@ -88,7 +90,7 @@ def _stream(args: argparse.Namespace, plan, rundir, t0: float) -> int:
     from controllers import ControllersError
 
     from ..output.recording import RecordingError, RecordingWriter
-    from ..runs.gantry import build_env, empty_result, gantry_summary, stream_plan
+    from ..runs.gantry import build_env, empty_result, gantry_summary, stream_plan, with_figures
 
     recording = None
     recorded: dict | None = None
@@ -129,7 +131,12 @@ def _stream(args: argparse.Namespace, plan, rundir, t0: float) -> int:
     show = sys.stderr.isatty()
     try:
         result = stream_plan(
-            plan, rundir.path, recording=recording, progress=_progress if show else None, env=env
+            plan,
+            rundir.path,
+            recording=recording,
+            progress=_progress if show else None,
+            env=env,
+            read_back=False,
         )
     except OSError as exc:  # the series could not be written (a full disk)
         if recording is not None:
@@ -157,6 +164,10 @@ def _stream(args: argparse.Namespace, plan, rundir, t0: float) -> int:
             print(f"gantry-sim run: {exc}", file=sys.stderr)
             recorded = {"path": str(recording.partial), "verified": False, "error": str(exc)}
             code = code or EXIT_FAULT
+    try:
+        result = with_figures(result, rundir.path)
+    except OSError as exc:
+        result = replace(result, stopped=result.stopped or f"cannot read the series back: {exc}")
     summary = gantry_summary(plan, result, wall_s=time.perf_counter() - t0)
     summary["recording"] = recorded
     out = _finish(rundir, summary)

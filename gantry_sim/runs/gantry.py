@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -14,7 +14,15 @@ import numpy as np
 from controllers import ControllersError
 
 from ..config.scenario import MAX_RUN_SAMPLES, Scenario
-from ..design.kinds import KINDS, build_controller
+from ..design.kinds import (
+    KINDS,
+    build_controller,
+    build_plugin,
+    check_kind,
+    is_builtin,
+    resolve_factory,
+    switches_in_cold,
+)
 from ..output.recording import RecordingWriter, gantry_entries
 from ..output.stream import SeriesWriter, StreamedAxis, read_figures
 from ..output.summary import axis_figures, axis_stats, run_facts
@@ -35,6 +43,7 @@ __all__ = [
     "plan_gantry",
     "run_plan",
     "stream_plan",
+    "with_figures",
 ]
 
 _HARMONIC_KINDS = ("nmss", "nmss-paper", "minimal")
@@ -54,6 +63,7 @@ class GantryPlan:
     seed: int
     kinds: dict[str, str]  # axis -> the kind that drives it from the start
     switches: tuple[tuple[str, float, str], ...]  # (axis, time s, kind), in time order
+    notes: tuple[str, ...] = ()  # what the overrides made moot (said at the run's start)
 
     @property
     def steps(self) -> int:
@@ -88,15 +98,19 @@ def plan_gantry(
         raise ValueError(f"seed must be a whole number >= 0; got {seed!r}")
     kinds = dict(scenario.controllers)
     for item in controllers:
-        axis, kind = parse_controller(item, AXES, tuple(KINDS))
+        axis, kind = parse_controller(item, AXES, tuple(KINDS), check_kind)
         kinds[axis] = kind
     planned = list(scenario.switches)
     for item in switches:
-        axis, kind, at = parse_switch(item, AXES, tuple(KINDS))
+        axis, kind, at = parse_switch(item, AXES, tuple(KINDS), check_kind)
         planned.append((axis, at, kind))
+    for kind in {*kinds.values(), *(k for _, _, k in planned)}:
+        if not is_builtin(kind):
+            resolve_factory(kind)  # a module that cannot be imported is bad input (PluginError)
     planned = [(a, float(at), k) for a, at, k in planned]
     planned.sort(key=lambda s: s[1])
     task = scenario.task
+    overridden = cycles is not None
     if cycles is None:
         length_s = (
             scenario.cycles * task.cycle_period
@@ -105,11 +119,24 @@ def plan_gantry(
         )
     else:
         length_s = cycles * task.cycle_period
+    notes: list[str] = []
+
+    def outside(what: str, at: float, given: bool) -> None:
+        """A time after the run: refused when given so (on the command line, or in a file
+        whose own length it exceeds); noted when --cycles shortened the file's run."""
+        message = f"{what} at {at} s is not inside the run, which lasts {length_s} s"
+        if given or not overridden:
+            raise ValueError(message)
+        notes.append(f"{message}: it does not happen")
+
+    from_file = len(scenario.switches)
     for i, (axis, at, kind) in enumerate(planned):
         if at >= length_s:
-            raise ValueError(
-                f"the switch of axis {axis} to {kind} at {at} s is not inside the run, which "
-                f"lasts {length_s} s"
+            outside(
+                f"the switch of axis {axis} to {kind}",
+                at,
+                given=(axis, at, kind)
+                not in [(a, float(t), k) for a, t, k in scenario.switches[:from_file]],
             )
         for axis2, at2, kind2 in planned[i + 1 :]:
             if axis2 == axis and abs(at2 - at) < task.control_dt:
@@ -118,17 +145,12 @@ def plan_gantry(
                     f"two switches of one axis in one control period ({task.control_dt} s) "
                     "conflict"
                 )
+    planned = [s for s in planned if s[1] < length_s]
     if scenario.payload is not None and scenario.payload[0] >= length_s:
-        raise ValueError(
-            f"the payload change at {scenario.payload[0]} s is not inside the run, which lasts "
-            f"{length_s} s"
-        )
+        outside("the payload change", scenario.payload[0], given=False)
     for axis, d in scenario.disturbances.items():
         if d.start_s >= length_s:
-            raise ValueError(
-                f"the disturbance of axis {axis} starts at {d.start_s} s, after the run, which "
-                f"lasts {length_s} s"
-            )
+            outside(f"the disturbance of axis {axis}", d.start_s, given=False)
     if cycles is None:
         cycles, duration = scenario.cycles, scenario.duration_s
     else:
@@ -140,14 +162,18 @@ def plan_gantry(
         seed=scenario.seed if seed is None else seed,
         kinds=kinds,
         switches=tuple(planned),
+        notes=tuple(notes),
     )
 
 
 def _controller(plan: GantryPlan, axis: str, kind: str):
     """A controller of ``kind`` for ``axis`` with the scenario's settings for that axis: its
-    ``params`` when the kind is the scenario's own for the axis, its harmonics and model."""
+    ``params`` when the kind is the scenario's own for the axis, its harmonics and model. A
+    plug-in kind's factory gets the ``params`` and the design model."""
     sc = plan.scenario
     options = dict(sc.params.get(axis, {})) if kind == sc.controllers[axis] else {}
+    if not is_builtin(kind):
+        return build_plugin(kind, axis, model=sc.models.get(axis, "identified"), params=options)
     if axis in sc.harmonics and kind in _HARMONIC_KINDS:
         options["harmonics"] = sc.harmonics[axis]
     return build_controller(kind, axis, model=sc.models.get(axis, "identified"), **options)
@@ -222,12 +248,14 @@ def stream_plan(
     recording: RecordingWriter | None = None,
     progress: Callable[[int, int], None] | None = None,
     env: GantryEnv | None = None,
+    read_back: bool = True,
 ) -> GantryResult:
     """Run the plan streaming to ``directory`` one cycle at a time (:mod:`gantry_sim.output.
     stream`) and to ``recording`` :data:`RECORDING_CYCLES` cycles at a time, holding no more
     than that in memory; the result's figures are read back from the directory. ``env`` is
     the plan's environment if already built (:func:`build_env`); its set-up time then counts
-    as zero here."""
+    as zero here. ``read_back=False`` leaves the figures to :func:`with_figures` (after the
+    recording is closed, so that the two do not hold memory at once)."""
     t0 = time.perf_counter()
     env = env or build_env(plan)
     t1 = time.perf_counter()
@@ -288,11 +316,25 @@ def stream_plan(
         if recording is not None and held and stopped is not None:
             _record(recording, held, ph)
     t2 = time.perf_counter()
-    samples, axes = read_figures(directory)
-    times = np.arange(samples) * dt
-    return GantryResult(
-        times, axes, env.counts, env.switches, task, stopped, t1 - t0, t2 - t1, env.end_stop_hits()
+    result = GantryResult(
+        np.arange(k) * dt,
+        {},
+        env.counts,
+        env.switches,
+        task,
+        stopped,
+        t1 - t0,
+        t2 - t1,
+        env.end_stop_hits(),
     )
+    return with_figures(result, directory) if read_back else result
+
+
+def with_figures(result: GantryResult, directory: Path) -> GantryResult:
+    """``result`` with its per-axis figures read back from the run's ``directory``
+    (:func:`gantry_sim.output.stream.read_figures`): what the summary needs."""
+    samples, axes = read_figures(directory)
+    return replace(result, time=np.arange(samples) * result.task.control_dt, axes=axes)
 
 
 def _record(recording: RecordingWriter, held: list, physics) -> None:
@@ -343,9 +385,17 @@ def gantry_summary(plan: GantryPlan, result: GantryResult, *, wall_s: float) -> 
             "parts_missed": c.missed,
         },
         "controllers": dict(plan.kinds),
+        "notes": list(plan.notes),
         "end_stops": dict(result.end_stops),  # times each axis reached an end stop
         "switches": [
-            {"axis": r.axis, "time_s": r.time, "change": r.name, "command_jump": r.command_jump}
+            {
+                "axis": r.axis,
+                "time_s": r.time,
+                "change": r.name,
+                "command_jump": r.command_jump,
+                # false: a plug-in without track() switched in cold
+                "bumpless": not switches_in_cold(r.name.rpartition(" -> ")[2]),
+            }
             for r in result.switches
         ],
         **run_facts(

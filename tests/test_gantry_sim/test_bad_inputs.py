@@ -77,7 +77,7 @@ def test_malformed_flags_exit_2_with_usage(capsys, argv):
         ("[scenario]\ncycles = 2\n[payload]\nmass_kg = 0.1\nat_s = 9.0\n", "not inside the run"),
         (
             '[scenario]\ncycles = 2\n[axes.x]\ndisturbance = { kind = "step", start_s = 5.0 }\n',
-            "starts at 5.0 s, after the run",
+            "disturbance of axis x at 5.0 s is not inside the run",
         ),
     ],
 )
@@ -110,3 +110,13 @@ def test_an_output_path_under_a_file_is_refused(capsys, tmp_path):
     assert "cannot write" in err and "Traceback" not in err
     assert main([*RUN, "--out", str(blocker / "out")]) == 2
     assert "Traceback" not in capsys.readouterr().err
+
+
+def test_times_a_shorter_run_leaves_out_are_said_not_dropped_silently(capsys, tmp_path):
+    # disturbance-rejection: disturbances from 10 s and 20 s, a payload at 30 s; one cycle.
+    out = tmp_path / "out"
+    assert main(["run", "disturbance-rejection", "--cycles", "1", "--out", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert "note: the payload change at 30.0 s is not inside the run, which lasts 2.0 s" in err
+    notes = json.loads((out / "summary.json").read_text())["notes"]
+    assert len(notes) == 3 and all("does not happen" in n for n in notes)

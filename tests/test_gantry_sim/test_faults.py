@@ -13,6 +13,7 @@ import rerun.chunk as rc
 
 from gantry_sim.cli import main
 from gantry_sim.output.rundir import read_status
+from gantry_sim.runs.gantry import RECORDING_CYCLES
 
 RUN = (sys.executable, "-m", "gantry_sim", "run", "pick-and-place")
 N = 200  # samples per cycle
@@ -74,7 +75,9 @@ def test_a_run_killed_at_any_moment_leaves_the_truth(tmp_path):
         assert rows >= N * len(cycles)
         if (tmp_path / "run.rrd.partial").exists():
             recorded = _recorded_rows(tmp_path / "run.rrd.partial")
-            assert recorded % N == 0 and recorded >= N * (len(cycles) - 1), moment
+            # The recording takes RECORDING_CYCLES cycles at a time: it may lack the last ones.
+            assert recorded % N == 0, moment
+            assert recorded >= N * (len(cycles) - RECORDING_CYCLES), moment
         assert not rrd.exists()  # never an unfinished recording at the final path
 
 

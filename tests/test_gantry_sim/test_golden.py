@@ -102,6 +102,13 @@ def test_gantry_runs_match_the_golden_series():
 )
 def test_run_summaries_match_the_golden_summaries(tmp_path, args):
     summary = _summary(tmp_path, *args)
-    for key in ("units", "recording", "end_stops"):  # added after the golden files were written
+    for key in (
+        "units",
+        "recording",
+        "end_stops",
+        "notes",
+    ):  # added after the golden files were written
         summary.pop(key, None)
+    for switch in summary.get("switches", []):
+        switch.pop("bumpless", None)  # added after the golden files were written
     _compare("summary-" + "-".join(a.strip("-").replace("=", "_") for a in args), summary)
