@@ -43,7 +43,9 @@ __all__ = [
 
 PAPER_MODELS = builtin_names(PAPER_DIR)  # the paper's printed models: case-study-1, -2
 MAX_COEFFICIENTS = 100  # per polynomial of eq. (1)
-MAX_INPUT_DELAY = 1000  # samples
+# Samples of input delay: each adds a state to the NMSS design, whose cost grows as the cube of
+# the states (on this 2-core machine about 0.7 s at 100 samples, 6 s at 300, 30 s at 600).
+MAX_INPUT_DELAY = 100
 
 COEFFICIENTS = Items(Number(), min_items=1, max_items=MAX_COEFFICIENTS)
 _A = Field(COEFFICIENTS)  # a1..an

@@ -482,7 +482,7 @@ BAD_SCENARIOS = [
     ),
     (
         TF.replace("dt = 1.0", f"dt = 1.0\ninput_delay = {10**30}"),
-        "plant.input_delay must be >= 0 and at most 1000",
+        "plant.input_delay must be >= 0 and at most 100",
     ),
     (
         G + "[task]\ncycle_period = 1e300\ncontrol_dt = 1e-300\n",
