@@ -9,7 +9,14 @@ Depends on numpy and scipy; python-control is imported only where it is the meth
 pole placement) or the interface (``DiscretePlant.transfer_function``).
 """
 
-from .analysis import LoopAnalysis, analyse_loop, closed_loop_matrix
+from .analysis import (
+    LoopAnalysis,
+    LoopMargins,
+    analyse_loop,
+    closed_loop_matrix,
+    loop_to_control,
+    stability_margins,
+)
 from .base import Controller, Internals, Limits, LinearController, Snapshot
 from .design import (
     VARIANTS,
@@ -26,6 +33,7 @@ from .errors import (
     ControllersError,
     DesignError,
     ModelError,
+    NonFiniteCommandError,
     NonFiniteMeasurementError,
     SimulationError,
     UnstableLoopError,
@@ -52,12 +60,14 @@ __all__ = [
     "Limits",
     "LinearController",
     "LoopAnalysis",
+    "LoopMargins",
     "LoopResult",
     "MinimalDesign",
     "MinimalObserverRepetitiveController",
     "ModelError",
     "NMSSDesign",
     "NMSSRepetitiveController",
+    "NonFiniteCommandError",
     "NonFiniteMeasurementError",
     "PIDController",
     "PlantSimulator",
@@ -70,9 +80,11 @@ __all__ = [
     "closed_loop_matrix",
     "design_minimal",
     "design_nmss",
+    "loop_to_control",
     "lqr_gain",
     "minimal_controller",
     "nmss_controller",
     "observer_gain",
     "simulate_loop",
+    "stability_margins",
 ]

@@ -11,11 +11,12 @@ import math
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from numbers import Real
 from typing import NamedTuple
 
 import numpy as np
 
-from .errors import ConfigurationError, NonFiniteMeasurementError
+from .errors import ConfigurationError, NonFiniteCommandError, NonFiniteMeasurementError
 from .kernel import KernelSpec, compile_step
 
 __all__ = [
@@ -69,7 +70,8 @@ class Internals(NamedTuple):
     saturated : bool
         u_act(k) != u(k).
     fault : bool
-        The measurement was non-finite and the last command was held.
+        The sample's measurement was non-finite, or gave a non-finite command or state: the
+        model's prediction of the error stood in for it, and ``step`` held the last command.
     predicted_error : float
         The controller model's one-step prediction of e(k+1) (its innovation is
         e(k+1) - predicted_error).
@@ -131,7 +133,11 @@ class Controller(ABC):
 
     @abstractmethod
     def restore(self, snapshot: Snapshot) -> None:
-        """Return to a state taken by :meth:`snapshot` of this controller."""
+        """Return to a state taken by :meth:`snapshot` of this controller.
+
+        A snapshot of another controller, of the wrong shape or types, or with non-finite
+        values raises :class:`ConfigurationError` and leaves the controller as it was.
+        """
 
 
 class LinearController(Controller):
@@ -142,6 +148,14 @@ class LinearController(Controller):
     ``kernel_source`` for inspection; :attr:`kernel` is the compiled step itself, and
     :attr:`state` with :meth:`resume` let a caller run it outside the controller (as the
     fused closed loop of :func:`controllers.simulation.simulate_loop` does).
+
+    Non-finite values never enter the state. A non-finite measurement or reference, and a
+    finite one whose step would overflow to a non-finite command u(k) or next state, are
+    handled by ``on_nonfinite``: ``"raise"`` raises :class:`NonFiniteMeasurementError` or
+    :class:`NonFiniteCommandError` with the state unchanged; ``"hold"`` holds the last
+    applied command, advances the state with the model's prediction of the error in place
+    of the measurement (the state stays as it was if even that would be non-finite) and
+    flags ``internals.fault``.
     """
 
     def _install(self, spec: KernelSpec, *, dt: float, limits: Limits, on_nonfinite: str):
@@ -169,7 +183,9 @@ class LinearController(Controller):
         Advances the state list ``s`` (``state_size`` floats, in the order of
         ``kernel_spec.state``) by one sample in place, from the error ``e`` with the command
         clipped to [lo, hi], and returns that sample's signals with ``fault`` as given. It
-        works on ``s`` only: the controller's own state is untouched.
+        works on ``s`` only: the controller's own state is untouched. If the command or the
+        next state would be non-finite it raises :class:`NonFiniteCommandError` and leaves
+        ``s`` as it was.
         """
         return self._kernel
 
@@ -186,13 +202,27 @@ class LinearController(Controller):
     def resume(self, state: Sequence[float], internals: Internals) -> None:
         """Continue from ``state`` (ordered as :attr:`state`), ``internals`` being the
         signals of the last step: hands back the result of running :attr:`kernel` outside
-        the controller."""
-        if len(state) != self._size:
-            raise ConfigurationError(f"state must hold {self._size} values; got {len(state)}")
+        the controller.
+
+        Raises
+        ------
+        ConfigurationError
+            When ``state`` does not hold ``state_size`` finite numbers or ``internals`` is not
+            an :class:`Internals` of finite numbers and bool flags; the controller is then as
+            it was.
+        """
+        try:
+            n = len(state)
+        except TypeError:
+            raise ConfigurationError(
+                f"state must be a sequence of numbers; got {state!r}"
+            ) from None
+        if n != self._size:
+            raise ConfigurationError(f"state must hold {self._size} values; got {n}")
+        s = _finite_numbers("state", state)
         if not isinstance(internals, Internals):
             raise ConfigurationError(f"internals must be an Internals; got {internals!r}")
-        self._s = [float(x) for x in state]
-        self._internals = internals
+        self._s, self._internals = s, _checked_internals(tuple(internals))
 
     def reset(self) -> None:
         self._s = [0.0] * self._size
@@ -201,26 +231,58 @@ class LinearController(Controller):
 
     def step(self, measurement: float, reference: float) -> float:
         e = measurement - reference
-        if math.isfinite(e):
-            self._internals = out = self._kernel(self._s, e, self._lo, self._hi, False)
-            return out[2]
-        if self.on_nonfinite == "raise":
+        if e - e == 0.0:  # finite (inf - inf and NaN - NaN are NaN); cheaper than isfinite
+            try:
+                self._internals = out = self._kernel(self._s, e, self._lo, self._hi, False)
+                return out[2]
+            except NonFiniteCommandError as exc:
+                if self.on_nonfinite == "raise":
+                    raise NonFiniteCommandError(
+                        f"the step with measurement = {float(measurement)}, reference = "
+                        f"{float(reference)} overflows: {exc} (configure on_nonfinite='hold' "
+                        "to hold the last command instead)"
+                    ) from None
+        elif self.on_nonfinite == "raise":
             raise NonFiniteMeasurementError(
                 f"non-finite input to the controller: measurement = {float(measurement)}, "
                 f"reference = {float(reference)}; the controller state is unchanged "
                 "(configure on_nonfinite='hold' to hold the last command instead)"
             )
-        last = self._internals
-        held = last.applied
-        self._internals = out = self._kernel(self._s, last.predicted_error, held, held, True)
-        return out[2]
+        held = self._internals.applied
+        return self._predicted(held, held)[2]
 
     def track(self, measurement: float, reference: float, applied: float) -> None:
+        """Advance one sample with ``applied`` driving the actuator (see
+        :meth:`Controller.track`). A non-finite measurement, or one that would make the state
+        non-finite, is replaced by the model's prediction (``internals.fault`` flagged);
+        a non-finite ``applied`` raises :class:`NonFiniteCommandError`, state unchanged."""
+        if not math.isfinite(applied):
+            raise NonFiniteCommandError(
+                f"track: the applied command must be finite; got {applied}; the controller "
+                "state is unchanged"
+            )
         e = measurement - reference
-        if not math.isfinite(e):
-            e = self._internals.predicted_error
-        # Pinning the limits to the applied command drives the memory with what was applied.
-        self._internals = self._kernel(self._s, e, applied, applied, False)
+        if math.isfinite(e):
+            try:
+                # Pinning the limits to the applied command drives the memory with it.
+                self._internals = self._kernel(self._s, e, applied, applied, False)
+                return
+            except NonFiniteCommandError:
+                pass
+        self._predicted(applied, applied)
+
+    def _predicted(self, lo: float, hi: float) -> Internals:
+        """One sample with the model's prediction of the error in place of the measurement,
+        the command pinned to [lo, hi], flagged as a fault. If even that step would be
+        non-finite, the state stays as it was and the command is ``lo``."""
+        last = self._internals
+        pred = last.predicted_error
+        try:
+            self._internals = out = self._kernel(self._s, pred, lo, hi, True)
+        except NonFiniteCommandError:
+            mu = last.disturbance_estimate
+            self._internals = out = Internals(pred, lo, lo, lo, mu, False, True, pred)
+        return out
 
     @property
     def internals(self) -> Internals:
@@ -230,18 +292,49 @@ class LinearController(Controller):
         return Snapshot(self._owner(), (*self._s, *self._internals))
 
     def restore(self, snapshot: Snapshot) -> None:
+        self._s, self._internals = self._unpacked(snapshot)
+
+    def _unpacked(self, snapshot: Snapshot) -> tuple[list[float], Internals]:
+        """The state list and internals a snapshot of this controller holds, validated."""
         if not isinstance(snapshot, Snapshot) or snapshot.owner != self._owner():
             got = snapshot.owner if isinstance(snapshot, Snapshot) else type(snapshot).__name__
             raise ConfigurationError(
                 f"snapshot of {got!r} cannot be restored into {self._owner()!r}"
             )
-        n = self._size
-        self._s = list(snapshot.values[:n])
-        e, u, ua, ut, mu, sat, fault, pred = snapshot.values[n:]
-        self._internals = Internals(e, u, ua, ut, mu, bool(sat), bool(fault), pred)
+        values, n = snapshot.values, self._size
+        if not isinstance(values, tuple) or len(values) != n + len(Internals._fields):
+            raise ConfigurationError(
+                f"snapshot values must be a tuple of {n} states and {len(Internals._fields)} "
+                f"internals; got {values!r}"
+            )
+        return _finite_numbers("snapshot state", values[:n]), _checked_internals(values[n:])
 
     def _owner(self) -> str:
         return f"{type(self).__name__}[{self._size}]#{id(self):x}"
+
+    # For a controller built around this one (the plug-in RC): a step computed aside, then
+    # committed, so that the outer controller can refuse it and leave this one untouched.
+
+    def _step_aside(self, e: float, lo: float, hi: float) -> tuple[list[float], Internals]:
+        """The kernel run on a copy of the state: (next state, signals); nothing changes."""
+        s = self._s.copy()
+        return s, self._kernel(s, e, lo, hi, False)
+
+    def _load(self, state: list[float], internals: Internals) -> None:
+        """Take a state and internals already checked, or made by this controller's kernel."""
+        self._s, self._internals = state, internals
+
+    def to_control(self):
+        """The unsaturated controller as a discrete python-control ``StateSpace``.
+
+        Input ``e`` = e(k) = y(k) - r(k), output ``u`` = u(k), sample time ``dt``, matrices
+        of :meth:`state_space`: u = C(z) e. Sign convention: the controller acts on y - r,
+        so closed around a plant y = G(z) u it is positive feedback,
+        ``control.feedback(G, C, sign=1)``; in the usual negative-feedback form the loop
+        transfer function is L = -C(z) G(z), the closed loop from r to y is
+        ``control.feedback(L, 1)`` (see :func:`controllers.analysis.loop_to_control`).
+        """
+        return _state_space_system(self.state_space(), self.dt)
 
     def state_space(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """The unsaturated controller as x_c(k+1) = A x_c + B e, u(k) = C x_c + D e.
@@ -283,3 +376,42 @@ class LinearController(Controller):
             else:
                 B_u[:, 0] = s
         return A_s, B_e, B_u, C, D
+
+
+def _finite_number(name: str, x) -> float:
+    """``x`` as a float if it is a finite real number (a bool is refused), else
+    :class:`ConfigurationError` naming it."""
+    if isinstance(x, bool) or not isinstance(x, Real):
+        raise ConfigurationError(f"{name} must be a real number; got {x!r}")
+    x = float(x)
+    if not math.isfinite(x):
+        raise ConfigurationError(f"{name} must be finite; got {x}")
+    return x
+
+
+def _finite_numbers(name: str, values) -> list[float]:
+    """``values`` as a list of floats, each checked by :func:`_finite_number`."""
+    return [_finite_number(f"{name}[{i}]", x) for i, x in enumerate(values)]
+
+
+def _checked_internals(values: tuple) -> Internals:
+    """An :class:`Internals` from its 8 values: finite numbers and the two bool flags."""
+    fields = Internals._fields
+    if len(values) != len(fields):
+        raise ConfigurationError(f"internals must hold {len(fields)} values; got {len(values)}")
+    out = []
+    for name, x in zip(fields, values, strict=True):
+        if name in ("saturated", "fault"):
+            if not isinstance(x, bool | np.bool_):
+                raise ConfigurationError(f"internals.{name} must be a bool; got {x!r}")
+            out.append(bool(x))
+        else:
+            out.append(_finite_number(f"internals.{name}", x))
+    return Internals(*out)
+
+
+def _state_space_system(matrices, dt: float):
+    """A python-control ``StateSpace`` from e to u with these (A, B, C, D), sample time dt."""
+    import control
+
+    return control.ss(*matrices, dt, inputs="e", outputs="u")

@@ -11,6 +11,7 @@ __all__ = [
     "ControllersError",
     "DesignError",
     "ModelError",
+    "NonFiniteCommandError",
     "NonFiniteMeasurementError",
     "SimulationError",
     "UnstableLoopError",
@@ -49,6 +50,16 @@ class UnstableLoopError(DesignError):
 
 class NonFiniteMeasurementError(ControllersError, FloatingPointError):
     """A controller was given a non-finite measurement or reference and is set to raise."""
+
+
+class NonFiniteCommandError(ControllersError, FloatingPointError):
+    """A controller's step would give a non-finite command or state from finite inputs (a
+    measurement so large that the arithmetic overflows), and the step was refused: the state
+    is as it was before it. Raised by a compiled kernel, and by a controller set to raise.
+
+    A sibling of :class:`NonFiniteMeasurementError` with the same bases: ``except
+    FloatingPointError`` (or ``ControllersError``) catches both.
+    """
 
 
 class SimulationError(ControllersError, RuntimeError):

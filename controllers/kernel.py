@@ -36,9 +36,12 @@ from __future__ import annotations
 
 import itertools
 import linecache
+import math
 import weakref
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
+
+from .errors import NonFiniteCommandError
 
 __all__ = [
     "Clip",
@@ -283,20 +286,56 @@ def _compile(source: str, name: str, label: str, namespace: dict) -> Callable:
     return function
 
 
+def _refuse_nonfinite(u: float, state: tuple[float, ...]) -> None:
+    """Raise :class:`NonFiniteCommandError` unless ``u`` and every entry of ``state`` are
+    finite. Called by a kernel when the sum of its command and next state is not finite: the
+    entries are finite if only the sum overflowed."""
+    if math.isfinite(u) and all(map(math.isfinite, state)):
+        return
+    bad = [i for i, x in enumerate(state) if not math.isfinite(x)]
+    raise NonFiniteCommandError(
+        f"non-finite command u = {u} or next state (non-finite entries {bad}); the state is "
+        "unchanged"
+    )
+
+
 def compile_step(spec: KernelSpec, internals_type: type, label: str) -> tuple[str, Callable]:
     """``kernel(s, e, lo, hi, fault) -> internals_type``: one controller sample.
 
-    Updates the state list ``s`` in place. Returns the source and the function, compiled
-    under the file name ``<label N>``.
+    Updates the state list ``s`` in place, only if the command ``u`` and the whole next
+    state are finite: otherwise it raises :class:`controllers.errors.NonFiniteCommandError`
+    and leaves ``s`` as it was. The check is one sum, of ``u`` and of the next state's new
+    entries (a state variable shifted along was finite already), whose entries are examined
+    one by one only when the sum is not finite. Returns the source and the function,
+    compiled under the file name ``<label N>``.
     """
     lines = ["def kernel(s, e, lo, hi, fault):"]
     if spec.state:
         lines.append(f"    {', '.join(spec.state)}, = s")
     lines += [f"    {row.source()}" for row in spec.rows]
-    lines.append(f"    s[:] = {_tuple(spec.next_state)}")
-    lines.append(f"    return _new(Internals, {_SIGNALS.format(pred=_render(spec.prediction))})")
+    shifted = set(spec.state) - set(spec.assigned)
+    entries, new = [], []
+    for i, x in enumerate(spec.next_state):
+        if not isinstance(x, str):
+            lines.append(f"    _n{i} = {_render(x)}")
+            x = f"_n{i}"
+        entries.append(x)
+        if x not in shifted:
+            new.append(x)
+    following = _tuple(entries)
+    lines += [
+        f"    _z = {' + '.join(['u', *new])}",
+        "    if _z - _z != 0.0:",
+        f"        _refuse_nonfinite(u, {following})",
+        f"    s[:] = {following}",
+        f"    return _new(Internals, {_SIGNALS.format(pred=_render(spec.prediction))})",
+    ]
     source = "\n".join(lines) + "\n"
-    namespace = {"_new": tuple.__new__, "Internals": internals_type}
+    namespace = {
+        "_new": tuple.__new__,
+        "_refuse_nonfinite": _refuse_nonfinite,
+        "Internals": internals_type,
+    }
     return source, _compile(source, "kernel", label, namespace)
 
 

@@ -34,6 +34,17 @@ def _coefficients(name: str, values: Sequence[float]) -> tuple[float, ...]:
     return out
 
 
+def _head(p: np.ndarray, tol: float) -> int:
+    """Number of leading entries of ``p`` that are zero to ``tol`` times its largest."""
+    big = np.abs(p) > tol * np.max(np.abs(p), initial=0.0)
+    return int(np.argmax(big)) if big.any() else p.size
+
+
+def _tail(p: np.ndarray, tol: float) -> int:
+    """Length of ``p`` without its trailing entries that are zero to ``tol`` times its largest."""
+    return p.size - _head(p[::-1], tol)
+
+
 @dataclass(frozen=True)
 class DiscretePlant:
     """A discrete SISO plant given by the coefficients of eq. (1).
@@ -88,6 +99,92 @@ class DiscretePlant:
     def delayed_b(self) -> tuple[float, ...]:
         """b with the extra input delay written as leading zeros: (0,)*d + b."""
         return (0.0,) * self.input_delay + self.b
+
+    @classmethod
+    def from_control(cls, sys, dt: float | None = None, *, tol: float = 1e-10) -> DiscretePlant:
+        """The plant of a SISO python-control ``TransferFunction`` or ``StateSpace``.
+
+        G(z) = N(z) / D(z) in positive powers of z, deg D = n, deg N = n - r, becomes eq. (1)
+        with a_i = D_i / D_0, b = N / D_0 and ``input_delay`` d = r - 1: the relative degree
+        beyond one sample. Trailing zero coefficients of a and b (factors of z shared by N
+        and D) are dropped; they do not change the system. No pole-zero cancellation is
+        attempted (use ``control.minreal`` first).
+
+        Parameters
+        ----------
+        sys : control.TransferFunction or control.StateSpace
+            Discrete (``sys.dt`` > 0, or True when ``dt`` is given), or continuous
+            (``sys.dt == 0``), then discretized by zero-order hold,
+            ``control.c2d(sys, dt, "zoh")``.
+        dt : float, optional
+            Sample time, s: required for a continuous ``sys``; for a discrete one it must
+            agree with ``sys.dt`` (to 1e-9 relative).
+        tol : float
+            Coefficients below ``tol`` times the largest of their polynomial are zero: those
+            at the head of N (the delay) and at the tails of a and b. A state-space
+            conversion leaves rounding residue of about 1e-15 there.
+
+        Raises
+        ------
+        ModelError
+            For an object that is not a python-control transfer function or state space, a
+            MIMO system, a continuous one without ``dt``, a discrete one whose ``dt``
+            disagrees with the given one or is unspecified, an improper or biproper one
+            (eq. (1) needs at least one sample from u to y), or a zero numerator.
+        """
+        import control
+
+        if not isinstance(sys, control.TransferFunction | control.StateSpace):
+            raise ModelError(
+                "from_control takes a python-control TransferFunction or StateSpace; got "
+                f"{type(sys).__name__}"
+            )
+        if (sys.ninputs, sys.noutputs) != (1, 1):
+            raise ModelError(
+                f"the plant must be SISO (one input, one output); got {sys.ninputs} inputs and "
+                f"{sys.noutputs} outputs"
+            )
+        given = None if dt is None else float(dt)
+        if sys.isctime(strict=True):
+            if given is None:
+                raise ModelError(
+                    "a continuous-time system needs dt (s) to be discretized by zero-order hold"
+                )
+            sys = control.c2d(sys, given, "zoh")
+        elif not sys.isdtime(strict=True):
+            raise ModelError(f"the system's timebase is unspecified (dt = {sys.dt!r})")
+        elif sys.dt is True:
+            if given is None:
+                raise ModelError(
+                    "the discrete system's sample time is unspecified (dt = True); pass dt"
+                )
+        elif given is not None and not math.isclose(sys.dt, given, rel_tol=1e-9):
+            raise ModelError(
+                f"the system's sample time dt = {sys.dt} s disagrees with dt = {given} s"
+            )
+        sample = given if sys.dt is True else float(sys.dt)
+        tf = control.tf(sys) if isinstance(sys, control.StateSpace) else sys
+        num = np.asarray(tf.num[0][0], dtype=float)
+        den = np.asarray(tf.den[0][0], dtype=float)
+        num = num[_head(num, tol) :]
+        if num.size == 0:
+            raise ModelError("the numerator is zero: the plant has no input")
+        r = den.size - num.size  # relative degree
+        if r < 1:
+            raise ModelError(
+                f"eq. (1) needs a strictly proper plant (y(k+1) from u(k) at the latest); got "
+                f"relative degree {r} ({'improper' if r < 0 else 'direct feedthrough'}: "
+                f"numerator of degree {num.size - 1}, denominator of degree {den.size - 1})"
+            )
+        a = den[1:] / den[0]
+        a = a[: max(1, _tail(a, tol))] if a.size else np.zeros(1)
+        b = num / den[0]
+        return cls(a=a, b=b[: _tail(b, tol)], dt=sample, input_delay=r - 1)
+
+    def to_control(self):
+        """The plant as a discrete python-control ``TransferFunction``, sample time ``dt``
+        (:meth:`transfer_function`); :meth:`from_control` of it gives this plant back."""
+        return self.transfer_function()
 
     def transfer_function(self):
         """The plant as a python-control ``TransferFunction`` in z, sample time ``dt``.

@@ -149,6 +149,13 @@ def simulate_loop(
     The controller continues from its current state. Noise comes from
     ``numpy.random.default_rng(seed)``: the same seed gives the same bits.
 
+    A :class:`controllers.base.LinearController` runs fused with the plant in one compiled
+    kernel. A run in which that kernel meets a non-finite value (a plant output, a command,
+    the controller's final state) is discarded and replayed by stepping the controller, so
+    that its ``on_nonfinite`` policy decides, exactly as for any other controller: a
+    non-finite command is never applied (``"raise"`` stops the run before that sample,
+    ``"hold"`` applies the last command instead).
+
     Raises
     ------
     SimulationError
@@ -179,7 +186,13 @@ def simulate_loop(
 
 
 def _run_fused(controller: LinearController, plant: DiscretePlant, limits: Limits, r, mu, noise):
-    """Controller and plant kernels fused: the same arithmetic as stepping, without calls."""
+    """Controller and plant kernels fused: the same arithmetic as stepping, without calls.
+
+    The kernel checks only the plant output in its loop (it stops when that is not finite);
+    the commands and the final controller state are checked after it. If anything was not
+    finite the run is replayed step by step (:func:`_run_stepwise`) from the controller's
+    state before it, which the fused run did not touch.
+    """
     spec = _plant_spec(plant)
     _, run = compile_loop(controller.kernel_spec, spec, "closed loop")
     cs = list(controller.state)
@@ -195,11 +208,16 @@ def _run_fused(controller: LinearController, plant: DiscretePlant, limits: Limit
         limits.lower,
         limits.upper,
     )
-    controller.resume(cs, Internals(*last))
-    fault = None
-    if len(columns[0]) < r.size:
-        fault = f"the plant output became {ps[0]} at sample {len(columns[0])}"
-    return columns, fault
+    if len(columns[0]) == r.size and _all_finite(columns[1]) and _all_finite(cs):
+        controller.resume(cs, Internals(*last))
+        return columns, None
+    return _run_stepwise(controller, PlantSimulator(plant, limits=limits), r, mu, noise)
+
+
+def _all_finite(values: list[float]) -> bool:
+    """Every entry finite: one sum, entry by entry only if the sum is not finite."""
+    z = sum(values)
+    return z - z == 0.0 or all(map(math.isfinite, values))
 
 
 def _run_stepwise(controller: Controller, sim: PlantSimulator, r, mu, noise):

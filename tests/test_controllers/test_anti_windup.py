@@ -3,7 +3,14 @@
 import numpy as np
 import pytest
 
-from controllers import Limits, PlantSimulator, minimal_controller, nmss_controller
+from controllers import (
+    Limits,
+    NonFiniteCommandError,
+    NonFiniteMeasurementError,
+    PlantSimulator,
+    minimal_controller,
+    nmss_controller,
+)
 
 from .cases import CS1_D, CS1_MM, CS2, CS2_DC
 
@@ -17,11 +24,16 @@ def _pinned_run(build, plant, model, limits, disturbance, reference, steps):
     errors, largest = [], 0.0
     for k in range(steps):
         r = reference(k)
-        if not np.isfinite(sim.output):  # wound up past floating point: treat as unbounded
+        try:
+            if not np.isfinite(sim.output):
+                raise NonFiniteMeasurementError
+            ua = c.step(sim.output, r)
+        except (NonFiniteMeasurementError, NonFiniteCommandError):
+            # Wound up past floating point (the plant's output or the controller's state):
+            # treat as unbounded.
             errors += [np.inf] * (steps - k)
             return np.array(errors), np.inf
         errors.append(sim.output - r)
-        ua = c.step(sim.output, r)
         largest = max(largest, float(np.max(np.abs(c.snapshot().values))))
         sim.advance(ua, disturbance(k))
     return np.array(errors), largest

@@ -63,7 +63,9 @@ def test_plugin_rc_learns_a_periodic_disturbance():
     [
         ({"period": 3, "gain": 1.0}, "period must be a whole number >= 4"),
         ({"period": 10, "gain": -1.0}, "gain must be finite and >= 0"),
-        ({"period": 10, "gain": 1.0, "lead": 10}, "lead must be in [0, 10)"),
+        ({"period": 10, "gain": 1.0, "lead": 10}, "lead must be in [0, 9]"),
+        # Q of 5 taps (h = 2): a lead of 9 would read e(k+1).
+        ({"period": 10, "gain": 1.0, "lead": 9, "q_filter": (0.1, 0.2, 0.4, 0.2, 0.1)}, "[0, 8]"),
         ({"period": 10, "gain": 1.0, "q_filter": (0.5, 0.5)}, "symmetric, of odd length"),
     ],
 )

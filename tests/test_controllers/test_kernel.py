@@ -1,5 +1,6 @@
 import gc
 import linecache
+import math
 import traceback
 
 import pytest
@@ -7,6 +8,7 @@ import pytest
 from controllers import (
     ConfigurationError,
     Limits,
+    NonFiniteCommandError,
     PIDController,
     PlantSimulator,
     nmss_controller,
@@ -71,12 +73,31 @@ def test_spec_renders_the_step():
         "    mu = 0.0\n"
         "    u = ut\n"
         f"    {SATURATION}\n"
-        "    s[:] = ((0.5*x + ua),)\n"
+        "    _n0 = (0.5*x + ua)\n"
+        "    _z = u + _n0\n"
+        "    if _z - _z != 0.0:\n"
+        "        _refuse_nonfinite(u, (_n0,))\n"
+        "    s[:] = (_n0,)\n"
         "    return _new(Internals, (e, u, ua, ut, mu, ua != u, fault, 3.0*x))\n"
     )
     s = [1.0]
     assert kernel(s, 0.0, -1.5, 1.5, False) == (0.0, -2.0, -1.5, -2.0, 0.0, True, False, 3.0)
     assert s == [-1.0]
+    # A non-finite command (u = -2x overflows, or is NaN) is refused, the state untouched.
+    for x in (1e308, math.inf, math.nan):
+        s = [x]
+        with pytest.raises(NonFiniteCommandError, match="the state is unchanged"):
+            kernel(s, 0.0, -math.inf, math.inf, False)
+        assert s[0] is x
+    # A finite command whose next state overflows: x' = 0.5 x + ua with ua pinned at 1e308.
+    s = [1.7e308]
+    with pytest.raises(NonFiniteCommandError, match=r"entries \[0\]"):
+        kernel(s, 0.0, 1e308, 1e308, False)
+    assert s == [1.7e308]
+    # Only the check's sum u + x' overflows, every entry is finite: the step goes through.
+    s = [8e307]
+    out = kernel(s, 0.0, -1.7e308, -1.7e308, False)
+    assert out[1] == -1.6e308 and s == [0.5 * 8e307 - 1.7e308]
 
 
 def test_spec_refuses_a_next_state_of_the_wrong_length():
