@@ -4,9 +4,11 @@ Implements the NMSS disturbance-observer repetitive controller with anti-windup 
 "Disturbance Observer Based Repetitive Control System with Non-minimal State Space
 Realization and Anti-windup Mechanism", its minimal-realization baseline (sec. 5.1), a PID
 and a plug-in repetitive controller as further baselines, the
-closed-loop analysis of the loop as implemented, and a discrete plant simulator.
-Depends on numpy and scipy; python-control is imported only where it is the method (observer
-pole placement) or the interface (``DiscretePlant.transfer_function``).
+closed-loop analysis of the loop as implemented (poles, margins), and a discrete plant
+simulator. Depends on numpy and scipy; python-control is imported only where it is the
+method (observer pole placement, the loop's frequency response for its margins) or the
+interface (``DiscretePlant.from_control`` and ``to_control``, ``to_control`` of a
+controller, ``loop_to_control``).
 """
 
 from .analysis import (

@@ -45,5 +45,7 @@ def test_design_prints_the_margins_of_the_implemented_loop(capsys, argv, kind):
 def test_gantry_x_axis_margins_match_a_second_computation(kind):
     # The X axis controllers designed from its identified model: the loop has 40 states and,
     # for the repetitive controllers, poles on the unit circle at DC and 0.5, 1, ..., 5 Hz.
+    # A grid of 50k (1 mHz apart) to bracket the crossings, which brentq then refines.
     plant, c = design_model("x"), build_controller(kind, "x")
-    assert_margins_agree(stability_margins(plant, c), independent_margins(plant, c))
+    reference = independent_margins(plant, c, n=50_000)
+    assert_margins_agree(stability_margins(plant, c), reference)
