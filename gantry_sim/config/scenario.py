@@ -9,10 +9,11 @@ the rule; an unknown table or key is an error, and no value is coerced.
     [scenario]   description, cycles | duration_s, seed
     [noise]      std (m)
     [task]       any field of gantry_sim.rig.task.TaskSpec
-    [axes.x]     controller (a kind of gantry_sim.design.kinds), model ("identified" or
-                 "reference": what the controller is designed from), harmonics,
-                 params = {...} (options of the kind: kp, ki, kd for pid; gain, lead,
-                 period for plugin-rc),
+    [axes.x]     controller (a kind of gantry_sim.design.kinds, or a plug-in: an import
+                 path "package.module:factory" or an installed plug-in's name), model
+                 ("identified" or "reference": what the controller is designed from),
+                 harmonics, params = {...} (options of the kind: kp, ki, kd for pid; gain,
+                 lead, period for plugin-rc; a plug-in's own, scalars and lists),
                  disturbance = {kind = "step" | "square" | "sines", ...}
     [[switch]]   axis, at_s, controller
     [payload]    mass_kg, at_s: mass added to the gripper, unbalanced
@@ -31,7 +32,16 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from ..design.kinds import KINDS, MODEL_KINDS, MODELS, SAMPLES_PER_CYCLE, kind_options
+from ..design.kinds import (
+    KINDS,
+    MODEL_KINDS,
+    MODELS,
+    SAMPLES_PER_CYCLE,
+    check_kind,
+    is_builtin,
+    kind_options,
+)
+from ..design.names import plugin_rule
 from ..rig.mjcf import AXES
 from ..rig.task import TaskSpec
 from .builtin import SCENARIO_DIR, builtin_names, resolve
@@ -42,12 +52,15 @@ from .schema import (
     Items,
     Number,
     OneOf,
+    Options,
     SchemaError,
+    Spec,
     String,
     Table,
     Tables,
     Tagged,
     Whole,
+    key_path,
     one_kind,
     read_document,
     show,
@@ -186,9 +199,43 @@ DISTURBANCE = Tagged(
 _HARMONICS = Whole(minimum=1, maximum=MAX_AXIS_HARMONICS)
 
 
+@dataclass(frozen=True)
+class _Kind(Spec):
+    """A gantry controller kind: a built-in one, an import path ``package.module:factory``
+    (imported when the run is planned), or a kind an installed package registers under the
+    entry-point group ``gantry_sim.controllers``."""
+
+    noun = "a controller kind"
+
+    def check(self, value, path):
+        where = key_path(path)
+        if not isinstance(value, str):
+            raise SchemaError(
+                f"{where} must be one of {', '.join(KINDS)}; got {show(value)} ({plugin_rule()})",
+                where,
+            )
+        try:
+            return check_kind(value)
+        except ValueError:
+            raise SchemaError(
+                f"{where} must be one of {', '.join(KINDS)}; got {show(value)} ({plugin_rule()})",
+                where,
+            ) from None
+
+
+_PLUGIN_PARAMS = Options()
+
+
+def _params(kind: str) -> Spec:
+    """The options a controller kind takes (gantry_sim.design.kinds.kind_options); a
+    plug-in's are its factory's, read as a table of scalars and lists."""
+    if not is_builtin(kind):
+        return _PLUGIN_PARAMS
+    return _builtin_params(kind)
+
+
 @functools.cache
-def _params(kind: str) -> Table:
-    """The options a controller kind takes (gantry_sim.design.kinds.kind_options)."""
+def _builtin_params(kind: str) -> Table:
     known, integers = kind_options(kind)
     return Table(
         {
@@ -206,7 +253,7 @@ def _params(kind: str) -> Table:
 
 _AXIS = Table(
     {
-        "controller": Field(Choice(tuple(KINDS)), default="nmss"),
+        "controller": Field(_Kind(), default="nmss"),
         "model": Field(Choice(MODELS)),
         "harmonics": Field(_HARMONICS),
         "params": Field(Depends("controller", _params)),
@@ -240,7 +287,7 @@ GANTRY_SCENARIO = Table(
                     {
                         "axis": Field(Choice(AXES), required=True),
                         "at_s": Field(Number(minimum=0), required=True),
-                        "controller": Field(Choice(tuple(KINDS)), required=True),
+                        "controller": Field(_Kind(), required=True),
                     }
                 )
             ),

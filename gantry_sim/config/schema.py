@@ -290,6 +290,44 @@ class Items(Spec):
 
 
 @dataclass(frozen=True)
+class Scalar(Spec):
+    """A TOML scalar: a finite number, a whole number, true or false, or a string (as is)."""
+
+    noun = "a number, true or false, or a string"
+
+    def check(self, value, path):
+        if isinstance(value, (bool, str, int)):
+            return Whole().check(value, path) if type(value) is int else value
+        if isinstance(value, float):
+            return Number().check(value, path)
+        _fail(path, f"must be {self.noun}", value)
+
+
+@dataclass(frozen=True)
+class Options(Spec):
+    """A table of options whose names its user owns (a plug-in's ``params``): any keys, each a
+    :class:`Scalar` or a list of them, read as is (lists as tuples)."""
+
+    max_items: int = 1000
+    noun = "a table"
+
+    def check(self, value, path):
+        if not isinstance(value, dict):
+            _fail(path, "must be a table", value)
+        if len(value) > self.max_items:
+            _fail(path, f"must hold at most {self.max_items} keys; got {len(value)}")
+        out = {}
+        for key, v in value.items():
+            if isinstance(v, list):
+                out[key] = Items(Scalar(), max_items=self.max_items).check(v, (*path, key))
+            elif isinstance(v, dict):
+                _fail((*path, key), "must be a number, true or false, a string or a list", v)
+            else:
+                out[key] = Scalar().check(v, (*path, key))
+        return out
+
+
+@dataclass(frozen=True)
 class Field:
     """A key of a table: its spec, whether it must be given, its default when it is not
     (a table's default is read through its spec, so its own defaults fill in), and the key

@@ -10,12 +10,24 @@ identified model by default:
 - ``pid``: PID with back-calculation anti-windup, crossover about 3 Hz.
 - ``plugin-rc``: a classic plug-in repetitive controller (period delay, low-pass Q) around
   that PID.
+
+Any other kind is a plug-in (:func:`build_plugin`): an import path ``package.module:factory``,
+or the name an installed package registers under the entry-point group
+``gantry_sim.controllers``. The factory is called with keyword arguments ``axis`` (str),
+``plant`` (the axis's design model, a :class:`controllers.DiscretePlant`), ``limits`` (the
+drive's :class:`controllers.Limits`) and ``params`` (a dict, the scenario's options for the
+axis) and returns a :class:`controllers.Controller`, or an object with its interface (``dt``,
+``limits``, ``reset()``, ``step(measurement, reference)``, ``internals``, optionally
+``track(measurement, reference, applied)``), which is checked.
 """
 
 from __future__ import annotations
 
 import functools
+import importlib
 import math
+import warnings
+from importlib.metadata import entry_points
 
 import numpy as np
 
@@ -23,9 +35,11 @@ from controllers import (
     Controller,
     DiscretePlant,
     InternalModel,
+    Internals,
     Limits,
     PIDController,
     PlugInRepetitiveController,
+    Snapshot,
     Weights,
     minimal_controller,
     nmss_controller,
@@ -35,29 +49,48 @@ from ..identification.store import IDENTIFIED_DIR, load_identified
 from ..rig.axis_models import reference_plant
 from ..rig.mjcf import AXES, drive_range
 from ..rig.task import TaskSpec
-from .names import KIND_NAMES, MODEL_KIND_NAMES, MODELS
+from .names import (
+    ENTRY_POINT_GROUP,
+    IMPORT_PATH_FORM,
+    KIND_NAMES,
+    MODEL_KIND_NAMES,
+    MODELS,
+    is_import_path,
+    plugin_rule,
+)
 
 __all__ = [
+    "CONTROL_DT",
     "DEFAULT_HARMONICS",
     "KINDS",
     "MODELS",
     "MODEL_KINDS",
+    "ColdSwitchWarning",
+    "PluginController",
+    "PluginError",
+    "as_controller",
     "axis_nmss_controller",
     "axis_weights",
     "build_controller",
     "build_model_controller",
+    "build_plugin",
+    "check_kind",
     "default_controllers",
     "default_internal_model",
     "design_model",
     "drive_limits",
+    "is_builtin",
     "kind_options",
     "minimal_weights",
     "pid_for",
     "reference_nmss_controller",
+    "resolve_factory",
+    "switches_in_cold",
 ]
 
 DEFAULT_HARMONICS = 10  # harmonics of the cycle in the internal model, DC besides
 SAMPLES_PER_CYCLE = TaskSpec().samples_per_cycle  # the rig's 2 s cycle at 100 Hz: 200
+CONTROL_DT = TaskSpec().control_dt  # s: the rig's control period
 
 
 @functools.cache
@@ -252,7 +285,10 @@ def build_controller(
     """A controller of ``kind`` for ``axis``, designed from the axis's ``identified`` model
     (:mod:`gantry_sim.identification.store`, the default) or its ``reference`` model (the
     rig's published model, :data:`gantry_sim.rig.axis_models.AXIS_MODELS`), with the axis's
-    drive limits (the MJCF's ctrlrange). ``options`` are the kind's (:func:`kind_options`)."""
+    drive limits (the MJCF's ctrlrange). ``options`` are the kind's (:func:`kind_options`);
+    for a plug-in kind (:func:`build_plugin`) they are its ``params``."""
+    if not is_builtin(kind):
+        return build_plugin(kind, axis, model=model, directory=directory, params=options)
     known, integers = kind_options(kind)
     for key, value in options.items():
         if key not in known:
@@ -264,3 +300,237 @@ def build_controller(
             raise ValueError(f"option {key} of {kind!r} must be a whole number; got {value!r}")
     plant = design_model(axis, model, directory=directory)
     return KINDS[kind][0](plant, drive_limits(axis), dict(options))
+
+
+# --- Plug-ins ------------------------------------------------------------------------------
+
+
+class PluginError(ValueError):
+    """A plug-in controller kind cannot be found, imported or built, or what its factory
+    returned is not a controller; the message names the kind and what is wrong."""
+
+
+class ColdSwitchWarning(UserWarning):
+    """A plug-in without ``track()`` was switched in: it starts cold, not bumpless."""
+
+
+_INTERFACE = (
+    "a controllers.Controller, or an object with dt (the control period, s), limits "
+    "(controllers.Limits), reset(), step(measurement, reference) -> applied command, "
+    "internals (controllers.Internals) and optionally track(measurement, reference, applied)"
+)
+_REQUIRED = ("dt", "limits", "reset", "step", "internals")
+_METHODS = ("reset", "step")
+# Plug-in kinds whose controllers lack track(): their switches start them cold.
+_COLD: set[str] = set()
+
+
+def is_builtin(kind: str) -> bool:
+    """Whether ``kind`` is one of the built-in :data:`KINDS` (else it names a plug-in)."""
+    return kind in KINDS
+
+
+def check_kind(kind: str) -> str:
+    """``kind`` if it is a built-in kind, has the form of an import path, or is the name of
+    an installed plug-in (:data:`ENTRY_POINT_GROUP`); else a :class:`PluginError` saying
+    what a kind may be. Imports nothing (:func:`resolve_factory` does)."""
+    if not isinstance(kind, str):
+        raise PluginError(f"a controller kind must be a string; got {kind!r}")
+    if is_builtin(kind) or is_import_path(kind) or _entry_points(kind):
+        return kind
+    raise PluginError(_unknown(kind))
+
+
+def _unknown(kind: str) -> str:
+    return f"controller kind {kind!r} is unknown; known: {', '.join(KINDS)}, {plugin_rule()}"
+
+
+def _entry_points(name: str) -> list:
+    return list(entry_points(group=ENTRY_POINT_GROUP, name=name))
+
+
+def resolve_factory(kind: str):
+    """The factory a plug-in kind names: the attribute ``factory`` of module
+    ``package.module`` for an import path ``package.module:factory`` (imported), or the
+    object an installed entry point of :data:`ENTRY_POINT_GROUP` loads. Raises
+    :class:`PluginError` naming the path and the cause when the module cannot be imported,
+    the attribute is missing or is not callable, or no (or more than one) entry point has the
+    name."""
+    if is_import_path(kind):
+        return _import_factory(kind, kind)
+    found = _entry_points(kind)
+    if not found:
+        raise PluginError(_unknown(kind))
+    values = sorted({ep.value for ep in found})
+    if len(values) > 1:
+        raise PluginError(
+            f"controller kind {kind!r} is registered under {ENTRY_POINT_GROUP} more than once, "
+            f"as {', '.join(values)}: uninstall one, or give the import path"
+        )
+    if not is_import_path(values[0]):
+        raise PluginError(
+            f"controller kind {kind!r}: its entry point {values[0]!r} is not an import path "
+            f"{IMPORT_PATH_FORM}"
+        )
+    return _import_factory(values[0], f"{kind!r} (entry point {values[0]})")
+
+
+def _import_factory(path: str, what: str):
+    module_name, _, attribute = path.partition(":")
+    try:
+        module = importlib.import_module(module_name)
+    except ModuleNotFoundError as exc:
+        missing = f" (no module {exc.name!r})" if exc.name and exc.name != module_name else ""
+        raise PluginError(
+            f"controller {what}: cannot import module {module_name!r}{missing}: install the "
+            "package that provides it or put it on PYTHONPATH"
+        ) from exc
+    except Exception as exc:
+        raise PluginError(
+            f"controller {what}: importing module {module_name!r} failed: "
+            f"{type(exc).__name__}: {exc}"
+        ) from exc
+    target = module
+    for i, part in enumerate(attribute.split(".")):
+        try:
+            target = getattr(target, part)
+        except AttributeError:
+            where = ".".join([module_name, *attribute.split(".")[:i]])
+            inner = f" ({where} has no {part!r})" if "." in attribute else ""
+            raise PluginError(
+                f"controller {what}: module {module_name!r} has no attribute {attribute!r}{inner}"
+            ) from None
+    if not callable(target):
+        raise PluginError(
+            f"controller {what}: {path} is a {type(target).__name__}, not a callable factory"
+        )
+    return target
+
+
+def build_plugin(
+    kind: str,
+    axis: str,
+    *,
+    model: str = "identified",
+    directory=None,
+    params: dict | None = None,
+) -> Controller:
+    """A controller of plug-in ``kind`` for ``axis``: its factory (:func:`resolve_factory`)
+    called as ``factory(axis=axis, plant=design_model(axis, model), limits=drive_limits(axis),
+    params=params)``, its result checked against the interface (:func:`as_controller`).
+    Raises :class:`PluginError` naming the kind for every failure, the factory's own
+    exceptions included (chained)."""
+    if axis not in AXES:
+        raise ValueError(f"axis {axis!r} is unknown; known: {', '.join(AXES)}")
+    factory = resolve_factory(kind)
+    plant = design_model(axis, model, directory=directory)
+    try:
+        made = factory(axis=axis, plant=plant, limits=drive_limits(axis), params=dict(params or {}))
+    except Exception as exc:
+        raise PluginError(
+            f"controller {kind!r} for axis {axis}: the factory raised {type(exc).__name__}: {exc}"
+        ) from exc
+    return as_controller(made, kind=kind, axis=axis)
+
+
+def as_controller(obj, *, kind: str, axis: str, dt: float = CONTROL_DT) -> Controller:
+    """``obj`` as a controller of the rig: a :class:`controllers.Controller` as it is, an
+    object with the interface (duck-typed) wrapped in a :class:`PluginController`. Raises
+    :class:`PluginError` naming what is missing or wrong: an attribute or method, ``dt`` not
+    the control period ``dt``, ``limits`` not a :class:`controllers.Limits`."""
+    who = f"controller {kind!r} for axis {axis}: the factory returned a {type(obj).__name__}"
+    if not isinstance(obj, Controller):
+        names = set(dir(obj))
+        missing = [n for n in _REQUIRED if n not in names]
+        if missing:
+            raise PluginError(
+                f"{who}, which is not a controllers.Controller and lacks "
+                f"{', '.join(missing)}; a controller is {_INTERFACE}"
+            )
+        not_callable = [n for n in _METHODS if not callable(getattr(obj, n))]
+        if "track" in names and not callable(obj.track):
+            not_callable.append("track")
+        if not_callable:
+            raise PluginError(f"{who} whose {', '.join(not_callable)} is not callable")
+    value = getattr(obj, "dt", None)
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or abs(value - dt) > 1e-12:
+        raise PluginError(f"{who} with dt = {value!r}; it must be the control period, {dt} s")
+    if not isinstance(obj.limits, Limits):
+        raise PluginError(
+            f"{who} whose limits is a {type(obj.limits).__name__}, not a controllers.Limits"
+        )
+    if isinstance(obj, Controller):
+        return obj
+    wrapped = PluginController(obj, kind=kind, axis=axis)
+    if not wrapped.tracks:
+        _COLD.add(kind)
+    return wrapped
+
+
+def switches_in_cold(kind: str) -> bool:
+    """Whether a switch to ``kind`` starts it cold: a plug-in whose controllers, as built so
+    far in this process, lack ``track()``."""
+    return kind in _COLD
+
+
+class PluginController(Controller):
+    """A duck-typed plug-in controller as a :class:`controllers.Controller`: each call goes to
+    the object. Its ``internals`` are read as :class:`controllers.Internals` (a tuple of its
+    eight fields is accepted). Without the object's ``track``, ``track`` does nothing, so a
+    switch starts it cold (from its reset state), and warns (:class:`ColdSwitchWarning`) at
+    the switch; ``snapshot`` and ``restore`` need the object's own."""
+
+    def __init__(self, inner, *, kind: str, axis: str) -> None:
+        self.inner = inner
+        self.kind = kind
+        self.axis = axis
+        self.dt = float(inner.dt)
+        self.limits = inner.limits
+        self.on_nonfinite = getattr(inner, "on_nonfinite", "raise")
+        self.tracks = callable(getattr(inner, "track", None))
+        self._followed = 0  # periods followed (not tracked) before the switch
+
+    def reset(self) -> None:
+        self._followed = 0
+        self.inner.reset()
+
+    def step(self, measurement: float, reference: float) -> float:
+        if self._followed:
+            warnings.warn(
+                f"axis {self.axis}: controller {self.kind!r} has no track(); it is switched "
+                f"in cold (not bumpless) at t = {self._followed * self.dt:.2f} s",
+                ColdSwitchWarning,
+                stacklevel=2,
+            )
+            self._followed = 0
+        return self.inner.step(measurement, reference)
+
+    @property
+    def internals(self) -> Internals:
+        values = self.inner.internals
+        if isinstance(values, Internals):
+            return values
+        try:
+            return Internals(*values)
+        except TypeError as exc:
+            raise TypeError(
+                f"controller {self.kind!r}: internals must be a controllers.Internals (or its "
+                f"{len(Internals._fields)} fields {', '.join(Internals._fields)}); got "
+                f"{values!r}"
+            ) from exc
+
+    def track(self, measurement: float, reference: float, applied: float) -> None:
+        if self.tracks:
+            self.inner.track(measurement, reference, applied)
+        else:
+            self._followed += 1
+
+    def snapshot(self) -> Snapshot:
+        if not callable(getattr(self.inner, "snapshot", None)):
+            raise TypeError(f"controller {self.kind!r} has no snapshot()")
+        return self.inner.snapshot()
+
+    def restore(self, snapshot: Snapshot) -> None:
+        if not callable(getattr(self.inner, "restore", None)):
+            raise TypeError(f"controller {self.kind!r} has no restore()")
+        self.inner.restore(snapshot)

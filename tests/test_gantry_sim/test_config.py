@@ -21,6 +21,7 @@ from gantry_sim.config.model_file import ModelFile, ModelFileError, load_model_f
 from gantry_sim.config.scenario import LoopScenario, Scenario, ScenarioError, load_scenario
 from gantry_sim.config.schema import Items, Number, SchemaError, Whole, key_path, show
 from gantry_sim.design.kinds import KINDS
+from gantry_sim.design.names import is_import_path
 from gantry_sim.rig.mjcf import AXES
 from gantry_sim.rig.task import TaskSpec
 
@@ -888,10 +889,11 @@ def _valid(result) -> None:
     assert isinstance(result, Scenario)
     assert isinstance(result.task, TaskSpec) and isinstance(result.seed, int) and result.seed >= 0
     assert (result.cycles is None) != (result.duration_s is None)
-    assert set(result.controllers) == set(AXES) and set(result.controllers.values()) <= set(KINDS)
+    assert set(result.controllers) == set(AXES)
+    assert all(k in KINDS or is_import_path(k) for k in result.controllers.values())
     assert all(isinstance(h, int) and 1 <= h <= 99 for h in result.harmonics.values())
     for axis, at, kind in result.switches:
-        assert axis in AXES and kind in KINDS and math.isfinite(at)
+        assert axis in AXES and (kind in KINDS or is_import_path(kind)) and math.isfinite(at)
     for d in result.disturbances.values():
         d(d.start_s + 0.25)
 
