@@ -20,12 +20,20 @@ def main(args: argparse.Namespace) -> int:
         try:
             if case == "case-study-2":
                 metrics, path = reproduce_case_study_2(out, seed=args.seed)
-                nf = metrics["noise_free"]
+                nf, alone = metrics["noise_free"], metrics["noise_alone"]
                 print(
                     f"case study 2: noise-free peak |e| NMSS {nf['nmss']['peak_abs_error']:.2f} "
                     f"at {nf['nmss']['peak_sample']}, minimal "
-                    f"{nf['minimal']['peak_abs_error']:.2f} at {nf['minimal']['peak_sample']}; "
-                    f"metrics in {path}"
+                    f"{nf['minimal']['peak_abs_error']:.2f} at {nf['minimal']['peak_sample']}, "
+                    "minimal with a deadbeat observer "
+                    f"{nf['minimal_deadbeat']['peak_abs_error']:.2f} at "
+                    f"{nf['minimal_deadbeat']['peak_sample']}; noise amplification (RMS command "
+                    "/ noise std) "
+                    + ", ".join(
+                        f"{d} {alone[d]['noise_amplification']:.1f}"
+                        for d in ("nmss", "minimal", "minimal_deadbeat")
+                    )
+                    + f"; metrics in {path}"
                 )
             else:
                 metrics, path = reproduce_case_study_1(out, seed=args.seed)

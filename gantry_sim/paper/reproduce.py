@@ -10,7 +10,7 @@ import numpy as np
 from ..output import figures
 from ..output.summary import write_json
 from ..rig.task import CONTROL_DT
-from .case_studies import CASE_STUDY_2_LIMITS, case_study_2
+from .case_studies import CASE_STUDY_2_DESIGNS, CASE_STUDY_2_LIMITS, case_study_2
 from .studies import (
     N,
     anti_windup_study,
@@ -25,7 +25,8 @@ FIGURES_NOTE = "figures skipped: install the figures extra (pip install -e '.[fi
 
 
 def reproduce_case_study_2(out: Path, *, seed: int = 0) -> tuple[dict, Path]:
-    """Case study 2 (paper sec. 5): metrics, Figs. 3 and 4, a recording of each design."""
+    """Case study 2 (paper sec. 5): metrics (the paper's two designs and the minimal one with
+    a deadbeat observer, sec. 5.5), Figs. 3 and 4 (the paper's two), a recording of each."""
     from ..output.recording import write_loop_recording
 
     metrics, series = case_study_2(seed=seed)
@@ -40,9 +41,13 @@ def reproduce_case_study_2(out: Path, *, seed: int = 0) -> tuple[dict, Path]:
     metrics["figures"] = [p.name for p in written] or FIGURES_NOTE
     path = write_json(metrics, out / "metrics.json")
     limits = (CASE_STUDY_2_LIMITS.lower, CASE_STUDY_2_LIMITS.upper)
-    for d in ("nmss", "minimal"):
+    for d in CASE_STUDY_2_DESIGNS:
         write_loop_recording(
-            series[("noisy", d)], out / f"case-study-2-{d}.rrd", axis="plant", dt=1.0, limits=limits
+            series[("noisy", d)],
+            out / f"case-study-2-{d.replace('_', '-')}.rrd",
+            axis="plant",
+            dt=1.0,
+            limits=limits,
         )
     return metrics, path
 
