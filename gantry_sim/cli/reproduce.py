@@ -38,7 +38,7 @@ def main(args: argparse.Namespace) -> int:
             else:
                 metrics, path = reproduce_case_study_1(out, seed=args.seed)
                 rows = metrics["harmonics_study"]["rows"]
-                best = min(rows, key=lambda r: r.get("steady_rms_error_noisy_mm", float("inf")))
+                best = min(rows, key=lambda r: r.get("steady_rms_error_noisy", float("inf")))
                 print(
                     "case study 1: spectral radius mm/paper "
                     f"{metrics['mm/paper']['spectral_radius']:.4f}, mm/exact "

@@ -19,8 +19,10 @@ the rule; an unknown table or key is an error, and no value is coerced.
     [payload]    mass_kg, at_s: mass added to the gripper, unbalanced
 
 A transfer-function scenario (``scenario.plant = "transfer-function"``) has ``steps``,
-``axis``, ``cycle_samples`` under ``[scenario]``, a ``[plant]`` table (shared with model files,
-:mod:`.shared`), ``[controller]`` (kind, lower, upper, internal_model, design),
+``axis``, ``cycle_samples``, ``output_unit`` and ``input_unit`` (the plant's units, for the
+summary; "plant units" when not given) under ``[scenario]``, a ``[plant]`` table (shared
+with model files, :mod:`.shared`), ``[controller]`` (kind, lower, upper, internal_model,
+design),
 ``[reference]`` and ``[disturbance]``.
 """
 
@@ -161,6 +163,8 @@ class LoopScenario:
     reference: object  # float or array of one cycle
     disturbance: Disturbance | None
     cycle_samples: int | None = None
+    output_unit: str | None = None  # the plant's units, when the scenario names them
+    input_unit: str | None = None
 
 
 # --- The schema ------------------------------------------------------------------------------
@@ -317,6 +321,9 @@ _REFERENCE = Tagged(
     }
 )
 
+# The unit of a transfer-function plant's output or input, for the summary ("mm", "V").
+_UNIT = String(r"\S(.{0,38}\S)?", "a unit: 1 to 40 characters, not blank at either end")
+
 TRANSFER_FUNCTION_SCENARIO = Table(
     {
         "scenario": Field(
@@ -325,6 +332,8 @@ TRANSFER_FUNCTION_SCENARIO = Table(
                     "description": _DESCRIPTION,
                     "plant": Field(Choice(("transfer-function",)), required=True),
                     "steps": Field(Whole(minimum=1, maximum=MAX_LOOP_STEPS), required=True),
+                    "output_unit": Field(_UNIT),
+                    "input_unit": Field(_UNIT),
                     "seed": _SEED,
                     "axis": Field(
                         String(r"[A-Za-z0-9_-]+", "a name of letters, digits, - and _"),
@@ -513,4 +522,6 @@ def _loop(path: Path, doc: dict) -> LoopScenario:
         reference=reference,
         disturbance=None if dist is None else _disturbance(dist, "disturbance"),
         cycle_samples=sc.get("cycle_samples"),
+        output_unit=sc.get("output_unit"),
+        input_unit=sc.get("input_unit"),
     )

@@ -19,8 +19,30 @@ from .studies import (
     rig_trajectories,
 )
 
-__all__ = ["reproduce_case_study_1", "reproduce_case_study_2"]
+__all__ = ["CASE_STUDY_1_UNITS", "reproduce_case_study_1", "reproduce_case_study_2"]
 
+# Case study 1's metrics carry one unit per quantity: every tracking error in mm (the paper's
+# reading; the m reading's errors converted), the anti-windup study in case study 2's plant
+# units.
+CASE_STUDY_1_UNITS = {
+    "spectral_radius": "1",
+    "steady_rms_error_noise_free": "mm",
+    "steady_rms_error_noisy": "mm",
+    "steady_rms_error": "mm",
+    "rms_error_by_cycle": "mm",
+    "noise_std": "mm",
+    "noise_amplification": "V per mm (RMS command over the noise's standard deviation)",
+    "harmonics": "1 (harmonics of the 2 s cycle, DC besides)",
+    "cycles": "cycles",
+    "parts_picked": "parts",
+    "parts_missed": "parts",
+    "anti_windup_study": {
+        "error_at_release": "plant units (output, case study 2)",
+        "overshoot_after_release": "plant units (output, case study 2)",
+        "settling_samples_to_1pct": "samples",
+        "max_abs_disturbance_estimate": "plant units (input, case study 2)",
+    },
+}
 FIGURES_NOTE = "figures skipped: install the figures extra (pip install -e '.[figures]')"
 
 
@@ -68,8 +90,8 @@ def reproduce_case_study_1(out: Path, *, seed: int = 0) -> tuple[dict, Path]:
     metrics["mujoco_x_rig_trajectory"] = {
         "cycles": cycles,
         "controllers": "nmss from the identified models",
-        "rms_error_by_cycle_m": rms.tolist(),
-        "steady_rms_error_m": float(np.sqrt(np.mean(run.axes["x"].error[-5 * N :] ** 2))),
+        "rms_error_by_cycle": (rms * 1e3).tolist(),  # mm, as the other errors
+        "steady_rms_error": float(np.sqrt(np.mean(run.axes["x"].error[-5 * N :] ** 2)) * 1e3),
         "parts_picked": run.counts.picked,
         "parts_missed": run.counts.missed,
     }
@@ -80,6 +102,7 @@ def reproduce_case_study_1(out: Path, *, seed: int = 0) -> tuple[dict, Path]:
             figures.figure_2(series[("mm", "exact", "noisy")], CONTROL_DT, out / "figure_2.png")
         )
     metrics["figures"] = [p.name for p in written] or FIGURES_NOTE
+    metrics["units"] = CASE_STUDY_1_UNITS
     path = write_json(metrics, out / "metrics.json")
     write_loop_recording(
         series[("mm", "exact", "noisy")],

@@ -50,7 +50,8 @@ def _steady_rms(error: np.ndarray, cycles: int = 5) -> float:
 
 def case_study_1(*, seed: int = 0, cycles: int = 20) -> tuple[dict, dict]:
     """Paper sec. 4 on its discrete X model: both readings of b (mm and m) and both
-    realizations; the rig's X trajectory, noise 0.01 mm (1e-5 m in the m reading)."""
+    realizations; the rig's X trajectory, noise 0.01 mm (1e-5 m in the m reading). The
+    steady RMS errors are in mm in both readings."""
     x_ref = rig_trajectories()["x"]
     model = InternalModel(period=N, harmonics=(1,), dc=True)
     metrics: dict = {"reference": "rig X trajectory, 2 s cycle", "cycles": cycles}
@@ -76,8 +77,8 @@ def case_study_1(*, seed: int = 0, cycles: int = 20) -> tuple[dict, dict]:
                     noise_std=noise,
                     seed=seed,
                 )
-                entry[f"steady_rms_error_{label}"] = _steady_rms(r.error)
-                entry[f"steady_rms_error_{label}_units"] = units
+                # In mm whatever the reading: one unit per quantity in the metrics.
+                entry[f"steady_rms_error_{label}"] = _steady_rms(r.error) * 1e3 / scale
                 series[(units, variant, label)] = r
             metrics[f"{units}/{variant}"] = entry
     return metrics, series
@@ -102,14 +103,14 @@ def harmonics_study(*, counts=(1, 3, 5, 10, 20), seed: int = 0, cycles: int = 25
                 r = simulate_loop(
                     plant, c, steps=x_ref.size, reference=x_ref, noise_std=noise, seed=seed
                 )
-                row[f"steady_rms_error_{label}_mm"] = _steady_rms(r.error)
+                row[f"steady_rms_error_{label}"] = _steady_rms(r.error)  # mm
             c.reset()
             quiet = simulate_loop(plant, c, steps=10 * N, noise_std=PAPER_NOISE_MM, seed=seed)
             row["noise_amplification"] = float(
                 np.sqrt(np.mean(quiet.command[2 * N :] ** 2)) / PAPER_NOISE_MM
             )
         rows.append(row)
-    return {"plant": "case study 1, b in mm", "noise_std_mm": PAPER_NOISE_MM, "rows": rows}
+    return {"plant": "case study 1, b in mm", "noise_std": PAPER_NOISE_MM, "rows": rows}
 
 
 def anti_windup_study() -> dict:

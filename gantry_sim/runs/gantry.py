@@ -371,7 +371,8 @@ def empty_result(plan: GantryPlan, stopped: str, *, setup_s: float = 0.0) -> Gan
 
 
 def gantry_summary(plan: GantryPlan, result: GantryResult, *, wall_s: float) -> dict:
-    """The run's summary: per-axis figures, the task's counts, switches and timings."""
+    """The run's summary: per-axis figures, the task's counts, switches and timings, and
+    ``units``, the unit of each figure (per-axis figures under ``units.axes``)."""
     c = result.counts
     task = result.task
     sim = float(result.time.size * task.control_dt)
@@ -406,4 +407,21 @@ def gantry_summary(plan: GantryPlan, result: GantryResult, *, wall_s: float) -> 
             loop_s=result.loop_s,
             wall_s=wall_s,
         ),
+        "units": {
+            "axes": {
+                "rms_error": "m",
+                "rms_error_by_cycle": "m",
+                "max_abs_error": "m",
+                "max_abs_command": "V",
+                "saturated_fraction": "1 (fraction of samples)",
+            },
+            "task": "parts",
+            "end_stops": "times reached",
+            "switches": {"time_s": "s", "command_jump": "V"},
+            "sim_time_s": "s",
+            "wall_time_s": "s",
+            "setup_s": "s",
+            "loop_s": "s",
+            "realtime_factor": "1 (simulated s per loop s)",
+        },
     }

@@ -16,7 +16,16 @@ from ..design.kinds import MODEL_KINDS, build_model_controller
 from ..output.summary import axis_stats, run_facts
 from .overrides import OverrideError, parse_controller
 
-__all__ = ["LoopOutcome", "run_transfer_function", "transfer_function_summary"]
+__all__ = ["RUN_UNITS", "LoopOutcome", "run_transfer_function", "transfer_function_summary"]
+
+# The units of the figures every run's summary has (gantry_sim.output.summary.run_facts).
+RUN_UNITS = {
+    "sim_time_s": "s",
+    "wall_time_s": "s",
+    "setup_s": "s",
+    "loop_s": "s",
+    "realtime_factor": "1 (simulated s per loop s)",
+}
 
 
 @dataclass(frozen=True)
@@ -74,8 +83,12 @@ def run_transfer_function(
 def transfer_function_summary(
     scenario: LoopScenario, outcome: LoopOutcome, *, seed: int, wall_s: float
 ) -> dict:
-    """The run's summary: the plant's figures as one axis, the spectral radius of the loop."""
+    """The run's summary: the plant's figures as one axis, the spectral radius of the loop,
+    and ``units``, the unit of each figure: the plant's, as the scenario names them
+    (``output_unit``, ``input_unit``), else "plant units"."""
     result = outcome.result
+    out = scenario.output_unit or "plant units (output)"
+    u = scenario.input_unit or "plant units (input)"
     return {
         "scenario": scenario.name,
         "axes": {scenario.axis: axis_stats(result, scenario.cycle_samples)},
@@ -90,4 +103,15 @@ def transfer_function_summary(
             loop_s=outcome.loop_s,
             wall_s=wall_s,
         ),
+        "units": {
+            "axes": {
+                "rms_error": out,
+                "rms_error_by_cycle": out,
+                "max_abs_error": out,
+                "max_abs_command": u,
+                "saturated_fraction": "1 (fraction of samples)",
+            },
+            "spectral_radius": "1",
+            **RUN_UNITS,
+        },
     }

@@ -33,12 +33,53 @@ def test_case_study_1_readings_and_realizations():
     assert mm["steady_rms_error_noise_free"] < 0.01 < mm["steady_rms_error_noisy"] < 0.1
     for variant in ("exact", "paper"):
         assert metrics[f"m/{variant}"]["spectral_radius"] == pytest.approx(0.9992, abs=1e-4)
+    # Both readings' errors in mm: no key names a unit of its own.
+    m = metrics["m/exact"]
+    assert set(m) == {
+        "spectral_radius",
+        "stable",
+        *(f"steady_rms_error_{s}" for s in ("noise_free", "noisy")),
+    }
+    assert 0.001 < m["steady_rms_error_noisy"] < 1.0  # mm: noise 0.01 mm, a slow loop
+
+
+def _leaf_keys(value):
+    if isinstance(value, dict):
+        for k, v in value.items():
+            if isinstance(v, (dict, list)):
+                yield from _leaf_keys(v)
+            elif isinstance(v, (int, float)) and not isinstance(v, bool):
+                yield k
+            if isinstance(v, list) and v and all(isinstance(x, (int, float)) for x in v):
+                yield k
+    elif isinstance(value, list):
+        for v in value:
+            yield from _leaf_keys(v)
+
+
+def _one_unit_per_quantity(cs1):
+    """Every number of case study 1's metrics has its unit in ``units``, no key a suffix."""
+    units = cs1["units"]
+    flat = {k for k, v in units.items() if isinstance(v, str)} | set(units["anti_windup_study"])
+    for key in set(_leaf_keys({k: v for k, v in cs1.items() if k != "units"})):
+        assert key in flat, key
+        assert not key.endswith(("_m", "_mm")), key
+
+
+def test_case_study_1_metrics_have_one_unit_per_quantity():
+    from gantry_sim.paper.reproduce import CASE_STUDY_1_UNITS
+
+    metrics, _ = case_study_1(cycles=6)
+    metrics["harmonics_study"] = harmonics_study(counts=(1,), cycles=6)
+    metrics["anti_windup_study"] = anti_windup_study()
+    metrics["units"] = CASE_STUDY_1_UNITS
+    _one_unit_per_quantity(metrics)
 
 
 def test_harmonics_pay_until_noise_takes_over():
     rows = harmonics_study(counts=(1, 5, 20), cycles=20)["rows"]
-    free = [r["steady_rms_error_noise_free_mm"] for r in rows]
-    noisy = [r["steady_rms_error_noisy_mm"] for r in rows]
+    free = [r["steady_rms_error_noise_free"] for r in rows]  # mm
+    noisy = [r["steady_rms_error_noisy"] for r in rows]
     amp = [r["noise_amplification"] for r in rows]
     assert free[0] > free[1] > free[2]  # without noise, every harmonic added helps
     assert noisy[1] < noisy[0] and noisy[2] > noisy[1]  # with noise, 20 is worse than 5
@@ -67,7 +108,8 @@ def test_reproduce_all_writes_metrics_figures_and_recordings(tmp_path):
         "mujoco_x_rig_trajectory",
     } <= set(cs1)
     assert cs1["mujoco_x_rig_trajectory"]["parts_picked"] == 20
-    assert cs1["mujoco_x_rig_trajectory"]["steady_rms_error_m"] < 30e-6
+    assert cs1["mujoco_x_rig_trajectory"]["steady_rms_error"] < 30e-3  # mm
+    _one_unit_per_quantity(cs1)
     for name in (
         "case-study-1/figure_2.png",
         "case-study-2/figure_3.png",
