@@ -7,7 +7,7 @@ import argparse
 
 from .. import __version__
 from ..config.builtin import DESIGN_DIR, SCENARIO_DIR, builtin_names
-from ..design.names import KIND_NAMES
+from ..design.names import ENTRY_POINT_GROUP, IMPORT_PATH_FORM, KIND_NAMES, MODEL_KIND_NAMES
 
 __all__ = ["build_parser"]
 
@@ -15,6 +15,29 @@ EPILOG = (
     "exit codes: 0 success; 1 a run fault, an unstable design or a failed write; "
     "2 bad input; 130 and 143 interrupted by SIGINT and SIGTERM"
 )
+
+
+class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Every option's help ends with its default: the value when it has one, else the help
+    says itself what happens by default ("(default: ...)" in its text). Required options,
+    flags and repeatable options (whose default is none given) show none of argparse's
+    "(default: None)", "(default: False)" or "(default: [])"."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        d = action.default
+        if (
+            "(default" in text
+            or "%(default)" in text
+            or action.required
+            or not action.option_strings
+            or d is None
+            or d is argparse.SUPPRESS
+            or isinstance(d, bool)
+            or d == []
+        ):
+            return text
+        return super()._get_help_string(action)
 
 
 def _nonnegative_int(text: str) -> int:
@@ -48,7 +71,12 @@ def build_parser() -> argparse.ArgumentParser:
         epilog=EPILOG,
     )
     parser.add_argument("--version", action="version", version=f"gantry-sim {__version__}")
-    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    sub = parser.add_subparsers(
+        dest="command",
+        required=True,
+        metavar="COMMAND",
+        help="the command; gantry-sim COMMAND --help gives its options and their defaults",
+    )
 
     def command(name: str, help: str) -> argparse.ArgumentParser:
         return sub.add_parser(
@@ -56,7 +84,7 @@ def build_parser() -> argparse.ArgumentParser:
             help=help,
             description=help,
             epilog=EPILOG,
-            formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+            formatter_class=HelpFormatter,
         )
 
     p = command("run", "a headless gantry run, with an optional rerun recording")
@@ -64,30 +92,53 @@ def build_parser() -> argparse.ArgumentParser:
         "scenario",
         help="scenario file (TOML) or built-in scenario: " + ", ".join(builtin_names(SCENARIO_DIR)),
     )
-    p.add_argument("--out", default="runs/latest", type=_path, help="output directory")
-    p.add_argument("--rrd", type=_path, help="write a rerun recording to this file")
     p.add_argument(
-        "--seed", type=_nonnegative_int, help="seed of the sensor noise (default: the scenario's)"
+        "--out", default="runs/latest", type=_path, metavar="DIR", help="output directory"
     )
     p.add_argument(
-        "--cycles", type=_positive_int, help="number of cycles (default: the scenario's)"
+        "--rrd",
+        type=_path,
+        metavar="FILE",
+        help="write a rerun recording to this file (default: no recording)",
+    )
+    p.add_argument(
+        "--seed",
+        type=_nonnegative_int,
+        metavar="N",
+        help="seed of the sensor noise (default: the scenario's)",
+    )
+    p.add_argument(
+        "--cycles",
+        type=_positive_int,
+        metavar="N",
+        help="number of cycles (default: the scenario's; a gantry scenario only)",
     )
     p.add_argument(
         "--controller",
         action="append",
         default=[],
         metavar="AXIS=KIND",
-        help="controller of an axis (repeatable), KIND one of " + ", ".join(KIND_NAMES),
+        help="controller of an axis, repeatable; KIND one of "
+        + ", ".join(KIND_NAMES)
+        + f", or a plug-in: an import path {IMPORT_PATH_FORM} or the name of a kind an "
+        f"installed package registers under the entry-point group {ENTRY_POINT_GROUP}; for a "
+        "transfer-function scenario one of "
+        + ", ".join(MODEL_KIND_NAMES)
+        + " (default: the scenario's)",
     )
     p.add_argument(
         "--switch",
         action="append",
         default=[],
         metavar="AXIS=KIND@SECONDS",
-        help="hand an axis over to another controller during the run, bumpless (repeatable)",
+        help="hand an axis over to a controller of KIND (as for --controller) at SECONDS, "
+        "repeatable; bumpless, except for a plug-in without track(), which starts cold "
+        "(default: the scenario's switches)",
     )
     p.add_argument(
-        "--spawn", action="store_true", help="open the recording in the rerun viewer afterwards"
+        "--spawn",
+        action="store_true",
+        help="open the recording in the rerun viewer afterwards (needs --rrd; default: off)",
     )
 
     p = command("design", "design a controller from a model file and print JSON")
@@ -111,10 +162,17 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = command("identify", "frequency-response tests and model fit of the simulated axes")
     p.add_argument(
-        "--axis", choices=("x", "y", "z", "all"), default="all", help="the axis to identify"
+        "--axis",
+        choices=("x", "y", "z", "all"),
+        default="all",
+        help="the axis to identify, or all three in turn",
     )
     p.add_argument(
-        "--out", required=True, type=_path, help="output directory (DIR/<axis>/frf.csv, model.json)"
+        "--out",
+        required=True,
+        type=_path,
+        metavar="DIR",
+        help="output directory (DIR/<axis>/frf.csv, model.json); required",
     )
     p.add_argument("--seed", type=_nonnegative_int, default=0, help="seed of the sensor noise")
 
@@ -122,11 +180,26 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "case",
         choices=("case-study-1", "case-study-2", "all"),
-        help="the case study (paper sec. 4 or 5), or both",
+        help="the case study: case-study-1 (paper sec. 4, the X axis's model in both unit "
+        "readings, the harmonics and anti-windup studies, the MuJoCo X axis), case-study-2 "
+        "(sec. 5: the NMSS and minimal designs and the minimal one with a deadbeat observer), "
+        "or all (both, in DIR/case-study-1 and DIR/case-study-2)",
     )
-    p.add_argument("--out", required=True, type=_path, help="output directory (metrics.json)")
+    p.add_argument(
+        "--out",
+        required=True,
+        type=_path,
+        metavar="DIR",
+        help="output directory (DIR/metrics.json, figures, recordings); required",
+    )
     p.add_argument("--seed", type=_nonnegative_int, default=0, help="seed of the output noise")
 
     p = command("bench", "run every benchmark and write DIR/bench.json")
-    p.add_argument("--out", required=True, type=_path, help="output directory (bench.json)")
+    p.add_argument(
+        "--out",
+        required=True,
+        type=_path,
+        metavar="DIR",
+        help="output directory (DIR/bench.json); required",
+    )
     return parser

@@ -141,3 +141,56 @@ def test_bench_writes_every_figure(tmp_path):
     for kind in ("nmss", "nmss-paper", "minimal", "pid", "plugin-rc"):
         assert kind in kinds
     assert all(v > 0 for v in bench["controller_step_us"].values())
+
+
+def _subparsers():
+    import argparse
+
+    from gantry_sim.cli.parser import build_parser
+
+    parser = build_parser()
+    (sub,) = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+    return parser, sub.choices
+
+
+def test_every_argument_has_help_and_every_option_its_default(capsys):
+    import argparse
+
+    from gantry_sim.cli.parser import EPILOG
+
+    parser, commands = _subparsers()
+    assert set(commands) == {"run", "design", "identify", "reproduce", "bench"}
+    for name, p in commands.items():
+        assert p.epilog == EPILOG and "exit codes: 0 success" in EPILOG and "2 bad input" in EPILOG
+        for action in p._actions:
+            if isinstance(action, argparse._HelpAction):
+                continue
+            assert action.help and action.help is not argparse.SUPPRESS, (name, action.dest)
+        with pytest.raises(SystemExit) as info:
+            main([name, "--help"])
+        assert info.value.code == 0
+        text = " ".join(capsys.readouterr().out.split())
+        assert "exit codes: 0 success" in text and "130 and 143" in text
+        # No argparse placeholder defaults; every optional option says its default, or that
+        # it is required.
+        for placeholder in ("(default: None)", "(default: False)", "(default: [])"):
+            assert placeholder not in text, (name, placeholder)
+        for action in p._actions:
+            if not action.option_strings or isinstance(action, argparse._HelpAction):
+                continue
+            rendered = p._get_formatter()._get_help_string(action) % {"default": action.default}
+            assert "(default:" in rendered or "default: " in rendered or "required" in rendered, (
+                name,
+                action.option_strings,
+            )
+    # The top-level help lists the commands with help, and the exit codes.
+    for action in parser._actions:
+        assert action.help, action.dest
+
+
+def test_run_help_names_the_plugin_forms(capsys):
+    with pytest.raises(SystemExit):
+        main(["run", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "package.module:factory" in text and "gantry_sim.controllers" in text
+    assert "(default: runs/latest)" in text and "(default: the scenario's)" in text
