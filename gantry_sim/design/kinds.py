@@ -342,7 +342,7 @@ def check_kind(kind: str) -> str:
 
 
 def _unknown(kind: str) -> str:
-    return f"controller kind {kind!r} is unknown; known: {', '.join(KINDS)}, {plugin_rule()}"
+    return f"unknown kind {kind!r}; known: {', '.join(KINDS)}, {plugin_rule()}"
 
 
 def _entry_points(name: str) -> list:

@@ -159,7 +159,7 @@ def test_an_import_path_on_the_command_line_and_a_bumpless_switch_to_it(tmp_path
 def test_an_entry_point_by_name(tmp_path, monkeypatch, on_path):
     site = _entry_point_dir(tmp_path / "site")
     assert "lead-lag" not in plugin_names()
-    with pytest.raises(PluginError, match="'lead-lag' is unknown"):
+    with pytest.raises(PluginError, match="unknown kind 'lead-lag'; known: nmss,"):
         check_kind("lead-lag")
     monkeypatch.syspath_prepend(str(site))
     assert "lead-lag" in plugin_names()
@@ -302,8 +302,8 @@ def test_interface_errors_name_the_kind_and_what_is_wrong(on_path, kind, needle)
             "x=duck_plugins:nothere@1",
             "module 'duck_plugins' has no attribute 'nothere'",
         ),
-        ("--controller", "x=lqg", "'x=lqg': controller kind 'lqg' is unknown"),
-        ("--switch", "x=not a path@1", "'x=not a path': controller kind 'not a path' is unknown"),
+        ("--controller", "x=lqg", "'x=lqg': unknown kind 'lqg'; known: nmss, nmss-paper"),
+        ("--switch", "x=not a path@1", "'x=not a path': unknown kind 'not a path'; known: nmss"),
         (
             "--switch",
             "x=lead_lag:factory",
