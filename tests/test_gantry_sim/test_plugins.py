@@ -116,23 +116,16 @@ def test_the_example_is_a_controller_with_track(on_path):
         factory(axis="x", plant=plant, limits=drive_limits("x"), params={"gain": 2.0})
 
 
-def test_the_lead_lag_from_a_scenario_file_drives_x(tmp_path, on_path):
-    path = _scenario(
-        tmp_path,
-        """
-[scenario]
-cycles = 3
-[axes.x]
-controller = "lead_lag:factory"
-params = { crossover_hz = 3.0, lead_ratio = 4 }
-""",
-    )
-    scenario = load_scenario(path)
+def test_the_lead_lag_from_a_scenario_file_drives_x(on_path):
+    scenario = load_scenario(EXAMPLES / "lead_lag_x.toml")
     assert scenario.controllers["x"] == "lead_lag:factory"
     assert scenario.params["x"] == {"crossover_hz": 3.0, "lead_ratio": 4}
+    assert scenario.switches == (("y", 2.0, "lead_lag:factory"),)
     summary = _run(scenario)
     assert summary["controllers"] == {"x": "lead_lag:factory", "y": "nmss", "z": "nmss"}
     _tracks_x(summary)
+    (switch,) = summary["switches"]
+    assert switch["change"] == "nmss -> lead_lag:factory" and switch["bumpless"] is True
 
 
 def test_an_import_path_on_the_command_line_and_a_bumpless_switch_to_it(tmp_path):
