@@ -12,7 +12,7 @@ import rerun.chunk as rc
 
 from gantry_sim.cli import main
 from gantry_sim.design.kinds import default_controllers
-from gantry_sim.output.recording import SERIES, entity
+from gantry_sim.output.recording import SCALE, SCENE_EVERY, SERIES, entity
 from gantry_sim.rig.run import run_gantry
 
 
@@ -51,13 +51,17 @@ def recorded(tmp_path_factory):
 
 
 def test_recording_holds_the_runs_arrays(recorded):
+    """Every series is the run's array in the unit its name states (SCALE: positions m ->
+    mm, errors m -> um, volts as they are), exactly; the disturbance estimate only at the
+    samples where the controller has one (not mu^ = 0 with u~ = u)."""
     run = run_gantry(default_controllers(), cycles=3, seed=7)
     series = _series(recorded / "a.rrd")
     for axis, s in run.axes.items():
         for field, name in SERIES.items():
-            np.testing.assert_array_equal(
-                series[entity(axis, name)], getattr(s, field), err_msg=name
-            )
+            expected = getattr(s, field) * SCALE[field]
+            if field == "disturbance_estimate":
+                expected = expected[~((s.disturbance_estimate == 0) & (s.u_tilde == s.command))]
+            np.testing.assert_array_equal(series[entity(axis, name)], expected, err_msg=name)
 
 
 def test_recording_has_the_per_axis_blueprint(recorded):
@@ -74,11 +78,13 @@ def test_recording_has_the_per_axis_blueprint(recorded):
                 }
     for axis in "xyz":
         for view in (
-            "reference and measured",
-            "tracking error",
-            "command, applied, limits",
-            "disturbance estimate",
-            "RMS error by cycle",
+            "position (mm), reference and measured",
+            "tracking error (um)",
+            "error (um) from cycle 3 on",
+            "command and applied (V; drive limits -10 to 10 V)",
+            "disturbance estimate (V at the drive)",
+            "error (um) against the phase (s), from cycle 3 on",
+            "per-cycle RMS and peak error, log10 of um",
         ):
             assert f"{axis}: {view}" in names
 
@@ -241,7 +247,19 @@ def test_recording_has_the_3d_scene_in_motion(recorded):
             translations[path] = np.concatenate((translations.get(path, np.empty((0, 3))), values))
         if any(n.startswith(("Boxes3D:", "Cylinders3D:")) for n in batch.schema.names):
             shapes.add(path)
+    position = run.scene["position"][::SCENE_EVERY]  # the scene at 50 Hz
     for i, body in enumerate(run.scene["bodies"]):
+        expected = position[:, i]
+        if body.startswith("part_"):  # a parked part's pose is not logged (it is not shown)
+            expected = expected[np.any(expected != position[0, i], axis=1)]
+        if not expected.size:
+            assert f"scene/{body}" not in translations
+            continue
         got = translations[f"scene/{body}"].reshape(-1, 3)
-        np.testing.assert_allclose(got, run.scene["position"][:, i], rtol=0, atol=1e-6)
-    assert {"scene/world/boxes", "scene/z_carriage/cylinders", "scene/part_0/boxes"} <= shapes
+        np.testing.assert_allclose(got, expected, rtol=0, atol=1e-6)
+    assert {
+        "scene/world/boxes",
+        "scene/frame/boxes",
+        "scene/z_carriage/cylinders",
+        "scene/part_0/boxes",
+    } <= shapes

@@ -1,0 +1,318 @@
+"""The recording's contents (gantry_sim.output.recording), read back with rerun's RrdReader:
+units in every name, the limits once, the phase timeline and the per-cycle series, markers,
+the per-axis design documents, the 3D entities shown and hidden, the blueprint's views."""
+
+from collections import defaultdict
+
+import numpy as np
+import pyarrow as pa
+import pytest
+import rerun.chunk as rc
+
+from gantry_sim.design.kinds import build_controller, default_controllers
+from gantry_sim.output.recording import (
+    BY_CYCLE,
+    CYCLE_MARKER,
+    DESIGN,
+    DRIVE_LIMITS,
+    SCALE,
+    SERIES,
+    UNITS,
+    RecordingWriter,
+    blueprint,
+    cycle_color,
+    cycle_entity,
+    cycle_logged,
+    describe_controller,
+    entity,
+    write_loop_recording,
+    write_recording,
+)
+from gantry_sim.rig.effects import Switch
+from gantry_sim.rig.mjcf import drive_range
+from gantry_sim.rig.run import run_gantry
+
+CYCLES = 4
+SWITCH_S = 5.0  # x hands over from nmss to pid in the third cycle
+N = 200  # samples per cycle
+DT = 0.01
+
+
+def _seconds(column) -> list[float]:
+    """A duration index column (ns) in seconds."""
+    return (column.cast(pa.int64()).to_numpy(zero_copy_only=False) / 1e9).tolist()
+
+
+class Rows:
+    """Every chunk of a recording by entity path (without the leading /): its record
+    batches, static or not."""
+
+    def __init__(self, path):
+        self.chunks = defaultdict(list)
+        for chunk in rc.RrdReader(str(path)).stream().to_chunks():
+            self.chunks[chunk.entity_path.lstrip("/")].append(chunk.to_record_batch())
+
+    def column(self, path, name, *, static=None):
+        """The values of column ``name`` over the entity's chunks, each row a list."""
+        out = []
+        for batch in self.chunks.get(path, []):
+            if name not in batch.schema.names:
+                continue
+            is_static = "time" not in batch.schema.names and "phase" not in batch.schema.names
+            if static is not None and is_static != static:
+                continue
+            out += batch.column(name).to_pylist()
+        return out
+
+    def flat(self, path, name, **kw):
+        """The column's values, rows flattened (a text per row)."""
+        return [x for row in self.column(path, name, **kw) for x in (row or [])]
+
+    def scalars(self, path, index="time"):
+        """(index values in s, scalars) of the entity's temporal scalar rows, by time."""
+        t, v = [], []
+        for batch in self.chunks.get(path, []):
+            names = batch.schema.names
+            if "Scalars:scalars" not in names or index not in names:
+                continue
+            t += _seconds(batch.column(index))
+            v += batch.column("Scalars:scalars").to_pylist()
+        order = np.argsort(t, kind="stable")
+        return np.asarray(t)[order], [v[i] for i in order]
+
+    def names(self, path):
+        """The series names the entity's styles give (static or with its rows)."""
+        got = []
+        for kind in ("SeriesLines:names", "SeriesPoints:names"):
+            for row in self.column(path, kind):
+                got += row or []
+        return got
+
+
+def _describe(axis, kind):
+    return describe_controller(build_controller(kind, axis), kind=kind, model="identified")
+
+
+@pytest.fixture(scope="module")
+def run():
+    pid = build_controller("pid", "x")
+    return run_gantry(
+        default_controllers(),
+        cycles=CYCLES,
+        seed=3,
+        switches=[Switch("x", SWITCH_S, pid, name="nmss -> pid")],
+    )
+
+
+@pytest.fixture(scope="module")
+def recording(run, tmp_path_factory):
+    path = tmp_path_factory.mktemp("rec") / "run.rrd"
+    write_recording(
+        run,
+        path,
+        drive_limits=drive_range("x"),
+        kinds={"x": "nmss", "y": "nmss", "z": "nmss"},
+        describe=_describe,
+    )
+    return Rows(path)
+
+
+def _view_names(path):
+    reader = rc.RrdReader(str(path))
+    names = set()
+    for chunk in reader.stream(store=reader.blueprints()[0]).to_chunks():
+        batch = chunk.to_record_batch()
+        for column in batch.schema.names:
+            if column.endswith(":display_name"):
+                for v in batch.column(column).to_pylist():
+                    names |= set(v) if isinstance(v, list) else {v}
+    return names - {None}
+
+
+def test_every_series_is_named_with_its_unit(recording):
+    for axis in "xyz":
+        for field, name in SERIES.items():
+            got = recording.names(entity(axis, name))
+            assert len(got) == 1 and got[0].endswith(f"({UNITS[field]})"), (axis, field, got)
+    assert UNITS["reference"] == "mm" and UNITS["error"] == "um"
+    assert UNITS["disturbance_estimate"] == "V at the drive"
+
+
+def test_series_are_logged_in_their_units(recording, run):
+    for axis, s in run.axes.items():
+        for field in ("reference", "measurement", "error", "command", "applied"):
+            t, v = recording.scalars(entity(axis, SERIES[field]))
+            np.testing.assert_array_equal(np.concatenate(v), getattr(s, field) * SCALE[field])
+            np.testing.assert_allclose(t, run.time, atol=1e-9)
+    assert SCALE["reference"] == 1e3 and SCALE["error"] == 1e6 and SCALE["command"] == 1.0
+
+
+def test_the_drive_limits_are_logged_once_as_static(recording):
+    for axis in "xyz":
+        path = entity(axis, DRIVE_LIMITS)
+        assert recording.column(path, "Scalars:scalars", static=False) == []
+        (limits,) = recording.column(path, "Scalars:scalars", static=True)
+        assert limits == list(drive_range("x"))
+        assert recording.names(path) == ["lower drive limit (V)", "upper drive limit (V)"]
+        assert not any("limit" in p for p in recording.chunks if p.startswith(f"axes/{axis}/input"))
+
+
+def test_the_disturbance_estimate_is_absent_while_a_pid_drives(recording, run):
+    t, _ = recording.scalars(entity("x", SERIES["disturbance_estimate"]))
+    assert t.size and t.max() < SWITCH_S  # nmss until the switch, nothing after
+    t_y, v_y = recording.scalars(entity("y", SERIES["disturbance_estimate"]))
+    present = ~(
+        (run.axes["y"].disturbance_estimate == 0) & (run.axes["y"].u_tilde == run.axes["y"].command)
+    )
+    np.testing.assert_array_equal(np.concatenate(v_y), run.axes["y"].disturbance_estimate[present])
+    assert t_y.max() == pytest.approx(run.time[-1])
+
+
+def test_each_cycle_has_its_error_on_the_phase_timeline(recording, run):
+    error = run.axes["z"].error * 1e6
+    for c in range(1, CYCLES + 1):
+        path = cycle_entity("z", c)
+        phase, v = recording.scalars(path, index="phase")
+        np.testing.assert_allclose(phase, np.arange(N) * DT, atol=1e-9)
+        np.testing.assert_array_equal(np.concatenate(v), error[(c - 1) * N : c * N])
+        assert recording.scalars(path, index="time")[0].size == 0  # the phase timeline only
+        assert recording.names(path) == [f"cycle {c} (um)"]
+    first = recording.column(cycle_entity("z", 1), "SeriesLines:colors")
+    last = recording.column(cycle_entity("z", CYCLES), "SeriesLines:colors")
+    assert first != last
+    assert cycle_color(1, 30) == (68, 1, 84, 255) and cycle_color(30, 30) == (253, 231, 37, 255)
+
+
+def test_long_runs_keep_a_few_cycles_series():
+    kept = [c for c in range(1, 3001) if cycle_logged(c)]
+    assert kept[:7] == [1, 2, 3, 4, 5, 10, 15] and len(kept) < 50
+
+
+def test_per_cycle_rms_and_peak_are_log10_of_um(recording, run):
+    e = run.axes["y"].error.reshape(CYCLES, N) * 1e6
+    t, rows = recording.scalars(entity("y", BY_CYCLE))
+    np.testing.assert_allclose(t, np.arange(1, CYCLES + 1) * N * DT)
+    rows = np.array(rows)
+    np.testing.assert_allclose(rows[:, 0], np.log10(np.sqrt(np.mean(e**2, axis=1))), rtol=1e-12)
+    np.testing.assert_allclose(rows[:, 1], np.log10(np.max(np.abs(e), axis=1)), rtol=1e-12)
+    assert recording.names(entity("y", BY_CYCLE))[:2] == [
+        "RMS error, log10 of um",
+        "peak |error|, log10 of um",
+    ]
+
+
+def test_cycle_starts_and_switches_are_marked(recording, run):
+    t, v = recording.scalars(CYCLE_MARKER)
+    np.testing.assert_allclose(t, np.arange(CYCLES) * N * DT, atol=1e-9)
+    assert all(x == [0.0] for x in v)
+    (switch,) = [p for p in recording.chunks if p.startswith("axes/x/markers/switch_")]
+    t, _ = recording.scalars(switch)
+    assert t.tolist() == [pytest.approx(SWITCH_S)]
+    (name,) = recording.names(switch)
+    jump = run.switches[0].command_jump
+    assert "nmss -> pid" in name and f"jump {jump:.3g} V" in name
+    assert not [p for p in recording.chunks if p.startswith(("axes/y/markers", "axes/z/markers"))]
+    texts = recording.flat("events", "TextLog:text")
+    assert any("axis x controller switch nmss -> pid: command jump" in x for x in texts)
+
+
+def test_each_axis_has_its_design_document_updated_at_each_switch(recording):
+    docs = recording.flat(entity("x", DESIGN), "TextDocument:text")
+    times = [x for b in recording.chunks[entity("x", DESIGN)] for x in _seconds(b.column("time"))]
+    assert times == [0.0, pytest.approx(SWITCH_S)]
+    first, second = docs
+    assert first.startswith("# axis x: `nmss`")
+    for needle in ("spectral radius", "internal model", "observer poles", "identified model"):
+        assert needle in first, needle
+    assert second.startswith("# axis x: `pid`") and "after the switch nmss -> pid" in second
+    assert "gains" in second
+    assert len(recording.flat(entity("y", DESIGN), "TextDocument:text")) == 1
+
+
+def test_each_part_has_its_own_number_in_the_event_log(recording):
+    texts = recording.flat("events", "TextLog:text")
+    arrivals = [x for x in texts if x.endswith("arrived")]
+    assert [a.split("part ")[1].split(" ")[0] for a in arrivals] == ["1", "2", "3", "4"]
+    assert "part 2 (body 0) arrived" in arrivals[1]
+    assert any("part 2 (body 0) placed" in x for x in texts)
+    assert set(recording.flat("events", "TextLog:level")) <= {"INFO", "WARN"}
+
+
+def test_parts_are_shown_only_while_in_use(recording, run):
+    arrived = [e.time for e in run.events if e.kind == "arrived" and e.part == 0]
+    parked = [e.time for e in run.events if e.kind in ("placed", "missed") and e.part == 0]
+    boxes = recording.chunks["scene/part_0/boxes"]
+    shown = [
+        x for b in boxes if "Boxes3D:half_sizes" in b.schema.names for x in _seconds(b["time"])
+    ]
+    cleared = [
+        x for b in boxes if "Clear:is_recursive" in b.schema.names for x in _seconds(b["time"])
+    ]
+    assert shown == pytest.approx(arrived) and cleared == pytest.approx(parked)
+    for part in (1, 2, 3):  # never used: never drawn, no poses
+        assert f"scene/part_{part}/boxes" not in recording.chunks
+        assert f"scene/part_{part}" not in recording.chunks
+
+
+def test_the_frame_is_drawn_once(recording):
+    (centers,) = recording.column("scene/frame/boxes", "Boxes3D:centers", static=True)
+    assert len(centers) == 6  # two rails, four legs
+    z = sorted(c[2] for c in centers)
+    assert z[0] > 0 and z[-1] < 0.45  # legs above the floor, rails under the X carriage
+
+
+def test_the_blueprint_names_units_and_has_the_tabs(tmp_path, run):
+    path = tmp_path / "b.rrd"
+    write_recording(run, path, drive_limits=drive_range("x"))
+    names = _view_names(path)
+    for tab in ("axes", "learning across cycles", "per-cycle RMS and peak", "gantry 3D"):
+        assert tab in names
+    for axis in "xyz":
+        for view in (
+            "position (mm), reference and measured",
+            "tracking error (um)",
+            "error (um) from cycle 3 on",
+            "command and applied (V; drive limits -10 to 10 V)",
+            "disturbance estimate (V at the drive)",
+            "error (um) against the phase (s), from cycle 3 on",
+            "per-cycle RMS and peak error, log10 of um",
+        ):
+            assert f"{axis}: {view}" in names, view
+
+
+def test_a_blueprint_variant_opens_another_tab_and_timeline(tmp_path):
+    path = tmp_path / "learning.rbl"
+    blueprint(active_tab="learning across cycles", timeline="phase").save("gantry-sim", str(path))
+    assert path.stat().st_size > 0
+    with pytest.raises(ValueError):
+        blueprint(active_tab="no such tab")
+
+
+def test_plain_entries_and_no_scene_still_record(tmp_path):
+    writer = RecordingWriter(tmp_path / "p.rrd", axes=("x",), limits=(-1.0, 1.0))
+
+    class S:
+        reference = measurement = error = command = applied = disturbance_estimate = np.zeros(3)
+
+    writer.append(np.arange(3) * DT, {"x": S()}, entries=[(0.01, "hello")])
+    rows = Rows(writer.close())
+    assert rows.flat("events", "TextLog:text") == ["   0.01 s  hello"]
+    # no u_tilde: the estimate is taken as present
+    assert rows.scalars(entity("x", SERIES["disturbance_estimate"]))[0].size == 3
+
+
+def test_a_loop_recording_is_in_the_plants_units(tmp_path, run):
+    s = run.axes["x"]
+
+    class Loop:
+        reference, measurement, error = s.reference, s.measurement, s.error
+        command, applied, disturbance_estimate = s.command, s.applied, s.disturbance_estimate
+        u_tilde, saturated, output = s.u_tilde, s.saturated, s.measurement
+
+    path = write_loop_recording(
+        Loop(), tmp_path / "l.rrd", axis="plant", dt=DT, limits=(-10, 10), samples_per_cycle=N
+    )
+    rows = Rows(path)
+    _, v = rows.scalars(entity("plant", SERIES["error"]))
+    np.testing.assert_array_equal(np.concatenate(v), s.error)
+    assert rows.names(entity("plant", SERIES["error"]))[0].endswith("(plant units)")
