@@ -196,17 +196,19 @@ def _entry(item) -> Entry:
 
 
 # -- blueprint ------------------------------------------------------------------------------
-def _ts(
-    name: str, contents: list[str], view_range=None, *, legend: bool = True, **options
-) -> rrb.TimeSeriesView:
-    """A time-series view whose time axis is linked to every other one (rerun's global link),
-    showing ``view_range`` (the whole run) on opening if given."""
+def _ts(name: str, contents: list[str], *, legend: str | None = None, **options):
+    """A time-series view whose time axis is linked to every other one (rerun's global link:
+    zooming or panning one moves them all). ``legend``: ``"hidden"`` (the title names the
+    unit, hovering a line its series), a corner (``"RightTop"``), or None (rerun's default)."""
+    if legend == "hidden":
+        options["plot_legend"] = rrb.PlotLegend(visible=False)
+    elif legend is not None:
+        options["plot_legend"] = rrb.PlotLegend(legend, visible=True)
     return rrb.TimeSeriesView(
         origin="/",
         contents=contents,
         name=name,
-        axis_x=rrb.TimeAxis(link="LinkToGlobal", view_range=view_range),
-        **({} if legend else {"plot_legend": rrb.PlotLegend(visible=False)}),
+        axis_x=rrb.TimeAxis(link="LinkToGlobal"),
         **options,
     )
 
@@ -229,7 +231,6 @@ def blueprint(
     *,
     with_scene: bool = True,
     cycle_period: float | None = None,
-    duration: float | None = None,
     limits: tuple[float, float] = (-math.inf, math.inf),
     scaled: bool = True,
     active_tab: str | None = None,
@@ -242,26 +243,20 @@ def blueprint(
     ``controllers`` (each axis's design document). ``active_tab`` and ``timeline`` select the
     tab and the timeline shown on opening (the screenshots' variants)."""
     u = _axis_units(scaled)
-    whole = None
-    if duration:
-        whole = rr.encodings.TimeRange(
-            start=rrb.TimeRangeBoundary.absolute(seconds=0.0),
-            end=rrb.TimeRangeBoundary.absolute(seconds=duration),
-        )
     lo, hi = limits
     lim = f"; drive limits {lo:g} to {hi:g} V" if np.isfinite(lo) or np.isfinite(hi) else ""
     columns, learning, per_cycle, docs = [], [], [], []
     for a in axes:
         marks = [f"/{CYCLE_MARKER}", f"/axes/{a}/{MARKERS}/**"]
         error = [f"/{entity(a, 'error')}", *marks]
-        errors = [_ts(f"{a}: tracking error ({u['error']})", error, whole)]
+        errors = [_ts(f"{a}: tracking error ({u['error']})", error, legend="hidden")]
         if cycle_period:
             start = rrb.TimeRangeBoundary.absolute(seconds=(STEADY_FROM_CYCLE - 1) * cycle_period)
             errors.append(
                 _ts(
                     f"{a}: error ({u['error']}) from cycle {STEADY_FROM_CYCLE} on",
                     error,
-                    whole,
+                    legend="hidden",
                     time_ranges=rrb.VisibleTimeRange(
                         TIMELINE, start=start, end=rrb.TimeRangeBoundary.infinite()
                     ),
@@ -271,14 +266,18 @@ def blueprint(
             _ts(
                 f"{a}: position ({u['reference']}), reference and measured",
                 [f"/axes/{a}/position/**", *marks],
-                whole,
+                legend="RightTop",
             ),
             rrb.Horizontal(*errors) if len(errors) > 1 else errors[0],
-            _ts(f"{a}: command and applied (V{lim})", [f"/axes/{a}/input/**", *marks], whole),
+            _ts(
+                f"{a}: command and applied (V{lim})",
+                [f"/axes/{a}/input/**", *marks],
+                legend="RightTop",
+            ),
             _ts(
                 f"{a}: disturbance estimate (V at the drive)",
                 [f"/{entity(a, 'disturbance_estimate')}", *marks],
-                whole,
+                legend="hidden",
             ),
         ]
         columns.append(rrb.Vertical(*views, name=f"axis {a}"))
@@ -289,14 +288,14 @@ def blueprint(
                     f"{a}: error ({u['error']}) against the phase (s), every cycle, first dark to "
                     "last yellow",
                     [f"{by_cycle}/**"],
-                    legend=False,
+                    legend="hidden",
                 ),
                 _ts(
                     f"{a}: error ({u['error']}) against the phase (s), from cycle "
                     f"{STEADY_FROM_CYCLE} on",
                     [f"{by_cycle}/**"]
                     + [f"- {by_cycle}/cycle_{c:03d}" for c in range(1, STEADY_FROM_CYCLE)],
-                    legend=False,
+                    legend="hidden",
                 ),
                 name=f"axis {a}",
             )
