@@ -118,11 +118,15 @@ def _stream(args: argparse.Namespace, plan, rundir, t0: float) -> int:
 
         limits = drive_limits("x")
         try:
+            N = plan.scenario.task.samples_per_cycle
             recording = RecordingWriter(
                 args.rrd,
                 limits=(limits.lower, limits.upper),
-                samples_per_cycle=plan.scenario.task.samples_per_cycle,
+                samples_per_cycle=N,
                 scene=(env.physics.scene_bodies(), env.physics.scene_geometry()),
+                cycles=-(-plan.steps // N),  # colours from the first cycle to the last
+                kinds=dict(plan.kinds),
+                describe=_describer(plan, env),
             )
         except (RecordingError, OSError) as exc:
             result = empty_result(plan, str(exc), setup_s=setup_s)
@@ -188,6 +192,26 @@ def _stream(args: argparse.Namespace, plan, rundir, t0: float) -> int:
         + (f"; recording in {recorded['path']}" if recorded and recorded["verified"] else "")
     )
     return code
+
+
+def _describer(plan, env):
+    """``describe(axis, kind)`` for the recording's per-axis design documents: the controller
+    that drives ``axis`` as ``kind``, from the start or after a switch."""
+    from ..output.recording import describe_controller
+    from ..rig.effects import Switch
+
+    designs = {(a, plan.kinds[a]): c for a, c in env.controllers.items()}
+    for e in env.effects:
+        if isinstance(e, Switch):
+            designs[(e.axis, e.name.split("->")[-1].strip())] = e.controller
+    models = plan.scenario.models
+
+    def describe(axis: str, kind: str) -> str:
+        return describe_controller(
+            designs[(axis, kind)], kind=kind, model=models.get(axis, "identified")
+        )
+
+    return describe
 
 
 def _finish(rundir, summary: dict) -> Path | None:

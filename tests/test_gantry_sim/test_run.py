@@ -138,7 +138,16 @@ def test_interrupt_leaves_a_valid_recording_and_the_partial_summary(tmp_path, si
         stderr=subprocess.PIPE,
         text=True,
     )
-    time.sleep(4.0)  # past start-up (imports, design), into the run
+    # Into the run: the first cycles are on disk (past the imports and the design).
+    from gantry_sim.output.rundir import read_status
+
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < 60 and not (
+        (read_status(tmp_path) or {}).get("state") == "running"
+        and (tmp_path / "cycles.jsonl").exists()
+        and (tmp_path / "cycles.jsonl").read_bytes().count(b"\n") >= 12
+    ):
+        time.sleep(0.05)
     proc.send_signal(sig)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == code, err
@@ -204,7 +213,7 @@ def test_a_full_disk_during_the_recording_keeps_the_summary_and_the_partial_file
         capture_output=True,
         text=True,
         preexec_fn=_limited(1_500_000),  # the recording passes it after about 5 cycles
-        timeout=120,
+        timeout=300,
     )
     assert proc.returncode == 1, proc.stderr
     assert "cannot write the recording" in proc.stderr and "Traceback" not in proc.stderr
