@@ -177,12 +177,7 @@ def _stream(args: argparse.Namespace, plan, rundir, t0: float) -> int:
     out = _finish(rundir, summary)
     if out is None:
         code = code or EXIT_FAULT
-    if args.spawn and recorded and recorded["verified"]:
-        _spawn_viewer(recorded["path"])
-    elif args.spawn and not args.rrd:
-        print("gantry-sim run: --spawn needs --rrd FILE", file=sys.stderr)
-    if stopped:
-        print(f"gantry-sim run: {stopped}", file=sys.stderr)
+    _viewer_and_stop(args, recorded, stopped)
     c = result.counts
     print(
         f"{args.scenario}: {summary['sim_time_s']:.2f} s simulated in "
@@ -212,6 +207,16 @@ def _describer(plan, env):
         )
 
     return describe
+
+
+def _viewer_and_stop(args: argparse.Namespace, recorded: dict | None, stopped: str | None):
+    """Open the viewer on ``--spawn`` once the recording is verified; say why a run stopped."""
+    if args.spawn and recorded and recorded["verified"]:
+        _spawn_viewer(recorded["path"])
+    elif args.spawn and not args.rrd:
+        print("gantry-sim run: --spawn needs --rrd FILE", file=sys.stderr)
+    if stopped:
+        print(f"gantry-sim run: {stopped}", file=sys.stderr)
 
 
 def _finish(rundir, summary: dict) -> Path | None:
@@ -281,12 +286,7 @@ def _transfer_function(args: argparse.Namespace, scenario, t0: float) -> int:
             code = code or EXIT_FAULT
     finally:
         rundir.close()
-    if args.spawn and recorded and recorded["verified"]:
-        _spawn_viewer(recorded["path"])
-    elif args.spawn and not args.rrd:
-        print("gantry-sim run: --spawn needs --rrd FILE", file=sys.stderr)
-    if stopped:
-        print(f"gantry-sim run: {stopped}", file=sys.stderr)
+    _viewer_and_stop(args, recorded, stopped)
     rms = summary["axes"][scenario.axis]["rms_error"]
     print(
         f"{scenario.name}: {outcome.result.error.size} samples, RMS error "

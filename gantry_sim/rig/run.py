@@ -19,11 +19,13 @@ from .physics import GantryPhysics, PhysicsDivergence
 from .task import TaskCounts, TaskError, TaskEvent, TaskSpec
 
 __all__ = [
+    "RUN_FAULTS",
     "AxisSeries",
     "GantryRun",
     "GantryRunError",
     "Scene",
     "drive_env",
+    "fault_message",
     "rms_by_cycle",
     "run_gantry",
     "series_of",
@@ -162,6 +164,19 @@ def run_gantry(
     return drive_env(env, steps, progress=progress)
 
 
+# What ends a run early, with its partial results kept: a fault or an interrupt.
+RUN_FAULTS = (PhysicsDivergence, TaskError, DriveInputError, ControllersError, KeyboardInterrupt)
+
+
+def fault_message(exc: BaseException, t: float) -> str:
+    """Why a run stopped at time ``t`` (s) on ``exc``, one of :data:`RUN_FAULTS`."""
+    if isinstance(exc, ControllersError):
+        return f"controller fault at t = {t:.2f} s: {exc}"
+    if isinstance(exc, KeyboardInterrupt):
+        return f"interrupted at t = {t:.2f} s"
+    return str(exc)
+
+
 def drive_env(
     env: GantryEnv, steps: int, *, progress: Callable[[int, int], None] | None = None
 ) -> GantryRun:
@@ -189,12 +204,8 @@ def drive_env(
             keep(step().axes)
             if progress is not None and (k + 1) % N == 0:
                 progress(k + 1, steps)
-    except (PhysicsDivergence, TaskError, DriveInputError) as exc:
-        fault = str(exc)
-    except ControllersError as exc:
-        fault = f"controller fault at t = {len(rows) * task.control_dt:.2f} s: {exc}"
-    except KeyboardInterrupt:
-        fault = f"interrupted at t = {len(rows) * task.control_dt:.2f} s"
+    except RUN_FAULTS as exc:
+        fault = fault_message(exc, len(rows) * task.control_dt)
     if fault is not None and env.partial_sample is not None:
         keep(env.partial_sample.axes)  # the controllers completed the period that failed
     done = len(rows)

@@ -11,8 +11,6 @@ from pathlib import Path
 
 import numpy as np
 
-from controllers import ControllersError
-
 from ..config.scenario import MAX_RUN_SAMPLES, Scenario
 from ..design.kinds import (
     KINDS,
@@ -27,11 +25,17 @@ from ..output.recording import RecordingWriter, gantry_entries
 from ..output.stream import SeriesWriter, StreamedAxis, read_figures
 from ..output.summary import axis_figures, axis_stats, run_facts
 from ..rig.effects import InputDisturbance, PayloadChange, Switch, SwitchRecord
-from ..rig.env import DriveInputError, GantryEnv
+from ..rig.env import GantryEnv
 from ..rig.mjcf import AXES
-from ..rig.physics import PhysicsDivergence
-from ..rig.run import AxisSeries, GantryRunError, drive_env, series_of
-from ..rig.task import TaskCounts, TaskError, TaskSpec
+from ..rig.run import (
+    RUN_FAULTS,
+    AxisSeries,
+    GantryRunError,
+    drive_env,
+    fault_message,
+    series_of,
+)
+from ..rig.task import TaskCounts, TaskSpec
 from .overrides import parse_controller, parse_switch
 
 __all__ = [
@@ -282,12 +286,8 @@ def stream_plan(
                     axes = step().axes
                     for a, add in zip(AXES, keep, strict=True):
                         add(axes[a])
-            except (PhysicsDivergence, TaskError, DriveInputError) as exc:
-                stopped = str(exc)
-            except ControllersError as exc:
-                stopped = f"controller fault at t = {(k + len(rows['x'])) * dt:.2f} s: {exc}"
-            except KeyboardInterrupt:
-                stopped = f"interrupted at t = {(k + len(rows['x'])) * dt:.2f} s"
+            except RUN_FAULTS as exc:
+                stopped = fault_message(exc, (k + len(rows["x"])) * dt)
             if stopped is not None and env.partial_sample is not None:
                 for a in AXES:
                     rows[a].append(env.partial_sample.axes[a])
