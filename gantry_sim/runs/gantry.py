@@ -51,10 +51,12 @@ __all__ = [
 ]
 
 _HARMONIC_KINDS = ("nmss", "nmss-paper", "minimal")
-# Cycles logged to the recording at a time: rerun keeps about 1.5 kB per chunk for the file's
-# footer, 42 chunks a chunk of cycles; 10 cycles at a time hold the memory a 3000-cycle
-# recording adds to about 20 MB. A killed run's recording lacks at most these last cycles.
-RECORDING_CYCLES = 10
+# Cycles logged to the recording at a time: rerun keeps an entry of about 1.5 kB per chunk
+# for the file's footer, and each entity takes a chunk each time; logging every cycle made a
+# 3000-cycle recording hold about 190 MB more than a 30-cycle one
+# (scripts/bench_memory.py). A killed run's recording lacks at most these last cycles (its
+# series and per-cycle files have them all).
+RECORDING_CYCLES = 25
 
 
 @dataclass(frozen=True)
