@@ -106,9 +106,13 @@ class SensorNoise(Effect):
         self._rows, self._start, self._end = [], 0, 0
 
     def measure(self, j: int, k: int, value: float) -> float:
+        return value + self.std[j] * self.row(k)[j]
+
+    def row(self, k: int) -> list[float]:
+        """The standard normal draws of period ``k``, one per axis (periods read in order)."""
         if k >= self._end:
             self._draw(k)
-        return value + self.std[j] * self._rows[k - self._start][j]
+        return self._rows[k - self._start]
 
     def _draw(self, k: int) -> None:
         # Periods are read in order; numpy fills an array draw by draw, so blocks drawn one

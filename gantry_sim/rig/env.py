@@ -165,12 +165,14 @@ class GantryEnv:
         self._substeps = self.physics.substeps(task.control_dt)
         self._initial = dict(controllers)
         self._references = refs
-        self.effects: tuple[Effect, ...] = (SensorNoise(noise_std), *effects)
+        self._noise = SensorNoise(noise_std)  # applied first, inline in the loop (its measure)
+        self.effects: tuple[Effect, ...] = (self._noise, *effects)
+        self._dt, self._N = task.control_dt, task.samples_per_cycle
         hooks = [(e, e.hooks()) for e in self.effects]
         self._resets = [e.reset for e, h in hooks if "reset" in h]
         self._begin = [e.begin_period for e, h in hooks if "begin_period" in h]
         self._end = [e.end_period for e, h in hooks if "end_period" in h]
-        measure = [e.measure for e, h in hooks if "measure" in h]
+        measure = [e.measure for e, h in hooks[1:] if "measure" in h]  # after the noise
         drives = {
             a: [e.drive for e, h in hooks if "drive" in h and getattr(e, "axis", a) == a]
             for a in AXES
@@ -230,21 +232,22 @@ class GantryEnv:
         if self._stopped is not None:
             raise RuntimeError(f"the run stopped ({self._stopped}); call reset() to start again")
         k = self._k
-        dt = self.task.control_dt
+        dt = self._dt
         t = k * dt
         ph = self.physics
         try:
             for begin in self._begin:
                 begin(self, k, t)
-            phase = k % self.task.samples_per_cycle
+            phase = k % self._N
             position, set_drive = ph.position, ph.set_drive
             controllers = self._controllers
             last = self._last
+            noise, std = self._noise.row(k), self._noise.std  # the sensors' noise this period
             axes = {}
             for j, a, ref, measure, drive in self._lanes:
                 r = ref[phase]
                 true = position(a)
-                y = true
+                y = true + std[j] * noise[j]
                 for m in measure:
                     y = m(j, k, y)
                 c = controllers[j]

@@ -182,6 +182,7 @@ class TaskRunner:
                 "later in the cycle)"
             )
         dt = self.spec.control_dt
+        self._N = spec.samples_per_cycle
         self._k_arrive = round((self.spec.pick_time - lead) / dt)
         self._k_pick = round(self.spec.pick_time / dt)
         self._bin = tuple(ph.bin_position()[:2].tolist())
@@ -196,7 +197,7 @@ class TaskRunner:
         """Handle the events due at sample ``k`` (time k * control_dt), after the physics."""
         ph = self.physics
         state = self._state
-        phase = k % self.spec.samples_per_cycle
+        phase = k % self._N
         if phase == 0 and k > 0:
             for i, s in enumerate(state):
                 if s == "held":
