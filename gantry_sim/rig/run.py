@@ -194,24 +194,32 @@ def drive_env(
     ph = env.physics
     qpos = ph.qpos
     states = np.empty((steps, qpos.size))  # the scene's pose at each sample, for recordings
-    rows: list[dict[str, AxisSample]] = []
-    keep = rows.append
+    # Per axis, its samples: tuples of floats, which the garbage collector stops tracking (a
+    # list of each period's dict would keep it scanning them: about 10 % of a run).
+    rows: dict[str, list[AxisSample]] = {a: [] for a in AXES}
+    x, y, z = AXES
+    keep_x, keep_y, keep_z = (rows[a].append for a in AXES)
     step = env.step
     fault = None
+    k = 0
     try:
         for k in range(steps):
             states[k] = qpos
-            keep(step().axes)
+            axes = step().axes
+            keep_x(axes[x])
+            keep_y(axes[y])
+            keep_z(axes[z])
             if progress is not None and (k + 1) % N == 0:
                 progress(k + 1, steps)
     except RUN_FAULTS as exc:
-        fault = fault_message(exc, len(rows) * task.control_dt)
+        fault = fault_message(exc, len(rows[x]) * task.control_dt)
     if fault is not None and env.partial_sample is not None:
-        keep(env.partial_sample.axes)  # the controllers completed the period that failed
-    done = len(rows)
+        for a in AXES:  # the controllers completed the period that failed
+            rows[a].append(env.partial_sample.axes[a])
+    done = len(rows[x])
     run = GantryRun(
         time=np.arange(done) * task.control_dt,
-        axes={a: series_of([r[a] for r in rows]) for a in AXES},
+        axes={a: series_of(rows[a]) for a in AXES},
         events=env.events,
         counts=env.counts,
         task=task,
