@@ -89,7 +89,6 @@ def _stream(args: argparse.Namespace, plan, rundir, t0: float) -> int:
     summary and the status."""
     from controllers import ControllersError
 
-    from ..output.recording import RecordingError, RecordingWriter
     from ..runs.gantry import build_env, empty_result, gantry_summary, stream_plan, with_figures
 
     recording = None
@@ -113,8 +112,9 @@ def _stream(args: argparse.Namespace, plan, rundir, t0: float) -> int:
         _finish(rundir, gantry_summary(plan, result, wall_s=time.perf_counter() - t0))
         return fail("run", message)
     setup_s = time.perf_counter() - t_setup
-    if args.rrd:
+    if args.rrd:  # rerun is imported only by a run that records
         from ..design.kinds import drive_limits
+        from ..output.recording import RecordingError, RecordingWriter
 
         limits = drive_limits("x")
         try:

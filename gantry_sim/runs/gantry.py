@@ -8,6 +8,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -21,7 +22,6 @@ from ..design.kinds import (
     resolve_factory,
     switches_in_cold,
 )
-from ..output.recording import RecordingWriter, gantry_entries
 from ..output.stream import SeriesWriter, StreamedAxis, read_figures
 from ..output.summary import axis_figures, axis_stats, run_facts
 from ..rig.effects import InputDisturbance, PayloadChange, Switch, SwitchRecord
@@ -37,6 +37,9 @@ from ..rig.run import (
 )
 from ..rig.task import TaskCounts, TaskSpec
 from .overrides import parse_controller, parse_switch
+
+if TYPE_CHECKING:  # rerun is imported only by a run that records
+    from ..output.recording import RecordingWriter
 
 __all__ = [
     "GantryPlan",
@@ -273,6 +276,8 @@ def stream_plan(
     stopped = None
     k = n_events = n_switches = n_rig = 0
     held: list = []  # cycles not yet in the recording
+    if recording is not None:
+        from ..output.recording import gantry_entries
     env.reset()
     try:
         while k < steps and stopped is None:
