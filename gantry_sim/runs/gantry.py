@@ -109,14 +109,14 @@ def plan_gantry(
     for item in controllers:
         axis, kind = parse_controller(item, AXES, tuple(KINDS), check_kind)
         kinds[axis] = kind
-    planned = list(scenario.switches)
+    # (axis, time, kind, given on the command line), in time order
+    planned = [(a, float(at), k, False) for a, at, k in scenario.switches]
     for item in switches:
         axis, kind, at = parse_switch(item, AXES, tuple(KINDS), check_kind)
-        planned.append((axis, at, kind))
-    for kind in {*kinds.values(), *(k for _, _, k in planned)}:
+        planned.append((axis, at, kind, True))
+    for kind in {*kinds.values(), *(s[2] for s in planned)}:
         if not is_builtin(kind):
             resolve_factory(kind)  # a module that cannot be imported is bad input (PluginError)
-    planned = [(a, float(at), k) for a, at, k in planned]
     planned.sort(key=lambda s: s[1])
     task = scenario.task
     overridden = cycles is not None
@@ -138,23 +138,17 @@ def plan_gantry(
             raise ValueError(message)
         notes.append(f"{message}: it does not happen")
 
-    from_file = len(scenario.switches)
-    for i, (axis, at, kind) in enumerate(planned):
+    for i, (axis, at, kind, given) in enumerate(planned):
         if at >= length_s:
-            outside(
-                f"the switch of axis {axis} to {kind}",
-                at,
-                given=(axis, at, kind)
-                not in [(a, float(t), k) for a, t, k in scenario.switches[:from_file]],
-            )
-        for axis2, at2, kind2 in planned[i + 1 :]:
+            outside(f"the switch of axis {axis} to {kind}", at, given=given)
+        for axis2, at2, kind2, _ in planned[i + 1 :]:
             if axis2 == axis and abs(at2 - at) < task.control_dt:
                 raise ValueError(
                     f"axis {axis} is switched to {kind} at {at} s and to {kind2} at {at2} s: "
                     f"two switches of one axis in one control period ({task.control_dt} s) "
                     "conflict"
                 )
-    planned = [s for s in planned if s[1] < length_s]
+    inside = tuple((a, at, k) for a, at, k, _ in planned if at < length_s)
     if scenario.payload is not None and scenario.payload[0] >= length_s:
         outside("the payload change", scenario.payload[0], given=False)
     for axis, d in scenario.disturbances.items():
@@ -170,7 +164,7 @@ def plan_gantry(
         duration_s=duration,
         seed=scenario.seed if seed is None else seed,
         kinds=kinds,
-        switches=tuple(planned),
+        switches=inside,
         notes=tuple(notes),
     )
 
