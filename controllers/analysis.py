@@ -24,6 +24,7 @@ import numpy as np
 from .base import LinearController
 from .plant import DiscretePlant
 from .plugin_rc import PlugInRepetitiveController
+from .threads import single_threaded
 
 __all__ = [
     "LoopAnalysis",
@@ -65,6 +66,7 @@ def closed_loop_matrix(plant: DiscretePlant, controller: Analysable) -> np.ndarr
     return np.block([[A_p + B_p @ D_c @ C_p, B_p @ C_c], [B_c @ C_p, A_c]])
 
 
+@single_threaded
 def analyse_loop(plant: DiscretePlant, controller: Analysable) -> LoopAnalysis:
     """Poles and spectral radius of ``controller`` closed around ``plant``."""
     poles = np.linalg.eigvals(closed_loop_matrix(plant, controller))
@@ -72,6 +74,7 @@ def analyse_loop(plant: DiscretePlant, controller: Analysable) -> LoopAnalysis:
     return LoopAnalysis(poles=poles, spectral_radius=float(np.max(np.abs(poles))))
 
 
+@single_threaded
 def loop_to_control(plant: DiscretePlant, controller: Analysable):
     """The open loop L(z) = -C(z) G(z) as a discrete python-control ``StateSpace``.
 
@@ -132,6 +135,7 @@ class LoopMargins:
         return dataclasses.asdict(self)
 
 
+@single_threaded
 def stability_margins(
     plant: DiscretePlant, controller: Analysable, *, points: int = 4096
 ) -> LoopMargins:

@@ -18,6 +18,7 @@ import numpy as np
 from .errors import DesignError
 from .internal_model import InternalModel
 from .plant import DiscretePlant
+from .threads import single_threaded
 
 __all__ = [
     "VARIANTS",
@@ -87,6 +88,7 @@ def _check_stabilizable(A: np.ndarray, B: np.ndarray, what: str) -> None:
             )
 
 
+@single_threaded
 def lqr_gain(A, B, Q, R, *, what: str = "the plant") -> tuple[np.ndarray, np.ndarray]:
     """Discrete LQR gain: u = -K x minimises sum x'Qx + u'Ru.
 
@@ -138,6 +140,7 @@ def lqr_gain(A, B, Q, R, *, what: str = "the plant") -> tuple[np.ndarray, np.nda
     return K, eigvals(A - B @ K)
 
 
+@single_threaded
 def observer_gain(A, C, *, Q=None, R=None, poles=None, what: str = "the observer"):
     """Observer gain L for x(k+1) = A x + L (y - C x): error dynamics A - L C.
 
@@ -203,6 +206,7 @@ class NMSSDesign:
     implemented_gain: np.ndarray = field(repr=False)
 
 
+@single_threaded
 def design_nmss(
     plant: DiscretePlant,
     internal_model: InternalModel,
@@ -320,6 +324,7 @@ class MinimalDesign:
     observer_poles: np.ndarray
 
 
+@single_threaded
 def design_minimal(
     plant: DiscretePlant,
     internal_model: InternalModel,

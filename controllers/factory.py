@@ -15,6 +15,7 @@ from .internal_model import InternalModel
 from .minimal import MinimalObserverRepetitiveController
 from .nmss import NMSSRepetitiveController
 from .plant import DiscretePlant
+from .threads import single_threaded
 
 __all__ = ["minimal_controller", "nmss_controller"]
 
@@ -31,6 +32,7 @@ def _checked(controller: LinearController, plant: DiscretePlant, allow_unstable:
     return controller
 
 
+@single_threaded
 def nmss_controller(
     plant: DiscretePlant,
     internal_model: InternalModel,
@@ -61,6 +63,7 @@ def nmss_controller(
     return _checked(controller, plant, allow_unstable, f"NMSS ({variant})")
 
 
+@single_threaded
 def minimal_controller(
     plant: DiscretePlant,
     internal_model: InternalModel,

@@ -23,7 +23,11 @@ def main(argv: list[str] | None = None) -> int:
     """Run ``gantry-sim`` with ``argv`` (default: the process's arguments); return the exit
     code."""
     args = build_parser().parse_args(argv)
-    with interrupt_exit() as received:
+    from controllers.threads import single_threaded
+
+    # One BLAS thread for the whole command: the same bits whatever OPENBLAS_NUM_THREADS says
+    # (controllers.threads).
+    with interrupt_exit() as received, single_threaded(scipy=False):
         try:
             module = importlib.import_module(f"gantry_sim.cli.{args.command}")
             return module.main(args)

@@ -45,6 +45,7 @@ from controllers import (
     minimal_controller,
     nmss_controller,
 )
+from controllers.threads import single_threaded
 
 from ..identification.store import IDENTIFIED_DIR, load_identified
 from ..rig.axis_models import reference_plant
@@ -166,6 +167,7 @@ def reference_nmss_controller(axis: str, **options):
     return axis_nmss_controller(reference_plant(axis), limits=drive_limits(axis), **options)
 
 
+@single_threaded
 def default_controllers(**options) -> dict[str, Controller]:
     """One NMSS repetitive controller per axis, from the identified models (the default):
     the controllers never see the simulator's parameters."""
@@ -256,6 +258,7 @@ if tuple(KINDS) != KIND_NAMES:
 MODEL_KINDS = MODEL_KIND_NAMES
 
 
+@single_threaded
 def build_model_controller(
     kind: str,
     plant: DiscretePlant,
@@ -303,6 +306,7 @@ def design_model(axis: str, model: str = "identified", *, directory=None) -> Dis
     raise ValueError(f"model {model!r} is unknown; known: {', '.join(MODELS)}")
 
 
+@single_threaded
 def build_controller(
     kind: str, axis: str, *, model: str = "identified", directory=None, **options
 ) -> Controller:

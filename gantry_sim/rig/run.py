@@ -10,6 +10,7 @@ from itertools import chain
 import numpy as np
 
 from controllers import Controller, ControllersError
+from controllers.threads import single_threaded
 
 from .axis_rig import AxisRig
 from .belt import BeltProfile
@@ -169,7 +170,8 @@ def run_gantry(
         physics=physics,
         seed=seed,
     )
-    return drive_env(env, steps, progress=progress)
+    with single_threaded(scipy=False):
+        return drive_env(env, steps, progress=progress)
 
 
 # What ends a run early, with its partial results kept: a fault or an interrupt.

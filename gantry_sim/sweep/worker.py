@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from controllers import NonFiniteCommandError, NonFiniteMeasurementError
+from controllers.threads import single_threaded
 
 from ..design.kinds import build_controller, build_plugin, is_builtin
 from ..identification.sine_test import identify_axis
@@ -269,7 +270,8 @@ def pool_case(index: int) -> tuple[dict, dict]:
         spec = _SPEC[0]
         row = case_row(spec, spec.case(index), "error", {}, 0.0, _message(exc))
         return row, {"setup_s": 0.0, "loop_s": 0.0, "wall_s": 0.0}
-    return runner.run(index)
+    with single_threaded(scipy=False):
+        return runner.run(index)
 
 
 def dask_case(spec: SweepSpec, index: int, paths: list[str] | None = None) -> tuple[dict, dict]:
@@ -281,7 +283,7 @@ def dask_case(spec: SweepSpec, index: int, paths: list[str] | None = None) -> tu
     # A Dask worker may run several tasks at once in threads (``dask worker`` starts one per
     # core unless told --nthreads 1): the process's one runner (one compiled model, reused
     # controllers) takes one case at a time.
-    with _CASE_LOCK:
+    with _CASE_LOCK, single_threaded(scipy=False):
         try:
             runner = runner_for(spec)
         except Exception as exc:
