@@ -66,7 +66,7 @@ def closed_loop_matrix(plant: DiscretePlant, controller: Analysable) -> np.ndarr
     return np.block([[A_p + B_p @ D_c @ C_p, B_p @ C_c], [B_c @ C_p, A_c]])
 
 
-@single_threaded
+@single_threaded(scipy=False)
 def analyse_loop(plant: DiscretePlant, controller: Analysable) -> LoopAnalysis:
     """Poles and spectral radius of ``controller`` closed around ``plant``."""
     poles = np.linalg.eigvals(closed_loop_matrix(plant, controller))
@@ -74,7 +74,7 @@ def analyse_loop(plant: DiscretePlant, controller: Analysable) -> LoopAnalysis:
     return LoopAnalysis(poles=poles, spectral_radius=float(np.max(np.abs(poles))))
 
 
-@single_threaded
+@single_threaded(scipy=False)
 def loop_to_control(plant: DiscretePlant, controller: Analysable):
     """The open loop L(z) = -C(z) G(z) as a discrete python-control ``StateSpace``.
 

@@ -32,7 +32,7 @@ def _checked(controller: LinearController, plant: DiscretePlant, allow_unstable:
     return controller
 
 
-@single_threaded
+@single_threaded(scipy=False)
 def nmss_controller(
     plant: DiscretePlant,
     internal_model: InternalModel,
@@ -63,7 +63,7 @@ def nmss_controller(
     return _checked(controller, plant, allow_unstable, f"NMSS ({variant})")
 
 
-@single_threaded
+@single_threaded(scipy=False)
 def minimal_controller(
     plant: DiscretePlant,
     internal_model: InternalModel,

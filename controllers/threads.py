@@ -62,17 +62,31 @@ def _one_thread(scipy: bool) -> Iterator[None]:
                     _limited.pop()[0].restore_original_limits()
 
 
-class _SingleThreaded(contextlib.ContextDecorator):
+class _SingleThreaded:
+    """A context manager (re-entrant: each ``with`` keeps its own exit) and a decorator."""
+
     def __init__(self, scipy: bool) -> None:
         self._scipy = scipy
+        self._open = threading.local()
 
     def __enter__(self):
-        self._cm = _one_thread(self._scipy)
-        self._cm.__enter__()
+        cm = _one_thread(self._scipy)
+        cm.__enter__()
+        self._open.__dict__.setdefault("stack", []).append(cm)
         return self
 
     def __exit__(self, *exc):
-        return self._cm.__exit__(*exc)
+        return self._open.stack.pop().__exit__(*exc)
+
+    def __call__(self, func: F) -> F:
+        scipy = self._scipy
+
+        @functools.wraps(func)
+        def wrapper(*args, **kwargs):
+            with _one_thread(scipy):
+                return func(*args, **kwargs)
+
+        return wrapper  # type: ignore[return-value]
 
 
 def single_threaded(func: F | None = None, *, scipy: bool = True):
@@ -93,12 +107,5 @@ def single_threaded(func: F | None = None, *, scipy: bool = True):
     >>> with single_threaded():
     ...     pass
     """
-    if func is None:
-        return _SingleThreaded(scipy)
-
-    @functools.wraps(func)
-    def wrapper(*args, **kwargs):
-        with _one_thread(scipy):
-            return func(*args, **kwargs)
-
-    return wrapper
+    made = _SingleThreaded(scipy)
+    return made if func is None else made(func)

@@ -167,7 +167,7 @@ def reference_nmss_controller(axis: str, **options):
     return axis_nmss_controller(reference_plant(axis), limits=drive_limits(axis), **options)
 
 
-@single_threaded
+@single_threaded(scipy=False)
 def default_controllers(**options) -> dict[str, Controller]:
     """One NMSS repetitive controller per axis, from the identified models (the default):
     the controllers never see the simulator's parameters."""
@@ -258,7 +258,7 @@ if tuple(KINDS) != KIND_NAMES:
 MODEL_KINDS = MODEL_KIND_NAMES
 
 
-@single_threaded
+@single_threaded(scipy=False)
 def build_model_controller(
     kind: str,
     plant: DiscretePlant,
@@ -306,7 +306,7 @@ def design_model(axis: str, model: str = "identified", *, directory=None) -> Dis
     raise ValueError(f"model {model!r} is unknown; known: {', '.join(MODELS)}")
 
 
-@single_threaded
+@single_threaded(scipy=False)
 def build_controller(
     kind: str, axis: str, *, model: str = "identified", directory=None, **options
 ) -> Controller:
