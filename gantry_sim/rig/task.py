@@ -37,7 +37,9 @@ def quintic(t: np.ndarray, t0: float, t1: float, p0, p1) -> np.ndarray:
     ``p0`` and ``p1``, each a tuple (x, v, a)."""
     c0, c1, c2, c3, c4, c5 = _quintic_coefficients(t0, t1, p0, p1)
     s = np.asarray(t) - t0
-    return c0 + c1 * s + c2 * s**2 + c3 * s**3 + c4 * s**4 + c5 * s**5
+    # Horner's rule in multiplications and additions only (as CycleProfile): the same bits on
+    # every CPU, where a power may go through libm or SIMD code that differs in its last bit.
+    return c0 + s * (c1 + s * (c2 + s * (c3 + s * (c4 + s * c5))))
 
 
 @dataclass(frozen=True)
@@ -127,17 +129,25 @@ class TaskSpec:
 
 
 def _quintic_coefficients(t0: float, t1: float, p0, p1) -> tuple[float, ...]:
-    """The coefficients c0..c5 of :func:`quintic`'s polynomial in s = t - t0."""
-    T = t1 - t0
-    x0, v0, a0 = p0
-    x1, v1, a1 = p1
-    c0, c1, c2 = x0, v0, a0 / 2.0
-    M = np.array(
-        [[T**3, T**4, T**5], [3 * T**2, 4 * T**3, 5 * T**4], [6 * T, 12 * T**2, 20 * T**3]]
-    )
-    rhs = np.array([x1 - (c0 + c1 * T + c2 * T**2), v1 - (c1 + 2 * c2 * T), a1 - 2 * c2])
-    c3, c4, c5 = np.linalg.solve(M, rhs)
-    return (c0, c1, c2, float(c3), float(c4), float(c5))
+    """The coefficients c0..c5 of :func:`quintic`'s polynomial in s = t - t0.
+
+    The boundary conditions' closed-form solution, in scalar IEEE arithmetic (no LAPACK, whose
+    last bits depend on the CPU and the BLAS kernel): with T = t1 - t0, h = x1 - x0,
+
+        c3 = (20 h - (8 v1 + 12 v0) T - (3 a0 - a1) T^2) / (2 T^3)
+        c4 = (-30 h + (14 v1 + 16 v0) T + (3 a0 - 2 a1) T^2) / (2 T^4)
+        c5 = (12 h - 6 (v1 + v0) T + (a1 - a0) T^2) / (2 T^5)
+    """
+    T = float(t1) - float(t0)
+    x0, v0, a0 = (float(c) for c in p0)
+    x1, v1, a1 = (float(c) for c in p1)
+    h = x1 - x0
+    T2 = T * T  # products, not powers (a power goes through libm)
+    T3 = T2 * T
+    c3 = (20.0 * h - (8.0 * v1 + 12.0 * v0) * T - (3.0 * a0 - a1) * T2) / (2.0 * T3)
+    c4 = (-30.0 * h + (14.0 * v1 + 16.0 * v0) * T + (3.0 * a0 - 2.0 * a1) * T2) / (2.0 * T3 * T)
+    c5 = (12.0 * h - 6.0 * (v1 + v0) * T + (a1 - a0) * T2) / (2.0 * T3 * T2)
+    return (x0, v0, a0 / 2.0, c3, c4, c5)
 
 
 class CycleProfile:

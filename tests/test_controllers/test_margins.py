@@ -103,7 +103,13 @@ def test_the_nyquist_frequency_is_a_phase_crossover_when_l_is_negative_there():
     assert m.gain_margin_db == pytest.approx(-20 * math.log10(-L_nyquist.real), rel=1e-12)
     from controllers import loop_to_control
 
-    assert control.stability_margins(loop_to_control(CS2, c))[0] == math.inf
+    # python-control's polynomial method never reports the Nyquist frequency (pi / dt) as a
+    # phase crossover here. What else it reports depends on the last bits of its polynomial
+    # roots: next to L's pole at z = 1 it finds a spurious crossover at w = 0 with some
+    # OpenBLAS kernels (Haswell, Sandybridge) and none with others (Nehalem), so only the
+    # absence of pi / dt is checked.
+    crossovers = control.stability_margins(loop_to_control(CS2, c), returnall=True)[3]
+    assert not any(abs(w - math.pi / CS2.dt) < 1e-6 for w in np.atleast_1d(crossovers))
 
 
 def test_no_gain_crossover_gives_null_margins():
