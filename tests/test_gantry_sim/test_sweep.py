@@ -262,8 +262,8 @@ def test_a_lognormal_that_stays_finite_and_positive_is_accepted(tmp_path):
         load_sweep(_spec(tmp_path, text))
 
 
-def test_the_perturbable_parameters_are_those_the_readme_documents():
-    readme = (ROOT / "README.md").read_text()
+def test_the_perturbable_parameters_are_those_the_guide_documents():
+    readme = (ROOT / "docs" / "guides" / "sweeps.md").read_text()
     for name in PARAMETERS:
         axis, _, what = name.partition(".")
         documented = f"`x.{what}`" if axis in ("x", "y", "z") else f"`{name}`"

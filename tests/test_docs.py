@@ -1,0 +1,164 @@
+"""The documentation site (docs/, mkdocs.yml): the tutorials' code runs as written, the
+configuration reference lists every key the schema accepts and nothing else, each with a
+description, and every page the navigation names exists."""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from gantry_sim.config.descriptions import DESCRIPTIONS
+from gantry_sim.config.reference import keys
+
+ROOT = Path(__file__).resolve().parent.parent
+DOCS = ROOT / "docs"
+TUTORIALS = sorted((DOCS / "tutorials").glob("*.md"))
+_BLOCK = re.compile(r"^```(console|python)\n(.*?)^```$", re.MULTILINE | re.DOTALL)
+
+
+def _hooks():
+    spec = importlib.util.spec_from_file_location("docs_hooks", DOCS / "hooks.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _blocks(page: Path) -> list[tuple[str, str]]:
+    return [(m.group(1), m.group(2)) for m in _BLOCK.finditer(page.read_text())]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("page", TUTORIALS, ids=[p.stem for p in TUTORIALS])
+def test_a_tutorials_code_runs_as_written(page, tmp_path):
+    """Each ``console`` block runs as one bash script (its ``$`` prompts stripped), each
+    ``python`` block in a fresh interpreter, in order, in a scratch directory holding a copy
+    of examples/."""
+    blocks = _blocks(page)
+    assert blocks, f"{page.name} has no code to run"
+    shutil.copytree(ROOT / "examples", tmp_path / "examples")
+    bin_dir = str(Path(sys.executable).parent)
+    env = {**os.environ, "PATH": bin_dir + os.pathsep + os.environ.get("PATH", "")}
+    for i, (kind, code) in enumerate(blocks):
+        if kind == "console":
+            script = "set -euo pipefail\n" + "".join(
+                line[2:] + "\n" if line.startswith("$ ") else line + "\n"
+                for line in code.splitlines()
+            )
+            argv = ["bash", "-c", script]
+        else:
+            argv = [sys.executable, "-c", code]
+        done = subprocess.run(
+            argv, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600
+        )
+        assert done.returncode == 0, (
+            f"{page.name}, block {i + 1} ({kind}) exited {done.returncode}:\n{code}\n"
+            f"--- stdout\n{done.stdout[-2000:]}\n--- stderr\n{done.stderr[-3000:]}"
+        )
+
+
+@pytest.mark.parametrize("kind", sorted(DESCRIPTIONS))
+def test_every_key_has_a_description_and_every_description_a_key(kind):
+    table = _hooks().config_tables()[kind]
+    paths = [k.path for k in keys(table)]
+    assert len(paths) == len(set(paths))
+    described = DESCRIPTIONS[kind]
+    lacking = [p for p in paths if not described.get(p, "").strip()]
+    assert not lacking, f"{kind}: keys without a description: {lacking}"
+    stale = sorted(set(described) - set(paths))
+    assert not stale, f"{kind}: descriptions of keys the schema does not have: {stale}"
+
+
+def _expand(path: str) -> list[str]:
+    """``axes.{x,y,z}.controller`` -> the three paths; ``switch[]`` -> ``switch``; a tagged
+    variant ``disturbance{kind=step}.amplitude`` -> ``disturbance.amplitude``."""
+    path = re.sub(r"\{kind=[^}]*\}", "", path).replace("[]", "")
+    m = re.search(r"\{([^}]*)\}", path)
+    if not m:
+        return [path]
+    return [p for name in m.group(1).split(",") for p in _expand(path.replace(m.group(0), name))]
+
+
+def _accepted(table, prefix: tuple = ()) -> set[str]:
+    """Every key path of the schema's tables, walked here without reference.keys's grouping
+    of like tables and its path notation (a second walk, against which the generated page's
+    rows are checked)."""
+    from gantry_sim.config.schema import Table, Tables, Tagged
+
+    out = set()
+    for name, f in table.fields.items():
+        path = (*prefix, name)
+        out.add(".".join(path))
+        spec = f.spec
+        if isinstance(spec, Table):
+            out |= _accepted(spec, path)
+        elif isinstance(spec, Tables):
+            out |= _accepted(spec.table, path)
+        elif isinstance(spec, Tagged):
+            for variant in spec.variants.values():
+                out |= _accepted(variant, path)
+    return out
+
+
+@pytest.mark.parametrize("kind", sorted(DESCRIPTIONS))
+def test_the_configuration_reference_lists_every_key_and_nothing_else(kind):
+    hooks = _hooks()
+    page = hooks.generate(f"<!-- gantry:config {kind} -->\n")
+    listed = set()
+    for row in [r for r in page.splitlines() if r.startswith("|")][2:]:
+        cell = row.split("|")[1].strip().strip("`")
+        listed.update(_expand(cell))
+    assert listed == _accepted(hooks.config_tables()[kind])
+
+
+def test_an_unknown_key_is_refused_so_the_reference_is_complete():
+    # The schema refuses what it does not list: a key the reference does not name is not
+    # silently accepted.
+    from gantry_sim.config.scenario import GANTRY_SCENARIO
+    from gantry_sim.config.schema import SchemaError
+
+    with pytest.raises(SchemaError, match=re.escape("unknown key scenario.cycels")):
+        GANTRY_SCENARIO.check({"scenario": {"cycels": 3}}, ())
+
+
+def test_the_navigation_names_pages_that_exist():
+    nav = (ROOT / "mkdocs.yml").read_text()
+    pages = re.findall(r":\s+([\w/-]+\.md)\s*$", nav, re.MULTILINE)
+    assert len(pages) >= 20
+    missing = [p for p in pages if not (DOCS / p).is_file()]
+    assert not missing, missing
+    for page in DOCS.rglob("*.md"):
+        rel = page.relative_to(DOCS).as_posix()
+        assert rel in pages, f"docs/{rel} is not in mkdocs.yml's nav"
+
+
+def test_the_command_reference_has_every_command():
+    from gantry_sim.cli.parser import build_parser
+
+    text = _hooks().cli_reference()
+    import argparse
+
+    parser = build_parser()
+    (sub,) = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+    for name in sub.choices:
+        assert f"## gantry-sim {name}\n" in text
+        assert sub.choices[name].format_usage().split()[1] in text
+
+
+def test_the_readme_is_short_and_holds_the_three_commands():
+    text = (ROOT / "README.md").read_text()
+    assert len(text.splitlines()) <= 150
+    for command in (
+        'python -m pip install -e ".[test]"',
+        "gantry-sim run pick-and-place",
+        "python -m pytest",
+    ):
+        assert command in text
+    for link in re.findall(r"\]\((docs/[^)#]+)", text):
+        assert (ROOT / link).exists(), link
