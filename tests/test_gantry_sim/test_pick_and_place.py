@@ -37,11 +37,48 @@ def test_thirty_cycles_pick_every_part_after_the_fifth(thirty_cycles):
     assert run.counts.missed == 0
 
 
+# README ("Gantry"): in 30 cycles with 10 um sensor noise, "the per-cycle RMS tracking error
+# falls from about 2300, 2000 and 1250 um in the first cycle to about 8, 21 and 14 um (X, Y, Z)
+# by the fifth and stays at that level". The margins: the README's figures are rounded (to
+# 50 um and to 1 um: 2 % and 6 % of them), and the runs amplify last-bit differences of LAPACK
+# across CPUs and BLAS kernels to up to 0.5 % of a figure; measured here: 2311, 2018, 1214 um
+# and 8.1, 21.8, 17.2 um (the median of the last 10 cycles).
+README_FIRST_CYCLE_UM = {"x": 2300.0, "y": 2000.0, "z": 1250.0}
+README_LEVEL_UM = {"x": 8.0, "y": 21.0, "z": 14.0}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    "axis",
+    [
+        "x",
+        "y",
+        pytest.param(
+            "z",
+            marks=pytest.mark.xfail(
+                strict=True,
+                reason="README says about 14 um on Z after learning; the run gives 17.2 um "
+                "(the median of the last 10 cycles), 23 % above it",
+            ),
+        ),
+    ],
+)
+def test_per_cycle_error_falls_as_the_readme_says(thirty_cycles, axis):
+    rms = thirty_cycles.axes[axis].rms_by_cycle(thirty_cycles.task.samples_per_cycle) * 1e6
+    assert rms[0] == pytest.approx(README_FIRST_CYCLE_UM[axis], rel=0.05)
+    assert np.median(rms[-10:]) == pytest.approx(README_LEVEL_UM[axis], rel=0.07)
+    # The fall from the first cycle to the last, about 290 times on X: the README's two
+    # figures' ratio within the two margins above (measured: 292, 103 and 72 times).
+    ratio = README_FIRST_CYCLE_UM[axis] / README_LEVEL_UM[axis]
+    assert rms[0] / rms[-1] >= ratio * 0.95 / 1.07
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("axis", AXES)
-def test_per_cycle_error_falls_to_a_fifth_and_stays(thirty_cycles, axis):
+def test_per_cycle_error_falls_while_learning_and_stays(thirty_cycles, axis):
     rms = thirty_cycles.axes[axis].rms_by_cycle(thirty_cycles.task.samples_per_cycle)
-    assert rms[-1] <= rms[0] / 5
+    # Below a fiftieth of the first cycle's by the last (measured: 292, 103 and 72 times).
+    assert rms[-1] <= rms[0] / 50
     floor = np.median(rms[-10:])
     # Falls cycle by cycle while learning (above twice the final level), then stays at the
     # level set by the 10 um sensor noise.
@@ -148,10 +185,16 @@ def test_diverging_physics_stops_with_the_axis_and_the_time():
     message = str(info.value)
     assert "physics diverged" in message and "axis y" in message
     assert "t = 0.0" in message
+    assert "t = 0.0100 s" in message  # the step from the first sample to the second
+    # The partial run holds the one period the controllers completed (t = 0), the physics'
+    # step after it diverged: one sample on every axis, finite, and the scene's pose of it.
     partial = info.value.partial
-    assert partial.time.size >= 0 and all(
-        partial.axes[a].error.size == partial.time.size for a in AXES
-    )
+    np.testing.assert_array_equal(partial.time, [0.0])
+    for a in AXES:
+        series = partial.axes[a]
+        assert series.error.size == series.applied.size == 1, a
+        assert np.isfinite(series.measurement).all() and np.isfinite(series.applied).all(), a
+    assert partial.scene["position"].shape[0] == 1
 
 
 class DropOut(GantryPhysics):
