@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from scipy.stats import kstest, truncnorm
 
 from gantry_sim.cli import main
 from gantry_sim.sweep.results import COUNTS, FIGURES, read_results
@@ -93,12 +94,32 @@ def test_each_case_draws_from_its_own_spawned_seed(tmp_path):
         case = spec.case(i)
         assert case.run_seed == int(rng.integers(2**62))
         assert case.draws["x.drive_gain"] == rng.uniform(0.8, 1.2)
-        assert 0.8 <= case.draws["y.mass"] <= 1.2
-        rng.random()
+        # The normal of mean 1 and std 0.1 truncated to [0.8, 1.2], drawn by its inverse CDF
+        # from one uniform number: scipy's truncated normal's quantile of that number.
+        quantile = truncnorm.ppf(rng.random(), -2.0, 2.0, loc=1.0, scale=0.1)
+        assert case.draws["y.mass"] == pytest.approx(quantile, rel=1e-12)
         assert case.draws["noise.std"] == [5e-6, 10e-6][int(rng.integers(2))]
     # The same case, asked again or in another order, is the same.
     assert spec.case(3) == spec.case(3)
     assert len({spec.case(i).run_seed for i in range(4)}) == 4
+
+
+@pytest.mark.parametrize(("low", "high"), [(0.8, 1.2), (0.95, None), (None, 1.02)])
+def test_a_truncated_normal_draws_scipys_truncated_normal(low, high):
+    from gantry_sim.sweep.spec import Distribution
+
+    dist = Distribution("normal", low=low, high=high, mean=1.0, std=0.1)
+    rng = np.random.default_rng(12)
+    draws = np.array([dist.draw(rng) for _ in range(4000)])
+    a = -np.inf if low is None else (low - 1.0) / 0.1
+    b = np.inf if high is None else (high - 1.0) / 0.1
+    # Inside the bounds and never on them (a clipped normal puts 2 % of its draws there).
+    assert draws.min() > (-np.inf if low is None else low)
+    assert draws.max() < (np.inf if high is None else high)
+    # Kolmogorov-Smirnov against scipy's truncated normal; the seed is fixed, so this is one
+    # deterministic check (here p = 0.29; the same draws from a normal clipped to the bounds
+    # give p below 0.005).
+    assert kstest(draws, truncnorm(a, b, loc=1.0, scale=0.1).cdf).pvalue > 0.01
 
 
 def test_a_wildcard_grid_key_sets_every_axis_in_step(tmp_path):
@@ -408,7 +429,10 @@ def test_a_sweep_writes_its_rows_and_statistics(tmp_path, capsys):
     assert p0["figures"]["rms_error_x"]["median"] == pytest.approx(np.median(rms))
     assert p0["figures"]["rms_error_x"]["max"] == max(rms)
     assert p0["figures"]["rms_error_x"]["p90"] == pytest.approx(np.percentile(rms, 90))
-    assert 0 <= p0["placed_every_part"] <= 1
+    # One cycle: its part arrived and was picked, and is still in the gripper at the end, in
+    # every case; so every case of both points placed every part there was to place.
+    assert [[int(r[k]) for k in COUNTS] for r in rows] == [[1, 1, 0, 0]] * 4
+    assert [p["placed_every_part"] for p in summary["points"]] == [1.0, 1.0]
     status = json.loads((out / "status.json").read_text())
     assert status["state"] == "complete" and status["kind"] == "sweep"
     # A finished directory is never started afresh; --resume has nothing left to run.
@@ -504,6 +528,11 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
+# The three tests below measure the README's "reported within 10 s" with the real deadline
+# (backends.CONNECT_TIMEOUT_S = 6 s, plus the start-up: 6 to 7.6 s measured on the 2-core
+# development machine under load), so they are slow tests; the fast ones after them check the
+# same paths under a deadline of 1 s with a generous bound.
+@pytest.mark.slow
 def test_an_unreachable_scheduler_is_reported_within_10_s(tmp_path, capsys):
     pytest.importorskip("distributed")
     out = tmp_path / "out"
@@ -550,6 +579,7 @@ def _server(answer: bytes | None):
         listener.close()
 
 
+@pytest.mark.slow
 def test_a_server_that_is_not_a_dask_scheduler_is_reported_within_10_s(tmp_path, capsys):
     """Dask's own handshake waits for ever on a server that never answers (an HTTP server):
     the sweep asks the scheduler's identity under a deadline."""
@@ -566,6 +596,7 @@ def test_a_server_that_is_not_a_dask_scheduler_is_reported_within_10_s(tmp_path,
     assert not out.exists()
 
 
+@pytest.mark.slow
 def test_a_server_that_answers_garbage_is_reported_at_once_without_noise(tmp_path):
     """Bytes that Dask reads as a frame of exabytes (a proxy's answer): a MemoryError in its
     handshake, reported as the scheduler that cannot be reached; no "Exception ignored" from
@@ -590,6 +621,35 @@ def test_a_server_that_answers_garbage_is_reported_at_once_without_noise(tmp_pat
     assert f"cannot reach the Dask scheduler at {address}: something " in proc.stderr
     assert "Exception ignored" not in proc.stderr and "Traceback" not in proc.stderr
     assert sorted(p.name for p in out.iterdir()) == ["notes.txt"]  # no lock file left
+
+
+@pytest.mark.parametrize("server", ["silent", "none", "garbage"])
+def test_the_scheduler_deadline_is_kept(tmp_path, capsys, monkeypatch, server):
+    """The sweep gives up on a scheduler it cannot reach, a server that never answers and one
+    that answers garbage by its deadline (set to 1 s here): the bound, 5 s, is far below what
+    Dask alone would wait (its connect timeout, 30 s, or for ever on a silent server)."""
+    pytest.importorskip("distributed")
+    # The imports, 2 to 3 s the first time, are not timed.
+    import distributed.comm
+    import distributed.scheduler  # noqa: F401
+
+    from gantry_sim.sweep import backends
+
+    monkeypatch.setattr(backends, "CONNECT_TIMEOUT_S", 1)
+    out = tmp_path / "out"
+    load_sweep(_spec(tmp_path, SMALL))
+    answer = {"silent": None, "garbage": b"HTTP/1.0 400 Bad Request\r\n\r\n"}
+    with contextlib.ExitStack() as stack:
+        if server == "none":
+            address = f"tcp://127.0.0.1:{_free_port()}"
+        else:
+            address = stack.enter_context(_server(answer[server]))
+        t0 = time.perf_counter()
+        code, _, err = _sweep(capsys, _spec(tmp_path, SMALL), out, "--scheduler", address)
+        took = time.perf_counter() - t0
+    assert code == 1 and f"cannot reach the Dask scheduler at {address}" in err, err
+    assert took < 5, took
+    assert not out.exists()
 
 
 @pytest.mark.parametrize(
@@ -638,17 +698,19 @@ def test_a_client_whose_constructor_raised_is_discarded_at_once():
         import distributed
         from gantry_sim.sweep.backends import _discard_client
         try:
-            distributed.Client("garbage", timeout=5, set_as_default=False)
+            distributed.Client("garbage", timeout=60, set_as_default=False)
         except ValueError as exc:
             _discard_client(exc)
         print("done")
         """
     )
     t0 = time.perf_counter()
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0 and proc.stdout == "done\n", proc.stderr
     assert "Exception ignored" not in proc.stderr and "Traceback" not in proc.stderr
-    assert time.perf_counter() - t0 < 5
+    # Kept, the client would block the process's end for its timeout, 60 s; discarded, the
+    # process takes its start-up and imports (3.3 s measured under load): 30 s is headroom.
+    assert time.perf_counter() - t0 < 30
 
 
 def test_a_missing_dask_is_bad_input_naming_the_extra(tmp_path, capsys, monkeypatch):
