@@ -52,6 +52,11 @@ def _servo(physics: GantryPhysics, axis: str) -> tuple[float, float]:
     return kf, kv
 
 
+def kv_of(physics: GantryPhysics, axis: str) -> float:
+    """The damping kv (N s/m) of ``axis``'s velocity servo."""
+    return _servo(physics, axis)[1]
+
+
 def _carriage(model: mujoco.MjModel, axis: str) -> tuple[int, int]:
     """The (qpos address, dof address) of ``axis``'s carriage joint."""
     j = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, f"{axis}_carriage")
@@ -75,11 +80,18 @@ def test_a_sliding_carriage_feels_exactly_its_coulomb_friction(physics, axis, vo
             assert abs(v) > 1e-3 and math.copysign(1.0, v) == math.copysign(1.0, volts)
             expected = -coulomb * math.copysign(1.0, v)
             assert ph.friction_force(axis) == pytest.approx(expected, rel=1e-9)
-            # The same as MuJoCo's own constraint force on the carriage's dof.
-            _, dof = _carriage(ph.model, axis)
-            assert ph.friction_force(axis) == ph.data.qfrc_constraint[dof]
             checked += 1
     assert checked == 180
+    # What the friction does to the motion, read from the speeds alone: at its steady speed
+    # the carriage's drive force kf u is taken by the servo's damping kv v and the friction,
+    # so the friction slows it by coulomb / kv against the same drive without friction
+    # (measured: within 6e-5 of coulomb on X, 3e-10 on Y).
+    sliding = ph.carriage_velocity(axis)
+    free = _only(physics, axis, AxisRig())
+    free.set_drive(axis, volts)
+    free.step(200)
+    slowed_by = kv_of(physics, axis) * (free.carriage_velocity(axis) - sliding)
+    assert slowed_by == pytest.approx(math.copysign(coulomb, volts), rel=1e-3)
 
 
 @pytest.mark.parametrize("axis", HORIZONTAL)
@@ -174,8 +186,9 @@ def test_friction_opposes_the_z_carriage_too(physics):
 def test_the_ripple_force_is_the_sine_of_the_position_at_the_start_of_the_step(physics, axis):
     amplitude, pitch = 4.0, 0.017
     ph = _only(physics, axis, AxisRig(ripple_n=amplitude, ripple_pitch_m=pitch))
-    qadr, dof = _carriage(ph.model, axis)
+    qadr, _ = _carriage(ph.model, axis)
     lo, hi = ph.travel(axis)
+    pushes = []  # (the force expected, the speed one step gives the carriage from rest)
     for q in (0.0, 0.3 * lo, 0.001, 0.00425, 0.0123, 0.2 * hi, 0.7 * hi):
         ph.reset()
         ph.data.qpos[qadr] = q
@@ -184,7 +197,14 @@ def test_the_ripple_force_is_the_sine_of_the_position_at_the_start_of_the_step(p
         ph.step(1)
         expected = amplitude * math.sin(2 * math.pi * q / pitch)
         assert ph.ripple_force(axis) == pytest.approx(expected, rel=1e-12, abs=1e-12)
-        assert ph.data.qfrc_applied[dof] == ph.ripple_force(axis)
+        pushes.append((expected, ph.carriage_velocity(axis)))
+    # The force acts on the carriage: at rest with no drive (where it stays without the
+    # ripple), one step leaves it moving at a speed proportional to the force, whatever the
+    # position (the same linear dynamics from rest at every position).
+    per_newton = [v / f for f, v in pushes if abs(f) > 1e-3 * amplitude]
+    assert len(per_newton) >= 5 and per_newton[0] > 0
+    assert per_newton == pytest.approx([per_newton[0]] * len(per_newton), rel=1e-6)
+    assert all(abs(v) < 1e-12 for f, v in pushes if abs(f) <= 1e-3 * amplitude)
 
 
 @pytest.mark.parametrize("axis", HORIZONTAL)
