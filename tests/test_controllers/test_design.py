@@ -147,9 +147,28 @@ def test_lqr_gains_are_python_controls_dlqr(plant, internal_model):
 
 
 def test_lqr_poles_are_those_of_the_closed_loop():
+    # An independent statement of the optimal closed loop's poles: the n stable generalized
+    # eigenvalues of the symplectic pencil of the discrete Riccati equation,
+    # [[A, 0], [-Q, I]] - z [[I, B R^-1 B'], [0, A']] (its eigenvalues come in pairs z, 1/z),
+    # computed without the gain.
+    from scipy.linalg import eig
+
     A, B, _ = CS2.nmss_matrices()
+    n = A.shape[0]
     K, poles = lqr_gain(A, B, 1.0, 1.0)
-    np.testing.assert_allclose(_sorted(poles), _sorted(np.linalg.eigvals(A - B @ K)), atol=1e-12)
+    Q, R = np.eye(n), np.eye(B.shape[1])
+    M = np.block([[A, np.zeros((n, n))], [-Q, np.eye(n)]])
+    L = np.block([[np.eye(n), B @ np.linalg.solve(R, B.T)], [np.zeros((n, n)), A.T]])
+    z = eig(M, L, right=False)
+    stable = z[np.isfinite(z) & (np.abs(z) < 1.0)]
+    assert stable.size == n
+    # CS2's NMSS model has a double pole at 0 (the input history) that the LQR keeps: a
+    # defective eigenvalue, computed to about sqrt(eps) = 1.5e-8; the others to 1e-12.
+    np.testing.assert_allclose(_sorted(poles), _sorted(stable), atol=1e-7)
+    far = np.abs(stable) > 1e-3
+    np.testing.assert_allclose(
+        _sorted(poles[np.abs(poles) > 1e-3]), _sorted(stable[far]), atol=1e-12
+    )
     assert np.max(np.abs(poles)) < 1.0
 
 
