@@ -163,12 +163,13 @@ def test_lqr_poles_are_those_of_the_closed_loop():
     stable = z[np.isfinite(z) & (np.abs(z) < 1.0)]
     assert stable.size == n
     # CS2's NMSS model has a double pole at 0 (the input history) that the LQR keeps: a
-    # defective eigenvalue, computed to about sqrt(eps) = 1.5e-8; the others to 1e-12.
-    np.testing.assert_allclose(_sorted(poles), _sorted(stable), atol=1e-7)
-    far = np.abs(stable) > 1e-3
-    np.testing.assert_allclose(
-        _sorted(poles[np.abs(poles) > 1e-3]), _sorted(stable[far]), atol=1e-12
-    )
+    # defective eigenvalue, computed to about sqrt(eps) = 1.5e-8; the others, simple and well
+    # apart, agree to 1e-12 here (1e-10 allowed: LAPACK's last bits differ across CPUs).
+    for got in (poles, np.linalg.eigvals(A - B @ K)):  # as returned, and those of the gain
+        np.testing.assert_allclose(_sorted(got), _sorted(stable), atol=1e-7)
+        np.testing.assert_allclose(
+            _sorted(got[np.abs(got) > 1e-3]), _sorted(stable[np.abs(stable) > 1e-3]), atol=1e-10
+        )
     assert np.max(np.abs(poles)) < 1.0
 
 
