@@ -13,6 +13,7 @@ import rerun.chunk as rc
 
 from gantry_sim.cli import main
 from gantry_sim.output.rundir import read_status
+from gantry_sim.output.stream import read_series
 from gantry_sim.runs.gantry import RECORDING_CYCLES
 
 RUN = (sys.executable, "-m", "gantry_sim", "run", "pick-and-place")
@@ -44,41 +45,65 @@ def _cycles(out) -> list[dict]:
     return [json.loads(line) for line in complete]
 
 
+def _cycles_done(out, pid) -> int:
+    """Complete cycles in the directory once the run ``pid`` holds it; -1 before."""
+    status = read_status(out)
+    if status is None or status.get("pid") != pid or not (out / "cycles.jsonl").exists():
+        return -1
+    return len(_cycles(out))
+
+
 @pytest.mark.slow
 def test_a_run_killed_at_any_moment_leaves_the_truth(tmp_path):
     out, rrd = tmp_path / "out", tmp_path / "run.rrd"
     # An earlier, complete run in the same directory: its results must not pass for the next's.
     assert main(["run", "pick-and-place", "--cycles", "1", "--out", str(out)]) == 0
-    moments = np.random.default_rng(11).uniform(0.2, 4.0, size=6)
-    for moment in sorted(moments):
+    # Killed at once (before it takes the directory), then once it has run 1, 5, 30 and 60
+    # cycles (the last two past the first RECORDING_CYCLES, with a partial recording):
+    # each moment is reached by waiting for it, not by a sleep that may fall elsewhere.
+    observed = {"before the directory": 0, "cycles": 0, "recording": 0}
+    for cycles_before_kill in (None, 1, 5, 30, 60):
         proc = subprocess.Popen(
             [*RUN, "--cycles", "400", "--out", str(out), "--rrd", str(rrd)],
             stdout=subprocess.DEVNULL,
             stderr=subprocess.DEVNULL,
         )
-        time.sleep(moment)
+        if cycles_before_kill is not None:
+            done = lambda p=proc.pid, k=cycles_before_kill: _cycles_done(out, p) >= k  # noqa: E731
+            reached = _wait_for(done, 120)
+            assert reached and proc.poll() is None, cycles_before_kill
         proc.kill()
         proc.wait()
         status = read_status(out)
-        if status["pid"] != proc.pid:
+        moment = cycles_before_kill
+        if cycles_before_kill is None:
             # Killed while starting, before it took the directory: what is there is still
             # an earlier run's, and says so (its own pid, its own state).
+            assert status["pid"] != proc.pid
             assert status["state"] in ("complete", "killed"), moment
+            observed["before the directory"] += 1
             continue
+        assert status["pid"] == proc.pid, moment
         assert not (out / "summary.json").exists(), moment  # the earlier run's is gone
         assert status["state"] == "killed", moment
-        if not (out / "cycles.jsonl").exists():
-            continue  # killed during the set-up
         cycles = _cycles(out)
+        assert len(cycles) >= cycles_before_kill
         assert [c["cycle"] for c in cycles] == list(range(1, len(cycles) + 1))
-        rows = (out / "series.f64").stat().st_size // (8 * 37)
-        assert rows >= N * len(cycles)
-        if (tmp_path / "run.rrd.partial").exists():
+        # The streamed series: every cycle written is there in whole rows, sample by sample.
+        time_s, axes = read_series(out)
+        assert time_s.size >= N * len(cycles)
+        np.testing.assert_allclose(time_s, np.arange(time_s.size) * 0.01, rtol=0, atol=1e-9)
+        assert all(axes[a].error.size == time_s.size for a in axes)
+        observed["cycles"] += 1
+        if cycles_before_kill > RECORDING_CYCLES:
             recorded = _recorded_rows(tmp_path / "run.rrd.partial")
             # The recording takes RECORDING_CYCLES cycles at a time: it may lack the last ones.
             assert recorded % N == 0, moment
             assert recorded >= N * (len(cycles) - RECORDING_CYCLES), moment
+            assert recorded >= N * RECORDING_CYCLES, moment
+            observed["recording"] += 1
         assert not rrd.exists()  # never an unfinished recording at the final path
+    assert observed == {"before the directory": 1, "cycles": 4, "recording": 2}
 
 
 @pytest.mark.slow
