@@ -80,18 +80,45 @@ def test_the_noise_is_more_amplified_in_the_command(metrics):
     assert delays == {"nmss": 0, "minimal": 1, "minimal_deadbeat": 1}
 
 
-def test_noise_amplification_is_the_rms_command_of_a_noise_alone_run():
-    # An independent reading of the definition: the loop by hand, command RMS over std.
-    from controllers import simulate_loop
+def _h2_noise_to_command(plant, controller) -> float:
+    """The H2 norm of the loop from the measurement noise v to the command u, from the state
+    space of the loop (the controller's own linear model, e = y + v, and the plant in its
+    canonical form), by the discrete Lyapunov equation: the variance of u per unit variance
+    of white v, sqrt(C P C' + D D') with P = A P A' + B B'."""
+    from scipy.linalg import solve_discrete_lyapunov
+
+    A_p, B_p, C_p = plant.canonical_matrices()
+    A_c, B_c, C_c, D_c = controller.state_space()
+    A = np.block([[A_p + B_p @ D_c @ C_p, B_p @ C_c], [B_c @ C_p, A_c]])
+    B = np.vstack([B_p @ D_c, B_c])
+    C = np.hstack([D_c @ C_p, C_c])
+    assert np.max(np.abs(np.linalg.eigvals(A))) < 1.0
+    P = solve_discrete_lyapunov(A, B @ B.T)
+    return float(np.sqrt((C @ P @ C.T + D_c @ D_c.T)[0, 0]))
+
+
+def test_noise_amplification_is_the_h2_norm_of_the_loop_from_noise_to_command():
+    # An independent computation of noise_to_command's H2 figure (which sums the squares of
+    # an impulse response simulated over 3000 samples): the loop's state space and its
+    # Lyapunov equation. The two agree to 1e-13 here; 1e-9 allows for LAPACK's last bits.
+    # The 600-sample figure is a sample of the same variance: within its sampling error.
     from gantry_sim.paper.case_studies import CASE_STUDY_2_PLANT
 
     for name, build in case_study_2_designs().items():
-        run = simulate_loop(CASE_STUDY_2_PLANT, build(), steps=600, noise_std=0.01, seed=3)
-        assert not run.saturated.any() and not run.reference.any() and not run.disturbance.any()
-        expected = np.sqrt(np.mean(run.command**2)) / 0.01
-        assert noise_to_command(build(), seed=3)["noise_amplification"] == pytest.approx(
-            expected, rel=1e-12
-        ), name
+        h2 = _h2_noise_to_command(CASE_STUDY_2_PLANT, build())
+        measured = noise_to_command(build(), seed=3)
+        assert measured["noise_amplification_h2"] == pytest.approx(h2, rel=1e-9), name
+        # 600 samples of a process whose correlation dies within a few samples: the RMS is
+        # within a few percent of the H2 norm (measured: 0.07 to 1.3 % off for seeds 0 and 3).
+        assert measured["noise_amplification"] == pytest.approx(h2, rel=0.05), name
+    # The paper's claim in numbers: the deadbeat observer's loop passes 21.6 times the noise
+    # to the command, the LQR observer's 7.45, the NMSS's 6.21.
+    h2 = {
+        n: _h2_noise_to_command(CASE_STUDY_2_PLANT, b()) for n, b in case_study_2_designs().items()
+    }
+    assert h2 == pytest.approx(
+        {"nmss": 6.213, "minimal": 7.454, "minimal_deadbeat": 21.598}, abs=1e-3
+    )
 
 
 def test_the_units_name_every_quantity(metrics):
