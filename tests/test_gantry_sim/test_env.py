@@ -196,6 +196,8 @@ def test_an_axis_driven_past_its_travel_hits_the_end_stop_and_is_reported(tmp_pa
     stops = [e for e in events if e["kind"] == "end_stop"]
     assert stops and stops[0]["axis"] == "x" and stops[0]["time_s"] > 0.5
     # The carriage is held at its travel: the measured position never goes far past it.
-    env_series = np.fromfile(out / "series.f64").reshape(-1, 37)
-    x_position = env_series[:, 1 + 2]  # time, then x: reference, measurement, position
+    from gantry_sim.output.stream import read_series
+
+    _, axes = read_series(out)
+    x_position = axes["x"].reference + axes["x"].error  # the true position, m
     assert np.max(x_position) < 0.35 + 0.01

@@ -9,6 +9,7 @@ import time
 import pytest
 
 from gantry_sim.output.rundir import read_status
+from gantry_sim.output.stream import read_series
 
 # On the ideal plant: the memory of a streamed run does not depend on the rig's effects, which
 # cost about 100 us a period (1.7 minutes over the 10^6 periods).
@@ -62,6 +63,9 @@ def test_a_million_control_periods_stream_with_flat_memory(tmp_path):
     summary = json.loads((out / "summary.json").read_text())
     assert summary["complete"] and summary["sim_time_s"] == pytest.approx(PERIODS * 0.01)
     assert summary["task"]["parts_placed"] >= CYCLES - 1 and summary["task"]["parts_missed"] == 0
-    assert (out / "series.f64").stat().st_size == PERIODS * 37 * 8
+    time_s, _ = read_series(out)
+    assert time_s.size == PERIODS
+    width = len(json.loads((out / "series.json").read_text())["columns"])
+    assert (out / "series.f64").stat().st_size == PERIODS * width * 8  # whole rows, no more
     assert _cycles_done(out) == CYCLES
     assert read_status(out)["state"] == "complete"
