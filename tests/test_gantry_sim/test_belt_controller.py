@@ -23,12 +23,44 @@ def _controllers(period: str) -> dict:
     return {a: build_controller("nmss", a, period=period) for a in AXES}
 
 
+def _watched(controller: VariablePeriodNMSS, jumps: list) -> VariablePeriodNMSS:
+    """``controller``, which at each re-design (a step after ``set_period`` moved it to another
+    grid point) also steps a copy of itself left at the old grid point, and appends to
+    ``jumps`` (sample, command - the old design's command): what the re-design moved."""
+    pending = []
+    samples = [0]
+
+    def set_period(n):
+        before, j = controller.snapshot(), controller.grid_index
+        VariablePeriodNMSS.set_period(controller, n)
+        if controller.grid_index != j:
+            pending[:] = [before]
+
+    def step(measurement, reference):
+        k = samples[0]
+        samples[0] += 1
+        u = VariablePeriodNMSS.step(controller, measurement, reference)
+        if pending:
+            after = controller.snapshot()
+            controller.restore(pending.pop())
+            u_old = VariablePeriodNMSS.step(controller, measurement, reference)
+            controller.restore(after)
+            jumps.append((k, u - u_old))
+        return u
+
+    controller.set_period, controller.step = set_period, step
+    return controller
+
+
 @pytest.fixture(scope="module")
 def runs():
-    """12 cycles with the belt 3 % faster from 8 s: the belt-following NMSS and the fixed one."""
-    out = {}
-    for period in ("belt", "fixed"):
-        out[period] = run_gantry(_controllers(period), cycles=12, seed=0, belt=STEP)
+    """12 cycles with the belt 3 % faster from 8 s: the belt-following NMSS (each re-design's
+    command jump measured) and the fixed one."""
+    jumps = {a: [] for a in AXES}
+    follow = {a: _watched(c, jumps[a]) for a, c in _controllers("belt").items()}
+    out = {"jumps": jumps}
+    out["belt"] = run_gantry(follow, cycles=12, seed=0, belt=STEP)
+    out["fixed"] = run_gantry(_controllers("fixed"), cycles=12, seed=0, belt=STEP)
     return out
 
 
@@ -60,9 +92,30 @@ def test_the_controllers_follow_the_measured_period():
     assert env.cycle_period_samples == pytest.approx(true, rel=2e-3)
 
 
+# README (the belt-following NMSS): "the command moves by at most 5.1e-5 V at a 3 % change on
+# X" (controllers.variable_period: the bound there, 3.1e-4 V). On the gantry the 3 % step is
+# followed in grid steps of 0.1 %, each a re-design with its own, smaller jump; the bound
+# allows twice the README's figure for the 10 um sensor noise's share (the new gain on the
+# innovation). Measured: at most 4.8e-5 V on X, 4.7e-5 V on Y, 2.3e-4 V on Z (which the README
+# does not state; bounded at twice its measured jump). A cold switch, or a state not carried
+# over, moves the command by the learned feedforward, volts.
+BUMP_BOUND_V = {"x": 2 * 5.1e-5, "y": 2 * 5.1e-5, "z": 4.7e-4}
+
+
+def test_each_redesign_moves_the_command_as_little_as_the_readme_says(runs):
+    k0 = round(STEP.at_s / 0.01)
+    for a in AXES:
+        jumps = runs["jumps"][a]
+        # Re-designs happen, all after the step (the measured period steps from grid point
+        # to grid point while the measured speed follows, then wavers between two).
+        assert len(jumps) >= 10, a
+        assert min(k for k, _ in jumps) >= k0, a
+        assert max(abs(j) for _, j in jumps) <= BUMP_BOUND_V[a], a
+
+
 def test_the_redesigns_are_bumpless(runs):
     # At each sample the command changes by what the motion asks; a re-design adds at most a
-    # small fraction of that (the controllers' own bound: 5e-5 V at 3 % on X).
+    # small fraction of that (see the test above for each re-design's own jump).
     run = runs["belt"]
     for a in AXES:
         u = run.axes[a].applied
