@@ -39,10 +39,10 @@ def test_thirty_cycles_pick_every_part_after_the_fifth(thirty_cycles):
 
 # README ("Gantry"): in 30 cycles with 10 um sensor noise, "the per-cycle RMS tracking error
 # falls from about 2300, 2000 and 1250 um in the first cycle to about 8, 21 and 14 um (X, Y, Z)
-# by the fifth and stays at that level". The margins: the README's figures are rounded (to
-# 50 um and to 1 um: 2 % and 6 % of them), and the runs amplify last-bit differences of LAPACK
-# across CPUs and BLAS kernels to up to 0.5 % of a figure; measured here: 2311, 2018, 1214 um
-# and 8.1, 21.8, 17.2 um (the median of the last 10 cycles).
+# by the fifth and stays at that level". The margins: the runs amplify last-bit differences of
+# LAPACK across CPUs and BLAS kernels to up to 0.5 % of a figure, and the README's figures are
+# rounded (to 50 um: up to 2 %, and to 1 um: up to 6 % of them); measured here: 2311, 2018,
+# 1214 um and 8.1, 21.8, 17.2 um (the median of the last 10 cycles).
 README_FIRST_CYCLE_UM = {"x": 2300.0, "y": 2000.0, "z": 1250.0}
 README_LEVEL_UM = {"x": 8.0, "y": 21.0, "z": 14.0}
 
@@ -57,20 +57,22 @@ README_LEVEL_UM = {"x": 8.0, "y": 21.0, "z": 14.0}
             "z",
             marks=pytest.mark.xfail(
                 strict=True,
-                reason="README says about 14 um on Z after learning; the run gives 17.2 um "
-                "(the median of the last 10 cycles), 23 % above it",
+                reason="README says about 1250 um in the first cycle and 14 um after learning "
+                "on Z; the run gives 1214 um (2.9 % below) and 17.2 um (the median of the last "
+                "10 cycles, 23 % above): the README's Z figures are stale",
             ),
         ),
     ],
 )
 def test_per_cycle_error_falls_as_the_readme_says(thirty_cycles, axis):
     rms = thirty_cycles.axes[axis].rms_by_cycle(thirty_cycles.task.samples_per_cycle) * 1e6
-    assert rms[0] == pytest.approx(README_FIRST_CYCLE_UM[axis], rel=0.05)
-    assert np.median(rms[-10:]) == pytest.approx(README_LEVEL_UM[axis], rel=0.07)
-    # The fall from the first cycle to the last, about 290 times on X: the README's two
-    # figures' ratio within the two margins above (measured: 292, 103 and 72 times).
+    assert rms[0] == pytest.approx(README_FIRST_CYCLE_UM[axis], rel=0.025)
+    assert np.median(rms[-10:]) == pytest.approx(README_LEVEL_UM[axis], rel=0.065)
+    # The fall from the first cycle to the last: the README's ratio (about 290 times on X, 95
+    # on Y) less 3 %, 0.5 % for the CPUs and the rest for its figures' rounding (measured:
+    # 292, 103 and 72 times).
     ratio = README_FIRST_CYCLE_UM[axis] / README_LEVEL_UM[axis]
-    assert rms[0] / rms[-1] >= ratio * 0.95 / 1.07
+    assert rms[0] / rms[-1] >= 0.97 * ratio
 
 
 @pytest.mark.slow
