@@ -59,7 +59,9 @@ README_LEVEL_UM = {"x": 8.0, "y": 21.0, "z": 14.0}
                 strict=True,
                 reason="README says about 1250 um in the first cycle and 14 um after learning "
                 "on Z; the run gives 1214 um (2.9 % below) and 17.2 um (the median of the last "
-                "10 cycles, 23 % above): the README's Z figures are stale",
+                "10 cycles, 23 % above). The README's figures are those of the model before the "
+                "rig's effects (commits 71fb199 to ac71d3d: 1252 um and 14.1 um then); X and Y "
+                "did not move",
             ),
         ),
     ],
