@@ -106,7 +106,7 @@ def drive_limits(axis: str) -> Limits:
 # X axis; read in millimetres (past errors weighted 1e6 per m^2) they make the Y loop lose its
 # robustness near the Nyquist frequency and amplify the 10 um sensor noise about tenfold.
 # These weigh past errors by 1e3 per m^2 and the observer's measurement by 1e-4: per-cycle
-# RMS errors of about 8, 21 and 14 um on X, Y, Z in pick-and-place with 10 um sensor noise
+# RMS errors of about 8, 21 and 17 um on X, Y, Z in pick-and-place with 10 um sensor noise
 # (tests/test_gantry_sim/test_pick_and_place.py).
 ERROR_WEIGHT = 1e3
 OBSERVER_MEASUREMENT_WEIGHT = 1e-4

@@ -37,14 +37,15 @@ def test_thirty_cycles_pick_every_part_after_the_fifth(thirty_cycles):
     assert run.counts.missed == 0
 
 
-# README ("Gantry"): in 30 cycles with 10 um sensor noise, "the per-cycle RMS tracking error
-# falls from about 2300, 2000 and 1250 um in the first cycle to about 8, 21 and 14 um (X, Y, Z)
+# docs/explanation/performance.md ("Gantry"; the README's until the site took it): in 30
+# cycles with 10 um sensor noise, "the per-cycle RMS tracking error falls from about 2300,
+# 2000 and 1200 um in the first cycle to about 8, 21 and 17 um (X, Y, Z)
 # by the fifth and stays at that level". The margins: the runs amplify last-bit differences of
 # LAPACK across CPUs and BLAS kernels to up to 0.5 % of a figure, and the README's figures are
 # rounded (to 50 um: up to 2 %, and to 1 um: up to 6 % of them); measured here: 2311, 2018,
 # 1214 um and 8.1, 21.8, 17.2 um (the median of the last 10 cycles).
-README_FIRST_CYCLE_UM = {"x": 2300.0, "y": 2000.0, "z": 1250.0}
-README_LEVEL_UM = {"x": 8.0, "y": 21.0, "z": 14.0}
+README_FIRST_CYCLE_UM = {"x": 2300.0, "y": 2000.0, "z": 1200.0}
+README_LEVEL_UM = {"x": 8.0, "y": 21.0, "z": 17.0}
 
 
 @pytest.mark.slow
@@ -53,17 +54,7 @@ README_LEVEL_UM = {"x": 8.0, "y": 21.0, "z": 14.0}
     [
         "x",
         "y",
-        pytest.param(
-            "z",
-            marks=pytest.mark.xfail(
-                strict=True,
-                reason="README says about 1250 um in the first cycle and 14 um after learning "
-                "on Z; the run gives 1214 um (2.9 % below) and 17.2 um (the median of the last "
-                "10 cycles, 23 % above). The README's figures are those of the model before the "
-                "rig's effects (commits 71fb199 to ac71d3d: 1252 um and 14.1 um then); X and Y "
-                "did not move",
-            ),
-        ),
+        "z",
     ],
 )
 def test_per_cycle_error_falls_as_the_readme_says(thirty_cycles, axis):
