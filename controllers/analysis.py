@@ -27,11 +27,25 @@ from .plugin_rc import PlugInRepetitiveController
 from .threads import single_threaded
 
 __all__ = [
+    "ClosedLoop",
+    "HarmonicAnalysis",
     "LoopAnalysis",
     "LoopMargins",
+    "LoopShapes",
+    "RobustStability",
     "analyse_loop",
+    "band_power",
+    "closed_loop",
     "closed_loop_matrix",
+    "controller_response",
+    "harmonic_analysis",
+    "loop_shapes",
     "loop_to_control",
+    "modulus_margin",
+    "multiplicative_error",
+    "noise_gain",
+    "plant_response",
+    "robust_stability",
     "stability_margins",
 ]
 
@@ -258,3 +272,489 @@ def _segments(poles: np.ndarray, points: int) -> list[np.ndarray]:
 # a pole near the circle (rad/sample).
 _GEO_UNIT = np.geomspace(1e-7, 0.5, 48)
 _GEO = np.geomspace(1e-7, 0.05, 24)
+
+
+# --- Loop shapes, harmonics, noise and robustness ------------------------------------------
+#
+# The closed loop as implemented, with its exogenous signals: the plant y = G (u + d_i), the
+# controller u = C(z) e on the error it measures, e = y + n - r (n: sensor noise or an
+# output disturbance, as the controller sees both alike). With L = -C G:
+#
+#   e from n (or an output disturbance):  S = 1 / (1 + L)        (and from r: -S)
+#   y from n (noise to true position):   -T,   T = L / (1 + L) = 1 - S
+#   e from d_i (input disturbance):       PS = G S
+#   u from n (control sensitivity):       CS = C S   (= -K S with K = -C, the usual form)
+
+PlantModel = DiscretePlant | tuple
+
+
+def _plant_matrices(plant: PlantModel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(A, B, C) of a plant: a DiscretePlant's canonical form (eqs. (18)-(19)), or a strictly
+    proper state space given as the tuple (A, B, C) (input u, output y)."""
+    if isinstance(plant, DiscretePlant):
+        return plant.canonical_matrices()
+    try:
+        A, B, C = (np.atleast_2d(np.asarray(m, dtype=float)) for m in plant)
+    except (TypeError, ValueError):
+        raise TypeError(
+            f"plant must be a DiscretePlant or a state space (A, B, C); got {plant!r}"
+        ) from None
+    n = A.shape[0]
+    if A.shape != (n, n) or B.shape != (n, 1) or C.shape != (1, n):
+        raise ValueError(
+            f"plant (A, B, C) must be SISO with A square: got shapes {A.shape}, {B.shape}, "
+            f"{C.shape}"
+        )
+    return A, B, C
+
+
+@dataclass(frozen=True)
+class ClosedLoop:
+    """The implemented closed loop's state space with its exogenous inputs and outputs.
+
+    State [plant; controller], x(k+1) = A x(k) + B_n n(k) + B_i d_i(k); the plant's output
+    y = C_y x, the measured error e = C_y x + n (with r = 0: a reference enters as -n), the
+    command u = C_u x + D_u n.
+
+    Attributes
+    ----------
+    A : ndarray, shape (n, n)
+        :func:`closed_loop_matrix` (for a DiscretePlant).
+    B_n, B_i : ndarray, shape (n, 1)
+        Inputs: sensor noise or output disturbance n, input disturbance d_i.
+    C_y, C_u : ndarray, shape (1, n)
+        Outputs: the plant's true output y, the command u.
+    D_u : float
+        The command's direct term from n.
+    dt : float
+        Sample time, s.
+    """
+
+    A: np.ndarray
+    B_n: np.ndarray
+    B_i: np.ndarray
+    C_y: np.ndarray
+    C_u: np.ndarray
+    D_u: float
+    dt: float
+
+    def responses(self, omega: np.ndarray) -> dict[str, np.ndarray]:
+        """S, T, PS and CS (complex) at normalized frequencies ``omega`` (rad/sample), from
+        the closed loop's resolvent: finite wherever the loop is stable, the internal
+        model's frequencies included (there S is zero up to rounding)."""
+        omega = np.asarray(omega, dtype=float)
+        X = _resolvent(self.A, np.hstack((self.B_n, self.B_i)), np.exp(1j * omega))
+        Xn, Xi = X[:, :, 0], X[:, :, 1]
+        S = Xn @ self.C_y[0] + 1.0
+        return {
+            "S": S,
+            "T": 1.0 - S,
+            "PS": Xi @ self.C_y[0],
+            "CS": Xn @ self.C_u[0] + self.D_u,
+        }
+
+
+def closed_loop(plant: PlantModel, controller: Analysable) -> ClosedLoop:
+    """The :class:`ClosedLoop` of ``controller`` around ``plant`` (a DiscretePlant, or a
+    state space (A, B, C) with the controller's sample time)."""
+    A_p, B_p, C_p = _plant_matrices(plant)
+    A_c, B_c, C_c, D_c = controller.state_space()
+    d = float(D_c[0, 0])
+    n_c = A_c.shape[0]
+    A = np.block([[A_p + B_p @ D_c @ C_p, B_p @ C_c], [B_c @ C_p, A_c]])
+    return ClosedLoop(
+        A=A,
+        B_n=np.vstack((B_p * d, B_c)),
+        B_i=np.vstack((B_p, np.zeros((n_c, 1)))),
+        C_y=np.hstack((C_p, np.zeros((1, n_c)))),
+        C_u=np.hstack((d * C_p, C_c)),
+        D_u=d,
+        dt=float(controller.dt),
+    )
+
+
+def _resolvent(A: np.ndarray, B: np.ndarray, z: np.ndarray, chunk: int = 256) -> np.ndarray:
+    """(z I - A)^-1 B for each z: shape (len(z), n, k). A z at an eigenvalue of A gives inf."""
+    n = A.shape[0]
+    eye = np.eye(n)
+    out = np.empty((z.size, n, B.shape[1]), dtype=complex)
+    for i in range(0, z.size, chunk):
+        zz = z[i : i + chunk]
+        M = zz[:, None, None] * eye - A
+        try:
+            out[i : i + chunk] = np.linalg.solve(M, np.broadcast_to(B, (zz.size, *B.shape)))
+        except np.linalg.LinAlgError:  # one of them exactly singular: one at a time
+            for j, m in enumerate(M):
+                try:
+                    out[i + j] = np.linalg.solve(m, B)
+                except np.linalg.LinAlgError:
+                    out[i + j] = np.inf
+    return out
+
+
+def plant_response(plant: PlantModel, omega: np.ndarray) -> np.ndarray:
+    """G(e^{j omega}) of a DiscretePlant or a state space (A, B, C)."""
+    if isinstance(plant, DiscretePlant):
+        return plant.frequency_response(omega)
+    A, B, C = _plant_matrices(plant)
+    return _resolvent(A, B, np.exp(1j * np.asarray(omega, dtype=float)))[:, :, 0] @ C[0]
+
+
+def controller_response(controller: Analysable, omega: np.ndarray) -> np.ndarray:
+    """C(e^{j omega}) of the controller as implemented (u = C e, e = y - r); infinite at its
+    poles on the unit circle (the internal model's frequencies)."""
+    A, B, C, D = controller.state_space()
+    with np.errstate(invalid="ignore", over="ignore"):
+        X = _resolvent(A, B, np.exp(1j * np.asarray(omega, dtype=float)))[:, :, 0]
+        return X @ C[0] + D[0, 0]
+
+
+@dataclass(frozen=True)
+class LoopShapes:
+    """The loop's frequency responses on a grid (complex arrays, one entry per frequency).
+
+    Attributes
+    ----------
+    freq_hz : ndarray
+        Frequencies, Hz.
+    G, C : ndarray
+        Plant and controller (u = C e, e = y - r).
+    L : ndarray
+        Loop transfer function -C G (negative-feedback form; -1 is the critical point);
+        infinite at the controller's poles on the unit circle.
+    S, T, PS, CS : ndarray
+        Sensitivity (n to e), complementary sensitivity (-T: n to y), process sensitivity
+        (d_i to e) and control sensitivity (n to u), from the closed loop
+        (:meth:`ClosedLoop.responses`).
+    """
+
+    freq_hz: np.ndarray
+    G: np.ndarray
+    C: np.ndarray
+    L: np.ndarray
+    S: np.ndarray
+    T: np.ndarray
+    PS: np.ndarray
+    CS: np.ndarray
+
+
+@single_threaded(scipy=False)
+def loop_shapes(plant: PlantModel, controller: Analysable, freq_hz: np.ndarray) -> LoopShapes:
+    """L, S, T, PS and CS of ``controller`` around ``plant`` at ``freq_hz`` (Hz, at most the
+    Nyquist frequency 1 / (2 dt)). L is evaluated from the plant's and the controller's own
+    responses, S, T, PS, CS from the closed loop's state space: two routes, so that
+    S (1 + L) = 1 checks them against each other."""
+    freq_hz = np.asarray(freq_hz, dtype=float)
+    dt = float(controller.dt)
+    if freq_hz.ndim != 1 or np.any(freq_hz < 0) or np.any(freq_hz > 0.5 / dt * (1 + 1e-12)):
+        raise ValueError(
+            f"frequencies must lie in [0, {0.5 / dt:g}] Hz (the Nyquist frequency); got "
+            f"{freq_hz.min(initial=0.0):g} to {freq_hz.max(initial=0.0):g} Hz"
+        )
+    omega = 2 * math.pi * freq_hz * dt
+    G = plant_response(plant, omega)
+    C = controller_response(controller, omega)
+    with np.errstate(invalid="ignore", over="ignore"):
+        L = -C * G
+    r = closed_loop(plant, controller).responses(omega)
+    return LoopShapes(freq_hz, G, C, L, r["S"], r["T"], r["PS"], r["CS"])
+
+
+def modulus_margin(shapes: LoopShapes) -> tuple[float, float]:
+    """The modulus margin min |1 + L| = 1 / max |S| on the grid of ``shapes``, and where it
+    is (Hz). The grid's own resolution bounds its accuracy (see :func:`stability_margins`
+    for the peak refined between grid points)."""
+    mag = np.abs(shapes.S)
+    i = int(np.argmax(mag))
+    return 1.0 / float(mag[i]), float(shapes.freq_hz[i])
+
+
+@single_threaded(scipy=False)
+def noise_gain(plant: PlantModel, controller: Analysable) -> float:
+    """The RMS gain from white sensor noise to the plant's true output: the H2 norm of T,
+    sqrt(C_y P C_y'), P solving the discrete Lyapunov equation P = A P A' + B_n B_n' of the
+    closed loop (:func:`closed_loop`). An RMS noise of sigma moves the true position by
+    sigma times this, RMS. Raises ValueError when the loop is not stable (no finite norm)."""
+    from scipy.linalg import solve_discrete_lyapunov
+
+    cl = closed_loop(plant, controller)
+    radius = float(np.max(np.abs(np.linalg.eigvals(cl.A))))
+    if radius >= 1.0:
+        raise ValueError(
+            f"the closed loop is not stable (spectral radius {radius:.6g} >= 1): its noise "
+            "gain is infinite"
+        )
+    P = solve_discrete_lyapunov(cl.A, cl.B_n @ cl.B_n.T)
+    return math.sqrt(max(float((cl.C_y @ P @ cl.C_y.T)[0, 0]), 0.0))
+
+
+def band_power(
+    plant: PlantModel, controller: Analysable, lo: float, hi: float, *, points: int = 513
+) -> float:
+    """(1 / pi) times the integral of |T|^2 over lo <= omega <= hi (rad/sample): the part of
+    the squared noise gain (:func:`noise_gain`) that noise in that band adds (Parseval: the
+    whole of [0, pi] gives its square). Simpson's rule on ``points`` (odd) frequencies."""
+    from scipy.integrate import simpson
+
+    if not 0.0 <= lo < hi <= math.pi:
+        raise ValueError(f"the band must satisfy 0 <= lo < hi <= pi; got lo = {lo}, hi = {hi}")
+    w = np.linspace(lo, hi, points | 1)
+    T = closed_loop(plant, controller).responses(w)["T"]
+    return float(simpson(np.abs(T) ** 2, x=w)) / math.pi
+
+
+@dataclass(frozen=True)
+class HarmonicAnalysis:
+    """What the loop does at one harmonic h of a cycle of N samples (frequency h f0).
+
+    Attributes
+    ----------
+    h : int
+        The harmonic.
+    frequency_hz : float
+        h f0, f0 = 1 / (N dt).
+    notch_db : float or None
+        20 log10 |S| at h f0; None where S vanishes there exactly (the controller has a pole
+        on the unit circle at h f0: its internal model holds the harmonic's frequency).
+    notch_exact : bool
+        Whether it does.
+    notch_width : float or None
+        The smallest relative error of the period, |dN / N|, at which |S| at the harmonic's
+        frequency h f0 / (1 + dN / N) has risen to -20 dB: the belt-speed error the notch
+        tolerates. None if |S| at h f0 is already above -20 dB.
+    notch_width_range : tuple of (float or None)
+        The signed errors on either side (period shorter, longer); None on a side where
+        |S| stays below -20 dB to a 50 % error.
+    learning_factor : float
+        The fraction of the harmonic's error left after one more cycle: |p|^N for the
+        closed-loop pole p that dominates the harmonic's Fourier coefficient of the error
+        (:func:`harmonic_analysis`).
+    pole : complex
+        That pole.
+    own_pole : complex
+        The closed-loop pole nearest e^{j h w0}, the notch's own (its learning factor
+        |own_pole|^N is ``own_factor``).
+    own_factor : float
+        |own_pole|^N.
+    """
+
+    h: int
+    frequency_hz: float
+    notch_db: float | None
+    notch_exact: bool
+    notch_width: float | None
+    notch_width_range: tuple[float | None, float | None]
+    learning_factor: float
+    pole: complex
+    own_pole: complex
+    own_factor: float
+
+    def as_dict(self) -> dict:
+        """JSON-safe: poles as [re, im] pairs."""
+        out = dataclasses.asdict(self)
+        for key in ("pole", "own_pole"):
+            out[key] = [float(out[key].real), float(out[key].imag)]
+        out["notch_width_range"] = list(self.notch_width_range)
+        return out
+
+
+_NOTCH_LEVEL = 0.1  # -20 dB
+
+
+@single_threaded(scipy=False)
+def harmonic_analysis(
+    plant: DiscretePlant | tuple,
+    controller: Analysable,
+    period: float,
+    harmonics,
+    *,
+    excitation: np.ndarray | None = None,
+    from_cycle: int = 5,
+) -> list[HarmonicAnalysis]:
+    """Notch depth and width and the learning factor of each harmonic h of a cycle of
+    ``period`` samples N (w0 = 2 pi / N rad/sample).
+
+    The learning factor is the ratio |E_{c+1}(h)| / |E_c(h)| that the harmonic's Fourier
+    coefficient of the error, E_c(h) = sum over cycle c of e(k) e^{-j h w0 k}, settles at.
+    In the closed loop x(k+1) = A x(k) + B r(k) driven by a periodic reference from rest,
+    e = e_periodic + C A^k x_0 with x_0 = -(the periodic state at k = 0), and with the
+    poles p_i of A (right and left eigenvectors v_i, u_i),
+
+        E_c(h) = sum_i w_i(h) p_i^(c N),
+        w_i(h) = (C v_i)(u_i^H x_0) / (u_i^H v_i) * sum_{k<N} p_i^k e^{-j h w0 k}
+
+    (the periodic part has no content at h when the notch is exact). From cycle c on it is
+    dominated by the pole of largest |w_i(h)| |p_i|^(c N), which advances it by |p_i|^N per
+    cycle. With ``excitation`` (one cycle of the reference, N samples, N whole) that pole is
+    found for c = ``from_cycle``: a slow pole of the loop that is not the notch's (a slow
+    real one) dominates every harmonic when its transient outlasts the notch's own. Without
+    it the pole is the notch's own, the closed-loop pole nearest e^{j h w0}. Only poles with
+    |p|^N > 1e-12 are weighed (the others are gone after one cycle); each is refined from
+    numpy's eigenvalues by the smallest singular vectors of A - p I, as the closed-loop
+    matrix is far from normal.
+    """
+    from scipy.optimize import brentq
+
+    period = float(period)
+    harmonics = [int(h) for h in harmonics]
+    if not period > 2 * max(harmonics, default=0):
+        raise ValueError(
+            f"the period ({period} samples) must exceed twice the highest harmonic "
+            f"({max(harmonics)})"
+        )
+    w0 = 2 * math.pi / period
+    cl = closed_loop(plant, controller)
+    A = cl.A
+    poles = np.linalg.eigvals(A)
+    ctrl_poles = np.linalg.eigvals(controller.state_space()[0])
+    slow = [_refined(A, p) for p in poles if abs(p) ** period > 1e-12 and p.imag >= 0]
+    x0 = None
+    if excitation is not None:
+        r = np.asarray(excitation, dtype=float)
+        if r.shape != (round(period),) or abs(round(period) - period) > 1e-9:
+            raise ValueError(
+                f"excitation must be one cycle of {period:g} samples (a whole number); got "
+                f"shape {r.shape}"
+            )
+        x = np.zeros(A.shape[0])
+        B_r = -cl.B_n[:, 0]  # e = y - r: the reference enters as -n
+        for rk in r:
+            x = A @ x + B_r * rk
+        x_ss = np.linalg.solve(np.eye(A.shape[0]) - np.linalg.matrix_power(A, r.size), x)
+        x0 = -x_ss
+    k = np.arange(round(period)) if x0 is not None else None
+
+    def S_of(w):
+        return np.abs(cl.responses(np.asarray(w, dtype=float))["S"])
+
+    def S_at(w):
+        return float(S_of(np.array([w]))[0])
+
+    out = []
+    for h in harmonics:
+        wh = h * w0
+        target = np.exp(1j * wh)
+        exact = bool(np.any(np.abs(ctrl_poles - target) < 1e-9))
+        depth = S_at(wh)
+        notch_db = None if exact else 20 * math.log10(max(depth, 1e-300))
+        sides: list[float | None] = []
+        for sign in (-1.0, 1.0):
+            found = None
+            if depth < _NOTCH_LEVEL:
+                scan = np.geomspace(1e-7, 0.5, 120)
+                above = np.flatnonzero(S_of(wh / (1 + sign * scan)) >= _NOTCH_LEVEL)
+                if above.size:
+                    i = int(above[0])
+                    found = sign * brentq(
+                        lambda x, wh=wh, sign=sign: S_at(wh / (1 + sign * x)) - _NOTCH_LEVEL,
+                        scan[i - 1] if i else 0.0,
+                        scan[i],
+                        xtol=1e-12,
+                    )
+            sides.append(found)
+        widths = [abs(s) for s in sides if s is not None]
+        own = min((p for p, _, _ in slow), key=lambda p: abs(p - target), default=0j)
+        pole = own
+        if x0 is not None and slow:
+            best = -1.0
+            for p, v, u in slow:
+                pair = (
+                    ((p, v, u),)
+                    if abs(p.imag) < 1e-12
+                    else ((p, v, u), (p.conj(), v.conj(), u.conj()))
+                )
+                for q, vq, uq in pair:
+                    F = np.sum(q**k * np.exp(-1j * wh * k))
+                    weight = (cl.C_y[0] @ vq) * (uq.conj() @ x0) / (uq.conj() @ vq) * F
+                    score = abs(weight) * abs(q) ** (from_cycle * period)
+                    if score > best:
+                        best, pole = score, q
+        pole_p, own_p = complex(pole), complex(own)
+        out.append(
+            HarmonicAnalysis(
+                h=h,
+                frequency_hz=wh / (2 * math.pi * cl.dt),
+                notch_db=notch_db,
+                notch_exact=exact,
+                notch_width=min(widths) if widths else None,
+                notch_width_range=(sides[0], sides[1]),
+                learning_factor=float(abs(pole_p) ** period),
+                pole=pole_p,
+                own_pole=own_p,
+                own_factor=float(abs(own_p) ** period),
+            )
+        )
+    return out
+
+
+def _refined(A: np.ndarray, p: complex, steps: int = 3):
+    """(p, v, u): an eigenvalue of A refined from its estimate p with its right and left
+    eigenvectors (the smallest singular vectors of A - p I), p updated to the Rayleigh
+    quotient u^H A v / u^H v each step."""
+    eye = np.eye(A.shape[0])
+    v = u = None
+    for _ in range(steps):
+        U, _, Vh = np.linalg.svd(A - p * eye)
+        v, u = np.conj(Vh[-1]), U[:, -1]
+        p = (np.conj(u) @ A @ v) / (np.conj(u) @ v)
+    return p, v, u
+
+
+@dataclass(frozen=True)
+class RobustStability:
+    """Robust stability of the loop designed on a nominal plant G against another plant G'.
+
+    With the multiplicative error Delta = (G' - G) / G, the loop stays stable with G' if
+    |Delta T| < 1 at every frequency (T the nominal complementary sensitivity, small gain).
+
+    Attributes
+    ----------
+    margin : float
+        min over the grid of 1 / |Delta T|: above 1, the small-gain test guarantees stability
+        with G'; it is the factor by which the error could grow before the test fails.
+    margin_hz : float
+        Where that minimum is.
+    max_relative_error : float
+        max |Delta| on the grid.
+    max_relative_error_hz : float
+        Where.
+    uniform_tolerance : float
+        1 / max |T|: the largest |Delta|, the same at every frequency, the test accepts.
+    peak_t_hz : float
+        Where |T| peaks.
+    """
+
+    margin: float
+    margin_hz: float
+    max_relative_error: float
+    max_relative_error_hz: float
+    uniform_tolerance: float
+    peak_t_hz: float
+
+    def as_dict(self) -> dict[str, float]:
+        return dataclasses.asdict(self)
+
+
+def multiplicative_error(nominal: np.ndarray, other: np.ndarray) -> np.ndarray:
+    """Delta = (G' - G) / G on a grid of the two responses."""
+    nominal, other = np.asarray(nominal), np.asarray(other)
+    return (other - nominal) / nominal
+
+
+def robust_stability(shapes: LoopShapes, other: np.ndarray) -> RobustStability:
+    """:class:`RobustStability` of the loop of ``shapes`` (its plant G, its T) against the
+    plant whose response on the same grid is ``other``."""
+    delta = multiplicative_error(shapes.G, other)
+    dT = np.abs(delta * shapes.T)
+    i = int(np.argmax(dT))
+    j = int(np.argmax(np.abs(delta)))
+    t = int(np.argmax(np.abs(shapes.T)))
+    f = shapes.freq_hz
+    return RobustStability(
+        margin=float(1.0 / dT[i]) if dT[i] > 0 else math.inf,
+        margin_hz=float(f[i]),
+        max_relative_error=float(abs(delta[j])),
+        max_relative_error_hz=float(f[j]),
+        uniform_tolerance=float(1.0 / abs(shapes.T[t])),
+        peak_t_hz=float(f[t]),
+    )

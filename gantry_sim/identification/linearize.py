@@ -7,6 +7,9 @@ half-timestep delay that a zero-order hold adds is removed, so the result compar
 with a continuous model. The carriages' dry friction is left out (it has no linearization at
 rest); the rest of the rig's effects act on the sensor or at the physics rate, not in the
 model's dynamics.
+
+:func:`axis_control_model` is the same linearization as the control loop sees it: one axis
+alone, its drive held over a control period, its position read at the period's start.
 """
 
 from __future__ import annotations
@@ -16,7 +19,7 @@ import numpy as np
 
 from ..rig.physics import AXES, GantryPhysics
 
-__all__ = ["axis_frequency_response", "linearize"]
+__all__ = ["axis_control_model", "axis_frequency_response", "axis_state_space", "linearize"]
 
 
 def linearize(physics: GantryPhysics, eps: float = 1e-6):
@@ -64,3 +67,64 @@ def axis_frequency_response(
         z = np.exp(2j * np.pi * f * h)
         out.append(C[y] @ np.linalg.solve(z * eye - A, B[:, u]) + D[y, u])
     return np.array(out) * np.exp(1j * np.pi * freq_hz * h)
+
+
+def axis_state_space(axis: str, physics: GantryPhysics):
+    """(A, B, C) of ``axis`` alone over one physics timestep, from :func:`linearize`.
+
+    The states are the axis's joints' positions and velocities and its drive's activation
+    (when the drive has dynamics); the input its drive (V), the output its measured position
+    (m). The other axes and the parts are left out: the check that they are decoupled from
+    this axis (no entry of A, B or C links them, to 1e-12 of the largest) raises ValueError
+    naming the axis if it fails.
+    """
+    if axis not in AXES:
+        raise ValueError(f"axis {axis!r} is unknown; known: {', '.join(AXES)}")
+    A, B, C, D = linearize(physics)
+    m = physics.model
+    u = physics.actuator_index(axis)
+    y = physics.sensor_index(axis)
+    dofs = physics.axis_dofs(axis)
+    keep = [*dofs, *(m.nv + d for d in dofs)]
+    if m.actuator_actadr[u] >= 0:
+        keep.append(2 * m.nv + int(m.actuator_actadr[u]))
+    keep = np.array(keep)
+    rest = np.setdiff1d(np.arange(A.shape[0]), keep)
+    scale = max(np.abs(A[np.ix_(keep, keep)]).max(), 1.0)
+    coupling = max(
+        np.abs(A[np.ix_(keep, rest)]).max(initial=0.0),
+        np.abs(A[np.ix_(rest, keep)]).max(initial=0.0),
+        np.abs(B[rest, u]).max(initial=0.0),
+        np.abs(C[y, rest]).max(initial=0.0),
+        abs(D[y, u]),
+    )
+    if coupling > 1e-12 * scale:
+        raise ValueError(
+            f"axis {axis}: its linearization is coupled to other states (largest entry "
+            f"{coupling:.3g}): it cannot be analysed alone"
+        )
+    return A[np.ix_(keep, keep)], B[keep, u : u + 1], C[y : y + 1, keep]
+
+
+def axis_control_model(axis: str, control_dt: float, physics: GantryPhysics | None = None):
+    """(A, B, C) of ``axis`` as the control loop sees it: its drive input held for one
+    control period ``control_dt`` (zero-order hold over the physics steps in it) and its
+    position read at the period's start, x(k+1) = A x(k) + B u(k), y(k) = C x(k).
+
+    The environment (:class:`gantry_sim.rig.env.GantryEnv`) reads each sensor at the start of
+    a period, sets the drive for it and steps the physics through it, so y(k+1) is the first
+    reading that u(k) moves: the one-sample delay of eq. (1). ``physics`` (default a new
+    one, the MJCF's own friction and damping) is linearized as configured: an
+    :class:`~gantry_sim.rig.axis_rig.AxisRig` set on it changes the viscous friction
+    linearized; dry friction is left out (:func:`linearize`).
+    """
+    physics = physics or GantryPhysics()
+    n = physics.substeps(control_dt)
+    A1, B1, C = axis_state_space(axis, physics)
+    A = np.linalg.matrix_power(A1, n)
+    B = np.zeros_like(B1)
+    Ak = np.eye(A1.shape[0])
+    for _ in range(n):  # B + A B + ... + A^(n-1) B
+        B += Ak @ B1
+        Ak = Ak @ A1
+    return A, B, C

@@ -287,6 +287,13 @@ class GantryPhysics:
     def sensor_index(self, axis: str) -> int:
         return self._sensor[axis]
 
+    def axis_dofs(self, axis: str) -> list[int]:
+        """The degrees of freedom of ``axis``'s joints (its carriage and the flexible bodies
+        it carries), as indices into ``qvel``."""
+        if axis not in AXES:
+            raise ValueError(f"axis {axis!r} is unknown; known: {', '.join(AXES)}")
+        return list(self._axis_dofs[axis])
+
     # -- payload ---------------------------------------------------------------------------
     def set_payload(self, mass: float) -> None:
         """Add ``mass`` kg to the Z carriage (the gripper), not counterbalanced: its weight
