@@ -160,6 +160,50 @@ def build_parser() -> argparse.ArgumentParser:
         help="NMSS disturbance-observer RC or the minimal-realization one (paper sec. 5.1)",
     )
 
+    p = command(
+        "analyze",
+        "frequency-domain analysis of each axis's loop as run builds it (or a model file's, "
+        "as design does): loop shapes L, S, T, PS, CS on the design model and the MJCF's "
+        "linearization, margins, each harmonic's notch and learning factor, the noise gain, "
+        "robust stability; DIR/analysis.json and one figure per quantity",
+    )
+    p.add_argument(
+        "source",
+        metavar="SCENARIO|MODEL",
+        help="scenario file or built-in scenario ("
+        + ", ".join(builtin_names(SCENARIO_DIR))
+        + "), or model file or built-in model ("
+        + ", ".join(builtin_names(DESIGN_DIR))
+        + "); a built-in name is a scenario first, a file with a [scenario] table a scenario",
+    )
+    p.add_argument(
+        "--axis",
+        choices=("x", "y", "z", "all"),
+        default="all",
+        help="the gantry axis to analyse, or all three (a model file's loop: all)",
+    )
+    p.add_argument(
+        "--controller",
+        action="append",
+        default=[],
+        metavar="AXIS=KIND",
+        help="controller of an axis, repeatable, as for run (a model file's loop: "
+        "plant=KIND, KIND one of " + ", ".join(MODEL_KIND_NAMES) + "; default: the "
+        "scenario's, or nmss)",
+    )
+    p.add_argument(
+        "--out",
+        required=True,
+        type=_path,
+        metavar="DIR",
+        help="output directory (DIR/analysis.json and the figures); required",
+    )
+    p.add_argument(
+        "--no-figures",
+        action="store_true",
+        help="write analysis.json only (default: the figures too, with matplotlib)",
+    )
+
     p = command("identify", "frequency-response tests and model fit of the simulated axes")
     p.add_argument(
         "--axis",
