@@ -653,7 +653,7 @@ def harmonic_analysis(
                     )
             sides.append(found)
         widths = [abs(s) for s in sides if s is not None]
-        own = min((p for p, _, _ in slow), key=lambda p: abs(p - target), default=0j)
+        own = _refined(A, poles[int(np.argmin(np.abs(poles - target)))])[0]
         pole = own
         if x0 is not None and slow:
             best = -1.0

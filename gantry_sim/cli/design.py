@@ -1,6 +1,8 @@
 """``gantry-sim design MODEL``: design a controller from a model file and print its gains, the
 poles of each design and of the loop as implemented, and the loop's classical margins
-(:func:`controllers.stability_margins`; null where a margin is infinite), as JSON."""
+(:func:`controllers.stability_margins`; null where a margin is infinite), as JSON, with the
+keys ``gantry-sim analyze`` gives the loop of a model file (``margins`` with the modulus
+margin, ``harmonics``, ``noise_gain``, ``robust_stability``: :mod:`gantry_sim.runs.analysis`)."""
 
 from __future__ import annotations
 
@@ -19,6 +21,7 @@ def main(args: argparse.Namespace) -> int:
     from ..config.model_file import ModelFileError, load_model_file
     from ..design.kinds import build_model_controller
     from ..output.summary import pole_pairs
+    from ..runs.analysis import ANALYSIS_KEYS, analyse_loop_report
 
     kind = (
         "nmss-paper" if args.controller == "nmss" and args.variant == "paper" else args.controller
@@ -45,6 +48,10 @@ def main(args: argparse.Namespace) -> int:
     if args.controller == "nmss":
         out["implemented_observer_gain"] = design.implemented_gain.ravel().tolist()
     out.update(stability_margins(model.plant, controller).as_dict())
+    # The keys of gantry-sim analyze for the loop (gantry_sim.runs.analysis).
+    report = analyse_loop_report("plant", controller, model.plant).report
+    for key in ANALYSIS_KEYS:
+        out[key] = report[key]
     print(json.dumps(out, indent=2, allow_nan=False))
     if not analysis.stable:
         print(

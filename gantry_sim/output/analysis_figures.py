@@ -132,8 +132,9 @@ def harmonics_figure(results, path: Path) -> Path:
         items = r.report["harmonics"]
         h = np.array([i["h"] for i in items])
         width = np.array([np.nan if i["notch_width"] is None else i["notch_width"] for i in items])
-        lf = np.array([i["learning_factor"] for i in items])
-        own = np.array([i["own_factor"] for i in items])
+        # A factor below 1e-12 (the error gone within a cycle) is drawn at 1e-12.
+        lf = np.maximum([i["learning_factor"] for i in items], 1e-12)
+        own = np.maximum([i["own_factor"] for i in items], 1e-12)
         a, b = axes[0, j], axes[1, j]
         if h.size:
             a.bar(h, 100 * np.nan_to_num(width), color="C0")

@@ -51,6 +51,7 @@ from .gantry import _controller, plan_gantry
 from .overrides import parse_controller
 
 __all__ = [
+    "ANALYSIS_KEYS",
     "CONVENTIONS",
     "FIGURES",
     "LOADER_ERRORS",
@@ -61,6 +62,9 @@ __all__ = [
     "analyse_source",
     "frequency_grid",
 ]
+
+# The keys of each loop's report that gantry-sim design prints too.
+ANALYSIS_KEYS = ("margins", "harmonics", "noise_gain", "robust_stability")
 
 LOW_HZ = 0.01  # the grid's lowest frequency; its highest is the Nyquist frequency
 GRID_POINTS = 1200  # logarithmically spaced, plus points around each harmonic
