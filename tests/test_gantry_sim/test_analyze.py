@@ -1,0 +1,307 @@
+"""``gantry-sim analyze``: its figures checked against runs of the rig (ideal plant, noise
+off), the MJCF's linearization against the MJCF stepped, the command's files and errors."""
+
+import dataclasses
+import json
+import math
+
+import numpy as np
+import pytest
+
+from controllers import VariablePeriodNMSS
+from controllers.analysis import loop_shapes
+from gantry_sim.cli import main
+from gantry_sim.config.scenario import load_scenario
+from gantry_sim.design.kinds import build_controller, design_model
+from gantry_sim.identification.linearize import axis_control_model
+from gantry_sim.rig.axis_rig import IDEAL
+from gantry_sim.rig.effects import Effect
+from gantry_sim.rig.env import GantryEnv
+from gantry_sim.rig.mjcf import AXES
+from gantry_sim.rig.physics import GantryPhysics
+from gantry_sim.rig.task import TaskSpec
+from gantry_sim.runs.analysis import ANALYSIS_KEYS, analyse_loop_report, analyse_source
+from gantry_sim.runs.gantry import build_env, plan_gantry
+
+TASK = TaskSpec()
+N = TASK.samples_per_cycle
+DT = TASK.control_dt
+
+
+@pytest.fixture(scope="module")
+def ideal_analysis():
+    """The analysis of pick-and-place-ideal, as the command makes it."""
+    return analyse_source("pick-and-place-ideal")
+
+
+@pytest.fixture(scope="module")
+def controllers():
+    return {a: build_controller("nmss", a) for a in AXES}
+
+
+# --- The MJCF's linearization --------------------------------------------------------------
+
+
+@pytest.mark.parametrize("axis", AXES)
+def test_the_control_period_model_is_the_mjcf_stepped(axis):
+    """The MJCF's own response to a drive pulse held for one control period, read at the
+    start of each period as the environment reads it, is the model's C A^k B."""
+    physics = GantryPhysics()
+    for a in AXES:
+        physics.set_axis_rig(a, IDEAL[a])
+    A, B, C = axis_control_model(axis, DT, physics)
+    physics.reset()
+    n = physics.substeps(DT)
+    volts = 0.2
+    y = []
+    for k in range(60):
+        physics.set_drive(axis, volts if k == 0 else 0.0)
+        physics.step(n)
+        y.append(physics.position(axis) / volts)
+    predicted = [(C @ np.linalg.matrix_power(A, k) @ B)[0, 0] for k in range(60)]
+    np.testing.assert_allclose(y, predicted, rtol=0, atol=1e-4 * np.max(np.abs(predicted)))
+
+
+def test_a_coupled_axis_is_refused():
+    from gantry_sim.identification.linearize import axis_state_space
+
+    with pytest.raises(ValueError, match="axis 'w' is unknown"):
+        axis_state_space("w", GantryPhysics())
+
+
+# --- S against a run: a sinusoid injected at the sensors -----------------------------------
+
+
+def db(x):
+    return 20 * np.log10(x)
+
+
+class SensorSine(Effect):
+    """Adds ``amplitude`` sin(2 pi f t) to every axis's measurement: an output disturbance
+    as the controllers see it (the error they measure responds to it by S)."""
+
+    def __init__(self, amplitude: float, freq_hz: float) -> None:
+        self.amplitude, self.freq_hz = amplitude, freq_hz
+
+    def measure(self, j: int, k: int, value: float) -> float:
+        return value + self.amplitude * math.sin(2 * math.pi * self.freq_hz * k * DT)
+
+
+def _measured_errors(controllers, effects, steps):
+    env = GantryEnv(controllers, task=TASK, noise_std=0.0, rig=IDEAL, effects=effects)
+    env.reset()
+    e = {a: np.empty(steps) for a in AXES}
+    for k in range(steps):
+        s = env.step()
+        for a in AXES:
+            e[a][k] = s.axes[a].controller_error
+    return e
+
+
+@pytest.mark.parametrize("freq_hz", [1.25, 7.25])  # between harmonics 2 and 3; past the 10th
+def test_sensitivity_at_two_frequencies_off_the_harmonics_is_the_runs(freq_hz, controllers):
+    """The run's measured error with a 20 um sinusoid added to the sensors, less the same
+    run without it (the rest of the error, the same in both, cancels): its amplitude at the
+    sinusoid's frequency over the last 4 s (a whole number of its periods) is |S| there,
+    within 1 dB of the analysis on both plants."""
+    steps, window = 1000, 400
+    amplitude = 20e-6
+    base = _measured_errors(controllers, [], steps)
+    hit = _measured_errors(controllers, [SensorSine(amplitude, freq_hz)], steps)
+    k = np.arange(steps - window, steps)
+    basis = np.exp(2j * np.pi * freq_hz * k * DT)
+    physics = GantryPhysics()
+    for a in AXES:
+        physics.set_axis_rig(a, IDEAL[a])
+    for a in AXES:
+        d = hit[a][-window:] - base[a][-window:]
+        measured = abs(2 * np.mean(d * np.conj(basis))) / amplitude
+        f = np.array([freq_hz])
+        model = abs(loop_shapes(design_model(a), controllers[a], f).S[0])
+        mjcf = abs(loop_shapes(axis_control_model(a, DT, physics), controllers[a], f).S[0])
+        assert abs(db(measured) - db(mjcf)) < 1.0, (a, db(measured), db(mjcf))
+        assert abs(db(measured) - db(model)) < 1.0, (a, db(measured), db(model))
+
+
+# --- Learning factors against a run ---------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def ideal_run_errors():
+    """pick-and-place-ideal with its sensor noise off, 10 cycles: the true error by axis."""
+    scenario = dataclasses.replace(load_scenario("pick-and-place-ideal"), noise_std=0.0)
+    plan = plan_gantry(scenario, cycles=10)
+    env = build_env(plan)
+    env.reset()
+    e = {a: np.empty(plan.steps) for a in AXES}
+    for k in range(plan.steps):
+        s = env.step()
+        for a in AXES:
+            e[a][k] = s.axes[a].error
+    return e
+
+
+def _ratios(error, h):
+    """|E_{c+1}(h)| / |E_c(h)|, E_c(h) the harmonic's Fourier coefficient in cycle c."""
+    E = error.reshape(-1, N) @ np.exp(-2j * np.pi * h * np.arange(N) / N)
+    return np.abs(E[1:]) / np.abs(E[:-1])
+
+
+@pytest.mark.parametrize(
+    ("axis", "case"),
+    [("x", "at the floor"), ("y", "at the floor"), ("z", "settled")],
+)
+@pytest.mark.parametrize("h", [1, 3])
+def test_learning_factor_is_the_runs(axis, case, h, ideal_analysis, ideal_run_errors):
+    """The predicted fraction of the harmonic's error left per cycle against the ratio of
+    its Fourier coefficient of the error in successive cycles of the run.
+
+    Settled (Z): the ratio holds still from cycle 5 on (a slow real pole of the loop, not
+    the notch's own, dominates every harmonic) and the prediction is within 20 % of it. At
+    the floor (X, Y): the decay reaches the beating of several poles of similar size within
+    two cycles, ratios of 0.01 to 0.06 that do not settle; the prediction must be at or
+    below that floor. Cycles 1 to 6 only: after them the coefficients are at the run's
+    rounding (1e-11 m)."""
+    _, results = ideal_analysis
+    report = {r.axis: r.report for r in results}[axis]
+    predicted = next(i for i in report["harmonics"] if i["h"] == h)["learning_factor"]
+    ratios = _ratios(ideal_run_errors[axis], h)
+    late = ratios[4:8]  # cycle 5 -> 6 ... cycle 8 -> 9
+    found = "settled" if np.ptp(late) < 0.05 * np.mean(late) else "at the floor"
+    assert found == case, (axis, h, ratios)
+    if case == "settled":
+        assert predicted == pytest.approx(np.mean(late), rel=0.2), (predicted, late)
+    else:
+        floor = ratios[1:6]
+        assert predicted <= np.max(floor), (predicted, floor)
+        assert predicted < ratios[0]  # the first cycle's decay is slower than the floor
+
+
+def test_the_slow_pole_of_z_is_not_its_notches(ideal_analysis):
+    """Z's learning factor comes from a real pole near 1 that dominates every harmonic:
+    the notches' own poles would predict a learning factor four times smaller."""
+    _, results = ideal_analysis
+    z = {r.axis: r.report for r in results}["z"]
+    for item in z["harmonics"][:3]:
+        assert abs(item["pole"][1]) < 1e-9 and item["pole"][0] > 0.99
+        assert item["own_factor"] < 0.5 * item["learning_factor"]
+
+
+# --- Margins, noise gain and robust stability -----------------------------------------------
+
+
+def test_reports_hold_each_figure(ideal_analysis):
+    head, results = ideal_analysis
+    assert head["source"] == "pick-and-place-ideal"
+    for r in results:
+        rep = r.report
+        m = rep["margins"]
+        # The modulus margin on the grid and the refined sensitivity peak: one figure.
+        assert m["modulus_margin"] == pytest.approx(
+            10 ** (-m["sensitivity_peak_db"] / 20), rel=2e-3
+        )
+        assert [i["h"] for i in rep["harmonics"]] == list(range(1, 11))
+        assert all(i["notch_exact"] for i in rep["harmonics"])
+        assert rep["noise_gain"]["rms_gain"] > 0
+        # The two models of one rig: the noise gains within a few percent.
+        assert rep["noise_gain"]["rms_gain_mjcf"] == pytest.approx(
+            rep["noise_gain"]["rms_gain"], rel=0.05
+        )
+        rs = rep["robust_stability"]
+        assert rs["margin"] > 1  # the small-gain test holds for the MJCF
+        assert rs["uniform_tolerance"] == pytest.approx(1 / np.max(np.abs(r.shapes["model"].T)))
+        # The noise shares partition part of the whole.
+        assert 0 < sum(i["noise_share"] for i in rep["harmonics"]) < 1
+
+
+def test_the_variable_period_nmss_at_the_period_it_follows():
+    c = build_controller("nmss", "x", period="belt")
+    assert isinstance(c, VariablePeriodNMSS)
+    c.set_period(N / 1.03)  # the belt 3 % faster
+    rep = analyse_loop_report("x", c, design_model("x"), samples_per_cycle=N).report
+    grid = c.grid_period(c.grid_index)
+    assert rep["period_samples"] == pytest.approx(grid)
+    assert abs(grid / (N / 1.03) - 1) < 1e-3
+    assert all(i["notch_exact"] for i in rep["harmonics"])  # at its own period's harmonics
+    f = np.array([i["frequency_hz"] for i in rep["harmonics"]])
+    assert np.all(np.abs(loop_shapes(design_model("x"), c, f).S) < 1e-8)
+    # The fixed-period NMSS has no notch at those frequencies.
+    fixed = build_controller("nmss", "x")
+    assert np.all(np.abs(loop_shapes(design_model("x"), fixed, f[:3]).S) > 1e-3)
+
+
+def test_a_belt_scenario_analyses_its_variable_period_nmss():
+    _, (x,) = analyse_source("belt-speed-step", axis="x")
+    assert x.report["controller"] == "VariablePeriodNMSS"
+    assert x.report["period_samples"] == pytest.approx(N)
+
+
+# --- The command -----------------------------------------------------------------------------
+
+
+def test_analyze_writes_the_document_and_the_figures(tmp_path, capsys):
+    pytest.importorskip("matplotlib")
+    out = tmp_path / "an"
+    assert main(["analyze", "pick-and-place", "--axis", "z", "--out", str(out)]) == 0
+    doc = json.loads((out / "analysis.json").read_text())
+    z = doc["axes"]["z"]
+    for key in ANALYSIS_KEYS:
+        assert key in z
+    assert {"modulus_margin", "modulus_margin_hz", "gain_margin_db", "delay_margin_s"} <= set(
+        z["margins"]
+    )
+    assert {"h", "notch_db", "notch_width", "learning_factor"} <= set(z["harmonics"][0])
+    assert set(doc["axes"]) == {"z"}
+    for name, fig in doc["figures"].items():
+        assert (out / fig["file"]).stat().st_size > 1000, name
+        assert "e = y - r" in fig["convention"] and fig["source"]
+    assert "z: nmss" in capsys.readouterr().out
+
+
+def test_design_prints_the_keys_analyze_gives_a_model_file(tmp_path, capsys):
+    assert main(["design", "case-study-1-mm"]) == 0
+    printed = json.loads(capsys.readouterr().out)
+    assert main(["analyze", "case-study-1-mm", "--out", str(tmp_path), "--no-figures"]) == 0
+    doc = json.loads((tmp_path / "analysis.json").read_text())
+    for key in ANALYSIS_KEYS:
+        assert printed[key] == doc["axes"]["plant"][key], key
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["nope"], "nope: no such file, built-in scenario or built-in model"),
+        (["case-study-2", "--axis", "x"], "--axis x: scenario case-study-2 has one loop"),
+        (["case-study-1-mm", "--axis", "y"], "--axis y: a model file has one loop, 'plant'"),
+        (["pick-and-place", "--controller", "x=bogus"], "'x=bogus'"),
+        (["pick-and-place", "--controller", "w=pid"], "'w=pid' must be AXIS=KIND"),
+        (["case-study-1-mm", "--controller", "plant=pid"], "unknown kind 'pid'"),
+    ],
+)
+def test_bad_input_exits_2_naming_the_value(argv, message, tmp_path, capsys):
+    assert main(["analyze", *argv, "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("gantry-sim analyze: ") and message in err, err
+    assert "Traceback" not in err
+
+
+def test_a_bad_scenario_file_exits_2_naming_the_key(tmp_path, capsys):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[scenario]\ncycles = 2.5\n")
+    assert main(["analyze", str(bad), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "scenario.cycles" in err and "whole number" in err, err
+
+
+def test_a_bad_axis_exits_2(tmp_path, capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["analyze", "pick-and-place", "--axis", "w", "--out", str(tmp_path)])
+    assert exc.value.code == 2
+    assert "invalid choice: 'w'" in capsys.readouterr().err
+
+
+def test_out_that_is_a_file_exits_2(tmp_path, capsys):
+    f = tmp_path / "file"
+    f.write_text("")
+    assert main(["analyze", "case-study-2", "--out", str(f)]) == 2
+    assert "is not a directory" in capsys.readouterr().err
