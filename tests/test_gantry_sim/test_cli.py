@@ -168,7 +168,16 @@ def test_every_argument_has_help_and_every_option_its_default(capsys):
     from gantry_sim.cli.parser import EPILOG
 
     parser, commands = _subparsers()
-    assert set(commands) == {"run", "design", "identify", "reproduce", "study", "sweep", "bench"}
+    assert set(commands) == {
+        "run",
+        "design",
+        "analyze",
+        "identify",
+        "reproduce",
+        "study",
+        "sweep",
+        "bench",
+    }
     for name, p in commands.items():
         assert p.epilog == EPILOG and "exit codes: 0 success" in EPILOG and "2 bad input" in EPILOG
         for action in p._actions:
