@@ -43,7 +43,23 @@ def _mark_harmonics(ax, result) -> None:
         ax.axvline(f, color="0.85", lw=0.6, zorder=0)
 
 
+def _light(fig) -> None:
+    """Log axes without minor ticks and with plain tick labels (0.01, 0.1, 1): matplotlib's
+    minor ticks and mathtext labels were most of a figure's cost."""
+    from matplotlib.ticker import LogFormatter, LogLocator, NullLocator
+
+    for ax in fig.axes:
+        if ax.get_xscale() == "log":  # frequency: decades
+            ax.xaxis.set_minor_locator(NullLocator())
+            ax.xaxis.set_major_formatter(LogFormatter(labelOnlyBase=True))
+        if ax.get_yscale() == "log":  # 1, 2, 5 per decade: a narrow range keeps labels
+            ax.yaxis.set_major_locator(LogLocator(subs=(1.0, 2.0, 5.0)))
+            ax.yaxis.set_minor_locator(NullLocator())
+            ax.yaxis.set_major_formatter(LogFormatter(labelOnlyBase=False))
+
+
 def _save(plt, fig, path: Path, title: str) -> Path:
+    _light(fig)
     fig.suptitle(title)
     # Fixed margins: tight_layout draws every figure once more (most of a figure's cost).
     inches = fig.get_size_inches()[1]
@@ -78,10 +94,10 @@ def response_figure(results, quantity: str, path: Path, unit: str = "") -> Path:
         _mark_harmonics(ax, r)
         ax.set_title(f"{r.axis}: |{quantity}|")
         ax.set_ylabel(f"dB{f' ({unit})' if unit else ''}")
-        ax.grid(True, which="both", lw=0.3)
+        ax.grid(True, lw=0.3)
         if rows == 2:
             axes[1, j].set_ylabel("phase (deg)")
-            axes[1, j].grid(True, which="both", lw=0.3)
+            axes[1, j].grid(True, lw=0.3)
             axes[1, j].set_xlabel("frequency (Hz)")
         else:
             ax.set_xlabel("frequency (Hz)")
@@ -103,7 +119,9 @@ def margins_figure(results, path: Path) -> Path:
         ax = axes[0, j]
         for plant, shapes in r.shapes.items():
             color, ls, label = _STYLE[plant]
-            L = shapes.L[np.isfinite(shapes.L)]
+            # Broken where |L| is large (near the internal model's poles, where L circles
+            # at infinity): no chords across the plot.
+            L = np.where(np.abs(shapes.L) < 20, shapes.L, np.nan)
             ax.plot(L.real, L.imag, color=color, ls=ls, lw=1, label=label)
         m = r.report["margins"]
         mm = m["modulus_margin"]
@@ -148,7 +166,7 @@ def harmonics_figure(results, path: Path) -> Path:
         b.set_ylabel("error left per cycle")
         b.set_xlabel("harmonic h")
         a.grid(True, lw=0.3)
-        b.grid(True, which="both", lw=0.3)
+        b.grid(True, lw=0.3)
     return _save(plt, fig, path, "Harmonics: belt-speed tolerance and learning per cycle")
 
 
@@ -172,7 +190,7 @@ def noise_figure(results, path: Path) -> Path:
         )
         ax.set_xlabel("frequency (Hz)")
         ax.set_ylabel("|T|^2")
-        ax.grid(True, which="both", lw=0.3)
+        ax.grid(True, lw=0.3)
         ax.legend(fontsize=7)
     return _save(plt, fig, path, "Sensor noise to true position: |T|^2 and the harmonics' bands")
 
@@ -195,6 +213,6 @@ def robust_stability_figure(results, path: Path) -> Path:
         tol = r.report["robust_stability"]["uniform_tolerance"]
         ax.axhline(tol, color="k", ls=":", lw=0.8, label=f"1 / max |T| = {tol:.3f}")
         ax.set_xlabel("frequency (Hz)")
-        ax.grid(True, which="both", lw=0.3)
+        ax.grid(True, lw=0.3)
         ax.legend(fontsize=7)
     return _save(plt, fig, path, "Robust stability: multiplicative model error against 1/|T|")
