@@ -10,6 +10,20 @@ negative-feedback form u = K(z) (r - y) its gain is K = -C, and the loop transfe
     L(z) = -C(z) G(z),    closed loop from r to y: L / (1 + L) = ``control.feedback(L, 1)``,
 
 so the margins of :func:`stability_margins` are read the usual way (-1 is the critical point).
+
+The loop's exogenous signals (:func:`closed_loop`): an output disturbance or sensor noise n
+enters the measured error, e = y + n - r, and an input disturbance d_i the plant's input. Then
+
+    S = 1 / (1 + L)   from n to e (from r to e: -S),
+    T = 1 - S         from n to the true output y, with a minus sign (y = -T n),
+    PS = G S          from d_i to e,
+    CS = C S          from n to the command u.
+
+:func:`loop_shapes` evaluates them on a grid, :func:`modulus_margin` is min |1 + L|,
+:func:`harmonic_analysis` each harmonic's notch (depth, width in period error) and learning
+factor per cycle, :func:`noise_gain` the H2 norm of T (a discrete Lyapunov equation) and
+:func:`band_power` its share in a band, :func:`robust_stability` the small-gain margin against
+another model of the plant.
 """
 
 from __future__ import annotations
@@ -355,8 +369,22 @@ class ClosedLoop:
 
 
 def closed_loop(plant: PlantModel, controller: Analysable) -> ClosedLoop:
-    """The :class:`ClosedLoop` of ``controller`` around ``plant`` (a DiscretePlant, or a
-    state space (A, B, C) with the controller's sample time)."""
+    """The implemented closed loop with its exogenous inputs and outputs.
+
+    Parameters
+    ----------
+    plant : DiscretePlant or tuple of ndarray
+        The plant: a DiscretePlant (its canonical form, eqs. (18)-(19)), or a strictly
+        proper SISO state space (A, B, C) with the controller's sample time.
+    controller : LinearController or PlugInRepetitiveController
+        The controller, read from its own compiled step (``state_space()``).
+
+    Returns
+    -------
+    ClosedLoop
+        State [plant; controller]; its ``A`` is :func:`closed_loop_matrix` for a
+        DiscretePlant.
+    """
     A_p, B_p, C_p = _plant_matrices(plant)
     A_c, B_c, C_c, D_c = controller.state_space()
     d = float(D_c[0, 0])
@@ -393,7 +421,20 @@ def _resolvent(A: np.ndarray, B: np.ndarray, z: np.ndarray, chunk: int = 256) ->
 
 
 def plant_response(plant: PlantModel, omega: np.ndarray) -> np.ndarray:
-    """G(e^{j omega}) of a DiscretePlant or a state space (A, B, C)."""
+    """The plant's frequency response.
+
+    Parameters
+    ----------
+    plant : DiscretePlant or tuple of ndarray
+        A DiscretePlant or a state space (A, B, C).
+    omega : array_like
+        Normalized frequencies, rad/sample.
+
+    Returns
+    -------
+    ndarray of complex
+        G(e^{j omega}).
+    """
     if isinstance(plant, DiscretePlant):
         return plant.frequency_response(omega)
     A, B, C = _plant_matrices(plant)
@@ -401,8 +442,21 @@ def plant_response(plant: PlantModel, omega: np.ndarray) -> np.ndarray:
 
 
 def controller_response(controller: Analysable, omega: np.ndarray) -> np.ndarray:
-    """C(e^{j omega}) of the controller as implemented (u = C e, e = y - r); infinite at its
-    poles on the unit circle (the internal model's frequencies)."""
+    """The controller's frequency response as implemented.
+
+    Parameters
+    ----------
+    controller : LinearController or PlugInRepetitiveController
+        The controller (u = C e, e = y - r).
+    omega : array_like
+        Normalized frequencies, rad/sample.
+
+    Returns
+    -------
+    ndarray of complex
+        C(e^{j omega}); very large or infinite at its poles on the unit circle (the
+        internal model's frequencies).
+    """
     A, B, C, D = controller.state_space()
     with np.errstate(invalid="ignore", over="ignore"):
         X = _resolvent(A, B, np.exp(1j * np.asarray(omega, dtype=float)))[:, :, 0]
@@ -440,10 +494,30 @@ class LoopShapes:
 
 @single_threaded(scipy=False)
 def loop_shapes(plant: PlantModel, controller: Analysable, freq_hz: np.ndarray) -> LoopShapes:
-    """L, S, T, PS and CS of ``controller`` around ``plant`` at ``freq_hz`` (Hz, at most the
-    Nyquist frequency 1 / (2 dt)). L is evaluated from the plant's and the controller's own
-    responses, S, T, PS, CS from the closed loop's state space: two routes, so that
-    S (1 + L) = 1 checks them against each other."""
+    """The loop's frequency responses L, S, T, PS and CS.
+
+    L is evaluated from the plant's and the controller's own responses, S, T, PS and CS
+    from the closed loop's state space (:func:`closed_loop`): two routes, so that
+    S (1 + L) = 1 checks one against the other.
+
+    Parameters
+    ----------
+    plant : DiscretePlant or tuple of ndarray
+        The plant, as for :func:`closed_loop`.
+    controller : LinearController or PlugInRepetitiveController
+        The controller.
+    freq_hz : array_like
+        Frequencies, Hz, from 0 to the Nyquist frequency 1 / (2 dt).
+
+    Returns
+    -------
+    LoopShapes
+
+    Raises
+    ------
+    ValueError
+        A frequency outside [0, 1 / (2 dt)].
+    """
     freq_hz = np.asarray(freq_hz, dtype=float)
     dt = float(controller.dt)
     if freq_hz.ndim != 1 or np.any(freq_hz < 0) or np.any(freq_hz > 0.5 / dt * (1 + 1e-12)):
@@ -461,9 +535,21 @@ def loop_shapes(plant: PlantModel, controller: Analysable, freq_hz: np.ndarray) 
 
 
 def modulus_margin(shapes: LoopShapes) -> tuple[float, float]:
-    """The modulus margin min |1 + L| = 1 / max |S| on the grid of ``shapes``, and where it
-    is (Hz). The grid's own resolution bounds its accuracy (see :func:`stability_margins`
-    for the peak refined between grid points)."""
+    """The modulus margin, the smallest distance of L from the critical point.
+
+    Parameters
+    ----------
+    shapes : LoopShapes
+        The loop on a grid (:func:`loop_shapes`).
+
+    Returns
+    -------
+    margin : float
+        min |1 + L| = 1 / max |S| on the grid; its resolution bounds the accuracy
+        (:func:`stability_margins` refines the sensitivity peak between grid points).
+    freq_hz : float
+        Where it is.
+    """
     mag = np.abs(shapes.S)
     i = int(np.argmax(mag))
     return 1.0 / float(mag[i]), float(shapes.freq_hz[i])
@@ -471,10 +557,28 @@ def modulus_margin(shapes: LoopShapes) -> tuple[float, float]:
 
 @single_threaded(scipy=False)
 def noise_gain(plant: PlantModel, controller: Analysable) -> float:
-    """The RMS gain from white sensor noise to the plant's true output: the H2 norm of T,
-    sqrt(C_y P C_y'), P solving the discrete Lyapunov equation P = A P A' + B_n B_n' of the
-    closed loop (:func:`closed_loop`). An RMS noise of sigma moves the true position by
-    sigma times this, RMS. Raises ValueError when the loop is not stable (no finite norm)."""
+    """The RMS gain from white sensor noise to the plant's true output.
+
+    The H2 norm of T, sqrt(C_y P C_y'), with P solving the discrete Lyapunov equation
+    P = A P A' + B_n B_n' of the closed loop (:func:`closed_loop`): white sensor noise of
+    RMS sigma moves the true output by sigma times this, RMS.
+
+    Parameters
+    ----------
+    plant : DiscretePlant or tuple of ndarray
+        The plant, as for :func:`closed_loop`.
+    controller : LinearController or PlugInRepetitiveController
+        The controller.
+
+    Returns
+    -------
+    float
+
+    Raises
+    ------
+    ValueError
+        The closed loop is not asymptotically stable (the norm is infinite).
+    """
     from scipy.linalg import solve_discrete_lyapunov
 
     cl = closed_loop(plant, controller)
@@ -491,9 +595,26 @@ def noise_gain(plant: PlantModel, controller: Analysable) -> float:
 def band_power(
     plant: PlantModel, controller: Analysable, lo: float, hi: float, *, points: int = 513
 ) -> float:
-    """(1 / pi) times the integral of |T|^2 over lo <= omega <= hi (rad/sample): the part of
-    the squared noise gain (:func:`noise_gain`) that noise in that band adds (Parseval: the
-    whole of [0, pi] gives its square). Simpson's rule on ``points`` (odd) frequencies."""
+    """The part of the squared noise gain that sensor noise in a band brings.
+
+    (1 / pi) times the integral of |T|^2 over lo <= omega <= hi: by Parseval's theorem the
+    whole of [0, pi] gives :func:`noise_gain` squared.
+
+    Parameters
+    ----------
+    plant : DiscretePlant or tuple of ndarray
+        The plant, as for :func:`closed_loop`.
+    controller : LinearController or PlugInRepetitiveController
+        The controller.
+    lo, hi : float
+        The band, rad/sample, 0 <= lo < hi <= pi.
+    points : int
+        Frequencies of Simpson's rule (made odd).
+
+    Returns
+    -------
+    float
+    """
     from scipy.integrate import simpson
 
     if not 0.0 <= lo < hi <= math.pi:
@@ -592,6 +713,31 @@ def harmonic_analysis(
     |p|^N > 1e-12 are weighed (the others are gone after one cycle); each is refined from
     numpy's eigenvalues by the smallest singular vectors of A - p I, as the closed-loop
     matrix is far from normal.
+
+    Parameters
+    ----------
+    plant : DiscretePlant or tuple of ndarray
+        The plant, as for :func:`closed_loop`.
+    controller : LinearController or PlugInRepetitiveController
+        The controller.
+    period : float
+        N, samples per cycle (need not be whole without ``excitation``).
+    harmonics : sequence of int
+        The harmonics h, each below N / 2.
+    excitation : array_like, optional
+        One cycle of the reference, N samples.
+    from_cycle : int
+        The cycle from which the dominant pole is chosen.
+
+    Returns
+    -------
+    list of HarmonicAnalysis
+        One per harmonic, in order.
+
+    Raises
+    ------
+    ValueError
+        A period not above twice the highest harmonic, or an excitation not of N samples.
     """
     from scipy.optimize import brentq
 
@@ -736,14 +882,36 @@ class RobustStability:
 
 
 def multiplicative_error(nominal: np.ndarray, other: np.ndarray) -> np.ndarray:
-    """Delta = (G' - G) / G on a grid of the two responses."""
+    """The multiplicative error of a plant against the nominal one.
+
+    Parameters
+    ----------
+    nominal, other : array_like of complex
+        G and G' on one grid.
+
+    Returns
+    -------
+    ndarray of complex
+        Delta = (G' - G) / G.
+    """
     nominal, other = np.asarray(nominal), np.asarray(other)
     return (other - nominal) / nominal
 
 
 def robust_stability(shapes: LoopShapes, other: np.ndarray) -> RobustStability:
-    """:class:`RobustStability` of the loop of ``shapes`` (its plant G, its T) against the
-    plant whose response on the same grid is ``other``."""
+    """Robust stability of a loop against another model of its plant (small gain).
+
+    Parameters
+    ----------
+    shapes : LoopShapes
+        The nominal loop (its G and T) on a grid.
+    other : array_like of complex
+        The other plant's response G' on the same grid.
+
+    Returns
+    -------
+    RobustStability
+    """
     delta = multiplicative_error(shapes.G, other)
     dT = np.abs(delta * shapes.T)
     i = int(np.argmax(dT))
