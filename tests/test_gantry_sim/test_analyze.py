@@ -305,3 +305,24 @@ def test_out_that_is_a_file_exits_2(tmp_path, capsys):
     f.write_text("")
     assert main(["analyze", "case-study-2", "--out", str(f)]) == 2
     assert "is not a directory" in capsys.readouterr().err
+
+
+def test_a_plugin_without_a_linear_model_exits_2(tmp_path, capsys, monkeypatch):
+    from pathlib import Path
+
+    monkeypatch.syspath_prepend(str(Path(__file__).resolve().parents[1] / "data" / "plugins"))
+    code = main(
+        [
+            "analyze",
+            "pick-and-place",
+            "--axis",
+            "x",
+            "--controller",
+            "x=duck_plugins:with_track",
+            "--out",
+            str(tmp_path),
+        ]
+    )
+    assert code == 2
+    err = capsys.readouterr().err
+    assert "axis x: the controller (PluginController) has no linear model" in err, err
