@@ -101,8 +101,9 @@ def response_figure(results, quantity: str, path: Path, unit: str = "") -> Path:
             axes[1, j].set_xlabel("frequency (Hz)")
         else:
             ax.set_xlabel("frequency (Hz)")
-        if quantity in ("S", "T"):
-            ax.set_ylim(max(ax.get_ylim()[0], -80), ax.get_ylim()[1])
+        if quantity != "L":  # at the harmonics S vanishes: rounding, -300 dB, not shown
+            lo, hi = ax.get_ylim()
+            ax.set_ylim(max(lo, hi - 100.0), hi)
         if quantity == "L":  # |L| is infinite at the internal model's frequencies
             ax.set_ylim(ax.get_ylim()[0], min(ax.get_ylim()[1], 100))
             axes[1, j].set_ylim(-185, 185)
