@@ -62,12 +62,12 @@ def _save(plt, fig, path: Path, title: str) -> Path:
     _light(fig)
     fig.suptitle(title)
     # Fixed margins: tight_layout draws every figure once more (most of a figure's cost).
-    inches = fig.get_size_inches()[1]
+    width, inches = fig.get_size_inches()
     fig.subplots_adjust(
-        left=0.07,
-        right=0.98,
+        left=0.8 / width,
+        right=1 - 0.15 / width,
         bottom=0.55 / inches,
-        top=1 - 0.55 / inches,
+        top=1 - 0.75 / inches,
         wspace=0.28,
         hspace=0.45,
     )
