@@ -60,7 +60,7 @@ def _light(fig) -> None:
 
 def _save(plt, fig, path: Path, title: str) -> Path:
     _light(fig)
-    fig.suptitle(title)
+    fig.suptitle(title, fontsize=10)
     # Fixed margins: tight_layout draws every figure once more (most of a figure's cost).
     width, inches = fig.get_size_inches()
     fig.subplots_adjust(
