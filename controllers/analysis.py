@@ -657,6 +657,10 @@ class HarmonicAnalysis:
         |own_pole|^N is ``own_factor``).
     own_factor : float
         |own_pole|^N.
+    basis : str
+        What the dominant pole was chosen under: ``"excitation"`` (the reference given),
+        ``"harmonic"`` (a reference of that harmonic alone, cos(h w0 k)) or ``"own pole"``
+        (no reference: a period that is not a whole number of samples).
     """
 
     h: int
@@ -669,6 +673,7 @@ class HarmonicAnalysis:
     pole: complex
     own_pole: complex
     own_factor: float
+    basis: str
 
     def as_dict(self) -> dict:
         """JSON-safe: poles as [re, im] pairs."""
@@ -706,10 +711,12 @@ def harmonic_analysis(
 
     (the periodic part has no content at h when the notch is exact). From cycle c on it is
     dominated by the pole of largest |w_i(h)| |p_i|^(c N), which advances it by |p_i|^N per
-    cycle. With ``excitation`` (one cycle of the reference, N samples, N whole) that pole is
-    found for c = ``from_cycle``: a slow pole of the loop that is not the notch's (a slow
-    real one) dominates every harmonic when its transient outlasts the notch's own. Without
-    it the pole is the notch's own, the closed-loop pole nearest e^{j h w0}. Only poles with
+    cycle; that pole is found for c = ``from_cycle``. The reference is ``excitation`` (one
+    cycle, N samples, N whole), or without it the harmonic alone, r(k) = cos(h w0 k): a slow
+    pole of the loop that is not the notch's (a slow real one) dominates every harmonic when
+    its transient outlasts the notch's own, and an unstable one dominates them all. For a
+    period that is not a whole number of samples there is no periodic reference of N
+    samples: the pole is the notch's own, the closed-loop pole nearest e^{j h w0}. Only poles with
     |p|^N > 1e-12 are weighed (the others are gone after one cycle); each is refined from
     numpy's eigenvalues by the smallest singular vectors of A - p I, as the closed-loop
     matrix is far from normal.
@@ -754,21 +761,27 @@ def harmonic_analysis(
     poles = np.linalg.eigvals(A)
     ctrl_poles = np.linalg.eigvals(controller.state_space()[0])
     slow = [_refined(A, p) for p in poles if abs(p) ** period > 1e-12 and p.imag >= 0]
+    whole = abs(round(period) - period) <= 1e-9
+    B_r = -cl.B_n[:, 0]  # e = y - r: the reference enters as -n
+    power = np.linalg.matrix_power(A, round(period)) if whole else None
+
+    def transient_start(r):
+        """x_0: minus the periodic state at k = 0 under the periodic reference r."""
+        x = np.zeros(A.shape[0])
+        for rk in r:
+            x = A @ x + B_r * rk
+        return -np.linalg.solve(np.eye(A.shape[0]) - power, x)
+
     x0 = None
     if excitation is not None:
         r = np.asarray(excitation, dtype=float)
-        if r.shape != (round(period),) or abs(round(period) - period) > 1e-9:
+        if not whole or r.shape != (round(period),):
             raise ValueError(
                 f"excitation must be one cycle of {period:g} samples (a whole number); got "
                 f"shape {r.shape}"
             )
-        x = np.zeros(A.shape[0])
-        B_r = -cl.B_n[:, 0]  # e = y - r: the reference enters as -n
-        for rk in r:
-            x = A @ x + B_r * rk
-        x_ss = np.linalg.solve(np.eye(A.shape[0]) - np.linalg.matrix_power(A, r.size), x)
-        x0 = -x_ss
-    k = np.arange(round(period)) if x0 is not None else None
+        x0 = transient_start(r)
+    k = np.arange(round(period)) if whole else None
 
     def S_of(w):
         return np.abs(cl.responses(np.asarray(w, dtype=float))["S"])
@@ -801,7 +814,13 @@ def harmonic_analysis(
         widths = [abs(s) for s in sides if s is not None]
         own = _refined(A, poles[int(np.argmin(np.abs(poles - target)))])[0]
         pole = own
-        if x0 is not None and slow:
+        if x0 is not None:
+            basis, x_h = "excitation", x0
+        elif whole:
+            basis, x_h = "harmonic", transient_start(np.cos(wh * k))
+        else:
+            basis, x_h = "own pole", None
+        if x_h is not None and slow:
             best = -1.0
             for p, v, u in slow:
                 pair = (
@@ -811,7 +830,7 @@ def harmonic_analysis(
                 )
                 for q, vq, uq in pair:
                     F = np.sum(q**k * np.exp(-1j * wh * k))
-                    weight = (cl.C_y[0] @ vq) * (uq.conj() @ x0) / (uq.conj() @ vq) * F
+                    weight = (cl.C_y[0] @ vq) * (uq.conj() @ x_h) / (uq.conj() @ vq) * F
                     score = abs(weight) * abs(q) ** (from_cycle * period)
                     if score > best:
                         best, pole = score, q
@@ -828,6 +847,7 @@ def harmonic_analysis(
                 pole=pole_p,
                 own_pole=own_p,
                 own_factor=float(abs(own_p) ** period),
+                basis=basis,
             )
         )
     return out

@@ -83,8 +83,8 @@ CONVENTIONS = {
     "delta": "(G_mjcf - G_model) / G_model: the MJCF linearization's multiplicative error",
     "learning_factor": "|p|^N: the fraction of the harmonic's Fourier coefficient of the error "
     "left after one more cycle, p the closed-loop pole that dominates it from cycle 5 on "
-    "when the loop is driven by the task's reference from rest (controllers.analysis."
-    "harmonic_analysis), else the pole nearest e^{j h w0}",
+    "when the loop is driven from rest by the task's reference (a model file: by the "
+    "harmonic alone; learning_basis says which; controllers.analysis.harmonic_analysis)",
     "notch_width": "the smallest relative period error |dN/N| at which |S| at the harmonic "
     "(h f0 / (1 + dN/N)) rises to -20 dB; null: |S| stays below -20 dB to 50 % (or is above "
     "it at h f0)",
@@ -228,11 +228,11 @@ def analyse_loop_report(
             bands.append((lo / (2 * math.pi * dt), hi / (2 * math.pi * dt)))
             entry["noise_band_hz"] = list(bands[-1])
             entry["noise_share"] = band_power(plant, controller, lo, hi) / gain**2 if gain else None
-            entry["learning_basis"] = (
-                "dominant pole under the task's reference"
-                if excitation is not None
-                else "the notch's own pole"
-            )
+            entry["learning_basis"] = {
+                "excitation": "the dominant pole under the task's reference",
+                "harmonic": "the dominant pole under a reference of the harmonic alone",
+                "own pole": "the notch's own pole (the period is not a whole number of samples)",
+            }[entry.pop("basis")]
             items.append(entry)
     report["harmonics"] = items
     report["noise_gain"] = {

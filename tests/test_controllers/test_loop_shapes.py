@@ -208,10 +208,35 @@ def test_learning_factor_is_the_fourier_coefficients_decay(slow):
         # The dominant pole is one of the loop's.
         A = closed_loop_matrix(CS1_MM, c)
         assert np.linalg.svd(A - ha.pole * np.eye(A.shape[0]), compute_uv=False)[-1] < 1e-9
-    # Without a reference: the notch's own pole, nearest e^{j h w0}.
-    for ha in harmonic_analysis(CS1_MM, c, N, (1, 3)):
-        assert ha.pole == ha.own_pole
-        assert ha.learning_factor == pytest.approx(abs(ha.own_pole) ** N)
+    assert all(ha.basis == "excitation" for ha in found)
+
+
+def test_without_a_reference_the_harmonic_alone_drives_the_loop(slow):
+    for ha in harmonic_analysis(CS1_MM, slow, N, (1, 3)):
+        assert ha.basis == "harmonic"
+        r = np.cos(2 * np.pi * ha.h * np.arange(N) / N)
+        settled = _fourier_ratios(CS1_MM, slow, r, 12)[ha.h][6:10]
+        assert ha.learning_factor == pytest.approx(settled.mean(), rel=0.02), (ha, settled)
+
+
+def test_a_period_of_no_whole_samples_takes_the_notchs_own_pole(slow):
+    for ha in harmonic_analysis(CS1_MM, slow, 200.5, (1, 3)):
+        assert ha.basis == "own pole" and ha.pole == ha.own_pole
+        assert ha.learning_factor == pytest.approx(abs(ha.own_pole) ** 200.5)
+        # The pole nearest e^{j h w0} of the closed loop's eigenvalues.
+        poles = np.linalg.eigvals(closed_loop_matrix(CS1_MM, slow))
+        target = np.exp(2j * np.pi * ha.h / 200.5)
+        assert abs(ha.own_pole - target) <= np.min(np.abs(poles - target)) + 1e-9
+
+
+def test_an_unstable_loops_error_grows_per_cycle():
+    c = nmss_controller(
+        CS1_MM, InternalModel(period=N, harmonics=(1,)), variant="paper", allow_unstable=True
+    )
+    (ha,) = harmonic_analysis(CS1_MM, c, N, (1,))
+    radius = np.max(np.abs(np.linalg.eigvals(closed_loop_matrix(CS1_MM, c))))
+    assert radius > 1
+    assert ha.learning_factor == pytest.approx(radius**N, rel=1e-6)
 
 
 def test_harmonic_analysis_refuses_a_period_too_short(cs1):
