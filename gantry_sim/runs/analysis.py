@@ -67,9 +67,9 @@ __all__ = [
 ANALYSIS_KEYS = ("margins", "harmonics", "noise_gain", "robust_stability")
 
 LOW_HZ = 0.01  # the grid's lowest frequency; its highest is the Nyquist frequency
-GRID_POINTS = 1200  # logarithmically spaced, plus points around each harmonic
+GRID_POINTS = 600  # logarithmically spaced, plus points around each harmonic
 NOTCH_SPAN = 0.1  # relative: the grid is refined within +-10 % of each harmonic's frequency
-NOTCH_POINTS = 81
+NOTCH_POINTS = 41
 
 CONVENTIONS = {
     "error": "e = y - r (measured position minus reference), the controller's input",
@@ -201,7 +201,13 @@ def analyse_loop_report(
         shapes["mjcf"] = loop_shapes(mjcf, controller, freq)
     loop = analyse_loop(plant, controller)
     margins = stability_margins(plant, controller).as_dict()
-    mm, mm_hz = modulus_margin(shapes["model"])
+    # min |1 + L| = 1 / max |S|: the sensitivity peak refined between grid points
+    # (stability_margins), else the grid's.
+    if margins["sensitivity_peak_db"] is not None:
+        mm = 10 ** (-margins["sensitivity_peak_db"] / 20)
+        mm_hz = margins["sensitivity_peak_hz"]
+    else:
+        mm, mm_hz = modulus_margin(shapes["model"])
     margins.update(modulus_margin=mm, modulus_margin_hz=mm_hz)
     report: dict = {
         "axis": axis,
@@ -227,7 +233,9 @@ def analyse_loop_report(
             lo, hi = (ha.h - 0.5) * w0, min((ha.h + 0.5) * w0, math.pi)
             bands.append((lo / (2 * math.pi * dt), hi / (2 * math.pi * dt)))
             entry["noise_band_hz"] = list(bands[-1])
-            entry["noise_share"] = band_power(plant, controller, lo, hi) / gain**2 if gain else None
+            entry["noise_share"] = (
+                band_power(plant, controller, lo, hi, points=257) / gain**2 if gain else None
+            )
             entry["learning_basis"] = {
                 "excitation": "the dominant pole under the task's reference",
                 "harmonic": "the dominant pole under a reference of the harmonic alone",

@@ -196,10 +196,12 @@ def test_reports_hold_each_figure(ideal_analysis):
     for r in results:
         rep = r.report
         m = rep["margins"]
-        # The modulus margin on the grid and the refined sensitivity peak: one figure.
-        assert m["modulus_margin"] == pytest.approx(
-            10 ** (-m["sensitivity_peak_db"] / 20), rel=2e-3
-        )
+        # The modulus margin (the sensitivity peak refined) against min |1 + L| on the
+        # grid, from L = -C G evaluated apart from S: at most it, and near it.
+        L = r.shapes["model"].L
+        on_grid = np.min(np.abs(1 + L[np.isfinite(L)]))
+        assert m["modulus_margin"] <= on_grid + 1e-12
+        assert m["modulus_margin"] == pytest.approx(on_grid, rel=1e-2)
         assert [i["h"] for i in rep["harmonics"]] == list(range(1, 11))
         assert all(i["notch_exact"] for i in rep["harmonics"])
         assert rep["noise_gain"]["rms_gain"] > 0
