@@ -25,7 +25,9 @@ def main(args: argparse.Namespace) -> int:
     if out.exists() and not out.is_dir():
         return fail("analyze", f"--out {out} is not a directory")
     try:
-        head, results = analyse_source(args.source, axis=args.axis, controllers=args.controller)
+        head, results = analyse_source(
+            args.source, axis=args.axis, controllers=args.controller, period=args.period
+        )
     except (*LOADER_ERRORS, ValueError, ControllersError) as exc:
         return fail("analyze", str(exc))
     head["wall_time_s"] = None

@@ -199,6 +199,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="output directory (DIR/analysis.json and the figures); required",
     )
     p.add_argument(
+        "--period",
+        type=float,
+        metavar="SAMPLES",
+        help="the cycle's period in samples to analyse the harmonics at (a belt at another "
+        "speed: 194.17 is 3 %% faster); an NMSS that follows the belt is set to it "
+        "(default: each controller's own, the task's 200)",
+    )
+    p.add_argument(
         "--no-figures",
         action="store_true",
         help="write analysis.json only (default: the figures too, with matplotlib)",

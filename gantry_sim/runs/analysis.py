@@ -153,21 +153,40 @@ def _finite(x):
     return x if math.isfinite(x) else None
 
 
-def _cycle(controller, samples_per_cycle: int | None):
-    """(period in samples, harmonics) the controller's notches are at: its internal model's
-    (the period a variable-period NMSS follows now), a plug-in RC's period with the first
-    DEFAULT_HARMONICS, else the task's cycle with its first DEFAULT_HARMONICS (no notch)."""
+def _cycle(controller, samples_per_cycle: int | None, cycle_period: float | None):
+    """(period in samples, harmonics, the internal model's period or None): the cycle the
+    harmonics are analysed at and the controller's harmonics. The cycle is ``cycle_period``
+    when given (a controller that follows the period, ``set_period``, is set to it first),
+    else the controller's own: its internal model's (the period a variable-period NMSS
+    follows now), a plug-in RC's period; else the task's. The harmonics are the internal
+    model's, else the first DEFAULT_HARMONICS (no notch)."""
     if hasattr(controller, "set_period"):  # controllers.VariablePeriodNMSS
-        return float(controller.grid_period(controller.grid_index)), list(controller.harmonics)
+        if cycle_period is not None:
+            controller.set_period(cycle_period)
+        own = float(controller.grid_period(controller.grid_index))
+        return (cycle_period or own), list(controller.harmonics), own
     design = getattr(controller, "design", None)
     model = getattr(design, "internal_model", None)
     if model is not None and model.period is not None and model.harmonics:
-        return float(model.period), list(model.harmonics)
-    period = getattr(controller, "period", None) or samples_per_cycle
+        return float(cycle_period or model.period), list(model.harmonics), float(model.period)
+    own = getattr(controller, "period", None)
+    period = cycle_period or own or samples_per_cycle
     if period is None:
-        return None, []
+        return None, [], None
     h = [k for k in range(1, DEFAULT_HARMONICS + 1) if 2 * k < period]
-    return float(period), h
+    return float(period), h, (None if own is None else float(own))
+
+
+def _checked_period(value, harmonics) -> float:
+    """``value`` as the cycle's period in samples, or AnalysisError naming it and the rule."""
+    lowest = 2 * max(harmonics, default=1)
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise AnalysisError(f"--period {value!r} must be a finite number of samples")
+    if not value > lowest:
+        raise AnalysisError(
+            f"--period {value:g} must exceed twice the highest harmonic ({lowest} samples)"
+        )
+    return float(value)
 
 
 @single_threaded(scipy=False)
@@ -179,20 +198,25 @@ def analyse_loop_report(
     mjcf=None,
     samples_per_cycle: int | None = None,
     excitation: np.ndarray | None = None,
+    cycle_period: float | None = None,
 ) -> AxisAnalysis:
     """The analysis of ``controller`` around its design model ``plant`` (a DiscretePlant)
     and, if given, around ``mjcf`` (a state space (A, B, C) at the control period).
 
     ``excitation`` is one cycle of the reference (for the learning factor's dominant pole,
     :func:`controllers.analysis.harmonic_analysis`); ``samples_per_cycle`` the task's cycle,
-    for a controller without an internal model of its own."""
+    for a controller without an internal model of its own; ``cycle_period`` (samples) the
+    cycle the harmonics are analysed at instead of the controller's own (a belt at another
+    speed), which a variable-period NMSS is set to follow."""
     if not hasattr(controller, "state_space"):
         raise AnalysisError(
             f"axis {axis}: the controller ({type(controller).__name__}) has no linear model "
             "(state_space()) to analyse"
         )
     dt = float(controller.dt)
-    period, harmonics = _cycle(controller, samples_per_cycle)
+    if cycle_period is not None:
+        _checked_period(cycle_period, _cycle(controller, samples_per_cycle, None)[1])
+    period, harmonics, own_period = _cycle(controller, samples_per_cycle, cycle_period)
     f0 = None if period is None else 1.0 / (period * dt)
     harmonic_hz = [h * f0 for h in harmonics] if f0 else []
     freq = frequency_grid(dt, harmonic_hz)
@@ -213,6 +237,7 @@ def analyse_loop_report(
         "axis": axis,
         "controller": type(controller).__name__,
         "period_samples": period,
+        "internal_model_period_samples": own_period,
         "cycle_hz": f0,
         "stable": loop.stable,
         "spectral_radius": loop.spectral_radius,
@@ -326,7 +351,11 @@ def _source_kind(source: str) -> str:
 
 
 def analyse_source(
-    source: str, *, axis: str = "all", controllers: Sequence[str] = ()
+    source: str,
+    *,
+    axis: str = "all",
+    controllers: Sequence[str] = (),
+    period: float | None = None,
 ) -> tuple[dict, list[AxisAnalysis]]:
     """The analysis of a scenario's axes (or a model file's loop): the document's head
     (source, kind, conventions) and one :class:`AxisAnalysis` per loop analysed.
@@ -337,8 +366,8 @@ def analyse_source(
     if kind == "scenario":
         scenario = load_scenario(source)
         if isinstance(scenario, LoopScenario):
-            return _loop_scenario(scenario, source, axis, controllers)
-        return _gantry(scenario, source, axis, controllers)
+            return _loop_scenario(scenario, source, axis, controllers, period)
+        return _gantry(scenario, source, axis, controllers, period)
     model = load_model_file(source)
     name = "plant"
     if axis not in ("all", name):
@@ -352,13 +381,13 @@ def analyse_source(
     controller = build_model_controller(
         chosen, model.plant, model.internal_model, weights=model.weights, allow_unstable=True
     )
-    result = analyse_loop_report(name, controller, model.plant)
+    result = analyse_loop_report(name, controller, model.plant, cycle_period=period)
     result.report["kind"] = chosen
     head = {"source": str(model.path), "source_kind": "model file"}
     return head, [result]
 
 
-def _loop_scenario(scenario: LoopScenario, source, axis, controllers):
+def _loop_scenario(scenario: LoopScenario, source, axis, controllers, period):
     if axis not in ("all", scenario.axis):
         raise AnalysisError(
             f"--axis {axis}: scenario {scenario.name} has one loop, {scenario.axis!r}"
@@ -382,13 +411,14 @@ def _loop_scenario(scenario: LoopScenario, source, axis, controllers):
         scenario.plant,
         samples_per_cycle=scenario.cycle_samples,
         excitation=excitation,
+        cycle_period=period,
     )
     result.report["kind"] = kind
     head = {"source": scenario.name, "source_kind": "transfer-function scenario"}
     return head, [result]
 
 
-def _gantry(scenario: Scenario, source, axis, controllers):
+def _gantry(scenario: Scenario, source, axis, controllers, period):
     from ..design.kinds import design_model
     from ..identification.linearize import axis_control_model
     from ..rig.physics import GantryPhysics
@@ -417,6 +447,7 @@ def _gantry(scenario: Scenario, source, axis, controllers):
             mjcf=mjcf,
             samples_per_cycle=task.samples_per_cycle,
             excitation=references[a],
+            cycle_period=period,
         )
         result.report = {
             "kind": kind,

@@ -328,3 +328,64 @@ def test_a_plugin_without_a_linear_model_exits_2(tmp_path, capsys, monkeypatch):
     assert code == 2
     err = capsys.readouterr().err
     assert "axis x: the controller (PluginController) has no linear model" in err, err
+
+
+def test_at_another_belt_speed_the_fixed_notches_are_shallow_and_the_following_deep(tmp_path):
+    """--period 194.17 (the belt 3 % faster): the fixed-period NMSS's notches at the new
+    harmonics are |S| there (not exact); the NMSS following the belt is set to that period
+    and its notches, at its grid point's period, are far deeper."""
+    period = 194.17
+    assert (
+        main(
+            [
+                "analyze",
+                "pick-and-place",
+                "--axis",
+                "x",
+                "--period",
+                str(period),
+                "--out",
+                str(tmp_path / "fixed"),
+                "--no-figures",
+            ]
+        )
+        == 0
+    )
+    assert (
+        main(
+            [
+                "analyze",
+                "belt-speed-step",
+                "--axis",
+                "x",
+                "--period",
+                str(period),
+                "--out",
+                str(tmp_path / "belt"),
+                "--no-figures",
+            ]
+        )
+        == 0
+    )
+    fixed = json.loads((tmp_path / "fixed" / "analysis.json").read_text())["axes"]["x"]
+    belt = json.loads((tmp_path / "belt" / "analysis.json").read_text())["axes"]["x"]
+    assert fixed["period_samples"] == belt["period_samples"] == period
+    assert fixed["internal_model_period_samples"] == 200
+    assert abs(belt["internal_model_period_samples"] / period - 1) < 5e-4  # its grid point
+    f = np.array([h / (period * DT) for h in range(1, 11)])
+    S = np.abs(loop_shapes(design_model("x"), build_controller("nmss", "x"), f).S)
+    for item, s in zip(fixed["harmonics"], S, strict=True):
+        assert not item["notch_exact"]
+        assert item["notch_db"] == pytest.approx(db(s), abs=1e-6)
+    for a, b in zip(fixed["harmonics"], belt["harmonics"], strict=True):
+        assert b["notch_db"] < a["notch_db"] - 30, (a["h"], a["notch_db"], b["notch_db"])
+
+
+@pytest.mark.parametrize(
+    ("value", "message"),
+    [("nan", "--period nan must be a finite number"), ("15", "must exceed twice the highest")],
+)
+def test_a_bad_period_exits_2(value, message, tmp_path, capsys):
+    argv = ["analyze", "pick-and-place", "--period", value, "--out", str(tmp_path)]
+    assert main(argv) == 2
+    assert message in capsys.readouterr().err
