@@ -30,7 +30,7 @@ def main(args: argparse.Namespace) -> int:
         )
     except (*LOADER_ERRORS, ValueError, ControllersError) as exc:
         return fail("analyze", str(exc))
-    head["wall_time_s"] = None
+    head["analysis_s"] = time.perf_counter() - t0  # the analysis, before the figures
     try:
         path, written = write_analysis(head, results, out, figures=not args.no_figures)
     except OSError as exc:

@@ -514,6 +514,7 @@ def analysis_document(head: dict, results: Sequence[AxisAnalysis], *, figures: d
             "learning_factor": "1 (per cycle)",
             "noise_gain": "m per m (RMS true position per RMS sensor noise)",
             "robust_stability": "1",
+            "analysis_s": "s",
         },
     }
 
