@@ -145,14 +145,6 @@ class AxisAnalysis:
     bands: list[tuple[float, float]] = field(default_factory=list)  # Hz
 
 
-def _finite(x):
-    """A float, or None if not finite (JSON null)."""
-    if x is None:
-        return None
-    x = float(x)
-    return x if math.isfinite(x) else None
-
-
 def _cycle(controller, samples_per_cycle: int | None, cycle_period: float | None):
     """(period in samples, harmonics, the internal model's period or None): the cycle the
     harmonics are analysed at and the controller's harmonics. The cycle is ``cycle_period``
