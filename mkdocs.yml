@@ -51,6 +51,7 @@ nav:
   - Guides:
       - Runs: guides/runs.md
       - Designing, identifying, reproducing: guides/commands.md
+      - Loop analysis: guides/analysis.md
       - Robustness sweeps: guides/sweeps.md
       - From Python: guides/python.md
       - Your own controller: guides/plugins.md
