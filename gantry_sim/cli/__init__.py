@@ -35,6 +35,21 @@ def main(argv: list[str] | None = None) -> int:
             signame = received[0] if received else "SIGINT"
             print(f"gantry-sim {args.command}: interrupted by {signame}", file=sys.stderr)
             return EXIT_SIGNAL[signame]
+        except (Exception, SystemExit) as exc:
+            # What no command foresaw (user code's sys.exit among it): said in one line, the
+            # traceback only with --debug.
+            if getattr(args, "debug", False):
+                raise
+            what = (
+                f"sys.exit({exc.code!r}) was called"
+                if isinstance(exc, SystemExit)
+                else f"{type(exc).__name__}: {exc}"
+            )
+            print(
+                f"gantry-sim {args.command}: internal error: {what} (--debug shows the traceback)",
+                file=sys.stderr,
+            )
+            return EXIT_FAULT
 
 
 def entry() -> None:

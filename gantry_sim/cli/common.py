@@ -7,7 +7,7 @@ import signal
 import sys
 from collections.abc import Iterator
 
-from ..output.rundir import signals_deferred
+from ..output.rundir import SignalInterrupt, defer_signal, signals_deferred
 
 __all__ = [
     "EXIT_BAD_INPUT",
@@ -40,14 +40,17 @@ def signal_received() -> str | None:
 
 @contextlib.contextmanager
 def interrupt_exit() -> Iterator[list[str]]:
-    """SIGINT and SIGTERM raise KeyboardInterrupt while the block runs; the list it yields
-    holds the names of the signals received (to choose exit 130 or 143)."""
+    """SIGINT and SIGTERM raise KeyboardInterrupt (:class:`SignalInterrupt`) while the block
+    runs; the list it yields holds the names of the signals received (to choose exit 130 or
+    143)."""
     received = _received
     received.clear()
 
     def on_signal(signum, frame):
-        received.append(signal.Signals(signum).name)
-        raise KeyboardInterrupt
+        name = signal.Signals(signum).name
+        received.append(name)
+        if not defer_signal(name):
+            raise SignalInterrupt
 
     try:
         previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}

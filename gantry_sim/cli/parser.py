@@ -12,8 +12,10 @@ from ..design.names import ENTRY_POINT_GROUP, IMPORT_PATH_FORM, KIND_NAMES, MODE
 __all__ = ["build_parser"]
 
 EPILOG = (
-    "exit codes: 0 success; 1 a run fault, an unstable design or a failed write; "
-    "2 bad input; 130 and 143 interrupted by SIGINT and SIGTERM"
+    "exit codes: 0 success; 1 a run fault (a plug-in controller's code that raised, exited or "
+    "returned a bad command included), an unstable design or a failed write; 2 bad input (a "
+    "plug-in that cannot be imported or built included); 130 and 143 interrupted by SIGINT "
+    "and SIGTERM"
 )
 
 
@@ -61,6 +63,15 @@ def _path(text: str) -> str:
     if not text:
         raise argparse.ArgumentTypeError("must not be empty")
     return text
+
+
+def _debug(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--debug",
+        action="store_true",
+        help="show the traceback of an unforeseen error, a plug-in's included (default: one "
+        "line naming it)",
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -140,6 +151,7 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="open the recording in the rerun viewer afterwards (needs --rrd; default: off)",
     )
+    _debug(p)
 
     p = command("design", "design a controller from a model file and print JSON")
     p.add_argument(
@@ -281,4 +293,5 @@ def build_parser() -> argparse.ArgumentParser:
         help="draw no distribution plots (default: drawn into DIR/plots/ when matplotlib is "
         "installed)",
     )
+    _debug(p)
     return parser

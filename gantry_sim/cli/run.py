@@ -11,7 +11,14 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
-from .common import EXIT_FAULT, EXIT_SIGNAL, fail, signal_received, signals_deferred
+from .common import (
+    EXIT_BAD_INPUT,
+    EXIT_FAULT,
+    EXIT_SIGNAL,
+    fail,
+    signal_received,
+    signals_deferred,
+)
 
 __all__ = ["main"]
 
@@ -76,7 +83,7 @@ def _gantry(args: argparse.Namespace, scenario, t0: float) -> int:
 
         signame = signal_received() or "SIGINT"
         stopped = f"interrupted by {signame} before the run started"
-        if rundir.started:
+        if rundir.started and not rundir.finished:
             result = empty_result(plan, stopped)
             _finish(rundir, gantry_summary(plan, result, wall_s=time.perf_counter() - t0))
         return fail("run", stopped, EXIT_SIGNAL[signame])
@@ -89,7 +96,8 @@ def _stream(args: argparse.Namespace, plan, rundir, t0: float) -> int:
     summary and the status."""
     from controllers import ControllersError
 
-    from ..runs.gantry import build_env, empty_result, gantry_summary, stream_plan, with_figures
+    from ..design.kinds import PluginFault
+    from ..runs.gantry import build_env, empty_result, gantry_summary, stream_plan
 
     recording = None
     recorded: dict | None = None
@@ -110,7 +118,8 @@ def _stream(args: argparse.Namespace, plan, rundir, t0: float) -> int:
         message = f"{plan.scenario.name}: cannot build the run: {exc}"
         result = empty_result(plan, message, setup_s=time.perf_counter() - t_setup)
         _finish(rundir, gantry_summary(plan, result, wall_s=time.perf_counter() - t0))
-        return fail("run", message)
+        # A plug-in's own code that failed (its reset) is a fault; the rest is bad input.
+        return fail("run", message, EXIT_FAULT if isinstance(exc, PluginFault) else EXIT_BAD_INPUT)
     setup_s = time.perf_counter() - t_setup
     if args.rrd:  # rerun is imported only by a run that records
         from ..design.kinds import drive_limits
@@ -152,7 +161,45 @@ def _stream(args: argparse.Namespace, plan, rundir, t0: float) -> int:
     result = replace(result, setup_s=setup_s)
     if show:
         print(file=sys.stderr)
+    closed = None
+    while closed is None:
+        try:
+            # The run's files are finished as a whole: a signal meanwhile waits for the end
+            # (and then only sets the exit code: the files tell the run as it was).
+            with signals_deferred():
+                closed = _close_run(plan, result, rundir, recording, t0)
+        except KeyboardInterrupt:
+            pass
+    stopped, code, recorded, summary, out = closed
+    signame = signal_received()
+    if signame:
+        code = EXIT_SIGNAL[signame]
+        if not stopped:
+            print(
+                f"gantry-sim run: {signame} received after the run's last cycle; its files "
+                "are complete",
+                file=sys.stderr,
+            )
+    _viewer_and_stop(args, recorded, stopped)
+    c = result.counts
+    print(
+        f"{args.scenario}: {summary['sim_time_s']:.2f} s simulated in "
+        f"{summary['wall_time_s']:.2f} s; parts arrived {c.arrived}, picked {c.picked}, "
+        f"placed {c.placed}, missed {c.missed}"
+        + (f"; summary in {out}" if out else "")
+        + (f"; recording in {recorded['path']}" if recorded and recorded["verified"] else "")
+    )
+    return code
+
+
+def _close_run(plan, result, rundir, recording, t0):
+    """Close the recording, read the figures back and write the summary and status: the
+    reason the run stopped, the exit code, the recording's entry, the summary and its path."""
+    from ..output.recording import RecordingError
+    from ..runs.gantry import gantry_summary, with_figures
+
     stopped = result.stopped
+    recorded = None
     signame = signal_received()
     if stopped and signame:
         stopped = (
@@ -177,16 +224,7 @@ def _stream(args: argparse.Namespace, plan, rundir, t0: float) -> int:
     out = _finish(rundir, summary)
     if out is None:
         code = code or EXIT_FAULT
-    _viewer_and_stop(args, recorded, stopped)
-    c = result.counts
-    print(
-        f"{args.scenario}: {summary['sim_time_s']:.2f} s simulated in "
-        f"{summary['wall_time_s']:.2f} s; parts arrived {c.arrived}, picked {c.picked}, "
-        f"placed {c.placed}, missed {c.missed}"
-        + (f"; summary in {out}" if out else "")
-        + (f"; recording in {recorded['path']}" if recorded and recorded["verified"] else "")
-    )
-    return code
+    return stopped, code, recorded, summary, out
 
 
 def _describer(plan, env):

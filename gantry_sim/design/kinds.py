@@ -26,13 +26,16 @@ from __future__ import annotations
 import functools
 import importlib
 import math
+import signal
 import warnings
 from importlib.metadata import entry_points
+from numbers import Real
 
 import numpy as np
 
 from controllers import (
     Controller,
+    ControllersError,
     DiscretePlant,
     InternalModel,
     Internals,
@@ -48,6 +51,7 @@ from controllers import (
 from controllers.threads import single_threaded
 
 from ..identification.store import IDENTIFIED_DIR, load_identified
+from ..output.rundir import SignalInterrupt
 from ..rig.axis_models import reference_plant
 from ..rig.mjcf import AXES, drive_range
 from ..rig.task import TaskSpec
@@ -70,6 +74,7 @@ __all__ = [
     "ColdSwitchWarning",
     "PluginController",
     "PluginError",
+    "PluginFault",
     "as_controller",
     "axis_nmss_controller",
     "axis_weights",
@@ -342,6 +347,32 @@ class PluginError(ValueError):
     returned is not a controller; the message names the kind and what is wrong."""
 
 
+class PluginFault(ControllersError):
+    """A plug-in controller's own code failed while a run used it: a method (``reset``,
+    ``step``, ``track``, ``internals``, ``set_period``) raised, called ``sys.exit``, or gave
+    what the interface does not allow (a command that is not a finite real number, internals
+    that disagree with it). The message names the kind, the axis, the method and the cause; a
+    run ends on it as on any controller fault, with what it did so far."""
+
+
+def user_fault(exc: BaseException) -> str | None:
+    """What user code did wrong when it raised ``exc``, or None when ``exc`` is not user
+    code's to answer for: a KeyboardInterrupt that a signal raised (SIGINT or SIGTERM under
+    the command line's handler, or SIGINT under Python's default one), which stops the run as
+    an interrupt."""
+    if isinstance(exc, SystemExit):
+        return f"called sys.exit({exc.code!r})"
+    if isinstance(exc, KeyboardInterrupt):
+        if isinstance(exc, SignalInterrupt):
+            return None
+        if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+            return None  # Python's own Ctrl-C: no way to tell it from the code's
+        return "raised KeyboardInterrupt (no signal was received)"
+    if isinstance(exc, GeneratorExit):
+        return "raised GeneratorExit"
+    return f"raised {type(exc).__name__}: {exc}"
+
+
 class ColdSwitchWarning(UserWarning):
     """A plug-in without ``track()`` was switched in: it starts cold, not bumpless."""
 
@@ -417,10 +448,12 @@ def _import_factory(path: str, what: str):
             f"controller {what}: cannot import module {module_name!r}{missing}: install the "
             "package that provides it or put it on PYTHONPATH"
         ) from exc
-    except Exception as exc:
+    except BaseException as exc:
+        cause = user_fault(exc)
+        if cause is None:
+            raise
         raise PluginError(
-            f"controller {what}: importing module {module_name!r} failed: "
-            f"{type(exc).__name__}: {exc}"
+            f"controller {what}: importing module {module_name!r} failed: it {cause}"
         ) from exc
     target = module
     for i, part in enumerate(attribute.split(".")):
@@ -458,11 +491,23 @@ def build_plugin(
     plant = design_model(axis, model, directory=directory)
     try:
         made = factory(axis=axis, plant=plant, limits=drive_limits(axis), params=dict(params or {}))
-    except Exception as exc:
+    except BaseException as exc:
+        cause = user_fault(exc)
+        if cause is None:
+            raise
+        raise PluginError(f"controller {kind!r} for axis {axis}: the factory {cause}") from exc
+    try:
+        return as_controller(made, kind=kind, axis=axis)
+    except PluginError:
+        raise
+    except BaseException as exc:  # an attribute of the object that raised when read
+        cause = user_fault(exc)
+        if cause is None:
+            raise
         raise PluginError(
-            f"controller {kind!r} for axis {axis}: the factory raised {type(exc).__name__}: {exc}"
+            f"controller {kind!r} for axis {axis}: reading what the factory returned (a "
+            f"{type(made).__name__}) {cause}"
         ) from exc
-    return as_controller(made, kind=kind, axis=axis)
 
 
 def as_controller(obj, *, kind: str, axis: str, dt: float = CONTROL_DT) -> Controller:
@@ -485,14 +530,16 @@ def as_controller(obj, *, kind: str, axis: str, dt: float = CONTROL_DT) -> Contr
         if not_callable:
             raise PluginError(f"{who} whose {', '.join(not_callable)} is not callable")
     value = getattr(obj, "dt", None)
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or abs(value - dt) > 1e-12:
+    if (
+        isinstance(value, bool)
+        or not isinstance(value, (int, float))
+        or not abs(value - dt) <= 1e-12  # NaN is refused too
+    ):
         raise PluginError(f"{who} with dt = {value!r}; it must be the control period, {dt} s")
     if not isinstance(obj.limits, Limits):
         raise PluginError(
             f"{who} whose limits is a {type(obj.limits).__name__}, not a controllers.Limits"
         )
-    if isinstance(obj, Controller):
-        return obj
     wrapped = PluginController(obj, kind=kind, axis=axis)
     if not wrapped.tracks:
         _COLD.add(kind)
@@ -506,11 +553,21 @@ def switches_in_cold(kind: str) -> bool:
 
 
 class PluginController(Controller):
-    """A duck-typed plug-in controller as a :class:`controllers.Controller`: each call goes to
-    the object. Its ``internals`` are read as :class:`controllers.Internals` (a tuple of its
-    eight fields is accepted). Without the object's ``track``, ``track`` does nothing, so a
-    switch starts it cold (from its reset state), and warns (:class:`ColdSwitchWarning`) at
-    the switch; ``snapshot`` and ``restore`` need the object's own."""
+    """A plug-in controller (a :class:`controllers.Controller` or a duck-typed object) as the
+    rig's controller: each call goes to the object, and whatever the object's code does wrong
+    ends in a :class:`PluginFault` naming the kind, the axis and the method. User code is
+    untrusted: an exception of any type, ``sys.exit``, a KeyboardInterrupt it raises itself
+    (not a signal's) all become the fault; a ``controllers.ControllersError`` keeps its type.
+
+    The command: ``step(measurement, reference)`` returns the command sent to the drive, a
+    finite real number (a bool, a string, None, a complex number or an array is refused).
+    ``internals`` are read as :class:`controllers.Internals` (a tuple of its eight fields is
+    accepted): real numbers, the flags ``saturated`` and ``fault`` bools, and after a step its
+    ``applied`` must be the command ``step`` returned (the drive gets that command; internals
+    that say otherwise are a fault). Without the object's ``track``, ``track`` does nothing,
+    so a switch starts it cold (from its reset state), and warns (:class:`ColdSwitchWarning`)
+    at the switch; ``snapshot`` and ``restore`` need the object's own; ``set_period`` is
+    offered when the object has one."""
 
     def __init__(self, inner, *, kind: str, axis: str) -> None:
         self.inner = inner
@@ -518,13 +575,32 @@ class PluginController(Controller):
         self.axis = axis
         self.dt = float(inner.dt)
         self.limits = inner.limits
-        self.on_nonfinite = getattr(inner, "on_nonfinite", "raise")
-        self.tracks = callable(getattr(inner, "track", None))
+        self.on_nonfinite = self._call("on_nonfinite", getattr, inner, "on_nonfinite", "raise")
+        self.tracks = callable(self._call("track", getattr, inner, "track", None))
         self._followed = 0  # periods followed (not tracked) before the switch
+        self._command: float | None = None  # what the last step returned
+        if callable(self._call("set_period", getattr, inner, "set_period", None)):
+            self.set_period = self._set_period
+
+    def _fault(self, what: str, cause: str) -> PluginFault:
+        return PluginFault(f"plug-in controller {self.kind!r} on axis {self.axis}: {what} {cause}")
+
+    def _call(self, what: str, fn, *args):
+        """``fn(*args)``, with what user code raises as a :class:`PluginFault`."""
+        try:
+            return fn(*args)
+        except ControllersError:
+            raise
+        except BaseException as exc:
+            cause = user_fault(exc)
+            if cause is None:
+                raise  # a signal: the run stops as interrupted
+            raise self._fault(f"{what}", cause) from exc
 
     def reset(self) -> None:
         self._followed = 0
-        self.inner.reset()
+        self._command = None
+        self._call("reset()", self.inner.reset)
 
     def step(self, measurement: float, reference: float) -> float:
         if self._followed:
@@ -535,34 +611,72 @@ class PluginController(Controller):
                 stacklevel=2,
             )
             self._followed = 0
-        return self.inner.step(measurement, reference)
+        self._command = None
+        u = self._call("step()", self.inner.step, measurement, reference)
+        if isinstance(u, bool) or not isinstance(u, Real):
+            raise self._fault(
+                "step()",
+                f"returned {u!r} (a {type(u).__name__}); it must return the command, a real "
+                "number (V)",
+            )
+        u = float(u)
+        if not math.isfinite(u):
+            raise self._fault("step()", f"returned {u}; the command must be finite")
+        self._command = u
+        return u
+
+    def _set_period(self, period: float) -> None:
+        self._call("set_period()", self.inner.set_period, period)
 
     @property
     def internals(self) -> Internals:
-        values = self.inner.internals
-        if isinstance(values, Internals):
-            return values
+        values = self._call("internals", getattr, self.inner, "internals")
+        fields = Internals._fields
         try:
-            return Internals(*values)
-        except TypeError as exc:
-            raise TypeError(
-                f"controller {self.kind!r}: internals must be a controllers.Internals (or its "
-                f"{len(Internals._fields)} fields {', '.join(Internals._fields)}); got "
-                f"{values!r}"
-            ) from exc
+            n = len(values)
+        except TypeError:
+            n = None
+        if not isinstance(values, tuple) or n != len(fields):
+            raise self._fault(
+                "internals",
+                f"are {values!r}; they must be a controllers.Internals (or its {len(fields)} "
+                f"fields {', '.join(fields)})",
+            )
+        for name, x in zip(fields, values, strict=True):
+            flag = name in ("saturated", "fault")
+            if flag and not isinstance(x, (bool, np.bool_)):
+                raise self._fault("internals", f"have {name} = {x!r}; it must be a bool")
+            if not flag and (isinstance(x, (bool, np.bool_)) or not isinstance(x, Real)):
+                raise self._fault("internals", f"have {name} = {x!r}; it must be a real number")
+        i = values if isinstance(values, Internals) else Internals(*values)
+        u = self._command
+        if u is not None and not (abs(float(i.applied) - u) <= 1e-9 * max(1.0, abs(u))):
+            raise self._fault(
+                "internals",
+                f"have applied = {i.applied!r} but step() returned {u!r}: internals.applied "
+                "must be the command step() returns (the one the drive gets)",
+            )
+        return i
 
     def track(self, measurement: float, reference: float, applied: float) -> None:
+        self._command = None
         if self.tracks:
-            self.inner.track(measurement, reference, applied)
+            self._call("track()", self.inner.track, measurement, reference, applied)
         else:
             self._followed += 1
 
     def snapshot(self) -> Snapshot:
         if not callable(getattr(self.inner, "snapshot", None)):
             raise TypeError(f"controller {self.kind!r} has no snapshot()")
-        return self.inner.snapshot()
+        return self._call("snapshot()", self.inner.snapshot)
 
     def restore(self, snapshot: Snapshot) -> None:
         if not callable(getattr(self.inner, "restore", None)):
             raise TypeError(f"controller {self.kind!r} has no restore()")
-        self.inner.restore(snapshot)
+        self._call("restore()", self.inner.restore, snapshot)
+
+    def __getattr__(self, name: str):
+        # The object's other attributes (a design to describe, gains), read as they are.
+        if name.startswith("_") or name == "inner":
+            raise AttributeError(name)
+        return getattr(self.inner, name)

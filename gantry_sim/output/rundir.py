@@ -26,9 +26,11 @@ __all__ = [
     "RUN_FILES",
     "RunDirectory",
     "RunDirectoryError",
+    "SignalInterrupt",
     "atomic_write_bytes",
     "atomic_write_json",
     "check_outputs",
+    "defer_signal",
     "read_status",
     "signals_deferred",
 ]
@@ -56,15 +58,46 @@ def _file_mode() -> int:
 _FILE_MODE = _file_mode()
 
 
+class SignalInterrupt(KeyboardInterrupt):
+    """The KeyboardInterrupt that SIGINT or SIGTERM raises under the command line's handler
+    (:func:`gantry_sim.cli.common.interrupt_exit`): told apart from a KeyboardInterrupt that
+    user code (a plug-in controller) raises itself, which is that code's fault."""
+
+
+_deferring = [0]  # blocks of signals_deferred open in this process
+_pending: list[str] = []  # signals received meanwhile, by name
+
+
+def defer_signal(name: str) -> bool:
+    """For a signal handler: whether the signal ``name`` must wait (a block of
+    :func:`signals_deferred` is open); it is then remembered and raised at the block's end."""
+    if _deferring[0]:
+        _pending.append(name)
+        return True
+    return False
+
+
 @contextlib.contextmanager
 def signals_deferred() -> Iterator[None]:
-    """SIGINT and SIGTERM wait until the block is done (then arrive as usual)."""
+    """SIGINT and SIGTERM wait until the block is done (then arrive as usual).
+
+    Two means, since neither suffices alone: the signals are blocked in the calling thread
+    (under Python's default handlers), and a handler that asks :func:`defer_signal` (the
+    command line's) keeps them for the block's end: once other threads exist (a process
+    pool's, Dask's, the recording's), the kernel delivers a blocked signal to one of them, and
+    Python runs its handler in the main thread all the same. At the end of the outermost block
+    a signal kept meanwhile raises :class:`SignalInterrupt`."""
     signals = {signal.SIGINT, signal.SIGTERM}
     previous = signal.pthread_sigmask(signal.SIG_BLOCK, signals)
+    _deferring[0] += 1
     try:
         yield
     finally:
+        _deferring[0] -= 1
         signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+        if not _deferring[0] and _pending:
+            _pending.clear()
+            raise SignalInterrupt
 
 
 class RunDirectoryError(RuntimeError):
@@ -150,6 +183,7 @@ class RunDirectory:
         self.command = command
         self._lock_fd: int | None = None
         self.started = ""
+        self.finished = False  # the summary and the final status are written
 
     def file(self, name: str) -> Path:
         return self.path / name
@@ -214,6 +248,7 @@ class RunDirectory:
             raise
         state = "complete" if summary.get("complete") else "stopped"
         self._status(state, reason=summary.get("stopped"))
+        self.finished = True
         return path
 
     def close(self) -> None:

@@ -198,7 +198,6 @@ def drive_env(
     """
     if isinstance(steps, bool) or not isinstance(steps, int) or steps < 1:
         raise ValueError(f"the run must last at least one control period; got {steps!r} samples")
-    env.reset()
     task = env.task
     N = task.samples_per_cycle
     ph = env.physics
@@ -211,8 +210,11 @@ def drive_env(
     keep_x, keep_y, keep_z = (rows[a].append for a in AXES)
     step = env.step
     fault = None
+    stepping = False  # the fault came from a step (not from the reset)
     k = 0
     try:
+        env.reset()
+        stepping = True
         for k in range(steps):
             states[k] = qpos
             axes = step().axes
@@ -223,7 +225,7 @@ def drive_env(
                 progress(k + 1, steps)
     except RUN_FAULTS as exc:
         fault = fault_message(exc, len(rows[x]) * task.control_dt)
-    if fault is not None and env.partial_sample is not None:
+    if fault is not None and stepping and env.partial_sample is not None:
         for a in AXES:  # the controllers completed the period that failed
             rows[a].append(env.partial_sample.axes[a])
     done = len(rows[x])

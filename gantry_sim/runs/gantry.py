@@ -23,6 +23,7 @@ from ..design.kinds import (
     resolve_factory,
     switches_in_cold,
 )
+from ..output.rundir import signals_deferred
 from ..output.stream import SeriesWriter, StreamedAxis, read_figures
 from ..output.summary import axis_figures, axis_stats, run_facts
 from ..rig.effects import InputDisturbance, PayloadChange, Switch, SwitchRecord
@@ -307,8 +308,11 @@ def stream_plan(
     held: list = []  # cycles not yet in the recording
     if recording is not None:
         from ..output.recording import gantry_entries
-    env.reset()
     try:
+        try:
+            env.reset()
+        except RUN_FAULTS as exc:
+            stopped = fault_message(exc, 0.0)
         while k < steps and stopped is None:
             n = min(N, steps - k)
             rows: dict[str, list] = {a: [] for a in AXES}
@@ -324,42 +328,53 @@ def stream_plan(
                         add(axes[a])
             except RUN_FAULTS as exc:
                 stopped = fault_message(exc, (k + len(rows["x"])) * dt)
-            if stopped is not None and env.partial_sample is not None:
-                for a in AXES:
-                    rows[a].append(env.partial_sample.axes[a])
-            m = len(rows["x"])
-            t = (k + np.arange(m)) * dt
-            events = env.events_since(n_events)
-            switches = env.switches_since(n_switches)
-            rig = env.rig_events_since(n_rig)
-            n_events += len(events)
-            n_switches += len(switches)
-            n_rig += len(rig)
-            belt = env.belt
-            measured = (
-                None
-                if belt is None
-                else {
-                    "speed_m_s": belt.measured_speed,
-                    "period_samples": env.cycle_period_samples,
-                }
-            )
-            try:
+                if env.partial_sample is not None:
+                    for a in AXES:
+                        rows[a].append(env.partial_sample.axes[a])
+                m = min(len(r) for r in rows.values())  # whole samples only (an interrupt
+                for r in rows.values():  # may come between two axes' appends)
+                    del r[m:]
+            # The chunk is written as a whole: a signal meanwhile waits for its end.
+            with signals_deferred():
+                m = len(rows["x"])
+                t = (k + np.arange(m)) * dt
+                events = env.events_since(n_events)
+                switches = env.switches_since(n_switches)
+                rig = env.rig_events_since(n_rig)
+                n_events += len(events)
+                n_switches += len(switches)
+                n_rig += len(rig)
+                belt = env.belt
+                measured = (
+                    None
+                    if belt is None
+                    else {
+                        "speed_m_s": belt.measured_speed,
+                        "period_samples": env.cycle_period_samples,
+                    }
+                )
                 writer.append(t, rows, [*events, *switches, *rig], env.counts, belt=measured)
                 if recording is not None and m:
                     held.append((t, rows, gantry_entries(events, switches, rig), states[:m]))
                     if len(held) >= RECORDING_CYCLES or stopped is not None or k + m >= steps:
                         _record(recording, held, ph)
-            except KeyboardInterrupt:
-                # While the chunk was being written: what is on disk is whole rows and lines.
-                stopped = stopped or f"interrupted at t = {(k + m) * dt:.2f} s"
-            k += m
+                k += m
             if progress is not None and m == N:
                 progress(k, steps)
+    except KeyboardInterrupt:
+        # Between two chunks (each on disk whole). After the last one the run is whole: the
+        # caller learns of the signal otherwise (gantry_sim.cli.common.signal_received).
+        if k < steps:
+            stopped = stopped or f"interrupted at t = {k * dt:.2f} s"
     finally:
-        writer.close()
-        if recording is not None and held and stopped is not None:
-            _record(recording, held, ph)
+        try:
+            with signals_deferred():
+                writer.close()
+                if recording is not None and held and stopped is not None:
+                    _record(recording, held, ph)
+        except KeyboardInterrupt:
+            if k < steps:
+                stopped = stopped or f"interrupted at t = {k * dt:.2f} s"
     t2 = time.perf_counter()
     result = GantryResult(
         np.arange(k) * dt,

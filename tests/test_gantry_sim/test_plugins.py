@@ -159,7 +159,9 @@ def test_an_entry_point_by_name(tmp_path, monkeypatch, on_path):
     assert check_kind("lead-lag") == "lead-lag"
     from lead_lag import LeadLagController
 
-    assert isinstance(build_controller("lead-lag", "x"), LeadLagController)
+    # Every plug-in is wrapped (its faults named), a Controller subclass too.
+    built = build_controller("lead-lag", "x")
+    assert isinstance(built, PluginController) and isinstance(built.inner, LeadLagController)
     summary = _run(load_scenario("pick-and-place"), cycles=3, controllers=["x=lead-lag"])
     assert summary["controllers"]["x"] == "lead-lag"
     _tracks_x(summary)

@@ -470,7 +470,10 @@ def test_a_case_that_raises_gets_its_row_and_the_sweep_goes_on(tmp_path, capsys,
     rows = _rows(out)
     assert [r["status"] for r in rows] == ["error", "error", "ok", "ok", "error", "error"]
     assert "the factory raised ValueError: no design for x" in rows[0]["message"]
-    assert "RuntimeError at t = 0.49 s: the plug-in gave up" in rows[4]["message"]
+    assert (
+        "at t = 0.49 s: plug-in controller 'step_fault:factory' on axis x: step() raised "
+        "RuntimeError: the plug-in gave up" in rows[4]["message"]
+    )
     assert rows[0]["rms_error_x"] == "" and rows[2]["rms_error_x"] != ""
     summary = json.loads((out / "sweep.json").read_text())
     assert summary["status"] == {"ok": 2, "error": 4, "diverged": 0, "failed": 0}
