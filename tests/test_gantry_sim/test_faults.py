@@ -181,3 +181,55 @@ def test_a_diverging_transfer_function_run_writes_its_summary_with_nulls(tmp_pat
 def test_killed_status_is_told_from_a_live_one(tmp_path):
     (tmp_path / "status.json").write_text(json.dumps({"state": "running", "pid": os.getpid()}))
     assert read_status(tmp_path)["state"] == "killed"  # nobody holds the lock
+
+
+def _signal_during(monkeypatch, owner, name: str, sig: int, *, when=lambda *a, **k: True):
+    """Make ``owner.name`` send ``sig`` to this process (once, when ``when(*args)``) before
+    doing its work: a deterministic signal at that moment of the command."""
+    original = getattr(owner, name)
+    sent = []
+
+    def wrapped(*args, **kwargs):
+        if not sent and when(*args, **kwargs):
+            sent.append(sig)
+            os.kill(os.getpid(), sig)
+        return original(*args, **kwargs)
+
+    monkeypatch.setattr(owner, name, wrapped)
+    return sent
+
+
+@pytest.mark.parametrize(
+    ("where", "sig", "code"),
+    [
+        ("series closed", signal.SIGTERM, 143),
+        ("recording closed", signal.SIGINT, 130),
+        ("summary written", signal.SIGTERM, 143),
+    ],
+)
+def test_a_signal_after_the_last_cycle_keeps_the_whole_run(
+    tmp_path, capsys, monkeypatch, where, sig, code
+):
+    from gantry_sim.output import recording, rundir, stream
+
+    owner, name = {
+        "series closed": (stream.SeriesWriter, "close"),
+        "recording closed": (recording.RecordingWriter, "close"),
+        "summary written": (rundir.RunDirectory, "finish"),
+    }[where]
+    sent = _signal_during(monkeypatch, owner, name, sig)
+    out, rrd = tmp_path / "out", tmp_path / "run.rrd"
+    argv = ["run", "pick-and-place", "--cycles", "1", "--out", str(out), "--rrd", str(rrd)]
+    assert main(argv) == code
+    assert sent
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and f"{sig.name} received after the run's last cycle" in err
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["complete"] is True and summary["stopped"] is None
+    assert summary["sim_time_s"] == pytest.approx(2.0)
+    assert all(summary["axes"][a]["rms_error"] is not None for a in "xyz")
+    assert read_status(out)["state"] == "complete"
+    assert rrd.exists() and _recorded_rows(rrd) == N
+    assert not (tmp_path / "run.rrd.partial").exists()
+    assert not (tmp_path / "run.rrd.lock").exists()
+    assert summary["recording"]["verified"] is True

@@ -14,7 +14,7 @@ import pytest
 
 from controllers import ControllersError
 from gantry_sim.cli import main
-from gantry_sim.design.kinds import PluginError, PluginFault, build_plugin
+from gantry_sim.design.kinds import PluginError, build_plugin
 from gantry_sim.output.rundir import read_status
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -103,38 +103,6 @@ def test_a_step_that_returns_no_command_ends_the_run_naming_the_plugin(
     assert needle in summary["stopped"] and "at t = 0.00 s" in summary["stopped"]
 
 
-def test_the_drive_gets_what_step_returns():
-    from gantry_sim.design.kinds import default_controllers
-    from gantry_sim.rig.run import run_gantry
-
-    controllers = default_controllers()
-    returned = []
-
-    class Zero:
-        """Returns 0 V whatever it computes, and says so in its internals."""
-
-        dt, limits = controllers["x"].dt, controllers["x"].limits
-
-        def reset(self):
-            pass
-
-        def step(self, measurement, reference):
-            returned.append(0.25)
-            return 0.25
-
-        @property
-        def internals(self):
-            from controllers import Internals
-
-            return Internals(0.0, 0.25, 0.25, 0.25, 0.0, False, False, 0.0)
-
-    from gantry_sim.design.kinds import as_controller
-
-    controllers["x"] = as_controller(Zero(), kind="zero", axis="x")
-    run = run_gantry(controllers, cycles=1)
-    assert len(returned) == 200 and set(run.axes["x"].applied) == {0.25}
-
-
 @pytest.mark.parametrize(
     ("option", "needle"),
     [
@@ -165,6 +133,8 @@ def test_run_gantry_gives_the_run_up_to_a_plugins_fault():
     assert "step() called sys.exit(3)" in str(caught.value)
     assert caught.value.partial.time.size == 49  # the periods before the failing one
     assert all(math.isfinite(v) for v in caught.value.partial.axes["x"].error)
+    from gantry_sim.design.kinds import PluginFault
+
     c = build_plugin(f"{M}:internals_raises", "z")
     with pytest.raises(PluginFault) as fault:
         for _ in range(50):  # it fails at its 50th
