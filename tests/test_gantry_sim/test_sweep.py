@@ -883,3 +883,72 @@ def test_placed_every_part_allows_the_parts_still_on_their_way():
     assert not placed_every_part(row(12, 10, 10, 0))  # two not picked
     assert not placed_every_part(row(10, 10, 8, 0))  # two picked, not placed
     assert not placed_every_part({**row(10, 10, 9, 0), "status": "error"})
+
+
+def _signal_after(monkeypatch, owner, name, sig, when):
+    """``owner.name`` sends ``sig`` to this process right after doing its work, the first
+    time ``when(self)`` holds: a signal at a chosen moment of the sweep, deterministically."""
+    original = getattr(owner, name)
+    sent = []
+
+    def wrapped(self, *args, **kwargs):
+        result = original(self, *args, **kwargs)
+        if not sent and when(self):
+            sent.append(sig)
+            os.kill(os.getpid(), sig)
+        return result
+
+    monkeypatch.setattr(owner, name, wrapped)
+    return sent
+
+
+@pytest.mark.parametrize(
+    ("backend", "sig", "code"),
+    [("pool", signal.SIGTERM, 143), ("pool", signal.SIGINT, 130), ("dask", signal.SIGTERM, 143)],
+)
+def test_a_signal_just_after_the_last_row_leaves_a_complete_sweep(
+    tmp_path, capsys, monkeypatch, backend, sig, code
+):
+    from gantry_sim.sweep.results import ResultsFile
+
+    if backend == "dask":
+        pytest.importorskip("dask.distributed")
+    path = _spec(tmp_path, SMALL.replace("samples = 2", "samples = 1"))
+    out = tmp_path / "out"
+    sent = _signal_after(monkeypatch, ResultsFile, "append", sig, lambda f: len(f.rows) == 2)
+    options = ["--workers", "2"] if backend == "pool" else ["--scheduler", "local:1"]
+    code_ = main(["sweep", str(path), "--out", str(out), "--no-plots", *options])
+    err = capsys.readouterr().err
+    assert sent and code_ == code, err
+    assert "Traceback" not in err and f"interrupted by {sig.name}; 2 of 2 cases" in err
+    assert read_status_state(out) == "complete"
+    summary = json.loads((out / "sweep.json").read_text())
+    assert summary["done"] == 2 and summary["complete"] is True
+    assert [r["case"] for r in _rows(out)] == ["0", "1"]  # sorted: the sweep was finished
+
+
+def test_a_signal_while_the_plots_are_drawn_waits_for_them(tmp_path, capsys, monkeypatch):
+    pytest.importorskip("matplotlib")
+    from gantry_sim.sweep import plots
+
+    original = plots.write_plots
+
+    def drawing(*args, **kwargs):
+        os.kill(os.getpid(), signal.SIGTERM)
+        return original(*args, **kwargs)
+
+    monkeypatch.setattr(plots, "write_plots", drawing)
+    path = _spec(tmp_path, SMALL.replace("samples = 2", "samples = 1"))
+    out = tmp_path / "out"
+    assert main(["sweep", str(path), "--out", str(out), "--workers", "2"]) == 143
+    assert "Traceback" not in capsys.readouterr().err
+    summary = json.loads((out / "sweep.json").read_text())
+    assert summary["complete"] is True and summary["plots"]
+    assert all((out / p).is_file() for p in summary["plots"])
+    assert read_status_state(out) == "complete"
+
+
+def read_status_state(out: Path) -> str:
+    from gantry_sim.output.rundir import read_status
+
+    return read_status(out)["state"]
