@@ -670,6 +670,8 @@ def test_scheduler_and_options_are_checked(tmp_path, capsys):
         (("--scheduler", "local:2", "--workers", "2"), "--workers sets the local process pool"),
         (("--record-worst", "2"), "--record-worst needs --worst-by"),
         (("--record-worst", "1", "--worst-by", "rms"), "--worst-by must be a figure"),
+        (("--worst-by", "rms_error_x"), "--worst-by ranks the cases --record-worst K records"),
+        (("--workers", "100000"), "--workers must be at most 4 per core"),
     ):
         code, _, err = _sweep(capsys, path, tmp_path / "out", *args)
         assert code == 2 and needle in err, (args, err)
@@ -952,3 +954,71 @@ def read_status_state(out: Path) -> str:
     from gantry_sim.output.rundir import read_status
 
     return read_status(out)["state"]
+
+
+def _descendants(pid: int) -> set[int]:
+    found, todo = set(), [pid]
+    while todo:
+        p = todo.pop()
+        for task in Path(f"/proc/{p}/task").glob("*"):
+            with contextlib.suppress(OSError):
+                for child in (task / "children").read_text().split():
+                    if int(child) not in found:
+                        found.add(int(child))
+                        todo.append(int(child))
+    return found
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="PR_SET_PDEATHSIG is Linux's")
+def test_the_pools_processes_die_with_a_sweep_killed_outright(tmp_path):
+    path = _spec(
+        tmp_path, SMALL.replace("samples = 2", "samples = 6").replace("cycles = 1", "cycles = 3")
+    )
+    out = tmp_path / "out"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "gantry_sim", "sweep", str(path), "--out", str(out),
+         "--workers", "2", "--no-plots"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.DEVNULL,
+    )  # fmt: skip
+    helpers: set[int] = set()
+    try:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:
+            helpers |= _descendants(proc.pid)
+            _, rows = read_results(out / "results.csv")
+            if rows and len(helpers) >= 4:  # the tracker, the forkserver, two workers
+                break
+            time.sleep(0.05)
+        assert rows and len(helpers) >= 4, helpers
+        proc.kill()
+        proc.wait()
+        # Like `| cat`: the pipe ends once every process holding it is gone.
+        reader = threading.Thread(target=proc.stdout.read, daemon=True)
+        reader.start()
+        reader.join(30)
+        assert not reader.is_alive(), "a helper still holds the sweep's stdout"
+        assert _wait(lambda: not any(_alive(p) for p in helpers), 10), [
+            p for p in helpers if _alive(p)
+        ]
+    finally:
+        for p in helpers:  # only the processes this test started
+            with contextlib.suppress(OSError):
+                os.kill(p, signal.SIGKILL)
+
+
+def _wait(predicate, timeout: float) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(0.05)
+    return predicate()
