@@ -25,6 +25,7 @@ import io
 import json
 import math
 import os
+import stat
 from pathlib import Path
 
 import numpy as np
@@ -39,6 +40,7 @@ __all__ = [
     "UNITS",
     "ResultsFile",
     "case_row",
+    "check_results",
     "columns",
     "placed_every_part",
     "read_results",
@@ -135,6 +137,86 @@ def read_results(path: Path) -> tuple[list[str] | None, list[dict]]:
         seen.add(case)
         rows.append(row)
     return header, rows
+
+
+def _is_number(text: str, *, whole: bool = False) -> bool:
+    if whole:
+        return text.isascii() and text.isdigit() and str(int(text)) == text
+    try:
+        return math.isfinite(float(text)) and text.strip() == text and "_" not in text
+    except ValueError:
+        return False
+
+
+def check_results(spec, path: Path) -> None:
+    """Refuse (ValueError naming the first bad line and the rule it breaks) a ``results.csv``
+    that cannot be a resumable part of ``spec``'s sweep: not a regular file, another header,
+    a row of another width, a case number that is not one of the sweep's (or seen twice), a
+    status not of :data:`STATUSES`, grid values or draws that are not the spec's for that
+    case (another seed's file), figures that are not numbers (an ok case's) or not empty (a
+    case that is not ok), a wall time that is not a number >= 0. A torn last line (a row cut
+    short by a power loss) is allowed: it is dropped when the file is read back. Reads
+    nothing but a regular file (a FIFO would block)."""
+    path = Path(path)
+    try:
+        st = os.stat(path)
+    except FileNotFoundError:
+        return
+    if not stat.S_ISREG(st.st_mode):
+        raise ValueError(f"{path} is not a regular file")
+    raw = path.read_bytes()
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"{path} is not UTF-8 text ({exc})") from None
+    if not text.endswith("\n"):
+        text = text[: text.rfind("\n") + 1]  # the torn last line
+    lines = list(csv.reader(io.StringIO(text, newline="")))
+    if not lines:
+        return
+    header = tuple(columns(spec))
+    if tuple(lines[0]) != header:
+        raise ValueError(
+            f"{path} line 1: the header {','.join(lines[0])!r} is not this sweep's "
+            f"{','.join(header)!r}"
+        )
+    seen: set[int] = set()
+    for n, values in enumerate(lines[1:], start=2):
+        where = f"{path} line {n}"
+        if len(values) != len(header):
+            raise ValueError(f"{where}: {len(values)} cells; a row has {len(header)}")
+        row = dict(zip(header, values, strict=True))
+        if not _is_number(row["case"], whole=True) or int(row["case"]) >= spec.n_cases:
+            raise ValueError(
+                f"{where}: case {row['case']!r} is not a case of this sweep (0 to "
+                f"{spec.n_cases - 1})"
+            )
+        index = int(row["case"])
+        if index in seen:
+            raise ValueError(f"{where}: case {index} has a row already")
+        seen.add(index)
+        status = row["status"]
+        if status not in STATUSES:
+            raise ValueError(f"{where}: status {status!r} is not one of {', '.join(STATUSES)}")
+        case = spec.case(index)
+        for name, value in (*case.values.items(), *case.draws.items()):
+            if row[name] != cell(value):
+                raise ValueError(
+                    f"{where}: {name} = {row[name]!r} is not case {index}'s {cell(value)!r} "
+                    "(the row is not of this sweep: another spec or seed)"
+                )
+        for name in (*FIGURES, *COUNTS):
+            v = row[name]
+            if status != "ok":
+                if v != "":
+                    raise ValueError(
+                        f"{where}: {name} = {v!r}; a case that is not ok has no figures"
+                    )
+            elif not _is_number(v, whole=name in COUNTS):
+                kind = "a whole number >= 0" if name in COUNTS else "a finite number"
+                raise ValueError(f"{where}: {name} = {v!r} is not {kind}")
+        if not _is_number(row["wall_time_s"]) or float(row["wall_time_s"]) < 0:
+            raise ValueError(f"{where}: wall_time_s = {row['wall_time_s']!r} is not a number >= 0")
 
 
 class ResultsFile:

@@ -39,6 +39,7 @@ from .results import (
     STATUSES,
     UNITS,
     ResultsFile,
+    check_results,
     columns,
     placed_every_part,
     statistics,
@@ -140,7 +141,11 @@ class SweepDirectory:
                 "run yet, or choose another --out"
             )
         try:
+            if summary_path.exists() and not summary_path.is_file():
+                raise ValueError("it is not a regular file")
             earlier = json.loads(summary_path.read_text(encoding="utf-8"))
+            if not isinstance(earlier, dict):
+                raise ValueError(f"it holds a {type(earlier).__name__}, not a table")
         except (OSError, ValueError) as exc:
             raise SweepDirectoryError(
                 f"{p} holds results.csv but no readable {SUMMARY} ({exc}): it cannot be "
@@ -158,6 +163,13 @@ class SweepDirectory:
                 f"--resume: the spec {spec.path} is not the one of the sweep in {p} (they "
                 f"differ at {where}); resume it with its own spec, or choose another --out"
             )
+        try:
+            check_results(spec, results_path)
+        except (OSError, ValueError) as exc:
+            raise SweepDirectoryError(
+                f"--resume: {exc}; the directory is left as it was (repair or remove the "
+                "row, or choose another --out)"
+            ) from None
         return earlier
 
     def status(self, state: str, **extra) -> None:

@@ -1022,3 +1022,84 @@ def _wait(predicate, timeout: float) -> bool:
             return True
         time.sleep(0.05)
     return predicate()
+
+
+# --- --resume over a damaged directory ----------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def finished_sweep(tmp_path_factory):
+    """A complete sweep of SMALL (4 cases) and its spec, made once."""
+    root = tmp_path_factory.mktemp("finished")
+    path = _spec(root, SMALL)
+    out = root / "out"
+    assert main(["sweep", str(path), "--out", str(out), "--no-plots", "--workers", "2"]) == 0
+    return path, out
+
+
+def _damaged(tmp_path, finished, damage):
+    import shutil
+
+    path, out = finished
+    copy = tmp_path / "out"
+    shutil.copytree(out, copy)
+    damage(copy)
+    before = {p.name: (p.read_bytes() if p.is_file() else None) for p in copy.iterdir()}
+    return path, copy, before
+
+
+def _edit_csv(name_or_cell, value, row=1):
+    def damage(out):
+        lines = (out / "results.csv").read_text().splitlines()
+        head = lines[0].split(",")
+        cells = lines[row].split(",")
+        cells[head.index(name_or_cell)] = value
+        lines[row] = ",".join(cells)
+        (out / "results.csv").write_text("\n".join(lines) + "\n")
+
+    return damage
+
+
+def _other_seed(out):
+    lines = (out / "results.csv").read_text().splitlines()
+    head = lines[0].split(",")
+    cells = lines[1].split(",")
+    j = head.index("x.drive_gain")
+    cells[j] = repr(float(cells[j]) * 1.01)
+    lines[1] = ",".join(cells)
+    (out / "results.csv").write_text("\n".join(lines) + "\n")
+
+
+@pytest.mark.parametrize(
+    ("damage", "needle"),
+    [
+        (lambda out: (out / "results.csv").write_text("a,b\n1,2\n"), "line 1: the header 'a,b'"),
+        (_edit_csv("case", "999"), "line 2: case '999' is not a case of this sweep (0 to 3)"),
+        (_edit_csv("case", "-1"), "line 2: case '-1' is not a case of this sweep"),
+        (
+            lambda out: (out / "results.csv").write_text(
+                (t := (out / "results.csv").read_text()) + t.splitlines()[1] + "\n"
+            ),
+            "line 6: case 0 has a row already",
+        ),
+        (_edit_csv("status", "banana"), "line 2: status 'banana' is not one of ok, error"),
+        (_edit_csv("rms_error_x", "notanumber"), "rms_error_x = 'notanumber' is not a finite"),
+        (_edit_csv("parts_placed", "1.5"), "parts_placed = '1.5' is not a whole number"),
+        (_other_seed, "x.drive_gain = "),
+        (lambda out: (out / "sweep.json").write_text("[1, 2]"), "holds a list, not a table"),
+        (
+            lambda out: ((out / "results.csv").unlink(), os.mkfifo(out / "results.csv")),
+            "results.csv is not a regular file",
+        ),
+    ],
+)
+def test_resume_refuses_a_damaged_directory_and_leaves_it_as_it_was(
+    tmp_path, capsys, finished_sweep, damage, needle
+):
+    path, out, before = _damaged(tmp_path, finished_sweep, damage)
+    code, _, err = _sweep(capsys, path, out, "--resume", "--workers", "1")
+    assert code == 2, err
+    assert needle in err and "Traceback" not in err
+    after = {p.name: (p.read_bytes() if p.is_file() else None) for p in out.iterdir()}
+    assert after == before  # nothing rewritten: not the rows, not the status
+    assert json.loads((out / "status.json").read_text())["state"] == "complete"
