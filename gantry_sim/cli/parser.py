@@ -43,10 +43,13 @@ class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
 
 
 def _nonnegative_int(text: str) -> int:
-    try:
-        value = int(text, 10)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a whole number; got {text!r}") from None
+    # ASCII digits only: int() would also take "1_0" and other scripts' digits.
+    digits = text[1:] if text[:1] in "+-" else text
+    if not (digits.isascii() and digits.isdigit()):
+        raise argparse.ArgumentTypeError(
+            f"must be a whole number in ASCII digits 0-9; got {text!r}"
+        )
+    value = int(text, 10)
     if value < 0:
         raise argparse.ArgumentTypeError(f"must be >= 0; got {value}")
     return value
@@ -258,7 +261,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--workers",
         type=_positive_int,
         metavar="N",
-        help="worker processes of the local pool (default: one per core)",
+        help="worker processes of the local pool, at most 4 per core, and no more are "
+        "started than the sweep has cases (default: one per core)",
     )
     p.add_argument(
         "--scheduler",

@@ -19,7 +19,11 @@ from pathlib import Path
 
 from .common import EXIT_FAULT, EXIT_SIGNAL, fail, signal_received
 
-__all__ = ["main"]
+__all__ = ["MAX_WORKERS_PER_CORE", "main"]
+
+# --workers: each worker is a process with its own compiled model; beyond a few per core they
+# only compete for the cores and the memory.
+MAX_WORKERS_PER_CORE = 4
 
 
 def _cores() -> int:
@@ -42,6 +46,8 @@ def main(args: argparse.Namespace) -> int:
         )
     if args.record_worst and not args.worst_by:
         return fail("sweep", "--record-worst needs --worst-by FIGURE, the figure that ranks them")
+    if args.worst_by and not args.record_worst:
+        return fail("sweep", "--worst-by ranks the cases --record-worst K records; give K")
     if args.worst_by and args.worst_by not in (*FIGURES, *COUNTS):
         return fail(
             "sweep",
@@ -70,7 +76,15 @@ def main(args: argparse.Namespace) -> int:
     from ..sweep.run import SweepDirectory, SweepDirectoryError, run_sweep
 
     if args.scheduler is None:
-        backend = ProcessPool(spec, args.workers or _cores())
+        cores = _cores()
+        if args.workers is not None and args.workers > MAX_WORKERS_PER_CORE * cores:
+            return fail(
+                "sweep",
+                f"--workers must be at most {MAX_WORKERS_PER_CORE} per core "
+                f"({MAX_WORKERS_PER_CORE * cores} on this machine's {cores}); got {args.workers}",
+            )
+        # No more workers than cases: the others would only start and wait.
+        backend = ProcessPool(spec, min(args.workers or cores, spec.n_cases))
     else:
         backend = DaskCluster(spec, address=address, local_workers=local)
     command = " ".join(["gantry-sim", *sys.argv[1:]]) if sys.argv else "gantry-sim sweep"

@@ -109,8 +109,15 @@ def plan_gantry(
     if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int) or seed < 0):
         raise ValueError(f"seed must be a whole number >= 0; got {seed!r}")
     kinds = dict(scenario.controllers)
+    given: dict[str, str] = {}
     for item in controllers:
         axis, kind = parse_controller(item, AXES, tuple(KINDS), check_kind)
+        if axis in given:
+            raise ValueError(
+                f"--controller {given[axis]} and --controller {item} both set axis {axis}'s "
+                "controller: give one per axis"
+            )
+        given[axis] = item
         kinds[axis] = kind
     # (axis, time, kind, given on the command line), in time order
     planned = [(a, float(at), k, False) for a, at, k in scenario.switches]

@@ -6,7 +6,10 @@ registered name)."""
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Callable, Sequence
+
+_DECIMAL = re.compile(r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
 
 __all__ = ["OverrideError", "parse_controller", "parse_switch"]
 
@@ -55,7 +58,7 @@ def parse_switch(
     head, sep, when = item.rpartition("@")
     rule = (
         f"{item!r} must be AXIS=KIND@SECONDS with AXIS one of {', '.join(axes)}, KIND "
-        f"{_kind_rule(kinds, check)}, SECONDS a finite number >= 0"
+        f"{_kind_rule(kinds, check)}, SECONDS a finite number >= 0 (ASCII decimal digits)"
     )
     if not sep:
         raise OverrideError(rule)
@@ -64,6 +67,8 @@ def parse_switch(
         parse_controller(head, axes, kinds, check)  # its own reason for a plug-in kind
     try:
         axis, kind = parse_controller(head, axes, kinds, check)
+        if not _DECIMAL.fullmatch(when):  # float() would take "1_0" and other scripts' digits
+            raise ValueError(when)
         at = float(when)
     except (OverrideError, ValueError) as exc:
         raise OverrideError(rule) from exc

@@ -32,6 +32,7 @@ from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 
+from ..output.rundir import SignalInterrupt
 from .results import case_row
 
 __all__ = [
@@ -82,7 +83,8 @@ def without_main():
 
 def worker_context():
     ctx = multiprocessing.get_context("forkserver")
-    ctx.set_forkserver_preload(["gantry_sim.sweep.worker"])
+    # The lifeline first: the forkserver dies with the sweep (gantry_sim.sweep.lifeline).
+    ctx.set_forkserver_preload(["gantry_sim.sweep.lifeline", "gantry_sim.sweep.worker"])
     return ctx
 
 
@@ -158,7 +160,9 @@ class ProcessPool:
                     else:
                         on_result(failed_row(self.spec, i, f"{died}, twice"), _no_timings())
                     continue
-                except Exception as exc:  # the row could not come back (pickling)
+                except BaseException as exc:  # the row could not come back (pickling)
+                    if isinstance(exc, SignalInterrupt):
+                        raise
                     row = case_row(
                         self.spec,
                         self.spec.case(i),

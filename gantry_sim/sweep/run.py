@@ -314,7 +314,8 @@ def run_sweep(
     finally:
         with signals_deferred():
             backend.close()
-            complete = stopped is None and len(results.rows) == total
+            # Every case has its row: complete, even when a signal came after the last one.
+            complete = len(results.rows) == total
             if complete:
                 results.finish()
             else:
@@ -344,9 +345,9 @@ def run_sweep(
                 wall_s=wall,
                 extra={"plots": [str(p.relative_to(out)) for p in outcome.plots]},
             )
+            directory.outcome = outcome
             atomic_write_json(out / SUMMARY, summary)
             directory.status("complete" if complete else "stopped", reason=outcome.stopped)
-        directory.outcome = outcome
     return outcome
 
 

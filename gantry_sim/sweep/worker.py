@@ -31,6 +31,7 @@ from controllers.threads import single_threaded
 from ..design.kinds import build_controller, build_plugin, is_builtin
 from ..identification.sine_test import identify_axis
 from ..identification.store import save_identified
+from ..output.rundir import SignalInterrupt
 from ..rig.env import DriveInputError, GantryEnv
 from ..rig.mjcf import AXES
 from ..rig.physics import GantryPhysics, PhysicsDivergence
@@ -161,7 +162,11 @@ class CaseRunner:
             status, message = exc.status, _message(exc)
         except DIVERGED as exc:
             status, message = "diverged", _message(exc)
-        except Exception as exc:
+        except (Exception, SystemExit, KeyboardInterrupt) as exc:
+            # User code's (a plug-in's sys.exit, its own KeyboardInterrupt): the case's row.
+            # A signal's interrupt stops the sweep (the pool's workers ignore SIGINT).
+            if isinstance(exc, SignalInterrupt):
+                raise
             status, message = "error", _message(exc)
         finally:
             self.physics.restore_rig_parameters()
@@ -249,8 +254,12 @@ def runner_for(spec: SweepSpec) -> CaseRunner:
 
 def pool_init(spec: SweepSpec, sys_path: list[str], cwd: str) -> None:
     """A pool worker's start: SIGINT is the parent's to handle (a terminal's Ctrl-C reaches
-    the whole process group), the parent's import path and directory."""
+    the whole process group), the worker dies with the forkserver and so with the sweep
+    (:mod:`gantry_sim.sweep.lifeline`), the parent's import path and directory."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    lifeline = sys.modules.get("gantry_sim.sweep.lifeline")
+    if lifeline is not None:  # forked from the forkserver: die with it (and so the sweep)
+        lifeline.die_with_parent(lifeline.FORKSERVER_PID)
     for p in reversed(sys_path):
         if p not in sys.path:
             sys.path.insert(0, p)
