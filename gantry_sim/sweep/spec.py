@@ -728,6 +728,27 @@ def _check(spec: SweepSpec, path: Path) -> None:
                     f"{path}: {where}[{j}] = {show(value)}: {exc} (in scenario "
                     f"{spec.scenario_name})"
                 ) from None
+    # Two grid keys that set one scenario key (one the other, or inside it): the later would
+    # win silently.
+    sets = [(key, key_paths(key)) for key, _ in spec.grid]
+    for i, (key, paths) in enumerate(sets):
+        for key2, paths2 in sets[i + 1 :]:
+            for a in paths:
+                for b in paths2:
+                    n = min(len(a), len(b))
+                    if a[:n] == b[:n]:
+                        both = ".".join(map(str, a if len(a) >= len(b) else b))
+                        raise SweepError(
+                            f"{path}: {key_path(('grid', key))} and {key_path(('grid', key2))} "
+                            f"both set the scenario's {both}; sweep it with one key"
+                        )
+        if spec.cycles is not None:
+            for a in paths:
+                if a[:1] == ("scenario",) and (len(a) == 1 or a[1] in ("cycles", "duration_s")):
+                    raise SweepError(
+                        f"{path}: {key_path(('grid', key))} sets the run's length, which "
+                        f"sweep.cycles = {spec.cycles} sets for every case; choose one"
+                    )
     grid_keys = set(spec.grid_keys)
     for name, _ in spec.parameters:
         p = PARAMETERS[name]

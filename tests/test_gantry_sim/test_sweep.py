@@ -188,6 +188,22 @@ BAD = [
         '"belt.speed" = { distribution = "uniform", low = 0.046, high = 0.06 }',
         "draws down to 0.046 m/s: too slow for the task; the belt must run faster than 0.046",
     ),
+    (
+        '"axes.x.controller" = ["nmss", "pid"]',
+        '"axes.x.controller" = ["nmss", "pid"]\n"axes.*.controller" = ["minimal"]',
+        'grid."axes.x.controller" and grid."axes.*.controller" both set the scenario\'s '
+        "axes.x.controller",
+    ),
+    (
+        '"axes.x.controller" = ["nmss", "pid"]',
+        '"noise.std" = [1e-6, 2e-6]\nnoise = [{ std = 3e-6 }]',
+        'grid."noise.std" and grid.noise both set the scenario\'s noise.std',
+    ),
+    (
+        '"axes.x.controller" = ["nmss", "pid"]',
+        '"scenario.cycles" = [2, 3]',
+        'grid."scenario.cycles" sets the run\'s length, which sweep.cycles = 1 sets',
+    ),
 ]
 
 
