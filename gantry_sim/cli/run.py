@@ -49,6 +49,7 @@ def _progress(done: int, total: int) -> None:
 
 def _gantry(args: argparse.Namespace, scenario, t0: float) -> int:
     from ..config.builtin import SCENARIO_DIR, resolve
+    from ..design.kinds import plugin_files
     from ..output.rundir import RunDirectory, RunDirectoryError, check_outputs
     from ..runs.gantry import plan_gantry
 
@@ -60,10 +61,14 @@ def _gantry(args: argparse.Namespace, scenario, t0: float) -> int:
             controllers=args.controller,
             switches=args.switch,
         )
+        kinds = {*plan.kinds.values(), *(k for _, _, k in plan.switches)}
         check_outputs(
             Path(args.out),
             rrd=Path(args.rrd) if args.rrd else None,
-            inputs=[resolve(args.scenario, SCENARIO_DIR, "scenario", ValueError)],
+            inputs=[
+                resolve(args.scenario, SCENARIO_DIR, "scenario", ValueError),
+                *(f for k in sorted(kinds) for f in plugin_files(k)),  # plug-ins' sources
+            ],
         )
     except ValueError as exc:
         return fail("run", str(exc))

@@ -27,9 +27,11 @@ import functools
 import importlib
 import math
 import signal
+import sys
 import warnings
 from importlib.metadata import entry_points
 from numbers import Real
+from pathlib import Path
 
 import numpy as np
 
@@ -90,6 +92,7 @@ __all__ = [
     "kind_options",
     "minimal_weights",
     "pid_for",
+    "plugin_files",
     "reference_nmss_controller",
     "resolve_factory",
     "switches_in_cold",
@@ -436,6 +439,21 @@ def resolve_factory(kind: str):
             f"{IMPORT_PATH_FORM}"
         )
     return _import_factory(values[0], f"{kind!r} (entry point {values[0]})")
+
+
+def plugin_files(kind: str) -> list[Path]:
+    """The source file of the module a plug-in kind names (imported by
+    :func:`resolve_factory`), for the outputs' check against the run's inputs; none for a
+    built-in kind or a module without a file."""
+    if is_builtin(kind):
+        return []
+    path = kind if is_import_path(kind) else None
+    if path is None:
+        values = sorted({ep.value for ep in _entry_points(kind)})
+        path = values[0] if len(values) == 1 else None
+    module = sys.modules.get(path.partition(":")[0]) if path else None
+    file = getattr(module, "__file__", None)
+    return [Path(file)] if isinstance(file, str) else []
 
 
 def _import_factory(path: str, what: str):

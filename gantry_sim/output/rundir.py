@@ -277,6 +277,12 @@ def check_outputs(out: Path, *, rrd: Path | None, inputs=()) -> None:
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise ValueError(f"--out {out} exists and is not a directory")
+    sweep = [n for n in ("sweep.json", "results.csv") if (out / n).exists()]
+    if sweep:
+        raise ValueError(
+            f"--out {out} holds a sweep ({', '.join(sweep)}); a run would replace its "
+            "status.json: choose another --out"
+        )
     outputs = [out / name for name in (*RUN_FILES, LOCK)]
     for path in inputs:
         path = Path(path)

@@ -175,3 +175,29 @@ def test_a_plugin_that_exits_in_a_sweep_case_gets_an_error_row(capsys, tmp_path)
     assert "the factory called sys.exit(4)" in rows[3]["message"]
     assert "KeyboardInterrupt (no signal was received)" in rows[4]["message"]
     assert read_status(out)["state"] == "complete"
+
+
+def test_rrd_onto_a_plugins_source_file_is_refused(capsys, tmp_path, monkeypatch):
+    source = tmp_path / "mine_plugin.py"
+    text = "from duck_plugins import with_track as factory\n"
+    source.write_text(text)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    code, err, summary, _ = _run(
+        capsys, tmp_path, "--controller", "y=mine_plugin:factory", "--rrd", str(source)
+    )
+    assert code == 2 and "is an input of the run; it would be overwritten" in err
+    assert source.read_text() == text and summary is None
+
+
+def test_a_run_onto_a_sweeps_directory_is_refused(capsys, tmp_path):
+    out = tmp_path / "out"
+    out.mkdir()
+    status = json.dumps({"state": "complete", "kind": "sweep", "pid": 1})
+    (out / "status.json").write_text(status)
+    (out / "sweep.json").write_text("{}")
+    (out / "results.csv").write_text("case,status\n")
+    code = main(["run", "pick-and-place", "--cycles", "1", "--out", str(out)])
+    err = capsys.readouterr().err
+    assert code == 2 and f"--out {out} holds a sweep (sweep.json, results.csv)" in err
+    assert (out / "status.json").read_text() == status
+    assert sorted(p.name for p in out.iterdir()) == ["results.csv", "status.json", "sweep.json"]
