@@ -36,6 +36,12 @@ def main(argv: list[str] | None = None) -> int:
             print(f"gantry-sim {args.command}: interrupted by {signame}", file=sys.stderr)
             return EXIT_SIGNAL[signame]
         except (Exception, SystemExit) as exc:
+            if received:
+                # A signal that broke what it interrupted into another error (a C extension's
+                # import, MuJoCo's among them, fails with ImportError): still an interrupt.
+                signame = received[0]
+                print(f"gantry-sim {args.command}: interrupted by {signame}", file=sys.stderr)
+                return EXIT_SIGNAL[signame]
             # What no command foresaw (user code's sys.exit among it): said in one line, the
             # traceback only with --debug.
             if getattr(args, "debug", False):

@@ -57,7 +57,7 @@ from ..design.names import plugin_rule
 from ..rig.axis_rig import IDEAL, RIG, RIG_FIELDS
 from ..rig.belt import BELT_KEYS, BELT_KINDS, BeltProfile
 from ..rig.mjcf import AXES
-from ..rig.task import TaskSpec
+from ..rig.task import TaskSpec, duration_samples
 from .builtin import SCENARIO_DIR, builtin_names, resolve
 from .schema import (
     Bool,
@@ -517,11 +517,13 @@ def _gantry(path: Path, doc: dict, data: dict | None = None) -> Scenario:
             f"must be at most {MAX_RUN_SAMPLES // n} (a run of at most {MAX_RUN_SAMPLES} "
             f"samples of {n} a cycle); got {cycles}",
         )
-    if duration is not None and not 0.5 <= duration / task.control_dt < MAX_RUN_SAMPLES + 0.5:
+    if duration is not None and not (
+        1 <= duration_samples(duration, task.control_dt) <= MAX_RUN_SAMPLES
+    ):
         _fail(
             "scenario.duration_s",
-            f"must last at least one control period ({task.control_dt} s) and at most "
-            f"{MAX_RUN_SAMPLES} of them; got {show(duration)}",
+            f"must be > 0 and at most {MAX_RUN_SAMPLES} control periods ({task.control_dt} s; "
+            f"a duration is rounded up to whole periods); got {show(duration)}",
         )
     controllers, harmonics, models, params, disturbances = (
         dict.fromkeys(AXES, "nmss"),

@@ -179,6 +179,16 @@ class GantryEnv:
             )
         for axis, c in controllers.items():
             self._check_controller(axis, c, task)
+        seen: dict[int, str] = {}
+        for axis in AXES:
+            c = controllers[axis]
+            if id(c) in seen:
+                raise ValueError(
+                    f"axes {seen[id(c)]} and {axis} are given the same controller instance "
+                    f"({type(c).__name__}); each axis needs its own (a controller holds one "
+                    "loop's state)"
+                )
+            seen[id(c)] = axis
         for e in effects:
             if not isinstance(e, Effect):
                 raise TypeError(f"effects must be gantry_sim.rig.effects.Effect; got {e!r}")

@@ -3,9 +3,11 @@ through a whole run and gathers its samples into arrays (:class:`GantryRun`)."""
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from itertools import chain
+from numbers import Real
 
 import numpy as np
 
@@ -19,7 +21,7 @@ from .effects import SwitchRecord as SwitchRecord
 from .env import AxisSample, DriveInputError, GantryEnv
 from .mjcf import AXES
 from .physics import GantryPhysics, PhysicsDivergence
-from .task import TaskCounts, TaskError, TaskEvent, TaskSpec
+from .task import TaskCounts, TaskError, TaskEvent, TaskSpec, duration_samples
 
 __all__ = [
     "RUN_FAULTS",
@@ -151,9 +153,28 @@ def run_gantry(
     N = task.samples_per_cycle
     if (cycles is None) == (duration is None):
         raise ValueError("give exactly one of cycles and duration")
-    steps = cycles * N if cycles is not None else round(duration / task.control_dt)
+    if cycles is not None and (isinstance(cycles, bool) or not isinstance(cycles, int)):
+        raise TypeError(f"cycles must be a whole number (an int); got {cycles!r}")
+    if duration is not None and (isinstance(duration, bool) or not isinstance(duration, Real)):
+        raise TypeError(f"duration must be a number of seconds; got {duration!r}")
+    if duration is not None and not math.isfinite(duration):
+        raise ValueError(f"duration must be finite; got {duration!r}")
+    steps = cycles * N if cycles is not None else duration_samples(duration, task.control_dt)
     if steps < 1:
-        raise ValueError(f"the run must last at least one control period; got {steps} samples")
+        raise ValueError(
+            f"the run must last at least one control period; got {cycles} cycles"
+            if cycles is not None
+            else f"the run must last more than 0 s; got duration {duration!r}"
+        )
+    length = steps * task.control_dt
+    for sw in switches:
+        at = getattr(sw, "time", None)
+        if isinstance(at, bool) or not isinstance(at, Real) or not 0 <= at < length:
+            raise ValueError(
+                f"the switch of axis {getattr(sw, 'axis', '?')} at {at!r} s is not inside the "
+                f"run, which lasts {length:g} s (a switch time is a finite number >= 0 before "
+                "its end)"
+            )
     composed: list[Effect] = [InputDisturbance(a, f) for a, f in (disturbances or {}).items()]
     if payload is not None:
         composed.append(PayloadChange(*payload))

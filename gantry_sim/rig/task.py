@@ -22,10 +22,22 @@ __all__ = [
     "TaskEvent",
     "TaskRunner",
     "TaskSpec",
+    "duration_samples",
     "quintic",
 ]
 
 CONTROL_DT = 0.01  # s: the rig's control period, 100 Hz (paper sec. 4.1)
+
+
+def duration_samples(duration: float, dt: float) -> int:
+    """The control periods a run of ``duration`` seconds lasts: rounded up to whole periods
+    (a duration of 0.005 s at 0.01 s is one period), within a relative 1e-9 of a whole number
+    taken as that number (0.3 s is 30 periods, not 31). 0 for a duration <= 0."""
+    x = duration / dt
+    if not x > 0:
+        return 0
+    n = round(x)
+    return n if n >= 1 and abs(x - n) <= 1e-9 * n else math.ceil(x)
 
 
 class TaskError(RuntimeError):

@@ -37,7 +37,7 @@ from ..rig.run import (
     fault_message,
     series_of,
 )
-from ..rig.task import TaskCounts, TaskSpec
+from ..rig.task import TaskCounts, TaskSpec, duration_samples
 from .overrides import parse_controller, parse_switch
 
 if TYPE_CHECKING:  # rerun is imported only by a run that records
@@ -82,7 +82,7 @@ class GantryPlan:
         task = self.scenario.task
         if self.cycles is not None:
             return self.cycles * task.samples_per_cycle
-        return round(self.duration_s / task.control_dt)
+        return duration_samples(self.duration_s, task.control_dt)  # rounded up
 
 
 def plan_gantry(
