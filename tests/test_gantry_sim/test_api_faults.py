@@ -16,7 +16,6 @@ from gantry_sim.config.scenario import ScenarioError, load_scenario
 from gantry_sim.design.kinds import default_controllers
 from gantry_sim.rig.effects import Switch
 from gantry_sim.rig.run import run_gantry
-from gantry_sim.rig.task import duration_samples
 
 
 @pytest.fixture(scope="module")
@@ -25,6 +24,8 @@ def controllers():
 
 
 def test_durations_round_up_to_whole_control_periods():
+    from gantry_sim.rig.task import duration_samples
+
     assert duration_samples(0.005, 0.01) == 1
     assert duration_samples(0.0049, 0.01) == 1
     assert duration_samples(0.3, 0.01) == 30  # 0.3 / 0.01 = 30.000000000000004
