@@ -91,8 +91,8 @@ def test_a_signal_that_breaks_an_import_is_an_interrupt(tmp_path, capsys, monkey
     from gantry_sim.cli import run as run_command
 
     def interrupted_import(args, scenario, t0):
-        os.kill(os.getpid(), signal.SIGINT)
         try:
+            os.kill(os.getpid(), signal.SIGINT)
             for _ in range(10**6):  # the handler runs at the next bytecode
                 pass
         except KeyboardInterrupt:
