@@ -7,7 +7,7 @@ import signal
 import sys
 from collections.abc import Iterator
 
-from ..output.rundir import SignalInterrupt, defer_signal, signals_deferred
+from ..output.rundir import RECEIVED, SignalInterrupt, defer_signal, signals_deferred
 
 __all__ = [
     "EXIT_BAD_INPUT",
@@ -30,7 +30,7 @@ def fail(command: str, message: str, code: int = EXIT_BAD_INPUT) -> int:
     return code
 
 
-_received: list[str] = []
+_received: list[str] = RECEIVED
 
 
 def signal_received() -> str | None:

@@ -140,9 +140,20 @@ def main(args: argparse.Namespace) -> int:
         code = 0
         worst = []
         if args.record_worst and outcome.complete:
-            worst = _record(spec, outcome, args, command)
+            try:
+                worst = _record(spec, outcome, args, command)
+            except KeyboardInterrupt:
+                worst = []
             if any(not w.get("reproduced") for w in worst):
                 code = EXIT_FAULT
+            signame = signal_received()
+            if signame:
+                return fail(
+                    "sweep",
+                    f"interrupted by {signame} while recording the worst cases; every case "
+                    f"has its row in {Path(args.out) / 'results.csv'}",
+                    EXIT_SIGNAL[signame],
+                )
     finally:
         directory.close()
     s = outcome.status

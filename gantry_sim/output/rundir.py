@@ -64,6 +64,9 @@ class SignalInterrupt(KeyboardInterrupt):
     user code (a plug-in controller) raises itself, which is that code's fault."""
 
 
+# The signals the command line's handler received (gantry_sim.cli.common.interrupt_exit), by
+# name: what a step that finished whole despite one (a run's last cycle) tells its caller by.
+RECEIVED: list[str] = []
 _deferring = [0]  # blocks of signals_deferred open in this process
 _pending: list[str] = []  # signals received meanwhile, by name
 

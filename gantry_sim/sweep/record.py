@@ -4,11 +4,13 @@ same seed; the re-run's figure is checked against the case's row)."""
 
 from __future__ import annotations
 
+import contextlib
 import math
+import shutil
 import time
 from pathlib import Path
 
-from ..output.rundir import RunDirectory
+from ..output.rundir import RECEIVED, RunDirectory
 from ..rig.effects import Switch
 from .worker import CaseRunner
 
@@ -27,6 +29,21 @@ def _figure(summary: dict, figure: str) -> float | None:
     return fig.get(name)
 
 
+def _clear(out: Path) -> None:
+    """Remove an earlier --record-worst's cases (its case-N directories and recordings): the
+    directory lists only those sweep.json names."""
+    if not out.is_dir():
+        return
+    for p in out.iterdir():
+        if not p.name.startswith("case-"):
+            continue
+        with contextlib.suppress(OSError):
+            if p.is_dir() and not p.is_symlink():
+                shutil.rmtree(p)
+            else:
+                p.unlink()
+
+
 def record_cases(spec, cases: list[tuple[int, float]], figure: str, out: Path, *, command: str):
     """Re-run each ``(case, value)`` with a recording in ``out/case-N/`` and
     ``out/case-N.rrd``; returns one entry per case (its recording, the figure as re-run, and
@@ -37,6 +54,7 @@ def record_cases(spec, cases: list[tuple[int, float]], figure: str, out: Path, *
 
     runner = CaseRunner(spec)
     entries = []
+    _clear(out)
     for index, value in cases:
         t0 = time.perf_counter()
         name = f"case-{index:0{max(6, len(str(spec.n_cases - 1)))}d}"
@@ -44,6 +62,7 @@ def record_cases(spec, cases: list[tuple[int, float]], figure: str, out: Path, *
         rrd = out / f"{name}.rrd"
         entry = {"case": index, "figure": figure, "value": value, "directory": str(out / name)}
         rundir.open()
+        recording = None
         try:
             prepared = runner.prepare(index)
             plan, env = prepared.plan, prepared.env
@@ -71,6 +90,8 @@ def record_cases(spec, cases: list[tuple[int, float]], figure: str, out: Path, *
                 describe=describe,
             )
             result = stream_plan(plan, rundir.path, recording=recording, env=env, read_back=False)
+            # Stopped by a signal, or one came after the last cycle: no further case.
+            interrupted = (result.stopped or "").startswith("interrupted") or bool(RECEIVED)
             try:
                 path = recording.close(result.stopped or "")
                 entry["recording"] = {"path": str(path), "verified": True, "error": None}
@@ -96,6 +117,21 @@ def record_cases(spec, cases: list[tuple[int, float]], figure: str, out: Path, *
             entry["reproduced"] = again is not None and math.isclose(
                 again, value, rel_tol=1e-12, abs_tol=0.0
             )
+            if interrupted:  # the run's directory tells how far it went
+                entry["error"] = result.stopped or "interrupted after its last cycle"
+                entries.append(entry)
+                break
+        except KeyboardInterrupt:
+            # Between the steps that handle it themselves (the set-up): the directory says
+            # it stopped, the recording is left at its partial path.
+            entry["error"] = "interrupted"
+            if recording is not None:
+                recording.abandon()
+            if not rundir.finished:
+                with contextlib.suppress(OSError, ValueError):
+                    rundir.finish({"complete": False, "stopped": "interrupted", "case": index})
+            entries.append(entry)
+            break
         except Exception as exc:
             entry["error"] = f"{type(exc).__name__}: {exc}"
         finally:

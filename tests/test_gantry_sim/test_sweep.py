@@ -1119,3 +1119,40 @@ def test_resume_refuses_a_damaged_directory_and_leaves_it_as_it_was(
     after = {p.name: (p.read_bytes() if p.is_file() else None) for p in out.iterdir()}
     assert after == before  # nothing rewritten: not the rows, not the status
     assert json.loads((out / "status.json").read_text())["state"] == "complete"
+
+
+def test_an_interrupt_while_recording_the_worst_leaves_them_stopped(tmp_path, capsys, monkeypatch):
+    from gantry_sim.output.stream import SeriesWriter
+
+    path = _spec(tmp_path, SMALL.replace("samples = 2", "samples = 1"))
+    out = tmp_path / "out"
+    # The sweep's cases run in the workers; the recordings here: the first chunk sends it.
+    sent = _signal_after(monkeypatch, SeriesWriter, "append", signal.SIGTERM, lambda w: True)
+    argv = ["sweep", str(path), "--out", str(out), "--no-plots", "--workers", "2"]
+    code = main([*argv, "--record-worst", "2", "--worst-by", "rms_error_x"])
+    err = capsys.readouterr().err
+    assert sent and code == 143, err
+    assert "interrupted by SIGTERM while recording the worst cases" in err
+    assert "Traceback" not in err
+    cases = sorted(p for p in (out / "worst").iterdir() if p.is_dir())
+    assert len(cases) == 1  # the second was not started
+    # Its one cycle was whole when the signal came: its directory says complete, not running.
+    assert read_status_state(cases[0]) == "complete"
+    summary = json.loads((cases[0] / "summary.json").read_text())
+    assert summary["complete"] is True and summary["sim_time_s"] == pytest.approx(2.0)
+    assert (out / "worst" / f"{cases[0].name}.rrd").is_file()
+    assert read_status_state(out) == "complete"
+
+
+def test_the_worst_directory_lists_only_the_last_recorded_cases(tmp_path, capsys):
+    path = _spec(tmp_path, SMALL.replace("samples = 2", "samples = 1"))
+    out = tmp_path / "out"
+    argv = ["sweep", str(path), "--out", str(out), "--no-plots", "--workers", "2"]
+    assert main([*argv, "--record-worst", "1", "--worst-by", "rms_error_x"]) == 0
+    first = {p.name for p in (out / "worst").iterdir()}
+    assert main([*argv, "--resume", "--record-worst", "1", "--worst-by", "parts_placed"]) == 0
+    capsys.readouterr()
+    listed = json.loads((out / "sweep.json").read_text())["worst"]["cases"]
+    names = {Path(e["directory"]).name for e in listed}
+    assert {p.name for p in (out / "worst").iterdir()} == names | {f"{n}.rrd" for n in names}
+    assert first  # something was there before, and only the listed cases are now
