@@ -127,13 +127,14 @@ class SweepDirectory:
         summary_path, results_path = p / SUMMARY, p / RESULTS
         holds_sweep = summary_path.exists() or results_path.exists()
         foreign = sorted(n for n in RUN_FILES if n != STATUS and (p / n).exists())
-        if not holds_sweep and (foreign or (p / STATUS).exists()):
+        own_status = (read_status(p) or {}).get("kind") == "sweep"
+        if not holds_sweep and (foreign or ((p / STATUS).exists() and not own_status)):
             raise SweepDirectoryError(
                 f"{p} holds the output of another gantry-sim command "
                 f"({', '.join(foreign or [STATUS])}); choose another --out"
             )
         if not holds_sweep:
-            return None
+            return None  # empty, or a sweep's status alone (one that could not start)
         state = (read_status(p) or {}).get("state", "unknown")
         if not resume:
             raise SweepDirectoryError(
@@ -276,22 +277,40 @@ def run_sweep(
     t0 = time.perf_counter()
     out = directory.path
     with signals_deferred():
-        directory.start()
-        results = ResultsFile(out / RESULTS, columns(spec), resume=resume)
-        done = results.done
-        todo = [i for i in range(spec.n_cases) if i not in done]
-        atomic_write_json(
-            out / SUMMARY,
-            _summary(
-                spec,
-                results.rows,
-                backend=backend.description,
-                complete=False,
-                stopped=None,
-                wall_s=0.0,
-                extra={"resumed_from": len(done)} if resume and earlier else None,
-            ),
-        )
+        fresh = not (out / RESULTS).exists()
+        results = None
+        try:
+            directory.start()
+            results = ResultsFile(out / RESULTS, columns(spec), resume=resume)
+            done = results.done
+            todo = [i for i in range(spec.n_cases) if i not in done]
+            atomic_write_json(
+                out / SUMMARY,
+                _summary(
+                    spec,
+                    results.rows,
+                    backend=backend.description,
+                    complete=False,
+                    stopped=None,
+                    wall_s=0.0,
+                    extra={"resumed_from": len(done)} if resume and earlier else None,
+                ),
+            )
+        except OSError as exc:
+            # A full disk at the start: nothing ran; a fresh sweep's files are removed (it
+            # can be started again), a resumed one's kept as they were; the status says so.
+            if results is not None:
+                results.close()
+            if fresh:
+                for name in (RESULTS, SUMMARY):
+                    with contextlib.suppress(OSError):
+                        (out / name).unlink()
+            try:
+                directory.status("stopped", reason=f"the sweep could not start: {exc}")
+            except OSError:
+                with contextlib.suppress(OSError):
+                    (out / STATUS).unlink()  # rather none than one saying running
+            raise
     timings: list = []
     total = spec.n_cases
 
@@ -346,8 +365,16 @@ def run_sweep(
                 extra={"plots": [str(p.relative_to(out)) for p in outcome.plots]},
             )
             directory.outcome = outcome
-            atomic_write_json(out / SUMMARY, summary)
-            directory.status("complete" if complete else "stopped", reason=outcome.stopped)
+            try:
+                atomic_write_json(out / SUMMARY, summary)
+                directory.status("complete" if complete else "stopped", reason=outcome.stopped)
+            except OSError as exc:  # a full disk: the status must not say running
+                with contextlib.suppress(OSError):
+                    directory.status("stopped", reason=f"the sweep's files: {exc}")
+                if (read_status(out) or {}).get("state") == "running":
+                    with contextlib.suppress(OSError):
+                        (out / STATUS).unlink()
+                raise
     return outcome
 
 

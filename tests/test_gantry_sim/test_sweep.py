@@ -1156,3 +1156,31 @@ def test_the_worst_directory_lists_only_the_last_recorded_cases(tmp_path, capsys
     names = {Path(e["directory"]).name for e in listed}
     assert {p.name for p in (out / "worst").iterdir()} == names | {f"{n}.rrd" for n in names}
     assert first  # something was there before, and only the listed cases are now
+
+
+def test_a_full_disk_at_the_start_leaves_a_sweep_that_can_be_started_again(
+    tmp_path, capsys, monkeypatch
+):
+    import errno
+
+    from gantry_sim.sweep import run as sweep_run
+
+    original = sweep_run.atomic_write_json
+
+    def full(path, data):
+        if Path(path).name == "sweep.json":
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return original(path, data)
+
+    monkeypatch.setattr(sweep_run, "atomic_write_json", full)
+    path = _spec(tmp_path, SMALL.replace("samples = 2", "samples = 1"))
+    out = tmp_path / "out"
+    code, _, err = _sweep(capsys, path, out, "--workers", "1")
+    assert code == 1 and "No space left on device" in err and "Traceback" not in err
+    status = json.loads((out / "status.json").read_text())
+    assert status["state"] == "stopped" and "could not start" in status["reason"]
+    assert not (out / "results.csv").exists()
+    monkeypatch.setattr(sweep_run, "atomic_write_json", original)
+    code, _, err = _sweep(capsys, path, out, "--workers", "2")  # the disk has room again
+    assert code == 0, err
+    assert read_status_state(out) == "complete" and len(_rows(out)) == 2
