@@ -1148,14 +1148,15 @@ def test_the_worst_directory_lists_only_the_last_recorded_cases(tmp_path, capsys
     path = _spec(tmp_path, SMALL.replace("samples = 2", "samples = 1"))
     out = tmp_path / "out"
     argv = ["sweep", str(path), "--out", str(out), "--no-plots", "--workers", "2"]
-    assert main([*argv, "--record-worst", "1", "--worst-by", "rms_error_x"]) == 0
+    assert main([*argv, "--record-worst", "2", "--worst-by", "rms_error_x"]) == 0
     first = {p.name for p in (out / "worst").iterdir()}
+    assert len(first) == 4  # both cases, each a directory and a recording
     assert main([*argv, "--resume", "--record-worst", "1", "--worst-by", "parts_placed"]) == 0
     capsys.readouterr()
     listed = json.loads((out / "sweep.json").read_text())["worst"]["cases"]
     names = {Path(e["directory"]).name for e in listed}
     assert {p.name for p in (out / "worst").iterdir()} == names | {f"{n}.rrd" for n in names}
-    assert first  # something was there before, and only the listed cases are now
+    assert len(names) == 1
 
 
 def test_a_full_disk_at_the_start_leaves_a_sweep_that_can_be_started_again(
