@@ -121,6 +121,9 @@ from .plant import DiscretePlant
 
 __all__ = ["PeriodCacheInfo", "VariablePeriodNMSS"]
 
+# The longest period a variable-period controller takes (samples per cycle).
+MAX_PERIOD_SAMPLES = 1e6
+
 
 class PeriodCacheInfo(NamedTuple):
     """Counts of :attr:`VariablePeriodNMSS.cache_info`.
@@ -411,6 +414,11 @@ class VariablePeriodNMSS(LinearController):
             raise ModelError(
                 f"{name} must exceed twice the highest harmonic, {self._shortest} samples, so "
                 f"that harmonic {self._shortest // 2} is below Nyquist; got {name} = {period}"
+            )
+        if period > MAX_PERIOD_SAMPLES:
+            raise ModelError(
+                f"{name} must be at most {MAX_PERIOD_SAMPLES:g} samples (longer, the harmonics' "
+                f"frequencies cannot be told from DC in double precision); got {name} = {period:g}"
             )
         return period
 

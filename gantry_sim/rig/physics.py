@@ -53,6 +53,7 @@ class GantryPhysics:
         self._carriage_qpos = [int(m.jnt_qposadr[carriage[a]]) for a in AXES]
         self._carriage_dof = {a: int(m.jnt_dofadr[carriage[a]]) for a in AXES}
         self._belt = name(m, obj.mjOBJ_GEOM, "conveyor_belt")
+        self._belt_speed0 = float(m.geom_surfacevel[self._belt, 0])  # the MJCF's, for reset
         self._nominal_belt_speed = float(m.geom_surfacevel[self._belt][0])
         self._rate_items: tuple = ()  # the axes' physics-rate forces (ripple, Stribeck)
         self._axis_rigs: dict = {}
@@ -118,9 +119,11 @@ class GantryPhysics:
         return round(n)
 
     def reset(self) -> None:
-        """The ``home`` keyframe: axes at zero, parts parked, grasps off."""
+        """The ``home`` keyframe: axes at zero, parts parked, grasps off, the belt at the
+        MJCF's speed."""
         mujoco.mj_resetDataKeyframe(self.model, self.data, self._home)
         self.set_payload(0.0)
+        self.set_belt_speed(self._belt_speed0)
         for _, dof, _, _, coulomb, stribeck, _ in self._rate_items:
             self.model.dof_frictionloss[dof] = coulomb + stribeck  # at rest
         self.data.eq_active[:] = 0
@@ -175,14 +178,24 @@ class GantryPhysics:
         ] or ["non-finite state"]
         axis = None
         worst = -1.0
+        broken = []  # the axes whose state is not finite
         for a, dofs in self._axis_dofs.items():
             v = np.concatenate((self.data.qvel[dofs], self.data.qacc[dofs]))
-            size = math.inf if not np.all(np.isfinite(v)) else float(np.max(np.abs(v)))
+            finite = bool(np.all(np.isfinite(v)))
+            if not finite:
+                broken.append(a)
+            size = math.inf if not finite else float(np.max(np.abs(v)))
             if size > worst:
                 axis, worst = a, size
+        if len(broken) > 1:  # not one axis's: name them all
+            where = f"on axes {', '.join(broken)} ({', '.join(what)}; each a non-finite state)"
+        else:
+            where = (
+                f"on axis {axis} ({', '.join(what)}; largest velocity or acceleration of that "
+                f"axis: {worst:.3g})"
+            )
         return PhysicsDivergence(
-            f"physics diverged at t = {self.time:.4f} s on axis {axis} "
-            f"({', '.join(what)}; largest velocity or acceleration of that axis: {worst:.3g})",
+            f"physics diverged at t = {self.time:.4f} s {where}",
             axis,
             self.time,
         )
