@@ -55,7 +55,7 @@ from ..design.kinds import (
 )
 from ..design.names import plugin_rule
 from ..rig.axis_rig import IDEAL, RIG, RIG_FIELDS
-from ..rig.belt import BELT_KEYS, BELT_KINDS, BeltProfile
+from ..rig.belt import BELT_KEYS, BELT_KINDS, SPEED_WINDOW_S, BeltProfile
 from ..rig.mjcf import AXES
 from ..rig.task import TaskSpec, duration_samples
 from .builtin import SCENARIO_DIR, builtin_names, resolve
@@ -557,6 +557,23 @@ def _gantry(path: Path, doc: dict, data: dict | None = None) -> Scenario:
             f"is not used by a {kind!r} belt (its keys: "
             f"{', '.join(('kind', *BELT_KEYS[kind], 'encoder_resolution_m'))})",
         )
+    if kind != "constant" and "change" not in given:
+        _fail(
+            "belt.change",
+            f"is required by a {kind!r} belt (without it the belt runs constant; its keys: "
+            f"{', '.join(BELT_KEYS[kind])})",
+        )
+    shortest = {"wobble": ("period_s", 2 * SPEED_WINDOW_S), "ramp": ("duration_s", task.control_dt)}
+    if kind in shortest:
+        key, low = shortest[kind]
+        value = doc["belt"].get(key)
+        if isinstance(value, (int, float)) and value < low:
+            why = (
+                f"twice the {SPEED_WINDOW_S} s over which the belt's speed is measured"
+                if kind == "wobble"
+                else "one control period"
+            )
+            _fail(f"belt.{key}", f"must be at least {low:g} s ({why}); got {show(value)}")
     try:
         belt = BeltProfile(speed_m_s=task.conveyor_speed, **doc["belt"])
     except ValueError as exc:  # the rules across keys: -1 < change < 1, the encoder's count

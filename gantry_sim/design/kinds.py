@@ -95,6 +95,7 @@ __all__ = [
     "plugin_files",
     "reference_nmss_controller",
     "resolve_factory",
+    "shadowed_plugin",
     "switches_in_cold",
 ]
 
@@ -405,6 +406,22 @@ def check_kind(kind: str) -> str:
     if is_builtin(kind) or is_import_path(kind) or _entry_points(kind):
         return kind
     raise PluginError(_unknown(kind))
+
+
+def shadowed_plugin(kind: str) -> str | None:
+    """For a built-in ``kind`` that an installed package also registers under
+    :data:`ENTRY_POINT_GROUP`: a note saying the built-in is used and naming the entry point
+    (whose plug-in its import path reaches); else None."""
+    if not is_builtin(kind):
+        return None
+    values = sorted({ep.value for ep in _entry_points(kind)})
+    if not values:
+        return None
+    return (
+        f"an installed package registers controller kind {kind!r} under {ENTRY_POINT_GROUP} "
+        f"({', '.join(values)}): the built-in {kind!r} is used; give the plug-in's import path "
+        "to use it"
+    )
 
 
 def _unknown(kind: str) -> str:

@@ -21,6 +21,7 @@ from ..design.kinds import (
     check_kind,
     is_builtin,
     resolve_factory,
+    shadowed_plugin,
     switches_in_cold,
 )
 from ..output.rundir import signals_deferred
@@ -138,7 +139,11 @@ def plan_gantry(
         )
     else:
         length_s = cycles * task.cycle_period
-    notes: list[str] = []
+    notes: list[str] = [
+        note
+        for kind in sorted({*kinds.values(), *(s[2] for s in planned)})
+        if (note := shadowed_plugin(kind)) is not None
+    ]
 
     def outside(what: str, at: float, given: bool) -> None:
         """A time after the run: refused when given so (on the command line, or in a file

@@ -31,3 +31,45 @@ def test_reset_restores_the_belts_speed():
     ph.set_belt_speed(nominal * 3)
     ph.reset()
     assert ph.belt_speed() == nominal
+
+
+@pytest.mark.parametrize(
+    ("text", "needle"),
+    [
+        ('[belt]\nkind = "step"\nat_s = 3.0\n', "belt.change is required by a 'step' belt"),
+        ('[belt]\nkind = "wobble"\nperiod_s = 3.0\n', "belt.change is required by a 'wobble'"),
+        (
+            '[belt]\nkind = "wobble"\nchange = 0.1\nperiod_s = 1e-9\n',
+            "belt.period_s must be at least 1 s",
+        ),
+        (
+            '[belt]\nkind = "ramp"\nchange = 0.1\nduration_s = 1e-9\n',
+            "belt.duration_s must be at least 0.01 s",
+        ),
+    ],
+)
+def test_a_belt_that_would_not_change_as_said_is_refused(tmp_path, text, needle):
+    from gantry_sim.config.scenario import ScenarioError, load_scenario
+
+    path = tmp_path / "belt.toml"
+    path.write_text("[scenario]\ncycles = 2\n" + text)
+    with pytest.raises(ScenarioError) as caught:
+        load_scenario(path)
+    assert needle in str(caught.value)
+
+
+def test_an_entry_point_named_as_a_built_in_is_named_in_the_notes(tmp_path, monkeypatch):
+    from gantry_sim.config.scenario import load_scenario
+    from gantry_sim.design.names import ENTRY_POINT_GROUP
+    from gantry_sim.runs.gantry import plan_gantry
+
+    info = tmp_path / "shadow-0.1.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: shadow\nVersion: 0.1\n")
+    (info / "entry_points.txt").write_text(f"[{ENTRY_POINT_GROUP}]\npid = shadow:factory\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    plan = plan_gantry(load_scenario("pick-and-place"), cycles=1, controllers=["x=pid"])
+    assert plan.kinds["x"] == "pid"
+    (note,) = plan.notes
+    assert "registers controller kind 'pid'" in note and "shadow:factory" in note
+    assert "the built-in 'pid' is used" in note
