@@ -372,7 +372,7 @@ def test_the_belt_table_is_read(tmp_path):
         ('[belt]\nkind = "step"\nperiod_s = 3.0\n', "belt.period_s is not used by a 'step' belt"),
         ('[belt]\nkind = "wobble"\nduration_s = 3.0\n', "belt.duration_s is not used"),
         (
-            '[belt]\nkind = "step"\nencoder_resolution_m = 0.05\n',
+            '[belt]\nkind = "step"\nchange = 0.1\nencoder_resolution_m = 0.05\n',
             "belt.encoder_resolution_m must be at most 0.001 m",
         ),
         (
