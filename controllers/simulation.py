@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .base import Controller, Internals, Limits, LinearController
-from .errors import ConfigurationError, ControllersError, SimulationError
+from .errors import ConfigurationError, ControllersError, NonFiniteCommandError, SimulationError
 from .kernel import KernelSpec, Linear, compile_loop, compile_plant
 from .plant import DiscretePlant
 
@@ -91,7 +91,14 @@ class PlantSimulator:
         return self._s[0]
 
     def advance(self, u: float, disturbance: float = 0.0) -> float:
-        """Apply u(k) (clipped) plus mu(k) and return y(k+1)."""
+        """Apply u(k) (clipped) plus mu(k) and return y(k+1). A non-finite ``u`` or
+        ``disturbance`` raises :class:`NonFiniteCommandError` and leaves the plant as it was
+        (it never reaches the plant)."""
+        if u - u != 0.0 or disturbance - disturbance != 0.0:  # NaN or infinite
+            raise NonFiniteCommandError(
+                f"advance: the input must be finite; got u = {u}, disturbance = {disturbance}; "
+                "the plant's state is unchanged"
+            )
         return self._advance(self._s, u, disturbance)
 
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -73,3 +75,16 @@ def test_an_entry_point_named_as_a_built_in_is_named_in_the_notes(tmp_path, monk
     (note,) = plan.notes
     assert "registers controller kind 'pid'" in note and "shadow:factory" in note
     assert "the built-in 'pid' is used" in note
+
+
+@pytest.mark.parametrize(("u", "d"), [(float("nan"), 0.0), (0.0, float("inf"))])
+def test_a_plant_simulator_refuses_a_non_finite_input(u, d):
+    from controllers import DiscretePlant, NonFiniteCommandError, PlantSimulator
+
+    sim = PlantSimulator(DiscretePlant(a=[-0.5], b=[1.0], dt=1.0))
+    sim.advance(1.0)
+    before = sim.output
+    with pytest.raises(NonFiniteCommandError, match="the input must be finite"):
+        sim.advance(u, d)
+    assert sim.output == before
+    assert math.isfinite(sim.advance(0.0))
