@@ -124,7 +124,30 @@ def estimate_frequency_response(
     :data:`gantry_sim.rig.axis_rig.RIG`)."""
     if axis not in AXES:
         raise ValueError(f"axis {axis!r} is unknown; known: {', '.join(AXES)}")
-    physics = physics or GantryPhysics()
+    if physics is None:
+        return _estimate(axis, test, GantryPhysics(), rig)
+    # The caller's physics: its own rig's effects are given back afterwards.
+    m = physics.model
+    saved = (
+        m.dof_frictionloss.copy(),
+        m.dof_damping.copy(),
+        dict(physics._axis_rigs),
+        physics._rate_items,
+        physics.data.qfrc_applied.copy(),
+    )
+    try:
+        return _estimate(axis, test, physics, rig)
+    finally:
+        loss, damping, rigs, items, qfrc = saved
+        m.dof_frictionloss[:] = loss
+        m.dof_damping[:] = damping
+        physics._axis_rigs.clear()
+        physics._axis_rigs.update(rigs)
+        physics._rate_items = items
+        physics.data.qfrc_applied[:] = qfrc
+
+
+def _estimate(axis, test, physics, rig) -> FrequencyResponse:
     rigs = dict(RIG) | dict(rig or {})
     for a in AXES:
         physics.set_axis_rig(a, rigs[a])

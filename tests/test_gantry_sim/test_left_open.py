@@ -88,3 +88,18 @@ def test_a_plant_simulator_refuses_a_non_finite_input(u, d):
         sim.advance(u, d)
     assert sim.output == before
     assert math.isfinite(sim.advance(0.0))
+
+
+def test_a_frequency_response_gives_the_physics_back_as_it_was():
+    from gantry_sim.identification.sine_test import SineTest, estimate_frequency_response
+    from gantry_sim.rig.axis_rig import IDEAL
+
+    ph = GantryPhysics()
+    for a in "xyz":
+        ph.set_axis_rig(a, IDEAL[a])
+    loss, damping = ph.model.dof_frictionloss.copy(), ph.model.dof_damping.copy()
+    assert not ph.has_rate_forces
+    estimate_frequency_response("x", SineTest(freq_hz=(1.0, 2.0)), physics=ph)  # the rig's effects
+    assert not ph.has_rate_forces
+    assert np.array_equal(ph.model.dof_frictionloss, loss)
+    assert np.array_equal(ph.model.dof_damping, damping)
