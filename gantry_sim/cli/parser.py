@@ -43,16 +43,14 @@ class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
 
 
 def _nonnegative_int(text: str) -> int:
-    # ASCII digits only: int() would also take "1_0" and other scripts' digits.
-    digits = text[1:] if text[:1] in "+-" else text
-    if not (digits.isascii() and digits.isdigit()):
+    # ASCII digits only: int() would also take "1_0", "+1", " 1" and other scripts' digits.
+    if text[:1] == "-" and text[1:].isascii() and text[1:].isdigit():
+        raise argparse.ArgumentTypeError(f"must be >= 0; got {text}")
+    if not (text.isascii() and text.isdigit()):
         raise argparse.ArgumentTypeError(
             f"must be a whole number in ASCII digits 0-9; got {text!r}"
         )
-    value = int(text, 10)
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0; got {value}")
-    return value
+    return int(text, 10)
 
 
 def _positive_int(text: str) -> int:
