@@ -496,11 +496,7 @@ BAD_SCENARIOS = [
     ),
     (
         G.replace("cycles = 2", "duration_s = 1e300"),
-        "scenario.duration_s must last at least one control period",
-    ),
-    (
-        G.replace("cycles = 2", "duration_s = 0.001"),
-        "scenario.duration_s must last at least one control period",
+        "scenario.duration_s must be > 0 and at most 100000000 control periods",
     ),
     (
         TF.replace("dt = 1.0", "dt = 1e-9") + '[reference]\nkind = "task"\naxis = "x"\n',
