@@ -608,6 +608,7 @@ class PluginController(Controller):
         self.inner = inner
         self.kind = kind
         self.axis = axis
+        self.designed_for_axis = axis  # the environment refuses it on another axis
         self.dt = float(inner.dt)
         self.limits = inner.limits
         self.on_nonfinite = self._call("on_nonfinite", getattr, inner, "on_nonfinite", "raise")

@@ -272,6 +272,12 @@ class GantryEnv:
                 f"the {axis} controller is designed for {c.dt} s but the task runs at "
                 f"{task.control_dt} s"
             )
+        designed = c.__dict__.get("designed_for_axis") if hasattr(c, "__dict__") else None
+        if isinstance(designed, str) and axis in AXES and designed != axis:
+            raise ValueError(
+                f"the {axis} controller was designed for axis {designed} (its model and "
+                f"limits); design one for axis {axis}"
+            )
 
     # -- a run ----------------------------------------------------------------------------
     def reset(self, seed: int | None = None) -> None:

@@ -104,3 +104,20 @@ def test_a_signal_that_breaks_an_import_is_an_interrupt(tmp_path, capsys, monkey
     err = capsys.readouterr().err
     assert code == 130 and "interrupted by SIGINT" in err
     assert "Traceback" not in err and "ImportError" not in err
+
+
+def test_a_plugin_designed_for_another_axis_is_refused(controllers):
+    import sys
+    from pathlib import Path
+
+    from gantry_sim.design.kinds import build_plugin
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "data" / "plugins"))
+    try:
+        for_y = build_plugin("duck_plugins:with_track", "y")
+    finally:
+        sys.path.pop(0)
+    with pytest.raises(ValueError, match="the x controller was designed for axis y"):
+        run_gantry(dict(controllers, x=for_y), cycles=1)
+    with pytest.raises(ValueError, match="the x controller was designed for axis y"):
+        run_gantry(controllers, cycles=1, switches=[Switch("x", 1.0, for_y)])
