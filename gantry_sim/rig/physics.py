@@ -269,9 +269,14 @@ class GantryPhysics:
 
     def friction_force(self, axis: str) -> float:
         """The friction-loss constraint force (N) on ``axis``'s carriage in the last physics
-        step, as MuJoCo reports it (its share of ``qfrc_constraint``: the carriage has no
-        other constraint inside its travel)."""
-        return float(self.data.qfrc_constraint[self._carriage_dof[axis]])
+        step, as MuJoCo reports it: the force of the carriage dof's friction row of the
+        constraints (``efc_force``), not the whole of its ``qfrc_constraint``, which also
+        holds a held part's weld's share."""
+        d = self.data
+        n = d.nefc
+        dof = self._carriage_dof[axis]
+        rows = (d.efc_type[:n] == mujoco.mjtConstraint.mjCNSTR_FRICTION_DOF) & (d.efc_id[:n] == dof)
+        return float(d.efc_force[:n][rows].sum())
 
     def carriage_velocity(self, axis: str) -> float:
         """``axis``'s carriage velocity (m/s) now."""

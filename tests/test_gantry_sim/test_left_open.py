@@ -103,3 +103,21 @@ def test_a_frequency_response_gives_the_physics_back_as_it_was():
     assert not ph.has_rate_forces
     assert np.array_equal(ph.model.dof_frictionloss, loss)
     assert np.array_equal(ph.model.dof_damping, damping)
+
+
+def test_friction_force_is_the_friction_rows_alone_while_a_part_is_held():
+    from gantry_sim.rig.axis_rig import RIG
+
+    ph = GantryPhysics()
+    for a in "xyz":
+        ph.set_axis_rig(a, RIG[a])
+    ph.grasp(0)  # a weld to the gripper: its share acts on the carriages too
+    ph.set_drive("z", 0.5)
+    ph.set_drive("x", 0.5)
+    ph.step(50)
+    for a in "xyz":
+        bound = RIG[a].coulomb_n + RIG[a].stribeck_n
+        assert abs(ph.friction_force(a)) <= bound * (1 + 1e-9), a
+    dof = ph._carriage_dof["z"]
+    # The weld's share is in qfrc_constraint, not in the friction force.
+    assert ph.data.qfrc_constraint[dof] != pytest.approx(ph.friction_force("z"))
