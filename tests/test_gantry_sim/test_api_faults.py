@@ -121,3 +121,21 @@ def test_a_plugin_designed_for_another_axis_is_refused(controllers):
         run_gantry(dict(controllers, x=for_y), cycles=1)
     with pytest.raises(ValueError, match="the x controller was designed for axis y"):
         run_gantry(controllers, cycles=1, switches=[Switch("x", 1.0, for_y)])
+
+
+def test_an_unforeseen_error_is_one_line_and_debug_shows_its_traceback(
+    tmp_path, capsys, monkeypatch
+):
+    from gantry_sim.cli import run as run_command
+
+    def broken(args, scenario, t0):
+        raise RuntimeError("a bug of the project's own")
+
+    monkeypatch.setattr(run_command, "_gantry", broken)
+    argv = ["run", "pick-and-place", "--out", str(tmp_path / "out")]
+    assert main(argv) == 1
+    err = capsys.readouterr().err
+    assert "internal error: RuntimeError: a bug of the project's own" in err
+    assert "--debug shows the traceback" in err and "Traceback" not in err
+    with pytest.raises(RuntimeError, match="a bug of the project's own"):
+        main([*argv, "--debug"])
