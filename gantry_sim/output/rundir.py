@@ -246,8 +246,11 @@ class RunDirectory:
         try:
             path = atomic_write_json(self.path / SUMMARY, summary)
         except (OSError, ValueError) as exc:
-            with contextlib.suppress(OSError):
+            try:
                 self._status("stopped", reason=f"the summary could not be written: {exc}")
+            except OSError:  # a full disk: rather no status than one saying running
+                with contextlib.suppress(OSError):
+                    (self.path / STATUS).unlink()
             raise
         state = "complete" if summary.get("complete") else "stopped"
         self._status(state, reason=summary.get("stopped"))

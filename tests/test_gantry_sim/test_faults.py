@@ -233,3 +233,25 @@ def test_a_signal_after_the_last_cycle_keeps_the_whole_run(
     assert not (tmp_path / "run.rrd.partial").exists()
     assert not (tmp_path / "run.rrd.lock").exists()
     assert summary["recording"]["verified"] is True
+
+
+def test_a_full_disk_at_the_summary_never_leaves_the_status_running(tmp_path, capsys, monkeypatch):
+    import errno
+    from pathlib import Path
+
+    from gantry_sim.output import rundir
+
+    original = rundir.atomic_write_json
+
+    def full(path, data):
+        name = Path(path).name
+        if name == "summary.json" or (name == "status.json" and data["state"] != "running"):
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return original(path, data)
+
+    monkeypatch.setattr(rundir, "atomic_write_json", full)
+    out = tmp_path / "out"
+    assert main(["run", "pick-and-place", "--cycles", "1", "--out", str(out)]) == 1
+    err = capsys.readouterr().err
+    assert "cannot write the summary" in err and "Traceback" not in err
+    assert (read_status(out) or {}).get("state") not in ("running", "killed")
