@@ -12,8 +12,10 @@ from ..design.names import ENTRY_POINT_GROUP, IMPORT_PATH_FORM, KIND_NAMES, MODE
 __all__ = ["build_parser"]
 
 EPILOG = (
-    "exit codes: 0 success; 1 a run fault, an unstable design or a failed write; "
-    "2 bad input; 130 and 143 interrupted by SIGINT and SIGTERM"
+    "exit codes: 0 success; 1 a run fault (a plug-in controller's code that raised, exited or "
+    "returned a bad command included), an unstable design or a failed write; 2 bad input (a "
+    "plug-in that cannot be imported or built included); 130 and 143 interrupted by SIGINT "
+    "and SIGTERM"
 )
 
 
@@ -41,13 +43,14 @@ class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
 
 
 def _nonnegative_int(text: str) -> int:
-    try:
-        value = int(text, 10)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a whole number; got {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0; got {value}")
-    return value
+    # ASCII digits only: int() would also take "1_0", "+1", " 1" and other scripts' digits.
+    if text[:1] == "-" and text[1:].isascii() and text[1:].isdigit():
+        raise argparse.ArgumentTypeError(f"must be >= 0; got {text}")
+    if not (text.isascii() and text.isdigit()):
+        raise argparse.ArgumentTypeError(
+            f"must be a whole number in ASCII digits 0-9; got {text!r}"
+        )
+    return int(text, 10)
 
 
 def _positive_int(text: str) -> int:
@@ -61,6 +64,15 @@ def _path(text: str) -> str:
     if not text:
         raise argparse.ArgumentTypeError("must not be empty")
     return text
+
+
+def _debug(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--debug",
+        action="store_true",
+        help="show the traceback of an unforeseen error, a plug-in's included (default: one "
+        "line naming it)",
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -140,6 +152,7 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="open the recording in the rerun viewer afterwards (needs --rrd; default: off)",
     )
+    _debug(p)
 
     p = command("design", "design a controller from a model file and print JSON")
     p.add_argument(
@@ -298,7 +311,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--workers",
         type=_positive_int,
         metavar="N",
-        help="worker processes of the local pool (default: one per core)",
+        help="worker processes of the local pool, at most 4 per core, and no more are "
+        "started than the sweep has cases (default: one per core)",
     )
     p.add_argument(
         "--scheduler",
@@ -333,4 +347,5 @@ def build_parser() -> argparse.ArgumentParser:
         help="draw no distribution plots (default: drawn into DIR/plots/ when matplotlib is "
         "installed)",
     )
+    _debug(p)
     return parser

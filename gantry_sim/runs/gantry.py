@@ -21,8 +21,10 @@ from ..design.kinds import (
     check_kind,
     is_builtin,
     resolve_factory,
+    shadowed_plugin,
     switches_in_cold,
 )
+from ..output.rundir import signals_deferred
 from ..output.stream import SeriesWriter, StreamedAxis, read_figures
 from ..output.summary import axis_figures, axis_stats, run_facts
 from ..rig.effects import InputDisturbance, PayloadChange, Switch, SwitchRecord
@@ -36,7 +38,7 @@ from ..rig.run import (
     fault_message,
     series_of,
 )
-from ..rig.task import TaskCounts, TaskSpec
+from ..rig.task import TaskCounts, TaskSpec, duration_samples
 from .overrides import parse_controller, parse_switch
 
 if TYPE_CHECKING:  # rerun is imported only by a run that records
@@ -81,7 +83,7 @@ class GantryPlan:
         task = self.scenario.task
         if self.cycles is not None:
             return self.cycles * task.samples_per_cycle
-        return round(self.duration_s / task.control_dt)
+        return duration_samples(self.duration_s, task.control_dt)  # rounded up
 
 
 def plan_gantry(
@@ -108,8 +110,15 @@ def plan_gantry(
     if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int) or seed < 0):
         raise ValueError(f"seed must be a whole number >= 0; got {seed!r}")
     kinds = dict(scenario.controllers)
+    given: dict[str, str] = {}
     for item in controllers:
         axis, kind = parse_controller(item, AXES, tuple(KINDS), check_kind)
+        if axis in given:
+            raise ValueError(
+                f"--controller {given[axis]} and --controller {item} both set axis {axis}'s "
+                "controller: give one per axis"
+            )
+        given[axis] = item
         kinds[axis] = kind
     # (axis, time, kind, given on the command line), in time order
     planned = [(a, float(at), k, False) for a, at, k in scenario.switches]
@@ -130,7 +139,11 @@ def plan_gantry(
         )
     else:
         length_s = cycles * task.cycle_period
-    notes: list[str] = []
+    notes: list[str] = [
+        note
+        for kind in sorted({*kinds.values(), *(s[2] for s in planned)})
+        if (note := shadowed_plugin(kind)) is not None
+    ]
 
     def outside(what: str, at: float, given: bool) -> None:
         """A time after the run: refused when given so (on the command line, or in a file
@@ -307,8 +320,11 @@ def stream_plan(
     held: list = []  # cycles not yet in the recording
     if recording is not None:
         from ..output.recording import gantry_entries
-    env.reset()
     try:
+        try:
+            env.reset()
+        except RUN_FAULTS as exc:
+            stopped = fault_message(exc, 0.0)
         while k < steps and stopped is None:
             n = min(N, steps - k)
             rows: dict[str, list] = {a: [] for a in AXES}
@@ -324,42 +340,53 @@ def stream_plan(
                         add(axes[a])
             except RUN_FAULTS as exc:
                 stopped = fault_message(exc, (k + len(rows["x"])) * dt)
-            if stopped is not None and env.partial_sample is not None:
-                for a in AXES:
-                    rows[a].append(env.partial_sample.axes[a])
-            m = len(rows["x"])
-            t = (k + np.arange(m)) * dt
-            events = env.events_since(n_events)
-            switches = env.switches_since(n_switches)
-            rig = env.rig_events_since(n_rig)
-            n_events += len(events)
-            n_switches += len(switches)
-            n_rig += len(rig)
-            belt = env.belt
-            measured = (
-                None
-                if belt is None
-                else {
-                    "speed_m_s": belt.measured_speed,
-                    "period_samples": env.cycle_period_samples,
-                }
-            )
-            try:
+                if env.partial_sample is not None:
+                    for a in AXES:
+                        rows[a].append(env.partial_sample.axes[a])
+                m = min(len(r) for r in rows.values())  # whole samples only (an interrupt
+                for r in rows.values():  # may come between two axes' appends)
+                    del r[m:]
+            # The chunk is written as a whole: a signal meanwhile waits for its end.
+            with signals_deferred():
+                m = len(rows["x"])
+                t = (k + np.arange(m)) * dt
+                events = env.events_since(n_events)
+                switches = env.switches_since(n_switches)
+                rig = env.rig_events_since(n_rig)
+                n_events += len(events)
+                n_switches += len(switches)
+                n_rig += len(rig)
+                belt = env.belt
+                measured = (
+                    None
+                    if belt is None
+                    else {
+                        "speed_m_s": belt.measured_speed,
+                        "period_samples": env.cycle_period_samples,
+                    }
+                )
                 writer.append(t, rows, [*events, *switches, *rig], env.counts, belt=measured)
                 if recording is not None and m:
                     held.append((t, rows, gantry_entries(events, switches, rig), states[:m]))
                     if len(held) >= RECORDING_CYCLES or stopped is not None or k + m >= steps:
                         _record(recording, held, ph)
-            except KeyboardInterrupt:
-                # While the chunk was being written: what is on disk is whole rows and lines.
-                stopped = stopped or f"interrupted at t = {(k + m) * dt:.2f} s"
-            k += m
+                k += m
             if progress is not None and m == N:
                 progress(k, steps)
+    except KeyboardInterrupt:
+        # Between two chunks (each on disk whole). After the last one the run is whole: the
+        # caller learns of the signal otherwise (gantry_sim.cli.common.signal_received).
+        if k < steps:
+            stopped = stopped or f"interrupted at t = {k * dt:.2f} s"
     finally:
-        writer.close()
-        if recording is not None and held and stopped is not None:
-            _record(recording, held, ph)
+        try:
+            with signals_deferred():
+                writer.close()
+                if recording is not None and held and stopped is not None:
+                    _record(recording, held, ph)
+        except KeyboardInterrupt:
+            if k < steps:
+                stopped = stopped or f"interrupted at t = {k * dt:.2f} s"
     t2 = time.perf_counter()
     result = GantryResult(
         np.arange(k) * dt,

@@ -39,6 +39,7 @@ from .results import (
     STATUSES,
     UNITS,
     ResultsFile,
+    check_results,
     columns,
     placed_every_part,
     statistics,
@@ -126,13 +127,14 @@ class SweepDirectory:
         summary_path, results_path = p / SUMMARY, p / RESULTS
         holds_sweep = summary_path.exists() or results_path.exists()
         foreign = sorted(n for n in RUN_FILES if n != STATUS and (p / n).exists())
-        if not holds_sweep and (foreign or (p / STATUS).exists()):
+        own_status = (read_status(p) or {}).get("kind") == "sweep"
+        if not holds_sweep and (foreign or ((p / STATUS).exists() and not own_status)):
             raise SweepDirectoryError(
                 f"{p} holds the output of another gantry-sim command "
                 f"({', '.join(foreign or [STATUS])}); choose another --out"
             )
         if not holds_sweep:
-            return None
+            return None  # empty, or a sweep's status alone (one that could not start)
         state = (read_status(p) or {}).get("state", "unknown")
         if not resume:
             raise SweepDirectoryError(
@@ -140,7 +142,11 @@ class SweepDirectory:
                 "run yet, or choose another --out"
             )
         try:
+            if summary_path.exists() and not summary_path.is_file():
+                raise ValueError("it is not a regular file")
             earlier = json.loads(summary_path.read_text(encoding="utf-8"))
+            if not isinstance(earlier, dict):
+                raise ValueError(f"it holds a {type(earlier).__name__}, not a table")
         except (OSError, ValueError) as exc:
             raise SweepDirectoryError(
                 f"{p} holds results.csv but no readable {SUMMARY} ({exc}): it cannot be "
@@ -158,6 +164,13 @@ class SweepDirectory:
                 f"--resume: the spec {spec.path} is not the one of the sweep in {p} (they "
                 f"differ at {where}); resume it with its own spec, or choose another --out"
             )
+        try:
+            check_results(spec, results_path)
+        except (OSError, ValueError) as exc:
+            raise SweepDirectoryError(
+                f"--resume: {exc}; the directory is left as it was (repair or remove the "
+                "row, or choose another --out)"
+            ) from None
         return earlier
 
     def status(self, state: str, **extra) -> None:
@@ -264,22 +277,40 @@ def run_sweep(
     t0 = time.perf_counter()
     out = directory.path
     with signals_deferred():
-        directory.start()
-        results = ResultsFile(out / RESULTS, columns(spec), resume=resume)
-        done = results.done
-        todo = [i for i in range(spec.n_cases) if i not in done]
-        atomic_write_json(
-            out / SUMMARY,
-            _summary(
-                spec,
-                results.rows,
-                backend=backend.description,
-                complete=False,
-                stopped=None,
-                wall_s=0.0,
-                extra={"resumed_from": len(done)} if resume and earlier else None,
-            ),
-        )
+        fresh = not (out / RESULTS).exists()
+        results = None
+        try:
+            directory.start()
+            results = ResultsFile(out / RESULTS, columns(spec), resume=resume)
+            done = results.done
+            todo = [i for i in range(spec.n_cases) if i not in done]
+            atomic_write_json(
+                out / SUMMARY,
+                _summary(
+                    spec,
+                    results.rows,
+                    backend=backend.description,
+                    complete=False,
+                    stopped=None,
+                    wall_s=0.0,
+                    extra={"resumed_from": len(done)} if resume and earlier else None,
+                ),
+            )
+        except OSError as exc:
+            # A full disk at the start: nothing ran; a fresh sweep's files are removed (it
+            # can be started again), a resumed one's kept as they were; the status says so.
+            if results is not None:
+                results.close()
+            if fresh:
+                for name in (RESULTS, SUMMARY):
+                    with contextlib.suppress(OSError):
+                        (out / name).unlink()
+            try:
+                directory.status("stopped", reason=f"the sweep could not start: {exc}")
+            except OSError:
+                with contextlib.suppress(OSError):
+                    (out / STATUS).unlink()  # rather none than one saying running
+            raise
     timings: list = []
     total = spec.n_cases
 
@@ -302,7 +333,8 @@ def run_sweep(
     finally:
         with signals_deferred():
             backend.close()
-            complete = stopped is None and len(results.rows) == total
+            # Every case has its row: complete, even when a signal came after the last one.
+            complete = len(results.rows) == total
             if complete:
                 results.finish()
             else:
@@ -332,9 +364,17 @@ def run_sweep(
                 wall_s=wall,
                 extra={"plots": [str(p.relative_to(out)) for p in outcome.plots]},
             )
-            atomic_write_json(out / SUMMARY, summary)
-            directory.status("complete" if complete else "stopped", reason=outcome.stopped)
-        directory.outcome = outcome
+            directory.outcome = outcome
+            try:
+                atomic_write_json(out / SUMMARY, summary)
+                directory.status("complete" if complete else "stopped", reason=outcome.stopped)
+            except OSError as exc:  # a full disk: the status must not say running
+                with contextlib.suppress(OSError):
+                    directory.status("stopped", reason=f"the sweep's files: {exc}")
+                if (read_status(out) or {}).get("state") == "running":
+                    with contextlib.suppress(OSError):
+                        (out / STATUS).unlink()
+                raise
     return outcome
 
 
