@@ -118,11 +118,6 @@ def test_a_sweep_whose_parent_was_sigkilled_resumes_to_the_uninterrupted_results
 
 @pytest.mark.slow
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
-@pytest.mark.xfail(
-    strict=True,
-    reason="the process pool's forkserver and workers outlive a parent killed by SIGKILL "
-    "(they wait on the pool's queues for ever, reparented to init)",
-)
 def test_a_sweep_killed_outright_leaves_no_worker_behind(tmp_path):
     path = _spec(tmp_path, samples=3)
     out = tmp_path / "out"
