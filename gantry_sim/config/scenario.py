@@ -41,6 +41,8 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from controllers.feedforward import FEEDFORWARD_KINDS
+
 from ..design.kinds import (
     DEFAULT_HARMONICS,
     KINDS,
@@ -262,6 +264,8 @@ def _builtin_params(kind: str) -> Table:
             name: Field(
                 Choice(PERIOD_MODES)
                 if kind == "nmss" and name == "period"
+                else Choice(FEEDFORWARD_KINDS)
+                if name == "feedforward"
                 else _HARMONICS
                 if name == "harmonics"
                 else Whole(minimum=0, maximum=MAX_OPTION)

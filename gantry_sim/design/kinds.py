@@ -8,8 +8,17 @@ identified model by default:
 - ``nmss-paper``: the same, literal realization as printed.
 - ``minimal``: the minimal-realization observer repetitive controller (paper sec. 5.1).
 - ``pid``: PID with back-calculation anti-windup, crossover about 3 Hz.
-- ``plugin-rc``: a classic plug-in repetitive controller (period delay, low-pass Q) around
-  that PID.
+- ``plugin-rc``: a plug-in repetitive controller around that PID, as the literature builds
+  it: a period memory on the PID loop's reference through a learning filter that inverts the
+  closed loop (its ZPETC), with a low-pass Q (:mod:`controllers.learning_rc`).
+- ``pid-ff``: that PID with reference feedforward, ``feedforward = "zpetc"`` by default.
+
+Every built-in kind takes the option ``feedforward``: ``"none"`` (the default, but for
+``pid-ff``), ``"velocity"`` (velocity and acceleration feedforward from the identified
+model's low-frequency inverse) or ``"zpetc"`` (Tomizuka's zero-phase-error tracking
+controller of the identified model), added to the command by
+:class:`controllers.feedforward.FeedforwardController`; the environment gives it the
+reference's preview from the task's plan.
 
 Any other kind is a plug-in (:func:`build_plugin`): an import path ``package.module:factory``,
 or the name an installed package registers under the entry-point group
@@ -38,13 +47,14 @@ from controllers import (
     Internals,
     Limits,
     PIDController,
-    PlugInRepetitiveController,
     Snapshot,
     VariablePeriodNMSS,
     Weights,
     minimal_controller,
     nmss_controller,
 )
+from controllers.feedforward import FEEDFORWARD_KINDS, FeedforwardController, make_feedforward
+from controllers.learning_rc import ReferenceRepetitiveController, lowpass_q
 from controllers.threads import single_threaded
 
 from ..identification.store import IDENTIFIED_DIR, load_identified
@@ -227,16 +237,25 @@ def _minimal(plant, limits, options):
     )
 
 
+PLUGIN_Q_CUTOFF_HZ = 5.0  # the plug-in RC's Q: the NMSS's 10 harmonics of the 2 s cycle
+
+
 def _plugin(plant, limits, options):
     inner = pid_for(plant, limits=limits)
-    return PlugInRepetitiveController(
+    return ReferenceRepetitiveController(
         inner,
+        plant,
         period=options.pop("period", SAMPLES_PER_CYCLE),
-        gain=options.pop("gain", 0.5 * inner.gains["kp"]),
-        lead=options.pop("lead", 2),
-        limits=limits,
-        **options,
+        gain=options.pop("gain", None),
+        lead=options.pop("lead", 0),
+        q_filter=lowpass_q(options.pop("cutoff_hz", PLUGIN_Q_CUTOFF_HZ), plant.dt),
     )
+
+
+# The feedforward option, taken by every built-in kind, and its default per kind.
+FEEDFORWARD_OPTION = "feedforward"
+DEFAULT_FEEDFORWARD = {"pid-ff": "zpetc"}
+_PID_OPTIONS = {"kp", "ki", "kd", "derivative_filter", "tracking_gain"}
 
 
 # Each kind: (builder(plant, limits, options), the options it takes, which are whole numbers).
@@ -249,7 +268,8 @@ KINDS = {
         {"kp", "ki", "kd", "derivative_filter", "tracking_gain"},
         set(),
     ),
-    "plugin-rc": (_plugin, {"gain", "lead", "period"}, {"lead", "period"}),
+    "plugin-rc": (_plugin, {"gain", "lead", "period", "cutoff_hz"}, {"lead", "period"}),
+    "pid-ff": (lambda p, lim, o: pid_for(p, limits=lim, **o), _PID_OPTIONS, set()),
 }
 if tuple(KINDS) != KIND_NAMES:
     raise RuntimeError(f"KINDS {tuple(KINDS)} must be named in design.names: {KIND_NAMES}")
@@ -292,7 +312,7 @@ def kind_options(kind: str) -> tuple[set[str], set[str]]:
     """The options a kind takes, and those of them that are whole numbers."""
     if kind not in KINDS:
         raise ValueError(f"controller kind {kind!r} is unknown; known: {', '.join(KINDS)}")
-    return KINDS[kind][1], KINDS[kind][2]
+    return KINDS[kind][1] | {FEEDFORWARD_OPTION}, KINDS[kind][2]
 
 
 def design_model(axis: str, model: str = "identified", *, directory=None) -> DiscretePlant:
@@ -330,8 +350,18 @@ def build_controller(
             raise ValueError(
                 f"option period of 'nmss' must be one of {', '.join(PERIOD_MODES)}; got {value!r}"
             )
+        if key == FEEDFORWARD_OPTION and value not in FEEDFORWARD_KINDS:
+            raise ValueError(
+                f"option feedforward of {kind!r} must be one of {', '.join(FEEDFORWARD_KINDS)}; "
+                f"got {value!r}"
+            )
     plant = design_model(axis, model, directory=directory)
-    return KINDS[kind][0](plant, drive_limits(axis), dict(options))
+    options = dict(options)
+    feedforward = options.pop(FEEDFORWARD_OPTION, DEFAULT_FEEDFORWARD.get(kind, "none"))
+    made = KINDS[kind][0](plant, drive_limits(axis), options)
+    if feedforward == "none":
+        return made
+    return FeedforwardController(made, make_feedforward(feedforward, plant))
 
 
 # --- Plug-ins ------------------------------------------------------------------------------

@@ -20,7 +20,7 @@ __all__ = [
 ]
 
 # Kinds any gantry axis can take (gantry_sim.design.kinds.KINDS builds them).
-KIND_NAMES = ("nmss", "nmss-paper", "minimal", "pid", "plugin-rc")
+KIND_NAMES = ("nmss", "nmss-paper", "minimal", "pid", "plugin-rc", "pid-ff")
 # Kinds for a model of eq. (1) with its own internal model and weights (a model file, a
 # transfer-function scenario): the paper's two designs, and the NMSS one's literal realization.
 MODEL_KIND_NAMES = ("nmss", "nmss-paper", "minimal")

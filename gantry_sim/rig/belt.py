@@ -194,6 +194,14 @@ class Belt:
         self._speed_estimate = self.profile.speed_m_s
         self.measured_speed = self.profile.speed_m_s
 
+    @property
+    def estimate_speed(self) -> float:
+        """The speed at which ``estimate`` moves (m/s): the tracker's velocity, or with an
+        exact encoder (resolution 0) the measured speed."""
+        if self.profile.encoder_resolution_m == 0.0:
+            return self.measured_speed
+        return self._speed_estimate
+
     def read(self, position: float) -> float:
         q = self.profile.encoder_resolution_m
         return position if q == 0.0 else math.floor(position / q) * q

@@ -29,6 +29,7 @@ from typing import NamedTuple
 import numpy as np
 
 from controllers import Controller
+from controllers.feedforward import FeedforwardController
 
 from .axis_rig import RIG, AxisRig
 from .belt import Belt, BeltProfile
@@ -327,6 +328,8 @@ class GantryEnv:
                 for m in measure:
                     y = m(j, k, y)
                 c = controllers[j]
+                if c.__class__ is FeedforwardController:
+                    c.set_preview(self._preview(j, phase, c.preview, r))
                 c.step(y, r)
                 i = c.internals
                 d = drive(t) if drive is not None else 0.0
@@ -358,6 +361,14 @@ class GantryEnv:
         else:
             new = ()
         return _new(Sample, (k, t, axes, (*events[n_events:], *new)))
+
+    def _preview(self, j: int, phase: int, samples: int, r: float) -> list[float]:
+        """Axis ``j``'s reference r(k) .. r(k + samples) as the task plans it: the periodic
+        cycle's samples ahead, or the belt-following cam at the belt's extrapolated phase."""
+        if self._follows_belt:
+            return [p[j] for p in self._runner.reference_preview(samples)]
+        ref, N = self._lanes[j][2], self._N
+        return [r, *(ref[(phase + i) % N] for i in range(1, samples + 1))]
 
     def _follow_belt(self, k: int, t: float) -> tuple[float, float, float]:
         """The period's references from the belt's phase; every

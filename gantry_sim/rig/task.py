@@ -316,6 +316,19 @@ class TaskRunner:
         speed, over the control period."""
         return self._L / (self.belt.measured_speed * self.spec.control_dt)
 
+    def reference_preview(self, samples: int) -> list[tuple[float, float, float]]:
+        """The belt-following cycle's (x, y, z) references now and over the next ``samples``
+        control periods (m): ``reference_now``, then the cam at the belt's phase extrapolated
+        at the speed of its estimate (the task's plan, for a feedforward's preview)."""
+        spec, belt = self.spec, self.belt
+        phi = belt.estimate / self._L
+        rate = belt.estimate_speed * spec.control_dt / self._L
+        out = [self.reference_now]
+        for i in range(1, samples + 1):
+            ph = phi + i * rate
+            out.append(self._profile((ph - math.floor(ph)) * spec.cycle_period))
+        return out
+
     def _update_belt(self, k: int) -> None:
         ph, spec, state, belt = self.physics, self.spec, self._state, self.belt
         t = k * spec.control_dt

@@ -1,0 +1,422 @@
+"""Reference feedforward from a plant model, and a controller that adds it to any feedback.
+
+Two generators, each a pure function of the reference sequence with the preview it needs
+(the caller knows its future reference and hands it over; nothing here reads a clock or a
+simulator):
+
+- :class:`ZPETCFeedforward`: Tomizuka's zero-phase-error tracking controller (M. Tomizuka,
+  "Zero phase error tracking algorithm for digital control", ASME J. Dyn. Sys. Meas. Control
+  109(1):65-68, 1987). With the plant of eq. (1) written G(q^-1) = q^-d B(q^-1) / A(q^-1),
+  d = 1 + input_delay, and B = B_a B_u split into the zeros it may cancel (B_a: inside the
+  circle of radius ``cancel_radius``) and those it may not (B_u: outside it, on or beyond the
+  unit circle, or too close to it, monic in q^-1, degree s),
+
+      u_ff(k) = A(q^-1) B_u*(q^-1) / (B_a(q^-1) B_u(1)^2) r(k + d + s),
+
+  where B_u*(q^-1) = u_s + u_(s-1) q^-1 + ... + u_0 q^-s is B_u with its coefficients
+  reversed. Then G u_ff = B_u(q^-1) B_u(q) / B_u(1)^2 r: the product is real and positive at
+  every frequency (zero phase error), one at DC, and its gain error is
+  1 - |B_u(e^{j w})|^2 / B_u(1)^2 (:meth:`ZPETCDesign.gain_error`). The preview it needs is
+  d + s samples of future reference. Without unacceptable zeros it is the plant's exact
+  stable inverse.
+- :class:`VelocityFeedforward`: the low-frequency inverse of the model, G^-1(s) ~ c0 + c1 s
+  + c2 s^2 (Taylor series of G^-1(e^{sT}) at s = 0; c0 = 0 for an integrating axis), on the
+  reference's velocity and acceleration (central differences, one sample of preview).
+
+:class:`FeedforwardController` adds a generator's u_ff(k) to the command of a feedback
+controller (the 2-degree-of-freedom structure). The feedback sees the drive's limits shifted
+by -u_ff(k), so that its anti-windup (for the NMSS: the observer driven with the applied
+command) sees the share of the applied command that is its own, consistently: with e =
+y - r, the feedforward's effect on e is part of what the feedback's model explains as the
+loop's periodic disturbance, and what remains for it to learn is only G u_ff - r.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from .base import Controller, Internals, Snapshot, _checked_internals
+from .errors import ConfigurationError, NonFiniteMeasurementError
+from .plant import DiscretePlant
+
+__all__ = [
+    "FEEDFORWARD_KINDS",
+    "FeedforwardController",
+    "VelocityFeedforward",
+    "ZPETCDesign",
+    "ZPETCFeedforward",
+    "low_frequency_inverse",
+    "make_feedforward",
+    "zpetc_design",
+]
+
+FEEDFORWARD_KINDS = ("none", "velocity", "zpetc")
+DEFAULT_CANCEL_RADIUS = 0.99  # zeros at least this far out are not cancelled (ZPETC)
+
+
+@dataclass(frozen=True)
+class ZPETCDesign:
+    """The ZPETC filter u_ff(k) = N(q^-1) / D(q^-1) r(k + preview).
+
+    Attributes
+    ----------
+    numerator : tuple of float
+        N = A B_u* / B_u(1)^2, coefficients of q^0, q^-1, ...
+    denominator : tuple of float
+        D = B_a (b1 times the monic factors of the cancelled zeros), of q^0, q^-1, ...
+    preview : int
+        d + s: the samples of future reference the filter reads.
+    cancelled_zeros, kept_zeros : tuple of complex
+        The plant's zeros (roots of B in z) cancelled by D, and those left in B_u.
+    uncancelled : tuple of float
+        B_u, monic in q^-1 (``(1.0,)`` when every zero is cancelled).
+    dt : float
+        Sample time, s.
+    """
+
+    numerator: tuple[float, ...]
+    denominator: tuple[float, ...]
+    preview: int
+    cancelled_zeros: tuple[complex, ...]
+    kept_zeros: tuple[complex, ...]
+    uncancelled: tuple[float, ...]
+    dt: float
+
+    def frequency_response(self, omega: np.ndarray) -> np.ndarray:
+        """The filter from r(k) to u_ff(k) at ``omega`` (rad/sample), the preview's advance
+        e^{j w preview} included."""
+        z1 = np.exp(-1j * np.asarray(omega, dtype=float))
+        num = np.polyval(self.numerator[::-1], z1)
+        den = np.polyval(self.denominator[::-1], z1)
+        return num / den * np.exp(1j * np.asarray(omega) * self.preview)
+
+    def gain_error(self, omega: np.ndarray) -> np.ndarray:
+        """Closed form of 1 - G(e^{jw}) F(e^{jw}): 1 - |B_u(e^{jw})|^2 / B_u(1)^2."""
+        z1 = np.exp(-1j * np.asarray(omega, dtype=float))
+        bu = np.polyval(self.uncancelled[::-1], z1)
+        return 1.0 - np.abs(bu) ** 2 / sum(self.uncancelled) ** 2
+
+
+def _monic(roots) -> np.ndarray:
+    """The real polynomial in q^-1 prod (1 - z_i q^-1), coefficients of q^0, q^-1, ..."""
+    p = np.poly(np.asarray(roots, dtype=complex)) if len(roots) else np.ones(1)
+    return np.real_if_close(p, tol=1e6).real
+
+
+def zpetc_design(plant: DiscretePlant, *, cancel_radius: float = DEFAULT_CANCEL_RADIUS):
+    """Tomizuka's ZPETC (1987) of ``plant`` (module docstring).
+
+    Parameters
+    ----------
+    plant : DiscretePlant
+        The model: G(q^-1) = q^-(1 + input_delay) B(q^-1) / A(q^-1).
+    cancel_radius : float
+        Zeros of B with |z| < ``cancel_radius`` are cancelled (inverted); the others (outside
+        the unit circle, or too close to it for their inverse to be usable) are kept and
+        compensated in phase only. 0 < cancel_radius <= 1.
+
+    Returns
+    -------
+    ZPETCDesign
+    """
+    if not (isinstance(cancel_radius, (int, float)) and 0.0 < cancel_radius <= 1.0):
+        raise ConfigurationError(
+            f"ZPETC cancel_radius must be a number in (0, 1]; got {cancel_radius!r}"
+        )
+    b = np.asarray(plant.b, dtype=float)
+    zeros = np.roots(b) if b.size > 1 else np.zeros(0)
+    keep = np.abs(zeros) >= cancel_radius
+    cancelled, kept = zeros[~keep], zeros[keep]
+    b_a = b if not kept.size else b[0] * _monic(cancelled)  # B itself when all are cancelled
+    b_u = _monic(kept)
+    s = b_u.size - 1
+    a = np.concatenate(([1.0], plant.a))
+    num = np.convolve(a, b_u[::-1]) / float(np.sum(b_u)) ** 2
+    return ZPETCDesign(
+        numerator=tuple(float(x) for x in num),
+        denominator=tuple(float(x) for x in b_a),
+        preview=1 + plant.input_delay + s,
+        cancelled_zeros=tuple(complex(z) for z in cancelled),
+        kept_zeros=tuple(complex(z) for z in kept),
+        uncancelled=tuple(float(x) for x in b_u),
+        dt=plant.dt,
+    )
+
+
+def _series(coefficients: Sequence[float], scale: float, order: int) -> np.ndarray:
+    """Taylor coefficients in s of sum_i c_i e^{scale i s}, to ``order``."""
+    c = np.asarray(coefficients, dtype=float)
+    i = np.arange(c.size)
+    return np.array([np.sum(c * (scale * i) ** n) / math.factorial(n) for n in range(order + 1)])
+
+
+def _divide(num: np.ndarray, den: np.ndarray) -> np.ndarray:
+    """Power series num / den (same length; den[0] != 0)."""
+    out = np.zeros_like(num)
+    for n in range(num.size):
+        out[n] = (num[n] - np.dot(out[:n], den[n:0:-1])) / den[0]
+    return out
+
+
+def low_frequency_inverse(plant: DiscretePlant, order: int = 2) -> tuple[float, ...]:
+    """(c0, c1, ..., c_order): G^-1(e^{sT}) = c0 + c1 s + c2 s^2 + ... near s = 0.
+
+    G^-1(e^{sT}) = A(e^{-sT}) e^{d s T} / B(e^{-sT}) with d = 1 + input_delay: the model's
+    delays enter as phase lead (in c2). For an integrating axis (A(1) = 0) c0 = 0 and c1 is
+    the inverse of its velocity constant.
+    """
+    T, d = plant.dt, 1 + plant.input_delay
+    a = _series([1.0, *plant.a], -T, order)
+    delay = np.array([(d * T) ** n / math.factorial(n) for n in range(order + 1)])
+    num = np.convolve(a, delay)[: order + 1]
+    den = _series(plant.b, -T, order)
+    return tuple(float(x) for x in _divide(num, den))
+
+
+class _Generator:
+    """Common part of the feedforward generators: a past-reference memory and a reset."""
+
+    preview: int
+    kind: str
+
+    def _check(self, future: Sequence[float]) -> None:
+        if len(future) != self.preview + 1:
+            raise ConfigurationError(
+                f"{self.kind} feedforward needs r(k) .. r(k + {self.preview}), "
+                f"{self.preview + 1} samples; got {len(future)}"
+            )
+        for x in future:
+            if not math.isfinite(x):
+                raise NonFiniteMeasurementError(
+                    f"{self.kind} feedforward: non-finite reference {x} in its preview; its "
+                    "state is unchanged"
+                )
+
+
+class ZPETCFeedforward(_Generator):
+    """u_ff(k) of :func:`zpetc_design` from the reference's preview, one sample a step.
+
+    Parameters
+    ----------
+    plant : DiscretePlant
+        The identified model.
+    cancel_radius : float
+        See :func:`zpetc_design`.
+    """
+
+    kind = "zpetc"
+
+    def __init__(self, plant: DiscretePlant, *, cancel_radius: float = DEFAULT_CANCEL_RADIUS):
+        self.design = zpetc_design(plant, cancel_radius=cancel_radius)
+        self.preview = self.design.preview
+        self._num = self.design.numerator
+        self._den = self.design.denominator
+        self._past_r = max(0, len(self._num) - 1 - self.preview)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the past: the next step starts the filter at rest on its first reference."""
+        self._r: deque[float] | None = None
+        self._u: deque[float] | None = None
+
+    def step(self, future: Sequence[float]) -> float:
+        """u_ff(k) from ``future`` = [r(k), ..., r(k + preview)]; advances one sample.
+
+        At the first step the past reference and feedforward are taken at rest on r(k) (the
+        filter's steady state), so that a loop starting at rest starts without a jump.
+        """
+        self._check(future)
+        p, num, den = self.preview, self._num, self._den
+        if self._r is None:
+            r0 = float(future[0])
+            u0 = r0 * sum(num) / sum(den)
+            self._r = deque([r0] * self._past_r, maxlen=self._past_r)
+            self._u = deque([u0] * (len(den) - 1), maxlen=len(den) - 1)
+        w = 0.0
+        past = self._r
+        for j, c in enumerate(num):
+            # r(k + p - j): from the preview for j <= p, else r(k - (j - p)) from the past
+            w += c * (future[p - j] if j <= p else past[-(j - p)])
+        u_hist = self._u
+        for i in range(1, len(den)):
+            w -= den[i] * u_hist[-i]
+        u = w / den[0]
+        past.append(float(future[0]))
+        u_hist.append(u)
+        return u
+
+    def state(self) -> tuple:
+        return (
+            None if self._r is None else tuple(self._r),
+            None if self._u is None else tuple(self._u),
+        )
+
+    def load(self, state: tuple) -> None:
+        r, u = state
+        self._r = None if r is None else deque(r, maxlen=self._past_r)
+        self._u = None if u is None else deque(u, maxlen=len(self._den) - 1)
+
+
+class VelocityFeedforward(_Generator):
+    """u_ff(k) = c0 r(k) + c1 r'(k) + c2 r''(k), the coefficients from
+    :func:`low_frequency_inverse`, the derivatives by central differences (one sample of
+    preview, one of past reference)."""
+
+    kind = "velocity"
+    preview = 1
+
+    def __init__(self, plant: DiscretePlant) -> None:
+        self.coefficients = low_frequency_inverse(plant, 2)
+        self.dt = plant.dt
+        self.reset()
+
+    def reset(self) -> None:
+        self._last: float | None = None
+
+    def step(self, future: Sequence[float]) -> float:
+        """u_ff(k) from ``future`` = [r(k), r(k + 1)]; advances one sample."""
+        self._check(future)
+        r0, r1 = float(future[0]), float(future[1])
+        rm = r0 if self._last is None else self._last
+        T = self.dt
+        c0, c1, c2 = self.coefficients
+        self._last = r0
+        return c0 * r0 + c1 * (r1 - rm) / (2 * T) + c2 * (r1 - 2 * r0 + rm) / (T * T)
+
+    def state(self) -> tuple:
+        return (self._last,)
+
+    def load(self, state: tuple) -> None:
+        (self._last,) = state
+
+
+def make_feedforward(kind: str, plant: DiscretePlant):
+    """The generator of ``kind`` (one of :data:`FEEDFORWARD_KINDS` but ``"none"``)."""
+    if kind == "zpetc":
+        return ZPETCFeedforward(plant)
+    if kind == "velocity":
+        return VelocityFeedforward(plant)
+    raise ConfigurationError(
+        f"feedforward {kind!r} is unknown; known: {', '.join(FEEDFORWARD_KINDS)}"
+    )
+
+
+class FeedforwardController(Controller):
+    """A feedback controller with reference feedforward added to its command.
+
+    Parameters
+    ----------
+    inner : LinearController or a controller with the same limit hooks
+        The feedback (NMSS, minimal, PID, plug-in RC). It keeps acting on e = y - r; its
+        limits are shifted by -u_ff(k) at each step, so that its saturation and anti-windup
+        see its own share of the applied command.
+    feedforward : ZPETCFeedforward or VelocityFeedforward
+        The generator. Its preview r(k) .. r(k + ``preview``) is given before each step by
+        :meth:`set_preview` (the environment does, from the task's plan); without one, the
+        step's reference is held over the preview.
+
+    Notes
+    -----
+    On a fault (a non-finite measurement held by ``on_nonfinite="hold"``) the feedback holds
+    its last command and the feedforward goes on: it reads the reference only.
+    """
+
+    def __init__(self, inner: Controller, feedforward) -> None:
+        if not (hasattr(inner, "_lo") and hasattr(inner, "_hi")):
+            raise ConfigurationError(
+                f"feedforward needs a built-in feedback controller (a LinearController or the "
+                f"plug-in RC); got a {type(inner).__name__}"
+            )
+        self.inner = inner
+        self.feedforward = feedforward
+        self.preview = feedforward.preview
+        self.dt, self.limits, self.on_nonfinite = inner.dt, inner.limits, inner.on_nonfinite
+        self._lo, self._hi = inner._lo, inner._hi
+        if hasattr(inner, "set_period"):
+            self.set_period = inner.set_period
+        self.reset()
+
+    def __getattr__(self, name):
+        # design, analysis, gains, kernel_spec ...: the feedback's (for logging and summaries)
+        if name == "inner":
+            raise AttributeError(name)
+        return getattr(self.inner, name)
+
+    def reset(self) -> None:
+        self.inner.reset()
+        self.feedforward.reset()
+        self._future: Sequence[float] | None = None
+        self._uff = 0.0
+        self._internals = self.inner.internals
+
+    def set_preview(self, future: Sequence[float]) -> None:
+        """The reference r(k) .. r(k + preview) of the coming step."""
+        self._future = future
+
+    def _offset(self, reference: float) -> float:
+        future = self._future
+        if future is None or future[0] != reference:
+            future = (reference,) * (self.preview + 1)
+        self._future = None
+        return self.feedforward.step(future)
+
+    def step(self, measurement: float, reference: float) -> float:
+        uff = self._offset(reference)
+        inner = self.inner
+        inner._lo, inner._hi = self._lo - uff, self._hi - uff
+        try:
+            inner.step(measurement, reference)
+        finally:
+            inner._lo, inner._hi = self._lo, self._hi
+        return self._record(uff)
+
+    def track(self, measurement: float, reference: float, applied: float) -> None:
+        uff = self._offset(reference)
+        self.inner.track(measurement, reference, applied - uff)
+        self._record(uff)
+
+    def _record(self, uff: float) -> float:
+        i = self.inner.internals
+        self._uff = uff
+        self._internals = Internals(
+            i.error,
+            i.command + uff,
+            i.applied + uff,
+            i.u_tilde + uff,
+            i.disturbance_estimate,
+            i.saturated,
+            i.fault,
+            i.predicted_error,
+        )
+        return self._internals.applied
+
+    @property
+    def internals(self) -> Internals:
+        return self._internals
+
+    @property
+    def feedforward_command(self) -> float:
+        """u_ff(k) of the last step (V)."""
+        return self._uff
+
+    def snapshot(self) -> Snapshot:
+        return Snapshot(
+            f"Feedforward#{id(self):x}",
+            (self.inner.snapshot(), self.feedforward.state(), self._uff, tuple(self._internals)),
+        )
+
+    def restore(self, snapshot: Snapshot) -> None:
+        if not isinstance(snapshot, Snapshot) or snapshot.owner != f"Feedforward#{id(self):x}":
+            got = snapshot.owner if isinstance(snapshot, Snapshot) else type(snapshot).__name__
+            raise ConfigurationError(f"snapshot of {got!r} cannot be restored into this controller")
+        inner, ff, uff, internals = snapshot.values
+        internals = _checked_internals(internals)
+        self.inner.restore(inner)
+        self.feedforward.load(ff)
+        self._uff, self._internals = float(uff), internals
+
