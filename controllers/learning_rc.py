@@ -170,7 +170,7 @@ class ReferenceRepetitiveController(Controller):
         Extra lead m in samples (default 0: L already compensates T's phase).
     q_filter : sequence of float
         Symmetric FIR taps of Q, odd length, summing to at most 1; default
-        :func:`lowpass_q` at 5 Hz (31 taps).
+        :func:`lowpass_q` at 10 Hz (31 taps).
     """
 
     def __init__(
@@ -189,7 +189,7 @@ class ReferenceRepetitiveController(Controller):
             )
         if isinstance(period, bool) or int(period) != period or period < 4:
             raise ConfigurationError(f"plug-in RC period must be a whole number >= 4; got {period}")
-        q = list(lowpass_q(5.0, inner.dt) if q_filter is None else (float(x) for x in q_filter))
+        q = list(lowpass_q(10.0, inner.dt) if q_filter is None else (float(x) for x in q_filter))
         if len(q) % 2 != 1 or not np.allclose(q, q[::-1]) or sum(q) > 1 + 1e-12:
             raise ConfigurationError(
                 f"q_filter must be symmetric, of odd length, summing to at most 1; got {q}"

@@ -197,11 +197,13 @@ def build_parser() -> argparse.ArgumentParser:
     p = command("study", "run a study of the rig beyond the paper")
     p.add_argument(
         "study",
-        choices=("rig-effects", "belt-speed"),
+        choices=("rig-effects", "belt-speed", "baselines"),
         help="rig-effects (nmss, minimal, pid, plugin-rc on every axis, on the rig with its "
         "friction and ripple and on the ideal plant: the error at the X and Y reversals in "
-        "cycles 1, 10 and 30) or belt-speed (the NMSS with a fixed period, the NMSS following "
-        "the belt, plugin-rc, under the belt-speed-step and belt-speed-wobble scenarios)",
+        "cycles 1, 10 and 30), belt-speed (the NMSS with a fixed period, the NMSS following "
+        "the belt, plugin-rc, under the belt-speed-step and belt-speed-wobble scenarios) or "
+        "baselines (every kind with and without feedforward on the rig, noise off and on, and "
+        "through the belt-speed step: DIR/baselines.md, the table)",
     )
     p.add_argument(
         "--out",
@@ -214,8 +216,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--cycles",
         type=_positive_int,
-        default=30,
-        help="cycles of each rig-effects run (the belt-speed runs last their scenarios' cycles)",
+        default=None,
+        help="cycles of each rig-effects run (default 30) or baselines pick-and-place run "
+        "(default 10); the belt-speed runs last their scenarios' cycles",
     )
 
     p = command("bench", "run every benchmark and write DIR/bench.json")

@@ -14,6 +14,7 @@ from .common import EXIT_BAD_INPUT, EXIT_FAULT, EXIT_SIGNAL, fail, signal_receiv
 __all__ = ["MAX_STUDY_CYCLES", "main"]
 
 MAX_STUDY_CYCLES = 1000  # each run is held in memory: 1000 cycles, 200000 samples
+STUDY_CYCLES = {"rig-effects": 30, "baselines": 10}  # --cycles' default per study
 
 
 def _check_out(out: Path) -> str | None:
@@ -41,6 +42,8 @@ def main(args: argparse.Namespace) -> int:
     from ..rig.run import GantryRunError
 
     out = Path(args.out)
+    if args.cycles is None:
+        args.cycles = STUDY_CYCLES.get(args.study, 30)
     if not 1 <= args.cycles <= MAX_STUDY_CYCLES:
         return fail(
             "study",
@@ -62,7 +65,9 @@ def main(args: argparse.Namespace) -> int:
     except OSError as exc:
         return fail("study", f"cannot write into {out}: {exc}", EXIT_FAULT)
     print(f"study {args.study}: {len(metrics['rows'])} runs in {metrics['wall_time_s']:.0f} s")
-    for row in metrics["rows"]:
+    if args.study == "baselines":
+        print((out / "baselines.md").read_text(), end="")
+    for row in metrics["rows"] if args.study != "baselines" else ():
         if args.study == "rig-effects":
             rev = {a: row[f"reversal_error_{a}"] for a in ("x", "y")}
             text = "; ".join(

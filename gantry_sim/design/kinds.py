@@ -237,7 +237,7 @@ def _minimal(plant, limits, options):
     )
 
 
-PLUGIN_Q_CUTOFF_HZ = 5.0  # the plug-in RC's Q: the NMSS's 10 harmonics of the 2 s cycle
+PLUGIN_Q_CUTOFF_HZ = 10.0  # the plug-in RC's Q: 20 harmonics of the 2 s cycle
 
 
 def _plugin(plant, limits, options):

@@ -213,15 +213,20 @@ def _figure_belt(metrics: dict, series: dict, path: Path) -> Path:
 
 
 def write_study(study: str, out: Path, *, seed: int = 0, cycles: int = 30) -> tuple[dict, Path]:
-    """Run ``study`` (``rig-effects`` or ``belt-speed``) and write DIR/metrics.json and,
+    """Run ``study`` (``rig-effects``, ``belt-speed`` or ``baselines``, the last by
+    :func:`gantry_sim.paper.baselines_study.write_baselines`) and write DIR/metrics.json and,
     with matplotlib, DIR/<study>.png."""
+    if study == "baselines":
+        from .baselines_study import write_baselines
+
+        return write_baselines(out, seed=seed, cycles=cycles)
     t0 = time.perf_counter()
     if study == "rig-effects":
         metrics, series = rig_effects_study(cycles=cycles, seed=seed)
     elif study == "belt-speed":
         metrics, series = belt_speed_study(seed=seed)
     else:
-        raise ValueError(f"study {study!r} is unknown; known: rig-effects, belt-speed")
+        raise ValueError(f"study {study!r} is unknown; known: rig-effects, belt-speed, baselines")
     metrics["wall_time_s"] = time.perf_counter() - t0
     out.mkdir(parents=True, exist_ok=True)
     written = []
