@@ -201,6 +201,14 @@ class _Generator:
 class ZPETCFeedforward(_Generator):
     """u_ff(k) of :func:`zpetc_design` from the reference's preview, one sample a step.
 
+    The filter runs on one sequence s: at each step the preview's newest sample s(k + p) =
+    ``future[p]`` enters it and stays as it entered. When the plan changes (a belt-following
+    cam whose phase is extrapolated from the belt's speed), the feedforward is then the exact
+    inverse of the sequence as it was planned, and the plant's output follows it: the error
+    left is the plan's own error p samples ahead, not that error integrated by the axis (a
+    filter that re-read the revised samples with its other coefficients would feed the
+    integrating axis a bias of N_0 times each revision).
+
     Parameters
     ----------
     plant : DiscretePlant
@@ -216,56 +224,58 @@ class ZPETCFeedforward(_Generator):
         self.preview = self.design.preview
         self._num = self.design.numerator
         self._den = self.design.denominator
-        self._past_r = max(0, len(self._num) - 1 - self.preview)
+        self._size = max(len(self._num), self.preview + 1)
         self.reset()
 
     def reset(self) -> None:
         """Forget the past: the next step starts the filter at rest on its first reference."""
-        self._r: deque[float] | None = None
+        self._s: deque[float] | None = None
         self._u: deque[float] | None = None
 
     def step(self, future: Sequence[float]) -> float:
         """u_ff(k) from ``future`` = [r(k), ..., r(k + preview)]; advances one sample.
 
-        At the first step the past reference and feedforward are taken at rest on r(k) (the
-        filter's steady state), so that a loop starting at rest starts without a jump.
+        At the first step the sequence is the whole preview, preceded by r(k) at rest, and the
+        past feedforward that of rest on r(k) (the filter's steady state), so that a loop
+        starting at rest starts without a jump; from then on only ``future[preview]`` enters.
         """
         self._check(future)
         p, num, den = self.preview, self._num, self._den
-        if self._r is None:
+        if self._s is None:
             r0 = float(future[0])
             u0 = r0 * sum(num) / sum(den)
-            self._r = deque([r0] * self._past_r, maxlen=self._past_r)
+            size = self._size
+            self._s = deque([r0] * (size - p - 1) + [float(x) for x in future], maxlen=size)
             self._u = deque([u0] * (len(den) - 1), maxlen=len(den) - 1)
+        else:
+            self._s.append(float(future[p]))
+        S, U = self._s, self._u
         w = 0.0
-        past = self._r
         for j, c in enumerate(num):
-            # r(k + p - j): from the preview for j <= p, else r(k - (j - p)) from the past
-            w += c * (future[p - j] if j <= p else past[-(j - p)])
-        u_hist = self._u
+            w += c * S[-1 - j]  # s(k + p - j)
         for i in range(1, len(den)):
-            w -= den[i] * u_hist[-i]
+            w -= den[i] * U[-i]
         u = w / den[0]
-        past.append(float(future[0]))
-        u_hist.append(u)
+        U.append(u)
         return u
 
     def state(self) -> tuple:
         return (
-            None if self._r is None else tuple(self._r),
+            None if self._s is None else tuple(self._s),
             None if self._u is None else tuple(self._u),
         )
 
     def load(self, state: tuple) -> None:
-        r, u = state
-        self._r = None if r is None else deque(r, maxlen=self._past_r)
+        s, u = state
+        self._s = None if s is None else deque(s, maxlen=self._size)
         self._u = None if u is None else deque(u, maxlen=len(self._den) - 1)
 
 
 class VelocityFeedforward(_Generator):
-    """u_ff(k) = c0 r(k) + c1 r'(k) + c2 r''(k), the coefficients from
-    :func:`low_frequency_inverse`, the derivatives by central differences (one sample of
-    preview, one of past reference)."""
+    """u_ff(k) = c0 s(k) + c1 s'(k) + c2 s''(k), the coefficients from
+    :func:`low_frequency_inverse`, the derivatives by central differences on the planned
+    sequence s (one sample of preview: s(k + 1) enters at step k, as in
+    :class:`ZPETCFeedforward`)."""
 
     kind = "velocity"
     preview = 1
@@ -276,23 +286,27 @@ class VelocityFeedforward(_Generator):
         self.reset()
 
     def reset(self) -> None:
-        self._last: float | None = None
+        self._s: tuple[float, float] | None = None  # s(k - 1), s(k) before the step
 
     def step(self, future: Sequence[float]) -> float:
         """u_ff(k) from ``future`` = [r(k), r(k + 1)]; advances one sample."""
         self._check(future)
-        r0, r1 = float(future[0]), float(future[1])
-        rm = r0 if self._last is None else self._last
+        if self._s is None:
+            rm = r0 = float(future[0])
+        else:
+            rm, r0 = self._s
+        r1 = float(future[1])
+        self._s = (r0, r1)
         T = self.dt
         c0, c1, c2 = self.coefficients
-        self._last = r0
         return c0 * r0 + c1 * (r1 - rm) / (2 * T) + c2 * (r1 - 2 * r0 + rm) / (T * T)
 
     def state(self) -> tuple:
-        return (self._last,)
+        return (self._s,)
 
     def load(self, state: tuple) -> None:
-        (self._last,) = state
+        (s,) = state
+        self._s = None if s is None else (float(s[0]), float(s[1]))
 
 
 def make_feedforward(kind: str, plant: DiscretePlant):
@@ -419,4 +433,3 @@ class FeedforwardController(Controller):
         self.inner.restore(inner)
         self.feedforward.load(ff)
         self._uff, self._internals = float(uff), internals
-
