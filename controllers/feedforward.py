@@ -400,7 +400,7 @@ class FeedforwardController(Controller):
         self._internals = Internals(
             i.error,
             i.command + uff,
-            i.applied + uff,
+            self.limits.clip(i.applied + uff),  # the sum within the limits to the last bit
             i.u_tilde + uff,
             i.disturbance_estimate,
             i.saturated,

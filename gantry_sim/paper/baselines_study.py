@@ -20,6 +20,7 @@ DIR/baselines.png: the learning curves (RMS per cycle, log axis).
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from pathlib import Path
 
@@ -129,8 +130,29 @@ def _row(label, kind, options, run, n, force, wall) -> dict:
     return row
 
 
-def baselines_study(*, cycles: int = 10, seed: int = 0, baselines=BASELINES) -> dict:
-    """Run the study (module docstring); returns its metrics."""
+def baselines_study(
+    *,
+    cycles: int = 10,
+    seed: int = 0,
+    baselines=BASELINES,
+    step_at_s: float | None = None,
+    step_tail_s: float = STEP_TAIL_S,
+) -> dict:
+    """Run the study (module docstring); returns its metrics.
+
+    Parameters
+    ----------
+    cycles : int
+        Cycles of each pick-and-place run.
+    seed : int
+        The sensor noise's seed (every run the same).
+    baselines : sequence of (label, kind, options)
+        The controllers, each on every axis (default :data:`BASELINES`).
+    step_at_s : float, optional
+        When the belt's speed steps (default: the ``belt-speed-step`` scenario's, 20 s).
+    step_tail_s : float
+        How long the belt-speed-step runs go on after the step (at least ``WINDOW_S``).
+    """
     sc = load_scenario("pick-and-place")
     n = sc.task.samples_per_cycle
     rows, steps = [], []
@@ -152,18 +174,19 @@ def baselines_study(*, cycles: int = 10, seed: int = 0, baselines=BASELINES) -> 
             row["noise_std_m"] = noise
             rows.append(row)
     step = load_scenario("belt-speed-step")
-    at = step.belt.at_s
+    belt = step.belt if step_at_s is None else dataclasses.replace(step.belt, at_s=step_at_s)
+    at = belt.at_s
     for label, kind, options in baselines:
         controllers = _controllers(kind, options, belt=True)
         t0 = time.perf_counter()
         run = run_gantry(
             controllers,
-            duration=at + STEP_TAIL_S,
+            duration=at + step_tail_s,
             seed=seed,
             task=step.task,
             rig=step.rig,
             noise_std=step.noise_std,
-            belt=step.belt,
+            belt=belt,
         )
         row = {
             "controller": label,

@@ -1,0 +1,225 @@
+"""Reference feedforward (controllers.feedforward) and the plug-in RC on the loop's reference
+(controllers.learning_rc), against independent computations: closed forms, scipy's lfilter as
+the plant, python-control's frequency responses."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.signal import lfilter
+
+from controllers import ConfigurationError, DiscretePlant, Limits, PIDController
+from controllers.feedforward import (
+    FeedforwardController,
+    VelocityFeedforward,
+    ZPETCFeedforward,
+    low_frequency_inverse,
+    zpetc_design,
+)
+from controllers.learning_rc import (
+    ReferenceRepetitiveController,
+    closed_loop_plant,
+    learning_factor,
+    lowpass_q,
+)
+
+# A non-minimum-phase plant: zeros at -1.5 (outside the unit circle) and 0.5, poles at 1 and
+# 0.8, one extra sample of delay.
+NMP = DiscretePlant(a=(-1.8, 0.8), b=(0.01, 0.01 * 1.0, -0.01 * 0.75), dt=0.01, input_delay=1)
+# Its zeros: roots of 1 + z^-1 - 0.75 z^-2 -> z^2 + z - 0.75 = (z + 1.5)(z - 0.5).
+# A minimum-phase, integrating plant like the rig's axes.
+MP = DiscretePlant(a=(-1.6, 0.6), b=(2e-4, 1e-4), dt=0.01)
+
+
+def _plant_output(plant: DiscretePlant, u: np.ndarray) -> np.ndarray:
+    """y of eq. (1) driven by u, by scipy's lfilter (independent of the project's code)."""
+    num = np.concatenate(([0.0] * (1 + plant.input_delay), plant.b))
+    return lfilter(num, np.concatenate(([1.0], plant.a)), u)
+
+
+def _smooth_reference(n: int = 600) -> np.ndarray:
+    t = np.arange(n) / n
+    return 0.01 * (1 - np.cos(2 * np.pi * t)) + 0.003 * (1 - np.cos(6 * np.pi * t))
+
+
+def _run(ff, r: np.ndarray) -> np.ndarray:
+    p = ff.preview
+    rr = np.concatenate((r, np.full(p, r[-1])))
+    return np.array([ff.step(rr[k : k + p + 1].tolist()) for k in range(r.size)])
+
+
+def test_zpetc_splits_the_zeros_and_needs_the_preview_of_its_delay_and_kept_zeros():
+    d = zpetc_design(NMP)
+    assert [round(abs(z), 12) for z in d.kept_zeros] == [1.5]
+    assert [round(z.real, 12) for z in d.cancelled_zeros] == [0.5]
+    # d = 1 + input_delay = 2, s = 1 kept zero
+    assert d.preview == 3
+    assert d.uncancelled == pytest.approx((1.0, 1.5))
+
+
+def test_zpetc_phase_is_zero_at_every_frequency_and_its_gain_error_has_the_closed_form():
+    d = zpetc_design(NMP)
+    w = np.linspace(1e-3, np.pi, 400)
+    product = NMP.frequency_response(w) * d.frequency_response(w)
+    assert np.max(np.abs(product.imag)) < 1e-9
+    assert np.all(product.real > 0)
+    # |B_u(e^jw)|^2 / B_u(1)^2 with B_u = 1 + 1.5 z^-1: (1 + 2.25 + 3 cos w) / 6.25
+    closed = 1 - (3.25 + 3 * np.cos(w)) / 6.25
+    assert np.allclose(1 - product.real, closed, atol=1e-9)
+    assert np.allclose(d.gain_error(w), closed, atol=1e-12)
+    assert (
+        abs(1 - (NMP.frequency_response(np.array([1e-7])) * d.frequency_response([1e-7]))[0]) < 1e-6
+    )
+
+
+def test_zpetc_of_a_minimum_phase_plant_is_its_exact_inverse_in_time():
+    r = _smooth_reference()
+    ff = ZPETCFeedforward(MP)
+    assert ff.design.kept_zeros == ()
+    y = _plant_output(MP, _run(ff, r))
+    assert np.max(np.abs(y - r)) < 1e-12 * np.max(np.abs(r)) + 1e-15
+
+
+def test_zpetc_of_a_nonminimum_phase_plant_outputs_the_zero_phase_filtered_reference():
+    """G F = B_u(q^-1) B_u(q) / B_u(1)^2: with B_u = 1 + 1.5 q^-1 the output is the centred
+    FIR (1.5 r(k-1) + 3.25 r(k) + 1.5 r(k+1)) / 6.25 of the reference, exactly."""
+    r = np.concatenate((np.zeros(20), _smooth_reference(2000), np.full(20, 0.0)))
+    y = _plant_output(NMP, _run(ZPETCFeedforward(NMP), r))
+    expected = (1.5 * r[:-2] + 3.25 * r[1:-1] + 1.5 * r[2:]) / 6.25
+    assert np.max(np.abs(y[1:-1] - expected)) < 1e-12
+    # a plain inverse would be unstable: the zero at -1.5 is a pole of 1/G
+    assert max(abs(z) for z in np.roots(NMP.b)) > 1
+
+
+def test_zpetc_follows_the_sequence_as_planned_when_the_plan_is_revised():
+    """Each preview's newest sample enters once: the plant's output is the planned sequence,
+    the revisions of earlier samples are not integrated."""
+    rng = np.random.default_rng(3)
+    r = _smooth_reference(400)
+    ff = ZPETCFeedforward(MP)
+    planned, u = [], []
+    for k in range(r.size - 1):
+        future = [r[k] + 1e-5 * rng.standard_normal(), r[k + 1] + 1e-5 * rng.standard_normal()]
+        if k == 0:
+            future[0] = r[0]
+            planned.append(future[0])
+        planned.append(future[1])
+        u.append(ff.step(future))
+    y = _plant_output(MP, np.array(u))
+    assert np.max(np.abs(y - np.array(planned[:-1]))) < 1e-12
+
+
+def test_velocity_feedforward_is_the_low_frequency_inverse():
+    c0, c1, c2 = low_frequency_inverse(MP)
+    # Independent: 1/G(e^{jw}) at a small w is c0 + c1 (jw/T) + c2 (jw/T)^2 + O(w^3)
+    T = MP.dt
+    w = np.array([1e-3])
+    inv = 1 / MP.frequency_response(w)[0]
+    s = 1j * w[0] / T
+    assert abs(c0) < 1e-9
+    assert c1 == pytest.approx((inv / s).real, rel=1e-5)
+    assert c2 == pytest.approx(((inv - c1 * s) / s**2).real, rel=1e-3)
+    # A ramp r = v t needs u = c1 v: the velocity constant's inverse
+    ff = VelocityFeedforward(MP)
+    u = _run(ff, 0.05 * np.arange(50) * T)
+    assert u[10] == pytest.approx(c1 * 0.05, rel=1e-9)
+
+
+def _pid():
+    """A PI of about 3 Hz crossover on MP (velocity constant 0.075 m/s per V)."""
+    return PIDController(kp=250.0, ki=1200.0, dt=0.01, limits=Limits(-10, 10))
+
+
+def test_the_feedback_sees_its_own_share_of_the_saturated_command():
+    inner = _pid()
+    c = FeedforwardController(inner, ZPETCFeedforward(MP))
+    r = _smooth_reference(300) * 200  # a big move: the sum saturates
+    rr = np.concatenate((r, [r[-1]]))
+    saturated = 0
+    for k in range(r.size):
+        c.set_preview([rr[k], rr[k + 1]])
+        ua = c.step(0.0, r[k])
+        i = c.internals
+        assert -10 <= ua <= 10
+        assert inner.internals.applied + c.feedforward_command == pytest.approx(ua, abs=1e-12)
+        saturated += i.saturated
+    assert saturated > 0
+
+
+def test_without_a_feedforward_signal_the_wrapper_is_the_feedback():
+    class Zero:
+        kind, preview = "zero", 1
+
+        def reset(self):
+            pass
+
+        def step(self, future):
+            return 0.0
+
+    a, b = _pid(), _pid()
+    c = FeedforwardController(b, Zero())
+    for k in range(200):
+        y, r = 1e-4 * math.sin(k / 7), 1e-3 * math.cos(k / 11)
+        assert c.step(y, r) == a.step(y, r)
+
+
+def test_a_preview_of_the_wrong_length_is_refused():
+    with pytest.raises(ConfigurationError, match=r"needs r\(k\) .. r\(k \+ 1\), 2 samples; got 3"):
+        ZPETCFeedforward(MP).step([0.0, 0.0, 0.0])
+    with pytest.raises(ConfigurationError, match=r"cancel_radius must be a number in \(0, 1\]"):
+        zpetc_design(MP, cancel_radius=1.5)
+
+
+def test_closed_loop_plant_is_minus_gc_over_one_minus_gc():
+    pid = _pid()
+    T = closed_loop_plant(MP, pid)
+    w = np.linspace(0.01, 3.0, 50)
+    C = pid.to_control()
+    c = np.array([complex(C(np.exp(1j * x))) for x in w])
+    g = MP.frequency_response(w)
+    assert np.allclose(T.frequency_response(w), -g * c / (1 - g * c), rtol=1e-8)
+
+
+def test_plugin_rc_learning_factor_is_at_most_a_half_up_to_the_cutoff_and_below_one():
+    pid = _pid()
+    rc = ReferenceRepetitiveController(pid, MP, period=200)
+    q = rc.q
+    harmonics = 2 * np.pi * np.arange(1, 101) / 200
+    qw = np.array(
+        [sum(qi * math.cos(x * (i - len(q) // 2)) for i, qi in enumerate(q)) for x in harmonics]
+    )
+    band = harmonics[qw >= 0.5]
+    assert band.size >= 15  # 10 Hz of the 2 s cycle: 20 harmonics
+    f = learning_factor(MP, pid, q=q, gain=rc.gain, lead=0, omega=band)
+    assert np.max(f) <= 0.5 + 1e-12
+    assert rc.peak_learning_factor < 1
+    assert 0 < rc.gain <= 1
+
+
+def _rc_cycles(rc, N: int = 200, cycles: int = 12) -> np.ndarray:
+    """Per-cycle RMS error of ``rc`` on MP (lfilter as the plant), a periodic reference."""
+    r = np.tile(_smooth_reference(N), cycles)
+    num = np.concatenate(([0.0], MP.b))
+    den = np.concatenate(([1.0], MP.a))
+    zi = np.zeros(max(len(num), len(den)) - 1)
+    y, e = 0.0, np.empty(r.size)
+    for k in range(r.size):
+        u = rc.step(y, r[k])
+        e[k] = y - r[k]
+        out, zi = lfilter(num, den, [u], zi=zi)
+        y = float(out[0])
+    return np.sqrt(np.mean(e.reshape(-1, N) ** 2, axis=1))
+
+
+def test_plugin_rc_learns_a_periodic_reference_on_its_model():
+    """Noise-free on its model: the error falls by about the learning factor (0.5) a cycle;
+    with the gain at 0 the same loop learns nothing."""
+    rc = ReferenceRepetitiveController(_pid(), MP, period=200)
+    rms = _rc_cycles(rc)
+    assert np.all(rms[2:6] < 0.5 * rms[1:5])  # cycle 1 holds the start, learned from 2 on
+    assert rms[9] < 0.5**6 * rms[0]
+    frozen = _rc_cycles(ReferenceRepetitiveController(_pid(), MP, period=200, gain=0.0))
+    assert frozen[9] == pytest.approx(frozen[0], rel=0.05)
+    assert lowpass_q(10.0, 0.01) == pytest.approx(rc.q)
