@@ -215,11 +215,12 @@ def _rc_cycles(rc, N: int = 200, cycles: int = 12) -> np.ndarray:
 
 def test_plugin_rc_learns_a_periodic_reference_on_its_model():
     """Noise-free on its model: the error falls by about the learning factor (0.5) a cycle;
-    with the gain at 0 the same loop learns nothing."""
+    the PID alone learns nothing."""
     rc = ReferenceRepetitiveController(_pid(), MP, period=200)
     rms = _rc_cycles(rc)
     assert np.all(rms[2:6] < 0.5 * rms[1:5])  # cycle 1 holds the start, learned from 2 on
     assert rms[9] < 0.5**6 * rms[0]
-    frozen = _rc_cycles(ReferenceRepetitiveController(_pid(), MP, period=200, gain=0.0))
-    assert frozen[9] == pytest.approx(frozen[0], rel=0.05)
+    alone = _rc_cycles(_pid())  # the same loop without the memory learns nothing
+    assert alone[9] == pytest.approx(alone[1], rel=0.05)
+    assert rms[0] == pytest.approx(alone[0], rel=1e-3)  # cycle 1: the memory nearly empty
     assert lowpass_q(10.0, 0.01) == pytest.approx(rc.q)
