@@ -117,9 +117,11 @@ def build_parser() -> argparse.ArgumentParser:
         "--controller",
         action="append",
         default=[],
-        metavar="AXIS=KIND",
+        metavar="AXIS=KIND[+FEEDFORWARD]",
         help="controller of an axis, repeatable; KIND one of "
         + ", ".join(KIND_NAMES)
+        + " (a built-in kind may take +none, +velocity or +zpetc: its reference feedforward, "
+        "e.g. x=nmss+zpetc)"
         + f", or a plug-in: an import path {IMPORT_PATH_FORM} or the name of a kind an "
         f"installed package registers under the entry-point group {ENTRY_POINT_GROUP}; for a "
         "transfer-function scenario one of "

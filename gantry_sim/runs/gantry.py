@@ -13,6 +13,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from controllers.feedforward import FEEDFORWARD_KINDS
+
 from ..config.scenario import MAX_RUN_SAMPLES, Scenario
 from ..design.kinds import (
     KINDS,
@@ -37,7 +39,7 @@ from ..rig.run import (
     series_of,
 )
 from ..rig.task import TaskCounts, TaskSpec
-from .overrides import parse_controller, parse_switch
+from .overrides import OverrideError, parse_controller, parse_switch
 
 if TYPE_CHECKING:  # rerun is imported only by a run that records
     from ..output.recording import RecordingWriter
@@ -75,6 +77,8 @@ class GantryPlan:
     kinds: dict[str, str]  # axis -> the kind that drives it from the start
     switches: tuple[tuple[str, float, str], ...]  # (axis, time s, kind), in time order
     notes: tuple[str, ...] = ()  # what the overrides made moot (said at the run's start)
+    # axis -> feedforward given on the command line (AXIS=KIND+FEEDFORWARD) for its kind
+    feedforward: dict[str, str] = field(default_factory=dict)
 
     @property
     def steps(self) -> int:
@@ -108,9 +112,18 @@ def plan_gantry(
     if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int) or seed < 0):
         raise ValueError(f"seed must be a whole number >= 0; got {seed!r}")
     kinds = dict(scenario.controllers)
+    feedforward: dict[str, str] = {}
     for item in controllers:
-        axis, kind = parse_controller(item, AXES, tuple(KINDS), check_kind)
+        text, ff = _feedforward_suffix(item)
+        axis, kind = parse_controller(text, AXES, tuple(KINDS), check_kind)
         kinds[axis] = kind
+        if ff is not None:
+            if not is_builtin(kind):
+                raise OverrideError(
+                    f"{item!r}: feedforward is an option of the built-in kinds; {kind!r} is a "
+                    "plug-in (its factory reads its own params)"
+                )
+            feedforward[axis] = ff
     # (axis, time, kind, given on the command line), in time order
     planned = [(a, float(at), k, False) for a, at, k in scenario.switches]
     for item in switches:
@@ -168,7 +181,22 @@ def plan_gantry(
         kinds=kinds,
         switches=inside,
         notes=tuple(notes),
+        feedforward=feedforward,
     )
+
+
+def _feedforward_suffix(item: str) -> tuple[str, str | None]:
+    """``"x=nmss+zpetc"`` -> ``("x=nmss", "zpetc")``; ``"x=nmss"`` -> ``("x=nmss", None)``.
+    The feedforward must be one of :data:`controllers.feedforward.FEEDFORWARD_KINDS`."""
+    head, plus, ff = item.rpartition("+")
+    if not plus:
+        return item, None
+    if ff not in FEEDFORWARD_KINDS:
+        raise OverrideError(
+            f"{item!r}: the feedforward after '+' must be one of {', '.join(FEEDFORWARD_KINDS)}; "
+            f"got {ff!r}"
+        )
+    return head, ff
 
 
 def controller_settings(plan: GantryPlan, axis: str, kind: str) -> tuple[str, dict]:
@@ -183,6 +211,8 @@ def controller_settings(plan: GantryPlan, axis: str, kind: str) -> tuple[str, di
             options["harmonics"] = sc.harmonics[axis]
         if kind == "nmss" and sc.belt.varies:
             options.setdefault("period", "belt")  # the internal model follows the belt
+        if axis in plan.feedforward and kind == plan.kinds[axis]:
+            options["feedforward"] = plan.feedforward[axis]  # AXIS=KIND+FEEDFORWARD
     return sc.models.get(axis, "identified"), options
 
 
