@@ -300,7 +300,7 @@ def test_interface_errors_name_the_kind_and_what_is_wrong(on_path, kind, needle)
         (
             "--switch",
             "x=lead_lag:factory",
-            "KIND one of nmss, nmss-paper, minimal, pid, plugin-rc or a plug-in",
+            "KIND one of nmss, nmss-paper, minimal, pid, plugin-rc, pid-ff or a plug-in",
         ),
     ],
 )

@@ -44,7 +44,7 @@ controller = "nmss"
         (GOOD.replace("cycles = 2", "cycles = 2\nspeed = 3"), "unknown key scenario.speed"),
         (
             GOOD.replace('"nmss"', '"lqg"'),
-            'axes.x.controller must be one of nmss, nmss-paper, minimal, pid, plugin-rc; got "lqg"',
+            'axes.x.controller must be one of nmss, nmss-paper, minimal, pid, plugin-rc, pid-ff; got "lqg"',
         ),
         (GOOD.replace("cycles = 2", "cycles = 0"), "scenario.cycles must be positive"),
         (GOOD.replace("cycles = 2", "cycles = 2.5"), "scenario.cycles must be a whole number"),
@@ -178,11 +178,13 @@ def test_kind_options_override_the_defaults():
     from gantry_sim.design.kinds import build_controller
 
     assert build_controller("pid", "x", kp=50.0).gains["kp"] == 50.0
-    rc = build_controller("plugin-rc", "x", gain=3.0, lead=4)
-    assert rc.gain == 3.0 and rc.lead == 4
+    rc = build_controller("plugin-rc", "x", gain=0.7, lead=1)
+    assert rc.gain == 0.7 and rc.lead == 1
     with pytest.raises(ValueError, match="option lead of 'plugin-rc' must be a whole number"):
         build_controller("plugin-rc", "x", lead=4.0)
     with pytest.raises(ValueError, match="takes no option 'kp'"):
         build_controller("nmss", "x", kp=1.0)
-    with pytest.raises(ValueError, match="known: nmss, nmss-paper, minimal, pid, plugin-rc"):
+    with pytest.raises(
+        ValueError, match="known: nmss, nmss-paper, minimal, pid, plugin-rc, pid-ff"
+    ):
         build_controller("lqg", "x")
