@@ -428,7 +428,8 @@ BAD_SCENARIOS = [
     # empty strings, unknown names, numbers where names belong
     (
         G.replace('"nmss"', '""'),
-        'axes.x.controller must be one of nmss, nmss-paper, minimal, pid, plugin-rc, pid-ff; got ""',
+        "axes.x.controller must be one of nmss, nmss-paper, minimal, pid, plugin-rc, pid-ff; "
+        'got ""',
     ),
     (
         TF.replace("steps = 10", 'steps = 10\naxis = ""'),
@@ -521,7 +522,8 @@ BAD_SCENARIOS = [
     # controller kind options, checked against the kind at load time
     (
         G.replace('"nmss"', '"pid"') + "params = { gain = 1.0 }\n",
-        "unknown key axes.x.params.gain; known: derivative_filter, feedforward, kd, ki, kp, tracking_gain",
+        "unknown key axes.x.params.gain; known: derivative_filter, feedforward, kd, ki, kp, "
+        "tracking_gain",
     ),
     (
         G + "params = { harmonics = 3.0 }\n",

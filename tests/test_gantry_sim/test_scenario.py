@@ -44,7 +44,8 @@ controller = "nmss"
         (GOOD.replace("cycles = 2", "cycles = 2\nspeed = 3"), "unknown key scenario.speed"),
         (
             GOOD.replace('"nmss"', '"lqg"'),
-            'axes.x.controller must be one of nmss, nmss-paper, minimal, pid, plugin-rc, pid-ff; got "lqg"',
+            "axes.x.controller must be one of nmss, nmss-paper, minimal, pid, plugin-rc, pid-ff; "
+            'got "lqg"',
         ),
         (GOOD.replace("cycles = 2", "cycles = 0"), "scenario.cycles must be positive"),
         (GOOD.replace("cycles = 2", "cycles = 2.5"), "scenario.cycles must be a whole number"),
