@@ -249,6 +249,14 @@ class GantryEnv:
         self._period_followers = tuple(
             {id(c): c.set_period for c in followers if hasattr(c, "set_period")}.values()
         )
+        # Controllers with feedforward that effects switch in: given the reference's preview
+        # while they track the loop, so that their feedforward is warm at the switch.
+        self._tracked_previews = tuple(
+            (AXES.index(e.axis), e.controller)
+            for e in effects
+            if getattr(e, "controller", None).__class__ is FeedforwardController
+            and getattr(e, "axis", None) in AXES
+        )
         self._seed = seed
         self.reset(seed)
 
@@ -342,6 +350,8 @@ class GantryEnv:
                 set_drive(a, u)
                 axes[a] = last[j] = s
             sample = self._pending = _new(Sample, (k, t, axes, ()))
+            for j, c in self._tracked_previews:
+                c.set_preview(self._preview(j, phase, c.preview, last[j].reference))
             for end in self._end:
                 end(self, k, sample)
             n_events = len(self._runner.events)
