@@ -263,8 +263,7 @@ def table(metrics: dict) -> str:
         before = "/".join(_um(r[f"before_step_rms_{a}"]) for a in AXES)
         peak = "/".join(_um(r[f"step_peak_window_rms_{a}"]) for a in AXES)
         out.append(
-            f"| {r['controller']} | {before} | {peak} | {r['parts_placed']} | "
-            f"{r['parts_missed']} |"
+            f"| {r['controller']} | {before} | {peak} | {r['parts_placed']} | {r['parts_missed']} |"
         )
     return "\n".join(out) + "\n"
 
@@ -283,11 +282,12 @@ def _figure(metrics: dict, path: Path) -> Path:
         ax.set_title(f"{a.upper()} axis")
         ax.grid(True, which="both", alpha=0.3)
     axes[0].set_ylabel("RMS error per cycle (um)")
-    axes[2].legend(fontsize=7)
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="center right", fontsize=8)
     fig.suptitle(
         "Learning curves on the rig, sensor noise on: with (dashed) and without feedforward"
     )
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0, 0.85, 1))
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
