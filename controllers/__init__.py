@@ -3,7 +3,10 @@
 Implements the NMSS disturbance-observer repetitive controller with anti-windup of
 "Disturbance Observer Based Repetitive Control System with Non-minimal State Space
 Realization and Anti-windup Mechanism", its minimal-realization baseline (sec. 5.1), a PID
-and a plug-in repetitive controller as further baselines, the NMSS controller with an internal
+and a plug-in repetitive controller as further baselines (the plug-in on the loop's
+reference through a ZPETC learning filter, ``ReferenceRepetitiveController``), reference
+feedforward for any of them (Tomizuka's ZPETC and a velocity/acceleration feedforward,
+``FeedforwardController``), the NMSS controller with an internal
 model that follows a period set at run time (``VariablePeriodNMSS``), the
 closed-loop analysis of the loop as implemented (poles, margins), and a discrete plant
 simulator. Depends on numpy and scipy; python-control is imported only where it is the
@@ -42,7 +45,15 @@ from .errors import (
     UnstableLoopError,
 )
 from .factory import minimal_controller, nmss_controller
+from .feedforward import (
+    FEEDFORWARD_KINDS,
+    FeedforwardController,
+    VelocityFeedforward,
+    ZPETCFeedforward,
+    zpetc_design,
+)
 from .internal_model import REALIZATIONS, InternalModel
+from .learning_rc import ReferenceRepetitiveController
 from .minimal import MinimalObserverRepetitiveController
 from .nmss import NMSSRepetitiveController
 from .pid import PIDController
@@ -52,6 +63,7 @@ from .simulation import LoopResult, PlantSimulator, simulate_loop
 from .variable_period import PeriodCacheInfo, VariablePeriodNMSS
 
 __all__ = [
+    "FEEDFORWARD_KINDS",
     "REALIZATIONS",
     "VARIANTS",
     "ConfigurationError",
@@ -59,6 +71,7 @@ __all__ = [
     "ControllersError",
     "DesignError",
     "DiscretePlant",
+    "FeedforwardController",
     "InternalModel",
     "Internals",
     "Limits",
@@ -77,11 +90,14 @@ __all__ = [
     "PeriodCacheInfo",
     "PlantSimulator",
     "PlugInRepetitiveController",
+    "ReferenceRepetitiveController",
     "SimulationError",
     "Snapshot",
     "UnstableLoopError",
     "VariablePeriodNMSS",
+    "VelocityFeedforward",
     "Weights",
+    "ZPETCFeedforward",
     "analyse_loop",
     "closed_loop_matrix",
     "design_minimal",
@@ -93,4 +109,5 @@ __all__ = [
     "observer_gain",
     "simulate_loop",
     "stability_margins",
+    "zpetc_design",
 ]
