@@ -1,6 +1,7 @@
 """``gantry-sim study STUDY``: studies of the rig beyond the paper (the rig's friction and
-ripple, a belt whose speed changes), metrics in DIR/metrics.json and a figure (with
-matplotlib)."""
+ripple, a belt whose speed changes, the baselines with and without feedforward), metrics in
+DIR/metrics.json and a figure (with matplotlib); ``baselines`` also writes its table,
+DIR/baselines.md, and prints it."""
 
 from __future__ import annotations
 
