@@ -100,3 +100,33 @@ def test_a_feedforward_on_the_command_line_reaches_the_controller(tmp_path):
     assert main([*args, "--controller", "x=pid+zpetc"]) == 0
     rms = json.loads((out / "summary.json").read_text())["axes"]["x"]["rms_error_by_cycle"]
     assert rms[0] < 50e-6  # the PID alone lags by about 1.6 mm RMS
+
+
+@pytest.mark.parametrize(
+    ("kind", "options"),
+    [
+        ("pid-ff", {}),
+        ("plugin-rc", {}),
+        ("plugin-rc", {"feedforward": "velocity"}),
+        ("nmss", {"feedforward": "zpetc"}),
+    ],
+)
+def test_snapshot_and_restore_replay_the_same_commands(kind, options):
+    import math
+
+    c = build_controller(kind, "x", **options)
+
+    def steps(ks):
+        out = []
+        for k in ks:
+            r0, r1 = 1e-3 * math.sin(k / 20), 1e-3 * math.sin((k + 1) / 20)
+            if hasattr(c, "set_preview"):
+                c.set_preview([r0, r1])
+            out.append(c.step(1e-4 * math.cos(k / 7), r0))
+        return out
+
+    steps(range(300))
+    snap = c.snapshot()
+    first = steps(range(300, 400))
+    c.restore(snap)
+    assert steps(range(300, 400)) == first
