@@ -9,7 +9,11 @@ period and returns what happened in it. Each period k (time t = k dt):
 1. the effects' ``begin_period`` hooks (payload changes, controller switches);
 2. per axis, in :data:`gantry_sim.rig.mjcf.AXES` order: the reference r(k) of the task's
    cycle, the position sensor read and passed through the effects' ``measure`` hooks (noise),
-   the axis's controller stepped, its applied command plus the effects' ``drive`` volts set
+   the axis's controller stepped (a controller with reference feedforward,
+   :class:`controllers.feedforward.FeedforwardController`, first given the reference's
+   preview r(k) .. r(k + p) from the task's plan: the cycle's samples ahead, or the
+   belt-following cam at the belt's extrapolated phase), its applied command plus the
+   effects' ``drive`` volts set
    as the drive input (held for the period; MuJoCo clamps it to the actuator's ctrlrange);
 3. the effects' ``end_period`` hooks, with the period's sample;
 4. the physics stepped through one control period, then the task's events.
