@@ -65,7 +65,8 @@ def main(args: argparse.Namespace) -> int:
         return fail("study", f"a run of the study stopped: {exc}", EXIT_FAULT)
     except OSError as exc:
         return fail("study", f"cannot write into {out}: {exc}", EXIT_FAULT)
-    print(f"study {args.study}: {len(metrics['rows'])} runs in {metrics['wall_time_s']:.0f} s")
+    runs = len(metrics["rows"]) + len(metrics.get("belt_step", ()))
+    print(f"study {args.study}: {runs} runs in {metrics['wall_time_s']:.0f} s")
     if args.study == "baselines":
         print((out / "baselines.md").read_text(), end="")
     for row in metrics["rows"] if args.study != "baselines" else ():
