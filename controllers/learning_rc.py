@@ -141,9 +141,12 @@ def learning_gain(
     dense = np.linspace(1e-4, np.pi, 4096)
     best = (math.inf, None)
     lt = _loop_responses(plant, inner)
+    # Q and e^{jwm} L T at the band and the grid, evaluated once for every gain
+    qb, gb = _q_response(q, band), lt(band) * np.exp(1j * band * lead)
+    qd, gd = _q_response(q, dense), lt(dense) * np.exp(1j * dense * lead)
     for kr in np.arange(1, 21) * 0.05:
-        worst = float(np.max(_factor(lt, q, kr, lead, band)))
-        peak = float(np.max(_factor(lt, q, kr, lead, dense)))
+        worst = float(np.max(np.abs(qb * (1 - kr * gb))))
+        peak = float(np.max(np.abs(qd * (1 - kr * gd))))
         if worst <= target and peak < 1:
             return float(kr)
         best = min(best, (worst, kr), key=lambda x: x[0])
