@@ -219,8 +219,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--cycles",
         type=_positive_int,
         default=None,
-        help="cycles of each rig-effects run (default 30) or baselines pick-and-place run "
-        "(default 10); the belt-speed runs last their scenarios' cycles",
+        help="cycles of each rig-effects run or baselines pick-and-place run (default: 30 for "
+        "rig-effects, 10 for baselines); the belt-speed runs last their scenarios' cycles",
     )
 
     p = command("bench", "run every benchmark and write DIR/bench.json")
