@@ -129,9 +129,11 @@ def build_parser() -> argparse.ArgumentParser:
         "--controller",
         action="append",
         default=[],
-        metavar="AXIS=KIND",
+        metavar="AXIS=KIND[+FEEDFORWARD]",
         help="controller of an axis, repeatable; KIND one of "
         + ", ".join(KIND_NAMES)
+        + " (a built-in kind may take +none, +velocity or +zpetc: its reference feedforward, "
+        "e.g. x=nmss+zpetc)"
         + f", or a plug-in: an import path {IMPORT_PATH_FORM} or the name of a kind an "
         f"installed package registers under the entry-point group {ENTRY_POINT_GROUP}; for a "
         "transfer-function scenario one of "
@@ -262,11 +264,13 @@ def build_parser() -> argparse.ArgumentParser:
     p = command("study", "run a study of the rig beyond the paper")
     p.add_argument(
         "study",
-        choices=("rig-effects", "belt-speed"),
+        choices=("rig-effects", "belt-speed", "baselines"),
         help="rig-effects (nmss, minimal, pid, plugin-rc on every axis, on the rig with its "
         "friction and ripple and on the ideal plant: the error at the X and Y reversals in "
-        "cycles 1, 10 and 30) or belt-speed (the NMSS with a fixed period, the NMSS following "
-        "the belt, plugin-rc, under the belt-speed-step and belt-speed-wobble scenarios)",
+        "cycles 1, 10 and 30), belt-speed (the NMSS with a fixed period, the NMSS following "
+        "the belt, plugin-rc, under the belt-speed-step and belt-speed-wobble scenarios) or "
+        "baselines (every kind with and without feedforward on the rig, noise off and on, and "
+        "through the belt-speed step: DIR/baselines.md, the table)",
     )
     p.add_argument(
         "--out",
@@ -279,8 +283,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--cycles",
         type=_positive_int,
-        default=30,
-        help="cycles of each rig-effects run (the belt-speed runs last their scenarios' cycles)",
+        default=None,
+        help="cycles of each rig-effects run or baselines pick-and-place run (default: 30 for "
+        "rig-effects, 10 for baselines); the belt-speed runs last their scenarios' cycles",
     )
 
     p = command("bench", "run every benchmark and write DIR/bench.json")

@@ -1,6 +1,7 @@
 """``gantry-sim study STUDY``: studies of the rig beyond the paper (the rig's friction and
-ripple, a belt whose speed changes), metrics in DIR/metrics.json and a figure (with
-matplotlib)."""
+ripple, a belt whose speed changes, the baselines with and without feedforward), metrics in
+DIR/metrics.json and a figure (with matplotlib); ``baselines`` also writes its table,
+DIR/baselines.md, and prints it."""
 
 from __future__ import annotations
 
@@ -14,6 +15,7 @@ from .common import EXIT_BAD_INPUT, EXIT_FAULT, EXIT_SIGNAL, fail, signal_receiv
 __all__ = ["MAX_STUDY_CYCLES", "main"]
 
 MAX_STUDY_CYCLES = 1000  # each run is held in memory: 1000 cycles, 200000 samples
+STUDY_CYCLES = {"rig-effects": 30, "baselines": 10}  # --cycles' default per study
 
 
 def _check_out(out: Path) -> str | None:
@@ -41,6 +43,8 @@ def main(args: argparse.Namespace) -> int:
     from ..rig.run import GantryRunError
 
     out = Path(args.out)
+    if args.cycles is None:
+        args.cycles = STUDY_CYCLES.get(args.study, 30)
     if not 1 <= args.cycles <= MAX_STUDY_CYCLES:
         return fail(
             "study",
@@ -61,8 +65,11 @@ def main(args: argparse.Namespace) -> int:
         return fail("study", f"a run of the study stopped: {exc}", EXIT_FAULT)
     except OSError as exc:
         return fail("study", f"cannot write into {out}: {exc}", EXIT_FAULT)
-    print(f"study {args.study}: {len(metrics['rows'])} runs in {metrics['wall_time_s']:.0f} s")
-    for row in metrics["rows"]:
+    runs = len(metrics["rows"]) + len(metrics.get("belt_step", ()))
+    print(f"study {args.study}: {runs} runs in {metrics['wall_time_s']:.0f} s")
+    if args.study == "baselines":
+        print((out / "baselines.md").read_text(), end="")
+    for row in metrics["rows"] if args.study != "baselines" else ():
         if args.study == "rig-effects":
             rev = {a: row[f"reversal_error_{a}"] for a in ("x", "y")}
             text = "; ".join(

@@ -9,7 +9,11 @@ period and returns what happened in it. Each period k (time t = k dt):
 1. the effects' ``begin_period`` hooks (payload changes, controller switches);
 2. per axis, in :data:`gantry_sim.rig.mjcf.AXES` order: the reference r(k) of the task's
    cycle, the position sensor read and passed through the effects' ``measure`` hooks (noise),
-   the axis's controller stepped, its applied command plus the effects' ``drive`` volts set
+   the axis's controller stepped (a controller with reference feedforward,
+   :class:`controllers.feedforward.FeedforwardController`, first given the reference's
+   preview r(k) .. r(k + p) from the task's plan: the cycle's samples ahead, or the
+   belt-following cam at the belt's extrapolated phase), its applied command plus the
+   effects' ``drive`` volts set
    as the drive input (held for the period; MuJoCo clamps it to the actuator's ctrlrange);
 3. the effects' ``end_period`` hooks, with the period's sample;
 4. the physics stepped through one control period, then the task's events.
@@ -29,6 +33,7 @@ from typing import NamedTuple
 import numpy as np
 
 from controllers import Controller
+from controllers.feedforward import FeedforwardController
 
 from .axis_rig import RIG, AxisRig
 from .belt import Belt, BeltProfile
@@ -258,6 +263,14 @@ class GantryEnv:
         self._period_followers = tuple(
             {id(c): c.set_period for c in followers if hasattr(c, "set_period")}.values()
         )
+        # Controllers with feedforward that effects switch in: given the reference's preview
+        # while they track the loop, so that their feedforward is warm at the switch.
+        self._tracked_previews = tuple(
+            (AXES.index(e.axis), e.controller)
+            for e in effects
+            if getattr(e, "controller", None).__class__ is FeedforwardController
+            and getattr(e, "axis", None) in AXES
+        )
         self._seed = seed
         self.reset(seed)
 
@@ -343,6 +356,8 @@ class GantryEnv:
                 for m in measure:
                     y = m(j, k, y)
                 c = controllers[j]
+                if c.__class__ is FeedforwardController:
+                    c.set_preview(self._preview(j, phase, c.preview, r))
                 c.step(y, r)
                 i = c.internals
                 d = drive(t) if drive is not None else 0.0
@@ -355,6 +370,8 @@ class GantryEnv:
                 set_drive(a, u)
                 axes[a] = last[j] = s
             sample = self._pending = _new(Sample, (k, t, axes, ()))
+            for j, c in self._tracked_previews:
+                c.set_preview(self._preview(j, phase, c.preview, last[j].reference))
             for end in self._end:
                 end(self, k, sample)
             n_events = len(self._runner.events)
@@ -374,6 +391,14 @@ class GantryEnv:
         else:
             new = ()
         return _new(Sample, (k, t, axes, (*events[n_events:], *new)))
+
+    def _preview(self, j: int, phase: int, samples: int, r: float) -> list[float]:
+        """Axis ``j``'s reference r(k) .. r(k + samples) as the task plans it: the periodic
+        cycle's samples ahead, or the belt-following cam at the belt's extrapolated phase."""
+        if self._follows_belt:
+            return [p[j] for p in self._runner.reference_preview(samples)]
+        ref, N = self._lanes[j][2], self._N
+        return [r, *(ref[(phase + i) % N] for i in range(1, samples + 1))]
 
     def _follow_belt(self, k: int, t: float) -> tuple[float, float, float]:
         """The period's references from the belt's phase; every
