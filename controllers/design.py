@@ -18,6 +18,7 @@ import numpy as np
 from .errors import DesignError
 from .internal_model import InternalModel
 from .plant import DiscretePlant
+from .riccati import DOUBLING_THRESHOLD, check_order, solve_dare_doubling, suspect_modes
 from .threads import single_threaded
 
 __all__ = [
@@ -72,12 +73,19 @@ class Weights:
 
 
 def _check_stabilizable(A: np.ndarray, B: np.ndarray, what: str) -> None:
-    """PBH test on every mode with |lambda| >= 1: rank [A - lambda I, B] must be full."""
+    """PBH test on every mode with |lambda| >= 1: rank [A - lambda I, B] must be full.
+
+    Up to :data:`~controllers.riccati.DOUBLING_THRESHOLD` states, one SVD per such mode;
+    above it, one eigendecomposition with left eigenvectors picks the suspect modes
+    (:func:`~controllers.riccati.suspect_modes`) and the SVD test is run on those alone.
+    """
     n = A.shape[0]
     scale = max(1.0, float(np.max(np.abs(A))), float(np.max(np.abs(B))))
-    for lam in np.linalg.eigvals(A):
-        if abs(lam) < 1.0 - 1e-9:
-            continue
+    if n > DOUBLING_THRESHOLD:
+        modes = suspect_modes(A, B)
+    else:
+        modes = [lam for lam in np.linalg.eigvals(A) if abs(lam) >= 1.0 - 1e-9]
+    for lam in modes:
         M = np.hstack((A - lam * np.eye(n), B))
         smin = np.linalg.svd(M, compute_uv=False)[n - 1]
         if smin < 1e-9 * scale:
@@ -92,10 +100,14 @@ def _check_stabilizable(A: np.ndarray, B: np.ndarray, what: str) -> None:
 def lqr_gain(A, B, Q, R, *, what: str = "the plant") -> tuple[np.ndarray, np.ndarray]:
     """Discrete LQR gain: u = -K x minimises sum x'Qx + u'Ru.
 
-    Solves the discrete algebraic Riccati equation for P with scipy's
-    ``solve_discrete_are`` and forms K = (B'PB + R)^-1 B'PA, in the same operations as
-    python-control's ``dlqr`` (its scipy method, cross weight N = 0), so the gains are
-    python-control's to the last bit without importing it.
+    Up to :data:`~controllers.riccati.DOUBLING_THRESHOLD` states, solves the discrete
+    algebraic Riccati equation for P with scipy's ``solve_discrete_are`` and forms
+    K = (B'PB + R)^-1 B'PA, in the same operations as python-control's ``dlqr`` (its scipy
+    method, cross weight N = 0), so the gains are python-control's to the last bit without
+    importing it. Above it (a large internal model's observer), solves it by structured
+    doubling (:func:`~controllers.riccati.solve_dare_doubling`, checked for its residual and
+    a stable closed loop), many times faster; more than
+    :data:`~controllers.riccati.MAX_ORDER` states are refused at once.
 
     Parameters
     ----------
@@ -117,12 +129,14 @@ def lqr_gain(A, B, Q, R, *, what: str = "the plant") -> tuple[np.ndarray, np.nda
     Raises
     ------
     DesignError
-        When a weight is malformed, (A, B) is not stabilizable or the Riccati equation has
-        no stabilizing solution.
+        When (A, B) has more than :data:`~controllers.riccati.MAX_ORDER` states, a weight is
+        malformed, (A, B) is not stabilizable or the Riccati equation has no stabilizing
+        solution.
     """
     from scipy.linalg import eigvals, solve, solve_discrete_are
 
     A = np.atleast_2d(np.asarray(A, dtype=float))
+    check_order(A.shape[0], what)
     B = np.asarray(B, dtype=float).reshape(A.shape[0], -1)
     Qm = _weight_matrix("state weight Q", Q, A.shape[0], definite=False)
     Rm = _weight_matrix("input weight R", R, B.shape[1], definite=True)
@@ -131,6 +145,9 @@ def lqr_gain(A, B, Q, R, *, what: str = "the plant") -> tuple[np.ndarray, np.nda
         # dlqr's own symmetry test, stricter than _weight_matrix's: M - M' below epsilon.
         if not np.all(M - M.T < np.finfo(float).eps):
             raise DesignError(f"LQR design failed for {what}: {name} must be a symmetric matrix")
+    if A.shape[0] > DOUBLING_THRESHOLD:
+        _, K, poles = solve_dare_doubling(A, B, Qm, Rm, what=what)
+        return K, poles
     N = np.zeros((A.shape[0], B.shape[1]))
     try:
         P = solve_discrete_are(A, B, Qm, Rm, s=N)
@@ -150,6 +167,7 @@ def observer_gain(A, C, *, Q=None, R=None, poles=None, what: str = "the observer
     Returns ``(L, poles)`` with L of shape (n, p).
     """
     A = np.atleast_2d(np.asarray(A, dtype=float))
+    check_order(A.shape[0], what)
     C = np.asarray(C, dtype=float).reshape(-1, A.shape[0])
     if poles is None:
         Lt, err_poles = lqr_gain(A.T, C.T, Q, R, what=f"{what} (dual pair: not detectable)")
@@ -260,8 +278,12 @@ def design_nmss(
     if variant == "paper":
         H, L = b1 * C_d, K_ob
     else:
-        M = _numerator_on_history(plant, A_d)
-        cond = np.linalg.cond(M)
+        blocks = _diagonal_blocks(A_d) if A_d.shape[0] > DOUBLING_THRESHOLD else None
+        if blocks is None:
+            M = _numerator_on_history(plant, A_d)
+            cond = np.linalg.cond(M)
+        else:
+            M, cond = _numerator_on_blocks(plant, A_d, blocks)
         if not math.isfinite(cond) or cond > 1e10:
             raise DesignError(
                 "the plant has a zero at (or next to) a mode of the internal model "
@@ -269,7 +291,10 @@ def design_nmss(
                 "mode cannot be seen at the output and cannot be rejected"
             )
         H = C_d @ M
-        L = b1 * np.linalg.solve(M, K_ob)
+        if blocks is None:
+            L = b1 * np.linalg.solve(M, K_ob)
+        else:
+            L = b1 * np.vstack([np.linalg.solve(M[i:j, i:j], K_ob[i:j]) for i, j in blocks])
     return NMSSDesign(
         plant=plant,
         internal_model=internal_model,
@@ -298,6 +323,43 @@ def _numerator_on_history(plant: DiscretePlant, A_d: np.ndarray) -> np.ndarray:
         M += bi * power
         power = power @ inv
     return M
+
+
+def _diagonal_blocks(A: np.ndarray, largest: int = 8) -> list[tuple[int, int]] | None:
+    """The diagonal blocks [i, j) of a block-diagonal A (the modal internal model's 1x1 and
+    2x2 blocks), or None when A has a block larger than ``largest``.
+
+    k ends a block when A[:k, k:] and A[k:, :k] are zero: when no row or column before k
+    reaches k or beyond with a nonzero.
+    """
+    n = A.shape[0]
+    nz = A != 0.0
+    rows = np.arange(n)
+    last_col = np.where(nz.any(axis=1), n - 1 - np.argmax(nz[:, ::-1], axis=1), rows)
+    last_row = np.where(nz.any(axis=0), n - 1 - np.argmax(nz[::-1, :], axis=0), rows)
+    reach = np.maximum.accumulate(np.maximum(np.maximum(last_col, last_row), rows))
+    ends = np.flatnonzero(reach == rows) + 1
+    starts = np.concatenate(([0], ends[:-1]))
+    if np.any(ends - starts > largest):
+        return None
+    return list(zip(starts.tolist(), ends.tolist(), strict=True))
+
+
+def _numerator_on_blocks(
+    plant: DiscretePlant, A_d: np.ndarray, blocks: list[tuple[int, int]]
+) -> tuple[np.ndarray, float]:
+    """M of :func:`_numerator_on_history` for a block-diagonal A_d, block by block, and its
+    2-norm condition number: M is block-diagonal too, so its singular values are those of
+    its blocks (for the modal model, |B(e^jw)| for each mode w)."""
+    M = np.zeros_like(A_d)
+    smax, smin = 0.0, math.inf
+    for i, j in blocks:
+        Mb = _numerator_on_history(plant, A_d[i:j, i:j])
+        M[i:j, i:j] = Mb
+        sv = np.linalg.svd(Mb, compute_uv=False)
+        smax, smin = max(smax, float(sv[0])), min(smin, float(sv[-1]))
+    cond = math.inf if smin == 0.0 else smax / smin
+    return M, cond
 
 
 @dataclass(frozen=True)
@@ -338,6 +400,7 @@ def design_minimal(
     the plant input, as in eq. (18).
     """
     A_p, B_p, C_p = plant.canonical_matrices()
+    check_order(A_p.shape[0] + internal_model.order, "the minimal-realization observer (A_F, C_F)")
     K_p, sf_poles = lqr_gain(
         A_p, B_p, weights.state_weight, weights.input_weight, what="the minimal model (A_p, B_p)"
     )

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import ModelError
+from .riccati import MAX_HARMONICS, MAX_MODEL_ORDER, ORDER_RULE
 
 __all__ = ["REALIZATIONS", "InternalModel"]
 
@@ -44,6 +45,13 @@ class InternalModel:
         Further frequencies in rad/sample, each in (0, pi).
     realization : {"companion", "modal"}
         State-space form of (A_d, C_d).
+
+    Raises
+    ------
+    ModelError
+        When a rule is broken, including an order above
+        :data:`controllers.riccati.MAX_MODEL_ORDER` (200 harmonics with DC): the design of
+        a larger model's observer would take too long.
     """
 
     period: int | None = None
@@ -90,6 +98,13 @@ class InternalModel:
             )
         if not self.dc and not harmonics and not freqs:
             raise ModelError("the internal model has no mode: set dc, harmonics or frequencies")
+        if self.order > MAX_MODEL_ORDER:
+            raise ModelError(
+                f"the internal model has order {self.order} ({'DC and ' if self.dc else ''}"
+                f"{len(harmonics) + len(freqs)} frequencies); a design takes at most "
+                f"{MAX_HARMONICS} harmonics with DC (observer order {MAX_MODEL_ORDER}): "
+                f"{ORDER_RULE}"
+            )
         omegas = self.omegas
         for i, w in enumerate(omegas):
             for v in omegas[i + 1 :]:

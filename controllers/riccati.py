@@ -1,0 +1,207 @@
+"""Large designs: a structured doubling solver of the discrete Riccati equation, a PBH
+eigenvector test of stabilizability, and the size limit of a design.
+
+scipy's ``solve_discrete_are`` solves the Riccati equation by a QZ decomposition of a 2n
+pencil: it is what :func:`controllers.design.lqr_gain` uses up to
+:data:`DOUBLING_THRESHOLD` states (python-control's ``dlqr`` gains to the last bit), but at
+an observer of a few hundred states it takes seconds. Above the threshold the design uses
+:func:`solve_dare_doubling` instead, whose cost is a dozen or so n x n products and solves
+per iteration, in about 15 iterations for the gantry's internal models; and one
+eigendecomposition with left eigenvectors (:func:`suspect_modes`) in place of one SVD of
+[A - lambda I, B] per mode on the unit circle.
+
+Even so the cost grows as the cube of the order: :data:`MAX_ORDER` bounds the order of any
+Riccati equation (and so of an internal model) that a design solves.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .errors import DesignError
+
+__all__ = [
+    "DOUBLING_THRESHOLD",
+    "MAX_HARMONICS",
+    "MAX_ORDER",
+    "ORDER_RULE",
+    "check_order",
+    "solve_dare_doubling",
+    "suspect_modes",
+]
+
+# Above this many states, lqr_gain solves by doubling and tests stabilizability by
+# eigenvectors. scipy's QZ takes (single-threaded, this 2-core machine) about 0.03 s at 64
+# states, 0.2 s at 128, 1.3 s at 256 and 7.5 s at 401; the doubling solver about 0.02, 0.06,
+# 0.25 and 0.5 s. Every design of the gantry and of the paper (observers of at most ~41
+# states, NMSS models of at most ~300 with the largest input delay) stays on scipy's path.
+DOUBLING_THRESHOLD = 128
+
+# The largest Riccati equation a design solves: an internal model of 200 harmonics with DC
+# (order 401) plus a plant of up to 100 states for the minimal realization's observer, or the
+# NMSS model of the largest plant (100 coefficients each side, input delay 100: 299 states).
+# `scripts/bench_design.py` measures the NMSS design of order 401, end to end (design,
+# controller, loop analysis, margins), in about 1.5 s here, where 499 harmonics (order 999)
+# took over a minute; the limit leaves room for a machine loaded two or three times over.
+MAX_ORDER = 501
+MAX_HARMONICS = 200  # with DC: internal-model order 2 * 200 + 1 = 401
+MAX_MODEL_ORDER = 2 * MAX_HARMONICS + 1
+ORDER_RULE = (
+    "the design solves a Riccati equation of that order, whose cost grows as the cube of "
+    "the order (a few seconds at the limit on a loaded 2-core machine)"
+)
+
+# Maximum doubling iterations: each squares the closed loop's spectral radius, so 60
+# iterations cover radii up to 1 - 1e-17.
+_MAX_ITERATIONS = 60
+# Relative Riccati residual a doubling solution must reach.
+_RESIDUAL_TOL = 1e-8
+
+
+def check_order(order: int, what: str, *, limit: int = MAX_ORDER) -> None:
+    """Refuse a Riccati equation (or an internal model) of more than ``limit`` states.
+
+    Raises
+    ------
+    DesignError
+        Naming ``what``, its order, the limit and the reason.
+    """
+    if order > limit:
+        raise DesignError(
+            f"{what} has {order} states; a design takes at most {limit} "
+            f"(at most {MAX_HARMONICS} harmonics with DC, internal-model order "
+            f"{MAX_MODEL_ORDER}): {ORDER_RULE}"
+        )
+
+
+def solve_dare_doubling(
+    A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray, *, what: str = "the plant"
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Stabilizing solution of X = A'XA - A'XB (R + B'XB)^-1 B'XA + Q by structured doubling.
+
+    With A_0 = A, G_0 = B R^-1 B', H_0 = Q and W_k = I + G_k H_k:
+
+        A_{k+1} = A_k W_k^-1 A_k
+        G_{k+1} = G_k + A_k W_k^-1 G_k A_k'
+        H_{k+1} = H_k + A_k' H_k W_k^-1 A_k
+
+    H_k converges quadratically to X (A_k to 0 as (A - B K)^(2^k)). The result is checked:
+    the relative residual of the equation below 1e-8 and the closed loop A - B K stable.
+
+    Parameters
+    ----------
+    A : ndarray, shape (n, n)
+    B : ndarray, shape (n, m)
+    Q : ndarray, shape (n, n)
+        Symmetric positive semidefinite.
+    R : ndarray, shape (m, m)
+        Symmetric positive definite.
+    what : str
+        What (A, B) is, for the error messages.
+
+    Returns
+    -------
+    X : ndarray, shape (n, n)
+        The stabilizing solution, symmetric.
+    K : ndarray, shape (m, n)
+        (R + B'XB)^-1 B'XA.
+    poles : ndarray of complex, shape (n,)
+        eig(A - B K), each inside the unit circle.
+
+    Raises
+    ------
+    DesignError
+        When the iteration does not converge, or its result fails the residual or the
+        stability check.
+    """
+    from scipy.linalg import eigvals, lu_factor, lu_solve, solve
+
+    n = A.shape[0]
+    Ak = np.array(A, dtype=float)
+    G = B @ solve(R, B.T, assume_a="pos")
+    G = 0.5 * (G + G.T)
+    H = 0.5 * (Q + Q.T)
+    eye = np.eye(n)
+    converged = False
+    with np.errstate(all="ignore"):
+        for _ in range(_MAX_ITERATIONS):
+            lu = lu_factor(eye + G @ H, check_finite=False)
+            WA = lu_solve(lu, Ak, check_finite=False)
+            WG = lu_solve(lu, G, check_finite=False)
+            step = Ak.T @ (H @ WA)
+            G = G + Ak @ WG @ Ak.T
+            G = 0.5 * (G + G.T)
+            H = H + 0.5 * (step + step.T)
+            Ak = Ak @ WA
+            if not np.all(np.isfinite(H)):
+                break
+            if np.linalg.norm(step, 1) <= 1e-15 * np.linalg.norm(H, 1):
+                converged = True
+                break
+    if not converged:
+        raise DesignError(
+            f"LQR design failed for {what}: the doubling iteration for the Riccati equation "
+            f"({n} states) did not converge in {_MAX_ITERATIONS} iterations"
+        )
+    X = H
+    K = solve(B.T @ X @ B + R, B.T @ X @ A)
+    residual = A.T @ X @ A - (A.T @ X @ B) @ K + Q - X
+    scale = max(np.linalg.norm(X), np.linalg.norm(Q), np.finfo(float).tiny)
+    relative = float(np.linalg.norm(residual) / scale)
+    if not relative <= _RESIDUAL_TOL:
+        raise DesignError(
+            f"LQR design failed for {what}: the doubling solution of the Riccati equation "
+            f"({n} states) has a relative residual {relative:.3g} above {_RESIDUAL_TOL:g}"
+        )
+    poles = eigvals(A - B @ K)
+    radius = float(np.max(np.abs(poles)))
+    if not radius < 1.0:
+        raise DesignError(
+            f"LQR design failed for {what}: the doubling solution of the Riccati equation "
+            f"({n} states) is not stabilizing (closed-loop spectral radius {radius:.6g} >= 1)"
+        )
+    return X, K, poles
+
+
+def suspect_modes(A: np.ndarray, B: np.ndarray, *, loose: float = 1e-6) -> np.ndarray:
+    """The modes |lambda| >= 1 of A that the input B may fail to move, by left eigenvectors.
+
+    One eigendecomposition gives every eigenvalue lambda with its unit left eigenvector w;
+    for a simple eigenvalue the PBH rank test fails exactly when w^H B = 0, and the smallest
+    singular value of [A - lambda I, B] is at most |w^H B|. A mode is a suspect, to be
+    confirmed by the SVD test, when |w^H B| is below ``loose`` times max(1, |A|, |B|) (a
+    thousand times above the SVD test's 1e-9), when its eigenvalue is ill-conditioned
+    (|w^H v| < ``loose`` with v its right eigenvector: a defective one), or when another
+    eigenvalue lies within ``loose`` times that scale (a repeated eigenvalue, whose left
+    eigenvectors are any basis of a subspace the input may not reach).
+
+    Returns
+    -------
+    ndarray of complex
+        The suspect eigenvalues.
+    """
+    from scipy.linalg import eig
+
+    scale = max(1.0, float(np.max(np.abs(A))), float(np.max(np.abs(B))))
+    lam, vl, vr = eig(A, left=True, right=True)
+    outside = np.flatnonzero(np.abs(lam) >= 1.0 - 1e-9)
+    if outside.size == 0:
+        return np.zeros(0, dtype=complex)
+    w = vl[:, outside]
+    reach = np.linalg.norm(w.conj().T @ B, axis=1)
+    conditioning = np.abs(np.sum(w.conj() * vr[:, outside], axis=0))
+    order = np.argsort(lam.real, kind="stable")
+    gaps = np.full(lam.size, np.inf)
+    # Nearest other eigenvalue: sorting by the real part bounds the search to neighbours
+    # whose real parts are within the tolerance.
+    sorted_lam = lam[order]
+    tol = loose * scale
+    for i in range(sorted_lam.size):
+        j = i + 1
+        while j < sorted_lam.size and sorted_lam[j].real - sorted_lam[i].real <= tol:
+            d = abs(sorted_lam[j] - sorted_lam[i])
+            gaps[order[i]] = min(gaps[order[i]], d)
+            gaps[order[j]] = min(gaps[order[j]], d)
+            j += 1
+    suspect = (reach < tol) | (conditioning < loose) | (gaps[outside] <= tol)
+    return lam[outside[suspect]]
