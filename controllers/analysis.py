@@ -149,6 +149,12 @@ def stability_margins(
     is real) are examined directly. The selection follows ``control.stability_margins``: the
     phase margin of smallest magnitude, the gain margin nearest 0 dB.
 
+    A controller of more than 64 states (a large internal model's) is evaluated in O(n) per
+    frequency through a block-triangular split of its state matrix and a diagonalization of
+    its largest block, checked against a direct solve (python-control's solve at each of
+    the tens of thousands of frequencies takes minutes there); a controller that fails the
+    check is evaluated by python-control.
+
     ``control.stability_margins`` is not called on the loop itself: its polynomial method
     finds tens of spurious crossings for the gantry's loops (40 states, poles on the unit
     circle) and leaves out the Nyquist frequency, and its frequency-data method interpolates
@@ -156,16 +162,22 @@ def stability_margins(
     """
     from scipy.optimize import brentq, minimize_scalar
 
-    L = loop_to_control(plant, controller)
     dt = plant.dt
+    large = _LargeLoopResponse(plant, controller) if _is_large(controller) else None
+    if large is not None and large.verified():
+        resp, poles = large, large.poles
+    else:
+        L = loop_to_control(plant, controller)
+        poles = L.poles()
 
-    def resp(w):
-        return np.atleast_1d(L(np.exp(1j * np.asarray(w, dtype=float) * dt), warn_infinite=False))
+        def resp(w):
+            z = np.exp(1j * np.asarray(w, dtype=float) * dt)
+            return np.atleast_1d(L(z, warn_infinite=False))
 
-    segments = _segments(L.poles(), points)
+    segments = _segments(poles, points)
     w_all = np.concatenate(segments) / dt
     L_all = resp(w_all)
-    gain_w, phase_w = [], []
+    gain_brackets, phase_brackets = [], []
     start = 0
     for th in segments:
         w = th / dt
@@ -173,14 +185,29 @@ def stability_margins(
         start += w.size
         mag = np.abs(Lw) - 1.0
         for i in np.flatnonzero(np.sign(mag[:-1]) * np.sign(mag[1:]) < 0):
-            gain_w.append(brentq(lambda x: abs(resp(x)[0]) - 1.0, w[i], w[i + 1], xtol=1e-13))
+            gain_brackets.append((w[i], w[i + 1]))
         im = Lw.imag
         for i in np.flatnonzero(np.sign(im[:-1]) * np.sign(im[1:]) < 0):
-            x = brentq(lambda x: resp(x)[0].imag, w[i], w[i + 1], xtol=1e-13)
-            Lx = resp(x)[0]
-            if Lx.real < 0.0 and abs(Lx.imag) <= 1e-9 * abs(Lx):  # not a jump at a pole
-                phase_w.append(x)
-    ends = [w for w, z in ((0.0, 1.0), (math.pi / dt, -1.0)) if not _is_pole(L, z)]
+            phase_brackets.append((w[i], w[i + 1]))
+    if resp is large:
+        # Every bracket at once, by bisection: a few dozen evaluations on arrays.
+        gain_w = _bisect(lambda x: np.abs(resp(x)) - 1.0, gain_brackets).tolist()
+        phase_x = _bisect(lambda x: resp(x).imag, phase_brackets)
+        phase_L = resp(phase_x) if phase_x.size else np.zeros(0, dtype=complex)
+    else:
+        gain_w = [
+            brentq(lambda x: abs(resp(x)[0]) - 1.0, lo, hi, xtol=1e-13) for lo, hi in gain_brackets
+        ]
+        phase_x = [
+            brentq(lambda x: resp(x)[0].imag, lo, hi, xtol=1e-13) for lo, hi in phase_brackets
+        ]
+        phase_L = [resp(x)[0] for x in phase_x]
+    phase_w = [
+        x
+        for x, Lx in zip(phase_x, phase_L, strict=True)
+        if Lx.real < 0.0 and abs(Lx.imag) <= 1e-9 * abs(Lx)  # not a jump at a pole
+    ]
+    ends = [w for w, z in ((0.0, 1.0), (math.pi / dt, -1.0)) if not _is_pole(poles, z)]
     for w in ends:
         if resp(w)[0].real < 0.0:
             phase_w.append(w)
@@ -227,8 +254,29 @@ def stability_margins(
     )
 
 
-def _is_pole(L, z: float) -> bool:
-    return bool(np.any(np.abs(L.poles() - z) < 1e-6))
+def _bisect(fun, brackets, xtol: float = 1e-13) -> np.ndarray:
+    """Roots of ``fun`` (vectorized) in each bracket (lo, hi) where it changes sign, to
+    within ``xtol`` plus 4 eps |x| (brentq's tolerance), all brackets bisected together."""
+    if not brackets:
+        return np.zeros(0)
+    lo, hi = (np.array(x, dtype=float) for x in zip(*brackets, strict=True))
+    f_lo = fun(lo)
+    while True:
+        mid = 0.5 * (lo + hi)
+        if np.all(hi - lo <= 2.0 * (xtol + 4.0 * np.finfo(float).eps * np.abs(mid))):
+            return mid
+        f_mid = fun(mid)
+        left = np.sign(f_mid) * np.sign(f_lo) <= 0.0
+        hi = np.where(left, mid, hi)
+        lo, f_lo = np.where(left, lo, mid), np.where(left, f_lo, f_mid)
+
+
+def _is_pole(poles: np.ndarray, z: float) -> bool:
+    return bool(np.any(np.abs(poles - z) < 1e-6))
+
+
+def _is_large(controller: Analysable) -> bool:
+    return controller.state_size > _LARGE_LOOP
 
 
 def _segments(poles: np.ndarray, points: int) -> list[np.ndarray]:
@@ -253,6 +301,172 @@ def _segments(poles: np.ndarray, points: int) -> list[np.ndarray]:
         out.append(th[(th > lo + 1e-9 * width) & (th < hi - 1e-9 * width)])
     return out
 
+
+class _LargeLoopResponse:
+    """L(e^{j w dt}) = -C(e^{j w dt}) G(e^{j w dt}) of a loop with a large controller, at
+    O(n) per frequency instead of python-control's O(n^3) solve.
+
+    The controller's state matrix A (as probed from its step) is split into the strongly
+    connected components of its nonzero pattern, in an order where each depends only on
+    earlier ones (block triangular, exactly: the e(k-i) history is a chain of 1x1 blocks).
+    A component of at most :data:`_DIRECT_BLOCK` states is solved directly at each frequency;
+    a larger one (the observer with the u(k-i) history) is diagonalized once, A_cc = V Lambda
+    V^-1, and kept in those coordinates: (zI - A_cc)^-1 r(z) = V (V^-1 r(z)) / (z - lambda),
+    where r(z) involves only the few states of earlier components that feed it. G(z) is the
+    plant's own polynomial ratio.
+
+    The result is checked against a direct solve of (zI - A) x = B at a few frequencies
+    (:meth:`verified`); a controller whose diagonalization is too ill-conditioned fails it.
+    """
+
+    def __init__(self, plant: DiscretePlant, controller: Analysable) -> None:
+        from scipy.sparse import csr_matrix
+        from scipy.sparse.csgraph import connected_components
+
+        self.plant = plant
+        A, B, C, D = controller.state_space()
+        self.matrices = (A, B, C, D)
+        n = A.shape[0]
+        nz = A != 0.0
+        count, labels = connected_components(csr_matrix(nz.T), connection="strong")
+        # Component j feeds component i when some A[row of i, column of j] != 0.
+        rows, cols = np.nonzero(nz)
+        pairs = np.unique(labels[cols].astype(np.int64) * count + labels[rows])
+        feeds = {(int(p // count), int(p % count)) for p in pairs if p // count != p % count}
+        waiting = [0] * count
+        after: list[list[int]] = [[] for _ in range(count)]
+        for j, i in feeds:
+            waiting[i] += 1
+            after[j].append(i)
+        ready = sorted(c for c in range(count) if waiting[c] == 0)
+        order = []
+        while ready:
+            c = ready.pop()
+            order.append(c)
+            for i in after[c]:
+                waiting[i] -= 1
+                if waiting[i] == 0:
+                    ready.append(i)
+        members = [np.flatnonzero(labels == c) for c in range(count)]
+        # Each component: its state indices, how its coordinates map to its states (None:
+        # the states themselves), its eigenvalues (diagonalized) or its block (direct), and
+        # its inputs: (earlier component, that component's coupling matrix in coordinates).
+        self.blocks: list[dict] = []
+        place: dict[int, int] = {}  # component label -> its index in self.blocks
+        poles = []
+        for c in order:
+            idx = members[c]
+            block = A[np.ix_(idx, idx)]
+            inputs = []
+            for label, k in place.items():
+                if (label, c) in feeds:
+                    sub = A[np.ix_(idx, self.blocks[k]["idx"])]
+                    basis = self.blocks[k]["basis"]
+                    inputs.append((k, sub if basis is None else sub @ basis))
+            entry = {"idx": idx, "b": B[idx, 0].astype(complex), "inputs": inputs}
+            if idx.size > _DIRECT_BLOCK:
+                lam, V = np.linalg.eig(block)
+                Vinv = np.linalg.inv(V)
+                entry.update(
+                    basis=V, lam=lam, b=Vinv @ B[idx, 0], inputs=[(k, Vinv @ M) for k, M in inputs]
+                )
+            else:
+                entry.update(basis=None, block=block.astype(complex))
+                lam = np.linalg.eigvals(block) if idx.size > 1 else block[0]
+            poles.append(np.atleast_1d(lam))
+            out = C[0, idx]
+            entry["out"] = out if entry["basis"] is None else out @ entry["basis"]
+            place[c] = len(self.blocks)
+            self.blocks.append(entry)
+        # A diagonalized block that feeds no later one contributes to C(z) only through
+        # sum_i out_i (b_i + sum_j M_ij x_j(z)) / (z - lambda_i): one Cauchy matrix
+        # 1 / (z - lambda_i) times a few weight columns, without forming its coordinates.
+        fed = {k for entry in self.blocks for k, _ in entry["inputs"]}
+        for k, entry in enumerate(self.blocks):
+            if entry["basis"] is not None and k not in fed:
+                out = entry["out"]
+                columns = [out * entry["b"]] + [out[:, None] * M for _, M in entry["inputs"]]
+                entry["weights"] = np.column_stack(columns)
+        self.d = float(D[0, 0])
+        A_p, _, _ = plant.canonical_matrices()
+        poles.append(np.linalg.eigvals(A_p))
+        self.poles = np.concatenate(poles).astype(complex)
+        self.size = n
+
+    def controller(self, z: np.ndarray) -> np.ndarray:
+        """C(z) at the points ``z`` (complex array)."""
+        z = np.atleast_1d(np.asarray(z, dtype=complex))
+        coords = []
+        total = np.full(z.shape, self.d, dtype=complex)
+        with np.errstate(all="ignore"):
+            for entry in self.blocks:
+                if "weights" in entry:
+                    coords.append(None)  # fed to no later block
+                    total += self._terminal(z, entry, coords)
+                    continue
+                rhs = np.broadcast_to(entry["b"], (z.size, entry["b"].size)).copy()
+                for j, M in entry["inputs"]:
+                    rhs += coords[j] @ M.T
+                if entry["basis"] is not None:
+                    x = rhs / (z[:, None] - entry["lam"][None, :])
+                elif entry["idx"].size == 1:
+                    x = rhs / (z[:, None] - entry["block"][0, 0])
+                else:
+                    k = entry["idx"].size
+                    lhs = z[:, None, None] * np.eye(k) - entry["block"][None, :, :]
+                    x = np.linalg.solve(lhs, rhs[:, :, None])[:, :, 0]
+                coords.append(x)
+                total += x @ entry["out"]
+        return total
+
+    @staticmethod
+    def _terminal(z: np.ndarray, entry: dict, coords: list) -> np.ndarray:
+        """A terminal diagonalized block's part of C(z), in chunks of frequencies."""
+        part = np.empty(z.size, dtype=complex)
+        for s in range(0, z.size, _CHUNK):
+            zz = z[s : s + _CHUNK]
+            sums = (1.0 / (zz[:, None] - entry["lam"][None, :])) @ entry["weights"]
+            chunk = sums[:, 0].copy()
+            col = 1
+            for k, M in entry["inputs"]:
+                width = M.shape[1]
+                chunk += np.sum(coords[k][s : s + _CHUNK] * sums[:, col : col + width], axis=1)
+                col += width
+            part[s : s + _CHUNK] = chunk
+        return part
+
+    def __call__(self, w) -> np.ndarray:
+        """L(e^{j w dt}) at the frequencies ``w`` (rad/s)."""
+        theta = np.atleast_1d(np.asarray(w, dtype=float)) * self.plant.dt
+        with np.errstate(all="ignore"):
+            return -self.controller(np.exp(1j * theta)) * self.plant.frequency_response(theta)
+
+    def verified(self, tol: float = 1e-8) -> bool:
+        """Whether C(z) agrees with a direct solve of (zI - A) x = B, C x + D, within ``tol``
+        (relative), at a few frequencies away from the poles."""
+        A, B, C, D = self.matrices
+        theta = np.linspace(0.0, math.pi, 9)[1:-1] + 0.5 * math.pi / 8 * 0.37
+        z = np.exp(1j * theta)
+        fast = self.controller(z)
+        eye = np.eye(self.size)
+        for zk, fk in zip(z, fast, strict=True):
+            try:
+                slow = (C @ np.linalg.solve(zk * eye - A, B))[0, 0] + D[0, 0]
+            except np.linalg.LinAlgError:
+                continue
+            if not abs(fk - slow) <= tol * max(abs(slow), 1.0):
+                return False
+        return True
+
+
+# Controllers with more states than this have their margins computed through
+# _LargeLoopResponse rather than python-control (whose cost at each frequency is a solve:
+# about 15 s for the 120-state loop of 50 harmonics).
+_LARGE_LOOP = 64
+# Strongly connected components of the controller's A up to this size are solved directly.
+_DIRECT_BLOCK = 16
+# Frequencies per chunk of a Cauchy matrix (a few MB at an observer of a few hundred states).
+_CHUNK = 1024
 
 # Offsets that cluster the grid towards a segment's ends (in units of its width) and around
 # a pole near the circle (rad/sample).
