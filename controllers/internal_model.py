@@ -50,7 +50,7 @@ class InternalModel:
     ------
     ModelError
         When a rule is broken, including an order above
-        :data:`controllers.riccati.MAX_MODEL_ORDER` (200 harmonics with DC): the design of
+        :data:`controllers.riccati.MAX_MODEL_ORDER` (150 harmonics with DC): the design of
         a larger model's observer would take too long.
     """
 

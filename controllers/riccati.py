@@ -23,6 +23,7 @@ from .errors import DesignError
 __all__ = [
     "DOUBLING_THRESHOLD",
     "MAX_HARMONICS",
+    "MAX_MODEL_ORDER",
     "MAX_ORDER",
     "ORDER_RULE",
     "check_order",
@@ -31,24 +32,27 @@ __all__ = [
 ]
 
 # Above this many states, lqr_gain solves by doubling and tests stabilizability by
-# eigenvectors. scipy's QZ takes (single-threaded, this 2-core machine) about 0.03 s at 64
-# states, 0.2 s at 128, 1.3 s at 256 and 7.5 s at 401; the doubling solver about 0.02, 0.06,
-# 0.25 and 0.5 s. Every design of the gantry and of the paper (observers of at most ~41
-# states, NMSS models of at most ~300 with the largest input delay) stays on scipy's path.
+# eigenvectors. Measured single-threaded on this 2-core machine under load (about 11 on 2
+# cores), on the modal internal model's dual pair: scipy's QZ 0.13 s at 65 states, 0.9 s at
+# 129, 3.7 s at 201, 29.8 s at 401; the doubling solver 0.03, 0.15, 0.56 and 2.8 s. Every
+# design of the gantry and of the paper (observers of at most ~41 states) stays below it,
+# on scipy's path, to the last bit.
 DOUBLING_THRESHOLD = 128
 
-# The largest Riccati equation a design solves: an internal model of 200 harmonics with DC
-# (order 401) plus a plant of up to 100 states for the minimal realization's observer, or the
-# NMSS model of the largest plant (100 coefficients each side, input delay 100: 299 states).
-# `scripts/bench_design.py` measures the NMSS design of order 401, end to end (design,
-# controller, loop analysis, margins), in about 1.5 s here, where 499 harmonics (order 999)
-# took over a minute; the limit leaves room for a machine loaded two or three times over.
-MAX_ORDER = 501
-MAX_HARMONICS = 200  # with DC: internal-model order 2 * 200 + 1 = 401
+# The largest internal model: `scripts/bench_design.py` measures `gantry-sim design` of case
+# study 1 end to end (read, design, controller, loop analysis, margins) under that load in
+# about 3.8 s at 150 harmonics with DC (order 301) and 6.7 s at 200 (order 401), where 499
+# harmonics (order 999) took minutes; on a quiet machine these take a third of that. 150 keeps
+# the 5 s target on a loaded machine.
+MAX_HARMONICS = 150
 MAX_MODEL_ORDER = 2 * MAX_HARMONICS + 1
+# The largest Riccati equation of a design: the minimal realization's observer of an internal
+# model at the limit and a plant of up to 100 states, or the NMSS model of the largest plant
+# (100 coefficients each side, input delay 100: 299 states).
+MAX_ORDER = MAX_MODEL_ORDER + 100
 ORDER_RULE = (
     "the design solves a Riccati equation of that order, whose cost grows as the cube of "
-    "the order (a few seconds at the limit on a loaded 2-core machine)"
+    "the order (over 5 s beyond the limit on a loaded 2-core machine)"
 )
 
 # Maximum doubling iterations: each squares the closed loop's spectral radius, so 60

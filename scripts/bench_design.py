@@ -1,0 +1,83 @@
+"""Design time against the internal model's size: the NMSS design of case study 1 (b in m per
+volt, the modal internal model of DC and harmonics 1..H of a period of N samples) through the
+`gantry-sim design` command's own path (read the model file, design, build the controller,
+analyse the loop, its margins), in this process, one BLAS thread as every design uses.
+Medians with the spread (min to max) over the repeats; a refused model prints the refusal and
+how long it took.
+Usage: python scripts/bench_design.py [--repeats N]
+Target (issue "designs that neither hang nor slow the start"): every accepted model designed
+in at most 5 s end to end, every refused one refused in at most 1 s.
+"""
+
+import argparse
+import io
+import statistics
+import sys
+import tempfile
+import time
+from contextlib import redirect_stdout
+from pathlib import Path
+
+from controllers.riccati import MAX_HARMONICS, MAX_MODEL_ORDER
+
+CASES = [(1000, 10), (1000, 50), (1000, 100), (1000, 200), (1000, 499), (500, 200)]
+
+
+def model_file(directory: Path, period: int, harmonics: int) -> Path:
+    path = directory / f"n{period}-h{harmonics}.toml"
+    path.write_text(
+        "[plant]\n"
+        'paper = "case-study-1"\n'
+        "b_scale = 1e-3\n\n"
+        "[internal_model]\n"
+        f"period = {period}\n"
+        f"harmonics = {list(range(1, harmonics + 1))}\n"
+        "dc = true\n"
+        'realization = "modal"\n'
+    )
+    return path
+
+
+def design_once(path: Path) -> tuple[float, int, str]:
+    """(wall time in s, exit code, first line of the error or '') of `gantry-sim design`."""
+    from gantry_sim.cli import main
+
+    out, err = io.StringIO(), io.StringIO()
+    t0 = time.perf_counter()
+    with redirect_stdout(out):
+        stderr, sys.stderr = sys.stderr, err
+        try:
+            code = main(["design", str(path)])
+        finally:
+            sys.stderr = stderr
+    return time.perf_counter() - t0, code, err.getvalue().strip()
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=3, help="repeats per case (default 3)")
+    args = parser.parse_args()
+    # Warm up: the imports and a first small design are not part of any case's figure.
+    with tempfile.TemporaryDirectory() as tmp:
+        design_once(model_file(Path(tmp), 200, 1))
+        print(
+            f"limit: {MAX_HARMONICS} harmonics with DC (observer order {MAX_MODEL_ORDER}); "
+            f"{args.repeats} repeats, median (min to max)"
+        )
+        print(f"{'N':>5s} {'H':>4s} {'order':>5s}  {'outcome':8s} time")
+        for period, harmonics in CASES:
+            path = model_file(Path(tmp), period, harmonics)
+            runs = [design_once(path) for _ in range(args.repeats)]
+            times = [t for t, _, _ in runs]
+            code, message = runs[0][1], runs[0][2]
+            outcome = "designed" if code == 0 else ("refused" if code == 2 else f"exit {code}")
+            print(
+                f"{period:5d} {harmonics:4d} {2 * harmonics + 1:5d}  {outcome:8s} "
+                f"{statistics.median(times):.3f} s ({min(times):.3f} to {max(times):.3f})"
+            )
+            if code != 0:
+                print(f"      {message}")
+
+
+if __name__ == "__main__":
+    main()

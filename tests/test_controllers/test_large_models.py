@@ -1,0 +1,272 @@
+"""Large internal models: the doubling Riccati solver, the PBH eigenvector test, the
+block-diagonal numerator, the large loop's frequency response, and the size limit.
+
+Each against an independent expectation: scipy's QZ solver and the equation's residual, the
+SVD rank test on every mode, the separation principle's poles, a direct solve of the
+controller's resolvent, and the limit's own constants.
+"""
+
+import math
+
+import numpy as np
+import pytest
+from scipy.linalg import solve_discrete_are
+
+from controllers import (
+    DesignError,
+    DiscretePlant,
+    InternalModel,
+    ModelError,
+    design_nmss,
+    lqr_gain,
+    nmss_controller,
+    observer_gain,
+)
+from controllers.analysis import _LargeLoopResponse
+from controllers.riccati import (
+    DOUBLING_THRESHOLD,
+    MAX_HARMONICS,
+    MAX_MODEL_ORDER,
+    MAX_ORDER,
+    solve_dare_doubling,
+    suspect_modes,
+)
+
+from .independent_margins import independent_margins, loop_response
+from .test_margins import assert_margins_agree
+
+# Case study 1's printed model, b in m per volt.
+CS1 = DiscretePlant(
+    a=[-1.5314, 0.9717, -0.3821, -0.0056, -0.0557, 0.0036, -0.0005],
+    b=[x * 1e-3 for x in (0.5174, -0.0108, 0.2863, 0.1053, -0.0816, 0.0081, -0.0006)],
+    dt=0.01,
+)
+
+
+def modal(harmonics: int, period: int = 1000) -> InternalModel:
+    return InternalModel(
+        period=period, harmonics=tuple(range(1, harmonics + 1)), realization="modal"
+    )
+
+
+def rotations(omegas) -> np.ndarray:
+    """Block-diagonal 2x2 rotations by each angle (modes on the unit circle)."""
+    A = np.zeros((2 * len(omegas), 2 * len(omegas)))
+    for i, w in enumerate(omegas):
+        A[2 * i : 2 * i + 2, 2 * i : 2 * i + 2] = [
+            [math.cos(w), -math.sin(w)],
+            [math.sin(w), math.cos(w)],
+        ]
+    return A
+
+
+def riccati_residual(A, B, Q, R, X) -> float:
+    """Relative residual of X = A'XA - A'XB (R + B'XB)^-1 B'XA + Q."""
+    F = A.T @ X @ B
+    res = A.T @ X @ A - F @ np.linalg.solve(R + B.T @ X @ B, F.T) + Q - X
+    return float(np.linalg.norm(res) / np.linalg.norm(X))
+
+
+def svd_unstabilizable(A, B) -> list[complex]:
+    """The modes |lambda| >= 1 failing the PBH rank test by one SVD each (the small path)."""
+    n = A.shape[0]
+    scale = max(1.0, np.max(np.abs(A)), np.max(np.abs(B)))
+    bad = []
+    for lam in np.linalg.eigvals(A):
+        if abs(lam) >= 1.0 - 1e-9:
+            s = np.linalg.svd(np.hstack((A - lam * np.eye(n), B)), compute_uv=False)
+            if s[n - 1] < 1e-9 * scale:
+                bad.append(lam)
+    return bad
+
+
+def test_doubling_matches_scipy_on_the_observer_of_100_harmonics():
+    # The observer's dual pair (A_d', (b1 C_d)') of 201 states, the paper's Q = I, R = 0.1.
+    A_d, C_d = modal(100).matrices()
+    A, B = A_d.T, (CS1.b[0] * C_d).T
+    n = A.shape[0]
+    Q, R = np.eye(n), 0.1 * np.eye(1)
+    X, K, poles = solve_dare_doubling(A, B, Q, R)
+    P = solve_discrete_are(A, B, Q, R)
+    assert np.linalg.norm(X - P) <= 1e-9 * np.linalg.norm(P)
+    assert riccati_residual(A, B, Q, R, X) < 1e-12
+    assert np.allclose(K, np.linalg.solve(B.T @ P @ B + R, B.T @ P @ A), rtol=1e-8, atol=0)
+    assert np.max(np.abs(poles)) < 1.0
+    np.testing.assert_allclose(
+        np.sort_complex(poles), np.sort_complex(np.linalg.eigvals(A - B @ K)), atol=1e-10
+    )
+
+
+def test_doubling_matches_scipy_on_a_random_unstable_pair():
+    # Two inputs, a dense A with eigenvalues outside the unit circle, a full Q.
+    rng = np.random.default_rng(7)
+    n = 60
+    A = rng.normal(size=(n, n)) / math.sqrt(n) * 1.2
+    assert np.max(np.abs(np.linalg.eigvals(A))) > 1.0
+    B = rng.normal(size=(n, 2))
+    M = rng.normal(size=(n, n))
+    Q = M @ M.T / n
+    R = np.array([[1.0, 0.2], [0.2, 0.5]])
+    X, _, poles = solve_dare_doubling(A, B, Q, R)
+    P = solve_discrete_are(A, B, Q, R)
+    assert np.linalg.norm(X - P) <= 1e-9 * np.linalg.norm(P)
+    assert riccati_residual(A, B, Q, R, X) < 1e-12
+    assert np.max(np.abs(poles)) < 1.0
+
+
+def test_doubling_refuses_an_unstabilizable_pair():
+    # The mode at z = 2 is not reached by the input: no stabilizing solution exists.
+    A = np.diag([2.0, 0.5])
+    B = np.array([[0.0], [1.0]])
+    with pytest.raises(DesignError, match="doubling") as info:
+        solve_dare_doubling(A, B, np.eye(2), np.eye(1), what="the test pair")
+    assert "the test pair" in str(info.value)
+
+
+def test_lqr_gain_above_the_threshold_agrees_with_scipy():
+    A_d, C_d = modal(80).matrices()  # 161 states, above the threshold
+    assert A_d.shape[0] > DOUBLING_THRESHOLD
+    L, poles = observer_gain(A_d, CS1.b[0] * C_d, Q=1.0, R=0.1)
+    A, B = A_d.T, (CS1.b[0] * C_d).T
+    P = solve_discrete_are(A, B, np.eye(A.shape[0]), 0.1 * np.eye(1))
+    K = np.linalg.solve(B.T @ P @ B + 0.1, B.T @ P @ A)
+    np.testing.assert_allclose(L, K.T, rtol=1e-8, atol=1e-12 * np.max(np.abs(K)))
+    assert np.max(np.abs(poles)) < 1.0
+
+
+def test_suspect_modes_find_an_unreachable_mode_as_the_svd_test_does():
+    omegas = [2 * math.pi * h / 400 for h in range(1, 71)]
+    A = rotations(omegas)
+    B = np.ones((A.shape[0], 1))
+    B[20:22] = 0.0  # the 11th rotation is not reached
+    bad = svd_unstabilizable(A, B)
+    assert len(bad) == 2  # its conjugate pair, by the SVD test
+    found = suspect_modes(A, B)
+    for lam in bad:
+        assert np.min(np.abs(found - lam)) < 1e-9
+    with pytest.raises(DesignError, match="not stabilizable") as info:
+        lqr_gain(A, B, 1.0, 1.0, what="the rotations")
+    assert str(complex(np.round(np.exp(1j * omegas[10]), 6)).strip("()")) in str(info.value) or (
+        str(complex(np.round(np.exp(-1j * omegas[10]), 6)).strip("()")) in str(info.value)
+    )
+
+
+def test_a_repeated_mode_with_one_input_is_found_unstabilizable():
+    # The same rotation twice: two independent left eigenvectors of one eigenvalue, so some
+    # combination of them annihilates any single input, though each one alone may not.
+    omegas = [2 * math.pi * h / 400 for h in range(1, 70)]
+    omegas.append(omegas[5])
+    A = rotations(omegas)
+    B = np.ones((A.shape[0], 1))
+    assert A.shape[0] > DOUBLING_THRESHOLD
+    assert svd_unstabilizable(A, B)  # the SVD test's verdict
+    assert np.min(np.abs(suspect_modes(A, B) - np.exp(1j * omegas[5]))) < 1e-9
+    with pytest.raises(DesignError, match="not stabilizable"):
+        lqr_gain(A, B, 1.0, 1.0)
+
+
+def test_a_reachable_large_model_has_no_suspect_mode():
+    A_d, C_d = modal(150).matrices()
+    assert svd_unstabilizable(A_d.T, C_d.T) == []
+    assert suspect_modes(A_d.T, C_d.T).size == 0
+
+
+def test_large_exact_design_has_the_poles_of_the_separate_designs():
+    # 100 harmonics (observer order 201, above the threshold): the doubling solver, the PBH
+    # eigenvector test and the block-diagonal M. The exact variant's loop has exactly
+    # eig(A_m - B_m K) and eig(A_d - b1 K_ob C_d) as poles.
+    c = nmss_controller(CS1, modal(100))
+    d = c.design
+    assert c.analysis.stable
+    expected = np.concatenate(
+        (
+            np.linalg.eigvals(d.A_m - d.B_m @ d.state_feedback_gain),
+            np.linalg.eigvals(d.A_d - CS1.b[0] * d.observer_gain @ d.C_d),
+        )
+    )
+    assert np.max(np.abs(expected)) < 1.0
+    poles = c.analysis.poles
+    # Each expected pole is matched among the loop's (the plant's canonical states add
+    # cancelled ones at the NMSS's), to a tolerance set by the conditioning of the modes.
+    for p in expected:
+        assert np.min(np.abs(poles - p)) < 1e-6
+    # M as a whole, against the block-by-block one the design used.
+    inv = np.linalg.inv(d.A_d)
+    M = sum(bi * np.linalg.matrix_power(inv, i) for i, bi in enumerate(CS1.delayed_b))
+    np.testing.assert_allclose(d.measurement_row, d.C_d @ M, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(
+        d.implemented_gain, CS1.b[0] * np.linalg.solve(M, d.observer_gain), rtol=1e-9
+    )
+
+
+def test_large_design_refuses_a_plant_zero_on_a_mode():
+    # B(z) = 1 - 2 cos(w) z^-1 + z^-2 vanishes at the 30th harmonic of the period.
+    w = 2 * math.pi * 30 / 1000
+    plant = DiscretePlant(a=[-0.5], b=[1.0, -2 * math.cos(w), 1.0], dt=0.01)
+    with pytest.raises(DesignError, match="zero at"):
+        design_nmss(plant, modal(100))
+
+
+def test_large_loop_response_matches_a_direct_solve():
+    c = nmss_controller(CS1, modal(40, period=200))  # 93 controller states
+    fast = _LargeLoopResponse(CS1, c)
+    assert fast.verified()
+    theta = np.random.default_rng(3).uniform(0.01, math.pi - 0.01, 400)
+    ours = fast(theta / CS1.dt)
+    reference = loop_response(CS1, c)(theta)
+    np.testing.assert_allclose(ours, reference, rtol=1e-8)
+    # Its poles are the loop's: the controller's and the plant's.
+    A, _, _, _ = c.state_space()
+    expected = np.concatenate((np.linalg.eigvals(A), np.roots([1.0, *CS1.a])))
+    for p in expected:
+        assert np.min(np.abs(fast.poles - p)) < 1e-6
+
+
+@pytest.mark.slow
+def test_margins_of_a_large_loop_match_the_second_computation():
+    from controllers import stability_margins
+
+    plant = CS1
+    c = nmss_controller(plant, modal(30, period=200))  # 73 states: the large-loop path
+    assert c.state_size > 64
+    assert_margins_agree(stability_margins(plant, c), independent_margins(plant, c, n=40_000))
+
+
+def test_an_internal_model_over_the_limit_is_refused_naming_it():
+    with pytest.raises(ModelError) as info:
+        modal(MAX_HARMONICS + 1)
+    text = str(info.value)
+    assert f"order {2 * MAX_HARMONICS + 3}" in text
+    assert f"at most {MAX_HARMONICS} harmonics" in text
+    assert f"observer order {MAX_MODEL_ORDER}" in text and "Riccati" in text
+    assert modal(MAX_HARMONICS).order == MAX_MODEL_ORDER  # the limit itself is accepted
+    # Without DC, frequencies count as harmonics do.
+    with pytest.raises(ModelError, match="at most"):
+        InternalModel(
+            period=1000, harmonics=tuple(range(1, MAX_HARMONICS + 2)), dc=False, frequencies=()
+        )
+
+
+def test_a_riccati_equation_over_the_limit_is_refused_naming_it():
+    n = MAX_ORDER + 1
+    with pytest.raises(DesignError) as info:
+        lqr_gain(np.eye(n), np.ones((n, 1)), 1.0, 1.0, what="the big pair")
+    text = str(info.value)
+    assert f"the big pair has {n} states" in text and f"at most {MAX_ORDER}" in text
+    with pytest.raises(DesignError, match=f"at most {MAX_ORDER}"):
+        observer_gain(np.eye(n), np.ones((1, n)), poles=np.zeros(n))
+
+
+def test_a_model_file_over_the_limit_is_refused_at_reading(tmp_path):
+    from gantry_sim.config.model_file import ModelFileError, load_model_file
+
+    path = tmp_path / "big.toml"
+    path.write_text(
+        '[plant]\npaper = "case-study-2"\n\n[internal_model]\nperiod = 1000\n'
+        f'harmonics = {list(range(1, 200))}\nrealization = "modal"\n'
+    )
+    with pytest.raises(ModelFileError) as info:
+        load_model_file(path)
+    text = str(info.value)
+    assert str(path) in text and "internal_model" in text
+    assert f"at most {MAX_HARMONICS} harmonics" in text
