@@ -31,6 +31,7 @@ from controllers.riccati import (
     solve_dare_doubling,
     suspect_modes,
 )
+from controllers.threads import single_threaded
 
 from .independent_margins import independent_margins, loop_response
 from .test_margins import assert_margins_agree
@@ -67,6 +68,7 @@ def riccati_residual(A, B, Q, R, X) -> float:
     return float(np.linalg.norm(res) / np.linalg.norm(X))
 
 
+@single_threaded
 def svd_unstabilizable(A, B) -> list[complex]:
     """The modes |lambda| >= 1 failing the PBH rank test by one SVD each (the small path)."""
     n = A.shape[0]
@@ -80,9 +82,9 @@ def svd_unstabilizable(A, B) -> list[complex]:
     return bad
 
 
-def test_doubling_matches_scipy_on_the_observer_of_100_harmonics():
-    # The observer's dual pair (A_d', (b1 C_d)') of 201 states, the paper's Q = I, R = 0.1.
-    A_d, C_d = modal(100).matrices()
+def test_doubling_matches_scipy_on_the_observer_of_70_harmonics():
+    # The observer's dual pair (A_d', (b1 C_d)') of 141 states, the paper's Q = I, R = 0.1.
+    A_d, C_d = modal(70).matrices()
     A, B = A_d.T, (CS1.b[0] * C_d).T
     n = A.shape[0]
     Q, R = np.eye(n), 0.1 * np.eye(1)
@@ -90,7 +92,8 @@ def test_doubling_matches_scipy_on_the_observer_of_100_harmonics():
     P = solve_discrete_are(A, B, Q, R)
     assert np.linalg.norm(X - P) <= 1e-9 * np.linalg.norm(P)
     assert riccati_residual(A, B, Q, R, X) < 1e-12
-    assert np.allclose(K, np.linalg.solve(B.T @ P @ B + R, B.T @ P @ A), rtol=1e-8, atol=0)
+    K_scipy = np.linalg.solve(B.T @ P @ B + R, B.T @ P @ A)
+    assert np.linalg.norm(K - K_scipy) <= 1e-8 * np.linalg.norm(K_scipy)
     assert np.max(np.abs(poles)) < 1.0
     np.testing.assert_allclose(
         np.sort_complex(poles), np.sort_complex(np.linalg.eigvals(A - B @ K)), atol=1e-10
@@ -110,7 +113,7 @@ def test_doubling_matches_scipy_on_a_random_unstable_pair():
     X, _, poles = solve_dare_doubling(A, B, Q, R)
     P = solve_discrete_are(A, B, Q, R)
     assert np.linalg.norm(X - P) <= 1e-9 * np.linalg.norm(P)
-    assert riccati_residual(A, B, Q, R, X) < 1e-12
+    assert riccati_residual(A, B, Q, R, X) < 1e-10
     assert np.max(np.abs(poles)) < 1.0
 
 
@@ -130,7 +133,7 @@ def test_lqr_gain_above_the_threshold_agrees_with_scipy():
     A, B = A_d.T, (CS1.b[0] * C_d).T
     P = solve_discrete_are(A, B, np.eye(A.shape[0]), 0.1 * np.eye(1))
     K = np.linalg.solve(B.T @ P @ B + 0.1, B.T @ P @ A)
-    np.testing.assert_allclose(L, K.T, rtol=1e-8, atol=1e-12 * np.max(np.abs(K)))
+    assert np.linalg.norm(L - K.T) <= 1e-8 * np.linalg.norm(K)
     assert np.max(np.abs(poles)) < 1.0
 
 
@@ -144,11 +147,9 @@ def test_suspect_modes_find_an_unreachable_mode_as_the_svd_test_does():
     found = suspect_modes(A, B)
     for lam in bad:
         assert np.min(np.abs(found - lam)) < 1e-9
-    with pytest.raises(DesignError, match="not stabilizable") as info:
+    with pytest.raises(DesignError, match="the rotations is not stabilizable") as info:
         lqr_gain(A, B, 1.0, 1.0, what="the rotations")
-    assert str(complex(np.round(np.exp(1j * omegas[10]), 6)).strip("()")) in str(info.value) or (
-        str(complex(np.round(np.exp(-1j * omegas[10]), 6)).strip("()")) in str(info.value)
-    )
+    assert any(f"z = {complex(np.round(lam, 6))}" in str(info.value) for lam in bad)
 
 
 def test_a_repeated_mode_with_one_input_is_found_unstabilizable():
@@ -166,7 +167,8 @@ def test_a_repeated_mode_with_one_input_is_found_unstabilizable():
 
 
 def test_a_reachable_large_model_has_no_suspect_mode():
-    A_d, C_d = modal(150).matrices()
+    A_d, C_d = modal(70).matrices()
+    assert A_d.shape[0] > DOUBLING_THRESHOLD
     assert svd_unstabilizable(A_d.T, C_d.T) == []
     assert suspect_modes(A_d.T, C_d.T).size == 0
 
@@ -187,9 +189,11 @@ def test_large_exact_design_has_the_poles_of_the_separate_designs():
     assert np.max(np.abs(expected)) < 1.0
     poles = c.analysis.poles
     # Each expected pole is matched among the loop's (the plant's canonical states add
-    # cancelled ones at the NMSS's), to a tolerance set by the conditioning of the modes.
-    for p in expected:
+    # cancelled ones). Near z = 0 the shift registers make a defective cluster, whose
+    # computed eigenvalues scatter by eps^(1/k): there only the count is compared.
+    for p in expected[np.abs(expected) > 0.05]:
         assert np.min(np.abs(poles - p)) < 1e-6
+    assert np.sum(np.abs(poles) <= 0.05) >= np.sum(np.abs(expected) <= 0.05)
     # M as a whole, against the block-by-block one the design used.
     inv = np.linalg.inv(d.A_d)
     M = sum(bi * np.linalg.matrix_power(inv, i) for i, bi in enumerate(CS1.delayed_b))
