@@ -20,7 +20,7 @@ from pathlib import Path
 
 from controllers.riccati import MAX_HARMONICS, MAX_MODEL_ORDER
 
-CASES = [(1000, 10), (1000, 50), (1000, 100), (1000, 200), (1000, 499), (500, 200)]
+CASES = [(1000, 10), (1000, 50), (1000, 100), (1000, 150), (1000, 200), (1000, 499), (500, 200)]
 
 
 def model_file(directory: Path, period: int, harmonics: int) -> Path:
