@@ -308,12 +308,14 @@ class _LargeLoopResponse:
 
     The controller's state matrix A (as probed from its step) is split into the strongly
     connected components of its nonzero pattern, in an order where each depends only on
-    earlier ones (block triangular, exactly: the e(k-i) history is a chain of 1x1 blocks).
-    A component of at most :data:`_DIRECT_BLOCK` states is solved directly at each frequency;
-    a larger one (the observer with the u(k-i) history) is diagonalized once, A_cc = V Lambda
-    V^-1, and kept in those coordinates: (zI - A_cc)^-1 r(z) = V (V^-1 r(z)) / (z - lambda),
-    where r(z) involves only the few states of earlier components that feed it. G(z) is the
-    plant's own polynomial ratio.
+    earlier ones (block triangular, exactly: the e(k-i) history is a chain of 1x1 blocks),
+    and the components grouped by level (those fed by no one, those fed only by the first
+    level, ...): the components of a level do not feed each other. A level of at most
+    :data:`_DIRECT_BLOCK` states is solved directly at each frequency; a larger one (the
+    observer with the u(k-i) history; the minimal realization's modes) is diagonalized once,
+    A_cc = V Lambda V^-1, and kept in those coordinates: (zI - A_cc)^-1 r(z) =
+    V (V^-1 r(z)) / (z - lambda), where r(z) involves only the few states of earlier levels
+    that feed it. G(z) is the plant's own polynomial ratio.
 
     The result is checked against a direct solve of (zI - A) x = B at a few frequencies
     (:meth:`verified`); a controller whose diagonalization is too ill-conditioned fails it.
@@ -338,19 +340,27 @@ class _LargeLoopResponse:
         for j, i in feeds:
             waiting[i] += 1
             after[j].append(i)
-        ready = sorted(c for c in range(count) if waiting[c] == 0)
-        order = []
+        # Levels: a component's is one more than the highest of those feeding it. The
+        # components of one level do not feed each other, so each level is handled as one
+        # block (block-diagonal inside: one diagonalization for all its small blocks).
+        level = [0] * count
+        ready = [c for c in range(count) if waiting[c] == 0]
         while ready:
             c = ready.pop()
-            order.append(c)
             for i in after[c]:
+                level[i] = max(level[i], level[c] + 1)
                 waiting[i] -= 1
                 if waiting[i] == 0:
                     ready.append(i)
+        labels = np.asarray(level)[labels]
+        count = int(labels.max()) + 1
+        pairs = np.unique(labels[cols].astype(np.int64) * count + labels[rows])
+        feeds = {(int(p // count), int(p % count)) for p in pairs if p // count != p % count}
+        order = list(range(count))
         members = [np.flatnonzero(labels == c) for c in range(count)]
-        # Each component: its state indices, how its coordinates map to its states (None:
-        # the states themselves), its eigenvalues (diagonalized) or its block (direct), and
-        # its inputs: (earlier component, that component's coupling matrix in coordinates).
+        # Each level: its state indices, how its coordinates map to its states (None: the
+        # states themselves), its eigenvalues (diagonalized) or its block (direct), and its
+        # inputs: (earlier level, that level's coupling matrix in coordinates).
         self.blocks: list[dict] = []
         place: dict[int, int] = {}  # component label -> its index in self.blocks
         poles = []
