@@ -20,7 +20,18 @@ from pathlib import Path
 
 from controllers.riccati import MAX_HARMONICS, MAX_MODEL_ORDER
 
-CASES = [(1000, 10), (1000, 50), (1000, 100), (1000, 150), (1000, 200), (1000, 499), (500, 200)]
+# (period N, harmonics H, controller): the NMSS design by default, and the minimal
+# realization's at the limit (its observer has the plant's states too).
+CASES = [
+    (1000, 10, "nmss"),
+    (1000, 50, "nmss"),
+    (1000, 100, "nmss"),
+    (1000, 150, "nmss"),
+    (1000, 150, "minimal"),
+    (1000, 200, "nmss"),
+    (1000, 499, "nmss"),
+    (500, 200, "nmss"),
+]
 
 
 def model_file(directory: Path, period: int, harmonics: int) -> Path:
@@ -38,8 +49,8 @@ def model_file(directory: Path, period: int, harmonics: int) -> Path:
     return path
 
 
-def design_once(path: Path) -> tuple[float, int, str]:
-    """(wall time in s, exit code, first line of the error or '') of `gantry-sim design`."""
+def design_once(path: Path, controller: str = "nmss") -> tuple[float, int, str]:
+    """(wall time in s, exit code, the error or '') of `gantry-sim design PATH --controller`."""
     from gantry_sim.cli import main
 
     out, err = io.StringIO(), io.StringIO()
@@ -47,7 +58,7 @@ def design_once(path: Path) -> tuple[float, int, str]:
     with redirect_stdout(out):
         stderr, sys.stderr = sys.stderr, err
         try:
-            code = main(["design", str(path)])
+            code = main(["design", str(path), "--controller", controller])
         finally:
             sys.stderr = stderr
     return time.perf_counter() - t0, code, err.getvalue().strip()
@@ -64,15 +75,15 @@ def main() -> None:
             f"limit: {MAX_HARMONICS} harmonics with DC (observer order {MAX_MODEL_ORDER}); "
             f"{args.repeats} repeats, median (min to max)"
         )
-        print(f"{'N':>5s} {'H':>4s} {'order':>5s}  {'outcome':8s} time")
-        for period, harmonics in CASES:
+        print(f"{'N':>5s} {'H':>4s} {'order':>5s} {'controller':10s} {'outcome':8s} time")
+        for period, harmonics, controller in CASES:
             path = model_file(Path(tmp), period, harmonics)
-            runs = [design_once(path) for _ in range(args.repeats)]
+            runs = [design_once(path, controller) for _ in range(args.repeats)]
             times = [t for t, _, _ in runs]
             code, message = runs[0][1], runs[0][2]
             outcome = "designed" if code == 0 else ("refused" if code == 2 else f"exit {code}")
             print(
-                f"{period:5d} {harmonics:4d} {2 * harmonics + 1:5d}  {outcome:8s} "
+                f"{period:5d} {harmonics:4d} {2 * harmonics + 1:5d} {controller:10s} {outcome:8s} "
                 f"{statistics.median(times):.3f} s ({min(times):.3f} to {max(times):.3f})"
             )
             if code != 0:
