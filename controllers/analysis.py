@@ -356,20 +356,17 @@ class _LargeLoopResponse:
         count = int(labels.max()) + 1
         pairs = np.unique(labels[cols].astype(np.int64) * count + labels[rows])
         feeds = {(int(p // count), int(p % count)) for p in pairs if p // count != p % count}
-        order = list(range(count))
         members = [np.flatnonzero(labels == c) for c in range(count)]
         # Each level: its state indices, how its coordinates map to its states (None: the
         # states themselves), its eigenvalues (diagonalized) or its block (direct), and its
         # inputs: (earlier level, that level's coupling matrix in coordinates).
-        self.blocks: list[dict] = []
-        place: dict[int, int] = {}  # component label -> its index in self.blocks
+        self.blocks: list[dict] = []  # level c is self.blocks[c]
         poles = []
-        for c in order:
-            idx = members[c]
+        for c, idx in enumerate(members):
             block = A[np.ix_(idx, idx)]
             inputs = []
-            for label, k in place.items():
-                if (label, c) in feeds:
+            for k in range(c):
+                if (k, c) in feeds:
                     sub = A[np.ix_(idx, self.blocks[k]["idx"])]
                     basis = self.blocks[k]["basis"]
                     inputs.append((k, sub if basis is None else sub @ basis))
@@ -386,7 +383,6 @@ class _LargeLoopResponse:
             poles.append(np.atleast_1d(lam))
             out = C[0, idx]
             entry["out"] = out if entry["basis"] is None else out @ entry["basis"]
-            place[c] = len(self.blocks)
             self.blocks.append(entry)
         # A diagonalized block that feeds no later one contributes to C(z) only through
         # sum_i out_i (b_i + sum_j M_ij x_j(z)) / (z - lambda_i): one Cauchy matrix
