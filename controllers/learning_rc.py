@@ -32,7 +32,6 @@ import math
 from collections import deque
 
 import numpy as np
-from scipy.signal import ss2tf
 
 from .base import Controller, Internals, LinearController, Snapshot, _checked_internals
 from .errors import ConfigurationError, DesignError, NonFiniteMeasurementError
@@ -60,6 +59,8 @@ def closed_loop_plant(plant: DiscretePlant, inner: LinearController) -> Discrete
     :meth:`LinearController.state_space`).
     """
     A_c, B_c, C_c, D_c = inner.state_space()
+    from scipy.signal import ss2tf  # only here: `import controllers` stays light
+
     num_c, den_c = ss2tf(A_c, B_c, C_c, D_c)
     num_c = np.atleast_1d(np.squeeze(num_c))  # in z descending = q^-1 ascending (same length)
     ng = np.array([0.0, *plant.delayed_b])

@@ -200,7 +200,6 @@ def _stream(args: argparse.Namespace, plan, rundir, t0: float) -> int:
 def _close_run(plan, result, rundir, recording, t0):
     """Close the recording, read the figures back and write the summary and status: the
     reason the run stopped, the exit code, the recording's entry, the summary and its path."""
-    from ..output.recording import RecordingError
     from ..runs.gantry import gantry_summary, with_figures
 
     stopped = result.stopped
@@ -213,6 +212,8 @@ def _close_run(plan, result, rundir, recording, t0):
         result = replace(result, stopped=stopped)
     code = (EXIT_SIGNAL[signame] if signame else EXIT_FAULT) if stopped else 0
     if recording is not None:
+        from ..output.recording import RecordingError  # rerun only for a run that records
+
         try:
             path = recording.close(stopped or "")
             recorded = {"path": str(path), "verified": True, "error": None}

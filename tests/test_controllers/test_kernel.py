@@ -136,7 +136,8 @@ def test_each_kernel_has_its_own_file_name():
 
 def test_traceback_through_the_plant_and_the_fused_loop_shows_the_generated_line():
     sim = PlantSimulator(CS2, limits=Limits(-1.0, 1.0))
-    _, text = _raised(lambda: sim.advance("x"))
+    # (advance() itself refuses a non-finite input before the kernel: call the kernel.)
+    _, text = _raised(lambda: sim._advance(list(sim._s), "x", 0.0))
     assert "    u = lo if u < lo else (hi if u > hi else u)\n" in text
     c = nmss_controller(CS2, CS2_DC, limits=CS2_LIMITS)
     plant = PlantSimulator(CS2).spec
