@@ -42,8 +42,6 @@ from controllers import (
     Snapshot,
     VariablePeriodNMSS,
     Weights,
-    minimal_controller,
-    nmss_controller,
 )
 from controllers.threads import single_threaded
 
@@ -51,6 +49,7 @@ from ..identification.store import IDENTIFIED_DIR, load_identified
 from ..rig.axis_models import reference_plant
 from ..rig.mjcf import AXES, drive_range
 from ..rig.task import TaskSpec
+from .cache import cached_minimal_controller, cached_nmss_controller
 from .names import (
     ENTRY_POINT_GROUP,
     IMPORT_PATH_FORM,
@@ -152,8 +151,9 @@ def axis_nmss_controller(
     plant: DiscretePlant, *, limits: Limits, harmonics: int = DEFAULT_HARMONICS, **options
 ):
     """The gantry's NMSS repetitive controller for an axis model: DC and ``harmonics``
-    harmonics of the cycle (modal), :func:`axis_weights`, the drive's ``limits``."""
-    return nmss_controller(
+    harmonics of the cycle (modal), :func:`axis_weights`, the drive's ``limits``; read from
+    the design cache (:mod:`gantry_sim.design.cache`) when it holds it."""
+    return cached_nmss_controller(
         plant,
         default_internal_model(harmonics),
         weights=axis_weights(plant),
@@ -218,7 +218,7 @@ def _nmss(plant, limits, variant, options):
 
 
 def _minimal(plant, limits, options):
-    return minimal_controller(
+    return cached_minimal_controller(
         plant,
         default_internal_model(options.pop("harmonics", DEFAULT_HARMONICS)),
         weights=minimal_weights(plant),
@@ -269,16 +269,17 @@ def build_model_controller(
     allow_unstable: bool = False,
 ) -> Controller:
     """A controller of one of :data:`MODEL_KINDS` designed from ``plant``, ``internal_model``
-    and ``weights`` as given (no gantry defaults)."""
+    and ``weights`` as given (no gantry defaults), through the design cache
+    (:mod:`gantry_sim.design.cache`)."""
     if kind not in MODEL_KINDS:
         raise ValueError(
             f"controller kind {kind!r} is unknown for a model; known: {', '.join(MODEL_KINDS)}"
         )
     if kind == "minimal":
-        return minimal_controller(
+        return cached_minimal_controller(
             plant, internal_model, weights=weights, limits=limits, allow_unstable=allow_unstable
         )
-    return nmss_controller(
+    return cached_nmss_controller(
         plant,
         internal_model,
         weights=weights,
