@@ -33,10 +33,10 @@ import importlib.util
 import os
 import platform
 import sys
-import tempfile
 import zipfile
 from collections.abc import Callable
 from pathlib import Path
+from tempfile import mkstemp
 
 import numpy as np
 
@@ -388,7 +388,7 @@ def _write_entry(directory: Path, path: Path, key: str, arrays: dict[str, np.nda
     tmp = None
     try:
         directory.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=directory, prefix=".tmp-", suffix=".npz")
+        fd, tmp = mkstemp(dir=directory, prefix=".tmp-", suffix=".npz")
         with os.fdopen(fd, "wb") as f:
             np.savez(
                 f,

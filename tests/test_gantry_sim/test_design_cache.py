@@ -334,7 +334,7 @@ def test_an_unwritable_cache_does_not_fail_the_run(where, tmp_path, monkeypatch)
             def read_only(*args, **kwargs):
                 raise OSError(errno.EROFS, "Read-only file system")
 
-            monkeypatch.setattr(cache.tempfile, "mkstemp", read_only)
+            monkeypatch.setattr(cache, "mkstemp", read_only)
     args = ["run", "pick-and-place-ideal", "--cycles", "1", "--seed", "2"]
     assert main([*args, "--out", str(tmp_path / "unwritable")]) == 0
     monkeypatch.setenv(cache.NO_CACHE_ENV, "1")
