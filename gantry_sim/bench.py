@@ -538,33 +538,78 @@ def _command() -> list[str]:
     return [found] if found else [sys.executable, "-m", "gantry_sim"]
 
 
+def _source_root() -> str:
+    """The directory this process imports ``gantry_sim`` from (a checkout or site-packages):
+    put first on the commands' PYTHONPATH, so that they run the code being measured."""
+    from pathlib import Path
+
+    return str(Path(__file__).resolve().parents[1])
+
+
+# The 1-cycle run's variants timed in each round: the design cache warm (the usual start),
+# off (every design made, as before the cache), and cold (emptied before each run: the
+# designs made and written).
+STARTUP_RUNS = ("run_warm", "run_no_cache", "run_cold")
+
+
 def bench_startup(*, repeats: int = 5) -> dict:
     """End-to-end wall time of ``gantry-sim --help`` and of ``gantry-sim run pick-and-place
     --cycles 1`` (2 s simulated, summary written), each in a fresh process, against the
-    interpreter's own start-up (``python -c pass``) timed in the same rounds. Medians and
-    ranges over ``repeats`` interleaved rounds. Issue targets: at most 0.3 s and 1.0 s."""
+    interpreter's own start-up (``python -c pass``), in ``repeats`` interleaved rounds. The
+    run is timed with the design cache (:mod:`gantry_sim.design.cache`) warm, turned off
+    (``GANTRY_NO_CACHE=1``: the designs made, as before the cache) and cold (emptied before
+    the run), each round in a temporary cache directory. Medians and ranges; the ratio of the
+    warm run to the uncached one is per round, then its median and range. Issue targets: at
+    most 0.3 s for ``--help`` and 1.0 s for the run."""
+    import os
+    import shutil
     import subprocess
     import sys
     import tempfile
+    from pathlib import Path
 
     command = _command()
-    times: dict[str, list[float]] = {"python": [], "help": [], "run": []}
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join(filter(None, [_source_root(), env.get("PYTHONPATH")]))
+    env.pop("GANTRY_NO_CACHE", None)
+    keys = ("python", "help", *STARTUP_RUNS)
+    times: dict[str, list[float]] = {k: [] for k in keys}
     with tempfile.TemporaryDirectory() as tmp:
+        cache = Path(tmp) / "cache"
+        run = [*command, "run", "pick-and-place", "--cycles", "1", "--out"]
         runs = {
-            "python": [sys.executable, "-c", "pass"],
-            "help": [*command, "--help"],
-            "run": [*command, "run", "pick-and-place", "--cycles", "1", "--out", tmp],
+            "python": ([sys.executable, "-c", "pass"], {}),
+            "help": ([*command, "--help"], {}),
+            "run_warm": ([*run, f"{tmp}/warm"], {"GANTRY_CACHE_DIR": str(cache)}),
+            "run_no_cache": ([*run, f"{tmp}/off"], {"GANTRY_NO_CACHE": "1"}),
+            "run_cold": ([*run, f"{tmp}/cold"], {"GANTRY_CACHE_DIR": f"{tmp}/cold-cache"}),
         }
+        # Warm the cache (and the file system's cache of the libraries) before the rounds.
+        argv, extra = runs["run_warm"]
+        subprocess.run(argv, check=True, capture_output=True, cwd=tmp, env={**env, **extra})
         for _ in range(repeats):
-            for key, argv in runs.items():
+            for key, (argv, extra) in runs.items():
+                if key == "run_cold":
+                    shutil.rmtree(f"{tmp}/cold-cache", ignore_errors=True)
                 t0 = time.perf_counter()
-                subprocess.run(argv, check=True, capture_output=True, cwd=tmp)
+                subprocess.run(argv, check=True, capture_output=True, cwd=tmp, env={**env, **extra})
                 times[key].append(time.perf_counter() - t0)
     out: dict = {"repeats": repeats, "command": " ".join(command)}
-    for key, label in (("python", "python_s"), ("help", "help_s"), ("run", "one_cycle_run_s")):
+    labels = {
+        "python": "python_s",
+        "help": "help_s",
+        "run_warm": "one_cycle_run_s",
+        "run_no_cache": "one_cycle_run_no_cache_s",
+        "run_cold": "one_cycle_run_cold_cache_s",
+    }
+    for key, label in labels.items():
         values = np.array(times[key])
         out[label] = float(np.median(values))
         out[label.replace("_s", "_range_s")] = [float(values.min()), float(values.max())]
+    out["warm_over_no_cache_ratio"] = _spread(
+        [w / n for w, n in zip(times["run_warm"], times["run_no_cache"], strict=True)]
+    )
+    out["times_s"] = times
     return out
 
 

@@ -41,7 +41,8 @@ def main(args: argparse.Namespace) -> int:
         s = results["startup"]
         print(
             f"start-up: gantry-sim --help {s['help_s']:.2f} s, a 1-cycle run "
-            f"{s['one_cycle_run_s']:.2f} s (medians of {s['repeats']})"
+            f"{s['one_cycle_run_s']:.2f} s, {s['one_cycle_run_no_cache_s']:.2f} s without the "
+            f"design cache (medians of {s['repeats']})"
         )
     print(f"all in {results['wall_time_s']:.0f} s; figures in {path}")
     return 0
