@@ -23,6 +23,9 @@ def main(argv: list[str] | None = None) -> int:
     """Run ``gantry-sim`` with ``argv`` (default: the process's arguments); return the exit
     code."""
     args = build_parser().parse_args(argv)
+    # No command renders with MuJoCo's OpenGL: without a GL backend, importing mujoco does
+    # not load GLFW (about a tenth of a run's start). MUJOCO_GL, if set, is kept.
+    os.environ.setdefault("MUJOCO_GL", "disable")
     from controllers.threads import single_threaded
 
     # One BLAS thread for the whole command: the same bits whatever OPENBLAS_NUM_THREADS says
