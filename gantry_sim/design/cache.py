@@ -30,10 +30,11 @@ import dataclasses
 import functools
 import hashlib
 import importlib.util
+import json
+import math
 import os
 import platform
 import sys
-import zipfile
 from collections.abc import Callable
 from pathlib import Path
 from tempfile import mkstemp
@@ -69,7 +70,7 @@ CACHE_DIR_ENV = "GANTRY_CACHE_DIR"
 NO_CACHE_ENV = "GANTRY_NO_CACHE"
 # The layout of an entry; a change of it (or of anything the key hashes) makes old entries
 # misses, never misread.
-FORMAT = 1
+FORMAT = 2
 _TRUE = ("1", "true", "yes", "on")
 _FALSE = ("", "0", "false", "no", "off")
 # The fields of a design that come from the caller, not from the cache.
@@ -347,23 +348,89 @@ def _expected_shapes(kind: str, plant: DiscretePlant, internal_model: InternalMo
     return shapes
 
 
+# An entry is an .npz of three members: ``index``, a JSON text (the format, the key, a
+# checksum and each array's name, dtype and shape, in order), and ``float64`` and
+# ``complex128``, the arrays of each dtype raveled and concatenated in that order (three
+# members read faster than one per array).
+_DTYPES = {"float64": np.float64, "complex128": np.complex128}
+
+
+def _pack(key: str, arrays: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """The members of the entry of ``arrays`` under ``key``."""
+    names = sorted(arrays)
+    index, parts = [], {d: [] for d in _DTYPES}
+    for name in names:
+        a = np.asarray(arrays[name])
+        dtype = a.dtype.name
+        if dtype not in _DTYPES:
+            raise TypeError(f"array {name} is of dtype {dtype}, not one of {', '.join(_DTYPES)}")
+        index.append([name, dtype, list(a.shape)])
+        parts[dtype].append(a.ravel())
+    members = {
+        d: np.concatenate(parts[d]) if parts[d] else np.zeros(0, dtype=t)
+        for d, t in _DTYPES.items()
+    }
+    text = json.dumps(
+        {"format": FORMAT, "key": key, "checksum": _checksum(arrays), "arrays": index}
+    )
+    return {"index": np.array(text), **members}
+
+
+def _unpack(members: dict[str, np.ndarray], key: str) -> dict[str, np.ndarray] | None:
+    """The arrays of an entry's members if they are whole and of ``key``, else None."""
+    if set(members) != {"index", *_DTYPES}:
+        return None
+    index = members["index"]
+    if index.dtype.kind != "U" or index.shape != ():
+        return None
+    try:
+        meta = json.loads(str(index))
+    except ValueError:
+        return None
+    if not isinstance(meta, dict) or meta.get("format") != FORMAT or meta.get("key") != key:
+        return None
+    offsets = dict.fromkeys(_DTYPES, 0)
+    arrays = {}
+    for d, t in _DTYPES.items():
+        if members[d].dtype != t or members[d].ndim != 1:
+            return None
+    try:
+        for name, dtype, shape in meta["arrays"]:
+            size = math.prod(shape)
+            if (
+                dtype not in _DTYPES
+                or not all(isinstance(n, int) and n >= 0 for n in shape)
+                or name in arrays
+            ):
+                return None
+            buffer = members[dtype]
+            start = offsets[dtype]
+            if start + size > buffer.size:
+                return None
+            arrays[name] = buffer[start : start + size].reshape(shape).copy()
+            offsets[dtype] = start + size
+    except (TypeError, ValueError, KeyError):
+        return None
+    if any(offsets[d] != members[d].size for d in _DTYPES):
+        return None
+    if meta.get("checksum") != _checksum(arrays):
+        return None
+    return arrays
+
+
 def _read_entry(path: Path, key: str, kind: str, plant, internal_model) -> dict | None:
-    """The arrays of the entry at ``path`` if it is whole and is the entry of ``key``, else
-    None (absent, unreadable, truncated, corrupt, of another key or format)."""
+    """The arrays of the entry at ``path`` if it is whole and is the entry of ``key`` for
+    this ``kind``, plant and internal model, else None (absent, unreadable, truncated,
+    corrupt, of another key or format, or not of these orders)."""
     try:
         with np.load(path, allow_pickle=False) as npz:
-            arrays = {name: npz[name] for name in npz.files}
-    except (OSError, ValueError, EOFError, zipfile.BadZipFile, KeyError):
+            members = {name: npz[name] for name in npz.files}
+    except Exception:
+        # Whatever a damaged file makes the zip or npy reader raise (BadZipFile, a header
+        # that does not parse, an unknown compression method, ...): a miss.
         return None
-    meta = {}
-    for name in ("meta.key", "meta.checksum", "meta.format"):
-        value = arrays.pop(name, None)
-        if value is None or value.dtype.kind != "U" or value.shape != ():
-            return None
-        meta[name] = str(value)
-    if meta["meta.format"] != str(FORMAT) or meta["meta.key"] != key:
-        return None
-    if meta["meta.checksum"] != _checksum(arrays):
+    arrays = _unpack(members, key)
+    if arrays is None:
         return None
     cls = _KINDS[kind]
     names = {f"design.{f.name}" for f in dataclasses.fields(cls) if f.name not in _GIVEN}
@@ -371,7 +438,7 @@ def _read_entry(path: Path, key: str, kind: str, plant, internal_model) -> dict 
         return None
     expected = _expected_shapes(kind, plant, internal_model)
     for name, value in arrays.items():
-        if value.dtype not in (np.float64, np.complex128) or not np.all(np.isfinite(value)):
+        if not np.all(np.isfinite(value)):
             return None
         want = expected.get(name)
         if want is not None and value.shape != want:
@@ -385,20 +452,13 @@ def _write_entry(directory: Path, path: Path, key: str, arrays: dict[str, np.nda
     """Write the entry atomically: into a temporary file of ``directory``, then renamed to
     ``path``. A failure to write (no such directory and none can be made, read-only, full)
     leaves no file behind and is not an error: the cache is only a cache."""
+    members = _pack(key, arrays)
     tmp = None
     try:
         directory.mkdir(parents=True, exist_ok=True)
         fd, tmp = mkstemp(dir=directory, prefix=".tmp-", suffix=".npz")
         with os.fdopen(fd, "wb") as f:
-            np.savez(
-                f,
-                **arrays,
-                **{
-                    "meta.key": np.array(key),
-                    "meta.checksum": np.array(_checksum(arrays)),
-                    "meta.format": np.array(str(FORMAT)),
-                },
-            )
+            np.savez(f, **members)
         os.replace(tmp, path)
         tmp = None
     except OSError:
@@ -464,10 +524,10 @@ def _cached(kind: str, build: Callable, plant, internal_model, weights, variant,
     controller = build()
     try:
         entry = _entry_arrays(controller)
+        if all(np.all(np.isfinite(a)) for a in entry.values()):
+            _write_entry(directory, path, key, entry)
     except (TypeError, ValueError):
-        return controller  # a design this cache cannot store as arrays
-    if all(np.all(np.isfinite(a)) for a in entry.values()):
-        _write_entry(directory, path, key, entry)
+        pass  # a design this cache cannot store as arrays of numbers: not cached
     return controller
 
 

@@ -244,7 +244,7 @@ def test_a_changed_model_coefficient_is_designed_afresh(cache_dir, designs):
     assert _fingerprint(first)["kernel_source"] != _fingerprint(second)["kernel_source"]
 
 
-def _corrupt(path: Path, how: str) -> None:
+def _corrupt(path: Path, how: str, controller) -> None:
     data = path.read_bytes()
     if how == "truncated":
         path.write_bytes(data[: len(data) // 2])
@@ -253,9 +253,9 @@ def _corrupt(path: Path, how: str) -> None:
     elif how == "garbage":
         path.write_bytes(b"not an npz file at all" * 10)
     elif how == "flipped byte":
-        # A byte in the middle of the stored arrays: caught by the zip's CRC or the checksum.
-        i = len(data) // 3
-        path.write_bytes(data[:i] + bytes([data[i] ^ 0x55]) + data[i + 1 :])
+        # A byte of a stored gain (the arrays are stored as they are): caught by the checksum.
+        i = data.index(controller.design.implemented_gain.tobytes()[:16]) + 5
+        path.write_bytes(data[:i] + bytes([data[i] ^ 0x01]) + data[i + 1 :])
     elif how == "another entry":
         other = {
             "design.A_m": np.eye(2),
@@ -269,9 +269,10 @@ def _corrupt(path: Path, how: str) -> None:
 
 @pytest.mark.parametrize("how", ["truncated", "empty", "garbage", "flipped byte", "another entry"])
 def test_a_corrupt_entry_is_a_miss_and_is_rewritten(how, cache_dir, designs):
-    reference = _fingerprint(build_controller("nmss", "z"))
+    controller = build_controller("nmss", "z")
+    reference = _fingerprint(controller)
     (entry,) = _entries(cache_dir)
-    _corrupt(entry, how)
+    _corrupt(entry, how, controller)
     again = _fingerprint(build_controller("nmss", "z"))
     assert designs["nmss"] == 2  # designed afresh
     assert again == reference
@@ -281,14 +282,26 @@ def test_a_corrupt_entry_is_a_miss_and_is_rewritten(how, cache_dir, designs):
     assert _entries(cache_dir) == [entry]
 
 
-def test_an_entry_with_wrong_shapes_but_a_valid_checksum_is_a_miss(cache_dir, designs):
+def test_a_flipped_byte_anywhere_gives_the_same_controller_or_a_miss(cache_dir):
+    """Whatever byte of an entry is damaged (data, headers, the zip's directory), the build
+    gives the controller designed afresh: the damage is detected, or it is harmless (a
+    timestamp)."""
     reference = _fingerprint(build_controller("nmss", "z"))
     (entry,) = _entries(cache_dir)
-    with np.load(entry) as npz:
-        arrays = {k: npz[k] for k in npz.files}
-    key = str(arrays.pop("meta.key"))
-    for name in ("meta.checksum", "meta.format"):
-        arrays.pop(name)
+    whole = entry.read_bytes()
+    for i in range(0, len(whole), max(1, len(whole) // 40)):
+        entry.write_bytes(whole[:i] + bytes([whole[i] ^ 0x10]) + whole[i + 1 :])
+        assert _fingerprint(build_controller("nmss", "z")) == reference, i
+
+
+def test_an_entry_with_wrong_shapes_but_a_valid_checksum_is_a_miss(cache_dir, designs):
+    controller = build_controller("nmss", "z")
+    reference = _fingerprint(controller)
+    (entry,) = _entries(cache_dir)
+    key = entry.stem.removeprefix("nmss-")
+    design = controller.design
+    arrays = cache._read_entry(entry, key, "nmss", design.plant, design.internal_model)
+    assert arrays is not None
     arrays["design.implemented_gain"] = arrays["design.implemented_gain"][:-1]
     cache._write_entry(entry.parent, entry, key, arrays)
     assert _fingerprint(build_controller("nmss", "z")) == reference
