@@ -18,7 +18,7 @@ import gantry_sim
 from controllers import DiscretePlant, Limits, UnstableLoopError, Weights
 from gantry_sim.cli import main
 from gantry_sim.config.model_file import load_model_file
-from gantry_sim.design import cache
+from gantry_sim.design import cache, cache_entry, cache_key
 from gantry_sim.design.kinds import (
     axis_weights,
     build_controller,
@@ -149,7 +149,7 @@ def _key(**changes):
         allow_unstable=False,
     )
     inputs.update(changes)
-    return cache.design_key(
+    return cache_key.design_key(
         "nmss",
         inputs.pop("plant"),
         inputs.pop("internal_model"),
@@ -223,12 +223,12 @@ def test_the_key_changes_with_the_versions(what, monkeypatch):
         monkeypatch.setattr(np, "__version__", np.__version__ + ".post1")
     else:
         monkeypatch.setenv("OPENBLAS_CORETYPE", "Haswell")  # another choice of BLAS kernels
-    cache.environment_fingerprint.cache_clear()
+    cache_key.environment_fingerprint.cache_clear()
     try:
         assert _key() != before
     finally:
         monkeypatch.undo()
-        cache.environment_fingerprint.cache_clear()
+        cache_key.environment_fingerprint.cache_clear()
     assert _key() == before
 
 
@@ -300,10 +300,10 @@ def test_an_entry_with_wrong_shapes_but_a_valid_checksum_is_a_miss(cache_dir, de
     (entry,) = _entries(cache_dir)
     key = entry.stem.removeprefix("nmss-")
     design = controller.design
-    arrays = cache._read_entry(entry, key, "nmss", design.plant, design.internal_model)
+    arrays = cache_entry.read_entry(entry, key, "nmss", design.plant, design.internal_model)
     assert arrays is not None
     arrays["design.implemented_gain"] = arrays["design.implemented_gain"][:-1]
-    cache._write_entry(entry.parent, entry, key, arrays)
+    cache_entry.write_entry(entry.parent, entry, key, arrays)
     assert _fingerprint(build_controller("nmss", "z")) == reference
     assert designs["nmss"] == 2
 
@@ -347,7 +347,7 @@ def test_an_unwritable_cache_does_not_fail_the_run(where, tmp_path, monkeypatch)
             def read_only(*args, **kwargs):
                 raise OSError(errno.EROFS, "Read-only file system")
 
-            monkeypatch.setattr(cache, "mkstemp", read_only)
+            monkeypatch.setattr(cache_entry, "mkstemp", read_only)
     args = ["run", "pick-and-place-ideal", "--cycles", "1", "--seed", "2"]
     assert main([*args, "--out", str(tmp_path / "unwritable")]) == 0
     monkeypatch.setenv(cache.NO_CACHE_ENV, "1")
@@ -364,7 +364,7 @@ def test_a_full_disk_does_not_fail_a_design(cache_dir, monkeypatch):
     def full(*args, **kwargs):
         raise OSError(28, "No space left on device")
 
-    monkeypatch.setattr(cache.np, "savez", full)
+    monkeypatch.setattr(cache_entry.np, "savez", full)
     reference = _fingerprint(build_controller("nmss", "z"))
     assert _entries(cache_dir) == []
     assert list(cache_dir.iterdir()) == []  # no temporary file left behind
@@ -378,18 +378,18 @@ def test_readers_never_see_half_an_entry_while_it_is_rewritten(cache_dir):
     controller = build_controller("nmss", "y")
     (entry,) = _entries(cache_dir)
     key = entry.stem.removeprefix("nmss-")
-    arrays = cache._entry_arrays(controller)
+    arrays = cache_entry.entry_arrays(controller)
     plant, im = controller.design.plant, controller.design.internal_model
     stop = threading.Event()
 
     def write():
         while not stop.is_set():
-            cache._write_entry(cache_dir, entry, key, arrays)
+            cache_entry.write_entry(cache_dir, entry, key, arrays)
 
     writer = threading.Thread(target=write)
     writer.start()
     try:
-        reads = [cache._read_entry(entry, key, "nmss", plant, im) for _ in range(300)]
+        reads = [cache_entry.read_entry(entry, key, "nmss", plant, im) for _ in range(300)]
     finally:
         stop.set()
         writer.join()
@@ -486,16 +486,16 @@ def test_a_warm_run_without_a_recording_imports_none_of_the_heavy_libraries(tmp_
 def test_the_design_modules_source_is_in_the_key(monkeypatch):
     """An edit of the controllers' source (a checkout under development) is another key."""
     before = _key()
-    real = cache._read_bytes
+    real = cache_key._read_bytes
 
     def edited(path):
         data = real(path)
         return data + b"\n# edited" if Path(path).name == "design.py" else data
 
-    monkeypatch.setattr(cache, "_read_bytes", edited)
-    cache.environment_fingerprint.cache_clear()
+    monkeypatch.setattr(cache_key, "_read_bytes", edited)
+    cache_key.environment_fingerprint.cache_clear()
     try:
         assert _key() != before
     finally:
         monkeypatch.undo()
-        cache.environment_fingerprint.cache_clear()
+        cache_key.environment_fingerprint.cache_clear()
