@@ -547,9 +547,9 @@ def _source_root() -> str:
 
 
 # The 1-cycle run's variants timed in each round: the design cache warm (the usual start),
-# off (every design made, as before the cache), and cold (emptied before each run: the
-# designs made and written).
-STARTUP_RUNS = ("run_warm", "run_no_cache", "run_cold")
+# off (every design made), cold (emptied before each run: the designs made and written), and
+# as before the cache and the command's MUJOCO_GL=disable (designs made, GLFW loaded).
+STARTUP_RUNS = ("run_warm", "run_no_cache", "run_cold", "run_before")
 
 
 def bench_startup(*, repeats: int = 5) -> dict:
@@ -557,10 +557,12 @@ def bench_startup(*, repeats: int = 5) -> dict:
     --cycles 1`` (2 s simulated, summary written), each in a fresh process, against the
     interpreter's own start-up (``python -c pass``), in ``repeats`` interleaved rounds. The
     run is timed with the design cache (:mod:`gantry_sim.design.cache`) warm, turned off
-    (``GANTRY_NO_CACHE=1``: the designs made, as before the cache) and cold (emptied before
-    the run), each round in a temporary cache directory. Medians and ranges; the ratio of the
-    warm run to the uncached one is per round, then its median and range. Issue targets: at
-    most 0.3 s for ``--help`` and 1.0 s for the run."""
+    (``GANTRY_NO_CACHE=1``: the designs made) and cold (emptied before the run), each round in
+    a temporary cache directory, and as the command started before the cache and before it
+    set ``MUJOCO_GL=disable`` (the cache off and ``MUJOCO_GL=glfw``: GLFW loaded with
+    mujoco). Medians and ranges; the ratios of the warm run to the uncached one and to the
+    one as before are per round, then their medians and ranges. Issue targets: at most
+    0.3 s for ``--help`` and 1.0 s for the run."""
     import os
     import shutil
     import subprocess
@@ -572,6 +574,7 @@ def bench_startup(*, repeats: int = 5) -> dict:
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join(filter(None, [_source_root(), env.get("PYTHONPATH")]))
     env.pop("GANTRY_NO_CACHE", None)
+    env.pop("MUJOCO_GL", None)
     keys = ("python", "help", *STARTUP_RUNS)
     times: dict[str, list[float]] = {k: [] for k in keys}
     with tempfile.TemporaryDirectory() as tmp:
@@ -583,6 +586,7 @@ def bench_startup(*, repeats: int = 5) -> dict:
             "run_warm": ([*run, f"{tmp}/warm"], {"GANTRY_CACHE_DIR": str(cache)}),
             "run_no_cache": ([*run, f"{tmp}/off"], {"GANTRY_NO_CACHE": "1"}),
             "run_cold": ([*run, f"{tmp}/cold"], {"GANTRY_CACHE_DIR": f"{tmp}/cold-cache"}),
+            "run_before": ([*run, f"{tmp}/before"], {"GANTRY_NO_CACHE": "1", "MUJOCO_GL": "glfw"}),
         }
         # Warm the cache (and the file system's cache of the libraries) before the rounds.
         argv, extra = runs["run_warm"]
@@ -601,14 +605,16 @@ def bench_startup(*, repeats: int = 5) -> dict:
         "run_warm": "one_cycle_run_s",
         "run_no_cache": "one_cycle_run_no_cache_s",
         "run_cold": "one_cycle_run_cold_cache_s",
+        "run_before": "one_cycle_run_before_s",
     }
     for key, label in labels.items():
         values = np.array(times[key])
         out[label] = float(np.median(values))
         out[label.replace("_s", "_range_s")] = [float(values.min()), float(values.max())]
-    out["warm_over_no_cache_ratio"] = _spread(
-        [w / n for w, n in zip(times["run_warm"], times["run_no_cache"], strict=True)]
-    )
+    for other, label in (("run_no_cache", "no_cache"), ("run_before", "before")):
+        out[f"warm_over_{label}_ratio"] = _spread(
+            [w / n for w, n in zip(times["run_warm"], times[other], strict=True)]
+        )
     out["times_s"] = times
     return out
 

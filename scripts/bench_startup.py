@@ -1,8 +1,10 @@
 """Start-up: end-to-end wall time of `gantry-sim --help` and of a 1-cycle pick-and-place run
 (`gantry-sim run pick-and-place --cycles 1 --out DIR`), each in a fresh process, beside the
 interpreter's own start-up, medians of interleaved rounds. The run is timed with the design
-cache warm, turned off (GANTRY_NO_CACHE=1: every design made, the start before the cache) and
-cold (emptied before each run), in the same rounds, with the code this script imports.
+cache warm, turned off (GANTRY_NO_CACHE=1: every design made), cold (emptied before each run)
+and as it started before the cache and MUJOCO_GL=disable (GANTRY_NO_CACHE=1 MUJOCO_GL=glfw),
+in the same rounds, with the code this script imports (run it with PYTHONPATH=. from a
+checkout).
 Usage: python scripts/bench_startup.py [--repeats N] [--json FILE]
 Targets (architecture issue): --help at most 0.3 s, the 1-cycle run at most 1.0 s.
 """
@@ -28,15 +30,20 @@ def main() -> None:
         ("1-cycle run, design cache warm", "one_cycle_run_s"),
         ("1-cycle run, cache off (GANTRY_NO_CACHE=1)", "one_cycle_run_no_cache_s"),
         ("1-cycle run, cache cold (designs written)", "one_cycle_run_cold_cache_s"),
+        ("1-cycle run as before (cache off, GLFW)", "one_cycle_run_before_s"),
     ]
     for label, key in rows:
         lo, hi = r[key.replace("_s", "_range_s")]
         print(f"{label:44s} median {r[key]:.3f} s (range {lo:.3f} to {hi:.3f})")
-    ratio = r["warm_over_no_cache_ratio"]
-    print(
-        f"{'warm / off, per round':44s} median {ratio['median']:.3f} "
-        f"(range {ratio['min']:.3f} to {ratio['max']:.3f})"
-    )
+    for label, key in (
+        ("warm / off, per round", "warm_over_no_cache_ratio"),
+        ("warm / as before, per round", "warm_over_before_ratio"),
+    ):
+        ratio = r[key]
+        print(
+            f"{label:44s} median {ratio['median']:.3f} "
+            f"(range {ratio['min']:.3f} to {ratio['max']:.3f})"
+        )
     print(f"({r['repeats']} rounds, command: {r['command']} run pick-and-place --cycles 1)")
     if args.json:
         write_json(r, Path(args.json))
