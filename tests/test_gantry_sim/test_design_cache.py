@@ -214,13 +214,40 @@ def test_the_key_changes_with_any_input(change):
     assert _key(**changes) != _key()
 
 
-@pytest.mark.parametrize("what", ["gantry-rc version", "numpy version", "environment"])
+def _edited_file(monkeypatch, parts: tuple[str, str]) -> None:
+    """cache_key reads the file ending in ``parts`` (package, file name) with a line added."""
+    real = cache_key._read_bytes
+
+    def edited(path):
+        data = real(path)
+        return data + b"\n# edited" if Path(path).parts[-2:] == parts else data
+
+    monkeypatch.setattr(cache_key, "_read_bytes", edited)
+
+
+@pytest.mark.parametrize(
+    "what",
+    [
+        "gantry-rc version",
+        "numpy version",
+        "scipy version",
+        "python-control version",
+        "BLAS kernels",
+        "controllers source",
+    ],
+)
 def test_the_key_changes_with_the_versions(what, monkeypatch):
     before = _key()
     if what == "gantry-rc version":
         monkeypatch.setattr(gantry_sim, "__version__", gantry_sim.__version__ + ".post1")
     elif what == "numpy version":
         monkeypatch.setattr(np, "__version__", np.__version__ + ".post1")
+    elif what == "scipy version":
+        _edited_file(monkeypatch, ("scipy", "version.py"))
+    elif what == "python-control version":
+        _edited_file(monkeypatch, ("control", "_version.py"))
+    elif what == "controllers source":  # a checkout under development
+        _edited_file(monkeypatch, ("controllers", "design.py"))
     else:
         monkeypatch.setenv("OPENBLAS_CORETYPE", "Haswell")  # another choice of BLAS kernels
     cache_key.environment_fingerprint.cache_clear()
@@ -481,21 +508,3 @@ def test_a_warm_run_without_a_recording_imports_none_of_the_heavy_libraries(tmp_
         if m == "scipy.linalg" or m.split(".")[0] in ("control", "matplotlib", "rerun")
     )
     assert heavy == []
-
-
-def test_the_design_modules_source_is_in_the_key(monkeypatch):
-    """An edit of the controllers' source (a checkout under development) is another key."""
-    before = _key()
-    real = cache_key._read_bytes
-
-    def edited(path):
-        data = real(path)
-        return data + b"\n# edited" if Path(path).name == "design.py" else data
-
-    monkeypatch.setattr(cache_key, "_read_bytes", edited)
-    cache_key.environment_fingerprint.cache_clear()
-    try:
-        assert _key() != before
-    finally:
-        monkeypatch.undo()
-        cache_key.environment_fingerprint.cache_clear()
