@@ -13,7 +13,9 @@ __all__ = ["build_parser"]
 
 EPILOG = (
     "exit codes: 0 success; 1 a run fault, an unstable design or a failed write; "
-    "2 bad input; 130 and 143 interrupted by SIGINT and SIGTERM"
+    "2 bad input; 130 and 143 interrupted by SIGINT and SIGTERM. Designed controllers are "
+    "cached in $GANTRY_CACHE_DIR (default $XDG_CACHE_HOME/gantry-rc or ~/.cache/gantry-rc); "
+    "GANTRY_NO_CACHE=1 turns the cache off"
 )
 
 
