@@ -538,6 +538,14 @@ def _command() -> list[str]:
     return [found] if found else [sys.executable, "-m", "gantry_sim"]
 
 
+def _children_cpu_s() -> float:
+    """User and system CPU time of this process's waited-for children so far, s."""
+    import resource
+
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
 def _source_root() -> str:
     """The directory this process imports ``gantry_sim`` from (a checkout or site-packages):
     put first on the commands' PYTHONPATH, so that they run the code being measured."""
@@ -561,8 +569,10 @@ def bench_startup(*, repeats: int = 5) -> dict:
     a temporary cache directory, and as the command started before the cache and before it
     set ``MUJOCO_GL=disable`` (the cache off and ``MUJOCO_GL=glfw``: GLFW loaded with
     mujoco). Medians and ranges; the ratios of the warm run to the uncached one and to the
-    one as before are per round, then their medians and ranges. Issue targets: at most
-    0.3 s for ``--help`` and 1.0 s for the run."""
+    one as before are per round, then their medians and ranges. Each command's CPU time
+    (user and system, ``*_cpu_s``) is measured too: on a machine shared with other work it
+    is nearer what the wall time is on an idle one. Issue targets: at most 0.3 s for
+    ``--help`` and 1.0 s for the run."""
     import os
     import shutil
     import subprocess
@@ -577,6 +587,7 @@ def bench_startup(*, repeats: int = 5) -> dict:
     env.pop("MUJOCO_GL", None)
     keys = ("python", "help", *STARTUP_RUNS)
     times: dict[str, list[float]] = {k: [] for k in keys}
+    cpu: dict[str, list[float]] = {k: [] for k in keys}
     with tempfile.TemporaryDirectory() as tmp:
         cache = Path(tmp) / "cache"
         run = [*command, "run", "pick-and-place", "--cycles", "1", "--out"]
@@ -595,9 +606,11 @@ def bench_startup(*, repeats: int = 5) -> dict:
             for key, (argv, extra) in runs.items():
                 if key == "run_cold":
                     shutil.rmtree(f"{tmp}/cold-cache", ignore_errors=True)
+                c0 = _children_cpu_s()
                 t0 = time.perf_counter()
                 subprocess.run(argv, check=True, capture_output=True, cwd=tmp, env={**env, **extra})
                 times[key].append(time.perf_counter() - t0)
+                cpu[key].append(_children_cpu_s() - c0)
     out: dict = {"repeats": repeats, "command": " ".join(command)}
     labels = {
         "python": "python_s",
@@ -611,11 +624,13 @@ def bench_startup(*, repeats: int = 5) -> dict:
         values = np.array(times[key])
         out[label] = float(np.median(values))
         out[label.replace("_s", "_range_s")] = [float(values.min()), float(values.max())]
+        out[label.replace("_s", "_cpu_s")] = _spread(cpu[key])
     for other, label in (("run_no_cache", "no_cache"), ("run_before", "before")):
         out[f"warm_over_{label}_ratio"] = _spread(
             [w / n for w, n in zip(times["run_warm"], times[other], strict=True)]
         )
     out["times_s"] = times
+    out["cpu_s"] = cpu
     return out
 
 

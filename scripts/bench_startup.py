@@ -34,7 +34,11 @@ def main() -> None:
     ]
     for label, key in rows:
         lo, hi = r[key.replace("_s", "_range_s")]
-        print(f"{label:44s} median {r[key]:.3f} s (range {lo:.3f} to {hi:.3f})")
+        cpu = r[key.replace("_s", "_cpu_s")]
+        print(
+            f"{label:44s} median {r[key]:.3f} s (range {lo:.3f} to {hi:.3f}); "
+            f"CPU {cpu['median']:.3f} s ({cpu['min']:.3f} to {cpu['max']:.3f})"
+        )
     for label, key in (
         ("warm / off, per round", "warm_over_no_cache_ratio"),
         ("warm / as before, per round", "warm_over_before_ratio"),
