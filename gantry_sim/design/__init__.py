@@ -1,6 +1,6 @@
 """The controllers of the gantry's axes: weights, internal model and controller kinds
 (:mod:`.kinds`), designed from the identified or the reference axis models; their names
-(:mod:`.names`). Names import on first use."""
+(:mod:`.names`); the cache of their designs (:mod:`.cache`). Names import on first use."""
 
 from __future__ import annotations
 
