@@ -15,7 +15,8 @@ EPILOG = (
     "exit codes: 0 success; 1 a run fault (a plug-in controller's code that raised, exited or "
     "returned a bad command included), an unstable design or a failed write; 2 bad input (a "
     "plug-in that cannot be imported or built included); 130 and 143 interrupted by SIGINT "
-    "and SIGTERM"
+    "and SIGTERM. Designed controllers are cached in $GANTRY_CACHE_DIR (default "
+    "$XDG_CACHE_HOME/gantry-rc or ~/.cache/gantry-rc); GANTRY_NO_CACHE=1 turns the cache off"
 )
 
 
