@@ -18,7 +18,10 @@ the rule; an unknown table or key is an error, and no value is coerced.
     [[switch]]   axis, at_s, controller
     [payload]    mass_kg, at_s: mass added to the gripper, unbalanced
     [rig]        ideal = true: no friction, ripple or encoder resolution on any axis (the
-                 models' linear plant); otherwise the rig's (models/README.md)
+                 models' linear plant); otherwise the rig's (models/README.md);
+                 drive = "ideal-damper" (default: gantry.xml's velocity servos, unlimited) or
+                 "servo" (gantry-servo.xml: force-limited PI velocity loops, 16-bit DAC,
+                 I2t fold-back; [noise] std then defaults to 0, the encoder's count alone)
     [axes.x.rig] coulomb_n, viscous_ns_per_m, stribeck_n, stribeck_velocity_m_s, ripple_n,
                  ripple_pitch_m, encoder_resolution_m: the axis's own, over [rig]'s
     [belt]       kind = "constant" | "step" | "ramp" | "wobble", change, at_s, duration_s,
@@ -54,9 +57,10 @@ from ..design.kinds import (
     kind_options,
 )
 from ..design.names import plugin_rule
-from ..rig.axis_rig import IDEAL, RIG, RIG_FIELDS
+from ..rig.axis_rig import IDEAL, RIG, RIG_FIELDS, SERVO_RIG
 from ..rig.belt import BELT_KEYS, BELT_KINDS, BeltProfile
 from ..rig.mjcf import AXES
+from ..rig.servo import DRIVE_KINDS
 from ..rig.task import TaskSpec
 from .builtin import SCENARIO_DIR, builtin_names, resolve
 from .schema import (
@@ -159,6 +163,7 @@ class Scenario:
     payload: tuple[float, float] | None = None  # (time s, mass kg) added to the gripper
     rig: dict = field(default_factory=lambda: dict(RIG))  # axis -> AxisRig
     belt: BeltProfile = field(default_factory=BeltProfile)
+    drive: str = DRIVE_KINDS[0]  # "ideal-damper" (gantry.xml) or "servo" (gantry-servo.xml)
 
 
 @dataclass(frozen=True)
@@ -182,6 +187,10 @@ class LoopScenario:
     output_unit: str | None = None  # the plant's units, when the scenario names them
     input_unit: str | None = None
 
+
+# The servo drives' default electrical noise on the position reading (m): none, the encoder's
+# count is the measurement (a scenario's [noise] std adds it; models/README.md).
+SERVO_NOISE_STD = 0.0
 
 # --- The schema ------------------------------------------------------------------------------
 
@@ -343,7 +352,15 @@ GANTRY_SCENARIO = Table(
                 }
             )
         ),
-        "rig": Field(Table({"ideal": Field(Bool(), default=False)}), default={}),
+        "rig": Field(
+            Table(
+                {
+                    "ideal": Field(Bool(), default=False),
+                    "drive": Field(Choice(DRIVE_KINDS), default=DRIVE_KINDS[0]),
+                }
+            ),
+            default={},
+        ),
         "belt": Field(_BELT, default={}),
     }
 )
@@ -541,7 +558,11 @@ def _gantry(path: Path, doc: dict, data: dict | None = None) -> Scenario:
         if "disturbance" in body:
             disturbances[axis] = _disturbance(body["disturbance"], f"axes.{axis}.disturbance")
     payload = doc.get("payload")
-    base = IDEAL if doc["rig"]["ideal"] else RIG
+    drive = doc["rig"]["drive"]
+    base = IDEAL if doc["rig"]["ideal"] else SERVO_RIG if drive == "servo" else RIG
+    noise_std = doc["noise"]["std"]
+    if drive == "servo" and "std" not in (data or {}).get("noise", {}):
+        noise_std = SERVO_NOISE_STD  # the servo option's sensors: the encoder's count alone
     rig = dict(base)
     for axis, body in doc["axes"].items():
         if "rig" in body:
@@ -567,7 +588,7 @@ def _gantry(path: Path, doc: dict, data: dict | None = None) -> Scenario:
         cycles=cycles,
         duration_s=duration,
         seed=sc["seed"],
-        noise_std=doc["noise"]["std"],
+        noise_std=noise_std,
         task=task,
         controllers=controllers,
         harmonics=harmonics,
@@ -578,6 +599,7 @@ def _gantry(path: Path, doc: dict, data: dict | None = None) -> Scenario:
         payload=None if payload is None else (payload["at_s"], payload["mass_kg"]),
         rig=rig,
         belt=belt,
+        drive=drive,
     )
 
 

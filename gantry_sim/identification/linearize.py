@@ -46,12 +46,17 @@ def linearize(physics: GantryPhysics, eps: float = 1e-6):
 def axis_frequency_response(
     axis: str, freq_hz: np.ndarray, physics: GantryPhysics | None = None
 ) -> np.ndarray:
-    """Complex response (m/V) of ``axis`` from ``<axis>_drive`` to ``<axis>_position``."""
+    """Complex response (m/V) of ``axis`` from its drive input (``<axis>_drive``, and the
+    servo's ``<axis>_drive_i`` fed the same) to ``<axis>_position``."""
     if axis not in AXES:
         raise ValueError(f"axis {axis!r} is unknown; known: {', '.join(AXES)}")
     physics = physics or GantryPhysics()
     A, B, C, D = linearize(physics)
-    u = physics.actuator_index(axis)
+    # The axis's drive input feeds one actuator, or the servo's two (its PI loop): their
+    # columns add.
+    inputs = physics.actuator_indices(axis)
+    b = B[:, inputs[0]] if len(inputs) == 1 else B[:, list(inputs)].sum(axis=1)
+    d = D[:, inputs[0]] if len(inputs) == 1 else D[:, list(inputs)].sum(axis=1)
     y = physics.sensor_index(axis)
     h = physics.timestep
     freq_hz = np.asarray(freq_hz, dtype=float)
@@ -62,5 +67,5 @@ def axis_frequency_response(
     out = []
     for f in freq_hz:
         z = np.exp(2j * np.pi * f * h)
-        out.append(C[y] @ np.linalg.solve(z * eye - A, B[:, u]) + D[y, u])
+        out.append(C[y] @ np.linalg.solve(z * eye - A, b) + d[y])
     return np.array(out) * np.exp(1j * np.pi * freq_hz * h)

@@ -1102,6 +1102,13 @@ class RecordingWriter:
             self._lock = None
 
 
+_RIG_TEXT = {
+    "end_stop": "axis {} reached an end stop",
+    "force_limit": "axis {} drive reached its force limit",
+    "fold_back": "axis {} drive folded back to its continuous rating (I2t)",
+}
+
+
 def gantry_entries(events, switches, rig_events=()) -> list[Entry]:
     """The text log's entries of a run's task events (their parts numbered as they arrive
     by the writer), controller switches and end stops."""
@@ -1110,7 +1117,7 @@ def gantry_entries(events, switches, rig_events=()) -> list[Entry]:
         for e in events
     ]
     out += [
-        Entry(e.time, f"axis {e.axis} reached an end stop", "WARN", "end_stop", axis=e.axis)
+        Entry(e.time, _RIG_TEXT.get(e.kind, e.kind).format(e.axis), "WARN", e.kind, axis=e.axis)
         for e in rig_events
     ]
     out += [

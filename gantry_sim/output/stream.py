@@ -70,11 +70,13 @@ class SeriesWriter:
         counts,
         *,
         belt: dict | None = None,
+        drives: dict | None = None,
     ) -> None:
         """Append one chunk: its sample times, each axis's samples, the task's events and
         switches of the chunk (objects with ``time``), the task's counts at its end, and when
         the task follows the belt its measured speed (m/s) and the cycle's period (samples)
-        at the chunk's end."""
+        at the chunk's end; with servo drives, each axis's motor force figures of the chunk
+        (:func:`gantry_sim.rig.servo.drive_figures`)."""
         n = time.size
         block = np.empty((n, len(self.columns)))
         block[:, 0] = time
@@ -109,6 +111,8 @@ class SeriesWriter:
             }
             if belt is not None:
                 line["belt"] = belt
+            if drives is not None:
+                line["drives"] = drives
             self._cycles.write(json.dumps(line) + "\n")
             self._cycles.flush()
 

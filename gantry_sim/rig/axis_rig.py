@@ -32,16 +32,17 @@ import numbers
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, fields
 
-from .mjcf import AXES, GANTRY
+from .mjcf import AXES, GANTRY, SERVO_GANTRY
 
-__all__ = ["IDEAL", "RIG", "RIG_FIELDS", "AxisRig", "carriage_friction"]
+__all__ = ["IDEAL", "RIG", "RIG_FIELDS", "SERVO_RIG", "AxisRig", "carriage_friction"]
 
 
 @functools.cache
-def _carriages() -> dict[str, tuple[float, float]]:
-    """Each ``<axis>_carriage`` joint's (frictionloss, damping) in gantry.xml."""
+def _carriages(path=GANTRY) -> dict[str, tuple[float, float]]:
+    """Each ``<axis>_carriage`` joint's (frictionloss, damping) in the MJCF ``path``
+    (gantry.xml; gantry-servo.xml for the servo drives)."""
     out = {}
-    for joint in ET.parse(GANTRY).getroot().iter("joint"):
+    for joint in ET.parse(path).getroot().iter("joint"):
         name = joint.get("name", "")
         if name.endswith("_carriage"):
             out[name[: -len("_carriage")]] = (
@@ -125,15 +126,20 @@ _ENCODER = {"x": 1e-6, "y": 1e-6, "z": 0.005 / 4096}  # m
 _STRIBECK = {"x": (3.0, 0.001), "y": (1.5, 0.001), "z": (0.06, 0.001)}  # N, m/s
 
 
-def _rig() -> dict[str, AxisRig]:
+# The servo drives' Z (gantry-servo.xml): its friction realistic for a ball-screw axis, its
+# Stribeck excess 0.3 of it as on X and Y (models/README.md, "The servo drives").
+_SERVO_STRIBECK = {**_STRIBECK, "z": (0.6, 0.001)}
+
+
+def _rig(path=GANTRY, stribeck=_STRIBECK) -> dict[str, AxisRig]:
     out = {}
     for a in AXES:
-        coulomb, viscous = carriage_friction(a)
+        coulomb, viscous = _carriages(path)[a]
         out[a] = AxisRig(
             coulomb_n=coulomb,
             viscous_ns_per_m=viscous,
-            stribeck_n=_STRIBECK[a][0],
-            stribeck_velocity_m_s=_STRIBECK[a][1],
+            stribeck_n=stribeck[a][0],
+            stribeck_velocity_m_s=stribeck[a][1],
             ripple_n=_RIPPLE[a][0],
             ripple_pitch_m=_RIPPLE[a][1],
             encoder_resolution_m=_ENCODER[a],
@@ -143,3 +149,6 @@ def _rig() -> dict[str, AxisRig]:
 
 RIG: dict[str, AxisRig] = _rig()  # the rig's effects, per axis
 IDEAL: dict[str, AxisRig] = {a: AxisRig() for a in AXES}  # none: the models' linear plant
+# The rig's effects with the servo drives ([rig] drive = "servo"): the friction of
+# gantry-servo.xml's carriages, the rest as RIG's but Z's Stribeck excess.
+SERVO_RIG: dict[str, AxisRig] = _rig(SERVO_GANTRY, _SERVO_STRIBECK)

@@ -96,7 +96,9 @@ class DriveInputError(RuntimeError):
 
 class RigEvent(NamedTuple):
     """An event of the rig itself: ``kind`` ``"end_stop"`` when ``axis``'s carriage reached
-    an end stop of its travel at ``time`` (s)."""
+    an end stop of its travel at ``time`` (s); with servo drives, ``"force_limit"`` when its
+    motor force reached its limit, ``"fold_back"`` when the I^2 t fold-back lowered that
+    limit to the continuous rating."""
 
     time: float
     kind: str
@@ -287,6 +289,9 @@ class GantryEnv:
         self._stopped: str | None = None
         self._rig_events: list[RigEvent] = []
         self._at_stop = self.physics.at_end_stops()
+        self._servo = self.physics.servo  # the servo drives' limits are events too
+        if self._servo:
+            self._at_limit = self._folded = (False,) * len(AXES)
         self._last = [None] * len(AXES)  # each axis's last AxisSample, for a held drive input
 
     def step(self) -> Sample:
@@ -351,12 +356,18 @@ class GantryEnv:
             raise
         self._pending = None
         events = self._runner.events
+        if self._servo and (
+            ph.at_force_limits() != self._at_limit or ph.folded_back() != self._folded
+        ):
+            drives = self._drive_limits((k + 1) * dt)
+        else:
+            drives = ()
         if stops != self._at_stop:
-            new = self._end_stops(stops, (k + 1) * dt)
-        elif len(events) == n_events:
+            new = (*self._end_stops(stops, (k + 1) * dt), *drives)
+        elif len(events) == n_events and not drives:
             return sample
         else:
-            new = ()
+            new = drives
         return _new(Sample, (k, t, axes, (*events[n_events:], *new)))
 
     def _follow_belt(self, k: int, t: float) -> tuple[float, float, float]:
@@ -394,6 +405,24 @@ class GantryEnv:
         )
         self._rig_events += new
         self._at_stop = stops
+        return new
+
+    def _drive_limits(self, t: float) -> tuple[RigEvent, ...]:
+        """Record the servo drives that reached their force limit (``force_limit``) or folded
+        back to their continuous rating (``fold_back``) in the last period."""
+        ph = self.physics
+        limits, folded = ph.at_force_limits(), ph.folded_back()
+        new = tuple(
+            RigEvent(round(t, 10), kind, a)
+            for kind, flags, before in (
+                ("force_limit", limits, self._at_limit),
+                ("fold_back", folded, self._folded),
+            )
+            for a, now, was in zip(AXES, flags, before, strict=True)
+            if now and not was
+        )
+        self._rig_events += new
+        self._at_limit, self._folded = limits, folded
         return new
 
     def _nonfinite_drive(self, j, axis, controller, t, u, values) -> AxisSample:
@@ -460,7 +489,8 @@ class GantryEnv:
 
     @property
     def rig_events(self) -> list[RigEvent]:
-        """The rig's events so far (end stops reached)."""
+        """The rig's events so far (end stops reached; servo drives at their force limit or
+        folded back)."""
         return list(self._rig_events)
 
     def rig_events_since(self, n: int) -> list[RigEvent]:
@@ -468,9 +498,15 @@ class GantryEnv:
 
     def end_stop_hits(self) -> dict[str, int]:
         """How many times each axis reached an end stop so far."""
+        return self.rig_event_counts("end_stop")
+
+    def rig_event_counts(self, kind: str) -> dict[str, int]:
+        """How many rig events of ``kind`` (``end_stop``; with servo drives ``force_limit``,
+        ``fold_back``) each axis had so far."""
         hits = dict.fromkeys(AXES, 0)
         for e in self._rig_events:
-            hits[e.axis] += 1
+            if e.kind == kind:
+                hits[e.axis] += 1
         return hits
 
     def events_since(self, n: int) -> list[TaskEvent]:

@@ -12,9 +12,10 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from .mjcf import AXES, MODEL_DIR, SCENE
+from .mjcf import AXES, MODEL_DIR, SCENE, SERVO_SCENE
+from .servo import DRIVES, ThermalLimit, quantize
 
-__all__ = ["AXES", "MODEL_DIR", "GantryPhysics", "PhysicsDivergence"]
+__all__ = ["AXES", "MODEL_DIR", "SERVO_SCENE", "GantryPhysics", "PhysicsDivergence"]
 
 _PARKED_HEIGHT = 0.5  # m: parked parts float here, gravity compensated, touching nothing
 _WARNINGS = ("mjWARN_BADQACC", "mjWARN_BADQPOS", "mjWARN_BADQVEL")
@@ -35,7 +36,10 @@ class GantryPhysics:
     Parameters
     ----------
     path : path of the MJCF scene (default: the packaged ``scene.xml``, see
-        :mod:`gantry_sim.rig.mjcf`).
+        :mod:`gantry_sim.rig.mjcf`). A scene whose axes have servo drives (an
+        ``<axis>_drive_i`` actuator beside ``<axis>_drive``: ``scene-servo.xml``,
+        :mod:`gantry_sim.rig.servo`) is stepped with their I^2 t fold-back and force
+        statistics at the physics rate, and its commands pass through the 16-bit DAC.
     """
 
     def __init__(self, path: str | Path = SCENE) -> None:
@@ -96,7 +100,127 @@ class GantryPhysics:
         self._qpos = self.data.qpos  # a live view of the state, for the per-period checks
         self._warning_stats = [self.data.warning[getattr(mujoco.mjtWarning, w)] for w in _WARNINGS]
         self._scratch = mujoco.MjData(m)  # for poses computed from a recorded state
+        self._servo = self._servo_drives()
         self.reset()
+
+    def _servo_drives(self) -> tuple:
+        """Per axis (in AXES order) of a servo scene: (axis, proportional actuator, integral
+        actuator, drive tendon, ThermalLimit); () for the ideal-damper drives."""
+        m = self.model
+        obj = mujoco.mjtObj
+        ids = {a: mujoco.mj_name2id(m, obj.mjOBJ_ACTUATOR, f"{a}_drive_i") for a in AXES}
+        if all(i < 0 for i in ids.values()):
+            return ()
+        out = []
+        for a in AXES:
+            p, i = self._actuator[a], ids[a]
+            tendon = int(m.actuator_trnid[p, 0])
+            if (
+                i < 0
+                or m.actuator_trntype[p] != mujoco.mjtTrn.mjTRN_TENDON
+                or int(m.actuator_trnid[i, 0]) != tendon
+                or not m.tendon_actfrclimited[tendon]
+            ):
+                raise ValueError(
+                    f"{self.path.name}: the servo drive of axis {a} must be the actuators "
+                    f"{a}_drive and {a}_drive_i on one force-limited tendon"
+                )
+            peak = DRIVES[a].peak_force_n
+            lo, hi = (float(v) for v in m.tendon_actfrcrange[tendon])
+            if not (lo == -peak and hi == peak):
+                raise ValueError(
+                    f"{self.path.name}: the {a} drive tendon's actuatorfrcrange {lo} {hi} N "
+                    f"must be the drive's peak rating +-{peak} N (gantry_sim.rig.servo)"
+                )
+            out.append((a, p, i, tendon, ThermalLimit(DRIVES[a])))
+        return tuple(out)
+
+    # -- the servo drives (gantry_sim.rig.servo) ------------------------------------------
+    @property
+    def servo(self) -> bool:
+        """Are the axes driven by servo amplifiers (force-limited PI velocity loops)?"""
+        return bool(self._servo)
+
+    def _reset_drive_stats(self) -> None:
+        n = len(self._servo)
+        # per axis: steps, sum of F^2, peak |F|, steps at the force limit, peak I^2 t use
+        self._stats = [[0, 0.0, 0.0, 0, 0.0] for _ in range(n)]
+        self._limit_flags = [False] * n  # at the force limit in the last step() call
+        self._folded_flags = [False] * n
+        for _, _, _, tendon, thermal in self._servo:
+            thermal.reset()
+            self.model.tendon_actfrcrange[tendon] = (-thermal.limit, thermal.limit)
+
+    def motor_force(self, axis: str) -> float:
+        """The servo's motor force (N) along ``axis`` in the last physics step (after the
+        clamp to the force limit)."""
+        _, p, i, _, _ = self._servo[AXES.index(axis)]
+        f = self.data.actuator_force
+        return float(f[p] + f[i])
+
+    def force_limit(self, axis: str) -> float:
+        """The servo's force limit (N) now: the peak rating, or the continuous one while
+        folded back."""
+        return self._servo[AXES.index(axis)][4].limit
+
+    def take_drive_stats(self) -> dict[str, tuple]:
+        """Per axis, since the last reset or the last call: (physics steps, sum of F^2
+        (N^2), peak |F| (N), steps at the force limit, peak share of the I^2 t budget); the
+        window starts anew (:func:`gantry_sim.rig.servo.drive_figures` sums windows)."""
+        out = {a: tuple(s) for (a, *_), s in zip(self._servo, self._stats, strict=True)}
+        for s in self._stats:
+            s[:] = [0, 0.0, 0.0, 0, 0.0]
+        return out
+
+    def at_force_limits(self) -> tuple[bool, ...]:
+        """Per axis: was its motor force at its limit in a step of the last :meth:`step`?"""
+        return tuple(self._limit_flags)
+
+    def folded_back(self) -> tuple[bool, ...]:
+        """Per axis: is its force limit folded back to the continuous rating now?"""
+        return tuple(t.folded for *_, t in self._servo)
+
+    def _step_servo(self, n: int) -> None:
+        """``n`` physics steps of the servo drives: each step's rig forces (ripple,
+        Stribeck) set before it, and after it each motor's force accounted for: its I^2 t
+        budget (the next step's force range) and its statistics."""
+        m, d = self.model, self.data
+        qpos, qvel, qfrc, loss = d.qpos, d.qvel, d.qfrc_applied, m.dof_frictionloss
+        force, frcrange = d.actuator_force, m.tendon_actfrcrange
+        items, sin, exp, step = self._rate_items, math.sin, math.exp, mujoco.mj_step
+        h = m.opt.timestep
+        drives = [
+            (p, i, tendon, thermal, s)
+            for (_, p, i, tendon, thermal), s in zip(self._servo, self._stats, strict=True)
+        ]
+        flags = [False] * len(drives)
+        for _ in range(n):
+            for qadr, dof, ripple, wavenumber, coulomb, stribeck, inverse_vs in items:
+                if ripple:
+                    qfrc[dof] = ripple * sin(wavenumber * qpos[qadr])
+                if stribeck:
+                    v = float(qvel[dof]) * inverse_vs
+                    loss[dof] = coulomb + stribeck * exp(-v * v)
+            step(m, d)
+            for j, (p, i, tendon, thermal, s) in enumerate(drives):
+                f = float(force[p] + force[i])
+                limit = thermal.limit
+                f2 = f * f
+                s[0] += 1
+                s[1] += f2
+                a = abs(f)
+                if a > s[2]:
+                    s[2] = a
+                if a >= limit * (1.0 - 1e-9):
+                    s[3] += 1
+                    flags[j] = True
+                new = thermal.update(f, h)
+                use = thermal.heat / thermal.capacity
+                if use > s[4]:
+                    s[4] = use
+                if new != limit:
+                    frcrange[tendon] = (-new, new)
+        self._limit_flags = flags
 
     # -- time and stepping --------------------------------------------------------------
     @property
@@ -126,6 +250,8 @@ class GantryPhysics:
         self.data.eq_active[:] = 0
         for i in range(len(self.parts)):
             self.park(i)
+        if self._servo:
+            self._reset_drive_stats()
         self._warnings = self._warning_counts()
         self._warning_total = sum(self._warnings)
         mujoco.mj_forward(self.model, self.data)
@@ -136,7 +262,9 @@ class GantryPhysics:
         With an axis's force ripple or Stribeck friction on (:meth:`set_axis_rig`), their
         forces are updated before every physics step, from the state at its start."""
         m, d = self.model, self.data
-        if self._rate_items:
+        if self._servo:
+            self._step_servo(n)
+        elif self._rate_items:
             self._step_with_forces(n)
         else:
             mujoco.mj_step(m, d, nstep=n)
@@ -193,7 +321,13 @@ class GantryPhysics:
         return float(self.data.sensordata[self._sensor[axis]])
 
     def set_drive(self, axis: str, volts: float) -> None:
-        """Set the axis's drive input (V); MuJoCo clamps it to the actuator's ctrlrange."""
+        """Set the axis's drive input (V); MuJoCo clamps it to the actuator's ctrlrange. A
+        servo drive takes it through its 16-bit DAC (:func:`gantry_sim.rig.servo.quantize`)
+        into both actuators of its PI loop."""
+        if self._servo:
+            _, p, i, _, _ = self._servo[AXES.index(axis)]
+            self.data.ctrl[p] = self.data.ctrl[i] = quantize(volts)
+            return
         self.data.ctrl[self._actuator[axis]] = volts
 
     def drive_range(self, axis: str) -> tuple[float, float]:
@@ -283,6 +417,13 @@ class GantryPhysics:
 
     def actuator_index(self, axis: str) -> int:
         return int(self._actuator[axis])
+
+    def actuator_indices(self, axis: str) -> tuple[int, ...]:
+        """Every actuator the axis's drive input feeds (one; the servo's two)."""
+        if self._servo:
+            _, p, i, _, _ = self._servo[AXES.index(axis)]
+            return (int(p), int(i))
+        return (int(self._actuator[axis]),)
 
     def sensor_index(self, axis: str) -> int:
         return self._sensor[axis]

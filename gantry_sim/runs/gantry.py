@@ -28,6 +28,7 @@ from ..output.summary import axis_figures, axis_stats, run_facts
 from ..rig.effects import InputDisturbance, PayloadChange, Switch, SwitchRecord
 from ..rig.env import GantryEnv
 from ..rig.mjcf import AXES
+from ..rig.physics import SERVO_SCENE, GantryPhysics
 from ..rig.run import (
     RUN_FAULTS,
     AxisSeries,
@@ -36,6 +37,7 @@ from ..rig.run import (
     fault_message,
     series_of,
 )
+from ..rig.servo import DRIVE_UNITS, combine_stats, drive_figures
 from ..rig.task import TaskCounts, TaskSpec
 from .overrides import parse_controller, parse_switch
 
@@ -222,6 +224,14 @@ def build_env(
         name = f"{driving[axis]} -> {kind}"
         effects.append(Switch(axis, at, design(axis, kind, ("switch", i)), name=name))
         driving[axis] = kind
+    servo = sc.drive == "servo"
+    if physics is None:
+        physics = GantryPhysics(SERVO_SCENE) if servo else GantryPhysics()
+    elif physics.servo != servo:
+        raise ValueError(
+            f"the scenario's drive is {sc.drive!r} but the physics given "
+            f"({physics.path.name}) has {'servo' if physics.servo else 'ideal-damper'} drives"
+        )
     return GantryEnv(
         controllers,
         task=sc.task,
@@ -248,6 +258,15 @@ class GantryResult:
     setup_s: float  # designing the controllers and compiling the MJCF
     loop_s: float  # the simulation
     end_stops: dict[str, int] = field(default_factory=lambda: dict.fromkeys(AXES, 0))
+    drives: dict | None = None  # servo drives: each axis's motor force figures
+
+
+def _drive_summary(env: GantryEnv, windows) -> dict | None:
+    """The servo drives' figures of a run (None for the ideal-damper drives)."""
+    if not env.physics.servo:
+        return None
+    events = {k: env.rig_event_counts(k) for k in ("force_limit", "fold_back")}
+    return drive_figures(combine_stats(windows), events)
 
 
 def run_plan(
@@ -265,7 +284,8 @@ def run_plan(
         run, stopped = exc.partial, str(exc)
     hits = dict.fromkeys(AXES, 0)
     for e in run.rig_events:
-        hits[e.axis] += 1
+        if e.kind == "end_stop":
+            hits[e.axis] += 1
     return GantryResult(
         run.time,
         run.axes,
@@ -276,6 +296,7 @@ def run_plan(
         t1 - t0,
         time.perf_counter() - t1,
         hits,
+        _drive_summary(env, [env.physics.take_drive_stats()]),
     )
 
 
@@ -305,6 +326,8 @@ def stream_plan(
     stopped = None
     k = n_events = n_switches = n_rig = 0
     held: list = []  # cycles not yet in the recording
+    servo = ph.servo
+    windows: list = []  # the servo drives' statistics, cycle by cycle
     if recording is not None:
         from ..output.recording import gantry_entries
     env.reset()
@@ -344,8 +367,15 @@ def stream_plan(
                     "period_samples": env.cycle_period_samples,
                 }
             )
+            drives = None
+            if servo:
+                window = ph.take_drive_stats()
+                windows.append(window)
+                drives = drive_figures(window)
             try:
-                writer.append(t, rows, [*events, *switches, *rig], env.counts, belt=measured)
+                writer.append(
+                    t, rows, [*events, *switches, *rig], env.counts, belt=measured, drives=drives
+                )
                 if recording is not None and m:
                     held.append((t, rows, gantry_entries(events, switches, rig), states[:m]))
                     if len(held) >= RECORDING_CYCLES or stopped is not None or k + m >= steps:
@@ -371,6 +401,7 @@ def stream_plan(
         t1 - t0,
         t2 - t1,
         env.end_stop_hits(),
+        _drive_summary(env, windows),
     )
     return with_figures(result, directory) if read_back else result
 
@@ -438,6 +469,9 @@ def gantry_summary(plan: GantryPlan, result: GantryResult, *, wall_s: float) -> 
         },
         "notes": list(plan.notes),
         "end_stops": dict(result.end_stops),  # times each axis reached an end stop
+        **(
+            {} if result.drives is None else {"drive": plan.scenario.drive, "drives": result.drives}
+        ),
         "switches": [
             {
                 "axis": r.axis,
@@ -484,6 +518,7 @@ def gantry_summary(plan: GantryPlan, result: GantryResult, *, wall_s: float) -> 
                 "encoder_resolution_m": "m",
             },
             "end_stops": "times reached",
+            **({} if result.drives is None else {"drives": DRIVE_UNITS}),
             "switches": {"time_s": "s", "command_jump": "V"},
             "sim_time_s": "s",
             "wall_time_s": "s",

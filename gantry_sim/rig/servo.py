@@ -1,0 +1,182 @@
+"""The servo drives of the opt-in physical drive model (``[rig] drive = "servo"``).
+
+Each axis's drive is a servo amplifier in velocity mode, as on the rig: the command (V,
++-10 V, through a 16-bit DAC) sets a velocity demand through the amplifier's velocity
+constant; a PI velocity loop produces the motor force, limited to the motor's and
+amplifier's peak rating, and an I^2 t fold-back enforces the continuous rating.
+
+Where the MJCF can, MuJoCo does it inside its step (``models/gantry-servo.xml``): the PI
+loop is two actuators fed the same command, ``<axis>_drive`` (proportional part,
+``kv (Kvc u - v)``) and ``<axis>_drive_i`` (integral part, ``ki (Kvc integral(u) - q)``),
+both on the axis's drive tendon, whose ``actuatorfrcrange`` clamps their total to the peak
+force. What the MJCF cannot do runs from :class:`gantry_sim.rig.physics.GantryPhysics` at the
+physics rate: the I^2 t fold-back (it lowers the tendon's force range) and the force
+statistics. The DAC's quantization acts on each command as it is set.
+
+Sources of every figure: models/README.md ("The servo drives").
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+__all__ = [
+    "DAC_BITS",
+    "DRIVES",
+    "DRIVE_KINDS",
+    "ServoDrive",
+    "ThermalLimit",
+    "combine_stats",
+    "drive_figures",
+    "quantize",
+]
+
+DRIVE_KINDS = ("ideal-damper", "servo")  # [rig] drive: today's damper drive, or the servo
+DAC_BITS = 16  # the command's DAC: 16 bits over the +-10 V range
+_DAC_RANGE = (-10.0, 10.0)
+DAC_LSB = (_DAC_RANGE[1] - _DAC_RANGE[0]) / 2**DAC_BITS  # V per count: 0.305 mV
+
+
+def quantize(volts: float) -> float:
+    """The DAC's output for a command of ``volts``: the nearest of its 2^16 codes
+    (-32768 ... 32767 counts of :data:`DAC_LSB`), the range's ends clamped."""
+    if volts - volts != 0.0:  # NaN or infinite: left to the drive's own check
+        return volts
+    code = round(volts / DAC_LSB)
+    code = min(max(code, -(2 ** (DAC_BITS - 1))), 2 ** (DAC_BITS - 1) - 1)
+    return code * DAC_LSB
+
+
+@dataclass(frozen=True)
+class ServoDrive:
+    """One axis's motor and amplifier ratings (forces along the axis, N).
+
+    ``peak_force_n`` is the MJCF's drive tendon ``actuatorfrcrange`` (checked by the tests);
+    ``continuous_force_n`` the rating the I^2 t fold-back enforces; ``peak_time_s`` how long
+    the peak force may last from cold; ``force_constant_n_per_a`` the motor's force per
+    ampere (the current a force needs)."""
+
+    motor: str
+    peak_force_n: float
+    continuous_force_n: float
+    peak_time_s: float
+    force_constant_n_per_a: float
+
+    @property
+    def thermal_capacity(self) -> float:
+        """The I^2 t budget above the continuous rating, N^2 s: (F_p^2 - F_c^2) t_p."""
+        return (self.peak_force_n**2 - self.continuous_force_n**2) * self.peak_time_s
+
+    def current_a(self, force_n: float) -> float:
+        return force_n / self.force_constant_n_per_a
+
+
+# Z: a 100 W AC servo motor (Yaskawa SGM7J-01A: 0.318 N m rated, 1.11 N m peak, 0.413 N m/A)
+# on a 5 mm lead ball screw of 90 % efficiency: F = 2 pi eta T / lead.
+_SCREW = 2 * math.pi * 0.9 / 0.005  # N per N m
+DRIVES: dict[str, ServoDrive] = {
+    "x": ServoDrive("iron-core linear motor", 1000.0, 300.0, 1.0, 100.0),
+    "y": ServoDrive("iron-core linear motor", 300.0, 100.0, 1.0, 50.0),
+    "z": ServoDrive(
+        "100 W AC servo motor on a 5 mm ball screw",
+        round(1.11 * _SCREW, 1),
+        round(0.318 * _SCREW, 1),
+        1.0,
+        round(0.413 * _SCREW, 1),
+    ),
+}
+
+
+class ThermalLimit:
+    """An I^2 t fold-back: the force limit is the peak rating until the heat above the
+    continuous rating, E = integral of (F^2 - F_c^2) dt (never below 0), reaches
+    (F_p^2 - F_c^2) t_p; it is then the continuous rating until E falls back to ``release``
+    of that budget. From cold at a constant |F| = F > F_c the fold-back comes after
+    t = (F_p^2 - F_c^2) t_p / (F^2 - F_c^2)."""
+
+    def __init__(self, drive: ServoDrive, release: float = 0.9) -> None:
+        self.drive = drive
+        self.capacity = drive.thermal_capacity
+        self.release = release
+        self._fc2 = drive.continuous_force_n**2
+        self.reset()
+
+    def reset(self) -> None:
+        self.heat = 0.0  # N^2 s above the continuous rating
+        self.folded = False
+
+    @property
+    def limit(self) -> float:
+        """The force limit now (N)."""
+        return self.drive.continuous_force_n if self.folded else self.drive.peak_force_n
+
+    @property
+    def use(self) -> float:
+        """The share of the I^2 t budget used now (1: folded back)."""
+        return self.heat / self.capacity
+
+    def update(self, force_n: float, dt: float) -> float:
+        """Account for ``force_n`` applied for ``dt`` s; return the limit from now on."""
+        heat = self.heat + (force_n * force_n - self._fc2) * dt
+        self.heat = heat if heat > 0.0 else 0.0
+        if self.folded:
+            if self.heat <= self.release * self.capacity:
+                self.folded = False
+        elif self.heat >= self.capacity:
+            self.folded = True
+        return self.limit
+
+
+def combine_stats(windows) -> dict[str, tuple]:
+    """The statistics of consecutive windows (``GantryPhysics.take_drive_stats``) as one."""
+    out: dict[str, list] = {}
+    for w in windows:
+        for a, (n, f2, peak, at, use) in w.items():
+            o = out.setdefault(a, [0, 0.0, 0.0, 0, 0.0])
+            o[0] += n
+            o[1] += f2
+            o[2] = max(o[2], peak)
+            o[3] += at
+            o[4] = max(o[4], use)
+    return {a: tuple(o) for a, o in out.items()}
+
+
+def drive_figures(stats: dict[str, tuple], events: dict[str, dict[str, int]] | None = None):
+    """Per axis, what a run reports of its motor force: peak and RMS (N), the fraction of
+    physics steps at the force limit, the continuous rating's use (RMS over the rating),
+    the I^2 t budget's peak use (1: folded back), the ratings, and with ``events`` (kind ->
+    axis -> count) the times the force limit was reached and the drive folded back."""
+    out = {}
+    for a, (n, f2, peak, at, use) in stats.items():
+        d = DRIVES[a]
+        rms = math.sqrt(f2 / n) if n else 0.0
+        fig = {
+            "peak_force_n": peak,
+            "rms_force_n": rms,
+            "at_limit_fraction": at / n if n else 0.0,
+            "continuous_use": rms / d.continuous_force_n,
+            "thermal_peak_use": use,
+            "peak_rating_n": d.peak_force_n,
+            "continuous_rating_n": d.continuous_force_n,
+            "peak_current_a": d.current_a(peak),
+        }
+        if events is not None:
+            fig["force_limit_events"] = events.get("force_limit", {}).get(a, 0)
+            fig["fold_back_events"] = events.get("fold_back", {}).get(a, 0)
+        out[a] = fig
+    return out
+
+
+DRIVE_UNITS = {
+    "peak_force_n": "N",
+    "rms_force_n": "N",
+    "at_limit_fraction": "1 (fraction of physics steps)",
+    "continuous_use": "1 (RMS force over the continuous rating)",
+    "thermal_peak_use": "1 (share of the I2t budget; 1: folded back)",
+    "peak_rating_n": "N",
+    "continuous_rating_n": "N",
+    "peak_current_a": "A",
+    "force_limit_events": "times reached",
+    "fold_back_events": "times",
+}
