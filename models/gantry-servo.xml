@@ -180,13 +180,13 @@
       <joint joint="z_carriage" coef="1"/>
       <joint joint="z_quill" coef="1"/>
     </fixed>
+    <!-- The drives' lines: Z's acts on the carriage and, weakly, the quill. -->
     <fixed name="x_drive_line" actuatorfrclimited="true" actuatorfrcrange="-1000 1000">
       <joint joint="x_carriage" coef="1"/>
     </fixed>
     <fixed name="y_drive_line" actuatorfrclimited="true" actuatorfrcrange="-300 300">
       <joint joint="y_carriage" coef="1"/>
     </fixed>
-    <!-- The Z drive acts on the carriage and, weakly, the quill (its encoder's mount). -->
     <fixed name="z_drive_line" actuatorfrclimited="true" actuatorfrcrange="-1255.4 1255.4">
       <joint joint="z_carriage" coef="1"/>
       <joint joint="z_quill" coef="0.286541"/>
@@ -194,23 +194,23 @@
   </tendon>
 
   <actuator>
-    <!-- Servo amplifiers in velocity mode (gantry_sim.rig.servo): the command u (V) sets the
-         velocity demand Kvc u; a PI velocity loop, the proportional part <axis>_drive
-         (kv (Kvc u - v), after a first-order lag on Y and Z standing for the drive's delay) and
-         the integral part <axis>_drive_i (ki (Kvc integral(u) - q)), both on the axis's drive
-         tendon, whose actuatorfrcrange clamps their sum to the peak force rating. -->
+    <!-- Servo amplifiers in velocity mode (gantry_sim.rig.servo): the command u (V) sets
+         the velocity demand Kvc u; a PI velocity loop, the proportional part <axis>_drive,
+         kv (Kvc u - v), after a first-order lag on Y and Z standing for the drive's delay,
+         and the integral part <axis>_drive_i, ki (Kvc integral(u) - q), both on the axis's
+         drive tendon, whose actuatorfrcrange clamps their sum to the peak force rating. -->
     <general name="x_drive" tendon="x_drive_line" ctrlrange="-10 10"
       gainprm="5366" biastype="affine" biasprm="0 0 -66227.3"/>
-    <general name="x_drive_i" tendon="x_drive_line" ctrlrange="-10 10" dyntype="integrator"
-      gainprm="1.24567e+06" biastype="affine" biasprm="0 -1.53741e+07 0"/>
+    <general name="x_drive_i" tendon="x_drive_line" ctrlrange="-10 10"
+      dyntype="integrator" gainprm="1.24567e+06" biastype="affine" biasprm="0 -1.53741e+07 0"/>
     <general name="y_drive" tendon="y_drive_line" ctrlrange="-10 10" dyntype="filterexact" actearly="true" dynprm="0.000726"
       gainprm="4806.95" biastype="affine" biasprm="0 0 -32044.2"/>
-    <general name="y_drive_i" tendon="y_drive_line" ctrlrange="-10 10" dyntype="integrator"
-      gainprm="174252" biastype="affine" biasprm="0 -1.1616e+06 0"/>
+    <general name="y_drive_i" tendon="y_drive_line" ctrlrange="-10 10"
+      dyntype="integrator" gainprm="174252" biastype="affine" biasprm="0 -1.1616e+06 0"/>
     <general name="z_drive" tendon="z_drive_line" ctrlrange="-10 10" dyntype="filterexact" actearly="true" dynprm="0.000746"
       gainprm="119.237" biastype="affine" biasprm="0 0 -5961.27"/>
-    <general name="z_drive_i" tendon="z_drive_line" ctrlrange="-10 10" dyntype="integrator"
-      gainprm="24054" biastype="affine" biasprm="0 -1.20258e+06 0"/>
+    <general name="z_drive_i" tendon="z_drive_line" ctrlrange="-10 10"
+      dyntype="integrator" gainprm="24054" biastype="affine" biasprm="0 -1.20258e+06 0"/>
   </actuator>
 
   <sensor>

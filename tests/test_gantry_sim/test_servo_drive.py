@@ -1,0 +1,257 @@
+"""The opt-in servo drives ([rig] drive = "servo", models/gantry-servo.xml): force ratings,
+small signal against the published models, the I^2 t fold-back, the DAC, and a run."""
+
+import json
+import math
+
+import mujoco
+import numpy as np
+import pytest
+
+from gantry_sim.cli import main
+from gantry_sim.config.scenario import load_scenario, scenario_from_document
+from gantry_sim.identification.linearize import axis_frequency_response
+from gantry_sim.rig.axis_models import AXIS_MODELS
+from gantry_sim.rig.mjcf import AXES, SERVO_SCENE
+from gantry_sim.rig.physics import GantryPhysics
+from gantry_sim.rig.servo import DAC_LSB, DRIVES, ServoDrive, ThermalLimit, quantize
+
+FREQS = np.geomspace(0.5, 40.0, 40)
+
+
+@pytest.fixture(scope="module")
+def servo():
+    return GantryPhysics(SERVO_SCENE)
+
+
+def _mujoco_alone():
+    model = mujoco.MjModel.from_xml_path(str(SERVO_SCENE))
+    data = mujoco.MjData(model)
+    key = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, "home")
+    mujoco.mj_resetDataKeyframe(model, data, key)
+    return model, data
+
+
+def _pair(model, axis):
+    name = mujoco.mj_name2id
+    act = mujoco.mjtObj.mjOBJ_ACTUATOR
+    return name(model, act, f"{axis}_drive"), name(model, act, f"{axis}_drive_i")
+
+
+def test_full_command_from_home_stays_within_each_peak_rating():
+    # MuJoCo alone: +10 V on every drive for 50 ms from the home keyframe. X's and Y's
+    # demands are far above their ratings (kv Kvc 10 V is 54 kN on X): their totals reach the
+    # rating and must stay there.
+    model, data = _mujoco_alone()
+    data.ctrl[:] = 10.0
+    peak = dict.fromkeys(AXES, 0.0)
+    for _ in range(50):
+        mujoco.mj_step(model, data)
+        for a in AXES:
+            p, i = _pair(model, a)
+            total = abs(data.actuator_force[p] + data.actuator_force[i])
+            assert total <= DRIVES[a].peak_force_n * (1 + 1e-9), (a, total)
+            peak[a] = max(peak[a], total)
+    for a in AXES:
+        p, _ = _pair(model, a)
+        demand = model.actuator_gainprm[p, 0] * 10.0  # kv Kvc 10 V, before any motion
+        if demand > DRIVES[a].peak_force_n:  # X and Y: the clamp holds them at their rating
+            assert peak[a] == pytest.approx(DRIVES[a].peak_force_n, rel=1e-6), a
+        else:  # Z: 1192 N asked of its 1255 N; the lag's first step gives less
+            assert 0.5 * demand < peak[a] <= demand, a
+
+
+def test_force_clamp_gives_the_axis_exactly_its_peak_force_in_momentum():
+    # Second method: with the carriage's friction off, the only external force along X on the
+    # X axis's bodies (carriage, frame, bridge, absorber and the Y and Z axes they carry) is
+    # the drive's; clamped, its impulse over 30 ms is F_peak t.
+    model, data = _mujoco_alone()
+    carriage = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, "x_carriage")
+    dof = model.jnt_dofadr[carriage]
+    model.dof_frictionloss[dof] = 0.0
+    model.dof_damping[dof] = 0.0
+    body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "x_carriage")
+    p, i = _pair(model, "x")
+    data.ctrl[p] = data.ctrl[i] = 10.0
+    steps = 30
+    mujoco.mj_step(model, data, nstep=steps)
+    mujoco.mj_forward(model, data)
+    mujoco.mj_subtreeVel(model, data)
+    momentum = model.body_subtreemass[body] * data.subtree_linvel[body][0]
+    assert momentum == pytest.approx(DRIVES["x"].peak_force_n * steps * model.opt.timestep, 1e-6)
+
+
+def test_each_peak_rating_is_the_mjcf_drive_lines_force_range(servo):
+    m = servo.model
+    for a in AXES:
+        p, i = servo.actuator_indices(a)
+        tendon = m.actuator_trnid[p, 0]
+        assert m.actuator_trnid[i, 0] == tendon
+        assert tuple(m.tendon_actfrcrange[tendon]) == (
+            -DRIVES[a].peak_force_n,
+            DRIVES[a].peak_force_n,
+        )
+        assert DRIVES[a].peak_force_n <= 3000.0
+        assert DRIVES[a].continuous_force_n < DRIVES[a].peak_force_n
+
+
+@pytest.mark.parametrize("axis", AXES)
+def test_small_signal_matches_the_published_model(servo, axis):
+    # X: G_x in absolute units; Y and Z: their shapes with the chosen velocity constants,
+    # which the PI loop's integral makes the axis's exact DC gain. Coulomb friction is off in
+    # the linearization (gantry_sim.identification.linearize).
+    got = axis_frequency_response(axis, FREQS, servo)
+    want = AXIS_MODELS[axis].response(FREQS)
+    ratio = got / want
+    assert np.max(np.abs(20 * np.log10(np.abs(ratio)))) < 1.0
+    assert np.max(np.abs(np.angle(ratio, deg=True))) < 5.0
+
+
+def test_no_body_lighter_than_a_part_and_no_damper_stiffer_than_its_loop(servo):
+    m = servo.model
+    for a in AXES:
+        p, _ = servo.actuator_indices(a)
+        kv = -m.actuator_biasprm[p, 2]
+        for j in range(m.njnt):
+            name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j) or ""
+            if name.startswith(f"{a}_"):
+                assert m.body_mass[m.jnt_bodyid[j]] >= 0.02, name
+                if not name.endswith("_carriage"):
+                    assert m.dof_damping[m.jnt_dofadr[j]] <= kv, name
+
+
+def test_thermal_limit_folds_back_at_its_closed_form_time():
+    drive = ServoDrive("test", 1000.0, 300.0, 1.0, 100.0)
+    dt = 1e-4
+    for force in (1000.0, 700.0):
+        limit = ThermalLimit(drive)
+        want = (1000.0**2 - 300.0**2) * 1.0 / (force**2 - 300.0**2)
+        t = 0.0
+        while not limit.folded:
+            limit.update(force, dt)
+            t += dt
+        assert t == pytest.approx(want, abs=2 * dt)
+        assert limit.limit == 300.0
+        # Cooling at no force: heat falls at F_c^2 per second, released at 90 % of the budget.
+        cool = 0.0
+        while limit.folded:
+            limit.update(0.0, dt)
+            cool += dt
+        assert cool == pytest.approx(0.1 * drive.thermal_capacity / 300.0**2, abs=2 * dt)
+        assert limit.limit == 1000.0
+
+
+def test_below_the_continuous_rating_the_limit_never_folds_back():
+    limit = ThermalLimit(ServoDrive("test", 1000.0, 300.0, 1.0, 100.0))
+    for _ in range(100_000):
+        limit.update(299.0, 1e-3)
+    assert not limit.folded and limit.heat == 0.0
+
+
+def test_fold_back_on_the_rig_against_an_end_stop(servo):
+    # +10 V on X: the carriage runs into its end stop and the loop pushes at its peak force.
+    # The heat the test sums from the reported forces says when the fold-back comes; after it
+    # the force stays within the continuous rating.
+    servo.reset()
+    for a in AXES:
+        servo.set_drive(a, 0.0)
+    servo.set_drive("x", 10.0)
+    drive = DRIVES["x"]
+    h = servo.timestep
+    heat, folded_at, after = 0.0, None, []
+    for k in range(1600):
+        limit_before = servo.force_limit("x")
+        servo.step(1)
+        f = servo.motor_force("x")
+        assert abs(f) <= limit_before * (1 + 1e-9)
+        heat = max(0.0, heat + (f * f - drive.continuous_force_n**2) * h)
+        if folded_at is None and heat >= drive.thermal_capacity:
+            folded_at = k
+        if servo.folded_back()[0]:
+            after.append(abs(f))
+            if folded_at is None:
+                pytest.fail("folded back before the heat reached the budget")
+    assert folded_at is not None and after
+    assert servo.force_limit("x") == drive.continuous_force_n
+    assert max(after[1:]) <= drive.continuous_force_n * (1 + 1e-9)
+    servo.reset()
+
+
+def test_dac_has_16_bits_over_plus_minus_10_volts(servo):
+    assert DAC_LSB == 20.0 / 65536
+    rng = np.random.default_rng(1)
+    for v in rng.uniform(-12, 12, 200):
+        code = min(max(math.floor(v * 65536 / 20 + 0.5), -32768), 32767)
+        assert quantize(v) == pytest.approx(code * 20 / 65536, abs=1e-15)
+    servo.set_drive("y", 1e-4)  # a third of a count: the DAC gives 0 V
+    p, i = servo.actuator_indices("y")
+    assert servo.data.ctrl[p] == servo.data.ctrl[i] == 0.0
+    servo.set_drive("y", 2e-4)  # two thirds: one count
+    assert servo.data.ctrl[p] == servo.data.ctrl[i] == DAC_LSB
+    servo.set_drive("y", 10.0)
+    assert servo.data.ctrl[p] == 32767 * DAC_LSB
+    servo.set_drive("y", 0.0)
+
+
+def test_defaults_are_unchanged_and_the_servo_is_opt_in():
+    assert not GantryPhysics().servo
+    default = load_scenario("pick-and-place")
+    assert default.drive == "ideal-damper" and default.noise_std == 10e-6
+    assert load_scenario("pick-and-place-servo").noise_std == 0.0
+    assert load_scenario("pick-and-place-servo-noisy").noise_std == 10e-6
+    doc = {"rig": {"drive": "servo"}, "noise": {"std": 2e-6}}
+    assert scenario_from_document(doc, "s").noise_std == 2e-6
+    with pytest.raises(ValueError, match="drive"):
+        scenario_from_document({"rig": {"drive": "linear-motor"}}, "s")
+
+
+@pytest.fixture(scope="module")
+def servo_run(tmp_path_factory):
+    d = tmp_path_factory.mktemp("servo") / "run"
+    assert main(["run", "pick-and-place-servo", "--cycles", "4", "--out", str(d)]) == 0
+    return json.loads((d / "summary.json").read_text()), [
+        json.loads(line) for line in (d / "cycles.jsonl").read_text().splitlines()
+    ]
+
+
+def test_a_servo_run_places_every_arriving_part(servo_run):
+    summary, _ = servo_run
+    task = summary["task"]
+    assert task["parts_missed"] == 0
+    # the last cycle's part is still on its way to the bin when the run ends
+    assert task["parts_placed"] == task["parts_arrived"] - 1
+
+
+def test_reported_forces_are_within_the_ratings_and_add_up_over_cycles(servo_run):
+    summary, cycles = servo_run
+    assert summary["drive"] == "servo"
+    for a in AXES:
+        fig = summary["drives"][a]
+        assert 0 < fig["rms_force_n"] <= fig["peak_force_n"] <= DRIVES[a].peak_force_n
+        assert fig["peak_rating_n"] == DRIVES[a].peak_force_n
+        per_cycle = [c["drives"][a] for c in cycles]
+        # Second method: the run's peak is the cycles' largest, its RMS over equal cycles the
+        # root of their mean square.
+        assert fig["peak_force_n"] == max(c["peak_force_n"] for c in per_cycle)
+        rms = math.sqrt(np.mean([c["rms_force_n"] ** 2 for c in per_cycle]))
+        assert fig["rms_force_n"] == pytest.approx(rms, rel=1e-12)
+        assert fig["continuous_use"] == pytest.approx(rms / DRIVES[a].continuous_force_n)
+
+
+def test_reaching_the_force_limit_is_an_event(tmp_path):
+    # A 6 V step into X's drive (a demand of 0.49 m/s) at 0.5 s: the loop accelerates the axis
+    # at its peak force, an event in the summary and the events file.
+    path = tmp_path / "limit.toml"
+    path.write_text(
+        '[scenario]\ncycles = 1\n[rig]\ndrive = "servo"\n'
+        '[axes.x]\ncontroller = "pid"\n'
+        'disturbance = { kind = "step", amplitude = 6.0, start_s = 0.5 }\n'
+    )
+    out = tmp_path / "run"
+    main(["run", str(path), "--out", str(out)])
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["drives"]["x"]["force_limit_events"] >= 1
+    assert summary["drives"]["x"]["at_limit_fraction"] > 0
+    events = [json.loads(line) for line in (out / "events.jsonl").read_text().splitlines()]
+    first = next(e for e in events if e["kind"] == "force_limit")
+    assert first["axis"] == "x" and first["time_s"] >= 0.5
