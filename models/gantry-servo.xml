@@ -1,12 +1,10 @@
 <!--
-  Three-axis gantry robot with a conveyor, after the pick-and-place rig of the paper
-  (a gantry whose X axis runs along a conveyor, Y across it, Z vertical).
-
-  Each axis is a carriage on a slide joint driven by a velocity servo (force = kf * drive
-  - kv * velocity, the drive input in volts) carrying bodies on slide joints with stiffness
-  and damping: the flexible modes of the rig. The numbers are fitted to the rig's axis models
-  by scripts/fit_axis_mechanics.py; models/README.md lists each with its source.
-  Measured positions are fixed tendons summing joint positions (metres).
+  The gantry of gantry.xml with servo drives (the opt-in [rig] drive = "servo"): each axis a
+  servo amplifier in velocity mode, a PI velocity loop whose force is clamped to the motor's
+  peak rating (gantry_sim.rig.servo). Written by scripts/fit_axis_mechanics.py (its servo
+  write mode, see its docstring) from gantry.xml and models/servo-figures.json: edit those,
+  not this file. Masses, stiffnesses, dampings and loop gains are fitted to the rig's axis
+  models; models/README.md ("The servo drives") lists each with its source.
 -->
 <mujoco model="gantry">
   <compiler angle="radian" autolimits="true"/>
@@ -82,18 +80,18 @@
       <joint name="x_carriage" class="x" frictionloss="10" damping="20" limited="true" solreflimit="0.002 1" solimplimit="0.99 0.999 0.001" range="-0.15 0.35"/>
       <geom name="x_carriage_geom" class="x" type="box" size="0.04 0.3 0.02"/>
       <body name="x_frame" pos="0 0 0.03">
-        <inertial pos="0 0 0" mass="16.5693" diaginertia="0.3 0.3 0.3"/>
-        <joint name="x_frame" class="x" stiffness="932615" damping="8452.43"/>
+        <inertial pos="0 0 0" mass="13.0426" diaginertia="0.3 0.3 0.3"/>
+        <joint name="x_frame" class="x" stiffness="860909" damping="7539.74"/>
         <geom name="x_frame_geom" class="x" type="box" size="0.03 0.28 0.01"/>
         <body name="x_absorber" pos="0 -0.25 0.03">
-          <inertial pos="0 0 0" mass="33.6519" diaginertia="0.5 0.5 0.5"/>
-          <joint name="x_absorber" class="x" stiffness="716754" damping="1017.51"/>
+          <inertial pos="0 0 0" mass="31.2485" diaginertia="0.5 0.5 0.5"/>
+          <joint name="x_absorber" class="x" stiffness="677568" damping="988.877"/>
           <geom name="x_absorber_geom" class="absorber" size="0.03 0.03 0.02"/>
         </body>
         <!-- The bridge carries the Y and Z axes: 4.70 kg of its own, 15 kg with them. -->
         <body name="x_bridge" pos="0 0 0.03">
-          <inertial pos="0 0 0" mass="5.37274" diaginertia="0.2 0.2 0.2"/>
-          <joint name="x_bridge" class="x" stiffness="4.90486e+06" damping="1621.36"/>
+          <inertial pos="0 0 0" mass="4.52153" diaginertia="0.2 0.2 0.2"/>
+          <joint name="x_bridge" class="x" stiffness="4.25106e+06" damping="1080.91"/>
           <geom name="x_bridge_geom" class="x" type="box" size="0.02 0.3 0.015"/>
 
           <!-- Y axis: carriage (3 kg), head (4 kg with the Z axis) and two tuned masses. -->
@@ -102,17 +100,17 @@
             <joint name="y_carriage" class="y" frictionloss="5" damping="10" limited="true" solreflimit="0.002 1" solimplimit="0.99 0.999 0.001" range="-0.15 0.35"/>
             <geom name="y_carriage_geom" class="y" type="box" size="0.05 0.04 0.02"/>
             <body name="y_head" pos="0 0 -0.03">
-              <inertial pos="0 0 0" mass="1.14345" diaginertia="0.03 0.03 0.03"/>
-              <joint name="y_head" class="y" stiffness="767461" damping="1957.77"/>
+              <inertial pos="0 0 0" mass="2.13788" diaginertia="0.03 0.03 0.03"/>
+              <joint name="y_head" class="y" stiffness="850187" damping="1465.5"/>
               <geom name="y_head_geom" class="y" type="box" size="0.04 0.03 0.01"/>
               <body name="y_absorber_a" pos="0.06 0 0">
-                <inertial pos="0 0 0" mass="2.03346" diaginertia="0.02 0.02 0.02"/>
-                <joint name="y_absorber_a" class="y" stiffness="95295.7" damping="500.476"/>
+                <inertial pos="0 0 0" mass="3.05019" diaginertia="0.02 0.02 0.02"/>
+                <joint name="y_absorber_a" class="y" stiffness="142944" damping="722.148"/>
                 <geom name="y_absorber_a_geom" class="absorber" size="0.015 0.015 0.015"/>
               </body>
               <body name="y_absorber_b" pos="-0.06 0 0">
-                <inertial pos="0 0 0" mass="0.593798" diaginertia="0.005 0.005 0.005"/>
-                <joint name="y_absorber_b" class="y" stiffness="161729" damping="63.4793"/>
+                <inertial pos="0 0 0" mass="0.428285" diaginertia="0.005 0.005 0.005"/>
+                <joint name="y_absorber_b" class="y" stiffness="118759" damping="42.3195"/>
                 <geom name="y_absorber_b_geom" class="absorber" size="0.01 0.01 0.01"/>
               </body>
 
@@ -126,8 +124,8 @@
                   rgba="0.1 0.1 0.1 1"/>
                 <site name="gripper" pos="0 0 -0.008" size="0.004"/>
                 <body name="z_quill" pos="0.02 0 0.05" gravcomp="1">
-                  <inertial pos="0 0 0" mass="1.35655" diaginertia="1e-4 1e-4 1e-4"/>
-                  <joint name="z_quill" class="z" stiffness="2.17556e-05" damping="277.121"/>
+                  <inertial pos="0 0 0" mass="0.362118" diaginertia="1e-4 1e-4 1e-4"/>
+                  <joint name="z_quill" class="z" stiffness="13.3341" damping="88.6561"/>
                   <geom name="z_quill_geom" class="z" type="box" size="0.004 0.004 0.03"/>
                 </body>
               </body>
@@ -189,7 +187,7 @@
     </fixed>
     <fixed name="z_drive_line" actuatorfrclimited="true" actuatorfrcrange="-1255.4 1255.4">
       <joint joint="z_carriage" coef="1"/>
-      <joint joint="z_quill" coef="0.286541"/>
+      <joint joint="z_quill" coef="0.0835996"/>
     </fixed>
   </tendon>
 
@@ -200,17 +198,17 @@
          and the integral part <axis>_drive_i, ki (Kvc integral(u) - q), both on the axis's
          drive tendon, whose actuatorfrcrange clamps their sum to the peak force rating. -->
     <general name="x_drive" tendon="x_drive_line" ctrlrange="-10 10"
-      gainprm="5366" biastype="affine" biasprm="0 0 -66227.3"/>
+      gainprm="3577.33" biastype="affine" biasprm="0 0 -44151.5"/>
     <general name="x_drive_i" tendon="x_drive_line" ctrlrange="-10 10"
-      dyntype="integrator" gainprm="1.24567e+06" biastype="affine" biasprm="0 -1.53741e+07 0"/>
+      dyntype="integrator" gainprm="1.53771e+06" biastype="affine" biasprm="0 -1.89785e+07 0"/>
     <general name="y_drive" tendon="y_drive_line" ctrlrange="-10 10" dyntype="filterexact" actearly="true" dynprm="0.000726"
-      gainprm="4806.95" biastype="affine" biasprm="0 0 -32044.2"/>
+      gainprm="3204.63" biastype="affine" biasprm="0 0 -21362.8"/>
     <general name="y_drive_i" tendon="y_drive_line" ctrlrange="-10 10"
-      dyntype="integrator" gainprm="174252" biastype="affine" biasprm="0 -1.1616e+06 0"/>
+      dyntype="integrator" gainprm="116168" biastype="affine" biasprm="0 -774400 0"/>
     <general name="z_drive" tendon="z_drive_line" ctrlrange="-10 10" dyntype="filterexact" actearly="true" dynprm="0.000746"
-      gainprm="119.237" biastype="affine" biasprm="0 0 -5961.27"/>
+      gainprm="95.0765" biastype="affine" biasprm="0 0 -4753.35"/>
     <general name="z_drive_i" tendon="z_drive_line" ctrlrange="-10 10"
-      dyntype="integrator" gainprm="24054" biastype="affine" biasprm="0 -1.20258e+06 0"/>
+      dyntype="integrator" gainprm="20053.2" biastype="affine" biasprm="0 -1.00256e+06 0"/>
   </actuator>
 
   <sensor>

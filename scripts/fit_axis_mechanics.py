@@ -533,6 +533,16 @@ def refine_servo(name):
 # gantry-servo.xml: gantry.xml with the servo's figures written in.
 
 
+_SERVO_HEADER = """\
+<!--
+  The gantry of gantry.xml with servo drives (the opt-in [rig] drive = "servo"): each axis a
+  servo amplifier in velocity mode, a PI velocity loop whose force is clamped to the motor's
+  peak rating (gantry_sim.rig.servo). Written by scripts/fit_axis_mechanics.py (its servo
+  write mode, see its docstring) from gantry.xml and models/servo-figures.json: edit those,
+  not this file. Masses, stiffnesses, dampings and loop gains are fitted to the rig's axis
+  models; models/README.md ("The servo drives") lists each with its source.
+-->
+"""
 _ACTUATORS_NOTE = """\
     <!-- Servo amplifiers in velocity mode (gantry_sim.rig.servo): the command u (V) sets
          the velocity demand Kvc u; a PI velocity loop, the proportional part <axis>_drive,
@@ -557,7 +567,7 @@ _PAIR = """\
 
 def servo_mjcf(gantry_xml: str, fig: dict, drives: dict) -> str:
     """gantry.xml's text with each axis's servo figures ``fig`` and peak forces ``drives``."""
-    s = gantry_xml
+    s = re.sub(r"\A<!--.*?-->\n", lambda m: _SERVO_HEADER, gantry_xml, count=1, flags=re.S)
 
     def body_mass(name, mass):
         nonlocal s
