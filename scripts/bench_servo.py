@@ -27,7 +27,7 @@ import time
 import mujoco
 import numpy as np
 
-from gantry_sim.rig.axis_rig import IDEAL, RIG, SERVO_RIG
+from gantry_sim.rig.axis_rig import IDEAL, RIG, servo_rig
 from gantry_sim.rig.mjcf import AXES, SERVO_SCENE
 from gantry_sim.rig.physics import GantryPhysics
 
@@ -101,7 +101,7 @@ def main() -> None:
         "bare": bare,
         "rig": lambda: drive(ideal, RIG)(),
         "servo": lambda: drive(servo, IDEAL)(),
-        "servo_rig": lambda: drive(servo, SERVO_RIG)(),
+        "servo_rig": lambda: drive(servo, servo_rig())(),
         "callback": callback,
         "python_ripple": python_ripple,
     }

@@ -57,7 +57,7 @@ from ..design.kinds import (
     kind_options,
 )
 from ..design.names import plugin_rule
-from ..rig.axis_rig import IDEAL, RIG, RIG_FIELDS, SERVO_RIG
+from ..rig.axis_rig import IDEAL, RIG, RIG_FIELDS, servo_rig
 from ..rig.belt import BELT_KEYS, BELT_KINDS, BeltProfile
 from ..rig.mjcf import AXES
 from ..rig.servo import DRIVE_KINDS
@@ -559,7 +559,7 @@ def _gantry(path: Path, doc: dict, data: dict | None = None) -> Scenario:
             disturbances[axis] = _disturbance(body["disturbance"], f"axes.{axis}.disturbance")
     payload = doc.get("payload")
     drive = doc["rig"]["drive"]
-    base = IDEAL if doc["rig"]["ideal"] else SERVO_RIG if drive == "servo" else RIG
+    base = IDEAL if doc["rig"]["ideal"] else servo_rig() if drive == "servo" else RIG
     noise_std = doc["noise"]["std"]
     if drive == "servo" and "std" not in (data or {}).get("noise", {}):
         noise_std = SERVO_NOISE_STD  # the servo option's sensors: the encoder's count alone

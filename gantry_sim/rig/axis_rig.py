@@ -34,7 +34,7 @@ from dataclasses import dataclass, fields
 
 from .mjcf import AXES, GANTRY, SERVO_GANTRY
 
-__all__ = ["IDEAL", "RIG", "RIG_FIELDS", "SERVO_RIG", "AxisRig", "carriage_friction"]
+__all__ = ["IDEAL", "RIG", "RIG_FIELDS", "AxisRig", "carriage_friction", "servo_rig"]
 
 
 @functools.cache
@@ -149,6 +149,13 @@ def _rig(path=GANTRY, stribeck=_STRIBECK) -> dict[str, AxisRig]:
 
 RIG: dict[str, AxisRig] = _rig()  # the rig's effects, per axis
 IDEAL: dict[str, AxisRig] = {a: AxisRig() for a in AXES}  # none: the models' linear plant
+
+
 # The rig's effects with the servo drives ([rig] drive = "servo"): the friction of
-# gantry-servo.xml's carriages, the rest as RIG's but Z's Stribeck excess.
-SERVO_RIG: dict[str, AxisRig] = _rig(SERVO_GANTRY, _SERVO_STRIBECK)
+# gantry-servo.xml's carriages, the rest as RIG's but Z's Stribeck excess. Read on first use:
+# what a module does at import changes the heap's layout, and with it the last bits of
+# numpy's vectorized powers in the task's references (the default runs' golden files).
+@functools.cache
+def servo_rig() -> dict[str, AxisRig]:
+    """The rig's effects with the servo drives (read from gantry-servo.xml on first use)."""
+    return _rig(SERVO_GANTRY, _SERVO_STRIBECK)

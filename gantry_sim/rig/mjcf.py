@@ -15,20 +15,21 @@ from pathlib import Path
 
 __all__ = ["AXES", "GANTRY", "MODEL_DIR", "SCENE", "SERVO_GANTRY", "SERVO_SCENE", "drive_range"]
 
-# A checkout's own models/ first (an editable install maps gantry_sim.mjcf to one checkout's
-# folder: a second work tree of the repository must read its own), else the package's.
-_CHECKOUT_MODELS = Path(__file__).resolve().parents[2] / "models"
-MODEL_DIR = (
-    _CHECKOUT_MODELS
-    if (_CHECKOUT_MODELS / "scene.xml").is_file() and (_CHECKOUT_MODELS / "__init__.py").is_file()
-    else Path(str(importlib.resources.files("gantry_sim.mjcf")))
-)
+MODEL_DIR = Path(str(importlib.resources.files("gantry_sim.mjcf")))
 SCENE = MODEL_DIR / "scene.xml"  # the gantry (gantry.xml) with floor, light and keyframe
 GANTRY = MODEL_DIR / "gantry.xml"
 # The opt-in servo drives ([rig] drive = "servo", gantry_sim.rig.servo): the same rig with each
 # axis driven by a force-limited PI velocity loop, its mechanics fitted anew.
-SERVO_SCENE = MODEL_DIR / "scene-servo.xml"
-SERVO_GANTRY = MODEL_DIR / "gantry-servo.xml"
+# (A second work tree of a checkout whose editable install maps gantry_sim.mjcf to another
+# tree's models/ reads these from its own.)
+_OWN_MODELS = Path(__file__).resolve().parents[2] / "models"
+_SERVO_DIR = (
+    _OWN_MODELS
+    if not (MODEL_DIR / "scene-servo.xml").is_file() and (_OWN_MODELS / "scene-servo.xml").is_file()
+    else MODEL_DIR
+)
+SERVO_SCENE = _SERVO_DIR / "scene-servo.xml"
+SERVO_GANTRY = _SERVO_DIR / "gantry-servo.xml"
 _DRIVE_SUFFIX = "_drive"
 
 
