@@ -21,7 +21,14 @@ def main(args: argparse.Namespace) -> int:
     from ..rig.physics import GantryPhysics
 
     axes = AXES if args.axis == "all" else (args.axis,)
-    physics = GantryPhysics()
+    rig = None
+    if getattr(args, "drive", "ideal-damper") == "servo":
+        from ..rig.axis_rig import servo_rig
+        from ..rig.mjcf import SERVO_SCENE
+
+        physics, rig = GantryPhysics(SERVO_SCENE), servo_rig()
+    else:
+        physics = GantryPhysics()
     progress = sys.stderr.isatty()
     for axis in axes:
         if progress:
@@ -33,7 +40,7 @@ def main(args: argparse.Namespace) -> int:
             )
         t0 = time.perf_counter()
         try:
-            ident = identify_axis(axis, test=SineTest(seed=args.seed), physics=physics)
+            ident = identify_axis(axis, test=SineTest(seed=args.seed), physics=physics, rig=rig)
         except FitError as exc:
             return fail("identify", f"axis {axis}: {exc}")
         try:

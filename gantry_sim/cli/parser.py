@@ -175,6 +175,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="output directory (DIR/<axis>/frf.csv, model.json); required",
     )
     p.add_argument("--seed", type=_nonnegative_int, default=0, help="seed of the sensor noise")
+    p.add_argument(
+        "--drive",
+        choices=("ideal-damper", "servo"),
+        default="ideal-damper",
+        help="the axes' drives: the ideal-damper velocity servos of gantry.xml, or the servo "
+        "amplifiers of gantry-servo.xml with their rig's effects (models/README.md)",
+    )
 
     p = command("reproduce", "reproduce a case study of the paper")
     p.add_argument(

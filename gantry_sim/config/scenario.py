@@ -60,7 +60,7 @@ from ..design.names import plugin_rule
 from ..rig.axis_rig import IDEAL, RIG, RIG_FIELDS, servo_rig
 from ..rig.belt import BELT_KEYS, BELT_KINDS, BeltProfile
 from ..rig.mjcf import AXES
-from ..rig.servo import DRIVE_KINDS
+from ..rig.servo import DEFAULT_DRIVE, DRIVE_KINDS
 from ..rig.task import TaskSpec
 from .builtin import SCENARIO_DIR, builtin_names, resolve
 from .schema import (
@@ -163,7 +163,7 @@ class Scenario:
     payload: tuple[float, float] | None = None  # (time s, mass kg) added to the gripper
     rig: dict = field(default_factory=lambda: dict(RIG))  # axis -> AxisRig
     belt: BeltProfile = field(default_factory=BeltProfile)
-    drive: str = DRIVE_KINDS[0]  # "ideal-damper" (gantry.xml) or "servo" (gantry-servo.xml)
+    drive: str = DEFAULT_DRIVE  # "ideal-damper" (gantry.xml) or "servo" (gantry-servo.xml)
 
 
 @dataclass(frozen=True)
@@ -356,7 +356,7 @@ GANTRY_SCENARIO = Table(
             Table(
                 {
                     "ideal": Field(Bool(), default=False),
-                    "drive": Field(Choice(DRIVE_KINDS), default=DRIVE_KINDS[0]),
+                    "drive": Field(Choice(DRIVE_KINDS), default=DEFAULT_DRIVE),
                 }
             ),
             default={},

@@ -25,7 +25,7 @@ from mujoco import rollout
 from controllers import DiscretePlant
 
 from ..rig.axis_models import zoh
-from ..rig.axis_rig import RIG, AxisRig
+from ..rig.axis_rig import RIG, AxisRig, servo_rig
 from ..rig.effects import DEFAULT_NOISE_STD
 from ..rig.physics import AXES, GantryPhysics
 from ..rig.task import CONTROL_DT
@@ -125,7 +125,7 @@ def estimate_frequency_response(
     if axis not in AXES:
         raise ValueError(f"axis {axis!r} is unknown; known: {', '.join(AXES)}")
     physics = physics or GantryPhysics()
-    rigs = dict(RIG) | dict(rig or {})
+    rigs = dict(servo_rig() if physics.servo else RIG) | dict(rig or {})
     for a in AXES:
         physics.set_axis_rig(a, rigs[a])
     resolution = rigs[axis].encoder_resolution_m
@@ -197,7 +197,7 @@ def identify_axis(
     """Sine-stream test on the rig with ``rig``'s effects (default the rig's), fit
     (``orders`` = (poles, zeros), one pole at the origin) and ZOH."""
     physics = physics or GantryPhysics()
-    rigs = dict(RIG) | dict(rig or {})
+    rigs = dict(servo_rig() if physics.servo else RIG) | dict(rig or {})
     frf = estimate_frequency_response(axis, test, physics, rigs)
     poles, zeros = orders or DEFAULT_ORDERS[axis]
     model = fit_transfer_function(

@@ -30,7 +30,7 @@ import numpy as np
 
 from controllers import Controller
 
-from .axis_rig import RIG, AxisRig
+from .axis_rig import RIG, AxisRig, servo_rig
 from .belt import Belt, BeltProfile
 from .effects import DEFAULT_NOISE_STD, Effect, SensorNoise, SwitchRecord
 from .mjcf import AXES
@@ -137,7 +137,8 @@ class GantryEnv:
     rig : mapping of axis name to AxisRig, optional
         Each axis's friction, force ripple and encoder resolution
         (:mod:`gantry_sim.rig.axis_rig`; default :data:`~gantry_sim.rig.axis_rig.RIG`, the
-        rig's; :data:`~gantry_sim.rig.axis_rig.IDEAL` is the models' linear plant). A missing
+        rig's, with servo drives :func:`~gantry_sim.rig.axis_rig.servo_rig`;
+        :data:`~gantry_sim.rig.axis_rig.IDEAL` is the models' linear plant). A missing
         axis keeps the rig's.
     belt : BeltProfile, optional
         The conveyor's speed over time (default: constant at ``task.conveyor_speed``). When it
@@ -193,7 +194,8 @@ class GantryEnv:
             if a not in AXES or r.shape != (N,) or not np.all(np.isfinite(r)):
                 raise ValueError(f"reference of axis {a!r} must be {N} finite samples (one cycle)")
             refs[a] = r.tolist()
-        rigs = dict(RIG)
+        self.physics = physics or GantryPhysics()
+        rigs = dict(servo_rig() if self.physics.servo else RIG)  # the drives' own rig
         if rig is not None and not isinstance(rig, Mapping):
             raise TypeError(f"rig must be a mapping of axis name to AxisRig; got {rig!r}")
         for a, r in (rig or {}).items():
@@ -219,7 +221,6 @@ class GantryEnv:
         self.task = task
         self.rig = rigs
         self.belt_profile = belt
-        self.physics = physics or GantryPhysics()
         for a in AXES:
             self.physics.set_axis_rig(a, rigs[a])
         self._follows_belt = belt.varies

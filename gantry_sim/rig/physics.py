@@ -13,9 +13,9 @@ import mujoco
 import numpy as np
 
 from .mjcf import AXES, MODEL_DIR, SCENE, SERVO_SCENE
-from .servo import DRIVES, ThermalLimit, quantize
+from .servo import DEFAULT_DRIVE, DRIVES, ThermalLimit, quantize
 
-__all__ = ["AXES", "MODEL_DIR", "SERVO_SCENE", "GantryPhysics", "PhysicsDivergence"]
+__all__ = ["AXES", "MODEL_DIR", "SCENE", "SERVO_SCENE", "GantryPhysics", "PhysicsDivergence"]
 
 _PARKED_HEIGHT = 0.5  # m: parked parts float here, gravity compensated, touching nothing
 _WARNINGS = ("mjWARN_BADQACC", "mjWARN_BADQPOS", "mjWARN_BADQVEL")
@@ -42,7 +42,9 @@ class GantryPhysics:
         statistics at the physics rate, and its commands pass through the 16-bit DAC.
     """
 
-    def __init__(self, path: str | Path = SCENE) -> None:
+    def __init__(self, path: str | Path | None = None) -> None:
+        if path is None:  # the default drives' scene (gantry_sim.rig.servo.DEFAULT_DRIVE)
+            path = SERVO_SCENE if DEFAULT_DRIVE == "servo" else SCENE
         self.path = Path(path)
         self.model = mujoco.MjModel.from_xml_path(str(self.path))
         self.data = mujoco.MjData(self.model)

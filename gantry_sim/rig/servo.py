@@ -23,6 +23,7 @@ from dataclasses import dataclass
 
 __all__ = [
     "DAC_BITS",
+    "DEFAULT_DRIVE",
     "DRIVES",
     "DRIVE_KINDS",
     "ServoDrive",
@@ -33,6 +34,9 @@ __all__ = [
 ]
 
 DRIVE_KINDS = ("ideal-damper", "servo")  # [rig] drive: today's damper drive, or the servo
+# The drives of a scenario without [rig] drive and of GantryPhysics() without a path. The
+# switch to the servo drives (scripts/switch_to_servo.py) changes this line.
+DEFAULT_DRIVE = "ideal-damper"
 DAC_BITS = 16  # the command's DAC: 16 bits over the +-10 V range
 _DAC_RANGE = (-10.0, 10.0)
 DAC_LSB = (_DAC_RANGE[1] - _DAC_RANGE[0]) / 2**DAC_BITS  # V per count: 0.305 mV

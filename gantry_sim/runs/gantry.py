@@ -28,7 +28,7 @@ from ..output.summary import axis_figures, axis_stats, run_facts
 from ..rig.effects import InputDisturbance, PayloadChange, Switch, SwitchRecord
 from ..rig.env import GantryEnv
 from ..rig.mjcf import AXES
-from ..rig.physics import SERVO_SCENE, GantryPhysics
+from ..rig.physics import SCENE, SERVO_SCENE, GantryPhysics
 from ..rig.run import (
     RUN_FAULTS,
     AxisSeries,
@@ -226,7 +226,7 @@ def build_env(
         driving[axis] = kind
     servo = sc.drive == "servo"
     if physics is None:
-        physics = GantryPhysics(SERVO_SCENE) if servo else GantryPhysics()
+        physics = GantryPhysics(SERVO_SCENE if servo else SCENE)
     elif physics.servo != servo:
         raise ValueError(
             f"the scenario's drive is {sc.drive!r} but the physics given "

@@ -33,7 +33,7 @@ from ..identification.sine_test import identify_axis
 from ..identification.store import save_identified
 from ..rig.env import DriveInputError, GantryEnv
 from ..rig.mjcf import AXES
-from ..rig.physics import SERVO_SCENE, GantryPhysics, PhysicsDivergence
+from ..rig.physics import SCENE, SERVO_SCENE, GantryPhysics, PhysicsDivergence
 from ..rig.run import RUN_FAULTS, fault_message, rms_by_cycle, series_of
 from ..runs.gantry import GantryPlan, build_env, controller_settings, plan_gantry
 from .results import FIGURES, case_row
@@ -72,7 +72,7 @@ class CaseRunner:
         # The scenario's drives: the servo's MJCF for a servo scenario (the sweep's points
         # share its [rig] drive).
         servo = getattr(spec.point_scenario(0), "drive", "ideal-damper") == "servo"
-        self.physics = GantryPhysics(SERVO_SCENE) if servo else GantryPhysics()
+        self.physics = GantryPhysics(SERVO_SCENE if servo else SCENE)
         self._points: dict[int, GantryPlan] = {}
         self._designs: dict[tuple, object] = {}  # controller or the exception its design raised
 
