@@ -34,6 +34,8 @@ from ..rig.mjcf import AXES
 
 __all__ = [
     "COUNTS",
+    "DRIVE_FIGURES",
+    "DRIVE_UNITS",
     "FIGURES",
     "STATUSES",
     "UNITS",
@@ -42,6 +44,7 @@ __all__ = [
     "columns",
     "placed_every_part",
     "read_results",
+    "servo_sweep",
     "statistics",
 ]
 
@@ -61,6 +64,22 @@ UNITS = {
 LOWER_IS_WORSE = ("parts_placed", "parts_picked", "parts_arrived")
 
 
+# A sweep of a servo-drive scenario ([rig] drive = "servo") has each axis's motor force too.
+_DRIVE_FIGURES = ("peak_force_n", "rms_force_n", "at_limit_fraction", "continuous_use")
+DRIVE_FIGURES = tuple(f"{f}_{a}" for f in _DRIVE_FIGURES for a in AXES)
+DRIVE_UNITS = {
+    **{f"peak_force_n_{a}": "N" for a in AXES},
+    **{f"rms_force_n_{a}": "N" for a in AXES},
+    **{f"at_limit_fraction_{a}": "1 (fraction of physics steps)" for a in AXES},
+    **{f"continuous_use_{a}": "1 (RMS force over the continuous rating)" for a in AXES},
+}
+
+
+def servo_sweep(spec) -> bool:
+    """Does the sweep run the servo drives (its scenario's [rig] drive)?"""
+    return getattr(spec.point_scenario(0), "drive", "ideal-damper") == "servo"
+
+
 def columns(spec) -> tuple[str, ...]:
     return (
         "case",
@@ -69,6 +88,7 @@ def columns(spec) -> tuple[str, ...]:
         *spec.parameter_names,
         *FIGURES,
         *COUNTS,
+        *(DRIVE_FIGURES if servo_sweep(spec) else ()),
         "wall_time_s",
         "message",
     )
@@ -81,6 +101,9 @@ def case_row(spec, case, status: str, figures: dict, wall_s: float, message: str
     row.update(case.draws)
     for name in (*FIGURES, *COUNTS):
         row[name] = figures.get(name)
+    for name in DRIVE_FIGURES:  # a servo sweep's (the other columns ignore them)
+        if name in figures:
+            row[name] = figures[name]
     row["wall_time_s"] = wall_s
     row["message"] = message
     return row

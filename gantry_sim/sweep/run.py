@@ -34,6 +34,7 @@ from pathlib import Path
 from ..output.rundir import RUN_FILES, atomic_write_json, read_status, signals_deferred
 from .results import (
     COUNTS,
+    DRIVE_UNITS,
     FIGURES,
     LOWER_IS_WORSE,
     STATUSES,
@@ -41,6 +42,7 @@ from .results import (
     ResultsFile,
     columns,
     placed_every_part,
+    servo_sweep,
     statistics,
 )
 from .spec import SweepSpec, canonical
@@ -241,7 +243,7 @@ def _summary(spec, rows, *, backend: str, complete: bool, stopped, wall_s, extra
         "stopped": stopped,
         "backend": backend,
         "wall_time_s": _finite(wall_s),
-        "units": UNITS,
+        "units": {**UNITS, **DRIVE_UNITS} if servo_sweep(spec) else UNITS,
         "points": statistics(spec, rows),
         **(extra or {}),
     }

@@ -35,6 +35,7 @@ from ..rig.env import DriveInputError, GantryEnv
 from ..rig.mjcf import AXES
 from ..rig.physics import SCENE, SERVO_SCENE, GantryPhysics, PhysicsDivergence
 from ..rig.run import RUN_FAULTS, fault_message, rms_by_cycle, series_of
+from ..rig.servo import drive_figures
 from ..runs.gantry import GantryPlan, build_env, controller_settings, plan_gantry
 from .results import FIGURES, case_row
 from .spec import PHYSICS_PARAMETERS, SweepSpec, apply_scenario_parameters
@@ -231,6 +232,10 @@ def simulate(env: GantryEnv, steps: int) -> dict:
     out.update(
         parts_arrived=c.arrived, parts_picked=c.picked, parts_placed=c.placed, parts_missed=c.missed
     )
+    if env.physics.servo:  # the motor forces since the reset (results.DRIVE_FIGURES)
+        for a, fig in drive_figures(env.physics.take_drive_stats()).items():
+            for name in ("peak_force_n", "rms_force_n", "at_limit_fraction", "continuous_use"):
+                out[f"{name}_{a}"] = fig[name]
     return out
 
 

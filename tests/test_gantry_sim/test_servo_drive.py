@@ -1,6 +1,7 @@
 """The opt-in servo drives ([rig] drive = "servo", models/gantry-servo.xml): force ratings,
 small signal against the published models, the I^2 t fold-back, the DAC, and a run."""
 
+import csv
 import json
 import math
 
@@ -255,3 +256,33 @@ def test_reaching_the_force_limit_is_an_event(tmp_path):
     events = [json.loads(line) for line in (out / "events.jsonl").read_text().splitlines()]
     first = next(e for e in events if e["kind"] == "force_limit")
     assert first["axis"] == "x" and first["time_s"] >= 0.5
+
+
+def test_a_servo_sweep_reports_the_motor_forces_as_its_run_does(tmp_path):
+    # The sweep's results.csv has each axis's motor force columns (a servo sweep only); with
+    # no sensor noise its one case is the run of the same scenario: the same figures.
+    spec = tmp_path / "sweep.toml"
+    spec.write_text('[sweep]\nscenario = "pick-and-place-servo"\ncycles = 1\n')
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "sweep"), "--no-plots"]) == 0
+    with open(tmp_path / "sweep" / "results.csv", newline="") as f:
+        (row,) = list(csv.DictReader(f))
+    assert (
+        main(["run", "pick-and-place-servo", "--cycles", "1", "--out", str(tmp_path / "run")]) == 0
+    )
+    drives = json.loads((tmp_path / "run" / "summary.json").read_text())["drives"]
+    for a in AXES:
+        for name in ("peak_force_n", "rms_force_n", "at_limit_fraction", "continuous_use"):
+            assert float(row[f"{name}_{a}"]) == pytest.approx(drives[a][name], rel=1e-12), (a, name)
+
+
+def test_a_default_sweep_has_no_motor_force_columns():
+    from gantry_sim.sweep.results import DRIVE_FIGURES, columns
+
+    class Spec:  # the columns of a sweep of the default scenario
+        grid_keys = parameter_names = ()
+
+        @staticmethod
+        def point_scenario(point):
+            return load_scenario("pick-and-place")
+
+    assert not set(DRIVE_FIGURES) & set(columns(Spec))
