@@ -103,6 +103,8 @@ class GantryPhysics:
         self._warning_stats = [self.data.warning[getattr(mujoco.mjtWarning, w)] for w in _WARNINGS]
         self._scratch = mujoco.MjData(m)  # for poses computed from a recorded state
         self._servo = self._servo_drives()
+        self._stats: list = []  # the servo drives' statistics (none without them)
+        self._limit_flags: list = []
         self.reset()
 
     def _servo_drives(self) -> tuple:
@@ -168,7 +170,8 @@ class GantryPhysics:
     def take_drive_stats(self) -> dict[str, tuple]:
         """Per axis, since the last reset or the last call: (physics steps, sum of F^2
         (N^2), peak |F| (N), steps at the force limit, peak share of the I^2 t budget); the
-        window starts anew (:func:`gantry_sim.rig.servo.drive_figures` sums windows)."""
+        window starts anew (:func:`gantry_sim.rig.servo.drive_figures` sums windows). Empty
+        without servo drives."""
         out = {a: tuple(s) for (a, *_), s in zip(self._servo, self._stats, strict=True)}
         for s in self._stats:
             s[:] = [0, 0.0, 0.0, 0, 0.0]

@@ -296,7 +296,7 @@ def run_plan(
         t1 - t0,
         time.perf_counter() - t1,
         hits,
-        _drive_summary(env, [env.physics.take_drive_stats()]),
+        _drive_summary(env, [env.physics.take_drive_stats()] if env.physics.servo else []),
     )
 
 

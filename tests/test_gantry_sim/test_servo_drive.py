@@ -286,3 +286,20 @@ def test_a_default_sweep_has_no_motor_force_columns():
             return load_scenario("pick-and-place")
 
     assert not set(DRIVE_FIGURES) & set(columns(Spec))
+
+
+def test_the_ideal_damper_drives_report_no_motor_forces():
+    ph = GantryPhysics()
+    ph.step(10)
+    assert ph.take_drive_stats() == {} and ph.at_force_limits() == ()
+
+
+def test_an_in_memory_run_reports_the_streamed_runs_forces(tmp_path):
+    from gantry_sim.runs.gantry import plan_gantry, run_plan
+
+    result = run_plan(plan_gantry(load_scenario("pick-and-place-servo"), cycles=1))
+    assert main(["run", "pick-and-place-servo", "--cycles", "1", "--out", str(tmp_path)]) == 0
+    streamed = json.loads((tmp_path / "summary.json").read_text())["drives"]
+    for a in AXES:
+        for name, value in result.drives[a].items():
+            assert value == pytest.approx(streamed[a][name], rel=1e-12), (a, name)
