@@ -12,8 +12,10 @@ from ..design.names import ENTRY_POINT_GROUP, IMPORT_PATH_FORM, KIND_NAMES, MODE
 __all__ = ["build_parser"]
 
 EPILOG = (
-    "exit codes: 0 success; 1 a run fault, an unstable design or a failed write; "
-    "2 bad input; 130 and 143 interrupted by SIGINT and SIGTERM"
+    "exit codes: 0 success; 1 a run fault (a plug-in controller's code that raised, exited or "
+    "returned a bad command included), an unstable design or a failed write; 2 bad input (a "
+    "plug-in that cannot be imported or built included); 130 and 143 interrupted by SIGINT "
+    "and SIGTERM"
 )
 
 
@@ -41,13 +43,14 @@ class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
 
 
 def _nonnegative_int(text: str) -> int:
-    try:
-        value = int(text, 10)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a whole number; got {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0; got {value}")
-    return value
+    # ASCII digits only: int() would also take "1_0", "+1", " 1" and other scripts' digits.
+    if text[:1] == "-" and text[1:].isascii() and text[1:].isdigit():
+        raise argparse.ArgumentTypeError(f"must be >= 0; got {text}")
+    if not (text.isascii() and text.isdigit()):
+        raise argparse.ArgumentTypeError(
+            f"must be a whole number in ASCII digits 0-9; got {text!r}"
+        )
+    return int(text, 10)
 
 
 def _positive_int(text: str) -> int:
@@ -61,6 +64,15 @@ def _path(text: str) -> str:
     if not text:
         raise argparse.ArgumentTypeError("must not be empty")
     return text
+
+
+def _debug(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--debug",
+        action="store_true",
+        help="show the traceback of an unforeseen error, a plug-in's included (default: one "
+        "line naming it)",
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -140,6 +152,7 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="open the recording in the rerun viewer afterwards (needs --rrd; default: off)",
     )
+    _debug(p)
 
     p = command("design", "design a controller from a model file and print JSON")
     p.add_argument(
@@ -158,6 +171,58 @@ def build_parser() -> argparse.ArgumentParser:
         choices=("nmss", "minimal"),
         default="nmss",
         help="NMSS disturbance-observer RC or the minimal-realization one (paper sec. 5.1)",
+    )
+
+    p = command(
+        "analyze",
+        "frequency-domain analysis of each axis's loop as run builds it (or a model file's, "
+        "as design does): loop shapes L, S, T, PS, CS on the design model and the MJCF's "
+        "linearization, margins, each harmonic's notch and learning factor, the noise gain, "
+        "robust stability; DIR/analysis.json and one figure per quantity",
+    )
+    p.add_argument(
+        "source",
+        metavar="SCENARIO|MODEL",
+        help="scenario file or built-in scenario ("
+        + ", ".join(builtin_names(SCENARIO_DIR))
+        + "), or model file or built-in model ("
+        + ", ".join(builtin_names(DESIGN_DIR))
+        + "); a built-in name is a scenario first, a file with a [scenario] table a scenario",
+    )
+    p.add_argument(
+        "--axis",
+        choices=("x", "y", "z", "all"),
+        default="all",
+        help="the gantry axis to analyse, or all three (a model file's loop: all)",
+    )
+    p.add_argument(
+        "--controller",
+        action="append",
+        default=[],
+        metavar="AXIS=KIND",
+        help="controller of an axis, repeatable, as for run (a model file's loop: "
+        "plant=KIND, KIND one of " + ", ".join(MODEL_KIND_NAMES) + "; default: the "
+        "scenario's, or nmss)",
+    )
+    p.add_argument(
+        "--out",
+        required=True,
+        type=_path,
+        metavar="DIR",
+        help="output directory (DIR/analysis.json and the figures); required",
+    )
+    p.add_argument(
+        "--period",
+        type=float,
+        metavar="SAMPLES",
+        help="the cycle's period in samples to analyse the harmonics at (a belt at another "
+        "speed: 194.17 is 3 %% faster); an NMSS that follows the belt is set to it "
+        "(default: each controller's own, the task's 200)",
+    )
+    p.add_argument(
+        "--no-figures",
+        action="store_true",
+        help="write analysis.json only (default: the figures too, with matplotlib)",
     )
 
     p = command("identify", "frequency-response tests and model fit of the simulated axes")
@@ -253,7 +318,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--workers",
         type=_positive_int,
         metavar="N",
-        help="worker processes of the local pool (default: one per core)",
+        help="worker processes of the local pool, at most 4 per core, and no more are "
+        "started than the sweep has cases (default: one per core)",
     )
     p.add_argument(
         "--scheduler",
@@ -288,4 +354,5 @@ def build_parser() -> argparse.ArgumentParser:
         help="draw no distribution plots (default: drawn into DIR/plots/ when matplotlib is "
         "installed)",
     )
+    _debug(p)
     return parser

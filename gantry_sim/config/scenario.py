@@ -58,10 +58,10 @@ from ..design.kinds import (
 )
 from ..design.names import plugin_rule
 from ..rig.axis_rig import IDEAL, RIG, RIG_FIELDS, servo_rig
-from ..rig.belt import BELT_KEYS, BELT_KINDS, BeltProfile
+from ..rig.belt import BELT_KEYS, BELT_KINDS, SPEED_WINDOW_S, BeltProfile
 from ..rig.mjcf import AXES
 from ..rig.servo import DEFAULT_DRIVE, DRIVE_KINDS
-from ..rig.task import TaskSpec
+from ..rig.task import TaskSpec, duration_samples
 from .builtin import SCENARIO_DIR, builtin_names, resolve
 from .schema import (
     Bool,
@@ -534,11 +534,13 @@ def _gantry(path: Path, doc: dict, data: dict | None = None) -> Scenario:
             f"must be at most {MAX_RUN_SAMPLES // n} (a run of at most {MAX_RUN_SAMPLES} "
             f"samples of {n} a cycle); got {cycles}",
         )
-    if duration is not None and not 0.5 <= duration / task.control_dt < MAX_RUN_SAMPLES + 0.5:
+    if duration is not None and not (
+        1 <= duration_samples(duration, task.control_dt) <= MAX_RUN_SAMPLES
+    ):
         _fail(
             "scenario.duration_s",
-            f"must last at least one control period ({task.control_dt} s) and at most "
-            f"{MAX_RUN_SAMPLES} of them; got {show(duration)}",
+            f"must be > 0 and at most {MAX_RUN_SAMPLES} control periods ({task.control_dt} s; "
+            f"a duration is rounded up to whole periods); got {show(duration)}",
         )
     controllers, harmonics, models, params, disturbances = (
         dict.fromkeys(AXES, "nmss"),
@@ -576,6 +578,23 @@ def _gantry(path: Path, doc: dict, data: dict | None = None) -> Scenario:
             f"is not used by a {kind!r} belt (its keys: "
             f"{', '.join(('kind', *BELT_KEYS[kind], 'encoder_resolution_m'))})",
         )
+    if kind != "constant" and "change" not in given:
+        _fail(
+            "belt.change",
+            f"is required by a {kind!r} belt (without it the belt runs constant; its keys: "
+            f"{', '.join(BELT_KEYS[kind])})",
+        )
+    shortest = {"wobble": ("period_s", 2 * SPEED_WINDOW_S), "ramp": ("duration_s", task.control_dt)}
+    if kind in shortest:
+        key, low = shortest[kind]
+        value = doc["belt"].get(key)
+        if isinstance(value, (int, float)) and value < low:
+            why = (
+                f"twice the {SPEED_WINDOW_S} s over which the belt's speed is measured"
+                if kind == "wobble"
+                else "one control period"
+            )
+            _fail(f"belt.{key}", f"must be at least {low:g} s ({why}); got {show(value)}")
     try:
         belt = BeltProfile(speed_m_s=task.conveyor_speed, **doc["belt"])
     except ValueError as exc:  # the rules across keys: -1 < change < 1, the encoder's count

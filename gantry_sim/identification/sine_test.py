@@ -124,14 +124,40 @@ def estimate_frequency_response(
     :data:`gantry_sim.rig.axis_rig.RIG`)."""
     if axis not in AXES:
         raise ValueError(f"axis {axis!r} is unknown; known: {', '.join(AXES)}")
-    physics = physics or GantryPhysics()
+    if physics is None:
+        return _estimate(axis, test, GantryPhysics(), rig)
+    # The caller's physics: its own rig's effects are given back afterwards.
+    m = physics.model
+    saved = (
+        m.dof_frictionloss.copy(),
+        m.dof_damping.copy(),
+        dict(physics._axis_rigs),
+        physics._rate_items,
+        physics.data.qfrc_applied.copy(),
+    )
+    try:
+        return _estimate(axis, test, physics, rig)
+    finally:
+        loss, damping, rigs, items, qfrc = saved
+        m.dof_frictionloss[:] = loss
+        m.dof_damping[:] = damping
+        physics._axis_rigs.clear()
+        physics._axis_rigs.update(rigs)
+        physics._rate_items = items
+        physics.data.qfrc_applied[:] = qfrc
+
+
+def _estimate(axis, test, physics, rig) -> FrequencyResponse:
     rigs = dict(servo_rig() if physics.servo else RIG) | dict(rig or {})
     for a in AXES:
         physics.set_axis_rig(a, rigs[a])
     resolution = rigs[axis].encoder_resolution_m
     m = physics.model
     h = physics.timestep
-    u_col, y_col = physics.actuator_index(axis), physics.sensor_index(axis)
+    # The drive input feeds one actuator, or the servo's two (its PI loop) alike.
+    inputs = physics.actuator_indices(axis)
+    u_col = inputs[0] if len(inputs) == 1 else list(inputs)
+    y_col = physics.sensor_index(axis)
     rng = np.random.default_rng(test.seed)
     f = np.asarray(test.freq_hz, dtype=float)
     if np.any(f >= 0.5 / h):
@@ -153,7 +179,8 @@ def estimate_frequency_response(
     t = np.arange(nstep) * h
     controls = np.zeros((f.size, nstep, m.nu))
     for i in range(f.size):
-        controls[i, : n_total[i], u_col] = amp[i] * np.cos(w[i] * t[: n_total[i]])
+        wave = amp[i] * np.cos(w[i] * t[: n_total[i]])
+        controls[i, : n_total[i], u_col] = wave if len(inputs) == 1 else wave[:, None]
     sensors = _rollout(physics, controls, n_total)
     response = np.empty(f.size, dtype=complex)
     for i in range(f.size):

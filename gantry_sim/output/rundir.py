@@ -26,9 +26,11 @@ __all__ = [
     "RUN_FILES",
     "RunDirectory",
     "RunDirectoryError",
+    "SignalInterrupt",
     "atomic_write_bytes",
     "atomic_write_json",
     "check_outputs",
+    "defer_signal",
     "read_status",
     "signals_deferred",
 ]
@@ -56,15 +58,49 @@ def _file_mode() -> int:
 _FILE_MODE = _file_mode()
 
 
+class SignalInterrupt(KeyboardInterrupt):
+    """The KeyboardInterrupt that SIGINT or SIGTERM raises under the command line's handler
+    (:func:`gantry_sim.cli.common.interrupt_exit`): told apart from a KeyboardInterrupt that
+    user code (a plug-in controller) raises itself, which is that code's fault."""
+
+
+# The signals the command line's handler received (gantry_sim.cli.common.interrupt_exit), by
+# name: what a step that finished whole despite one (a run's last cycle) tells its caller by.
+RECEIVED: list[str] = []
+_deferring = [0]  # blocks of signals_deferred open in this process
+_pending: list[str] = []  # signals received meanwhile, by name
+
+
+def defer_signal(name: str) -> bool:
+    """For a signal handler: whether the signal ``name`` must wait (a block of
+    :func:`signals_deferred` is open); it is then remembered and raised at the block's end."""
+    if _deferring[0]:
+        _pending.append(name)
+        return True
+    return False
+
+
 @contextlib.contextmanager
 def signals_deferred() -> Iterator[None]:
-    """SIGINT and SIGTERM wait until the block is done (then arrive as usual)."""
+    """SIGINT and SIGTERM wait until the block is done (then arrive as usual).
+
+    Two means, since neither suffices alone: the signals are blocked in the calling thread
+    (under Python's default handlers), and a handler that asks :func:`defer_signal` (the
+    command line's) keeps them for the block's end: once other threads exist (a process
+    pool's, Dask's, the recording's), the kernel delivers a blocked signal to one of them, and
+    Python runs its handler in the main thread all the same. At the end of the outermost block
+    a signal kept meanwhile raises :class:`SignalInterrupt`."""
     signals = {signal.SIGINT, signal.SIGTERM}
     previous = signal.pthread_sigmask(signal.SIG_BLOCK, signals)
+    _deferring[0] += 1
     try:
         yield
     finally:
+        _deferring[0] -= 1
         signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+        if not _deferring[0] and _pending:
+            _pending.clear()
+            raise SignalInterrupt
 
 
 class RunDirectoryError(RuntimeError):
@@ -150,6 +186,7 @@ class RunDirectory:
         self.command = command
         self._lock_fd: int | None = None
         self.started = ""
+        self.finished = False  # the summary and the final status are written
 
     def file(self, name: str) -> Path:
         return self.path / name
@@ -209,11 +246,15 @@ class RunDirectory:
         try:
             path = atomic_write_json(self.path / SUMMARY, summary)
         except (OSError, ValueError) as exc:
-            with contextlib.suppress(OSError):
+            try:
                 self._status("stopped", reason=f"the summary could not be written: {exc}")
+            except OSError:  # a full disk: rather no status than one saying running
+                with contextlib.suppress(OSError):
+                    (self.path / STATUS).unlink()
             raise
         state = "complete" if summary.get("complete") else "stopped"
         self._status(state, reason=summary.get("stopped"))
+        self.finished = True
         return path
 
     def close(self) -> None:
@@ -242,6 +283,12 @@ def check_outputs(out: Path, *, rrd: Path | None, inputs=()) -> None:
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise ValueError(f"--out {out} exists and is not a directory")
+    sweep = [n for n in ("sweep.json", "results.csv") if (out / n).exists()]
+    if sweep:
+        raise ValueError(
+            f"--out {out} holds a sweep ({', '.join(sweep)}); a run would replace its "
+            "status.json: choose another --out"
+        )
     outputs = [out / name for name in (*RUN_FILES, LOCK)]
     for path in inputs:
         path = Path(path)

@@ -182,6 +182,16 @@ class GantryEnv:
             )
         for axis, c in controllers.items():
             self._check_controller(axis, c, task)
+        seen: dict[int, str] = {}
+        for axis in AXES:
+            c = controllers[axis]
+            if id(c) in seen:
+                raise ValueError(
+                    f"axes {seen[id(c)]} and {axis} are given the same controller instance "
+                    f"({type(c).__name__}); each axis needs its own (a controller holds one "
+                    "loop's state)"
+                )
+            seen[id(c)] = axis
         for e in effects:
             if not isinstance(e, Effect):
                 raise TypeError(f"effects must be gantry_sim.rig.effects.Effect; got {e!r}")
@@ -264,6 +274,12 @@ class GantryEnv:
             raise ValueError(
                 f"the {axis} controller is designed for {c.dt} s but the task runs at "
                 f"{task.control_dt} s"
+            )
+        designed = c.__dict__.get("designed_for_axis") if hasattr(c, "__dict__") else None
+        if isinstance(designed, str) and axis in AXES and designed != axis:
+            raise ValueError(
+                f"the {axis} controller was designed for axis {designed} (its model and "
+                f"limits); design one for axis {axis}"
             )
 
     # -- a run ----------------------------------------------------------------------------

@@ -13,6 +13,7 @@ import rerun.chunk as rc
 
 from gantry_sim.cli import main
 from gantry_sim.output.rundir import read_status
+from gantry_sim.output.stream import read_series
 from gantry_sim.runs.gantry import RECORDING_CYCLES
 
 RUN = (sys.executable, "-m", "gantry_sim", "run", "pick-and-place")
@@ -44,41 +45,65 @@ def _cycles(out) -> list[dict]:
     return [json.loads(line) for line in complete]
 
 
+def _cycles_done(out, pid) -> int:
+    """Complete cycles in the directory once the run ``pid`` holds it; -1 before."""
+    status = read_status(out)
+    if status is None or status.get("pid") != pid or not (out / "cycles.jsonl").exists():
+        return -1
+    return len(_cycles(out))
+
+
 @pytest.mark.slow
 def test_a_run_killed_at_any_moment_leaves_the_truth(tmp_path):
     out, rrd = tmp_path / "out", tmp_path / "run.rrd"
     # An earlier, complete run in the same directory: its results must not pass for the next's.
     assert main(["run", "pick-and-place", "--cycles", "1", "--out", str(out)]) == 0
-    moments = np.random.default_rng(11).uniform(0.2, 4.0, size=6)
-    for moment in sorted(moments):
+    # Killed at once (before it takes the directory), then once it has run 1, 5, 30 and 60
+    # cycles (the last two past the first RECORDING_CYCLES, with a partial recording):
+    # each moment is reached by waiting for it, not by a sleep that may fall elsewhere.
+    observed = {"before the directory": 0, "cycles": 0, "recording": 0}
+    for cycles_before_kill in (None, 1, 5, 30, 60):
         proc = subprocess.Popen(
             [*RUN, "--cycles", "400", "--out", str(out), "--rrd", str(rrd)],
             stdout=subprocess.DEVNULL,
             stderr=subprocess.DEVNULL,
         )
-        time.sleep(moment)
+        if cycles_before_kill is not None:
+            done = lambda p=proc.pid, k=cycles_before_kill: _cycles_done(out, p) >= k  # noqa: E731
+            reached = _wait_for(done, 120)
+            assert reached and proc.poll() is None, cycles_before_kill
         proc.kill()
         proc.wait()
         status = read_status(out)
-        if status["pid"] != proc.pid:
+        moment = cycles_before_kill
+        if cycles_before_kill is None:
             # Killed while starting, before it took the directory: what is there is still
             # an earlier run's, and says so (its own pid, its own state).
+            assert status["pid"] != proc.pid
             assert status["state"] in ("complete", "killed"), moment
+            observed["before the directory"] += 1
             continue
+        assert status["pid"] == proc.pid, moment
         assert not (out / "summary.json").exists(), moment  # the earlier run's is gone
         assert status["state"] == "killed", moment
-        if not (out / "cycles.jsonl").exists():
-            continue  # killed during the set-up
         cycles = _cycles(out)
+        assert len(cycles) >= cycles_before_kill
         assert [c["cycle"] for c in cycles] == list(range(1, len(cycles) + 1))
-        rows = (out / "series.f64").stat().st_size // (8 * 37)
-        assert rows >= N * len(cycles)
-        if (tmp_path / "run.rrd.partial").exists():
+        # The streamed series: every cycle written is there in whole rows, sample by sample.
+        time_s, axes = read_series(out)
+        assert time_s.size >= N * len(cycles)
+        np.testing.assert_allclose(time_s, np.arange(time_s.size) * 0.01, rtol=0, atol=1e-9)
+        assert all(axes[a].error.size == time_s.size for a in axes)
+        observed["cycles"] += 1
+        if cycles_before_kill > RECORDING_CYCLES:
             recorded = _recorded_rows(tmp_path / "run.rrd.partial")
             # The recording takes RECORDING_CYCLES cycles at a time: it may lack the last ones.
             assert recorded % N == 0, moment
             assert recorded >= N * (len(cycles) - RECORDING_CYCLES), moment
+            assert recorded >= N * RECORDING_CYCLES, moment
+            observed["recording"] += 1
         assert not rrd.exists()  # never an unfinished recording at the final path
+    assert observed == {"before the directory": 1, "cycles": 4, "recording": 2}
 
 
 @pytest.mark.slow
@@ -181,3 +206,77 @@ def test_a_diverging_transfer_function_run_writes_its_summary_with_nulls(tmp_pat
 def test_killed_status_is_told_from_a_live_one(tmp_path):
     (tmp_path / "status.json").write_text(json.dumps({"state": "running", "pid": os.getpid()}))
     assert read_status(tmp_path)["state"] == "killed"  # nobody holds the lock
+
+
+def _signal_during(monkeypatch, owner, name: str, sig: int, *, when=lambda *a, **k: True):
+    """Make ``owner.name`` send ``sig`` to this process (once, when ``when(*args)``) before
+    doing its work: a deterministic signal at that moment of the command."""
+    original = getattr(owner, name)
+    sent = []
+
+    def wrapped(*args, **kwargs):
+        if not sent and when(*args, **kwargs):
+            sent.append(sig)
+            os.kill(os.getpid(), sig)
+        return original(*args, **kwargs)
+
+    monkeypatch.setattr(owner, name, wrapped)
+    return sent
+
+
+@pytest.mark.parametrize(
+    ("where", "sig", "code"),
+    [
+        ("series closed", signal.SIGTERM, 143),
+        ("recording closed", signal.SIGINT, 130),
+        ("summary written", signal.SIGTERM, 143),
+    ],
+)
+def test_a_signal_after_the_last_cycle_keeps_the_whole_run(
+    tmp_path, capsys, monkeypatch, where, sig, code
+):
+    from gantry_sim.output import recording, rundir, stream
+
+    owner, name = {
+        "series closed": (stream.SeriesWriter, "close"),
+        "recording closed": (recording.RecordingWriter, "close"),
+        "summary written": (rundir.RunDirectory, "finish"),
+    }[where]
+    sent = _signal_during(monkeypatch, owner, name, sig)
+    out, rrd = tmp_path / "out", tmp_path / "run.rrd"
+    argv = ["run", "pick-and-place", "--cycles", "1", "--out", str(out), "--rrd", str(rrd)]
+    assert main(argv) == code
+    assert sent
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and f"{sig.name} received after the run's last cycle" in err
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["complete"] is True and summary["stopped"] is None
+    assert summary["sim_time_s"] == pytest.approx(2.0)
+    assert all(summary["axes"][a]["rms_error"] is not None for a in "xyz")
+    assert read_status(out)["state"] == "complete"
+    assert rrd.exists() and _recorded_rows(rrd) == N
+    assert not (tmp_path / "run.rrd.partial").exists()
+    assert not (tmp_path / "run.rrd.lock").exists()
+    assert summary["recording"]["verified"] is True
+
+
+def test_a_full_disk_at_the_summary_never_leaves_the_status_running(tmp_path, capsys, monkeypatch):
+    import errno
+    from pathlib import Path
+
+    from gantry_sim.output import rundir
+
+    original = rundir.atomic_write_json
+
+    def full(path, data):
+        name = Path(path).name
+        if name == "summary.json" or (name == "status.json" and data["state"] != "running"):
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return original(path, data)
+
+    monkeypatch.setattr(rundir, "atomic_write_json", full)
+    out = tmp_path / "out"
+    assert main(["run", "pick-and-place", "--cycles", "1", "--out", str(out)]) == 1
+    err = capsys.readouterr().err
+    assert "cannot write the summary" in err and "Traceback" not in err
+    assert (read_status(out) or {}).get("state") not in ("running", "killed")

@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from scipy.stats import kstest, truncnorm
 
 from gantry_sim.cli import main
 from gantry_sim.sweep.results import COUNTS, FIGURES, read_results
@@ -93,12 +94,32 @@ def test_each_case_draws_from_its_own_spawned_seed(tmp_path):
         case = spec.case(i)
         assert case.run_seed == int(rng.integers(2**62))
         assert case.draws["x.drive_gain"] == rng.uniform(0.8, 1.2)
-        assert 0.8 <= case.draws["y.mass"] <= 1.2
-        rng.random()
+        # The normal of mean 1 and std 0.1 truncated to [0.8, 1.2], drawn by its inverse CDF
+        # from one uniform number: scipy's truncated normal's quantile of that number.
+        quantile = truncnorm.ppf(rng.random(), -2.0, 2.0, loc=1.0, scale=0.1)
+        assert case.draws["y.mass"] == pytest.approx(quantile, rel=1e-12)
         assert case.draws["noise.std"] == [5e-6, 10e-6][int(rng.integers(2))]
     # The same case, asked again or in another order, is the same.
     assert spec.case(3) == spec.case(3)
     assert len({spec.case(i).run_seed for i in range(4)}) == 4
+
+
+@pytest.mark.parametrize(("low", "high"), [(0.8, 1.2), (0.95, None), (None, 1.02)])
+def test_a_truncated_normal_draws_scipys_truncated_normal(low, high):
+    from gantry_sim.sweep.spec import Distribution
+
+    dist = Distribution("normal", low=low, high=high, mean=1.0, std=0.1)
+    rng = np.random.default_rng(12)
+    draws = np.array([dist.draw(rng) for _ in range(4000)])
+    a = -np.inf if low is None else (low - 1.0) / 0.1
+    b = np.inf if high is None else (high - 1.0) / 0.1
+    # Inside the bounds and never on them (a clipped normal puts 2 % of its draws there).
+    assert draws.min() > (-np.inf if low is None else low)
+    assert draws.max() < (np.inf if high is None else high)
+    # Kolmogorov-Smirnov against scipy's truncated normal; the seed is fixed, so this is one
+    # deterministic check (here p = 0.29; the same draws from a normal clipped to the bounds
+    # give p below 0.005).
+    assert kstest(draws, truncnorm(a, b, loc=1.0, scale=0.1).cdf).pvalue > 0.01
 
 
 def test_a_wildcard_grid_key_sets_every_axis_in_step(tmp_path):
@@ -188,6 +209,22 @@ BAD = [
         '"belt.speed" = { distribution = "uniform", low = 0.046, high = 0.06 }',
         "draws down to 0.046 m/s: too slow for the task; the belt must run faster than 0.046",
     ),
+    (
+        '"axes.x.controller" = ["nmss", "pid"]',
+        '"axes.x.controller" = ["nmss", "pid"]\n"axes.*.controller" = ["minimal"]',
+        'grid."axes.x.controller" and grid."axes.*.controller" both set the scenario\'s '
+        "axes.x.controller",
+    ),
+    (
+        '"axes.x.controller" = ["nmss", "pid"]',
+        '"noise.std" = [1e-6, 2e-6]\nnoise = [{ std = 3e-6 }]',
+        'grid."noise.std" and grid.noise both set the scenario\'s noise.std',
+    ),
+    (
+        '"axes.x.controller" = ["nmss", "pid"]',
+        '"scenario.cycles" = [2, 3]',
+        'grid."scenario.cycles" sets the run\'s length, which sweep.cycles = 1 sets',
+    ),
 ]
 
 
@@ -262,8 +299,8 @@ def test_a_lognormal_that_stays_finite_and_positive_is_accepted(tmp_path):
         load_sweep(_spec(tmp_path, text))
 
 
-def test_the_perturbable_parameters_are_those_the_readme_documents():
-    readme = (ROOT / "README.md").read_text()
+def test_the_perturbable_parameters_are_those_the_guide_documents():
+    readme = (ROOT / "docs" / "guides" / "sweeps.md").read_text()
     for name in PARAMETERS:
         axis, _, what = name.partition(".")
         documented = f"`x.{what}`" if axis in ("x", "y", "z") else f"`{name}`"
@@ -408,7 +445,10 @@ def test_a_sweep_writes_its_rows_and_statistics(tmp_path, capsys):
     assert p0["figures"]["rms_error_x"]["median"] == pytest.approx(np.median(rms))
     assert p0["figures"]["rms_error_x"]["max"] == max(rms)
     assert p0["figures"]["rms_error_x"]["p90"] == pytest.approx(np.percentile(rms, 90))
-    assert 0 <= p0["placed_every_part"] <= 1
+    # One cycle: its part arrived and was picked, and is still in the gripper at the end, in
+    # every case; so every case of both points placed every part there was to place.
+    assert [[int(r[k]) for k in COUNTS] for r in rows] == [[1, 1, 0, 0]] * 4
+    assert [p["placed_every_part"] for p in summary["points"]] == [1.0, 1.0]
     status = json.loads((out / "status.json").read_text())
     assert status["state"] == "complete" and status["kind"] == "sweep"
     # A finished directory is never started afresh; --resume has nothing left to run.
@@ -470,7 +510,10 @@ def test_a_case_that_raises_gets_its_row_and_the_sweep_goes_on(tmp_path, capsys,
     rows = _rows(out)
     assert [r["status"] for r in rows] == ["error", "error", "ok", "ok", "error", "error"]
     assert "the factory raised ValueError: no design for x" in rows[0]["message"]
-    assert "RuntimeError at t = 0.49 s: the plug-in gave up" in rows[4]["message"]
+    assert (
+        "at t = 0.49 s: plug-in controller 'step_fault:factory' on axis x: step() raised "
+        "RuntimeError: the plug-in gave up" in rows[4]["message"]
+    )
     assert rows[0]["rms_error_x"] == "" and rows[2]["rms_error_x"] != ""
     summary = json.loads((out / "sweep.json").read_text())
     assert summary["status"] == {"ok": 2, "error": 4, "diverged": 0, "failed": 0}
@@ -504,6 +547,11 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
+# The three tests below measure the README's "reported within 10 s" with the real deadline
+# (backends.CONNECT_TIMEOUT_S = 6 s, plus the start-up: 6 to 7.6 s measured on the 2-core
+# development machine under load), so they are slow tests; the fast ones after them check the
+# same paths under a deadline of 1 s with a generous bound.
+@pytest.mark.slow
 def test_an_unreachable_scheduler_is_reported_within_10_s(tmp_path, capsys):
     pytest.importorskip("distributed")
     out = tmp_path / "out"
@@ -550,6 +598,7 @@ def _server(answer: bytes | None):
         listener.close()
 
 
+@pytest.mark.slow
 def test_a_server_that_is_not_a_dask_scheduler_is_reported_within_10_s(tmp_path, capsys):
     """Dask's own handshake waits for ever on a server that never answers (an HTTP server):
     the sweep asks the scheduler's identity under a deadline."""
@@ -566,6 +615,7 @@ def test_a_server_that_is_not_a_dask_scheduler_is_reported_within_10_s(tmp_path,
     assert not out.exists()
 
 
+@pytest.mark.slow
 def test_a_server_that_answers_garbage_is_reported_at_once_without_noise(tmp_path):
     """Bytes that Dask reads as a frame of exabytes (a proxy's answer): a MemoryError in its
     handshake, reported as the scheduler that cannot be reached; no "Exception ignored" from
@@ -590,6 +640,35 @@ def test_a_server_that_answers_garbage_is_reported_at_once_without_noise(tmp_pat
     assert f"cannot reach the Dask scheduler at {address}: something " in proc.stderr
     assert "Exception ignored" not in proc.stderr and "Traceback" not in proc.stderr
     assert sorted(p.name for p in out.iterdir()) == ["notes.txt"]  # no lock file left
+
+
+@pytest.mark.parametrize("server", ["silent", "none", "garbage"])
+def test_the_scheduler_deadline_is_kept(tmp_path, capsys, monkeypatch, server):
+    """The sweep gives up on a scheduler it cannot reach, a server that never answers and one
+    that answers garbage by its deadline (set to 1 s here): the bound, 5 s, is far below what
+    Dask alone would wait (its connect timeout, 30 s, or for ever on a silent server)."""
+    pytest.importorskip("distributed")
+    # The imports, 2 to 3 s the first time, are not timed.
+    import distributed.comm
+    import distributed.scheduler  # noqa: F401
+
+    from gantry_sim.sweep import backends
+
+    monkeypatch.setattr(backends, "CONNECT_TIMEOUT_S", 1)
+    out = tmp_path / "out"
+    load_sweep(_spec(tmp_path, SMALL))
+    answer = {"silent": None, "garbage": b"HTTP/1.0 400 Bad Request\r\n\r\n"}
+    with contextlib.ExitStack() as stack:
+        if server == "none":
+            address = f"tcp://127.0.0.1:{_free_port()}"
+        else:
+            address = stack.enter_context(_server(answer[server]))
+        t0 = time.perf_counter()
+        code, _, err = _sweep(capsys, _spec(tmp_path, SMALL), out, "--scheduler", address)
+        took = time.perf_counter() - t0
+    assert code == 1 and f"cannot reach the Dask scheduler at {address}" in err, err
+    assert took < 5, took
+    assert not out.exists()
 
 
 @pytest.mark.parametrize(
@@ -638,17 +717,19 @@ def test_a_client_whose_constructor_raised_is_discarded_at_once():
         import distributed
         from gantry_sim.sweep.backends import _discard_client
         try:
-            distributed.Client("garbage", timeout=5, set_as_default=False)
+            distributed.Client("garbage", timeout=60, set_as_default=False)
         except ValueError as exc:
             _discard_client(exc)
         print("done")
         """
     )
     t0 = time.perf_counter()
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0 and proc.stdout == "done\n", proc.stderr
     assert "Exception ignored" not in proc.stderr and "Traceback" not in proc.stderr
-    assert time.perf_counter() - t0 < 5
+    # Kept, the client would block the process's end for its timeout, 60 s; discarded, the
+    # process takes its start-up and imports (3.3 s measured under load): 30 s is headroom.
+    assert time.perf_counter() - t0 < 30
 
 
 def test_a_missing_dask_is_bad_input_naming_the_extra(tmp_path, capsys, monkeypatch):
@@ -667,6 +748,8 @@ def test_scheduler_and_options_are_checked(tmp_path, capsys):
         (("--scheduler", "local:2", "--workers", "2"), "--workers sets the local process pool"),
         (("--record-worst", "2"), "--record-worst needs --worst-by"),
         (("--record-worst", "1", "--worst-by", "rms"), "--worst-by must be a figure"),
+        (("--worst-by", "rms_error_x"), "--worst-by ranks the cases --record-worst K records"),
+        (("--workers", "100000"), "--workers must be at most 4 per core"),
     ):
         code, _, err = _sweep(capsys, path, tmp_path / "out", *args)
         assert code == 2 and needle in err, (args, err)
@@ -880,3 +963,287 @@ def test_placed_every_part_allows_the_parts_still_on_their_way():
     assert not placed_every_part(row(12, 10, 10, 0))  # two not picked
     assert not placed_every_part(row(10, 10, 8, 0))  # two picked, not placed
     assert not placed_every_part({**row(10, 10, 9, 0), "status": "error"})
+
+
+def _signal_after(monkeypatch, owner, name, sig, when):
+    """``owner.name`` sends ``sig`` to this process right after doing its work, the first
+    time ``when(self)`` holds: a signal at a chosen moment of the sweep, deterministically."""
+    original = getattr(owner, name)
+    sent = []
+
+    def wrapped(self, *args, **kwargs):
+        result = original(self, *args, **kwargs)
+        if not sent and when(self):
+            sent.append(sig)
+            os.kill(os.getpid(), sig)
+        return result
+
+    monkeypatch.setattr(owner, name, wrapped)
+    return sent
+
+
+@pytest.mark.parametrize(
+    ("backend", "sig", "code"),
+    [("pool", signal.SIGTERM, 143), ("pool", signal.SIGINT, 130), ("dask", signal.SIGTERM, 143)],
+)
+def test_a_signal_just_after_the_last_row_leaves_a_complete_sweep(
+    tmp_path, capsys, monkeypatch, backend, sig, code
+):
+    from gantry_sim.sweep.results import ResultsFile
+
+    if backend == "dask":
+        pytest.importorskip("dask.distributed")
+    path = _spec(tmp_path, SMALL.replace("samples = 2", "samples = 1"))
+    out = tmp_path / "out"
+    sent = _signal_after(monkeypatch, ResultsFile, "append", sig, lambda f: len(f.rows) == 2)
+    options = ["--workers", "2"] if backend == "pool" else ["--scheduler", "local:1"]
+    code_ = main(["sweep", str(path), "--out", str(out), "--no-plots", *options])
+    err = capsys.readouterr().err
+    assert sent and code_ == code, err
+    assert "Traceback" not in err and f"interrupted by {sig.name}; 2 of 2 cases" in err
+    assert read_status_state(out) == "complete"
+    summary = json.loads((out / "sweep.json").read_text())
+    assert summary["done"] == 2 and summary["complete"] is True
+    assert [r["case"] for r in _rows(out)] == ["0", "1"]  # sorted: the sweep was finished
+
+
+def test_a_signal_while_the_plots_are_drawn_waits_for_them(tmp_path, capsys, monkeypatch):
+    pytest.importorskip("matplotlib")
+    from gantry_sim.sweep import plots
+
+    original = plots.write_plots
+
+    def drawing(*args, **kwargs):
+        os.kill(os.getpid(), signal.SIGTERM)
+        return original(*args, **kwargs)
+
+    monkeypatch.setattr(plots, "write_plots", drawing)
+    path = _spec(tmp_path, SMALL.replace("samples = 2", "samples = 1"))
+    out = tmp_path / "out"
+    assert main(["sweep", str(path), "--out", str(out), "--workers", "2"]) == 143
+    assert "Traceback" not in capsys.readouterr().err
+    summary = json.loads((out / "sweep.json").read_text())
+    assert summary["complete"] is True and summary["plots"]
+    assert all((out / p).is_file() for p in summary["plots"])
+    assert read_status_state(out) == "complete"
+
+
+def read_status_state(out: Path) -> str:
+    from gantry_sim.output.rundir import read_status
+
+    return read_status(out)["state"]
+
+
+def _descendants(pid: int) -> set[int]:
+    found, todo = set(), [pid]
+    while todo:
+        p = todo.pop()
+        for task in Path(f"/proc/{p}/task").glob("*"):
+            with contextlib.suppress(OSError):
+                for child in (task / "children").read_text().split():
+                    if int(child) not in found:
+                        found.add(int(child))
+                        todo.append(int(child))
+    return found
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="PR_SET_PDEATHSIG is Linux's")
+def test_the_pools_processes_die_with_a_sweep_killed_outright(tmp_path):
+    path = _spec(
+        tmp_path, SMALL.replace("samples = 2", "samples = 6").replace("cycles = 1", "cycles = 3")
+    )
+    out = tmp_path / "out"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "gantry_sim", "sweep", str(path), "--out", str(out),
+         "--workers", "2", "--no-plots"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.DEVNULL,
+    )  # fmt: skip
+    helpers: set[int] = set()
+    try:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:
+            helpers |= _descendants(proc.pid)
+            _, rows = read_results(out / "results.csv")
+            if rows and len(helpers) >= 4:  # the tracker, the forkserver, two workers
+                break
+            time.sleep(0.05)
+        assert rows and len(helpers) >= 4, helpers
+        proc.kill()
+        proc.wait()
+        # Like `| cat`: the pipe ends once every process holding it is gone.
+        reader = threading.Thread(target=proc.stdout.read, daemon=True)
+        reader.start()
+        reader.join(30)
+        assert not reader.is_alive(), "a helper still holds the sweep's stdout"
+        assert _wait(lambda: not any(_alive(p) for p in helpers), 10), [
+            p for p in helpers if _alive(p)
+        ]
+    finally:
+        for p in helpers:  # only the processes this test started
+            with contextlib.suppress(OSError):
+                os.kill(p, signal.SIGKILL)
+
+
+def _wait(predicate, timeout: float) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(0.05)
+    return predicate()
+
+
+# --- --resume over a damaged directory ----------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def finished_sweep(tmp_path_factory):
+    """A complete sweep of SMALL (4 cases) and its spec, made once."""
+    root = tmp_path_factory.mktemp("finished")
+    path = _spec(root, SMALL)
+    out = root / "out"
+    assert main(["sweep", str(path), "--out", str(out), "--no-plots", "--workers", "2"]) == 0
+    return path, out
+
+
+def _damaged(tmp_path, finished, damage):
+    import shutil
+
+    path, out = finished
+    copy = tmp_path / "out"
+    shutil.copytree(out, copy)
+    damage(copy)
+    before = {p.name: (p.read_bytes() if p.is_file() else None) for p in copy.iterdir()}
+    return path, copy, before
+
+
+def _edit_csv(name_or_cell, value, row=1):
+    def damage(out):
+        lines = (out / "results.csv").read_text().splitlines()
+        head = lines[0].split(",")
+        cells = lines[row].split(",")
+        cells[head.index(name_or_cell)] = value
+        lines[row] = ",".join(cells)
+        (out / "results.csv").write_text("\n".join(lines) + "\n")
+
+    return damage
+
+
+def _other_seed(out):
+    lines = (out / "results.csv").read_text().splitlines()
+    head = lines[0].split(",")
+    cells = lines[1].split(",")
+    j = head.index("x.drive_gain")
+    cells[j] = repr(float(cells[j]) * 1.01)
+    lines[1] = ",".join(cells)
+    (out / "results.csv").write_text("\n".join(lines) + "\n")
+
+
+@pytest.mark.parametrize(
+    ("damage", "needle"),
+    [
+        (lambda out: (out / "results.csv").write_text("a,b\n1,2\n"), "line 1: the header 'a,b'"),
+        (_edit_csv("case", "999"), "line 2: case '999' is not a case of this sweep (0 to 3)"),
+        (_edit_csv("case", "-1"), "line 2: case '-1' is not a case of this sweep"),
+        (
+            lambda out: (out / "results.csv").write_text(
+                (t := (out / "results.csv").read_text()) + t.splitlines()[1] + "\n"
+            ),
+            "line 6: case 0 has a row already",
+        ),
+        (_edit_csv("status", "banana"), "line 2: status 'banana' is not one of ok, error"),
+        (_edit_csv("rms_error_x", "notanumber"), "rms_error_x = 'notanumber' is not a finite"),
+        (_edit_csv("parts_placed", "1.5"), "parts_placed = '1.5' is not a whole number"),
+        (_other_seed, "x.drive_gain = "),
+        (lambda out: (out / "sweep.json").write_text("[1, 2]"), "holds a list, not a table"),
+        (
+            lambda out: ((out / "results.csv").unlink(), os.mkfifo(out / "results.csv")),
+            "results.csv is not a regular file",
+        ),
+    ],
+)
+def test_resume_refuses_a_damaged_directory_and_leaves_it_as_it_was(
+    tmp_path, capsys, finished_sweep, damage, needle
+):
+    path, out, before = _damaged(tmp_path, finished_sweep, damage)
+    code, _, err = _sweep(capsys, path, out, "--resume", "--workers", "1")
+    assert code == 2, err
+    assert needle in err and "Traceback" not in err
+    after = {p.name: (p.read_bytes() if p.is_file() else None) for p in out.iterdir()}
+    assert after == before  # nothing rewritten: not the rows, not the status
+    assert json.loads((out / "status.json").read_text())["state"] == "complete"
+
+
+def test_an_interrupt_while_recording_the_worst_leaves_them_stopped(tmp_path, capsys, monkeypatch):
+    from gantry_sim.output.stream import SeriesWriter
+
+    path = _spec(tmp_path, SMALL.replace("samples = 2", "samples = 1"))
+    out = tmp_path / "out"
+    # The sweep's cases run in the workers; the recordings here: the first chunk sends it.
+    sent = _signal_after(monkeypatch, SeriesWriter, "append", signal.SIGTERM, lambda w: True)
+    argv = ["sweep", str(path), "--out", str(out), "--no-plots", "--workers", "2"]
+    code = main([*argv, "--record-worst", "2", "--worst-by", "rms_error_x"])
+    err = capsys.readouterr().err
+    assert sent and code == 143, err
+    assert "interrupted by SIGTERM while recording the worst cases" in err
+    assert "Traceback" not in err
+    cases = sorted(p for p in (out / "worst").iterdir() if p.is_dir())
+    assert len(cases) == 1  # the second was not started
+    # Its one cycle was whole when the signal came: its directory says complete, not running.
+    assert read_status_state(cases[0]) == "complete"
+    summary = json.loads((cases[0] / "summary.json").read_text())
+    assert summary["complete"] is True and summary["sim_time_s"] == pytest.approx(2.0)
+    assert (out / "worst" / f"{cases[0].name}.rrd").is_file()
+    assert read_status_state(out) == "complete"
+
+
+def test_the_worst_directory_lists_only_the_last_recorded_cases(tmp_path, capsys):
+    path = _spec(tmp_path, SMALL.replace("samples = 2", "samples = 1"))
+    out = tmp_path / "out"
+    argv = ["sweep", str(path), "--out", str(out), "--no-plots", "--workers", "2"]
+    assert main([*argv, "--record-worst", "2", "--worst-by", "rms_error_x"]) == 0
+    first = {p.name for p in (out / "worst").iterdir()}
+    assert len(first) == 4  # both cases, each a directory and a recording
+    assert main([*argv, "--resume", "--record-worst", "1", "--worst-by", "parts_placed"]) == 0
+    capsys.readouterr()
+    listed = json.loads((out / "sweep.json").read_text())["worst"]["cases"]
+    names = {Path(e["directory"]).name for e in listed}
+    assert {p.name for p in (out / "worst").iterdir()} == names | {f"{n}.rrd" for n in names}
+    assert len(names) == 1
+
+
+def test_a_full_disk_at_the_start_leaves_a_sweep_that_can_be_started_again(
+    tmp_path, capsys, monkeypatch
+):
+    import errno
+
+    from gantry_sim.sweep import run as sweep_run
+
+    original = sweep_run.atomic_write_json
+
+    def full(path, data):
+        if Path(path).name == "sweep.json":
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return original(path, data)
+
+    monkeypatch.setattr(sweep_run, "atomic_write_json", full)
+    path = _spec(tmp_path, SMALL.replace("samples = 2", "samples = 1"))
+    out = tmp_path / "out"
+    code, _, err = _sweep(capsys, path, out, "--workers", "1")
+    assert code == 1 and "No space left on device" in err and "Traceback" not in err
+    status = json.loads((out / "status.json").read_text())
+    assert status["state"] == "stopped" and "could not start" in status["reason"]
+    assert not (out / "results.csv").exists()
+    monkeypatch.setattr(sweep_run, "atomic_write_json", original)
+    code, _, err = _sweep(capsys, path, out, "--workers", "2")  # the disk has room again
+    assert code == 0, err
+    assert read_status_state(out) == "complete" and len(_rows(out)) == 2
