@@ -156,7 +156,6 @@ def _estimate(axis, test, physics, rig) -> FrequencyResponse:
     h = physics.timestep
     # The drive input feeds one actuator, or the servo's two (its PI loop) alike.
     inputs = physics.actuator_indices(axis)
-    u_col = inputs[0] if len(inputs) == 1 else list(inputs)
     y_col = physics.sensor_index(axis)
     rng = np.random.default_rng(test.seed)
     f = np.asarray(test.freq_hz, dtype=float)
@@ -165,7 +164,7 @@ def _estimate(axis, test, physics, rig) -> FrequencyResponse:
     # Velocity constant from 0.5 s at a constant 0.2 V (slope over the last 0.2 s).
     n0 = round(0.5 / h)
     ramp = np.zeros((1, n0, m.nu))
-    ramp[0, :, u_col] = 0.2
+    ramp[0, :, list(inputs)] = 0.2
     y0 = _rollout(physics, ramp)[0, :, y_col]
     k = round(0.2 / h)
     vc = abs((y0[-1] - y0[-1 - k]) / (k * h) / 0.2)
@@ -180,7 +179,8 @@ def _estimate(axis, test, physics, rig) -> FrequencyResponse:
     controls = np.zeros((f.size, nstep, m.nu))
     for i in range(f.size):
         wave = amp[i] * np.cos(w[i] * t[: n_total[i]])
-        controls[i, : n_total[i], u_col] = wave if len(inputs) == 1 else wave[:, None]
+        for u in inputs:
+            controls[i, : n_total[i], u] = wave
     sensors = _rollout(physics, controls, n_total)
     response = np.empty(f.size, dtype=complex)
     for i in range(f.size):
