@@ -118,6 +118,9 @@ SCENARIO = {
     "rig": "The whole rig's effects.",
     "rig.ideal": "`true`: no friction, ripple or encoder resolution on any axis (the models' "
     "linear plant).",
+    "rig.drive": '`"ideal-damper"` (default: gantry.xml\'s velocity servos, no force limit) or '
+    '`"servo"` (gantry-servo.xml: force-limited PI velocity loops, a 16-bit DAC, an I2t '
+    "fold-back; `[noise] std` then defaults to 0, the encoder's count alone; models/README.md).",
     "belt": "The conveyor's speed over time; its nominal speed is `task.conveyor_speed`.",
     "belt.kind": '`"constant"`, `"step"` (by `change` at `at_s`), `"ramp"` (by `change` '
     'over `duration_s` from `at_s`) or `"wobble"` (+-`change`, period `period_s`).',

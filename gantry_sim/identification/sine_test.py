@@ -25,7 +25,7 @@ from mujoco import rollout
 from controllers import DiscretePlant
 
 from ..rig.axis_models import zoh
-from ..rig.axis_rig import RIG, AxisRig
+from ..rig.axis_rig import RIG, AxisRig, servo_rig
 from ..rig.effects import DEFAULT_NOISE_STD
 from ..rig.physics import AXES, GantryPhysics
 from ..rig.task import CONTROL_DT
@@ -148,13 +148,15 @@ def estimate_frequency_response(
 
 
 def _estimate(axis, test, physics, rig) -> FrequencyResponse:
-    rigs = dict(RIG) | dict(rig or {})
+    rigs = dict(servo_rig() if physics.servo else RIG) | dict(rig or {})
     for a in AXES:
         physics.set_axis_rig(a, rigs[a])
     resolution = rigs[axis].encoder_resolution_m
     m = physics.model
     h = physics.timestep
-    u_col, y_col = physics.actuator_index(axis), physics.sensor_index(axis)
+    # The drive input feeds one actuator, or the servo's two (its PI loop) alike.
+    inputs = physics.actuator_indices(axis)
+    y_col = physics.sensor_index(axis)
     rng = np.random.default_rng(test.seed)
     f = np.asarray(test.freq_hz, dtype=float)
     if np.any(f >= 0.5 / h):
@@ -162,7 +164,7 @@ def _estimate(axis, test, physics, rig) -> FrequencyResponse:
     # Velocity constant from 0.5 s at a constant 0.2 V (slope over the last 0.2 s).
     n0 = round(0.5 / h)
     ramp = np.zeros((1, n0, m.nu))
-    ramp[0, :, u_col] = 0.2
+    ramp[0, :, list(inputs)] = 0.2
     y0 = _rollout(physics, ramp)[0, :, y_col]
     k = round(0.2 / h)
     vc = abs((y0[-1] - y0[-1 - k]) / (k * h) / 0.2)
@@ -176,7 +178,9 @@ def _estimate(axis, test, physics, rig) -> FrequencyResponse:
     t = np.arange(nstep) * h
     controls = np.zeros((f.size, nstep, m.nu))
     for i in range(f.size):
-        controls[i, : n_total[i], u_col] = amp[i] * np.cos(w[i] * t[: n_total[i]])
+        wave = amp[i] * np.cos(w[i] * t[: n_total[i]])
+        for u in inputs:
+            controls[i, : n_total[i], u] = wave
     sensors = _rollout(physics, controls, n_total)
     response = np.empty(f.size, dtype=complex)
     for i in range(f.size):
@@ -220,7 +224,7 @@ def identify_axis(
     """Sine-stream test on the rig with ``rig``'s effects (default the rig's), fit
     (``orders`` = (poles, zeros), one pole at the origin) and ZOH."""
     physics = physics or GantryPhysics()
-    rigs = dict(RIG) | dict(rig or {})
+    rigs = dict(servo_rig() if physics.servo else RIG) | dict(rig or {})
     frf = estimate_frequency_response(axis, test, physics, rigs)
     poles, zeros = orders or DEFAULT_ORDERS[axis]
     model = fit_transfer_function(

@@ -35,7 +35,7 @@ import numpy as np
 from controllers import Controller
 from controllers.feedforward import FeedforwardController
 
-from .axis_rig import RIG, AxisRig
+from .axis_rig import RIG, AxisRig, servo_rig
 from .belt import Belt, BeltProfile
 from .effects import DEFAULT_NOISE_STD, Effect, SensorNoise, SwitchRecord
 from .mjcf import AXES
@@ -101,7 +101,9 @@ class DriveInputError(RuntimeError):
 
 class RigEvent(NamedTuple):
     """An event of the rig itself: ``kind`` ``"end_stop"`` when ``axis``'s carriage reached
-    an end stop of its travel at ``time`` (s)."""
+    an end stop of its travel at ``time`` (s); with servo drives, ``"force_limit"`` when its
+    motor force reached its limit, ``"fold_back"`` when the I^2 t fold-back lowered that
+    limit to the continuous rating."""
 
     time: float
     kind: str
@@ -140,7 +142,8 @@ class GantryEnv:
     rig : mapping of axis name to AxisRig, optional
         Each axis's friction, force ripple and encoder resolution
         (:mod:`gantry_sim.rig.axis_rig`; default :data:`~gantry_sim.rig.axis_rig.RIG`, the
-        rig's; :data:`~gantry_sim.rig.axis_rig.IDEAL` is the models' linear plant). A missing
+        rig's, with servo drives :func:`~gantry_sim.rig.axis_rig.servo_rig`;
+        :data:`~gantry_sim.rig.axis_rig.IDEAL` is the models' linear plant). A missing
         axis keeps the rig's.
     belt : BeltProfile, optional
         The conveyor's speed over time (default: constant at ``task.conveyor_speed``). When it
@@ -206,7 +209,8 @@ class GantryEnv:
             if a not in AXES or r.shape != (N,) or not np.all(np.isfinite(r)):
                 raise ValueError(f"reference of axis {a!r} must be {N} finite samples (one cycle)")
             refs[a] = r.tolist()
-        rigs = dict(RIG)
+        self.physics = physics or GantryPhysics()
+        rigs = dict(servo_rig() if self.physics.servo else RIG)  # the drives' own rig
         if rig is not None and not isinstance(rig, Mapping):
             raise TypeError(f"rig must be a mapping of axis name to AxisRig; got {rig!r}")
         for a, r in (rig or {}).items():
@@ -232,7 +236,6 @@ class GantryEnv:
         self.task = task
         self.rig = rigs
         self.belt_profile = belt
-        self.physics = physics or GantryPhysics()
         for a in AXES:
             self.physics.set_axis_rig(a, rigs[a])
         self._follows_belt = belt.varies
@@ -316,6 +319,9 @@ class GantryEnv:
         self._stopped: str | None = None
         self._rig_events: list[RigEvent] = []
         self._at_stop = self.physics.at_end_stops()
+        self._servo = self.physics.servo  # the servo drives' limits are events too
+        if self._servo:
+            self._at_limit = self._folded = (False,) * len(AXES)
         self._last = [None] * len(AXES)  # each axis's last AxisSample, for a held drive input
 
     def step(self) -> Sample:
@@ -384,12 +390,18 @@ class GantryEnv:
             raise
         self._pending = None
         events = self._runner.events
+        if self._servo and (
+            ph.at_force_limits() != self._at_limit or ph.folded_back() != self._folded
+        ):
+            drives = self._drive_limits((k + 1) * dt)
+        else:
+            drives = ()
         if stops != self._at_stop:
-            new = self._end_stops(stops, (k + 1) * dt)
-        elif len(events) == n_events:
+            new = (*self._end_stops(stops, (k + 1) * dt), *drives)
+        elif len(events) == n_events and not drives:
             return sample
         else:
-            new = ()
+            new = drives
         return _new(Sample, (k, t, axes, (*events[n_events:], *new)))
 
     def _preview(self, j: int, phase: int, samples: int, r: float) -> list[float]:
@@ -435,6 +447,24 @@ class GantryEnv:
         )
         self._rig_events += new
         self._at_stop = stops
+        return new
+
+    def _drive_limits(self, t: float) -> tuple[RigEvent, ...]:
+        """Record the servo drives that reached their force limit (``force_limit``) or folded
+        back to their continuous rating (``fold_back``) in the last period."""
+        ph = self.physics
+        limits, folded = ph.at_force_limits(), ph.folded_back()
+        new = tuple(
+            RigEvent(round(t, 10), kind, a)
+            for kind, flags, before in (
+                ("force_limit", limits, self._at_limit),
+                ("fold_back", folded, self._folded),
+            )
+            for a, now, was in zip(AXES, flags, before, strict=True)
+            if now and not was
+        )
+        self._rig_events += new
+        self._at_limit, self._folded = limits, folded
         return new
 
     def _nonfinite_drive(self, j, axis, controller, t, u, values) -> AxisSample:
@@ -501,7 +531,8 @@ class GantryEnv:
 
     @property
     def rig_events(self) -> list[RigEvent]:
-        """The rig's events so far (end stops reached)."""
+        """The rig's events so far (end stops reached; servo drives at their force limit or
+        folded back)."""
         return list(self._rig_events)
 
     def rig_events_since(self, n: int) -> list[RigEvent]:
@@ -509,9 +540,15 @@ class GantryEnv:
 
     def end_stop_hits(self) -> dict[str, int]:
         """How many times each axis reached an end stop so far."""
+        return self.rig_event_counts("end_stop")
+
+    def rig_event_counts(self, kind: str) -> dict[str, int]:
+        """How many rig events of ``kind`` (``end_stop``; with servo drives ``force_limit``,
+        ``fold_back``) each axis had so far."""
         hits = dict.fromkeys(AXES, 0)
         for e in self._rig_events:
-            hits[e.axis] += 1
+            if e.kind == kind:
+                hits[e.axis] += 1
         return hits
 
     def events_since(self, n: int) -> list[TaskEvent]:

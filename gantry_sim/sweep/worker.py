@@ -34,8 +34,9 @@ from ..identification.store import save_identified
 from ..output.rundir import SignalInterrupt
 from ..rig.env import DriveInputError, GantryEnv
 from ..rig.mjcf import AXES
-from ..rig.physics import GantryPhysics, PhysicsDivergence
+from ..rig.physics import SCENE, SERVO_SCENE, GantryPhysics, PhysicsDivergence
 from ..rig.run import RUN_FAULTS, fault_message, rms_by_cycle, series_of
+from ..rig.servo import drive_figures
 from ..runs.gantry import GantryPlan, build_env, controller_settings, plan_gantry
 from .results import FIGURES, case_row
 from .spec import PHYSICS_PARAMETERS, SweepSpec, apply_scenario_parameters
@@ -70,7 +71,10 @@ class CaseRunner:
 
     def __init__(self, spec: SweepSpec) -> None:
         self.spec = spec
-        self.physics = GantryPhysics()
+        # The scenario's drives: the servo's MJCF for a servo scenario (the sweep's points
+        # share its [rig] drive).
+        servo = getattr(spec.point_scenario(0), "drive", "ideal-damper") == "servo"
+        self.physics = GantryPhysics(SERVO_SCENE if servo else SCENE)
         self._points: dict[int, GantryPlan] = {}
         self._designs: dict[tuple, object] = {}  # controller or the exception its design raised
 
@@ -233,6 +237,10 @@ def simulate(env: GantryEnv, steps: int) -> dict:
     out.update(
         parts_arrived=c.arrived, parts_picked=c.picked, parts_placed=c.placed, parts_missed=c.missed
     )
+    if env.physics.servo:  # the motor forces since the reset (results.DRIVE_FIGURES)
+        for a, fig in drive_figures(env.physics.take_drive_stats()).items():
+            for name in ("peak_force_n", "rms_force_n", "at_limit_fraction", "continuous_use"):
+                out[f"{name}_{a}"] = fig[name]
     return out
 
 
