@@ -20,16 +20,8 @@ SCENE = MODEL_DIR / "scene.xml"  # the gantry (gantry.xml) with floor, light and
 GANTRY = MODEL_DIR / "gantry.xml"
 # The opt-in servo drives ([rig] drive = "servo", gantry_sim.rig.servo): the same rig with each
 # axis driven by a force-limited PI velocity loop, its mechanics fitted anew.
-# (A second work tree of a checkout whose editable install maps gantry_sim.mjcf to another
-# tree's models/ reads these from its own.)
-_OWN_MODELS = Path(__file__).resolve().parents[2] / "models"
-_SERVO_DIR = (
-    _OWN_MODELS
-    if not (MODEL_DIR / "scene-servo.xml").is_file() and (_OWN_MODELS / "scene-servo.xml").is_file()
-    else MODEL_DIR
-)
-SERVO_SCENE = _SERVO_DIR / "scene-servo.xml"
-SERVO_GANTRY = _SERVO_DIR / "gantry-servo.xml"
+SERVO_SCENE = MODEL_DIR / "scene-servo.xml"
+SERVO_GANTRY = MODEL_DIR / "gantry-servo.xml"
 _DRIVE_SUFFIX = "_drive"
 
 
