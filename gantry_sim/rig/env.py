@@ -473,6 +473,13 @@ class GantryEnv:
             hits[e.axis] += 1
         return hits
 
+    @property
+    def cycle_starts(self) -> list[int]:
+        """The sample index at which each of the task's cycles started (0 first; a start at
+        the samples run so far closes the last cycle): every ``samples_per_cycle`` samples,
+        or where the belt's travel passed each part spacing when the task follows it."""
+        return self._runner.cycle_starts
+
     def events_since(self, n: int) -> list[TaskEvent]:
         """The task's events after the first ``n``."""
         return self._runner.events[n:]

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from itertools import chain
+from itertools import chain, pairwise
 
 import numpy as np
 
@@ -27,9 +27,11 @@ __all__ = [
     "GantryRun",
     "GantryRunError",
     "Scene",
+    "cycle_bounds",
     "drive_env",
     "fault_message",
     "rms_by_cycle",
+    "rms_by_task_cycle",
     "run_gantry",
     "series_of",
 ]
@@ -44,6 +46,22 @@ def rms_by_cycle(error, samples_per_cycle: int) -> np.ndarray:
     return np.sqrt(
         np.mean(error[: k * samples_per_cycle].reshape(k, samples_per_cycle) ** 2, axis=1)
     )
+
+
+def cycle_bounds(starts, samples: int) -> list[tuple[int, int]]:
+    """The complete cycles, ``(first sample, end)``, of a run of ``samples`` samples whose
+    cycles start at the sample indices ``starts`` (increasing; a start at ``samples`` closes
+    the last cycle)."""
+    s = [int(k) for k in starts if 0 <= k <= samples]
+    return list(pairwise(s))
+
+
+def rms_by_task_cycle(error, starts) -> np.ndarray:
+    """RMS of ``error`` over each complete cycle, the cycles starting at ``starts``
+    (:func:`cycle_bounds`)."""
+    error = np.asarray(error, dtype=float)
+    bounds = cycle_bounds(starts, error.size)
+    return np.array([np.sqrt(np.mean(error[a:b] ** 2)) for a, b in bounds])
 
 
 @dataclass(frozen=True)
@@ -78,6 +96,8 @@ class GantryRun:
     switches: list[SwitchRecord]
     scene: Scene
     rig_events: list = field(default_factory=list)  # RigEvent: end stops reached
+    # Where each of the task's cycles starts (sample indices; :attr:`GantryEnv.cycle_starts`)
+    cycle_starts: list[int] = field(default_factory=list)
 
 
 class Scene(Mapping):
@@ -236,6 +256,7 @@ def drive_env(
         switches=env.switches,
         scene=Scene(ph, states[:done]),
         rig_events=env.rig_events,
+        cycle_starts=[k for k in env.cycle_starts if k <= done],
     )
     if fault is not None:
         raise GantryRunError(fault, run)

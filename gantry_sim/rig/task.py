@@ -190,7 +190,8 @@ class CycleProfile:
 class TaskEvent:
     time: float
     kind: str  # "arrived", "picked", "placed", "missed"
-    part: int
+    part: int  # the part's body slot (recycled: a parked part is fed again)
+    number: int = 0  # the part's number, 1 for the first to arrive
 
 
 @dataclass
@@ -210,9 +211,14 @@ class TaskRunner:
     belt: object = None  # a gantry_sim.rig.belt.Belt: the cycle follows it (else the clock)
     counts: TaskCounts = field(default_factory=TaskCounts)
     events: list[TaskEvent] = field(default_factory=list)
+    # The sample index at which each of the task's cycles starts (0 first); a start at the
+    # run's length closes its last cycle. Clock cycles: every samples_per_cycle; a cycle that
+    # follows the belt starts when the belt's estimated travel passes a part spacing.
+    cycle_starts: list[int] = field(default_factory=lambda: [0])
 
     def __post_init__(self) -> None:
         ph = self.physics
+        self._numbers: dict[int, int] = {}  # body slot -> the number of the part it carries
         self._state = ["parked"] * len(ph.parts)
         self._home = ph.gripper_position()
         arrival_x = ph.arrival_position()[0] - self._home[0]
@@ -314,6 +320,7 @@ class TaskRunner:
         cycle = math.floor(phi)
         if cycle > self._cycle:  # a new cycle: release over the bin
             self._cycle = cycle
+            self.cycle_starts.append(k)
             for i, s in enumerate(state):
                 if s == "held":
                     ph.release(i)
@@ -348,7 +355,10 @@ class TaskRunner:
                     self._log(k, "picked", i)
 
     def _log(self, k: int, kind: str, part: int) -> None:
-        self.events.append(TaskEvent(round(k * self.spec.control_dt, 10), kind, part))
+        if kind == "arrived":
+            self._numbers[part] = self.counts.arrived + 1
+        number = self._numbers.get(part, 0)
+        self.events.append(TaskEvent(round(k * self.spec.control_dt, 10), kind, part, number))
         setattr(self.counts, kind, getattr(self.counts, kind) + 1)
 
     def update(self, k: int) -> None:
@@ -360,6 +370,7 @@ class TaskRunner:
         state = self._state
         phase = k % self._N
         if phase == 0 and k > 0:
+            self.cycle_starts.append(k)
             for i, s in enumerate(state):
                 if s == "held":
                     ph.release(i)

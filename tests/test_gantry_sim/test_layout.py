@@ -71,7 +71,7 @@ def test_one_module_imports_rerun_and_one_reads_mujoco_indices():
         for p in (ROOT / "gantry_sim").rglob("*.py")
         if any(n.split(".")[0] == "rerun" for n in _imports(p))
     )
-    assert rerun == ["gantry_sim/output/recording.py"]
+    assert rerun and all(p.startswith("gantry_sim/output/recording/") for p in rerun), rerun
     # MuJoCo indices (name lookups) are made in the physics module alone.
     lookups = sorted(
         str(p.relative_to(ROOT))

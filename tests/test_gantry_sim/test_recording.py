@@ -11,7 +11,8 @@ import rerun.chunk as rc
 
 from gantry_sim.design.kinds import build_controller, default_controllers
 from gantry_sim.output.recording import (
-    BY_CYCLE,
+    BY_CYCLE_PEAK,
+    BY_CYCLE_RMS,
     CYCLE_MARKER,
     DESIGN,
     DRIVE_LIMITS,
@@ -176,7 +177,11 @@ def test_each_cycle_has_its_error_on_the_phase_timeline(recording, run):
         np.testing.assert_allclose(phase, np.arange(N) * DT, atol=1e-9)
         np.testing.assert_array_equal(np.concatenate(v), error[(c - 1) * N : c * N])
         assert recording.scalars(path, index="time")[0].size == 0  # the phase timeline only
-        assert recording.names(path) == [f"cycle {c} (um)"]
+        # named with the controller that drove it: x switches to pid in cycle 3
+        assert recording.names(path) == [f"cycle {c} (um), nmss"]
+    assert recording.names(cycle_entity("x", 2)) == ["cycle 2 (um), nmss"]
+    assert recording.names(cycle_entity("x", 3)) == ["cycle 3 (um), nmss -> pid"]
+    assert recording.names(cycle_entity("x", 4)) == ["cycle 4 (um), pid"]
     first = recording.column(cycle_entity("z", 1), "SeriesLines:colors")
     last = recording.column(cycle_entity("z", CYCLES), "SeriesLines:colors")
     assert first != last
@@ -188,17 +193,33 @@ def test_long_runs_keep_a_few_cycles_series():
     assert kept[:7] == [1, 2, 3, 4, 5, 10, 15] and len(kept) < 50
 
 
-def test_per_cycle_rms_and_peak_are_log10_of_um(recording, run):
+def test_per_cycle_rms_and_peak_are_in_um_on_the_time_and_cycle_timelines(recording, run):
     e = run.axes["y"].error.reshape(CYCLES, N) * 1e6
-    t, rows = recording.scalars(entity("y", BY_CYCLE))
-    np.testing.assert_allclose(t, np.arange(1, CYCLES + 1) * N * DT)
-    rows = np.array(rows)
-    np.testing.assert_allclose(rows[:, 0], np.log10(np.sqrt(np.mean(e**2, axis=1))), rtol=1e-12)
-    np.testing.assert_allclose(rows[:, 1], np.log10(np.max(np.abs(e), axis=1)), rtol=1e-12)
-    assert recording.names(entity("y", BY_CYCLE))[:2] == [
-        "RMS error, log10 of um",
-        "peak |error|, log10 of um",
-    ]
+    for path, expected, name in (
+        (BY_CYCLE_RMS, np.sqrt(np.mean(e**2, axis=1)), "RMS error (um)"),
+        (BY_CYCLE_PEAK, np.max(np.abs(e), axis=1), "peak |error| (um)"),
+    ):
+        t, rows = recording.scalars(entity("y", path))
+        np.testing.assert_allclose(t, np.arange(1, CYCLES + 1) * N * DT)
+        np.testing.assert_allclose(np.concatenate(rows), expected, rtol=1e-12)
+        c, _ = recording.scalars(entity("y", path), index="cycle")
+        np.testing.assert_allclose(c * 1e9, np.arange(1, CYCLES + 1))  # a sequence: 1, 2, ..
+        assert recording.names(entity("y", path))[:1] == [name]
+    (switch,) = [p for p in recording.chunks if p.startswith("axes/x/by_cycle/switch_")]
+    t, _ = recording.scalars(switch)
+    assert t.tolist() == [pytest.approx(SWITCH_S)]
+    assert "(cycle 3)" in recording.names(switch)[0]
+
+
+def test_the_run_summary_gives_last_cycle_and_steady_rms_in_um(recording, run):
+    (text,) = recording.flat("run_summary", "TextDocument:text", static=True)
+    e = run.axes["z"].error.reshape(CYCLES, N) * 1e6
+    last = np.sqrt(np.mean(e[-1] ** 2))
+    steady = np.sqrt(np.mean(e[-CYCLES:] ** 2))  # fewer than 5 cycles: all of them
+    row = next(line for line in text.splitlines() if line.startswith("| z |"))
+    assert f"| {last:.3g} | {steady:.3g} |" in row
+    assert f"complete cycles**: {CYCLES}" in text
+    assert "placed" in text and "axis x: nmss -> pid at 5.00 s" in text
 
 
 def test_cycle_starts_and_switches_are_marked(recording, run):
@@ -233,8 +254,8 @@ def test_each_part_has_its_own_number_in_the_event_log(recording):
     texts = recording.flat("events", "TextLog:text")
     arrivals = [x for x in texts if x.endswith("arrived")]
     assert [a.split("part ")[1].split(" ")[0] for a in arrivals] == ["1", "2", "3", "4"]
-    assert "part 2 (body 0) arrived" in arrivals[1]
-    assert any("part 2 (body 0) placed" in x for x in texts)
+    assert arrivals[1].endswith("part 2 arrived") and "body" not in arrivals[1]
+    assert any(x.endswith("part 1 placed") for x in texts)
     assert set(recording.flat("events", "TextLog:level")) <= {"INFO", "WARN"}
 
 
@@ -269,13 +290,14 @@ def test_the_blueprint_names_units_and_has_the_tabs(tmp_path, run):
         assert tab in names
     for axis in "xyz":
         for view in (
-            "position (mm), reference and measured",
-            "tracking error (um)",
+            "position (mm): reference r grey, measured y blue",
+            "tracking error e = y - r (um)",
             "error (um) from cycle 3 on",
-            "command and applied (V; drive limits -10 to 10 V)",
-            "disturbance estimate (V at the drive)",
+            "command u blue, applied u_act orange (V; drive limits -10 to 10 V)",
+            "disturbance estimate mu^ (V at the drive)",
             "error (um) against the phase (s), from cycle 3 on",
-            "per-cycle RMS and peak error, log10 of um",
+            "per-cycle RMS blue and peak |error| red (um)",
+            "per-cycle RMS and peak (um) from cycle 3 on",
         ):
             assert f"{axis}: {view}" in names, view
 

@@ -1,0 +1,247 @@
+"""The recording's blueprint: its tabs and views.
+
+Every time-series view opens on the whole run: rerun 0.41 ignores a view's ``view_range``
+under ``TimeAxis(link="LinkToGlobal")`` and shows the shared range, about 60 s around the
+time cursor, so each view's time axis is independent, set to the run's span. The price:
+zooming one view does not zoom the others (a view's zoom is reset by double-clicking it).
+Legends are hidden: each view's title names its series, their colours and units, and
+hovering a line names it, so that no legend covers the data."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import rerun.blueprint as rrb
+from rerun.encodings import TimeRange, TimeRangeBoundary
+
+from ...rig.mjcf import AXES
+from .common import (
+    BELT_SERIES,
+    BY_CYCLE,
+    CYCLE,
+    DESIGN,
+    ERROR_BY_CYCLE,
+    EVENTS,
+    LEARNING_TAB,
+    MARKERS,
+    PER_CYCLE_TAB,
+    PHASE,
+    SCENE,
+    STEADY_FROM_CYCLE,
+    SUMMARY,
+    TIMELINE,
+    axis_units,
+    entity,
+)
+from .cycles import CYCLE_LENGTH
+
+LOGGED_CYCLES = "cycles 1-5, then every 5th (every 50th past 100)"  # common.cycle_logged
+
+
+def _ts(
+    name: str, contents: list[str], *, span: float | None = None, start: float = 0.0, **options
+):
+    """A time-series view, its legend hidden, its time axis from ``start`` to ``span`` s
+    (``span`` None: rerun's default, the data's range)."""
+    axis = (
+        rrb.TimeAxis(
+            link="Independent",
+            view_range=TimeRange(
+                TimeRangeBoundary.absolute(seconds=start), TimeRangeBoundary.absolute(seconds=span)
+            ),
+        )
+        if span
+        else rrb.TimeAxis(link="Independent")
+    )
+    return rrb.TimeSeriesView(
+        origin="/",
+        contents=contents,
+        name=name,
+        axis_x=axis,
+        plot_legend=rrb.PlotLegend(visible=False),
+        **options,
+    )
+
+
+def _events() -> rrb.TextLogView:  # a view appears once in a blueprint: one per tab
+    return rrb.TextLogView(
+        origin=f"/{EVENTS}",
+        name="events",
+        columns=rrb.TextLogColumns(
+            timeline_columns=[
+                rrb.encodings.TimelineColumn(TIMELINE, visible=False),  # in the text
+                rrb.encodings.TimelineColumn(PHASE, visible=False),
+                rrb.encodings.TimelineColumn(CYCLE, visible=False),
+            ],
+            text_log_columns=[
+                rrb.encodings.TextLogColumn("LogLevel"),
+                rrb.encodings.TextLogColumn("Body"),
+                rrb.encodings.TextLogColumn("EntityPath", visible=False),
+            ],
+        ),
+    )
+
+
+def blueprint(
+    axes=AXES,
+    *,
+    with_scene: bool = True,
+    cycle_period: float | None = None,
+    limits: tuple[float, float] = (-math.inf, math.inf),
+    scaled: bool = True,
+    active_tab: str | None = None,
+    timeline: str = TIMELINE,
+    duration: float | None = None,
+    steady_from_s: float | None = None,
+    with_belt: bool = False,
+) -> rrb.Blueprint:
+    """The recording's blueprint: tabs ``axes`` (the default: per axis position, error, the
+    error from cycle :data:`STEADY_FROM_CYCLE` on, command and applied, disturbance estimate;
+    with ``with_belt`` the belt's speed and the cycle's period; the event log),
+    ``learning across cycles`` (the error against the phase), ``per-cycle RMS and peak``
+    (um, whole run and from cycle 3 on; the run summary), ``gantry 3D`` (with the event log)
+    and ``controllers`` (each axis's design document). ``duration``: the run's length (s),
+    what every time-series view opens on; ``steady_from_s``: where cycle 3 starts (default
+    two cycle periods). ``active_tab`` and ``timeline`` select the tab and the timeline
+    shown on opening (the screenshots' variants)."""
+    u = axis_units(scaled)
+    lo, hi = limits
+    lim = f"; drive limits {lo:g} to {hi:g} V" if np.isfinite(lo) or np.isfinite(hi) else ""
+    marks = [f"/{MARKERS}/**"]
+    columns, learning, per_cycle, docs = [], [], [], []
+    if steady_from_s is None and cycle_period:
+        steady_from_s = (STEADY_FROM_CYCLE - 1) * cycle_period
+    for a in axes:
+        own = [*marks, f"/axes/{a}/{MARKERS}/**"]
+        error = [f"/{entity(a, 'error')}", *own]
+        views = [
+            _ts(
+                f"{a}: position ({u['reference']}): reference r grey, measured y blue",
+                [f"/axes/{a}/position/**", *own],
+                span=duration,
+            ),
+            _ts(f"{a}: tracking error e = y - r ({u['error']})", error, span=duration),
+        ]
+        shares = [2, 3]
+        if steady_from_s is not None:
+            ranges = rrb.VisibleTimeRange(
+                TIMELINE,
+                start=TimeRangeBoundary.absolute(seconds=steady_from_s),
+                end=TimeRangeBoundary.infinite(),
+            )
+            views.append(
+                _ts(
+                    f"{a}: error ({u['error']}) from cycle {STEADY_FROM_CYCLE} on",
+                    error,
+                    span=duration,
+                    start=steady_from_s,
+                    time_ranges=ranges,
+                )
+            )
+            shares.append(3)
+        views += [
+            _ts(
+                f"{a}: command u blue, applied u_act orange (V{lim})",
+                [f"/axes/{a}/input/**", *own],
+                span=duration,
+            ),
+            _ts(
+                f"{a}: disturbance estimate mu^ (V at the drive)",
+                [f"/{entity(a, 'disturbance_estimate')}", *own],
+                span=duration,
+            ),
+        ]
+        shares += [2, 2]
+        columns.append(rrb.Vertical(*views, row_shares=shares, name=f"axis {a}"))
+        by_cycle = f"/{entity(a, ERROR_BY_CYCLE)}"
+        learning.append(
+            rrb.Vertical(
+                _ts(
+                    f"{a}: error ({u['error']}) against the phase (s), {LOGGED_CYCLES}; "
+                    "first dark to last yellow",
+                    [f"{by_cycle}/**"],
+                ),
+                _ts(
+                    f"{a}: error ({u['error']}) against the phase (s), from cycle "
+                    f"{STEADY_FROM_CYCLE} on",
+                    [f"{by_cycle}/**"]
+                    + [f"- {by_cycle}/cycle_{c:03d}" for c in range(1, STEADY_FROM_CYCLE)],
+                ),
+                name=f"axis {a}",
+            )
+        )
+        rms = [f"/axes/{a}/{BY_CYCLE}/**"]
+        per_cycle.append(
+            rrb.Vertical(
+                _ts(f"{a}: per-cycle RMS blue and peak |error| red ({u['error']})", rms),
+                _ts(
+                    f"{a}: per-cycle RMS and peak ({u['error']}) from cycle {STEADY_FROM_CYCLE} on",
+                    rms,
+                    time_ranges=[
+                        rrb.VisibleTimeRange(
+                            CYCLE,
+                            start=TimeRangeBoundary.absolute(seq=STEADY_FROM_CYCLE),
+                            end=TimeRangeBoundary.infinite(),
+                        ),
+                        rrb.VisibleTimeRange(
+                            TIMELINE,
+                            start=TimeRangeBoundary.absolute(seconds=steady_from_s or 0.0),
+                            end=TimeRangeBoundary.infinite(),
+                        ),
+                    ],
+                ),
+                name=f"axis {a}",
+            )
+        )
+        docs.append(rrb.TextDocumentView(origin=f"/{entity(a, DESIGN)}", name=f"{a}: controller"))
+
+    bottom: list = []
+    if with_belt:
+        speed = [f"/{BELT_SERIES['speed'][0]}", f"/{BELT_SERIES['measured_speed'][0]}"]
+        bottom += [
+            _ts("belt speed (mm/s): set grey, measured blue", [*speed, *marks], span=duration),
+            _ts(
+                "cycle period from the belt purple, cycle lengths green (samples)",
+                [f"/{BELT_SERIES['period'][0]}", f"/{CYCLE_LENGTH}", *marks],
+                span=duration,
+            ),
+        ]
+    bottom.append(_events())
+    lower = rrb.Horizontal(*bottom, column_shares=[2, 2, 3][-len(bottom) :])
+    tabs = [
+        rrb.Vertical(rrb.Horizontal(*columns), lower, row_shares=[6, 1.3], name="axes"),
+        rrb.Horizontal(*learning, name=LEARNING_TAB),
+        rrb.Vertical(
+            rrb.Horizontal(*per_cycle),
+            rrb.TextDocumentView(origin=f"/{SUMMARY}", name="run summary"),
+            row_shares=[4, 1],
+            name=PER_CYCLE_TAB,
+        ),
+    ]
+    if with_scene:
+        tabs.append(
+            rrb.Horizontal(
+                rrb.Spatial3DView(
+                    origin=f"/{SCENE}",
+                    name="gantry",
+                    eye_controls=rrb.EyeControls3D(
+                        kind="Orbital",
+                        position=(1.0, -0.75, 0.8),
+                        look_target=(0.1, 0.2, 0.2),
+                        eye_up=(0.0, 0.0, 1.0),
+                    ),
+                ),
+                _events(),
+                column_shares=[3, 2],
+                name="gantry 3D",
+            )
+        )
+    tabs.append(rrb.Horizontal(*docs, name="controllers"))
+    names = [t.name for t in tabs]
+    return rrb.Blueprint(
+        rrb.Tabs(*tabs, active_tab=names.index(active_tab) if active_tab else 0),
+        rrb.BlueprintPanel(state="hidden"),
+        rrb.SelectionPanel(state="hidden"),
+        rrb.TimePanel(state="collapsed", timeline=timeline, play_state="Following"),
+    )

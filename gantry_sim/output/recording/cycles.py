@@ -1,0 +1,219 @@
+"""The per-cycle views: each task cycle's error on the ``phase`` timeline (the time since the
+cycle's start), the cycle-start markers, each cycle's RMS and peak |error| (um) and its
+length (samples) at its end, on the ``time`` and ``cycle`` timelines, and the controller
+switches marked there too.
+
+The cycles are the task's: they start where the task's cycles start (every
+``samples_per_cycle`` samples, or where the belt's travel passes each part spacing when the
+task follows the belt), given to :meth:`CycleLog.append` as sample indices."""
+
+from __future__ import annotations
+
+import numpy as np
+import rerun as rr
+
+from .common import (
+    BY_CYCLE,
+    BY_CYCLE_PEAK,
+    BY_CYCLE_RMS,
+    CYCLE,
+    CYCLE_MARKER,
+    MARKER_GREY,
+    PHASE,
+    STEADY_CYCLES,
+    SWITCH_MAGENTA,
+    TIMELINE,
+    cycle_color,
+    cycle_entity,
+    cycle_logged,
+    entity,
+    marker,
+    packed,
+    style,
+)
+
+CYCLE_LENGTH = "cycle_length"  # each cycle's length (samples), at its end
+_RMS_BLUE, _PEAK_RED = (31, 119, 180, 255), (214, 39, 40, 255)
+
+
+class CycleLog:
+    """The per-cycle series of one recording.
+
+    ``samples_per_cycle``: the task's nominal cycle (the clock's cycles when no starts are
+    given); ``cycles``: the planned number (the colours go from the first to it); ``unit``:
+    the error's unit in the names; ``kinds``: each axis's controller kind at the start (the
+    cycle series are named with the controller that drove them), or None."""
+
+    def __init__(self, rec, axes, *, samples_per_cycle: int, cycles: int, unit: str, kinds=None):
+        self._rec = rec
+        self.axes = tuple(axes)
+        self.N = int(samples_per_cycle)
+        self.cycles = cycles
+        self.unit = unit
+        self.starts: list[int] = [0]
+        self._buf = {a: np.array([]) for a in self.axes}  # error since the open cycle's start
+        self.closed = 0  # complete cycles so far
+        self.rms: dict[str, list[float]] = {a: [] for a in self.axes}  # per complete cycle
+        self.peak: dict[str, list[float]] = {a: [] for a in self.axes}
+        self.lengths: list[int] = []
+        self._styled: set[tuple[str, int]] = set()
+        self._kinds = dict(kinds) if kinds else {}
+        self._switches: dict[str, list[tuple[float, str]]] = {a: [] for a in self.axes}
+        self._n_switch = 0
+        marker(rec, CYCLE_MARKER, "cycle start", MARKER_GREY, "Diamond", 2.5)
+        style(rec, CYCLE_LENGTH, "cycle length (samples)", (44, 160, 44, 255), 1.5)
+        for a in self.axes:
+            for path, name, color in (
+                (BY_CYCLE_RMS, f"RMS error ({unit})", _RMS_BLUE),
+                (BY_CYCLE_PEAK, f"peak |error| ({unit})", _PEAK_RED),
+            ):
+                rec.log(
+                    entity(a, path),
+                    rr.SeriesLines(names=name, colors=packed(color), widths=2.0),
+                    rr.SeriesPoints(
+                        names=name, colors=packed(color), markers="Circle", marker_sizes=3.0
+                    ),
+                    static=True,
+                )
+
+    def cycle_at(self, k: int) -> int:
+        """The (1-based) cycle of sample ``k``, from the starts known so far."""
+        return int(np.searchsorted(self.starts, k, side="right"))
+
+    def _name(self, axis: str, c: int) -> str:
+        name = f"cycle {c} ({self.unit})"
+        kind = self._kind_at(axis, c)
+        return f"{name}, {kind}" if kind else name
+
+    def _kind_at(self, axis: str, c: int) -> str:
+        """The controller that drove ``axis`` in cycle ``c``: its kind at the cycle's start,
+        and each switch within it."""
+        kind = self._kinds.get(axis, "")
+        start = self.starts[c - 1] if c - 1 < len(self.starts) else None
+        end = self.starts[c] if c < len(self.starts) else None
+        within = []
+        for t_k, new in self._switches[axis]:
+            if start is not None and t_k < start:
+                kind = new
+            elif end is None or t_k < end:
+                within.append(new)
+        return " -> ".join([kind, *within]) if kind else ""
+
+    def switch(self, axis: str, k: int, t: float, change: str, jump: float | None) -> None:
+        """Mark a controller switch of ``axis`` at sample ``k`` (time ``t``) on the per-cycle
+        views, and name the cycle it falls in with it."""
+        new = (change or "").split("->")[-1].strip()
+        if not self._kinds and not new:
+            return
+        self._switches[axis].append((k, new))
+        self._n_switch += 1
+        c = self.cycle_at(k)
+        path = entity(axis, f"{BY_CYCLE}/switch_{self._n_switch:02d}")
+        label = f"switch {change} at {t:.2f} s (cycle {c})"
+        marker(self._rec, path, label, SWITCH_MAGENTA, "Asterisk", 6.0)
+        self._rec.send_columns(
+            path,
+            indexes=[rr.TimeColumn(TIMELINE, duration=[t]), rr.TimeColumn(CYCLE, sequence=[c])],
+            columns=rr.Scalars.columns(scalars=[0.0]),
+        )
+        if (axis, c) in self._styled:  # already named: named again with the switch
+            self._style_cycle(axis, c)
+
+    def _style_cycle(self, axis: str, c: int) -> None:
+        style(
+            self._rec, cycle_entity(axis, c), self._name(axis, c), cycle_color(c, self.cycles), 1.0
+        )
+
+    def add_starts(self, k0: int, n: int, starts=None) -> None:
+        """The task's cycle starts known at the end of the chunk of ``n`` samples from
+        ``k0`` (sample indices; None: every ``samples_per_cycle``)."""
+        end = k0 + n
+        if starts is None:
+            starts = range(((self.starts[-1] // self.N) + 1) * self.N, end + 1, self.N)
+        for s in starts:
+            if self.starts[-1] < s <= end:
+                self.starts.append(int(s))
+
+    def append(self, k0: int, t: np.ndarray, errors: dict, dt: float = 0.0) -> None:
+        """One chunk of samples ``k0 ..`` at times ``t`` (its starts given first,
+        :meth:`add_starts`): per axis its error (in the logged unit)."""
+        n = t.size
+        end = k0 + n
+        S = np.asarray(self.starts)
+        k = k0 + np.arange(n)
+        idx = np.searchsorted(S, k, side="right") - 1
+        cycle = idx + 1
+        phase = (k - S[idx]) * dt
+        rec = self._rec
+        marks = S[(S >= k0) & (S < end)]
+        if marks.size:
+            rec.send_columns(
+                CYCLE_MARKER,
+                indexes=[rr.TimeColumn(TIMELINE, duration=t[marks - k0])],
+                columns=rr.Scalars.columns(scalars=np.zeros(marks.size)),
+            )
+        pieces = np.split(np.arange(n), np.flatnonzero(np.diff(cycle)) + 1)
+        for a, error in errors.items():
+            for rows in pieces:
+                c = int(cycle[rows[0]])
+                if not cycle_logged(c):
+                    continue
+                if (a, c) not in self._styled:
+                    self._styled.add((a, c))
+                    self._style_cycle(a, c)
+                rec.send_columns(  # on the phase timeline only: the learning tab's
+                    cycle_entity(a, c),
+                    indexes=[rr.TimeColumn(PHASE, duration=phase[rows])],
+                    columns=rr.Scalars.columns(scalars=error[rows]),
+                )
+        self._close(k0, end, errors, dt)
+
+    def _close(self, k0: int, end: int, errors: dict, dt: float) -> None:
+        """The RMS, peak and length of each cycle completed by the chunk, at its end."""
+        S = self.starts
+        bounds = [(S[i], S[i + 1]) for i in range(self.closed, len(S) - 1) if S[i + 1] <= end]
+        base = S[self.closed]  # the buffers' first sample
+        for a, error in errors.items():
+            self._buf[a] = np.concatenate((self._buf[a], error))
+        if not bounds:
+            return
+        first = self.closed + 1
+        numbers = np.arange(first, first + len(bounds))
+        ends = np.array([b for _, b in bounds])
+        index = [
+            rr.TimeColumn(TIMELINE, duration=ends * dt),
+            rr.TimeColumn(CYCLE, sequence=numbers),
+        ]
+        for a in errors:
+            buf = self._buf[a]
+            rms = np.array([np.sqrt(np.mean(buf[s - base : e - base] ** 2)) for s, e in bounds])
+            peak = np.array([np.max(np.abs(buf[s - base : e - base])) for s, e in bounds])
+            self.rms[a] += rms.tolist()
+            self.peak[a] += peak.tolist()
+            self._buf[a] = buf[ends[-1] - base :]
+            for path, values in ((BY_CYCLE_RMS, rms), (BY_CYCLE_PEAK, peak)):
+                self._rec.send_columns(
+                    entity(a, path), indexes=index, columns=rr.Scalars.columns(scalars=values)
+                )
+        lengths = [e - s for s, e in bounds]
+        self.lengths += lengths
+        self._rec.send_columns(
+            CYCLE_LENGTH, indexes=index, columns=rr.Scalars.columns(scalars=lengths)
+        )
+        self.closed += len(bounds)
+
+    def figures(self) -> dict:
+        """Per axis the last complete cycle's RMS, the steady RMS (over the last
+        :data:`STEADY_CYCLES` complete cycles, weighted by their lengths) and the peak, in
+        the logged unit (None without a complete cycle)."""
+        out = {}
+        n = min(STEADY_CYCLES, self.closed)
+        w = np.asarray(self.lengths[-n:], dtype=float) if n else np.array([])
+        for a in self.axes:
+            r = np.asarray(self.rms[a][-n:]) if n else np.array([])
+            out[a] = {
+                "last_cycle_rms_um": self.rms[a][-1] if self.rms[a] else None,
+                "steady_rms_um": float(np.sqrt(np.sum(w * r**2) / np.sum(w))) if n else None,
+                "peak_um": max(self.peak[a]) if self.peak[a] else None,
+            }
+        return out

@@ -1,0 +1,236 @@
+"""The recording's markdown documents: each axis's controller (logged at the start and when
+each design takes effect: a switch, or a belt-following design's new period), the
+run-summary document at close, a sweep case's document."""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+
+import numpy as np
+import rerun as rr
+
+from .common import CASE, DESIGN, SUMMARY, TIMELINE, entity
+
+# The units of the gains of a PID (controllers.PIDGains), by field name.
+GAIN_UNITS = {"kp": "V/m", "ki": "V/(m s)", "kd": "V s/m", "tf": "s", "n": "1"}
+
+
+def _fmt(values, digits: int = 4) -> str:
+    arr = np.atleast_1d(np.asarray(values))
+    if np.iscomplexobj(arr):
+        return ", ".join(f"{v.real:.{digits}g}{v.imag:+.{digits}g}j" for v in arr.ravel())
+    return ", ".join(f"{v:.{digits}g}" for v in arr.ravel())
+
+
+def _value(v, units: Mapping[str, str] | None = None) -> str:
+    """A design value in a line of markdown: numbers to 4 digits, a diagonal matrix as its
+    diagonal, a dataclass or dict as its fields (each with its unit from ``units``)."""
+    units = units or {}
+
+    def field(name, x) -> str:
+        unit = units.get(name.lower())
+        return f"{name} {_value(x)}" + (f" {unit}" if unit and unit != "1" else "")
+
+    if dataclasses.is_dataclass(v) and not isinstance(v, type):
+        return "; ".join(field(f.name, getattr(v, f.name)) for f in dataclasses.fields(v))
+    if isinstance(v, Mapping):
+        return ", ".join(f"{k} = {_value(x)}" for k, x in v.items())
+    if isinstance(v, str):
+        return v
+    if isinstance(v, bool | np.bool_):
+        return "on" if v else "off"
+    arr = np.asarray(v)
+    if arr.dtype == object:
+        return str(v)
+    if (
+        arr.ndim == 2
+        and arr.shape[0] == arr.shape[1]
+        and np.count_nonzero(arr - np.diag(np.diag(arr))) == 0
+    ):
+        return f"diag [{_fmt(np.diag(arr))}]"
+    if arr.ndim == 0:
+        return _fmt(arr)
+    return f"[{_fmt(arr)}]"
+
+
+def _harmonics(im) -> str:
+    """An internal model's DC and harmonics: the given list, else what its order implies."""
+    h = getattr(im, "harmonics", None)
+    if h is None or (np.ndim(h) and not np.size(h)):
+        return "DC only" if not getattr(im, "order", 0) else f"order {im.order}"
+    return f"DC and harmonics {_value(h).strip('[]')}"
+
+
+def _margins(controller) -> list[str]:
+    """The implemented loop's classical margins (as ``gantry-sim design`` gives them), for a
+    controller whose design names its plant model."""
+    plant = getattr(getattr(controller, "design", None), "plant", None)
+    if plant is None or not hasattr(controller, "analysis"):
+        return []
+    try:
+        from controllers import stability_margins
+
+        m = stability_margins(plant, controller)
+    except Exception as exc:  # a margin that cannot be computed is said so, not fatal
+        return [f"**margins**: not computed ({type(exc).__name__}: {exc})"]
+
+    def f(x, unit, digits=3) -> str:
+        return "none (infinite)" if x is None else f"{x:.{digits}g} {unit}"
+
+    return [
+        f"**gain margin**: {f(m.gain_margin_db, 'dB')} at {f(m.phase_crossover_hz, 'Hz')}",
+        f"**phase margin**: {f(m.phase_margin_deg, 'deg')} at {f(m.gain_crossover_hz, 'Hz')}",
+        f"**delay margin**: {f(m.delay_margin_s, 's')}",
+        f"**sensitivity peak**: {f(m.sensitivity_peak_db, 'dB')} at "
+        f"{f(m.sensitivity_peak_hz, 'Hz')}",
+    ]
+
+
+def describe_controller(controller, *, kind: str = "", model: str = "", margins=True) -> str:
+    """A markdown description of ``controller`` (any of the project's kinds): its kind, its
+    design (gains with their units, poles, the implemented loop's spectral radius and its
+    margins, the internal model's period and harmonics, the plant model it was designed
+    from) and settings, as far as the controller exposes them."""
+    lines = [f"**kind**: `{kind or type(controller).__name__}` ({type(controller).__name__})"]
+    if model:
+        lines.append(f"**designed from**: the axis's {model} model")
+    limits = getattr(controller, "limits", None)
+    if limits is not None:
+        lines.append(f"**command limits**: {limits.lower:g} to {limits.upper:g} V")
+    dt = getattr(controller, "dt", None)
+    if dt:
+        lines.append(f"**control period**: {dt:g} s")
+    design = getattr(controller, "design", None)
+    if design is not None:
+        plant = getattr(design, "plant", None)
+        if plant is not None:
+            a, b = getattr(plant, "a", None), getattr(plant, "b", None)
+            if a is not None and b is not None:
+                lines.append(f"**plant** (q^-1): a = [{_fmt(a, 6)}], b = [{_fmt(b, 6)}]")
+        im = getattr(design, "internal_model", None)
+        if im is not None:
+            period = getattr(im, "period", None)
+            lines.append(
+                f"**internal model**: {_harmonics(im)}"
+                f"{'' if period is None else f', period {_value(period)} samples'}"
+            )
+        for name, label in (("variant", "realization"), ("weights", "LQR weights")):
+            v = getattr(design, name, None)
+            if v is not None:
+                lines.append(f"**{label}**: {_value(v)}")
+        for name, label in (
+            ("state_feedback_gain", "state feedback gain K"),
+            ("state_feedback_poles", "state feedback poles"),
+            ("observer_gain", "observer gain K_ob"),
+            ("observer_poles", "observer poles"),
+        ):
+            v = getattr(design, name, None)
+            if v is not None:
+                lines.append(f"**{label}**: {_value(v)}")
+    analysis = getattr(controller, "analysis", None)
+    if analysis is not None:
+        lines.append(f"**implemented closed loop**: spectral radius {analysis.spectral_radius:.6f}")
+    if margins:
+        lines += _margins(controller)
+    gains = getattr(controller, "gains", None)
+    if gains is not None:
+        lines.append(f"**gains**: {_value(gains, GAIN_UNITS)}")
+    for name, label in (
+        ("period", "period (samples)"),
+        ("gain", "gain"),
+        ("lead", "lead (samples)"),
+        ("q", "low-pass Q taps"),
+    ):
+        v = getattr(controller, name, None)
+        if isinstance(v, int | float | list | tuple):
+            lines.append(f"**{label}**: {_value(v)}")
+    inner = getattr(controller, "inner", None)
+    if inner is not None and getattr(inner, "gains", None) is not None:
+        lines.append(f"**inner PID gains**: {_value(inner.gains, GAIN_UNITS)}")
+    anti_windup = getattr(controller, "anti_windup", None)
+    if anti_windup is not None:
+        lines.append(f"**anti-windup**: {_value(anti_windup)}")
+    return "\n\n".join(lines)
+
+
+def log_document(rec, path: str, t: float | None, text: str) -> None:
+    """A markdown document at time ``t`` (static when None)."""
+    doc = rr.TextDocument(text.rstrip() + "\n", media_type="text/markdown")
+    if t is None:
+        rec.log(path, doc, static=True)
+        return
+    rec.set_time(TIMELINE, duration=t)
+    rec.log(path, doc)
+    rec.reset_time()
+
+
+def design_document(axis: str, kind: str, t: float, body: str, *, after: str = "") -> str:
+    """The text of ``axis``'s controller document from ``t`` on (``after``: what put it in)."""
+    head = f"# axis {axis}: `{kind}`\n\ndriving from t = {t:.2f} s"
+    if after:
+        head += f", {after}"
+    return f"{head}\n\n{body}".rstrip()
+
+
+def log_design(rec, axis: str, kind: str, t: float, body: str, *, after: str = "") -> None:
+    log_document(rec, entity(axis, DESIGN), t, design_document(axis, kind, t, body, after=after))
+
+
+def summary_text(figures: Mapping) -> str:
+    """The run-summary document: per axis the last cycle's and the steady RMS error (um),
+    the task's parts and the controller switches. ``figures``: ``axes`` (axis -> dict with
+    ``last_cycle_rms_um``, ``steady_rms_um``, ``steady_cycles``, ``peak_um``), ``cycles``,
+    ``parts`` (counts by kind), ``switches`` (texts), ``stopped`` (or None)."""
+    lines = ["# run summary", ""]
+    stopped = figures.get("stopped")
+    lines.append(
+        f"**complete cycles**: {figures.get('cycles', 0)}"
+        + (f"; stopped: {stopped}" if stopped else "")
+    )
+    lines += [
+        "",
+        "| axis | last-cycle RMS (um) | steady RMS (um) | peak abs error (um) |",
+        "|---|---|---|---|",
+    ]
+
+    def um(x) -> str:
+        return "-" if x is None else f"{x:.3g}"
+
+    for axis, f in figures.get("axes", {}).items():
+        lines.append(
+            f"| {axis} | {um(f.get('last_cycle_rms_um'))} | {um(f.get('steady_rms_um'))} | "
+            f"{um(f.get('peak_um'))} |"
+        )
+    n = figures.get("steady_cycles")
+    if n:
+        lines += ["", f"steady RMS: over the last {n} complete cycles"]
+    parts = figures.get("parts")
+    if parts:
+        lines += ["", "**parts**: " + ", ".join(f"{k} {v}" for k, v in parts.items())]
+    switches = figures.get("switches") or []
+    lines += ["", f"**controller switches**: {len(switches) or 'none'}"]
+    lines += [f"- {s}" for s in switches]
+    return "\n".join(lines)
+
+
+def log_summary(rec, figures: Mapping) -> None:
+    log_document(rec, SUMMARY, None, summary_text(figures))
+
+
+def case_text(case: Mapping) -> str:
+    """A sweep case's document: its index, grid values, Monte Carlo draws, seed, figure."""
+    lines = [f"# sweep case {case.get('case')}", ""]
+    for key, label in (("values", "grid values"), ("draws", "Monte Carlo draws")):
+        items = case.get(key) or {}
+        lines.append(f"**{label}**:" + ("" if items else " none"))
+        lines += [f"- `{k}` = {_value(v)}" for k, v in items.items()]
+        lines.append("")
+    for k, v in case.items():
+        if k not in ("case", "values", "draws"):
+            lines.append(f"**{k}**: {_value(v)}")
+    return "\n".join(lines)
+
+
+def log_case(rec, case: Mapping) -> None:
+    log_document(rec, CASE, None, case_text(case))
