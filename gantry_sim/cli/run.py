@@ -4,6 +4,7 @@ rerun recording."""
 from __future__ import annotations
 
 import argparse
+import os
 import shutil
 import subprocess
 import sys
@@ -20,6 +21,13 @@ def main(args: argparse.Namespace) -> int:
     from ..config.scenario import LoopScenario, ScenarioError, load_scenario
 
     t0 = time.perf_counter()
+    if getattr(args, "spawn", False) and not _has_display():
+        return fail(
+            "run",
+            "--spawn opens the rerun viewer, which needs a display: neither DISPLAY nor "
+            "WAYLAND_DISPLAY is set (run without --spawn and open the recording with "
+            "`rerun FILE` where there is a display)",
+        )
     try:
         scenario = load_scenario(args.scenario)
     except ScenarioError as exc:
@@ -27,6 +35,13 @@ def main(args: argparse.Namespace) -> int:
     if isinstance(scenario, LoopScenario):
         return _transfer_function(args, scenario, t0)
     return _gantry(args, scenario, t0)
+
+
+def _has_display() -> bool:
+    """Whether a window can be opened: on Linux an X or Wayland display is set."""
+    if not sys.platform.startswith("linux"):
+        return True
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
 
 
 def _progress(done: int, total: int) -> None:
@@ -183,10 +198,22 @@ def _stream(args: argparse.Namespace, plan, rundir, t0: float) -> int:
         f"{args.scenario}: {summary['sim_time_s']:.2f} s simulated in "
         f"{summary['wall_time_s']:.2f} s; parts arrived {c.arrived}, picked {c.picked}, "
         f"placed {c.placed}, missed {c.missed}"
+        + _steady(summary)
         + (f"; summary in {out}" if out else "")
         + (f"; recording in {recorded['path']}" if recorded and recorded["verified"] else "")
     )
     return code
+
+
+def _steady(summary: dict) -> str:
+    """The console's steady RMS error per axis (um), when the run completed a cycle."""
+    axes = summary.get("axes", {})
+    values = {a: f.get("steady_rms_error") for a, f in axes.items()}
+    if not values or any(v is None for v in values.values()):
+        return ""
+    return (
+        "; steady RMS error " + ", ".join(f"{a} {v * 1e6:.3g}" for a, v in values.items()) + " um"
+    )
 
 
 def _describer(plan, env):
@@ -298,9 +325,11 @@ def _transfer_function(args: argparse.Namespace, scenario, t0: float) -> int:
 
 
 def _spawn_viewer(path) -> None:
-    """Open ``path`` in the rerun viewer (the ``rerun`` command of rerun-sdk), detached."""
+    """Open ``path`` in the rerun viewer (the ``rerun`` command of rerun-sdk), detached, its
+    server bound to this machine only (rerun 0.41 binds 0.0.0.0 by default, and
+    ``rr.spawn`` has no bind option)."""
     viewer = shutil.which("rerun") or str(Path(sys.executable).with_name("rerun"))
     try:
-        subprocess.Popen([viewer, str(path)], start_new_session=True)
+        subprocess.Popen([viewer, "--bind", "127.0.0.1", str(path)], start_new_session=True)
     except OSError as exc:
         print(f"gantry-sim run: cannot start the rerun viewer ({viewer}): {exc}", file=sys.stderr)

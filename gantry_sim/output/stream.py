@@ -4,9 +4,13 @@
   chunk; ``series.json`` names the columns (``time``, then per axis ``<axis>.<field>`` for
   each field of :class:`gantry_sim.rig.env.AxisSample`). A reader takes the whole rows there
   are (:func:`read_series`); a run killed mid-write leaves at most a part of one row.
-- ``events.jsonl``: one line per task event (time, kind, part) and per controller switch.
-- ``cycles.jsonl``: one line per completed cycle, written when it ends: its index, end time,
-  per axis the RMS and peak tracking error over the cycle (m), and the task's counts so far.
+- ``events.jsonl``: one line per task event (time, kind, ``part``: the part's number, 1 for
+  the first to arrive; ``body``: the body slot that carries it), per change of the belt's
+  speed (kind ``belt_speed``), per controller switch and per end stop.
+- ``cycles.jsonl``: one line per completed task cycle, written when it ends: its index, its
+  first sample, its start and end time and its length (``samples``: the task's cycle, which
+  follows the belt when its speed varies), per axis the RMS and peak tracking error over
+  the cycle (m), and the task's counts at the end of the chunk it ended in.
 
 Each chunk is flushed to the operating system when written, so what a killed run completed
 is on disk.
@@ -22,10 +26,17 @@ import numpy as np
 
 from ..rig.env import AxisSample
 from ..rig.mjcf import AXES
-from ..rig.run import AxisSeries, rms_by_cycle
+from ..rig.run import AxisSeries
 from .rundir import atomic_write_json
 
-__all__ = ["SeriesWriter", "StreamedAxis", "read_figures", "read_series", "series_columns"]
+__all__ = [
+    "SeriesWriter",
+    "StreamedAxis",
+    "read_cycle_starts",
+    "read_figures",
+    "read_series",
+    "series_columns",
+]
 
 FIELDS = AxisSample._fields
 
@@ -61,6 +72,9 @@ class SeriesWriter:
         self._cycles = open(self.directory / "cycles.jsonl", "a", encoding="utf-8")
         self.samples = 0
         self.cycles = 0
+        self._dt = dt
+        self._start = 0  # the open cycle's first sample
+        self._open: list[np.ndarray] = []  # its errors so far, (samples, axes) blocks
 
     def append(
         self,
@@ -70,11 +84,14 @@ class SeriesWriter:
         counts,
         *,
         belt: dict | None = None,
+        cycle_starts=None,
     ) -> None:
         """Append one chunk: its sample times, each axis's samples, the task's events and
-        switches of the chunk (objects with ``time``), the task's counts at its end, and when
+        switches of the chunk (objects with ``time``), the task's counts at its end, when
         the task follows the belt its measured speed (m/s) and the cycle's period (samples)
-        at the chunk's end."""
+        at the chunk's end, and the task's ``cycle_starts`` known at its end (sample
+        indices of the run; a start at the samples so far closes the last cycle; None: every
+        ``samples_per_cycle`` samples)."""
         n = time.size
         block = np.empty((n, len(self.columns)))
         block[:, 0] = time
@@ -90,16 +107,31 @@ class SeriesWriter:
         self._events.flush()
         self.samples += n
         N = self.samples_per_cycle
-        if self.samples % N == 0 and n >= N:  # a chunk that closes a cycle
-            err = {
-                a: block[-N:, _col(a, "position")] - block[-N:, _col(a, "reference")] for a in AXES
-            }
+        if cycle_starts is None:
+            cycle_starts = range(N, self.samples + 1, N)
+        self._open.append(
+            np.column_stack(
+                [block[:, _col(a, "position")] - block[:, _col(a, "reference")] for a in AXES]
+            )
+        )
+        ends = [int(s) for s in cycle_starts if self._start < s <= self.samples]
+        if not ends:
+            return
+        err = np.concatenate(self._open)  # the open cycle's errors: from self._start on
+        base = self._start
+        for end in ends:
+            e = err[self._start - base : end - base]
             self.cycles += 1
             line = {
                 "cycle": self.cycles,
-                "end_s": float(time[-1]) + (float(time[1] - time[0]) if n > 1 else 0.0),
-                "rms_error_m": {a: float(rms_by_cycle(err[a], N)[0]) for a in AXES},
-                "max_abs_error_m": {a: float(np.max(np.abs(err[a]))) for a in AXES},
+                "start_sample": self._start,
+                "start_s": self._start * self._dt,
+                "end_s": end * self._dt,
+                "samples": end - self._start,
+                "rms_error_m": {
+                    a: float(np.sqrt(np.mean(e[:, i] ** 2))) for i, a in enumerate(AXES)
+                },
+                "max_abs_error_m": {a: float(np.max(np.abs(e[:, i]))) for i, a in enumerate(AXES)},
                 "parts": {
                     "arrived": counts.arrived,
                     "picked": counts.picked,
@@ -110,7 +142,9 @@ class SeriesWriter:
             if belt is not None:
                 line["belt"] = belt
             self._cycles.write(json.dumps(line) + "\n")
-            self._cycles.flush()
+            self._start = end
+        self._cycles.flush()
+        self._open = [err[self._start - base :]]
 
     def close(self) -> None:
         for f in (self._series, self._events, self._cycles):
@@ -141,8 +175,16 @@ def _col(axis: str, field: str) -> int:
 
 
 def _event(e) -> dict:
-    if hasattr(e, "part"):
-        return {"time_s": e.time, "kind": e.kind, "part": e.part}
+    if hasattr(e, "part"):  # a task event: the part by number, and its body slot
+        return {"time_s": e.time, "kind": e.kind, "part": e.number or e.part, "body": e.part}
+    if hasattr(e, "speed_to"):  # a change of the belt's speed
+        return {
+            "time_s": e.time,
+            "kind": e.kind,
+            "speed_from_m_s": e.speed_from,
+            "speed_to_m_s": e.speed_to,
+            "text": e.text,
+        }
     if hasattr(e, "kind"):  # a rig event: an end stop
         return {"time_s": e.time, "kind": e.kind, "axis": e.axis}
     return {
@@ -190,10 +232,13 @@ class StreamedAxis:
     the whole tracking error (8 bytes a sample), the largest absolute command, the number of
     saturated samples."""
 
-    def __init__(self, error: np.ndarray, max_abs_command: float, saturated: int) -> None:
+    def __init__(
+        self, error: np.ndarray, max_abs_command: float, saturated: int, cycle_starts=None
+    ) -> None:
         self.error = error
         self.max_abs_command = max_abs_command
         self.saturated = saturated
+        self.cycle_starts = cycle_starts  # the task's cycles (None: every samples_per_cycle)
 
 
 def read_figures(directory: Path, *, block_rows: int = 8192) -> tuple[int, dict[str, StreamedAxis]]:
@@ -221,4 +266,25 @@ def read_figures(directory: Path, *, block_rows: int = 8192) -> tuple[int, dict[
                     peak[a] = max(peak[a], float(np.max(np.abs(block[:, cols[f"{a}.command"]]))))
                 saturated[a] += int(np.count_nonzero(block[:, cols[f"{a}.saturated"]]))
             done += n
-    return rows, {a: StreamedAxis(errors[a], peak[a], saturated[a]) for a in AXES}
+    starts = read_cycle_starts(directory)
+    return rows, {a: StreamedAxis(errors[a], peak[a], saturated[a], starts) for a in AXES}
+
+
+def read_cycle_starts(directory: Path) -> list[int] | None:
+    """The task's cycle starts of a run directory from ``cycles.jsonl`` (each complete
+    cycle's first sample, then the last one's end), or None for a file without them."""
+    path = Path(directory) / "cycles.jsonl"
+    if not path.exists():
+        return None
+    starts: list[int] = []
+    end = None
+    for line in path.read_text(encoding="utf-8").splitlines():
+        try:
+            c = json.loads(line)
+        except ValueError:  # a killed run's half line
+            break
+        if "start_sample" not in c:
+            return None
+        starts.append(int(c["start_sample"]))
+        end = int(c["start_sample"]) + int(c["samples"])
+    return [*starts, end] if end is not None else [0]

@@ -8,10 +8,15 @@ from pathlib import Path
 
 import numpy as np
 
-from ..rig.run import rms_by_cycle
+from ..rig.run import cycle_bounds, rms_by_cycle, rms_by_task_cycle
 from .rundir import atomic_write_json
 
+# steady_rms_error: the RMS error over the last STEADY_CYCLES complete cycles (all of them
+# when the run has fewer)
+STEADY_CYCLES = 5
+
 __all__ = [
+    "STEADY_CYCLES",
     "axis_figures",
     "axis_stats",
     "finite_or_none",
@@ -33,32 +38,59 @@ def write_json(data: dict, path: Path) -> Path:
     return atomic_write_json(Path(path), data)
 
 
-def axis_stats(series, samples_per_cycle: int | None) -> dict:
+def axis_stats(series, samples_per_cycle: int | None, cycle_starts=None) -> dict:
     """A run summary's figures for one axis: any series with ``error``, ``command`` and
-    ``saturated`` arrays (a gantry axis or a transfer-function loop)."""
+    ``saturated`` arrays (a gantry axis or a transfer-function loop); ``cycle_starts``: the
+    task's cycles (sample indices), else every ``samples_per_cycle`` samples."""
     e = np.asarray(series.error)
     if not e.size:
-        return axis_figures(e, 0.0, 0, samples_per_cycle)
+        return axis_figures(e, 0.0, 0, samples_per_cycle, cycle_starts)
     with np.errstate(over="ignore", invalid="ignore"):
         peak_command = np.max(np.abs(series.command))
-    return axis_figures(e, peak_command, int(np.sum(series.saturated)), samples_per_cycle)
+    return axis_figures(
+        e, peak_command, int(np.sum(series.saturated)), samples_per_cycle, cycle_starts
+    )
+
+
+def steady_rms(error, bounds: list[tuple[int, int]]) -> float | None:
+    """The RMS error over the last :data:`STEADY_CYCLES` complete cycles (``bounds``:
+    (first sample, end) of each), or None without one."""
+    if not bounds:
+        return None
+    last = bounds[-STEADY_CYCLES:]
+    e = np.asarray(error)[last[0][0] : last[-1][1]]
+    with np.errstate(over="ignore", invalid="ignore"):
+        return finite_or_none(np.sqrt(np.mean(e**2)))
 
 
 def axis_figures(
-    error: np.ndarray, max_abs_command: float, saturated: int, samples_per_cycle: int | None
+    error: np.ndarray,
+    max_abs_command: float,
+    saturated: int,
+    samples_per_cycle: int | None,
+    cycle_starts=None,
 ) -> dict:
     """The figures of :func:`axis_stats` from the whole tracking error, the largest absolute
-    command and the number of saturated samples (what a streamed run keeps)."""
+    command and the number of saturated samples (what a streamed run keeps); the per-cycle
+    ones over the task's cycles (``cycle_starts``, else every ``samples_per_cycle``)."""
     e = np.asarray(error)
     if not e.size:
         return dict.fromkeys(
-            ("rms_error", "max_abs_error", "max_abs_command", "saturated_fraction"), None
-        ) | {"rms_error_by_cycle": []}
-    by_cycle = rms_by_cycle(e, samples_per_cycle) if samples_per_cycle else np.array([])
+            ("rms_error", "steady_rms_error", "max_abs_error", "max_abs_command"), None
+        ) | {"rms_error_by_cycle": [], "saturated_fraction": None}
+    if cycle_starts is not None:
+        bounds = cycle_bounds(cycle_starts, e.size)
+        by_cycle = rms_by_task_cycle(e, cycle_starts)
+    elif samples_per_cycle:
+        bounds = cycle_bounds(range(0, e.size + 1, samples_per_cycle), e.size)
+        by_cycle = rms_by_cycle(e, samples_per_cycle)
+    else:
+        bounds, by_cycle = [], np.array([])
     with np.errstate(over="ignore", invalid="ignore"):
         return {
             "rms_error": finite_or_none(np.sqrt(np.mean(e**2))),
             "rms_error_by_cycle": [finite_or_none(x) for x in by_cycle],
+            "steady_rms_error": steady_rms(e, bounds),
             "max_abs_error": finite_or_none(np.max(np.abs(e))),
             "max_abs_command": finite_or_none(max_abs_command),
             # the mean of 0s and 1s: their count (exact) over the samples

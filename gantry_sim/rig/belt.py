@@ -21,7 +21,9 @@ __all__ = [
     "SPEED_WINDOW_S",
     "TRACKER_BANDWIDTH_HZ",
     "Belt",
+    "BeltChange",
     "BeltProfile",
+    "speed_changes",
 ]
 
 BELT_KINDS = ("constant", "step", "ramp", "wobble")
@@ -164,6 +166,52 @@ class BeltProfile:
     def mean_speed(self, t0: float, t1: float) -> float:
         """The belt's mean speed (m/s) over [t0, t1]."""
         return (self.travel(t1) - self.travel(t0)) / (t1 - t0)
+
+
+@dataclass(frozen=True)
+class BeltChange:
+    """A change of the belt's speed: when it starts (s), the speed before and the speed it
+    goes to (m/s; a wobble's: its mean), and a sentence saying so."""
+
+    time: float
+    speed_from: float
+    speed_to: float
+    text: str
+    kind: str = "belt_speed"
+
+
+def speed_changes(profile: BeltProfile) -> list[BeltChange]:
+    """The changes of the belt's speed over a run: a step's, a ramp's start and end, a
+    wobble's start (none for a constant belt, or a change of 0)."""
+    if not profile.varies:
+        return []
+    v, c, t0 = profile.speed_m_s, profile.change, profile.at_s
+    to = v * (1 + c)
+    pct = f"{100 * c:+.3g} %"
+    if profile.kind == "step":
+        return [
+            BeltChange(t0, v, to, f"belt speed steps {1e3 * v:.4g} -> {1e3 * to:.4g} mm/s ({pct})")
+        ]
+    if profile.kind == "ramp":
+        d = profile.duration_s
+        return [
+            BeltChange(
+                t0,
+                v,
+                to,
+                f"belt speed ramps {1e3 * v:.4g} -> {1e3 * to:.4g} mm/s ({pct}) over {d:g} s",
+            ),
+            BeltChange(t0 + d, to, to, f"belt speed ramp ends at {1e3 * to:.4g} mm/s"),
+        ]
+    return [
+        BeltChange(
+            t0,
+            v,
+            v,
+            f"belt speed wobbles {1e3 * v:.4g} mm/s +- {100 * abs(c):.3g} % "
+            f"over {profile.period_s:g} s",
+        )
+    ]
 
 
 class Belt:

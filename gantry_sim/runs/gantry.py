@@ -24,9 +24,10 @@ from ..design.kinds import (
     switches_in_cold,
 )
 from ..output.stream import SeriesWriter, StreamedAxis, read_figures
-from ..output.summary import axis_figures, axis_stats, run_facts
+from ..output.summary import STEADY_CYCLES, axis_figures, axis_stats, run_facts
+from ..rig.belt import speed_changes
 from ..rig.effects import InputDisturbance, PayloadChange, Switch, SwitchRecord
-from ..rig.env import GantryEnv
+from ..rig.env import PERIOD_UPDATE_PERIODS, GantryEnv
 from ..rig.mjcf import AXES
 from ..rig.run import (
     RUN_FAULTS,
@@ -62,6 +63,7 @@ _HARMONIC_KINDS = ("nmss", "nmss-paper", "minimal")
 # (scripts/bench_memory.py). A killed run's recording lacks at most these last cycles (its
 # series and per-cycle files have them all).
 RECORDING_CYCLES = 25
+DESIGN_SETTLED_S = 1.0  # a belt-following design documented once it has held this long
 
 
 @dataclass(frozen=True)
@@ -248,6 +250,9 @@ class GantryResult:
     setup_s: float  # designing the controllers and compiling the MJCF
     loop_s: float  # the simulation
     end_stops: dict[str, int] = field(default_factory=lambda: dict.fromkeys(AXES, 0))
+    # Where the task's cycles start (sample indices, GantryEnv.cycle_starts); None: every
+    # samples_per_cycle (a streamed result's figures carry their own, from cycles.jsonl)
+    cycle_starts: list[int] | None = None
 
 
 def run_plan(
@@ -276,6 +281,7 @@ def run_plan(
         t1 - t0,
         time.perf_counter() - t1,
         hits,
+        run.cycle_starts or None,
     )
 
 
@@ -308,20 +314,31 @@ def stream_plan(
     if recording is not None:
         from ..output.recording import gantry_entries
     env.reset()
+    belt_changes = list(speed_changes(plan.scenario.belt))  # events, when they come
+    designs = None
+    if recording is not None:  # the designs as they start, before any is updated
+        recording.document_designs(0.0)
+        designs = _DesignUpdates(env, recording)
     try:
         while k < steps and stopped is None:
             n = min(N, steps - k)
             rows: dict[str, list] = {a: [] for a in AXES}
             keep = [rows[a].append for a in AXES]
             states = np.empty((n, qpos.size)) if recording is not None else None
+            # the belt's measured speed at each sample, for the recording
+            speeds = np.empty(n) if recording is not None and env.belt is not None else None
             step = env.step
             try:
                 for i in range(n):
                     if states is not None:
                         states[i] = qpos
+                    if speeds is not None:
+                        speeds[i] = env.belt.measured_speed
                     axes = step().axes
                     for a, add in zip(AXES, keep, strict=True):
                         add(axes[a])
+                    if designs is not None and (k + i) % PERIOD_UPDATE_PERIODS == 0:
+                        designs.check((k + i) * dt)
             except RUN_FAULTS as exc:
                 stopped = fault_message(exc, (k + len(rows["x"])) * dt)
             if stopped is not None and env.partial_sample is not None:
@@ -332,6 +349,9 @@ def stream_plan(
             events = env.events_since(n_events)
             switches = env.switches_since(n_switches)
             rig = env.rig_events_since(n_rig)
+            belt_events = [c for c in belt_changes if c.time < (k + m) * dt]
+            del belt_changes[: len(belt_events)]
+            starts = [s for s in env.cycle_starts if s > k]
             n_events += len(events)
             n_switches += len(switches)
             n_rig += len(rig)
@@ -345,11 +365,28 @@ def stream_plan(
                 }
             )
             try:
-                writer.append(t, rows, [*events, *switches, *rig], env.counts, belt=measured)
+                writer.append(
+                    t,
+                    rows,
+                    sorted([*events, *belt_events, *switches, *rig], key=lambda e: e.time),
+                    env.counts,
+                    belt=measured,
+                    cycle_starts=starts,
+                )
                 if recording is not None and m:
-                    held.append((t, rows, gantry_entries(events, switches, rig), states[:m]))
+                    entries = gantry_entries(events, switches, rig, belt_events)
+                    speed = None
+                    if speeds is not None:
+                        v = speeds[:m]
+                        profile = plan.scenario.belt
+                        speed = {
+                            "speed": np.array([profile.speed(x) for x in t]),
+                            "measured_speed": v,
+                            "period": task.part_spacing / (v * dt),
+                        }
+                    held.append((t, rows, entries, states[:m], speed))
                     if len(held) >= RECORDING_CYCLES or stopped is not None or k + m >= steps:
-                        _record(recording, held, ph)
+                        _record(recording, held, ph, env.cycle_starts)
             except KeyboardInterrupt:
                 # While the chunk was being written: what is on disk is whole rows and lines.
                 stopped = stopped or f"interrupted at t = {(k + m) * dt:.2f} s"
@@ -359,7 +396,7 @@ def stream_plan(
     finally:
         writer.close()
         if recording is not None and held and stopped is not None:
-            _record(recording, held, ph)
+            _record(recording, held, ph, env.cycle_starts)
     t2 = time.perf_counter()
     result = GantryResult(
         np.arange(k) * dt,
@@ -371,6 +408,7 @@ def stream_plan(
         t1 - t0,
         t2 - t1,
         env.end_stop_hits(),
+        [s for s in env.cycle_starts if s <= k],
     )
     return with_figures(result, directory) if read_back else result
 
@@ -382,22 +420,74 @@ def with_figures(result: GantryResult, directory: Path) -> GantryResult:
     return replace(result, time=np.arange(samples) * result.task.control_dt, axes=axes)
 
 
-def _record(recording: RecordingWriter, held: list, physics) -> None:
+def _record(recording: RecordingWriter, held: list, physics, cycle_starts) -> None:
     """Log the held cycles to the recording as one chunk per entity, and forget them."""
     t = np.concatenate([h[0] for h in held])
     series = {a: series_of([s for h in held for s in h[1][a]]) for a in AXES}
     entries = [e for h in held for e in h[2]]
     states = np.concatenate([h[3] for h in held])
-    recording.append(t, series, entries=entries, poses=physics.scene_poses(states))
+    belt = None
+    if held[0][4] is not None:
+        belt = {key: np.concatenate([h[4][key] for h in held]) for key in held[0][4]}
+    recording.append(
+        t,
+        series,
+        entries=entries,
+        poses=physics.scene_poses(states),
+        cycle_starts=list(cycle_starts),
+        belt=belt,
+    )
     held.clear()
 
 
-def _figures(series, samples_per_cycle: int) -> dict:
+class _DesignUpdates:
+    """The recording's controller documents as a belt-following controller's design moves
+    with the belt's period (its grid point, ``grid_index``): a document once a new design
+    has held for :data:`DESIGN_SETTLED_S` (the belt's speed is measured over 0.5 s, and a
+    step crosses many grid points meanwhile), stamped with the time it took effect."""
+
+    def __init__(self, env: GantryEnv, recording: RecordingWriter) -> None:
+        self._env, self._recording = env, recording
+        self._documented = self._grids()
+        self._seen = dict(self._documented)
+        self._since = dict.fromkeys(self._documented, 0.0)
+
+    def _grids(self) -> dict[str, object]:
+        return {
+            a: (id(c), getattr(c, "grid_index", None)) for a, c in self._env.controllers.items()
+        }
+
+    def check(self, t: float) -> None:
+        for a, g in self._grids().items():
+            if g[1] is None:
+                continue
+            documented = self._documented.get(a)
+            if documented is None or documented[0] != g[0]:
+                # a controller switched in: its document comes with the switch
+                self._documented[a] = self._seen[a] = g
+                self._since[a] = t
+                continue
+            if g != self._seen[a]:
+                self._seen[a], self._since[a] = g, t
+            elif g != documented and t - self._since[a] >= DESIGN_SETTLED_S:
+                self._documented[a] = g
+                period = getattr(self._env.controllers[a], "period", None)
+                after = "after a new design for the belt's period" + (
+                    f", now {period:.5g} samples" if isinstance(period, float) else ""
+                )
+                self._recording.document_designs(self._since[a], [a], after=after)
+
+
+def _figures(series, samples_per_cycle: int, cycle_starts=None) -> dict:
     if isinstance(series, StreamedAxis):
         return axis_figures(
-            series.error, series.max_abs_command, series.saturated, samples_per_cycle
+            series.error,
+            series.max_abs_command,
+            series.saturated,
+            samples_per_cycle,
+            series.cycle_starts,
         )
-    return axis_stats(series, samples_per_cycle)
+    return axis_stats(series, samples_per_cycle, cycle_starts)
 
 
 def empty_result(plan: GantryPlan, stopped: str, *, setup_s: float = 0.0) -> GantryResult:
@@ -423,7 +513,10 @@ def gantry_summary(plan: GantryPlan, result: GantryResult, *, wall_s: float) -> 
     sim = float(result.time.size * task.control_dt)
     return {
         "scenario": plan.scenario.name,
-        "axes": {a: _figures(s, task.samples_per_cycle) for a, s in result.axes.items()},
+        "axes": {
+            a: _figures(s, task.samples_per_cycle, result.cycle_starts)
+            for a, s in result.axes.items()
+        },
         "task": {
             "parts_arrived": c.arrived,
             "parts_picked": c.picked,
@@ -460,7 +553,8 @@ def gantry_summary(plan: GantryPlan, result: GantryResult, *, wall_s: float) -> 
         "units": {
             "axes": {
                 "rms_error": "m",
-                "rms_error_by_cycle": "m",
+                "rms_error_by_cycle": "m (over each of the task's cycles)",
+                "steady_rms_error": f"m (over the last {STEADY_CYCLES} complete cycles)",
                 "max_abs_error": "m",
                 "max_abs_command": "V",
                 "saturated_fraction": "1 (fraction of samples)",

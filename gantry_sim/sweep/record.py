@@ -70,6 +70,15 @@ def record_cases(spec, cases: list[tuple[int, float]], figure: str, out: Path, *
                 kinds=dict(plan.kinds),
                 describe=describe,
             )
+            recording.document_case(
+                {
+                    "case": index,
+                    "values": prepared.values,
+                    "draws": prepared.draws,
+                    "seed": plan.seed,
+                    figure: value,
+                }
+            )
             result = stream_plan(plan, rundir.path, recording=recording, env=env, read_back=False)
             try:
                 path = recording.close(result.stopped or "")

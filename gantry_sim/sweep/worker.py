@@ -34,7 +34,7 @@ from ..identification.store import save_identified
 from ..rig.env import DriveInputError, GantryEnv
 from ..rig.mjcf import AXES
 from ..rig.physics import GantryPhysics, PhysicsDivergence
-from ..rig.run import RUN_FAULTS, fault_message, rms_by_cycle, series_of
+from ..rig.run import RUN_FAULTS, fault_message, rms_by_task_cycle, series_of
 from ..runs.gantry import GantryPlan, build_env, controller_settings, plan_gantry
 from .results import FIGURES, case_row
 from .spec import PHYSICS_PARAMETERS, SweepSpec, apply_scenario_parameters
@@ -211,13 +211,13 @@ def simulate(env: GantryEnv, steps: int) -> dict:
     except Exception as exc:
         status = "diverged" if isinstance(exc, DIVERGED) else "error"
         raise CaseFault(status, _fault_text(exc, len(rows[x]) * env.task.control_dt)) from exc
-    N = env.task.samples_per_cycle
+    starts = [k for k in env.cycle_starts if k <= steps]  # the task's cycles
     out: dict = {}
     with np.errstate(over="ignore", invalid="ignore"):
         for a in AXES:
             s = series_of(rows[a])
             e = s.error
-            by_cycle = rms_by_cycle(e, N)
+            by_cycle = rms_by_task_cycle(e, starts)
             out[f"rms_error_{a}"] = (
                 float(by_cycle[-1]) if by_cycle.size else float(np.sqrt(np.mean(e**2)))
             )
