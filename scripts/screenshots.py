@@ -1,28 +1,35 @@
-"""Screenshots of a real recording in the real rerun viewer, for the README.
+"""Screenshots of real recordings in the real rerun viewer, for the README.
 
-Runs ``gantry-sim run pick-and-place`` with a recording, then opens it in the viewer that
-rerun-sdk installs once per view, each time with a blueprint that opens that view's tab
-(and timeline), and saves what the viewer drew:
+Runs ``gantry-sim run`` with a recording for each scenario of :data:`SCENARIOS` (its default
+length), then opens each recording in the viewer that rerun-sdk installs once per tab, each
+time with a blueprint that opens that tab (and timeline), and saves what the viewer drew to
+``docs/screenshots/NAME.png``, with ``NAME.json`` beside it: the scenario, its length, and
+the digest of its run's summary (:func:`gantry_sim.output.summary.summary_digest`), which
+``tests/test_screenshots.py`` checks against a fresh run of the scenario, so that a
+screenshot of a run that is no longer the default fails the tests.
 
-- ``docs/screenshots/default.png``: the ``axes`` tab (what the recording opens on);
-- ``docs/screenshots/learning.png``: ``learning across cycles`` on the ``phase`` timeline;
-- ``docs/screenshots/gantry-3d.png``: ``gantry 3D``.
+For ``pick-and-place`` the names are ``default`` (the ``axes`` tab, what a recording opens
+on), ``learning`` (``learning across cycles`` on the ``phase`` timeline), ``per-cycle``
+(on the ``cycle`` timeline), ``gantry-3d`` and ``controllers``; for another scenario the same
+with the scenario's name in front (``belt-speed-step-default``, ...).
 
 Needs no GPU: the viewer renders with Vulkan on Mesa's lavapipe (CPU) into a virtual X
 display. On Debian: ``apt-get install xvfb mesa-vulkan-drivers libvulkan1 x11-utils
 imagemagick``. The script starts ``Xvfb :99`` itself when ``DISPLAY`` is unset (and stops it
 at the end; with ``DISPLAY`` set it uses that server, where the pointer may leave a
 tooltip), finds the lavapipe ICD file, and downscales each capture to 1280 px wide with
-ImageMagick's ``convert`` (a 192-colour palette). About 20 s per screenshot on the CPU
-rasterizer, after a 60 s run.
+ImageMagick's ``convert`` (a 192-colour palette). About 20 s to 2 min per screenshot on the
+CPU rasterizer.
 
-Usage: python scripts/screenshots.py [--out docs/screenshots] [--cycles 30] [--keep DIR]
+Usage: python scripts/screenshots.py [--out docs/screenshots] [--scenario NAME ...]
+    [--only TAB ...] [--keep DIR]
 """
 
 from __future__ import annotations
 
 import argparse
 import glob
+import json
 import os
 import shutil
 import subprocess
@@ -31,17 +38,25 @@ import tempfile
 import time
 from pathlib import Path
 
-from gantry_sim.output.recording import APPLICATION_ID, PHASE, TIMELINE, blueprint
+from gantry_sim.output.recording import APPLICATION_ID, CYCLE, PHASE, TIMELINE, blueprint
+from gantry_sim.output.summary import summary_digest
 from gantry_sim.rig.mjcf import drive_range
 
 ROOT = Path(__file__).resolve().parent.parent
-CYCLE_S = 2.0  # the pick-and-place cycle
-VIEWS = {  # file name: (tab, timeline)
+SCENARIOS = ("pick-and-place", "belt-speed-step")
+VIEWS = {  # name: (tab, timeline)
     "default": ("axes", TIMELINE),
     "learning": ("learning across cycles", PHASE),
+    "per-cycle": ("per-cycle RMS and peak", CYCLE),
     "gantry-3d": ("gantry 3D", TIMELINE),
+    "controllers": ("controllers", TIMELINE),
 }
 ICD_GLOBS = ("/usr/share/vulkan/icd.d/lvp_icd*.json", "/etc/vulkan/icd.d/lvp_icd*.json")
+
+
+def image_name(scenario: str, view: str) -> str:
+    """The file name (without .png) of ``view``'s screenshot of ``scenario``."""
+    return view if scenario == SCENARIOS[0] else f"{scenario}-{view}"
 
 
 def _lavapipe() -> str:
@@ -73,25 +88,27 @@ def _display(env: dict) -> subprocess.Popen | None:
     return proc
 
 
-def _record(work: Path, cycles: int) -> Path:
-    rrd = work / "pick-and-place.rrd"
+def _record(work: Path, scenario: str) -> tuple[Path, Path]:
+    """Run ``scenario`` at its default length with a recording: (recording, run directory)."""
+    rrd, out = work / f"{scenario}.rrd", work / scenario
     subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "gantry_sim",
-            "run",
-            "pick-and-place",
-            "--cycles",
-            str(cycles),
-            "--out",
-            str(work / "run"),
-            "--rrd",
-            str(rrd),
-        ],
+        [sys.executable, "-m", "gantry_sim", "run", scenario, "--out", str(out), "--rrd", str(rrd)],
         check=True,
     )
-    return rrd
+    return rrd, out
+
+
+def _blueprint_args(run: Path) -> dict:
+    """What the recording's own blueprint was made with: the run's length, where cycle 3
+    starts, whether the task followed the belt."""
+    summary = json.loads((run / "summary.json").read_text())
+    cycles = [json.loads(line) for line in (run / "cycles.jsonl").read_text().splitlines()]
+    return {
+        "duration": summary["sim_time_s"],
+        "steady_from_s": cycles[2]["start_s"] if len(cycles) > 2 else None,
+        "with_belt": bool(summary["belt"]["task_follows_belt"]),
+        "cycle_period": cycles[0]["samples"] * 0.01 if cycles else None,
+    }
 
 
 def _shoot(rrd: Path, rbl: Path, raw: Path, env: dict) -> None:
@@ -99,6 +116,8 @@ def _shoot(rrd: Path, rbl: Path, raw: Path, env: dict) -> None:
     subprocess.run(
         [
             viewer,
+            "--bind",
+            "127.0.0.1",
             "--renderer",
             "vulkan",
             "--window-size",
@@ -112,15 +131,16 @@ def _shoot(rrd: Path, rbl: Path, raw: Path, env: dict) -> None:
         check=True,
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
-        timeout=300,
+        timeout=600,
     )
 
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--out", type=Path, default=ROOT / "docs" / "screenshots")
-    p.add_argument("--cycles", type=int, default=30)
-    p.add_argument("--keep", type=Path, help="keep the recording and raw captures here")
+    p.add_argument("--scenario", action="append", choices=SCENARIOS, help="default: all")
+    p.add_argument("--only", action="append", choices=list(VIEWS), help="default: every tab")
+    p.add_argument("--keep", type=Path, help="keep the recordings and raw captures here")
     p.add_argument("--width", type=int, default=1280, help="width of the saved PNGs (px)")
     args = p.parse_args(argv)
     env = dict(os.environ)
@@ -130,34 +150,48 @@ def main(argv: list[str] | None = None) -> int:
     work = Path(args.keep or tempfile.mkdtemp(prefix="gantry-screenshots-"))
     work.mkdir(parents=True, exist_ok=True)
     try:
-        rrd = _record(work, args.cycles)
         args.out.mkdir(parents=True, exist_ok=True)
-        for name, (tab, timeline) in VIEWS.items():
-            rbl = work / f"{name}.rbl"
-            blueprint(
-                with_scene=True,
-                cycle_period=CYCLE_S,
-                limits=drive_range("x"),
-                active_tab=tab,
-                timeline=timeline,
-            ).save(APPLICATION_ID, str(rbl))
-            raw = work / f"{name}-raw.png"
-            _shoot(rrd, rbl, raw, env)
-            out = args.out / f"{name}.png"
-            subprocess.run(
-                [
-                    "convert",
-                    str(raw),
-                    "-resize",
-                    f"{args.width}x",
-                    "-strip",
-                    "-colors",
-                    "192",  # a palette: a third of the size, no visible loss on the UI
-                    f"PNG8:{out}",
-                ],
-                check=True,
-            )
-            print(f"{out} ({out.stat().st_size / 1e3:.0f} kB)")
+        for scenario in args.scenario or SCENARIOS:
+            rrd, run = _record(work, scenario)
+            summary = json.loads((run / "summary.json").read_text())
+            source = {
+                "scenario": scenario,
+                "command": f"gantry-sim run {scenario} --rrd FILE",
+                "sim_time_s": summary["sim_time_s"],
+                "summary_digest": summary_digest(summary),
+            }
+            made = _blueprint_args(run)
+            for view in args.only or VIEWS:
+                tab, timeline = VIEWS[view]
+                name = image_name(scenario, view)
+                rbl = work / f"{name}.rbl"
+                blueprint(
+                    with_scene=True,
+                    limits=drive_range("x"),
+                    active_tab=tab,
+                    timeline=timeline,
+                    **made,
+                ).save(APPLICATION_ID, str(rbl))
+                raw = work / f"{name}-raw.png"
+                _shoot(rrd, rbl, raw, env)
+                out = args.out / f"{name}.png"
+                subprocess.run(
+                    [
+                        "convert",
+                        str(raw),
+                        "-resize",
+                        f"{args.width}x",
+                        "-strip",
+                        "-colors",
+                        "192",  # a palette: a third of the size, no visible loss on the UI
+                        f"PNG8:{out}",
+                    ],
+                    check=True,
+                )
+                (args.out / f"{name}.json").write_text(
+                    json.dumps({**source, "tab": tab, "timeline": timeline}, indent=2) + "\n"
+                )
+                print(f"{out} ({out.stat().st_size / 1e3:.0f} kB)", flush=True)
     finally:
         if xvfb is not None:
             xvfb.terminate()

@@ -23,6 +23,7 @@ __all__ = [
     "pole_pairs",
     "rms_by_cycle",
     "run_facts",
+    "summary_digest",
     "write_json",
 ]
 
@@ -96,6 +97,27 @@ def axis_figures(
             # the mean of 0s and 1s: their count (exact) over the samples
             "saturated_fraction": saturated / e.size,
         }
+
+
+def summary_digest(summary: dict) -> str:
+    """A hash of what a run's summary says of the run itself (its scenario, controllers,
+    per-axis figures to 9 significant digits, the task's counts, the simulated time), not of
+    its timings: the same run gives the same digest wherever it ran."""
+    import hashlib
+    import json
+
+    def rounded(v):
+        if isinstance(v, float):
+            return float(f"{v:.9g}")
+        if isinstance(v, dict):
+            return {k: rounded(x) for k, x in v.items()}
+        if isinstance(v, list):
+            return [rounded(x) for x in v]
+        return v
+
+    kept = {k: summary.get(k) for k in ("scenario", "controllers", "axes", "task", "sim_time_s")}
+    text = json.dumps(rounded(kept), sort_keys=True, allow_nan=False)
+    return hashlib.sha256(text.encode()).hexdigest()
 
 
 def finite_or_none(x) -> float | None:

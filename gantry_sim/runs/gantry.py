@@ -364,6 +364,20 @@ def stream_plan(
                     "period_samples": env.cycle_period_samples,
                 }
             )
+            if recording is not None and m:
+                # held before the chunk is written: an interrupt while it is written still
+                # leaves it to the recording (the summary counts it)
+                entries = gantry_entries(events, switches, rig, belt_events)
+                speed = None
+                if speeds is not None:
+                    v = speeds[:m]
+                    profile = plan.scenario.belt
+                    speed = {
+                        "speed": np.array([profile.speed(x) for x in t]),
+                        "measured_speed": v,
+                        "period": task.part_spacing / (v * dt),
+                    }
+                held.append((t, rows, entries, states[:m], speed))
             try:
                 writer.append(
                     t,
@@ -373,20 +387,10 @@ def stream_plan(
                     belt=measured,
                     cycle_starts=starts,
                 )
-                if recording is not None and m:
-                    entries = gantry_entries(events, switches, rig, belt_events)
-                    speed = None
-                    if speeds is not None:
-                        v = speeds[:m]
-                        profile = plan.scenario.belt
-                        speed = {
-                            "speed": np.array([profile.speed(x) for x in t]),
-                            "measured_speed": v,
-                            "period": task.part_spacing / (v * dt),
-                        }
-                    held.append((t, rows, entries, states[:m], speed))
-                    if len(held) >= RECORDING_CYCLES or stopped is not None or k + m >= steps:
-                        _record(recording, held, ph, env.cycle_starts)
+                if held and (
+                    len(held) >= RECORDING_CYCLES or stopped is not None or k + m >= steps
+                ):
+                    _record(recording, held, ph, env.cycle_starts)
             except KeyboardInterrupt:
                 # While the chunk was being written: what is on disk is whole rows and lines.
                 stopped = stopped or f"interrupted at t = {(k + m) * dt:.2f} s"

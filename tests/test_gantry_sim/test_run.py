@@ -78,13 +78,13 @@ def test_recording_has_the_per_axis_blueprint(recorded):
                 }
     for axis in "xyz":
         for view in (
-            "position (mm), reference and measured",
-            "tracking error (um)",
+            "position (mm): reference r grey, measured y blue",
+            "tracking error e = y - r (um)",
             "error (um) from cycle 3 on",
-            "command and applied (V; drive limits -10 to 10 V)",
-            "disturbance estimate (V at the drive)",
+            "command u blue, applied u_act orange, disturbance estimate mu^ green "
+            "(V; drive limits -10 to 10 V)",
             "error (um) against the phase (s), from cycle 3 on",
-            "per-cycle RMS and peak error, log10 of um",
+            "per-cycle RMS blue and peak |error| red (um)",
         ):
             assert f"{axis}: {view}" in names
 
@@ -103,6 +103,7 @@ def test_summary_is_the_same_with_and_without_a_recording(recorded, tmp_path):
     assert set(a["axes"]["x"]) == {
         "rms_error",
         "rms_error_by_cycle",
+        "steady_rms_error",
         "max_abs_error",
         "max_abs_command",
         "saturated_fraction",
@@ -267,7 +268,7 @@ def test_recording_has_the_3d_scene_in_motion(recorded):
         expected = position[:, i]
         if body.startswith("part_"):  # a parked part's pose is not logged (it is not shown)
             expected = expected[np.any(expected != position[0, i], axis=1)]
-        if not expected.size:
+        if not expected.size or "absorber" in body:  # absorbers: inside a carriage, not drawn
             assert f"scene/{body}" not in translations
             continue
         got = translations[f"scene/{body}"].reshape(-1, 3)

@@ -97,7 +97,7 @@ def blueprint(
     with_belt: bool = False,
 ) -> rrb.Blueprint:
     """The recording's blueprint: tabs ``axes`` (the default: per axis position, error, the
-    error from cycle :data:`STEADY_FROM_CYCLE` on, command and applied, disturbance estimate;
+    error from cycle :data:`STEADY_FROM_CYCLE` on, command, applied and disturbance estimate;
     with ``with_belt`` the belt's speed and the cycle's period; the event log),
     ``learning across cycles`` (the error against the phase), ``per-cycle RMS and peak``
     (um, whole run and from cycle 3 on; the run summary), ``gantry 3D`` (with the event log)
@@ -140,19 +140,15 @@ def blueprint(
                 )
             )
             shares.append(3)
-        views += [
-            _ts(
-                f"{a}: command u blue, applied u_act orange (V{lim})",
-                [f"/axes/{a}/input/**", *own],
+        views.append(
+            _ts(  # the estimate mu^ is in V at the drive, as the command: one view for both
+                f"{a}: command u blue, applied u_act orange, disturbance estimate mu^ green "
+                f"(V{lim})",
+                [f"/axes/{a}/input/**", f"/{entity(a, 'disturbance_estimate')}", *own],
                 span=duration,
-            ),
-            _ts(
-                f"{a}: disturbance estimate mu^ (V at the drive)",
-                [f"/{entity(a, 'disturbance_estimate')}", *own],
-                span=duration,
-            ),
-        ]
-        shares += [2, 2]
+            )
+        )
+        shares.append(2.5)
         columns.append(rrb.Vertical(*views, row_shares=shares, name=f"axis {a}"))
         by_cycle = f"/{entity(a, ERROR_BY_CYCLE)}"
         learning.append(
@@ -200,17 +196,18 @@ def blueprint(
     if with_belt:
         speed = [f"/{BELT_SERIES['speed'][0]}", f"/{BELT_SERIES['measured_speed'][0]}"]
         bottom += [
-            _ts("belt speed (mm/s): set grey, measured blue", [*speed, *marks], span=duration),
+            # no markers here: at 0 they would squash the speed's and the period's lines
+            _ts("belt speed (mm/s): set grey, measured blue", speed, span=duration),
             _ts(
                 "cycle period from the belt purple, cycle lengths green (samples)",
-                [f"/{BELT_SERIES['period'][0]}", f"/{CYCLE_LENGTH}", *marks],
+                [f"/{BELT_SERIES['period'][0]}", f"/{CYCLE_LENGTH}"],
                 span=duration,
             ),
         ]
     bottom.append(_events())
     lower = rrb.Horizontal(*bottom, column_shares=[2, 2, 3][-len(bottom) :])
     tabs = [
-        rrb.Vertical(rrb.Horizontal(*columns), lower, row_shares=[6, 1.3], name="axes"),
+        rrb.Vertical(rrb.Horizontal(*columns), lower, row_shares=[6, 1.1], name="axes"),
         rrb.Horizontal(*learning, name=LEARNING_TAB),
         rrb.Vertical(
             rrb.Horizontal(*per_cycle),
