@@ -446,40 +446,36 @@ def _record(recording: RecordingWriter, held: list, physics, cycle_starts) -> No
 
 class _DesignUpdates:
     """The recording's controller documents as a belt-following controller's design moves
-    with the belt's period (its grid point, ``grid_index``): a document once a new design
-    has held for :data:`DESIGN_SETTLED_S` (the belt's speed is measured over 0.5 s, and a
-    step crosses many grid points meanwhile), stamped with the time it took effect."""
+    with the belt's period (its grid point, ``grid_index``): the measured period jitters
+    by a grid step (0.1 %), so a document is written once the design has left the
+    documented one by more than a step and held within a step of where it went for
+    :data:`DESIGN_SETTLED_S`, stamped with the time it got there."""
 
     def __init__(self, env: GantryEnv, recording: RecordingWriter) -> None:
         self._env, self._recording = env, recording
-        self._documented = self._grids()
-        self._seen = dict(self._documented)
-        self._since = dict.fromkeys(self._documented, 0.0)
-
-    def _grids(self) -> dict[str, object]:
-        return {
-            a: (id(c), getattr(c, "grid_index", None)) for a, c in self._env.controllers.items()
-        }
+        self._documented: dict[str, tuple[int, int]] = {}  # axis -> (id(controller), grid)
+        self._anchor: dict[str, tuple[int, int, float]] = {}  # axis -> (id, grid, since)
 
     def check(self, t: float) -> None:
-        for a, g in self._grids().items():
-            if g[1] is None:
+        for a, c in self._env.controllers.items():
+            g = getattr(c, "grid_index", None)
+            if g is None:
                 continue
-            documented = self._documented.get(a)
-            if documented is None or documented[0] != g[0]:
-                # a controller switched in: its document comes with the switch
-                self._documented[a] = self._seen[a] = g
-                self._since[a] = t
+            doc = self._documented.get(a)
+            if doc is None or doc[0] != id(c):  # the start, or a switch: documented with it
+                self._documented[a] = (id(c), g)
+                self._anchor[a] = (id(c), g, t)
                 continue
-            if g != self._seen[a]:
-                self._seen[a], self._since[a] = g, t
-            elif g != documented and t - self._since[a] >= DESIGN_SETTLED_S:
-                self._documented[a] = g
-                period = getattr(self._env.controllers[a], "period", None)
+            _, g_a, since = self._anchor[a]
+            if abs(g - g_a) > 1:
+                self._anchor[a] = (id(c), g, t)
+            elif abs(g_a - doc[1]) > 1 and t - since >= DESIGN_SETTLED_S:
+                self._documented[a] = (id(c), g_a)
+                period = getattr(c, "period", None)
                 after = "after a new design for the belt's period" + (
                     f", now {period:.5g} samples" if isinstance(period, float) else ""
                 )
-                self._recording.document_designs(self._since[a], [a], after=after)
+                self._recording.document_designs(since, [a], after=after)
 
 
 def _figures(series, samples_per_cycle: int, cycle_starts=None) -> dict:

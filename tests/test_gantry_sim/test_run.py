@@ -81,8 +81,7 @@ def test_recording_has_the_per_axis_blueprint(recorded):
             "position (mm): reference r grey, measured y blue",
             "tracking error e = y - r (um)",
             "error (um) from cycle 3 on",
-            "command u blue, applied u_act orange, disturbance estimate mu^ green "
-            "(V; drive limits -10 to 10 V)",
+            "u blue, u_act orange, estimate mu^ green (V; drive limits -10 to 10 V)",
             "error (um) against the phase (s), from cycle 3 on",
             "per-cycle RMS blue and peak |error| red (um)",
         ):

@@ -64,6 +64,22 @@ def _ts(
     )
 
 
+def tick_range(low: float, high: float) -> tuple[float, float]:
+    """A y range around [low, high] whose powers-of-10 ticks (rerun's) label at least three
+    values and at most seven: a step's worth of margin on each side."""
+    span = max(high - low, abs(high) * 0.02, 1e-12)  # a flat line: +-1 % around it
+    step = 10 ** math.floor(math.log10(span))
+    while True:
+        lo, hi = (math.floor(low / step) - 1) * step, (math.ceil(high / step) + 1) * step
+        if (hi - lo) / step <= 6:
+            return lo, hi
+        step *= 10
+
+
+def _y_range(r) -> dict:
+    return {} if r is None else {"axis_y": rrb.ScalarAxis(range=r, zoom_lock=False)}
+
+
 def _events() -> rrb.TextLogView:  # a view appears once in a blueprint: one per tab
     return rrb.TextLogView(
         origin=f"/{EVENTS}",
@@ -95,6 +111,7 @@ def blueprint(
     duration: float | None = None,
     steady_from_s: float | None = None,
     with_belt: bool = False,
+    belt_ranges: dict | None = None,
 ) -> rrb.Blueprint:
     """The recording's blueprint: tabs ``axes`` (the default: per axis position, error, the
     error from cycle :data:`STEADY_FROM_CYCLE` on, command, applied and disturbance estimate;
@@ -103,8 +120,9 @@ def blueprint(
     (um, whole run and from cycle 3 on; the run summary), ``gantry 3D`` (with the event log)
     and ``controllers`` (each axis's design document). ``duration``: the run's length (s),
     what every time-series view opens on; ``steady_from_s``: where cycle 3 starts (default
-    two cycle periods). ``active_tab`` and ``timeline`` select the tab and the timeline
-    shown on opening (the screenshots' variants)."""
+    two cycle periods); ``belt_ranges``: the belt views' y ranges (``speed``, ``period``:
+    (low, high), :func:`tick_range`). ``active_tab`` and ``timeline`` select the tab and
+    the timeline shown on opening (the screenshots' variants)."""
     u = axis_units(scaled)
     lo, hi = limits
     lim = f"; drive limits {lo:g} to {hi:g} V" if np.isfinite(lo) or np.isfinite(hi) else ""
@@ -123,7 +141,9 @@ def blueprint(
             ),
             _ts(f"{a}: tracking error e = y - r ({u['error']})", error, span=duration),
         ]
-        shares = [2, 3]
+        # The full error's scale is the start-up transient's (thousands of um): it needs the
+        # height for rerun's powers-of-10 ticks to show more than one label.
+        shares = [1.5, 3.5]
         if steady_from_s is not None:
             ranges = rrb.VisibleTimeRange(
                 TIMELINE,
@@ -139,16 +159,15 @@ def blueprint(
                     time_ranges=ranges,
                 )
             )
-            shares.append(3)
+            shares.append(2.7)
         views.append(
             _ts(  # the estimate mu^ is in V at the drive, as the command: one view for both
-                f"{a}: command u blue, applied u_act orange, disturbance estimate mu^ green "
-                f"(V{lim})",
+                f"{a}: u blue, u_act orange, estimate mu^ green (V{lim})",
                 [f"/axes/{a}/input/**", f"/{entity(a, 'disturbance_estimate')}", *own],
                 span=duration,
             )
         )
-        shares.append(2.5)
+        shares.append(2.3)
         columns.append(rrb.Vertical(*views, row_shares=shares, name=f"axis {a}"))
         by_cycle = f"/{entity(a, ERROR_BY_CYCLE)}"
         learning.append(
@@ -197,11 +216,17 @@ def blueprint(
         speed = [f"/{BELT_SERIES['speed'][0]}", f"/{BELT_SERIES['measured_speed'][0]}"]
         bottom += [
             # no markers here: at 0 they would squash the speed's and the period's lines
-            _ts("belt speed (mm/s): set grey, measured blue", speed, span=duration),
+            _ts(
+                "belt speed (mm/s): set grey, measured blue",
+                speed,
+                span=duration,
+                **_y_range((belt_ranges or {}).get("speed")),
+            ),
             _ts(
                 "cycle period from the belt purple, cycle lengths green (samples)",
                 [f"/{BELT_SERIES['period'][0]}", f"/{CYCLE_LENGTH}"],
                 span=duration,
+                **_y_range((belt_ranges or {}).get("period")),
             ),
         ]
     bottom.append(_events())

@@ -42,6 +42,7 @@ class SeriesLog:
         self._row_styled: set[tuple[str, str]] = set()
         self._saturated_styled: set[str] = set()
         self.belt_styled = False
+        self.belt_extent: dict[str, list[float]] = {}  # speed (mm/s), period (samples)
         self._styles()
 
     def _styles(self) -> None:
@@ -152,6 +153,9 @@ class SeriesLog:
         time = rr.TimeColumn(TIMELINE, duration=t)
         for key, (path, _, _, _) in BELT_SERIES.items():
             values = np.asarray(belt[key], dtype=float) * (1e3 if key != "period" else 1.0)
+            if values.size and np.all(np.isfinite(values)):
+                e = self.belt_extent.setdefault("speed" if key != "period" else "period", [])
+                e[:] = [min([*e[:1], float(values.min())]), max([*e[1:], float(values.max())])]
             self._rec.send_columns(path, indexes=[time], columns=rr.Scalars.columns(scalars=values))
 
 

@@ -14,7 +14,7 @@ import numpy as np
 import rerun as rr
 
 from ...rig.mjcf import AXES
-from .blueprint import blueprint
+from .blueprint import blueprint, tick_range
 from .common import (
     APPLICATION_ID,
     BELT_MARKER,
@@ -208,9 +208,21 @@ class RecordingWriter:
                 duration=duration,
                 steady_from_s=steady,
                 with_belt=self._series.belt_styled,
+                belt_ranges=self._belt_ranges(),
             )
         )
         self._blueprint_sent = True
+
+    def _belt_ranges(self) -> dict:
+        """The belt views' y ranges: the speeds', the period's with the cycles' lengths."""
+        extent = {k: list(v) for k, v in self._series.belt_extent.items()}
+        if "period" in extent and self._cycles is not None and self._cycles.lengths:
+            lengths = self._cycles.lengths
+            extent["period"] = [
+                min(extent["period"][0], *lengths),
+                max(extent["period"][1], *lengths),
+            ]
+        return {k: tick_range(*v) for k, v in extent.items()}
 
     def _append(self, t, series_by_axis, entries, poses, cycle_starts, belt) -> None:
         rec = self._rec
