@@ -143,7 +143,7 @@ def blueprint(
         ]
         # The full error's scale is the start-up transient's (thousands of um): it needs the
         # height for rerun's powers-of-10 ticks to show more than one label.
-        shares = [1.5, 3.5]
+        shares = [2, 3.5]
         if steady_from_s is not None:
             ranges = rrb.VisibleTimeRange(
                 TIMELINE,
@@ -159,7 +159,7 @@ def blueprint(
                     time_ranges=ranges,
                 )
             )
-            shares.append(2.7)
+            shares.append(2.0)
         views.append(
             _ts(  # the estimate mu^ is in V at the drive, as the command: one view for both
                 f"{a}: u blue, u_act orange, estimate mu^ green (V{lim})",
@@ -167,7 +167,7 @@ def blueprint(
                 span=duration,
             )
         )
-        shares.append(2.3)
+        shares.append(2.0)
         columns.append(rrb.Vertical(*views, row_shares=shares, name=f"axis {a}"))
         by_cycle = f"/{entity(a, ERROR_BY_CYCLE)}"
         learning.append(
