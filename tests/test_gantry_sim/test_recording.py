@@ -21,6 +21,7 @@ from gantry_sim.output.recording import (
     UNITS,
     RecordingWriter,
     blueprint,
+    case_text,
     cycle_color,
     cycle_entity,
     cycle_logged,
@@ -246,8 +247,20 @@ def test_each_axis_has_its_design_document_updated_at_each_switch(recording):
     for needle in ("spectral radius", "internal model", "observer poles", "identified model"):
         assert needle in first, needle
     assert second.startswith("# axis x: `pid`") and "after the switch nmss -> pid" in second
-    assert "gains" in second
+    gains = build_controller("pid", "x").gains
+    assert f"kp = {gains['kp']:.4g} V/m" in second and f"ki = {gains['ki']:.4g} V/(m s)" in second
+    assert "DC and harmonics 1, 2, 3" in first and "period 200 samples" in first
+    assert "gain margin" in first and "phase margin" in first and "delay margin" in first
     assert len(recording.flat(entity("y", DESIGN), "TextDocument:text")) == 1
+
+
+def test_a_sweep_case_document_gives_its_index_values_and_draws():
+    text = case_text(
+        {"case": 12, "values": {"axes.x.controller": "pid"}, "draws": {"x.mass": 1.07}, "seed": 3}
+    )
+    assert text.startswith("# sweep case 12")
+    assert "`axes.x.controller` = pid" in text and "`x.mass` = 1.07" in text
+    assert "**seed**: 3" in text
 
 
 def test_each_part_has_its_own_number_in_the_event_log(recording):

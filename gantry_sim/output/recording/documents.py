@@ -12,8 +12,9 @@ import rerun as rr
 
 from .common import CASE, DESIGN, SUMMARY, TIMELINE, entity
 
-# The units of the gains of a PID (controllers.PIDGains), by field name.
-GAIN_UNITS = {"kp": "V/m", "ki": "V/(m s)", "kd": "V s/m", "tf": "s", "n": "1"}
+# The units of a PID's gains (controllers.PIDController.gains: on the position error in m,
+# to the command in V), by name; the back-calculation's tracking gain is a plain number.
+GAIN_UNITS = {"kp": "V/m", "ki": "V/(m s)", "kd": "V s/m", "derivative_filter": "s"}
 
 
 def _fmt(values, digits: int = 4) -> str:
@@ -35,7 +36,9 @@ def _value(v, units: Mapping[str, str] | None = None) -> str:
     if dataclasses.is_dataclass(v) and not isinstance(v, type):
         return "; ".join(field(f.name, getattr(v, f.name)) for f in dataclasses.fields(v))
     if isinstance(v, Mapping):
-        return ", ".join(f"{k} = {_value(x)}" for k, x in v.items())
+        return ", ".join(
+            f"{k} = {_value(x)}" + (f" {units[k]}" if k in units else "") for k, x in v.items()
+        )
     if isinstance(v, str):
         return v
     if isinstance(v, bool | np.bool_):
