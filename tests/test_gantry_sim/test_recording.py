@@ -239,10 +239,14 @@ def test_cycle_starts_and_switches_are_marked(recording, run):
 
 
 def test_each_axis_has_its_design_document_updated_at_each_switch(recording):
-    docs = recording.flat(entity("x", DESIGN), "TextDocument:text")
+    logged = recording.flat(entity("x", DESIGN), "TextDocument:text")
     times = [x for b in recording.chunks[entity("x", DESIGN)] for x in _seconds(b.column("time"))]
-    assert times == [0.0, pytest.approx(SWITCH_S)]
-    first, second = docs
+    # The viewer shows the last document logged at a time: the start's is logged again with
+    # its margins, computed beside the run, at close.
+    shown = dict(zip(times, logged, strict=True))
+    assert sorted(shown) == [0.0, pytest.approx(SWITCH_S)]
+    first, second = (shown[t] for t in sorted(shown))
+    assert "<!--" not in first + second
     assert first.startswith("# axis x: `nmss`")
     for needle in ("spectral radius", "internal model", "observer poles", "identified model"):
         assert needle in first, needle
@@ -251,7 +255,8 @@ def test_each_axis_has_its_design_document_updated_at_each_switch(recording):
     assert f"kp = {gains['kp']:.4g} V/m" in second and f"ki = {gains['ki']:.4g} V/(m s)" in second
     assert "DC and harmonics 1, 2, 3" in first and "period 200 samples" in first
     assert "gain margin" in first and "phase margin" in first and "delay margin" in first
-    assert len(recording.flat(entity("y", DESIGN), "TextDocument:text")) == 1
+    y_times = [x for b in recording.chunks[entity("y", DESIGN)] for x in _seconds(b.column("time"))]
+    assert set(y_times) == {0.0}
 
 
 def test_a_sweep_case_document_gives_its_index_values_and_draws():

@@ -142,8 +142,9 @@ def test_design_documents_are_stamped_when_they_take_effect(belt_run):
         t = b.column("time").cast(pa.int64()).to_numpy(zero_copy_only=False) / 1e9
         texts = [row[0] for row in b.column("TextDocument:text").to_pylist()]
         docs += list(zip(t.tolist(), texts, strict=True))
-    docs.sort()
-    (t0, first), *later = docs
+    shown = dict(docs)  # the last logged at each time: the one the viewer shows
+    (t0, first), *later = sorted(shown.items())
+    assert "<!--" not in "".join(shown.values())
     assert t0 == 0.0 and "period 200 samples" in first and "harmonics 1, 2, 3" in first
     assert "gain margin" in first and "phase margin" in first
     assert later, "no document after the belt's step"

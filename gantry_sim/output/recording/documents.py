@@ -75,26 +75,17 @@ def _internal_model(im, controller) -> str:
 # The margins' frequency grid: 512 points (``gantry-sim design`` uses 4096) find the same
 # crossings, each refined by brentq to 1e-13 rad/s, in an eighth of the time (0.2 s a loop).
 MARGIN_POINTS = 512
-_MARGINS: dict[int, tuple[object, object]] = {}  # id(design) -> (design, margins)
+_MARGINS: dict[int, tuple[object, object]] = {}  # id(design) -> (design, its margins' lines)
+_FUTURES: dict[int, object] = {}  # id(design) -> the Future of its margins' lines
+_DEFER: list[object] = []  # the open writers: while one is, margins are computed aside
+_POOL: list = []
 
 
-def _margins(controller) -> list[str]:
-    """The implemented loop's classical margins (:func:`controllers.stability_margins`, as
-    ``gantry-sim design`` gives them), for a controller whose design names its plant model;
-    computed once per design."""
-    design = getattr(controller, "design", None)
-    plant = getattr(design, "plant", None)
-    if plant is None or not hasattr(controller, "analysis"):
-        return []
-    cached = _MARGINS.get(id(design))
+def _margin_lines(plant, controller) -> list[str]:
     try:
-        if cached is not None and cached[0] is design:
-            m = cached[1]
-        else:
-            from controllers import stability_margins
+        from controllers import stability_margins
 
-            m = stability_margins(plant, controller, points=MARGIN_POINTS)
-            _MARGINS[id(design)] = (design, m)
+        m = stability_margins(plant, controller, points=MARGIN_POINTS)
     except Exception as exc:  # a margin that cannot be computed is said so, not fatal
         return [f"**margins**: not computed ({type(exc).__name__}: {exc})"]
 
@@ -108,6 +99,70 @@ def _margins(controller) -> list[str]:
         f"**sensitivity peak**: {f(m.sensitivity_peak_db, 'dB')} at "
         f"{f(m.sensitivity_peak_hz, 'Hz')}",
     ]
+
+
+def _token(key: int) -> str:
+    return f"<!-- margins {key} -->"
+
+
+def _margins(controller) -> list[str]:
+    """The implemented loop's classical margins (:func:`controllers.stability_margins`, as
+    ``gantry-sim design`` gives them), for a controller whose design names its plant model;
+    computed once per design. While a recording is being written (:func:`deferring`) they
+    are computed on a thread beside the run: the text gets a placeholder that
+    :func:`resolve_margins` replaces once they are known."""
+    design = getattr(controller, "design", None)
+    plant = getattr(design, "plant", None)
+    if plant is None or not hasattr(controller, "analysis"):
+        return []
+    key = id(design)
+    cached = _MARGINS.get(key)
+    if cached is not None and cached[0] is design:
+        return list(cached[1])
+    if not _DEFER:
+        lines = _margin_lines(plant, controller)
+        _MARGINS[key] = (design, lines)
+        return lines
+    if key not in _FUTURES:
+        if not _POOL:
+            from concurrent.futures import ThreadPoolExecutor
+
+            _POOL.append(ThreadPoolExecutor(max_workers=1, thread_name_prefix="margins"))
+
+        def run(design=design):
+            lines = _margin_lines(plant, controller)
+            _MARGINS[key] = (design, lines)
+            return lines
+
+        _FUTURES[key] = _POOL[0].submit(run)
+    return [_token(key)]
+
+
+def deferring(writer, on: bool) -> None:
+    """Compute the margins aside (``on``) while ``writer`` is open; back when it closes."""
+    if on:
+        _DEFER.append(writer)
+    elif writer in _DEFER:
+        _DEFER.remove(writer)
+
+
+def resolve_margins(text: str, timeout: float | None = None) -> str:
+    """``text`` with each margins placeholder replaced by the margins, waiting for them (at
+    most ``timeout`` s each; one not known by then says so)."""
+    for key, future in list(_FUTURES.items()):
+        token = _token(key)
+        if token not in text:
+            continue
+        try:
+            lines = future.result(timeout=timeout)
+        except Exception as exc:  # a time-out, or the computation's own failure
+            lines = [f"**margins**: not computed ({type(exc).__name__})"]
+        text = text.replace(token, "\n\n".join(lines))
+    return text
+
+
+def has_pending_margins(text: str) -> bool:
+    return "<!-- margins " in text
 
 
 def describe_controller(controller, *, kind: str = "", model: str = "", margins=True) -> str:
@@ -192,8 +247,11 @@ def design_document(axis: str, kind: str, t: float, body: str, *, after: str = "
     return f"{head}\n\n{body}".rstrip()
 
 
-def log_design(rec, axis: str, kind: str, t: float, body: str, *, after: str = "") -> None:
-    log_document(rec, entity(axis, DESIGN), t, design_document(axis, kind, t, body, after=after))
+def log_design(rec, axis: str, kind: str, t: float, body: str, *, after: str = "") -> str:
+    """Log ``axis``'s controller document at ``t``; returns its text."""
+    text = design_document(axis, kind, t, body, after=after)
+    log_document(rec, entity(axis, DESIGN), t, text)
+    return text
 
 
 def summary_text(figures: Mapping) -> str:

@@ -19,6 +19,7 @@ from .common import (
     APPLICATION_ID,
     BELT_MARKER,
     BELT_ORANGE,
+    DESIGN,
     EVENTS,
     MARKERS,
     PART_LEVELS,
@@ -33,7 +34,15 @@ from .common import (
     marker,
 )
 from .cycles import CycleLog
-from .documents import log_case, log_design, log_summary
+from .documents import (
+    deferring,
+    has_pending_margins,
+    log_case,
+    log_design,
+    log_document,
+    log_summary,
+    resolve_margins,
+)
 from .files import (
     _WRITER_FAILED,
     FLUSH_TIMEOUT_S,
@@ -134,6 +143,8 @@ class RecordingWriter:
         self._belts = 0
         self._docs_started = False
         self._blueprint_sent = False
+        self._pending_docs: list[tuple[str, float, str]] = []  # documents awaiting margins
+        deferring(self, True)
         self.error: str | None = None  # why the recording stopped being written, if it did
 
     # -- static styles, the documents --------------------------------------------------------
@@ -144,7 +155,9 @@ class RecordingWriter:
                 body = self._describe(axis, kind)
             except Exception as exc:  # a description never stops the recording
                 body = f"(no description: {type(exc).__name__}: {exc})"
-        log_design(self._rec, axis, kind, t, body, after=after)
+        text = log_design(self._rec, axis, kind, t, body, after=after)
+        if has_pending_margins(text):  # completed with the margins at close
+            self._pending_docs.append((axis, t, text))
 
     def document_designs(self, t: float, axes=None, *, after: str = "") -> None:
         """Each axis's (or ``axes``') controller document as its design is now, stamped
@@ -330,6 +343,8 @@ class RecordingWriter:
             if self.error is not None:
                 raise OSError(f"writing stopped: {self.error}")
             self._summary(note)
+            for axis, t, text in self._pending_docs:  # the same document, with its margins
+                log_document(self._rec, entity(axis, DESIGN), t, resolve_margins(text, 60.0))
             self._send_blueprint(final=True)
             if note:
                 self._rec.log(EVENTS, rr.TextLog(note, level="WARN"), static=True)
@@ -353,6 +368,7 @@ class RecordingWriter:
         self._release()
 
     def _release(self) -> None:
+        deferring(self, False)
         if self._lock is not None:
             with contextlib.suppress(OSError):
                 os.unlink(self._lock_path)
