@@ -38,7 +38,12 @@ import tempfile
 import time
 from pathlib import Path
 
-from gantry_sim.output.recording import APPLICATION_ID, CYCLE, PHASE, TIMELINE, blueprint
+import numpy as np
+
+from gantry_sim.output.recording import APPLICATION_ID, CYCLE, PHASE, SCALE, TIMELINE, blueprint
+from gantry_sim.output.recording.blueprint import VIEW_FIELDS, tick_range
+from gantry_sim.output.recording.cycles import merge_extent
+from gantry_sim.output.stream import read_series
 from gantry_sim.output.summary import summary_digest
 from gantry_sim.rig.mjcf import drive_range
 
@@ -98,12 +103,42 @@ def _record(work: Path, scenario: str) -> tuple[Path, Path]:
     return rrd, out
 
 
+def _extents(run: Path, cycles: list[dict]) -> dict:
+    """The axes' views' data ranges, as the recording's writer gathers them (in mm, um, V)."""
+    _, axes = read_series(run)
+    steady = cycles[2]["start_sample"] if len(cycles) > 2 else None
+    out: dict = {}
+    for a, s in axes.items():
+        for view, fields in VIEW_FIELDS.items():
+            for field in fields:
+                merge_extent(out, (a, view), np.asarray(getattr(s, field)) * SCALE[field])
+        if steady is not None:
+            merge_extent(out, (a, "steady"), np.asarray(s.error)[steady:] * SCALE["error"])
+    return out
+
+
 def _blueprint_args(run: Path) -> dict:
     """What the recording's own blueprint was made with: the run's length, where cycle 3
-    starts, whether the task followed the belt."""
+    starts, whether the task followed the belt, the views' data ranges."""
     summary = json.loads((run / "summary.json").read_text())
     cycles = [json.loads(line) for line in (run / "cycles.jsonl").read_text().splitlines()]
+    belt = {}
+    if summary["belt"]["task_follows_belt"]:
+        v = summary["belt"]["speed_m_s"] * 1e3
+        lengths = [c["samples"] for c in cycles]
+        period = [c["belt"]["period_samples"] for c in cycles if "belt" in c]
+        belt = {
+            "belt_ranges": {
+                "speed": tick_range(
+                    v * min(1, 1 + summary["belt"]["change"]),
+                    v * max(1, 1 + summary["belt"]["change"]),
+                ),
+                "period": tick_range(min(lengths + period), max(lengths + period)),
+            }
+        }
     return {
+        **belt,
+        "extents": _extents(run, cycles),
         "duration": summary["sim_time_s"],
         "steady_from_s": cycles[2]["start_s"] if len(cycles) > 2 else None,
         "with_belt": bool(summary["belt"]["task_follows_belt"]),

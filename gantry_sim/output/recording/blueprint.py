@@ -36,7 +36,7 @@ from .common import (
 )
 from .cycles import CYCLE_LENGTH
 
-LOGGED_CYCLES = "cycles 1-5, then every 5th (every 50th past 100)"  # common.cycle_logged
+LOGGED_CYCLES = "cycles 1-5, then every 5th"  # common.cycle_logged (every 50th past 100)
 
 
 def _ts(
@@ -76,6 +76,34 @@ def tick_range(low: float, high: float) -> tuple[float, float]:
         step *= 10
 
 
+def readable_range(low: float, high: float) -> tuple[float, float] | None:
+    """A y range around [low, high] (which holds 0, where the markers are) on which rerun's
+    powers-of-10 ticks label three values at least, or None when its own range does: data
+    whose span holds fewer than three multiples of its power of ten (0 to 10 mm, +-60 um)
+    get the next multiples, and 5 % of margin so that no label sits on an edge."""
+    if not (math.isfinite(low) and math.isfinite(high)) or high <= low:
+        return None
+    s = 10 ** math.floor(math.log10(high - low))
+    a, b = math.ceil(low / s), math.floor(high / s)
+    if b - a + 1 >= 3:
+        return None
+    while b - a + 1 < 3:
+        if low - (a - 1) * s <= (b + 1) * s - high:
+            a -= 1
+        else:
+            b += 1
+    lo, hi = min(low, a * s), max(high, b * s)
+    pad = 0.05 * (hi - lo)
+    return lo - pad, hi + pad
+
+
+VIEW_FIELDS = {  # the series each view of an axis shows (for its extent)
+    "position": ("reference", "measurement"),
+    "error": ("error",),
+    "input": ("command", "applied", "disturbance_estimate"),
+}
+
+
 def _y_range(r) -> dict:
     return {} if r is None else {"axis_y": rrb.ScalarAxis(range=r, zoom_lock=False)}
 
@@ -112,6 +140,7 @@ def blueprint(
     steady_from_s: float | None = None,
     with_belt: bool = False,
     belt_ranges: dict | None = None,
+    extents: dict | None = None,
 ) -> rrb.Blueprint:
     """The recording's blueprint: tabs ``axes`` (the default: per axis position, error, the
     error from cycle :data:`STEADY_FROM_CYCLE` on, command, applied and disturbance estimate;
@@ -121,8 +150,11 @@ def blueprint(
     and ``controllers`` (each axis's design document). ``duration``: the run's length (s),
     what every time-series view opens on; ``steady_from_s``: where cycle 3 starts (default
     two cycle periods); ``belt_ranges``: the belt views' y ranges (``speed``, ``period``:
-    (low, high), :func:`tick_range`). ``active_tab`` and ``timeline`` select the tab and
-    the timeline shown on opening (the screenshots' variants)."""
+    (low, high), :func:`tick_range`); ``extents``: ``(axis, view) -> (low, high)`` of the
+    data of the views ``position``, ``error``, ``steady``, ``input``, which get a y range of
+    three labelled ticks where rerun's own would not (:func:`readable_range`).
+    ``active_tab`` and ``timeline`` select the tab and the timeline shown on opening (the
+    screenshots' variants)."""
     u = axis_units(scaled)
     lo, hi = limits
     lim = f"; drive limits {lo:g} to {hi:g} V" if np.isfinite(lo) or np.isfinite(hi) else ""
@@ -130,6 +162,11 @@ def blueprint(
     columns, learning, per_cycle, docs = [], [], [], []
     if steady_from_s is None and cycle_period:
         steady_from_s = (STEADY_FROM_CYCLE - 1) * cycle_period
+
+    def y(a: str, view: str) -> dict:
+        e = (extents or {}).get((a, view))
+        return _y_range(readable_range(*e) if e else None)
+
     for a in axes:
         own = [*marks, f"/axes/{a}/{MARKERS}/**"]
         error = [f"/{entity(a, 'error')}", *own]
@@ -138,8 +175,14 @@ def blueprint(
                 f"{a}: position ({u['reference']}): reference r grey, measured y blue",
                 [f"/axes/{a}/position/**", *own],
                 span=duration,
+                **y(a, "position"),
             ),
-            _ts(f"{a}: tracking error e = y - r ({u['error']})", error, span=duration),
+            _ts(
+                f"{a}: tracking error e = y - r ({u['error']})",
+                error,
+                span=duration,
+                **y(a, "error"),
+            ),
         ]
         # The full error's scale is the start-up transient's (thousands of um): it needs the
         # height for rerun's powers-of-10 ticks to show more than one label.
@@ -157,6 +200,7 @@ def blueprint(
                     span=duration,
                     start=steady_from_s,
                     time_ranges=ranges,
+                    **y(a, "steady"),
                 )
             )
             shares.append(2.0)
@@ -165,23 +209,27 @@ def blueprint(
                 f"{a}: u blue, u_act orange, estimate mu^ green (V{lim})",
                 [f"/axes/{a}/input/**", f"/{entity(a, 'disturbance_estimate')}", *own],
                 span=duration,
+                **y(a, "input"),
             )
         )
         shares.append(2.0)
         columns.append(rrb.Vertical(*views, row_shares=shares, name=f"axis {a}"))
         by_cycle = f"/{entity(a, ERROR_BY_CYCLE)}"
+        # the phase axis a little wider than the cycle: 0, 1 and 2 s labelled
+        phase = {"span": cycle_period + 0.05, "start": -0.05} if cycle_period else {}
         learning.append(
             rrb.Vertical(
                 _ts(
-                    f"{a}: error ({u['error']}) against the phase (s), {LOGGED_CYCLES}; "
-                    "first dark to last yellow",
+                    f"{a}: error ({u['error']}) by phase (s), {LOGGED_CYCLES}, dark to yellow",
                     [f"{by_cycle}/**"],
+                    **phase,
                 ),
                 _ts(
                     f"{a}: error ({u['error']}) against the phase (s), from cycle "
                     f"{STEADY_FROM_CYCLE} on",
                     [f"{by_cycle}/**"]
                     + [f"- {by_cycle}/cycle_{c:03d}" for c in range(1, STEADY_FROM_CYCLE)],
+                    **phase,
                 ),
                 name=f"axis {a}",
             )

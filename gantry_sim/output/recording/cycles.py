@@ -21,6 +21,7 @@ from .common import (
     MARKER_GREY,
     PHASE,
     STEADY_CYCLES,
+    STEADY_FROM_CYCLE,
     SWITCH_MAGENTA,
     TIMELINE,
     cycle_color,
@@ -31,6 +32,17 @@ from .common import (
     packed,
     style,
 )
+
+
+def merge_extent(extents: dict, key, values) -> None:
+    """Widen ``extents[key]`` (low, high; from 0, where the markers are) to ``values``."""
+    v = np.asarray(values, dtype=float)
+    v = v[np.isfinite(v)]
+    if not v.size:
+        return
+    lo, hi = extents.get(key, (0.0, 0.0))
+    extents[key] = (min(lo, float(v.min())), max(hi, float(v.max())))
+
 
 CYCLE_LENGTH = "cycle_length"  # each cycle's length (samples), at its end
 _RMS_BLUE, _PEAK_RED = (31, 119, 180, 255), (214, 39, 40, 255)
@@ -60,6 +72,7 @@ class CycleLog:
         self._kinds = dict(kinds) if kinds else {}
         self._switches: dict[str, list[tuple[float, str]]] = {a: [] for a in self.axes}
         self._n_switch = 0
+        self.steady_extents: dict[tuple[str, str], tuple[float, float]] = {}  # cycle 3 on
         marker(rec, CYCLE_MARKER, "cycle start", MARKER_GREY, "Diamond", 2.5)
         style(rec, CYCLE_LENGTH, "cycle length (samples)", (44, 160, 44, 255), 1.5)
         for a in self.axes:
@@ -153,7 +166,10 @@ class CycleLog:
                 columns=rr.Scalars.columns(scalars=np.zeros(marks.size)),
             )
         pieces = np.split(np.arange(n), np.flatnonzero(np.diff(cycle)) + 1)
+        steady = cycle >= STEADY_FROM_CYCLE
         for a, error in errors.items():
+            if steady.any():
+                merge_extent(self.steady_extents, (a, "steady"), error[steady])
             for rows in pieces:
                 c = int(cycle[rows[0]])
                 if not cycle_logged(c):

@@ -8,6 +8,7 @@ from collections.abc import Mapping
 import numpy as np
 import rerun as rr
 
+from .blueprint import VIEW_FIELDS
 from .common import (
     BELT_SERIES,
     DRIVE_LIMITS,
@@ -23,7 +24,9 @@ from .common import (
     packed,
     style,
 )
+from .cycles import merge_extent
 
+_VIEW_OF = {f: view for view, fields in VIEW_FIELDS.items() for f in fields}
 # Series whose style goes with their first row, not in a static chunk of their own: the
 # error, whose rows are whole cycles (what a killed run's partial recording is checked by).
 _ROW_STYLED = ("error",)
@@ -43,6 +46,7 @@ class SeriesLog:
         self._saturated_styled: set[str] = set()
         self.belt_styled = False
         self.belt_extent: dict[str, list[float]] = {}  # speed (mm/s), period (samples)
+        self.extents: dict[tuple[str, str], tuple[float, float]] = {}  # (axis, view) -> range
         self._styles()
 
     def _styles(self) -> None:
@@ -85,6 +89,7 @@ class SeriesLog:
                     values = values * scale[field]
                 if field == "error":
                     errors[a] = values
+                merge_extent(self.extents, (a, _VIEW_OF[field]), values)
                 if field == "disturbance_estimate":
                     present = estimated(series, values)
                     if not present.all():

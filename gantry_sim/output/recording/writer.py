@@ -222,6 +222,10 @@ class RecordingWriter:
                 steady_from_s=steady,
                 with_belt=self._series.belt_styled,
                 belt_ranges=self._belt_ranges(),
+                extents={
+                    **self._series.extents,
+                    **(self._cycles.steady_extents if self._cycles is not None else {}),
+                },
             )
         )
         self._blueprint_sent = True
