@@ -24,7 +24,7 @@ from ..design.kinds import (
     switches_in_cold,
 )
 from ..output.stream import SeriesWriter, StreamedAxis, read_figures
-from ..output.summary import STEADY_CYCLES, axis_figures, axis_stats, run_facts
+from ..output.summary import axis_figures, axis_stats, run_facts
 from ..rig.belt import speed_changes
 from ..rig.effects import InputDisturbance, PayloadChange, Switch, SwitchRecord
 from ..rig.env import PERIOD_UPDATE_PERIODS, GantryEnv
@@ -553,8 +553,8 @@ def gantry_summary(plan: GantryPlan, result: GantryResult, *, wall_s: float) -> 
         "units": {
             "axes": {
                 "rms_error": "m",
-                "rms_error_by_cycle": "m (over each of the task's cycles)",
-                "steady_rms_error": f"m (over the last {STEADY_CYCLES} complete cycles)",
+                "rms_error_by_cycle": "m",  # over each of the task's complete cycles
+                "steady_rms_error": "m",  # over the last STEADY_CYCLES complete cycles
                 "max_abs_error": "m",
                 "max_abs_command": "V",
                 "saturated_fraction": "1 (fraction of samples)",

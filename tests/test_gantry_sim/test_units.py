@@ -57,6 +57,7 @@ def test_a_gantry_summary_names_every_unit(tmp_path):
     assert units["axes"] == {
         "rms_error": "m",
         "rms_error_by_cycle": "m",
+        "steady_rms_error": "m",
         "max_abs_error": "m",
         "max_abs_command": "V",
         "saturated_fraction": "1 (fraction of samples)",
