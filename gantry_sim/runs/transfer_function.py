@@ -107,6 +107,7 @@ def transfer_function_summary(
             "axes": {
                 "rms_error": out,
                 "rms_error_by_cycle": out,
+                "steady_rms_error": out,
                 "max_abs_error": out,
                 "max_abs_command": u,
                 "saturated_fraction": "1 (fraction of samples)",
