@@ -18,7 +18,9 @@ IMAGES = sorted(SHOTS.glob("*.png"))
 
 
 def _source(image: Path) -> dict:
-    return json.loads(image.with_suffix(".json").read_text())
+    """The image's source (empty without one: test_every_screenshot_names_its_source fails)."""
+    path = image.with_suffix(".json")
+    return json.loads(path.read_text()) if path.exists() else {}
 
 
 def test_every_screenshot_names_its_source():
@@ -42,16 +44,19 @@ def test_a_changed_summary_changes_the_digest():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("scenario", sorted({_source(i)["scenario"] for i in IMAGES}))
+@pytest.mark.parametrize(
+    "scenario", sorted({_source(i)["scenario"] for i in IMAGES if _source(i)}) or ["none"]
+)
 def test_the_screenshots_show_the_current_default_run(scenario):
+    assert scenario != "none", "no screenshot names its source"
     plan = plan_gantry(load_scenario(scenario))
     result = run_plan(plan)
     assert result.stopped is None
     digest = summary_digest(gantry_summary(plan, result, wall_s=0.0))
-    stale = [i.name for i in IMAGES if _source(i)["scenario"] == scenario]
+    stale = [i.name for i in IMAGES if _source(i).get("scenario") == scenario]
     for image in IMAGES:
         source = _source(image)
-        if source["scenario"] == scenario:
+        if source.get("scenario") == scenario:
             assert source["summary_digest"] == digest, (
                 f"{', '.join(stale)}: made from another run of {scenario} than its default "
                 "now: run python scripts/screenshots.py"
