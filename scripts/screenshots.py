@@ -114,6 +114,12 @@ def _extents(run: Path, cycles: list[dict]) -> dict:
                 merge_extent(out, (a, view), np.asarray(getattr(s, field)) * SCALE[field])
         if steady is not None:
             merge_extent(out, (a, "steady"), np.asarray(s.error)[steady:] * SCALE["error"])
+            figures = [
+                c[k][a] * SCALE["error"]
+                for c in cycles[2:]
+                for k in ("rms_error_m", "max_abs_error_m")
+            ]
+            merge_extent(out, (a, "per_cycle"), figures)
     return out
 
 

@@ -151,7 +151,8 @@ def blueprint(
     what every time-series view opens on; ``steady_from_s``: where cycle 3 starts (default
     two cycle periods); ``belt_ranges``: the belt views' y ranges (``speed``, ``period``:
     (low, high), :func:`tick_range`); ``extents``: ``(axis, view) -> (low, high)`` of the
-    data of the views ``position``, ``error``, ``steady``, ``input``, which get a y range of
+    data of the views ``position``, ``error``, ``steady``, ``input``, ``per_cycle`` (the
+    per-cycle figures from cycle 3 on), which get a y range of
     three labelled ticks where rerun's own would not (:func:`readable_range`).
     ``active_tab`` and ``timeline`` select the tab and the timeline shown on opening (the
     screenshots' variants)."""
@@ -235,24 +236,20 @@ def blueprint(
             )
         )
         rms = [f"/axes/{a}/{BY_CYCLE}/**"]
+        # every cycle on the x axis; the second view's y axis on the cycles from 3 on (a time
+        # range would draw cycle 2 too: a range query takes the value at its start)
+        steady = (extents or {}).get((a, "per_cycle"))
+        scale = {}
+        if steady:
+            lo, hi = steady
+            scale = _y_range(readable_range(lo, hi) or (lo - 0.05 * hi, 1.05 * hi))
         per_cycle.append(
             rrb.Vertical(
                 _ts(f"{a}: per-cycle RMS blue and peak |error| red ({u['error']})", rms),
                 _ts(
                     f"{a}: per-cycle RMS and peak ({u['error']}) from cycle {STEADY_FROM_CYCLE} on",
                     rms,
-                    time_ranges=[
-                        rrb.VisibleTimeRange(
-                            CYCLE,
-                            start=TimeRangeBoundary.absolute(seq=STEADY_FROM_CYCLE),
-                            end=TimeRangeBoundary.infinite(),
-                        ),
-                        rrb.VisibleTimeRange(
-                            TIMELINE,
-                            start=TimeRangeBoundary.absolute(seconds=steady_from_s or 0.0),
-                            end=TimeRangeBoundary.infinite(),
-                        ),
-                    ],
+                    **scale,
                 ),
                 name=f"axis {a}",
             )
@@ -282,10 +279,10 @@ def blueprint(
     tabs = [
         rrb.Vertical(rrb.Horizontal(*columns), lower, row_shares=[6, 1.1], name="axes"),
         rrb.Horizontal(*learning, name=LEARNING_TAB),
-        rrb.Vertical(
-            rrb.Horizontal(*per_cycle),
+        rrb.Horizontal(
+            *per_cycle,
             rrb.TextDocumentView(origin=f"/{SUMMARY}", name="run summary"),
-            row_shares=[4, 1],
+            column_shares=[3] * len(per_cycle) + [2],
             name=PER_CYCLE_TAB,
         ),
     ]

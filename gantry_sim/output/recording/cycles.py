@@ -218,6 +218,16 @@ class CycleLog:
         )
         self.closed += len(bounds)
 
+    def extents(self) -> dict:
+        """Per axis the per-cycle figures' range from cycle :data:`STEADY_FROM_CYCLE` on (with
+        0), and the error's from that cycle on: the views' y ranges."""
+        out = dict(self.steady_extents)
+        k = STEADY_FROM_CYCLE - 1
+        for a in self.axes:
+            if len(self.peak[a]) > k:
+                merge_extent(out, (a, "per_cycle"), self.peak[a][k:] + self.rms[a][k:])
+        return out
+
     def figures(self) -> dict:
         """Per axis the last complete cycle's RMS, the steady RMS (over the last
         :data:`STEADY_CYCLES` complete cycles, weighted by their lengths) and the peak, in

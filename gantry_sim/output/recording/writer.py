@@ -224,7 +224,7 @@ class RecordingWriter:
                 belt_ranges=self._belt_ranges(),
                 extents={
                     **self._series.extents,
-                    **(self._cycles.steady_extents if self._cycles is not None else {}),
+                    **(self._cycles.extents() if self._cycles is not None else {}),
                 },
             )
         )
