@@ -29,8 +29,9 @@ from ..design.kinds import (
 from ..output.rundir import signals_deferred
 from ..output.stream import SeriesWriter, StreamedAxis, read_figures
 from ..output.summary import axis_figures, axis_stats, run_facts
+from ..rig.belt import speed_changes
 from ..rig.effects import InputDisturbance, PayloadChange, Switch, SwitchRecord
-from ..rig.env import GantryEnv
+from ..rig.env import PERIOD_UPDATE_PERIODS, GantryEnv
 from ..rig.mjcf import AXES
 from ..rig.physics import SCENE, SERVO_SCENE, GantryPhysics
 from ..rig.run import (
@@ -68,6 +69,7 @@ _HARMONIC_KINDS = ("nmss", "nmss-paper", "minimal")
 # (scripts/bench_memory.py). A killed run's recording lacks at most these last cycles (its
 # series and per-cycle files have them all).
 RECORDING_CYCLES = 25
+DESIGN_SETTLED_S = 1.0  # a belt-following design documented once it has held this long
 
 
 @dataclass(frozen=True)
@@ -302,6 +304,9 @@ class GantryResult:
     loop_s: float  # the simulation
     end_stops: dict[str, int] = field(default_factory=lambda: dict.fromkeys(AXES, 0))
     drives: dict | None = None  # servo drives: each axis's motor force figures
+    # Where the task's cycles start (sample indices, GantryEnv.cycle_starts); None: every
+    # samples_per_cycle (a streamed result's figures carry their own, from cycles.jsonl)
+    cycle_starts: list[int] | None = None
 
 
 def _drive_summary(env: GantryEnv, windows) -> dict | None:
@@ -340,6 +345,7 @@ def run_plan(
         time.perf_counter() - t1,
         hits,
         _drive_summary(env, [env.physics.take_drive_stats()] if env.physics.servo else []),
+        run.cycle_starts or None,
     )
 
 
@@ -373,24 +379,35 @@ def stream_plan(
     windows: list = []  # the servo drives' statistics, cycle by cycle
     if recording is not None:
         from ..output.recording import gantry_entries
+    belt_changes = list(speed_changes(plan.scenario.belt))  # events, when they come
+    designs = None
     try:
         try:
             env.reset()
         except RUN_FAULTS as exc:
             stopped = fault_message(exc, 0.0)
+        if recording is not None and stopped is None:  # the designs as they start
+            recording.document_designs(0.0)
+            designs = _DesignUpdates(env, recording)
         while k < steps and stopped is None:
             n = min(N, steps - k)
             rows: dict[str, list] = {a: [] for a in AXES}
             keep = [rows[a].append for a in AXES]
             states = np.empty((n, qpos.size)) if recording is not None else None
+            # the belt's measured speed at each sample, for the recording
+            speeds = np.empty(n) if recording is not None and env.belt is not None else None
             step = env.step
             try:
                 for i in range(n):
                     if states is not None:
                         states[i] = qpos
+                    if speeds is not None:
+                        speeds[i] = env.belt.measured_speed
                     axes = step().axes
                     for a, add in zip(AXES, keep, strict=True):
                         add(axes[a])
+                    if designs is not None and (k + i) % PERIOD_UPDATE_PERIODS == 0:
+                        designs.check((k + i) * dt)
             except RUN_FAULTS as exc:
                 stopped = fault_message(exc, (k + len(rows["x"])) * dt)
                 if env.partial_sample is not None:
@@ -406,6 +423,9 @@ def stream_plan(
                 events = env.events_since(n_events)
                 switches = env.switches_since(n_switches)
                 rig = env.rig_events_since(n_rig)
+                belt_events = [c for c in belt_changes if c.time < (k + m) * dt]
+                del belt_changes[: len(belt_events)]
+                starts = [s for s in env.cycle_starts if s > k]
                 n_events += len(events)
                 n_switches += len(switches)
                 n_rig += len(rig)
@@ -423,13 +443,31 @@ def stream_plan(
                     window = ph.take_drive_stats()
                     windows.append(window)
                     drives = drive_figures(window)
-                writer.append(
-                    t, rows, [*events, *switches, *rig], env.counts, belt=measured, drives=drives
-                )
                 if recording is not None and m:
-                    held.append((t, rows, gantry_entries(events, switches, rig), states[:m]))
-                    if len(held) >= RECORDING_CYCLES or stopped is not None or k + m >= steps:
-                        _record(recording, held, ph)
+                    entries = gantry_entries(events, switches, rig, belt_events)
+                    speed = None
+                    if speeds is not None:
+                        v = speeds[:m]
+                        profile = plan.scenario.belt
+                        speed = {
+                            "speed": np.array([profile.speed(x) for x in t]),
+                            "measured_speed": v,
+                            "period": task.part_spacing / (v * dt),
+                        }
+                    held.append((t, rows, entries, states[:m], speed))
+                writer.append(
+                    t,
+                    rows,
+                    sorted([*events, *belt_events, *switches, *rig], key=lambda e: e.time),
+                    env.counts,
+                    belt=measured,
+                    drives=drives,
+                    cycle_starts=starts,
+                )
+                if held and (
+                    len(held) >= RECORDING_CYCLES or stopped is not None or k + m >= steps
+                ):
+                    _record(recording, held, ph, env.cycle_starts)
                 k += m
             if progress is not None and m == N:
                 progress(k, steps)
@@ -443,7 +481,7 @@ def stream_plan(
             with signals_deferred():
                 writer.close()
                 if recording is not None and held and stopped is not None:
-                    _record(recording, held, ph)
+                    _record(recording, held, ph, env.cycle_starts)
         except KeyboardInterrupt:
             if k < steps:
                 stopped = stopped or f"interrupted at t = {k * dt:.2f} s"
@@ -459,6 +497,7 @@ def stream_plan(
         t2 - t1,
         env.end_stop_hits(),
         _drive_summary(env, windows),
+        [s for s in env.cycle_starts if s <= k],
     )
     return with_figures(result, directory) if read_back else result
 
@@ -470,22 +509,70 @@ def with_figures(result: GantryResult, directory: Path) -> GantryResult:
     return replace(result, time=np.arange(samples) * result.task.control_dt, axes=axes)
 
 
-def _record(recording: RecordingWriter, held: list, physics) -> None:
+def _record(recording: RecordingWriter, held: list, physics, cycle_starts) -> None:
     """Log the held cycles to the recording as one chunk per entity, and forget them."""
     t = np.concatenate([h[0] for h in held])
     series = {a: series_of([s for h in held for s in h[1][a]]) for a in AXES}
     entries = [e for h in held for e in h[2]]
     states = np.concatenate([h[3] for h in held])
-    recording.append(t, series, entries=entries, poses=physics.scene_poses(states))
+    belt = None
+    if held[0][4] is not None:
+        belt = {key: np.concatenate([h[4][key] for h in held]) for key in held[0][4]}
+    recording.append(
+        t,
+        series,
+        entries=entries,
+        poses=physics.scene_poses(states),
+        cycle_starts=list(cycle_starts),
+        belt=belt,
+    )
     held.clear()
 
 
-def _figures(series, samples_per_cycle: int) -> dict:
+class _DesignUpdates:
+    """The recording's controller documents as a belt-following controller's design moves
+    with the belt's period (its grid point, ``grid_index``): the measured period jitters
+    by a grid step (0.1 %), so a document is written once the design has left the
+    documented one by more than a step and held within a step of where it went for
+    :data:`DESIGN_SETTLED_S`, stamped with the time it got there."""
+
+    def __init__(self, env: GantryEnv, recording: RecordingWriter) -> None:
+        self._env, self._recording = env, recording
+        self._documented: dict[str, tuple[int, int]] = {}  # axis -> (id(controller), grid)
+        self._anchor: dict[str, tuple[int, int, float]] = {}  # axis -> (id, grid, since)
+
+    def check(self, t: float) -> None:
+        for a, c in self._env.controllers.items():
+            g = getattr(c, "grid_index", None)
+            if g is None:
+                continue
+            doc = self._documented.get(a)
+            if doc is None or doc[0] != id(c):  # the start, or a switch: documented with it
+                self._documented[a] = (id(c), g)
+                self._anchor[a] = (id(c), g, t)
+                continue
+            _, g_a, since = self._anchor[a]
+            if abs(g - g_a) > 1:
+                self._anchor[a] = (id(c), g, t)
+            elif abs(g_a - doc[1]) > 1 and t - since >= DESIGN_SETTLED_S:
+                self._documented[a] = (id(c), g_a)
+                period = getattr(c, "period", None)
+                after = "after a new design for the belt's period" + (
+                    f", now {period:.5g} samples" if isinstance(period, float) else ""
+                )
+                self._recording.document_designs(since, [a], after=after)
+
+
+def _figures(series, samples_per_cycle: int, cycle_starts=None) -> dict:
     if isinstance(series, StreamedAxis):
         return axis_figures(
-            series.error, series.max_abs_command, series.saturated, samples_per_cycle
+            series.error,
+            series.max_abs_command,
+            series.saturated,
+            samples_per_cycle,
+            series.cycle_starts,
         )
-    return axis_stats(series, samples_per_cycle)
+    return axis_stats(series, samples_per_cycle, cycle_starts)
 
 
 def empty_result(plan: GantryPlan, stopped: str, *, setup_s: float = 0.0) -> GantryResult:
@@ -511,7 +598,10 @@ def gantry_summary(plan: GantryPlan, result: GantryResult, *, wall_s: float) -> 
     sim = float(result.time.size * task.control_dt)
     return {
         "scenario": plan.scenario.name,
-        "axes": {a: _figures(s, task.samples_per_cycle) for a, s in result.axes.items()},
+        "axes": {
+            a: _figures(s, task.samples_per_cycle, result.cycle_starts)
+            for a, s in result.axes.items()
+        },
         "task": {
             "parts_arrived": c.arrived,
             "parts_picked": c.picked,
@@ -551,7 +641,8 @@ def gantry_summary(plan: GantryPlan, result: GantryResult, *, wall_s: float) -> 
         "units": {
             "axes": {
                 "rms_error": "m",
-                "rms_error_by_cycle": "m",
+                "rms_error_by_cycle": "m",  # over each of the task's complete cycles
+                "steady_rms_error": "m",  # over the last STEADY_CYCLES complete cycles
                 "max_abs_error": "m",
                 "max_abs_command": "V",
                 "saturated_fraction": "1 (fraction of samples)",

@@ -1,0 +1,314 @@
+"""The recording's blueprint: its tabs and views.
+
+Every time-series view opens on the whole run: rerun 0.41 ignores a view's ``view_range``
+under ``TimeAxis(link="LinkToGlobal")`` and shows the shared range, about 60 s around the
+time cursor, so each view's time axis is independent, set to the run's span. The price:
+zooming one view does not zoom the others (a view's zoom is reset by double-clicking it).
+Legends are hidden: each view's title names its series, their colours and units, and
+hovering a line names it, so that no legend covers the data."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import rerun.blueprint as rrb
+from rerun.encodings import TimeRange, TimeRangeBoundary
+
+from ...rig.mjcf import AXES
+from .common import (
+    BELT_SERIES,
+    BY_CYCLE,
+    CYCLE,
+    DESIGN,
+    ERROR_BY_CYCLE,
+    EVENTS,
+    LEARNING_TAB,
+    MARKERS,
+    PER_CYCLE_TAB,
+    PHASE,
+    SCENE,
+    STEADY_FROM_CYCLE,
+    SUMMARY,
+    TIMELINE,
+    axis_units,
+    entity,
+)
+from .cycles import CYCLE_LENGTH
+
+LOGGED_CYCLES = "cycles 1-5, then every 5th"  # common.cycle_logged (every 50th past 100)
+
+
+def _ts(
+    name: str, contents: list[str], *, span: float | None = None, start: float = 0.0, **options
+):
+    """A time-series view, its legend hidden, its time axis from ``start`` to ``span`` s
+    (``span`` None: rerun's default, the data's range)."""
+    axis = (
+        rrb.TimeAxis(
+            link="Independent",
+            view_range=TimeRange(
+                TimeRangeBoundary.absolute(seconds=start), TimeRangeBoundary.absolute(seconds=span)
+            ),
+        )
+        if span
+        else rrb.TimeAxis(link="Independent")
+    )
+    return rrb.TimeSeriesView(
+        origin="/",
+        contents=contents,
+        name=name,
+        axis_x=axis,
+        plot_legend=rrb.PlotLegend(visible=False),
+        **options,
+    )
+
+
+def tick_range(low: float, high: float) -> tuple[float, float]:
+    """A y range around [low, high] whose powers-of-10 ticks (rerun's) label at least three
+    values and at most seven: a step's worth of margin on each side."""
+    span = max(high - low, abs(high) * 0.02, 1e-12)  # a flat line: +-1 % around it
+    step = 10 ** math.floor(math.log10(span))
+    while True:
+        lo, hi = (math.floor(low / step) - 1) * step, (math.ceil(high / step) + 1) * step
+        if (hi - lo) / step <= 6:
+            return lo, hi
+        step *= 10
+
+
+def readable_range(low: float, high: float) -> tuple[float, float] | None:
+    """A y range around [low, high] (which holds 0, where the markers are) on which rerun's
+    powers-of-10 ticks label three values at least, or None when its own range does: data
+    whose span holds fewer than three multiples of its power of ten (0 to 10 mm, +-60 um)
+    get the next multiples, and 5 % of margin so that no label sits on an edge."""
+    if not (math.isfinite(low) and math.isfinite(high)) or high <= low:
+        return None
+    s = 10 ** math.floor(math.log10(high - low))
+    a, b = math.ceil(low / s), math.floor(high / s)
+    if b - a + 1 >= 3:
+        return None
+    while b - a + 1 < 3:
+        if low - (a - 1) * s <= (b + 1) * s - high:
+            a -= 1
+        else:
+            b += 1
+    lo, hi = min(low, a * s), max(high, b * s)
+    pad = 0.05 * (hi - lo)
+    return lo - pad, hi + pad
+
+
+VIEW_FIELDS = {  # the series each view of an axis shows (for its extent)
+    "position": ("reference", "measurement"),
+    "error": ("error",),
+    "input": ("command", "applied", "disturbance_estimate"),
+}
+
+
+def _y_range(r) -> dict:
+    return {} if r is None else {"axis_y": rrb.ScalarAxis(range=r, zoom_lock=False)}
+
+
+def _events() -> rrb.TextLogView:  # a view appears once in a blueprint: one per tab
+    return rrb.TextLogView(
+        origin=f"/{EVENTS}",
+        name="events",
+        columns=rrb.TextLogColumns(
+            timeline_columns=[
+                rrb.encodings.TimelineColumn(TIMELINE, visible=False),  # in the text
+                rrb.encodings.TimelineColumn(PHASE, visible=False),
+                rrb.encodings.TimelineColumn(CYCLE, visible=False),
+            ],
+            text_log_columns=[
+                rrb.encodings.TextLogColumn("LogLevel"),
+                rrb.encodings.TextLogColumn("Body"),
+                rrb.encodings.TextLogColumn("EntityPath", visible=False),
+            ],
+        ),
+    )
+
+
+def blueprint(
+    axes=AXES,
+    *,
+    with_scene: bool = True,
+    cycle_period: float | None = None,
+    limits: tuple[float, float] = (-math.inf, math.inf),
+    scaled: bool = True,
+    active_tab: str | None = None,
+    timeline: str = TIMELINE,
+    duration: float | None = None,
+    steady_from_s: float | None = None,
+    with_belt: bool = False,
+    belt_ranges: dict | None = None,
+    extents: dict | None = None,
+) -> rrb.Blueprint:
+    """The recording's blueprint: tabs ``axes`` (the default: per axis position, error, the
+    error from cycle :data:`STEADY_FROM_CYCLE` on, command, applied and disturbance estimate;
+    with ``with_belt`` the belt's speed and the cycle's period; the event log),
+    ``learning across cycles`` (the error against the phase), ``per-cycle RMS and peak``
+    (um, whole run and from cycle 3 on; the run summary), ``gantry 3D`` (with the event log)
+    and ``controllers`` (each axis's design document). ``duration``: the run's length (s),
+    what every time-series view opens on; ``steady_from_s``: where cycle 3 starts (default
+    two cycle periods); ``belt_ranges``: the belt views' y ranges (``speed``, ``period``:
+    (low, high), :func:`tick_range`); ``extents``: ``(axis, view) -> (low, high)`` of the
+    data of the views ``position``, ``error``, ``steady``, ``input``, ``per_cycle`` (the
+    per-cycle figures from cycle 3 on), which get a y range of
+    three labelled ticks where rerun's own would not (:func:`readable_range`).
+    ``active_tab`` and ``timeline`` select the tab and the timeline shown on opening (the
+    screenshots' variants)."""
+    u = axis_units(scaled)
+    lo, hi = limits
+    lim = f"; drive limits {lo:g} to {hi:g} V" if np.isfinite(lo) or np.isfinite(hi) else ""
+    marks = [f"/{MARKERS}/**"]
+    columns, learning, per_cycle, docs = [], [], [], []
+    if steady_from_s is None and cycle_period:
+        steady_from_s = (STEADY_FROM_CYCLE - 1) * cycle_period
+
+    def y(a: str, view: str) -> dict:
+        e = (extents or {}).get((a, view))
+        return _y_range(readable_range(*e) if e else None)
+
+    for a in axes:
+        own = [*marks, f"/axes/{a}/{MARKERS}/**"]
+        error = [f"/{entity(a, 'error')}", *own]
+        views = [
+            _ts(
+                f"{a}: position ({u['reference']}): reference r grey, measured y blue",
+                [f"/axes/{a}/position/**", *own],
+                span=duration,
+                **y(a, "position"),
+            ),
+            _ts(
+                f"{a}: tracking error e = y - r ({u['error']})",
+                error,
+                span=duration,
+                **y(a, "error"),
+            ),
+        ]
+        # The full error's scale is the start-up transient's (thousands of um): it needs the
+        # height for rerun's powers-of-10 ticks to show more than one label.
+        shares = [2, 3.5]
+        if steady_from_s is not None:
+            ranges = rrb.VisibleTimeRange(
+                TIMELINE,
+                start=TimeRangeBoundary.absolute(seconds=steady_from_s),
+                end=TimeRangeBoundary.infinite(),
+            )
+            views.append(
+                _ts(
+                    f"{a}: error ({u['error']}) from cycle {STEADY_FROM_CYCLE} on",
+                    error,
+                    span=duration,
+                    start=steady_from_s,
+                    time_ranges=ranges,
+                    **y(a, "steady"),
+                )
+            )
+            shares.append(2.0)
+        views.append(
+            _ts(  # the estimate mu^ is in V at the drive, as the command: one view for both
+                f"{a}: u blue, u_act orange, estimate mu^ green (V{lim})",
+                [f"/axes/{a}/input/**", f"/{entity(a, 'disturbance_estimate')}", *own],
+                span=duration,
+                **y(a, "input"),
+            )
+        )
+        shares.append(2.0)
+        columns.append(rrb.Vertical(*views, row_shares=shares, name=f"axis {a}"))
+        by_cycle = f"/{entity(a, ERROR_BY_CYCLE)}"
+        # the phase axis a little wider than the cycle: 0, 1 and 2 s labelled
+        phase = {"span": cycle_period + 0.05, "start": -0.05} if cycle_period else {}
+        learning.append(
+            rrb.Vertical(
+                _ts(
+                    f"{a}: error ({u['error']}) by phase (s), {LOGGED_CYCLES}, dark to yellow",
+                    [f"{by_cycle}/**"],
+                    **phase,
+                ),
+                _ts(
+                    f"{a}: error ({u['error']}) against the phase (s), from cycle "
+                    f"{STEADY_FROM_CYCLE} on",
+                    [f"{by_cycle}/**"]
+                    + [f"- {by_cycle}/cycle_{c:03d}" for c in range(1, STEADY_FROM_CYCLE)],
+                    **phase,
+                ),
+                name=f"axis {a}",
+            )
+        )
+        rms = [f"/axes/{a}/{BY_CYCLE}/**"]
+        # every cycle on the x axis; the second view's y axis on the cycles from 3 on (a time
+        # range would draw cycle 2 too: a range query takes the value at its start)
+        steady = (extents or {}).get((a, "per_cycle"))
+        scale = {}
+        if steady:
+            lo, hi = steady
+            scale = _y_range(readable_range(lo, hi) or (lo - 0.05 * hi, 1.05 * hi))
+        per_cycle.append(
+            rrb.Vertical(
+                _ts(f"{a}: per-cycle RMS blue and peak |error| red ({u['error']})", rms),
+                _ts(
+                    f"{a}: per-cycle RMS and peak ({u['error']}) from cycle {STEADY_FROM_CYCLE} on",
+                    rms,
+                    **scale,
+                ),
+                name=f"axis {a}",
+            )
+        )
+        docs.append(rrb.TextDocumentView(origin=f"/{entity(a, DESIGN)}", name=f"{a}: controller"))
+
+    bottom: list = []
+    if with_belt:
+        speed = [f"/{BELT_SERIES['speed'][0]}", f"/{BELT_SERIES['measured_speed'][0]}"]
+        bottom += [
+            # no markers here: at 0 they would squash the speed's and the period's lines
+            _ts(
+                "belt speed (mm/s): set grey, measured blue",
+                speed,
+                span=duration,
+                **_y_range((belt_ranges or {}).get("speed")),
+            ),
+            _ts(
+                "cycle period from the belt purple, cycle lengths green (samples)",
+                [f"/{BELT_SERIES['period'][0]}", f"/{CYCLE_LENGTH}"],
+                span=duration,
+                **_y_range((belt_ranges or {}).get("period")),
+            ),
+        ]
+    bottom.append(_events())
+    lower = rrb.Horizontal(*bottom, column_shares=[2, 2, 3][-len(bottom) :])
+    tabs = [
+        rrb.Vertical(rrb.Horizontal(*columns), lower, row_shares=[6, 1.1], name="axes"),
+        rrb.Horizontal(*learning, name=LEARNING_TAB),
+        rrb.Horizontal(
+            *per_cycle,
+            rrb.TextDocumentView(origin=f"/{SUMMARY}", name="run summary"),
+            column_shares=[3] * len(per_cycle) + [2],
+            name=PER_CYCLE_TAB,
+        ),
+    ]
+    if with_scene:
+        tabs.append(
+            rrb.Horizontal(
+                rrb.Spatial3DView(
+                    origin=f"/{SCENE}",
+                    name="gantry",
+                    eye_controls=rrb.EyeControls3D(
+                        kind="Orbital",
+                        position=(1.0, -0.75, 0.8),
+                        look_target=(0.1, 0.2, 0.2),
+                        eye_up=(0.0, 0.0, 1.0),
+                    ),
+                ),
+                _events(),
+                column_shares=[3, 2],
+                name="gantry 3D",
+            )
+        )
+    tabs.append(rrb.Horizontal(*docs, name="controllers"))
+    names = [t.name for t in tabs]
+    return rrb.Blueprint(
+        rrb.Tabs(*tabs, active_tab=names.index(active_tab) if active_tab else 0),
+        rrb.BlueprintPanel(state="hidden"),
+        rrb.SelectionPanel(state="hidden"),
+        rrb.TimePanel(state="collapsed", timeline=timeline, play_state="Following"),
+    )
