@@ -61,7 +61,7 @@ from controllers.learning_rc import ReferenceRepetitiveController, lowpass_q
 from controllers.threads import single_threaded
 
 from ..identification.store import IDENTIFIED_DIR, load_identified
-from ..output.rundir import SignalInterrupt
+from ..interrupts import SignalInterrupt
 from ..rig.axis_models import reference_plant
 from ..rig.mjcf import AXES, drive_range
 from ..rig.task import TaskSpec

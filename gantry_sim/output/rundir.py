@@ -22,6 +22,8 @@ import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
+from ..interrupts import SignalInterrupt
+
 __all__ = [
     "RUN_FILES",
     "RunDirectory",
@@ -56,12 +58,6 @@ def _file_mode() -> int:
 
 
 _FILE_MODE = _file_mode()
-
-
-class SignalInterrupt(KeyboardInterrupt):
-    """The KeyboardInterrupt that SIGINT or SIGTERM raises under the command line's handler
-    (:func:`gantry_sim.cli.common.interrupt_exit`): told apart from a KeyboardInterrupt that
-    user code (a plug-in controller) raises itself, which is that code's fault."""
 
 
 # The signals the command line's handler received (gantry_sim.cli.common.interrupt_exit), by
