@@ -191,7 +191,8 @@ def default_controllers(**options) -> dict[str, Controller]:
     """One NMSS repetitive controller per axis, from the identified models (the default):
     the controllers never see the simulator's parameters."""
     return {
-        a: axis_nmss_controller(design_model(a), limits=drive_limits(a), **options) for a in AXES
+        a: _for_axis(axis_nmss_controller(design_model(a), limits=drive_limits(a), **options), a)
+        for a in AXES
     }
 
 
@@ -369,9 +370,16 @@ def build_controller(
     options = dict(options)
     feedforward = options.pop(FEEDFORWARD_OPTION, DEFAULT_FEEDFORWARD.get(kind, "none"))
     made = KINDS[kind][0](plant, drive_limits(axis), options)
-    if feedforward == "none":
-        return made
-    return FeedforwardController(made, make_feedforward(feedforward, plant))
+    if feedforward != "none":
+        made = FeedforwardController(made, make_feedforward(feedforward, plant))
+    return _for_axis(made, axis)
+
+
+def _for_axis(controller: Controller, axis: str) -> Controller:
+    """``controller`` marked with the axis it is designed for: the environment refuses it on
+    another (its model and drive limits are that axis's)."""
+    controller.designed_for_axis = axis
+    return controller
 
 
 # --- Plug-ins ------------------------------------------------------------------------------

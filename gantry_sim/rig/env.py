@@ -185,8 +185,6 @@ class GantryEnv:
             raise ValueError(
                 f"controllers must be given for axes {AXES}; got {sorted(controllers)}"
             )
-        for axis, c in controllers.items():
-            self._check_controller(axis, c, task)
         seen: dict[int, str] = {}
         for axis in AXES:
             c = controllers[axis]
@@ -197,6 +195,8 @@ class GantryEnv:
                     "loop's state)"
                 )
             seen[id(c)] = axis
+        for axis, c in controllers.items():
+            self._check_controller(axis, c, task)
         for e in effects:
             if not isinstance(e, Effect):
                 raise TypeError(f"effects must be gantry_sim.rig.effects.Effect; got {e!r}")

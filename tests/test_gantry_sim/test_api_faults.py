@@ -139,3 +139,17 @@ def test_an_unforeseen_error_is_one_line_and_debug_shows_its_traceback(
     assert "--debug shows the traceback" in err and "Traceback" not in err
     with pytest.raises(RuntimeError, match="a bug of the project's own"):
         main([*argv, "--debug"])
+
+
+def test_a_builtin_controller_designed_for_another_axis_is_refused():
+    # Its model and drive limits are X's: on Y it would drive Y with X's design.
+    from gantry_sim import build_controller, default_controllers, run_gantry
+    from gantry_sim.rig import Switch
+
+    controllers = default_controllers()
+    with pytest.raises(ValueError, match="designed for axis x"):
+        run_gantry({**controllers, "y": build_controller("pid", "x")}, cycles=1)
+    with pytest.raises(ValueError, match="designed for axis x"):
+        run_gantry(controllers, cycles=1, switches=[Switch("y", 0.5, build_controller("pid", "x"))])
+    with pytest.raises(ValueError, match="designed for axis z"):
+        run_gantry({**default_controllers(), "x": default_controllers()["z"]}, cycles=1)

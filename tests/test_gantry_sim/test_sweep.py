@@ -142,7 +142,8 @@ def test_a_wildcard_grid_key_sets_every_axis_in_step(tmp_path):
 @pytest.mark.parametrize("path", sorted((ROOT / "examples" / "sweeps").glob("*.toml")))
 def test_the_example_sweeps_are_valid(path):
     spec = load_sweep(path)
-    assert spec.n_cases >= 1 and spec.parameters
+    # each sweeps something: random rigs, or a grid of more than one point
+    assert spec.n_cases >= 2 and (spec.parameters or spec.samples == 1)
 
 
 BAD = [
