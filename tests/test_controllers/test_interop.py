@@ -139,10 +139,12 @@ def test_the_sign_convention_closes_the_loop_of_analyse_loop(name, plant, contro
     # the poles of the 7th-order case study 1 model by ~1e-8.
     direct = control.feedback(plant.to_control(), controller.to_control(), sign=1)
     _assert_same_poles(direct.poles(), poles, tol=1e-7)
-    # The open loop L = -C G in the negative-feedback convention gives the same loop.
+    # The open loop L = -C G in the negative-feedback convention gives the same loop (through
+    # python-control's state space too: case study 1's poles move by 1.3e-9 to 1.4e-8 across
+    # the Haswell, Nehalem and Sandybridge OpenBLAS kernels).
     L = loop_to_control(plant, controller)
     assert L.dt == plant.dt and L.input_labels == ["r_minus_y"] and L.output_labels == ["y"]
-    _assert_same_poles(control.feedback(L, 1).poles(), poles)
+    _assert_same_poles(control.feedback(L, 1).poles(), poles, tol=1e-7)
     # And it is the loop the simulation runs: the reference step response of feedback(L, 1)
     # is the output y of the simulated loop, unsaturated, from rest.
     controller.reset()
