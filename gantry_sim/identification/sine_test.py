@@ -33,6 +33,7 @@ from .fit import FittedModel, fit_transfer_function
 
 __all__ = [
     "DEFAULT_ORDERS",
+    "SERVO_ORDERS",
     "FrequencyResponse",
     "IdentifiedAxis",
     "SineTest",
@@ -46,6 +47,13 @@ __all__ = [
 # seen in a response test; a 7-pole fit puts them anywhere, unstable included, so 5 poles and
 # 3 zeros. Z: 4 poles and 2 zeros, as its model.
 DEFAULT_ORDERS = {"x": (7, 3), "y": (5, 3), "z": (4, 2)}
+# On the servo drives (gantry-servo.xml) Y's near-cancelling pair is no more visible, and a
+# 5-pole fit of its response puts a real pole at +39 rad/s (unstable; with the test's noise
+# or without it). Its response is that of 3 poles and 1 zero: the velocity loop's and the
+# head's pair at 40 Hz (zeta 0.6) and one zero, fitted within 0.14 dB and 1 degree.
+# Z's 4-pole fit puts a real pole at +97 rad/s; 3 poles and 1 zero fit it within 0.4 dB and
+# 1.4 degrees (its pair at 52 Hz, zeta 0.8, and the lead's zero at 19 Hz).
+SERVO_ORDERS = {"x": (7, 3), "y": (3, 1), "z": (3, 1)}
 
 
 @dataclass(frozen=True)
@@ -226,7 +234,7 @@ def identify_axis(
     physics = physics or GantryPhysics()
     rigs = dict(servo_rig() if physics.servo else RIG) | dict(rig or {})
     frf = estimate_frequency_response(axis, test, physics, rigs)
-    poles, zeros = orders or DEFAULT_ORDERS[axis]
+    poles, zeros = orders or (SERVO_ORDERS if physics.servo else DEFAULT_ORDERS)[axis]
     model = fit_transfer_function(
         frf.freq_hz, frf.response, poles=poles, zeros=zeros, sample_rate=frf.sample_rate
     )
