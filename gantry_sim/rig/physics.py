@@ -104,6 +104,7 @@ class GantryPhysics:
         self._warning_stats = [self.data.warning[getattr(mujoco.mjtWarning, w)] for w in _WARNINGS]
         self._scratch = mujoco.MjData(m)  # for poses computed from a recorded state
         self._servo = self._servo_drives()
+        self._windup = self._integrators()
         self._stats: list = []  # the servo drives' statistics (none without them)
         self._limit_flags: list = []
         self.reset()
@@ -139,6 +140,28 @@ class GantryPhysics:
                 )
             out.append((a, p, i, tendon, ThermalLimit(DRIVES[a])))
         return tuple(out)
+
+    def _integrators(self) -> list:
+        """Per servo axis, what the anti-windup needs of its integral actuator: (its
+        activation's address, gain N/(V s), position bias N/m, the drive tendon's joints as
+        (qpos address, coefficient))."""
+        m = self.model
+        out = []
+        for _, _, i, tendon, _ in self._servo:
+            start, n = int(m.tendon_adr[tendon]), int(m.tendon_num[tendon])
+            joints = [
+                (int(m.jnt_qposadr[m.wrap_objid[w]]), float(m.wrap_prm[w]))
+                for w in range(start, start + n)
+            ]
+            out.append(
+                (
+                    int(m.actuator_actadr[i]),
+                    float(m.actuator_gainprm[i, 0]),
+                    float(m.actuator_biasprm[i, 1]),
+                    joints,
+                )
+            )
+        return out
 
     # -- the servo drives (gantry_sim.rig.servo) ------------------------------------------
     @property
@@ -195,9 +218,12 @@ class GantryPhysics:
         force, frcrange = d.actuator_force, m.tendon_actfrcrange
         items, sin, exp, step = self._rate_items, math.sin, math.exp, mujoco.mj_step
         h = m.opt.timestep
+        act = d.act
         drives = [
-            (p, i, tendon, thermal, s)
-            for (_, p, i, tendon, thermal), s in zip(self._servo, self._stats, strict=True)
+            (p, i, tendon, thermal, s, w)
+            for (_, p, i, tendon, thermal), s, w in zip(
+                self._servo, self._stats, self._windup, strict=True
+            )
         ]
         flags = [False] * len(drives)
         for _ in range(n):
@@ -208,7 +234,7 @@ class GantryPhysics:
                     v = float(qvel[dof]) * inverse_vs
                     loss[dof] = coulomb + stribeck * exp(-v * v)
             step(m, d)
-            for j, (p, i, tendon, thermal, s) in enumerate(drives):
+            for j, (p, i, tendon, thermal, s, w) in enumerate(drives):
                 f = float(force[p] + force[i])
                 limit = thermal.limit
                 f2 = f * f
@@ -220,6 +246,18 @@ class GantryPhysics:
                 if a >= limit * (1.0 - 1e-9):
                     s[3] += 1
                     flags[j] = True
+                    # Anti-windup: at the limit, the integral part's own force
+                    # ki (Kvc integral(u) - q) is held within the limit, as a servo
+                    # amplifier clamps its velocity loop's integrator.
+                    adr, gain, bias, joints = w
+                    length = 0.0
+                    for qadr, coef in joints:
+                        length += coef * qpos[qadr]
+                    fi = gain * act[adr] + bias * length
+                    if fi > limit:
+                        act[adr] = (limit - bias * length) / gain
+                    elif fi < -limit:
+                        act[adr] = (-limit - bias * length) / gain
                 new = thermal.update(f, h)
                 use = thermal.heat / thermal.capacity
                 if use > s[4]:
