@@ -14,6 +14,7 @@ __all__ = ["main"]
 
 
 def main(args: argparse.Namespace) -> int:
+    from ..config.drives import DEFAULT_DRIVE
     from ..identification.fit import FitError
     from ..identification.sine_test import identify_axis
     from ..identification.store import save_identified
@@ -22,7 +23,7 @@ def main(args: argparse.Namespace) -> int:
 
     axes = AXES if args.axis == "all" else (args.axis,)
     rig = None
-    servo = getattr(args, "drive", "ideal-damper") == "servo"
+    servo = getattr(args, "drive", DEFAULT_DRIVE) == "servo"
     if servo:
         from ..rig.axis_rig import servo_rig
         from ..rig.mjcf import SERVO_SCENE

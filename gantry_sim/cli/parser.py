@@ -7,6 +7,7 @@ import argparse
 
 from .. import __version__
 from ..config.builtin import DESIGN_DIR, SCENARIO_DIR, builtin_names
+from ..config.drives import DEFAULT_DRIVE, DRIVE_KINDS
 from ..design.names import ENTRY_POINT_GROUP, IMPORT_PATH_FORM, KIND_NAMES, MODEL_KIND_NAMES
 
 __all__ = ["build_parser"]
@@ -245,10 +246,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=_nonnegative_int, default=0, help="seed of the sensor noise")
     p.add_argument(
         "--drive",
-        choices=("ideal-damper", "servo"),
-        default="ideal-damper",
-        help="the axes' drives: the ideal-damper velocity servos of gantry.xml, or the servo "
-        "amplifiers of gantry-servo.xml with their rig's effects (models/README.md)",
+        choices=DRIVE_KINDS,
+        default=DEFAULT_DRIVE,
+        help="the axes' drives: the servo amplifiers of gantry-servo.xml (the default) with "
+        "their rig's effects, or the earlier ideal-damper velocity servos of gantry.xml "
+        "(models/README.md)",
     )
 
     p = command("reproduce", "reproduce a case study of the paper")

@@ -21,6 +21,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from ..config.drives import DEFAULT_DRIVE, DRIVE_KINDS
+
 __all__ = [
     "DAC_BITS",
     "DEFAULT_DRIVE",
@@ -33,10 +35,6 @@ __all__ = [
     "quantize",
 ]
 
-DRIVE_KINDS = ("ideal-damper", "servo")  # [rig] drive: today's damper drive, or the servo
-# The drives of a scenario without [rig] drive and of GantryPhysics() without a path. The
-# switch to the servo drives (scripts/switch_to_servo.py) changes this line.
-DEFAULT_DRIVE = "ideal-damper"
 DAC_BITS = 16  # the command's DAC: 16 bits over the +-10 V range
 _DAC_RANGE = (-10.0, 10.0)
 DAC_LSB = (_DAC_RANGE[1] - _DAC_RANGE[0]) / 2**DAC_BITS  # V per count: 0.305 mV

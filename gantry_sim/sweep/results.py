@@ -32,6 +32,7 @@ import numpy as np
 
 from ..output.rundir import atomic_write_bytes
 from ..rig.mjcf import AXES
+from ..config.drives import DEFAULT_DRIVE
 
 __all__ = [
     "COUNTS",
@@ -79,7 +80,7 @@ DRIVE_UNITS = {
 
 def servo_sweep(spec) -> bool:
     """Does the sweep run the servo drives (its scenario's [rig] drive)?"""
-    return getattr(spec.point_scenario(0), "drive", "ideal-damper") == "servo"
+    return getattr(spec.point_scenario(0), "drive", DEFAULT_DRIVE) == "servo"
 
 
 def columns(spec) -> tuple[str, ...]:

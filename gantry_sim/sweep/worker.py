@@ -37,6 +37,7 @@ from ..rig.mjcf import AXES
 from ..rig.physics import SCENE, SERVO_SCENE, GantryPhysics, PhysicsDivergence
 from ..rig.run import RUN_FAULTS, fault_message, rms_by_task_cycle, series_of
 from ..rig.servo import drive_figures
+from ..config.drives import DEFAULT_DRIVE
 from ..runs.gantry import GantryPlan, build_env, controller_settings, plan_gantry
 from .results import FIGURES, case_row
 from .spec import PHYSICS_PARAMETERS, SweepSpec, apply_scenario_parameters
@@ -73,7 +74,7 @@ class CaseRunner:
         self.spec = spec
         # The scenario's drives: the servo's MJCF for a servo scenario (the sweep's points
         # share its [rig] drive).
-        servo = getattr(spec.point_scenario(0), "drive", "ideal-damper") == "servo"
+        servo = getattr(spec.point_scenario(0), "drive", DEFAULT_DRIVE) == "servo"
         self.physics = GantryPhysics(SERVO_SCENE if servo else SCENE)
         self._points: dict[int, GantryPlan] = {}
         self._designs: dict[tuple, object] = {}  # controller or the exception its design raised

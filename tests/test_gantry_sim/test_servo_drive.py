@@ -198,8 +198,8 @@ def test_defaults_are_unchanged_and_the_servo_is_opt_in():
     assert not GantryPhysics().servo
     default = load_scenario("pick-and-place")
     assert default.drive == "ideal-damper" and default.noise_std == 10e-6
-    assert load_scenario("pick-and-place-servo").noise_std == 0.0
-    assert load_scenario("pick-and-place-servo-noisy").noise_std == 10e-6
+    assert load_scenario("pick-and-place").noise_std == 0.0
+    assert load_scenario("pick-and-place-noisy").noise_std == 10e-6
     doc = {"rig": {"drive": "servo"}, "noise": {"std": 2e-6}}
     assert scenario_from_document(doc, "s").noise_std == 2e-6
     with pytest.raises(ValueError, match="drive"):
@@ -209,7 +209,7 @@ def test_defaults_are_unchanged_and_the_servo_is_opt_in():
 @pytest.fixture(scope="module")
 def servo_run(tmp_path_factory):
     d = tmp_path_factory.mktemp("servo") / "run"
-    assert main(["run", "pick-and-place-servo", "--cycles", "4", "--out", str(d)]) == 0
+    assert main(["run", "pick-and-place", "--cycles", "4", "--out", str(d)]) == 0
     return json.loads((d / "summary.json").read_text()), [
         json.loads(line) for line in (d / "cycles.jsonl").read_text().splitlines()
     ]
@@ -262,12 +262,12 @@ def test_a_servo_sweep_reports_the_motor_forces_as_its_run_does(tmp_path):
     # The sweep's results.csv has each axis's motor force columns (a servo sweep only); with
     # no sensor noise its one case is the run of the same scenario: the same figures.
     spec = tmp_path / "sweep.toml"
-    spec.write_text('[sweep]\nscenario = "pick-and-place-servo"\ncycles = 1\n')
+    spec.write_text('[sweep]\nscenario = "pick-and-place"\ncycles = 1\n')
     assert main(["sweep", str(spec), "--out", str(tmp_path / "sweep"), "--no-plots"]) == 0
     with open(tmp_path / "sweep" / "results.csv", newline="") as f:
         (row,) = list(csv.DictReader(f))
     assert (
-        main(["run", "pick-and-place-servo", "--cycles", "1", "--out", str(tmp_path / "run")]) == 0
+        main(["run", "pick-and-place", "--cycles", "1", "--out", str(tmp_path / "run")]) == 0
     )
     drives = json.loads((tmp_path / "run" / "summary.json").read_text())["drives"]
     for a in AXES:
@@ -297,8 +297,8 @@ def test_the_ideal_damper_drives_report_no_motor_forces():
 def test_an_in_memory_run_reports_the_streamed_runs_forces(tmp_path):
     from gantry_sim.runs.gantry import plan_gantry, run_plan
 
-    result = run_plan(plan_gantry(load_scenario("pick-and-place-servo"), cycles=1))
-    assert main(["run", "pick-and-place-servo", "--cycles", "1", "--out", str(tmp_path)]) == 0
+    result = run_plan(plan_gantry(load_scenario("pick-and-place"), cycles=1))
+    assert main(["run", "pick-and-place", "--cycles", "1", "--out", str(tmp_path)]) == 0
     streamed = json.loads((tmp_path / "summary.json").read_text())["drives"]
     for a in AXES:
         for name, value in result.drives[a].items():
