@@ -14,9 +14,9 @@ __all__ = ["main"]
 
 
 def main(args: argparse.Namespace) -> int:
-    from ..config.drives import DEFAULT_DRIVE
+    from ..drives import DEFAULT_DRIVE
     from ..identification.fit import FitError
-    from ..identification.sine_test import identify_axis
+    from ..identification.sine_test import default_test, identify_axis
     from ..identification.store import save_identified
     from ..rig.mjcf import AXES
     from ..rig.physics import GantryPhysics
@@ -43,7 +43,7 @@ def main(args: argparse.Namespace) -> int:
         t0 = time.perf_counter()
         try:
             ident = identify_axis(
-                axis, test=_test(args.seed, physics, axis), physics=physics, rig=rig
+                axis, test=default_test(physics, axis, args.seed), physics=physics, rig=rig
             )
         except FitError as exc:
             return fail("identify", f"axis {axis}: {exc}")
@@ -59,20 +59,3 @@ def main(args: argparse.Namespace) -> int:
             f"{err['max_db']:.3f} dB, {err['max_deg']:.3f} deg; model in {path}"
         )
     return 0
-
-
-def _test(seed: int, physics, axis: str):
-    """The sine test of ``axis``: the default's, or on servo drives with its amplitude at
-    most 0.8 of what the loop's proportional part turns into the peak force (the default
-    2 V at 40 Hz asks X's servo for about 7 kN, and a clamped response cannot be fitted)."""
-    from ..identification.sine_test import SineTest
-
-    test = SineTest(seed=seed)
-    if not physics.servo:
-        return test
-    from ..rig.servo import DRIVES
-
-    gain = float(physics.model.actuator_gainprm[physics.actuator_index(axis), 0])  # N/V
-    return SineTest(
-        seed=seed, max_drive=min(test.max_drive, 0.8 * DRIVES[axis].peak_force_n / gain)
-    )

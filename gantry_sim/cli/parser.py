@@ -7,7 +7,7 @@ import argparse
 
 from .. import __version__
 from ..config.builtin import DESIGN_DIR, SCENARIO_DIR, builtin_names
-from ..config.drives import DEFAULT_DRIVE, DRIVE_KINDS
+from ..drives import DEFAULT_DRIVE, DRIVE_KINDS
 from ..design.names import ENTRY_POINT_GROUP, IMPORT_PATH_FORM, KIND_NAMES, MODEL_KIND_NAMES
 
 __all__ = ["build_parser"]

@@ -61,6 +61,7 @@ from ..design.kinds import (
 from ..design.names import plugin_rule
 from ..rig.axis_rig import IDEAL, RIG, RIG_FIELDS, servo_rig
 from ..rig.belt import BELT_KEYS, BELT_KINDS, SPEED_WINDOW_S, BeltProfile
+from ..rig.effects import SERVO_NOISE_STD
 from ..rig.mjcf import AXES
 from ..rig.servo import DEFAULT_DRIVE, DRIVE_KINDS
 from ..rig.task import TaskSpec, duration_samples
@@ -190,9 +191,6 @@ class LoopScenario:
     input_unit: str | None = None
 
 
-# The servo drives' default electrical noise on the position reading (m): none, the encoder's
-# count is the measurement (a scenario's [noise] std adds it; models/README.md).
-SERVO_NOISE_STD = 0.0
 
 # --- The schema ------------------------------------------------------------------------------
 

@@ -87,28 +87,32 @@ def axis_state_space(axis: str, physics: GantryPhysics):
         raise ValueError(f"axis {axis!r} is unknown; known: {', '.join(AXES)}")
     A, B, C, D = linearize(physics)
     m = physics.model
-    u = physics.actuator_index(axis)
+    # The axis's drive input feeds one actuator, or the servo's two (its PI loop): their
+    # columns add, and each one's activation (lag, integrator) is a state of the axis.
+    inputs = list(physics.actuator_indices(axis))
+    b = B[:, inputs].sum(axis=1)
     y = physics.sensor_index(axis)
     dofs = physics.axis_dofs(axis)
     keep = [*dofs, *(m.nv + d for d in dofs)]
-    if m.actuator_actadr[u] >= 0:
-        keep.append(2 * m.nv + int(m.actuator_actadr[u]))
+    for u in inputs:
+        if m.actuator_actadr[u] >= 0:
+            keep.append(2 * m.nv + int(m.actuator_actadr[u]))
     keep = np.array(keep)
     rest = np.setdiff1d(np.arange(A.shape[0]), keep)
     scale = max(np.abs(A[np.ix_(keep, keep)]).max(), 1.0)
     coupling = max(
         np.abs(A[np.ix_(keep, rest)]).max(initial=0.0),
         np.abs(A[np.ix_(rest, keep)]).max(initial=0.0),
-        np.abs(B[rest, u]).max(initial=0.0),
+        np.abs(b[rest]).max(initial=0.0),
         np.abs(C[y, rest]).max(initial=0.0),
-        abs(D[y, u]),
+        abs(D[y, inputs].sum()),
     )
     if coupling > 1e-12 * scale:
         raise ValueError(
             f"axis {axis}: its linearization is coupled to other states (largest entry "
             f"{coupling:.3g}): it cannot be analysed alone"
         )
-    return A[np.ix_(keep, keep)], B[keep, u : u + 1], C[y : y + 1, keep]
+    return A[np.ix_(keep, keep)], b[keep, None], C[y : y + 1, keep]
 
 
 def axis_control_model(axis: str, control_dt: float, physics: GantryPhysics | None = None):

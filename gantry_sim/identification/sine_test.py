@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import datetime
 import os
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 
 import mujoco
 import numpy as np
@@ -28,6 +28,7 @@ from ..rig.axis_models import zoh
 from ..rig.axis_rig import RIG, AxisRig, servo_rig
 from ..rig.effects import DEFAULT_NOISE_STD
 from ..rig.physics import AXES, GantryPhysics
+from ..rig.servo import DRIVES
 from ..rig.task import CONTROL_DT
 from .fit import FittedModel, fit_transfer_function
 
@@ -37,6 +38,7 @@ __all__ = [
     "FrequencyResponse",
     "IdentifiedAxis",
     "SineTest",
+    "default_test",
     "discretize",
     "estimate_frequency_response",
     "identify_axis",
@@ -86,6 +88,19 @@ class FrequencyResponse:
     velocity_constant: float
 
 
+def default_test(physics: GantryPhysics, axis: str, seed: int = 0) -> SineTest:
+    """The sine test of ``axis`` on ``physics``: :class:`SineTest`'s, or on servo drives with
+    its amplitude at most 0.8 of what the velocity loop's proportional part turns into the
+    peak force (the 2 V default at 40 Hz asks X's servo for about 7 kN, and a response
+    clamped at the force limit cannot be fitted)."""
+    test = SineTest(seed=seed)
+    if not physics.servo:
+        return test
+    gain = float(physics.model.actuator_gainprm[physics.actuator_index(axis), 0])  # N/V
+    cap = 0.8 * DRIVES[axis].peak_force_n / gain
+    return replace(test, max_drive=min(test.max_drive, cap))
+
+
 def _initial_state(physics: GantryPhysics) -> np.ndarray:
     physics.reset()
     spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
@@ -123,17 +138,19 @@ def _stepped(physics: GantryPhysics, controls: np.ndarray, lengths) -> np.ndarra
 
 def estimate_frequency_response(
     axis: str,
-    test: SineTest = SineTest(),
+    test: SineTest | None = None,
     physics: GantryPhysics | None = None,
     rig: dict[str, AxisRig] | None = None,
 ) -> FrequencyResponse:
     """Sine-stream estimate of ``axis``'s response from drive (V) to measured position (m),
     on the rig with ``rig``'s effects on every axis (default the rig's own,
-    :data:`gantry_sim.rig.axis_rig.RIG`)."""
+    :data:`gantry_sim.rig.axis_rig.RIG`). ``test`` defaults to :func:`default_test`'s."""
     if axis not in AXES:
         raise ValueError(f"axis {axis!r} is unknown; known: {', '.join(AXES)}")
     if physics is None:
-        return _estimate(axis, test, GantryPhysics(), rig)
+        physics = GantryPhysics()
+        return _estimate(axis, test or default_test(physics, axis), physics, rig)
+    test = test or default_test(physics, axis)
     # The caller's physics: its own rig's effects are given back afterwards.
     m = physics.model
     saved = (
@@ -223,7 +240,7 @@ class IdentifiedAxis:
 def identify_axis(
     axis: str,
     *,
-    test: SineTest = SineTest(),
+    test: SineTest | None = None,
     orders: tuple[int, int] | None = None,
     dt: float = CONTROL_DT,
     physics: GantryPhysics | None = None,
@@ -232,6 +249,7 @@ def identify_axis(
     """Sine-stream test on the rig with ``rig``'s effects (default the rig's), fit
     (``orders`` = (poles, zeros), one pole at the origin) and ZOH."""
     physics = physics or GantryPhysics()
+    test = test or default_test(physics, axis)
     rigs = dict(servo_rig() if physics.servo else RIG) | dict(rig or {})
     frf = estimate_frequency_response(axis, test, physics, rigs)
     poles, zeros = orders or (SERVO_ORDERS if physics.servo else DEFAULT_ORDERS)[axis]

@@ -36,6 +36,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "DEFAULT_NOISE_STD",
+    "SERVO_NOISE_STD",
     "Effect",
     "InputDisturbance",
     "PayloadChange",
@@ -44,7 +45,12 @@ __all__ = [
     "SwitchRecord",
 ]
 
-DEFAULT_NOISE_STD = 10e-6  # m: the position sensors' noise (10 micrometres)
+# m: the position sensors' electrical noise on the ideal-damper drives, the paper's 0.01 mm
+# (its case study); the scenarios' pick-and-place-noisy adds it on the servo drives.
+DEFAULT_NOISE_STD = 10e-6
+# m: on the servo drives (the default) none: the measurement is the encoder's count alone
+# (models/README.md, "The servo drives").
+SERVO_NOISE_STD = 0.0
 
 
 class Effect:

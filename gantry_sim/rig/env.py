@@ -37,7 +37,7 @@ from controllers.feedforward import FeedforwardController
 
 from .axis_rig import RIG, AxisRig, servo_rig
 from .belt import Belt, BeltProfile
-from .effects import DEFAULT_NOISE_STD, Effect, SensorNoise, SwitchRecord
+from .effects import DEFAULT_NOISE_STD, SERVO_NOISE_STD, Effect, SensorNoise, SwitchRecord
 from .mjcf import AXES
 from .physics import GantryPhysics
 from .task import TaskCounts, TaskEvent, TaskRunner, TaskSpec
@@ -131,9 +131,11 @@ class GantryEnv:
         period.
     task : TaskSpec
         The pick-and-place cycle (its control period is the environment's step).
-    noise_std : float or mapping of axis name to float
+    noise_std : float or mapping of axis name to float, optional
         Standard deviation (m) of each position sensor's noise: a :class:`SensorNoise` effect,
-        the first of the effects.
+        the first of the effects. Default: none on the servo drives, whose measurement is
+        the encoder's count (:data:`~gantry_sim.rig.effects.SERVO_NOISE_STD`), the paper's
+        10 um on the ideal-damper drives (:data:`~gantry_sim.rig.effects.DEFAULT_NOISE_STD`).
     effects : sequence of Effect
         Further effects, acting in this order (:mod:`gantry_sim.rig.effects`).
     references : mapping of axis name to array, optional
@@ -171,7 +173,7 @@ class GantryEnv:
         controllers: Mapping[str, Controller],
         *,
         task: TaskSpec = TaskSpec(),
-        noise_std: float | Mapping[str, float] = DEFAULT_NOISE_STD,
+        noise_std: float | Mapping[str, float] | None = None,
         effects: Sequence[Effect] = (),
         references: Mapping[str, np.ndarray] | None = None,
         rig: Mapping[str, AxisRig] | None = None,
@@ -242,6 +244,8 @@ class GantryEnv:
         self._substeps = self.physics.substeps(task.control_dt)
         self._initial = dict(controllers)
         self._references = refs
+        if noise_std is None:  # the drives' own sensors: the encoder's count on the servo's
+            noise_std = SERVO_NOISE_STD if self.physics.servo else DEFAULT_NOISE_STD
         self._noise = SensorNoise(noise_std)  # applied first, inline in the loop (its measure)
         self.effects: tuple[Effect, ...] = (self._noise, *effects)
         self._dt, self._N = task.control_dt, task.samples_per_cycle

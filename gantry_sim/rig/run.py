@@ -16,7 +16,7 @@ from controllers.threads import single_threaded
 
 from .axis_rig import AxisRig
 from .belt import BeltProfile
-from .effects import DEFAULT_NOISE_STD, Effect, InputDisturbance, PayloadChange, Switch
+from .effects import Effect, InputDisturbance, PayloadChange, Switch
 from .effects import SwitchRecord as SwitchRecord
 from .env import AxisSample, DriveInputError, GantryEnv
 from .mjcf import AXES
@@ -143,7 +143,7 @@ def run_gantry(
     cycles: int | None = None,
     duration: float | None = None,
     task: TaskSpec = TaskSpec(),
-    noise_std: float | Mapping[str, float] = DEFAULT_NOISE_STD,
+    noise_std: float | Mapping[str, float] | None = None,
     disturbances: Mapping[str, Callable[[float], float]] | None = None,
     seed: int = 0,
     physics: GantryPhysics | None = None,

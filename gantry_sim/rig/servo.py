@@ -21,7 +21,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from ..config.drives import DEFAULT_DRIVE, DRIVE_KINDS
+from ..drives import DEFAULT_DRIVE, DRIVE_KINDS
 
 __all__ = [
     "DAC_BITS",

@@ -32,7 +32,7 @@ import numpy as np
 
 from ..output.rundir import atomic_write_bytes
 from ..rig.mjcf import AXES
-from ..config.drives import DEFAULT_DRIVE
+from ..drives import DEFAULT_DRIVE
 
 __all__ = [
     "COUNTS",

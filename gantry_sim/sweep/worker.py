@@ -37,7 +37,7 @@ from ..rig.mjcf import AXES
 from ..rig.physics import SCENE, SERVO_SCENE, GantryPhysics, PhysicsDivergence
 from ..rig.run import RUN_FAULTS, fault_message, rms_by_task_cycle, series_of
 from ..rig.servo import drive_figures
-from ..config.drives import DEFAULT_DRIVE
+from ..drives import DEFAULT_DRIVE
 from ..runs.gantry import GantryPlan, build_env, controller_settings, plan_gantry
 from .results import FIGURES, case_row
 from .spec import PHYSICS_PARAMETERS, SweepSpec, apply_scenario_parameters

@@ -19,6 +19,7 @@ from gantry_sim.rig.effects import Effect
 from gantry_sim.rig.env import GantryEnv
 from gantry_sim.rig.mjcf import AXES
 from gantry_sim.rig.physics import GantryPhysics
+from gantry_sim.rig.servo import quantize
 from gantry_sim.rig.task import TaskSpec
 from gantry_sim.runs.analysis import ANALYSIS_KEYS, analyse_loop_report, analyse_source
 from gantry_sim.runs.gantry import build_env, plan_gantry
@@ -52,7 +53,9 @@ def test_the_control_period_model_is_the_mjcf_stepped(axis):
     A, B, C = axis_control_model(axis, DT, physics)
     physics.reset()
     n = physics.substeps(DT)
-    volts = 0.2
+    # A whole number of the servo drive's DAC codes (0.2 V is not one: its 655 codes are 5.5e-4
+    # short), so that the pulse the MJCF takes is the one the model is given.
+    volts = quantize(0.2)
     y = []
     for k in range(60):
         physics.set_drive(axis, volts if k == 0 else 0.0)

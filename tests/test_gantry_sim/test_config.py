@@ -190,7 +190,9 @@ def test_documents_with_every_key_load_as_written(tmp_path):
 
 def test_defaults_fill_what_is_left_out(tmp_path):
     sc = load_scenario(_write(tmp_path, "", "empty.toml"))
-    assert (sc.cycles, sc.seed, sc.noise_std, sc.payload, sc.switches) == (30, 0, 10e-6, None, ())
+    # The servo drives by default, their measurement the encoder's count: no noise.
+    assert sc.drive == "servo"
+    assert (sc.cycles, sc.seed, sc.noise_std, sc.payload, sc.switches) == (30, 0, 0.0, None, ())
     assert sc.controllers == dict.fromkeys(AXES, "nmss")
     loop = load_scenario(
         _write(

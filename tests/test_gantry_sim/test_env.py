@@ -7,6 +7,7 @@ import pytest
 from controllers import NonFiniteMeasurementError
 from gantry_sim import GantryEnv, build_controller, default_controllers, run_gantry
 from gantry_sim.config import load_scenario
+from gantry_sim.rig.servo import quantize
 from gantry_sim.rig import (
     AXES,
     Effect,
@@ -115,8 +116,9 @@ def test_effects_act_at_their_points_of_the_period():
     y, z = sample.axes["y"], sample.axes["z"]
     assert y.measurement == y.position + 1e-3  # noise off: the probe's offset alone
     assert z.disturbance == 0.25 and sample.axes["x"].disturbance == 0.0
-    # The drive input received applied + disturbance: the Z carriage is pushed by 0.25 V.
-    assert env.physics.data.ctrl[env.physics.actuator_index("z")] == z.applied + 0.25
+    # The drive input received applied + disturbance: the Z carriage is pushed by 0.25 V,
+    # through the servo drive's 16-bit DAC (its nearest code, 0.24994 V).
+    assert env.physics.data.ctrl[env.physics.actuator_index("z")] == quantize(z.applied + 0.25)
 
 
 def test_a_fault_stops_the_environment_until_reset():

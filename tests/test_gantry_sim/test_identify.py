@@ -10,17 +10,18 @@ from controllers import DiscretePlant
 from gantry_sim.design.kinds import default_controllers
 from gantry_sim.identification.linearize import axis_frequency_response
 from gantry_sim.identification.sine_test import (
-    SineTest,
+    default_test,
     estimate_frequency_response,
     identify_axis,
 )
 from gantry_sim.identification.store import load_identified, save_identified
 from gantry_sim.paper.case_studies import CASE_STUDY_1_A, CASE_STUDY_1_B_MM
 from gantry_sim.rig.axis_models import AXIS_MODELS
-from gantry_sim.rig.axis_rig import RIG
+from gantry_sim.rig.axis_rig import IDEAL, servo_rig
 from gantry_sim.rig.mjcf import AXES
 from gantry_sim.rig.physics import GantryPhysics
 from gantry_sim.rig.run import run_gantry
+from gantry_sim.rig.servo import DRIVES
 
 
 @pytest.fixture(scope="module")
@@ -39,16 +40,25 @@ def test_sine_tests_agree_with_the_linearized_model(identified, physics, axis):
     frf = identified[axis].frf
     assert frf.freq_hz.size >= 30 and frf.freq_hz[0] == 0.5 and frf.freq_hz[-1] == 40.0
     q = frf.response / axis_frequency_response(axis, frf.freq_hz, physics)
-    assert np.max(np.abs(20 * np.log10(np.abs(q)))) < 0.5
+    # Z's 2 N Coulomb friction (servo_rig; the linearization has none) raises its measured
+    # response by up to 0.82 dB at 0.5 Hz and 0.23 dB at 40 Hz; without it the two agree
+    # within 0.001 dB (measured with the noise off).
+    assert np.max(np.abs(20 * np.log10(np.abs(q)))) < (1.0 if axis == "z" else 0.5)
     assert np.max(np.abs(np.angle(q, deg=True))) < 3.0
-    # Travel and drive kept within the test's bounds.
-    assert np.max(frf.amplitude_v) <= SineTest().max_drive
+    # Travel and drive kept within the test's bounds: on the servo drives, under the
+    # amplitude whose proportional force is 0.8 of the peak rating.
+    assert np.max(frf.amplitude_v) <= default_test(physics, axis).max_drive
+    gain = physics.model.actuator_gainprm[physics.actuator_index(axis), 0]
+    assert np.max(frf.amplitude_v) * gain <= 0.8 * DRIVES[axis].peak_force_n * (1 + 1e-12)
 
 
 def test_noise_free_sine_tests_equal_the_linearization(physics):
-    frf = estimate_frequency_response(
-        "x", SineTest(noise_std=0.0, freq_hz=(1.0, 10.0, 30.0)), physics
+    test = dataclasses.replace(
+        default_test(physics, "x"), noise_std=0.0, freq_hz=(1.0, 10.0, 30.0)
     )
+    # On the ideal rig: the estimator alone (X's friction and ripple move its response at
+    # the servo test's 0.22 V by 0.5 % at 30 Hz).
+    frf = estimate_frequency_response("x", test, physics, dict(IDEAL))
     q = frf.response / axis_frequency_response("x", frf.freq_hz, physics)
     np.testing.assert_allclose(np.abs(q), 1.0, atol=1e-3)
     np.testing.assert_allclose(np.angle(q, deg=True), 0.0, atol=0.05)
@@ -102,9 +112,9 @@ def test_shipped_models_are_the_identification(identified, axis):
     w = 2 * np.pi * np.geomspace(0.5, 40.0, 20) * 0.01
     q = plant.frequency_response(w) / identified[axis].plant.frequency_response(w)
     np.testing.assert_allclose(np.abs(q), 1.0, atol=1e-6)
-    assert doc["provenance"]["model_file"] == "scene.xml"
+    assert doc["provenance"]["model_file"] == "scene-servo.xml"
     # Identified on the rig with its effects, as the runs simulate it.
-    assert doc["provenance"]["rig"] == {a: dataclasses.asdict(r) for a, r in RIG.items()}
+    assert doc["provenance"]["rig"] == {a: dataclasses.asdict(r) for a, r in servo_rig().items()}
 
 
 @pytest.mark.slow

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from gantry_sim.design.kinds import reference_nmss_controller
-from gantry_sim.rig.mjcf import AXES
+from gantry_sim.rig.mjcf import AXES, SCENE
 from gantry_sim.rig.physics import GantryPhysics
 from gantry_sim.rig.run import GantryRunError, run_gantry
 
@@ -217,7 +217,9 @@ def test_non_finite_sensor_with_holding_controllers_holds_and_flags():
 
 
 def test_payload_loads_the_z_drive_and_is_rejected():
-    physics = GantryPhysics()
+    # On the ideal-damper drives, where the command that holds a weight is in closed form (the
+    # servo drives' integral action holds it with no steady change of the command).
+    physics = GantryPhysics(SCENE)
     loaded = run_gantry(_controllers(), cycles=4, physics=physics, payload=(3.0, 0.05), seed=0)
     plain = run_gantry(_controllers(), cycles=4, physics=physics, seed=0)
     # Unbalanced 50 g: the Z command rises by what holds its weight through the drive's gain,

@@ -14,8 +14,15 @@ import pytest
 from gantry_sim import GantryEnv, default_controllers
 from gantry_sim.cli import main
 from gantry_sim.config.scenario import ScenarioError, load_scenario
-from gantry_sim.rig.axis_rig import IDEAL, RIG, RIG_FIELDS, AxisRig, carriage_friction
-from gantry_sim.rig.mjcf import AXES, SCENE
+from gantry_sim.rig.axis_rig import (
+    IDEAL,
+    RIG,
+    RIG_FIELDS,
+    AxisRig,
+    carriage_friction,
+    servo_rig,
+)
+from gantry_sim.rig.mjcf import AXES, SCENE, SERVO_SCENE
 from gantry_sim.rig.physics import GantryPhysics
 
 # The horizontal axes, driven straight by their velocity servos (Z's drive acts on a tendon).
@@ -24,7 +31,10 @@ HORIZONTAL = ("x", "y")
 
 @pytest.fixture(scope="module")
 def physics():
-    return GantryPhysics()
+    # The ideal-damper drives (gantry.xml), whose force kf u - kv v is known in closed form,
+    # so that the friction MuJoCo applies can be read off it. The servo drives' friction is
+    # the same MuJoCo frictionloss on the same joints (test_servo_drive.py).
+    return GantryPhysics(SCENE)
 
 
 @pytest.fixture(scope="module")
@@ -341,24 +351,33 @@ def test_the_ideal_rig_is_the_run_with_every_effect_zeroed(controllers):
 
 
 def test_the_rig_defaults_are_the_mjcfs_carriage_friction(controllers):
-    model = mujoco.MjModel.from_xml_path(str(SCENE))  # compiled here, independently
-    env = GantryEnv(controllers)  # the rig's effects by default
-    for a in AXES:
-        _, dof = _carriage(model, a)
-        assert RIG[a].coulomb_n == model.dof_frictionloss[dof] > 0
-        assert RIG[a].viscous_ns_per_m == model.dof_damping[dof] > 0
-        assert carriage_friction(a) == (model.dof_frictionloss[dof], model.dof_damping[dof])
-        assert env.rig[a] == RIG[a]
-        # In the environment: the damping as in the MJCF, the friction loss at rest with the
-        # Stribeck excess.
-        assert env.physics.model.dof_damping[dof] == model.dof_damping[dof]
-        assert env.physics.model.dof_frictionloss[dof] == RIG[a].coulomb_n + RIG[a].stribeck_n
-    assert load_scenario("pick-and-place").rig == RIG
+    # The default drives are the servo drives: their scene's friction is servo_rig()'s.
+    for scene, rig in ((SERVO_SCENE, servo_rig()), (SCENE, RIG)):
+        model = mujoco.MjModel.from_xml_path(str(scene))  # compiled here, independently
+        physics = GantryPhysics(scene)
+        env = GantryEnv(controllers, physics=physics)  # the rig's effects by default
+        for a in AXES:
+            _, dof = _carriage(model, a)
+            assert rig[a].coulomb_n == model.dof_frictionloss[dof] > 0
+            assert rig[a].viscous_ns_per_m == model.dof_damping[dof] > 0
+            assert env.rig[a] == rig[a]
+            # In the environment: the damping as in the MJCF, the friction loss at rest with
+            # the Stribeck excess.
+            assert env.physics.model.dof_damping[dof] == model.dof_damping[dof]
+            assert env.physics.model.dof_frictionloss[dof] == rig[a].coulomb_n + rig[a].stribeck_n
+        if scene == SCENE:
+            assert all(
+                carriage_friction(a) == (model.dof_frictionloss[dof], model.dof_damping[dof])
+                for a in AXES
+                for dof in [_carriage(model, a)[1]]
+            )
+    assert load_scenario("pick-and-place").rig == servo_rig()
 
 
 def test_an_axis_missing_from_the_rig_mapping_keeps_the_rigs(controllers):
     env = GantryEnv(controllers, rig={"x": IDEAL["x"]})
-    assert env.rig == {"x": IDEAL["x"], "y": RIG["y"], "z": RIG["z"]}
+    rig = servo_rig()  # the default drives'
+    assert env.rig == {"x": IDEAL["x"], "y": rig["y"], "z": rig["z"]}
 
 
 @pytest.mark.parametrize(
@@ -390,6 +409,7 @@ def _load(tmp_path, text):
 
 
 def test_the_rig_tables_are_read(tmp_path):
+    RIG = servo_rig()  # the default drives' rig
     assert _load(tmp_path, "").rig == RIG
     assert _load(tmp_path, "[rig]\nideal = false\n").rig == RIG
     assert _load(tmp_path, "[rig]\nideal = true\n").rig == IDEAL

@@ -13,7 +13,7 @@ from gantry_sim.cli import main
 from gantry_sim.config.scenario import load_scenario, scenario_from_document
 from gantry_sim.identification.linearize import axis_frequency_response
 from gantry_sim.rig.axis_models import AXIS_MODELS
-from gantry_sim.rig.mjcf import AXES, SERVO_SCENE
+from gantry_sim.rig.mjcf import AXES, SCENE, SERVO_SCENE
 from gantry_sim.rig.physics import GantryPhysics
 from gantry_sim.rig.servo import DAC_LSB, DRIVES, ServoDrive, ThermalLimit, quantize
 
@@ -194,14 +194,16 @@ def test_dac_has_16_bits_over_plus_minus_10_volts(servo):
     servo.set_drive("y", 0.0)
 
 
-def test_defaults_are_unchanged_and_the_servo_is_opt_in():
-    assert not GantryPhysics().servo
+def test_the_servo_drives_are_the_default_and_the_ideal_damper_opt_in():
+    assert GantryPhysics().servo and GantryPhysics().path.name == "scene-servo.xml"
     default = load_scenario("pick-and-place")
-    assert default.drive == "ideal-damper" and default.noise_std == 10e-6
-    assert load_scenario("pick-and-place").noise_std == 0.0
-    assert load_scenario("pick-and-place-noisy").noise_std == 10e-6
+    assert default.drive == "servo" and default.noise_std == 0.0  # the encoder's count
+    assert load_scenario("pick-and-place-noisy").noise_std == 10e-6  # the paper's
     doc = {"rig": {"drive": "servo"}, "noise": {"std": 2e-6}}
     assert scenario_from_document(doc, "s").noise_std == 2e-6
+    damper = scenario_from_document({"rig": {"drive": "ideal-damper"}}, "s")
+    assert damper.drive == "ideal-damper" and damper.noise_std == 10e-6
+    assert not GantryPhysics(SCENE).servo
     with pytest.raises(ValueError, match="drive"):
         scenario_from_document({"rig": {"drive": "linear-motor"}}, "s")
 
@@ -275,21 +277,21 @@ def test_a_servo_sweep_reports_the_motor_forces_as_its_run_does(tmp_path):
             assert float(row[f"{name}_{a}"]) == pytest.approx(drives[a][name], rel=1e-12), (a, name)
 
 
-def test_a_default_sweep_has_no_motor_force_columns():
+def test_an_ideal_damper_sweep_has_no_motor_force_columns():
     from gantry_sim.sweep.results import DRIVE_FIGURES, columns
 
-    class Spec:  # the columns of a sweep of the default scenario
+    class Spec:  # the columns of a sweep of a scenario on the ideal-damper drives
         grid_keys = parameter_names = ()
 
         @staticmethod
         def point_scenario(point):
-            return load_scenario("pick-and-place")
+            return scenario_from_document({"rig": {"drive": "ideal-damper"}}, "s")
 
     assert not set(DRIVE_FIGURES) & set(columns(Spec))
 
 
 def test_the_ideal_damper_drives_report_no_motor_forces():
-    ph = GantryPhysics()
+    ph = GantryPhysics(SCENE)
     ph.step(10)
     assert ph.take_drive_stats() == {} and ph.at_force_limits() == ()
 

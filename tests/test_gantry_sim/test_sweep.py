@@ -23,7 +23,7 @@ import pytest
 from scipy.stats import kstest, truncnorm
 
 from gantry_sim.cli import main
-from gantry_sim.sweep.results import COUNTS, FIGURES, read_results
+from gantry_sim.sweep.results import COUNTS, DRIVE_FIGURES, FIGURES, read_results
 from gantry_sim.sweep.spec import PARAMETERS, SweepError, load_sweep
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -196,7 +196,7 @@ BAD = [
     (
         "low = 0.8, high = 1.2, relative = true",
         "low = 0.8, high = 1e305, relative = true",
-        "which times the nominal 25180.4 N/V at grid point 0",  # X's drive gain: inf
+        "which times the nominal 3577.33 N/V at grid point 0",  # X's drive gain: inf
     ),
     # A belt slower than the task can pick from: every case's row would be an error.
     (
@@ -318,7 +318,7 @@ def test_rig_parameters_are_set_by_name_and_restored_bit_for_bit():
     m = ph.model
     arrays = ("body_mass", "body_inertia", "jnt_stiffness", "dof_damping", "actuator_gainprm")
     before = {k: getattr(m, k).copy() for k in arrays}
-    assert ph.rig_parameter("x.drive_gain").tolist() == [25180.4]
+    assert ph.rig_parameter("x.drive_gain").tolist() == [3577.33]
     assert len(ph.rig_parameter("x.mass")) == 4 and len(ph.rig_parameter("x.stiffness")) == 3
     ph.set_payload(0.05)
     for name in ph.RIG_PARAMETERS:
@@ -431,6 +431,7 @@ def test_a_sweep_writes_its_rows_and_statistics(tmp_path, capsys):
         "noise.std",
         *FIGURES,
         *COUNTS,
+        *DRIVE_FIGURES,  # the servo drives' motor forces (the default drives)
         "wall_time_s",
         "message",
     ]
