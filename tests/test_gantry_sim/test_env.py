@@ -60,7 +60,8 @@ def test_stepping_by_hand_gives_run_gantrys_series_bit_for_bit():
 
 
 def test_reset_starts_the_same_run_again_and_a_new_seed_another():
-    env = GantryEnv(default_controllers(), seed=1)
+    # The seed draws the sensor noise (none by default on the servo drives).
+    env = GantryEnv(default_controllers(), seed=1, noise_std=10e-6)
     first = [env.step().axes["y"].measurement for _ in range(300)]
     env.reset()
     again = [env.step().axes["y"].measurement for _ in range(300)]

@@ -85,9 +85,10 @@ def test_per_cycle_error_falls_while_learning_and_stays(thirty_cycles, axis):
 
 
 def test_same_seed_same_bits_other_seed_differs():
-    a = run_gantry(_controllers(), cycles=2, seed=3)
-    b = run_gantry(_controllers(), cycles=2, seed=3)
-    c = run_gantry(_controllers(), cycles=2, seed=4)
+    noisy = {"noise_std": 10e-6}  # the seed draws the sensor noise (none by default)
+    a = run_gantry(_controllers(), cycles=2, seed=3, **noisy)
+    b = run_gantry(_controllers(), cycles=2, seed=3, **noisy)
+    c = run_gantry(_controllers(), cycles=2, seed=4, **noisy)
     for axis in AXES:
         np.testing.assert_array_equal(a.axes[axis].measurement, b.axes[axis].measurement)
         np.testing.assert_array_equal(a.axes[axis].applied, b.axes[axis].applied)
@@ -172,7 +173,7 @@ def test_scene_poses_follow_the_parts_through_their_events():
 
 
 def test_diverging_physics_stops_with_the_axis_and_the_time():
-    physics = GantryPhysics()
+    physics = GantryPhysics(SCENE)  # its stiff drive excites the spring in the first period
     joint = mujoco.mj_name2id(physics.model, mujoco.mjtObj.mjOBJ_JOINT, "y_head")
     physics.model.jnt_stiffness[joint] *= 1e9  # an explicit spring far past stability
     with pytest.raises(GantryRunError) as info:
