@@ -275,9 +275,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "study",
         choices=("rig-effects", "belt-speed", "baselines"),
-        help="rig-effects (nmss, minimal, pid, plugin-rc on every axis, on the rig with its "
-        "friction and ripple and on the ideal plant: the error at the X and Y reversals in "
-        "cycles 1, 10 and 30), belt-speed (the NMSS with a fixed period, the NMSS following "
+        help="rig-effects (nmss, minimal, pid, pid-ff, plugin-rc on every axis, on the servo "
+        "drives with each of the rig's effects alone (friction, ripple, encoder, force limit, "
+        "DAC), none and all, the noise off and on: the error at the X and Y reversals in cycles "
+        "1, 10 and 30, the last cycle's RMS error and the motor forces), belt-speed (the NMSS with a fixed period, the NMSS following "
         "the belt, plugin-rc, under the belt-speed-step and belt-speed-wobble scenarios) or "
         "baselines (every kind with and without feedforward on the rig, noise off and on, and "
         "through the belt-speed step: DIR/baselines.md, the table)",

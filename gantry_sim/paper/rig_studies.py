@@ -1,10 +1,11 @@
 """Studies of the rig beyond the paper's ideal plant: what the repetitive controllers do with
 the rig's friction and force ripple, and with a belt whose speed changes.
 
-- :func:`rig_effects_study`: each controller kind on every axis, on the rig with its effects,
-  on the ideal plant, and on the rig with its X and Y friction and ripple 100 times the
-  rig's: the error at the X and Y reversals (where the friction force changes sign) in
-  cycles 1, 10 and 30, and the last cycle's RMS error.
+- :func:`rig_effects_study`: each controller kind on every axis, on the servo drives with
+  each of the rig's effects alone (friction, force ripple, encoder, force limit, DAC), with
+  none (the ideal plant) and with all (the rig), the sensor noise off and on: the error at
+  the X and Y reversals (where the friction force changes sign) in cycles 1, 10 and 30, the
+  last cycle's RMS error, the parts placed and the motor forces.
 - :func:`belt_speed_study`: the NMSS with a fixed period, the NMSS whose period follows the
   belt, and the plug-in repetitive controller, under the belt-speed step and wobble: steady
   RMS error per axis and the parts placed.
@@ -27,20 +28,28 @@ from ..output import figures
 from ..output.summary import write_json
 from ..rig.axis_rig import IDEAL
 from ..rig.mjcf import AXES
+from ..rig.physics import GantryPhysics
 from ..rig.run import run_gantry
+from ..rig.servo import drive_figures
 
 __all__ = [
     "BELT_CONTROLLERS",
     "REVERSAL_WINDOW",
-    "STRONG",
+    "FRICTION_FIELDS",
+    "STUDY_NOISES",
     "STUDY_KINDS",
     "belt_speed_study",
     "reversals",
     "rig_effects_study",
+    "rig_plants",
     "write_study",
 ]
 
-STUDY_KINDS = ("nmss", "minimal", "pid", "plugin-rc")
+# Every kind, the PID with its feedforward (pid-ff) as a competent engineer would field it and
+# without (pid), each the same on every axis.
+STUDY_KINDS = ("nmss", "minimal", "pid", "pid-ff", "plugin-rc")
+STUDY_NOISES = (0.0, 10e-6)  # m: the encoder's count alone, and the paper's 10 um on top
+FRICTION_FIELDS = ("coulomb_n", "viscous_ns_per_m", "stribeck_n", "stribeck_velocity_m_s")
 # (label, kind, options): the belt study's controllers, the same on every axis.
 BELT_CONTROLLERS = (
     ("nmss, fixed period", "nmss", {"period": "fixed"}),
@@ -48,9 +57,6 @@ BELT_CONTROLLERS = (
     ("plugin-rc", "plugin-rc", {}),
 )
 REVERSAL_WINDOW = 10  # samples each side of a reversal in which its peak error is taken
-# The X and Y friction and ripple scaled by this in a third plant: the rig's own are too weak
-# against their servos' velocity feedback to show (models/README.md).
-STRONG = 100.0
 
 
 def reversals(reference: np.ndarray) -> np.ndarray:
@@ -77,12 +83,42 @@ def _reversal_errors(error: np.ndarray, at: np.ndarray, n: int, cycle: int) -> f
     return float(np.mean(peaks))
 
 
+def rig_plants(rig: dict) -> tuple[tuple[str, dict, bool, bool], ...]:
+    """The study's plants from the scenario's ``rig`` (the servo drives' effects): (label,
+    axis rigs, force limit on, DAC on). The ideal plant; each effect alone (friction: Coulomb,
+    Stribeck and viscous; the motors' force ripple; the encoders' resolution; the drives'
+    force limit with its I^2 t fold-back; the 16-bit DAC); and the rig, all of them."""
+
+    def only(*names):
+        return {
+            a: dataclasses.replace(IDEAL[a], **{f: getattr(rig[a], f) for f in names})
+            for a in AXES
+        }
+
+    return (
+        ("ideal", IDEAL, False, False),
+        ("friction", only(*FRICTION_FIELDS), False, False),
+        ("ripple", only("ripple_n", "ripple_pitch_m"), False, False),
+        ("encoder", only("encoder_resolution_m"), False, False),
+        ("force limit", IDEAL, True, False),
+        ("DAC", IDEAL, False, True),
+        ("rig", rig, True, True),
+    )
+
+
 def rig_effects_study(
-    *, cycles: int = 30, seed: int = 0, kinds=STUDY_KINDS, at_cycles=(1, 10, 30)
+    *,
+    cycles: int = 30,
+    seed: int = 0,
+    kinds=STUDY_KINDS,
+    at_cycles=(1, 10, 30),
+    noises=STUDY_NOISES,
+    plants: tuple[str, ...] | None = None,
 ) -> dict:
-    """Each kind on every axis, on the rig (the pick-and-place scenario's effects) and on the
-    ideal plant: peak error at the X and Y reversals in the cycles ``at_cycles`` (1-based),
-    and the RMS error of the last cycle, per axis."""
+    """Each kind on every axis, on each of :func:`rig_plants` (``plants``: their labels, default
+    all) with the sensor noise off and on (``noises``, m): peak error at the X and Y reversals
+    in the cycles ``at_cycles`` (1-based), the RMS error of the last cycle per axis, the parts
+    placed, and each servo drive's peak and RMS motor force and time at its force limit."""
     sc = load_scenario("pick-and-place")
     n = sc.task.samples_per_cycle
     at_cycles = tuple(c for c in at_cycles if c <= cycles)
@@ -90,41 +126,54 @@ def rig_effects_study(
     where = {a: reversals(refs[a]) for a in ("x", "y")}
     rows = []
     series = {}
-    strong = {
-        a: dataclasses.replace(
-            r,
-            coulomb_n=r.coulomb_n * STRONG,
-            stribeck_n=r.stribeck_n * STRONG,
-            ripple_n=r.ripple_n * STRONG,
-        )
-        if a in ("x", "y")
-        else r
-        for a, r in sc.rig.items()
-    }
-    plants = (("rig", sc.rig), ("ideal", IDEAL), (f"rig, x{STRONG:g} on X and Y", strong))
+    chosen = [pl for pl in rig_plants(sc.rig) if plants is None or pl[0] in plants]
+    physics = GantryPhysics()
     for kind in kinds:
-        for plant, rig in plants:
-            controllers = {a: build_controller(kind, a) for a in AXES}
-            t0 = time.perf_counter()
-            run = run_gantry(controllers, cycles=cycles, seed=seed, task=sc.task, rig=rig)
-            row = {"kind": kind, "plant": plant, "wall_time_s": time.perf_counter() - t0}
-            for a in ("x", "y"):
-                e = run.axes[a].error
-                row[f"reversal_error_{a}"] = {
-                    str(c): _reversal_errors(e, where[a], n, c - 1) for c in at_cycles
+        for noise in noises:
+            for plant, rig, force_limit, dac in chosen:
+                physics.set_drive_effects(force_limit=force_limit, dac=dac)
+                controllers = {a: build_controller(kind, a) for a in AXES}
+                t0 = time.perf_counter()
+                run = run_gantry(
+                    controllers,
+                    cycles=cycles,
+                    seed=seed,
+                    task=sc.task,
+                    rig=rig,
+                    noise_std=noise,
+                    physics=physics,
+                )
+                row = {
+                    "kind": kind,
+                    "plant": plant,
+                    "noise_std_m": noise,
+                    "wall_time_s": time.perf_counter() - t0,
                 }
-            for a in AXES:
-                row[f"last_cycle_rms_{a}"] = float(run.axes[a].rms_by_cycle(n)[-1])
-            row["parts_placed"] = run.counts.placed
-            rows.append(row)
-            series[(kind, plant)] = {a: run.axes[a].error for a in ("x", "y")}
+                for a in ("x", "y"):
+                    e = run.axes[a].error
+                    row[f"reversal_error_{a}"] = {
+                        str(c): _reversal_errors(e, where[a], n, c - 1) for c in at_cycles
+                    }
+                for a in AXES:
+                    row[f"last_cycle_rms_{a}"] = float(run.axes[a].rms_by_cycle(n)[-1])
+                row["parts_placed"] = run.counts.placed
+                row["drives"] = drive_figures(physics.take_drive_stats())
+                rows.append(row)
+                series[(kind, plant, noise)] = {a: run.axes[a].error for a in ("x", "y")}
+    physics.set_drive_effects()
     return {
         "scenario": "pick-and-place",
         "cycles": cycles,
         "seed": seed,
         "reversal_samples": {a: where[a].tolist() for a in where},
         "reversal_window_samples": REVERSAL_WINDOW,
-        "units": {"reversal_error": "m", "last_cycle_rms": "m", "wall_time_s": "s"},
+        "units": {
+            "reversal_error": "m",
+            "last_cycle_rms": "m",
+            "noise_std_m": "m",
+            "wall_time_s": "s",
+            "drives": "N (forces), fractions (at_limit_fraction, continuous_use)",
+        },
         "rows": rows,
     }, series
 
@@ -168,24 +217,41 @@ def belt_speed_study(*, seed: int = 0, scenarios=("belt-speed-step", "belt-speed
 
 
 def _figure_rig_effects(metrics: dict, path: Path) -> Path:
+    """Per axis, the last cycle's RMS error of each kind on each plant: the encoder's count
+    alone (solid), with the 10 um noise (dashed)."""
     plt = figures._plt()
     rows = metrics["rows"]
-    cycles = list(rows[0]["reversal_error_x"])
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2), sharey=False)
-    for ax, a in zip(axes, ("x", "y"), strict=True):
-        for row in rows:
-            values = [row[f"reversal_error_{a}"][c] * 1e6 for c in cycles]
-            style = {"rig": "-o", "ideal": ":x"}.get(row["plant"], "--s")
-            label = f"{row['kind']} ({row['plant']})"
-            ax.plot([int(c) for c in cycles], values, style, label=label)
+    plants = list(dict.fromkeys(r["plant"] for r in rows))
+    kinds = list(dict.fromkeys(r["kind"] for r in rows))
+    noises = sorted({r["noise_std_m"] for r in rows})
+    fig, axes = plt.subplots(1, 3, figsize=(13, 4.6), sharey=True)
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for ax, a in zip(axes, AXES, strict=True):
+        for k, kind in enumerate(kinds):
+            for noise in noises:
+                by = {r["plant"]: r for r in rows if r["kind"] == kind and r["noise_std_m"] == noise}
+                values = [by[p][f"last_cycle_rms_{a}"] * 1e6 for p in plants]
+                ax.plot(
+                    range(len(plants)),
+                    values,
+                    "-o" if noise == 0 else "--",
+                    color=colours[k % len(colours)],
+                    ms=4,
+                    alpha=1.0 if noise == 0 else 0.5,
+                    label=kind if noise == 0 else None,
+                )
+        ax.set_xticks(range(len(plants)), plants, rotation=35, ha="right")
         ax.set_yscale("log")
-        ax.set_xlabel("cycle")
-        ax.set_ylabel("peak |error| at the reversals (um)")
         ax.set_title(f"{a.upper()} axis")
         ax.grid(True, which="both", alpha=0.3)
-    axes[1].legend(fontsize=7, ncol=2)
-    fig.suptitle("Error at the reversals: the rig's friction and ripple against the ideal plant")
-    fig.tight_layout()
+    axes[0].set_ylabel("RMS error of the last cycle (um)")
+    fig.legend(loc="lower center", ncol=len(kinds), fontsize=8, frameon=False)
+    fig.suptitle(
+        "Each of the rig's effects alone on the servo drives, solid: encoder count alone, "
+        "dashed: with 10 um noise",
+        fontsize=10,
+    )
+    fig.tight_layout(rect=(0, 0.06, 1, 1))
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path

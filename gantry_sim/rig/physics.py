@@ -21,6 +21,10 @@ _PARKED_HEIGHT = 0.5  # m: parked parts float here, gravity compensated, touchin
 _WARNINGS = ("mjWARN_BADQACC", "mjWARN_BADQPOS", "mjWARN_BADQVEL")
 
 
+# The servo drives' force range with their force limit off (set_drive_effects), N.
+_UNLIMITED = 1e12
+
+
 class PhysicsDivergence(RuntimeError):
     """The physics diverged (MuJoCo bad qacc/qpos/qvel or a non-finite state)."""
 
@@ -105,6 +109,8 @@ class GantryPhysics:
         self._scratch = mujoco.MjData(m)  # for poses computed from a recorded state
         self._servo = self._servo_drives()
         self._windup = self._integrators()
+        self._force_limited = True  # the servo drives' force limit (set_drive_effects)
+        self._dac = True  # the servo drives' DAC quantization
         self._stats: list = []  # the servo drives' statistics (none without them)
         self._limit_flags: list = []
         self.reset()
@@ -169,6 +175,28 @@ class GantryPhysics:
         """Are the axes driven by servo amplifiers (force-limited PI velocity loops)?"""
         return bool(self._servo)
 
+    def set_drive_effects(self, *, force_limit: bool = True, dac: bool = True) -> None:
+        """Turn the servo drives' nonlinear parts on or off, for a study of each effect
+        alone: ``force_limit`` the peak rating, the I^2 t fold-back and the anti-windup (off:
+        the PI loop's force unbounded), ``dac`` the command's 16-bit quantization (off: the
+        command as given). Both are on unless set here; :meth:`reset` keeps the setting.
+        Without servo drives both must stay on (the ideal-damper drives have neither)."""
+        for name, value in (("force_limit", force_limit), ("dac", dac)):
+            if not isinstance(value, bool):
+                raise TypeError(f"{name} must be True or False; got {value!r}")
+        if not self._servo and not (force_limit and dac):
+            raise ValueError(
+                f"{self.path.name} has the ideal-damper drives: no force limit or DAC to turn off"
+            )
+        self._force_limited, self._dac = force_limit, dac
+        if self._servo:
+            self._reset_drive_stats()
+
+    @property
+    def drive_effects(self) -> dict[str, bool]:
+        """The servo drives' nonlinear parts now (:meth:`set_drive_effects`)."""
+        return {"force_limit": self._force_limited, "dac": self._dac}
+
     def _reset_drive_stats(self) -> None:
         n = len(self._servo)
         # per axis: steps, sum of F^2, peak |F|, steps at the force limit, peak I^2 t use
@@ -177,7 +205,8 @@ class GantryPhysics:
         self._folded_flags = [False] * n
         for _, _, _, tendon, thermal in self._servo:
             thermal.reset()
-            self.model.tendon_actfrcrange[tendon] = (-thermal.limit, thermal.limit)
+            limit = thermal.limit if self._force_limited else _UNLIMITED
+            self.model.tendon_actfrcrange[tendon] = (-limit, limit)
 
     def motor_force(self, axis: str) -> float:
         """The servo's motor force (N) along ``axis`` in the last physics step (after the
@@ -219,6 +248,7 @@ class GantryPhysics:
         items, sin, exp, step = self._rate_items, math.sin, math.exp, mujoco.mj_step
         h = m.opt.timestep
         act = d.act
+        limited = self._force_limited
         drives = [
             (p, i, tendon, thermal, s, w)
             for (_, p, i, tendon, thermal), s, w in zip(
@@ -236,7 +266,7 @@ class GantryPhysics:
             step(m, d)
             for j, (p, i, tendon, thermal, s, w) in enumerate(drives):
                 f = float(force[p] + force[i])
-                limit = thermal.limit
+                limit = thermal.limit if limited else math.inf
                 f2 = f * f
                 s[0] += 1
                 s[1] += f2
@@ -258,6 +288,12 @@ class GantryPhysics:
                         act[adr] = (limit - bias * length) / gain
                     elif fi < -limit:
                         act[adr] = (-limit - bias * length) / gain
+                if not limited:  # no fold-back: the heat is still accounted for
+                    thermal.update(f, h)
+                    use = thermal.heat / thermal.capacity
+                    if use > s[4]:
+                        s[4] = use
+                    continue
                 new = thermal.update(f, h)
                 use = thermal.heat / thermal.capacity
                 if use > s[4]:
@@ -382,7 +418,7 @@ class GantryPhysics:
         into both actuators of its PI loop."""
         if self._servo:
             _, p, i, _, _ = self._servo[AXES.index(axis)]
-            self.data.ctrl[p] = self.data.ctrl[i] = quantize(volts)
+            self.data.ctrl[p] = self.data.ctrl[i] = quantize(volts) if self._dac else volts
             return
         self.data.ctrl[self._actuator[axis]] = volts
 

@@ -10,6 +10,8 @@ import pytest
 
 from gantry_sim.cli import main
 from gantry_sim.paper.rig_studies import belt_speed_study, reversals, rig_effects_study
+from gantry_sim.rig.mjcf import AXES
+from gantry_sim.rig.servo import DRIVES
 
 
 def test_reversals_are_where_the_velocity_changes_sign():
@@ -35,21 +37,32 @@ def test_the_task_reverses_x_and_y_twice_a_cycle():
 def test_rig_effects_study_rows():
     metrics, series = rig_effects_study(cycles=2, kinds=("nmss", "pid"), at_cycles=(1, 2, 30))
     rows = metrics["rows"]
-    assert [(r["kind"], r["plant"]) for r in rows] == [
-        (k, p) for k in ("nmss", "pid") for p in ("rig", "ideal", "rig, x100 on X and Y")
+    plants = ("ideal", "friction", "ripple", "encoder", "force limit", "DAC", "rig")
+    assert [(r["kind"], r["noise_std_m"], r["plant"]) for r in rows] == [
+        (k, n, p) for k in ("nmss", "pid") for n in (0.0, 10e-6) for p in plants
     ]
     for r in rows:
         assert set(r["reversal_error_x"]) == {"1", "2"}  # cycle 30 is past the run
         for a in ("x", "y"):
             assert all(np.isfinite(v) and v > 0 for v in r[f"reversal_error_{a}"].values())
-    by = {(r["kind"], r["plant"]): r for r in rows}
+    by = {(r["kind"], r["plant"], r["noise_std_m"]): r for r in rows}
     # The PID learns nothing: from cycle 2 on its reversal error is above the NMSS's, which
-    # is still learning (README: 2766 against 20 um by cycle 30).
-    pid, nmss = by[("pid", "rig")], by[("nmss", "rig")]
+    # is still learning.
+    pid, nmss = by[("pid", "rig", 0.0)], by[("nmss", "rig", 0.0)]
     assert pid["reversal_error_x"]["2"] > nmss["reversal_error_x"]["2"]
-    # 100 times the friction and ripple raise the NMSS's error at the X reversals.
-    strong = by[("nmss", "rig, x100 on X and Y")]["reversal_error_x"]["2"]
-    assert strong > by[("nmss", "rig")]["reversal_error_x"]["2"]
+    # Without its force limit, the PID's X drive asks for more than the motor's 1 kN peak
+    # rating; with it (the force-limit plant and the rig), no drive exceeds its rating.
+    assert by[("pid", "ideal", 0.0)]["drives"]["x"]["peak_force_n"] > DRIVES["x"].peak_force_n
+    for r in rows:
+        if r["plant"] in ("force limit", "rig"):
+            for a in AXES:
+                peak = r["drives"][a]["peak_force_n"]
+                assert peak <= DRIVES[a].peak_force_n * (1 + 1e-9), (r["kind"], r["plant"], a)
+    assert by[("pid", "force limit", 0.0)]["drives"]["x"]["at_limit_fraction"] > 0
+    assert by[("pid", "ideal", 0.0)]["drives"]["x"]["at_limit_fraction"] == 0
+    # The 16-bit DAC alone moves the NMSS's X error by less than 1 % (one count is 0.3 mV).
+    ideal, dac = by[("nmss", "ideal", 0.0)], by[("nmss", "DAC", 0.0)]
+    assert dac["last_cycle_rms_x"] == pytest.approx(ideal["last_cycle_rms_x"], rel=0.01)
     assert len(series) == len(rows)
 
 
@@ -68,7 +81,7 @@ def test_the_study_command_writes_its_metrics(tmp_path):
     out = tmp_path / "study"
     assert main(["study", "rig-effects", "--cycles", "1", "--out", str(out)]) == 0
     metrics = json.loads((out / "metrics.json").read_text())
-    assert metrics["cycles"] == 1 and len(metrics["rows"]) == 12
+    assert metrics["cycles"] == 1 and len(metrics["rows"]) == 5 * 2 * 7  # kinds, noises, plants
     assert (out / "rig-effects.png").stat().st_size > 10_000
 
 

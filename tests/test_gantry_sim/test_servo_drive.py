@@ -305,3 +305,28 @@ def test_an_in_memory_run_reports_the_streamed_runs_forces(tmp_path):
     for a in AXES:
         for name, value in result.drives[a].items():
             assert value == pytest.approx(streamed[a][name], rel=1e-12), (a, name)
+
+
+def test_the_velocity_loops_integrator_is_held_within_the_force_limit():
+    """Anti-windup: while X is at its 1 kN limit (+10 V from rest for 50 ms), the integral
+    part's own force ki (Kvc integral(u) - q), from the integral actuator's activation and the
+    drive line's length, stays within the limit; so once the command is removed the carriage
+    stops short of the integral of the velocity demand (Kvc 10 V 0.05 s = 40.5 mm), which an
+    integrator left to wind up would recover in full."""
+    ph = GantryPhysics(SERVO_SCENE)
+    ph.reset()
+    m, d = ph.model, ph.data
+    _, i = ph.actuator_indices("x")
+    gain, bias = m.actuator_gainprm[i, 0], m.actuator_biasprm[i, 1]
+    ph.set_drive("x", 10.0)
+    for _ in range(50):
+        ph.step(1)
+        assert ph.at_force_limits()[0]
+        length = d.ten_length[m.actuator_trnid[i, 0]]  # the drive line's, now (step() reads it)
+        fi = gain * d.act[m.actuator_actadr[i]] + bias * length
+        assert abs(fi) <= DRIVES["x"].peak_force_n * (1 + 1e-9)
+    ph.set_drive("x", 0.0)
+    ph.step(2000)
+    demand = float(m.actuator_gainprm[i, 0] / -bias) * 10.0 * 0.05  # Kvc u t
+    assert demand == pytest.approx(0.0405, rel=1e-3)
+    assert ph.position("x") < demand - 5e-3
