@@ -207,70 +207,130 @@ def replay_physics(run, physics) -> list:
     return runner.events
 
 
+# The drives bench_gantry times, in each repeat: the default (servo amplifiers,
+# models/scene-servo.xml) and the earlier ideal dampers (models/scene.xml).
+GANTRY_DRIVES = ("servo", "ideal-damper")
+
+
+def _range(values) -> list[float]:
+    v = np.asarray(values, dtype=float)
+    return [float(v.min()), float(v.max())]
+
+
 def bench_gantry(*, duration: float = 60.0, repeats: int = 7, sleep: bool = True) -> dict:
-    """Real-time factor of a pick-and-place run against bare physics loops, same run.
+    """Real-time factor of a pick-and-place run against bare physics loops, same run, on
+    both drives.
 
-    ``bare``: the same model stepped with constant (zero) controls, the parts parked: the
-    issue's baseline, which has none of the task's contacts or grasps. ``replay``: the run's
-    own physics (its drive inputs and task events, :func:`replay_physics`) with no controller.
-    The gantry run has three NMSS controllers and the task on the rig with its effects
-    (:data:`gantry_sim.rig.axis_rig.RIG`), no logging. Each repeat times the
-    three back to back; ratios are medians over repeats of per-repeat ratios, so that the
-    machine's drifts do not fall between them.
+    ``bare``: the default drives' model (servo, ``GantryPhysics()``) stepped by MuJoCo alone
+    with constant (zero) controls, the parts parked: the issue's baseline, which has none of
+    the task's contacts or grasps nor the servo's physics-rate Python. On each drive of
+    :data:`GANTRY_DRIVES` (the servo drives, the default, and the ideal dampers,
+    ``GantryPhysics(SCENE)``): the run, three NMSS controllers
+    (:func:`gantry_sim.design.kinds.reference_nmss_controller` per axis) and the task on the
+    rig with every one of its effects (the drives' own: :func:`gantry_sim.rig.axis_rig.
+    servo_rig`, :data:`gantry_sim.rig.axis_rig.RIG`) and the drives' default sensor noise
+    (none on the servo's encoders, 10 um on the ideal dampers), no logging; and ``replay``,
+    the run's own physics (its drive inputs and task events, :func:`replay_physics`) with no
+    controller. Each repeat times bare, then per drive its run and its replay, back to back;
+    ratios are medians over repeats of per-repeat ratios, so that the machine's drifts do not
+    fall between them, with their spread (min, max) over the repeats.
 
-    ``gantry_overhead_ratio`` = bare / run (issue 3's figure); ``gantry_replay_ratio`` =
-    replay / run (the loop's own cost); ``task_physics_ratio`` = bare / replay, the most any
-    loop around this task's physics could reach against the bare loop. ``sleep=False``
-    times all three with the model's sleeping disabled, for comparison.
+    Top-level keys are the default drives' (servo): ``gantry_realtime_factor``,
+    ``gantry_overhead_ratio`` = bare / run (issue 3's figure), ``gantry_replay_ratio`` =
+    replay / run (the loop's own cost), ``task_physics_ratio`` = bare / replay, with
+    ``*_range`` spreads. ``drives[kind]`` holds each drive's ``gantry_realtime_factor``,
+    ``replay_realtime_factor``, ``gantry_replay_ratio``, ``loop_us_per_period`` and their
+    ranges; ``ideal_damper_realtime_factor`` and ``ideal_damper_replay_ratio`` repeat the
+    ideal dampers' beside the servo's. ``sleep=False`` times everything with the models'
+    sleeping disabled, for comparison.
     """
     import mujoco
 
     from .design.kinds import reference_nmss_controller
-    from .rig.mjcf import AXES
+    from .rig.mjcf import AXES, SCENE
     from .rig.physics import GantryPhysics
     from .rig.run import run_gantry
     from .rig.task import CONTROL_DT
 
-    physics = GantryPhysics()
-    m, d = physics.model, physics.data
+    physics = {"servo": GantryPhysics(), "ideal-damper": GantryPhysics(SCENE)}
+    if not physics["servo"].servo or physics["ideal-damper"].servo:
+        raise RuntimeError("bench_gantry expects the servo drives as GantryPhysics()'s default")
     if not sleep:
-        m.opt.enableflags &= ~int(mujoco.mjtEnableBit.mjENBL_SLEEP)
-    substeps = physics.substeps(CONTROL_DT)
+        for ph in physics.values():
+            ph.model.opt.enableflags &= ~int(mujoco.mjtEnableBit.mjENBL_SLEEP)
+    bare_physics = physics["servo"]
+    m, d = bare_physics.model, bare_physics.data
+    substeps = bare_physics.substeps(CONTROL_DT)
     periods = round(duration / CONTROL_DT)
-    controllers = {a: reference_nmss_controller(a) for a in AXES}
+    controllers = {kind: {a: reference_nmss_controller(a) for a in AXES} for kind in physics}
     recorded = {}
 
     def bare():
-        physics.reset()
+        bare_physics.reset()
         d.ctrl[:] = 0.0
         for _ in range(periods):
             mujoco.mj_step(m, d, nstep=substeps)
 
-    def gantry():
-        for c in controllers.values():
-            c.reset()
-        recorded["run"] = run_gantry(controllers, duration=duration, physics=physics)
+    def gantry(kind):
+        def run():
+            for c in controllers[kind].values():
+                c.reset()
+            recorded[kind] = run_gantry(controllers[kind], duration=duration, physics=physics[kind])
 
-    def replay():
-        replay_physics(recorded["run"], physics)
+        return run
 
-    times = {"bare": [], "run": [], "replay": []}
+    def replay(kind):
+        return lambda: replay_physics(recorded[kind], physics[kind])
+
+    loops = [("bare", bare)]
+    for kind in GANTRY_DRIVES:
+        loops += [(f"run {kind}", gantry(kind)), (f"replay {kind}", replay(kind))]
+    times: dict[str, list[float]] = {key: [] for key, _ in loops}
     for _ in range(repeats):
-        for key, fn in (("bare", bare), ("run", gantry), ("replay", replay)):
+        for key, fn in loops:
             t0 = time.perf_counter()
             fn()
             times[key].append(time.perf_counter() - t0)
-    bare_t, run_t, replay_t = (np.array(times[k]) for k in ("bare", "run", "replay"))
+    t = {k: np.array(v) for k, v in times.items()}
+    bare_t = t["bare"]
+    drives = {}
+    for kind in GANTRY_DRIVES:
+        run_t, replay_t = t[f"run {kind}"], t[f"replay {kind}"]
+        drives[kind] = {
+            "gantry_realtime_factor": duration / float(np.median(run_t)),
+            "gantry_realtime_factor_range": _range(duration / run_t),
+            "replay_realtime_factor": duration / float(np.median(replay_t)),
+            "replay_realtime_factor_range": _range(duration / replay_t),
+            "gantry_replay_ratio": float(np.median(replay_t / run_t)),
+            "gantry_replay_ratio_range": _range(replay_t / run_t),
+            "gantry_overhead_ratio": float(np.median(bare_t / run_t)),
+            "loop_us_per_period": float(np.median(run_t - replay_t)) / periods * 1e6,
+            "loop_us_per_period_range": _range((run_t - replay_t) / periods * 1e6),
+            "run_s": times[f"run {kind}"],
+            "replay_s": times[f"replay {kind}"],
+        }
+    servo, damper = drives["servo"], drives["ideal-damper"]
+    run_t, replay_t = t["run servo"], t["replay servo"]
     return {
         "duration_s": duration,
         "repeats": repeats,
+        "controllers": "reference_nmss_controller per axis",
         "bare_realtime_factor": duration / float(np.median(bare_t)),
-        "replay_realtime_factor": duration / float(np.median(replay_t)),
-        "gantry_realtime_factor": duration / float(np.median(run_t)),
-        "gantry_overhead_ratio": float(np.median(bare_t / run_t)),
-        "gantry_replay_ratio": float(np.median(replay_t / run_t)),
+        "bare_realtime_factor_range": _range(duration / bare_t),
+        "replay_realtime_factor": servo["replay_realtime_factor"],
+        "gantry_realtime_factor": servo["gantry_realtime_factor"],
+        "gantry_realtime_factor_range": servo["gantry_realtime_factor_range"],
+        "gantry_overhead_ratio": servo["gantry_overhead_ratio"],
+        "gantry_overhead_ratio_range": _range(bare_t / run_t),
+        "gantry_replay_ratio": servo["gantry_replay_ratio"],
+        "gantry_replay_ratio_range": servo["gantry_replay_ratio_range"],
         "task_physics_ratio": float(np.median(bare_t / replay_t)),
-        "loop_us_per_period": float(np.median(run_t - replay_t)) / periods * 1e6,
+        "task_physics_ratio_range": _range(bare_t / replay_t),
+        "loop_us_per_period": servo["loop_us_per_period"],
+        "ideal_damper_realtime_factor": damper["gantry_realtime_factor"],
+        "ideal_damper_replay_ratio": damper["gantry_replay_ratio"],
+        "drives": drives,
+        "bare_s": times["bare"],
     }
 
 
@@ -673,7 +733,20 @@ def bench_all() -> dict:
         "gantry_realtime_factor": gantry["gantry_realtime_factor"],
         "gantry_overhead_ratio": gantry["gantry_overhead_ratio"],
         "gantry_replay_ratio": gantry["gantry_replay_ratio"],
+        "gantry_replay_ratio_range": gantry["gantry_replay_ratio_range"],
         "task_physics_ratio": gantry["task_physics_ratio"],
+        "gantry_drives": {
+            kind: {
+                k: v[k]
+                for k in (
+                    "gantry_realtime_factor",
+                    "gantry_realtime_factor_range",
+                    "gantry_replay_ratio",
+                    "gantry_replay_ratio_range",
+                )
+            }
+            for kind, v in gantry["drives"].items()
+        },
         "effects_cost_us_per_period": effects["cost_us_per_period"],
         "recording_overhead_ratio": recording["recording_overhead_ratio"],
         "identify_all_wall_s": identify["identify_all_wall_s"],

@@ -29,6 +29,16 @@ def main(args: argparse.Namespace) -> int:
         f"{results['gantry_replay_ratio']:.2f} "
         f"(bare / replayed: {results['task_physics_ratio']:.2f})"
     )
+    for kind, g in results.get("gantry_drives", {}).items():
+        (r_lo, r_hi), (f_lo, f_hi) = (
+            g["gantry_replay_ratio_range"],
+            g["gantry_realtime_factor_range"],
+        )
+        print(
+            f"  {kind} drives, every rig effect on: its physics replayed / run "
+            f"{g['gantry_replay_ratio']:.2f} (range {r_lo:.2f} to {r_hi:.2f}), "
+            f"{g['gantry_realtime_factor']:.1f}x real time ({f_lo:.1f} to {f_hi:.1f})"
+        )
     costs = ", ".join(f"{k} {v:.0f}" for k, v in results["effects_cost_us_per_period"].items())
     print(f"the rig's effects, us per control period over the ideal plant: {costs}")
     print(f"recording overhead ratio: {results['recording_overhead_ratio']:.3f}")

@@ -104,6 +104,7 @@ class GantryPhysics:
         self._warning_stats = [self.data.warning[getattr(mujoco.mjtWarning, w)] for w in _WARNINGS]
         self._scratch = mujoco.MjData(m)  # for poses computed from a recorded state
         self._servo = self._servo_drives()
+        self._thermals = tuple(t for *_, t in self._servo)  # read by folded_back, each period
         self._windup = self._integrators()
         self._stats: list = []  # the servo drives' statistics (none without them)
         self._limit_flags: list = []
@@ -207,7 +208,7 @@ class GantryPhysics:
 
     def folded_back(self) -> tuple[bool, ...]:
         """Per axis: is its force limit folded back to the continuous rating now?"""
-        return tuple(t.folded for *_, t in self._servo)
+        return tuple([t.folded for t in self._thermals])  # a list: 4x cheaper than a generator
 
     def _step_servo(self, n: int) -> None:
         """``n`` physics steps of the servo drives: each step's rig forces (ripple,

@@ -135,16 +135,30 @@ def test_sleeping_parked_parts_change_no_result():
     assert np.all(asleep[220:400, 0] != sleeping)
 
 
-def test_replayed_physics_reproduces_the_run():
+@pytest.mark.parametrize("drive", ["servo", "ideal-damper"])
+def test_replayed_physics_reproduces_the_run(drive):
     # The benchmark's baseline steps the run's drive inputs and task events with no
-    # controller: it must be the same physics, bit for bit.
+    # controller: it must be the same physics, bit for bit, on either drive (the servo's:
+    # its DAC, I^2 t fold-back and anti-windup, its rig's ripple and Stribeck forces).
     from gantry_sim.bench import replay_physics
 
-    physics = GantryPhysics()
+    physics = GantryPhysics() if drive == "servo" else GantryPhysics(SCENE)
+    assert physics.servo == (drive == "servo")
     run = run_gantry(_controllers(), cycles=2, seed=2, physics=physics)
-    final = physics.qpos.copy()
+    assert physics.has_rate_forces  # the drives' rig, every effect on
+    final = (physics.qpos.copy(), physics.data.qvel.copy(), physics.data.act.copy())
+    stats = physics.take_drive_stats()
+
+    def limits():
+        return [physics.force_limit(a) for a in AXES] if physics.servo else []
+
+    before = limits()
     events = replay_physics(run, physics)
-    np.testing.assert_array_equal(physics.qpos, final)
+    np.testing.assert_array_equal(physics.qpos, final[0])
+    np.testing.assert_array_equal(physics.data.qvel, final[1])
+    np.testing.assert_array_equal(physics.data.act, final[2])
+    assert physics.take_drive_stats() == stats
+    assert limits() == before
     assert events == run.events
 
 
