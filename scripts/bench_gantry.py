@@ -1,7 +1,7 @@
 """Real-time factor of a 60 s pick-and-place run with three NMSS controllers (no logging), on
-the rig with its effects, and its ratios to a bare physics loop of the same model with
-constant controls and to the run's own physics replayed without controllers, measured in the
-same run.
+the rig with its effects, on the servo drives (the default) and on the ideal dampers, and its
+ratios to a bare physics loop of the same model with constant controls and to the run's own
+physics replayed without controllers, measured in the same run.
 Usage: python scripts/bench_gantry.py [--json FILE] [--without-sleep]
 Targets (issue 3): at least 50 times real time, ratio to the bare loop at least 0.6.
 """
@@ -35,6 +35,12 @@ def main() -> None:
         f"loop cost: {r['loop_us_per_period']:.0f} us per control period (medians of "
         f"{r['repeats']} interleaved repeats)"
     )
+    for kind, g in r["drives"].items():
+        (lo, hi), (f_lo, f_hi) = g["gantry_replay_ratio_range"], g["gantry_realtime_factor_range"]
+        print(
+            f"{kind} drives: replayed / run {g['gantry_replay_ratio']:.2f} ({lo:.2f} to "
+            f"{hi:.2f}), {g['gantry_realtime_factor']:.1f}x real time ({f_lo:.1f} to {f_hi:.1f})"
+        )
     if args.json:
         write_json(r, Path(args.json))
 

@@ -24,9 +24,9 @@ def main(args: argparse.Namespace) -> int:
     speedup = results["case_study_2_speedup_vs_python_control"]
     print(f"case study 2 loop vs python-control: {speedup:.0f}x")
     print(
-        f"gantry: {results['gantry_realtime_factor']:.0f}x real time; ratio to the bare physics "
-        f"loop {results['gantry_overhead_ratio']:.2f}, to the run's physics replayed "
-        f"{results['gantry_replay_ratio']:.2f} "
+        f"gantry (the default servo drives): {results['gantry_realtime_factor']:.0f}x real time; "
+        f"ratio to the bare physics loop {results['gantry_overhead_ratio']:.2f}, to the run's "
+        f"physics replayed {results['gantry_replay_ratio']:.2f} "
         f"(bare / replayed: {results['task_physics_ratio']:.2f})"
     )
     for kind, g in results.get("gantry_drives", {}).items():
