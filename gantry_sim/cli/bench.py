@@ -24,11 +24,21 @@ def main(args: argparse.Namespace) -> int:
     speedup = results["case_study_2_speedup_vs_python_control"]
     print(f"case study 2 loop vs python-control: {speedup:.0f}x")
     print(
-        f"gantry: {results['gantry_realtime_factor']:.0f}x real time; ratio to the bare physics "
-        f"loop {results['gantry_overhead_ratio']:.2f}, to the run's physics replayed "
-        f"{results['gantry_replay_ratio']:.2f} "
+        f"gantry (the default servo drives): {results['gantry_realtime_factor']:.0f}x real time; "
+        f"ratio to the bare physics loop {results['gantry_overhead_ratio']:.2f}, to the run's "
+        f"physics replayed {results['gantry_replay_ratio']:.2f} "
         f"(bare / replayed: {results['task_physics_ratio']:.2f})"
     )
+    for kind, g in results.get("gantry_drives", {}).items():
+        (r_lo, r_hi), (f_lo, f_hi) = (
+            g["gantry_replay_ratio_range"],
+            g["gantry_realtime_factor_range"],
+        )
+        print(
+            f"  {kind} drives, every rig effect on: its physics replayed / run "
+            f"{g['gantry_replay_ratio']:.2f} (range {r_lo:.2f} to {r_hi:.2f}), "
+            f"{g['gantry_realtime_factor']:.1f}x real time ({f_lo:.1f} to {f_hi:.1f})"
+        )
     costs = ", ".join(f"{k} {v:.0f}" for k, v in results["effects_cost_us_per_period"].items())
     print(f"the rig's effects, us per control period over the ideal plant: {costs}")
     print(f"recording overhead ratio: {results['recording_overhead_ratio']:.3f}")
