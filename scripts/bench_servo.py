@@ -5,7 +5,7 @@ Each variant steps a physics for ``--duration`` s of simulated time, one control
 (10 physics steps) at a time, with the drive inputs of a slow sine on every axis:
 
 - ``bare``: the ideal-damper MJCF stepped by MuJoCo alone (``mj_step(nstep=10)``), no effects;
-- ``rig``: today's default, the ideal-damper MJCF with the rig's effects, its ripple and
+- ``rig``: the ideal-damper MJCF with the rig's effects, its ripple and
   Stribeck forces set from Python before every physics step (``GantryPhysics.step``);
 - ``servo``: the servo MJCF, no rig effects: Python after every physics step for the I^2 t
   fold-back and the force statistics;
@@ -28,7 +28,7 @@ import mujoco
 import numpy as np
 
 from gantry_sim.rig.axis_rig import IDEAL, RIG, servo_rig
-from gantry_sim.rig.mjcf import AXES, SERVO_SCENE
+from gantry_sim.rig.mjcf import AXES, SCENE, SERVO_SCENE
 from gantry_sim.rig.physics import GantryPhysics
 
 
@@ -37,7 +37,7 @@ def main() -> None:
     parser.add_argument("--duration", type=float, default=20.0, help="simulated s per variant")
     parser.add_argument("--repeats", type=int, default=5)
     args = parser.parse_args()
-    ideal = GantryPhysics()
+    ideal = GantryPhysics(SCENE)  # the ideal-damper drives
     servo = GantryPhysics(SERVO_SCENE)
     n = ideal.substeps(0.01)
     periods = round(args.duration / 0.01)

@@ -72,8 +72,9 @@ SCENARIO = {
     "scenario.seed": "The seed of the sensor noise (numpy's default_rng): the same seed, the "
     "same bits.",
     "noise": "The position sensors' electrical noise, added after the encoder.",
-    "noise.std": "Standard deviation of each position sensor's white noise, m (the paper's "
-    "0.01 mm by default).",
+    "noise.std": "Standard deviation of each position sensor's white noise, m: by default 0 "
+    "on the servo drives (the encoder's count is the measurement), the paper's 0.01 mm on the "
+    "ideal-damper drives.",
     "task": "The pick-and-place cycle (gantry_sim.rig.task.TaskSpec; defaults are the rig's).",
     "task.conveyor_speed": "The belt's nominal speed, m/s (0.0575).",
     "task.cycle_period": "The task's cycle, s (2.0).",
@@ -118,9 +119,10 @@ SCENARIO = {
     "rig": "The whole rig's effects.",
     "rig.ideal": "`true`: no friction, ripple or encoder resolution on any axis (the models' "
     "linear plant).",
-    "rig.drive": '`"ideal-damper"` (default: gantry.xml\'s velocity servos, no force limit) or '
-    '`"servo"` (gantry-servo.xml: force-limited PI velocity loops, a 16-bit DAC, an I2t '
-    "fold-back; `[noise] std` then defaults to 0, the encoder's count alone; models/README.md).",
+    "rig.drive": '`"servo"` (default: gantry-servo.xml, force-limited PI velocity loops, a '
+    "16-bit DAC, an I2t fold-back; `[noise] std` defaults to 0, the encoder's count alone) or "
+    '`"ideal-damper"` (gantry.xml\'s earlier velocity servos, no force limit; `[noise] std` '
+    "defaults to the paper's 10 um; models/README.md).",
     "belt": "The conveyor's speed over time; its nominal speed is `task.conveyor_speed`.",
     "belt.kind": '`"constant"`, `"step"` (by `change` at `at_s`), `"ramp"` (by `change` '
     'over `duration_s` from `at_s`) or `"wobble"` (+-`change`, period `period_s`).',

@@ -19,9 +19,10 @@ the rule; an unknown table or key is an error, and no value is coerced.
     [payload]    mass_kg, at_s: mass added to the gripper, unbalanced
     [rig]        ideal = true: no friction, ripple or encoder resolution on any axis (the
                  models' linear plant); otherwise the rig's (models/README.md);
-                 drive = "ideal-damper" (default: gantry.xml's velocity servos, unlimited) or
-                 "servo" (gantry-servo.xml: force-limited PI velocity loops, 16-bit DAC,
-                 I2t fold-back; [noise] std then defaults to 0, the encoder's count alone)
+                 drive = "servo" (default: gantry-servo.xml, force-limited PI velocity
+                 loops, 16-bit DAC, I2t fold-back; [noise] std defaults to 0, the encoder's
+                 count alone) or "ideal-damper" (gantry.xml's earlier velocity servos,
+                 unlimited; [noise] std defaults to 10 um)
     [axes.x.rig] coulomb_n, viscous_ns_per_m, stribeck_n, stribeck_velocity_m_s, ripple_n,
                  ripple_pitch_m, encoder_resolution_m: the axis's own, over [rig]'s
     [belt]       kind = "constant" | "step" | "ramp" | "wobble", change, at_s, duration_s,
@@ -61,7 +62,7 @@ from ..design.kinds import (
 from ..design.names import plugin_rule
 from ..rig.axis_rig import IDEAL, RIG, RIG_FIELDS, servo_rig
 from ..rig.belt import BELT_KEYS, BELT_KINDS, SPEED_WINDOW_S, BeltProfile
-from ..rig.effects import SERVO_NOISE_STD
+from ..rig.effects import DEFAULT_NOISE_STD, SERVO_NOISE_STD
 from ..rig.mjcf import AXES
 from ..rig.servo import DEFAULT_DRIVE, DRIVE_KINDS
 from ..rig.task import TaskSpec, duration_samples
@@ -166,7 +167,7 @@ class Scenario:
     payload: tuple[float, float] | None = None  # (time s, mass kg) added to the gripper
     rig: dict = field(default_factory=lambda: dict(RIG))  # axis -> AxisRig
     belt: BeltProfile = field(default_factory=BeltProfile)
-    drive: str = DEFAULT_DRIVE  # "ideal-damper" (gantry.xml) or "servo" (gantry-servo.xml)
+    drive: str = DEFAULT_DRIVE  # "servo" (gantry-servo.xml) or "ideal-damper" (gantry.xml)
 
 
 @dataclass(frozen=True)
@@ -329,7 +330,7 @@ GANTRY_SCENARIO = Table(
             ),
             default={},
         ),
-        "noise": Field(Table({"std": Field(Number(minimum=0), default=10e-6)}), default={}),
+        "noise": Field(Table({"std": Field(Number(minimum=0), default=SERVO_NOISE_STD)}), default={}),
         "task": Field(
             Table({f.name: Field(Number()) for f in dataclasses.fields(TaskSpec)}), default={}
         ),
@@ -565,8 +566,8 @@ def _gantry(path: Path, doc: dict, data: dict | None = None) -> Scenario:
     drive = doc["rig"]["drive"]
     base = IDEAL if doc["rig"]["ideal"] else servo_rig() if drive == "servo" else RIG
     noise_std = doc["noise"]["std"]
-    if drive == "servo" and "std" not in (data or {}).get("noise", {}):
-        noise_std = SERVO_NOISE_STD  # the servo option's sensors: the encoder's count alone
+    if drive == "ideal-damper" and "std" not in (data or {}).get("noise", {}):
+        noise_std = DEFAULT_NOISE_STD  # the earlier drives' default: the paper's 10 um
     rig = dict(base)
     for axis, body in doc["axes"].items():
         if "rig" in body:

@@ -37,15 +37,15 @@ def test_thirty_cycles_pick_every_part_after_the_fifth(thirty_cycles):
     assert run.counts.missed == 0
 
 
-# docs/explanation/performance.md ("Gantry"; the README's until the site took it): in 30
-# cycles with 10 um sensor noise, "the per-cycle RMS tracking error falls from about 2300,
-# 2000 and 1200 um in the first cycle to about 8, 21 and 17 um (X, Y, Z)
-# by the fifth and stays at that level". The margins: the runs amplify last-bit differences of
-# LAPACK across CPUs and BLAS kernels to up to 0.5 % of a figure, and the README's figures are
-# rounded (to 50 um: up to 2 %, and to 1 um: up to 6 % of them); measured here: 2311, 2018,
-# 1214 um and 8.1, 21.8, 17.2 um (the median of the last 10 cycles).
+# docs/explanation/performance.md ("Gantry"): in 30 cycles on the servo drives with the
+# encoders' counts alone, "the per-cycle RMS tracking error falls from about 2300, 2000 and
+# 1200 um in the first cycle to about 5.4, 7.5 and 19 um (X, Y, Z)". The margins: the runs
+# amplify last-bit differences of LAPACK across CPUs and BLAS kernels to up to 0.5 % of a
+# figure, and the figures are rounded (to 50 um: up to 2 %, and to 0.1 um: up to 1 %, of
+# them); measured here: 2315, 2028, 1174 um and 5.40, 7.49, 18.87 um (the median of the last
+# 10 cycles).
 README_FIRST_CYCLE_UM = {"x": 2300.0, "y": 2000.0, "z": 1200.0}
-README_LEVEL_UM = {"x": 8.0, "y": 21.0, "z": 17.0}
+README_LEVEL_UM = {"x": 5.4, "y": 7.5, "z": 19.0}
 
 
 @pytest.mark.slow
@@ -61,9 +61,9 @@ def test_per_cycle_error_falls_as_the_readme_says(thirty_cycles, axis):
     rms = thirty_cycles.axes[axis].rms_by_cycle(thirty_cycles.task.samples_per_cycle) * 1e6
     assert rms[0] == pytest.approx(README_FIRST_CYCLE_UM[axis], rel=0.025)
     assert np.median(rms[-10:]) == pytest.approx(README_LEVEL_UM[axis], rel=0.065)
-    # The fall from the first cycle to the last: the README's ratio (about 290 times on X, 95
-    # on Y) less 3 %, 0.5 % for the CPUs and the rest for its figures' rounding (measured:
-    # 292, 103 and 72 times).
+    # The fall from the first cycle to the last: the stated ratio (about 430 times on X, 270
+    # on Y, 63 on Z) less 3 %, 0.5 % for the CPUs and the rest for its figures' rounding
+    # (measured: 424, 271 and 62 times).
     ratio = README_FIRST_CYCLE_UM[axis] / README_LEVEL_UM[axis]
     assert rms[0] / rms[-1] >= 0.97 * ratio
 
@@ -72,11 +72,11 @@ def test_per_cycle_error_falls_as_the_readme_says(thirty_cycles, axis):
 @pytest.mark.parametrize("axis", AXES)
 def test_per_cycle_error_falls_while_learning_and_stays(thirty_cycles, axis):
     rms = thirty_cycles.axes[axis].rms_by_cycle(thirty_cycles.task.samples_per_cycle)
-    # Below a fiftieth of the first cycle's by the last (measured: 292, 103 and 72 times).
+    # Below a fiftieth of the first cycle's by the last (measured: 424, 271 and 62 times).
     assert rms[-1] <= rms[0] / 50
     floor = np.median(rms[-10:])
     # Falls cycle by cycle while learning (above twice the final level), then stays at the
-    # level set by the 10 um sensor noise.
+    # level set by the harmonics above the internal model's tenth.
     learning = np.flatnonzero(rms > 2 * floor)
     assert learning.size and np.all(np.diff(rms[: learning[-1] + 2]) < 0)
     assert np.all(rms[learning[-1] + 1 :] < 2 * floor)
