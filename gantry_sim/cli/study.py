@@ -71,13 +71,15 @@ def main(args: argparse.Namespace) -> int:
         print((out / "baselines.md").read_text(), end="")
     for row in metrics["rows"] if args.study != "baselines" else ():
         if args.study == "rig-effects":
-            rev = {a: row[f"reversal_error_{a}"] for a in ("x", "y")}
-            text = "; ".join(
-                f"{a} reversals "
-                + ", ".join(f"cycle {c} {v * 1e6:.1f} um" for c, v in rev[a].items())
-                for a in rev
+            last = "/".join(f"{row[f'last_cycle_rms_{a}'] * 1e6:.3g}" for a in "xyz")
+            force = "/".join(f"{d['peak_force_n']:.0f}" for d in row["drives"].values())
+            print(
+                f"  {row['kind']:9s} {row['plant']:11s} noise {row['noise_std_m'] * 1e6:g} um: "
+                f"last cycle RMS X/Y/Z {last} um, X/Y reversals "
+                f"{row['reversal_error_x'][max(row['reversal_error_x'], key=int)] * 1e6:.1f}/"
+                f"{row['reversal_error_y'][max(row['reversal_error_y'], key=int)] * 1e6:.1f} um, "
+                f"peak force {force} N, placed {row['parts_placed']}"
             )
-            print(f"  {row['kind']:9s} {row['plant']:5s} {text}")
         else:
             rms = ", ".join(f"{a} {row[f'steady_rms_{a}'] * 1e6:.1f} um" for a in "xyz")
             print(

@@ -245,7 +245,8 @@ def _figure_rig_effects(metrics: dict, path: Path) -> Path:
         ax.set_title(f"{a.upper()} axis")
         ax.grid(True, which="both", alpha=0.3)
     axes[0].set_ylabel("RMS error of the last cycle (um)")
-    fig.legend(loc="lower center", ncol=len(kinds), fontsize=8, frameon=False)
+    handles, labels = axes[0].get_legend_handles_labels()  # one entry per kind
+    fig.legend(handles, labels, loc="lower center", ncol=len(kinds), fontsize=8, frameon=False)
     fig.suptitle(
         "Each of the rig's effects alone on the servo drives, solid: encoder count alone, "
         "dashed: with 10 um noise",
