@@ -189,8 +189,10 @@ SWEEP = {
     "monte_carlo": "Random rigs for each grid point.",
     "monte_carlo.samples": "How many rigs each grid point runs.",
     "monte_carlo.parameters": "Each perturbed parameter (`x.mass`, `x.drive_gain`, "
-    "`x.stiffness`, `x.damping`, `x.friction`, `x.ripple` for each axis, `payload.mass_kg`, "
-    "`belt.speed`, `noise.std`) and its distribution: `uniform` (`low`, `high`), `normal` "
+    "`x.stiffness`, `x.damping`, `x.friction`, `x.ripple` for each axis, and on the servo "
+    "drives only `x.velocity_kv`, `x.velocity_ki`, `x.peak_force`, `x.continuous_force`; "
+    "`payload.mass_kg`, `belt.speed`, `noise.std`) and its distribution: `uniform` (`low`, "
+    "`high`), `normal` "
     "(`mean`, `std`, optionally `low`, `high`), `lognormal` (`median`, `sigma`) or `choice` "
     "(`values`); `relative = true` makes a draw a factor of the nominal value.",
 }

@@ -28,7 +28,6 @@ from ..rig.axis_models import zoh
 from ..rig.axis_rig import RIG, AxisRig, servo_rig
 from ..rig.effects import DEFAULT_NOISE_STD
 from ..rig.physics import AXES, GantryPhysics
-from ..rig.servo import DRIVES
 from ..rig.task import CONTROL_DT
 from .fit import FittedModel, fit_transfer_function
 
@@ -97,7 +96,7 @@ def default_test(physics: GantryPhysics, axis: str, seed: int = 0) -> SineTest:
     if not physics.servo:
         return test
     gain = float(physics.model.actuator_gainprm[physics.actuator_index(axis), 0])  # N/V
-    cap = 0.8 * DRIVES[axis].peak_force_n / gain
+    cap = 0.8 * physics.drive_ratings()[axis].peak_force_n / gain
     return replace(test, max_drive=min(test.max_drive, cap))
 
 

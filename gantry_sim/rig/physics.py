@@ -7,7 +7,9 @@ dm_control's suites give their ``Physics`` named accessors.
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from pathlib import Path
+from typing import ClassVar
 
 import mujoco
 import numpy as np
@@ -19,6 +21,11 @@ __all__ = ["AXES", "MODEL_DIR", "SCENE", "SERVO_SCENE", "GantryPhysics", "Physic
 
 _PARKED_HEIGHT = 0.5  # m: parked parts float here, gravity compensated, touching nothing
 _WARNINGS = ("mjWARN_BADQACC", "mjWARN_BADQPOS", "mjWARN_BADQVEL")
+# The rig parameters (GantryPhysics.RIG_PARAMETERS): per axis on either drives, and on the
+# servo drives only; the servo's velocity loop's (its command gain and its two loop gains).
+_COMMON_PARAMETERS = ("drive_gain", "mass", "stiffness", "damping")
+_SERVO_PARAMETERS = ("velocity_kv", "velocity_ki", "peak_force", "continuous_force")
+_LOOP = ("drive_gain", "velocity_kv", "velocity_ki")
 
 
 class PhysicsDivergence(RuntimeError):
@@ -190,6 +197,12 @@ class GantryPhysics:
         """The servo's force limit (N) now: the peak rating, or the continuous one while
         folded back."""
         return self._servo[AXES.index(axis)][4].limit
+
+    def drive_ratings(self) -> dict:
+        """Per axis, its servo drive's ratings now (:class:`gantry_sim.rig.servo.ServoDrive`:
+        ``DRIVES``'s, or what a sweep's ``a.peak_force``, ``a.continuous_force`` set). Empty
+        without servo drives."""
+        return {a: thermal.drive for a, _, _, _, thermal in self._servo}
 
     def take_drive_stats(self) -> dict[str, tuple]:
         """Per axis, since the last reset or the last call: (physics steps, sum of F^2
@@ -624,20 +637,58 @@ class GantryPhysics:
         self.data.eq_active[self.parts[i]["weld"]] = 0
 
     # -- rig parameters, for robustness studies --------------------------------------------
-    # Per axis a, by name: "a.drive_gain" (the drive's force per volt kf of its velocity
-    # servo, N/V: the actuator's gainprm[0]; the servo's velocity feedback is unchanged),
-    # "a.mass" (each moving body of the axis, the bodies on its joints, kg; their rotational
-    # inertia scales with them), "a.stiffness" and "a.damping" (each flexible joint of the
-    # axis, every joint but the carriage: N/m and N s/m). Values are arrays, one entry per
-    # body or joint, in model order. The nominal values are the compiled model's as first
-    # read by one of these methods (the gripper's without a payload).
+    # Per axis a, by name, on either drives: "a.drive_gain" (the drive's command gain: on the
+    # servo drives its velocity constant Kvc, (m/s)/V, the command gain of both parts of its
+    # PI loop, so that it scales the gainprm[0] of <a>_drive (kv Kvc) and of <a>_drive_i
+    # (ki Kvc) together, the loop gains kv and ki unchanged; on the ideal-damper drives its
+    # force per volt kf, N/V, the actuator's gainprm[0], its velocity feedback kv unchanged, so
+    # that its velocity constant kf/kv scales with it), "a.mass" (each moving body of the
+    # axis, the bodies on its joints, kg; their rotational inertia scales with them),
+    # "a.stiffness" and "a.damping" (each flexible joint of the axis, every joint but the
+    # carriage: N/m and N s/m). On the servo drives only (SERVO_RIG_PARAMETERS):
+    # "a.velocity_kv" (the velocity loop's proportional gain kv, N s/m: <a>_drive's
+    # gainprm[0] and -biasprm[2] together, Kvc unchanged), "a.velocity_ki" (its integral gain
+    # ki, N/m: <a>_drive_i's gainprm[0] and -biasprm[1] together, Kvc unchanged; 0 turns the
+    # integral part off), "a.peak_force" and "a.continuous_force" (the ratings, N: the axis's
+    # I^2 t fold-back, its ThermalLimit, and its drive tendon's actuatorfrcrange follow them;
+    # a peak rating at or below the continuous one leaves nothing to fold back). The servo's
+    # nominal Kvc is its proportional part's gainprm[0] / kv (its integral part's
+    # gainprm[0] / ki agrees to the MJCF's 6 digits); the actuators' values are their nominal
+    # ones times the ratios of the parameters they are the product of to their nominal
+    # values, so the nominal parameters give the compiled model back bit for bit. Values are
+    # arrays, one entry per body or joint (one for a drive's), in model order. The nominal
+    # values are the compiled model's as first read by one of these methods (the gripper's
+    # without a payload; the ratings gantry_sim.rig.servo.DRIVES's).
     RIG_PARAMETERS: tuple[str, ...] = tuple(
-        f"{a}.{p}" for a in AXES for p in ("drive_gain", "mass", "stiffness", "damping")
+        f"{a}.{p}" for a in AXES for p in (*_COMMON_PARAMETERS, *_SERVO_PARAMETERS)
     )
-    _RIG_UNITS = (("drive_gain", "N/V"), ("mass", "kg"), ("stiffness", "N/m"), ("damping", "N s/m"))
+    SERVO_RIG_PARAMETERS: frozenset[str] = frozenset(
+        f"{a}.{p}" for a in AXES for p in _SERVO_PARAMETERS
+    )
+    _RIG_UNITS: ClassVar[dict[str, str]] = {
+        "drive_gain": "N/V",
+        "mass": "kg",
+        "stiffness": "N/m",
+        "damping": "N s/m",
+        "velocity_kv": "N s/m",
+        "velocity_ki": "N/m",
+        "peak_force": "N",
+        "continuous_force": "N",
+    }
+    _SERVO_UNITS: ClassVar[dict[str, str]] = {"drive_gain": "(m/s)/V"}
+
+    @property
+    def rig_parameters(self) -> tuple[str, ...]:
+        """The names of this physics' rig parameters (the servo drives': all of
+        :attr:`RIG_PARAMETERS`; the ideal-damper drives': those but
+        :attr:`SERVO_RIG_PARAMETERS`)."""
+        if self._servo:
+            return self.RIG_PARAMETERS
+        return tuple(n for n in self.RIG_PARAMETERS if n not in self.SERVO_RIG_PARAMETERS)
 
     def _rig_sites(self) -> dict:
-        """name -> (model array, indices, column), with the nominal values taken on first use."""
+        """name -> (model array, indices, column), with the nominal values taken on first use;
+        a servo drive's parameter: (None, [its axis's index in AXES], None)."""
         sites = self.__dict__.get("_rig_parameter_sites")
         if sites is not None:
             return sites
@@ -657,6 +708,30 @@ class GantryPhysics:
             sites[f"{a}.mass"] = ("body_mass", bodies, None)
             sites[f"{a}.stiffness"] = ("jnt_stiffness", flexible, None)
             sites[f"{a}.damping"] = ("dof_damping", [int(m.jnt_dofadr[j]) for j in flexible], None)
+        # The servo drives: their parameters now, and what they scale: the actuators' nominal
+        # values (the proportional part's gain and velocity bias, the integral part's gain and
+        # position bias) and the nominal ratings.
+        self._servo_now: dict[str, np.ndarray] = {}
+        self._servo_base: dict[str, tuple] = {}
+        for j, (a, p, i, _, thermal) in enumerate(self._servo):
+            model = (
+                float(m.actuator_gainprm[p, 0]),
+                float(m.actuator_biasprm[p, 2]),
+                float(m.actuator_gainprm[i, 0]),
+                float(m.actuator_biasprm[i, 1]),
+            )
+            self._servo_base[a] = (model, thermal.drive)
+            kv = -model[1]
+            values = {
+                "drive_gain": model[0] / kv,
+                "velocity_kv": kv,
+                "velocity_ki": -model[3],
+                "peak_force": thermal.drive.peak_force_n,
+                "continuous_force": thermal.drive.continuous_force_n,
+            }
+            for what, v in values.items():
+                sites[f"{a}.{what}"] = (None, [j], None)
+                self._servo_now[f"{a}.{what}"] = np.array([v])
         self._rig_parameter_sites = sites
         self._rig_nominal = {name: self.rig_parameter(name) for name in sites}
         self._rig_inertia = {
@@ -667,15 +742,22 @@ class GantryPhysics:
     def _rig_site(self, name: str):
         sites = self._rig_sites()
         if name not in sites:
+            if name in self.SERVO_RIG_PARAMETERS:
+                raise ValueError(
+                    f"rig parameter {name!r} exists only on the servo drives ([rig] drive = "
+                    f'"servo"); {self.path.name} has the ideal-damper drives'
+                )
             raise ValueError(
-                f"rig parameter {name!r} is unknown; known: {', '.join(self.RIG_PARAMETERS)}"
+                f"rig parameter {name!r} is unknown; known: {', '.join(self.rig_parameters)}"
             )
         return sites[name]
 
     def rig_parameter(self, name: str) -> np.ndarray:
         """The values of rig parameter ``name`` now (a copy; one per body or joint; the
-        gripper's mass without a payload)."""
+        gripper's mass without a payload), in :meth:`rig_parameter_unit`."""
         array, ids, column = self._rig_site(name)
+        if array is None:
+            return self._servo_now[name].copy()
         values = getattr(self.model, array)
         out = np.array(values[ids, column] if column is not None else values[ids], dtype=float)
         if array == "body_mass" and self._gripper_body in ids:
@@ -688,22 +770,32 @@ class GantryPhysics:
         return self._rig_nominal[name].copy()
 
     def rig_parameter_unit(self, name: str) -> str:
+        """The unit of rig parameter ``name``'s values on this physics (``a.drive_gain``:
+        (m/s)/V on the servo drives, N/V on the ideal-damper drives)."""
         self._rig_site(name)
-        return dict(self._RIG_UNITS)[name.partition(".")[2]]
+        what = name.partition(".")[2]
+        if self._servo and what in self._SERVO_UNITS:
+            return self._SERVO_UNITS[what]
+        return self._RIG_UNITS[what]
 
     def set_rig_parameter(self, name: str, values) -> None:
         """Set rig parameter ``name`` to ``values`` (one number for all its bodies or joints,
-        or one each): finite, > 0 for a drive gain or a mass, >= 0 for a stiffness or a
-        damping. A mass takes its bodies' rotational inertia along, in proportion; the
-        gripper's mass is the one a payload (:meth:`set_payload`) adds to."""
+        or one each): finite, >= 0 for a stiffness, a damping or a velocity loop's integral
+        gain, > 0 for the others. A mass takes its bodies' rotational inertia along, in
+        proportion; the gripper's mass is the one a payload (:meth:`set_payload`) adds to. A
+        servo drive's Kvc, kv and ki must leave its actuators' gains and biases finite and
+        nonzero (the integral part's zero with ki)."""
         array, ids, column = self._rig_site(name)
         nominal = self._rig_nominal[name]
         v = np.broadcast_to(np.asarray(values, dtype=float), nominal.shape).copy()
         what = name.partition(".")[2]
-        positive = what in ("drive_gain", "mass")
+        positive = what not in ("stiffness", "damping", "velocity_ki")
         if not np.all(np.isfinite(v)) or np.any(v <= 0 if positive else v < 0):
             rule = "> 0" if positive else ">= 0"
             raise ValueError(f"rig parameter {name} must be finite and {rule}; got {v.tolist()}")
+        if array is None:
+            self._set_servo_parameter(name, v)
+            return
         m = self.model
         target = getattr(m, array)
         if column is not None:
@@ -720,6 +812,56 @@ class GantryPhysics:
         else:
             target[ids] = v
 
+    def _set_servo_parameter(self, name: str, v: np.ndarray) -> None:
+        a = name.partition(".")[0]
+        now = dict(self._servo_now)
+        now[name] = v.copy()
+        model = self._servo_model(a, now)
+        gain, bias, gain_i, bias_i = model
+        off = now[f"{a}.velocity_ki"][0] == 0.0  # no integral part
+        if not (
+            all(math.isfinite(x) for x in model)
+            and gain > 0.0
+            and bias < 0.0
+            and (off or (gain_i > 0.0 and bias_i < 0.0))
+        ):
+            raise ValueError(
+                f"rig parameter {name} = {v[0]:g} {self.rig_parameter_unit(name)} would make "
+                f"the {a} servo drive's proportional part's gain kv Kvc {gain:g} N/V and "
+                f"velocity bias -kv {bias:g} N s/m, its integral part's gain ki Kvc {gain_i:g} "
+                f"N/V and position bias -ki {bias_i:g} N/m: each must be a finite number, "
+                "nonzero (the integral part's unless ki is 0)"
+            )
+        self._servo_now = now
+        self._apply_servo(a, model)
+
+    def _servo_model(self, a: str, now: dict) -> tuple[float, float, float, float]:
+        """Axis ``a``'s actuator values for the servo parameters ``now``: each nominal value
+        times the ratios of the parameters it is the product of to their nominal values (all
+        1.0 at the nominal parameters: the nominal values bit for bit)."""
+        (gain, bias, gain_i, bias_i), _ = self._servo_base[a]
+        nominal = self._rig_nominal
+        # Python floats: a product or ratio out of range is inf, quietly (then refused)
+        r = {k: float(now[f"{a}.{k}"][0]) / float(nominal[f"{a}.{k}"][0]) for k in _LOOP}
+        command, kv, ki = r["drive_gain"], r["velocity_kv"], r["velocity_ki"]
+        return gain * command * kv, bias * kv, gain_i * command * ki, bias_i * ki
+
+    def _apply_servo(self, a: str, model) -> None:
+        """Write axis ``a``'s actuator values ``model`` and its ratings now (its
+        ThermalLimit's, its drive tendon's force range)."""
+        m = self.model
+        _, p, i, tendon, thermal = self._servo[AXES.index(a)]
+        m.actuator_gainprm[p, 0], m.actuator_biasprm[p, 2] = model[0], model[1]
+        m.actuator_gainprm[i, 0], m.actuator_biasprm[i, 1] = model[2], model[3]
+        _, drive = self._servo_base[a]
+        peak = float(self._servo_now[f"{a}.peak_force"][0])
+        continuous = float(self._servo_now[f"{a}.continuous_force"][0])
+        if (peak, continuous) != (drive.peak_force_n, drive.continuous_force_n):
+            drive = replace(drive, peak_force_n=peak, continuous_force_n=continuous)
+        thermal.rate(drive)
+        m.tendon_actfrcrange[tendon] = (-thermal.limit, thermal.limit)
+        self._windup = self._integrators()  # the anti-windup's gains follow
+
     def scale_rig_parameter(self, name: str, factor: float) -> None:
         """Set rig parameter ``name`` to ``factor`` times its nominal values."""
         self._rig_site(name)
@@ -727,5 +869,11 @@ class GantryPhysics:
 
     def restore_rig_parameters(self) -> None:
         """Every rig parameter back to its nominal values (bit for bit)."""
-        for name in self._rig_sites():
-            self.set_rig_parameter(name, self._rig_nominal[name])
+        sites = self._rig_sites()
+        for name, (array, _, _) in sites.items():
+            if array is None:
+                self._servo_now[name] = self._rig_nominal[name].copy()
+            else:
+                self.set_rig_parameter(name, self._rig_nominal[name])
+        for a, _, _, _, _ in self._servo:
+            self._apply_servo(a, self._servo_model(a, self._servo_now))

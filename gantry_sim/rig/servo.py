@@ -95,14 +95,22 @@ class ThermalLimit:
     continuous rating, E = integral of (F^2 - F_c^2) dt (never below 0), reaches
     (F_p^2 - F_c^2) t_p; it is then the continuous rating until E falls back to ``release``
     of that budget. From cold at a constant |F| = F > F_c the fold-back comes after
-    t = (F_p^2 - F_c^2) t_p / (F^2 - F_c^2)."""
+    t = (F_p^2 - F_c^2) t_p / (F^2 - F_c^2). A peak rating at or below the continuous one
+    (a sweep's ``a.peak_force``, ``a.continuous_force``) leaves nothing to fold back: the limit
+    is the peak rating throughout (``capacity`` is then infinite, ``use`` 0)."""
 
     def __init__(self, drive: ServoDrive, release: float = 0.9) -> None:
-        self.drive = drive
-        self.capacity = drive.thermal_capacity
         self.release = release
-        self._fc2 = drive.continuous_force_n**2
+        self.rate(drive)
         self.reset()
+
+    def rate(self, drive: ServoDrive) -> None:
+        """Take the ratings of ``drive`` from now on (the heat so far kept: :meth:`reset`
+        starts cold)."""
+        self.drive = drive
+        capacity = drive.thermal_capacity
+        self.capacity = capacity if capacity > 0.0 else math.inf
+        self._fc2 = drive.continuous_force_n**2
 
     def reset(self) -> None:
         self.heat = 0.0  # N^2 s above the continuous rating
@@ -144,14 +152,21 @@ def combine_stats(windows) -> dict[str, tuple]:
     return {a: tuple(o) for a, o in out.items()}
 
 
-def drive_figures(stats: dict[str, tuple], events: dict[str, dict[str, int]] | None = None):
+def drive_figures(
+    stats: dict[str, tuple],
+    events: dict[str, dict[str, int]] | None = None,
+    ratings: dict[str, ServoDrive] | None = None,
+):
     """Per axis, what a run reports of its motor force: peak and RMS (N), the fraction of
     physics steps at the force limit, the continuous rating's use (RMS over the rating),
     the I^2 t budget's peak use (1: folded back), the ratings, and with ``events`` (kind ->
-    axis -> count) the times the force limit was reached and the drive folded back."""
+    axis -> count) the times the force limit was reached and the drive folded back.
+    ``ratings``: each axis's drive (default :data:`DRIVES`; a physics whose ratings a sweep
+    changed: ``GantryPhysics.drive_ratings()``)."""
     out = {}
+    ratings = DRIVES if ratings is None else ratings
     for a, (n, f2, peak, at, use) in stats.items():
-        d = DRIVES[a]
+        d = ratings[a]
         rms = math.sqrt(f2 / n) if n else 0.0
         fig = {
             "peak_force_n": peak,

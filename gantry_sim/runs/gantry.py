@@ -314,7 +314,7 @@ def _drive_summary(env: GantryEnv, windows) -> dict | None:
     if not env.physics.servo:
         return None
     events = {k: env.rig_event_counts(k) for k in ("force_limit", "fold_back")}
-    return drive_figures(combine_stats(windows), events)
+    return drive_figures(combine_stats(windows), events, env.physics.drive_ratings())
 
 
 def run_plan(
@@ -442,7 +442,7 @@ def stream_plan(
                 if servo:
                     window = ph.take_drive_stats()
                     windows.append(window)
-                    drives = drive_figures(window)
+                    drives = drive_figures(window, ratings=ph.drive_ratings())
                 if recording is not None and m:
                     entries = gantry_entries(events, switches, rig, belt_events)
                     speed = None

@@ -19,8 +19,11 @@ samples = 50
 Everything is checked before any case runs: the spec's keys and values (never coerced), each
 grid value and every grid point as a scenario (the scenario schema and loader, the run's
 plan), the parameters, their distributions and bounds (their extreme draws, times each nominal
-value when relative, finite numbers in the parameter's domain; a belt the task can pick from).
-Every error names the file, the key path and the rule (:class:`SweepError`).
+value when relative, finite numbers in the parameter's domain, and set on the compiled model,
+which must take them; a belt the task can pick from; the servo drives' own parameters,
+``x.velocity_kv``, ``x.velocity_ki``, ``x.peak_force``, ``x.continuous_force``, only in a
+scenario on the servo drives). Every error names the file, the key path and the rule
+(:class:`SweepError`).
 
 Cases: grid points in the order of the cartesian product (the first grid key varies
 slowest), each with ``samples`` Monte Carlo samples; case ``i`` is sample ``i % samples`` of
@@ -69,12 +72,15 @@ from ..config.schema import (
     read_document,
     show,
 )
+from ..drives import DEFAULT_DRIVE
 from ..rig.mjcf import AXES
 
 __all__ = [
     "DESIGNS",
     "MAX_CASES",
     "PARAMETERS",
+    "PHYSICS_PARAMETERS",
+    "SERVO_PARAMETERS",
     "Case",
     "Distribution",
     "Parameter",
@@ -102,9 +108,11 @@ class Parameter:
 
     ``factor``: a scale factor of several values (every moving body, every flexible joint),
     so its distribution must be ``relative = true``; otherwise the value is in ``unit`` (or,
-    ``relative = true``, a factor of the nominal value). Values must be ``> minimum``
+    ``relative = true``, a factor of the nominal value); ``damper_unit``: its unit on the
+    ideal-damper drives where that differs (``x.drive_gain``). Values must be ``> minimum``
     (``>=`` unless ``exclusive``). ``scenario_key``: the scenario key path it sets, which a
-    grid key may not set too.
+    grid key may not set too. ``servo_only``: it exists on the servo drives only (a sweep of a
+    scenario on the ideal-damper drives that names it is refused).
     """
 
     name: str
@@ -114,10 +122,25 @@ class Parameter:
     exclusive: bool = True
     factor: bool = False
     scenario_key: str | None = None
+    damper_unit: str | None = None
+    servo_only: bool = False
 
     @property
     def domain(self) -> str:
         return f"{'>' if self.exclusive else '>='} {self.minimum:g}"
+
+    def unit_on(self, drive: str) -> str:
+        """Its unit on the drives ``drive`` (a scenario's ``[rig] drive``)."""
+        if drive == "ideal-damper" and self.damper_unit is not None:
+            return self.damper_unit
+        return self.unit
+
+    @property
+    def units(self) -> str:
+        """Its unit, or its units on the two drives where they differ."""
+        if self.damper_unit is None:
+            return self.unit
+        return f"{self.unit} on the servo drives, {self.damper_unit} on the ideal-damper drives"
 
     def admits(self, value: float) -> bool:
         return value > self.minimum if self.exclusive else value >= self.minimum
@@ -129,9 +152,12 @@ def _parameters() -> dict[str, Parameter]:
         X = a.upper()
         out[f"{a}.drive_gain"] = Parameter(
             f"{a}.drive_gain",
-            "N/V",
-            f"the {X} drive's force per volt kf (its velocity feedback unchanged: the axis's "
-            "velocity constant kf/kv scales with it)",
+            "(m/s)/V",
+            f"the {X} drive's command gain: on the servo drives its velocity constant Kvc (the "
+            "command gain of both parts of its PI velocity loop; the loop gains kv, ki "
+            "unchanged), on the ideal-damper drives its force per volt kf (its velocity "
+            "feedback unchanged: the velocity constant kf/kv scales with it)",
+            damper_unit="N/V",
         )
         out[f"{a}.mass"] = Parameter(
             f"{a}.mass",
@@ -160,6 +186,34 @@ def _parameters() -> dict[str, Parameter]:
         out[f"{a}.ripple"] = Parameter(
             f"{a}.ripple", "1", f"the {X} motor's force ripple", exclusive=False, factor=True
         )
+        out[f"{a}.velocity_kv"] = Parameter(
+            f"{a}.velocity_kv",
+            "N s/m",
+            f"the {X} servo drive's velocity loop's proportional gain kv (its velocity "
+            "constant Kvc unchanged)",
+            servo_only=True,
+        )
+        out[f"{a}.velocity_ki"] = Parameter(
+            f"{a}.velocity_ki",
+            "N/m",
+            f"the {X} servo drive's velocity loop's integral gain ki (Kvc unchanged; 0: no "
+            "integral part)",
+            exclusive=False,
+            servo_only=True,
+        )
+        out[f"{a}.peak_force"] = Parameter(
+            f"{a}.peak_force",
+            "N",
+            f"the {X} servo drive's peak force rating, its force limit (at or below the "
+            "continuous rating: no fold-back)",
+            servo_only=True,
+        )
+        out[f"{a}.continuous_force"] = Parameter(
+            f"{a}.continuous_force",
+            "N",
+            f"the {X} servo drive's continuous force rating, which its I2t fold-back enforces",
+            servo_only=True,
+        )
     out["payload.mass_kg"] = Parameter(
         "payload.mass_kg",
         "kg",
@@ -181,8 +235,12 @@ def _parameters() -> dict[str, Parameter]:
 
 
 PARAMETERS: dict[str, Parameter] = _parameters()
-PHYSICS_PARAMETERS = frozenset(
-    f"{a}.{p}" for a in AXES for p in ("drive_gain", "mass", "stiffness", "damping")
+# The servo drives' own parameters (gantry_sim.rig.physics.GantryPhysics.SERVO_RIG_PARAMETERS)
+SERVO_PARAMETERS = frozenset(name for name, p in PARAMETERS.items() if p.servo_only)
+# Those set on the compiled model (GantryPhysics.set_rig_parameter), the rest on the scenario
+PHYSICS_PARAMETERS = (
+    frozenset(f"{a}.{p}" for a in AXES for p in ("drive_gain", "mass", "stiffness", "damping"))
+    | SERVO_PARAMETERS
 )
 
 
@@ -333,7 +391,7 @@ def _distribution(p: Parameter, d: dict, where: tuple) -> Distribution:
                 f"{w}.low",
             )
     lo, hi = dist.support()
-    what = "factor" if dist.relative else f"value ({p.unit})"
+    what = "factor" if dist.relative else f"value ({p.units})"
     if kind != "lognormal" and not p.admits(lo):  # a log-normal draw is always > 0
         key = f"{w}.{'values' if kind == 'choice' else 'low'}"
         if kind == "normal" and dist.low is None:
@@ -781,15 +839,23 @@ def _check(spec: SweepSpec, path: Path) -> None:
             plan_gantry(scenario, cycles=spec.cycles)
         except (SchemaError, ValueError) as exc:
             raise SweepError(f"{path}: {this}: {exc}") from None
+        drive = scenario.drive
         for name, dist in spec.parameters:
             where = key_path(("monte_carlo", "parameters", name))
+            p = PARAMETERS[name]
+            if p.servo_only and drive != "servo":
+                raise SweepError(
+                    f"{path}: {where} exists only on the servo drives ([rig] drive = "
+                    f'"servo"), and scenario {spec.scenario_name}{at} has [rig] drive = '
+                    f"{show(drive)}: leave it out, or sweep a scenario on the servo drives"
+                )
             if name == "belt.speed":
                 _check_belt(spec, path, scenario, dist, at)
             if not dist.relative:
                 continue  # its draws are the values, checked with the distribution
             nominal = nominal_values(scenario, name)
             if name in PHYSICS_PARAMETERS:
-                nominal = tuple(_nominal_physics().rig[name])
+                nominal = tuple(_nominal_physics(drive).rig[name])
             if not any(nominal):
                 raise SweepError(
                     f"{path}: {where} has relative = true, but the nominal {name} is 0 in "
@@ -797,12 +863,13 @@ def _check(spec: SweepSpec, path: Path) -> None:
                     "absolute values (relative = false)"
                     + (" or a rig with it" if name.endswith(("friction", "ripple")) else "")
                 )
-            _check_products(path, where, PARAMETERS[name], dist, nominal, at)
+            _check_products(path, where, p, dist, nominal, at, p.unit_on(drive))
+        _check_on_model(path, spec, drive, at)
 
 
-def _check_products(path, where: str, p: Parameter, dist, nominal, at: str) -> None:
-    """A relative parameter's extreme factors times each of its nominal values must be
-    finite numbers in its domain, as floats."""
+def _check_products(path, where: str, p: Parameter, dist, nominal, at: str, unit: str) -> None:
+    """A relative parameter's extreme factors times each of its nominal values (in ``unit``,
+    its unit on the scenario's drives) must be finite numbers in its domain, as floats."""
     for factor in dist.extremes():
         for v in nominal:
             with np.errstate(over="ignore", under="ignore"):
@@ -810,28 +877,78 @@ def _check_products(path, where: str, p: Parameter, dist, nominal, at: str) -> N
             if not (math.isfinite(value) and (v == 0 or p.admits(value))):
                 raise SweepError(
                     f"{path}: {where}: its factors reach {factor:g} (the distribution's extreme "
-                    f"draws), which times the nominal {v:g} {p.unit}{at} is {value:g}; every "
+                    f"draws), which times the nominal {v:g} {unit}{at} is {value:g}; every "
                     f"{p.name} must be a finite number {p.domain}: narrower factors"
                 )
 
 
+def _check_on_model(path, spec: SweepSpec, drive: str, at: str) -> None:
+    """The physics parameters' extreme draws set on the compiled model of the scenario's
+    drives, as a case sets them: what the model cannot take (a servo drive's command and
+    loop gains whose products with its actuators' nominal values overflow) is refused here,
+    not in every case. A servo drive's Kvc, kv and ki multiply into its actuators' values
+    together: their extremes are tried in every combination."""
+    groups: dict[tuple, list] = {}
+    for name, dist in spec.parameters:
+        if name not in PHYSICS_PARAMETERS:
+            continue
+        axis, _, what = name.partition(".")
+        loop = drive == "servo" and what in ("drive_gain", "velocity_kv", "velocity_ki")
+        groups.setdefault((axis, "loop") if loop else (name,), []).append((name, dist))
+    ph = _nominal_physics(drive).physics
+    try:
+        for members in groups.values():
+            for draws in itertools.product(*(d.extremes() for _, d in members)):
+                ph.restore_rig_parameters()
+                try:
+                    for (name, dist), x in zip(members, draws, strict=True):
+                        if dist.relative:
+                            ph.scale_rig_parameter(name, x)
+                        else:
+                            ph.set_rig_parameter(name, x)
+                except ValueError as exc:
+                    if len(members) == 1:
+                        (name, dist), (x,) = members[0], draws
+                        kind = "factors" if dist.relative else "values"
+                        where = key_path(("monte_carlo", "parameters", name))
+                        raise SweepError(
+                            f"{path}: {where}: its {kind} reach {x:g} (the distribution's "
+                            f"extreme draws){at}, which the compiled model cannot take: {exc}; "
+                            f"narrower {kind}"
+                        ) from None
+                    these = ", ".join(
+                        f"{key_path(('monte_carlo', 'parameters', n))} = {x:g}"
+                        + (" (a factor)" if d.relative else "")
+                        for (n, d), x in zip(members, draws, strict=True)
+                    )
+                    raise SweepError(
+                        f"{path}: the extreme draws {these} together{at}, which the compiled "
+                        f"model cannot take: {exc}; narrower distributions"
+                    ) from None
+    finally:
+        ph.restore_rig_parameters()
+
+
 @dataclass(frozen=True)
 class _Rig:
-    """What the checks need of the compiled MJCF: the physics parameters' nominal values,
-    where parts arrive on the belt along X from the gripper's home."""
+    """What the checks need of the compiled MJCF of one kind of drives: the physics
+    parameters' nominal values (those it has), where parts arrive on the belt along X from
+    the gripper's home, and the physics itself (to try draws on, restored after)."""
 
     rig: dict
     arrival_x: float
+    physics: object = field(compare=False, repr=False)
 
 
 @functools.cache
-def _nominal_physics() -> _Rig:
-    from ..rig.physics import GantryPhysics
+def _nominal_physics(drive: str = DEFAULT_DRIVE) -> _Rig:
+    from ..rig.physics import SCENE, SERVO_SCENE, GantryPhysics
 
-    ph = GantryPhysics()  # the model the workers compile (about 40 ms)
-    rig = {name: ph.nominal_rig_parameter(name).tolist() for name in PHYSICS_PARAMETERS}
+    # the model the workers compile for a scenario on these drives (about 40 ms)
+    ph = GantryPhysics(SERVO_SCENE if drive == "servo" else SCENE)
+    rig = {name: ph.nominal_rig_parameter(name).tolist() for name in ph.rig_parameters}
     arrival_x = float(ph.arrival_position()[0] - ph.gripper_position()[0])
-    return _Rig(rig, arrival_x)
+    return _Rig(rig, arrival_x, ph)
 
 
 def slowest_belt(scenario: Scenario) -> float:
@@ -839,7 +956,7 @@ def slowest_belt(scenario: Scenario) -> float:
     from where it arrives to the pick within pick_time, (pick_x - arrival) / pick_time
     (:class:`gantry_sim.rig.task.TaskRunner`'s rule); the belt must run faster."""
     task = scenario.task
-    return (task.pick_x - _nominal_physics().arrival_x) / task.pick_time
+    return (task.pick_x - _nominal_physics(scenario.drive).arrival_x) / task.pick_time
 
 
 def _check_belt(spec: SweepSpec, path: Path, scenario: Scenario, dist, at: str) -> None:
@@ -866,7 +983,8 @@ def _check_belt(spec: SweepSpec, path: Path, scenario: Scenario, dist, at: str) 
     # As the case runs it (apply_scenario_parameters, BeltProfile.slowest, TaskRunner).
     slowest = belt.speed_m_s * min(1.0, 1.0 + (lo - 1.0))
     task = scenario.task
-    ride = task.pick_x - _nominal_physics().arrival_x
+    arrival = _nominal_physics(scenario.drive).arrival_x
+    ride = task.pick_x - arrival
     if not (slowest > 0 and ride / slowest < task.pick_time):
         need = slowest_belt(scenario)
         speed = f" ({slowest:.5g} m/s)" if dist.relative else ""
@@ -874,7 +992,7 @@ def _check_belt(spec: SweepSpec, path: Path, scenario: Scenario, dist, at: str) 
             f"{path}: {where} draws down to {given_lo:g}{unit}{speed}: too slow for the task; "
             f"the belt must run faster than {need:.5g} m/s (a factor {need / belt.speed_m_s:.4g} "
             f"of its nominal {belt.speed_m_s:g} m/s{at}) to bring a part from where it arrives "
-            f"({_nominal_physics().arrival_x:.5g} m along X) to the pick (task.pick_x "
+            f"({arrival:.5g} m along X) to the pick (task.pick_x "
             f"{task.pick_x:g} m) within task.pick_time ({task.pick_time:g} s); raise the low "
             "bound"
         )

@@ -239,7 +239,8 @@ def simulate(env: GantryEnv, steps: int) -> dict:
         parts_arrived=c.arrived, parts_picked=c.picked, parts_placed=c.placed, parts_missed=c.missed
     )
     if env.physics.servo:  # the motor forces since the reset (results.DRIVE_FIGURES)
-        for a, fig in drive_figures(env.physics.take_drive_stats()).items():
+        ph = env.physics
+        for a, fig in drive_figures(ph.take_drive_stats(), ratings=ph.drive_ratings()).items():
             for name in ("peak_force_n", "rms_force_n", "at_limit_fraction", "continuous_use"):
                 out[f"{name}_{a}"] = fig[name]
     return out

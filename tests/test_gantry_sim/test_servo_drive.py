@@ -268,9 +268,7 @@ def test_a_servo_sweep_reports_the_motor_forces_as_its_run_does(tmp_path):
     assert main(["sweep", str(spec), "--out", str(tmp_path / "sweep"), "--no-plots"]) == 0
     with open(tmp_path / "sweep" / "results.csv", newline="") as f:
         (row,) = list(csv.DictReader(f))
-    assert (
-        main(["run", "pick-and-place", "--cycles", "1", "--out", str(tmp_path / "run")]) == 0
-    )
+    assert main(["run", "pick-and-place", "--cycles", "1", "--out", str(tmp_path / "run")]) == 0
     drives = json.loads((tmp_path / "run" / "summary.json").read_text())["drives"]
     for a in AXES:
         for name in ("peak_force_n", "rms_force_n", "at_limit_fraction", "continuous_use"):
@@ -305,3 +303,175 @@ def test_an_in_memory_run_reports_the_streamed_runs_forces(tmp_path):
     for a in AXES:
         for name, value in result.drives[a].items():
             assert value == pytest.approx(streamed[a][name], rel=1e-12), (a, name)
+
+
+# --- The servo drives' rig parameters (a sweep's Monte Carlo parameters) --------------------
+
+
+def _drive_arrays(ph, axis):
+    p, i = _pair(ph.model, axis)
+    m = ph.model
+    return (
+        float(m.actuator_gainprm[p, 0]),
+        float(m.actuator_biasprm[p, 2]),
+        float(m.actuator_gainprm[i, 0]),
+        float(m.actuator_biasprm[i, 1]),
+    )
+
+
+SERVO_ARRAYS = ("actuator_gainprm", "actuator_biasprm", "tendon_actfrcrange")
+
+
+@pytest.mark.parametrize("axis", AXES)
+def test_the_drive_gain_scales_both_parts_command_gain_and_leaves_the_loop_gains(axis):
+    ph = GantryPhysics(SERVO_SCENE)
+    gain, bias, gain_i, bias_i = _drive_arrays(ph, axis)
+    name = f"{axis}.drive_gain"
+    # Kvc: the proportional part's gain kv Kvc over kv, in (m/s)/V
+    assert ph.rig_parameter(name).tolist() == [gain / -bias]
+    assert ph.rig_parameter_unit(name) == "(m/s)/V"
+    ph.scale_rig_parameter(name, 1.25)
+    g, b, gi, bi = _drive_arrays(ph, axis)
+    assert g == pytest.approx(1.25 * gain, rel=1e-15)
+    assert gi == pytest.approx(1.25 * gain_i, rel=1e-15)
+    assert (b, bi) == (bias, bias_i)  # kv and ki unchanged
+    assert ph.rig_parameter(f"{axis}.velocity_kv").tolist() == [-bias]
+    assert ph.rig_parameter(f"{axis}.velocity_ki").tolist() == [-bias_i]
+    ph.set_rig_parameter(name, 0.1)  # an absolute Kvc: 0.1 (m/s)/V
+    g, b, gi, bi = _drive_arrays(ph, axis)
+    assert g / -b == pytest.approx(0.1, rel=1e-15) and gi / -bi == pytest.approx(0.1, rel=1e-4)
+    ph.restore_rig_parameters()
+    assert _drive_arrays(ph, axis) == (gain, bias, gain_i, bias_i)
+
+
+@pytest.mark.parametrize("axis", AXES)
+def test_the_velocity_loop_gains_scale_their_part_and_keep_the_velocity_constant(axis):
+    ph = GantryPhysics(SERVO_SCENE)
+    before = {k: getattr(ph.model, k).copy() for k in SERVO_ARRAYS}
+    gain, bias, gain_i, bias_i = _drive_arrays(ph, axis)
+    ph.scale_rig_parameter(f"{axis}.velocity_kv", 0.7)
+    g, b, gi, bi = _drive_arrays(ph, axis)
+    assert g == pytest.approx(0.7 * gain, rel=1e-15) and b == pytest.approx(0.7 * bias, rel=1e-15)
+    assert g / -b == pytest.approx(gain / -bias, rel=1e-15)  # Kvc unchanged
+    assert (gi, bi) == (gain_i, bias_i)
+    assert ph.rig_parameter(f"{axis}.velocity_kv") == pytest.approx(0.7 * -bias)
+    ph.scale_rig_parameter(f"{axis}.velocity_ki", 1.6)
+    g2, b2, gi, bi = _drive_arrays(ph, axis)
+    assert (g2, b2) == (g, b)
+    assert gi == pytest.approx(1.6 * gain_i, rel=1e-15) and bi == pytest.approx(1.6 * bias_i)
+    # the anti-windup holds the integral part's force with its new gains
+    _, gain_w, bias_w, _ = ph._windup[AXES.index(axis)]
+    assert (gain_w, bias_w) == (gi, bi)
+    ph.set_rig_parameter(f"{axis}.velocity_ki", 0.0)  # no integral part
+    assert _drive_arrays(ph, axis)[2:] == (0.0, 0.0)
+    ph.restore_rig_parameters()
+    for k in SERVO_ARRAYS:
+        np.testing.assert_array_equal(getattr(ph.model, k), before[k], err_msg=k)
+    assert ph._windup == GantryPhysics(SERVO_SCENE)._windup
+
+
+@pytest.mark.parametrize("axis", AXES)
+def test_the_ratings_set_the_thermal_limit_and_the_tendons_force_range(axis):
+    ph = GantryPhysics(SERVO_SCENE)
+    m = ph.model
+    _, _, _, tendon, thermal = ph._servo[AXES.index(axis)]
+    nominal = DRIVES[axis]
+    before = {k: getattr(m, k).copy() for k in SERVO_ARRAYS}
+    ph.scale_rig_parameter(f"{axis}.peak_force", 0.6)
+    peak = 0.6 * nominal.peak_force_n
+    assert ph.force_limit(axis) == pytest.approx(peak)
+    assert m.tendon_actfrcrange[tendon].tolist() == [-ph.force_limit(axis), ph.force_limit(axis)]
+    ph.set_rig_parameter(f"{axis}.continuous_force", 100.0)
+    rated = ph.drive_ratings()[axis]
+    assert rated.peak_force_n == pytest.approx(peak) and rated.continuous_force_n == 100.0
+    assert thermal.drive is rated
+    assert thermal.capacity == pytest.approx((peak**2 - 100.0**2) * nominal.peak_time_s)
+    ph.reset()  # a reset keeps them: the limit starts at the new peak rating
+    assert ph.force_limit(axis) == pytest.approx(peak)
+    assert m.tendon_actfrcrange[tendon].tolist() == [-ph.force_limit(axis), ph.force_limit(axis)]
+    ph.restore_rig_parameters()
+    assert thermal.drive == nominal and thermal.capacity == nominal.thermal_capacity
+    assert ph.rig_parameter(f"{axis}.peak_force").tolist() == [nominal.peak_force_n]
+    for k in SERVO_ARRAYS:
+        np.testing.assert_array_equal(getattr(m, k), before[k], err_msg=k)
+
+
+def test_the_fold_back_on_the_rig_follows_the_ratings_set():
+    # X against its end stop at +10 V, on a drive rated 600 N peak and 150 N continuous:
+    # clamped to 600 N, then folded back to 150 N when the heat reaches its smaller budget.
+    ph = GantryPhysics(SERVO_SCENE)
+    ph.scale_rig_parameter("x.peak_force", 0.6)
+    ph.scale_rig_parameter("x.continuous_force", 0.5)
+    drive = ph.drive_ratings()["x"]
+    assert (drive.peak_force_n, drive.continuous_force_n) == pytest.approx((600.0, 150.0))
+    ph.reset()
+    ph.set_drive("x", 10.0)
+    h = ph.timestep
+    heat, folded_at, peak = 0.0, None, 0.0
+    for k in range(2000):
+        before = heat
+        ph.step(1)
+        f = ph.motor_force("x")
+        peak = max(peak, abs(f))
+        heat = max(0.0, heat + (f * f - drive.continuous_force_n**2) * h)
+        if folded_at is None and ph.folded_back()[0]:
+            # when the heat of the reported forces reaches the 600 N, 150 N drive's budget
+            folded_at = k
+            assert before < drive.thermal_capacity <= heat * (1 + 1e-9)
+    assert peak == pytest.approx(600.0, rel=1e-9)
+    assert folded_at is not None
+    assert ph.force_limit("x") == pytest.approx(150.0)
+    assert abs(ph.motor_force("x")) <= 150.0 * (1 + 1e-9)
+
+
+def test_a_peak_rating_at_or_below_the_continuous_one_never_folds_back():
+    limit = ThermalLimit(ServoDrive("test", 300.0, 300.0, 1.0, 100.0))
+    for _ in range(10_000):
+        limit.update(300.0, 1e-3)
+    assert not limit.folded and limit.limit == 300.0 and limit.use == 0.0
+    ph = GantryPhysics(SERVO_SCENE)
+    ph.scale_rig_parameter("x.peak_force", 0.2)  # 200 N, below the continuous 300 N
+    ph.reset()
+    ph.set_drive("x", 10.0)
+    ph.step(1500)
+    assert not ph.folded_back()[0] and ph.force_limit("x") == pytest.approx(200.0)
+    assert ph.take_drive_stats()["x"][4] == 0.0  # no I2t budget to use
+
+
+def test_a_sweep_of_the_ratings_runs_and_its_rows_follow_them(tmp_path, capsys):
+    # The PID on X reaches about 240 N in pick-and-place: within the 1000 N rating, but at
+    # 0.2 of it (200 N) its force is at the limit for part of the run. The continuous use is
+    # over the case's own continuous rating. Both sweeps' one case has the same seed.
+    def sweep(name, parameters):
+        spec = tmp_path / f"{name}.toml"
+        spec.write_text(
+            '[sweep]\nscenario = "pick-and-place"\ncycles = 1\n'
+            '[grid]\n"axes.x.controller" = ["pid"]\n' + parameters
+        )
+        out = tmp_path / name
+        assert main(["sweep", str(spec), "--out", str(out), "--no-plots", "--workers", "1"]) == 0
+        with open(out / "results.csv", newline="") as f:
+            (row,) = list(csv.DictReader(f))
+        assert row["status"] == "ok", row["message"]
+        return row
+
+    nominal = sweep("nominal", "")
+    rated = sweep(
+        "rated",
+        "[monte_carlo]\nsamples = 1\n[monte_carlo.parameters]\n"
+        '"x.peak_force" = { distribution = "choice", values = [0.2], relative = true }\n'
+        '"x.continuous_force" = { distribution = "choice", values = [150.0] }\n',
+    )
+    capsys.readouterr()
+    assert (rated["x.peak_force"], rated["x.continuous_force"]) == ("0.2", "150.0")
+    assert float(nominal["at_limit_fraction_x"]) == 0.0
+    assert 200.0 < float(nominal["peak_force_n_x"]) < 1000.0
+    assert float(rated["at_limit_fraction_x"]) > 0.0
+    assert float(rated["peak_force_n_x"]) == pytest.approx(200.0, rel=1e-9)
+    assert float(rated["continuous_use_x"]) == pytest.approx(
+        float(rated["rms_force_n_x"]) / 150.0, rel=1e-12
+    )
+    assert float(nominal["continuous_use_x"]) == pytest.approx(
+        float(nominal["rms_force_n_x"]) / DRIVES["x"].continuous_force_n, rel=1e-12
+    )
+    assert rated["rms_error_x"] != nominal["rms_error_x"]

@@ -193,10 +193,21 @@ BAD = [
         'monte_carlo.parameters."x.mass": a lognormal distribution of median 1.0 and sigma '
         "1000.0 draws from 0 to inf",
     ),
+    # X's drive gain on the servo drives is its velocity constant Kvc, (m/s)/V: a factor of
+    # 1e-323 times it is 0 as a float; one of 1e305 is finite, but not the actuators' gains.
+    (
+        "low = 0.8, high = 1.2, relative = true",
+        "low = 1e-323, high = 1.2, relative = true",
+        "which times the nominal 0.081024 (m/s)/V at grid point 0 (axes.x.controller = "
+        '"nmss") is 0; every x.drive_gain must be a finite number > 0',
+    ),
     (
         "low = 0.8, high = 1.2, relative = true",
         "low = 0.8, high = 1e305, relative = true",
-        "which times the nominal 3577.33 N/V at grid point 0",  # X's drive gain: inf
+        'monte_carlo.parameters."x.drive_gain": its factors reach 1e+305 (the distribution\'s '
+        'extreme draws) at grid point 0 (axes.x.controller = "nmss"), which the compiled '
+        "model cannot take: rig parameter x.drive_gain = 8.1024e+303 (m/s)/V would make the x "
+        "servo drive's proportional part's gain kv Kvc inf N/V",
     ),
     # A belt slower than the task can pick from: every case's row would be an error.
     (
@@ -244,6 +255,91 @@ def test_a_bad_spec_is_refused_before_any_case_runs_naming_the_file_and_key(
     assert not out.exists()  # nothing ran, nothing was written
     with pytest.raises(SweepError):
         load_sweep(path)
+
+
+IDEAL_DAMPER_SWEEP = """
+[sweep]
+scenario = "ideal.toml"
+cycles = 1
+[monte_carlo]
+samples = 2
+[monte_carlo.parameters]
+"y.mass" = { distribution = "uniform", low = 0.9, high = 1.1, relative = true }
+"""
+
+
+@pytest.mark.parametrize(
+    "parameter",
+    [
+        '"x.velocity_kv" = { distribution = "uniform", low = 0.8, high = 1.2, relative = true }',
+        '"y.velocity_ki" = { distribution = "uniform", low = 0.0, high = 1.2, relative = true }',
+        '"z.peak_force" = { distribution = "choice", values = [800.0] }',
+        '"x.continuous_force" = { distribution = "uniform", low = 0.5, high = 1, relative = true }',
+    ],
+)
+def test_a_servo_drive_parameter_on_the_ideal_damper_drives_is_refused(tmp_path, capsys, parameter):
+    (tmp_path / "ideal.toml").write_text('[rig]\ndrive = "ideal-damper"\n')
+    path = _spec(tmp_path, IDEAL_DAMPER_SWEEP + parameter + "\n")
+    name = parameter.split('"')[1]
+    out = tmp_path / "out"
+    code, stdout, err = _sweep(capsys, path, out)
+    assert code == 2 and stdout == "" and not out.exists()
+    assert err.startswith(f"gantry-sim sweep: {path}: "), err
+    assert (
+        f'monte_carlo.parameters."{name}" exists only on the servo drives ([rig] drive = '
+        '"servo"), and scenario ideal has [rig] drive = "ideal-damper": leave it out, or sweep '
+        "a scenario on the servo drives"
+    ) in err, err
+    with pytest.raises(SweepError, match="exists only on the servo drives"):
+        load_sweep(path)
+
+
+def test_a_servo_drive_parameter_is_refused_at_a_grid_point_on_the_ideal_damper_drives(tmp_path):
+    text = SMALL.replace(
+        '"axes.x.controller" = ["nmss", "pid"]', '"rig.drive" = ["servo", "ideal-damper"]'
+    ).replace(
+        '"noise.std" =',
+        '"x.peak_force" = { distribution = "choice", values = [500.0] }\n"noise.std" =',
+    )
+    with pytest.raises(
+        SweepError,
+        match=r'x.peak_force" exists only on the servo drives.*at grid point 1 '
+        r'\(rig.drive = "ideal-damper"\)',
+    ):
+        load_sweep(_spec(tmp_path, text))
+    # and on the servo drives it is a parameter as the others
+    spec = load_sweep(_spec(tmp_path, text.replace(', "ideal-damper"]', "]")))
+    assert spec.parameter_names == ("x.drive_gain", "y.mass", "x.peak_force", "noise.std")
+
+
+def test_the_drive_gain_is_checked_in_the_unit_of_the_scenarios_drives(tmp_path):
+    # On the ideal-damper drives x.drive_gain is the actuator's force per volt kf (N/V) of
+    # models/gantry.xml, not the servo's Kvc: the nominal the products are checked with.
+    text = SMALL.replace(
+        '"axes.x.controller" = ["nmss", "pid"]',
+        '"axes.x.controller" = ["nmss", "pid"]\n"rig.drive" = ["ideal-damper"]',
+    ).replace("low = 0.8, high = 1.2, relative = true", "low = 0.8, high = 1e305, relative = true")
+    with pytest.raises(SweepError, match=r"which times the nominal 25180.4 N/V at grid point 0 "):
+        load_sweep(_spec(tmp_path, text))
+
+
+def test_the_servo_loop_gains_are_checked_on_the_model_together(tmp_path):
+    # Kvc and kv each 1e200: each alone leaves the actuators' gains finite, together kv Kvc
+    # overflows.
+    text = SMALL.replace(
+        '"noise.std" = { distribution = "choice", values = [5e-6, 10e-6] }',
+        '"x.velocity_kv" = { distribution = "uniform", low = 0.8, high = 1e200, relative = true }',
+    ).replace(
+        'low = 0.8, high = 1.2, relative = true }\n"y',
+        'low = 0.8, high = 1e200, relative = true }\n"y',
+    )
+    with pytest.raises(SweepError) as info:
+        load_sweep(_spec(tmp_path, text))
+    assert (
+        'the extreme draws monte_carlo.parameters."x.drive_gain" = 1e+200 (a factor), '
+        'monte_carlo.parameters."x.velocity_kv" = 1e+200 (a factor) together at grid point 0'
+    ) in str(info.value)
+    assert "proportional part's gain kv Kvc inf N/V" in str(info.value)
 
 
 def test_a_belt_just_faster_than_the_task_needs_is_accepted(tmp_path):
@@ -313,17 +409,36 @@ def test_the_perturbable_parameters_are_those_the_guide_documents():
 
 def test_rig_parameters_are_set_by_name_and_restored_bit_for_bit():
     from gantry_sim.rig.physics import GantryPhysics
+    from gantry_sim.rig.servo import DRIVES
 
-    ph = GantryPhysics()
+    ph = GantryPhysics()  # the servo drives: every rig parameter
     m = ph.model
-    arrays = ("body_mass", "body_inertia", "jnt_stiffness", "dof_damping", "actuator_gainprm")
+    arrays = (
+        "body_mass",
+        "body_inertia",
+        "jnt_stiffness",
+        "dof_damping",
+        "actuator_gainprm",
+        "actuator_biasprm",
+        "tendon_actfrcrange",
+    )
     before = {k: getattr(m, k).copy() for k in arrays}
-    assert ph.rig_parameter("x.drive_gain").tolist() == [3577.33]
+    # The servo's drive gain is its velocity constant Kvc: the proportional gain kv Kvc
+    # (3577.33 N/V) over kv (44151.5 N s/m), in (m/s)/V.
+    assert ph.rig_parameter("x.drive_gain").tolist() == [3577.33 / 44151.5]
+    assert ph.rig_parameter_unit("x.drive_gain") == "(m/s)/V"
+    assert ph.rig_parameter("x.velocity_kv").tolist() == [44151.5]
+    assert ph.rig_parameter("x.velocity_ki").tolist() == [1.89785e07]
+    assert ph.rig_parameter("x.peak_force").tolist() == [1000.0]
+    assert ph.rig_parameter("x.continuous_force").tolist() == [300.0]
     assert len(ph.rig_parameter("x.mass")) == 4 and len(ph.rig_parameter("x.stiffness")) == 3
+    assert ph.rig_parameters == ph.RIG_PARAMETERS and len(ph.RIG_PARAMETERS) == 24
     ph.set_payload(0.05)
-    for name in ph.RIG_PARAMETERS:
+    for name in ph.rig_parameters:
         ph.scale_rig_parameter(name, 1.3)
         np.testing.assert_allclose(ph.rig_parameter(name), 1.3 * ph.nominal_rig_parameter(name))
+    for a in "xyz":
+        assert ph.force_limit(a) == pytest.approx(1.3 * DRIVES[a].peak_force_n)
     # The gripper's payload rides on its scaled mass.
     gripper = ph.rig_parameter("z.mass")[0]
     assert m.body_mass[ph._gripper_body] == pytest.approx(gripper + 0.05)
@@ -331,10 +446,30 @@ def test_rig_parameters_are_set_by_name_and_restored_bit_for_bit():
     ph.set_payload(0.0)
     for k in arrays:
         np.testing.assert_array_equal(getattr(m, k), before[k], err_msg=k)
+    for (a, *_, thermal), w, w0 in zip(ph._servo, ph._windup, GantryPhysics()._windup, strict=True):
+        assert thermal.drive == DRIVES[a] and thermal.capacity == DRIVES[a].thermal_capacity
+        assert w == w0  # the anti-windup's gains too
+    for name in ph.rig_parameters:
+        np.testing.assert_array_equal(ph.rig_parameter(name), ph.nominal_rig_parameter(name))
     with pytest.raises(ValueError, match="must be finite and > 0"):
         ph.set_rig_parameter("y.mass", 0.0)
+    with pytest.raises(ValueError, match="must be finite and > 0"):
+        ph.set_rig_parameter("x.peak_force", -1.0)
     with pytest.raises(ValueError, match="unknown"):
         ph.rig_parameter("w.mass")
+
+
+def test_the_ideal_damper_drives_have_the_rig_parameters_but_the_servos_own():
+    from gantry_sim.rig.physics import SCENE, GantryPhysics
+
+    ph = GantryPhysics(SCENE)
+    assert set(ph.rig_parameters) == set(ph.RIG_PARAMETERS) - ph.SERVO_RIG_PARAMETERS
+    # its drive gain: the actuator's force per volt kf (models/gantry.xml)
+    assert ph.rig_parameter("x.drive_gain").tolist() == [25180.4]
+    assert ph.rig_parameter_unit("x.drive_gain") == "N/V"
+    for name in sorted(ph.SERVO_RIG_PARAMETERS):
+        with pytest.raises(ValueError, match="exists only on the servo drives"):
+            ph.scale_rig_parameter(name, 1.1)
 
 
 def test_a_case_without_draws_is_the_run_gantry_sim_run_makes(tmp_path):
