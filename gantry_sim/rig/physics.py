@@ -896,7 +896,8 @@ class GantryPhysics:
         if (peak, continuous) != (drive.peak_force_n, drive.continuous_force_n):
             drive = replace(drive, peak_force_n=peak, continuous_force_n=continuous)
         thermal.rate(drive)
-        m.tendon_actfrcrange[tendon] = (-thermal.limit, thermal.limit)
+        limit = thermal.limit if self._force_limited else _UNLIMITED
+        m.tendon_actfrcrange[tendon] = (-limit, limit)
         self._windup = self._integrators()  # the anti-windup's gains follow
 
     def scale_rig_parameter(self, name: str, factor: float) -> None:
