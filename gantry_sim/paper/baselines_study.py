@@ -2,15 +2,16 @@
 rig with its effects, sensor noise off and on, and through the belt-speed step.
 
 ``gantry-sim study baselines --out DIR [--cycles N] [--seed N]`` runs each of
-:data:`BASELINES` (the same on every axis) on ``pick-and-place`` (the rig's friction, ripple
-and encoders) for N cycles (default 10), without and with the 10 um sensor noise, and on
-``belt-speed-step`` (noise on) from the start to 8 s after the step. Per run and axis:
+:data:`BASELINES` (the same on every axis) on ``pick-and-place`` (the servo drives, the rig's
+friction, ripple and encoders) for N cycles (default 10), without and with the 10 um sensor
+noise (``pick-and-place-noisy``'s), and on ``belt-speed-step`` with that noise from the start
+to 8 s after the step. Per run and axis:
 
 - the first cycle's RMS error, and the last cycle's;
 - the cycles taken to come within 2x the last cycle's RMS (the first cycle from which every
   cycle's RMS is at most twice the last's);
-- the peak |applied command| (V) and the peak drive force (N, MuJoCo's actuator force read at
-  the end of each control period);
+- the peak |applied command| (V) and the peak drive force (N, the servo drive's motor force
+  read at the end of each control period);
 - the parts arrived, placed and missed;
 - under the belt-speed step, the peak RMS error over any 2 s window after the step.
 
@@ -64,19 +65,20 @@ SETTLE_FACTOR = 2.0
 
 
 class PeakForce(Effect):
-    """The peak |actuator force| (N) of each axis, read at the start of each control period
-    (the force of the last physics step)."""
+    """The peak |drive force| (N) of each axis, read at the start of each control period
+    (the force of the last physics step): the servo drive's motor force (its PI loop's two
+    actuators), or the ideal-damper drive's actuator force."""
 
     def reset(self, env, seed: int) -> None:
         ph = env.physics
         self._physics = ph
-        self._index = [ph.actuator_index(a) for a in AXES]
+        self._index = [ph.actuator_indices(a) for a in AXES]
         self.peak = dict.fromkeys(AXES, 0.0)
 
     def begin_period(self, env, k: int, t: float) -> None:
         force = self._physics.data.actuator_force
-        for a, i in zip(AXES, self._index, strict=True):
-            f = abs(float(force[i]))
+        for a, ids in zip(AXES, self._index, strict=True):
+            f = abs(sum(float(force[i]) for i in ids))
             if f > self.peak[a]:
                 self.peak[a] = f
 
@@ -156,7 +158,8 @@ def baselines_study(
     sc = load_scenario("pick-and-place")
     n = sc.task.samples_per_cycle
     rows, steps = [], []
-    for noise in (0.0, sc.noise_std):
+    noisy = load_scenario("pick-and-place-noisy").noise_std  # the paper's 10 um
+    for noise in (0.0, noisy):
         for label, kind, options in baselines:
             controllers = _controllers(kind, options, belt=False)
             force = PeakForce()
@@ -185,7 +188,7 @@ def baselines_study(
             seed=seed,
             task=step.task,
             rig=step.rig,
-            noise_std=step.noise_std,
+            noise_std=noisy,
             belt=belt,
         )
         row = {
@@ -233,7 +236,7 @@ def table(metrics: dict) -> str:
     out = [
         f"pick-and-place on the rig, {metrics['cycles']} cycles, seed {metrics['seed']}; RMS "
         "error in um (X/Y/Z); settle: cycles to come within 2x the last cycle's RMS; peak "
-        "command in V and peak drive force in N (max over the axes).",
+        "command in V and peak drive force in N (X/Y/Z).",
         "",
         "| controller | noise | cycle 1 RMS | last cycle RMS | settle (cycles) | peak command "
         "| peak force | placed/arrived |",
