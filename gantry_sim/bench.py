@@ -336,18 +336,20 @@ def bench_gantry(*, duration: float = 60.0, repeats: int = 7, sleep: bool = True
 
 def bench_effects(*, duration: float = 30.0, repeats: int = 5) -> dict:
     """The cost of each of the rig's effects: the pick-and-place run (three NMSS controllers)
-    on the ideal plant, with each effect of :data:`gantry_sim.rig.axis_rig.RIG` alone, and
-    with all of them, interleaved in each repeat. ``cost_us_per_period`` is the median over
+    on the ideal plant, with each effect of the default drives' rig
+    (:func:`gantry_sim.rig.axis_rig.servo_rig`) alone, and with all of them, interleaved in each repeat. ``cost_us_per_period`` is the median over
     repeats of (run - ideal run) per control period; ``realtime_factor`` the median real-time
     factor of each."""
     import dataclasses
 
     from .design.kinds import reference_nmss_controller
-    from .rig.axis_rig import IDEAL, RIG
+    from .rig.axis_rig import IDEAL, servo_rig
     from .rig.mjcf import AXES
     from .rig.physics import GantryPhysics
     from .rig.run import run_gantry
     from .rig.task import CONTROL_DT
+
+    RIG = servo_rig()  # the default drives' effects
 
     def only(*fields):
         return {

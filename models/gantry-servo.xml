@@ -1,5 +1,5 @@
 <!--
-  The gantry of gantry.xml with servo drives (the opt-in [rig] drive = "servo"): each axis a
+  The gantry of gantry.xml with servo drives (the default, [rig] drive = "servo"): each axis a
   servo amplifier in velocity mode, a PI velocity loop whose force is clamped to the motor's
   peak rating (gantry_sim.rig.servo). Written by scripts/fit_axis_mechanics.py (its servo
   write mode, see its docstring) from gantry.xml and models/servo-figures.json: edit those,

@@ -226,9 +226,9 @@ def refine(name):
     import mujoco
 
     from gantry_sim.identification.linearize import axis_frequency_response
-    from gantry_sim.rig.physics import GantryPhysics
+    from gantry_sim.rig.physics import SCENE, GantryPhysics
 
-    ph = GantryPhysics()
+    ph = GantryPhysics(SCENE)  # gantry.xml's ideal-damper drives, which this mode refines
     m = ph.model
     obj = mujoco.mjtObj
     act = ph.actuator_index(name)
@@ -535,7 +535,7 @@ def refine_servo(name):
 
 _SERVO_HEADER = """\
 <!--
-  The gantry of gantry.xml with servo drives (the opt-in [rig] drive = "servo"): each axis a
+  The gantry of gantry.xml with servo drives (the default, [rig] drive = "servo"): each axis a
   servo amplifier in velocity mode, a PI velocity loop whose force is clamped to the motor's
   peak rating (gantry_sim.rig.servo). Written by scripts/fit_axis_mechanics.py (its servo
   write mode, see its docstring) from gantry.xml and models/servo-figures.json: edit those,

@@ -30,7 +30,9 @@ def main(args: argparse.Namespace) -> int:
 
         physics, rig = GantryPhysics(SERVO_SCENE), servo_rig()
     else:
-        physics = GantryPhysics()
+        from ..rig.mjcf import SCENE
+
+        physics = GantryPhysics(SCENE)  # the ideal-damper drives
     progress = sys.stderr.isatty()
     for axis in axes:
         if progress:

@@ -118,7 +118,7 @@ SCENARIO = {
     "payload.at_s": "When, s.",
     "rig": "The whole rig's effects.",
     "rig.ideal": "`true`: no friction, ripple or encoder resolution on any axis (the models' "
-    "linear plant).",
+    "linear plant within the drives' force limit and DAC, which stay).",
     "rig.drive": '`"servo"` (default: gantry-servo.xml, force-limited PI velocity loops, a '
     "16-bit DAC, an I2t fold-back; `[noise] std` defaults to 0, the encoder's count alone) or "
     '`"ideal-damper"` (gantry.xml\'s earlier velocity servos, no force limit; `[noise] std` '

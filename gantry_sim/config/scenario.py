@@ -18,7 +18,8 @@ the rule; an unknown table or key is an error, and no value is coerced.
     [[switch]]   axis, at_s, controller
     [payload]    mass_kg, at_s: mass added to the gripper, unbalanced
     [rig]        ideal = true: no friction, ripple or encoder resolution on any axis (the
-                 models' linear plant); otherwise the rig's (models/README.md);
+                 models' linear plant within the drives' force limit and DAC, which stay);
+                 otherwise the rig's (models/README.md);
                  drive = "servo" (default: gantry-servo.xml, force-limited PI velocity
                  loops, 16-bit DAC, I2t fold-back; [noise] std defaults to 0, the encoder's
                  count alone) or "ideal-damper" (gantry.xml's earlier velocity servos,
@@ -156,7 +157,7 @@ class Scenario:
     cycles: int | None = 30
     duration_s: float | None = None
     seed: int = 0
-    noise_std: float = 10e-6
+    noise_std: float = SERVO_NOISE_STD  # the default drives' (the encoder's count alone)
     task: TaskSpec = field(default_factory=TaskSpec)
     controllers: dict = field(default_factory=lambda: dict.fromkeys(AXES, "nmss"))
     harmonics: dict = field(default_factory=dict)
@@ -165,7 +166,7 @@ class Scenario:
     disturbances: dict = field(default_factory=dict)
     switches: tuple[tuple[str, float, str], ...] = ()
     payload: tuple[float, float] | None = None  # (time s, mass kg) added to the gripper
-    rig: dict = field(default_factory=lambda: dict(RIG))  # axis -> AxisRig
+    rig: dict = field(default_factory=lambda: dict(servo_rig()))  # axis -> AxisRig
     belt: BeltProfile = field(default_factory=BeltProfile)
     drive: str = DEFAULT_DRIVE  # "servo" (gantry-servo.xml) or "ideal-damper" (gantry.xml)
 

@@ -68,7 +68,9 @@ class SineTest:
     settle_min_s: float = 0.5
     measure_periods: float = 4.0
     measure_min_s: float = 1.0
-    noise_std: float = DEFAULT_NOISE_STD  # m, sensor noise as in the runs
+    # m, the tests' sensor noise: the paper's 10 um (a run's own default is none on the servo
+    # drives, whose measurement is the encoder's count; the tests keep the noise of a rig)
+    noise_std: float = DEFAULT_NOISE_STD
     seed: int = 0
 
     def __post_init__(self) -> None:

@@ -7,8 +7,9 @@ carriage's position (cogging), and its position is read by an encoder of finite 
 ``models/README.md``), :data:`IDEAL` none of them (the linear plant of the models).
 
 Where MuJoCo has the effect, the MJCF has it: the Coulomb friction is the carriage joint's
-``frictionloss`` and the viscous friction its ``damping``, both in ``gantry.xml`` and read
-from it here without compiling it (each figure defined once). The rest act at the physics
+``frictionloss`` and the viscous friction its ``damping``, both in ``gantry-servo.xml``
+(:func:`servo_rig`, the default drives') and ``gantry.xml`` (:data:`RIG`, the ideal-damper
+drives') and read from them here without compiling it (each figure defined once). The rest act at the physics
 rate from :class:`gantry_sim.rig.physics.GantryPhysics` (force ripple, the Stribeck term) or
 on the sensor (:class:`gantry_sim.rig.env.GantryEnv` quantizes each position reading to the
 encoder's resolution before the sensor noise is added).

@@ -18,8 +18,9 @@ __all__ = ["AXES", "GANTRY", "MODEL_DIR", "SCENE", "SERVO_GANTRY", "SERVO_SCENE"
 MODEL_DIR = Path(str(importlib.resources.files("gantry_sim.mjcf")))
 SCENE = MODEL_DIR / "scene.xml"  # the gantry (gantry.xml) with floor, light and keyframe
 GANTRY = MODEL_DIR / "gantry.xml"
-# The opt-in servo drives ([rig] drive = "servo", gantry_sim.rig.servo): the same rig with each
-# axis driven by a force-limited PI velocity loop, its mechanics fitted anew.
+# The default servo drives ([rig] drive = "servo", gantry_sim.rig.servo): the same rig with each
+# axis driven by a force-limited PI velocity loop, its mechanics fitted anew. SCENE and
+# GANTRY are the earlier ideal-damper drives ([rig] drive = "ideal-damper").
 SERVO_SCENE = MODEL_DIR / "scene-servo.xml"
 SERVO_GANTRY = MODEL_DIR / "gantry-servo.xml"
 _DRIVE_SUFFIX = "_drive"

@@ -46,8 +46,8 @@ class GantryPhysics:
 
     Parameters
     ----------
-    path : path of the MJCF scene (default: the packaged ``scene.xml``, see
-        :mod:`gantry_sim.rig.mjcf`). A scene whose axes have servo drives (an
+    path : path of the MJCF scene (default: the default drives' packaged ``scene-servo.xml``;
+        ``scene.xml`` has the ideal-damper drives; see :mod:`gantry_sim.rig.mjcf`). A scene whose axes have servo drives (an
         ``<axis>_drive_i`` actuator beside ``<axis>_drive``: ``scene-servo.xml``,
         :mod:`gantry_sim.rig.servo`) is stepped with their I^2 t fold-back and force
         statistics at the physics rate, and its commands pass through the 16-bit DAC.
@@ -303,7 +303,7 @@ class GantryPhysics:
                     elif fi < -limit:
                         act[adr] = (-limit - bias * length) / gain
                 if not limited:  # no fold-back: the heat is still accounted for
-                    thermal.update(f, h)
+                    thermal.accumulate(f, h)
                     use = thermal.heat / thermal.capacity
                     if use > s[4]:
                         s[4] = use

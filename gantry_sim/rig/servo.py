@@ -1,4 +1,4 @@
-"""The servo drives of the opt-in physical drive model (``[rig] drive = "servo"``).
+"""The servo drives, the axes' default drives (``[rig] drive = "servo"``).
 
 Each axis's drive is a servo amplifier in velocity mode, as on the rig: the command (V,
 +-10 V, through a 16-bit DAC) sets a velocity demand through the amplifier's velocity
@@ -125,6 +125,12 @@ class ThermalLimit:
     def use(self) -> float:
         """The share of the I^2 t budget used now (1: folded back)."""
         return self.heat / self.capacity
+
+    def accumulate(self, force_n: float, dt: float) -> None:
+        """Account for ``force_n`` applied for ``dt`` s without folding back (the drive's
+        force limit turned off: ``GantryPhysics.set_drive_effects``)."""
+        heat = self.heat + (force_n * force_n - self._fc2) * dt
+        self.heat = heat if heat > 0.0 else 0.0
 
     def update(self, force_n: float, dt: float) -> float:
         """Account for ``force_n`` applied for ``dt`` s; return the limit from now on."""

@@ -413,6 +413,7 @@ def _loop_scenario(scenario: LoopScenario, source, axis, controllers, period):
 def _gantry(scenario: Scenario, source, axis, controllers, period):
     from ..design.kinds import design_model
     from ..identification.linearize import axis_control_model
+    from ..rig.mjcf import SCENE, SERVO_SCENE
     from ..rig.physics import GantryPhysics
 
     if axis not in ("all", *AXES):
@@ -420,7 +421,7 @@ def _gantry(scenario: Scenario, source, axis, controllers, period):
     plan = plan_gantry(scenario, controllers=controllers)
     task = scenario.task
     axes = AXES if axis == "all" else (axis,)
-    physics = GantryPhysics()
+    physics = GantryPhysics(SERVO_SCENE if scenario.drive == "servo" else SCENE)
     for a in AXES:
         physics.set_axis_rig(a, scenario.rig[a])
     references = task.references()

@@ -1,4 +1,4 @@
-"""The opt-in servo drives ([rig] drive = "servo", models/gantry-servo.xml): force ratings,
+"""The servo drives, the default ([rig] drive = "servo", models/gantry-servo.xml): force ratings,
 small signal against the published models, the I^2 t fold-back, the DAC, and a run."""
 
 import csv
