@@ -11,7 +11,7 @@ to 8 s after the step. Per run and axis:
 - the cycles taken to come within 2x the last cycle's RMS (the first cycle from which every
   cycle's RMS is at most twice the last's);
 - the peak |applied command| (V) and the peak drive force (N, the servo drive's motor force
-  read at the end of each control period);
+  over every physics step);
 - the parts arrived, placed and missed;
 - under the belt-speed step, the peak RMS error over any 2 s window after the step.
 
@@ -34,6 +34,7 @@ from ..output.summary import write_json
 from ..rig.effects import Effect
 from ..rig.mjcf import AXES
 from ..rig.run import run_gantry
+from ..rig.servo import drive_figures
 
 __all__ = [
     "BASELINES",
@@ -65,22 +66,33 @@ SETTLE_FACTOR = 2.0
 
 
 class PeakForce(Effect):
-    """The peak |drive force| (N) of each axis, read at the start of each control period
-    (the force of the last physics step): the servo drive's motor force (its PI loop's two
-    actuators), or the ideal-damper drive's actuator force."""
+    """The peak |drive force| (N) of each axis over every physics step: the servo drive's
+    motor force (its force statistics, ``GantryPhysics.take_drive_stats``), or on the
+    ideal-damper drives the actuator force read at the start of each control period."""
 
     def reset(self, env, seed: int) -> None:
         ph = env.physics
         self._physics = ph
-        self._index = [ph.actuator_indices(a) for a in AXES]
-        self.peak = dict.fromkeys(AXES, 0.0)
+        self._index = [ph.actuator_index(a) for a in AXES]
+        self._peak = dict.fromkeys(AXES, 0.0)
+        if ph.servo:
+            ph.take_drive_stats()  # the window starts with the run
 
     def begin_period(self, env, k: int, t: float) -> None:
+        if self._physics.servo:
+            return
         force = self._physics.data.actuator_force
-        for a, ids in zip(AXES, self._index, strict=True):
-            f = abs(sum(float(force[i]) for i in ids))
-            if f > self.peak[a]:
-                self.peak[a] = f
+        for a, i in zip(AXES, self._index, strict=True):
+            f = abs(float(force[i]))
+            if f > self._peak[a]:
+                self._peak[a] = f
+
+    @property
+    def peak(self) -> dict[str, float]:
+        if not self._physics.servo:
+            return dict(self._peak)
+        stats = drive_figures(self._physics.take_drive_stats())
+        return {a: stats[a]["peak_force_n"] for a in AXES}
 
 
 def cycles_to_settle(rms: np.ndarray, factor: float = SETTLE_FACTOR) -> int:
@@ -120,6 +132,7 @@ def _row(label, kind, options, run, n, force, wall) -> dict:
         "parts_placed": run.counts.placed,
         "parts_missed": run.counts.missed,
     }
+    peaks = force.peak  # read once: on the servo drives it takes the run's statistics
     for a in AXES:
         s = run.axes[a]
         rms = s.rms_by_cycle(n)
@@ -128,7 +141,7 @@ def _row(label, kind, options, run, n, force, wall) -> dict:
         row[f"last_cycle_rms_{a}"] = float(rms[-1])
         row[f"cycles_to_2x_final_{a}"] = cycles_to_settle(rms)
         row[f"peak_command_{a}"] = float(np.max(np.abs(s.applied)))
-        row[f"peak_force_{a}"] = force.peak[a]
+        row[f"peak_force_{a}"] = peaks[a]
     return row
 
 
