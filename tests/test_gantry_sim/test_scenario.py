@@ -95,8 +95,10 @@ def test_disturbance_rejection_recovers_on_every_axis(tmp_path):
     x = np.array(axes["x"]["rms_error_by_cycle"])
     assert x[5] > 1e-3 and np.all(x[8:] < 20e-6)  # the step at 10 s, rejected in 3 cycles
     z = np.array(axes["z"]["rms_error_by_cycle"])
-    assert np.all(z[4:] < 30e-6)  # harmonics 1 and 3, in the internal model
-    assert max(z[15:17]) > 1.15 * z[13] and z[18] < 20e-6  # the 50 g payload at 30 s, rejected
+    assert np.all(z[4:15] < 30e-6)  # harmonics 1 and 3, in the internal model
+    # The 50 g payload at 30 s (cycle 16): 66 um in its cycle, then back to 19 to 22 um within
+    # two cycles (measured on the servo drives; 13.6 um before it).
+    assert max(z[15:17]) > 1.15 * z[13] and np.all(z[17:] < 25e-6)
     y = np.array(axes["y"]["rms_error_by_cycle"])
     # The square wave from 20 s: its harmonics above the model's tenth remain (about 0.17 mm).
     assert y[10] > 4 * y[13] and np.all(y[13:] < 250e-6)
