@@ -337,9 +337,9 @@ def bench_gantry(*, duration: float = 60.0, repeats: int = 7, sleep: bool = True
 def bench_effects(*, duration: float = 30.0, repeats: int = 5) -> dict:
     """The cost of each of the rig's effects: the pick-and-place run (three NMSS controllers)
     on the ideal plant, with each effect of the default drives' rig
-    (:func:`gantry_sim.rig.axis_rig.servo_rig`) alone, and with all of them, interleaved in each repeat. ``cost_us_per_period`` is the median over
-    repeats of (run - ideal run) per control period; ``realtime_factor`` the median real-time
-    factor of each."""
+    (:func:`gantry_sim.rig.axis_rig.servo_rig`) alone, and with all of them, interleaved in
+    each repeat. ``cost_us_per_period`` is the median over repeats of (run - ideal run) per
+    control period; ``realtime_factor`` the median real-time factor of each."""
     import dataclasses
 
     from .design.kinds import reference_nmss_controller

@@ -7,8 +7,8 @@ import argparse
 
 from .. import __version__
 from ..config.builtin import DESIGN_DIR, SCENARIO_DIR, builtin_names
-from ..drives import DEFAULT_DRIVE, DRIVE_KINDS
 from ..design.names import ENTRY_POINT_GROUP, IMPORT_PATH_FORM, KIND_NAMES, MODEL_KIND_NAMES
+from ..drives import DEFAULT_DRIVE, DRIVE_KINDS
 
 __all__ = ["build_parser"]
 
@@ -278,10 +278,11 @@ def build_parser() -> argparse.ArgumentParser:
         help="rig-effects (nmss, minimal, pid, pid-ff, plugin-rc on every axis, on the servo "
         "drives with each of the rig's effects alone (friction, ripple, encoder, force limit, "
         "DAC), none and all, the noise off and on: the error at the X and Y reversals in cycles "
-        "1, 10 and 30, the last cycle's RMS error and the motor forces), belt-speed (the NMSS with a fixed period, the NMSS following "
-        "the belt, plugin-rc, under the belt-speed-step and belt-speed-wobble scenarios) or "
-        "baselines (every kind with and without feedforward on the rig, noise off and on, and "
-        "through the belt-speed step: DIR/baselines.md, the table)",
+        "1, 10 and 30, the last cycle's RMS error and the motor forces), belt-speed (the NMSS "
+        "with a fixed period, the NMSS following the belt, plugin-rc, under the "
+        "belt-speed-step and belt-speed-wobble scenarios) or baselines (every kind with and "
+        "without feedforward on the rig, noise off and on, and through the belt-speed step: "
+        "DIR/baselines.md, the table)",
     )
     p.add_argument(
         "--out",

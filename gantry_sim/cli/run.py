@@ -231,6 +231,8 @@ def _close_run(plan, result, rundir, recording, t0):
         from ..output.recording import RecordingError  # rerun only for a run that records
 
         try:
+            if result.drives:  # the servo drives' figures, for the run-summary document
+                recording.drive_summary(result.drives)
             path = recording.close(stopped or "")
             recorded = {"path": str(path), "verified": True, "error": None}
         except RecordingError as exc:

@@ -193,7 +193,6 @@ class LoopScenario:
     input_unit: str | None = None
 
 
-
 # --- The schema ------------------------------------------------------------------------------
 
 _PLANT_KINDS = ("gantry", "transfer-function")
@@ -331,7 +330,9 @@ GANTRY_SCENARIO = Table(
             ),
             default={},
         ),
-        "noise": Field(Table({"std": Field(Number(minimum=0), default=SERVO_NOISE_STD)}), default={}),
+        "noise": Field(
+            Table({"std": Field(Number(minimum=0), default=SERVO_NOISE_STD)}), default={}
+        ),
         "task": Field(
             Table({f.name: Field(Number()) for f in dataclasses.fields(TaskSpec)}), default={}
         ),

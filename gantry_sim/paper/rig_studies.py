@@ -34,10 +34,10 @@ from ..rig.servo import drive_figures
 
 __all__ = [
     "BELT_CONTROLLERS",
-    "REVERSAL_WINDOW",
     "FRICTION_FIELDS",
-    "STUDY_NOISES",
+    "REVERSAL_WINDOW",
     "STUDY_KINDS",
+    "STUDY_NOISES",
     "belt_speed_study",
     "reversals",
     "rig_effects_study",
@@ -91,8 +91,7 @@ def rig_plants(rig: dict) -> tuple[tuple[str, dict, bool, bool], ...]:
 
     def only(*names):
         return {
-            a: dataclasses.replace(IDEAL[a], **{f: getattr(rig[a], f) for f in names})
-            for a in AXES
+            a: dataclasses.replace(IDEAL[a], **{f: getattr(rig[a], f) for f in names}) for a in AXES
         }
 
     return (
@@ -229,7 +228,9 @@ def _figure_rig_effects(metrics: dict, path: Path) -> Path:
     for ax, a in zip(axes, AXES, strict=True):
         for k, kind in enumerate(kinds):
             for noise in noises:
-                by = {r["plant"]: r for r in rows if r["kind"] == kind and r["noise_std_m"] == noise}
+                by = {
+                    r["plant"]: r for r in rows if r["kind"] == kind and r["noise_std_m"] == noise
+                }
                 values = [by[p][f"last_cycle_rms_{a}"] * 1e6 for p in plants]
                 ax.plot(
                     range(len(plants)),

@@ -9,10 +9,11 @@ carriage's position (cogging), and its position is read by an encoder of finite 
 Where MuJoCo has the effect, the MJCF has it: the Coulomb friction is the carriage joint's
 ``frictionloss`` and the viscous friction its ``damping``, both in ``gantry-servo.xml``
 (:func:`servo_rig`, the default drives') and ``gantry.xml`` (:data:`RIG`, the ideal-damper
-drives') and read from them here without compiling it (each figure defined once). The rest act at the physics
-rate from :class:`gantry_sim.rig.physics.GantryPhysics` (force ripple, the Stribeck term) or
-on the sensor (:class:`gantry_sim.rig.env.GantryEnv` quantizes each position reading to the
-encoder's resolution before the sensor noise is added).
+drives') and read from them here without compiling them (each figure defined once). The
+rest act at the physics rate from :class:`gantry_sim.rig.physics.GantryPhysics` (force
+ripple, the Stribeck term) or on the sensor (:class:`gantry_sim.rig.env.GantryEnv`
+quantizes each position reading to the encoder's resolution before the sensor noise is
+added).
 
 The friction force on a carriage moving at velocity v is the Stribeck curve
 

@@ -47,10 +47,11 @@ class GantryPhysics:
     Parameters
     ----------
     path : path of the MJCF scene (default: the default drives' packaged ``scene-servo.xml``;
-        ``scene.xml`` has the ideal-damper drives; see :mod:`gantry_sim.rig.mjcf`). A scene whose axes have servo drives (an
-        ``<axis>_drive_i`` actuator beside ``<axis>_drive``: ``scene-servo.xml``,
-        :mod:`gantry_sim.rig.servo`) is stepped with their I^2 t fold-back and force
-        statistics at the physics rate, and its commands pass through the 16-bit DAC.
+        ``scene.xml`` has the ideal-damper drives; see :mod:`gantry_sim.rig.mjcf`). A scene
+        whose axes have servo drives (an ``<axis>_drive_i`` actuator beside
+        ``<axis>_drive``: ``scene-servo.xml``, :mod:`gantry_sim.rig.servo`) is stepped with
+        their I^2 t fold-back and force statistics at the physics rate, and its commands pass
+        through the 16-bit DAC.
     """
 
     def __init__(self, path: str | Path | None = None) -> None:

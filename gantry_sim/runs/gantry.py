@@ -454,7 +454,8 @@ def stream_plan(
                             "measured_speed": v,
                             "period": task.part_spacing / (v * dt),
                         }
-                    held.append((t, rows, entries, states[:m], speed))
+                    end = None if drives is None else ((k + m) * dt, len(windows), drives)
+                    held.append((t, rows, entries, states[:m], speed, end))
                 writer.append(
                     t,
                     rows,
@@ -525,6 +526,7 @@ def _record(recording: RecordingWriter, held: list, physics, cycle_starts) -> No
         poses=physics.scene_poses(states),
         cycle_starts=list(cycle_starts),
         belt=belt,
+        drives=[h[5] for h in held if h[5] is not None],
     )
     held.clear()
 

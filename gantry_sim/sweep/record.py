@@ -102,6 +102,8 @@ def record_cases(spec, cases: list[tuple[int, float]], figure: str, out: Path, *
             # Stopped by a signal, or one came after the last cycle: no further case.
             interrupted = (result.stopped or "").startswith("interrupted") or bool(RECEIVED)
             try:
+                if result.drives:  # the servo drives' figures, for the run-summary document
+                    recording.drive_summary(result.drives)
                 path = recording.close(result.stopped or "")
                 entry["recording"] = {"path": str(path), "verified": True, "error": None}
             except RecordingError as exc:

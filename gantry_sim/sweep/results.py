@@ -30,9 +30,9 @@ from pathlib import Path
 
 import numpy as np
 
+from ..drives import DEFAULT_DRIVE
 from ..output.rundir import atomic_write_bytes
 from ..rig.mjcf import AXES
-from ..drives import DEFAULT_DRIVE
 
 __all__ = [
     "COUNTS",

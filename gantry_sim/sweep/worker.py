@@ -29,6 +29,7 @@ from controllers import NonFiniteCommandError, NonFiniteMeasurementError
 from controllers.threads import single_threaded
 
 from ..design.kinds import build_controller, build_plugin, is_builtin
+from ..drives import DEFAULT_DRIVE
 from ..identification.sine_test import identify_axis
 from ..identification.store import save_identified
 from ..output.rundir import SignalInterrupt
@@ -37,7 +38,6 @@ from ..rig.mjcf import AXES
 from ..rig.physics import SCENE, SERVO_SCENE, GantryPhysics, PhysicsDivergence
 from ..rig.run import RUN_FAULTS, fault_message, rms_by_task_cycle, series_of
 from ..rig.servo import drive_figures
-from ..drives import DEFAULT_DRIVE
 from ..runs.gantry import GantryPlan, build_env, controller_settings, plan_gantry
 from .results import FIGURES, case_row
 from .spec import PHYSICS_PARAMETERS, SweepSpec, apply_scenario_parameters

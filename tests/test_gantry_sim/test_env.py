@@ -7,7 +7,6 @@ import pytest
 from controllers import NonFiniteMeasurementError
 from gantry_sim import GantryEnv, build_controller, default_controllers, run_gantry
 from gantry_sim.config import load_scenario
-from gantry_sim.rig.servo import quantize
 from gantry_sim.rig import (
     AXES,
     Effect,
@@ -16,6 +15,7 @@ from gantry_sim.rig import (
     Switch,
     TaskSpec,
 )
+from gantry_sim.rig.servo import quantize
 
 FIELDS = ("reference", "measurement", "command", "applied", "disturbance_estimate", "u_tilde")
 

@@ -53,9 +53,7 @@ def test_sine_tests_agree_with_the_linearized_model(identified, physics, axis):
 
 
 def test_noise_free_sine_tests_equal_the_linearization(physics):
-    test = dataclasses.replace(
-        default_test(physics, "x"), noise_std=0.0, freq_hz=(1.0, 10.0, 30.0)
-    )
+    test = dataclasses.replace(default_test(physics, "x"), noise_std=0.0, freq_hz=(1.0, 10.0, 30.0))
     # On the ideal rig: the estimator alone (X's friction and ripple move its response at
     # the servo test's 0.22 V by 0.5 % at 30 Hz).
     frf = estimate_frequency_response("x", test, physics, dict(IDEAL))

@@ -278,3 +278,33 @@ def test_recording_has_the_3d_scene_in_motion(recorded):
         "scene/z_carriage/cylinders",
         "scene/part_0/boxes",
     } <= shapes
+
+
+def test_recording_holds_the_servo_drives_forces_cycle_by_cycle(recorded):
+    """On the servo drives each axis's motor force figures of each cycle (cycles.jsonl's)
+    are series of the recording at the cycle's end, and the run-summary document gives the
+    run's (summary.json's)."""
+    series = _series(recorded / "a.rrd")
+    lines = [json.loads(x) for x in (recorded / "a" / "cycles.jsonl").read_text().splitlines()]
+    assert len(lines) == 3
+    for axis in ("x", "y", "z"):
+        for key, name in (
+            ("peak_force_n", "peak_force"),
+            ("rms_force_n", "rms_force"),
+            ("at_limit_fraction", "at_limit"),
+            ("continuous_use", "continuous_use"),
+        ):
+            expected = [line["drives"][axis][key] for line in lines]
+            np.testing.assert_array_equal(series[entity(axis, f"drive/{name}")], expected)
+    drives = json.loads((recorded / "a" / "summary.json").read_text())["drives"]
+    text = ""
+    for chunk in rc.RrdReader(str(recorded / "a.rrd")).stream().to_chunks():
+        batch = chunk.to_record_batch()
+        if (
+            chunk.entity_path.lstrip("/") == "run_summary"
+            and "TextDocument:text" in batch.schema.names
+        ):
+            text = batch.column("TextDocument:text").to_pylist()[-1][0]
+    row = next(line for line in text.splitlines() if line.startswith("| x |") and " of " in line)
+    assert f"| {drives['x']['peak_force_n']:.4g} of 1000 |" in row
+    assert f"| {drives['x']['rms_force_n']:.4g} |" in row

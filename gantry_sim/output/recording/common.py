@@ -44,6 +44,16 @@ ERROR_BY_CYCLE = "error_by_cycle"
 BY_CYCLE = "by_cycle"  # per task cycle: by_cycle/rms and by_cycle/peak (um)
 BY_CYCLE_RMS = f"{BY_CYCLE}/rms"
 BY_CYCLE_PEAK = f"{BY_CYCLE}/peak"
+# per task cycle, of a servo drive: drive/peak_force and drive/rms_force (N), drive/at_limit
+# (the fraction of physics steps at the force limit) and drive/continuous_use (RMS force over
+# the continuous rating), at each cycle's end on the time and cycle timelines
+DRIVE = "drive"
+DRIVE_FIGURES = {
+    "peak_force_n": "peak_force",
+    "rms_force_n": "rms_force",
+    "at_limit_fraction": "at_limit",
+    "continuous_use": "continuous_use",
+}
 DESIGN = "design"
 MARKERS = "markers"
 CYCLE_MARKER = f"{MARKERS}/cycle_start"

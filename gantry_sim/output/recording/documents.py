@@ -258,7 +258,8 @@ def summary_text(figures: Mapping) -> str:
     """The run-summary document: per axis the last cycle's and the steady RMS error (um),
     the task's parts and the controller switches. ``figures``: ``axes`` (axis -> dict with
     ``last_cycle_rms_um``, ``steady_rms_um``, ``steady_cycles``, ``peak_um``), ``cycles``,
-    ``parts`` (counts by kind), ``switches`` (texts), ``stopped`` (or None)."""
+    ``parts`` (counts by kind), ``switches`` (texts), ``stopped`` (or None) and, on servo
+    drives, ``drives`` (axis -> the run's motor force figures, ``summary.json``'s)."""
     lines = ["# run summary", ""]
     stopped = figures.get("stopped")
     lines.append(
@@ -288,6 +289,21 @@ def summary_text(figures: Mapping) -> str:
     switches = figures.get("switches") or []
     lines += ["", f"**controller switches**: {len(switches) or 'none'}"]
     lines += [f"- {s}" for s in switches]
+    drives = figures.get("drives")
+    if drives:
+        lines += [
+            "",
+            "| axis | peak force (N) | RMS force (N) | at the force limit | continuous rating use "
+            "| force-limit events | fold-backs |",
+            "|---|---|---|---|---|---|---|",
+        ]
+        for axis, f in drives.items():
+            lines.append(
+                f"| {axis} | {f['peak_force_n']:.4g} of {f['peak_rating_n']:.4g} | "
+                f"{f['rms_force_n']:.4g} | {100 * f['at_limit_fraction']:.3g} % of steps | "
+                f"{100 * f['continuous_use']:.3g} % | {f['force_limit_events']} | "
+                f"{f['fold_back_events']} |"
+            )
     return "\n".join(lines)
 
 

@@ -19,7 +19,10 @@ from .common import (
     APPLICATION_ID,
     BELT_MARKER,
     BELT_ORANGE,
+    CYCLE,
     DESIGN,
+    DRIVE,
+    DRIVE_FIGURES,
     EVENTS,
     MARKERS,
     PART_LEVELS,
@@ -139,6 +142,7 @@ class RecordingWriter:
         self._part_number: dict[int, int] = {}  # body slot -> the part's number
         self._parts: dict[str, int] = {}  # task events by kind
         self._switch_texts: list[str] = []
+        self._drive_run: dict = {}  # the run's motor force figures (drive_summary)
         self._switches = 0
         self._belts = 0
         self._docs_started = False
@@ -176,7 +180,15 @@ class RecordingWriter:
 
     # -- chunks -----------------------------------------------------------------------------
     def append(
-        self, t, series_by_axis, *, entries=(), poses=None, cycle_starts=None, belt=None
+        self,
+        t,
+        series_by_axis,
+        *,
+        entries=(),
+        poses=None,
+        cycle_starts=None,
+        belt=None,
+        drives=(),
     ) -> None:
         """Log one chunk: sample times ``t`` (s), per axis its series (objects with the
         fields of :data:`SERIES`, in m and V), the text log's entries (:class:`Entry`, or
@@ -184,7 +196,9 @@ class RecordingWriter:
         w first)) at those times, the task's ``cycle_starts`` known at the chunk's end (sample
         indices of the whole run; None: every ``samples_per_cycle``) and, when the task
         follows the belt, ``belt``: arrays ``speed`` and ``measured_speed`` (m/s) and
-        ``period`` (samples) at those times.
+        ``period`` (samples) at those times. ``drives``: on servo drives, per chunk of the run
+        that the held samples end (``cycles.jsonl``'s lines), (its end time s, its number from
+        1, axis -> its motor force figures, :func:`gantry_sim.rig.servo.drive_figures`).
 
         A chunk that cannot be written (a full disk) stops the recording, not the run: later
         chunks are dropped and :meth:`close` raises RecordingError with the reason."""
@@ -194,6 +208,8 @@ class RecordingWriter:
             self._append(
                 np.asarray(t, dtype=float), series_by_axis, entries, poses, cycle_starts, belt
             )
+            if drives:
+                self._drives(drives)
         except Exception as exc:  # rerun reports a failed file writer as RuntimeError
             self.error = f"{type(exc).__name__}: {exc}"
             _WRITER_FAILED.append(True)
@@ -270,6 +286,28 @@ class RecordingWriter:
         self._k += n
         rec.flush(timeout_sec=FLUSH_TIMEOUT_S)
 
+    def _drives(self, drives) -> None:
+        """Each chunk's motor force figures per axis at the chunk's end: ``drives`` holds
+        (end time s, the chunk's number from 1, axis -> figures), as ``cycles.jsonl``'s lines."""
+        index = [
+            rr.TimeColumn(TIMELINE, duration=[float(t) for t, _, _ in drives]),
+            rr.TimeColumn(CYCLE, sequence=[int(c) for _, c, _ in drives]),
+        ]
+        for a in self.axes:
+            if not all(a in d for _, _, d in drives):
+                continue
+            for key, name in DRIVE_FIGURES.items():
+                self._rec.send_columns(
+                    entity(a, f"{DRIVE}/{name}"),
+                    indexes=index,
+                    columns=rr.Scalars.columns(scalars=[float(d[a][key]) for _, _, d in drives]),
+                )
+
+    def drive_summary(self, figures: Mapping) -> None:
+        """The run's motor force figures per axis (``summary.json``'s ``drives``), for the
+        run-summary document."""
+        self._drive_run = dict(figures)
+
     def _entries(self, entries: list[Entry]) -> None:
         if not entries:
             return
@@ -337,6 +375,8 @@ class RecordingWriter:
             figures["steady_cycles"] = min(STEADY_CYCLES, c.closed)
         figures["parts"] = dict(self._parts)
         figures["switches"] = self._switch_texts
+        if self._drive_run:
+            figures["drives"] = self._drive_run
         log_summary(self._rec, figures)
 
     def close(self, note: str = "") -> Path:
