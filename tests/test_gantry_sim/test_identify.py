@@ -125,3 +125,16 @@ def test_pick_and_place_with_controllers_from_the_identified_models():
         rms = run.axes[axis].rms_by_cycle(run.task.samples_per_cycle)
         assert rms[-1] <= rms[0] / 5
         assert np.all(rms[5:] < 30e-6)
+
+
+def test_identify_on_the_ideal_damper_drives_tests_gantry_xml(tmp_path):
+    """``--drive ideal-damper`` identifies the earlier drives (scene.xml, their rig and their
+    orders), not the default servo drives."""
+    from gantry_sim.cli import main
+    from gantry_sim.rig.axis_rig import RIG
+
+    assert main(["identify", "--axis", "x", "--drive", "ideal-damper", "--out", str(tmp_path)]) == 0
+    doc = json.loads((tmp_path / "x" / "model.json").read_text())
+    assert doc["provenance"]["model_file"] == "scene.xml"
+    assert doc["provenance"]["rig"]["x"] == dataclasses.asdict(RIG["x"])
+    assert doc["provenance"]["test"]["max_drive"] == 2.0  # no servo amplitude cap
