@@ -303,18 +303,15 @@ class GantryPhysics:
                         act[adr] = (limit - bias * length) / gain
                     elif fi < -limit:
                         act[adr] = (-limit - bias * length) / gain
-                if not limited:  # no fold-back: the heat is still accounted for
+                if limited:
+                    new = thermal.update(f, h)
+                    if new != limit:
+                        frcrange[tendon] = (-new, new)
+                else:  # no fold-back: the heat is still accounted for
                     thermal.accumulate(f, h)
-                    use = thermal.heat / thermal.capacity
-                    if use > s[4]:
-                        s[4] = use
-                    continue
-                new = thermal.update(f, h)
                 use = thermal.heat / thermal.capacity
                 if use > s[4]:
                     s[4] = use
-                if new != limit:
-                    frcrange[tendon] = (-new, new)
         self._limit_flags = flags
 
     # -- time and stepping --------------------------------------------------------------
