@@ -63,7 +63,7 @@ from ..design.kinds import (
 from ..design.names import plugin_rule
 from ..rig.axis_rig import IDEAL, RIG, RIG_FIELDS, servo_rig
 from ..rig.belt import BELT_KEYS, BELT_KINDS, SPEED_WINDOW_S, BeltProfile
-from ..rig.effects import DEFAULT_NOISE_STD, SERVO_NOISE_STD
+from ..rig.effects import SERVO_NOISE_STD, default_noise_std
 from ..rig.mjcf import AXES
 from ..rig.servo import DEFAULT_DRIVE, DRIVE_KINDS
 from ..rig.task import TaskSpec, duration_samples
@@ -568,8 +568,8 @@ def _gantry(path: Path, doc: dict, data: dict | None = None) -> Scenario:
     drive = doc["rig"]["drive"]
     base = IDEAL if doc["rig"]["ideal"] else servo_rig() if drive == "servo" else RIG
     noise_std = doc["noise"]["std"]
-    if drive == "ideal-damper" and "std" not in (data or {}).get("noise", {}):
-        noise_std = DEFAULT_NOISE_STD  # the earlier drives' default: the paper's 10 um
+    if "std" not in (data or {}).get("noise", {}):
+        noise_std = default_noise_std(drive == "servo")  # the drives' own sensors
     rig = dict(base)
     for axis, body in doc["axes"].items():
         if "rig" in body:

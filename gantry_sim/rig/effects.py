@@ -43,6 +43,7 @@ __all__ = [
     "SensorNoise",
     "Switch",
     "SwitchRecord",
+    "default_noise_std",
 ]
 
 # m: the position sensors' electrical noise on the ideal-damper drives, the paper's 0.01 mm
@@ -51,6 +52,12 @@ DEFAULT_NOISE_STD = 10e-6
 # m: on the servo drives (the default) none: the measurement is the encoder's count alone
 # (models/README.md, "The servo drives").
 SERVO_NOISE_STD = 0.0
+
+
+def default_noise_std(servo: bool) -> float:
+    """The position sensors' default noise (m) on the servo drives (``servo``) or on the
+    ideal-damper drives."""
+    return SERVO_NOISE_STD if servo else DEFAULT_NOISE_STD
 
 
 class Effect:

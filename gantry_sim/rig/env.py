@@ -37,7 +37,7 @@ from controllers.feedforward import FeedforwardController
 
 from .axis_rig import RIG, AxisRig, servo_rig
 from .belt import Belt, BeltProfile
-from .effects import DEFAULT_NOISE_STD, SERVO_NOISE_STD, Effect, SensorNoise, SwitchRecord
+from .effects import Effect, SensorNoise, SwitchRecord, default_noise_std
 from .mjcf import AXES
 from .physics import GantryPhysics
 from .task import TaskCounts, TaskEvent, TaskRunner, TaskSpec
@@ -245,7 +245,7 @@ class GantryEnv:
         self._initial = dict(controllers)
         self._references = refs
         if noise_std is None:  # the drives' own sensors: the encoder's count on the servo's
-            noise_std = SERVO_NOISE_STD if self.physics.servo else DEFAULT_NOISE_STD
+            noise_std = default_noise_std(self.physics.servo)
         self._noise = SensorNoise(noise_std)  # applied first, inline in the loop (its measure)
         self.effects: tuple[Effect, ...] = (self._noise, *effects)
         self._dt, self._N = task.control_dt, task.samples_per_cycle
