@@ -87,8 +87,9 @@ class PeakForce(Effect):
             if f > self._peak[a]:
                 self._peak[a] = f
 
-    @property
-    def peak(self) -> dict[str, float]:
+    def take_peaks(self) -> dict[str, float]:
+        """Per axis, the peak |drive force| since the run began (on the servo drives this
+        takes the physics' force statistics: call it once, after the run)."""
         if not self._physics.servo:
             return dict(self._peak)
         stats = drive_figures(self._physics.take_drive_stats())
@@ -132,7 +133,7 @@ def _row(label, kind, options, run, n, force, wall) -> dict:
         "parts_placed": run.counts.placed,
         "parts_missed": run.counts.missed,
     }
-    peaks = force.peak  # read once: on the servo drives it takes the run's statistics
+    peaks = force.take_peaks()
     for a in AXES:
         s = run.axes[a]
         rms = s.rms_by_cycle(n)
