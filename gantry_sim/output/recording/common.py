@@ -48,7 +48,7 @@ BY_CYCLE_PEAK = f"{BY_CYCLE}/peak"
 # (the fraction of physics steps at the force limit) and drive/continuous_use (RMS force over
 # the continuous rating), at each cycle's end on the time and cycle timelines
 DRIVE = "drive"
-DRIVE_FIGURES = {
+DRIVE_SERIES = {
     "peak_force_n": "peak_force",
     "rms_force_n": "rms_force",
     "at_limit_fraction": "at_limit",

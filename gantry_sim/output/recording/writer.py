@@ -22,7 +22,7 @@ from .common import (
     CYCLE,
     DESIGN,
     DRIVE,
-    DRIVE_FIGURES,
+    DRIVE_SERIES,
     EVENTS,
     MARKERS,
     PART_LEVELS,
@@ -296,7 +296,7 @@ class RecordingWriter:
         for a in self.axes:
             if not all(a in d for _, _, d in drives):
                 continue
-            for key, name in DRIVE_FIGURES.items():
+            for key, name in DRIVE_SERIES.items():
                 self._rec.send_columns(
                     entity(a, f"{DRIVE}/{name}"),
                     indexes=index,
