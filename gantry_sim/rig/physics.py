@@ -700,6 +700,9 @@ class GantryPhysics:
     SERVO_RIG_PARAMETERS: frozenset[str] = frozenset(
         f"{a}.{p}" for a in AXES for p in _SERVO_PARAMETERS
     )
+    # What a servo drive's actuators are the products of (a sweep tries their extremes
+    # together): its command gain and its velocity loop's two gains.
+    SERVO_LOOP_PARAMETERS: tuple[str, ...] = _LOOP
     _RIG_UNITS: ClassVar[dict[str, str]] = {
         "drive_gain": "N/V",
         "mass": "kg",

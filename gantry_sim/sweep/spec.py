@@ -74,6 +74,7 @@ from ..config.schema import (
 )
 from ..drives import DEFAULT_DRIVE
 from ..rig.mjcf import AXES
+from ..rig.physics import GantryPhysics
 
 __all__ = [
     "DESIGNS",
@@ -238,10 +239,7 @@ PARAMETERS: dict[str, Parameter] = _parameters()
 # The servo drives' own parameters (gantry_sim.rig.physics.GantryPhysics.SERVO_RIG_PARAMETERS)
 SERVO_PARAMETERS = frozenset(name for name, p in PARAMETERS.items() if p.servo_only)
 # Those set on the compiled model (GantryPhysics.set_rig_parameter), the rest on the scenario
-PHYSICS_PARAMETERS = (
-    frozenset(f"{a}.{p}" for a in AXES for p in ("drive_gain", "mass", "stiffness", "damping"))
-    | SERVO_PARAMETERS
-)
+PHYSICS_PARAMETERS = frozenset(GantryPhysics.RIG_PARAMETERS)
 
 
 # --- Distributions ----------------------------------------------------------------------------
@@ -893,7 +891,7 @@ def _check_on_model(path, spec: SweepSpec, drive: str, at: str) -> None:
         if name not in PHYSICS_PARAMETERS:
             continue
         axis, _, what = name.partition(".")
-        loop = drive == "servo" and what in ("drive_gain", "velocity_kv", "velocity_ki")
+        loop = drive == "servo" and what in GantryPhysics.SERVO_LOOP_PARAMETERS
         groups.setdefault((axis, "loop") if loop else (name,), []).append((name, dist))
     ph = _nominal_physics(drive).physics
     try:
@@ -942,7 +940,7 @@ class _Rig:
 
 @functools.cache
 def _nominal_physics(drive: str = DEFAULT_DRIVE) -> _Rig:
-    from ..rig.physics import SCENE, SERVO_SCENE, GantryPhysics
+    from ..rig.physics import SCENE, SERVO_SCENE
 
     # the model the workers compile for a scenario on these drives (about 40 ms)
     ph = GantryPhysics(SERVO_SCENE if drive == "servo" else SCENE)
