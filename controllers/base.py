@@ -119,6 +119,12 @@ class Controller(ABC):
     def internals(self) -> Internals:
         """Signals of the last step."""
 
+    def advance(self, measurement: float, reference: float) -> Internals:
+        """:meth:`step`, returning the step's :attr:`internals` (its ``applied`` is what
+        ``step`` returns): one call a sample for a loop that logs them."""
+        self.step(measurement, reference)
+        return self.internals
+
     @abstractmethod
     def track(self, measurement: float, reference: float, applied: float) -> None:
         """Advance one sample while another controller drives the actuator with ``applied``.
@@ -228,6 +234,24 @@ class LinearController(Controller):
         self._s = [0.0] * self._size
         held = self.limits.clip(0.0)
         self._internals = Internals(0.0, held, held, held, 0.0, False, False, 0.0)
+
+    def __init_subclass__(cls, **kwargs) -> None:
+        super().__init_subclass__(**kwargs)
+        if "step" in cls.__dict__ and "advance" not in cls.__dict__:
+            cls.advance = Controller.advance  # a step of its own: advance goes through it
+
+    def advance(self, measurement: float, reference: float) -> Internals:
+        if "step" in self.__dict__:  # an instance's own step (a wrapper): through it
+            return Controller.advance(self, measurement, reference)
+        e = measurement - reference
+        if e - e == 0.0:  # the kernel itself, as step runs it, without step's call
+            try:
+                self._internals = out = self._kernel(self._s, e, self._lo, self._hi, False)
+                return out
+            except NonFiniteCommandError:
+                pass  # state unchanged: step raises or holds, by the policy
+        self.step(measurement, reference)
+        return self._internals
 
     def step(self, measurement: float, reference: float) -> float:
         e = measurement - reference

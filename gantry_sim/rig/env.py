@@ -343,33 +343,32 @@ class GantryEnv:
         t = k * dt
         ph = self.physics
         try:
-            for begin in self._begin:
-                begin(self, k, t)
+            if self._begin:
+                for begin in self._begin:
+                    begin(self, k, t)
             phase = k % self._N
-            position, set_drive = ph.position, ph.set_drive
+            set_drive = ph.set_drive
             controllers = self._controllers
             last = self._last
             noise, std = self._noise.row(k), self._noise.std  # the sensors' noise this period
-            now = None
-            if self._follows_belt:
-                now = self._follow_belt(k, t)
+            now = self._follow_belt(k, t) if self._follows_belt else None
+            positions = ph.positions()  # the sensors, read once: nothing moves in the loop
             axes = {}
             for j, a, ref, res, measure, drive in self._lanes:
                 r = ref[phase] if now is None else now[j]
-                true = position(a)
+                true = positions[j]
                 # The encoder's count, then the sensor's noise.
                 if res and true - true == 0.0:  # a finite reading: to the nearest count
-                    true_count = true - remainder(true, res)
+                    y = true - remainder(true, res) + std[j] * noise[j]
                 else:
-                    true_count = true
-                y = true_count + std[j] * noise[j]
-                for m in measure:
-                    y = m(j, k, y)
+                    y = true + std[j] * noise[j]
+                if measure:
+                    for m in measure:
+                        y = m(j, k, y)
                 c = controllers[j]
                 if c.__class__ is FeedforwardController:
                     c.set_preview(self._preview(j, phase, c.preview, r))
-                c.step(y, r)
-                i = c.internals
+                i = c.advance(y, r)
                 d = drive(t) if drive is not None else 0.0
                 u = i.applied + d
                 if u - u != 0.0:  # NaN or infinite: it must not reach the drive
@@ -380,11 +379,14 @@ class GantryEnv:
                 set_drive(a, u)
                 axes[a] = last[j] = s
             sample = self._pending = _new(Sample, (k, t, axes, ()))
-            for j, c in self._tracked_previews:
-                c.set_preview(self._preview(j, phase, c.preview, last[j].reference))
-            for end in self._end:
-                end(self, k, sample)
-            n_events = len(self._runner.events)
+            if self._tracked_previews:
+                for j, c in self._tracked_previews:
+                    c.set_preview(self._preview(j, phase, c.preview, last[j].reference))
+            if self._end:
+                for end in self._end:
+                    end(self, k, sample)
+            events = self._runner.events
+            n_events = len(events)
             ph.step(self._substeps)
             self._k = k + 1
             self._runner.update(k + 1)
@@ -393,7 +395,6 @@ class GantryEnv:
             self._stopped = f"{type(exc).__name__} at t = {t:.2f} s"
             raise
         self._pending = None
-        events = self._runner.events
         if self._servo and (
             ph.at_force_limits() != self._at_limit or ph.folded_back() != self._folded
         ):

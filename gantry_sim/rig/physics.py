@@ -7,6 +7,7 @@ dm_control's suites give their ``Physics`` named accessors.
 from __future__ import annotations
 
 import math
+import operator
 from dataclasses import replace
 from pathlib import Path
 from typing import ClassVar
@@ -81,7 +82,7 @@ class GantryPhysics:
             else (-math.inf, math.inf)
             for a, j in carriage.items()
         }
-        self._stops = [self._travel[a] for a in AXES]
+        self._stops = tuple(v for a in AXES for v in self._travel[a])  # (lo, hi) per axis
         self._axis_dofs = {a: [] for a in AXES}
         for j in range(m.njnt):
             jname = mujoco.mj_id2name(m, obj.mjOBJ_JOINT, j) or ""
@@ -113,15 +114,31 @@ class GantryPhysics:
         self._scene_ids = slice(ids[0], ids[-1] + 1) if contiguous else np.array(ids)
         self._scene_list = ids
         self._qpos = self.data.qpos  # a live view of the state, for the per-period checks
+        # Live views of what is read and written each period, as memoryviews: an attribute
+        # of MjData is a new array each time it is read (0.2 us), and a memoryview reads and
+        # writes one float twice as fast as an array.
+        self._ctrl = memoryview(self.data.ctrl)
+        self._qpos_view = memoryview(self.data.qpos)
+        sensordata = memoryview(self.data.sensordata)
+        adr = [self._sensor[a] for a in AXES]
+        if type(self).position is not GantryPhysics.position:  # a subclass's own readings
+            self._read_positions = lambda: [self.position(a) for a in AXES]
+        elif adr == list(range(m.nsensordata)):  # the scene's sensors are the three axes'
+            self._read_positions = sensordata.tolist
+        else:
+            pick = operator.itemgetter(*adr)
+            self._read_positions = lambda: list(pick(sensordata.tolist()))
         self._warning_stats = [self.data.warning[getattr(mujoco.mjtWarning, w)] for w in _WARNINGS]
         self._scratch = mujoco.MjData(m)  # for poses computed from a recorded state
         self._servo = self._servo_drives()
-        self._thermals = tuple(t for *_, t in self._servo)  # read by folded_back, each period
+        self._servo_ctrl = {a: (p, i) for a, p, i, _, _ in self._servo}  # set_drive's
+        self._thermals = tuple(t for *_, t in self._servo)  # their folded flags: folded_back
         self._windup = self._integrators()
         self._force_limited = True  # the servo drives' force limit (set_drive_effects)
         self._dac = True  # the servo drives' DAC quantization
         self._stats: list = []  # the servo drives' statistics (none without them)
-        self._limit_flags: list = []
+        self._limit_flags: tuple = ()
+        self._folded: tuple = ()
         self.reset()
 
     def _servo_drives(self) -> tuple:
@@ -210,8 +227,8 @@ class GantryPhysics:
         n = len(self._servo)
         # per axis: steps, sum of F^2, peak |F|, steps at the force limit, peak I^2 t use
         self._stats = [[0, 0.0, 0.0, 0, 0.0] for _ in range(n)]
-        self._limit_flags = [False] * n  # at the force limit in the last step() call
-        self._folded_flags = [False] * n
+        self._folded = (False,) * n  # folded_back(): each ThermalLimit's, after reset
+        self._limit_flags = (False,) * n  # at the force limit in the last step() call
         for _, _, _, tendon, thermal in self._servo:
             thermal.reset()
             limit = thermal.limit if self._force_limited else _UNLIMITED
@@ -247,11 +264,11 @@ class GantryPhysics:
 
     def at_force_limits(self) -> tuple[bool, ...]:
         """Per axis: was its motor force at its limit in a step of the last :meth:`step`?"""
-        return tuple(self._limit_flags)
+        return self._limit_flags
 
     def folded_back(self) -> tuple[bool, ...]:
         """Per axis: is its force limit folded back to the continuous rating now?"""
-        return tuple([t.folded for t in self._thermals])  # a list: 4x cheaper than a generator
+        return self._folded  # its ThermalLimit's, read again when one changes its limit
 
     def _step_servo(self, n: int) -> None:
         """``n`` physics steps of the servo drives: each step's rig forces (ripple,
@@ -271,6 +288,7 @@ class GantryPhysics:
             )
         ]
         flags = [False] * len(drives)
+        folded = False  # a limit folded back or released
         for _ in range(n):
             for qadr, dof, ripple, wavenumber, coulomb, stribeck, inverse_vs in items:
                 if ripple:
@@ -307,12 +325,15 @@ class GantryPhysics:
                     new = thermal.update(f, h)
                     if new != limit:
                         frcrange[tendon] = (-new, new)
+                        folded = True
                 else:  # no fold-back: the heat is still accounted for
                     thermal.accumulate(f, h)
                 use = thermal.heat / thermal.capacity
                 if use > s[4]:
                     s[4] = use
-        self._limit_flags = flags
+        self._limit_flags = tuple(flags)
+        if folded:
+            self._folded = tuple([t.folded for t in self._thermals])
 
     # -- time and stepping --------------------------------------------------------------
     @property
@@ -424,15 +445,21 @@ class GantryPhysics:
         """The axis's measured position (m) now, from its ``<axis>_position`` sensor."""
         return float(self.data.sensordata[self._sensor[axis]])
 
+    def positions(self) -> list[float]:
+        """Every axis's measured position (m) now, in :data:`AXES` order: :meth:`position`
+        of each, in one read (a subclass's own ``position``, if it has one, axis by axis)."""
+        return self._read_positions()
+
     def set_drive(self, axis: str, volts: float) -> None:
         """Set the axis's drive input (V); MuJoCo clamps it to the actuator's ctrlrange. A
         servo drive takes it through its 16-bit DAC (:func:`gantry_sim.rig.servo.quantize`)
         into both actuators of its PI loop."""
+        ctrl = self._ctrl
         if self._servo:
-            _, p, i, _, _ = self._servo[AXES.index(axis)]
-            self.data.ctrl[p] = self.data.ctrl[i] = quantize(volts) if self._dac else volts
+            p, i = self._servo_ctrl[axis]
+            ctrl[p] = ctrl[i] = quantize(volts) if self._dac else volts
             return
-        self.data.ctrl[self._actuator[axis]] = volts
+        ctrl[self._actuator[axis]] = volts
 
     def drive_range(self, axis: str) -> tuple[float, float]:
         """The actuator's ctrlrange (V)."""
@@ -445,8 +472,8 @@ class GantryPhysics:
 
     def at_end_stops(self) -> tuple[bool, ...]:
         """Per axis (in AXES order): is its carriage at or past an end stop now?"""
-        q = self._qpos
-        (ix, iy, iz), ((xl, xh), (yl, yh), (zl, zh)) = self._carriage_qpos, self._stops
+        q = self._qpos_view
+        (ix, iy, iz), (xl, xh, yl, yh, zl, zh) = self._carriage_qpos, self._stops
         return (not xl < q[ix] < xh, not yl < q[iy] < yh, not zl < q[iz] < zh)
 
     # -- the rig's effects (gantry_sim.rig.axis_rig) and the conveyor ----------------------

@@ -242,8 +242,10 @@ def drive_env(
     task = env.task
     N = task.samples_per_cycle
     ph = env.physics
-    qpos = ph.qpos
-    states = np.empty((steps, qpos.size))  # the scene's pose at each sample, for recordings
+    qpos = memoryview(ph.qpos)  # a live view of the state
+    width = len(qpos)
+    states = np.empty((steps, width))  # the scene's pose at each sample, for recordings
+    flat = memoryview(states.reshape(-1))  # rows written as slices: twice as fast as states[k]
     # Per axis, its samples: tuples of floats, which the garbage collector stops tracking (a
     # list of each period's dict would keep it scanning them: about 10 % of a run).
     rows: dict[str, list[AxisSample]] = {a: [] for a in AXES}
@@ -257,7 +259,7 @@ def drive_env(
         env.reset()
         stepping = True
         for k in range(steps):
-            states[k] = qpos
+            flat[k * width : (k + 1) * width] = qpos
             axes = step().axes
             keep_x(axes[x])
             keep_y(axes[y])

@@ -46,8 +46,14 @@ def quantize(volts: float) -> float:
     if volts - volts != 0.0:  # NaN or infinite: left to the drive's own check
         return volts
     code = round(volts / DAC_LSB)
-    code = min(max(code, -(2 ** (DAC_BITS - 1))), 2 ** (DAC_BITS - 1) - 1)
+    if code > _CODE_MAX:  # comparisons, not min(max()): called three times a period
+        code = _CODE_MAX
+    elif code < _CODE_MIN:
+        code = _CODE_MIN
     return code * DAC_LSB
+
+
+_CODE_MIN, _CODE_MAX = -(2 ** (DAC_BITS - 1)), 2 ** (DAC_BITS - 1) - 1  # the DAC's codes
 
 
 @dataclass(frozen=True)

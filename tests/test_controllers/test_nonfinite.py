@@ -272,3 +272,40 @@ def test_the_fused_loop_never_applies_a_non_finite_command(policy):
     # Either way the controller ends as stepping left it, its state finite.
     assert fused.snapshot().values == stepped.snapshot().values
     assert all(math.isfinite(x) for x in fused.state)
+
+
+ADVANCE_INPUTS = [0.05, math.nan, 1e308, -0.02, math.inf, 0.01]  # finite, missing, overflowing
+
+
+@pytest.mark.parametrize("policy", ["raise", "hold"])
+@pytest.mark.parametrize("kind", sorted(BUILDERS))
+def test_advance_is_step_then_internals_on_good_and_bad_measurements(kind, policy):
+    # Controller.advance (the environment's one call a sample) against step and internals,
+    # sample by sample on a twin: the same internals, the same errors, the same states.
+    c, twin = _pair(kind, on_nonfinite=policy)
+    for y in ADVANCE_INPUTS:
+        try:
+            expected, error = (twin.step(y, 1.0), twin.internals), None
+        except (NonFiniteCommandError, NonFiniteMeasurementError) as exc:
+            expected, error = None, type(exc)
+        if error is None:
+            got = c.advance(y, 1.0)
+            assert got == expected[1] and got.applied == expected[0]
+        else:
+            with pytest.raises(error):
+                c.advance(y, 1.0)
+        assert _values(c) == _values(twin)
+    _same_future(c, twin)
+
+
+def test_advance_goes_through_an_instances_own_step():
+    # A step wrapped on the instance (instrumentation) is not bypassed by advance.
+    c, calls = _nmss(), []
+    step = c.step
+
+    def counted(measurement, reference):
+        calls.append(measurement)
+        return step(measurement, reference)
+
+    c.step = counted
+    assert c.advance(0.1, 1.0) == c.internals and calls == [0.1]
