@@ -37,11 +37,17 @@ from __future__ import annotations
 import itertools
 import linecache
 import math
+import os
 import weakref
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 
 from .errors import NonFiniteCommandError
+
+try:  # the step kernels in C, where the extension was built (setup.py)
+    from . import _ckernel
+except ImportError:  # pragma: no cover - a build without a C compiler
+    _ckernel = None
 
 __all__ = [
     "Clip",
@@ -53,6 +59,7 @@ __all__ = [
     "compile_loop",
     "compile_plant",
     "compile_step",
+    "kernel_backend",
     "linear_expression",
 ]
 
@@ -299,6 +306,127 @@ def _refuse_nonfinite(u: float, state: tuple[float, ...]) -> None:
     )
 
 
+# The environment variable that selects the kernels: "c" (the default, where the extension
+# controllers._ckernel was built) or "python" (the generated Python kernels). Both give the
+# same bits (tests/test_controllers/test_ckernel.py).
+KERNELS_VARIABLE = "GANTRY_KERNELS"
+KERNEL_BACKENDS = ("c", "python")
+
+
+def kernel_backend() -> str:
+    """The kernels :func:`compile_step` builds now: ``"c"`` where the C extension is built
+    and :data:`KERNELS_VARIABLE` does not say ``"python"``, else ``"python"``."""
+    asked = os.environ.get(KERNELS_VARIABLE, "c")
+    if asked not in KERNEL_BACKENDS:
+        raise ValueError(
+            f"{KERNELS_VARIABLE}={asked!r} is not a kernel backend; use one of "
+            f"{', '.join(KERNEL_BACKENDS)}"
+        )
+    return "c" if asked == "c" and _ckernel is not None else "python"
+
+
+# Operation codes of a flattened kernel (controllers/_ckernel.c).
+_OP = {Linear: 0, Subtracted: 1, Difference: 3, Clip: 4}
+_NEGATED = 2
+
+
+def _program(spec: KernelSpec, internals_type: type):
+    """``spec`` flattened into the C extension's registers and rows, the same sums term for
+    term as the source :func:`compile_step` writes; None when the source would use a name
+    before assigning it (the Python kernel then fails the same way at run time)."""
+    reg: dict[str, int] = {name: i for i, name in enumerate(spec.state)}
+    for name in ("e", "lo", "hi"):
+        reg[name] = len(reg) if name not in reg else reg[name]
+    code: list[int] = []
+    coef: list[float] = []
+    size = [len(reg)]
+
+    def target(name: str) -> int:
+        if name not in reg:
+            reg[name] = size[0]
+            size[0] += 1
+        return reg[name]
+
+    def fresh() -> int:
+        size[0] += 1
+        return size[0] - 1
+
+    def terms(pairs: Terms) -> bool:
+        kept = [(c, name) for c, name in pairs if c != 0.0]  # as linear_expression drops them
+        if any(name not in reg for _, name in kept):
+            return False
+        code.append(len(kept))
+        for c, name in kept:
+            code.append(reg[name])
+            coef.append(c)
+        return True
+
+    def expression(expr: Expression) -> int | None:
+        if isinstance(expr, str):
+            return reg.get(expr)
+        pairs = expr.terms if isinstance(expr, Grouped) else expr
+        t = fresh()
+        code.extend((_OP[Linear], t))
+        return t if terms(pairs) else None
+
+    for row in spec.rows:
+        if isinstance(row, Linear):
+            at = len(code)
+            code.extend((_OP[Linear], -1))
+            if not terms(row.terms):
+                return None
+            code[at + 1] = target(row.target)
+        elif isinstance(row, Subtracted):
+            at = len(code)
+            if row.base is None:
+                code.extend((_NEGATED, -1))
+            else:
+                if row.base not in reg:
+                    return None
+                code.extend((_OP[Subtracted], -1, reg[row.base]))
+            if not terms(row.terms):
+                return None
+            code[at + 1] = target(row.target)
+        elif isinstance(row, Difference):
+            if row.left not in reg or row.right not in reg:
+                return None
+            left, right = reg[row.left], reg[row.right]
+            code.extend((_OP[Difference], target(row.target), left, right))
+        else:
+            names = (row.value, row.lo, row.hi)
+            if any(n not in reg for n in names):
+                return None
+            value, lo, hi = (reg[n] for n in names)
+            code.extend((_OP[Clip], target(row.target), value, lo, hi))
+    if any(n not in reg for n in ("u", "ua", "ut", "mu")):
+        return None
+    shifted = set(spec.state) - set(spec.assigned)
+    following, checked = [], []
+    for x in spec.next_state:
+        r = expression(x)
+        if r is None:
+            return None
+        following.append(r)
+        if not (isinstance(x, str) and x in shifted):
+            checked.append(r)
+    pred = expression(spec.prediction)
+    if pred is None:
+        return None
+    signals = (reg["e"], reg["lo"], reg["hi"], reg["u"], reg["ua"], reg["ut"], reg["mu"], pred)
+    program = _ckernel.Program(
+        len(spec.state),
+        size[0],
+        code,
+        coef,
+        signals,
+        following,
+        checked,
+        internals_type,
+        _refuse_nonfinite,
+    )
+    return program.step
+
+
 def compile_step(spec: KernelSpec, internals_type: type, label: str) -> tuple[str, Callable]:
     """``kernel(s, e, lo, hi, fault) -> internals_type``: one controller sample.
 
@@ -308,6 +436,10 @@ def compile_step(spec: KernelSpec, internals_type: type, label: str) -> tuple[st
     entries (a state variable shifted along was finite already), whose entries are examined
     one by one only when the sum is not finite. Returns the source and the function,
     compiled under the file name ``<label N>``.
+
+    Where the C extension ``controllers._ckernel`` is built (:func:`kernel_backend`), the
+    function returned runs the same rows in C, term for term in the source's order, with the
+    source's bits; the source is still returned, for inspection.
     """
     lines = ["def kernel(s, e, lo, hi, fault):"]
     if spec.state:
@@ -331,6 +463,10 @@ def compile_step(spec: KernelSpec, internals_type: type, label: str) -> tuple[st
         f"    return _new(Internals, {_SIGNALS.format(pred=_render(spec.prediction))})",
     ]
     source = "\n".join(lines) + "\n"
+    if kernel_backend() == "c":
+        step = _program(spec, internals_type)
+        if step is not None:
+            return source, step
     namespace = {
         "_new": tuple.__new__,
         "_refuse_nonfinite": _refuse_nonfinite,

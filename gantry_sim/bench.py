@@ -8,6 +8,8 @@ loops timed back to back, so that the machine's drifts do not fall between them.
 
 from __future__ import annotations
 
+import contextlib
+import os
 import time
 from collections.abc import Callable
 
@@ -21,6 +23,7 @@ from controllers import (
     nmss_controller,
     simulate_loop,
 )
+from controllers.kernel import KERNELS_VARIABLE, kernel_backend
 
 from .paper.case_studies import (
     CASE_STUDY_2_LIMITS,
@@ -114,10 +117,27 @@ def _python_control_loop(controller: LinearController, steps: int) -> Callable[[
     return lambda: ct.input_output_response(loop, T, U)
 
 
+@contextlib.contextmanager
+def _kernels(backend: str):
+    """Controllers built inside run ``backend``'s step kernels (:data:`KERNELS_VARIABLE`)."""
+    before = os.environ.get(KERNELS_VARIABLE)
+    os.environ[KERNELS_VARIABLE] = backend
+    try:
+        yield
+    finally:
+        if before is None:
+            del os.environ[KERNELS_VARIABLE]
+        else:
+            os.environ[KERNELS_VARIABLE] = before
+
+
 def bench_controllers(*, steps: int = 20000, loop_steps: int = 10000, repeats: int = 5) -> dict:
     """Per-step cost of each controller and the case study 2 loop's speed-up.
 
-    Returns a dict: ``controller_step_us[name]`` (this project's step, microseconds),
+    Returns a dict: ``controller_step_us[name]`` (this project's step, microseconds, with
+    the step kernels of ``kernels``: ``"c"`` or ``"python"``,
+    :func:`controllers.kernel.kernel_backend`), ``python_kernel_step_us[name]`` (the gantry
+    controllers' with the generated Python kernels),
     ``numpy_step_us[name]`` (baseline), ``case_study_2_loop_s`` and
     ``case_study_2_input_output_response_s`` (python-control, same loop, same run) and
     ``case_study_2_speedup_vs_python_control``.
@@ -149,11 +169,20 @@ def bench_controllers(*, steps: int = 20000, loop_steps: int = 10000, repeats: i
     }
     from .design.kinds import build_controller
 
-    for kind in ("nmss", "minimal", "pid", "plugin-rc"):
+    gantry_kinds = ("nmss", "minimal", "pid", "plugin-rc")
+    for kind in gantry_kinds:
         controllers[f"{kind} gantry x (identified model)"] = build_controller(kind, "x")
     ours, baseline = {}, {}
     for name, controller in controllers.items():
         ours[name], baseline[name] = _per_step_us(controller, steps, repeats)
+    # The same gantry controllers with the generated Python kernels instead of the C
+    # extension's (controllers.kernel.kernel_backend), timed the same way.
+    python_kernels = {}
+    with _kernels("python"):
+        for kind in gantry_kinds:
+            name = f"{kind} gantry x (identified model)"
+            c = build_controller(kind, "x")
+            python_kernels[name] = _per_step_us(c, steps, repeats)[0]
 
     # Both loops are built before the clock starts; each run starts from rest.
     c = nmss_controller(CASE_STUDY_2_PLANT, cs2_dc, limits=CASE_STUDY_2_LIMITS)
@@ -173,6 +202,8 @@ def bench_controllers(*, steps: int = 20000, loop_steps: int = 10000, repeats: i
     ioresp_s = _best(_python_control_loop(reference_c, loop_steps), 2)
     return {
         "controller_step_us": ours,
+        "kernels": kernel_backend(),
+        "python_kernel_step_us": python_kernels,
         "numpy_step_us": baseline,
         "case_study_2_loop_steps": loop_steps,
         "case_study_2_loop_s": loop_s,
@@ -729,6 +760,8 @@ def bench_all() -> dict:
     sweep = bench_sweep()
     return {
         "controller_step_us": controllers["controller_step_us"],
+        "kernels": controllers["kernels"],
+        "python_kernel_step_us": controllers["python_kernel_step_us"],
         "case_study_2_speedup_vs_python_control": controllers[
             "case_study_2_speedup_vs_python_control"
         ],

@@ -18,8 +18,12 @@ def main(args: argparse.Namespace) -> int:
     results["wall_time_s"] = time.perf_counter() - t0
     path = write_json(results, Path(args.out) / "bench.json")
     print(
-        "controller step (us): "
+        f"controller step (us, {results['kernels']} kernels): "
         + ", ".join(f"{k} {v:.2f}" for k, v in results["controller_step_us"].items())
+    )
+    print(
+        "the same with the Python kernels (us): "
+        + ", ".join(f"{k} {v:.2f}" for k, v in results["python_kernel_step_us"].items())
     )
     speedup = results["case_study_2_speedup_vs_python_control"]
     print(f"case study 2 loop vs python-control: {speedup:.0f}x")

@@ -14,6 +14,7 @@ from controllers import (
     nmss_controller,
 )
 from controllers.kernel import (
+    KERNELS_VARIABLE,
     Clip,
     Difference,
     Grouped,
@@ -111,7 +112,13 @@ def _raised(call) -> tuple[BaseException, str]:
     return info.value, "".join(traceback.format_exception(info.value))
 
 
-def test_traceback_through_a_controller_kernel_shows_the_generated_line():
+@pytest.fixture
+def python_kernels(monkeypatch):
+    """The generated Python kernels (the C extension's, where built, have no source lines)."""
+    monkeypatch.setenv(KERNELS_VARIABLE, "python")
+
+
+def test_traceback_through_a_controller_kernel_shows_the_generated_line(python_kernels):
     c = nmss_controller(CS2, CS2_DC, limits=CS2_LIMITS)
     # A limit that is not a number fails in the saturation row.
     exc, text = _raised(lambda: c.kernel([0.0] * c.state_size, 0.1, "low", 1.0, False))
@@ -121,7 +128,7 @@ def test_traceback_through_a_controller_kernel_shows_the_generated_line():
     assert f"    {SATURATION}\n" in text
 
 
-def test_each_kernel_has_its_own_file_name():
+def test_each_kernel_has_its_own_file_name(python_kernels):
     a = PIDController(kp=1.0, ki=2.0, dt=0.01)
     b = PIDController(kp=3.0, dt=0.01)
     fa, fb = a.kernel.__code__.co_filename, b.kernel.__code__.co_filename

@@ -139,8 +139,10 @@ def test_a_second_run_on_a_live_runs_directory_is_refused(tmp_path, capsys):
 @pytest.mark.parametrize("sig,code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
 def test_a_signal_during_the_set_up_exits_cleanly_with_a_summary(tmp_path, sig, code):
     out = tmp_path / "out"
+    # 100 cycles (200 s of the rig, several seconds here): the signal cannot come after the
+    # last cycle, whose five cycles once ended within the polling of the status below.
     proc = subprocess.Popen(
-        [*RUN, "--cycles", "5", "--out", str(out)],
+        [*RUN, "--cycles", "100", "--out", str(out)],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,

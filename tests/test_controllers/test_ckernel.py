@@ -1,0 +1,165 @@
+"""The C step kernels (controllers/_ckernel.c) give the generated Python kernels' bits.
+
+Every controller kind's kernel spec is compiled both ways and stepped side by side from the
+same random states: each Internals, each state entry and each error must be the same, bit
+for bit (NaN included), so that a run is the same on a machine that built the extension and
+on one that did not.
+"""
+
+import math
+import random
+import struct
+
+import numpy as np
+import pytest
+
+from controllers import (
+    InternalModel,
+    Internals,
+    Limits,
+    NonFiniteCommandError,
+    PIDController,
+    PlugInRepetitiveController,
+    minimal_controller,
+    nmss_controller,
+)
+from controllers import kernel as kernel_module
+from controllers.kernel import KERNELS_VARIABLE, compile_step, kernel_backend
+
+from .cases import CS2, CS2_DC, CS2_LIMITS
+from .test_variable_period import variable
+
+pytestmark = pytest.mark.skipif(
+    kernel_module._ckernel is None, reason="the C extension controllers._ckernel is not built"
+)
+
+X_AXIS = CS2  # a second-order plant with a delay: the NMSS's histories are long enough
+HARMONICS = InternalModel(period=40, harmonics=(1, 2, 3), dc=True, realization="modal")
+
+
+def _controllers():
+    """One controller of each kind whose step is a compiled kernel."""
+    return {
+        "nmss exact dc": nmss_controller(CS2, CS2_DC, limits=CS2_LIMITS),
+        "nmss paper dc": nmss_controller(CS2, CS2_DC, limits=CS2_LIMITS, variant="paper"),
+        "nmss modal harmonics": nmss_controller(X_AXIS, HARMONICS, limits=Limits(-10, 10)),
+        "nmss companion harmonics": nmss_controller(
+            X_AXIS, InternalModel(period=40, harmonics=(1, 2), dc=True), limits=Limits(-10, 10)
+        ),
+        "nmss no anti-windup": nmss_controller(CS2, CS2_DC, limits=CS2_LIMITS, anti_windup=False),
+        "minimal": minimal_controller(CS2, CS2_DC, limits=CS2_LIMITS),
+        "pid": PIDController(kp=200.0, ki=400.0, kd=0.5, dt=0.01, limits=Limits(-10, 10)),
+        "plug-in rc's pid": PlugInRepetitiveController(
+            PIDController(kp=200.0, ki=400.0, dt=0.01), period=20, gain=100.0, lead=1
+        ).inner,
+        "variable period": variable(),
+    }
+
+
+def _both(c, monkeypatch):
+    """The Python and the C kernel of controller ``c``'s spec."""
+    monkeypatch.setenv(KERNELS_VARIABLE, "python")
+    _, python = compile_step(c.kernel_spec, Internals, "python")
+    monkeypatch.setenv(KERNELS_VARIABLE, "c")
+    _, native = compile_step(c.kernel_spec, Internals, "c")
+    assert type(python).__name__ == "function"
+    assert type(native).__name__ == "builtin_function_or_method"
+    return python, native
+
+
+def _bits(values):
+    return [struct.pack("<d", v) if isinstance(v, float) else v for v in values]
+
+
+def _outcome(kernel, s, e, lo, hi, fault):
+    try:
+        return "ok", _bits(kernel(s, e, lo, hi, fault)), _bits(s)
+    except NonFiniteCommandError as exc:
+        return "refused", str(exc), _bits(s)
+
+
+@pytest.mark.parametrize("kind", sorted(_controllers()))
+def test_c_and_python_kernels_give_the_same_bits(kind, monkeypatch):
+    c = _controllers()[kind]
+    python, native = _both(c, monkeypatch)
+    rng = random.Random(kind)
+    n = c.state_size
+    for trial in range(200):
+        state = [rng.uniform(-3.0, 3.0) * 10.0 ** rng.randint(-8, 2) for _ in range(n)]
+        if trial % 17 == 0:
+            state = [0.0] * n
+        s_py, s_c = list(state), list(state)
+        lo, hi = (-0.5, 0.5) if trial % 3 else (-math.inf, math.inf)
+        for k in range(20):
+            e = rng.gauss(0.0, 1.0) * 10.0 ** rng.randint(-6, 1)
+            if k == 7 and trial % 5 == 0:
+                e = rng.choice([math.nan, math.inf, -math.inf, 1e308, -1e308, 0.0, -0.0])
+            fault = k % 4 == 0
+            got_py = _outcome(python, s_py, e, lo, hi, fault)
+            got_c = _outcome(native, s_c, e, lo, hi, fault)
+            assert got_c == got_py, (kind, trial, k, e)
+
+
+def test_c_kernel_keeps_the_limits_and_the_error_objects(monkeypatch):
+    # The saturated command is the limit object itself, and the error the argument itself,
+    # as in the Python kernel (an integer limit stays an integer there).
+    c = nmss_controller(CS2, CS2_DC, limits=CS2_LIMITS)
+    python, native = _both(c, monkeypatch)
+    for kernel in (python, native):
+        s = [0.0] * c.state_size
+        out = kernel(s, 3, -1, 1, False)
+        assert out.error == 3 and type(out.error) is int
+        assert out.applied in (-1, 1) and type(out.applied) is int
+
+
+def test_c_kernel_refuses_a_state_of_the_wrong_size_or_type(monkeypatch):
+    c = nmss_controller(CS2, CS2_DC, limits=CS2_LIMITS)
+    _, native = _both(c, monkeypatch)
+    n = c.state_size
+    with pytest.raises(ValueError, match=f"too many values to unpack \\(expected {n}\\)"):
+        native([0.0] * (n + 1), 0.1, -1.0, 1.0, False)
+    with pytest.raises(ValueError, match=f"not enough values to unpack \\(expected {n}, got 1"):
+        native([0.0], 0.1, -1.0, 1.0, False)
+    with pytest.raises(TypeError, match="the state must be a list; got tuple"):
+        native((0.0,) * n, 0.1, -1.0, 1.0, False)
+    with pytest.raises(TypeError, match="must be real number, not str"):
+        native([0.0] * n, 0.1, "low", 1.0, False)
+    with pytest.raises(TypeError, match="takes 5 arguments"):
+        native([0.0] * n, 0.1)
+
+
+def test_the_backend_variable_is_checked(monkeypatch):
+    monkeypatch.setenv(KERNELS_VARIABLE, "fortran")
+    with pytest.raises(ValueError, match="GANTRY_KERNELS='fortran' is not a kernel backend"):
+        kernel_backend()
+    monkeypatch.setenv(KERNELS_VARIABLE, "python")
+    assert kernel_backend() == "python"
+    c = PIDController(kp=1.0, dt=0.01)
+    assert type(c.kernel).__name__ == "function"
+    monkeypatch.delenv(KERNELS_VARIABLE)
+    assert kernel_backend() == "c"
+    assert type(PIDController(kp=1.0, dt=0.01).kernel).__name__ == "builtin_function_or_method"
+
+
+def test_a_gantry_run_has_the_same_bits_with_either_kernels(monkeypatch):
+    # End to end: two cycles of pick-and-place with the default controllers, built with the
+    # C kernels and with the Python kernels; every series and the scene, byte for byte.
+    from gantry_sim import default_controllers, run_gantry
+
+    runs = {}
+    for backend in ("c", "python"):
+        monkeypatch.setenv(KERNELS_VARIABLE, backend)
+        controllers = default_controllers()
+        kinds = {type(c.kernel).__name__ for c in controllers.values()}
+        assert kinds == {"builtin_function_or_method" if backend == "c" else "function"}
+        runs[backend] = run_gantry(controllers, cycles=2, seed=0)
+    c, python = runs["c"], runs["python"]
+    for a in c.axes:
+        for field in ("measurement", "error", "command", "applied", "u_tilde"):
+            got, want = getattr(c.axes[a], field), getattr(python.axes[a], field)
+            assert got.tobytes() == want.tobytes(), (a, field)
+        got, want = c.axes[a].disturbance_estimate, python.axes[a].disturbance_estimate
+        assert got.tobytes() == want.tobytes(), a
+    assert c.events == python.events
+    scene = [np.asarray(r.scene["position"]).tobytes() for r in (c, python)]
+    assert scene[0] == scene[1]
