@@ -32,6 +32,7 @@ typedef struct {
     int *fresh;  /* the registers the finite check sums after u */
     PyObject *internals_type;
     PyObject *refuse;
+    PyObject *fallback; /* the Python kernel, for inputs that are not plain numbers */
 } Program;
 
 static void
@@ -43,6 +44,7 @@ Program_dealloc(Program *self)
     PyMem_Free(self->fresh);
     Py_XDECREF(self->internals_type);
     Py_XDECREF(self->refuse);
+    Py_XDECREF(self->fallback);
     Py_TYPE(self)->tp_free((PyObject *)self);
 }
 
@@ -74,12 +76,12 @@ int_array(PyObject *seq, int **out, Py_ssize_t *n, const char *what)
 static int
 Program_init(Program *self, PyObject *args, PyObject *kwds)
 {
-    PyObject *code, *coef, *next, *fresh, *internals_type, *refuse;
+    PyObject *code, *coef, *next, *fresh, *internals_type, *refuse, *fallback;
     Py_ssize_t nstate, nreg, ncoef;
     int regs[8];
-    if (!PyArg_ParseTuple(args, "nnOO(iiiiiiii)OOOO", &nstate, &nreg, &code, &coef, &regs[0],
+    if (!PyArg_ParseTuple(args, "nnOO(iiiiiiii)OOOOO", &nstate, &nreg, &code, &coef, &regs[0],
                           &regs[1], &regs[2], &regs[3], &regs[4], &regs[5], &regs[6],
-                          &regs[7], &next, &fresh, &internals_type, &refuse))
+                          &regs[7], &next, &fresh, &internals_type, &refuse, &fallback))
         return -1;
     if (self->code != NULL) {
         PyErr_SetString(PyExc_RuntimeError, "a Program is initialized once");
@@ -121,6 +123,8 @@ Program_init(Program *self, PyObject *args, PyObject *kwds)
     self->internals_type = internals_type;
     Py_INCREF(refuse);
     self->refuse = refuse;
+    Py_INCREF(fallback);
+    self->fallback = fallback;
     return 0;
 }
 
@@ -169,6 +173,10 @@ value(const double *reg, PyObject *const *obj, int r)
 
 static PyObject *run(Program *self, PyObject *const *args, double *reg, PyObject **obj);
 
+/* A plain number: a float (or a subclass, numpy's float64) or an int (bool included), whose
+ * arithmetic with a float is the float arithmetic done here. */
+#define PLAIN(x) (PyFloat_Check(x) || PyLong_Check(x))
+
 #define STACK_REGISTERS 256
 
 static PyObject *
@@ -202,19 +210,17 @@ static PyObject *
 run(Program *self, PyObject *const *args, double *reg, PyObject **obj)
 {
     PyObject *s = args[0], *e = args[1], *lo = args[2], *hi = args[3], *fault = args[4];
-    if (!PyList_CheckExact(s)) {
-        PyErr_Format(PyExc_TypeError, "the state must be a list; got %.100s",
-                     Py_TYPE(s)->tp_name);
-        return NULL;
-    }
+    /* Anything but a list of plain numbers and plain-number inputs (a numpy scalar of
+     * another width, a Decimal, a string...) goes to the Python kernel, which treats it as
+     * Python arithmetic does: computed, or refused with Python's own error. */
+    if (!PyList_CheckExact(s) || !PLAIN(e) || !PLAIN(lo) || !PLAIN(hi))
+        return PyObject_Vectorcall(self->fallback, args, 5, NULL);
     Py_ssize_t n = self->nstate;
-    if (PyList_GET_SIZE(s) != n) {
-        if (PyList_GET_SIZE(s) > n)
-            PyErr_Format(PyExc_ValueError, "too many values to unpack (expected %zd)", n);
-        else
-            PyErr_Format(PyExc_ValueError, "not enough values to unpack (expected %zd, got %zd)",
-                         n, PyList_GET_SIZE(s));
-        return NULL;
+    if (PyList_GET_SIZE(s) != n)
+        return PyObject_Vectorcall(self->fallback, args, 5, NULL);
+    for (Py_ssize_t i = 0; i < n; i++) {
+        if (!PLAIN(PyList_GET_ITEM(s, i)))
+            return PyObject_Vectorcall(self->fallback, args, 5, NULL);
     }
     for (Py_ssize_t r = 0; r < self->nreg; r++)
         obj[r] = NULL;
@@ -287,16 +293,51 @@ run(Program *self, PyObject *const *args, double *reg, PyObject **obj)
     double z = u;
     for (Py_ssize_t i = 0; i < self->nfresh; i++)
         z += reg[self->fresh[i]];
+    /* Every object the step returns or stores is owned from here on: _refuse_nonfinite below
+     * runs Python, during which s may change. */
     PyObject *next = PyTuple_New(self->nnext);
-    if (next == NULL)
+    PyObject *signals = PyTuple_New(8);
+    if (next == NULL || signals == NULL) {
+        Py_XDECREF(next);
+        Py_XDECREF(signals);
         return NULL;
+    }
     for (Py_ssize_t i = 0; i < self->nnext; i++) {
         PyObject *x = value(reg, obj, self->next[i]);
         if (x == NULL) {
             Py_DECREF(next);
+            Py_DECREF(signals);
             return NULL;
         }
         PyTuple_SET_ITEM(next, i, x);
+    }
+    double ua = reg[self->ua_reg];
+    PyObject *saturated = ua != u ? Py_True : Py_False;
+    Py_INCREF(e);
+    Py_INCREF(saturated);
+    Py_INCREF(fault);
+    PyObject *items[8] = {
+        e,
+        value(reg, obj, self->u_reg),
+        value(reg, obj, self->ua_reg),
+        value(reg, obj, self->ut_reg),
+        value(reg, obj, self->mu_reg),
+        saturated,
+        fault,
+        value(reg, obj, self->pred_reg),
+    };
+    int failed = 0;
+    for (int i = 0; i < 8; i++)
+        failed |= items[i] == NULL;
+    for (int i = 0; i < 8; i++) {
+        if (items[i] == NULL)  /* a slot of a new tuple is NULL until set */
+            continue;
+        PyTuple_SET_ITEM(signals, i, items[i]);
+    }
+    if (failed) {
+        Py_DECREF(next);
+        Py_DECREF(signals);
+        return NULL;
     }
     if (z - z != 0.0) {
         PyObject *uo = PyFloat_FromDouble(u);
@@ -304,37 +345,17 @@ run(Program *self, PyObject *const *args, double *reg, PyObject **obj)
         Py_XDECREF(uo);
         if (r == NULL) {
             Py_DECREF(next);
+            Py_DECREF(signals);
             return NULL;
         }
         Py_DECREF(r);
     }
-    PyObject *signals = PyTuple_New(8);
-    if (signals == NULL) {
+    if (PyList_GET_SIZE(s) != n) {
         Py_DECREF(next);
+        Py_DECREF(signals);
+        PyErr_SetString(PyExc_RuntimeError, "the state list changed size during the step");
         return NULL;
     }
-    double ua = reg[self->ua_reg];
-    PyObject *items[8] = {
-        (Py_INCREF(e), e),
-        value(reg, obj, self->u_reg),
-        value(reg, obj, self->ua_reg),
-        value(reg, obj, self->ut_reg),
-        value(reg, obj, self->mu_reg),
-        (Py_INCREF(ua != u ? Py_True : Py_False), ua != u ? Py_True : Py_False),
-        (Py_INCREF(fault), fault),
-        value(reg, obj, self->pred_reg),
-    };
-    for (int i = 0; i < 8; i++) {
-        if (items[i] == NULL) {
-            for (int j = 0; j < 8; j++)
-                Py_XDECREF(items[j]);
-            Py_DECREF(signals);
-            Py_DECREF(next);
-            return NULL;
-        }
-    }
-    for (int i = 0; i < 8; i++)
-        PyTuple_SET_ITEM(signals, i, items[i]);
     /* The next state into s, now that nothing can fail: its old items are let go last. */
     for (Py_ssize_t i = 0; i < n; i++) {
         PyObject *x = PyTuple_GET_ITEM(next, i);

@@ -330,10 +330,25 @@ _OP = {Linear: 0, Subtracted: 1, Difference: 3, Clip: 4}
 _NEGATED = 2
 
 
-def _program(spec: KernelSpec, internals_type: type):
+def _deferred(make: Callable[[], Callable]) -> Callable:
+    """A kernel that compiles itself with ``make`` when first called."""
+    kernel = None
+
+    def deferred(s, e, lo, hi, fault):
+        nonlocal kernel
+        if kernel is None:
+            kernel = make()
+        return kernel(s, e, lo, hi, fault)
+
+    return deferred
+
+
+def _program(spec: KernelSpec, internals_type: type, python: Callable):
     """``spec`` flattened into the C extension's registers and rows, the same sums term for
     term as the source :func:`compile_step` writes; None when the source would use a name
-    before assigning it (the Python kernel then fails the same way at run time)."""
+    before assigning it (the Python kernel then fails the same way at run time). Inputs that
+    are not plain numbers (a float or an int), or a state that is not a list of them, are
+    handed to ``python``, the Python kernel."""
     reg: dict[str, int] = {name: i for i, name in enumerate(spec.state)}
     for name in ("e", "lo", "hi"):
         reg[name] = len(reg) if name not in reg else reg[name]
@@ -423,6 +438,7 @@ def _program(spec: KernelSpec, internals_type: type):
         checked,
         internals_type,
         _refuse_nonfinite,
+        python,
     )
     return program.step
 
@@ -463,15 +479,16 @@ def compile_step(spec: KernelSpec, internals_type: type, label: str) -> tuple[st
         f"    return _new(Internals, {_SIGNALS.format(pred=_render(spec.prediction))})",
     ]
     source = "\n".join(lines) + "\n"
-    if kernel_backend() == "c":
-        step = _program(spec, internals_type)
-        if step is not None:
-            return source, step
     namespace = {
         "_new": tuple.__new__,
         "_refuse_nonfinite": _refuse_nonfinite,
         "Internals": internals_type,
     }
+    if kernel_backend() == "c":
+        python = _deferred(lambda: _compile(source, "kernel", label, dict(namespace)))
+        step = _program(spec, internals_type, python)
+        if step is not None:
+            return source, step
     return source, _compile(source, "kernel", label, namespace)
 
 

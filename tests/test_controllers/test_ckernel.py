@@ -112,18 +112,38 @@ def test_c_kernel_keeps_the_limits_and_the_error_objects(monkeypatch):
         assert out.applied in (-1, 1) and type(out.applied) is int
 
 
-def test_c_kernel_refuses_a_state_of_the_wrong_size_or_type(monkeypatch):
+def _result(kernel, s, *args):
+    try:
+        out = kernel(s, *args)
+    except Exception as exc:  # the error itself is compared
+        return type(exc), str(exc), list(s)
+    return [(type(v), v) for v in out], [(type(v), v) for v in s]
+
+
+def test_inputs_other_than_plain_numbers_are_python_arithmetic(monkeypatch):
+    # What is not a float or an int (a numpy float32, a Fraction, a Decimal, a string, a state
+    # of the wrong size or not a list) meets the Python kernel itself: the same result, or
+    # the same error, as the Python kernels give.
+    from decimal import Decimal
+    from fractions import Fraction
+
     c = nmss_controller(CS2, CS2_DC, limits=CS2_LIMITS)
-    _, native = _both(c, monkeypatch)
+    python, native = _both(c, monkeypatch)
     n = c.state_size
-    with pytest.raises(ValueError, match=f"too many values to unpack \\(expected {n}\\)"):
-        native([0.0] * (n + 1), 0.1, -1.0, 1.0, False)
-    with pytest.raises(ValueError, match=f"not enough values to unpack \\(expected {n}, got 1"):
-        native([0.0], 0.1, -1.0, 1.0, False)
-    with pytest.raises(TypeError, match="the state must be a list; got tuple"):
-        native((0.0,) * n, 0.1, -1.0, 1.0, False)
-    with pytest.raises(TypeError, match="must be real number, not str"):
-        native([0.0] * n, 0.1, "low", 1.0, False)
+    cases = [
+        ([0.1] * n, np.float32(0.25), -1.0, 1.0, False),
+        ([0.1] * n, Fraction(1, 3), -1.0, 1.0, False),
+        ([0.1] * n, Decimal("0.1"), -1.0, 1.0, False),
+        ([0.1] * n, 0.1, "low", 1.0, False),
+        ([0.1] * (n - 1) + [np.float32(0.5)], 0.1, -1.0, 1.0, False),
+        ([0.0] * (n + 1), 0.1, -1.0, 1.0, False),
+        ([0.0], 0.1, -1.0, 1.0, False),
+        ((0.0,) * n, 0.1, -1.0, 1.0, False),
+    ]
+    for s, *args in cases:
+        want = _result(python, list(s) if isinstance(s, list) else s, *args)
+        got = _result(native, list(s) if isinstance(s, list) else s, *args)
+        assert got == want, (s[-1], args)
     with pytest.raises(TypeError, match="takes 5 arguments"):
         native([0.0] * n, 0.1)
 
