@@ -350,8 +350,10 @@ def _program(spec: KernelSpec, internals_type: type, python: Callable):
     are not plain numbers (a float or an int), or a state that is not a list of them, are
     handed to ``python``, the Python kernel."""
     reg: dict[str, int] = {name: i for i, name in enumerate(spec.state)}
+    if len(reg) != len(spec.state) or any(n in reg for n in ("e", "lo", "hi")):
+        return None  # a state named twice, or after an argument: the source's own semantics
     for name in ("e", "lo", "hi"):
-        reg[name] = len(reg) if name not in reg else reg[name]
+        reg[name] = len(reg)
     code: list[int] = []
     coef: list[float] = []
     size = [len(reg)]

@@ -183,3 +183,24 @@ def test_a_gantry_run_has_the_same_bits_with_either_kernels(monkeypatch):
     assert c.events == python.events
     scene = [np.asarray(r.scene["position"]).tobytes() for r in (c, python)]
     assert scene[0] == scene[1]
+
+
+def test_a_state_named_like_an_argument_keeps_the_python_kernel(monkeypatch):
+    # In the Python source the state list's unpacking rebinds the argument of that name; the
+    # C kernel has no such rebinding, so such a spec is compiled as Python.
+    from controllers.kernel import Clip, KernelSpec, Linear
+
+    rows = (
+        Linear("ut", [(2.0, "e")]),
+        Linear("mu", []),
+        Linear("u", [(1.0, "ut")]),
+        Clip("ua", "u", "lo", "hi"),
+    )
+    monkeypatch.setenv(KERNELS_VARIABLE, "c")
+    for state in (("e",), ("x",)):
+        spec = KernelSpec(state=state, rows=rows, next_state=(state[0],))
+        _, kernel = compile_step(spec, Internals, "named")
+        native = type(kernel).__name__ == "builtin_function_or_method"
+        assert native == (state == ("x",)), state
+        s = [0.25]
+        assert kernel(s, 1.0, -10.0, 10.0, False).command == (0.5 if state == ("e",) else 2.0)
