@@ -175,3 +175,22 @@ def test_resume_refuses_a_state_of_the_wrong_size():
     c = nmss_controller(CS2, CS2_DC)
     with pytest.raises(ConfigurationError, match=f"state must hold {c.state_size} values"):
         c.resume([0.0], c.internals)
+
+
+def test_without_the_c_extension_the_python_kernels_run():
+    # A build without a C compiler has no controllers._ckernel: the same controllers are
+    # built, with the Python kernels (in a fresh interpreter, where the import fails).
+    import subprocess
+    import sys
+
+    code = (
+        "import sys; sys.modules['controllers._ckernel'] = None\n"
+        "from controllers.kernel import kernel_backend\n"
+        "from controllers import PIDController\n"
+        "c = PIDController(kp=2.0, ki=1.0, dt=0.01)\n"
+        "print(kernel_backend(), type(c.kernel).__name__, c.step(0.5, 1.0))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    backend, kind, command = out.stdout.split()
+    assert (backend, kind) == ("python", "function")
+    assert float(command) == PIDController(kp=2.0, ki=1.0, dt=0.01).step(0.5, 1.0)
