@@ -13,6 +13,14 @@
  */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
+#include <float.h>
+
+#if defined(__FAST_MATH__)
+#error "controllers/_ckernel.c must be built without fast math: its bits are CPython's"
+#endif
+#if FLT_EVAL_METHOD != 0
+#error "controllers/_ckernel.c needs double arithmetic in double precision (FLT_EVAL_METHOD 0)"
+#endif
 
 enum {
     OP_LINEAR = 0,      /* target n (reg)*n: target = sum of terms */
@@ -73,6 +81,59 @@ int_array(PyObject *seq, int **out, Py_ssize_t *n, const char *what)
     return 0;
 }
 
+/* Every register index, operation and coefficient count of the program within bounds. */
+static int
+validate(Program *self, Py_ssize_t ncoef)
+{
+    Py_ssize_t nreg = self->nreg, used = 0;
+#define REG(r) ((r) >= 0 && (r) < nreg)
+    if (self->nstate < 0 || nreg < self->nstate + 3 || nreg + self->nstate > 1000000 ||
+        self->nnext != self->nstate)
+        goto bad;
+    int sig[8] = {self->e_reg, self->lo_reg, self->hi_reg, self->u_reg,
+                  self->ua_reg, self->ut_reg, self->mu_reg, self->pred_reg};
+    for (int i = 0; i < 8; i++)
+        if (!REG(sig[i]))
+            goto bad;
+    for (Py_ssize_t i = 0; i < self->nnext; i++)
+        if (!REG(self->next[i]))
+            goto bad;
+    for (Py_ssize_t i = 0; i < self->nfresh; i++)
+        if (!REG(self->fresh[i]))
+            goto bad;
+    const int *c = self->code, *end = self->code + self->ncode;
+    while (c < end) {
+        if (end - c < 2)
+            goto bad;
+        int op = *c++, t = *c++;
+        if (!REG(t))
+            goto bad;
+        int fixed = op == OP_SUBTRACTED ? 1 : op == OP_DIFFERENCE ? 2 : op == OP_CLIP ? 3 : 0;
+        if (op < OP_LINEAR || op > OP_CLIP || end - c < fixed)
+            goto bad;
+        for (int i = 0; i < fixed; i++, c++)
+            if (!REG(*c))
+                goto bad;
+        if (op == OP_LINEAR || op == OP_SUBTRACTED || op == OP_NEGATED) {
+            if (c >= end || *c < 0 || end - c - 1 < *c)
+                goto bad;
+            int n = *c++;
+            for (int i = 0; i < n; i++, c++)
+                if (!REG(*c))
+                    goto bad;
+            used += n;
+        }
+    }
+    if (used != ncoef)
+        goto bad;
+    return 0;
+#undef REG
+bad:
+    PyErr_SetString(PyExc_ValueError, "a malformed kernel program (a register, an operation "
+                                      "or a coefficient count out of bounds)");
+    return -1;
+}
+
 static int
 Program_init(Program *self, PyObject *args, PyObject *kwds)
 {
@@ -119,6 +180,15 @@ Program_init(Program *self, PyObject *args, PyObject *kwds)
     self->ut_reg = regs[5];
     self->mu_reg = regs[6];
     self->pred_reg = regs[7];
+    if (!PyType_Check(internals_type) ||
+        !PyType_IsSubtype((PyTypeObject *)internals_type, &PyTuple_Type) ||
+        !PyCallable_Check(refuse) || !PyCallable_Check(fallback)) {
+        PyErr_SetString(PyExc_TypeError,
+                        "a Program needs a tuple type for its Internals and two callables");
+        return -1;
+    }
+    if (validate(self, ncoef) < 0)
+        return -1;
     Py_INCREF(internals_type);
     self->internals_type = internals_type;
     Py_INCREF(refuse);
@@ -173,9 +243,10 @@ value(const double *reg, PyObject *const *obj, int r)
 
 static PyObject *run(Program *self, PyObject *const *args, double *reg, PyObject **obj);
 
-/* A plain number: a float (or a subclass, numpy's float64) or an int (bool included), whose
- * arithmetic with a float is the float arithmetic done here. */
-#define PLAIN(x) (PyFloat_Check(x) || PyLong_Check(x))
+/* A plain number: a float itself, whose arithmetic is the double arithmetic done here. An
+ * int keeps int arithmetic in Python (-0 is 0), a subclass may run Python code to convert:
+ * both go to the Python kernel. */
+#define PLAIN(x) PyFloat_CheckExact(x)
 
 #define STACK_REGISTERS 256
 
@@ -189,13 +260,17 @@ Program_step(Program *self, PyObject *const *args, Py_ssize_t nargs)
     }
     /* Registers of this call's own: a call re-entered (through _refuse_nonfinite, which
      * runs Python) keeps its values. */
-    if (self->nreg <= STACK_REGISTERS) {
+    if (self->code == NULL) {
+        PyErr_SetString(PyExc_RuntimeError, "the Program was not initialized");
+        return NULL;
+    }
+    if (self->nreg + self->nstate <= STACK_REGISTERS) {
         double reg[STACK_REGISTERS];
         PyObject *obj[STACK_REGISTERS];
         return run(self, args, reg, obj);
     }
     double *reg = PyMem_Malloc(sizeof(double) * self->nreg);
-    PyObject **obj = PyMem_Malloc(sizeof(PyObject *) * self->nreg);
+    PyObject **obj = PyMem_Malloc(sizeof(PyObject *) * (self->nreg + self->nstate));
     PyObject *out = NULL;
     if (reg == NULL || obj == NULL)
         PyErr_NoMemory();
@@ -224,18 +299,19 @@ run(Program *self, PyObject *const *args, double *reg, PyObject **obj)
     }
     for (Py_ssize_t r = 0; r < self->nreg; r++)
         obj[r] = NULL;
+    /* The state's items are held (owned) through the step: nothing that runs below (a
+     * collection, a finalizer, _refuse_nonfinite) can free them under us. */
+    PyObject **held = obj + self->nreg;
     for (Py_ssize_t i = 0; i < n; i++) {
         PyObject *x = PyList_GET_ITEM(s, i);
-        reg[i] = PyFloat_AsDouble(x);
-        if (reg[i] == -1.0 && PyErr_Occurred())
-            return NULL;
-        obj[i] = x; /* borrowed: s holds it until it is written below */
+        Py_INCREF(x);
+        held[i] = x;
+        reg[i] = PyFloat_AS_DOUBLE(x);
+        obj[i] = x;
     }
-    reg[self->e_reg] = PyFloat_AsDouble(e);
-    reg[self->lo_reg] = PyFloat_AsDouble(lo);
-    reg[self->hi_reg] = PyFloat_AsDouble(hi);
-    if (PyErr_Occurred())
-        return NULL;
+    reg[self->e_reg] = PyFloat_AS_DOUBLE(e);
+    reg[self->lo_reg] = PyFloat_AS_DOUBLE(lo);
+    reg[self->hi_reg] = PyFloat_AS_DOUBLE(hi);
     obj[self->e_reg] = e;
     obj[self->lo_reg] = lo;
     obj[self->hi_reg] = hi;
@@ -245,11 +321,11 @@ run(Program *self, PyObject *const *args, double *reg, PyObject **obj)
     while (pc < end) {
         int op = *pc++, t = *pc++;
         double v;
-        obj[t] = NULL;
+        PyObject *o = NULL; /* the object the target holds, when it is an operand's */
         switch (op) {
         case OP_LINEAR:
             if (pc[0] == 1 && pk[0] == 1.0)
-                obj[t] = obj[pc[1]]; /* "t = x": the object itself */
+                o = obj[pc[1]]; /* "t = x": the object itself */
             v = sum(&pc, &pk, reg);
             break;
         case OP_SUBTRACTED: {
@@ -266,49 +342,40 @@ run(Program *self, PyObject *const *args, double *reg, PyObject **obj)
             v = reg[left] - reg[right];
             break;
         }
-        case OP_CLIP: {
+        default: { /* OP_CLIP, checked at init */
             int x = *pc++, l = *pc++, h = *pc++;
             if (reg[x] < reg[l]) {
                 v = reg[l];
-                obj[t] = obj[l];
+                o = obj[l];
             }
             else if (reg[x] > reg[h]) {
                 v = reg[h];
-                obj[t] = obj[h];
+                o = obj[h];
             }
             else {
                 v = reg[x];
-                obj[t] = obj[x];
+                o = obj[x];
             }
             break;
         }
-        default:
-            PyErr_Format(PyExc_RuntimeError, "bad kernel operation %d", op);
-            return NULL;
         }
         reg[t] = v;
+        obj[t] = o;
     }
 
     double u = reg[self->u_reg];
     double z = u;
     for (Py_ssize_t i = 0; i < self->nfresh; i++)
         z += reg[self->fresh[i]];
-    /* Every object the step returns or stores is owned from here on: _refuse_nonfinite below
-     * runs Python, during which s may change. */
-    PyObject *next = PyTuple_New(self->nnext);
-    PyObject *signals = PyTuple_New(8);
-    if (next == NULL || signals == NULL) {
-        Py_XDECREF(next);
-        Py_XDECREF(signals);
-        return NULL;
-    }
+    PyObject *out = NULL, *next = NULL, *signals = NULL;
+    next = PyTuple_New(self->nnext);
+    signals = PyTuple_New(8);
+    if (next == NULL || signals == NULL)
+        goto done;
     for (Py_ssize_t i = 0; i < self->nnext; i++) {
         PyObject *x = value(reg, obj, self->next[i]);
-        if (x == NULL) {
-            Py_DECREF(next);
-            Py_DECREF(signals);
-            return NULL;
-        }
+        if (x == NULL)
+            goto done;
         PyTuple_SET_ITEM(next, i, x);
     }
     double ua = reg[self->ua_reg];
@@ -327,51 +394,35 @@ run(Program *self, PyObject *const *args, double *reg, PyObject **obj)
         value(reg, obj, self->pred_reg),
     };
     int failed = 0;
-    for (int i = 0; i < 8; i++)
-        failed |= items[i] == NULL;
     for (int i = 0; i < 8; i++) {
         if (items[i] == NULL)  /* a slot of a new tuple is NULL until set */
-            continue;
-        PyTuple_SET_ITEM(signals, i, items[i]);
+            failed = 1;
+        else
+            PyTuple_SET_ITEM(signals, i, items[i]);
     }
-    if (failed) {
-        Py_DECREF(next);
-        Py_DECREF(signals);
-        return NULL;
-    }
+    if (failed)
+        goto done;
     if (z - z != 0.0) {
-        PyObject *uo = PyFloat_FromDouble(u);
-        PyObject *r = uo == NULL ? NULL : PyObject_CallFunctionObjArgs(self->refuse, uo, next, NULL);
-        Py_XDECREF(uo);
-        if (r == NULL) {
-            Py_DECREF(next);
-            Py_DECREF(signals);
-            return NULL;
-        }
+        /* the sum is not finite: _refuse_nonfinite raises, unless only the sum overflowed */
+        PyObject *r = PyObject_CallFunctionObjArgs(self->refuse, items[1], next, NULL);
+        if (r == NULL)
+            goto done;
         Py_DECREF(r);
     }
-    if (PyList_GET_SIZE(s) != n) {
-        Py_DECREF(next);
-        Py_DECREF(signals);
-        PyErr_SetString(PyExc_RuntimeError, "the state list changed size during the step");
-        return NULL;
-    }
-    /* The next state into s, now that nothing can fail: its old items are let go last. */
-    for (Py_ssize_t i = 0; i < n; i++) {
-        PyObject *x = PyTuple_GET_ITEM(next, i);
-        Py_INCREF(x);
-        PyObject *old = PyList_GET_ITEM(s, i);
-        PyList_SET_ITEM(s, i, x);
-        Py_DECREF(old);
-    }
-    Py_DECREF(next);
+    /* s[:] = next, as the Python kernel writes it (the old items are released after) */
+    if (PyList_SetSlice(s, 0, PyList_GET_SIZE(s), next) < 0)
+        goto done;
     PyObject *call_args = PyTuple_Pack(1, signals);
-    Py_DECREF(signals);
     if (call_args == NULL)
-        return NULL;
+        goto done;
     /* tuple.__new__(Internals, signals), as the Python kernel's _new(Internals, (...)) */
-    PyObject *out = PyTuple_Type.tp_new((PyTypeObject *)self->internals_type, call_args, NULL);
+    out = PyTuple_Type.tp_new((PyTypeObject *)self->internals_type, call_args, NULL);
     Py_DECREF(call_args);
+done:
+    Py_XDECREF(next);
+    Py_XDECREF(signals);
+    for (Py_ssize_t i = 0; i < n; i++)
+        Py_DECREF(held[i]);
     return out;
 }
 

@@ -35,6 +35,7 @@ the generated line; the entry is dropped when the compiled function is.
 from __future__ import annotations
 
 import itertools
+import keyword
 import linecache
 import math
 import os
@@ -325,33 +326,40 @@ def kernel_backend() -> str:
     return "c" if asked == "c" and _ckernel is not None else "python"
 
 
+# Names the generated source gives its own meaning: a spec that states or assigns one is
+# compiled as Python only.
+_RESERVED = frozenset({"e", "lo", "hi", "s", "fault", "Internals"})
+
 # Operation codes of a flattened kernel (controllers/_ckernel.c).
 _OP = {Linear: 0, Subtracted: 1, Difference: 3, Clip: 4}
 _NEGATED = 2
 
 
-def _deferred(make: Callable[[], Callable]) -> Callable:
-    """A kernel that compiles itself with ``make`` when first called."""
-    kernel = None
-
-    def deferred(s, e, lo, hi, fault):
-        nonlocal kernel
-        if kernel is None:
-            kernel = make()
-        return kernel(s, e, lo, hi, fault)
-
-    return deferred
-
-
 def _program(spec: KernelSpec, internals_type: type, python: Callable):
     """``spec`` flattened into the C extension's registers and rows, the same sums term for
     term as the source :func:`compile_step` writes; None when the source would use a name
-    before assigning it (the Python kernel then fails the same way at run time). Inputs that
-    are not plain numbers (a float or an int), or a state that is not a list of them, are
-    handed to ``python``, the Python kernel."""
+    before assigning it (the Python kernel then fails the same way at run time), names a
+    state or a row like an argument, the state list or a generated name (the source rebinds
+    them), or has a coefficient that is not finite. Inputs that are not floats, or a state
+    that is not a list of floats, are handed to ``python``, the Python kernel."""
+    names = [*spec.state, *spec.assigned]
+    if any(
+        n in _RESERVED or n.startswith("_") or not n.isidentifier() or keyword.iskeyword(n)
+        for n in names
+    ):
+        return None
+    coefficients = [c for row in spec.rows for c, _ in getattr(row, "terms", ())]
+    coefficients += [
+        c
+        for x in (*spec.next_state, spec.prediction)
+        if not isinstance(x, str)
+        for c, _ in (x.terms if isinstance(x, Grouped) else x)
+    ]
+    if not all(math.isfinite(c) for c in coefficients):
+        return None  # written as inf or nan, which the source does not define
     reg: dict[str, int] = {name: i for i, name in enumerate(spec.state)}
-    if len(reg) != len(spec.state) or any(n in reg for n in ("e", "lo", "hi")):
-        return None  # a state named twice, or after an argument: the source's own semantics
+    if len(reg) != len(spec.state):
+        return None  # a state named twice: the source's own unpacking
     for name in ("e", "lo", "hi"):
         reg[name] = len(reg)
     code: list[int] = []
@@ -457,7 +465,8 @@ def compile_step(spec: KernelSpec, internals_type: type, label: str) -> tuple[st
 
     Where the C extension ``controllers._ckernel`` is built (:func:`kernel_backend`), the
     function returned runs the same rows in C, term for term in the source's order, with the
-    source's bits; the source is still returned, for inspection.
+    source's bits (a NaN's sign aside, which CPython's own arithmetic does not fix either);
+    the source is still compiled and returned, and runs for inputs that are not floats.
     """
     lines = ["def kernel(s, e, lo, hi, fault):"]
     if spec.state:
@@ -486,12 +495,12 @@ def compile_step(spec: KernelSpec, internals_type: type, label: str) -> tuple[st
         "_refuse_nonfinite": _refuse_nonfinite,
         "Internals": internals_type,
     }
+    python = _compile(source, "kernel", label, namespace)
     if kernel_backend() == "c":
-        python = _deferred(lambda: _compile(source, "kernel", label, dict(namespace)))
         step = _program(spec, internals_type, python)
         if step is not None:
             return source, step
-    return source, _compile(source, "kernel", label, namespace)
+    return source, python
 
 
 def compile_plant(spec: KernelSpec, lo: float, hi: float, label: str) -> tuple[str, Callable]:

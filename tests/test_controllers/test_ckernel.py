@@ -2,13 +2,14 @@
 
 Every controller kind's kernel spec is compiled both ways and stepped side by side from the
 same random states: each Internals, each state entry and each error must be the same, bit
-for bit (NaN included), so that a run is the same on a machine that built the extension and
-on one that did not.
+for bit (a NaN's sign aside), so that a run is the same on a machine that built the
+extension and on one that did not.
 """
 
 import math
 import random
 import struct
+from typing import ClassVar
 
 import numpy as np
 import pytest
@@ -68,7 +69,11 @@ def _both(c, monkeypatch):
 
 
 def _bits(values):
-    return [struct.pack("<d", v) if isinstance(v, float) else v for v in values]
+    """Each float's bits; a NaN as "nan" (its sign is not defined: CPython's own arithmetic
+    gives nan + -nan either sign, before and after it specializes the addition)."""
+    return [
+        ("nan" if v != v else struct.pack("<d", v)) if isinstance(v, float) else v for v in values
+    ]
 
 
 def _outcome(kernel, s, e, lo, hi, fault):
@@ -204,3 +209,109 @@ def test_a_state_named_like_an_argument_keeps_the_python_kernel(monkeypatch):
         assert native == (state == ("x",)), state
         s = [0.25]
         assert kernel(s, 1.0, -10.0, 10.0, False).command == (0.5 if state == ("e",) else 2.0)
+
+
+class _Sly(int):
+    """An int whose conversion to float runs Python code that changes the state list."""
+
+    victim: ClassVar[list] = []
+
+    def __float__(self):
+        self.victim[:] = [0.0] * len(self.victim)
+        return 2.0
+
+
+class _Fading(float):
+    """A float whose finalizer shrinks the state list it was taken out of."""
+
+    victim: ClassVar[list] = []
+
+    def __del__(self):
+        del self.victim[1:]
+
+
+def test_numbers_that_run_python_code_meet_the_python_kernel(monkeypatch):
+    # A number that is not a float itself may run Python code as it is read (its __float__,
+    # its finalizer) and change the state list during the step: it goes to the Python
+    # kernel, which gives what Python arithmetic gives.
+    c = nmss_controller(CS2, CS2_DC, limits=CS2_LIMITS)
+    python, native = _both(c, monkeypatch)
+    n = c.state_size
+    for make in (lambda s: _Sly(3), lambda s: _Fading(0.5)):
+        results = []
+        for kernel in (python, native):
+            s = [0.1] * n
+            _Sly.victim = _Fading.victim = s
+            s[0] = make(s)
+            results.append(_result(kernel, s, 0.1, -1.0, 1.0, False))
+            del s
+        assert results[0] == results[1]
+
+
+def test_a_malformed_program_is_refused():
+    from controllers import _ckernel
+
+    def program(nstate=1, nreg=8, code=(0, 4, 1, 0), coef=(2.0,), next_=(0,), fresh=(4,)):
+        regs = (1, 2, 3, 4, 4, 4, 4, 4)
+        return _ckernel.Program(
+            nstate,
+            nreg,
+            list(code),
+            list(coef),
+            regs,
+            list(next_),
+            list(fresh),
+            Internals,
+            lambda u, s: None,
+            lambda *a: None,
+        )
+
+    assert program().step([0.5], 1.0, -1.0, 1.0, False).command == 1.0
+    for bad in (
+        dict(code=(0, 99, 1, 0)),  # a target out of range
+        dict(code=(0, 4, 1, 42)),  # an operand out of range
+        dict(code=(0, 4, 5, 0)),  # more terms than the program holds
+        dict(code=(9, 4)),  # no such operation
+        dict(coef=(2.0, 3.0)),  # a coefficient too many
+        dict(next_=(0, 0)),  # a next state of another length
+        dict(fresh=(-1,)),
+    ):
+        with pytest.raises(ValueError, match="a malformed kernel program"):
+            program(**bad)
+    with pytest.raises(TypeError, match="a tuple type for its Internals"):
+        _ckernel.Program(1, 8, [], [], (1, 2, 3, 4, 4, 4, 4, 4), [0], [], dict, None, None)
+    with pytest.raises(RuntimeError, match="was not initialized"):
+        _ckernel.Program.__new__(_ckernel.Program).step([0.0], 0.0, 0.0, 0.0, False)
+
+
+@pytest.mark.parametrize("name", ["fault", "s", "_n0", "lambda", "Internals"])
+def test_specs_that_use_the_sources_own_names_stay_python(name, monkeypatch):
+    from controllers.kernel import Clip, KernelSpec, Linear
+
+    rows = (
+        Linear("ut", [(2.0, "e")]),
+        Linear("mu", []),
+        Linear("u", [(1.0, "ut")]),
+        Clip("ua", "u", "lo", "hi"),
+        Linear(name, [(3.0, "e")]),
+    )
+    monkeypatch.setenv(KERNELS_VARIABLE, "c")
+    spec = KernelSpec(state=("x",), rows=rows, next_state=("x",))
+    if name == "lambda":  # not a name Python can assign: the source does not compile
+        with pytest.raises(SyntaxError):
+            compile_step(spec, Internals, "named")
+        return
+    _, kernel = compile_step(spec, Internals, "named")
+    assert type(kernel).__name__ == "function"
+
+
+def test_a_coefficient_that_is_not_finite_stays_python(monkeypatch):
+    from controllers.kernel import Clip, KernelSpec, Linear
+
+    rows = (Linear("ut", [(math.inf, "e")]), Linear("mu", []), Linear("u", [(1.0, "ut")]))
+    spec = KernelSpec(state=("x",), rows=(*rows, Clip("ua", "u", "lo", "hi")), next_state=("x",))
+    monkeypatch.setenv(KERNELS_VARIABLE, "c")
+    _, kernel = compile_step(spec, Internals, "inf")
+    assert type(kernel).__name__ == "function"
+    with pytest.raises(NameError, match="inf"):  # as the Python kernel always has
+        kernel([0.0], 1.0, -1.0, 1.0, False)
