@@ -348,15 +348,6 @@ def _program(spec: KernelSpec, internals_type: type, python: Callable):
         for n in names
     ):
         return None
-    coefficients = [c for row in spec.rows for c, _ in getattr(row, "terms", ())]
-    coefficients += [
-        c
-        for x in (*spec.next_state, spec.prediction)
-        if not isinstance(x, str)
-        for c, _ in (x.terms if isinstance(x, Grouped) else x)
-    ]
-    if not all(math.isfinite(c) for c in coefficients):
-        return None  # written as inf or nan, which the source does not define
     reg: dict[str, int] = {name: i for i, name in enumerate(spec.state)}
     if len(reg) != len(spec.state):
         return None  # a state named twice: the source's own unpacking
@@ -378,8 +369,8 @@ def _program(spec: KernelSpec, internals_type: type, python: Callable):
 
     def terms(pairs: Terms) -> bool:
         kept = [(c, name) for c, name in pairs if c != 0.0]  # as linear_expression drops them
-        if any(name not in reg for _, name in kept):
-            return False
+        if any(name not in reg or not math.isfinite(c) for c, name in kept):
+            return False  # a name not yet assigned, or written as inf or nan (undefined)
         code.append(len(kept))
         for c, name in kept:
             code.append(reg[name])
