@@ -343,9 +343,8 @@ class GantryEnv:
         t = k * dt
         ph = self.physics
         try:
-            if self._begin:
-                for begin in self._begin:
-                    begin(self, k, t)
+            for begin in self._begin:
+                begin(self, k, t)
             phase = k % self._N
             set_drive = ph.set_drive
             controllers = self._controllers
@@ -362,9 +361,8 @@ class GantryEnv:
                     y = true - remainder(true, res) + std[j] * noise[j]
                 else:
                     y = true + std[j] * noise[j]
-                if measure:
-                    for m in measure:
-                        y = m(j, k, y)
+                for m in measure:
+                    y = m(j, k, y)
                 c = controllers[j]
                 if c.__class__ is FeedforwardController:
                     c.set_preview(self._preview(j, phase, c.preview, r))
@@ -379,12 +377,10 @@ class GantryEnv:
                 set_drive(a, u)
                 axes[a] = last[j] = s
             sample = self._pending = _new(Sample, (k, t, axes, ()))
-            if self._tracked_previews:
-                for j, c in self._tracked_previews:
-                    c.set_preview(self._preview(j, phase, c.preview, last[j].reference))
-            if self._end:
-                for end in self._end:
-                    end(self, k, sample)
+            for j, c in self._tracked_previews:
+                c.set_preview(self._preview(j, phase, c.preview, last[j].reference))
+            for end in self._end:
+                end(self, k, sample)
             events = self._runner.events
             n_events = len(events)
             ph.step(self._substeps)

@@ -113,12 +113,11 @@ class GantryPhysics:
         contiguous = ids == list(range(ids[0], ids[-1] + 1))
         self._scene_ids = slice(ids[0], ids[-1] + 1) if contiguous else np.array(ids)
         self._scene_list = ids
-        self._qpos = self.data.qpos  # a live view of the state, for the per-period checks
         # Live views of what is read and written each period, as memoryviews: an attribute
         # of MjData is a new array each time it is read (0.2 us), and a memoryview reads and
         # writes one float twice as fast as an array.
         self._ctrl = memoryview(self.data.ctrl)
-        self._qpos_view = memoryview(self.data.qpos)
+        self._qpos = memoryview(self.data.qpos)  # the state, for the per-period checks
         sensordata = memoryview(self.data.sensordata)
         adr = [self._sensor[a] for a in AXES]
         if type(self).position is not GantryPhysics.position:  # a subclass's own readings
@@ -472,7 +471,7 @@ class GantryPhysics:
 
     def at_end_stops(self) -> tuple[bool, ...]:
         """Per axis (in AXES order): is its carriage at or past an end stop now?"""
-        q = self._qpos_view
+        q = self._qpos
         (ix, iy, iz), (xl, xh, yl, yh, zl, zh) = self._carriage_qpos, self._stops
         return (not xl < q[ix] < xh, not yl < q[iy] < yh, not zl < q[iz] < zh)
 
@@ -537,7 +536,7 @@ class GantryPhysics:
     def carriage_position(self, axis: str) -> float:
         """``axis``'s carriage position (m) from home now (the motor's, before the flexible
         joints the sensor also reads)."""
-        return float(self._qpos[self._carriage_qpos[AXES.index(axis)]])
+        return self._qpos[self._carriage_qpos[AXES.index(axis)]]
 
     @property
     def nominal_belt_speed(self) -> float:
