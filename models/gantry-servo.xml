@@ -9,15 +9,17 @@
 <mujoco model="gantry">
   <compiler angle="radian" autolimits="true"/>
 
-  <!-- 1 ms, implicitfast: the axes match their models within 0.9 dB and 4.1 degrees from 0.5 to
-       40 Hz (tests/test_gantry_sim/test_model.py). No auto-reset: a diverging run must stop with
-       an error, never restart silently. Sleep: bodies at rest (the parked parts) are skipped
-       until moved, which changes no result (tested) and makes a run about 1.1x faster. -->
+  <!-- 0.5 ms, implicitfast: the step resolves the velocity loops (each loop's time constant
+       over its carriage is at least two steps) and the figures converge: a run at a 4 times
+       finer step gives the same errors and motor forces within a few per cent (gantry-sim
+       study convergence). No auto-reset: a diverging run must stop with an error, never
+       restart silently. Sleep: bodies at rest (the parked parts) are skipped until moved,
+       which changes no result (tested). -->
   <!-- noslip_iterations: MuJoCo's friction constraints are soft (a carriage under a force
        below its Coulomb friction crept at 94 % of its free speed); five iterations of the
        no-slip solver make a carriage at rest stick and the parts ride the belt without
        slipping (tests/test_gantry_sim/test_rig_effects.py). -->
-  <option timestep="0.001" integrator="implicitfast" noslip_iterations="5">
+  <option timestep="0.0005" integrator="implicitfast" noslip_iterations="5">
     <flag autoreset="disable" sleep="enable"/>
   </option>
 
@@ -80,18 +82,18 @@
       <joint name="x_carriage" class="x" frictionloss="10" damping="20" limited="true" solreflimit="0.002 1" solimplimit="0.99 0.999 0.001" range="-0.15 0.35"/>
       <geom name="x_carriage_geom" class="x" type="box" size="0.04 0.3 0.02"/>
       <body name="x_frame" pos="0 0 0.03">
-        <inertial pos="0 0 0" mass="13.0426" diaginertia="0.3 0.3 0.3"/>
-        <joint name="x_frame" class="x" stiffness="860909" damping="7539.74"/>
+        <inertial pos="0 0 0" mass="11.7687" diaginertia="0.3 0.3 0.3"/>
+        <joint name="x_frame" class="x" stiffness="1.2107e+06" damping="12525.8"/>
         <geom name="x_frame_geom" class="x" type="box" size="0.03 0.28 0.01"/>
         <body name="x_absorber" pos="0 -0.25 0.03">
-          <inertial pos="0 0 0" mass="31.2485" diaginertia="0.5 0.5 0.5"/>
-          <joint name="x_absorber" class="x" stiffness="677568" damping="988.877"/>
+          <inertial pos="0 0 0" mass="34.3353" diaginertia="0.5 0.5 0.5"/>
+          <joint name="x_absorber" class="x" stiffness="728366" damping="1020.38"/>
           <geom name="x_absorber_geom" class="absorber" size="0.03 0.03 0.02"/>
         </body>
         <!-- The bridge carries the Y and Z axes: 4.70 kg of its own, 15 kg with them. -->
         <body name="x_bridge" pos="0 0 0.03">
-          <inertial pos="0 0 0" mass="4.52153" diaginertia="0.2 0.2 0.2"/>
-          <joint name="x_bridge" class="x" stiffness="4.25106e+06" damping="1080.91"/>
+          <inertial pos="0 0 0" mass="2" diaginertia="0.2 0.2 0.2"/>
+          <joint name="x_bridge" class="x" stiffness="5.87338e+06" damping="1087.36"/>
           <geom name="x_bridge_geom" class="x" type="box" size="0.02 0.3 0.015"/>
 
           <!-- Y axis: carriage (3 kg), head (4 kg with the Z axis) and two tuned masses. -->
@@ -100,17 +102,17 @@
             <joint name="y_carriage" class="y" frictionloss="5" damping="10" limited="true" solreflimit="0.002 1" solimplimit="0.99 0.999 0.001" range="-0.15 0.35"/>
             <geom name="y_carriage_geom" class="y" type="box" size="0.05 0.04 0.02"/>
             <body name="y_head" pos="0 0 -0.03">
-              <inertial pos="0 0 0" mass="2.13788" diaginertia="0.03 0.03 0.03"/>
-              <joint name="y_head" class="y" stiffness="850187" damping="1465.5"/>
+              <inertial pos="0 0 0" mass="2.2" diaginertia="0.03 0.03 0.03"/>
+              <joint name="y_head" class="y" stiffness="6.72878e+06" damping="2857.58"/>
               <geom name="y_head_geom" class="y" type="box" size="0.04 0.03 0.01"/>
               <body name="y_absorber_a" pos="0.06 0 0">
-                <inertial pos="0 0 0" mass="3.05019" diaginertia="0.02 0.02 0.02"/>
-                <joint name="y_absorber_a" class="y" stiffness="142944" damping="722.148"/>
+                <inertial pos="0 0 0" mass="3" diaginertia="0.02 0.02 0.02"/>
+                <joint name="y_absorber_a" class="y" stiffness="4747.01" damping="66.5822"/>
                 <geom name="y_absorber_a_geom" class="absorber" size="0.015 0.015 0.015"/>
               </body>
               <body name="y_absorber_b" pos="-0.06 0 0">
-                <inertial pos="0 0 0" mass="0.428285" diaginertia="0.005 0.005 0.005"/>
-                <joint name="y_absorber_b" class="y" stiffness="118759" damping="42.3195"/>
+                <inertial pos="0 0 0" mass="3" diaginertia="0.005 0.005 0.005"/>
+                <joint name="y_absorber_b" class="y" stiffness="1630.3" damping="21.0114"/>
                 <geom name="y_absorber_b_geom" class="absorber" size="0.01 0.01 0.01"/>
               </body>
 
@@ -124,8 +126,8 @@
                   rgba="0.1 0.1 0.1 1"/>
                 <site name="gripper" pos="0 0 -0.008" size="0.004"/>
                 <body name="z_quill" pos="0.02 0 0.05" gravcomp="1">
-                  <inertial pos="0 0 0" mass="0.362118" diaginertia="1e-4 1e-4 1e-4"/>
-                  <joint name="z_quill" class="z" stiffness="13.3341" damping="88.6561"/>
+                  <inertial pos="0 0 0" mass="0.3" diaginertia="1e-4 1e-4 1e-4"/>
+                  <joint name="z_quill" class="z" stiffness="20" damping="105.862"/>
                   <geom name="z_quill_geom" class="z" type="box" size="0.004 0.004 0.03"/>
                 </body>
               </body>
@@ -187,7 +189,7 @@
     </fixed>
     <fixed name="z_drive_line" actuatorfrclimited="true" actuatorfrcrange="-1255.4 1255.4">
       <joint joint="z_carriage" coef="1"/>
-      <joint joint="z_quill" coef="0.0835996"/>
+      <joint joint="z_quill" coef="0.083518"/>
     </fixed>
   </tendon>
 
@@ -198,17 +200,17 @@
          and the integral part <axis>_drive_i, ki (Kvc integral(u) - q), both on the axis's
          drive tendon, whose actuatorfrcrange clamps their sum to the peak force rating. -->
     <general name="x_drive" tendon="x_drive_line" ctrlrange="-10 10"
-      gainprm="3577.33" biastype="affine" biasprm="0 0 -44151.5"/>
+      gainprm="1620.48" biastype="affine" biasprm="0 0 -20000"/>
     <general name="x_drive_i" tendon="x_drive_line" ctrlrange="-10 10"
-      dyntype="integrator" gainprm="1.53771e+06" biastype="affine" biasprm="0 -1.89785e+07 0"/>
+      dyntype="integrator" gainprm="242220" biastype="affine" biasprm="0 -2.98949e+06 0"/>
     <general name="y_drive" tendon="y_drive_line" ctrlrange="-10 10" dyntype="filterexact" actearly="true" dynprm="0.000726"
-      gainprm="3204.63" biastype="affine" biasprm="0 0 -21362.8"/>
+      gainprm="428.358" biastype="affine" biasprm="0 0 -2855.53"/>
     <general name="y_drive_i" tendon="y_drive_line" ctrlrange="-10 10"
-      dyntype="integrator" gainprm="116168" biastype="affine" biasprm="0 -774400 0"/>
+      dyntype="integrator" gainprm="66064.7" biastype="affine" biasprm="0 -440402 0"/>
     <general name="z_drive" tendon="z_drive_line" ctrlrange="-10 10" dyntype="filterexact" actearly="true" dynprm="0.000746"
-      gainprm="95.0765" biastype="affine" biasprm="0 0 -4753.35"/>
+      gainprm="94.4152" biastype="affine" biasprm="0 0 -4720.29"/>
     <general name="z_drive_i" tendon="z_drive_line" ctrlrange="-10 10"
-      dyntype="integrator" gainprm="20053.2" biastype="affine" biasprm="0 -1.00256e+06 0"/>
+      dyntype="integrator" gainprm="13383.3" biastype="affine" biasprm="0 -669096 0"/>
   </actuator>
 
   <sensor>

@@ -319,6 +319,17 @@ def refine(name):
 # (gantry_sim.rig.servo: Yaskawa SGM7J-01A, 0.0395e-4 kg m^2, 5 mm lead): 6.24 kg.
 SERVO_ARMATURE = {"x": 0.0, "y": 0.0, "z": 0.0395e-4 * (2 * np.pi / 0.005) ** 2}
 SERVO_BANDWIDTH_HZ = 300.0  # kv / moving mass <= 2 pi this
+# What the default physics step (SERVO_TIMESTEP) resolves. The velocity loop's time constant
+# over the carriage alone (plus Z's rotor), m_c / kv, is at least SERVO_LOOP_TAU_S: two
+# physics steps, so that the force the loop makes at each 10 ms command step is resolved.
+# Its integral corner leaves the carriage-only loop at least critically damped, ki <= kv^2 /
+# (4 m_c). Each flexible body's mode, sqrt(k / m), is at most SERVO_MODE_MAX_HZ, and its
+# damping ratio d / (2 sqrt(k m)) at least SERVO_MODE_MIN_ZETA: no mode the step cannot resolve,
+# none left undamped.
+SERVO_TIMESTEP = 0.0005  # s: the servo scene's physics step (gantry-servo.xml's <option>)
+SERVO_LOOP_TAU_S = 2 * SERVO_TIMESTEP
+SERVO_MODE_MAX_HZ = 200.0
+SERVO_MODE_MIN_ZETA = 0.02
 SERVO_MASS_BOUNDS = {"x": (0.5, 40.0), "y": (0.2, 3.0), "z": (0.02, 0.3)}  # kg, free bodies
 SERVO_STIFFNESS_MIN = {"x": 1.0, "y": 1.0, "z": 20.0}  # N/m: Z's quill held by a spring
 
@@ -383,6 +394,15 @@ def fit_servo(name, seed=0, trials=30):
         d = axis.unpack(theta)[4]
         # no structural damper stiffer than the loop's kv (a penalty)
         over = np.maximum(0, np.log(np.maximum(d[1:], 1e-12)) - theta[0]) * 10
+        kv, ki, masses, k = axis.unpack(theta)[:4]
+        mc = masses[0] + axis.armature
+        bounds = [max(0.0, np.log(ki) - np.log(kv * kv / (4 * mc))) * 10]  # PI: zeta >= 1
+        for j in range(1, len(masses)):
+            mode = 0.5 * np.log(k[j] / masses[j])
+            bounds.append(max(0.0, mode - np.log(2 * np.pi * SERVO_MODE_MAX_HZ)) * 10)
+            zeta = np.log(d[j]) - np.log(2 * np.sqrt(k[j] * masses[j]))
+            bounds.append(max(0.0, np.log(SERVO_MODE_MIN_ZETA) - zeta) * 10)
+        over = np.concatenate([over, bounds])
         return np.concatenate(
             [weight * 20 * np.log10(np.abs(q)), weight * np.angle(q, deg=True) / 5, over]
         )
@@ -403,7 +423,10 @@ def fit_servo(name, seed=0, trials=30):
             theta.append(np.exp(rng.uniform(-2, 2)))
         lower = np.full(len(theta), -np.inf)
         upper = np.full(len(theta), np.inf)
-        upper[0] = np.log(2 * np.pi * SERVO_BANDWIDTH_HZ * total)
+        carriage = spec["bodies"][0][2] + SERVO_ARMATURE[name]
+        upper[0] = min(
+            np.log(2 * np.pi * SERVO_BANDWIDTH_HZ * total), np.log(carriage / SERVO_LOOP_TAU_S)
+        )
         lower[2 : 2 + nfree] = np.log(lo_m)
         upper[2 : 2 + nfree] = np.log(hi_m)
         for j in range(1, len(spec["bodies"])):
@@ -622,7 +645,21 @@ def servo_mjcf(gantry_xml: str, fig: dict, drives: dict) -> str:
         for a, f in fig.items()
     )
     block = "  <actuator>\n" + _ACTUATORS_NOTE + pairs + "  </actuator>\n"
-    return re.sub(r"  <actuator>.*?</actuator>\n", lambda m: block, s, count=1, flags=re.S)
+    s = re.sub(r"  <actuator>.*?</actuator>\n", lambda m: block, s, count=1, flags=re.S)
+    # The servo scene's own physics step and its note (gantry.xml keeps its 1 ms).
+    s = re.sub(r"  <!-- 1 ms, implicitfast:.*?-->\n", lambda m: _STEP_NOTE, s, count=1, flags=re.S)
+    assert 'timestep="0.001"' in s
+    return s.replace('timestep="0.001"', f'timestep="{SERVO_TIMESTEP:g}"', 1)
+
+
+_STEP_NOTE = """\
+  <!-- 0.5 ms, implicitfast: the step resolves the velocity loops (each loop's time constant
+       over its carriage is at least two steps) and the figures converge: a run at a 4 times
+       finer step gives the same errors and motor forces within a few per cent (gantry-sim
+       study convergence). No auto-reset: a diverging run must stop with an error, never
+       restart silently. Sleep: bodies at rest (the parked parts) are skipped until moved,
+       which changes no result (tested). -->
+"""
 
 
 def write_servo(figures_path):

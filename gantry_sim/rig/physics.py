@@ -15,6 +15,7 @@ from typing import ClassVar
 import mujoco
 import numpy as np
 
+from . import native
 from .mjcf import AXES, MODEL_DIR, SCENE, SERVO_SCENE
 from .servo import DEFAULT_DRIVE, DRIVES, ThermalLimit, quantize
 
@@ -138,6 +139,14 @@ class GantryPhysics:
         self._stats: list = []  # the servo drives' statistics (none without them)
         self._limit_flags: tuple = ()
         self._folded: tuple = ()
+        # The physics-rate loop: in C (gantry_sim.rig.native) or the Python reference.
+        self.physics_backend = native.physics_backend()
+        self._stepper = None
+        if self.physics_backend == "native":
+            # Per servo drive (at least one row): gantry_sim.rig._cphysics's state columns,
+            # its heat, folded flag, statistics and force-limit flag.
+            self._drive_state = np.zeros((max(len(self._servo), 1), native.STATE_COLUMNS))
+            self._stepper = native.stepper(self.model, self.data, self._drive_state, ())
         self.reset()
 
     def _servo_drives(self) -> tuple:
@@ -232,6 +241,31 @@ class GantryPhysics:
             thermal.reset()
             limit = thermal.limit if self._force_limited else _UNLIMITED
             self.model.tendon_actfrcrange[tendon] = (-limit, limit)
+        if self._stepper is not None:
+            self._drive_state[:] = 0.0
+            self._configure_native()
+
+    def _configure_native(self) -> None:
+        """Hand the C stepper the rig's physics-rate forces and the servo drives' figures as
+        they are now (after every change of them)."""
+        if self._stepper is None:
+            return
+        drives = []
+        for (_, p, i, tendon, thermal), (adr, gain, bias, joints) in zip(
+            self._servo, self._windup, strict=True
+        ):
+            d = thermal.drive
+            row = [int(p), int(i), int(tendon), adr, gain, bias, float(thermal.capacity)]
+            row += [float(thermal.continuous_squared), float(d.peak_force_n), float(d.continuous_force_n)]
+            row.append(float(thermal.release))
+            for qadr, coef in joints:
+                row += [qadr, coef]
+            drives.append(row)
+        rate = [
+            (qadr, dof, float(r), float(k), float(c), float(st), float(iv))
+            for qadr, dof, r, k, c, st, iv in self._rate_items
+        ]
+        self._stepper.configure(rate, drives, self._force_limited)
 
     def motor_force(self, axis: str) -> float:
         """The servo's motor force (N) along ``axis`` in the last physics step (after the
@@ -256,6 +290,13 @@ class GantryPhysics:
         (N^2), peak |F| (N), steps at the force limit, peak share of the I^2 t budget); the
         window starts anew (:func:`gantry_sim.rig.servo.drive_figures` sums windows). Empty
         without servo drives."""
+        if self._stepper is not None:
+            out = {}
+            for (a, *_), row in zip(self._servo, self._drive_state.tolist(), strict=False):
+                n, f2, peak, at, use = row[2:7]
+                out[a] = (int(n), f2, peak, int(at), use)
+            self._drive_state[:, 2:7] = 0.0
+            return out
         out = {a: tuple(s) for (a, *_), s in zip(self._servo, self._stats, strict=True)}
         for s in self._stats:
             s[:] = [0, 0.0, 0.0, 0, 0.0]
@@ -376,7 +417,9 @@ class GantryPhysics:
         With an axis's force ripple or Stribeck friction on (:meth:`set_axis_rig`), their
         forces are updated before every physics step, from the state at its start."""
         m, d = self.model, self.data
-        if self._servo:
+        if self._stepper is not None:
+            self._step_native(n)
+        elif self._servo:
             self._step_servo(n)
         elif self._rate_items:
             self._step_with_forces(n)
@@ -392,6 +435,19 @@ class GantryPhysics:
         w_pos, w_vel, w_acc = self._warning_stats
         if w_pos.number + w_vel.number + w_acc.number != self._warning_total:
             raise self._divergence(self._warning_counts())
+
+    def _step_native(self, n: int) -> None:
+        """:meth:`_step_servo` (or :meth:`_step_with_forces`) in C, with the same bits; the
+        drives' flags and fold-back read back from its state."""
+        changed = self._stepper.step(n, self.model.opt.timestep)
+        if not self._servo:
+            return
+        rows = self._drive_state.tolist()
+        self._limit_flags = tuple([r[7] != 0.0 for r in rows[: len(self._servo)]])
+        if changed:
+            for t, r in zip(self._thermals, rows, strict=False):
+                t.folded = r[1] != 0.0
+            self._folded = tuple([t.folded for t in self._thermals])
 
     def _step_with_forces(self, n: int) -> None:
         m, d = self.model, self.data
@@ -508,6 +564,7 @@ class GantryPhysics:
             )
         self._rate_items = tuple(items)
         self.data.qfrc_applied[dof] = 0.0
+        self._configure_native()
 
     @property
     def has_rate_forces(self) -> bool:
@@ -926,6 +983,7 @@ class GantryPhysics:
         limit = thermal.limit if self._force_limited else _UNLIMITED
         m.tendon_actfrcrange[tendon] = (-limit, limit)
         self._windup = self._integrators()  # the anti-windup's gains follow
+        self._configure_native()
 
     def scale_rig_parameter(self, name: str, factor: float) -> None:
         """Set rig parameter ``name`` to ``factor`` times its nominal values."""

@@ -123,6 +123,11 @@ class ThermalLimit:
         self.folded = False
 
     @property
+    def continuous_squared(self) -> float:
+        """F_c^2 (N^2), as the heat's update uses it."""
+        return self._fc2
+
+    @property
     def limit(self) -> float:
         """The force limit now (N)."""
         return self.drive.continuous_force_n if self.folded else self.drive.peak_force_n

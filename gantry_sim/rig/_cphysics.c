@@ -1,0 +1,339 @@
+/* The physics-rate work of gantry_sim.rig.physics.GantryPhysics in C: the same operations, in
+ * the same order, as its Python reference (GantryPhysics._step_python), so that both give the
+ * same bits.
+ *
+ * A Stepper runs n physics steps in one call. Before each step it sets the rig's physics-rate
+ * forces (the force ripple into qfrc_applied, the Stribeck level into dof_frictionloss); it
+ * calls MuJoCo's own mj_step; after each step it does the servo drives' work: the force
+ * statistics, the force-limit flags, the anti-windup clamp of the integral actuator's
+ * activation and the I^2 t fold-back (the drive tendon's force range).
+ *
+ * No MuJoCo header is needed and no MuJoCo struct is read: the Stepper is given mj_step's
+ * address, taken from the libmujoco instance the Python bindings loaded (gantry_sim.rig.native
+ * checks its version), the mjModel and mjData addresses as opaque pointers, and the addresses
+ * of the float64 arrays it reads and writes (views into mjModel and mjData that the bindings
+ * expose). The Python objects those belong to are kept alive by the Stepper.
+ *
+ * Built with -ffp-contract=off and without fast math (pyproject.toml): one IEEE operation per
+ * Python float operation, as in the Python reference.
+ */
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+#include <math.h>
+
+#if defined(__FAST_MATH__)
+#error "the physics stepper must be built without fast math (it must give the Python reference's bits)"
+#endif
+#if !defined(FLT_EVAL_METHOD) || FLT_EVAL_METHOD != 0
+#include <float.h>
+#if FLT_EVAL_METHOD != 0
+#error "the physics stepper needs double arithmetic without excess precision"
+#endif
+#endif
+
+typedef void (*mj_step_fn)(const void *m, void *d);
+
+#define MAX_RATE 8
+#define MAX_DRIVES 8
+#define MAX_JOINTS 8
+/* Per drive, the state columns (GantryPhysics.DRIVE_STATE). */
+enum { S_HEAT, S_FOLDED, S_N, S_F2, S_PEAK, S_AT, S_USE, S_FLAG, S_COLUMNS };
+
+typedef struct {
+    Py_ssize_t qadr, dof;
+    double ripple, wavenumber, coulomb, stribeck, inverse_vs;
+} RateItem;
+
+typedef struct {
+    Py_ssize_t p, i, tendon, actadr, njoints;
+    Py_ssize_t qadr[MAX_JOINTS];
+    double coef[MAX_JOINTS];
+    double gain, bias;
+    double capacity, fc2, peak, continuous, release;
+} Drive;
+
+typedef struct {
+    PyObject_HEAD
+    mj_step_fn step;
+    void *m, *d;
+    double *qpos, *qvel, *qfrc, *loss, *force, *frcrange, *act, *state;
+    Py_ssize_t nrate, ndrive;
+    RateItem rate[MAX_RATE];
+    Drive drive[MAX_DRIVES];
+    int limited;
+    PyObject *keep; /* the objects whose memory the pointers are into */
+} Stepper;
+
+static void *address(PyObject *o, const char *what) {
+    if (!PyLong_CheckExact(o)) {
+        PyErr_Format(PyExc_TypeError, "%s must be an address (int); got %R", what, o);
+        return NULL;
+    }
+    void *p = PyLong_AsVoidPtr(o);
+    if (p == NULL && !PyErr_Occurred())
+        PyErr_Format(PyExc_ValueError, "%s is a null address", what);
+    return p;
+}
+
+static int number(PyObject *seq, Py_ssize_t k, double *out) {
+    PyObject *o = PySequence_Fast_GET_ITEM(seq, k);
+    if (!PyFloat_CheckExact(o)) {
+        PyErr_Format(PyExc_TypeError, "item %zd must be a float; got %R", k, o);
+        return -1;
+    }
+    *out = PyFloat_AS_DOUBLE(o);
+    return 0;
+}
+
+static int index_of(PyObject *seq, Py_ssize_t k, Py_ssize_t *out) {
+    PyObject *o = PySequence_Fast_GET_ITEM(seq, k);
+    if (!PyLong_CheckExact(o)) {
+        PyErr_Format(PyExc_TypeError, "item %zd must be an int; got %R", k, o);
+        return -1;
+    }
+    Py_ssize_t v = PyLong_AsSsize_t(o);
+    if (v == -1 && PyErr_Occurred()) return -1;
+    if (v < 0) {
+        PyErr_Format(PyExc_ValueError, "item %zd must be an index >= 0; got %zd", k, v);
+        return -1;
+    }
+    *out = v;
+    return 0;
+}
+
+/* configure(rate, drives, limited): rate a sequence of (qadr, dof, ripple, wavenumber,
+ * coulomb, stribeck, inverse_vs); drives a sequence of (p, i, tendon, actadr, gain, bias,
+ * capacity, fc2, peak, continuous, release, qadr0, coef0, qadr1, coef1, ...). */
+static PyObject *Stepper_configure(Stepper *self, PyObject *args) {
+    PyObject *rate, *drives;
+    int limited;
+    if (!PyArg_ParseTuple(args, "OOp", &rate, &drives, &limited)) return NULL;
+    PyObject *r = PySequence_Fast(rate, "rate must be a sequence");
+    if (!r) return NULL;
+    PyObject *dr = PySequence_Fast(drives, "drives must be a sequence");
+    if (!dr) { Py_DECREF(r); return NULL; }
+    RateItem items[MAX_RATE];
+    Drive ds[MAX_DRIVES];
+    Py_ssize_t nr = PySequence_Fast_GET_SIZE(r), nd = PySequence_Fast_GET_SIZE(dr);
+    if (nr > MAX_RATE || nd > MAX_DRIVES) {
+        PyErr_Format(PyExc_ValueError, "at most %d rate items and %d drives; got %zd and %zd",
+                     MAX_RATE, MAX_DRIVES, nr, nd);
+        goto fail;
+    }
+    for (Py_ssize_t k = 0; k < nr; k++) {
+        PyObject *t = PySequence_Fast(PySequence_Fast_GET_ITEM(r, k), "a rate item must be a sequence");
+        if (!t) goto fail;
+        RateItem *it = &items[k];
+        int bad = PySequence_Fast_GET_SIZE(t) != 7;
+        if (bad) PyErr_SetString(PyExc_ValueError, "a rate item has 7 entries");
+        bad = bad || index_of(t, 0, &it->qadr) || index_of(t, 1, &it->dof) ||
+              number(t, 2, &it->ripple) || number(t, 3, &it->wavenumber) ||
+              number(t, 4, &it->coulomb) || number(t, 5, &it->stribeck) ||
+              number(t, 6, &it->inverse_vs);
+        Py_DECREF(t);
+        if (bad) goto fail;
+    }
+    for (Py_ssize_t k = 0; k < nd; k++) {
+        PyObject *t = PySequence_Fast(PySequence_Fast_GET_ITEM(dr, k), "a drive must be a sequence");
+        if (!t) goto fail;
+        Drive *d = &ds[k];
+        Py_ssize_t size = PySequence_Fast_GET_SIZE(t);
+        int bad = size < 11 || (size - 11) % 2 || (size - 11) / 2 > MAX_JOINTS;
+        if (bad) PyErr_SetString(PyExc_ValueError, "a drive has 11 entries and its joints' pairs");
+        bad = bad || index_of(t, 0, &d->p) || index_of(t, 1, &d->i) ||
+              index_of(t, 2, &d->tendon) || index_of(t, 3, &d->actadr) ||
+              number(t, 4, &d->gain) || number(t, 5, &d->bias) || number(t, 6, &d->capacity) ||
+              number(t, 7, &d->fc2) || number(t, 8, &d->peak) || number(t, 9, &d->continuous) ||
+              number(t, 10, &d->release);
+        if (!bad) {
+            d->njoints = (size - 11) / 2;
+            for (Py_ssize_t j = 0; j < d->njoints && !bad; j++)
+                bad = index_of(t, 11 + 2 * j, &d->qadr[j]) || number(t, 12 + 2 * j, &d->coef[j]);
+        }
+        Py_DECREF(t);
+        if (bad) goto fail;
+    }
+    memcpy(self->rate, items, sizeof(RateItem) * (size_t)nr);
+    memcpy(self->drive, ds, sizeof(Drive) * (size_t)nd);
+    self->nrate = nr;
+    self->ndrive = nd;
+    self->limited = limited;
+    Py_DECREF(r);
+    Py_DECREF(dr);
+    Py_RETURN_NONE;
+fail:
+    Py_DECREF(r);
+    Py_DECREF(dr);
+    return NULL;
+}
+
+/* step(n, h): n physics steps of h seconds (the model's timestep, for the I^2 t). Returns
+ * True if a drive's force limit changed (folded back or released) in them. */
+static PyObject *Stepper_step(Stepper *self, PyObject *args) {
+    Py_ssize_t n;
+    double h;
+    if (!PyArg_ParseTuple(args, "nd", &n, &h)) return NULL;
+    if (self->step == NULL) {
+        PyErr_SetString(PyExc_RuntimeError, "the Stepper is not initialized");
+        return NULL;
+    }
+    double *qpos = self->qpos, *qvel = self->qvel, *qfrc = self->qfrc, *loss = self->loss;
+    double *force = self->force, *frcrange = self->frcrange, *act = self->act;
+    double *state = self->state;
+    const int limited = self->limited;
+    int changed = 0, domain = 0;
+    for (Py_ssize_t j = 0; j < self->ndrive; j++) state[j * S_COLUMNS + S_FLAG] = 0.0;
+    Py_BEGIN_ALLOW_THREADS
+    for (Py_ssize_t k = 0; k < n && !domain; k++) {
+        for (Py_ssize_t r = 0; r < self->nrate; r++) {
+            const RateItem *it = &self->rate[r];
+            if (it->ripple != 0.0) {
+                double x = it->wavenumber * qpos[it->qadr];
+                if (isinf(x)) { domain = 1; break; } /* math.sin's ValueError */
+                qfrc[it->dof] = it->ripple * sin(x);
+            }
+            if (it->stribeck != 0.0) {
+                double v = qvel[it->dof] * it->inverse_vs;
+                loss[it->dof] = it->coulomb + it->stribeck * exp(-v * v);
+            }
+        }
+        if (domain) break;
+        self->step(self->m, self->d);
+        for (Py_ssize_t j = 0; j < self->ndrive; j++) {
+            const Drive *dv = &self->drive[j];
+            double *s = &state[j * S_COLUMNS];
+            double f = force[dv->p] + force[dv->i];
+            int folded = s[S_FOLDED] != 0.0;
+            double now = folded ? dv->continuous : dv->peak; /* ThermalLimit.limit */
+            double limit = limited ? now : INFINITY;
+            double f2 = f * f;
+            s[S_N] += 1.0;
+            s[S_F2] += f2;
+            double a = fabs(f);
+            if (a > s[S_PEAK]) s[S_PEAK] = a;
+            if (a >= limit * (1.0 - 1e-9)) {
+                s[S_AT] += 1.0;
+                s[S_FLAG] = 1.0;
+                double length = 0.0;
+                for (Py_ssize_t q = 0; q < dv->njoints; q++) length += dv->coef[q] * qpos[dv->qadr[q]];
+                double fi = dv->gain * act[dv->actadr] + dv->bias * length;
+                if (fi > limit)
+                    act[dv->actadr] = (limit - dv->bias * length) / dv->gain;
+                else if (fi < -limit)
+                    act[dv->actadr] = (-limit - dv->bias * length) / dv->gain;
+            }
+            double heat = s[S_HEAT] + (f * f - dv->fc2) * h;
+            heat = heat > 0.0 ? heat : 0.0;
+            s[S_HEAT] = heat;
+            if (limited) { /* ThermalLimit.update */
+                if (folded) {
+                    if (heat <= dv->release * dv->capacity) folded = 0;
+                } else if (heat >= dv->capacity) {
+                    folded = 1;
+                }
+                s[S_FOLDED] = folded ? 1.0 : 0.0;
+                double next = folded ? dv->continuous : dv->peak;
+                if (next != limit) {
+                    frcrange[2 * dv->tendon] = -next;
+                    frcrange[2 * dv->tendon + 1] = next;
+                    changed = 1;
+                }
+            }
+            double use = heat / dv->capacity;
+            if (use > s[S_USE]) s[S_USE] = use;
+        }
+    }
+    Py_END_ALLOW_THREADS
+    if (domain) {
+        PyErr_SetString(PyExc_ValueError, "math domain error");
+        return NULL;
+    }
+    return PyBool_FromLong(changed);
+}
+
+static int Stepper_init(Stepper *self, PyObject *args, PyObject *kwds) {
+    static char *kw[] = {"mj_step", "model", "data", "qpos", "qvel", "qfrc_applied",
+                         "dof_frictionloss", "actuator_force", "tendon_actfrcrange", "act",
+                         "state", "keep", NULL};
+    PyObject *o[11], *keep;
+    if (!PyArg_ParseTupleAndKeywords(args, kwds, "OOOOOOOOOOOO", kw, &o[0], &o[1], &o[2], &o[3],
+                                     &o[4], &o[5], &o[6], &o[7], &o[8], &o[9], &o[10], &keep))
+        return -1;
+    void *p[11];
+    for (int k = 0; k < 11; k++) {
+        p[k] = address(o[k], kw[k]);
+        if (p[k] == NULL && k != 9) return -1; /* act: null without activations */
+        if (p[k] == NULL) PyErr_Clear();
+    }
+    self->step = NULL; /* set last: a Stepper half-initialized refuses to step */
+    Py_XSETREF(self->keep, Py_NewRef(keep));
+    self->m = p[1];
+    self->d = p[2];
+    self->qpos = p[3];
+    self->qvel = p[4];
+    self->qfrc = p[5];
+    self->loss = p[6];
+    self->force = p[7];
+    self->frcrange = p[8];
+    self->act = p[9];
+    self->state = p[10];
+    self->nrate = self->ndrive = 0;
+    self->limited = 1;
+    self->step = (mj_step_fn)p[0];
+    return 0;
+}
+
+static int Stepper_traverse(Stepper *self, visitproc visit, void *arg) {
+    Py_VISIT(self->keep);
+    return 0;
+}
+
+static int Stepper_clear(Stepper *self) {
+    Py_CLEAR(self->keep);
+    self->step = NULL;
+    return 0;
+}
+
+static void Stepper_dealloc(Stepper *self) {
+    PyObject_GC_UnTrack(self);
+    Stepper_clear(self);
+    Py_TYPE(self)->tp_free((PyObject *)self);
+}
+
+static PyMethodDef Stepper_methods[] = {
+    {"configure", (PyCFunction)Stepper_configure, METH_VARARGS,
+     "configure(rate, drives, limited): the rig's physics-rate forces and the servo drives."},
+    {"step", (PyCFunction)Stepper_step, METH_VARARGS,
+     "step(n, h) -> bool: n physics steps; True if a drive's force limit changed."},
+    {NULL, NULL, 0, NULL},
+};
+
+static PyTypeObject StepperType = {
+    PyVarObject_HEAD_INIT(NULL, 0).tp_name = "gantry_sim.rig._cphysics.Stepper",
+    .tp_basicsize = sizeof(Stepper),
+    .tp_flags = Py_TPFLAGS_DEFAULT | Py_TPFLAGS_HAVE_GC,
+    .tp_doc = "n physics steps of a gantry scene with its physics-rate work, in C.",
+    .tp_new = PyType_GenericNew,
+    .tp_init = (initproc)Stepper_init,
+    .tp_dealloc = (destructor)Stepper_dealloc,
+    .tp_traverse = (traverseproc)Stepper_traverse,
+    .tp_clear = (inquiry)Stepper_clear,
+    .tp_methods = Stepper_methods,
+};
+
+static struct PyModuleDef module = {
+    PyModuleDef_HEAD_INIT, "_cphysics",
+    "The physics-rate work of GantryPhysics in C (gantry_sim.rig.native).", -1, NULL,
+};
+
+PyMODINIT_FUNC PyInit__cphysics(void) {
+    if (PyType_Ready(&StepperType) < 0) return NULL;
+    PyObject *m = PyModule_Create(&module);
+    if (!m) return NULL;
+    if (PyModule_AddObjectRef(m, "Stepper", (PyObject *)&StepperType) < 0 ||
+        PyModule_AddIntConstant(m, "STATE_COLUMNS", S_COLUMNS) < 0) {
+        Py_DECREF(m);
+        return NULL;
+    }
+    return m;
+}
