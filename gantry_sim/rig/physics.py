@@ -54,13 +54,24 @@ class GantryPhysics:
         ``<axis>_drive``: ``scene-servo.xml``, :mod:`gantry_sim.rig.servo`) is stepped with
         their I^2 t fold-back and force statistics at the physics rate, and its commands pass
         through the 16-bit DAC.
+    timestep : the physics step (s) instead of the MJCF's (``scene-servo.xml``: 0.5 ms), for
+        a study of the figures' convergence; the control period must stay a whole number of
+        steps (:meth:`substeps`).
     """
 
-    def __init__(self, path: str | Path | None = None) -> None:
+    def __init__(self, path: str | Path | None = None, *, timestep: float | None = None) -> None:
         if path is None:  # the default drives' scene (gantry_sim.rig.servo.DEFAULT_DRIVE)
             path = SERVO_SCENE if DEFAULT_DRIVE == "servo" else SCENE
+        if timestep is not None and (
+            type(timestep) is not float or not math.isfinite(timestep) or not timestep > 0.0
+        ):
+            raise ValueError(
+                f"timestep must be a finite float > 0 (s); got {timestep!r}"
+            )
         self.path = Path(path)
         self.model = mujoco.MjModel.from_xml_path(str(self.path))
+        if timestep is not None:  # a physics step other than the MJCF's (a convergence study)
+            self.model.opt.timestep = timestep
         self.data = mujoco.MjData(self.model)
         m = self.model
         name = mujoco.mj_name2id
