@@ -274,7 +274,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = command("study", "run a study of the rig beyond the paper")
     p.add_argument(
         "study",
-        choices=("rig-effects", "belt-speed", "baselines"),
+        choices=("rig-effects", "belt-speed", "baselines", "convergence"),
         help="rig-effects (nmss, minimal, pid, pid-ff, plugin-rc on every axis, on the servo "
         "drives with each of the rig's effects alone (friction, ripple, encoder, force limit, "
         "DAC), none and all, the noise off and on: the error at the X and Y reversals in cycles "
@@ -282,7 +282,10 @@ def build_parser() -> argparse.ArgumentParser:
         "with a fixed period, the NMSS following the belt, plugin-rc, under the "
         "belt-speed-step and belt-speed-wobble scenarios) or baselines (every kind with and "
         "without feedforward on the rig, noise off and on, and through the belt-speed step: "
-        "DIR/baselines.md, the table)",
+        "DIR/baselines.md, the table) or convergence (the default scenario at physics steps "
+        "from 1 ms to 0.05 ms: each axis's steady RMS error, peak and RMS motor force, time at "
+        "the limit, the parts placed and the small-signal match to the published models; "
+        "DIR/convergence.md, the table)",
     )
     p.add_argument(
         "--out",
@@ -296,8 +299,9 @@ def build_parser() -> argparse.ArgumentParser:
         "--cycles",
         type=_positive_int,
         default=None,
-        help="cycles of each rig-effects run or baselines pick-and-place run (default: 30 for "
-        "rig-effects, 10 for baselines); the belt-speed runs last their scenarios' cycles",
+        help="cycles of each rig-effects, baselines pick-and-place or convergence run (default: "
+        "30 for rig-effects and convergence, 10 for baselines); the belt-speed runs last their "
+        "scenarios' cycles",
     )
 
     p = command("bench", "run every benchmark and write DIR/bench.json")

@@ -1,7 +1,7 @@
 """``gantry-sim study STUDY``: studies of the rig beyond the paper (the rig's friction and
-ripple, a belt whose speed changes, the baselines with and without feedforward), metrics in
-DIR/metrics.json and a figure (with matplotlib); ``baselines`` also writes its table,
-DIR/baselines.md, and prints it."""
+ripple, a belt whose speed changes, the baselines with and without feedforward, the figures'
+convergence in the physics step), metrics in DIR/metrics.json and a figure (with matplotlib);
+``baselines`` and ``convergence`` also write their tables, DIR/<study>.md, and print them."""
 
 from __future__ import annotations
 
@@ -67,9 +67,9 @@ def main(args: argparse.Namespace) -> int:
         return fail("study", f"cannot write into {out}: {exc}", EXIT_FAULT)
     runs = len(metrics["rows"]) + len(metrics.get("belt_step", ()))
     print(f"study {args.study}: {runs} runs in {metrics['wall_time_s']:.0f} s")
-    if args.study == "baselines":
-        print((out / "baselines.md").read_text(), end="")
-    for row in metrics["rows"] if args.study != "baselines" else ():
+    if args.study in ("baselines", "convergence"):
+        print((out / f"{args.study}.md").read_text(), end="")
+    for row in metrics["rows"] if args.study in ("rig-effects", "belt-speed") else ():
         if args.study == "rig-effects":
             last = "/".join(f"{row[f'last_cycle_rms_{a}'] * 1e6:.3g}" for a in "xyz")
             force = "/".join(f"{d['peak_force_n']:.0f}" for d in row["drives"].values())

@@ -281,20 +281,27 @@ def _figure_belt(metrics: dict, series: dict, path: Path) -> Path:
 
 
 def write_study(study: str, out: Path, *, seed: int = 0, cycles: int = 30) -> tuple[dict, Path]:
-    """Run ``study`` (``rig-effects``, ``belt-speed`` or ``baselines``, the last by
-    :func:`gantry_sim.paper.baselines_study.write_baselines`) and write DIR/metrics.json and,
-    with matplotlib, DIR/<study>.png."""
+    """Run ``study`` (``rig-effects``, ``belt-speed``, ``baselines`` by
+    :func:`gantry_sim.paper.baselines_study.write_baselines` or ``convergence`` by
+    :func:`gantry_sim.paper.convergence_study.write_convergence`) and write DIR/metrics.json
+    and, with matplotlib, DIR/<study>.png (the last two: their tables, DIR/<study>.md)."""
     if study == "baselines":
         from .baselines_study import write_baselines
 
         return write_baselines(out, seed=seed, cycles=cycles)
+    if study == "convergence":
+        from .convergence_study import write_convergence
+
+        return write_convergence(out, seed=seed, cycles=cycles)
     t0 = time.perf_counter()
     if study == "rig-effects":
         metrics, series = rig_effects_study(cycles=cycles, seed=seed)
     elif study == "belt-speed":
         metrics, series = belt_speed_study(seed=seed)
     else:
-        raise ValueError(f"study {study!r} is unknown; known: rig-effects, belt-speed, baselines")
+        raise ValueError(
+            f"study {study!r} is unknown; known: rig-effects, belt-speed, baselines, convergence"
+        )
     metrics["wall_time_s"] = time.perf_counter() - t0
     out.mkdir(parents=True, exist_ok=True)
     written = []
