@@ -103,7 +103,7 @@
             <geom name="y_carriage_geom" class="y" type="box" size="0.05 0.04 0.02"/>
             <body name="y_head" pos="0 0 -0.03">
               <inertial pos="0 0 0" mass="2.2" diaginertia="0.03 0.03 0.03"/>
-              <joint name="y_head" class="y" stiffness="6.72878e+06" damping="2857.58"/>
+              <joint name="y_head" class="y" stiffness="6.72878e+06" damping="2855.53"/>
               <geom name="y_head_geom" class="y" type="box" size="0.04 0.03 0.01"/>
               <body name="y_absorber_a" pos="0.06 0 0">
                 <inertial pos="0 0 0" mass="3" diaginertia="0.02 0.02 0.02"/>

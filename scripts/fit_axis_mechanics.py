@@ -446,6 +446,14 @@ def fit_servo(name, seed=0, trials=30):
         if np.isfinite(db) and (best is None or max(db, ph / 5) < best[0]):
             best = (max(db, ph / 5), db, ph, sol.x)
     _, db, ph, theta = best
+    # The penalty keeps each structural damper within the loop's kv only softly: at most kv.
+    theta = theta.copy()
+    for j in range(1, len(spec["bodies"])):
+        i = 2 + nfree + 2 * (j - 1) + 1
+        theta[i] = min(theta[i], theta[0])
+    q = axis.response(theta, w) / G
+    db = float(np.max(np.abs(20 * np.log10(np.abs(q[band])))))
+    ph = float(np.max(np.abs(np.angle(q[band], deg=True))))
     kv, ki, masses, k, d, _out, drive = axis.unpack(theta)
     moving = masses.sum() + axis.armature
     print(f"axis {name} (servo): fit over 0.5-40 Hz: {db:.3f} dB, {ph:.3f} deg")

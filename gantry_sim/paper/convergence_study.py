@@ -27,14 +27,14 @@ from pathlib import Path
 import numpy as np
 
 from ..config.scenario import load_scenario
+from ..design.kinds import build_controller
 from ..identification.linearize import axis_frequency_response
 from ..output.summary import axis_stats, write_json
 from ..rig.axis_models import AXIS_MODELS
 from ..rig.mjcf import AXES, SERVO_SCENE
 from ..rig.physics import GantryPhysics
-from ..rig.run import drive_env
+from ..rig.run import run_gantry
 from ..rig.servo import drive_figures
-from ..runs.gantry import build_env, plan_gantry
 
 __all__ = [
     "BANDS_HZ",
@@ -75,16 +75,41 @@ def small_signal_gaps(physics: GantryPhysics) -> dict:
 
 
 def _run_at(step: float, scenario: str, cycles: int, seed: int) -> dict:
-    """The scenario's run at physics step ``step``: per-axis figures, drives, parts."""
-    plan = plan_gantry(load_scenario(scenario), cycles=cycles, seed=seed)
+    """The scenario's run at physics step ``step``: per-axis figures, drives, parts. The
+    scenario must be a plain one on the servo drives (its built-in controllers with no
+    options, no disturbance, payload change or switch, a steady belt): the convergence of a
+    run, not of its events."""
+    sc = load_scenario(scenario)
+    plain = not (sc.disturbances or sc.payload or sc.params or sc.harmonics or sc.switches)
+    if sc.drive != "servo" or sc.belt.varies or not plain:
+        raise ValueError(
+            f"scenario {scenario!r}: the convergence study runs a plain scenario on the servo "
+            "drives (a steady belt; no disturbances, payload change, switches, harmonics or "
+            "controller params)"
+        )
+    controllers = {
+        a: build_controller(sc.controllers[a], a, model=sc.models.get(a, "identified"))
+        for a in AXES
+    }
     physics = GantryPhysics(SERVO_SCENE, timestep=step)
-    env = build_env(plan, physics=physics)
     t0 = time.perf_counter()
-    run = drive_env(env, plan.steps)
+    run = run_gantry(
+        controllers,
+        cycles=cycles,
+        seed=seed,
+        task=sc.task,
+        noise_std=sc.noise_std,
+        rig=sc.rig,
+        belt=sc.belt,
+        physics=physics,
+    )
     wall = time.perf_counter() - t0
-    events = {k: env.rig_event_counts(k) for k in ("force_limit", "fold_back")}
+    events = {k: {} for k in ("force_limit", "fold_back")}
+    for e in run.rig_events:
+        if e.kind in events:
+            events[e.kind][e.axis] = events[e.kind].get(e.axis, 0) + 1
     drives = drive_figures(physics.take_drive_stats(), events, physics.drive_ratings())
-    n = plan.scenario.task.samples_per_cycle
+    n = sc.task.samples_per_cycle
     axes = {}
     for a in AXES:
         stats = axis_stats(run.axes[a], n, run.cycle_starts or None)
@@ -94,10 +119,12 @@ def _run_at(step: float, scenario: str, cycles: int, seed: int) -> dict:
             "peak_force_n": d["peak_force_n"],
             "rms_force_n": d["rms_force_n"],
             "at_limit_fraction": d["at_limit_fraction"],
+            "force_limit_events": d["force_limit_events"],
+            "fold_back_events": d["fold_back_events"],
         }
     return {
         "timestep_s": step,
-        "substeps": physics.substeps(plan.scenario.task.control_dt),
+        "substeps": physics.substeps(sc.task.control_dt),
         "axes": axes,
         "parts_placed": run.counts.placed,
         "parts_arrived": run.counts.arrived,

@@ -118,6 +118,8 @@ def test_a_bad_step_is_refused_naming_it():
         GantryPhysics(SERVO_SCENE, timestep=float("nan"))
     with pytest.raises(ValueError, match="whole multiple"):
         convergence_study(steps=(3e-3,), cycles=1)
+    with pytest.raises(ValueError, match="a plain scenario on the servo drives"):
+        convergence_study(steps=(DEFAULT,), cycles=1, scenario="disturbance-rejection")
 
 
 def test_the_table_gives_every_step_and_the_verdict(study):

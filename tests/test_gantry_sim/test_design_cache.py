@@ -249,7 +249,9 @@ def test_the_key_changes_with_the_versions(what, monkeypatch):
     elif what == "controllers source":  # a checkout under development
         _edited_file(monkeypatch, ("controllers", "design.py"))
     else:
-        monkeypatch.setenv("OPENBLAS_CORETYPE", "Haswell")  # another choice of BLAS kernels
+        # another choice of BLAS kernels than the environment's own
+        now = os.environ.get("OPENBLAS_CORETYPE")
+        monkeypatch.setenv("OPENBLAS_CORETYPE", "Sandybridge" if now == "Haswell" else "Haswell")
     cache_key.environment_fingerprint.cache_clear()
     try:
         assert _key() != before

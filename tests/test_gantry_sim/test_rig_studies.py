@@ -50,16 +50,17 @@ def test_rig_effects_study_rows():
     # is still learning.
     pid, nmss = by[("pid", "rig", 0.0)], by[("nmss", "rig", 0.0)]
     assert pid["reversal_error_x"]["2"] > nmss["reversal_error_x"]["2"]
-    # Without its force limit, the PID's X drive asks for more than the motor's 1 kN peak
-    # rating; with it (the force-limit plant and the rig), no drive exceeds its rating.
-    assert by[("pid", "ideal", 0.0)]["drives"]["x"]["peak_force_n"] > DRIVES["x"].peak_force_n
+    # The task needs far less than the motors' ratings (the PID's X drive about 160 N of its
+    # 1 kN peak): with the force limit on or off it never reaches it, and the run is the same.
+    lim, free = by[("pid", "force limit", 0.0)]["drives"], by[("pid", "ideal", 0.0)]["drives"]
+    for a in AXES:
+        assert lim[a]["at_limit_fraction"] == free[a]["at_limit_fraction"] == 0.0
+        assert lim[a]["peak_force_n"] == free[a]["peak_force_n"] < DRIVES[a].peak_force_n
     for r in rows:
         if r["plant"] in ("force limit", "rig"):
             for a in AXES:
                 peak = r["drives"][a]["peak_force_n"]
                 assert peak <= DRIVES[a].peak_force_n * (1 + 1e-9), (r["kind"], r["plant"], a)
-    assert by[("pid", "force limit", 0.0)]["drives"]["x"]["at_limit_fraction"] > 0
-    assert by[("pid", "ideal", 0.0)]["drives"]["x"]["at_limit_fraction"] == 0
     # The 16-bit DAC alone moves the NMSS's X error by less than 1 % (one count is 0.3 mV).
     ideal, dac = by[("nmss", "ideal", 0.0)], by[("nmss", "DAC", 0.0)]
     assert dac["last_cycle_rms_x"] == pytest.approx(ideal["last_cycle_rms_x"], rel=0.01)

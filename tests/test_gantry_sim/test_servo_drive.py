@@ -160,7 +160,7 @@ def test_fold_back_on_the_rig_against_an_end_stop(servo):
     drive = DRIVES["x"]
     h = servo.timestep
     heat, folded_at, after = 0.0, None, []
-    for k in range(1600):
+    for k in range(round(1.6 / h)):
         limit_before = servo.force_limit("x")
         servo.step(1)
         f = servo.motor_force("x")
@@ -433,7 +433,7 @@ def test_the_fold_back_on_the_rig_follows_the_ratings_set():
     ph.set_drive("x", 10.0)
     h = ph.timestep
     heat, folded_at, peak = 0.0, None, 0.0
-    for k in range(2000):
+    for k in range(round(2.0 / h)):
         before = heat
         ph.step(1)
         f = ph.motor_force("x")
@@ -464,8 +464,8 @@ def test_a_peak_rating_at_or_below_the_continuous_one_never_folds_back():
 
 
 def test_a_sweep_of_the_ratings_runs_and_its_rows_follow_them(tmp_path, capsys):
-    # The PID on X reaches about 240 N in pick-and-place: within the 1000 N rating, but at
-    # 0.2 of it (200 N) its force is at the limit for part of the run. The continuous use is
+    # The PID on X reaches about 120 N in pick-and-place: within the 1000 N rating, but at
+    # 0.08 of it (80 N) its force is at the limit for part of the run. The continuous use is
     # over the case's own continuous rating. Both sweeps' one case has the same seed.
     def sweep(name, parameters):
         spec = tmp_path / f"{name}.toml"
@@ -484,15 +484,15 @@ def test_a_sweep_of_the_ratings_runs_and_its_rows_follow_them(tmp_path, capsys):
     rated = sweep(
         "rated",
         "[monte_carlo]\nsamples = 1\n[monte_carlo.parameters]\n"
-        '"x.peak_force" = { distribution = "choice", values = [0.2], relative = true }\n'
+        '"x.peak_force" = { distribution = "choice", values = [0.08], relative = true }\n'
         '"x.continuous_force" = { distribution = "choice", values = [150.0] }\n',
     )
     capsys.readouterr()
-    assert (rated["x.peak_force"], rated["x.continuous_force"]) == ("0.2", "150.0")
+    assert (rated["x.peak_force"], rated["x.continuous_force"]) == ("0.08", "150.0")
     assert float(nominal["at_limit_fraction_x"]) == 0.0
-    assert 200.0 < float(nominal["peak_force_n_x"]) < 1000.0
+    assert 80.0 < float(nominal["peak_force_n_x"]) < 1000.0
     assert float(rated["at_limit_fraction_x"]) > 0.0
-    assert float(rated["peak_force_n_x"]) == pytest.approx(200.0, rel=1e-9)
+    assert float(rated["peak_force_n_x"]) == pytest.approx(80.0, rel=1e-9)
     assert float(rated["continuous_use_x"]) == pytest.approx(
         float(rated["rms_force_n_x"]) / 150.0, rel=1e-12
     )

@@ -207,7 +207,8 @@ BAD = [
         'monte_carlo.parameters."x.drive_gain": its factors reach 1e+305 (the distribution\'s '
         'extreme draws) at grid point 0 (axes.x.controller = "nmss"), which the compiled '
         "model cannot take: rig parameter x.drive_gain = 8.1024e+303 (m/s)/V would make the x "
-        "servo drive's proportional part's gain kv Kvc inf N/V",
+        "servo drive's proportional part's gain kv Kvc 1.62048e+308 N/V and velocity bias "
+        "-kv -20000 N s/m, its integral part's gain ki Kvc inf N/V",
     ),
     # A belt slower than the task can pick from: every case's row would be an error.
     (
@@ -424,11 +425,11 @@ def test_rig_parameters_are_set_by_name_and_restored_bit_for_bit():
     )
     before = {k: getattr(m, k).copy() for k in arrays}
     # The servo's drive gain is its velocity constant Kvc: the proportional gain kv Kvc
-    # (3577.33 N/V) over kv (44151.5 N s/m), in (m/s)/V.
-    assert ph.rig_parameter("x.drive_gain").tolist() == [3577.33 / 44151.5]
+    # (1620.48 N/V) over kv (20000 N s/m), in (m/s)/V (models/gantry-servo.xml).
+    assert ph.rig_parameter("x.drive_gain").tolist() == [1620.48 / 20000.0]
     assert ph.rig_parameter_unit("x.drive_gain") == "(m/s)/V"
-    assert ph.rig_parameter("x.velocity_kv").tolist() == [44151.5]
-    assert ph.rig_parameter("x.velocity_ki").tolist() == [1.89785e07]
+    assert ph.rig_parameter("x.velocity_kv").tolist() == [20000.0]
+    assert ph.rig_parameter("x.velocity_ki").tolist() == [2.98949e06]
     assert ph.rig_parameter("x.peak_force").tolist() == [1000.0]
     assert ph.rig_parameter("x.continuous_force").tolist() == [300.0]
     assert len(ph.rig_parameter("x.mass")) == 4 and len(ph.rig_parameter("x.stiffness")) == 3
