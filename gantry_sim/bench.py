@@ -238,6 +238,32 @@ def replay_physics(run, physics) -> list:
     return runner.events
 
 
+def bare_inputs_physics(run, physics) -> list:
+    """:func:`replay_physics` with MuJoCo alone: each control period's drive inputs as the
+    run applied them, then one ``mj_step(m, d, nstep=...)`` with no physics-rate work of the
+    project's (no ripple, no Stribeck level, no drive statistics or fold-back), the task's
+    events as the run ran them. The bare physics loop a run is compared with. Returns the
+    task's events (the run's own, where the rig's physics-rate forces do not change them)."""
+    import mujoco
+
+    from .rig.mjcf import AXES
+    from .rig.task import TaskRunner
+
+    substeps = physics.substeps(run.task.control_dt)
+    drives = np.stack([run.axes[a].applied + run.axes[a].disturbance for a in AXES], axis=1)
+    physics.reset()
+    m, d = physics.model, physics.data
+    runner = TaskRunner(run.task, physics)
+    set_drive, step = physics.set_drive, mujoco.mj_step
+    for k, (ux, uy, uz) in enumerate(drives.tolist()):
+        set_drive("x", ux)
+        set_drive("y", uy)
+        set_drive("z", uz)
+        step(m, d, nstep=substeps)
+        runner.update(k + 1)
+    return runner.events
+
+
 # The drives bench_gantry times, in each repeat: the default (servo amplifiers,
 # models/scene-servo.xml) and the earlier ideal dampers (models/scene.xml).
 GANTRY_DRIVES = ("servo", "ideal-damper")
@@ -254,21 +280,24 @@ def bench_gantry(*, duration: float = 60.0, repeats: int = 7, sleep: bool = True
 
     ``bare``: the default drives' model (servo, ``GantryPhysics()``) stepped by MuJoCo alone
     with constant (zero) controls, the parts parked: the issue's baseline, which has none of
-    the task's contacts or grasps nor the servo's physics-rate Python. On each drive of
+    the task's contacts or grasps nor the servo's physics-rate work. On each drive of
     :data:`GANTRY_DRIVES` (the servo drives, the default, and the ideal dampers,
     ``GantryPhysics(SCENE)``): the run, three NMSS controllers
     (:func:`gantry_sim.design.kinds.reference_nmss_controller` per axis) and the task on the
     rig with every one of its effects (the drives' own: :func:`gantry_sim.rig.axis_rig.
     servo_rig`, :data:`gantry_sim.rig.axis_rig.RIG`) and the drives' default sensor noise
-    (none on the servo's encoders, 10 um on the ideal dampers), no logging; and ``replay``,
+    (none on the servo's encoders, 10 um on the ideal dampers), no logging; ``replay``,
     the run's own physics (its drive inputs and task events, :func:`replay_physics`) with no
-    controller. Each repeat times bare, then per drive its run and its replay, back to back;
+    controller; and ``inputs``, the same inputs and events through MuJoCo's ``mj_step`` alone
+    (:func:`bare_inputs_physics`). Each repeat times bare, then per drive its run, its replay
+    and its inputs loop, back to back;
     ratios are medians over repeats of per-repeat ratios, so that the machine's drifts do not
     fall between them, with their spread (min, max) over the repeats.
 
     Top-level keys are the default drives' (servo): ``gantry_realtime_factor``,
     ``gantry_overhead_ratio`` = bare / run (issue 3's figure), ``gantry_replay_ratio`` =
-    replay / run (the loop's own cost), ``task_physics_ratio`` = bare / replay, with
+    replay / run (the loop's own cost), ``bare_inputs_ratio`` = inputs / run (the run against
+    its bare ``mj_step`` loop with the same inputs), ``task_physics_ratio`` = bare / replay, with
     ``*_range`` spreads. ``drives[kind]`` holds each drive's ``gantry_realtime_factor``,
     ``replay_realtime_factor``, ``gantry_replay_ratio``, ``loop_us_per_period`` and their
     ranges; ``ideal_damper_realtime_factor`` and ``ideal_damper_replay_ratio`` repeat the
@@ -313,9 +342,13 @@ def bench_gantry(*, duration: float = 60.0, repeats: int = 7, sleep: bool = True
     def replay(kind):
         return lambda: replay_physics(recorded[kind], physics[kind])
 
+    def inputs(kind):
+        return lambda: bare_inputs_physics(recorded[kind], physics[kind])
+
     loops = [("bare", bare)]
     for kind in GANTRY_DRIVES:
         loops += [(f"run {kind}", gantry(kind)), (f"replay {kind}", replay(kind))]
+        loops.append((f"inputs {kind}", inputs(kind)))
     times: dict[str, list[float]] = {key: [] for key, _ in loops}
     for _ in range(repeats):
         for key, fn in loops:
@@ -326,7 +359,7 @@ def bench_gantry(*, duration: float = 60.0, repeats: int = 7, sleep: bool = True
     bare_t = t["bare"]
     drives = {}
     for kind in GANTRY_DRIVES:
-        run_t, replay_t = t[f"run {kind}"], t[f"replay {kind}"]
+        run_t, replay_t, inputs_t = t[f"run {kind}"], t[f"replay {kind}"], t[f"inputs {kind}"]
         drives[kind] = {
             "gantry_realtime_factor": duration / float(np.median(run_t)),
             "gantry_realtime_factor_range": _range(duration / run_t),
@@ -335,6 +368,8 @@ def bench_gantry(*, duration: float = 60.0, repeats: int = 7, sleep: bool = True
             "gantry_replay_ratio": float(np.median(replay_t / run_t)),
             "gantry_replay_ratio_range": _range(replay_t / run_t),
             "gantry_overhead_ratio": float(np.median(bare_t / run_t)),
+            "bare_inputs_ratio": float(np.median(inputs_t / run_t)),
+            "bare_inputs_ratio_range": _range(inputs_t / run_t),
             "loop_us_per_period": float(np.median(run_t - replay_t)) / periods * 1e6,
             "loop_us_per_period_range": _range((run_t - replay_t) / periods * 1e6),
             "run_s": times[f"run {kind}"],
@@ -355,6 +390,8 @@ def bench_gantry(*, duration: float = 60.0, repeats: int = 7, sleep: bool = True
         "gantry_overhead_ratio_range": _range(bare_t / run_t),
         "gantry_replay_ratio": servo["gantry_replay_ratio"],
         "gantry_replay_ratio_range": servo["gantry_replay_ratio_range"],
+        "bare_inputs_ratio": servo["bare_inputs_ratio"],
+        "bare_inputs_ratio_range": servo["bare_inputs_ratio_range"],
         "task_physics_ratio": float(np.median(bare_t / replay_t)),
         "task_physics_ratio_range": _range(bare_t / replay_t),
         "loop_us_per_period": servo["loop_us_per_period"],
@@ -749,7 +786,52 @@ def bench_startup(*, repeats: int = 5) -> dict:
     return out
 
 
-def bench_all() -> dict:
+def bench_against(python: str, *, repeats: int = 5, cycles: int | None = None) -> dict:
+    """The real-time factor of ``gantry-sim run pick-and-place`` (its summary's: simulated
+    time over the loop's wall time) by this code and by the ``gantry-sim`` that the
+    interpreter ``python`` imports (another version installed in another environment, for
+    example the commit before, ``pip install`` of a worktree of it), in ``repeats``
+    interleaved rounds on the same machine. The ratio this / that is per round, then its
+    median and range."""
+    import json
+    import os
+    import subprocess
+    import sys
+    import tempfile
+
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join(filter(None, [_source_root(), env.get("PYTHONPATH")]))
+    other_env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    extra = [] if cycles is None else ["--cycles", str(cycles)]
+    factors: dict[str, list[float]] = {"this": [], "other": []}
+    with tempfile.TemporaryDirectory() as tmp:
+        versions = {}
+        for key, exe, e in (("this", sys.executable, env), ("other", python, other_env)):
+            done = subprocess.run(
+                [exe, "-c", "import gantry_sim; print(gantry_sim.__file__)"],
+                capture_output=True, text=True, cwd=tmp, env=e, check=True,
+            )
+            versions[key] = done.stdout.strip()
+        for r in range(repeats):
+            for key, exe, e in (("this", sys.executable, env), ("other", python, other_env)):
+                out = f"{tmp}/{key}-{r}"
+                argv = [exe, "-m", "gantry_sim", "run", "pick-and-place", *extra, "--out", out]
+                subprocess.run(argv, check=True, capture_output=True, cwd=tmp, env=e)
+                with open(f"{out}/summary.json") as f:
+                    factors[key].append(json.load(f)["realtime_factor"])
+    ratio = [a / b for a, b in zip(factors["this"], factors["other"], strict=True)]
+    return {
+        "against": python,
+        "imports": versions,
+        "repeats": repeats,
+        "this_realtime_factor": _spread(factors["this"]),
+        "other_realtime_factor": _spread(factors["other"]),
+        "ratio": _spread(ratio),
+        "realtime_factors": factors,
+    }
+
+
+def bench_all(against: str | None = None) -> dict:
     """Every benchmark of the project, with the keys of ``gantry-sim bench``'s bench.json."""
     controllers = bench_controllers()
     gantry = bench_gantry()
@@ -758,7 +840,9 @@ def bench_all() -> dict:
     identify = bench_identify()
     startup = bench_startup()
     sweep = bench_sweep()
+    compared = {} if against is None else {"against": bench_against(against)}
     return {
+        **compared,
         "controller_step_us": controllers["controller_step_us"],
         "kernels": controllers["kernels"],
         "python_kernel_step_us": controllers["python_kernel_step_us"],
@@ -769,6 +853,8 @@ def bench_all() -> dict:
         "gantry_overhead_ratio": gantry["gantry_overhead_ratio"],
         "gantry_replay_ratio": gantry["gantry_replay_ratio"],
         "gantry_replay_ratio_range": gantry["gantry_replay_ratio_range"],
+        "bare_inputs_ratio": gantry["bare_inputs_ratio"],
+        "bare_inputs_ratio_range": gantry["bare_inputs_ratio_range"],
         "task_physics_ratio": gantry["task_physics_ratio"],
         "gantry_drives": {
             kind: {

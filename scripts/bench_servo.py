@@ -1,35 +1,44 @@
-"""The cost of the servo drives' physics-rate work, and of a native callback for the rig's
-physics-rate forces, against bare stepping timed in the same run (interleaved repeats).
+"""The cost of the servo drives' physics-rate work, in C (the default) and in the Python
+reference (GANTRY_PHYSICS=python), against MuJoCo stepping the same MJCF alone, timed in the
+same run (interleaved repeats).
 
-Each variant steps a physics for ``--duration`` s of simulated time, one control period
-(10 physics steps) at a time, with the drive inputs of a slow sine on every axis:
+Each variant steps the servo MJCF (models/scene-servo.xml) for ``--duration`` s of simulated
+time, one 10 ms control period (its physics steps in one call) at a time, with the drive
+inputs of a slow sine on every axis:
 
-- ``bare``: the ideal-damper MJCF stepped by MuJoCo alone (``mj_step(nstep=10)``), no effects;
-- ``rig``: the ideal-damper MJCF with the rig's effects, its ripple and
-  Stribeck forces set from Python before every physics step (``GantryPhysics.step``);
-- ``servo``: the servo MJCF, no rig effects: Python after every physics step for the I^2 t
-  fold-back and the force statistics;
-- ``servo_rig``: the servo MJCF with its rig's effects (both in the one Python loop);
-- ``callback``: the ideal-damper MJCF with the force ripple alone applied from a native
-  ``mjcb_passive`` callback set from Python, MuJoCo stepping 10 steps per call;
-- ``python_ripple``: the same ripple applied from Python before every step (as ``rig``).
+- ``bare servo`` / ``bare servo_rig``: ``mj_step(m, d, nstep=...)`` alone, the inputs set on
+  the actuators, on the ideal rig and on the rig (its Coulomb friction fixed): none of the
+  drives' statistics, fold-back or anti-windup, no ripple or Stribeck level;
+- ``servo native`` / ``servo python``: ``GantryPhysics.step`` on the ideal rig: after every
+  physics step the I^2 t fold-back, the anti-windup and the force statistics;
+- ``servo_rig native`` / ``servo_rig python``: the same with the rig's effects, the ripple and
+  the Stribeck level set before every physics step.
 
-Figures: per control period, the median over repeats of (variant - bare), in us, and the
-ratio callback / python_ripple of the same run.
+Figures: per control period, the median over repeats of each variant's time and of its time
+over its bare loop (us, with the range), and its ratio bare / variant in the same repeat.
 Usage: python scripts/bench_servo.py [--duration S] [--repeats N]
 """
 
 import argparse
-import dataclasses
 import math
+import os
 import time
 
 import mujoco
 import numpy as np
 
-from gantry_sim.rig.axis_rig import IDEAL, RIG, servo_rig
-from gantry_sim.rig.mjcf import AXES, SCENE, SERVO_SCENE
+from gantry_sim.rig import native
+from gantry_sim.rig.axis_rig import IDEAL, servo_rig
+from gantry_sim.rig.mjcf import AXES, SERVO_SCENE
 from gantry_sim.rig.physics import GantryPhysics
+
+
+def _physics(backend: str) -> GantryPhysics:
+    os.environ[native.PHYSICS_VARIABLE] = backend
+    try:
+        return GantryPhysics(SERVO_SCENE)
+    finally:
+        del os.environ[native.PHYSICS_VARIABLE]
 
 
 def main() -> None:
@@ -37,18 +46,18 @@ def main() -> None:
     parser.add_argument("--duration", type=float, default=20.0, help="simulated s per variant")
     parser.add_argument("--repeats", type=int, default=5)
     args = parser.parse_args()
-    ideal = GantryPhysics(SCENE)  # the ideal-damper drives
-    servo = GantryPhysics(SERVO_SCENE)
-    n = ideal.substeps(0.01)
+    backends = ("native", "python") if native._cphysics is not None else ("python",)
+    physics = {b: _physics(b) for b in backends}
+    alone = GantryPhysics(SERVO_SCENE)
+    n = alone.substeps(0.01)
     periods = round(args.duration / 0.01)
     u = 0.5 * np.sin(2 * math.pi * 0.5 * 0.01 * np.arange(periods))
 
     def drive(ph, rig):
-        for a in AXES:
-            ph.set_axis_rig(a, rig[a])
-        ph.reset()
-
         def run():
+            for a in AXES:
+                ph.set_axis_rig(a, rig[a])
+            ph.reset()
             for k in range(periods):
                 for a in AXES:
                     ph.set_drive(a, u[k])
@@ -56,55 +65,24 @@ def main() -> None:
 
         return run
 
-    def bare():
-        m, d = ideal.model, ideal.data
-        for a in AXES:
-            ideal.set_axis_rig(a, IDEAL[a])
-        ideal.reset()
-        for k in range(periods):
+    def bare(rig):
+        def run():
+            m, d = alone.model, alone.data
             for a in AXES:
-                ideal.set_drive(a, u[k])
-            mujoco.mj_step(m, d, nstep=n)
-
-    ripple_only = {a: dataclasses.replace(IDEAL[a], ripple_n=RIG[a].ripple_n) for a in AXES}
-    wave = {a: 2 * math.pi / RIG[a].ripple_pitch_m for a in AXES}
-    rippled = [
-        (ideal.model.jnt_qposadr[j], ideal.model.jnt_dofadr[j], RIG[a].ripple_n, wave[a])
-        for a in AXES
-        if RIG[a].ripple_n
-        for j in [mujoco.mj_name2id(ideal.model, mujoco.mjtObj.mjOBJ_JOINT, f"{a}_carriage")]
-    ]
-
-    def passive(m, d):
-        q, f = d.qpos, d.qfrc_passive
-        for qadr, dof, amp, k in rippled:
-            f[dof] += amp * math.sin(k * q[qadr])
-
-    def callback():
-        m, d = ideal.model, ideal.data
-        for a in AXES:
-            ideal.set_axis_rig(a, IDEAL[a])
-        ideal.reset()
-        mujoco.set_mjcb_passive(passive)
-        try:
+                alone.set_axis_rig(a, rig[a])
+            alone.reset()
             for k in range(periods):
                 for a in AXES:
-                    ideal.set_drive(a, u[k])
+                    alone.set_drive(a, u[k])
                 mujoco.mj_step(m, d, nstep=n)
-        finally:
-            mujoco.set_mjcb_passive(None)
 
-    def python_ripple():
-        drive(ideal, ripple_only)()
+        return run
 
-    variants = {
-        "bare": bare,
-        "rig": lambda: drive(ideal, RIG)(),
-        "servo": lambda: drive(servo, IDEAL)(),
-        "servo_rig": lambda: drive(servo, servo_rig())(),
-        "callback": callback,
-        "python_ripple": python_ripple,
-    }
+    rigs = {"servo": IDEAL, "servo_rig": servo_rig()}
+    variants = {f"bare {k}": bare(r) for k, r in rigs.items()}
+    for b in backends:
+        for k, r in rigs.items():
+            variants[f"{k} {b}"] = drive(physics[b], r)
     times = {k: [] for k in variants}
     for _ in range(args.repeats):
         for name, fn in variants.items():
@@ -112,22 +90,23 @@ def main() -> None:
             fn()
             times[name].append(time.perf_counter() - t0)
     t = {k: np.array(v) for k, v in times.items()}
-    print(f"{periods} control periods of {n} physics steps, {args.repeats} interleaved repeats")
-    print(f"bare: {np.median(t['bare']) / periods * 1e6:.1f} us a control period")
-    for k in variants:
-        if k == "bare":
-            continue
-        extra = (t[k] - t["bare"]) / periods * 1e6
-        print(
-            f"{k:14s} {np.median(t[k]) / periods * 1e6:7.1f} us a period; "
-            f"over bare {np.median(extra):6.1f} us (range {extra.min():.1f} to {extra.max():.1f})"
-        )
-    ratio = t["callback"] / t["python_ripple"]
     print(
-        f"callback / python_ripple (same repeat): median {np.median(ratio):.3f} "
-        f"(range {ratio.min():.3f} to {ratio.max():.3f})"
+        f"{periods} control periods of {n} physics steps ({alone.timestep * 1e3:g} ms), "
+        f"{args.repeats} interleaved repeats"
     )
-
+    for k in rigs:
+        print(f"bare {k}: {np.median(t[f'bare {k}']) / periods * 1e6:.1f} us a control period")
+    for k in variants:
+        if k.startswith("bare"):
+            continue
+        base = t[f"bare {k.split()[0]}"]
+        extra = (t[k] - base) / periods * 1e6
+        ratio = base / t[k]
+        print(
+            f"{k:17s} {np.median(t[k]) / periods * 1e6:7.1f} us a period; over its bare "
+            f"{np.median(extra):6.1f} us (range {extra.min():.1f} to {extra.max():.1f}); "
+            f"bare / it {np.median(ratio):.2f} (range {ratio.min():.2f} to {ratio.max():.2f})"
+        )
 
 if __name__ == "__main__":
     main()

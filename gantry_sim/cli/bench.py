@@ -9,12 +9,36 @@ from pathlib import Path
 __all__ = ["main"]
 
 
+def _check_against(python: str) -> str | None:
+    """Why ``python`` cannot be timed beside this code, or None."""
+    import shutil
+    import subprocess
+
+    exe = shutil.which(python)
+    if exe is None:
+        return f"--against {python}: no such executable"
+    try:
+        done = subprocess.run(
+            [exe, "-c", "import gantry_sim"], capture_output=True, text=True, timeout=120
+        )
+    except (OSError, subprocess.SubprocessError) as exc:
+        return f"--against {python}: cannot run it ({exc})"
+    if done.returncode != 0:
+        return f"--against {python}: it cannot import gantry_sim (install a version into it)"
+    return None
+
+
 def main(args: argparse.Namespace) -> int:
     from ..bench import bench_all
     from ..output.summary import write_json
+    from .common import fail
 
+    if args.against is not None:
+        problem = _check_against(args.against)
+        if problem is not None:
+            return fail("bench", problem)
     t0 = time.perf_counter()
-    results = bench_all()
+    results = bench_all(args.against)
     results["wall_time_s"] = time.perf_counter() - t0
     path = write_json(results, Path(args.out) / "bench.json")
     print(
@@ -31,8 +55,18 @@ def main(args: argparse.Namespace) -> int:
         f"gantry (the default servo drives): {results['gantry_realtime_factor']:.0f}x real time; "
         f"ratio to the bare physics loop {results['gantry_overhead_ratio']:.2f}, to the run's "
         f"physics replayed {results['gantry_replay_ratio']:.2f} "
-        f"(bare / replayed: {results['task_physics_ratio']:.2f})"
+        f"(bare / replayed: {results['task_physics_ratio']:.2f}); its bare mj_step loop with "
+        f"the same inputs / run {results['bare_inputs_ratio']:.2f} (range "
+        f"{results['bare_inputs_ratio_range'][0]:.2f} to {results['bare_inputs_ratio_range'][1]:.2f})"
     )
+    if "against" in results:
+        c = results["against"]
+        this, other, ratio = c["this_realtime_factor"], c["other_realtime_factor"], c["ratio"]
+        print(
+            f"gantry-sim run pick-and-place: {this['median']:.1f}x real time here, "
+            f"{other['median']:.1f}x by {c['imports']['other']}; ratio {ratio['median']:.2f} "
+            f"(range {ratio['min']:.2f} to {ratio['max']:.2f}, {c['repeats']} rounds)"
+        )
     for kind, g in results.get("gantry_drives", {}).items():
         (r_lo, r_hi), (f_lo, f_hi) = (
             g["gantry_replay_ratio_range"],

@@ -312,6 +312,14 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="DIR",
         help="output directory (DIR/bench.json); required",
     )
+    p.add_argument(
+        "--against",
+        metavar="PYTHON",
+        default=None,
+        help="also time gantry-sim run pick-and-place by the gantry-sim this Python "
+        "interpreter imports (another version's environment, e.g. the commit before) beside "
+        "this one's, in interleaved rounds: their real-time factors and ratio",
+    )
 
     p = command(
         "sweep",

@@ -133,6 +133,7 @@ def test_bench_writes_every_figure(tmp_path):
         "gantry_overhead_ratio",
         "gantry_replay_ratio",
         "task_physics_ratio",
+        "bare_inputs_ratio",
         "recording_overhead_ratio",
         "identify_all_wall_s",
         "sweep_cases_per_s",
@@ -150,6 +151,31 @@ def test_bench_writes_every_figure(tmp_path):
     for kind in ("nmss", "nmss-paper", "minimal", "pid", "plugin-rc"):
         assert kind in kinds
     assert all(v > 0 for v in bench["controller_step_us"].values())
+
+
+@pytest.mark.parametrize(
+    "python, message",
+    [
+        ("/no/such/python", "no such executable"),
+        ("false", "cannot import gantry_sim"),
+    ],
+)
+def test_bench_against_a_bad_interpreter_is_refused_before_any_bench(tmp_path, capsys, python, message):
+    assert main(["bench", "--out", str(tmp_path), "--against", python]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"gantry-sim bench: --against {python}: ") and message in err
+    assert not (tmp_path / "bench.json").exists()
+
+
+def test_bench_against_times_both_runs_interleaved():
+
+    from gantry_sim.bench import bench_against
+
+    c = bench_against(sys.executable, repeats=2, cycles=1)
+    assert len(c["realtime_factors"]["this"]) == len(c["realtime_factors"]["other"]) == 2
+    ratios = [a / b for a, b in zip(*c["realtime_factors"].values(), strict=True)]
+    assert c["ratio"]["median"] == pytest.approx(float(np.median(ratios)))
+    assert c["this_realtime_factor"]["min"] > 0 and c["imports"]["this"].endswith("__init__.py")
 
 
 def _subparsers():

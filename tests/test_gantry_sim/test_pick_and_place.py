@@ -162,6 +162,24 @@ def test_replayed_physics_reproduces_the_run(drive):
     assert events == run.events
 
 
+def test_the_bare_inputs_loop_is_the_runs_physics_without_the_projects_work():
+    # On the ideal rig (no ripple, no Stribeck level) and within the force limits (no
+    # anti-windup, no fold-back), MuJoCo alone with the run's inputs is the run's physics.
+    from gantry_sim.bench import bare_inputs_physics
+    from gantry_sim.rig.axis_rig import IDEAL
+
+    physics = GantryPhysics()
+    run = run_gantry(_controllers(), cycles=2, seed=2, physics=physics, rig=IDEAL)
+    assert not physics.has_rate_forces and not any(physics.folded_back())
+    assert all(at == 0 for _, _, _, at, _ in physics.take_drive_stats().values())
+    final = (physics.qpos.copy(), physics.data.qvel.copy(), physics.data.act.copy())
+    events = bare_inputs_physics(run, physics)
+    np.testing.assert_array_equal(physics.qpos, final[0])
+    np.testing.assert_array_equal(physics.data.qvel, final[1])
+    np.testing.assert_array_equal(physics.data.act, final[2])
+    assert events == run.events
+
+
 def test_scene_poses_follow_the_parts_through_their_events():
     physics = GantryPhysics()
     run = run_gantry(_controllers(), cycles=2, seed=0, physics=physics)
