@@ -14,12 +14,23 @@ alone, its drive held over a control period, its position read at the period's s
 
 from __future__ import annotations
 
+import math
+from dataclasses import dataclass
+
 import mujoco
 import numpy as np
 
 from ..rig.physics import AXES, GantryPhysics
 
-__all__ = ["axis_control_model", "axis_frequency_response", "axis_state_space", "linearize"]
+__all__ = [
+    "LoopMargins",
+    "axis_control_model",
+    "axis_frequency_response",
+    "axis_state_space",
+    "linearize",
+    "velocity_loop_margins",
+    "velocity_loop_response",
+]
 
 
 def linearize(physics: GantryPhysics, eps: float = 1e-6):
@@ -137,3 +148,95 @@ def axis_control_model(axis: str, control_dt: float, physics: GantryPhysics | No
         B += Ak @ B1
         Ak = Ak @ A1
     return A, B, C
+
+
+def _drive_line(physics: GantryPhysics, axis: str):
+    """The servo drive of ``axis``: (kv N s/m, ki N/m, the drive line's coefficient per dof of
+    the axis) from the compiled model."""
+    if axis not in AXES:
+        raise ValueError(f"axis {axis!r} is unknown; known: {', '.join(AXES)}")
+    if not physics.servo:
+        raise ValueError(
+            f"{physics.path.name} has the ideal-damper drives: no velocity loop to open"
+        )
+    m = physics.model
+    p, i = physics.actuator_indices(axis)
+    kv, ki = -float(m.actuator_biasprm[p, 2]), -float(m.actuator_biasprm[i, 1])
+    tendon = int(m.actuator_trnid[p, 0])
+    dofs = physics.axis_dofs(axis)
+    coef = np.zeros(len(dofs))
+    start, n = int(m.tendon_adr[tendon]), int(m.tendon_num[tendon])
+    for w in range(start, start + n):
+        dof = int(m.jnt_dofadr[m.wrap_objid[w]])
+        coef[dofs.index(dof)] += float(m.wrap_prm[w])
+    return kv, ki, coef
+
+
+def velocity_loop_response(
+    axis: str, freq_hz: np.ndarray, physics: GantryPhysics | None = None
+) -> np.ndarray:
+    """The open loop L(j w) of ``axis``'s servo velocity loop, from the compiled MJCF (the
+    servo drives, ``scene-servo.xml``): the PI, kv + ki / s, times the drive line's velocity
+    per unit of its force, s b' (M s^2 + D s + K)^-1 b, where M, D and K are the mass matrix
+    (rotor inertia included), damping and stiffness of the axis's joints at home and b the
+    drive line's coefficients. The loop is broken at the velocity feedback; the command's lag
+    (Y, Z) is outside it. Continuous (no physics step): the loop the step must resolve."""
+    physics = physics or GantryPhysics()
+    kv, ki, b = _drive_line(physics, axis)
+    m, d = physics.model, physics.data
+    physics.reset()
+    full = np.zeros((m.nv, m.nv))
+    mujoco.mj_fullM(m, d, full)
+    dofs = physics.axis_dofs(axis)
+    M = full[np.ix_(dofs, dofs)]
+    D = np.diag(m.dof_damping[dofs])
+    joints = [int(m.dof_jntid[k]) for k in dofs]
+    K = np.diag(m.jnt_stiffness[joints])
+    out = []
+    for f in np.asarray(freq_hz, dtype=float):
+        s = 2j * math.pi * f
+        admittance = s * (b @ np.linalg.solve(M * s * s + D * s + K, b))
+        out.append((kv + ki / s) * admittance)
+    return np.array(out)
+
+
+@dataclass(frozen=True)
+class LoopMargins:
+    """A loop's gain crossover (Hz, the highest frequency where |L| falls through 1), its
+    phase margin there (deg), and the peak of its sensitivity 1 / |1 + L| (dB)."""
+
+    crossover_hz: float
+    phase_margin_deg: float
+    sensitivity_peak_db: float
+
+
+def velocity_loop_margins(
+    axis: str, physics: GantryPhysics | None = None, *, band_hz=(1.0, 5000.0), points=4000
+) -> LoopMargins:
+    """:class:`LoopMargins` of :func:`velocity_loop_response` on a log grid over
+    ``band_hz``, the crossover refined by bisection on log frequency."""
+    physics = physics or GantryPhysics()
+    f = np.geomspace(band_hz[0], band_hz[1], points)
+    L = velocity_loop_response(axis, f, physics)
+    mag = np.abs(L)
+    falls = np.flatnonzero((mag[:-1] >= 1.0) & (mag[1:] < 1.0))
+    if not falls.size:
+        raise ValueError(
+            f"axis {axis}: the velocity loop's gain does not cross 1 between {band_hz[0]:g} and "
+            f"{band_hz[1]:g} Hz"
+        )
+    lo, hi = math.log(f[falls[-1]]), math.log(f[falls[-1] + 1])
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        if abs(velocity_loop_response(axis, [math.exp(mid)], physics)[0]) >= 1.0:
+            lo = mid
+        else:
+            hi = mid
+    fc = math.exp(0.5 * (lo + hi))
+    Lc = velocity_loop_response(axis, [fc], physics)[0]
+    margin = 180.0 + math.degrees(np.angle(Lc))
+    return LoopMargins(
+        crossover_hz=fc,
+        phase_margin_deg=margin,
+        sensitivity_peak_db=float(np.max(-20.0 * np.log10(np.abs(1.0 + L)))),
+    )

@@ -500,3 +500,45 @@ def test_a_sweep_of_the_ratings_runs_and_its_rows_follow_them(tmp_path, capsys):
         float(nominal["rms_force_n_x"]) / DRIVES["x"].continuous_force_n, rel=1e-12
     )
     assert rated["rms_error_x"] != nominal["rms_error_x"]
+
+
+def test_the_velocity_loop_is_a_pi_on_the_moving_mass_below_the_first_mode(servo):
+    # Closed form: well below its first mode an axis moves as one rigid body, so the loop is
+    # (kv + ki / s) / (M s + d) with M the whole moving mass along the drive line (Z: its
+    # rotor's reflected inertia too) and d the joints' viscous damping.
+    from gantry_sim.identification.linearize import velocity_loop_response
+
+    m = servo.model
+    for a in AXES:
+        p, i = servo.actuator_indices(a)
+        kv, ki = -m.actuator_biasprm[p, 2], -m.actuator_biasprm[i, 1]
+        carriage = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, f"{a}_carriage")
+        body = m.jnt_bodyid[carriage]
+        mass = m.body_subtreemass[body] + m.dof_armature[m.jnt_dofadr[carriage]]
+        damping = m.dof_damping[m.jnt_dofadr[carriage]]
+        s = 2j * math.pi * 0.5
+        want = (kv + ki / s) / (mass * s + damping)
+        got = velocity_loop_response(a, [0.5], servo)[0]
+        assert abs(got / want - 1) < 0.01, (a, got, want)
+
+
+def test_the_default_physics_step_resolves_every_velocity_loop(servo):
+    """Done when: the loops' crossovers and margins from the MJCF; no per-step gain that only
+    implicit integration keeps stable. At each crossover the step advances the loop's phase
+    by at most 0.5 rad, the loop's gain over the carriage per step kv h / m_c is at most 0.5
+    (explicit integration of kv alone is stable below 2), and each loop keeps a phase margin
+    of at least 60 degrees with no sensitivity peak."""
+    from gantry_sim.identification.linearize import velocity_loop_margins, velocity_loop_response
+
+    m, h = servo.model, servo.timestep
+    for a in AXES:
+        margins = velocity_loop_margins(a, servo)
+        L = velocity_loop_response(a, [margins.crossover_hz], servo)[0]
+        assert abs(abs(L) - 1.0) < 1e-9
+        assert margins.phase_margin_deg == pytest.approx(180 + np.angle(L, deg=True))
+        assert 2 * math.pi * margins.crossover_hz * h <= 0.5, (a, margins)
+        assert margins.phase_margin_deg >= 60.0 and margins.sensitivity_peak_db <= 0.1, margins
+        p, _ = servo.actuator_indices(a)
+        carriage = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, f"{a}_carriage")
+        mc = m.body_mass[m.jnt_bodyid[carriage]] + m.dof_armature[m.jnt_dofadr[carriage]]
+        assert -m.actuator_biasprm[p, 2] * h / mc <= 0.5 + 1e-9, a
