@@ -318,7 +318,8 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="also time gantry-sim run pick-and-place by the gantry-sim this Python "
         "interpreter imports (another version's environment, e.g. the commit before) beside "
-        "this one's, in interleaved rounds: their real-time factors and ratio",
+        "this one's, in interleaved rounds: their real-time factors and ratio (default: this "
+        "version alone)",
     )
 
     p = command(
