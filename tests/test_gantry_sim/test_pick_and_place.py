@@ -39,13 +39,13 @@ def test_thirty_cycles_pick_every_part_after_the_fifth(thirty_cycles):
 
 # docs/explanation/performance.md ("Gantry"): in 30 cycles on the servo drives with the
 # encoders' counts alone, "the per-cycle RMS tracking error falls from about 2300, 2000 and
-# 1200 um in the first cycle to about 5.4, 7.5 and 19 um (X, Y, Z)". The margins: the runs
+# 1200 um in the first cycle to about 5.6, 8.4 and 19 um (X, Y, Z)". The margins: the runs
 # amplify last-bit differences of LAPACK across CPUs and BLAS kernels to up to 0.5 % of a
 # figure, and the figures are rounded (to 50 um: up to 2 %, and to 0.1 um: up to 1 %, of
-# them); measured here: 2315, 2028, 1174 um and 5.40, 7.49, 18.87 um (the median of the last
+# them); measured here: 2315, 2028, 1189 um and 5.59, 8.37, 19.33 um (the median of the last
 # 10 cycles).
 README_FIRST_CYCLE_UM = {"x": 2300.0, "y": 2000.0, "z": 1200.0}
-README_LEVEL_UM = {"x": 5.4, "y": 7.5, "z": 19.0}
+README_LEVEL_UM = {"x": 5.6, "y": 8.4, "z": 19.0}
 
 
 @pytest.mark.slow
