@@ -60,6 +60,7 @@ nav:
       - Realizations, and where the project departs from the paper: explanation/departures.md
       - The rig and its sources: explanation/rig.md
       - The rig's effects and the belt: explanation/effects.md
+      - The figures' convergence in the physics step: explanation/convergence.md
       - Baselines, with and without feedforward: explanation/baselines.md
       - Studies: explanation/studies.md
       - The paper's claims, measured: explanation/results.md
