@@ -809,7 +809,11 @@ def bench_against(python: str, *, repeats: int = 5, cycles: int | None = None) -
         for key, exe, e in (("this", sys.executable, env), ("other", python, other_env)):
             done = subprocess.run(
                 [exe, "-c", "import gantry_sim; print(gantry_sim.__file__)"],
-                capture_output=True, text=True, cwd=tmp, env=e, check=True,
+                capture_output=True,
+                text=True,
+                cwd=tmp,
+                env=e,
+                check=True,
             )
             versions[key] = done.stdout.strip()
         for r in range(repeats):
@@ -832,7 +836,10 @@ def bench_against(python: str, *, repeats: int = 5, cycles: int | None = None) -
 
 
 def bench_all(against: str | None = None) -> dict:
-    """Every benchmark of the project, with the keys of ``gantry-sim bench``'s bench.json."""
+    """Every benchmark of the project, with the keys of ``gantry-sim bench``'s bench.json;
+    ``against``: the Python of another version to time beside this one (first, so that a
+    failure there costs no other benchmark)."""
+    compared = {} if against is None else {"against": bench_against(against)}
     controllers = bench_controllers()
     gantry = bench_gantry()
     effects = bench_effects()
@@ -840,7 +847,6 @@ def bench_all(against: str | None = None) -> dict:
     identify = bench_identify()
     startup = bench_startup()
     sweep = bench_sweep()
-    compared = {} if against is None else {"against": bench_against(against)}
     return {
         **compared,
         "controller_step_us": controllers["controller_step_us"],

@@ -108,5 +108,6 @@ def main() -> None:
             f"bare / it {np.median(ratio):.2f} (range {ratio.min():.2f} to {ratio.max():.2f})"
         )
 
+
 if __name__ == "__main__":
     main()

@@ -11,20 +11,32 @@ __all__ = ["main"]
 
 def _check_against(python: str) -> str | None:
     """Why ``python`` cannot be timed beside this code, or None."""
+    import os
     import shutil
     import subprocess
+    import tempfile
 
     exe = shutil.which(python)
     if exe is None:
         return f"--against {python}: no such executable"
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}  # as the bench runs it
     try:
-        done = subprocess.run(
-            [exe, "-c", "import gantry_sim"], capture_output=True, text=True, timeout=120
-        )
+        with tempfile.TemporaryDirectory() as tmp:
+            done = subprocess.run(
+                [exe, "-m", "gantry_sim", "--version"],
+                capture_output=True,
+                text=True,
+                timeout=120,
+                cwd=tmp,
+                env=env,
+            )
     except (OSError, subprocess.SubprocessError) as exc:
         return f"--against {python}: cannot run it ({exc})"
-    if done.returncode != 0:
-        return f"--against {python}: it cannot import gantry_sim (install a version into it)"
+    if done.returncode != 0 or not done.stdout.strip():
+        return (
+            f"--against {python}: it cannot run gantry-sim (`{python} -m gantry_sim --version` "
+            "failed: install a version of the project into that environment)"
+        )
     return None
 
 
@@ -57,7 +69,8 @@ def main(args: argparse.Namespace) -> int:
         f"physics replayed {results['gantry_replay_ratio']:.2f} "
         f"(bare / replayed: {results['task_physics_ratio']:.2f}); its bare mj_step loop with "
         f"the same inputs / run {results['bare_inputs_ratio']:.2f} (range "
-        f"{results['bare_inputs_ratio_range'][0]:.2f} to {results['bare_inputs_ratio_range'][1]:.2f})"
+        + " to ".join(f"{v:.2f}" for v in results["bare_inputs_ratio_range"])
+        + ")"
     )
     if "against" in results:
         c = results["against"]

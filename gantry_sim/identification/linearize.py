@@ -172,32 +172,53 @@ def _drive_line(physics: GantryPhysics, axis: str):
     return kv, ki, coef
 
 
-def velocity_loop_response(
-    axis: str, freq_hz: np.ndarray, physics: GantryPhysics | None = None
-) -> np.ndarray:
-    """The open loop L(j w) of ``axis``'s servo velocity loop, from the compiled MJCF (the
-    servo drives, ``scene-servo.xml``): the PI, kv + ki / s, times the drive line's velocity
-    per unit of its force, s b' (M s^2 + D s + K)^-1 b, where M, D and K are the mass matrix
-    (rotor inertia included), damping and stiffness of the axis's joints at home and b the
-    drive line's coefficients. The loop is broken at the velocity feedback; the command's lag
-    (Y, Z) is outside it. Continuous (no physics step): the loop the step must resolve."""
-    physics = physics or GantryPhysics()
+def _loop_parts(axis: str, physics: GantryPhysics):
+    """(kv, ki, b, M, D, K) of ``axis``'s velocity loop from the compiled model at its home
+    keyframe, computed on a scratch ``MjData`` (``physics``'s state is left as it is)."""
     kv, ki, b = _drive_line(physics, axis)
-    m, d = physics.model, physics.data
-    physics.reset()
+    m = physics.model
+    d = mujoco.MjData(m)
+    key = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, "home")
+    if key >= 0:
+        mujoco.mj_resetDataKeyframe(m, d, key)
+    mujoco.mj_forward(m, d)
     full = np.zeros((m.nv, m.nv))
     mujoco.mj_fullM(m, d, full)
     dofs = physics.axis_dofs(axis)
     M = full[np.ix_(dofs, dofs)]
     D = np.diag(m.dof_damping[dofs])
-    joints = [int(m.dof_jntid[k]) for k in dofs]
-    K = np.diag(m.jnt_stiffness[joints])
+    K = np.diag(m.jnt_stiffness[[int(m.dof_jntid[k]) for k in dofs]])
+    return kv, ki, b, M, D, K
+
+
+def _loop(parts, freq_hz: np.ndarray) -> np.ndarray:
+    kv, ki, b, M, D, K = parts
     out = []
-    for f in np.asarray(freq_hz, dtype=float):
+    for f in freq_hz:
         s = 2j * math.pi * f
         admittance = s * (b @ np.linalg.solve(M * s * s + D * s + K, b))
         out.append((kv + ki / s) * admittance)
     return np.array(out)
+
+
+def _frequencies(freq_hz) -> np.ndarray:
+    f = np.atleast_1d(np.asarray(freq_hz, dtype=float))
+    if f.ndim != 1 or not np.all(np.isfinite(f)) or np.any(f <= 0):
+        raise ValueError(f"frequencies must be finite and > 0 Hz; got {freq_hz!r}")
+    return f
+
+
+def velocity_loop_response(axis: str, freq_hz, physics: GantryPhysics | None = None) -> np.ndarray:
+    """The open loop L(j w) of ``axis``'s servo velocity loop, from the compiled MJCF (the
+    servo drives, ``scene-servo.xml``): the PI, kv + ki / s, times the drive line's velocity
+    per unit of its force, s b' (M s^2 + D s + K)^-1 b, where M, D and K are the mass matrix
+    (rotor inertia and any payload included), damping and stiffness of the axis's joints at
+    home and b the drive line's coefficients. The loop is broken at the velocity feedback; the
+    command's lag (Y, Z) is outside it. Continuous: the physics step's own lag (half a step
+    of phase at most, about 14 degrees at X's crossover at 0.5 ms) is not in it. ``physics``'s
+    state is not changed."""
+    physics = physics or GantryPhysics()
+    return _loop(_loop_parts(axis, physics), _frequencies(freq_hz))
 
 
 @dataclass(frozen=True)
@@ -216,8 +237,9 @@ def velocity_loop_margins(
     """:class:`LoopMargins` of :func:`velocity_loop_response` on a log grid over
     ``band_hz``, the crossover refined by bisection on log frequency."""
     physics = physics or GantryPhysics()
+    parts = _loop_parts(axis, physics)
     f = np.geomspace(band_hz[0], band_hz[1], points)
-    L = velocity_loop_response(axis, f, physics)
+    L = _loop(parts, f)
     mag = np.abs(L)
     falls = np.flatnonzero((mag[:-1] >= 1.0) & (mag[1:] < 1.0))
     if not falls.size:
@@ -228,12 +250,12 @@ def velocity_loop_margins(
     lo, hi = math.log(f[falls[-1]]), math.log(f[falls[-1] + 1])
     for _ in range(60):
         mid = 0.5 * (lo + hi)
-        if abs(velocity_loop_response(axis, [math.exp(mid)], physics)[0]) >= 1.0:
+        if abs(_loop(parts, [math.exp(mid)])[0]) >= 1.0:
             lo = mid
         else:
             hi = mid
     fc = math.exp(0.5 * (lo + hi))
-    Lc = velocity_loop_response(axis, [fc], physics)[0]
+    Lc = _loop(parts, [fc])[0]
     margin = 180.0 + math.degrees(np.angle(Lc))
     return LoopMargins(
         crossover_hz=fc,

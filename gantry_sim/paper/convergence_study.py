@@ -9,7 +9,8 @@ force limit, the parts placed, and the largest gap in gain (dB) and phase (deg) 
 linearized response (:func:`gantry_sim.identification.linearize.axis_frequency_response`)
 from the published model (:data:`gantry_sim.rig.axis_models.AXIS_MODELS`) over 0.5-40 Hz and
 over 40-200 Hz. :func:`verdict` compares the default step with the one :data:`FINER` times
-finer against :data:`TOLERANCES`.
+finer against :data:`TOLERANCES`, and the study reports the same changes against the finest
+step it ran.
 
 The controllers are the scenario's, designed once from the shipped identified models: only
 the physics step changes between the runs.
@@ -189,6 +190,13 @@ def convergence_study(
         },
         "rows": rows,
         "verdict": verdict(rows, default, finer) if {default, finer} <= have else None,
+        # the same against the finest step run, where it is finer still (for the record: the
+        # tolerances are the ones against FINER times finer)
+        "finest": (
+            verdict(rows, default, min(have))
+            if default in have and min(have) < finer
+            else None
+        ),
     }
 
 
@@ -249,6 +257,18 @@ def convergence_table(metrics: dict) -> str:
             ]
             lines.append(f"| {a.upper()} | " + " | ".join(cells) + " |")
         lines += ["", "All within tolerance." if v["within"] else "Not all within tolerance."]
+    w = metrics.get("finest")
+    if w is not None:
+        lines += [
+            "",
+            f"The same against the finest step ({_ms(w['finer_step_s'])} ms), for the record:",
+            "",
+            "| axis | " + " | ".join(TOLERANCES) + " |",
+            "|---|" + "---|" * len(TOLERANCES),
+        ]
+        for a in AXES:
+            cells = [f"{c['change']:.1%}" for c in w["axes"][a].values()]
+            lines.append(f"| {a.upper()} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
 

@@ -14,12 +14,22 @@
  * of the float64 arrays it reads and writes (views into mjModel and mjData that the bindings
  * expose). The Python objects those belong to are kept alive by the Stepper.
  *
+ * Every index configure() is given is checked against the sizes of the arrays it indexes. A
+ * MuJoCo error inside mj_step (mju_error, which would otherwise end the process) is caught by a
+ * thread-local log handler installed for the call (MuJoCo's _mjPRIVATE_setTlsLogHandler, as its
+ * own bindings do) and raised as MuJoCoError; the handler reads only the message's level and
+ * subject (the first int and the char[1024] after the second of mjLogMessage) and passes every
+ * other message on to the handler that was active. A Stepper that is stepping (the GIL is
+ * released around the steps) refuses to be configured, re-initialized or stepped again.
+ *
  * Built with -ffp-contract=off and without fast math (pyproject.toml): one IEEE operation per
  * Python float operation, as in the Python reference.
  */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
 #include <math.h>
+#include <setjmp.h>
+#include <string.h>
 
 #if defined(__FAST_MATH__)
 #error "the physics stepper must be built without fast math (it must give the Python reference's bits)"
@@ -32,6 +42,32 @@
 #endif
 
 typedef void (*mj_step_fn)(const void *m, void *d);
+typedef void (*log_fn)(const void *message);        /* mjfLogHandler */
+typedef log_fn (*set_log_fn)(log_fn handler);       /* _mjPRIVATE_setTlsLogHandler */
+typedef log_fn (*get_log_fn)(void);                 /* _mjPRIVATE_getGlobalLogHandler */
+
+#define LOG_ERROR 3      /* mjLOG_ERROR */
+#define SUBJECT_AT 8     /* offsetof(mjLogMessage, subject): after two ints */
+#define SUBJECT_SIZE 1024
+
+static PyObject *MuJoCoError;
+
+/* The thread's active catch: where an error in mj_step jumps to, its message, and the handler
+ * that was active before (every other message goes on to it, or to the global one). */
+static _Thread_local jmp_buf *tl_jump;
+static _Thread_local char tl_message[SUBJECT_SIZE];
+static _Thread_local log_fn tl_previous;
+static _Thread_local log_fn tl_global;
+
+static void on_log(const void *message) {
+    if (*(const int *)message == LOG_ERROR && tl_jump != NULL) {
+        strncpy(tl_message, (const char *)message + SUBJECT_AT, SUBJECT_SIZE - 1);
+        tl_message[SUBJECT_SIZE - 1] = '\0';
+        longjmp(*tl_jump, 1);
+    }
+    log_fn next = tl_previous != NULL ? tl_previous : tl_global;
+    if (next != NULL) next(message);
+}
 
 #define MAX_RATE 8
 #define MAX_DRIVES 8
@@ -52,11 +88,18 @@ typedef struct {
     double capacity, fc2, peak, continuous, release;
 } Drive;
 
+/* The sizes of the arrays the Stepper indexes. */
+enum { Z_QPOS, Z_QVEL, Z_FORCE, Z_TENDON, Z_ACT, Z_STATE_ROWS, Z_COUNT };
+
 typedef struct {
     PyObject_HEAD
     mj_step_fn step;
+    set_log_fn set_log;
+    get_log_fn get_log;
     void *m, *d;
     double *qpos, *qvel, *qfrc, *loss, *force, *frcrange, *act, *state;
+    Py_ssize_t size[Z_COUNT];
+    int busy;
     Py_ssize_t nrate, ndrive;
     RateItem rate[MAX_RATE];
     Drive drive[MAX_DRIVES];
@@ -108,6 +151,10 @@ static PyObject *Stepper_configure(Stepper *self, PyObject *args) {
     PyObject *rate, *drives;
     int limited;
     if (!PyArg_ParseTuple(args, "OOp", &rate, &drives, &limited)) return NULL;
+    if (self->busy) {
+        PyErr_SetString(PyExc_RuntimeError, "the Stepper is stepping: configure it between steps");
+        return NULL;
+    }
     PyObject *r = PySequence_Fast(rate, "rate must be a sequence");
     if (!r) return NULL;
     PyObject *dr = PySequence_Fast(drives, "drives must be a sequence");
@@ -153,6 +200,34 @@ static PyObject *Stepper_configure(Stepper *self, PyObject *args) {
         Py_DECREF(t);
         if (bad) goto fail;
     }
+    for (Py_ssize_t k = 0; k < nr; k++) {
+        const RateItem *it = &items[k];
+        if (it->qadr >= self->size[Z_QPOS] || it->dof >= self->size[Z_QVEL]) {
+            PyErr_Format(PyExc_IndexError,
+                         "rate item %zd: qpos address %zd and dof %zd must be below %zd and %zd",
+                         k, it->qadr, it->dof, self->size[Z_QPOS], self->size[Z_QVEL]);
+            goto fail;
+        }
+    }
+    if (nd > self->size[Z_STATE_ROWS]) {
+        PyErr_Format(PyExc_IndexError, "%zd drives, but the state has %zd rows", nd,
+                     self->size[Z_STATE_ROWS]);
+        goto fail;
+    }
+    for (Py_ssize_t k = 0; k < nd; k++) {
+        const Drive *d = &ds[k];
+        int bad = d->p >= self->size[Z_FORCE] || d->i >= self->size[Z_FORCE] ||
+                  d->tendon >= self->size[Z_TENDON] || d->actadr >= self->size[Z_ACT];
+        for (Py_ssize_t j = 0; j < d->njoints; j++) bad = bad || d->qadr[j] >= self->size[Z_QPOS];
+        if (bad) {
+            PyErr_Format(PyExc_IndexError,
+                         "drive %zd: an actuator (%zd, %zd), tendon %zd, activation %zd or joint "
+                         "index out of range (actuators %zd, tendons %zd, activations %zd, qpos %zd)",
+                         k, d->p, d->i, d->tendon, d->actadr, self->size[Z_FORCE],
+                         self->size[Z_TENDON], self->size[Z_ACT], self->size[Z_QPOS]);
+            goto fail;
+        }
+    }
     memcpy(self->rate, items, sizeof(RateItem) * (size_t)nr);
     memcpy(self->drive, ds, sizeof(Drive) * (size_t)nd);
     self->nrate = nr;
@@ -177,13 +252,30 @@ static PyObject *Stepper_step(Stepper *self, PyObject *args) {
         PyErr_SetString(PyExc_RuntimeError, "the Stepper is not initialized");
         return NULL;
     }
+    if (self->busy) {
+        PyErr_SetString(PyExc_RuntimeError, "the Stepper is stepping already (in another thread)");
+        return NULL;
+    }
     double *qpos = self->qpos, *qvel = self->qvel, *qfrc = self->qfrc, *loss = self->loss;
     double *force = self->force, *frcrange = self->frcrange, *act = self->act;
     double *state = self->state;
     const int limited = self->limited;
-    int changed = 0, domain = 0;
+    volatile int changed = 0, domain = 0, failed = 0;
     for (Py_ssize_t j = 0; j < self->ndrive; j++) state[j * S_COLUMNS + S_FLAG] = 0.0;
+    self->busy = 1;
     Py_BEGIN_ALLOW_THREADS
+    jmp_buf jump;
+    jmp_buf *outer = tl_jump;
+    log_fn previous = NULL;
+    if (self->set_log != NULL) {
+        tl_global = self->get_log != NULL ? self->get_log() : NULL;
+        previous = self->set_log(on_log);
+        tl_previous = previous;
+    }
+    tl_jump = &jump;
+    if (setjmp(jump) != 0) {
+        failed = 1;
+    } else {
     for (Py_ssize_t k = 0; k < n && !domain; k++) {
         for (Py_ssize_t r = 0; r < self->nrate; r++) {
             const RateItem *it = &self->rate[r];
@@ -243,7 +335,18 @@ static PyObject *Stepper_step(Stepper *self, PyObject *args) {
             if (use > s[S_USE]) s[S_USE] = use;
         }
     }
+    }
+    tl_jump = outer;
+    if (self->set_log != NULL) {
+        self->set_log(previous);
+        tl_previous = NULL;
+    }
     Py_END_ALLOW_THREADS
+    self->busy = 0;
+    if (failed) {
+        PyErr_Format(MuJoCoError, "%s", tl_message);
+        return NULL;
+    }
     if (domain) {
         PyErr_SetString(PyExc_ValueError, "math domain error");
         return NULL;
@@ -254,11 +357,33 @@ static PyObject *Stepper_step(Stepper *self, PyObject *args) {
 static int Stepper_init(Stepper *self, PyObject *args, PyObject *kwds) {
     static char *kw[] = {"mj_step", "model", "data", "qpos", "qvel", "qfrc_applied",
                          "dof_frictionloss", "actuator_force", "tendon_actfrcrange", "act",
-                         "state", "keep", NULL};
-    PyObject *o[11], *keep;
-    if (!PyArg_ParseTupleAndKeywords(args, kwds, "OOOOOOOOOOOO", kw, &o[0], &o[1], &o[2], &o[3],
-                                     &o[4], &o[5], &o[6], &o[7], &o[8], &o[9], &o[10], &keep))
+                         "state", "keep", "sizes", "set_log_handler", "get_log_handler", NULL};
+    PyObject *o[11], *keep, *sizes, *set_log = NULL, *get_log = NULL;
+    if (!PyArg_ParseTupleAndKeywords(args, kwds, "OOOOOOOOOOOOO|OO", kw, &o[0], &o[1], &o[2],
+                                     &o[3], &o[4], &o[5], &o[6], &o[7], &o[8], &o[9], &o[10],
+                                     &keep, &sizes, &set_log, &get_log))
         return -1;
+    if (self->busy) {
+        PyErr_SetString(PyExc_RuntimeError, "the Stepper is stepping: it cannot be re-initialized");
+        return -1;
+    }
+    Py_ssize_t size[Z_COUNT];
+    PyObject *z = PySequence_Fast(sizes, "sizes must be a sequence");
+    if (!z) return -1;
+    int bad = PySequence_Fast_GET_SIZE(z) != Z_COUNT;
+    if (bad)
+        PyErr_Format(PyExc_ValueError, "sizes has %d entries (qpos, qvel, actuators, tendons, "
+                     "activations, state rows)", Z_COUNT);
+    for (Py_ssize_t k = 0; k < Z_COUNT && !bad; k++) bad = index_of(z, k, &size[k]);
+    Py_DECREF(z);
+    if (bad) return -1;
+    void *handlers[2] = {NULL, NULL};
+    PyObject *given[2] = {set_log, get_log};
+    for (int k = 0; k < 2; k++) {
+        if (given[k] == NULL || given[k] == Py_None) continue;
+        handlers[k] = address(given[k], kw[13 + k]);
+        if (handlers[k] == NULL) return -1;
+    }
     void *p[11];
     for (int k = 0; k < 11; k++) {
         p[k] = address(o[k], kw[k]);
@@ -277,6 +402,9 @@ static int Stepper_init(Stepper *self, PyObject *args, PyObject *kwds) {
     self->frcrange = p[8];
     self->act = p[9];
     self->state = p[10];
+    memcpy(self->size, size, sizeof(size));
+    self->set_log = (set_log_fn)handlers[0];
+    self->get_log = (get_log_fn)handlers[1];
     self->nrate = self->ndrive = 0;
     self->limited = 1;
     self->step = (mj_step_fn)p[0];
@@ -330,6 +458,13 @@ PyMODINIT_FUNC PyInit__cphysics(void) {
     if (PyType_Ready(&StepperType) < 0) return NULL;
     PyObject *m = PyModule_Create(&module);
     if (!m) return NULL;
+    MuJoCoError = PyErr_NewExceptionWithDoc(
+        "gantry_sim.rig._cphysics.MuJoCoError",
+        "MuJoCo reported an error inside mj_step (its message).", PyExc_RuntimeError, NULL);
+    if (MuJoCoError == NULL || PyModule_AddObjectRef(m, "MuJoCoError", MuJoCoError) < 0) {
+        Py_DECREF(m);
+        return NULL;
+    }
     if (PyModule_AddObjectRef(m, "Stepper", (PyObject *)&StepperType) < 0 ||
         PyModule_AddIntConstant(m, "STATE_COLUMNS", S_COLUMNS) < 0) {
         Py_DECREF(m);

@@ -32,6 +32,7 @@ __all__ = [
     "PHYSICS_BACKENDS",
     "PHYSICS_VARIABLE",
     "STATE_COLUMNS",
+    "MuJoCoError",
     "NativePhysicsError",
     "mj_step_address",
     "physics_backend",
@@ -48,6 +49,9 @@ if _cphysics is not None and _cphysics.STATE_COLUMNS != STATE_COLUMNS:
         f"gantry_sim.rig._cphysics has {_cphysics.STATE_COLUMNS} state columns, this module "
         f"{STATE_COLUMNS}: rebuild the package"
     )
+
+
+MuJoCoError = _cphysics.MuJoCoError if _cphysics is not None else RuntimeError
 
 
 class NativePhysicsError(RuntimeError):
@@ -79,6 +83,19 @@ def physics_backend() -> str:
 
 
 _ADDRESS: dict[str, int] = {}
+_HANDLERS: dict[str, tuple] = {}
+# MuJoCo's thread-local log handler, which its own bindings install to catch mju_error: the
+# stepper installs one for each call, so that an error in mj_step raises instead of ending the
+# process (absent from a library: no catch, as before)
+_LOG_SYMBOLS = ("_mjPRIVATE_setTlsLogHandler", "_mjPRIVATE_getGlobalLogHandler")
+
+
+def log_handler_addresses() -> tuple:
+    """The addresses of MuJoCo's ``_mjPRIVATE_setTlsLogHandler`` and
+    ``_mjPRIVATE_getGlobalLogHandler`` in the library :func:`mj_step_address` found, or
+    (None, None) where it does not export them."""
+    mj_step_address()
+    return _HANDLERS[mujoco.mj_versionString()]
 
 
 def mj_step_address(expected_version: str | None = None) -> int:
@@ -112,7 +129,14 @@ def mj_step_address(expected_version: str | None = None) -> int:
             f"is MuJoCo {found}; reinstall mujoco, or set {PHYSICS_VARIABLE}=python"
         )
     address = ctypes.cast(lib.mj_step, ctypes.c_void_p).value
+    handlers = []
+    for name in _LOG_SYMBOLS:
+        try:
+            handlers.append(ctypes.cast(getattr(lib, name), ctypes.c_void_p).value)
+        except AttributeError:
+            handlers.append(None)
     _ADDRESS[expected] = address
+    _HANDLERS[expected] = tuple(handlers) if all(handlers) else (None, None)
     return address
 
 
@@ -134,10 +158,22 @@ def stepper(model: mujoco.MjModel, data: mujoco.MjData, state, keep: tuple):
         if a.dtype != "float64" or not a.flags["C_CONTIGUOUS"]:
             raise NativePhysicsError(f"{name} must be a C-contiguous float64 array; got {a.dtype}")
     addresses = {name: (a.ctypes.data if a.size else 0) for name, a in arrays.items()}
+    set_log, get_log = log_handler_addresses()
+    sizes = (
+        data.qpos.size,
+        data.qvel.size,
+        data.actuator_force.size,
+        model.tendon_actfrcrange.shape[0],
+        data.act.size,
+        state.shape[0],
+    )
     return _cphysics.Stepper(
         mj_step=mj_step_address(),
         model=model._address,
         data=data._address,
         keep=(model, data, *arrays.values(), *keep),
+        sizes=sizes,
+        set_log_handler=set_log,
+        get_log_handler=get_log,
         **addresses,
     )

@@ -65,9 +65,7 @@ class GantryPhysics:
         if timestep is not None and (
             type(timestep) is not float or not math.isfinite(timestep) or not timestep > 0.0
         ):
-            raise ValueError(
-                f"timestep must be a finite float > 0 (s); got {timestep!r}"
-            )
+            raise ValueError(f"timestep must be a finite float > 0 (s); got {timestep!r}")
         self.path = Path(path)
         self.model = mujoco.MjModel.from_xml_path(str(self.path))
         if timestep is not None:  # a physics step other than the MJCF's (a convergence study)
@@ -267,7 +265,11 @@ class GantryPhysics:
         ):
             d = thermal.drive
             row = [int(p), int(i), int(tendon), adr, gain, bias, float(thermal.capacity)]
-            row += [float(thermal.continuous_squared), float(d.peak_force_n), float(d.continuous_force_n)]
+            row += [
+                float(thermal.continuous_squared),
+                float(d.peak_force_n),
+                float(d.continuous_force_n),
+            ]
             row.append(float(thermal.release))
             for qadr, coef in joints:
                 row += [qadr, coef]
@@ -428,14 +430,19 @@ class GantryPhysics:
         With an axis's force ripple or Stribeck friction on (:meth:`set_axis_rig`), their
         forces are updated before every physics step, from the state at its start."""
         m, d = self.model, self.data
-        if self._stepper is not None:
-            self._step_native(n)
-        elif self._servo:
-            self._step_servo(n)
-        elif self._rate_items:
-            self._step_with_forces(n)
-        else:
-            mujoco.mj_step(m, d, nstep=n)
+        try:
+            if self._stepper is not None:
+                self._step_native(n)
+            elif self._servo:
+                self._step_servo(n)
+            elif self._rate_items:
+                self._step_with_forces(n)
+            else:
+                mujoco.mj_step(m, d, nstep=n)
+        except (mujoco.FatalError, native.MuJoCoError) as exc:  # MuJoCo's mju_error
+            raise PhysicsDivergence(
+                f"MuJoCo stopped the physics at t = {self.time:.4f} s: {exc}", None, self.time
+            ) from None
         # mj_step leaves sensordata at the state before its last timestep; recompute the
         # position sensors (kinematics, tendons) so that they read the current state.
         mujoco.mj_kinematics(m, d)
@@ -450,15 +457,16 @@ class GantryPhysics:
     def _step_native(self, n: int) -> None:
         """:meth:`_step_servo` (or :meth:`_step_with_forces`) in C, with the same bits; the
         drives' flags and fold-back read back from its state."""
-        changed = self._stepper.step(n, self.model.opt.timestep)
-        if not self._servo:
-            return
-        rows = self._drive_state.tolist()
-        self._limit_flags = tuple([r[7] != 0.0 for r in rows[: len(self._servo)]])
-        if changed:
-            for t, r in zip(self._thermals, rows, strict=False):
-                t.folded = r[1] != 0.0
-            self._folded = tuple([t.folded for t in self._thermals])
+        try:
+            self._stepper.step(n, self.model.opt.timestep)
+        finally:  # also after an error part of the way: the state is what the steps left
+            if self._servo:
+                rows = self._drive_state.tolist()
+                self._limit_flags = tuple([r[7] != 0.0 for r in rows[: len(self._servo)]])
+                for t, r in zip(self._thermals, rows, strict=False):
+                    t.heat = r[0]
+                    t.folded = r[1] != 0.0
+                self._folded = tuple([t.folded for t in self._thermals])
 
     def _step_with_forces(self, n: int) -> None:
         m, d = self.model, self.data

@@ -157,10 +157,12 @@ def test_bench_writes_every_figure(tmp_path):
     "python, message",
     [
         ("/no/such/python", "no such executable"),
-        ("false", "cannot import gantry_sim"),
+        ("false", "cannot run gantry-sim"),
     ],
 )
-def test_bench_against_a_bad_interpreter_is_refused_before_any_bench(tmp_path, capsys, python, message):
+def test_bench_against_a_bad_interpreter_is_refused_before_any_bench(
+    tmp_path, capsys, python, message
+):
     assert main(["bench", "--out", str(tmp_path), "--against", python]) == 2
     err = capsys.readouterr().err
     assert err.startswith(f"gantry-sim bench: --against {python}: ") and message in err

@@ -5,7 +5,6 @@ measurements against a second computation, and the command line."""
 from __future__ import annotations
 
 import json
-import math
 
 import numpy as np
 import pytest
@@ -81,14 +80,15 @@ def test_the_small_signal_match_holds_at_both_steps(study):
 
 
 def test_the_small_signal_gaps_are_the_linearizations_own():
-    # a second computation at one frequency, the finer step's physics built afresh
+    # a second computation on the study's grid, the finer step's physics built afresh
     physics = GantryPhysics(SERVO_SCENE, timestep=DEFAULT / FINER)
-    f = np.array([40.0])
+    f = np.geomspace(0.5, 40.0, 40)
     ratio = axis_frequency_response("y", f, physics) / AXIS_MODELS["y"].response(f)
     m = convergence_study(steps=(DEFAULT / FINER,), cycles=1)
     gap = m["rows"][0]["small_signal"]["y"]["0.5-40"]
-    assert gap["gain_db"] >= abs(20 * math.log10(abs(ratio[0]))) - 1e-12
-    assert gap["phase_deg"] >= abs(np.angle(ratio[0], deg=True)) - 1e-12
+    assert gap["gain_db"] == pytest.approx(np.max(np.abs(20 * np.log10(np.abs(ratio)))))
+    assert gap["phase_deg"] == pytest.approx(np.max(np.abs(np.angle(ratio, deg=True))))
+    assert 0.05 < gap["gain_db"] < 1.0  # neither zero nor out of the fit's band
     assert m["verdict"] is None  # no default-step run to compare
 
 

@@ -18,6 +18,7 @@ import pytest
 from gantry_sim.design.kinds import build_controller
 from gantry_sim.rig import native
 from gantry_sim.rig import physics as physics_module
+from gantry_sim.rig.axis_rig import RIG, servo_rig
 from gantry_sim.rig.mjcf import AXES, SCENE, SERVO_SCENE
 from gantry_sim.rig.physics import GantryPhysics
 from gantry_sim.rig.run import run_gantry
@@ -37,8 +38,7 @@ def _physics(monkeypatch, backend: str, path=SERVO_SCENE) -> GantryPhysics:
 def _state(ph: GantryPhysics) -> list[bytes]:
     d = ph.data
     return [
-        a.tobytes()
-        for a in (d.qpos, d.qvel, d.act, d.actuator_force, d.qfrc_applied, d.sensordata)
+        a.tobytes() for a in (d.qpos, d.qvel, d.act, d.actuator_force, d.qfrc_applied, d.sensordata)
     ] + [ph.model.dof_frictionloss.tobytes(), ph.model.tendon_actfrcrange.tobytes()]
 
 
@@ -85,6 +85,12 @@ def test_under_stress_the_backends_agree_bit_for_bit(monkeypatch):
     short = {a: dataclasses.replace(d, peak_time_s=0.02) for a, d in physics_module.DRIVES.items()}
     monkeypatch.setattr(physics_module, "DRIVES", short)
     both = [_physics(monkeypatch, b) for b in ("native", "python")]
+    rig = servo_rig()
+    for ph in both:  # with the rig's force ripple and Stribeck level
+        for a in AXES:
+            ph.set_axis_rig(a, rig[a])
+        ph.reset()
+        assert ph.has_rate_forces
     steps = both[0].substeps(0.01)
     rng = np.random.default_rng(7)
     limit_periods = folds = 0
@@ -105,6 +111,8 @@ def test_under_stress_the_backends_agree_bit_for_bit(monkeypatch):
         last = nat.folded_back()
     stats = nat.take_drive_stats()
     assert stats == ref.take_drive_stats()
+    heat = [(t.heat, t.use) for t in nat._thermals]
+    assert heat == [(t.heat, t.use) for t in ref._thermals] and max(h for h, _ in heat) > 0
     assert limit_periods > 10000 and folds > 1000, (limit_periods, folds)
     assert sum(s[3] for s in stats.values()) > 100000  # physics steps at the force limit
 
@@ -130,8 +138,14 @@ def test_a_run_with_fold_backs_gives_the_same_series_on_both_backends(monkeypatc
 
 
 def test_the_ideal_damper_scene_gives_the_same_bits(monkeypatch):
+    # with the rig's ripple and Stribeck level: the C loop against _step_with_forces
     both = [_physics(monkeypatch, b, SCENE) for b in ("native", "python")]
     assert not both[0].servo
+    for ph in both:
+        for a in AXES:
+            ph.set_axis_rig(a, RIG[a])
+        ph.reset()
+        assert ph.has_rate_forces
     rng = np.random.default_rng(3)
     for _ in range(200):
         volts = rng.uniform(-5.0, 5.0, 3)
@@ -183,7 +197,7 @@ def test_a_mujoco_of_another_version_is_refused():
 def test_a_physics_against_another_mujoco_is_refused(monkeypatch):
     monkeypatch.delenv(native.PHYSICS_VARIABLE, raising=False)
     monkeypatch.setattr(mujoco, "mj_versionString", lambda: "0.0.1")
-    with pytest.raises(native.NativePhysicsError, match="needs MuJoCo 0.0.1"):
+    with pytest.raises(native.NativePhysicsError, match=r"needs MuJoCo 0\.0\.1"):
         GantryPhysics(SERVO_SCENE)
     monkeypatch.setenv(native.PHYSICS_VARIABLE, "python")
     assert GantryPhysics(SERVO_SCENE).physics_backend == "python"  # the way out it names
@@ -193,11 +207,11 @@ def test_the_extensions_state_layout_is_the_modules():
     assert native._cphysics.STATE_COLUMNS == native.STATE_COLUMNS
 
 
-def test_an_uninitialized_or_misconfigured_stepper_raises():
+def test_an_uninitialized_or_misconfigured_stepper_raises(monkeypatch):
     s = native._cphysics.Stepper.__new__(native._cphysics.Stepper)
     with pytest.raises(RuntimeError, match="not initialized"):
         s.step(1, 1e-3)
-    ph = GantryPhysics(SERVO_SCENE)
+    ph = _physics(monkeypatch, "native")
     stepper = ph._stepper
     with pytest.raises(ValueError, match="a rate item has 7 entries"):
         stepper.configure([(0, 0, 1.0)], [], True)
@@ -209,11 +223,72 @@ def test_an_uninitialized_or_misconfigured_stepper_raises():
         stepper.configure([], [(0, 1, 2)], True)
     with pytest.raises(ValueError, match="at most"):
         stepper.configure([(0, 0, 1.0, 1.0, 1.0, 1.0, 1.0)] * 1000, [], True)
+    # every index within its array: no write outside MuJoCo's memory
+    m = ph.model
+    with pytest.raises(IndexError, match="must be below"):
+        stepper.configure([(10**12, 0, 1.0, 1.0, 0.0, 0.0, 1.0)], [], True)
+    with pytest.raises(IndexError, match="must be below"):
+        stepper.configure([(0, m.nv, 1.0, 1.0, 0.0, 0.0, 1.0)], [], True)
+    drive = [0, 1, 0, 0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 0.9, 0, 1.0]
+    for k, bad in ((0, m.nu), (2, m.ntendon), (3, m.na), (11, m.nq)):
+        wrong = list(drive)
+        wrong[k] = bad
+        with pytest.raises(IndexError, match="out of range"):
+            stepper.configure([], [wrong], True)
+    with pytest.raises(IndexError, match="rows"):
+        stepper.configure([], [drive] * (ph._drive_state.shape[0] + 1), True)
     with pytest.raises(TypeError, match="address"):
         native._cphysics.Stepper(
-            mj_step="x", model=1, data=1, qpos=1, qvel=1, qfrc_applied=1,
-            dof_frictionloss=1, actuator_force=1, tendon_actfrcrange=1, act=1, state=1, keep=(),
+            mj_step="x",
+            model=1,
+            data=1,
+            qpos=1,
+            qvel=1,
+            qfrc_applied=1,
+            dof_frictionloss=1,
+            actuator_force=1,
+            tendon_actfrcrange=1,
+            act=1,
+            state=1,
+            keep=(),
+            sizes=(1,) * 6,
+        )
+    with pytest.raises(ValueError, match="sizes has 6 entries"):
+        native._cphysics.Stepper(
+            mj_step=1,
+            model=1,
+            data=1,
+            qpos=1,
+            qvel=1,
+            qfrc_applied=1,
+            dof_frictionloss=1,
+            actuator_force=1,
+            tendon_actfrcrange=1,
+            act=1,
+            state=1,
+            keep=(),
+            sizes=(1, 2),
         )
     # a refused configuration leaves the stepper as it was: the physics still steps
     ph._configure_native()
     ph.step(10)
+
+
+@pytest.mark.parametrize("backend", ["native", "python"])
+def test_a_mujoco_error_in_the_step_is_a_divergence_not_the_end_of_the_process(backend):
+    # mju_error inside mj_step (here: an integrator MuJoCo does not know) ends the process
+    # unless it is caught; both backends raise PhysicsDivergence naming MuJoCo's message, and
+    # the physics steps again once the model is right.
+    script = (
+        "from gantry_sim.rig.physics import GantryPhysics, PhysicsDivergence\n"
+        "ph = GantryPhysics(); ph.step(20); good = ph.model.opt.integrator\n"
+        "ph.model.opt.integrator = 99\n"
+        "try:\n    ph.step(20)\nexcept PhysicsDivergence as exc:\n    print('caught:', exc)\n"
+        "ph.model.opt.integrator = good; ph.reset(); ph.step(20)\n"
+        "print('steps again', ph.physics_backend)\n"
+    )
+    env = {**os.environ, native.PHYSICS_VARIABLE: backend}
+    done = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    assert "caught: MuJoCo stopped the physics at t = 0.0100 s" in done.stdout
+    assert "invalid integrator" in done.stdout and f"steps again {backend}" in done.stdout

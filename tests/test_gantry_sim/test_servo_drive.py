@@ -531,14 +531,23 @@ def test_the_default_physics_step_resolves_every_velocity_loop(servo):
     from gantry_sim.identification.linearize import velocity_loop_margins, velocity_loop_response
 
     m, h = servo.model, servo.timestep
+    before = servo.data.qpos.copy()
     for a in AXES:
         margins = velocity_loop_margins(a, servo)
-        L = velocity_loop_response(a, [margins.crossover_hz], servo)[0]
-        assert abs(abs(L) - 1.0) < 1e-9
-        assert margins.phase_margin_deg == pytest.approx(180 + np.angle(L, deg=True))
+        # a second computation: the last fall of |L| through 1 on a dense grid, and the
+        # phase margin and sensitivity peak read there
+        f = np.geomspace(1.0, 5000.0, 200001)
+        L = velocity_loop_response(a, f, servo)
+        k = np.flatnonzero((np.abs(L[:-1]) >= 1) & (np.abs(L[1:]) < 1))[-1]
+        assert margins.crossover_hz == pytest.approx(f[k], rel=1e-4)
+        assert margins.phase_margin_deg == pytest.approx(180 + np.angle(L[k], deg=True), abs=0.01)
+        assert margins.sensitivity_peak_db == pytest.approx(
+            np.max(-20 * np.log10(np.abs(1 + L))), abs=0.01
+        )
         assert 2 * math.pi * margins.crossover_hz * h <= 0.5, (a, margins)
         assert margins.phase_margin_deg >= 60.0 and margins.sensitivity_peak_db <= 0.1, margins
         p, _ = servo.actuator_indices(a)
         carriage = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, f"{a}_carriage")
         mc = m.body_mass[m.jnt_bodyid[carriage]] + m.dof_armature[m.jnt_dofadr[carriage]]
         assert -m.actuator_biasprm[p, 2] * h / mc <= 0.5 + 1e-9, a
+    np.testing.assert_array_equal(servo.data.qpos, before)  # the physics's state untouched
