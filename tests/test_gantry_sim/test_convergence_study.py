@@ -136,6 +136,9 @@ def test_the_command_writes_the_table_and_metrics(tmp_path, capsys):
     assert [r["timestep_s"] for r in metrics["rows"]] == [1e-3, 5e-4, 2.5e-4, 1.25e-4, 5e-5]
     table = (tmp_path / "convergence.md").read_text()
     assert table in out and metrics["table"] == "convergence.md"
+    # also against the finest step, with the same figures as a verdict computed here
+    assert metrics["finest"] == verdict(metrics["rows"], 5e-4, 5e-5)
+    assert "against the finest step (0.05 ms)" in table
 
 
 def test_the_command_refuses_a_run_directory_as_out(tmp_path, capsys):
