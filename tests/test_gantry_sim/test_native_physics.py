@@ -237,38 +237,13 @@ def test_an_uninitialized_or_misconfigured_stepper_raises(monkeypatch):
             stepper.configure([], [wrong], True)
     with pytest.raises(IndexError, match="rows"):
         stepper.configure([], [drive] * (ph._drive_state.shape[0] + 1), True)
+    names = ("model", "data", "qpos", "qvel", "qfrc_applied", "dof_frictionloss")
+    names += ("actuator_force", "tendon_actfrcrange", "act", "state")
+    given = dict.fromkeys(names, 1) | {"mj_step": 1, "keep": (), "sizes": (1,) * 6}
     with pytest.raises(TypeError, match="address"):
-        native._cphysics.Stepper(
-            mj_step="x",
-            model=1,
-            data=1,
-            qpos=1,
-            qvel=1,
-            qfrc_applied=1,
-            dof_frictionloss=1,
-            actuator_force=1,
-            tendon_actfrcrange=1,
-            act=1,
-            state=1,
-            keep=(),
-            sizes=(1,) * 6,
-        )
+        native._cphysics.Stepper(**(given | {"mj_step": "x"}))
     with pytest.raises(ValueError, match="sizes has 6 entries"):
-        native._cphysics.Stepper(
-            mj_step=1,
-            model=1,
-            data=1,
-            qpos=1,
-            qvel=1,
-            qfrc_applied=1,
-            dof_frictionloss=1,
-            actuator_force=1,
-            tendon_actfrcrange=1,
-            act=1,
-            state=1,
-            keep=(),
-            sizes=(1, 2),
-        )
+        native._cphysics.Stepper(**(given | {"sizes": (1, 2)}))
     # a refused configuration leaves the stepper as it was: the physics still steps
     ph._configure_native()
     ph.step(10)
