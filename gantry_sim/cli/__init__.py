@@ -19,6 +19,18 @@ from .parser import build_parser
 __all__ = ["EXIT_BAD_INPUT", "EXIT_FAULT", "EXIT_SIGNAL", "build_parser", "entry", "main"]
 
 
+def _physics_problem() -> str | None:
+    """Why the physics backend the environment asks for (``GANTRY_PHYSICS``) cannot be used,
+    or None."""
+    from ..rig import native
+
+    try:
+        native.physics_backend()
+    except (ValueError, native.NativePhysicsError) as exc:
+        return str(exc)
+    return None
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run ``gantry-sim`` with ``argv`` (default: the process's arguments); return the exit
     code."""
@@ -30,6 +42,10 @@ def main(argv: list[str] | None = None) -> int:
 
     # One BLAS thread for the whole command: the same bits whatever OPENBLAS_NUM_THREADS says
     # (controllers.threads).
+    problem = _physics_problem()
+    if problem is not None:  # before any command: each one steps the physics
+        print(f"gantry-sim {args.command}: {problem}", file=sys.stderr)
+        return EXIT_BAD_INPUT
     with interrupt_exit() as received, single_threaded(scipy=False):
         try:
             module = importlib.import_module(f"gantry_sim.cli.{args.command}")
@@ -54,10 +70,8 @@ def main(argv: list[str] | None = None) -> int:
                 if isinstance(exc, SystemExit)
                 else f"{type(exc).__name__}: {exc}"
             )
-            print(
-                f"gantry-sim {args.command}: internal error: {what} (--debug shows the traceback)",
-                file=sys.stderr,
-            )
+            hint = " (--debug shows the traceback)" if hasattr(args, "debug") else ""
+            print(f"gantry-sim {args.command}: internal error: {what}{hint}", file=sys.stderr)
             return EXIT_FAULT
 
 

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import argparse
+import os
+import shutil
 import time
 from pathlib import Path
 
@@ -11,12 +13,15 @@ __all__ = ["main"]
 
 def _check_against(python: str) -> str | None:
     """Why ``python`` cannot be timed beside this code, or None."""
-    import os
-    import shutil
     import subprocess
     import tempfile
 
-    exe = shutil.which(python)
+    given = Path(python)
+    if given.is_dir():
+        return f"--against {python}: is a directory, not a Python interpreter"
+    if given.exists() and not os.access(given, os.X_OK):
+        return f"--against {python}: is not executable"
+    exe = shutil.which(str(given.absolute()) if given.exists() else python)
     if exe is None:
         return f"--against {python}: no such executable"
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}  # as the bench runs it
@@ -32,7 +37,7 @@ def _check_against(python: str) -> str | None:
             )
     except (OSError, subprocess.SubprocessError) as exc:
         return f"--against {python}: cannot run it ({exc})"
-    if done.returncode != 0 or not done.stdout.strip():
+    if done.returncode != 0 or not done.stdout.startswith("gantry-sim "):
         return (
             f"--against {python}: it cannot run gantry-sim (`{python} -m gantry_sim --version` "
             "failed: install a version of the project into that environment)"
@@ -45,12 +50,16 @@ def main(args: argparse.Namespace) -> int:
     from ..output.summary import write_json
     from .common import fail
 
-    if args.against is not None:
+    from .study import _check_out
+
+    problem = _check_out(Path(args.out), "bench.json")
+    if problem is None and args.against is not None:
         problem = _check_against(args.against)
-        if problem is not None:
-            return fail("bench", problem)
+    if problem is not None:
+        return fail("bench", problem)
+    against = None if args.against is None else shutil.which(str(Path(args.against).absolute()))
     t0 = time.perf_counter()
-    results = bench_all(args.against)
+    results = bench_all(against or args.against)
     results["wall_time_s"] = time.perf_counter() - t0
     path = write_json(results, Path(args.out) / "bench.json")
     print(

@@ -18,15 +18,16 @@ MAX_STUDY_CYCLES = 1000  # each run is held in memory: 1000 cycles, 200000 sampl
 STUDY_CYCLES = {"rig-effects": 30, "baselines": 10}  # --cycles' default per study
 
 
-def _check_out(out: Path) -> str | None:
-    """Why ``out`` cannot take a study's files, or None (it is then a writable directory)."""
+def _check_out(out: Path, what: str = "metrics.json") -> str | None:
+    """Why ``out`` cannot take a study's files (or ``what`` a command writes there), or None
+    (it is then a writable directory)."""
     if out.exists() and not out.is_dir():
         return f"--out {out} is not a directory"
     for other in ("status.json", "sweep.json"):
         if (out / other).exists():
             return (
                 f"--out {out} holds a gantry-sim {'run' if other == 'status.json' else 'sweep'} "
-                f"({other}); a study writes metrics.json there: give another directory"
+                f"({other}); {what} would be written there: give another directory"
             )
     try:
         out.mkdir(parents=True, exist_ok=True)

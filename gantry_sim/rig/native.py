@@ -20,8 +20,10 @@ from __future__ import annotations
 import ctypes
 import os
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import mujoco
+if TYPE_CHECKING:  # imported where used: the backend check needs no MuJoCo
+    import mujoco
 
 try:
     from . import _cphysics
@@ -66,9 +68,10 @@ def physics_backend() -> str:
     an error, not a quiet fallback."""
     asked = os.environ.get(PHYSICS_VARIABLE, "")
     if asked not in ("", *PHYSICS_BACKENDS):
+        shown = repr(asked) if len(asked) <= 40 else f"{asked[:40]!r}... ({len(asked)} characters)"
         raise ValueError(
-            f"{PHYSICS_VARIABLE}={asked!r} is not a physics backend; use one of "
-            f"{', '.join(PHYSICS_BACKENDS)}"
+            f"{PHYSICS_VARIABLE}={shown} is not a physics backend; use one of "
+            f"{', '.join(PHYSICS_BACKENDS)} (or leave it unset)"
         )
     if asked == "python":
         return "python"
@@ -94,6 +97,8 @@ def log_handler_addresses() -> tuple:
     """The addresses of MuJoCo's ``_mjPRIVATE_setTlsLogHandler`` and
     ``_mjPRIVATE_getGlobalLogHandler`` in the library :func:`mj_step_address` found, or
     (None, None) where it does not export them."""
+    import mujoco
+
     mj_step_address()
     return _HANDLERS[mujoco.mj_versionString()]
 
@@ -104,6 +109,8 @@ def mj_step_address(expected_version: str | None = None) -> int:
     ``expected_version``: the version that library must report (default: the bindings',
     ``mujoco.mj_versionString()``). A library of another version, or none loaded beside the
     bindings, raises :class:`NativePhysicsError` naming both."""
+    import mujoco
+
     expected = mujoco.mj_versionString() if expected_version is None else expected_version
     if expected in _ADDRESS:
         return _ADDRESS[expected]
