@@ -49,7 +49,6 @@ def main(args: argparse.Namespace) -> int:
     from ..bench import bench_all
     from ..output.summary import write_json
     from .common import fail
-
     from .study import _check_out
 
     problem = _check_out(Path(args.out), "bench.json")

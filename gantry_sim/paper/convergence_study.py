@@ -30,6 +30,7 @@ import numpy as np
 from ..config.scenario import load_scenario
 from ..design.kinds import build_controller
 from ..identification.linearize import axis_frequency_response
+from ..output.rundir import atomic_write_bytes
 from ..output.summary import axis_stats, write_json
 from ..rig.axis_models import AXIS_MODELS
 from ..rig.mjcf import AXES, SERVO_SCENE
@@ -167,13 +168,28 @@ def convergence_study(
     and the :func:`verdict` of the default step (the servo scene's) against the step
     :data:`FINER` times finer, when both are among ``steps``."""
     default = GantryPhysics(SERVO_SCENE).timestep
+    if not isinstance(steps, (tuple, list)) or not steps:
+        raise ValueError(
+            f"steps must be a non-empty tuple or list of physics steps (s); got {steps!r}"
+        )
+    control_dt = load_scenario(scenario).task.control_dt
     for s in steps:
-        if type(s) is not float or not math.isfinite(s) or not s > 0.0:
+        if isinstance(s, bool) or not isinstance(s, float) or not math.isfinite(s) or not s > 0.0:
             raise ValueError(f"a physics step must be a finite float > 0 (s); got {s!r}")
+        n = control_dt / s
+        if abs(n - round(n)) > 1e-9 * n or n < 1:
+            raise ValueError(
+                f"a physics step must divide the control period {control_dt} s into a whole "
+                f"number of steps; got {s!r}"
+            )
+    steps = [float(s) for s in steps]
+    if len(set(steps)) != len(steps):
+        raise ValueError(f"steps must not repeat a step; got {steps!r}")
     rows = [_run_at(s, scenario, cycles, seed) for s in steps]
     finer = default / FINER
     have = {r["timestep_s"] for r in rows}
     return {
+        "study": "convergence",
         "scenario": scenario,
         "cycles": cycles,
         "seed": seed,
@@ -193,9 +209,7 @@ def convergence_study(
         # the same against the finest step run, where it is finer still (for the record: the
         # tolerances are the ones against FINER times finer)
         "finest": (
-            verdict(rows, default, min(have))
-            if default in have and min(have) < finer
-            else None
+            verdict(rows, default, min(have)) if default in have and min(have) < finer else None
         ),
     }
 
@@ -278,9 +292,9 @@ def write_convergence(out: Path, *, seed: int = 0, cycles: int = 30) -> tuple[di
     metrics = convergence_study(cycles=cycles, seed=seed)
     metrics["wall_time_s"] = time.perf_counter() - t0
     out.mkdir(parents=True, exist_ok=True)
-    table = out / "convergence.md"
-    tmp = table.with_name(f".{table.name}.tmp")
-    tmp.write_text(convergence_table(metrics))
-    tmp.replace(table)
-    metrics["table"] = table.name
-    return metrics, write_json(metrics, out / "metrics.json")
+    metrics["table"] = "convergence.md"
+    text = convergence_table(metrics).encode()
+    # the metrics first: a table is never left without the metrics it was made from
+    path = write_json(metrics, out / "metrics.json")
+    atomic_write_bytes(out / "convergence.md", text)
+    return metrics, path

@@ -19,7 +19,15 @@ from . import native
 from .mjcf import AXES, MODEL_DIR, SCENE, SERVO_SCENE
 from .servo import DEFAULT_DRIVE, DRIVES, ThermalLimit, quantize
 
-__all__ = ["AXES", "MODEL_DIR", "SCENE", "SERVO_SCENE", "GantryPhysics", "PhysicsDivergence"]
+__all__ = [
+    "AXES",
+    "MIN_TIMESTEP",
+    "MODEL_DIR",
+    "SCENE",
+    "SERVO_SCENE",
+    "GantryPhysics",
+    "PhysicsDivergence",
+]
 
 _PARKED_HEIGHT = 0.5  # m: parked parts float here, gravity compensated, touching nothing
 _WARNINGS = ("mjWARN_BADQACC", "mjWARN_BADQPOS", "mjWARN_BADQVEL")
@@ -32,6 +40,11 @@ _LOOP = ("drive_gain", "velocity_kv", "velocity_ki")
 
 # The servo drives' force range with their force limit off (set_drive_effects), N.
 _UNLIMITED = 1e12
+
+
+# s: the finest physics step GantryPhysics(timestep=...) takes (a 10 ms control period of
+# 10,000 steps; the convergence study goes down to 0.05 ms)
+MIN_TIMESTEP = 1e-6
 
 
 class PhysicsDivergence(RuntimeError):
@@ -55,19 +68,22 @@ class GantryPhysics:
         their I^2 t fold-back and force statistics at the physics rate, and its commands pass
         through the 16-bit DAC.
     timestep : the physics step (s) instead of the MJCF's (``scene-servo.xml``: 0.5 ms), for
-        a study of the figures' convergence; the control period must stay a whole number of
-        steps (:meth:`substeps`).
+        a study of the figures' convergence: at least :data:`MIN_TIMESTEP`; the control
+        period must be a whole number of steps (:meth:`substeps`).
     """
 
     def __init__(self, path: str | Path | None = None, *, timestep: float | None = None) -> None:
         if path is None:  # the default drives' scene (gantry_sim.rig.servo.DEFAULT_DRIVE)
             path = SERVO_SCENE if DEFAULT_DRIVE == "servo" else SCENE
-        if timestep is not None and (
-            type(timestep) is not float or not math.isfinite(timestep) or not timestep > 0.0
-        ):
-            raise ValueError(f"timestep must be a finite float > 0 (s); got {timestep!r}")
+        if timestep is not None:
+            if not isinstance(timestep, float) or not math.isfinite(timestep):
+                raise ValueError(f"timestep must be a finite float (s); got {timestep!r}")
+            if not timestep >= MIN_TIMESTEP:
+                raise ValueError(f"timestep must be at least {MIN_TIMESTEP:g} s; got {timestep!r}")
+            timestep = float(timestep)
         self.path = Path(path)
         self.model = mujoco.MjModel.from_xml_path(str(self.path))
+        self._step_given = timestep is not None
         if timestep is not None:  # a physics step other than the MJCF's (a convergence study)
             self.model.opt.timestep = timestep
         self.data = mujoco.MjData(self.model)
@@ -403,7 +419,13 @@ class GantryPhysics:
         if n < 1 or abs(n - round(n)) > 1e-9 * n:
             raise ValueError(
                 f"the control period {control_dt} s must be a whole multiple of the physics "
-                f"timestep {self.timestep} s (set in {self.path.name})"
+                f"timestep {self.timestep} s ("
+                + (
+                    "given as GantryPhysics's timestep"
+                    if self._step_given
+                    else f"set in {self.path.name}"
+                )
+                + ")"
             )
         return round(n)
 

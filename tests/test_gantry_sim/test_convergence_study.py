@@ -116,8 +116,21 @@ def test_a_bad_step_is_refused_naming_it():
         convergence_study(steps=(1,), cycles=1)
     with pytest.raises(ValueError, match="timestep must be a finite float"):
         GantryPhysics(SERVO_SCENE, timestep=float("nan"))
-    with pytest.raises(ValueError, match="whole multiple"):
-        convergence_study(steps=(3e-3,), cycles=1)
+    with pytest.raises(ValueError, match="at least 1e-06 s; got 1e-09"):
+        GantryPhysics(SERVO_SCENE, timestep=1e-9)
+    with pytest.raises(ValueError, match=r"given as GantryPhysics's timestep"):
+        GantryPhysics(SERVO_SCENE, timestep=3e-3).substeps(0.01)
+    # checked before any run: a step that does not divide the period, none, a repeat
+    with pytest.raises(ValueError, match=r"divide the control period 0\.01 s .*got 0\.003"):
+        convergence_study(steps=(5e-4, 3e-3), cycles=1)
+    with pytest.raises(ValueError, match="non-empty tuple or list"):
+        convergence_study(steps=(), cycles=1)
+    with pytest.raises(ValueError, match="non-empty tuple or list"):
+        convergence_study(steps="0.001", cycles=1)
+    with pytest.raises(ValueError, match="must not repeat"):
+        convergence_study(steps=(5e-4, 5e-4), cycles=1)
+    # a numpy float is a float
+    assert GantryPhysics(SERVO_SCENE, timestep=np.float64(2.5e-4)).substeps(0.01) == 40
     with pytest.raises(ValueError, match="a plain scenario on the servo drives"):
         convergence_study(steps=(DEFAULT,), cycles=1, scenario="disturbance-rejection")
 
