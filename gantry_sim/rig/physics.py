@@ -48,7 +48,8 @@ MIN_TIMESTEP = 1e-6
 
 
 class PhysicsDivergence(RuntimeError):
-    """The physics diverged (MuJoCo bad qacc/qpos/qvel or a non-finite state)."""
+    """The physics diverged (MuJoCo bad qacc/qpos/qvel or a non-finite state), or MuJoCo
+    stopped it with an error (``axis`` None)."""
 
     def __init__(self, message: str, axis: str | None, time: float) -> None:
         super().__init__(message)
@@ -65,8 +66,11 @@ class GantryPhysics:
         ``scene.xml`` has the ideal-damper drives; see :mod:`gantry_sim.rig.mjcf`). A scene
         whose axes have servo drives (an ``<axis>_drive_i`` actuator beside
         ``<axis>_drive``: ``scene-servo.xml``, :mod:`gantry_sim.rig.servo`) is stepped with
-        their I^2 t fold-back and force statistics at the physics rate, and its commands pass
-        through the 16-bit DAC.
+        their I^2 t fold-back, anti-windup and force statistics at the physics rate, and its
+        commands pass through the 16-bit DAC. The physics-rate work (those, and the rig's
+        ripple and Stribeck forces) runs in C where the extension is built
+        (:mod:`gantry_sim.rig.native`, ``physics_backend``), else in this class's Python
+        loop, the reference, with the same bits; ``GANTRY_PHYSICS=python`` selects it.
     timestep : the physics step (s) instead of the MJCF's (``scene-servo.xml``: 0.5 ms), for
         a study of the figures' convergence: at least :data:`MIN_TIMESTEP`; the control
         period must be a whole number of steps (:meth:`substeps`).

@@ -9,9 +9,11 @@ Where the MJCF can, MuJoCo does it inside its step (``models/gantry-servo.xml``)
 loop is two actuators fed the same command, ``<axis>_drive`` (proportional part,
 ``kv (Kvc u - v)``) and ``<axis>_drive_i`` (integral part, ``ki (Kvc integral(u) - q)``),
 both on the axis's drive tendon, whose ``actuatorfrcrange`` clamps their total to the peak
-force. What the MJCF cannot do runs from :class:`gantry_sim.rig.physics.GantryPhysics` at the
-physics rate: the I^2 t fold-back (it lowers the tendon's force range) and the force
-statistics. The DAC's quantization acts on each command as it is set.
+force. What the MJCF cannot do :class:`gantry_sim.rig.physics.GantryPhysics` does after every
+physics step, in C (:mod:`gantry_sim.rig.native`; its Python loop is the reference): the
+I^2 t fold-back (it lowers the tendon's force range), the anti-windup clamp of the integral
+part and the force statistics. The DAC's quantization acts on each command as it is set.
+The loops are fitted so that the 0.5 ms physics step resolves them (models/README.md).
 
 Sources of every figure: models/README.md ("The servo drives").
 """
