@@ -177,11 +177,7 @@ def _loop_parts(axis: str, physics: GantryPhysics):
     keyframe, computed on a scratch ``MjData`` (``physics``'s state is left as it is)."""
     kv, ki, b = _drive_line(physics, axis)
     m = physics.model
-    d = mujoco.MjData(m)
-    key = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, "home")
-    if key >= 0:
-        mujoco.mj_resetDataKeyframe(m, d, key)
-    mujoco.mj_forward(m, d)
+    d = physics.home_data()
     full = np.zeros((m.nv, m.nv))
     mujoco.mj_fullM(m, d, full)
     dofs = physics.axis_dofs(axis)

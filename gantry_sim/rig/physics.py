@@ -433,6 +433,14 @@ class GantryPhysics:
             )
         return round(n)
 
+    def home_data(self) -> mujoco.MjData:
+        """A new ``MjData`` of the model at the ``home`` keyframe, forwarded (for analyses
+        that must leave this physics's own state alone)."""
+        d = mujoco.MjData(self.model)
+        mujoco.mj_resetDataKeyframe(self.model, d, self._home)
+        mujoco.mj_forward(self.model, d)
+        return d
+
     def reset(self) -> None:
         """The ``home`` keyframe: axes at zero, parts parked, grasps off, the belt at the
         MJCF's speed."""
