@@ -162,7 +162,7 @@ def test_learning_factor_is_the_runs(axis, case, h, ideal_analysis, ideal_run_er
     its Fourier coefficient of the error in successive cycles of the run.
 
     Bounded (Z): from cycle 2 to 6 the ratio holds between 0.20 and 0.23 (a slow real pole of
-    the loop, not the notch's own, dominates every harmonic), and the prediction, 0.263, is
+    the loop, not the notch's own, dominates every harmonic), and the prediction, 0.266, is
     an upper bound within 1.35 times of it: the run learns a little faster than predicted.
     At the floor (X, Y): the decay reaches the beating of several poles of similar size
     within two cycles, ratios of 0.01 to 0.06 that do not settle; the prediction must be at
