@@ -1,7 +1,10 @@
-"""A soak run: 10^6 control periods (5000 cycles, 2.8 h of the rig) stream to disk with flat
-memory and end with a complete, consistent directory."""
+"""A soak run: 2 x 10^5 control periods (1000 cycles, 33 min of the rig) stream to disk with
+flat memory and end with a complete, consistent directory. ``GANTRY_SOAK_PERIODS=1000000``
+runs the long soak (5000 cycles, 2.8 h of the rig, about 5 minutes), outside the default
+suite."""
 
 import json
+import os
 import subprocess
 import sys
 import time
@@ -14,8 +17,12 @@ from gantry_sim.output.stream import read_series
 # On the ideal plant: the memory of a streamed run does not depend on the rig's effects, which
 # cost about 100 us a period (1.7 minutes over the 10^6 periods).
 RUN = (sys.executable, "-m", "gantry_sim", "run", "pick-and-place-ideal")
-PERIODS = 1_000_000
+PERIODS = int(os.environ.get("GANTRY_SOAK_PERIODS", "200000"))
 CYCLES = PERIODS // 200
+# MB: what the RSS may grow by from 5-15 % of the run to after 85 % of it (the long soak: 10 MB
+# over its 10^6 periods, 10 bytes a period; the default one the same bytes a period, and at
+# least 4 MB for the RSS's own jitter)
+GROWTH_MB = max(4.0, 10.0 * PERIODS / 1_000_000)
 
 
 def _rss_mb(pid: int) -> float | None:
@@ -38,7 +45,7 @@ def _cycles_done(out) -> int:
 
 @pytest.mark.slow
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
-def test_a_million_control_periods_stream_with_flat_memory(tmp_path):
+def test_a_long_run_streams_with_flat_memory(tmp_path):
     out = tmp_path / "out"
     proc = subprocess.Popen(
         [*RUN, "--cycles", str(CYCLES), "--out", str(out)],
@@ -59,7 +66,7 @@ def test_a_million_control_periods_stream_with_flat_memory(tmp_path):
     assert early and late
     growth = max(late) - min(early)
     print(f"RSS {min(early):.1f} MB at 5-15 % of the run, at most {max(late):.1f} MB after 85 %")
-    assert growth < 10.0, f"memory grew by {growth:.1f} MB over the run"
+    assert growth < GROWTH_MB, f"memory grew by {growth:.1f} MB over the run"
     summary = json.loads((out / "summary.json").read_text())
     assert summary["complete"] and summary["sim_time_s"] == pytest.approx(PERIODS * 0.01)
     assert summary["task"]["parts_placed"] >= CYCLES - 1 and summary["task"]["parts_missed"] == 0
