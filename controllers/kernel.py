@@ -319,8 +319,9 @@ def kernel_backend() -> str:
     and :data:`KERNELS_VARIABLE` does not say ``"python"``, else ``"python"``."""
     asked = os.environ.get(KERNELS_VARIABLE, "c")
     if asked not in KERNEL_BACKENDS:
+        shown = repr(asked) if len(asked) <= 40 else f"{asked[:40]!r}... ({len(asked)} characters)"
         raise ValueError(
-            f"{KERNELS_VARIABLE}={asked!r} is not a kernel backend; use one of "
+            f"{KERNELS_VARIABLE}={shown} is not a kernel backend; use one of "
             f"{', '.join(KERNEL_BACKENDS)}"
         )
     return "c" if asked == "c" and _ckernel is not None else "python"

@@ -19,15 +19,20 @@ from .parser import build_parser
 __all__ = ["EXIT_BAD_INPUT", "EXIT_FAULT", "EXIT_SIGNAL", "build_parser", "entry", "main"]
 
 
-def _physics_problem() -> str | None:
-    """Why the physics backend the environment asks for (``GANTRY_PHYSICS``) cannot be used,
-    or None."""
+def _environment_problem() -> str | None:
+    """Why a ``GANTRY_*`` setting of the environment cannot be used, or None: the physics
+    backend (``GANTRY_PHYSICS``), the kernels (``GANTRY_KERNELS``), the design cache
+    (``GANTRY_NO_CACHE``, ``GANTRY_CACHE_DIR``). Checked once, before any command starts."""
+    from controllers.kernel import kernel_backend
+
+    from ..design.cache import cache_dir
     from ..rig import native
 
-    try:
-        native.physics_backend()
-    except (ValueError, native.NativePhysicsError) as exc:
-        return str(exc)
+    for check in (native.physics_backend, kernel_backend, cache_dir):
+        try:
+            check()
+        except (ValueError, native.NativePhysicsError) as exc:
+            return str(exc)
     return None
 
 
@@ -42,8 +47,8 @@ def main(argv: list[str] | None = None) -> int:
 
     # One BLAS thread for the whole command: the same bits whatever OPENBLAS_NUM_THREADS says
     # (controllers.threads).
-    problem = _physics_problem()
-    if problem is not None:  # before any command: each one steps the physics
+    problem = _environment_problem()
+    if problem is not None:  # before any command starts
         print(f"gantry-sim {args.command}: {problem}", file=sys.stderr)
         return EXIT_BAD_INPUT
     with interrupt_exit() as received, single_threaded(scipy=False):

@@ -77,9 +77,10 @@ def cache_enabled() -> bool:
         return False
     if value in _FALSE:
         return True
+    given = os.environ[NO_CACHE_ENV]
+    shown = repr(given) if len(given) <= 40 else f"{given[:40]!r}... ({len(given)} characters)"
     raise ValueError(
-        f"{NO_CACHE_ENV} must be 1 (no design cache) or 0 (the cache, the default); "
-        f"got {os.environ[NO_CACHE_ENV]!r}"
+        f"{NO_CACHE_ENV} must be 1 (no design cache) or 0 (the cache, the default); got {shown}"
     )
 
 
@@ -89,13 +90,20 @@ def cache_dir() -> Path | None:
     if not cache_enabled():
         return None
     given = os.environ.get(CACHE_DIR_ENV, "")
-    if given:
-        root = Path(given).expanduser()
-    else:
-        xdg = os.environ.get("XDG_CACHE_HOME", "")
-        # The XDG base directory rule: a relative path is to be ignored.
-        base = Path(xdg) if xdg and os.path.isabs(xdg) else Path.home() / ".cache"
-        root = base / "gantry-rc"
+    try:
+        if given:
+            root = Path(given).expanduser()
+        else:
+            xdg = os.environ.get("XDG_CACHE_HOME", "")
+            # The XDG base directory rule: a relative path is to be ignored.
+            base = Path(xdg) if xdg and os.path.isabs(xdg) else Path.home() / ".cache"
+            root = base / "gantry-rc"
+    except RuntimeError as exc:  # no home directory to expand ~ or ~user into
+        shown = f"{CACHE_DIR_ENV}={given!r}" if given else "the default (~/.cache/gantry-rc)"
+        raise ValueError(
+            f"the design cache's directory, {shown}, cannot be found ({exc}); set "
+            f"{CACHE_DIR_ENV} to a directory, or {NO_CACHE_ENV}=1"
+        ) from None
     return root / "designs"
 
 

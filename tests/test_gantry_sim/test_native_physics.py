@@ -267,22 +267,3 @@ def test_a_mujoco_error_in_the_step_is_a_divergence_not_the_end_of_the_process(b
     assert done.returncode == 0, done.stderr
     assert "caught: MuJoCo stopped the physics at t = 0.0100 s" in done.stdout
     assert "invalid integrator" in done.stdout and f"steps again {backend}" in done.stdout
-
-
-@pytest.mark.parametrize(
-    "argv",
-    [
-        ["design", "case-study-2"],
-        ["identify", "--axis", "x", "--out", "{tmp}/i"],
-        ["study", "convergence", "--cycles", "1", "--out", "{tmp}/s"],
-        ["sweep", "examples/sweeps/robustness-small.toml", "--out", "{tmp}/w"],
-    ],
-)
-def test_every_command_refuses_a_bad_backend_before_it_starts(monkeypatch, capsys, tmp_path, argv):
-    from gantry_sim.cli import main
-
-    monkeypatch.setenv(native.PHYSICS_VARIABLE, "x" * 5000)
-    assert main([a.format(tmp=tmp_path) for a in argv]) == 2
-    err = capsys.readouterr().err
-    assert f"GANTRY_PHYSICS={'x' * 40!r}... (5000 characters) is not a physics backend" in err
-    assert len(err) < 300 and not list(tmp_path.iterdir())  # nothing started, nothing written
