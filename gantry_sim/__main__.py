@@ -1,5 +1,5 @@
 """``python -m gantry_sim``: the ``gantry-sim`` command."""
 
-from .cli import entry
+from .interrupts import console_entry
 
-entry()
+console_entry()

@@ -11,8 +11,10 @@ from __future__ import annotations
 
 import importlib
 import os
+import signal
 import sys
 
+from ..interrupts import EARLY_SIGNALS, SignalInterrupt
 from .common import EXIT_BAD_INPUT, EXIT_FAULT, EXIT_SIGNAL, interrupt_exit, signal_received
 from .parser import build_parser
 
@@ -38,20 +40,49 @@ def _environment_problem() -> str | None:
 
 def main(argv: list[str] | None = None) -> int:
     """Run ``gantry-sim`` with ``argv`` (default: the process's arguments); return the exit
-    code."""
-    args = build_parser().parse_args(argv)
+    code. SIGINT and SIGTERM end it with 130 and 143 and one line from the first moment: the
+    handlers are in place before the parser, the checks of the environment and the imports."""
+    with interrupt_exit() as received:
+        if EARLY_SIGNALS:  # came while the command line was imported
+            signame = EARLY_SIGNALS[0]
+            print(f"gantry-sim: interrupted by {signame}", file=sys.stderr)
+            return EXIT_SIGNAL[signame]
+        try:
+            args = build_parser().parse_args(argv)
+        except KeyboardInterrupt:
+            signame = received[0] if received else "SIGINT"
+            print(f"gantry-sim: interrupted by {signame}", file=sys.stderr)
+            return EXIT_SIGNAL[signame]
+        try:
+            return _run(args, received)
+        except KeyboardInterrupt:  # in the checks or imports before the command's own
+            signame = received[0] if received else "SIGINT"
+            print(f"gantry-sim {args.command}: interrupted by {signame}", file=sys.stderr)
+            return EXIT_SIGNAL[signame]
+
+
+def _run(args, received: list[str]) -> int:
     # No command renders with MuJoCo's OpenGL: without a GL backend, importing mujoco does
     # not load GLFW (about a tenth of a run's start). MUJOCO_GL, if set, is kept.
     os.environ.setdefault("MUJOCO_GL", "disable")
-    from controllers.threads import single_threaded
+    try:
+        problem = _environment_problem()
+        if problem is not None:  # before any command starts
+            print(f"gantry-sim {args.command}: {problem}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+        from controllers.threads import single_threaded
+    except (Exception, KeyboardInterrupt):
+        if received or sys.exc_info()[0] is SignalInterrupt:
+            # A signal in the imports (a C extension's, MuJoCo's among them, then fails with
+            # ImportError): an interrupt all the same.
+            signame = received[0] if received else "SIGINT"
+            print(f"gantry-sim {args.command}: interrupted by {signame}", file=sys.stderr)
+            return EXIT_SIGNAL[signame]
+        raise
 
     # One BLAS thread for the whole command: the same bits whatever OPENBLAS_NUM_THREADS says
     # (controllers.threads).
-    problem = _environment_problem()
-    if problem is not None:  # before any command starts
-        print(f"gantry-sim {args.command}: {problem}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    with interrupt_exit() as received, single_threaded(scipy=False):
+    with single_threaded(scipy=False):
         try:
             module = importlib.import_module(f"gantry_sim.cli.{args.command}")
             return module.main(args)
@@ -89,6 +120,9 @@ def entry() -> None:
     returning the chosen 130 or 143.
     """
     code = main()
+    # The command is done and has said so: a signal from here on changes nothing of it.
+    for s in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(s, signal.SIG_IGN)
     recording = sys.modules.get("gantry_sim.output.recording")
     if signal_received() is not None or (recording is not None and recording.writer_failed()):
         # (Also after a recording's writer failed, a full disk: rerun's shutdown could wait

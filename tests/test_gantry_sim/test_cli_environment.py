@@ -53,3 +53,36 @@ def test_every_gantry_setting_is_checked_once_at_start(
     err = capsys.readouterr().err
     assert err.startswith(f"gantry-sim {argv[0]}: ") and message in err and err.count("\n") == 1
     assert not list(tmp_path.iterdir())  # nothing started, nothing written
+
+
+@pytest.mark.parametrize("signame, code", [("SIGINT", 130), ("SIGTERM", 143)])
+@pytest.mark.parametrize("delay", [0.1, 0.2, 0.3, 0.4])
+def test_a_signal_during_the_start_ends_in_one_line(tmp_path, signame, code, delay):
+    """From the parser through the environment's checks and the imports to the set-up, a
+    signal ends the command with its exit code and one line, never a traceback; a run
+    directory, if one was opened, is not left saying it runs."""
+    import json
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "run"
+    argv = [sys.executable, "-m", "gantry_sim", "run", "pick-and-place", "--cycles", "1"]
+    proc = subprocess.Popen(
+        [*argv, "--out", str(out)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env={k: v for k, v in os.environ.items() if not k.startswith("GANTRY_")},
+    )
+    time.sleep(delay)
+    proc.send_signal(getattr(signal, signame))
+    _, err = proc.communicate(timeout=60)
+    if proc.returncode == 0:  # it finished before the signal: nothing to check
+        return
+    assert proc.returncode == code, err
+    assert "Traceback" not in err and err.count("\n") == 1 and signame in err
+    if (out / "status.json").exists():
+        assert json.loads((out / "status.json").read_text())["state"] != "running"
