@@ -187,6 +187,22 @@ Program_init(Program *self, PyObject *args, PyObject *kwds)
                         "a Program needs a tuple type for its Internals and two callables");
         return -1;
     }
+    /* The result is built as tuple.__new__(Internals, signals) is in Python: only for a type
+     * tuple.__new__ accepts (its own check, tried here once on an empty tuple), such as a
+     * NamedTuple; a type with its own C __new__ (a struct sequence such as os.stat_result)
+     * would be left half-built. */
+    PyObject *empty = PyTuple_New(0);
+    PyObject *probe = empty == NULL ? NULL
+        : PyObject_CallMethod((PyObject *)&PyTuple_Type, "__new__", "OO", internals_type, empty);
+    Py_XDECREF(empty);
+    if (probe == NULL) {
+        PyErr_Clear();
+        PyErr_Format(PyExc_TypeError,
+                     "a Program's Internals must be a type tuple.__new__ builds (a NamedTuple); "
+                     "got %R", internals_type);
+        return -1;
+    }
+    Py_DECREF(probe);
     if (validate(self, ncoef) < 0)
         return -1;
     Py_INCREF(internals_type);

@@ -445,6 +445,19 @@ def _program(spec: KernelSpec, internals_type: type, python: Callable):
     return program.step
 
 
+def _tuple_new_builds(internals_type) -> bool:
+    """Whether ``tuple.__new__(internals_type, ...)``, as the kernel builds its result, is
+    allowed (tried once, on an empty tuple): a tuple subclass that is built by
+    ``tuple.__new__``, such as a NamedTuple (:class:`controllers.base.Internals`). For any other
+    type (``os.stat_result``, which has its own ``__new__``, or not a tuple type at all) the
+    Python kernel runs, and raises as ``tuple.__new__`` does."""
+    try:
+        tuple.__new__(internals_type, ())
+    except TypeError:
+        return False
+    return True
+
+
 def compile_step(spec: KernelSpec, internals_type: type, label: str) -> tuple[str, Callable]:
     """``kernel(s, e, lo, hi, fault) -> internals_type``: one controller sample.
 
@@ -488,7 +501,7 @@ def compile_step(spec: KernelSpec, internals_type: type, label: str) -> tuple[st
         "Internals": internals_type,
     }
     python = _compile(source, "kernel", label, namespace)
-    if kernel_backend() == "c":
+    if kernel_backend() == "c" and _tuple_new_builds(internals_type):
         step = _program(spec, internals_type, python)
         if step is not None:
             return source, step

@@ -280,6 +280,13 @@ def test_a_malformed_program_is_refused():
             program(**bad)
     with pytest.raises(TypeError, match="a tuple type for its Internals"):
         _ckernel.Program(1, 8, [], [], (1, 2, 3, 4, 4, 4, 4, 4), [0], [], dict, None, None)
+    # a tuple subtype with its own C __new__ (a struct sequence) is refused, not half-built
+    import os
+
+    with pytest.raises(TypeError, match="a type tuple.__new__ builds"):
+        _ckernel.Program(
+            1, 8, [], [], (1, 2, 3, 4, 4, 4, 4, 4), [0], [], os.stat_result, print, print
+        )
     with pytest.raises(RuntimeError, match="was not initialized"):
         _ckernel.Program.__new__(_ckernel.Program).step([0.0], 0.0, 0.0, 0.0, False)
 
@@ -315,3 +322,23 @@ def test_a_coefficient_that_is_not_finite_stays_python(monkeypatch):
     assert type(kernel).__name__ == "function"
     with pytest.raises(NameError, match="inf"):  # as the Python kernel always has
         kernel([0.0], 1.0, -1.0, 1.0, False)
+
+
+@pytest.mark.parametrize("backend", ["c", "python"])
+def test_an_internals_type_tuple_new_cannot_build_fails_as_in_python(monkeypatch, backend):
+    # compile_step(spec, os.stat_result, ...): both backends raise tuple.__new__'s TypeError at
+    # the step (the C kernel is not used for such a type), none crashes the interpreter
+    import os
+
+    from controllers.kernel import Clip, KernelSpec, Linear
+
+    monkeypatch.setenv(KERNELS_VARIABLE, backend)
+    rows = (Linear("ut", [(2.0, "e")]), Linear("mu", []), Linear("u", [(1.0, "ut")]))
+    rows += (Clip("ua", "u", "lo", "hi"),)
+    spec = KernelSpec(state=("x",), rows=rows, next_state=("e",))
+    _, kernel = compile_step(spec, os.stat_result, "stat")
+    assert type(kernel).__name__ == "function"  # the Python kernel
+    with pytest.raises(TypeError, match=r"tuple\.__new__\(os\.stat_result\)"):
+        kernel([0.25], 1.0, -10.0, 10.0, False)
+    _, named = compile_step(spec, Internals, "named")  # a NamedTuple still runs in C
+    assert (type(named).__name__ != "function") == (kernel_backend() == "c")
