@@ -283,7 +283,7 @@ def test_a_malformed_program_is_refused():
     # a tuple subtype with its own C __new__ (a struct sequence) is refused, not half-built
     import os
 
-    with pytest.raises(TypeError, match="a type tuple.__new__ builds"):
+    with pytest.raises(TypeError, match=r"a type tuple\.__new__ builds"):
         _ckernel.Program(
             1, 8, [], [], (1, 2, 3, 4, 4, 4, 4, 4), [0], [], os.stat_result, print, print
         )
