@@ -28,7 +28,7 @@ from ..design.kinds import (
 )
 from ..output.rundir import signals_deferred
 from ..output.stream import SeriesWriter, StreamedAxis, read_figures
-from ..output.summary import axis_figures, axis_stats, run_facts
+from ..output.summary import axis_figures, axis_stats, finite_or_none, run_facts
 from ..rig.belt import speed_changes
 from ..rig.effects import InputDisturbance, PayloadChange, Switch, SwitchRecord
 from ..rig.env import PERIOD_UPDATE_PERIODS, GantryEnv
@@ -309,12 +309,23 @@ class GantryResult:
     cycle_starts: list[int] | None = None
 
 
+def _finite_drives(drives: dict) -> dict:
+    """The drives' figures with each number that is not finite as None (JSON null), as a
+    diverged run's axis figures are."""
+    return {
+        a: {k: finite_or_none(v) if isinstance(v, float) else v for k, v in fig.items()}
+        for a, fig in drives.items()
+    }
+
+
 def _drive_summary(env: GantryEnv, windows) -> dict | None:
     """The servo drives' figures of a run (None for the ideal-damper drives)."""
     if not env.physics.servo:
         return None
     events = {k: env.rig_event_counts(k) for k in ("force_limit", "fold_back")}
-    return drive_figures(combine_stats(windows), events, env.physics.drive_ratings())
+    return _finite_drives(
+        drive_figures(combine_stats(windows), events, env.physics.drive_ratings())
+    )
 
 
 def run_plan(
@@ -442,7 +453,7 @@ def stream_plan(
                 if servo:
                     window = ph.take_drive_stats()
                     windows.append(window)
-                    drives = drive_figures(window, ratings=ph.drive_ratings())
+                    drives = _finite_drives(drive_figures(window, ratings=ph.drive_ratings()))
                 if recording is not None and m:
                     entries = gantry_entries(events, switches, rig, belt_events)
                     speed = None

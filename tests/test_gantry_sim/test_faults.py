@@ -282,3 +282,26 @@ def test_a_full_disk_at_the_summary_never_leaves_the_status_running(tmp_path, ca
     err = capsys.readouterr().err
     assert "cannot write the summary" in err and "Traceback" not in err
     assert (read_status(out) or {}).get("state") not in ("running", "killed")
+
+
+def test_a_diverged_servo_run_writes_its_summary_with_nulls(tmp_path, capsys):
+    # Z's force ripple of 1e300 N diverges the physics in the first period: exit 1, and the
+    # summary is written (the drives' figures that are not finite as null), as on the
+    # ideal-damper drives.
+    import json
+
+    from gantry_sim.cli import main
+
+    spec = tmp_path / "div.toml"
+    spec.write_text(
+        '[scenario]\ndescription = "diverges"\ncycles = 2\n[axes.z.rig]\nripple_n = 1e300\n'
+    )
+    out = tmp_path / "out"
+    assert main(["run", str(spec), "--out", str(out)]) == 1
+    assert "physics diverged" in capsys.readouterr().err
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["stopped"].startswith("physics diverged") and not summary["complete"]
+    z = summary["drives"]["z"]
+    assert z["rms_force_n"] is None and z["continuous_use"] is None
+    assert z["peak_rating_n"] == 1255.4  # what is finite stays
+    assert json.loads((out / "status.json").read_text())["state"] == "stopped"
