@@ -78,7 +78,9 @@ from .names import (
 
 __all__ = [
     "CONTROL_DT",
+    "DEFAULT_FEEDFORWARD",
     "DEFAULT_HARMONICS",
+    "FEEDFORWARD_OPTION",
     "KINDS",
     "MODELS",
     "MODEL_KINDS",

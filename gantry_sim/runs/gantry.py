@@ -17,6 +17,8 @@ from controllers.feedforward import FEEDFORWARD_KINDS
 
 from ..config.scenario import MAX_RUN_SAMPLES, Scenario
 from ..design.kinds import (
+    DEFAULT_FEEDFORWARD,
+    FEEDFORWARD_OPTION,
     KINDS,
     build_controller,
     build_plugin,
@@ -231,6 +233,16 @@ def controller_settings(plan: GantryPlan, axis: str, kind: str) -> tuple[str, di
         if axis in plan.feedforward and kind == plan.kinds[axis]:
             options["feedforward"] = plan.feedforward[axis]  # AXIS=KIND+FEEDFORWARD
     return sc.models.get(axis, "identified"), options
+
+
+def feedforward_of(plan: GantryPlan, axis: str, kind: str) -> str | None:
+    """The feedforward a built-in ``kind`` runs with on ``axis`` under the plan (``none``,
+    ``velocity`` or ``zpetc``: its option, else the kind's default); None for a plug-in, whose
+    feedforward is its own."""
+    if not is_builtin(kind):
+        return None
+    _, options = controller_settings(plan, axis, kind)
+    return options.get(FEEDFORWARD_OPTION, DEFAULT_FEEDFORWARD.get(kind, "none"))
 
 
 def _controller(plan: GantryPlan, axis: str, kind: str):
@@ -622,6 +634,8 @@ def gantry_summary(plan: GantryPlan, result: GantryResult, *, wall_s: float) -> 
             "parts_missed": c.missed,
         },
         "controllers": dict(plan.kinds),
+        # each axis's feedforward as run (AXIS=KIND+FEEDFORWARD, params.feedforward, pid-ff's)
+        "feedforward": {a: feedforward_of(plan, a, k) for a, k in plan.kinds.items()},
         "rig": {a: dataclasses.asdict(r) for a, r in plan.scenario.rig.items()},
         "belt": {
             **dataclasses.asdict(plan.scenario.belt),

@@ -308,3 +308,29 @@ def test_recording_holds_the_servo_drives_forces_cycle_by_cycle(recorded):
     row = next(line for line in text.splitlines() if line.startswith("| x |") and " of " in line)
     assert f"| {drives['x']['peak_force_n']:.4g} of 1000 |" in row
     assert f"| {drives['x']['rms_force_n']:.4g} |" in row
+
+
+@pytest.mark.parametrize(
+    "override, kind, feedforward",
+    [
+        ("x=nmss+zpetc", "nmss", "zpetc"),
+        ("x=pid-ff", "pid-ff", "zpetc"),  # the kind's own default
+        ("x=pid-ff+none", "pid-ff", "none"),
+        ("x=pid+velocity", "pid", "velocity"),
+    ],
+)
+def test_the_summary_names_each_axis_feedforward_as_run(tmp_path, override, kind, feedforward):
+    import json
+
+    from gantry_sim.cli import main
+
+    out = tmp_path / "run"
+    assert (
+        main(
+            ["run", "pick-and-place", "--cycles", "1", "--controller", override, "--out", str(out)]
+        )
+        == 0
+    )
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["controllers"]["x"] == kind
+    assert summary["feedforward"] == {"x": feedforward, "y": "none", "z": "none"}
