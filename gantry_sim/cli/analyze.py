@@ -21,9 +21,21 @@ def main(args: argparse.Namespace) -> int:
     from ..runs.analysis import LOADER_ERRORS, analyse_source, write_analysis
 
     t0 = time.perf_counter()
+    from ..output.rundir import same_file
+    from ..runs.analysis import FIGURES
+
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         return fail("analyze", f"--out {out} is not a directory")
+    source = Path(args.source)
+    if source.exists():
+        for name in ("analysis.json", *(f for f, _ in FIGURES.values())):
+            if same_file(source, out / name):
+                return fail(
+                    "analyze",
+                    f"{args.source} is the analysis's output {name} in --out {out}: it would be "
+                    "overwritten; give another --out",
+                )
     try:
         head, results = analyse_source(
             args.source, axis=args.axis, controllers=args.controller, period=args.period

@@ -265,11 +265,15 @@ class RunDirectory:
         self.close()
 
 
-def _same(a: Path, b: Path) -> bool:
+def same_file(a: Path, b: Path) -> bool:
+    """Whether ``a`` and ``b`` are the same file (or would be, when one does not exist)."""
     try:
         return os.path.samefile(a, b)
     except OSError:
         return os.path.realpath(a) == os.path.realpath(b)
+
+
+_same = same_file
 
 
 def check_outputs(out: Path, *, rrd: Path | None, inputs=()) -> None:

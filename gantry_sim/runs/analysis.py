@@ -45,6 +45,7 @@ from controllers.threads import single_threaded
 from ..config.builtin import DESIGN_DIR, SCENARIO_DIR, builtin_names
 from ..config.model_file import ModelFileError, load_model_file
 from ..config.scenario import LoopScenario, Scenario, ScenarioError, load_scenario
+from ..config.schema import SchemaError, read_document
 from ..design.kinds import DEFAULT_HARMONICS, MODEL_KINDS, build_model_controller
 from ..rig.mjcf import AXES
 from .gantry import _controller, plan_gantry
@@ -332,12 +333,9 @@ def _source_kind(source: str) -> str:
             f"{', '.join(builtin_names(SCENARIO_DIR))}; built-in models: "
             f"{', '.join(builtin_names(DESIGN_DIR))}"
         )
-    import tomllib
-
-    try:
-        with open(path, "rb") as fh:
-            doc = tomllib.load(fh)
-    except (OSError, tomllib.TOMLDecodeError, UnicodeDecodeError):
+    try:  # the readers' own checks: a regular file of at most 1 MB, UTF-8 TOML
+        doc = read_document(path, "scenario or model")
+    except SchemaError:
         return "scenario"  # its loader gives the error, naming the file
     return "scenario" if isinstance(doc.get("scenario"), dict) else "model"
 

@@ -4,6 +4,7 @@ off), the MJCF's linearization against the MJCF stepped, the command's files and
 import dataclasses
 import json
 import math
+import os
 
 import numpy as np
 import pytest
@@ -393,3 +394,27 @@ def test_a_bad_period_exits_2(value, message, tmp_path, capsys):
     argv = ["analyze", "pick-and-place", "--period", value, "--out", str(tmp_path)]
     assert main(argv) == 2
     assert message in capsys.readouterr().err
+
+
+@pytest.mark.skipif(not hasattr(os, "mkfifo"), reason="needs FIFOs")
+@pytest.mark.parametrize("source", ["fifo", "/dev/zero"])
+def test_analyze_refuses_a_source_that_is_not_a_regular_file(tmp_path, capsys, source):
+    # read as run and design read their files: a FIFO would block, /dev/zero never ends
+    if source == "fifo":
+        source = str(tmp_path / "fifo")
+        os.mkfifo(source)
+    assert main(["analyze", source, "--out", str(tmp_path / "out")]) == 2
+    assert "is not a regular file" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("name", ["analysis.json", "loop_L.png"])
+def test_analyze_refuses_to_overwrite_its_own_input(tmp_path, capsys, name):
+    from gantry_sim.config.builtin import DESIGN_DIR
+
+    source = tmp_path / name
+    text = (DESIGN_DIR / "case-study-2.toml").read_text()
+    source.write_text(text)
+    assert main(["analyze", str(source), "--out", str(tmp_path)]) == 2
+    assert f"is the analysis's output {name}" in capsys.readouterr().err
+    assert source.read_text() == text  # untouched
