@@ -13,9 +13,11 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import hashlib
+import io
 import json
 import math
 import os
+import stat
 from pathlib import Path
 from tempfile import mkstemp
 
@@ -33,6 +35,8 @@ DESIGNS = {"nmss": NMSSDesign, "minimal": MinimalDesign}
 # The fields of a design that come from the caller, not from the cache.
 GIVEN = frozenset({"plant", "internal_model", "weights", "variant"})
 _DTYPES = {"float64": np.float64, "complex128": np.complex128}
+# bytes: the largest entry read (the largest design the limits allow holds a few MB)
+MAX_ENTRY_BYTES = 64 << 20
 
 
 def _checksum(arrays: dict[str, np.ndarray]) -> str:
@@ -175,7 +179,20 @@ def read_entry(
     this ``kind``, plant and internal model, else None (absent, unreadable, truncated,
     corrupt, of another key or format, or not of these orders)."""
     try:
-        with np.load(path, allow_pickle=False) as npz:
+        # Opened without blocking and read only if it is a regular file of a sane size: a
+        # FIFO or a device in its place is a miss, not a hang.
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
+        try:
+            info = os.fstat(fd)
+            if not stat.S_ISREG(info.st_mode) or info.st_size > MAX_ENTRY_BYTES:
+                return None
+            with os.fdopen(os.dup(fd), "rb") as f:
+                data = f.read(MAX_ENTRY_BYTES + 1)
+        finally:
+            os.close(fd)
+        if len(data) > MAX_ENTRY_BYTES:
+            return None
+        with np.load(io.BytesIO(data), allow_pickle=False) as npz:
             members = {name: npz[name] for name in npz.files}
     except Exception:
         # Whatever a damaged file makes the zip or npy reader raise (BadZipFile, a header

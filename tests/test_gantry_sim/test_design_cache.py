@@ -281,6 +281,9 @@ def _corrupt(path: Path, how: str, controller) -> None:
         path.write_bytes(b"")
     elif how == "garbage":
         path.write_bytes(b"not an npz file at all" * 10)
+    elif how == "fifo":  # a FIFO in the entry's place: opening it to read would block
+        path.unlink()
+        os.mkfifo(path)
     elif how == "flipped byte":
         # A byte of a stored gain (the arrays are stored as they are): caught by the checksum.
         i = data.index(controller.design.implemented_gain.tobytes()[:16]) + 5
@@ -296,7 +299,9 @@ def _corrupt(path: Path, how: str, controller) -> None:
             np.savez(f, **other)
 
 
-@pytest.mark.parametrize("how", ["truncated", "empty", "garbage", "flipped byte", "another entry"])
+@pytest.mark.parametrize(
+    "how", ["truncated", "empty", "garbage", "flipped byte", "another entry", "fifo"]
+)
 def test_a_corrupt_entry_is_a_miss_and_is_rewritten(how, cache_dir, designs):
     controller = build_controller("nmss", "z")
     reference = _fingerprint(controller)
