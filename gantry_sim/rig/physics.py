@@ -42,6 +42,8 @@ _LOOP = ("drive_gain", "velocity_kv", "velocity_ki")
 _UNLIMITED = 1e12
 
 
+# N: the largest servo rating a sweep may set (the I^2 t budget squares it)
+MAX_RATING_N = 1e150
 # s: the finest physics step GantryPhysics(timestep=...) takes (a 10 ms control period of
 # 10,000 steps; the convergence study goes down to 0.05 ms)
 MIN_TIMESTEP = 1e-6
@@ -1005,6 +1007,15 @@ class GantryPhysics:
                 f"velocity bias -kv {bias:g} N s/m, its integral part's gain ki Kvc {gain_i:g} "
                 f"N/V and position bias -ki {bias_i:g} N/m: each must be a finite number, "
                 "nonzero (the integral part's unless ki is 0)"
+            )
+        peak = float(now[f"{a}.peak_force"][0])
+        continuous = float(now[f"{a}.continuous_force"][0])
+        if name.endswith(("peak_force", "continuous_force")) and not (
+            peak < MAX_RATING_N and continuous < MAX_RATING_N
+        ):
+            raise ValueError(
+                f"rig parameter {name} = {v[0]:g} N: the I^2 t budget squares the ratings, so "
+                f"each must stay below 1e150 N (peak {peak:g} N, continuous {continuous:g} N)"
             )
         self._servo_now = now
         self._apply_servo(a, model)

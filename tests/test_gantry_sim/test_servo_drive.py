@@ -551,3 +551,17 @@ def test_the_default_physics_step_resolves_every_velocity_loop(servo):
         mc = m.body_mass[m.jnt_bodyid[carriage]] + m.dof_armature[m.jnt_dofadr[carriage]]
         assert -m.actuator_biasprm[p, 2] * h / mc <= 0.5 + 1e-9, a
     np.testing.assert_array_equal(servo.data.qpos, before)  # the physics's state untouched
+
+
+@pytest.mark.parametrize("name", ["x.peak_force", "y.continuous_force"])
+@pytest.mark.parametrize("value", [1e150, 1e160, 1e200])
+def test_a_rating_whose_square_overflows_is_refused_naming_it(name, value):
+    ph = GantryPhysics(SERVO_SCENE)
+    before = ph.drive_ratings()
+    with pytest.raises(ValueError, match=rf"rig parameter {name} = .* must stay below 1e150 N"):
+        ph.set_rig_parameter(name, [value])
+    assert ph.drive_ratings() == before  # nothing changed
+    ph.set_rig_parameter(name, [1e149])  # taken, and the drive steps with it
+    ph.reset()
+    ph.step(20)
+    assert all(math.isfinite(ph.motor_force(a)) for a in AXES)
