@@ -4,6 +4,7 @@ scenarios and models are the file names in :mod:`gantry_sim.config.builtin`'s fo
 from __future__ import annotations
 
 import argparse
+import re
 
 from .. import __version__
 from ..config.builtin import DESIGN_DIR, SCENARIO_DIR, builtin_names
@@ -44,21 +45,51 @@ class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
         return super()._get_help_string(action)
 
 
-def _nonnegative_int(text: str) -> int:
+MAX_DIGITS = 18  # a whole number on the command line: below 10^18
+
+
+def _whole(text: str, least: int) -> int:
     # ASCII digits only: int() would also take "1_0", "+1", " 1" and other scripts' digits.
     if text[:1] == "-" and text[1:].isascii() and text[1:].isdigit():
-        raise argparse.ArgumentTypeError(f"must be >= 0; got {text}")
+        raise argparse.ArgumentTypeError(f"must be at least {least}; got {text}")
     if not (text.isascii() and text.isdigit()):
+        shown = repr(text) if len(text) <= 40 else f"{text[:40]!r}... ({len(text)} characters)"
+        raise argparse.ArgumentTypeError(f"must be a whole number in ASCII digits 0-9; got {shown}")
+    if len(text.lstrip("0")) > MAX_DIGITS:
         raise argparse.ArgumentTypeError(
-            f"must be a whole number in ASCII digits 0-9; got {text!r}"
+            f"must have at most {MAX_DIGITS} digits; got one of {len(text.lstrip('0'))}"
         )
-    return int(text, 10)
+    value = int(text, 10)
+    if value < least:
+        raise argparse.ArgumentTypeError(f"must be at least {least}; got {value}")
+    return value
+
+
+def _nonnegative_int(text: str) -> int:
+    return _whole(text, 0)
 
 
 def _positive_int(text: str) -> int:
-    value = _nonnegative_int(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be at least 1; got {value}")
+    return _whole(text, 1)
+
+
+MAX_PERIOD_SAMPLES = 100_000  # --period: a cycle of at most 1000 s at 100 Hz
+_DECIMAL = re.compile(r"(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
+
+
+def _period(text: str) -> float:
+    # ASCII decimal only: float() would also take "2_00", " 200", "inf" and other scripts'
+    # digits.
+    shown = repr(text) if len(text) <= 40 else f"{text[:40]!r}... ({len(text)} characters)"
+    if not (text.isascii() and _DECIMAL.fullmatch(text)):
+        raise argparse.ArgumentTypeError(
+            f"must be a number of samples in ASCII decimal digits (like 194.17); got {shown}"
+        )
+    value = float(text)
+    if not 0.0 < value <= MAX_PERIOD_SAMPLES:
+        raise argparse.ArgumentTypeError(
+            f"must be more than 0 and at most {MAX_PERIOD_SAMPLES} samples; got {shown}"
+        )
     return value
 
 
@@ -217,7 +248,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--period",
-        type=float,
+        type=_period,
         metavar="SAMPLES",
         help="the cycle's period in samples to analyse the harmonics at (a belt at another "
         "speed: 194.17 is 3 %% faster); an NMSS that follows the belt is set to it "

@@ -388,11 +388,15 @@ def test_at_another_belt_speed_the_fixed_notches_are_shallow_and_the_following_d
 
 @pytest.mark.parametrize(
     ("value", "message"),
-    [("nan", "--period nan must be a finite number"), ("15", "must exceed twice the highest")],
+    [("nan", "in ASCII decimal digits"), ("15", "must exceed twice the highest")],
 )
 def test_a_bad_period_exits_2(value, message, tmp_path, capsys):
     argv = ["analyze", "pick-and-place", "--period", value, "--out", str(tmp_path)]
-    assert main(argv) == 2
+    try:
+        code = main(argv)
+    except SystemExit as exc:  # refused by the parser
+        code = exc.code
+    assert code == 2
     assert message in capsys.readouterr().err
 
 

@@ -86,3 +86,41 @@ def test_a_signal_during_the_start_ends_in_one_line(tmp_path, signame, code, del
     assert "Traceback" not in err and err.count("\n") == 1 and signame in err
     if (out / "status.json").exists():
         assert json.loads((out / "status.json").read_text())["state"] != "running"
+
+
+@pytest.mark.parametrize(
+    "value, message",
+    [
+        ("-1", "must be at least 1; got -1"),
+        ("0", "must be at least 1; got 0"),
+        ("9" * 5000, "must have at most 18 digits; got one of 5000"),
+        ("1_0", "must be a whole number in ASCII digits 0-9; got '1_0'"),
+    ],
+)
+def test_cycles_are_refused_with_their_rule(capsys, tmp_path, value, message):
+    from gantry_sim.cli import main
+
+    with pytest.raises(SystemExit) as info:
+        main(["run", "pick-and-place", "--cycles", value, "--out", str(tmp_path / "r")])
+    assert info.value.code == 2
+    err = capsys.readouterr().err
+    assert message in err and len(err) < 600
+
+
+@pytest.mark.parametrize(
+    "value, message",
+    [
+        ("2_00", "in ASCII decimal digits"),
+        ("\\u0662\\u0660\\u0660", "in ASCII decimal digits"),
+        ("inf", "in ASCII decimal digits"),
+        ("1e9", "at most 100000 samples"),
+        ("0", "more than 0"),
+    ],
+)
+def test_an_analysis_period_is_refused_with_its_rule(capsys, tmp_path, value, message):
+    from gantry_sim.cli import main
+
+    with pytest.raises(SystemExit) as info:
+        main(["analyze", "pick-and-place", "--period", value, "--out", str(tmp_path / "a")])
+    assert info.value.code == 2
+    assert message in capsys.readouterr().err
