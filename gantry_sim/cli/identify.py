@@ -21,7 +21,12 @@ def main(args: argparse.Namespace) -> int:
     from ..rig.mjcf import AXES
     from ..rig.physics import GantryPhysics
 
+    from .study import _check_out
+
     axes = AXES if args.axis == "all" else (args.axis,)
+    problem = _check_out(Path(args.out), "the identified models")  # before any test runs
+    if problem is not None:
+        return fail("identify", problem)
     rig = None
     servo = getattr(args, "drive", DEFAULT_DRIVE) == "servo"
     if servo:

@@ -138,3 +138,21 @@ def test_identify_on_the_ideal_damper_drives_tests_gantry_xml(tmp_path):
     assert doc["provenance"]["model_file"] == "scene.xml"
     assert doc["provenance"]["rig"]["x"] == dataclasses.asdict(RIG["x"])
     assert doc["provenance"]["test"]["max_drive"] == 2.0  # no servo amplitude cap
+
+
+def test_identify_refuses_a_bad_out_before_any_test_runs(tmp_path, capsys, monkeypatch):
+    from gantry_sim.cli import main
+    from gantry_sim.identification import sine_test
+
+    def never(*args, **kwargs):
+        raise AssertionError("a sine test ran")
+
+    monkeypatch.setattr(sine_test, "identify_axis", never)
+    afile = tmp_path / "afile"
+    afile.write_text("")
+    assert main(["identify", "--axis", "x", "--out", str(afile)]) == 2
+    assert f"--out {afile} is not a directory" in capsys.readouterr().err
+    (tmp_path / "run").mkdir()
+    (tmp_path / "run" / "status.json").write_text("{}")
+    assert main(["identify", "--axis", "x", "--out", str(tmp_path / "run")]) == 2
+    assert "holds a gantry-sim run" in capsys.readouterr().err
