@@ -243,7 +243,13 @@ class LinearController(Controller):
     def advance(self, measurement: float, reference: float) -> Internals:
         if "step" in self.__dict__:  # an instance's own step (a wrapper): through it
             return Controller.advance(self, measurement, reference)
-        e = measurement - reference
+        try:
+            e = measurement - reference
+        except TypeError:  # a string, None, a list: named
+            _check_scalar(measurement, reference, None)
+            raise
+        if type(e) is not float:
+            _check_scalar(measurement, reference, e)
         if e - e == 0.0:  # the kernel itself, as step runs it, without step's call
             try:
                 self._internals = out = self._kernel(self._s, e, self._lo, self._hi, False)
@@ -254,7 +260,13 @@ class LinearController(Controller):
         return self._internals
 
     def step(self, measurement: float, reference: float) -> float:
-        e = measurement - reference
+        try:
+            e = measurement - reference
+        except TypeError:  # a string, None, a list: named
+            _check_scalar(measurement, reference, None)
+            raise
+        if type(e) is not float:  # the one check on the usual path
+            _check_scalar(measurement, reference, e)
         if e - e == 0.0:  # finite (inf - inf and NaN - NaN are NaN); cheaper than isfinite
             try:
                 self._internals = out = self._kernel(self._s, e, self._lo, self._hi, False)
@@ -400,6 +412,17 @@ class LinearController(Controller):
             else:
                 B_u[:, 0] = s
         return A_s, B_e, B_u, C, D
+
+
+def _check_scalar(measurement, reference, e) -> None:
+    """Refuse a step whose measurement or reference is not one real number (an array, a
+    string): TypeError naming both. A bool is refused too; an int or a numpy float is taken."""
+    for name, x in (("measurement", measurement), ("reference", reference)):
+        if isinstance(x, bool | np.bool_) or not isinstance(x, Real):
+            raise TypeError(
+                f"a controller step takes real numbers; got {name} = {x!r} "
+                f"({type(x).__name__}); the controller state is unchanged"
+            )
 
 
 def _finite_number(name: str, x) -> float:
