@@ -114,9 +114,10 @@ def test_an_output_path_under_a_file_is_refused(capsys, tmp_path):
     assert main(["reproduce", "case-study-2", "--out", str(blocker / "cs2")]) == 1
     err = capsys.readouterr().err
     assert "cannot write into" in err and "Traceback" not in err
-    assert main(["identify", "--axis", "z", "--out", str(blocker / "id")]) == 1
+    # identify checks its --out before any test runs: bad input
+    assert main(["identify", "--axis", "z", "--out", str(blocker / "id")]) == 2
     err = capsys.readouterr().err
-    assert "cannot write" in err and "Traceback" not in err
+    assert "cannot write into --out" in err and "Traceback" not in err
     assert main([*RUN, "--out", str(blocker / "out")]) == 2
     assert "Traceback" not in capsys.readouterr().err
 
