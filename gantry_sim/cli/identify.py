@@ -20,7 +20,6 @@ def main(args: argparse.Namespace) -> int:
     from ..identification.store import save_identified
     from ..rig.mjcf import AXES
     from ..rig.physics import GantryPhysics
-
     from .study import _check_out
 
     axes = AXES if args.axis == "all" else (args.axis,)

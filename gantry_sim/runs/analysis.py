@@ -120,18 +120,20 @@ class AnalysisError(ValueError):
 
 
 def frequency_grid(dt: float, harmonic_hz: Sequence[float] = ()) -> np.ndarray:
-    """:data:`GRID_POINTS` frequencies from :data:`LOW_HZ` to the Nyquist frequency 1/(2 dt),
+    """:data:`GRID_POINTS` frequencies from :data:`LOW_HZ` (or a thousandth of the Nyquist
+    frequency, for a model sampled slower than every 50 s) to the Nyquist frequency 1/(2 dt),
     logarithmic, with :data:`NOTCH_POINTS` more within +-:data:`NOTCH_SPAN` of each
     harmonic's frequency (the harmonic itself included); sorted, Hz."""
     nyquist = 0.5 / dt
-    grid = [np.geomspace(LOW_HZ, nyquist, GRID_POINTS)]
+    low = min(LOW_HZ, 1e-3 * nyquist)
+    grid = [np.geomspace(low, nyquist, GRID_POINTS)]
     for f in harmonic_hz:
         grid.append(
             np.linspace(f * (1 - NOTCH_SPAN), min(f * (1 + NOTCH_SPAN), nyquist), NOTCH_POINTS)
         )
         grid.append(np.array([f]))
     f = np.unique(np.concatenate(grid))
-    return f[(f >= LOW_HZ) & (f <= nyquist)]
+    return f[(f >= low) & (f <= nyquist)]
 
 
 @dataclass

@@ -422,3 +422,22 @@ def test_analyze_refuses_to_overwrite_its_own_input(tmp_path, capsys, name):
     assert main(["analyze", str(source), "--out", str(tmp_path)]) == 2
     assert f"is the analysis's output {name}" in capsys.readouterr().err
     assert source.read_text() == text  # untouched
+
+
+def test_a_model_sampled_slower_than_every_50_s_is_analysed(tmp_path, capsys):
+    # The grid starts at 0.01 Hz, above the Nyquist frequency of a 60 s sample: it starts at a
+    # thousandth of the Nyquist frequency instead, and design and analyze complete.
+    from gantry_sim.runs.analysis import LOW_HZ, frequency_grid
+
+    f = frequency_grid(60.0)
+    assert f[-1] == pytest.approx(0.5 / 60.0) and f[0] == pytest.approx(0.5e-3 / 60.0)
+    np.testing.assert_array_equal(frequency_grid(0.01)[[0, -1]], [LOW_HZ, 50.0])  # as before
+    model = tmp_path / "slow.toml"
+    model.write_text(
+        "[plant]\na = [-0.9]\nb = [0.1]\ndt = 60.0\n[internal_model]\nperiod = 20\n"
+        "harmonics = [1]\n"
+    )
+    assert main(["design", str(model)]) == 0
+    assert main(["analyze", str(model), "--out", str(tmp_path / "a"), "--no-figures"]) == 0
+    report = json.loads((tmp_path / "a" / "analysis.json").read_text())["axes"]["plant"]
+    assert report["stable"] and report["margins"]["modulus_margin"] > 0
