@@ -48,10 +48,9 @@ def _check_against(python: str) -> str | None:
 def main(args: argparse.Namespace) -> int:
     from ..bench import bench_all
     from ..output.summary import write_json
-    from .common import fail
-    from .study import _check_out
+    from .common import check_out_dir, fail
 
-    problem = _check_out(Path(args.out), "bench.json")
+    problem = check_out_dir(Path(args.out), "bench.json")
     if problem is None and args.against is not None:
         problem = _check_against(args.against)
     if problem is not None:

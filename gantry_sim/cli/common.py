@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import contextlib
+import os
 import signal
 import sys
 from collections.abc import Iterator
+from pathlib import Path
 
 from ..output.rundir import RECEIVED, SignalInterrupt, defer_signal, signals_deferred
 
@@ -13,6 +15,7 @@ __all__ = [
     "EXIT_BAD_INPUT",
     "EXIT_FAULT",
     "EXIT_SIGNAL",
+    "check_out_dir",
     "fail",
     "interrupt_exit",
     "signal_received",
@@ -28,6 +31,28 @@ def fail(command: str, message: str, code: int = EXIT_BAD_INPUT) -> int:
     """Print ``gantry-sim COMMAND: message`` on stderr and return ``code``."""
     print(f"gantry-sim {command}: {message}", file=sys.stderr)
     return code
+
+
+def check_out_dir(out: Path, what: str = "metrics.json") -> str | None:
+    """Why ``out`` cannot take a command's ``what`` (a study's metrics.json, the bench's
+    bench.json, the identified models), or None (it is then a writable directory): not a
+    directory, a run's or a sweep's directory, or not writable."""
+    if out.exists() and not out.is_dir():
+        return f"--out {out} is not a directory"
+    for other in ("status.json", "sweep.json"):
+        if (out / other).exists():
+            return (
+                f"--out {out} holds a gantry-sim {'run' if other == 'status.json' else 'sweep'} "
+                f"({other}); {what} would be written there: give another directory"
+            )
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / f".write-test-{os.getpid()}"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as exc:
+        return f"cannot write into --out {out}: {exc.strerror or exc}"
+    return None
 
 
 _received: list[str] = RECEIVED

@@ -8,7 +8,7 @@ import sys
 import time
 from pathlib import Path
 
-from .common import EXIT_FAULT, fail
+from .common import EXIT_FAULT, check_out_dir, fail
 
 __all__ = ["main"]
 
@@ -20,10 +20,9 @@ def main(args: argparse.Namespace) -> int:
     from ..identification.store import save_identified
     from ..rig.mjcf import AXES
     from ..rig.physics import GantryPhysics
-    from .study import _check_out
 
     axes = AXES if args.axis == "all" else (args.axis,)
-    problem = _check_out(Path(args.out), "the identified models")  # before any test runs
+    problem = check_out_dir(Path(args.out), "the identified models")  # before any test runs
     if problem is not None:
         return fail("identify", problem)
     rig = None

@@ -6,37 +6,15 @@ convergence in the physics step), metrics in DIR/metrics.json and a figure (with
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 from pathlib import Path
 
-from .common import EXIT_BAD_INPUT, EXIT_FAULT, EXIT_SIGNAL, fail, signal_received
+from .common import EXIT_BAD_INPUT, EXIT_FAULT, EXIT_SIGNAL, check_out_dir, fail, signal_received
 
 __all__ = ["MAX_STUDY_CYCLES", "main"]
 
 MAX_STUDY_CYCLES = 1000  # each run is held in memory: 1000 cycles, 200000 samples
 STUDY_CYCLES = {"rig-effects": 30, "baselines": 10}  # --cycles' default per study
-
-
-def _check_out(out: Path, what: str = "metrics.json") -> str | None:
-    """Why ``out`` cannot take a study's files (or ``what`` a command writes there), or None
-    (it is then a writable directory)."""
-    if out.exists() and not out.is_dir():
-        return f"--out {out} is not a directory"
-    for other in ("status.json", "sweep.json"):
-        if (out / other).exists():
-            return (
-                f"--out {out} holds a gantry-sim {'run' if other == 'status.json' else 'sweep'} "
-                f"({other}); {what} would be written there: give another directory"
-            )
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        probe = out / f".write-test-{os.getpid()}"
-        probe.write_text("")
-        probe.unlink()
-    except OSError as exc:
-        return f"cannot write into --out {out}: {exc.strerror or exc}"
-    return None
 
 
 def main(args: argparse.Namespace) -> int:
@@ -53,7 +31,7 @@ def main(args: argparse.Namespace) -> int:
             f"got {args.cycles}",
             EXIT_BAD_INPUT,
         )
-    problem = _check_out(out)
+    problem = check_out_dir(out)
     if problem is not None:
         return fail("study", problem, EXIT_BAD_INPUT)
     try:
