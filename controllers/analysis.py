@@ -31,11 +31,13 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import math
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
 
 from .base import LinearController
+from .large_loop import LargeController, LargeLoopResponse, is_large
 from .plant import DiscretePlant
 from .plugin_rc import PlugInRepetitiveController
 from .threads import single_threaded
@@ -49,6 +51,7 @@ __all__ = [
     "RobustStability",
     "analyse_loop",
     "band_power",
+    "band_powers",
     "closed_loop",
     "closed_loop_matrix",
     "controller_response",
@@ -191,7 +194,7 @@ def stability_margins(
     from scipy.optimize import brentq, minimize_scalar
 
     dt = plant.dt
-    large = _LargeLoopResponse(plant, controller) if _is_large(controller) else None
+    large = LargeLoopResponse(plant, controller) if is_large(controller) else None
     if large is not None and large.verified():
         resp, poles = large, large.poles
     else:
@@ -303,10 +306,6 @@ def _is_pole(poles: np.ndarray, z: float) -> bool:
     return bool(np.any(np.abs(poles - z) < 1e-6))
 
 
-def _is_large(controller: Analysable) -> bool:
-    return controller.state_size > _LARGE_LOOP
-
-
 def _segments(poles: np.ndarray, points: int) -> list[np.ndarray]:
     """Normalized frequencies (rad/sample) in (0, pi), one array per interval between the
     open loop's poles on the unit circle, each excluding its ends; points cluster
@@ -329,178 +328,6 @@ def _segments(poles: np.ndarray, points: int) -> list[np.ndarray]:
         out.append(th[(th > lo + 1e-9 * width) & (th < hi - 1e-9 * width)])
     return out
 
-
-class _LargeLoopResponse:
-    """L(e^{j w dt}) = -C(e^{j w dt}) G(e^{j w dt}) of a loop with a large controller, at
-    O(n) per frequency instead of python-control's O(n^3) solve.
-
-    The controller's state matrix A (as probed from its step) is split into the strongly
-    connected components of its nonzero pattern, in an order where each depends only on
-    earlier ones (block triangular, exactly: the e(k-i) history is a chain of 1x1 blocks),
-    and the components grouped by level (those fed by no one, those fed only by the first
-    level, ...): the components of a level do not feed each other. A level of at most
-    :data:`_DIRECT_BLOCK` states is solved directly at each frequency; a larger one (the
-    observer with the u(k-i) history; the minimal realization's modes) is diagonalized once,
-    A_cc = V Lambda V^-1, and kept in those coordinates: (zI - A_cc)^-1 r(z) =
-    V (V^-1 r(z)) / (z - lambda), where r(z) involves only the few states of earlier levels
-    that feed it. G(z) is the plant's own polynomial ratio.
-
-    The result is checked against a direct solve of (zI - A) x = B at a few frequencies
-    (:meth:`verified`); a controller whose diagonalization is too ill-conditioned fails it.
-    """
-
-    def __init__(self, plant: DiscretePlant, controller: Analysable) -> None:
-        from scipy.sparse import csr_matrix
-        from scipy.sparse.csgraph import connected_components
-
-        self.plant = plant
-        A, B, C, D = controller.state_space()
-        self.matrices = (A, B, C, D)
-        n = A.shape[0]
-        nz = A != 0.0
-        count, labels = connected_components(csr_matrix(nz.T), connection="strong")
-        # Component j feeds component i when some A[row of i, column of j] != 0.
-        rows, cols = np.nonzero(nz)
-        pairs = np.unique(labels[cols].astype(np.int64) * count + labels[rows])
-        feeds = {(int(p // count), int(p % count)) for p in pairs if p // count != p % count}
-        waiting = [0] * count
-        after: list[list[int]] = [[] for _ in range(count)]
-        for j, i in feeds:
-            waiting[i] += 1
-            after[j].append(i)
-        # Levels: a component's is one more than the highest of those feeding it. The
-        # components of one level do not feed each other, so each level is handled as one
-        # block (block-diagonal inside: one diagonalization for all its small blocks).
-        level = [0] * count
-        ready = [c for c in range(count) if waiting[c] == 0]
-        while ready:
-            c = ready.pop()
-            for i in after[c]:
-                level[i] = max(level[i], level[c] + 1)
-                waiting[i] -= 1
-                if waiting[i] == 0:
-                    ready.append(i)
-        labels = np.asarray(level)[labels]
-        count = int(labels.max()) + 1
-        pairs = np.unique(labels[cols].astype(np.int64) * count + labels[rows])
-        feeds = {(int(p // count), int(p % count)) for p in pairs if p // count != p % count}
-        members = [np.flatnonzero(labels == c) for c in range(count)]
-        # Each level: its state indices, how its coordinates map to its states (None: the
-        # states themselves), its eigenvalues (diagonalized) or its block (direct), and its
-        # inputs: (earlier level, that level's coupling matrix in coordinates).
-        self.blocks: list[dict] = []  # level c is self.blocks[c]
-        poles = []
-        for c, idx in enumerate(members):
-            block = A[np.ix_(idx, idx)]
-            inputs = []
-            for k in range(c):
-                if (k, c) in feeds:
-                    sub = A[np.ix_(idx, self.blocks[k]["idx"])]
-                    basis = self.blocks[k]["basis"]
-                    inputs.append((k, sub if basis is None else sub @ basis))
-            entry = {"idx": idx, "b": B[idx, 0].astype(complex), "inputs": inputs}
-            if idx.size > _DIRECT_BLOCK:
-                lam, V = np.linalg.eig(block)
-                Vinv = np.linalg.inv(V)
-                entry.update(
-                    basis=V, lam=lam, b=Vinv @ B[idx, 0], inputs=[(k, Vinv @ M) for k, M in inputs]
-                )
-            else:
-                entry.update(basis=None, block=block.astype(complex))
-                lam = np.linalg.eigvals(block) if idx.size > 1 else block[0]
-            poles.append(np.atleast_1d(lam))
-            out = C[0, idx]
-            entry["out"] = out if entry["basis"] is None else out @ entry["basis"]
-            self.blocks.append(entry)
-        # A diagonalized block that feeds no later one contributes to C(z) only through
-        # sum_i out_i (b_i + sum_j M_ij x_j(z)) / (z - lambda_i): one Cauchy matrix
-        # 1 / (z - lambda_i) times a few weight columns, without forming its coordinates.
-        fed = {k for entry in self.blocks for k, _ in entry["inputs"]}
-        for k, entry in enumerate(self.blocks):
-            if entry["basis"] is not None and k not in fed:
-                out = entry["out"]
-                columns = [out * entry["b"]] + [out[:, None] * M for _, M in entry["inputs"]]
-                entry["weights"] = np.column_stack(columns)
-        self.d = float(D[0, 0])
-        A_p, _, _ = plant.canonical_matrices()
-        poles.append(np.linalg.eigvals(A_p))
-        self.poles = np.concatenate(poles).astype(complex)
-        self.size = n
-
-    def controller(self, z: np.ndarray) -> np.ndarray:
-        """C(z) at the points ``z`` (complex array)."""
-        z = np.atleast_1d(np.asarray(z, dtype=complex))
-        coords = []
-        total = np.full(z.shape, self.d, dtype=complex)
-        with np.errstate(all="ignore"):
-            for entry in self.blocks:
-                if "weights" in entry:
-                    coords.append(None)  # fed to no later block
-                    total += self._terminal(z, entry, coords)
-                    continue
-                rhs = np.broadcast_to(entry["b"], (z.size, entry["b"].size)).copy()
-                for j, M in entry["inputs"]:
-                    rhs += coords[j] @ M.T
-                if entry["basis"] is not None:
-                    x = rhs / (z[:, None] - entry["lam"][None, :])
-                elif entry["idx"].size == 1:
-                    x = rhs / (z[:, None] - entry["block"][0, 0])
-                else:
-                    k = entry["idx"].size
-                    lhs = z[:, None, None] * np.eye(k) - entry["block"][None, :, :]
-                    x = np.linalg.solve(lhs, rhs[:, :, None])[:, :, 0]
-                coords.append(x)
-                total += x @ entry["out"]
-        return total
-
-    @staticmethod
-    def _terminal(z: np.ndarray, entry: dict, coords: list) -> np.ndarray:
-        """A terminal diagonalized block's part of C(z), in chunks of frequencies."""
-        part = np.empty(z.size, dtype=complex)
-        for s in range(0, z.size, _CHUNK):
-            zz = z[s : s + _CHUNK]
-            sums = (1.0 / (zz[:, None] - entry["lam"][None, :])) @ entry["weights"]
-            chunk = sums[:, 0].copy()
-            col = 1
-            for k, M in entry["inputs"]:
-                width = M.shape[1]
-                chunk += np.sum(coords[k][s : s + _CHUNK] * sums[:, col : col + width], axis=1)
-                col += width
-            part[s : s + _CHUNK] = chunk
-        return part
-
-    def __call__(self, w) -> np.ndarray:
-        """L(e^{j w dt}) at the frequencies ``w`` (rad/s)."""
-        theta = np.atleast_1d(np.asarray(w, dtype=float)) * self.plant.dt
-        with np.errstate(all="ignore"):
-            return -self.controller(np.exp(1j * theta)) * self.plant.frequency_response(theta)
-
-    def verified(self, tol: float = 1e-8) -> bool:
-        """Whether C(z) agrees with a direct solve of (zI - A) x = B, C x + D, within ``tol``
-        (relative), at a few frequencies away from the poles."""
-        A, B, C, D = self.matrices
-        theta = np.linspace(0.0, math.pi, 9)[1:-1] + 0.5 * math.pi / 8 * 0.37
-        z = np.exp(1j * theta)
-        fast = self.controller(z)
-        eye = np.eye(self.size)
-        for zk, fk in zip(z, fast, strict=True):
-            try:
-                slow = (C @ np.linalg.solve(zk * eye - A, B))[0, 0] + D[0, 0]
-            except np.linalg.LinAlgError:
-                continue
-            if not abs(fk - slow) <= tol * max(abs(slow), 1.0):
-                return False
-        return True
-
-
-# Controllers with more states than this have their margins computed through
-# _LargeLoopResponse rather than python-control (whose cost at each frequency is a solve:
-# about 15 s for the 120-state loop of 50 harmonics).
-_LARGE_LOOP = 64
-# Strongly connected components of the controller's A up to this size are solved directly.
-_DIRECT_BLOCK = 16
-# Frequencies per chunk of a Cauchy matrix (a few MB at an observer of a few hundred states).
-_CHUNK = 1024
 
 # Offsets that cluster the grid towards a segment's ends (in units of its width) and around
 # a pole near the circle (rad/sample).
@@ -562,6 +389,12 @@ class ClosedLoop:
         The command's direct term from n.
     dt : float
         Sample time, s.
+
+    A loop whose controller has more than 64 states (a large internal model's) is evaluated
+    from the controller's and the plant's own responses (:class:`LargeController`, O(n) per
+    frequency), S = 1 / (1 + L) with L = -C G, when that agrees with the resolvent at a few
+    frequencies; otherwise, and for smaller controllers, from the resolvent of the closed
+    loop, (zI - A)^-1 [B_n B_i] (a dense solve at each frequency).
     """
 
     A: np.ndarray
@@ -571,11 +404,20 @@ class ClosedLoop:
     C_u: np.ndarray
     D_u: float
     dt: float
+    fast: tuple | None = dataclasses.field(default=None, repr=False, compare=False)
 
     def responses(self, omega: np.ndarray) -> dict[str, np.ndarray]:
-        """S, T, PS and CS (complex) at normalized frequencies ``omega`` (rad/sample), from
-        the closed loop's resolvent: finite wherever the loop is stable, the internal
-        model's frequencies included (there S is zero up to rounding)."""
+        """S, T, PS and CS (complex) at normalized frequencies ``omega`` (rad/sample):
+        finite wherever the loop is stable, the internal model's frequencies included
+        (there S is zero up to rounding)."""
+        omega = np.asarray(omega, dtype=float)
+        if self.fast is not None:
+            return _responses_from_parts(*self.fast, omega)
+        return self.resolvent_responses(omega)
+
+    def resolvent_responses(self, omega: np.ndarray) -> dict[str, np.ndarray]:
+        """:meth:`responses` from the closed loop's resolvent (a dense solve at each
+        frequency)."""
         omega = np.asarray(omega, dtype=float)
         X = _resolvent(self.A, np.hstack((self.B_n, self.B_i)), np.exp(1j * omega))
         Xn, Xi = X[:, :, 0], X[:, :, 1]
@@ -586,6 +428,33 @@ class ClosedLoop:
             "PS": Xi @ self.C_y[0],
             "CS": Xn @ self.C_u[0] + self.D_u,
         }
+
+
+def _responses_from_parts(
+    controller: LargeController, plant: PlantModel, omega: np.ndarray
+) -> dict[str, np.ndarray]:
+    """S, T, PS, CS from C(z) and G(z): S = 1 / (1 + L), T = 1 / (1 + 1 / L), PS = G S,
+    CS = 1 / (1 / C - G). Where C or G is infinite (a pole of the internal model or the
+    plant's integrator on the grid) they are their limits there: S = 0, T = 1, and
+    PS = 0, CS = -1 / G at a pole of C; PS = -1 / C, CS = 0 at a pole of G."""
+    with np.errstate(all="ignore"):
+        G = plant_response(plant, omega)
+        C = controller(np.exp(1j * omega))
+        L = -C * G
+        S = 1.0 / (1.0 + L)
+        T = 1.0 / (1.0 + 1.0 / L)
+        PS = G * S
+        CS = 1.0 / (1.0 / C - G)
+        pole_c, pole_g = ~np.isfinite(C), ~np.isfinite(G)
+        T[L == 0.0] = 0.0
+        only_c, only_g = pole_c & ~pole_g, pole_g & ~pole_c
+        PS[only_c], CS[only_c] = 0.0, -1.0 / G[only_c]
+        PS[only_g], CS[only_g] = -1.0 / C[only_g], 0.0
+        both = pole_c & pole_g
+        PS[both], CS[both] = 0.0, 0.0
+        pole = pole_c | pole_g
+        S[pole], T[pole] = 0.0, 1.0
+    return {"S": S, "T": T, "PS": PS, "CS": CS}
 
 
 def closed_loop(plant: PlantModel, controller: Analysable) -> ClosedLoop:
@@ -610,7 +479,7 @@ def closed_loop(plant: PlantModel, controller: Analysable) -> ClosedLoop:
     d = float(D_c[0, 0])
     n_c = A_c.shape[0]
     A = np.block([[A_p + B_p @ D_c @ C_p, B_p @ C_c], [B_c @ C_p, A_c]])
-    return ClosedLoop(
+    loop = ClosedLoop(
         A=A,
         B_n=np.vstack((B_p * d, B_c)),
         B_i=np.vstack((B_p, np.zeros((n_c, 1)))),
@@ -619,6 +488,25 @@ def closed_loop(plant: PlantModel, controller: Analysable) -> ClosedLoop:
         D_u=d,
         dt=float(controller.dt),
     )
+    if is_large(controller):
+        fast = LargeController(controller)
+        if fast.verified() and _parts_agree(loop, fast, plant):
+            loop = dataclasses.replace(loop, fast=(fast, plant))
+    return loop
+
+
+def _parts_agree(loop: ClosedLoop, controller: LargeController, plant, tol: float = 1e-8) -> bool:
+    """Whether S, PS and CS from C and G agree with the resolvent at a few frequencies away
+    from the poles, within ``tol`` relative to max(|x|, 1) (S) and to the largest magnitude
+    of each at those frequencies (PS, CS)."""
+    theta = np.linspace(0.0, math.pi, 7)[1:-1] + 0.5 * math.pi / 6 * 0.41
+    fast = _responses_from_parts(controller, plant, theta)
+    slow = loop.resolvent_responses(theta)
+    for key in ("S", "PS", "CS"):
+        scale = np.maximum(np.abs(slow[key]), 1.0 if key == "S" else np.max(np.abs(slow[key])))
+        if not np.all(np.abs(fast[key] - slow[key]) <= tol * scale):
+            return False
+    return True
 
 
 def _resolvent(A: np.ndarray, B: np.ndarray, z: np.ndarray, chunk: int = 256) -> np.ndarray:
@@ -677,9 +565,14 @@ def controller_response(controller: Analysable, omega: np.ndarray) -> np.ndarray
         C(e^{j omega}); very large or infinite at its poles on the unit circle (the
         internal model's frequencies).
     """
+    z = np.exp(1j * np.asarray(omega, dtype=float))
+    if is_large(controller):
+        fast = LargeController(controller)
+        if fast.verified():
+            return fast(z)
     A, B, C, D = controller.state_space()
     with np.errstate(invalid="ignore", over="ignore"):
-        X = _resolvent(A, B, np.exp(1j * np.asarray(omega, dtype=float)))[:, :, 0]
+        X = _resolvent(A, B, z)[:, :, 0]
         return X @ C[0] + D[0, 0]
 
 
@@ -835,13 +728,31 @@ def band_power(
     -------
     float
     """
+    return band_powers(plant, controller, [(lo, hi)], points=points)[0]
+
+
+def band_powers(
+    plant: PlantModel, controller: Analysable, bands, *, points: int = 513
+) -> list[float]:
+    """:func:`band_power` of each band ``(lo, hi)`` in ``bands``, the closed loop formed once."""
     from scipy.integrate import simpson
 
-    if not 0.0 <= lo < hi <= math.pi:
-        raise ValueError(f"the band must satisfy 0 <= lo < hi <= pi; got lo = {lo}, hi = {hi}")
-    w = np.linspace(lo, hi, points | 1)
-    T = closed_loop(plant, controller).responses(w)["T"]
-    return float(simpson(np.abs(T) ** 2, x=w)) / math.pi
+    bands = [(float(lo), float(hi)) for lo, hi in bands]
+    for lo, hi in bands:
+        if not 0.0 <= lo < hi <= math.pi:
+            raise ValueError(
+                f"the band must satisfy 0 <= lo < hi <= pi; got lo = {lo}, hi = {hi}"
+            )
+    if not bands:
+        return []
+    loop = closed_loop(plant, controller)
+    w = np.concatenate([np.linspace(lo, hi, points | 1) for lo, hi in bands])
+    T2 = np.abs(loop.responses(w)["T"]) ** 2
+    n = points | 1
+    return [
+        float(simpson(T2[i * n : (i + 1) * n], x=w[i * n : (i + 1) * n])) / math.pi
+        for i in range(len(bands))
+    ]
 
 
 @dataclass(frozen=True)
@@ -980,16 +891,23 @@ def harmonic_analysis(
     A = cl.A
     poles = np.linalg.eigvals(A)
     ctrl_poles = np.linalg.eigvals(controller.state_space()[0])
-    slow = [_refined(A, p) for p in poles if abs(p) ** period > 1e-12 and p.imag >= 0]
+    refined: dict[int, tuple] = {}
+
+    def refine(i: int) -> tuple:
+        if i not in refined:
+            refined[i] = _refined(A, poles[i])
+        return refined[i]
+
+    slow = [refine(i) for i, p in enumerate(poles) if abs(p) ** period > 1e-12 and p.imag >= 0]
     whole = abs(round(period) - period) <= 1e-9
     B_r = -cl.B_n[:, 0]  # e = y - r: the reference enters as -n
-    power = np.linalg.matrix_power(A, round(period)) if whole else None
 
     def transient_start(r):
         """x_0: minus the periodic state at k = 0 under the periodic reference r."""
         x = np.zeros(A.shape[0])
         for rk in r:
             x = A @ x + B_r * rk
+        power = np.linalg.matrix_power(A, r.size)
         return -np.linalg.solve(np.eye(A.shape[0]) - power, x)
 
     x0 = None
@@ -1002,6 +920,26 @@ def harmonic_analysis(
             )
         x0 = transient_start(r)
     k = np.arange(round(period)) if whole else None
+    starts = None
+    if x0 is None and whole and slow:
+        # Each harmonic's x_0 under r(k) = cos(h w0 k) = Re e^{j h w0 k}: the periodic state
+        # at k = 0 is the sinusoidal steady state Re (e^{j h w0} I - A)^-1 B_r (the same as
+        # transient_start's, one solve instead of N steps).
+        z = np.exp(1j * np.array(harmonics, dtype=float) * w0)
+        starts = -_resolvent(A, B_r[:, None], z)[:, :, 0].real.T
+    # The candidates for the dominant pole: each slow pole and its conjugate, with what the
+    # weights w_i(h) need of them (C v_i, u_i^H v_i, u_i).
+    cands = []
+    for p, v, u in slow:
+        cands.append((p, v, u))
+        if abs(p.imag) >= 1e-12:
+            cands.append((p.conj(), v.conj(), u.conj()))
+    if cands:
+        Q = np.array([c[0] for c in cands])
+        CV = np.array([cl.C_y[0] @ c[1] for c in cands])
+        UV = np.array([c[2].conj() @ c[1] for c in cands])
+        UH = np.array([c[2].conj() for c in cands])
+        decay = np.abs(Q) ** (from_cycle * period)
 
     def S_of(w):
         return np.abs(cl.responses(np.asarray(w, dtype=float))["S"])
@@ -1032,28 +970,29 @@ def harmonic_analysis(
                     )
             sides.append(found)
         widths = [abs(s) for s in sides if s is not None]
-        own = _refined(A, poles[int(np.argmin(np.abs(poles - target)))])[0]
+        own = refine(int(np.argmin(np.abs(poles - target))))[0]
         pole = own
         if x0 is not None:
             basis, x_h = "excitation", x0
         elif whole:
-            basis, x_h = "harmonic", transient_start(np.cos(wh * k))
+            basis = "harmonic"
+            x_h = starts[:, harmonics.index(h)] if starts is not None else None
         else:
             basis, x_h = "own pole", None
-        if x_h is not None and slow:
-            best = -1.0
-            for p, v, u in slow:
-                pair = (
-                    ((p, v, u),)
-                    if abs(p.imag) < 1e-12
-                    else ((p, v, u), (p.conj(), v.conj(), u.conj()))
-                )
-                for q, vq, uq in pair:
-                    F = np.sum(q**k * np.exp(-1j * wh * k))
-                    weight = (cl.C_y[0] @ vq) * (uq.conj() @ x_h) / (uq.conj() @ vq) * F
-                    score = abs(weight) * abs(q) ** (from_cycle * period)
-                    if score > best:
-                        best, pole = score, q
+        if x_h is not None and cands:
+            # F = sum_{k<N} (q e^{-j wh})^k, in closed form away from a = 1.
+            a = Q * np.exp(-1j * wh)
+            n_k = round(period)
+            with np.errstate(all="ignore"):
+                F = (1.0 - a**n_k) / (1.0 - a)
+            for i in np.flatnonzero(~(np.abs(1.0 - a) >= 1e-3)):
+                F[i] = np.sum(Q[i] ** k * np.exp(-1j * wh * k))
+            with np.errstate(all="ignore"):
+                scores = np.abs(CV * (UH @ x_h) / UV * F) * decay
+            scores = np.where(np.isnan(scores), -np.inf, scores)
+            i = int(np.argmax(scores))
+            if scores[i] > -1.0:
+                pole = Q[i]
         pole_p, own_p = complex(pole), complex(own)
         out.append(
             HarmonicAnalysis(
@@ -1075,14 +1014,30 @@ def harmonic_analysis(
 
 def _refined(A: np.ndarray, p: complex, steps: int = 3):
     """(p, v, u): an eigenvalue of A refined from its estimate p with its right and left
-    eigenvectors (the smallest singular vectors of A - p I), p updated to the Rayleigh
-    quotient u^H A v / u^H v each step."""
-    eye = np.eye(A.shape[0])
-    v = u = None
+    eigenvectors, by inverse iteration: ``steps`` solves each with A - p I and its conjugate
+    transpose (one LU factorization at numpy's estimate, whose distance to the eigenvalue is
+    rounding, so that each solve gains many digits), then p the two-sided Rayleigh quotient
+    u^H A v / u^H v, accurate to about the square of the vectors' error. (The smallest
+    singular vectors of A - p I are the same vectors, at about ten times the cost.)"""
+    from scipy.linalg import lu_factor, lu_solve
+
+    n = A.shape[0]
+    eye = np.eye(n)
+    # A fixed start with no symmetry that could leave it orthogonal to an eigenvector.
+    start = np.exp(1j * np.arange(n) * 0.7548776662466927) * (1.0 + np.arange(n) / n)
+    v = u = start / np.linalg.norm(start)
+    M = A - p * eye
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # (nearly) singular: that is the point
+        lu = lu_factor(M, check_finite=False)
+        if np.any(np.diag(lu[0]) == 0.0):  # exactly singular: shifted by a few ulps
+            shift = 8 * np.finfo(float).eps * max(float(np.max(np.abs(A))), 1.0)
+            lu = lu_factor(M - shift * eye, check_finite=False)
     for _ in range(steps):
-        U, _, Vh = np.linalg.svd(A - p * eye)
-        v, u = np.conj(Vh[-1]), U[:, -1]
-        p = (np.conj(u) @ A @ v) / (np.conj(u) @ v)
+        v = lu_solve(lu, v, check_finite=False)
+        u = lu_solve(lu, u, trans=2, check_finite=False)
+        v, u = v / np.linalg.norm(v), u / np.linalg.norm(u)
+    p = (np.conj(u) @ A @ v) / (np.conj(u) @ v)
     return p, v, u
 
 

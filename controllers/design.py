@@ -150,8 +150,11 @@ def lqr_gain(A, B, Q, R, *, what: str = "the plant") -> tuple[np.ndarray, np.nda
         return K, poles
     N = np.zeros((A.shape[0], B.shape[1]))
     try:
-        P = solve_discrete_are(A, B, Qm, Rm, s=N)
-        K = solve(B.T @ P @ B + Rm, B.T @ P @ A + N.T)
+        # Extreme weights make scipy's solver fail on non-finite numbers (a NaN cast to an
+        # integer): the failure is raised below with its reason, not warned about.
+        with np.errstate(all="ignore"):
+            P = solve_discrete_are(A, B, Qm, Rm, s=N)
+            K = solve(B.T @ P @ B + Rm, B.T @ P @ A + N.T)
     except (ValueError, np.linalg.LinAlgError) as exc:
         raise DesignError(f"LQR design failed for {what}: {exc}") from exc
     return K, eigvals(A - B @ K)

@@ -13,6 +13,7 @@ import importlib
 import os
 import signal
 import sys
+import warnings
 
 from ..interrupts import EARLY_SIGNALS, SignalInterrupt
 from .common import EXIT_BAD_INPUT, EXIT_FAULT, EXIT_SIGNAL, interrupt_exit, signal_received
@@ -82,7 +83,11 @@ def _run(args, received: list[str]) -> int:
 
     # One BLAS thread for the whole command: the same bits whatever OPENBLAS_NUM_THREADS says
     # (controllers.threads).
-    with single_threaded(scipy=False):
+    with single_threaded(scipy=False), warnings.catch_warnings():
+        # numpy's and scipy's floating-point warnings are not the command's output: what
+        # they foreshadow (a design that fails, a run that diverges) is reported as a named
+        # error in one line.
+        warnings.simplefilter("ignore", RuntimeWarning)
         try:
             module = importlib.import_module(f"gantry_sim.cli.{args.command}")
             return module.main(args)

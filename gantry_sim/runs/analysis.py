@@ -32,7 +32,7 @@ import numpy as np
 from controllers import Limits
 from controllers.analysis import (
     analyse_loop,
-    band_power,
+    band_powers,
     harmonic_analysis,
     loop_shapes,
     modulus_margin,
@@ -247,15 +247,17 @@ def analyse_loop_report(
     items = []
     bands = []
     if period is not None and harmonics:
-        for ha in harmonic_analysis(plant, controller, period, harmonics, excitation=excitation):
+        w0 = 2 * math.pi / period
+        # Each harmonic's band, rad/sample: h w0 +- w0 / 2, cut at the Nyquist frequency.
+        omega_bands = [((h - 0.5) * w0, min((h + 0.5) * w0, math.pi)) for h in harmonics]
+        powers = band_powers(plant, controller, omega_bands, points=257) if gain else None
+        analysed = harmonic_analysis(plant, controller, period, harmonics, excitation=excitation)
+        for i, ha in enumerate(analysed):
             entry = ha.as_dict()
-            w0 = 2 * math.pi / period
-            lo, hi = (ha.h - 0.5) * w0, min((ha.h + 0.5) * w0, math.pi)
+            lo, hi = omega_bands[i]
             bands.append((lo / (2 * math.pi * dt), hi / (2 * math.pi * dt)))
             entry["noise_band_hz"] = list(bands[-1])
-            entry["noise_share"] = (
-                band_power(plant, controller, lo, hi, points=257) / gain**2 if gain else None
-            )
+            entry["noise_share"] = powers[i] / gain**2 if gain else None
             entry["learning_basis"] = {
                 "excitation": "the dominant pole under the task's reference",
                 "harmonic": "the dominant pole under a reference of the harmonic alone",

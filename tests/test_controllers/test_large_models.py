@@ -1,5 +1,6 @@
 """Large internal models: the doubling Riccati solver, the PBH eigenvector test, the
-block-diagonal numerator, the large loop's frequency response, and the size limit.
+block-diagonal numerator, the large loop's frequency response and closed loop, the
+eigenpair refinement of the harmonic analysis, and the size limit.
 
 Each against an independent expectation: scipy's QZ solver and the equation's residual, the
 SVD rank test on every mode, the separation principle's poles, a direct solve of the
@@ -22,7 +23,7 @@ from controllers import (
     nmss_controller,
     observer_gain,
 )
-from controllers.analysis import _LargeLoopResponse
+from controllers.large_loop import LargeLoopResponse
 from controllers.riccati import (
     DOUBLING_THRESHOLD,
     MAX_HARMONICS,
@@ -213,7 +214,7 @@ def test_large_design_refuses_a_plant_zero_on_a_mode():
 
 def test_large_loop_response_matches_a_direct_solve():
     c = nmss_controller(CS1, modal(40, period=200))  # 93 controller states
-    fast = _LargeLoopResponse(CS1, c)
+    fast = LargeLoopResponse(CS1, c)
     assert fast.verified()
     theta = np.random.default_rng(3).uniform(0.01, math.pi - 0.01, 400)
     ours = fast(theta / CS1.dt)
@@ -224,6 +225,80 @@ def test_large_loop_response_matches_a_direct_solve():
     expected = np.concatenate((np.linalg.eigvals(A), np.roots([1.0, *CS1.a])))
     for p in expected:
         assert np.min(np.abs(fast.poles - p)) < 1e-6
+
+
+def test_closed_loop_of_a_large_controller_matches_its_resolvent():
+    # The closed loop's S, T, PS and CS from C(z) and G(z) (O(n) per frequency) against the
+    # dense resolvent of the closed-loop state space, a second computation.
+    from controllers.analysis import closed_loop
+
+    c = nmss_controller(CS1, modal(40, period=200))  # 93 controller states: the fast route
+    loop = closed_loop(CS1, c)
+    assert loop.fast is not None
+    theta = np.random.default_rng(5).uniform(0.01, math.pi - 0.01, 300)
+    fast, dense = loop.responses(theta), loop.resolvent_responses(theta)
+    for key in ("S", "T", "PS", "CS"):
+        scale = np.max(np.abs(dense[key]))
+        np.testing.assert_allclose(fast[key], dense[key], rtol=1e-7, atol=1e-9 * scale)
+    # At a harmonic of the internal model C is (nearly) infinite: S and PS vanish, T is 1
+    # and CS is -1 / G, the limits, up to rounding on both routes.
+    w = np.array([2 * math.pi * 7 / 200])
+    G = CS1.frequency_response(w)[0]
+    for at in (loop.responses(w), loop.resolvent_responses(w)):
+        assert abs(at["S"][0]) < 1e-9 and abs(at["PS"][0]) < 1e-9 * abs(G)
+        assert abs(at["T"][0] - 1) < 1e-9
+        assert abs(at["CS"][0] + 1.0 / G) < 1e-6 * abs(1.0 / G)
+
+
+def test_the_noise_bands_of_a_loop_at_the_limits_add_up_to_its_noise_gain():
+    # 150 harmonics at period 400 with the largest input delay (100): the analysis of such a
+    # loop took minutes (a dense solve of ~420 states at each of ~40 000 frequencies); the
+    # closed loop now takes the fast route. Its harmonics' noise bands tile [0, pi], so by
+    # Parseval they add up to the H2 norm from the Lyapunov equation, a second method.
+    from controllers.analysis import band_powers, closed_loop, noise_gain
+
+    plant = DiscretePlant(a=list(CS1.a), b=list(CS1.b), dt=CS1.dt, input_delay=100)
+    c = nmss_controller(plant, modal(MAX_HARMONICS, period=400))
+    assert closed_loop(plant, c).fast is not None
+    w0 = 2 * math.pi / 400
+    bands = [(0.0, 0.5 * w0)] + [((h - 0.5) * w0, (h + 0.5) * w0) for h in range(1, 200)]
+    bands.append((199.5 * w0, math.pi))
+    total = sum(band_powers(plant, c, bands, points=257))
+    assert total == pytest.approx(noise_gain(plant, c) ** 2, rel=1e-3)
+
+
+def test_closed_loop_parts_at_an_infinite_controller_response_are_the_limits():
+    # Where C(z) is infinite (a pole of the internal model exactly on the grid), S = PS = 0,
+    # T = 1 and CS = -1 / G (the limits of C S as C grows), not NaN.
+    from controllers.analysis import _responses_from_parts
+
+    w = np.array([0.3, 0.5])
+    G = CS1.frequency_response(w)
+    r = _responses_from_parts(lambda z: np.array([complex(np.inf, 0.0), 2.0 + 1j]), CS1, w)
+    assert r["S"][0] == 0 and r["PS"][0] == 0 and r["T"][0] == 1
+    assert r["CS"][0] == pytest.approx(-1.0 / G[0], rel=1e-15)
+    L = -(2.0 + 1j) * G[1]  # the finite one: the formulas
+    assert r["S"][1] == pytest.approx(1 / (1 + L), rel=1e-14)
+    assert r["T"][1] == pytest.approx(L / (1 + L), rel=1e-14)
+    assert r["CS"][1] == pytest.approx((2.0 + 1j) / (1 + L), rel=1e-14)
+
+
+def test_the_refined_eigenpair_is_the_matrix_s_own():
+    # A non-normal matrix of known eigenvalues, V diag(lambda) V^-1: the refinement from an
+    # estimate 1e-9 off returns the eigenvalue to rounding, with right and left eigenvectors.
+    from controllers.analysis import _refined
+
+    rng = np.random.default_rng(11)
+    n = 60
+    lam = np.concatenate((0.9 * np.exp(1j * rng.uniform(0, math.pi, n // 2)), []))
+    lam = np.concatenate((lam, lam.conj()))
+    V = rng.normal(size=(n, n)) + 1j * rng.normal(size=(n, n))
+    A = V @ np.diag(lam) @ np.linalg.inv(V)
+    for true in lam[:5]:
+        p, v, u = _refined(A, true + 1e-9)
+        assert abs(p - true) < 1e-11
+        assert np.linalg.norm(A @ v - p * v) < 1e-10 * np.linalg.norm(A)
+        assert np.linalg.norm(np.conj(u) @ A - p * np.conj(u)) < 1e-10 * np.linalg.norm(A)
 
 
 @pytest.mark.slow

@@ -130,3 +130,29 @@ def test_times_a_shorter_run_leaves_out_are_said_not_dropped_silently(capsys, tm
     assert "note: the payload change at 30.0 s is not inside the run, which lasts 2.0 s" in err
     notes = json.loads((out / "summary.json").read_text())["notes"]
     assert len(notes) == 3 and all("does not happen" in n for n in notes)
+
+
+def test_extreme_design_weights_fail_in_one_line_without_numpy_warnings(tmp_path):
+    # State weights of 1e300 make scipy's Riccati solver fail on non-finite numbers, and it
+    # warned "invalid value encountered in cast" on stderr before the reason. Run as a user
+    # runs it (a fresh process, default warning filters): exit 2, one line, the reason.
+    import subprocess
+    import sys
+
+    model = tmp_path / "extreme.toml"
+    model.write_text(
+        '[plant]\npaper = "case-study-1"\n\n[internal_model]\nperiod = 100\n'
+        "harmonics = [1, 2]\ndc = true\n\n[design]\nstate_weight = 1e300\n"
+        "observer_state_weight = 1e300\n"
+    )
+    code = "import sys; from gantry_sim.cli import main; sys.exit(main(sys.argv[1:]))"
+    done = subprocess.run(
+        [sys.executable, "-c", code, "design", str(model)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert done.returncode == 2, done.stderr
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and "LQR design failed" in lines[0], done.stderr
+    assert "Warning" not in done.stderr
