@@ -40,10 +40,9 @@ __all__ = [
 DOUBLING_THRESHOLD = 128
 
 # The largest internal model: `scripts/bench_design.py` measures `gantry-sim design` of case
-# study 1 end to end (read, design, controller, loop analysis, margins) under that load in
-# about 3.8 s at 150 harmonics with DC (order 301) and 6.7 s at 200 (order 401), where 499
-# harmonics (order 999) took minutes; on a quiet machine these take a third of that. 150 keeps
-# the 5 s target on a loaded machine.
+# study 1 end to end (read, design, controller, loop analysis, margins): 2.9 s at 150
+# harmonics with DC (order 301), 6.2 s with the largest input delay; a 200-harmonic design's
+# Riccati equation alone costs about 3 times the 150-harmonic one (the cube of the order).
 MAX_HARMONICS = 150
 MAX_MODEL_ORDER = 2 * MAX_HARMONICS + 1
 # The largest Riccati equation of a design: the minimal realization's observer of an internal
