@@ -42,7 +42,10 @@ _LOOP = ("drive_gain", "velocity_kv", "velocity_ki")
 _UNLIMITED = 1e12
 
 
-# N: the largest servo rating a sweep may set (the I^2 t budget squares it)
+# N: the range of a servo rating a sweep or a scenario may set. The I^2 t budget squares
+# the ratings, which must stay normal floating-point numbers, and below a micronewton the
+# force limit's flags (a force within 1e-9 of the limit) would be read on subnormal numbers.
+MIN_RATING_N = 1e-6
 MAX_RATING_N = 1e150
 # s: the finest physics step GantryPhysics(timestep=...) takes (a 10 ms control period of
 # 10,000 steps; the convergence study goes down to 0.05 ms)
@@ -1011,11 +1014,12 @@ class GantryPhysics:
         peak = float(now[f"{a}.peak_force"][0])
         continuous = float(now[f"{a}.continuous_force"][0])
         if name.endswith(("peak_force", "continuous_force")) and not (
-            peak < MAX_RATING_N and continuous < MAX_RATING_N
+            MIN_RATING_N <= peak < MAX_RATING_N and MIN_RATING_N <= continuous < MAX_RATING_N
         ):
             raise ValueError(
                 f"rig parameter {name} = {v[0]:g} N: the I^2 t budget squares the ratings, so "
-                f"each must stay below 1e150 N (peak {peak:g} N, continuous {continuous:g} N)"
+                f"each must lie in [{MIN_RATING_N:g}, {MAX_RATING_N:g}) N (peak {peak:g} N, "
+                f"continuous {continuous:g} N)"
             )
         self._servo_now = now
         self._apply_servo(a, model)

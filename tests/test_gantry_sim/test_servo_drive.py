@@ -554,14 +554,34 @@ def test_the_default_physics_step_resolves_every_velocity_loop(servo):
 
 
 @pytest.mark.parametrize("name", ["x.peak_force", "y.continuous_force"])
-@pytest.mark.parametrize("value", [1e150, 1e160, 1e200])
-def test_a_rating_whose_square_overflows_is_refused_naming_it(name, value):
+@pytest.mark.parametrize("value", [1e150, 1e160, 1e200, 9e-7, 1e-300, 5e-324])
+def test_a_rating_whose_square_overflows_or_underflows_is_refused_naming_it(name, value):
     ph = GantryPhysics(SERVO_SCENE)
     before = ph.drive_ratings()
-    with pytest.raises(ValueError, match=rf"rig parameter {name} = .* must stay below 1e150 N"):
+    rule = r"must lie in \[1e-06, 1e\+150\) N"
+    with pytest.raises(ValueError, match=rf"rig parameter {name} = .* {rule}"):
         ph.set_rig_parameter(name, [value])
     assert ph.drive_ratings() == before  # nothing changed
     ph.set_rig_parameter(name, [1e149])  # taken, and the drive steps with it
     ph.reset()
     ph.step(20)
     assert all(math.isfinite(ph.motor_force(a)) for a in AXES)
+
+
+def test_a_drive_at_the_smallest_rating_is_at_its_limit_nearly_always():
+    # A peak rating of a micronewton (the smallest taken): any command saturates the drive,
+    # so nearly every physics step is at the force limit (a rating of 5e-324 N, accepted
+    # before, reported 0.005: the limit's flag compared subnormal numbers).
+    from gantry_sim.rig.servo import drive_figures
+
+    ph = GantryPhysics(SERVO_SCENE)
+    ph.set_rig_parameter("x.peak_force", [1e-6])
+    ph.set_rig_parameter("x.continuous_force", [1e-6])
+    ph.reset()
+    ph.take_drive_stats()
+    ph.set_drive("x", 1.0)
+    ph.step(50)
+    stats = ph.take_drive_stats()
+    fig = drive_figures(stats, ratings=ph.drive_ratings())["x"]
+    assert fig["at_limit_fraction"] > 0.95, fig
+    assert fig["peak_force_n"] <= 1e-6 * (1 + 1e-9), fig
