@@ -740,9 +740,7 @@ def band_powers(
     bands = [(float(lo), float(hi)) for lo, hi in bands]
     for lo, hi in bands:
         if not 0.0 <= lo < hi <= math.pi:
-            raise ValueError(
-                f"the band must satisfy 0 <= lo < hi <= pi; got lo = {lo}, hi = {hi}"
-            )
+            raise ValueError(f"the band must satisfy 0 <= lo < hi <= pi; got lo = {lo}, hi = {hi}")
     if not bands:
         return []
     loop = closed_loop(plant, controller)

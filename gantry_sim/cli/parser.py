@@ -177,8 +177,9 @@ def build_parser() -> argparse.ArgumentParser:
         "--switch",
         action="append",
         default=[],
-        metavar="AXIS=KIND@SECONDS",
-        help="hand an axis over to a controller of KIND (as for --controller) at SECONDS, "
+        metavar="AXIS=KIND[+FEEDFORWARD]@SECONDS",
+        help="hand an axis over to a controller of KIND (as for --controller, e.g. "
+        "x=pid+zpetc@20) at SECONDS, "
         "repeatable; bumpless, except for a plug-in without track(), which starts cold "
         "(default: the scenario's switches)",
     )

@@ -34,7 +34,7 @@ def _cores() -> int:
 
 
 def main(args: argparse.Namespace) -> int:
-    from ..sweep.results import COUNTS, FIGURES
+    from ..sweep.results import COUNTS, DRIVE_FIGURES, FIGURES, figure_names
     from ..sweep.spec import SweepError, load_sweep
 
     t0 = time.perf_counter()
@@ -48,11 +48,11 @@ def main(args: argparse.Namespace) -> int:
         return fail("sweep", "--record-worst needs --worst-by FIGURE, the figure that ranks them")
     if args.worst_by and not args.record_worst:
         return fail("sweep", "--worst-by ranks the cases --record-worst K records; give K")
-    if args.worst_by and args.worst_by not in (*FIGURES, *COUNTS):
+    if args.worst_by and args.worst_by not in (*FIGURES, *COUNTS, *DRIVE_FIGURES):
         return fail(
             "sweep",
-            f"--worst-by must be a figure of results.csv: {', '.join((*FIGURES, *COUNTS))}; "
-            f"got {args.worst_by!r}",
+            f"--worst-by must be a figure of results.csv: {', '.join((*FIGURES, *COUNTS))}, "
+            f"and on the servo drives {', '.join(DRIVE_FIGURES)}; got {args.worst_by!r}",
         )
     from ..sweep.backends import (
         BackendError,
@@ -73,6 +73,13 @@ def main(args: argparse.Namespace) -> int:
         spec = load_sweep(args.spec)
     except SweepError as exc:
         return fail("sweep", str(exc))
+    if args.worst_by and args.worst_by not in figure_names(spec):
+        return fail(
+            "sweep",
+            f"--worst-by {args.worst_by}: a figure of the servo drives; this sweep's scenario "
+            "runs the ideal-damper drives (its figures: "
+            f"{', '.join(figure_names(spec))})",
+        )
     from ..sweep.run import SweepDirectory, SweepDirectoryError, run_sweep
 
     if args.scheduler is None:
@@ -183,12 +190,12 @@ def _record(spec, outcome, args, command: str) -> list[dict]:
 
     from ..output.rundir import atomic_write_json
     from ..sweep.record import record_cases
-    from ..sweep.results import read_results
+    from ..sweep.results import figure_names, read_results
     from ..sweep.run import SUMMARY, worst_cases
 
     out = Path(args.out)
     _, rows = read_results(out / "results.csv")
-    chosen = worst_cases(rows, args.worst_by, args.record_worst)
+    chosen = worst_cases(rows, args.worst_by, args.record_worst, figure_names(spec))
     entries = record_cases(spec, chosen, args.worst_by, out / "worst", command=command)
     for e in entries:
         if "error" in e:

@@ -86,6 +86,7 @@ class SeriesWriter:
         belt: dict | None = None,
         drives: dict | None = None,
         cycle_starts=None,
+        controllers=None,
     ) -> None:
         """Append one chunk: its sample times, each axis's samples, the task's events and
         switches of the chunk (objects with ``time``), the task's counts at its end, when
@@ -93,7 +94,9 @@ class SeriesWriter:
         at the chunk's end; with servo drives, each axis's motor force figures of the chunk
         (:func:`gantry_sim.rig.servo.drive_figures`); and the task's ``cycle_starts`` known at
         its end (sample indices of the run; a start at the samples so far closes the last
-        cycle; None: every ``samples_per_cycle`` samples)."""
+        cycle; None: every ``samples_per_cycle`` samples); ``controllers(t)``, what drives
+        each axis in a cycle that ends at ``t`` s (axis -> its ``kind`` and ``feedforward``),
+        written with each cycle."""
         n = time.size
         block = np.empty((n, len(self.columns)))
         block[:, 0] = time
@@ -145,6 +148,8 @@ class SeriesWriter:
                 line["belt"] = belt
             if drives is not None:
                 line["drives"] = drives
+            if controllers is not None:
+                line["controllers"] = controllers(end * self._dt)
             self._cycles.write(json.dumps(line) + "\n")
             self._start = end
         self._cycles.flush()

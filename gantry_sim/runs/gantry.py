@@ -4,6 +4,7 @@ it, the run on the MuJoCo rig, and its summary."""
 
 from __future__ import annotations
 
+import bisect
 import dataclasses
 import time
 from collections.abc import Callable, Sequence
@@ -87,6 +88,9 @@ class GantryPlan:
     notes: tuple[str, ...] = ()  # what the overrides made moot (said at the run's start)
     # axis -> feedforward given on the command line (AXIS=KIND+FEEDFORWARD) for its kind
     feedforward: dict[str, str] = field(default_factory=dict)
+    # index into switches -> the feedforward given for that switch's kind
+    # (AXIS=KIND+FEEDFORWARD@SECONDS)
+    switch_feedforward: dict[int, str] = field(default_factory=dict)
 
     @property
     def steps(self) -> int:
@@ -139,11 +143,18 @@ def plan_gantry(
                     "plug-in (its factory reads its own params)"
                 )
             feedforward[axis] = ff
-    # (axis, time, kind, given on the command line), in time order
-    planned = [(a, float(at), k, False) for a, at, k in scenario.switches]
+    # (axis, time, kind, given on the command line, feedforward given), in time order
+    planned = [(a, float(at), k, False, None) for a, at, k in scenario.switches]
     for item in switches:
-        axis, kind, at = parse_switch(item, AXES, tuple(KINDS), check_kind)
-        planned.append((axis, at, kind, True))
+        head, at_sign, when = item.rpartition("@")
+        text, ff = _feedforward_suffix(head, item) if at_sign else (item, None)
+        axis, kind, at = parse_switch(f"{text}{at_sign}{when}", AXES, tuple(KINDS), check_kind)
+        if ff is not None and not is_builtin(kind):
+            raise OverrideError(
+                f"{item!r}: feedforward is an option of the built-in kinds; {kind!r} is a "
+                "plug-in (its factory reads its own params)"
+            )
+        planned.append((axis, at, kind, True, ff))
     for kind in {*kinds.values(), *(s[2] for s in planned)}:
         if not is_builtin(kind):
             resolve_factory(kind)  # a module that cannot be imported is bad input (PluginError)
@@ -172,17 +183,19 @@ def plan_gantry(
             raise ValueError(message)
         notes.append(f"{message}: it does not happen")
 
-    for i, (axis, at, kind, given) in enumerate(planned):
+    for i, (axis, at, kind, given, _) in enumerate(planned):
         if at >= length_s:
             outside(f"the switch of axis {axis} to {kind}", at, given=given)
-        for axis2, at2, kind2, _ in planned[i + 1 :]:
+        for axis2, at2, kind2, *_ in planned[i + 1 :]:
             if axis2 == axis and abs(at2 - at) < task.control_dt:
                 raise ValueError(
                     f"axis {axis} is switched to {kind} at {at} s and to {kind2} at {at2} s: "
                     f"two switches of one axis in one control period ({task.control_dt} s) "
                     "conflict"
                 )
-    inside = tuple((a, at, k) for a, at, k, _ in planned if at < length_s)
+    kept = [entry for entry in planned if entry[1] < length_s]
+    inside = tuple((a, at, k) for a, at, k, *_ in kept)
+    switch_feedforward = {i: entry[4] for i, entry in enumerate(kept) if entry[4] is not None}
     if scenario.payload is not None and scenario.payload[0] >= length_s:
         outside("the payload change", scenario.payload[0], given=False)
     for axis, d in scenario.disturbances.items():
@@ -201,28 +214,32 @@ def plan_gantry(
         switches=inside,
         notes=tuple(notes),
         feedforward=feedforward,
+        switch_feedforward=switch_feedforward,
     )
 
 
-def _feedforward_suffix(item: str) -> tuple[str, str | None]:
+def _feedforward_suffix(item: str, given: str | None = None) -> tuple[str, str | None]:
     """``"x=nmss+zpetc"`` -> ``("x=nmss", "zpetc")``; ``"x=nmss"`` -> ``("x=nmss", None)``.
-    The feedforward must be one of :data:`controllers.feedforward.FEEDFORWARD_KINDS`."""
+    The feedforward must be one of :data:`controllers.feedforward.FEEDFORWARD_KINDS`; an error
+    names ``given`` (the whole option, default ``item``)."""
     head, plus, ff = item.rpartition("+")
     if not plus:
         return item, None
     if ff not in FEEDFORWARD_KINDS:
         raise OverrideError(
-            f"{item!r}: the feedforward after '+' must be one of {', '.join(FEEDFORWARD_KINDS)}; "
-            f"got {ff!r}"
+            f"{given or item!r}: the feedforward after '+' must be one of "
+            f"{', '.join(FEEDFORWARD_KINDS)}; got {ff!r}"
         )
     return head, ff
 
 
-def controller_settings(plan: GantryPlan, axis: str, kind: str) -> tuple[str, dict]:
+def controller_settings(plan: GantryPlan, axis: str, kind: str, role="start") -> tuple[str, dict]:
     """The design model and options of a ``kind`` controller for ``axis`` under the plan's
     scenario: its ``params`` when the kind is the scenario's own for the axis (a plug-in's
-    factory gets them as they are); for a built-in kind the axis's harmonics, and for
-    ``nmss`` under a belt whose speed varies ``period = "belt"`` unless the params say."""
+    factory gets them as they are); for a built-in kind the axis's harmonics, for ``nmss``
+    under a belt whose speed varies ``period = "belt"`` unless the params say, and the
+    feedforward given with the kind (``AXIS=KIND+FEEDFORWARD``; for ``role`` ``("switch",
+    i)``, the plan's i-th switch, ``AXIS=KIND+FEEDFORWARD@SECONDS``)."""
     sc = plan.scenario
     options = dict(sc.params.get(axis, {})) if kind == sc.controllers[axis] else {}
     if is_builtin(kind):
@@ -230,25 +247,42 @@ def controller_settings(plan: GantryPlan, axis: str, kind: str) -> tuple[str, di
             options["harmonics"] = sc.harmonics[axis]
         if kind == "nmss" and sc.belt.varies:
             options.setdefault("period", "belt")  # the internal model follows the belt
-        if axis in plan.feedforward and kind == plan.kinds[axis]:
+        if role == "start" and axis in plan.feedforward and kind == plan.kinds[axis]:
             options["feedforward"] = plan.feedforward[axis]  # AXIS=KIND+FEEDFORWARD
+        elif isinstance(role, tuple) and role[1] in plan.switch_feedforward:
+            options["feedforward"] = plan.switch_feedforward[role[1]]
     return sc.models.get(axis, "identified"), options
 
 
-def feedforward_of(plan: GantryPlan, axis: str, kind: str) -> str | None:
+def feedforward_of(plan: GantryPlan, axis: str, kind: str, role="start") -> str | None:
     """The feedforward a built-in ``kind`` runs with on ``axis`` under the plan (``none``,
-    ``velocity`` or ``zpetc``: its option, else the kind's default); None for a plug-in, whose
-    feedforward is its own."""
+    ``velocity`` or ``zpetc``: its option, else the kind's default), as the controller of
+    ``role`` (:func:`controller_settings`); None for a plug-in, whose feedforward is its own."""
     if not is_builtin(kind):
         return None
-    _, options = controller_settings(plan, axis, kind)
+    _, options = controller_settings(plan, axis, kind, role)
     return options.get(FEEDFORWARD_OPTION, DEFAULT_FEEDFORWARD.get(kind, "none"))
 
 
-def _controller(plan: GantryPlan, axis: str, kind: str):
+def controllers_as_run(plan: GantryPlan) -> list[dict[str, dict]]:
+    """What drives each axis after each of the plan's switches: entry j is, per axis, its
+    ``kind`` and ``feedforward`` (:func:`feedforward_of`) once the first j switches are done
+    (entry 0: from the start)."""
+    now = {a: {"kind": k, "feedforward": feedforward_of(plan, a, k)} for a, k in plan.kinds.items()}
+    out = [now]
+    for i, (axis, _, kind) in enumerate(plan.switches):
+        now = {
+            **now,
+            axis: {"kind": kind, "feedforward": feedforward_of(plan, axis, kind, ("switch", i))},
+        }
+        out.append(now)
+    return out
+
+
+def _controller(plan: GantryPlan, axis: str, kind: str, role="start"):
     """A controller of ``kind`` for ``axis`` with the scenario's settings for that axis
     (:func:`controller_settings`)."""
-    model, options = controller_settings(plan, axis, kind)
+    model, options = controller_settings(plan, axis, kind, role)
     if not is_builtin(kind):
         return build_plugin(kind, axis, model=model, params=options)
     return build_controller(kind, axis, model=model, **options)
@@ -270,7 +304,7 @@ def build_env(
     if design is None:
 
         def design(axis, kind, role):
-            return _controller(plan, axis, kind)
+            return _controller(plan, axis, kind, role)
 
     controllers = {a: design(a, k, "start") for a, k in plan.kinds.items()}
     effects: list = [InputDisturbance(a, f) for a, f in sc.disturbances.items()]
@@ -397,6 +431,14 @@ def stream_plan(
     qpos = ph.qpos
     stopped = None
     k = n_events = n_switches = n_rig = 0
+    as_run = controllers_as_run(plan)
+    switch_times = [at for _, at, _ in plan.switches]
+
+    def driving(t: float) -> dict:
+        """Each axis's kind and feedforward in a cycle that ends at ``t``: the last switch
+        before ``t`` counts (it drove the cycle's end)."""
+        return as_run[bisect.bisect_left(switch_times, t)]
+
     held: list = []  # cycles not yet in the recording
     servo = ph.servo
     windows: list = []  # the servo drives' statistics, cycle by cycle
@@ -487,6 +529,7 @@ def stream_plan(
                     belt=measured,
                     drives=drives,
                     cycle_starts=starts,
+                    controllers=driving,
                 )
                 if held and (
                     len(held) >= RECORDING_CYCLES or stopped is not None or k + m >= steps
@@ -621,6 +664,7 @@ def gantry_summary(plan: GantryPlan, result: GantryResult, *, wall_s: float) -> 
     c = result.counts
     task = result.task
     sim = float(result.time.size * task.control_dt)
+    as_run = controllers_as_run(plan)
     return {
         "scenario": plan.scenario.name,
         "axes": {
@@ -651,11 +695,14 @@ def gantry_summary(plan: GantryPlan, result: GantryResult, *, wall_s: float) -> 
                 "axis": r.axis,
                 "time_s": r.time,
                 "change": r.name,
+                # the kind switched in and its feedforward (the plan's i-th switch: the
+                # switches happen in the plan's order)
+                **as_run[i + 1][r.axis],
                 "command_jump": r.command_jump,
                 # false: a plug-in without track() switched in cold
-                "bumpless": not switches_in_cold(r.name.rpartition(" -> ")[2]),
+                "bumpless": not switches_in_cold(as_run[i + 1][r.axis]["kind"]),
             }
-            for r in result.switches
+            for i, r in enumerate(result.switches)
         ],
         **run_facts(
             sim,

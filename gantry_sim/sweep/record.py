@@ -12,6 +12,7 @@ from pathlib import Path
 
 from ..output.rundir import RECEIVED, RunDirectory
 from ..rig.effects import Switch
+from .results import DRIVE_FIGURES
 from .worker import CaseRunner
 
 __all__ = ["record_cases"]
@@ -22,6 +23,8 @@ def _figure(summary: dict, figure: str) -> float | None:
     if figure.startswith("parts_"):
         return summary["task"].get(figure)
     name, _, axis = figure.rpartition("_")
+    if figure in DRIVE_FIGURES:  # the motor force's: the summary's drives
+        return (summary.get("drives") or {}).get(axis, {}).get(name)
     fig = summary["axes"][axis]
     if name == "rms_error":
         by_cycle = fig.get("rms_error_by_cycle") or []

@@ -7,7 +7,9 @@ grid value, and the value drawn, a factor when the parameter is relative), then 
 :data:`FIGURES` (``rms_error_x`` is the RMS tracking error of the last cycle, m;
 ``max_abs_error_x`` the largest over the run, m; ``max_abs_command_x`` the largest command,
 V; ``saturated_fraction_x`` the fraction of samples the command saturated), the task's counts
-(``parts_arrived``, ``parts_picked``, ``parts_placed``, ``parts_missed``), ``wall_time_s``
+(``parts_arrived``, ``parts_picked``, ``parts_placed``, ``parts_missed``), on the servo drives
+each axis's motor force (:data:`DRIVE_FIGURES`), what drove each axis at the run's end
+(``kind_x``, ``feedforward_x``, ...: :data:`CONTROLLER_COLUMNS`), ``wall_time_s``
 (the case's, in its worker) and ``message`` (why a case is not ``ok``). A figure a case does
 not have (not ``ok``) is an empty cell. Floats are written exactly (``repr``).
 
@@ -35,6 +37,7 @@ from ..output.rundir import atomic_write_bytes
 from ..rig.mjcf import AXES
 
 __all__ = [
+    "CONTROLLER_COLUMNS",
     "COUNTS",
     "DRIVE_FIGURES",
     "DRIVE_UNITS",
@@ -45,6 +48,7 @@ __all__ = [
     "case_row",
     "check_results",
     "columns",
+    "figure_names",
     "placed_every_part",
     "read_results",
     "servo_sweep",
@@ -83,15 +87,27 @@ def servo_sweep(spec) -> bool:
     return getattr(spec.point_scenario(0), "drive", DEFAULT_DRIVE) == "servo"
 
 
+# What drove each axis at the end of the case's run (after its switches): the kind and its
+# reference feedforward (empty for a plug-in, whose feedforward is its own).
+CONTROLLER_COLUMNS = (*(f"kind_{a}" for a in AXES), *(f"feedforward_{a}" for a in AXES))
+
+
+def figure_names(spec) -> tuple[str, ...]:
+    """The figures of ``spec``'s rows that a case that is ok has, in column order: per axis
+    :data:`FIGURES`, the task's :data:`COUNTS` and, on the servo drives, the motor force's
+    :data:`DRIVE_FIGURES`. ``--worst-by`` ranks by one of them; ``sweep.json`` has the
+    statistics of each."""
+    return (*FIGURES, *COUNTS, *(DRIVE_FIGURES if servo_sweep(spec) else ()))
+
+
 def columns(spec) -> tuple[str, ...]:
     return (
         "case",
         "status",
         *spec.grid_keys,
         *spec.parameter_names,
-        *FIGURES,
-        *COUNTS,
-        *(DRIVE_FIGURES if servo_sweep(spec) else ()),
+        *figure_names(spec),
+        *CONTROLLER_COLUMNS,
         "wall_time_s",
         "message",
     )
@@ -104,7 +120,7 @@ def case_row(spec, case, status: str, figures: dict, wall_s: float, message: str
     row.update(case.draws)
     for name in (*FIGURES, *COUNTS):
         row[name] = figures.get(name)
-    for name in DRIVE_FIGURES:  # a servo sweep's (the other columns ignore them)
+    for name in (*DRIVE_FIGURES, *CONTROLLER_COLUMNS):  # (a sweep without them ignores them)
         if name in figures:
             row[name] = figures[name]
     row["wall_time_s"] = wall_s
@@ -229,13 +245,15 @@ def check_results(spec, path: Path) -> None:
                     f"{where}: {name} = {row[name]!r} is not case {index}'s {cell(value)!r} "
                     "(the row is not of this sweep: another spec or seed)"
                 )
-        for name in (*FIGURES, *COUNTS):
+        for name in figure_names(spec):
             v = row[name]
             if status != "ok":
                 if v != "":
                     raise ValueError(
                         f"{where}: {name} = {v!r}; a case that is not ok has no figures"
                     )
+            elif name in DRIVE_FIGURES and v == "":
+                continue  # a drive figure that was not finite (the run's others were)
             elif not _is_number(v, whole=name in COUNTS):
                 kind = "a whole number >= 0" if name in COUNTS else "a finite number"
                 raise ValueError(f"{where}: {name} = {v!r} is not {kind}")
@@ -335,8 +353,8 @@ def statistics(spec, rows: list[dict]) -> list[dict]:
         ok = [r for r in point_rows if r["status"] == "ok"]
         status = {s: sum(r["status"] == s for r in point_rows) for s in STATUSES}
         figures = {}
-        for name in (*FIGURES, *COUNTS):
-            values = [v for v in (_number(r[name]) for r in ok) if v is not None]
+        for name in figure_names(spec):
+            values = [v for v in (_number(r.get(name, "")) for r in ok) if v is not None]
             figures[name] = _stats(values)
         placed = sum(placed_every_part(r) for r in point_rows)
         out.append(

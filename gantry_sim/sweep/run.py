@@ -394,13 +394,15 @@ def _plots(spec, rows, out: Path) -> list[Path]:
         return []
 
 
-def worst_cases(rows: list[dict], figure: str, k: int) -> list[tuple[int, float]]:
-    """The ``k`` worst cases by ``figure`` among those that have it: the highest values (the
-    lowest for :data:`~gantry_sim.sweep.results.LOWER_IS_WORSE`), ties by case number."""
-    if figure not in (*FIGURES, *COUNTS):
-        raise ValueError(
-            f"--worst-by must be one of {', '.join((*FIGURES, *COUNTS))}; got {figure!r}"
-        )
+def worst_cases(
+    rows: list[dict], figure: str, k: int, names: tuple[str, ...] = (*FIGURES, *COUNTS)
+) -> list[tuple[int, float]]:
+    """The ``k`` worst cases by ``figure``, one of ``names`` (the sweep's
+    :func:`~gantry_sim.sweep.results.figure_names`), among those that have it: the highest
+    values (the lowest for :data:`~gantry_sim.sweep.results.LOWER_IS_WORSE`), ties by case
+    number."""
+    if figure not in names:
+        raise ValueError(f"--worst-by must be one of {', '.join(names)}; got {figure!r}")
     found = []
     for r in rows:
         try:

@@ -38,7 +38,13 @@ from ..rig.mjcf import AXES
 from ..rig.physics import SCENE, SERVO_SCENE, GantryPhysics, PhysicsDivergence
 from ..rig.run import RUN_FAULTS, fault_message, rms_by_task_cycle, series_of
 from ..rig.servo import drive_figures
-from ..runs.gantry import GantryPlan, build_env, controller_settings, plan_gantry
+from ..runs.gantry import (
+    GantryPlan,
+    build_env,
+    controller_settings,
+    controllers_as_run,
+    plan_gantry,
+)
 from .results import FIGURES, case_row
 from .spec import PHYSICS_PARAMETERS, SweepSpec, apply_scenario_parameters
 
@@ -90,7 +96,7 @@ class CaseRunner:
     def _controller(self, plan: GantryPlan, axis: str, kind: str, role, directory=None):
         """The controller of ``kind`` for ``axis`` with the scenario's settings (as
         ``gantry-sim run`` builds it), designed once per distinct setting and role."""
-        model, options = controller_settings(plan, axis, kind)
+        model, options = controller_settings(plan, axis, kind, role)
         if directory is not None:  # designed from this case's re-identified models
             return self._design(kind, axis, "identified", options, directory)
         key = (axis, kind, model, tuple(sorted((k, repr(v)) for k, v in options.items())), role)
@@ -154,10 +160,13 @@ class CaseRunner:
         case = spec.case(index)
         timings = {"setup_s": 0.0, "loop_s": 0.0}
         figures: dict = {}
+        driven: dict = {}  # what drove each axis at the end (results.CONTROLLER_COLUMNS)
         try:
             prepared = self.prepare(index)
             t1 = time.perf_counter()
             timings["setup_s"] = t1 - t0
+            for a, c in controllers_as_run(prepared.plan)[-1].items():
+                driven[f"kind_{a}"], driven[f"feedforward_{a}"] = c["kind"], c["feedforward"]
             figures = simulate(prepared.env, prepared.plan.steps)
             timings["loop_s"] = time.perf_counter() - t1
             status, message = "ok", ""
@@ -177,7 +186,8 @@ class CaseRunner:
             self.physics.restore_rig_parameters()
         wall = time.perf_counter() - t0
         timings["wall_s"] = wall
-        row = case_row(spec, case, status, figures if status == "ok" else {}, wall, message)
+        figures = {**(figures if status == "ok" else {}), **driven}
+        row = case_row(spec, case, status, figures, wall, message)
         return row, timings
 
 

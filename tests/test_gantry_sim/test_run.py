@@ -334,3 +334,46 @@ def test_the_summary_names_each_axis_feedforward_as_run(tmp_path, override, kind
     summary = json.loads((out / "summary.json").read_text())
     assert summary["controllers"]["x"] == kind
     assert summary["feedforward"] == {"x": feedforward, "y": "none", "z": "none"}
+
+
+def test_a_switch_takes_a_feedforward_and_every_output_names_it(tmp_path):
+    # --switch x=pid+zpetc@2 was refused ("unknown kind"), though --switch takes KIND as
+    # --controller does. The switched-in PID runs with ZPETC (the PID alone lags by about
+    # 1.7 mm RMS, with ZPETC a few um: test_baselines_study), and the summary's switch, each
+    # cycle of cycles.jsonl and the recording's controller document say so.
+    from gantry_sim.cli import main
+
+    out = tmp_path / "run"
+    argv = ["run", "pick-and-place", "--cycles", "3", "--switch", "x=pid+zpetc@2"]
+    assert main([*argv, "--out", str(out), "--rrd", str(tmp_path / "a.rrd")]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    (switch,) = summary["switches"]
+    assert (switch["kind"], switch["feedforward"], switch["time_s"]) == ("pid", "zpetc", 2.0)
+    assert summary["axes"]["x"]["rms_error_by_cycle"][2] < 50e-6
+    cycles = [json.loads(line) for line in (out / "cycles.jsonl").read_text().splitlines()]
+    assert [c["controllers"]["x"] for c in cycles] == [
+        {"kind": "nmss", "feedforward": "none"},  # cycle 1 ends at 2 s, as the switch comes
+        {"kind": "pid", "feedforward": "zpetc"},
+        {"kind": "pid", "feedforward": "zpetc"},
+    ]
+    assert {c["controllers"]["y"]["kind"] for c in cycles} == {"nmss"}
+    texts = []
+    for chunk in rc.RrdReader(str(tmp_path / "a.rrd")).stream().to_chunks():
+        batch = chunk.to_record_batch()
+        if "design" in chunk.entity_path and "TextDocument:text" in batch.schema.names:
+            texts += [t[0] for t in batch.column("TextDocument:text").to_pylist() if t]
+    pid = [t for t in texts if t.startswith("# axis x: `pid`")]
+    assert pid and all("**reference feedforward**: `zpetc`" in t for t in pid), texts
+    nmss = [t for t in texts if t.startswith("# axis y: `nmss`")]
+    assert nmss and all("**reference feedforward**: none" in t for t in nmss), texts
+
+
+def test_a_feedforward_after_a_plug_in_switch_is_refused(tmp_path, capsys):
+    from gantry_sim.cli import main
+
+    out = tmp_path / "run"
+    argv = ["run", "pick-and-place", "--cycles", "1", "--out", str(out)]
+    assert main([*argv, "--switch", "x=pid+fast@1"]) == 2
+    err = capsys.readouterr().err
+    assert "'x=pid+fast@1'" in err and "one of none, velocity, zpetc" in err
+    assert not (out / "summary.json").exists()

@@ -568,10 +568,20 @@ def test_a_sweep_writes_its_rows_and_statistics(tmp_path, capsys):
         *FIGURES,
         *COUNTS,
         *DRIVE_FIGURES,  # the servo drives' motor forces (the default drives)
+        "kind_x",
+        "kind_y",
+        "kind_z",
+        "feedforward_x",
+        "feedforward_y",
+        "feedforward_z",
         "wall_time_s",
         "message",
     ]
     assert [int(r["case"]) for r in rows] == [0, 1, 2, 3]  # in case order once complete
+    # What drove each axis: the grid's kind on x, the scenario's on y and z, as run.
+    assert [r["kind_x"] for r in rows] == [r["axes.x.controller"] for r in rows]
+    assert {(r["kind_y"], r["kind_z"]) for r in rows} == {("nmss", "nmss")}
+    assert {r["feedforward_y"] for r in rows} == {"none"}  # the NMSS's default
     assert all(r["status"] == "ok" and r["message"] == "" for r in rows)
     assert all(float(r["rms_error_x"]) > 0 for r in rows)
     summary = json.loads((out / "sweep.json").read_text())
@@ -583,6 +593,10 @@ def test_a_sweep_writes_its_rows_and_statistics(tmp_path, capsys):
     assert p0["figures"]["rms_error_x"]["median"] == pytest.approx(np.median(rms))
     assert p0["figures"]["rms_error_x"]["max"] == max(rms)
     assert p0["figures"]["rms_error_x"]["p90"] == pytest.approx(np.percentile(rms, 90))
+    # The motor force's statistics too (a servo sweep's figures).
+    peaks = [float(r["peak_force_n_y"]) for r in rows[:2]]
+    assert p0["figures"]["peak_force_n_y"]["max"] == max(peaks)
+    assert p0["figures"]["peak_force_n_y"]["median"] == pytest.approx(np.median(peaks))
     # One cycle: its part arrived and was picked, and is still in the gripper at the end, in
     # every case; so every case of both points placed every part there was to place.
     assert [[int(r[k]) for k in COUNTS] for r in rows] == [[1, 1, 0, 0]] * 4
@@ -891,6 +905,37 @@ def test_scheduler_and_options_are_checked(tmp_path, capsys):
     ):
         code, _, err = _sweep(capsys, path, tmp_path / "out", *args)
         assert code == 2 and needle in err, (args, err)
+
+
+def test_the_worst_case_by_a_motor_force_figure_is_recorded_and_reproduced(tmp_path, capsys):
+    # --worst-by refused the servo drives' columns (peak_force_n_x, ...), which results.csv
+    # has on those drives.
+    path = _spec(
+        tmp_path,
+        SMALL.replace('["nmss", "pid"]', '["nmss"]'),
+    )
+    out = tmp_path / "out"
+    code, _, err = _sweep(
+        capsys, path, out, "--workers", "1", "--record-worst", "1", "--worst-by", "peak_force_n_y"
+    )
+    assert code == 0, err
+    rows = _rows(out)
+    worst = max(rows, key=lambda r: float(r["peak_force_n_y"]))
+    (entry,) = json.loads((out / "sweep.json").read_text())["worst"]["cases"]
+    assert entry["case"] == int(worst["case"]) and entry["figure"] == "peak_force_n_y"
+    assert entry["reproduced"], entry
+
+
+def test_a_motor_force_figure_on_the_ideal_damper_drives_cannot_rank_the_worst(tmp_path, capsys):
+    (tmp_path / "ideal.toml").write_text('[rig]\ndrive = "ideal-damper"\n')
+    path = _spec(tmp_path, IDEAL_DAMPER_SWEEP)
+    out = tmp_path / "out"
+    code, stdout, err = _sweep(
+        capsys, path, out, "--record-worst", "1", "--worst-by", "peak_force_n_x"
+    )
+    assert code == 2 and stdout == "" and not out.exists(), err
+    assert "--worst-by peak_force_n_x: a figure of the servo drives" in err, err
+    assert len(err.strip().splitlines()) == 1
 
 
 # --- Determinism, resume, recordings (slow) -----------------------------------------------------

@@ -10,6 +10,9 @@ from collections.abc import Mapping
 import numpy as np
 import rerun as rr
 
+from controllers import LinearController, PlugInRepetitiveController
+from controllers.feedforward import FeedforwardController
+
 from .common import CASE, DESIGN, SUMMARY, TIMELINE, entity
 
 # The units of a PID's gains (controllers.PIDController.gains: on the position error in m,
@@ -171,6 +174,14 @@ def describe_controller(controller, *, kind: str = "", model: str = "", margins=
     margins, the internal model's period and harmonics, the plant model it was designed
     from) and settings, as far as the controller exposes them."""
     lines = [f"**kind**: `{kind or type(controller).__name__}` ({type(controller).__name__})"]
+    if isinstance(controller, FeedforwardController):
+        ff = controller.feedforward
+        lines.append(
+            f"**reference feedforward**: `{ff.kind}` (a preview of {ff.preview} samples of "
+            "the reference)"
+        )
+    elif isinstance(controller, LinearController | PlugInRepetitiveController):
+        lines.append("**reference feedforward**: none")  # (a plug-in's is its own)
     if model:
         lines.append(f"**designed from**: the axis's {model} model")
     limits = getattr(controller, "limits", None)
