@@ -41,6 +41,7 @@ typedef struct {
     PyObject *internals_type;
     PyObject *refuse;
     PyObject *fallback; /* the Python kernel, for inputs that are not plain numbers */
+    int ready;          /* set once __init__ has validated and stored everything */
 } Program;
 
 static void
@@ -87,8 +88,10 @@ validate(Program *self, Py_ssize_t ncoef)
 {
     Py_ssize_t nreg = self->nreg, used = 0;
 #define REG(r) ((r) >= 0 && (r) < nreg)
-    if (self->nstate < 0 || nreg < self->nstate + 3 || nreg + self->nstate > 1000000 ||
-        self->nnext != self->nstate)
+    /* Each bound alone first, so that no sum below can overflow. */
+    if (self->nstate < 0 || self->nstate > 1000000 || nreg < 0 || nreg > 1000000)
+        goto bad;
+    if (nreg < self->nstate + 3 || nreg + self->nstate > 1000000 || self->nnext != self->nstate)
         goto bad;
     int sig[8] = {self->e_reg, self->lo_reg, self->hi_reg, self->u_reg,
                   self->ua_reg, self->ut_reg, self->mu_reg, self->pred_reg};
@@ -144,7 +147,7 @@ Program_init(Program *self, PyObject *args, PyObject *kwds)
                           &regs[1], &regs[2], &regs[3], &regs[4], &regs[5], &regs[6],
                           &regs[7], &next, &fresh, &internals_type, &refuse, &fallback))
         return -1;
-    if (self->code != NULL) {
+    if (self->ready || self->code != NULL) {
         PyErr_SetString(PyExc_RuntimeError, "a Program is initialized once");
         return -1;
     }
@@ -211,6 +214,7 @@ Program_init(Program *self, PyObject *args, PyObject *kwds)
     self->refuse = refuse;
     Py_INCREF(fallback);
     self->fallback = fallback;
+    self->ready = 1;
     return 0;
 }
 
@@ -276,16 +280,19 @@ Program_step(Program *self, PyObject *const *args, Py_ssize_t nargs)
     }
     /* Registers of this call's own: a call re-entered (through _refuse_nonfinite, which
      * runs Python) keeps its values. */
-    if (self->code == NULL) {
-        PyErr_SetString(PyExc_RuntimeError, "the Program was not initialized");
+    if (!self->ready) {
+        PyErr_SetString(PyExc_RuntimeError,
+                        "the Program was not initialized (or its __init__ failed)");
         return NULL;
     }
+    /* Every register starts at 0.0: validate() bounds each index, not the order in which
+     * the program writes and reads them. */
     if (self->nreg + self->nstate <= STACK_REGISTERS) {
-        double reg[STACK_REGISTERS];
+        double reg[STACK_REGISTERS] = {0.0};
         PyObject *obj[STACK_REGISTERS];
         return run(self, args, reg, obj);
     }
-    double *reg = PyMem_Malloc(sizeof(double) * self->nreg);
+    double *reg = PyMem_Calloc((size_t)self->nreg, sizeof(double));
     PyObject **obj = PyMem_Malloc(sizeof(PyObject *) * (self->nreg + self->nstate));
     PyObject *out = NULL;
     if (reg == NULL || obj == NULL)

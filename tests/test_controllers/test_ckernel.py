@@ -289,6 +289,22 @@ def test_a_malformed_program_is_refused():
         )
     with pytest.raises(RuntimeError, match="was not initialized"):
         _ckernel.Program.__new__(_ckernel.Program).step([0.0], 0.0, 0.0, 0.0, False)
+    # An __init__ that fails after its code is stored (a non-type for the Internals) leaves a
+    # Program that refuses to step (it ran with no Internals type: SIGSEGV), and that cannot
+    # be initialized again.
+    half = _ckernel.Program.__new__(_ckernel.Program)
+    with pytest.raises(TypeError, match="a tuple type for its Internals"):
+        half.__init__(1, 8, [], [], (1, 2, 3, 4, 4, 4, 4, 4), [0], [], 5, print, print)
+    with pytest.raises(RuntimeError, match="was not initialized"):
+        half.step([0.0], 0.0, 0.0, 0.0, False)
+    with pytest.raises(RuntimeError, match="initialized once"):
+        half.__init__(1, 8, [], [], (1, 2, 3, 4, 4, 4, 4, 4), [0], [], tuple, print, print)
+    # Sizes whose sum overflows a signed size (validate() added them first) are refused.
+    for nstate, nreg in ((2**62, 2**62), (2**63 - 1, 8), (1, 2**63 - 1), (-(2**62), 8)):
+        with pytest.raises(ValueError, match="a malformed kernel program"):
+            _ckernel.Program(
+                nstate, nreg, [], [], (1, 2, 3, 4, 4, 4, 4, 4), [0], [], tuple, print, print
+            )
 
 
 @pytest.mark.parametrize("name", ["fault", "s", "_n0", "lambda", "Internals"])
