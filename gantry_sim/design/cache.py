@@ -22,7 +22,9 @@ design matrices, the same kernel, the same analysis. The NMSS that follows the b
 
 The directory is ``$GANTRY_CACHE_DIR`` if set, else ``$XDG_CACHE_HOME/gantry-rc``, else
 ``~/.cache/gantry-rc``; entries are in its ``designs`` subdirectory, and deleting it is
-always safe. ``GANTRY_NO_CACHE=1`` turns the cache off (neither read nor written).
+always safe. The cache is bounded (:func:`.cache_entry.prune`, at each write): past 128 MB or
+2000 entries, the least recently used entries are removed. ``GANTRY_NO_CACHE=1`` turns the
+cache off (neither read nor written).
 """
 
 from __future__ import annotations

@@ -18,6 +18,7 @@ import json
 import math
 import os
 import stat
+import time
 from pathlib import Path
 from tempfile import mkstemp
 
@@ -25,7 +26,17 @@ import numpy as np
 
 from controllers import DiscretePlant, InternalModel, LinearController, MinimalDesign, NMSSDesign
 
-__all__ = ["DESIGNS", "FORMAT", "GIVEN", "entry_arrays", "read_entry", "write_entry"]
+__all__ = [
+    "DESIGNS",
+    "FORMAT",
+    "GIVEN",
+    "MAX_CACHE_BYTES",
+    "MAX_CACHE_ENTRIES",
+    "entry_arrays",
+    "prune",
+    "read_entry",
+    "write_entry",
+]
 
 # The layout of an entry; a change of it (or of anything the key hashes) makes old entries
 # misses, never misread.
@@ -37,6 +48,13 @@ GIVEN = frozenset({"plant", "internal_model", "weights", "variant"})
 _DTYPES = {"float64": np.float64, "complex128": np.complex128}
 # bytes: the largest entry read (the largest design the limits allow holds a few MB)
 MAX_ENTRY_BYTES = 64 << 20
+# The cache's bounds: past either, the least recently used entries (by modification time,
+# which a hit renews) are removed until it is within three quarters of both. A gantry
+# design's entry is about 10 kB and every edit of the controllers package makes new keys.
+MAX_CACHE_BYTES = 128 << 20
+MAX_CACHE_ENTRIES = 2000
+# s: a temporary file older than this is a writer's that died before renaming it
+STALE_TMP_S = 3600.0
 
 
 def _checksum(arrays: dict[str, np.ndarray]) -> str:
@@ -201,6 +219,8 @@ def read_entry(
     arrays = _unpack(members, key)
     if arrays is None:
         return None
+    with contextlib.suppress(OSError):  # a hit: recently used (a read-only cache stays as is)
+        os.utime(path)
     cls = DESIGNS[kind]
     names = {f"design.{f.name}" for f in dataclasses.fields(cls) if f.name not in GIVEN}
     if set(arrays) != names | {"analysis.poles", "analysis.spectral_radius"}:
@@ -236,3 +256,57 @@ def write_entry(directory: Path, path: Path, key: str, arrays: dict[str, np.ndar
         if tmp is not None:
             with contextlib.suppress(OSError):
                 os.unlink(tmp)
+    prune(directory, keep=path)
+
+
+def prune(
+    directory: Path,
+    *,
+    max_bytes: int = MAX_CACHE_BYTES,
+    max_entries: int = MAX_CACHE_ENTRIES,
+    keep: Path | None = None,
+    now: float | None = None,
+) -> list[Path]:
+    """Bound the cache in ``directory``: when its entries (``*.npz``) exceed ``max_bytes`` or
+    ``max_entries``, remove the least recently used (oldest modification time first; ``keep``,
+    the entry just written, last) until both are within three quarters of the bound; remove
+    temporary files older than :data:`STALE_TMP_S`. Returns what was removed. A file another
+    process removed meanwhile, or one that cannot be removed, is passed over."""
+    now = time.time() if now is None else now
+    removed: list[Path] = []
+    entries = []
+    try:
+        with os.scandir(directory) as it:
+            for e in it:
+                try:
+                    info = e.stat(follow_symlinks=False)
+                except OSError:
+                    continue
+                if not stat.S_ISREG(info.st_mode):
+                    continue
+                if e.name.startswith(".tmp-"):
+                    if now - info.st_mtime > STALE_TMP_S:
+                        with contextlib.suppress(OSError):
+                            os.unlink(e.path)
+                            removed.append(Path(e.path))
+                elif e.name.endswith(".npz"):
+                    last = keep is not None and e.path == str(keep)
+                    entries.append((last, info.st_mtime, e.name, info.st_size, e.path))
+    except OSError:
+        return removed
+    total = sum(entry[3] for entry in entries)
+    if total <= max_bytes and len(entries) <= max_entries:
+        return removed
+    entries.sort()  # the one just written last, then the oldest first (ties by name)
+    count = len(entries)
+    for _, _, _, size, path in entries:
+        if total <= 0.75 * max_bytes and count <= 0.75 * max_entries:
+            break
+        try:
+            os.unlink(path)
+        except OSError:
+            continue
+        removed.append(Path(path))
+        total -= size
+        count -= 1
+    return removed

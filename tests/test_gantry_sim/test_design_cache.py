@@ -515,3 +515,51 @@ def test_a_warm_run_without_a_recording_imports_none_of_the_heavy_libraries(tmp_
         if m == "scipy.linalg" or m.split(".")[0] in ("control", "matplotlib", "rerun")
     )
     assert heavy == []
+
+
+def _fill(directory: Path, n: int, size: int, start: float = 1e9) -> list[Path]:
+    """``n`` entry files of ``size`` bytes, the i-th last modified at ``start + i`` s."""
+    directory.mkdir(parents=True, exist_ok=True)
+    out = []
+    for i in range(n):
+        p = directory / f"nmss-{i:04d}.npz"
+        p.write_bytes(b"\0" * size)
+        os.utime(p, (start + i, start + i))
+        out.append(p)
+    return out
+
+
+def test_the_cache_is_pruned_least_recently_used_first(tmp_path):
+    # Past a bound, the oldest entries go until the cache is within three quarters of it;
+    # a stale temporary file (a writer that died) goes too, a fresh one (a writer at work)
+    # stays. Within the bounds nothing is removed.
+    d = tmp_path / "designs"
+    paths = _fill(d, 10, 1000)
+    assert cache_entry.prune(d, max_bytes=10_000, max_entries=10) == []
+    removed = cache_entry.prune(d, max_bytes=8_000, max_entries=100)
+    assert removed == paths[:4]  # 10 kB -> 6 kB: at most 0.75 * 8 kB
+    assert _entries(d) == paths[4:]
+    stale, fresh = d / ".tmp-a.npz", d / ".tmp-b.npz"
+    stale.write_bytes(b"x")
+    fresh.write_bytes(b"x")
+    os.utime(stale, (1e9, 1e9))
+    now = 1e9 + cache_entry.STALE_TMP_S + 1
+    os.utime(fresh, (now, now))
+    removed = cache_entry.prune(d, max_bytes=10**9, max_entries=4, now=now)
+    assert set(removed) == {stale, *paths[4:7]}  # 6 entries -> 3 (0.75 * 4)
+    assert fresh.exists() and [p for p in _entries(d) if p != fresh] == paths[7:]
+
+
+def test_a_hit_renews_its_entry_and_the_entry_just_written_is_kept(cache_dir):
+    # The entry a design writes is not pruned by its own write, whatever its age, and a hit
+    # marks an entry as recently used: the older ones go first.
+    c = build_controller("nmss", "y")
+    (mine,) = _entries(cache_dir)
+    old = _fill(cache_dir, 5, mine.stat().st_size)
+    os.utime(mine, (1.0, 1.0))  # older than every other
+    build_controller("nmss", "y")  # a hit: renewed
+    assert mine.stat().st_mtime > old[-1].stat().st_mtime
+    os.utime(mine, (1.0, 1.0))
+    cache_entry.prune(cache_dir, max_bytes=10**9, max_entries=4, keep=mine)
+    assert mine in _entries(cache_dir) and len(_entries(cache_dir)) == 3
+    assert _fingerprint(build_controller("nmss", "y")) == _fingerprint(c)
