@@ -1347,6 +1347,26 @@ def _other_seed(out):
         (_edit_csv("rms_error_x", "notanumber"), "rms_error_x = 'notanumber' is not a finite"),
         (_edit_csv("parts_placed", "1.5"), "parts_placed = '1.5' is not a whole number"),
         (_other_seed, "x.drive_gain = "),
+        # the last case is 3: one past it is not a case
+        (_edit_csv("case", "4"), "line 2: case '4' is not a case of this sweep (0 to 3)"),
+        # a grid value that is not the case's own (case 0 is at the point nmss)
+        (_edit_csv("axes.x.controller", "pid"), "axes.x.controller = 'pid' is not case 0's"),
+        # a case that is not ok carries no figures
+        (_edit_csv("status", "error"), "a case that is not ok has no figures"),
+        (_edit_csv("peak_force_n_x", "notanumber"), "peak_force_n_x = 'notanumber' is not"),
+        (_edit_csv("wall_time_s", "-1.0"), "wall_time_s = '-1.0' is not a number >= 0"),
+        (_edit_csv("wall_time_s", "soon"), "wall_time_s = 'soon' is not a number >= 0"),
+        (
+            lambda out: (out / "results.csv").write_text(
+                (t := (out / "results.csv").read_text().splitlines())[0]
+                + "\n"
+                + t[1]
+                + ",extra\n"
+                + "\n".join(t[2:])
+                + "\n"
+            ),
+            "cells; a row has",
+        ),
         (lambda out: (out / "sweep.json").write_text("[1, 2]"), "holds a list, not a table"),
         (
             lambda out: ((out / "results.csv").unlink(), os.mkfifo(out / "results.csv")),
