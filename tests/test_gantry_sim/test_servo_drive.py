@@ -585,3 +585,46 @@ def test_a_drive_at_the_smallest_rating_is_at_its_limit_nearly_always():
     fig = drive_figures(stats, ratings=ph.drive_ratings())["x"]
     assert fig["at_limit_fraction"] > 0.95, fig
     assert fig["peak_force_n"] <= 1e-6 * (1 + 1e-9), fig
+
+
+def test_a_fold_back_is_an_event_of_the_summary_and_comes_after_the_budget(tmp_path, monkeypatch):
+    # A plug-in that commands a constant 8 V on X (a velocity demand the axis cannot meet
+    # against its end stop): the drive holds its peak force until the I^2 t budget is used
+    # up. X's budget is (F_p^2 - F_c^2) t_p = (1000^2 - 300^2) 1 N^2 s, used at most at
+    # (F_p^2 - F_c^2) N^2 per second (at the peak force, the most the drive delivers): no
+    # fold-back sooner than t_p = 1 s after the force limit is first reached. The summary
+    # counts it, the budget's peak use is 1, and the limit is then the continuous rating.
+    (tmp_path / "push_plugin.py").write_text(
+        "from controllers.base import Internals\n"
+        "from gantry_sim.design.kinds import pid_for\n\n\n"
+        "class Push:\n"
+        "    def __init__(self, plant, limits):\n"
+        "        pid = pid_for(plant, limits=limits)\n"
+        "        self.dt, self.limits = pid.dt, pid.limits\n"
+        "        self.internals = Internals(0.0, 8.0, 8.0, 8.0, 0.0, False, False, 0.0)\n\n"
+        "    def reset(self):\n        pass\n\n"
+        "    def step(self, measurement, reference):\n        return 8.0\n\n\n"
+        "def factory(*, axis, plant, limits, params):\n    return Push(plant, limits)\n"
+    )
+    monkeypatch.syspath_prepend(str(tmp_path))
+    path = tmp_path / "push.toml"
+    path.write_text(
+        '[scenario]\ncycles = 2\n[rig]\ndrive = "servo"\n'
+        '[axes.x]\ncontroller = "push_plugin:factory"\n'
+    )
+    out = tmp_path / "run"
+    assert main(["run", str(path), "--out", str(out)]) == 0
+    x = json.loads((out / "summary.json").read_text())["drives"]["x"]
+    assert x["fold_back_events"] == 1 and x["force_limit_events"] >= 1
+    assert x["thermal_peak_use"] == pytest.approx(1.0, abs=0.01)
+    events = [json.loads(line) for line in (out / "events.jsonl").read_text().splitlines()]
+    fold = next(e for e in events if e["kind"] == "fold_back")
+    limit = next(e for e in events if e["kind"] == "force_limit")
+    assert fold["axis"] == "x" and fold["time_s"] >= limit["time_s"] + 1.0 - 1e-9
+    # Before the fold-back the drive reached its peak rating; after it (in the second cycle,
+    # from 2 s), held at the continuous rating, the heat neither grows nor falls back to the
+    # release level: the force stays within the continuous rating.
+    assert x["peak_force_n"] == pytest.approx(DRIVES["x"].peak_force_n, rel=1e-9)
+    assert fold["time_s"] < 2.0
+    cycles = [json.loads(line) for line in (out / "cycles.jsonl").read_text().splitlines()]
+    assert cycles[1]["drives"]["x"]["peak_force_n"] <= DRIVES["x"].continuous_force_n * (1 + 1e-9)
