@@ -452,3 +452,56 @@ def test_bad_rig_tables_name_the_key_path(tmp_path, capsys, text, needle):
     assert main(["run", str(path), "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err
     assert needle in err and "Traceback" not in err
+
+
+# --- the same effects on the servo drives, on both physics backends --------------------------
+
+
+@pytest.fixture(params=["native", "python"])
+def servo_physics(request, monkeypatch):
+    # The servo drives' physics-rate loop (its ripple and Stribeck level before each step)
+    # in C and in the Python reference.
+    monkeypatch.setenv("GANTRY_PHYSICS", request.param)
+    ph = GantryPhysics(SERVO_SCENE)
+    assert ph.physics_backend == request.param
+    return ph
+
+
+@pytest.mark.parametrize("axis", HORIZONTAL)
+def test_on_the_servo_drives_the_ripple_is_the_sine_of_the_position_step_by_step(
+    servo_physics, axis
+):
+    rig = RIG[axis]
+    ph = _only(servo_physics, axis, rig)
+    ph.set_drive(axis, 2.0)  # the loop drives the carriage across more than a pitch
+    seen = []
+    for _ in range(800):
+        q = ph.carriage_position(axis)
+        ph.step(1)
+        expected = rig.ripple_n * math.sin(2 * math.pi * q / rig.ripple_pitch_m)
+        assert ph.ripple_force(axis) == pytest.approx(expected, rel=1e-12, abs=1e-12)
+        seen.append(ph.ripple_force(axis))
+    assert max(seen) > 0.9 * rig.ripple_n and min(seen) < -0.9 * rig.ripple_n
+    assert all(ph.ripple_force(a) == 0.0 for a in AXES if a != axis)
+
+
+@pytest.mark.parametrize("axis", HORIZONTAL)
+def test_on_the_servo_drives_sliding_friction_follows_the_stribeck_curve(servo_physics, axis):
+    # The friction MuJoCo applies in a step is F_c + F_s exp(-(v/v_s)^2) at the carriage's
+    # velocity at the start of that step, whatever the speed.
+    fc, fs, vs = RIG[axis].coulomb_n, RIG[axis].stribeck_n, RIG[axis].stribeck_velocity_m_s
+    ph = _only(servo_physics, axis, AxisRig(coulomb_n=fc, stribeck_n=fs, stribeck_velocity_m_s=vs))
+    _, dof = _carriage(ph.model, axis)
+    ph.set_drive(axis, 0.5)
+    levels = []
+    for _ in range(400):
+        v0 = ph.carriage_velocity(axis)
+        ph.step(1)
+        level = fc + fs * math.exp(-((v0 / vs) ** 2))
+        assert ph.model.dof_frictionloss[dof] == pytest.approx(level, rel=1e-12)
+        if abs(ph.carriage_velocity(axis)) > 1e-4:  # sliding: the friction is the level
+            assert ph.friction_force(axis) == pytest.approx(-math.copysign(level, v0), rel=1e-6)
+        levels.append(level)
+    # The carriage went from rest (the breakaway level F_c + F_s) to well above v_s (F_c).
+    assert levels[0] == pytest.approx(fc + fs, rel=1e-12)
+    assert levels[-1] == pytest.approx(fc, rel=1e-3)
