@@ -25,6 +25,10 @@ What is stored, and how it is compared:
 To write them again: ``rm tests/data/golden/*.json`` then
 ``GANTRY_GOLDEN_WRITE=1 python -m pytest tests/test_gantry_sim/test_golden.py``.
 
+The default path (``summary-default-pick-and-place-cycles-3.json``: designed afresh, the C
+kernels, the servo drives with the rig's effects and the sensor noise) is compared field by
+field too, its floats within ``DEFAULT_RTOL`` = 1e-9 (its designs are LAPACK's, not pinned).
+
 Every field of each summary is compared (the wall-clock figures aside). The runs are those
 of the scenarios as they are built in: ``pick-and-place-ideal``, ``disturbance-rejection``
 (the ideal plant, with its input disturbances and payload) and a switch to a PID on X.
@@ -291,3 +295,49 @@ def test_gantry_runs_replay_the_golden_series_bit_for_bit(pinned_kernels):
 def test_run_summaries_match_the_golden_summaries(tmp_path, pinned_kernels, args):
     summary = _summary(tmp_path, *args)
     _compare("summary-" + "-".join(a.strip("-").replace("=", "_") for a in args), summary)
+
+
+# The default path as a user runs it: designed afresh (no design cache), the C kernels, the
+# servo drives with every effect of the rig, the sensor noise. Its designs are LAPACK's, so
+# it is not replayed bit for bit; every figure of its summary is compared within
+# DEFAULT_RTOL. Measured spread across the Haswell, Sandybridge and Nehalem OpenBLAS kernels
+# on one CPU: 4e-13 relative (Z's largest command), so 1e-9 leaves 2400 times headroom,
+# while a change of the physics, a drive or a design moves them by far more.
+DEFAULT_RTOL = 1e-9
+
+
+def _assert_close(got, want, where: str = "summary") -> None:
+    """``got`` equals ``want``: floats within DEFAULT_RTOL, everything else exactly."""
+    if isinstance(want, dict):
+        assert isinstance(got, dict) and sorted(got) == sorted(want), (
+            f"{where}: keys {sorted(got) if isinstance(got, dict) else got} != {sorted(want)}"
+        )
+        for k in want:
+            _assert_close(got[k], want[k], f"{where}.{k}")
+    elif isinstance(want, list):
+        assert isinstance(got, list) and len(got) == len(want), f"{where}: {got} != {want}"
+        for i, (g, w) in enumerate(zip(got, want, strict=True)):
+            _assert_close(g, w, f"{where}[{i}]")
+    elif isinstance(want, float) and not isinstance(want, bool):
+        assert isinstance(got, float) and got == pytest.approx(want, rel=DEFAULT_RTOL, abs=0), (
+            f"{where}: {got!r} != {want!r}"
+        )
+    else:
+        assert got == want, f"{where}: {got!r} != {want!r}"
+
+
+def test_the_default_run_matches_its_golden_summary(tmp_path, monkeypatch):
+    from controllers.kernel import kernel_backend
+    from gantry_sim.rig.native import physics_backend
+
+    monkeypatch.setenv("GANTRY_NO_CACHE", "1")
+    monkeypatch.delenv("GANTRY_KERNELS", raising=False)
+    monkeypatch.delenv("GANTRY_PHYSICS", raising=False)
+    assert kernel_backend() == "c" and physics_backend() == "native"
+    summary = _summary(tmp_path, "pick-and-place", "--cycles", "3")
+    assert summary["drive"] == "servo"
+    assert any(r["ripple_n"] > 0 and r["coulomb_n"] > 0 for r in summary["rig"].values())
+    path = GOLDEN / "summary-default-pick-and-place-cycles-3.json"
+    if WRITE:
+        path.write_text(json.dumps(summary, indent=1, sort_keys=True) + "\n")
+    _assert_close(summary, json.loads(path.read_text()), "default")
