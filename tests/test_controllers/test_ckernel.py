@@ -105,6 +105,53 @@ def test_c_and_python_kernels_give_the_same_bits(kind, monkeypatch):
             assert got_c == got_py, (kind, trial, k, e)
 
 
+@pytest.mark.parametrize(
+    "kind",
+    ["nmss 70 harmonics", "minimal 70 harmonics"],
+)
+def test_kernels_of_more_registers_than_the_stack_holds_give_the_same_bits(kind, monkeypatch):
+    # Over 256 registers the C step takes its registers from the heap; the same bits.
+    model = InternalModel(period=200, harmonics=tuple(range(1, 71)), realization="modal")
+    build = nmss_controller if kind.startswith("nmss") else minimal_controller
+    c = build(CS2, model, limits=Limits(-10, 10))
+    python, native = _both(c, monkeypatch)
+    # Its registers hold at least the state twice (now and next) and three signals.
+    assert 2 * c.state_size + 3 > 256
+    rng = random.Random(kind)
+    n = c.state_size
+    for trial in range(20):
+        state = [rng.uniform(-3.0, 3.0) * 10.0 ** rng.randint(-8, 1) for _ in range(n)]
+        s_py, s_c = list(state), list(state)
+        for k in range(30):
+            e = rng.gauss(0.0, 1.0) * 10.0 ** rng.randint(-6, 0)
+            lo, hi = (-0.5, 0.5) if trial % 2 else (-math.inf, math.inf)
+            got_py = _outcome(python, s_py, e, lo, hi, k % 5 == 0)
+            got_c = _outcome(native, s_c, e, lo, hi, k % 5 == 0)
+            assert got_c == got_py, (kind, trial, k)
+
+
+@pytest.mark.parametrize("kind", sorted(_controllers()))
+def test_a_next_state_that_alone_overflows_gives_the_same_outcome(kind, monkeypatch):
+    # States near the largest float: a next state (or the command) overflows to inf, or
+    # inf - inf makes a NaN, while the error is finite. Both kernels refuse it the same way,
+    # or give the same bits.
+    c = _controllers()[kind]
+    python, native = _both(c, monkeypatch)
+    rng = random.Random("overflow " + kind)
+    n = c.state_size
+    for trial in range(60):
+        state = [rng.choice([1.0, -1.0]) * rng.uniform(0.5, 1.0) * 1.7e308 for _ in range(n)]
+        if trial % 3 == 0:  # one huge entry among ordinary ones
+            state = [rng.uniform(-1e-3, 1e-3) for _ in range(n)]
+            state[rng.randrange(n)] = rng.choice([1.7e308, -1.7e308])
+        s_py, s_c = list(state), list(state)
+        for k in range(3):
+            e = rng.uniform(-1e-3, 1e-3)
+            got_py = _outcome(python, s_py, e, -10.0, 10.0, False)
+            got_c = _outcome(native, s_c, e, -10.0, 10.0, False)
+            assert got_c == got_py, (kind, trial, k)
+
+
 def test_c_kernel_keeps_the_limits_and_the_error_objects(monkeypatch):
     # The saturated command is the limit object itself, and the error the argument itself,
     # as in the Python kernel (an integer limit stays an integer there).
