@@ -224,3 +224,41 @@ def test_plugin_rc_learns_a_periodic_reference_on_its_model():
     assert alone[9] == pytest.approx(alone[1], rel=0.05)
     assert rms[0] == pytest.approx(alone[0], rel=1e-3)  # cycle 1: the memory nearly empty
     assert lowpass_q(10.0, 0.01) == pytest.approx(rc.q)
+
+
+def _parabola(n: int, r0: float = 0.3, alpha: float = 0.01, beta: float = 0.002):
+    """r(k) = r0 + alpha k + beta k^2: a start away from 0 and a constant acceleration."""
+    return [r0 + alpha * k + beta * k * k for k in range(n)]
+
+
+def _first_order():
+    # y(k+1) = 0.5 y(k) + u(k): no integrator, no zero; its exact inverse is
+    # u(k) = r(k+1) - 0.5 r(k).
+    return DiscretePlant(a=[-0.5], b=[1.0], dt=0.01)
+
+
+@pytest.mark.parametrize("kind", ["zpetc", "velocity"])
+def test_feedforward_inverts_a_plant_without_integrator_from_a_non_zero_start(kind):
+    # ZPETC is the exact inverse of a plant without zeros; the velocity feedforward's
+    # c0 r + c1 r' + c2 r'' with 1 / G(e^{sT}) = e^{sT} - 0.5 = 0.5 + T s + T^2 s^2 / 2 + ...
+    # (c0, c1, c2 = 0.5, T, T^2 / 2) is exact on a parabola too (its third derivative is 0,
+    # and its central differences are exact): both give r(k+1) - 0.5 r(k). The velocity
+    # feedforward's first step assumes the reference was at rest before it (r(-1) = r(0)).
+    from controllers.feedforward import low_frequency_inverse, make_feedforward
+
+    plant = _first_order()
+    if kind == "velocity":
+        np.testing.assert_allclose(
+            low_frequency_inverse(plant, 2), [0.5, plant.dt, plant.dt**2 / 2], rtol=1e-12
+        )
+    ff = make_feedforward(kind, plant)
+    r = _parabola(60 + ff.preview)
+    u = [ff.step(r[k : k + ff.preview + 1]) for k in range(60)]
+    exact = [r[k + 1] - 0.5 * r[k] for k in range(60)]
+    first = 1 if kind == "velocity" else 0
+    np.testing.assert_allclose(u[first:], exact[first:], rtol=1e-12)
+    # The plant at y = r(first) then follows the reference: y(k+1) = r(k+1).
+    y = r[first]
+    for k in range(first, 60):
+        y = 0.5 * y + u[k]
+        assert y == pytest.approx(r[k + 1], rel=1e-12)
