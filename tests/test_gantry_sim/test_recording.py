@@ -16,9 +16,7 @@ from gantry_sim.output.recording import (
     CYCLE_MARKER,
     DESIGN,
     DRIVE_LIMITS,
-    SCALE,
     SERIES,
-    UNITS,
     RecordingWriter,
     blueprint,
     case_text,
@@ -131,22 +129,35 @@ def _view_names(path):
     return names - {None}
 
 
+# What each series is, as the first tutorial tells its reader (docs/tutorials/first-run.md): the
+# positions in mm, the errors in um, the commands and the disturbance estimate in volts.
+UNIT_OF = {
+    "reference": "mm",
+    "measurement": "mm",
+    "error": "um",
+    "command": "V",
+    "applied": "V",
+    "disturbance_estimate": "V at the drive",
+}
+# A unit's size in the run's SI units (m, V): the value a series shows is value_SI * PER_SI.
+PER_SI = {"mm": 1e3, "um": 1e6, "V": 1.0, "V at the drive": 1.0}
+
+
 def test_every_series_is_named_with_its_unit(recording):
     for axis in "xyz":
         for field, name in SERIES.items():
             got = recording.names(entity(axis, name))
-            assert len(got) == 1 and got[0].endswith(f"({UNITS[field]})"), (axis, field, got)
-    assert UNITS["reference"] == "mm" and UNITS["error"] == "um"
-    assert UNITS["disturbance_estimate"] == "V at the drive"
+            assert len(got) == 1 and got[0].endswith(f"({UNIT_OF[field]})"), (axis, field, got)
 
 
 def test_series_are_logged_in_their_units(recording, run):
     for axis, s in run.axes.items():
         for field in ("reference", "measurement", "error", "command", "applied"):
             t, v = recording.scalars(entity(axis, SERIES[field]))
-            np.testing.assert_array_equal(np.concatenate(v), getattr(s, field) * SCALE[field])
+            (name,) = recording.names(entity(axis, SERIES[field]))
+            unit = name[name.rindex("(") + 1 : -1]  # the unit the viewer shows
+            np.testing.assert_array_equal(np.concatenate(v), getattr(s, field) * PER_SI[unit])
             np.testing.assert_allclose(t, run.time, atol=1e-9)
-    assert SCALE["reference"] == 1e3 and SCALE["error"] == 1e6 and SCALE["command"] == 1.0
 
 
 def test_the_drive_limits_are_logged_once_as_static(recording):

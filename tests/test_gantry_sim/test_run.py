@@ -12,7 +12,7 @@ import rerun.chunk as rc
 
 from gantry_sim.cli import main
 from gantry_sim.design.kinds import default_controllers
-from gantry_sim.output.recording import SCALE, SCENE_EVERY, SERIES, entity
+from gantry_sim.output.recording import SCENE_EVERY, SERIES, entity
 from gantry_sim.rig.run import run_gantry
 
 
@@ -50,15 +50,27 @@ def recorded(tmp_path_factory):
     return d
 
 
+# The unit each series is named with (tests/test_gantry_sim/test_recording.py checks the
+# names), as a factor on the run's SI value.
+PER_SI = {
+    "reference": 1e3,
+    "measurement": 1e3,
+    "error": 1e6,
+    "command": 1.0,
+    "applied": 1.0,
+    "disturbance_estimate": 1.0,
+}
+
+
 def test_recording_holds_the_runs_arrays(recorded):
-    """Every series is the run's array in the unit its name states (SCALE: positions m ->
-    mm, errors m -> um, volts as they are), exactly; the disturbance estimate only at the
+    """Every series is the run's array in the unit its name states (positions m -> mm,
+    errors m -> um, volts as they are), exactly; the disturbance estimate only at the
     samples where the controller has one (not mu^ = 0 with u~ = u)."""
     run = run_gantry(default_controllers(), cycles=3, seed=7)
     series = _series(recorded / "a.rrd")
     for axis, s in run.axes.items():
         for field, name in SERIES.items():
-            expected = getattr(s, field) * SCALE[field]
+            expected = getattr(s, field) * PER_SI[field]
             if field == "disturbance_estimate":
                 expected = expected[~((s.disturbance_estimate == 0) & (s.u_tilde == s.command))]
             np.testing.assert_array_equal(series[entity(axis, name)], expected, err_msg=name)
