@@ -222,11 +222,13 @@ def test_without_a_reference_the_harmonic_alone_drives_the_loop(slow):
 def test_a_period_of_no_whole_samples_takes_the_notchs_own_pole(slow):
     for ha in harmonic_analysis(CS1_MM, slow, 200.5, (1, 3)):
         assert ha.basis == "own pole" and ha.pole == ha.own_pole
-        assert ha.learning_factor == pytest.approx(abs(ha.own_pole) ** 200.5)
-        # The pole nearest e^{j h w0} of the closed loop's eigenvalues.
+        # The pole nearest e^{j h w0} among the closed loop's eigenvalues (LAPACK's, apart
+        # from the analysis's inverse iteration), and its decay over 200.5 samples.
         poles = np.linalg.eigvals(closed_loop_matrix(CS1_MM, slow))
         target = np.exp(2j * np.pi * ha.h / 200.5)
-        assert abs(ha.own_pole - target) <= np.min(np.abs(poles - target)) + 1e-9
+        nearest = poles[np.argmin(np.abs(poles - target))]
+        assert abs(ha.own_pole - nearest) < 1e-9
+        assert ha.learning_factor == pytest.approx(abs(nearest) ** 200.5, rel=1e-6)
 
 
 def test_an_unstable_loops_error_grows_per_cycle():
@@ -252,7 +254,10 @@ def test_robust_stability_of_a_uniform_gain_error_is_its_closed_form(cs1):
     f = np.geomspace(0.01, 50, 3000)
     sh = loop_shapes(CS1_MM, cs1, f)
     rs = robust_stability(sh, loop_shapes(other, cs1, f).G)
-    t_max = np.max(np.abs(sh.T))
+    # max |T|, T = L / (1 + L), from a second computation of L (independent_margins.py)
+    with np.errstate(all="ignore"):
+        L = loop_response(CS1_MM, cs1)(2 * np.pi * f * CS1_MM.dt)
+    t_max = np.max(np.abs(np.where(np.isfinite(L), L / (1 + L), 1.0)))
     assert rs.max_relative_error == pytest.approx(eps, rel=1e-9)
     assert rs.uniform_tolerance == pytest.approx(1 / t_max, rel=1e-12)
     assert rs.margin == pytest.approx(1 / (eps * t_max), rel=1e-9)

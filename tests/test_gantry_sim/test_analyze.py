@@ -24,6 +24,7 @@ from gantry_sim.rig.servo import quantize
 from gantry_sim.rig.task import TaskSpec
 from gantry_sim.runs.analysis import ANALYSIS_KEYS, analyse_loop_report, analyse_source
 from gantry_sim.runs.gantry import build_env, plan_gantry
+from tests.test_controllers.independent_margins import loop_response
 
 TASK = TaskSpec()
 N = TASK.samples_per_cycle
@@ -216,7 +217,15 @@ def test_reports_hold_each_figure(ideal_analysis):
         )
         rs = rep["robust_stability"]
         assert rs["margin"] > 1  # the small-gain test holds for the MJCF
-        assert rs["uniform_tolerance"] == pytest.approx(1 / np.max(np.abs(r.shapes["model"].T)))
+        # 1/max|T| with T = L / (1 + L) from a second computation of L (numpy's solve on the
+        # controller's matrices and the plant's polynomials, tests/test_controllers/
+        # independent_margins.py); T = 1 at the internal model's poles, where L is infinite.
+        plant = design_model(r.axis)
+        theta = 2 * np.pi * r.freq_hz * plant.dt
+        with np.errstate(all="ignore"):
+            L2 = loop_response(plant, build_controller("nmss", r.axis))(theta)
+            T2 = np.where(np.isfinite(L2), L2 / (1 + L2), 1.0)
+        assert rs["uniform_tolerance"] == pytest.approx(1 / np.max(np.abs(T2)), rel=1e-9)
         # The noise shares partition part of the whole.
         assert 0 < sum(i["noise_share"] for i in rep["harmonics"]) < 1
 
@@ -378,7 +387,10 @@ def test_at_another_belt_speed_the_fixed_notches_are_shallow_and_the_following_d
     assert fixed["internal_model_period_samples"] == 200
     assert abs(belt["internal_model_period_samples"] / period - 1) < 5e-4  # its grid point
     f = np.array([h / (period * DT) for h in range(1, 11)])
-    S = np.abs(loop_shapes(design_model("x"), build_controller("nmss", "x"), f).S)
+    # S = 1 / (1 + L) at the harmonics, L computed apart from the analysis
+    # (tests/test_controllers/independent_margins.py)
+    L = loop_response(design_model("x"), build_controller("nmss", "x"))(2 * np.pi * f * DT)
+    S = np.abs(1 / (1 + L))
     for item, s in zip(fixed["harmonics"], S, strict=True):
         assert not item["notch_exact"]
         assert item["notch_db"] == pytest.approx(db(s), abs=1e-6)
