@@ -1,8 +1,11 @@
 """Bad input on the command line is refused with exit 2 and a message naming the value and
 the rule, before anything runs; nothing ends in a traceback."""
 
+import ctypes
 import json
 import os
+import subprocess
+import sys
 
 import pytest
 
@@ -99,12 +102,32 @@ def test_infeasible_tasks_and_times_outside_the_run_are_refused(capsys, tmp_path
         assert not json.loads((out / "summary.json").read_text())["complete"]
 
 
-@pytest.mark.skipif(os.geteuid() == 0, reason="root writes anywhere")
-def test_unwritable_outputs_of_identify_and_reproduce(capsys, tmp_path):
+def _without_root_override():
+    """In the child, before exec: drop CAP_DAC_OVERRIDE from the bounding set, so that root
+    is held to a directory's permissions as any user is (prctl PR_CAPBSET_DROP)."""
+    libc = ctypes.CDLL(None, use_errno=True)
+    if libc.prctl(24, 1, 0, 0, 0) != 0:  # PR_CAPBSET_DROP, CAP_DAC_OVERRIDE
+        raise OSError(ctypes.get_errno(), "prctl(PR_CAPBSET_DROP, CAP_DAC_OVERRIDE)")
+
+
+def test_unwritable_outputs_of_identify_and_reproduce(tmp_path):
+    """A directory the user may not write into. Root writes anywhere (CI runs as root), so
+    there the command runs without root's override of permissions, as a user would."""
     locked = tmp_path / "locked"
-    locked.mkdir(mode=0o500)
-    assert main(["reproduce", "case-study-2", "--out", str(locked / "cs2")]) == 1
-    assert "cannot write into" in capsys.readouterr().err
+    locked.mkdir(mode=0o555)
+    drop = {"preexec_fn": _without_root_override} if os.geteuid() == 0 else {}
+    try:
+        done = subprocess.run(
+            [sys.executable, "-m", "gantry_sim", "reproduce", "case-study-2",
+             "--out", str(locked / "cs2")],
+            capture_output=True, text=True, timeout=300, **drop,
+        )
+    finally:
+        locked.chmod(0o755)
+    assert done.returncode == 1, done.stderr
+    assert "cannot write into" in done.stderr and "Traceback" not in done.stderr
+    assert len(done.stderr.strip().splitlines()) == 1, done.stderr
+    assert list(locked.iterdir()) == []
 
 
 def test_an_output_path_under_a_file_is_refused(capsys, tmp_path):
