@@ -4,8 +4,8 @@ Runs ``gantry-sim run`` with a recording for each scenario of :data:`SCENARIOS` 
 length), then opens each recording in the viewer that rerun-sdk installs once per tab, each
 time with a blueprint that opens that tab (and timeline), and saves what the viewer drew to
 ``docs/screenshots/NAME.png``, with ``NAME.json`` beside it: the scenario, its length, and
-the digest of its run's summary (:func:`gantry_sim.output.summary.summary_digest`), which
-``tests/test_screenshots.py`` checks against a fresh run of the scenario, so that a
+its run's figures (:func:`gantry_sim.output.summary.summary_figures`, and their digest),
+which ``tests/test_screenshots.py`` checks against a fresh run of the scenario, so that a
 screenshot of a run that is no longer the default fails the tests.
 
 For ``pick-and-place`` the names are ``default`` (the ``axes`` tab, what a recording opens
@@ -44,7 +44,7 @@ from gantry_sim.output.recording import APPLICATION_ID, CYCLE, PHASE, SCALE, TIM
 from gantry_sim.output.recording.blueprint import VIEW_FIELDS, tick_range
 from gantry_sim.output.recording.cycles import merge_extent
 from gantry_sim.output.stream import read_series
-from gantry_sim.output.summary import summary_digest
+from gantry_sim.output.summary import summary_digest, summary_figures
 from gantry_sim.rig.mjcf import drive_range
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -200,6 +200,7 @@ def main(argv: list[str] | None = None) -> int:
                 "command": f"gantry-sim run {scenario} --rrd FILE",
                 "sim_time_s": summary["sim_time_s"],
                 "summary_digest": summary_digest(summary),
+                "summary_figures": summary_figures(summary),
             }
             made = _blueprint_args(run)
             for view in args.only or VIEWS:

@@ -51,7 +51,9 @@ def default_run(tmp_path_factory):
 @pytest.fixture(scope="module")
 def analysis(tmp_path_factory):
     out = tmp_path_factory.mktemp("published") / "analysis"
-    assert main(["analyze", "pick-and-place", "--axis", "all", "--out", str(out), "--no-figures"]) == 0
+    assert (
+        main(["analyze", "pick-and-place", "--axis", "all", "--out", str(out), "--no-figures"]) == 0
+    )
     return json.loads((out / "analysis.json").read_text())
 
 
@@ -65,7 +67,10 @@ def test_the_readmes_default_run_is_what_the_run_measures(default_run):
     )
     assert found, "the README's sentence on the default run is not where this test reads it"
     steady, (picked, placed), peak, rms = (
-        found.groups()[0:3], found.groups()[3:5], found.groups()[5:8], found.groups()[8:11]
+        found.groups()[0:3],
+        found.groups()[3:5],
+        found.groups()[5:8],
+        found.groups()[8:11],
     )
     for i, axis in enumerate("xyz"):
         assert _agrees(steady[i], default_run["axes"][axis]["steady_rms_error"] * 1e6), axis
@@ -95,14 +100,20 @@ def test_the_analysis_guides_table_is_what_analyze_measures(analysis):
         report = analysis["axes"][row[0].lower()]
         m, robust = report["margins"], report["robust_stability"]
         measured = [
-            m["gain_margin_db"], m["phase_crossover_hz"],
-            m["phase_margin_deg"], m["gain_crossover_hz"],
+            m["gain_margin_db"],
+            m["phase_crossover_hz"],
+            m["phase_margin_deg"],
+            m["gain_crossover_hz"],
             m["delay_margin_s"] * 1e3,
-            m["modulus_margin"], m["modulus_margin_hz"],
+            m["modulus_margin"],
+            m["modulus_margin_hz"],
             report["noise_gain"]["rms_gain"],
-            robust["margin"], robust["max_relative_error"], robust["max_relative_error_hz"],
+            robust["margin"],
+            robust["max_relative_error"],
+            robust["max_relative_error_hz"],
             robust["uniform_tolerance"],
-            _harmonic(report, 1)["learning_factor"], _harmonic(report, 3)["learning_factor"],
+            _harmonic(report, 1)["learning_factor"],
+            _harmonic(report, 3)["learning_factor"],
         ]
         for printed, value in zip(row[1:], measured, strict=True):
             assert _agrees(printed, value), (row[0], printed, value)
@@ -111,7 +122,9 @@ def test_the_analysis_guides_table_is_what_analyze_measures(analysis):
 def test_the_analysis_guides_prose_on_x_is_what_analyze_measures(analysis):
     text = _prose(ROOT / "docs" / "guides" / "analysis.md")
     x = analysis["axes"]["x"]
-    factor = re.search(rf"Every one of X's (\w+) harmonics has a learning factor of ({NUMBER}):", text)
+    factor = re.search(
+        rf"Every one of X's (\w+) harmonics has a learning factor of ({NUMBER}):", text
+    )
     assert factor and factor.group(1) == "ten" and len(x["harmonics"]) == 10
     assert all(_agrees(factor.group(2), item["learning_factor"]) for item in x["harmonics"])
     gain = re.search(rf"X's noise gain, .*? is ({NUMBER}):", text)
@@ -135,7 +148,8 @@ def _baselines_rows(labels=None) -> tuple[dict, list[str]]:
     metrics = baselines_study(baselines=chosen)
     lines = table(metrics).splitlines()
     rows = [
-        line for line in lines
+        line
+        for line in lines
         if line.startswith("| ") and "---" not in line and not line.startswith("| controller")
     ]
     return metrics, rows

@@ -1,8 +1,9 @@
 """The README's screenshots (docs/screenshots) show the current default runs: each image has
-its source beside it (NAME.json, written by scripts/screenshots.py: the scenario and the
-digest of its run's summary), and a fresh run of that scenario at its default length gives
-the same digest. A change that alters what a default run does makes the images stale and
-this test fail until ``python scripts/screenshots.py`` is run again."""
+its source beside it (NAME.json, written by scripts/screenshots.py: the scenario and its
+run's figures), and a fresh run of that scenario at its default length gives the same
+figures (to 1e-7 relative, on any x86-64 CPU). A change that alters what a default run does
+makes the images stale and this test fail until ``python scripts/screenshots.py`` is run
+again."""
 
 import json
 from pathlib import Path
@@ -10,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from gantry_sim.config.scenario import load_scenario
-from gantry_sim.output.summary import summary_digest
+from gantry_sim.output.summary import summary_digest, summary_figures
 from gantry_sim.runs.gantry import gantry_summary, plan_gantry, run_plan
 
 SHOTS = Path(__file__).resolve().parents[1] / "docs" / "screenshots"
@@ -28,7 +29,7 @@ def test_every_screenshot_names_its_source():
     for image in IMAGES:
         assert image.with_suffix(".json").exists(), f"{image.name} has no {image.stem}.json"
         source = _source(image)
-        assert {"scenario", "summary_digest", "tab", "timeline"} <= set(source), image.name
+        assert {"scenario", "summary_figures", "tab", "timeline"} <= set(source), image.name
     # every tab of both scenarios
     names = {i.stem for i in IMAGES}
     for view in ("default", "learning", "per-cycle", "gantry-3d", "controllers"):
@@ -43,6 +44,43 @@ def test_a_changed_summary_changes_the_digest():
     assert summary_digest({**a, "wall_time_s": 3.0}) == summary_digest(a)  # timings aside
 
 
+# The figures a screenshot was made from, against a fresh run: to 1e-7 relative (the spread
+# across x86-64 BLAS kernels is about 1e-8 in the gains, 4e-13 in the default run's figures:
+# tests/test_gantry_sim/test_golden.py), exact for counts, names and strings.
+FIGURES_RTOL = 1e-7
+
+
+def _differences(old, new, path="") -> list[str]:
+    """Where ``new`` differs from ``old`` beyond FIGURES_RTOL (floats) or at all (the rest)."""
+    if isinstance(old, dict) and isinstance(new, dict):
+        if set(old) != set(new):
+            return [f"{path}: keys {sorted(set(old) ^ set(new))}"]
+        return [d for k in old for d in _differences(old[k], new[k], f"{path}.{k}")]
+    if isinstance(old, list) and isinstance(new, list):
+        if len(old) != len(new):
+            return [f"{path}: {len(old)} entries, now {len(new)}"]
+        pairs = enumerate(zip(old, new, strict=True))
+        return [d for i, (a, b) in pairs for d in _differences(a, b, f"{path}[{i}]")]
+    if isinstance(old, float) and isinstance(new, float):
+        close = abs(new - old) <= FIGURES_RTOL * max(abs(old), abs(new))
+        return [] if close else [f"{path}: {old!r}, now {new!r}"]
+    return [] if old == new and type(old) is type(new) else [f"{path}: {old!r}, now {new!r}"]
+
+
+def test_differences_tell_a_moved_figure_from_a_kernels_rounding():
+    a = {"axes": {"x": {"rms": 1.0e-5, "by_cycle": [1.0, 2.0]}}, "task": {"placed": 29}}
+    assert _differences(a, json.loads(json.dumps(a))) == []
+    b = json.loads(json.dumps(a))
+    b["axes"]["x"]["rms"] *= 1 + 1e-9  # a BLAS kernel's rounding
+    assert _differences(a, b) == []
+    b["axes"]["x"]["rms"] *= 1 + 1e-6  # a changed run
+    (moved,) = _differences(a, b)
+    assert moved.startswith(".axes.x.rms: 1e-05, now 1.00000")
+    c = json.loads(json.dumps(a))
+    c["task"]["placed"] = 28
+    assert _differences(a, c) == [".task.placed: 29, now 28"]
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize(
     "scenario", sorted({_source(i)["scenario"] for i in IMAGES if _source(i)}) or ["none"]
@@ -52,12 +90,12 @@ def test_the_screenshots_show_the_current_default_run(scenario):
     plan = plan_gantry(load_scenario(scenario))
     result = run_plan(plan)
     assert result.stopped is None
-    digest = summary_digest(gantry_summary(plan, result, wall_s=0.0))
-    stale = [i.name for i in IMAGES if _source(i).get("scenario") == scenario]
+    figures = json.loads(json.dumps(summary_figures(gantry_summary(plan, result, wall_s=0.0))))
     for image in IMAGES:
         source = _source(image)
         if source.get("scenario") == scenario:
-            assert source["summary_digest"] == digest, (
-                f"{', '.join(stale)}: made from another run of {scenario} than its default "
-                "now: run python scripts/screenshots.py"
+            moved = _differences(source["summary_figures"], figures)
+            assert not moved, (
+                f"{image.name}: made from another run of {scenario} than its default now "
+                f"({'; '.join(moved[:3])}): run python scripts/screenshots.py"
             )

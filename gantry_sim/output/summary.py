@@ -99,10 +99,19 @@ def axis_figures(
         }
 
 
+SUMMARY_FIGURE_KEYS = ("scenario", "controllers", "axes", "task", "sim_time_s")
+
+
+def summary_figures(summary: dict) -> dict:
+    """What a run's summary says of the run itself (its scenario, controllers, per-axis
+    figures, the task's counts, the simulated time), not of its timings: what a screenshot of
+    the run's recording was made from."""
+    return {k: summary.get(k) for k in SUMMARY_FIGURE_KEYS}
+
+
 def summary_digest(summary: dict) -> str:
-    """A hash of what a run's summary says of the run itself (its scenario, controllers,
-    per-axis figures to 9 significant digits, the task's counts, the simulated time), not of
-    its timings: the same run gives the same digest wherever it ran."""
+    """A hash of :func:`summary_figures`, per-axis figures to 9 significant digits: a name
+    for the run, not a test of equality across machines (a BLAS kernel moves the 9th digit)."""
     import hashlib
     import json
 
@@ -115,8 +124,7 @@ def summary_digest(summary: dict) -> str:
             return [rounded(x) for x in v]
         return v
 
-    kept = {k: summary.get(k) for k in ("scenario", "controllers", "axes", "task", "sim_time_s")}
-    text = json.dumps(rounded(kept), sort_keys=True, allow_nan=False)
+    text = json.dumps(rounded(summary_figures(summary)), sort_keys=True, allow_nan=False)
     return hashlib.sha256(text.encode()).hexdigest()
 
 

@@ -118,9 +118,19 @@ def test_unwritable_outputs_of_identify_and_reproduce(tmp_path):
     drop = {"preexec_fn": _without_root_override} if os.geteuid() == 0 else {}
     try:
         done = subprocess.run(
-            [sys.executable, "-m", "gantry_sim", "reproduce", "case-study-2",
-             "--out", str(locked / "cs2")],
-            capture_output=True, text=True, timeout=300, **drop,
+            [
+                sys.executable,
+                "-m",
+                "gantry_sim",
+                "reproduce",
+                "case-study-2",
+                "--out",
+                str(locked / "cs2"),
+            ],
+            capture_output=True,
+            text=True,
+            timeout=300,
+            **drop,
         )
     finally:
         locked.chmod(0o755)
