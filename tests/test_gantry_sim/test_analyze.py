@@ -24,6 +24,7 @@ from gantry_sim.rig.servo import quantize
 from gantry_sim.rig.task import TaskSpec
 from gantry_sim.runs.analysis import ANALYSIS_KEYS, analyse_loop_report, analyse_source
 from gantry_sim.runs.gantry import build_env, plan_gantry
+from tests.figures import assert_drawn
 from tests.test_controllers.independent_margins import loop_response
 
 TASK = TaskSpec()
@@ -268,8 +269,8 @@ def test_analyze_writes_the_document_and_the_figures(tmp_path, capsys):
     )
     assert {"h", "notch_db", "notch_width", "learning_factor"} <= set(z["harmonics"][0])
     assert set(doc["axes"]) == {"z"}
-    for name, fig in doc["figures"].items():
-        assert (out / fig["file"]).stat().st_size > 1000, name
+    for fig in doc["figures"].values():
+        assert_drawn(out / fig["file"])
         assert "e = y - r" in fig["convention"] and fig["source"]
     assert "z: nmss" in capsys.readouterr().out
 

@@ -12,6 +12,7 @@ from gantry_sim.cli import main
 from gantry_sim.paper.rig_studies import belt_speed_study, reversals, rig_effects_study
 from gantry_sim.rig.mjcf import AXES
 from gantry_sim.rig.servo import DRIVES
+from tests.figures import assert_drawn
 
 
 def test_reversals_are_where_the_velocity_changes_sign():
@@ -83,7 +84,21 @@ def test_the_study_command_writes_its_metrics(tmp_path):
     assert main(["study", "rig-effects", "--cycles", "1", "--out", str(out)]) == 0
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["cycles"] == 1 and len(metrics["rows"]) == 5 * 2 * 7  # kinds, noises, plants
-    assert (out / "rig-effects.png").stat().st_size > 10_000
+    assert_drawn(out / "rig-effects.png")
+    # A second computation of one row: the NMSS on the rig with all its effects, the noise
+    # off, is the default pick-and-place run as `gantry-sim run` makes it, to the bit.
+    assert main(["run", "pick-and-place", "--cycles", "1", "--out", str(tmp_path / "run")]) == 0
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    (row,) = [
+        r
+        for r in metrics["rows"]
+        if (r["kind"], r["plant"], r["noise_std_m"]) == ("nmss", "rig", 0.0)
+    ]
+    for a in AXES:
+        assert row[f"last_cycle_rms_{a}"] == summary["axes"][a]["rms_error_by_cycle"][-1]
+        for figure in ("peak_force_n", "rms_force_n", "at_limit_fraction"):
+            assert row["drives"][a][figure] == summary["drives"][a][figure], (a, figure)
+    assert row["parts_placed"] == summary["task"]["parts_placed"]
 
 
 @pytest.mark.parametrize(

@@ -12,6 +12,7 @@ from gantry_sim.paper.studies import (
     harmonics_study,
     rig_trajectories,
 )
+from tests.figures import assert_drawn, recorded_paths
 
 
 def test_rig_trajectories_are_the_rigs():
@@ -117,6 +118,10 @@ def test_reproduce_all_writes_metrics_figures_and_recordings(tmp_path):
         "case-study-1/case-study-1.rrd",
         "case-study-2/case-study-2-nmss.rrd",
     ):
-        assert (tmp_path / name).stat().st_size > 1000
+        if name.endswith(".png"):
+            assert_drawn(tmp_path / name)
+        else:  # a recording rerun reads, of the loop's error and command
+            paths = recorded_paths(tmp_path / name)
+            assert {"/axes/plant/error", "/axes/plant/input/command"} <= paths, (name, paths)
     cs2 = json.loads((tmp_path / "case-study-2" / "metrics.json").read_text())
     assert cs2["noise_free"]["nmss"]["peak_sample"] == 301
