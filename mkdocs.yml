@@ -70,5 +70,6 @@ nav:
       - Configuration files: reference/configuration.md
       - Commands: reference/cli.md
       - Run directories and summaries: reference/outputs.md
+      - Identified models: reference/models.md
       - Python API: reference/api.md
       - Layout of the code: reference/layout.md

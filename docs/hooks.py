@@ -9,6 +9,8 @@ A page asks for generated content with a marker line:
 - ``<!-- gantry:outputs -->``: a run directory's files, ``series.json``'s columns and every
   key of ``summary.json`` with its unit, from a one-cycle run made now;
 - ``<!-- gantry:fit-errors -->``: the shipped identified models' fit errors;
+- ``<!-- gantry:identified-models -->``: the shipped models' orders, their candidates'
+  held-out errors and their error bands;
 - ``<!-- gantry:include PATH -->``: a file of the repository (its headings one level down).
 
 :func:`generate` is what the hook applies; the test suite calls it too.
@@ -125,17 +127,80 @@ def outputs_reference() -> str:
 
 def fit_errors() -> str:
     rows = [
-        "| axis | largest magnitude error | largest phase error | RMS magnitude error |",
-        "| --- | --- | --- | --- |",
+        "| axis | order (poles/zeros) | largest magnitude error | largest phase error | "
+        "RMS magnitude error |",
+        "| --- | --- | --- | --- | --- |",
     ]
     for axis in "xyz":
         path = ROOT / "gantry_sim" / "identification" / "identified" / axis / "model.json"
-        e = json.loads(path.read_text())["provenance"]["fit_error"]
+        prov = json.loads(path.read_text())["provenance"]
+        e, o = prov["fit_error"], prov["orders"]
         rows.append(
-            f"| {axis.upper()} | {e['max_db']:.3f} dB | {e['max_deg']:.3f} degrees | "
-            f"{e['rms_db']:.4f} dB |"
+            f"| {axis.upper()} | {o['poles']}/{o['zeros']} | {e['max_db']:.3f} dB | "
+            f"{e['max_deg']:.3f} degrees | {e['rms_db']:.4f} dB |"
         )
     return "\n".join(rows) + "\n"
+
+
+def identified_models() -> str:
+    """Each shipped model's order, how it was chosen (every candidate's held-out error), its
+    fit error and its error band, read from its model file."""
+    out = []
+    for axis in "xyz":
+        path = ROOT / "gantry_sim" / "identification" / "identified" / axis / "model.json"
+        prov = json.loads(path.read_text())["provenance"]
+        orders, err, band = prov["orders"], prov["fit_error"], prov["error_band"]
+        out += [
+            f"### {axis.upper()}: {orders['poles']} poles (one at the origin), "
+            f"{orders['zeros']} zero{'' if orders['zeros'] == 1 else 's'}",
+            "",
+            f"Fit error on the {len(band['freq_hz'])} test frequencies: at most "
+            f"{err['max_db']:.3f} dB and {err['max_deg']:.3f} degrees. Error band (the fit's "
+            "residual plus two standard deviations of the point, relative): at most "
+            f"{100 * max(band['relative']):.2f} % (at "
+            f"{band['freq_hz'][band['relative'].index(max(band['relative']))]:g} Hz); the "
+            f"points' own standard deviation at most {100 * max(band['std_relative']):.3f} %.",
+            "",
+        ]
+        selection = orders["selection"]
+        p, z = selection["chosen"]
+        if orders["given"]:
+            out += [
+                f"The order was given (`--order`). The criterion chooses {p} poles and {z} "
+                f"zero{'' if z == 1 else 's'}: {selection['criterion']}.",
+                "",
+            ]
+        else:
+            out += [f"Chosen as {selection['criterion']}.", ""]
+        out += [
+            "The candidates, by held-out error (dB and degrees / 5, RMS), the supported ones:",
+            "",
+            "| poles | zeros | coefficients | held-out RMS | held-out max | AIC | |",
+            "| --- | --- | --- | --- | --- | --- | --- |",
+        ]
+        supported = [c for c in selection["candidates"] if c["supported"]]
+        for c in sorted(supported, key=lambda c: c["held_out_rms"]):
+            mark = []
+            if (c["poles"], c["zeros"]) == (orders["poles"], orders["zeros"]):
+                mark.append("**shipped**")
+            if [c["poles"], c["zeros"]] == selection["chosen"]:
+                mark.append("the criterion's choice")
+            mark = ", ".join(mark)
+            out.append(
+                f"| {c['poles']} | {c['zeros']} | {c['coefficients']} | "
+                f"{c['held_out_rms']:.4f} | {c['held_out_max_db']:.3f} dB, "
+                f"{c['held_out_max_deg']:.2f} deg | {c['aic']:.1f} | {mark} |"
+            )
+        refused = [c for c in selection["candidates"] if not c["supported"]]
+        out += [
+            "",
+            f"Not supported by the data ({len(refused)} of {len(selection['candidates'])}): "
+            + "; ".join(f"{c['poles']}/{c['zeros']}: {c['reason']}" for c in refused[:4])
+            + ("; ..." if len(refused) > 4 else "")
+            + ".",
+            "",
+        ]
+    return "\n".join(out)
 
 
 def include(path: str) -> str:
@@ -158,6 +223,8 @@ def generate(markdown: str) -> str:
             return include(arg)
         if what == "fit-errors":
             return fit_errors()
+        if what == "identified-models":
+            return identified_models()
         raise ValueError(f"unknown marker gantry:{what}")
 
     return _MARKER.sub(replace, markdown)

@@ -93,6 +93,32 @@ def _period(text: str) -> float:
     return value
 
 
+MAX_FIT_POLES = 12  # --order P,Z: at most this many poles
+
+
+def _order(text: str) -> tuple[str | None, str | tuple[int, int]]:
+    # [AXIS=]auto or [AXIS=]P,Z: P poles (one at the origin) and Z < P zeros, ASCII digits.
+    shown = repr(text) if len(text) <= 40 else f"{text[:40]!r}... ({len(text)} characters)"
+    axis, _, value = text.rpartition("=")
+    if axis and axis not in ("x", "y", "z"):
+        raise argparse.ArgumentTypeError(f"names an axis that is not x, y or z; got {shown}")
+    if value == "auto":
+        return axis or None, value
+    parts = value.split(",")
+    if len(parts) != 2 or not all(q.isascii() and q.isdigit() and len(q) <= 3 for q in parts):
+        raise argparse.ArgumentTypeError(
+            f"must be [AXIS=]auto or [AXIS=]POLES,ZEROS in ASCII digits (like 7,3 or y=5,4); "
+            f"got {shown}"
+        )
+    poles, zeros = int(parts[0]), int(parts[1])
+    if not 2 <= poles <= MAX_FIT_POLES or zeros >= poles:
+        raise argparse.ArgumentTypeError(
+            f"must have 2 to {MAX_FIT_POLES} poles (one at the origin) and fewer zeros than "
+            f"poles; got {shown}"
+        )
+    return axis or None, (poles, zeros)
+
+
 def _path(text: str) -> str:
     if not text:
         raise argparse.ArgumentTypeError("must not be empty")
@@ -276,6 +302,16 @@ def build_parser() -> argparse.ArgumentParser:
         help="output directory (DIR/<axis>/frf.csv, model.json); required",
     )
     p.add_argument("--seed", type=_nonnegative_int, default=0, help="seed of the sensor noise")
+    p.add_argument(
+        "--order",
+        type=_order,
+        action="append",
+        metavar="[AXIS=]auto|P,Z",
+        help="the fit's order: auto (the default: the order the held-out frequencies support, "
+        "gantry_sim.identification.fit.select_order) or P poles (one at the origin) and Z "
+        "zeros; for every axis, or one axis with AXIS= (repeat for each; the shipped models: "
+        "x=7,3 y=3,1 z=3,1)",
+    )
     p.add_argument(
         "--drive",
         choices=DRIVE_KINDS,

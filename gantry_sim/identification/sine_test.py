@@ -1,15 +1,17 @@
-"""Frequency-response tests of the simulated axes and their 7th-order fits.
+"""Frequency-response tests of the simulated axes and their fits.
 
-As on the rig: each axis in turn is driven by a stream of sine tests (the other axes held
-still at zero drive), the settling part of each test is discarded, and the response is
-estimated by least squares on the rest, with a constant and a linear trend removed (the axis
-integrates its drive, so a transient leaves an offset and noise a drift). The amplitude of
+As on the rig: each axis is driven by a stream of sine tests, the settling part of each test
+is discarded, and the response is estimated by least squares on the rest, with a constant and
+a linear trend removed (the axis integrates its drive, so a transient leaves an offset and
+noise a drift); the fit's residual gives each point's standard deviation. The amplitude of
 each test is set from a first short constant-drive test of the axis's velocity constant, to
-keep the travel and the drive within bounds. All tests of an axis run in one multi-threaded
-``mujoco.rollout``; with force ripple or Stribeck friction on (forces updated at every
-physics step, :mod:`gantry_sim.rig.axis_rig`), the tests are stepped one by one instead. The
-axes carry the rig's effects as in the runs: friction, ripple, and each reading rounded to the
-encoder's resolution before the sensor noise is added.
+keep the travel and the drive within bounds. The three axes are tested at once (orthogonal
+prismatic joints: no axis's drive moves another). Without physics-rate forces the tests run
+in multi-threaded ``mujoco.rollout`` calls; with force ripple or Stribeck friction on (forces
+updated at every physics step, :mod:`gantry_sim.rig.axis_rig`), they are stepped one by one
+(:meth:`GantryPhysics.open_loop`). The axes carry the rig's effects as in the runs: friction,
+ripple, and each reading rounded to the encoder's resolution before the sensor noise is added.
+Each axis's fit, and its order, are :mod:`gantry_sim.identification.fit`'s.
 """
 
 from __future__ import annotations
@@ -29,32 +31,20 @@ from ..rig.axis_rig import RIG, AxisRig, servo_rig
 from ..rig.effects import DEFAULT_NOISE_STD
 from ..rig.physics import AXES, GantryPhysics
 from ..rig.task import CONTROL_DT
-from .fit import FittedModel, fit_transfer_function
+from .fit import FittedModel, OrderChoice, fit_transfer_function, select_order
 
 __all__ = [
-    "DEFAULT_ORDERS",
-    "SERVO_ORDERS",
     "FrequencyResponse",
     "IdentifiedAxis",
     "SineTest",
     "default_test",
     "discretize",
+    "error_band",
     "estimate_frequency_response",
+    "estimate_frequency_responses",
+    "identify_axes",
     "identify_axis",
 ]
-
-# (poles, zeros), one pole at the origin. X: 7 poles as the authors fitted, 3 zeros as G_x.
-# Y: its model's 15.5 Hz pole pair and zero pair nearly cancel (1.4 % apart) and cannot be
-# seen in a response test; a 7-pole fit puts them anywhere, unstable included, so 5 poles and
-# 3 zeros. Z: 4 poles and 2 zeros, as its model.
-DEFAULT_ORDERS = {"x": (7, 3), "y": (5, 3), "z": (4, 2)}
-# On the servo drives (gantry-servo.xml) Y's near-cancelling pair is no more visible, and a
-# 5-pole fit of its response puts a real pole at +39 rad/s (unstable; with the test's noise
-# or without it). Its response is that of 3 poles and 1 zero: the velocity loop's and the
-# head's pair at 40 Hz (zeta 0.6) and one zero, fitted within 0.14 dB and 1 degree.
-# Z's 4-pole fit puts a real pole at +97 rad/s; 3 poles and 1 zero fit it within 0.4 dB and
-# 1.4 degrees (its pair at 52 Hz, zeta 0.8, and the lead's zero at 19 Hz).
-SERVO_ORDERS = {"x": (7, 3), "y": (3, 1), "z": (3, 1)}
 
 
 @dataclass(frozen=True)
@@ -85,6 +75,7 @@ class FrequencyResponse:
     freq_hz: np.ndarray
     response: np.ndarray  # complex, m/V
     amplitude_v: np.ndarray
+    std: np.ndarray  # m/V: each point's standard deviation, E|response - true|^2 = std^2
     sample_rate: float
     velocity_constant: float
 
@@ -110,30 +101,53 @@ def _initial_state(physics: GantryPhysics) -> np.ndarray:
     return state
 
 
+CHUNK_FILL = 0.7  # a rollout pads its runs to its longest; runs this much shorter go apart
+
+
+def _chunks(lengths: np.ndarray) -> list[np.ndarray]:
+    """The runs (indices), longest first, in groups whose shortest is at least CHUNK_FILL of
+    their longest: a rollout steps every run of a call as long as the longest, so the
+    padding stays under 30 % of the steps (one call for all: 3.7 times the steps)."""
+    order = np.argsort(-lengths, kind="stable")
+    groups, current = [], [order[0]]
+    for i in order[1:]:
+        if lengths[i] < CHUNK_FILL * lengths[current[0]]:
+            groups.append(np.array(current))
+            current = []
+        current.append(i)
+    groups.append(np.array(current))
+    return groups
+
+
 def _rollout(physics: GantryPhysics, controls: np.ndarray, lengths=None) -> np.ndarray:
-    """Sensor data of open-loop runs from home: controls (nbatch, nstep, nu); each run's
-    reading at step k is the state before that step's integration."""
+    """Sensor data of open-loop runs from home: controls (nbatch, nstep, nu), run i's first
+    ``lengths[i]`` steps (all by default); each run's reading at step k is the state before
+    that step's integration (zeros past its length)."""
     if physics.has_rate_forces:
         return _stepped(physics, controls, lengths)
+    nbatch, nstep, _ = controls.shape
+    lengths = np.full(nbatch, nstep) if lengths is None else np.asarray(lengths, dtype=int)
     state0 = _initial_state(physics)
-    nthread = max(1, min(os.cpu_count() or 1, controls.shape[0]))
+    out = np.zeros((nbatch, nstep, physics.model.nsensordata))
+    nthread = max(1, min(os.cpu_count() or 1, nbatch))
     datas = [mujoco.MjData(physics.model) for _ in range(nthread)]
-    _, sensordata = rollout.rollout(physics.model, datas, state0[None], controls)
-    return sensordata
+    for group in _chunks(lengths):
+        n = int(lengths[group].max())
+        _, sensordata = rollout.rollout(
+            physics.model, datas[: min(nthread, group.size)], state0[None], controls[group, :n]
+        )
+        out[group, :n] = sensordata
+    return out
 
 
 def _stepped(physics: GantryPhysics, controls: np.ndarray, lengths) -> np.ndarray:
     """As :func:`_rollout`, stepping each run in turn (the physics-rate forces need it)."""
     nbatch, nstep, _ = controls.shape
-    d = physics.data
     out = np.zeros((nbatch, nstep, physics.model.nsensordata))
     for i in range(nbatch):
         n = nstep if lengths is None else int(lengths[i])
         physics.reset()
-        for k in range(n):
-            out[i, k] = d.sensordata
-            d.ctrl[:] = controls[i, k]
-            physics.step(1)
+        out[i, :n] = physics.open_loop(controls[i, :n])
     return out
 
 
@@ -145,13 +159,35 @@ def estimate_frequency_response(
 ) -> FrequencyResponse:
     """Sine-stream estimate of ``axis``'s response from drive (V) to measured position (m),
     on the rig with ``rig``'s effects on every axis (default the rig's own,
-    :data:`gantry_sim.rig.axis_rig.RIG`). ``test`` defaults to :func:`default_test`'s."""
-    if axis not in AXES:
-        raise ValueError(f"axis {axis!r} is unknown; known: {', '.join(AXES)}")
+    :data:`gantry_sim.rig.axis_rig.RIG`), the other axes held at zero drive. ``test``
+    defaults to :func:`default_test`'s."""
+    tests = None if test is None else {axis: test}
+    return estimate_frequency_responses((axis,), tests, physics, rig)[axis]
+
+
+def estimate_frequency_responses(
+    axes=AXES,
+    tests: dict[str, SineTest] | None = None,
+    physics: GantryPhysics | None = None,
+    rig: dict[str, AxisRig] | None = None,
+) -> dict[str, FrequencyResponse]:
+    """:func:`estimate_frequency_response` of each of ``axes``, all driven at once: each run
+    of the stream drives every one of them at its frequency, with its own amplitude. The
+    gantry's axes are orthogonal prismatic joints, whose mass matrix is diagonal: no axis's
+    drive moves another (the MJCF's linearization couples them by exactly 0), so the three
+    tests take the time of one. ``tests`` (default :func:`default_test`'s) must share their
+    frequencies and durations."""
+    axes = tuple(axes)
+    for axis in axes:
+        if axis not in AXES:
+            raise ValueError(f"axis {axis!r} is unknown; known: {', '.join(AXES)}")
+    if not axes or len(set(axes)) != len(axes):
+        raise ValueError(f"axes must be distinct and at least one; got {axes}")
     if physics is None:
         physics = GantryPhysics()
-        return _estimate(axis, test or default_test(physics, axis), physics, rig)
-    test = test or default_test(physics, axis)
+        tests = {a: (tests or {}).get(a) or default_test(physics, a) for a in axes}
+        return _estimate(axes, tests, physics, rig)
+    tests = {a: (tests or {}).get(a) or default_test(physics, a) for a in axes}
     # The caller's physics: its own rig's effects are given back afterwards.
     m = physics.model
     saved = (
@@ -162,7 +198,7 @@ def estimate_frequency_response(
         physics.data.qfrc_applied.copy(),
     )
     try:
-        return _estimate(axis, test, physics, rig)
+        return _estimate(axes, tests, physics, rig)
     finally:
         loss, damping, rigs, items, qfrc = saved
         m.dof_frictionloss[:] = loss
@@ -173,42 +209,79 @@ def estimate_frequency_response(
         physics.data.qfrc_applied[:] = qfrc
 
 
-def _estimate(axis, test, physics, rig) -> FrequencyResponse:
+_TIMING = ("freq_hz", "settle_periods", "settle_min_s", "measure_periods", "measure_min_s")
+
+
+def _estimate(axes, tests, physics, rig) -> dict[str, FrequencyResponse]:
+    first = tests[axes[0]]
+    for a in axes[1:]:
+        if any(getattr(tests[a], k) != getattr(first, k) for k in _TIMING):
+            raise ValueError(
+                f"the tests of axes {', '.join(axes)} run at once: their {', '.join(_TIMING)} "
+                "must agree"
+            )
     rigs = dict(servo_rig() if physics.servo else RIG) | dict(rig or {})
     for a in AXES:
         physics.set_axis_rig(a, rigs[a])
-    resolution = rigs[axis].encoder_resolution_m
     m = physics.model
     h = physics.timestep
     # The drive input feeds one actuator, or the servo's two (its PI loop) alike.
-    inputs = physics.actuator_indices(axis)
-    y_col = physics.sensor_index(axis)
-    rng = np.random.default_rng(test.seed)
-    f = np.asarray(test.freq_hz, dtype=float)
+    inputs = {a: physics.actuator_indices(a) for a in axes}
+    f = np.asarray(first.freq_hz, dtype=float)
     if np.any(f >= 0.5 / h):
         raise ValueError(f"test frequencies must lie below the physics Nyquist {0.5 / h:g} Hz")
-    # Velocity constant from 0.5 s at a constant 0.2 V (slope over the last 0.2 s).
+    # Velocity constants from 0.5 s at a constant 0.2 V (slope over the last 0.2 s).
     n0 = round(0.5 / h)
     ramp = np.zeros((1, n0, m.nu))
-    ramp[0, :, list(inputs)] = 0.2
-    y0 = _rollout(physics, ramp)[0, :, y_col]
+    for a in axes:
+        ramp[0, :, list(inputs[a])] = 0.2
+    y0 = _rollout(physics, ramp)[0]
     k = round(0.2 / h)
-    vc = abs((y0[-1] - y0[-1 - k]) / (k * h) / 0.2)
     w = 2 * np.pi * f
-    amp = np.minimum(test.max_drive, test.max_travel * w / vc)
-    settle = np.maximum(test.settle_periods / f, test.settle_min_s)
-    periods = np.ceil(np.maximum(test.measure_periods, test.measure_min_s * f))
+    settle = np.maximum(first.settle_periods / f, first.settle_min_s)
+    periods = np.ceil(np.maximum(first.measure_periods, first.measure_min_s * f))
     n_settle = np.round(settle / h).astype(int)
     n_total = n_settle + np.round(periods / f / h).astype(int)
     nstep = int(n_total.max())
     t = np.arange(nstep) * h
+    vc, amp = {}, {}
     controls = np.zeros((f.size, nstep, m.nu))
-    for i in range(f.size):
-        wave = amp[i] * np.cos(w[i] * t[: n_total[i]])
-        for u in inputs:
-            controls[i, : n_total[i], u] = wave
+    for a in axes:
+        y_col = physics.sensor_index(a)
+        vc[a] = abs((y0[-1, y_col] - y0[-1 - k, y_col]) / (k * h) / 0.2)
+        amp[a] = np.minimum(tests[a].max_drive, tests[a].max_travel * w / vc[a])
+        for i in range(f.size):
+            wave = amp[a][i] * np.cos(w[i] * t[: n_total[i]])
+            for u in inputs[a]:
+                controls[i, : n_total[i], u] = wave
     sensors = _rollout(physics, controls, n_total)
+    out = {}
+    for a in axes:
+        out[a] = _response(
+            a,
+            tests[a],
+            rigs[a],
+            physics.sensor_index(a),
+            sensors,
+            f,
+            amp[a],
+            n_settle,
+            n_total,
+            t,
+            h,
+            vc[a],
+        )
+    return out
+
+
+def _response(axis, test, rig, y_col, sensors, f, amp, n_settle, n_total, t, h, vc):
+    """One axis's response from the runs' readings: least squares on each run's measured
+    part, its reading rounded to the encoder's count and the test's noise added."""
+    resolution = rig.encoder_resolution_m
+    rng = np.random.default_rng(test.seed)
+    w = 2 * np.pi * f
     response = np.empty(f.size, dtype=complex)
+    std = np.empty(f.size)
     for i in range(f.size):
         sl = slice(n_settle[i], n_total[i])
         tt = t[sl]
@@ -217,11 +290,34 @@ def _estimate(axis, test, physics, rig) -> FrequencyResponse:
             y = np.round(y / resolution) * resolution
         y = y + test.noise_std * rng.standard_normal(tt.size)
         X = np.column_stack((np.cos(w[i] * tt), np.sin(w[i] * tt), np.ones_like(tt), tt))
-        (a, b, _, _), *_ = np.linalg.lstsq(X, y, rcond=None)
+        coef, rss, *_ = np.linalg.lstsq(X, y, rcond=None)
+        a, b = coef[0], coef[1]
         # y = Re(Y e^{jwt}); the input is held over each timestep, which delays it by half a
         # step: removed, to compare with G(jw).
         response[i] = (a - 1j * b) / amp[i] * np.exp(1j * w[i] * h * 0.5)
-    return FrequencyResponse(axis, f, response, amp, 1.0 / h, vc)
+        # The estimate's standard deviation from the fit's own residual: var(a) + var(b),
+        # sigma^2 (X^T X)^-1 with sigma^2 = RSS / (n - 4) (the noise, the encoder's rounding
+        # and what the axis's nonlinearity leaves at other frequencies).
+        dof = max(1, tt.size - 4)
+        resid = float(rss[0]) if rss.size else float(np.sum((y - X @ coef) ** 2))
+        cov = resid / dof * np.linalg.inv(X.T @ X)
+        std[i] = np.sqrt(cov[0, 0] + cov[1, 1]) / amp[i]
+    return FrequencyResponse(axis, f, response, amp, std, 1.0 / h, vc)
+
+
+def error_band(model: FittedModel, frf: FrequencyResponse) -> dict:
+    """The fitted model's relative error band at the test's frequencies: how far the true
+    response may lie from the model, |G_true / G_model - 1|, bounded by the fit's residual
+    there plus two of the point's standard deviations (about 95 % for each point)."""
+    g = model.response(frf.freq_hz)
+    bound = (np.abs(g - frf.response) + 2 * frf.std) / np.abs(g)
+    return {
+        "freq_hz": frf.freq_hz.tolist(),
+        "relative": bound.tolist(),
+        "std_relative": (frf.std / np.abs(frf.response)).tolist(),
+        "definition": "|G_true / G_model - 1| <= (|G_model - H| + 2 std) / |G_model| at each "
+        "test frequency, H the measured point and std its standard deviation",
+    }
 
 
 def discretize(model: FittedModel, dt: float) -> DiscretePlant:
@@ -236,6 +332,7 @@ class IdentifiedAxis:
     model: FittedModel
     plant: DiscretePlant
     provenance: dict = field(default_factory=dict)
+    selection: OrderChoice | None = None  # the criterion's candidates and choice
 
 
 def identify_axis(
@@ -247,16 +344,46 @@ def identify_axis(
     physics: GantryPhysics | None = None,
     rig: dict[str, AxisRig] | None = None,
 ) -> IdentifiedAxis:
-    """Sine-stream test on the rig with ``rig``'s effects (default the rig's), fit
-    (``orders`` = (poles, zeros), one pole at the origin) and ZOH."""
+    """Sine-stream test of ``axis`` on the rig with ``rig``'s effects (default the rig's),
+    fit and ZOH: :func:`identify_axes` of one axis."""
+    tests = None if test is None else {axis: test}
+    return identify_axes((axis,), tests=tests, orders=orders, dt=dt, physics=physics, rig=rig)[axis]
+
+
+def identify_axes(
+    axes=AXES,
+    *,
+    tests: dict[str, SineTest] | None = None,
+    orders: tuple[int, int] | dict | None = None,
+    dt: float = CONTROL_DT,
+    physics: GantryPhysics | None = None,
+    rig: dict[str, AxisRig] | None = None,
+) -> dict[str, IdentifiedAxis]:
+    """Sine-stream tests of ``axes``, all at once (:func:`estimate_frequency_responses`), on
+    the rig with ``rig``'s effects (default the rig's); each axis's fit and its ZOH.
+
+    ``orders`` = (poles, zeros), one pole at the origin, for every axis, or a dict of them by
+    axis (an axis it leaves out, or maps to None, is chosen); by default each axis's order is
+    the one its data supports (:func:`gantry_sim.identification.fit.select_order`, with the
+    points' standard deviations from the test)."""
     physics = physics or GantryPhysics()
-    test = test or default_test(physics, axis)
+    tests = {a: (tests or {}).get(a) or default_test(physics, a) for a in axes}
     rigs = dict(servo_rig() if physics.servo else RIG) | dict(rig or {})
-    frf = estimate_frequency_response(axis, test, physics, rigs)
-    poles, zeros = orders or (SERVO_ORDERS if physics.servo else DEFAULT_ORDERS)[axis]
-    model = fit_transfer_function(
-        frf.freq_hz, frf.response, poles=poles, zeros=zeros, sample_rate=frf.sample_rate
-    )
+    by_axis = orders if isinstance(orders, dict) else dict.fromkeys(axes, orders)
+    frfs = estimate_frequency_responses(axes, tests, physics, rigs)
+    return {a: _identified(a, frfs[a], tests[a], by_axis.get(a), dt, physics, rigs) for a in axes}
+
+
+def _identified(axis, frf, test, orders, dt, physics, rigs) -> IdentifiedAxis:
+    # The criterion's choice is made and recorded even when the order is given.
+    selection = select_order(frf.freq_hz, frf.response, sample_rate=frf.sample_rate, std=frf.std)
+    if orders is None:
+        poles, zeros, model = selection.poles, selection.zeros, selection.model
+    else:
+        poles, zeros = orders
+        model = fit_transfer_function(
+            frf.freq_hz, frf.response, poles=poles, zeros=zeros, sample_rate=frf.sample_rate
+        )
     plant = discretize(model, dt)
     provenance = {
         "date": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
@@ -266,11 +393,18 @@ def identify_axis(
         "test": {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(test).items()},
         "amplitude_v": frf.amplitude_v.tolist(),
         "velocity_constant_estimate": frf.velocity_constant,
-        "orders": {"poles": poles, "zeros": zeros, "integrator": True},
+        "orders": {
+            "poles": poles,
+            "zeros": zeros,
+            "integrator": True,
+            "given": orders is not None,
+            "selection": selection.as_dict(),
+        },
         "fit_error": {
             "max_db": model.max_error_db,
             "max_deg": model.max_error_deg,
             "rms_db": model.rms_error_db,
         },
+        "error_band": error_band(model, frf),
     }
-    return IdentifiedAxis(axis, frf, model, plant, provenance)
+    return IdentifiedAxis(axis, frf, model, plant, provenance, selection)

@@ -25,13 +25,15 @@ def _pairs(values) -> list[list[float]]:
 
 
 def save_identified(ident, out_dir: Path) -> Path:
-    """Write ``out_dir/frf.csv`` and ``out_dir/model.json``; returns the model file."""
+    """Write ``out_dir/frf.csv`` (frequency in Hz, magnitude in m/V, phase in degrees and
+    each point's standard deviation in m/V) and ``out_dir/model.json``; returns the model
+    file."""
     out_dir.mkdir(parents=True, exist_ok=True)
     frf = ident.frf
-    lines = ["freq_hz,magnitude,phase_deg"]
+    lines = ["freq_hz,magnitude,phase_deg,std"]
     lines += [
-        f"{f:.6g},{abs(r):.9g},{math.degrees(np.angle(r)):.6f}"
-        for f, r in zip(frf.freq_hz, frf.response, strict=True)
+        f"{f:.6g},{abs(r):.9g},{math.degrees(np.angle(r)):.6f},{s:.3g}"
+        for f, r, s in zip(frf.freq_hz, frf.response, frf.std, strict=True)
     ]
     (out_dir / "frf.csv").write_text("\n".join(lines) + "\n", encoding="utf-8")
     doc = {

@@ -493,19 +493,61 @@ class GantryPhysics:
         if w_pos.number + w_vel.number + w_acc.number != self._warning_total:
             raise self._divergence(self._warning_counts())
 
+    def open_loop(self, controls: np.ndarray) -> np.ndarray:
+        """Step once per row of ``controls`` (n, nu), the drive inputs held over that
+        physics step, from the current state; returns the sensor readings before each step
+        (n, nsensordata). The same bits as setting ``data.ctrl`` and calling ``step(1)`` n
+        times, with the per-call work done once (a frequency-response test steps 10^5
+        times): the physics' divergence is checked at the end."""
+        controls = np.asarray(controls, dtype=float)
+        m, d = self.model, self.data
+        if controls.ndim != 2 or controls.shape[1] != m.nu:
+            raise ValueError(f"controls must be (steps, {m.nu}); got {controls.shape}")
+        out = np.empty((controls.shape[0], m.nsensordata))
+        if self._stepper is None:  # the Python physics: step by step, as ever
+            for k, row in enumerate(controls):
+                out[k] = d.sensordata
+                d.ctrl[:] = row
+                self.step(1)
+            return out
+        step, h = self._stepper.step, m.opt.timestep
+        kinematics, tendon, sensors = mujoco.mj_kinematics, mujoco.mj_tendon, mujoco.mj_sensorPos
+        ctrl, reading = d.ctrl, d.sensordata
+        try:
+            for k in range(controls.shape[0]):
+                out[k] = reading
+                ctrl[:] = controls[k]
+                step(1, h)
+                kinematics(m, d)
+                tendon(m, d)
+                sensors(m, d)
+        except (mujoco.FatalError, native.MuJoCoError) as exc:
+            raise PhysicsDivergence(
+                f"MuJoCo stopped the physics at t = {self.time:.4f} s: {exc}", None, self.time
+            ) from None
+        finally:
+            self._read_drive_state()
+        if sum(self._warning_counts()) != self._warning_total:
+            raise self._divergence(self._warning_counts())
+        return out
+
     def _step_native(self, n: int) -> None:
         """:meth:`_step_servo` (or :meth:`_step_with_forces`) in C, with the same bits; the
         drives' flags and fold-back read back from its state."""
         try:
             self._stepper.step(n, self.model.opt.timestep)
         finally:  # also after an error part of the way: the state is what the steps left
-            if self._servo:
-                rows = self._drive_state.tolist()
-                self._limit_flags = tuple([r[7] != 0.0 for r in rows[: len(self._servo)]])
-                for t, r in zip(self._thermals, rows, strict=False):
-                    t.heat = r[0]
-                    t.folded = r[1] != 0.0
-                self._folded = tuple([t.folded for t in self._thermals])
+            self._read_drive_state()
+
+    def _read_drive_state(self) -> None:
+        """The servo drives' flags and fold-back, from the native stepper's state."""
+        if self._servo:
+            rows = self._drive_state.tolist()
+            self._limit_flags = tuple([r[7] != 0.0 for r in rows[: len(self._servo)]])
+            for t, r in zip(self._thermals, rows, strict=False):
+                t.heat = r[0]
+                t.folded = r[1] != 0.0
+            self._folded = tuple([t.folded for t in self._thermals])
 
     def _step_with_forces(self, n: int) -> None:
         m, d = self.model, self.data

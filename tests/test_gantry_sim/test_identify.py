@@ -8,11 +8,14 @@ import pytest
 
 from controllers import DiscretePlant
 from gantry_sim.design.kinds import default_controllers
+from gantry_sim.identification.fit import fit_transfer_function
 from gantry_sim.identification.linearize import axis_frequency_response
 from gantry_sim.identification.sine_test import (
     default_test,
+    discretize,
     estimate_frequency_response,
-    identify_axis,
+    estimate_frequency_responses,
+    identify_axes,
 )
 from gantry_sim.identification.store import load_identified, save_identified
 from gantry_sim.paper.case_studies import CASE_STUDY_1_A, CASE_STUDY_1_B_MM
@@ -31,7 +34,13 @@ def physics():
 
 @pytest.fixture(scope="module")
 def identified(physics):
-    return {a: identify_axis(a, physics=physics) for a in AXES}
+    return identify_axes(AXES, physics=physics)
+
+
+@pytest.fixture(scope="module")
+def identified_without_noise(physics):
+    tests = {a: dataclasses.replace(default_test(physics, a), noise_std=0.0) for a in AXES}
+    return identify_axes(AXES, tests=tests, physics=physics)
 
 
 @pytest.mark.parametrize("axis", AXES)
@@ -62,8 +71,94 @@ def test_noise_free_sine_tests_equal_the_linearization(physics):
     np.testing.assert_allclose(np.angle(q, deg=True), 0.0, atol=0.05)
 
 
-def test_fitted_x_model_matches_g_x(identified):
-    model = identified["x"].model
+@pytest.mark.parametrize("noise", ["with noise", "without noise"])
+def test_every_order_tried_is_stable_and_the_chosen_one_is_supported(
+    identified, identified_without_noise, noise
+):
+    """Every candidate order of every axis, with the test's 10 um noise and without it: no
+    pole in the right half-plane (the fit is stable by construction), and the chosen order
+    the one the criterion names (the fewest coefficients within twice the best held-out
+    error of the supported candidates)."""
+    found = identified if noise == "with noise" else identified_without_noise
+    for axis in AXES:
+        ident = found[axis]
+        selection = ident.provenance["orders"]["selection"]
+        assert selection is not None and len(selection["candidates"]) == 35
+        for c in ident.selection.candidates:
+            if c.model is not None:  # fitted (not refused)
+                moving = c.model.poles[1:]
+                assert np.all(moving.real < 0), (axis, c.poles, c.zeros, moving)
+        supported = [c for c in selection["candidates"] if c["supported"]]
+        best = min(c["held_out_rms"] for c in supported)
+        within = [c for c in supported if c["held_out_rms"] <= 2 * best]
+        fewest = min(c["coefficients"] for c in within)
+        chosen = ident.provenance["orders"]
+        pick = next(
+            c for c in within if (c["poles"], c["zeros"]) == (chosen["poles"], chosen["zeros"])
+        )
+        assert pick["coefficients"] == fewest
+        assert np.all(ident.model.poles[1:].real < 0) and ident.model.poles[0] == 0
+
+
+def test_y_is_the_linearized_mjcf_between_the_test_frequencies(identified, physics):
+    """Y's chosen model against the MJCF's linearization from 0.5 to 40 Hz, on frequencies
+    the fit never saw (a dense grid between the test's): within 0.5 dB and 3 degrees."""
+    ident = identified["y"]
+    f = np.geomspace(0.5, 40.0, 400)
+    f = f[~np.isin(np.round(f, 6), np.round(ident.frf.freq_hz, 6))]
+    q = ident.model.response(f) / axis_frequency_response("y", f, physics)
+    assert np.max(np.abs(20 * np.log10(np.abs(q)))) < 0.5
+    assert np.max(np.abs(np.angle(q, deg=True))) < 3.0
+
+
+def test_all_axes_at_once_are_each_axis_alone(physics):
+    """The three axes' tests run at once give each axis's response as its own test alone
+    (the axes are orthogonal prismatic joints: no drive moves another axis)."""
+    test = dataclasses.replace(default_test(physics, "x"), freq_hz=(1.0, 10.0, 30.0))
+    tests = {a: dataclasses.replace(default_test(physics, a), freq_hz=test.freq_hz) for a in AXES}
+    together = estimate_frequency_responses(AXES, tests, physics)
+    for a in AXES:
+        alone = estimate_frequency_response(a, tests[a], physics)
+        np.testing.assert_allclose(together[a].response, alone.response, rtol=1e-9)
+        np.testing.assert_allclose(together[a].amplitude_v, alone.amplitude_v, rtol=1e-12)
+
+
+def test_the_points_standard_deviation_is_the_scatter_of_repeated_tests(physics):
+    """Each point's standard deviation, from one test's residual, against the scatter of the
+    same test repeated with 8 noise seeds (the rig's own response aside, the noise alone:
+    the ideal rig, 100 um of noise so that it dominates)."""
+    freq = (2.0, 20.0)
+    base = dataclasses.replace(default_test(physics, "y"), freq_hz=freq, noise_std=100e-6)
+    runs = [
+        estimate_frequency_response("y", dataclasses.replace(base, seed=s), physics, dict(IDEAL))
+        for s in range(8)
+    ]
+    scatter = np.sqrt(
+        np.mean(
+            np.abs(
+                np.array([r.response for r in runs]) - np.mean([r.response for r in runs], axis=0)
+            )
+            ** 2,
+            axis=0,
+        )
+        * 8
+        / 7
+    )
+    predicted = np.mean([r.std for r in runs], axis=0)
+    np.testing.assert_allclose(scatter, predicted, rtol=0.5)
+
+
+@pytest.fixture(scope="module")
+def x_at_the_authors_order(identified):
+    """X's response fitted at the authors' order, 7 poles and 3 zeros (paper sec. 4.1),
+    and its ZOH (``gantry-sim identify --order 7,3``)."""
+    frf = identified["x"].frf
+    model = fit_transfer_function(frf.freq_hz, frf.response, poles=7, zeros=3)
+    return model, discretize(model, 0.01)
+
+
+def test_fitted_x_model_matches_g_x(x_at_the_authors_order):
+    model, _ = x_at_the_authors_order
     f = np.geomspace(0.5, 40.0, 80)
     q = model.response(f) / AXIS_MODELS["x"].response(f)
     assert np.max(np.abs(20 * np.log10(np.abs(q)))) < 1.0
@@ -81,10 +176,10 @@ def test_fitted_x_model_matches_g_x(identified):
     np.testing.assert_allclose(got, want, rtol=0.03)
 
 
-def test_x_discretization_matches_the_papers_coefficients(identified):
+def test_x_discretization_matches_the_papers_coefficients(x_at_the_authors_order):
     # Paper sec. 4.1 (b in mm per volt, so times 1e-3 for metres), by frequency response.
     paper = DiscretePlant(a=CASE_STUDY_1_A, b=[b * 1e-3 for b in CASE_STUDY_1_B_MM], dt=0.01)
-    plant = identified["x"].plant
+    _, plant = x_at_the_authors_order
     assert plant.n == 7 and len(plant.b) == 7
     w = 2 * np.pi * np.geomspace(0.5, 40.0, 40) * 0.01
     q = plant.frequency_response(w) / paper.frequency_response(w)
@@ -101,14 +196,30 @@ def test_model_files_round_trip_with_provenance(identified, tmp_path):
     plant, _ = load_identified("y", tmp_path)
     assert plant == identified["y"].plant
     header = (tmp_path / "y" / "frf.csv").read_text().splitlines()[0]
-    assert header == "freq_hz,magnitude,phase_deg"
+    assert header == "freq_hz,magnitude,phase_deg,std"
+    orders = doc["provenance"]["orders"]
+    assert orders["poles"] == identified["y"].model.poles.size
+    assert {"criterion", "held_out_hz", "candidates"} <= set(orders["selection"])
+    band = doc["provenance"]["error_band"]
+    assert len(band["relative"]) == len(band["freq_hz"]) == identified["y"].frf.freq_hz.size
+
+
+@pytest.fixture(scope="module")
+def identified_as_shipped(physics):
+    """The identification at the orders the shipped models record (``gantry-sim identify
+    --order x=7,3 --order y=3,1 --order z=3,1``)."""
+    orders = {}
+    for a in AXES:
+        recorded = load_identified(a)[1]["provenance"]["orders"]
+        orders[a] = (recorded["poles"], recorded["zeros"])
+    return identify_axes(AXES, orders=orders, physics=physics)
 
 
 @pytest.mark.parametrize("axis", AXES)
-def test_shipped_models_are_the_identification(identified, axis):
+def test_shipped_models_are_the_identification(identified_as_shipped, axis):
     plant, doc = load_identified(axis)
     w = 2 * np.pi * np.geomspace(0.5, 40.0, 20) * 0.01
-    q = plant.frequency_response(w) / identified[axis].plant.frequency_response(w)
+    q = plant.frequency_response(w) / identified_as_shipped[axis].plant.frequency_response(w)
     np.testing.assert_allclose(np.abs(q), 1.0, atol=1e-6)
     assert doc["provenance"]["model_file"] == "scene-servo.xml"
     # Identified on the rig with its effects, as the runs simulate it.
@@ -147,7 +258,7 @@ def test_identify_refuses_a_bad_out_before_any_test_runs(tmp_path, capsys, monke
     def never(*args, **kwargs):
         raise AssertionError("a sine test ran")
 
-    monkeypatch.setattr(sine_test, "identify_axis", never)
+    monkeypatch.setattr(sine_test, "identify_axes", never)
     afile = tmp_path / "afile"
     afile.write_text("")
     assert main(["identify", "--axis", "x", "--out", str(afile)]) == 2
@@ -156,3 +267,68 @@ def test_identify_refuses_a_bad_out_before_any_test_runs(tmp_path, capsys, monke
     (tmp_path / "run" / "status.json").write_text("{}")
     assert main(["identify", "--axis", "x", "--out", str(tmp_path / "run")]) == 2
     assert "holds a gantry-sim run" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    ("value", "needle"),
+    [
+        (
+            "3",
+            "must be [AXIS=]auto or [AXIS=]POLES,ZEROS in ASCII digits (like 7,3 or y=5,4); "
+            "got '3'",
+        ),
+        ("w=3,1", "names an axis that is not x, y or z; got 'w=3,1'"),
+        ("7,3,1", "got '7,3,1'"),
+        (
+            "1,0",
+            "must have 2 to 12 poles (one at the origin) and fewer zeros than poles; got '1,0'",
+        ),
+        ("3,3", "fewer zeros than poles; got '3,3'"),
+        ("13,1", "got '13,1'"),
+        ("\u0667,3", "in ASCII digits"),
+        ("Auto", "got 'Auto'"),
+    ],
+)
+def test_a_bad_order_exits_2_before_any_test(value, needle, tmp_path, capsys):
+    from gantry_sim.cli import main
+
+    try:
+        code = main(["identify", "--axis", "z", "--order", value, "--out", str(tmp_path / "m")])
+    except SystemExit as exc:  # refused by the parser
+        code = exc.code
+    assert code == 2
+    err = capsys.readouterr().err
+    assert "--order" in err and needle in err and "Traceback" not in err
+    assert not (tmp_path / "m").exists()
+
+
+@pytest.mark.parametrize(
+    ("orders", "needle"),
+    [
+        (["3,1", "auto"], "--order without an axis is given more than once"),
+        (["z=3,1", "z=4,2"], "--order names axis z twice"),
+        (["x=7,3"], "--order names axis x, which --axis does not identify"),
+    ],
+)
+def test_orders_that_contradict_each_other_exit_2(orders, needle, tmp_path, capsys):
+    from gantry_sim.cli import main
+
+    argv = ["identify", "--axis", "z", "--out", str(tmp_path / "m")]
+    for value in orders:
+        argv += ["--order", value]
+    assert main(argv) == 2
+    assert needle in capsys.readouterr().err
+    assert not (tmp_path / "m").exists()
+
+
+def test_a_given_order_is_fitted_and_said(tmp_path, capsys):
+    from gantry_sim.cli import main
+
+    argv = ["identify", "--axis", "z", "--order", "z=4,2", "--order", "7,3", "--out", str(tmp_path)]
+    assert main(argv) == 0
+    assert "4 poles and 2 zeros (given; the criterion chooses 3 and 1)" in capsys.readouterr().out
+    doc = json.loads((tmp_path / "z" / "model.json").read_text())
+    assert len(doc["continuous"]["poles"]) == 4 and len(doc["continuous"]["zeros"]) == 2
+    assert doc["provenance"]["orders"]["given"] is True
+    assert doc["provenance"]["orders"]["selection"]["chosen"] == [3, 1]
+    assert not (tmp_path / "x").exists()

@@ -267,3 +267,39 @@ def test_a_mujoco_error_in_the_step_is_a_divergence_not_the_end_of_the_process(b
     assert done.returncode == 0, done.stderr
     assert "caught: MuJoCo stopped the physics at t = 0.0100 s" in done.stdout
     assert "invalid integrator" in done.stdout and f"steps again {backend}" in done.stdout
+
+
+@pytest.mark.parametrize("backend", ["native", "python"])
+def test_an_open_loop_sequence_is_step_by_step_to_the_bit(monkeypatch, backend):
+    """GantryPhysics.open_loop (a frequency-response test's stepping) against setting the
+    drive inputs and calling step(1) for each physics step: the same readings, the same
+    state and the same drive statistics, bit for bit, with the rig's ripple and Stribeck
+    friction on and a drive driven into its force limit."""
+    rig = servo_rig()
+    rng = np.random.default_rng(3)
+    results = []
+    for way in ("open loop", "step by step"):
+        ph = _physics(monkeypatch, backend)
+        for a in AXES:
+            ph.set_axis_rig(a, rig[a])
+        ph.reset()
+        n = 600
+        controls = np.zeros((n, ph.model.nu))
+        for a in AXES:
+            wave = rng.uniform(-1, 1) * np.sin(np.arange(n) * rng.uniform(0.01, 0.1))
+            for u in ph.actuator_indices(a):
+                controls[:, u] = wave
+        controls[200:260, list(ph.actuator_indices("y"))] = 10.0  # the drive's full command
+        rng = np.random.default_rng(3)  # the same controls for the second way
+        if way == "open loop":
+            readings = ph.open_loop(controls)
+        else:
+            readings = np.empty((n, ph.model.nsensordata))
+            for k in range(n):
+                readings[k] = ph.data.sensordata
+                ph.data.ctrl[:] = controls[k]
+                ph.step(1)
+        results.append((readings.tobytes(), _state(ph), json.dumps(ph.take_drive_stats())))
+    assert results[0] == results[1]
+    stats = json.loads(results[0][2])
+    assert stats["y"][3] > 0  # steps at Y's force limit (300 N), as the test meant
