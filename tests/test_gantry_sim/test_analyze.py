@@ -5,6 +5,7 @@ import dataclasses
 import json
 import math
 import os
+import time
 
 import numpy as np
 import pytest
@@ -454,3 +455,190 @@ def test_a_model_sampled_slower_than_every_50_s_is_analysed(tmp_path, capsys):
     assert main(["analyze", str(model), "--out", str(tmp_path / "a"), "--no-figures"]) == 0
     report = json.loads((tmp_path / "a" / "analysis.json").read_text())["axes"]["plant"]
     assert report["stable"] and report["margins"]["modulus_margin"] > 0
+
+
+# --- The --period rule, the loop scenarios' controllers and the gantry's wiring -------------
+
+
+def test_the_period_must_exceed_twice_the_highest_harmonic():
+    """A cycle of ``p`` samples holds harmonics h with 2 h < p: --period must exceed twice
+    the highest analysed harmonic. The NMSS of X has harmonics 1..10 (the bound is 20
+    samples); a controller without harmonics of its own (the PID) the first harmonic only,
+    so anything above 2 samples. The bound itself is refused, and a value that is not a
+    finite number of samples is refused as such (not as below the bound)."""
+    from gantry_sim.runs.analysis import AnalysisError
+
+    nmss, plant = build_controller("nmss", "x"), design_model("x")
+    with pytest.raises(AnalysisError, match=r"--period 20 must exceed twice the highest harmonic"):
+        analyse_loop_report("x", nmss, plant, cycle_period=20.0)
+    pid = build_controller("pid", "x")
+    with pytest.raises(AnalysisError, match=r"--period 2 must exceed twice the highest harmonic"):
+        analyse_loop_report("x", pid, plant, cycle_period=2.0)
+    # the rule itself, at its bounds (the analysis at a 3-sample cycle takes seconds)
+    from gantry_sim.runs.analysis import _checked_period
+
+    assert _checked_period(3, []) == 3.0 and _checked_period(2.001, [1]) == 2.001
+    assert _checked_period(20.001, range(1, 11)) == 20.001
+    for value, harmonics in ((2, []), (2, [1]), (20, range(1, 11))):
+        with pytest.raises(AnalysisError, match=f"--period {value} must exceed twice"):
+            _checked_period(value, harmonics)
+    for bad in (math.nan, math.inf, True, "200"):
+        with pytest.raises(AnalysisError, match="must be a finite number of samples"):
+            analyse_loop_report("x", nmss, plant, cycle_period=bad)
+
+
+_WEIGHTED_DESIGN = (
+    "state_weight = 3.0\ninput_weight = 0.5\nobserver_state_weight = 2.0\n"
+    "observer_input_weight = 0.3\n"
+)
+
+
+def test_a_loop_scenario_is_analysed_as_the_model_file_of_its_plant(tmp_path):
+    """A transfer-function scenario's loop is its controller, designed with the scenario's
+    own weights, around its plant: the margins, noise gain and spectral radius are those of
+    the model file of the same plant, internal model and weights (gantry-sim design's
+    route), and not those of the default weights. Its cycle is the scenario's
+    cycle_samples (an internal model of DC alone has no period of its own): the first
+    harmonics below the Nyquist rate of that cycle, no notch at any of them, each learning
+    factor from the harmonic alone (a constant reference excites none)."""
+    scenario = tmp_path / "weighted.toml"
+    scenario.write_text(
+        '[scenario]\nplant = "transfer-function"\nsteps = 600\ncycle_samples = 50\n'
+        '[plant]\npaper = "case-study-2"\n'
+        '[controller]\nkind = "nmss"\ninternal_model = { dc = true }\n'
+        "design = { " + _WEIGHTED_DESIGN.strip().replace("\n", ", ") + " }\n"
+        '[reference]\nkind = "constant"\nvalue = 1.0\n'
+    )
+    model = tmp_path / "weighted-model.toml"
+    model.write_text(
+        '[plant]\npaper = "case-study-2"\n[internal_model]\ndc = true\n[design]\n'
+        + _WEIGHTED_DESIGN
+    )
+    head, (loop,) = analyse_source(str(scenario))
+    assert head == {"source": "weighted", "source_kind": "transfer-function scenario"}
+    _, (same,) = analyse_source(str(model))
+    _, (default,) = analyse_source("case-study-2")  # the paper's (default) weights
+    rep = loop.report
+    assert rep["kind"] == "nmss" and rep["controller"] == "NMSSRepetitiveController"
+    for key in ("margins", "noise_gain", "spectral_radius", "stable"):
+        assert rep[key] == same.report[key], key
+    assert abs(rep["spectral_radius"] - default.report["spectral_radius"]) > 1e-3
+    dt = 1.0  # case study 2's sample time
+    assert rep["period_samples"] == 50 and rep["cycle_hz"] == pytest.approx(1 / (50 * dt))
+    assert rep["internal_model_period_samples"] is None
+    assert [i["h"] for i in rep["harmonics"]] == list(range(1, 11))
+    for item in rep["harmonics"]:
+        assert not item["notch_exact"]
+        assert item["learning_basis"] == "the dominant pole under a reference of the harmonic alone"
+
+
+def test_a_loop_scenario_learns_under_its_reference_and_takes_its_overrides():
+    """Case study 1 (the X axis in mm, D with the 2 s fundamental, N = 200, tracking one
+    cycle of the task): the harmonic's learning factor is the one under the task's
+    reference; --controller x=nmss-paper analyses the literal realization, which the
+    reference README gives as unstable with a spectral radius of about 1.194 (analysed, not
+    refused); --controller x=pid is not a model kind; --period sets the cycle analysed."""
+    from gantry_sim.runs.overrides import OverrideError
+
+    head, (loop,) = analyse_source("case-study-1")
+    assert head == {"source": "case-study-1", "source_kind": "transfer-function scenario"}
+    rep = loop.report
+    assert rep["kind"] == "nmss" and rep["stable"]
+    assert rep["period_samples"] == 200 and rep["cycle_hz"] == pytest.approx(0.5)
+    (item,) = rep["harmonics"]
+    assert item["h"] == 1 and item["notch_exact"]
+    assert item["learning_basis"] == "the dominant pole under the task's reference"
+    _, (paper,) = analyse_source("case-study-1", controllers=["x=nmss-paper"])
+    assert paper.report["kind"] == "nmss-paper"
+    assert not paper.report["stable"]
+    assert paper.report["spectral_radius"] == pytest.approx(1.194, abs=1e-3)
+    _, (minimal,) = analyse_source("case-study-1", controllers=["x=minimal"])
+    assert minimal.report["controller"] == "MinimalObserverRepetitiveController"
+    with pytest.raises(OverrideError, match="unknown kind 'pid'"):
+        analyse_source("case-study-1", controllers=["x=pid"])
+    with pytest.raises(OverrideError, match="'y=minimal' must be x=KIND"):
+        analyse_source("case-study-1", controllers=["y=minimal"])
+    _, (other,) = analyse_source("case-study-1", axis="x", period=201.0)
+    assert other.report["period_samples"] == 201.0
+    assert other.report["internal_model_period_samples"] == 200.0
+    assert not other.report["harmonics"][0]["notch_exact"]  # 200 is not 201
+
+
+def test_an_unknown_gantry_axis_is_refused_naming_the_axes():
+    from gantry_sim.runs.analysis import AnalysisError
+
+    with pytest.raises(AnalysisError, match=r"^--axis 'w' must be one of x, y, z or all$"):
+        analyse_source("pick-and-place", axis="w")
+
+
+def _mjcf_radius(scene, rig, axis, controller):
+    """The documented MJCF model: the scene's linearization of the axis over one control
+    period with the scenario's rig; the spectral radius of the loop around it."""
+    from controllers.analysis import closed_loop
+
+    physics = GantryPhysics(scene)
+    for a in AXES:
+        physics.set_axis_rig(a, rig[a])
+    mjcf = axis_control_model(axis, DT, physics)
+    return float(np.max(np.abs(np.linalg.eigvals(closed_loop(mjcf, controller).A))))
+
+
+def test_a_gantry_axis_is_analysed_around_its_scenarios_scene_and_model(tmp_path):
+    """The gantry scenario's head (its cycle, control period and the switches it does not
+    analyse) and each axis's report: around the scenario's design model (here Z's
+    ``reference`` model) and around the linearization of the scene of the scenario's drive
+    (here the ideal-damper drives, not the servo scene), the learning factors under the
+    task's reference, the time it took."""
+    from gantry_sim.config.scenario import load_scenario
+    from gantry_sim.rig.mjcf import SCENE, SERVO_SCENE
+
+    path = tmp_path / "damper.toml"
+    path.write_text(
+        '[scenario]\ndescription = "test"\ncycles = 2\n[rig]\ndrive = "ideal-damper"\n'
+        'ideal = true\n[axes.z]\nmodel = "reference"\n'
+        '[[switch]]\naxis = "y"\nat_s = 2.5\ncontroller = "pid"\n'
+    )
+    scenario = load_scenario(str(path))
+    t0 = time.perf_counter()
+    head, (z,) = analyse_source(str(path), axis="z")
+    elapsed = time.perf_counter() - t0
+    assert head == {
+        "source": "damper",
+        "source_kind": "gantry scenario",
+        "samples_per_cycle": N,
+        "control_dt_s": DT,
+        "switches_not_analysed": [{"axis": "y", "at_s": 2.5, "kind": "pid"}],
+    }
+    rep = z.report
+    assert rep["kind"] == "nmss" and rep["design_model"] == "reference"
+    assert 0 < rep["seconds"] <= elapsed
+    controller = build_controller("nmss", "z", model="reference")  # designed from it too
+    expected = analyse_loop_report("z", controller, design_model("z", "reference")).report
+    assert rep["margins"] == expected["margins"]
+    assert rep["spectral_radius"] == expected["spectral_radius"]
+    damper = _mjcf_radius(SCENE, scenario.rig, "z", controller)
+    servo = _mjcf_radius(SERVO_SCENE, scenario.rig, "z", controller)
+    assert abs(damper - servo) > 1e-4  # the two scenes are told apart
+    assert rep["margins_mjcf"]["spectral_radius"] == pytest.approx(damper, rel=1e-12)
+    assert all(
+        i["learning_basis"] == "the dominant pole under the task's reference"
+        for i in rep["harmonics"]
+    )
+
+
+def test_a_gantry_axis_without_an_internal_model_is_analysed_at_the_tasks_cycle():
+    """The PID has no period of its own: its harmonics are the task's cycle's (200 samples
+    of 10 ms: 0.5 Hz), the first ten, none notched; around the servo scene (the default
+    drive) the MJCF's loop is the one the documented linearization gives."""
+    from gantry_sim.config.scenario import load_scenario
+    from gantry_sim.rig.mjcf import SERVO_SCENE
+
+    _, (z,) = analyse_source("pick-and-place", axis="z", controllers=["z=pid"])
+    rep = z.report
+    assert rep["kind"] == "pid" and rep["design_model"] == "identified"
+    assert rep["period_samples"] == N and rep["cycle_hz"] == pytest.approx(1 / (N * DT))
+    assert [i["h"] for i in rep["harmonics"]] == list(range(1, 11))
+    assert not any(i["notch_exact"] for i in rep["harmonics"])
+    rig = load_scenario("pick-and-place").rig
+    radius = _mjcf_radius(SERVO_SCENE, rig, "z", build_controller("pid", "z"))
+    assert rep["margins_mjcf"]["spectral_radius"] == pytest.approx(radius, rel=1e-12)

@@ -15,7 +15,7 @@ from scipy.integrate import quad
 from gantry_sim import GantryEnv, default_controllers
 from gantry_sim.cli import main
 from gantry_sim.config.scenario import ScenarioError, load_scenario
-from gantry_sim.rig.belt import BELT_KINDS, Belt, BeltProfile
+from gantry_sim.rig.belt import BELT_KINDS, MAX_BELT_ENCODER_M, Belt, BeltProfile, speed_changes
 from gantry_sim.rig.effects import InputDisturbance
 from gantry_sim.rig.task import TaskSpec
 
@@ -107,6 +107,17 @@ def test_the_speed_stays_positive(kind, change):
         ({"kind": "Step"}, ValueError, "belt kind must be one of"),
         ({"kind": 1}, ValueError, "belt kind must be one of"),
         ({"kind": None}, ValueError, "belt kind must be one of"),
+        # Finite, but not at its fastest, v (1 + |change|): 1.9e308 m/s overflows.
+        (
+            {"kind": "step", "speed_m_s": 1e308, "change": 0.9},
+            ValueError,
+            "belt speed_m_s must be finite at its fastest; got 1e+308",
+        ),
+        (
+            {"kind": "wobble", "speed_m_s": 1e308, "change": -0.9},
+            ValueError,
+            "belt speed_m_s must be finite at its fastest; got 1e+308",
+        ),
     ],
 )
 def test_bad_profiles_are_refused_with_the_rule(kwargs, error, needle):
@@ -132,6 +143,126 @@ def test_the_belt_encoder_reads_whole_counts_and_measures_the_speed():
     exact = Belt(BeltProfile("ramp", change=0.1, encoder_resolution_m=0.0), DT)
     exact.update(0.37)
     assert exact.reading == exact.position == exact.profile.travel(0.37)
+
+
+def test_a_belt_whose_fastest_speed_is_finite_is_accepted_up_to_the_largest_float():
+    # The rule is the fastest speed, v (1 + |change|), finite: 1e308 m/s without a change
+    # is finite at its fastest (and so is 9e307 m/s with a change of 0.9: 1.71e308).
+    assert BeltProfile("step", speed_m_s=1e308, change=0.0).fastest == 1e308
+    fast = BeltProfile("wobble", speed_m_s=9e307, change=0.9)
+    assert fast.fastest == pytest.approx(9e307 * 1.9, rel=1e-15)
+
+
+def test_the_encoder_resolution_may_be_its_documented_maximum():
+    # "must be at most MAX_BELT_ENCODER_M": the maximum itself is accepted, just above it not.
+    assert BeltProfile(encoder_resolution_m=MAX_BELT_ENCODER_M).encoder_resolution_m == 1e-3
+    with pytest.raises(ValueError, match="at most"):
+        BeltProfile(encoder_resolution_m=MAX_BELT_ENCODER_M * (1 + 1e-12))
+
+
+def test_the_profiles_figures_are_python_floats_whatever_real_numbers_they_were_given():
+    # Single-precision numbers (a NumPy float32 is a numbers.Real) are taken as the doubles
+    # they are: the speed and the travel are then computed in double precision, as for a
+    # float; whole numbers (a TOML "at_s = 1") are floats too.
+    v32, c32, t32 = np.float32(0.0575), np.float32(0.25), np.float32(1.5)
+    p = BeltProfile(
+        "step", speed_m_s=v32, change=c32, at_s=t32, encoder_resolution_m=np.float32(1e-5)
+    )
+    for name in ("speed_m_s", "change", "at_s", "encoder_resolution_m"):
+        assert type(getattr(p, name)) is float, name
+    v, c, t0 = float(v32), float(c32), float(t32)
+    assert p.speed(2.0) == v * (1 + c)
+    assert p.travel(2.0 / 3.0) == v * (2.0 / 3.0)
+    assert p.travel(100.0) == v * t0 + v * (1 + c) * (100.0 - t0)
+    ints = BeltProfile("ramp", speed_m_s=1, change=0, at_s=2, duration_s=3, period_s=4)
+    assert all(
+        type(getattr(ints, n)) is float
+        for n in ("speed_m_s", "change", "at_s", "duration_s", "period_s")
+    )
+
+
+def test_a_constant_belt_ignores_its_change_in_its_travel_too():
+    # "constant: speed_m_s throughout", whatever change says (its speed is checked above):
+    # the travel is v t.
+    p = BeltProfile("constant", speed_m_s=0.05, change=0.5, at_s=1.0, period_s=3.0)
+    for t in (0.0, 0.5, 1.0, 1.7, 2.5, 10.0):
+        assert p.travel(t) == pytest.approx(0.05 * t, rel=1e-15, abs=1e-18)
+
+
+def test_the_speed_changes_are_those_of_the_profile_with_their_speeds_named():
+    # A step of +20 % at 1.5 s: one change, 50 -> 60 mm/s.
+    (step,) = speed_changes(BeltProfile("step", speed_m_s=0.05, change=0.2, at_s=1.5))
+    assert (step.time, step.speed_from, step.kind) == (1.5, 0.05, "belt_speed")
+    assert step.speed_to == pytest.approx(0.06, rel=1e-15)
+    assert "50 -> 60 mm/s" in step.text and "+20 %" in step.text
+    # A ramp of -40 % from 1 s over 2.5 s: its start (50 -> 30 mm/s) and its end at 3.5 s.
+    start, end = speed_changes(
+        BeltProfile("ramp", speed_m_s=0.05, change=-0.4, at_s=1.0, duration_s=2.5)
+    )
+    assert (start.time, start.speed_from, start.kind) == (1.0, 0.05, "belt_speed")
+    assert start.speed_to == pytest.approx(0.03, rel=1e-15)
+    assert "50 -> 30 mm/s" in start.text and "-40 %" in start.text and "2.5 s" in start.text
+    assert (end.time, end.kind) == (3.5, "belt_speed")
+    assert end.speed_from == end.speed_to == pytest.approx(0.03, rel=1e-15)
+    assert "30 mm/s" in end.text
+    # A wobble of 15 % over 3 s from 0.8 s: one change, to its mean (the nominal speed).
+    (wobble,) = speed_changes(
+        BeltProfile("wobble", speed_m_s=0.05, change=-0.15, at_s=0.8, period_s=3.0)
+    )
+    assert (wobble.time, wobble.speed_from, wobble.speed_to) == (0.8, 0.05, 0.05)
+    assert wobble.kind == "belt_speed"
+    assert "50 mm/s" in wobble.text and "15 %" in wobble.text and "3 s" in wobble.text
+    # None for a belt that does not vary.
+    assert speed_changes(BeltProfile("constant", change=0.2)) == []
+    assert speed_changes(BeltProfile("step", change=0.0)) == []
+
+
+def test_the_belt_starts_each_run_on_the_centre_of_its_first_count():
+    # The first estimate is the centre of the count read (reading + q / 2), within half a
+    # count of the belt's true position; the belt's time is the time updated to.
+    profile = BeltProfile(speed_m_s=0.0575)
+    q = profile.encoder_resolution_m
+    belt = Belt(profile, DT)
+    for t0 in (0.0, 0.1234):
+        belt.reset()
+        belt.update(t0)
+        assert belt.time == t0
+        assert belt.estimate == pytest.approx(belt.reading + q / 2, rel=1e-12)
+        assert abs(belt.estimate - belt.position) <= q / 2 * (1 + 1e-9)
+
+
+def test_an_exact_encoder_gives_the_belts_position_as_its_estimate():
+    # Resolution 0 reads the belt exactly: no count to track, the estimate is the position.
+    profile = BeltProfile("ramp", change=0.3, at_s=0.2, duration_s=0.5, encoder_resolution_m=0.0)
+    belt = Belt(profile, DT)
+    for k in range(100):
+        belt.update(k * DT)
+        assert belt.estimate == belt.position == profile.travel(k * DT)
+
+
+def test_a_belt_crawling_below_a_count_per_window_keeps_its_last_measured_speed():
+    # 1 um/s: 0.5 um per 0.5 s window, under one 10 um count: the readings do not move and
+    # the measured speed stays the nominal one (never 0, which no cycle period follows).
+    profile = BeltProfile(speed_m_s=1e-6)
+    belt = Belt(profile, DT)
+    for k in range(3 * belt.window):
+        belt.update(k * DT)
+        assert belt.measured_speed == 1e-6
+
+
+def test_a_control_period_longer_than_the_speed_window_measures_over_one_period():
+    # The window is 0.5 s of periods, at least one: with 0.5 s periods the speed is that of
+    # the last period, read exactly (resolution 0) on a step of +50 % at 1 s.
+    profile = BeltProfile("step", speed_m_s=0.05, change=0.5, at_s=1.0, encoder_resolution_m=0.0)
+    belt = Belt(profile, 0.5)
+    assert belt.window == 1
+    speeds = []
+    for k in range(4):
+        belt.update(0.5 * k)
+        speeds.append(belt.measured_speed)
+    assert speeds[0] == 0.05  # the nominal speed until a whole window has passed
+    assert speeds[1:3] == [pytest.approx(0.05, rel=1e-12)] * 2
+    assert speeds[3] == pytest.approx(0.075, rel=1e-12)  # [1 s, 1.5 s]: after the step
 
 
 # --- the belt in the environment ---------------------------------------------------------------

@@ -104,3 +104,44 @@ def test_controllers_saturate_at_the_actuators_range(physics):
         for kind in KINDS:
             c = build_controller(kind, axis)
             assert (c.limits.lower, c.limits.upper) == physics.drive_range(axis)
+
+
+def test_scene_poses_are_the_kinematics_of_each_state_given():
+    """The world pose of every scene body for each recorded state: at home, the poses MuJoCo
+    computes for the physics's own state (unit quaternions); a state of another shape is
+    refused naming the shape it must have."""
+    ph = GantryPhysics()
+    mujoco.mj_forward(ph.model, ph.data)
+    ids = [mujoco.mj_name2id(ph.model, mujoco.mjtObj.mjOBJ_BODY, b) for b in ph.scene_bodies()]
+    pos, quat = ph.scene_poses(np.array([ph.qpos.copy()]))
+    np.testing.assert_allclose(pos[0], ph.data.xpos[ids], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(quat[0], ph.data.xquat[ids], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(quat[0], axis=1), 1.0, rtol=1e-12)
+    nq = ph.model.nq
+    for bad in (ph.qpos.copy(), np.zeros((2, nq + 1))):
+        with pytest.raises(ValueError, match=rf"qpos must be \(K, {nq}\); got shape"):
+            ph.scene_poses(bad)
+
+
+def test_an_unknown_axis_has_no_dofs():
+    with pytest.raises(ValueError, match=r"^axis 'w' is unknown; known: x, y, z$"):
+        GantryPhysics().axis_dofs("w")
+
+
+def test_scene_geometry_lists_every_box_and_cylinder_as_the_model_has_it():
+    # Read back against the compiled model geom by geom: only boxes and cylinders, each with
+    # its body's and its own name, its kind and its size, pose and colour as MuJoCo holds them.
+    ph = GantryPhysics()
+    m, obj, geom = ph.model, mujoco.mjtObj, mujoco.mjtGeom
+    kinds = {int(geom.mjGEOM_BOX): "box", int(geom.mjGEOM_CYLINDER): "cylinder"}
+    wanted = [g for g in range(m.ngeom) if int(m.geom_type[g]) in kinds]
+    listed = ph.scene_geometry()
+    assert len(listed) == len(wanted) > 0
+    assert {e["kind"] for e in listed} == {"box", "cylinder"}
+    for g, entry in zip(wanted, listed, strict=True):
+        assert set(entry) == {"body", "name", "kind", "size", "pos", "quat", "rgba"}
+        assert entry["kind"] == kinds[int(m.geom_type[g])]
+        assert entry["name"] == (mujoco.mj_id2name(m, obj.mjOBJ_GEOM, g) or f"geom_{g}")
+        assert entry["body"] == mujoco.mj_id2name(m, obj.mjOBJ_BODY, int(m.geom_bodyid[g]))
+        for key in ("size", "pos", "quat", "rgba"):
+            np.testing.assert_array_equal(entry[key], getattr(m, f"geom_{key}")[g])

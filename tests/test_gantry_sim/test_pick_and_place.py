@@ -263,3 +263,45 @@ def test_payload_loads_the_z_drive_and_is_rejected():
     assert np.max(np.abs(loaded.axes["z"].error[700:])) < 1e-4
     physics.reset()
     assert physics.model.body_gravcomp[physics._gripper_body] == 1.0
+
+
+def test_a_divergence_names_its_axis_its_warnings_and_its_time():
+    """Stepped directly, a spring far past stability on Y's head diverges in the first
+    period: PhysicsDivergence carries the axis and the time, and its message names MuJoCo's
+    warnings (lower case, without the mjWARN_ prefix) and the largest velocity or
+    acceleration of that axis, read from the state MuJoCo left."""
+    from gantry_sim.rig.physics import PhysicsDivergence
+
+    physics = GantryPhysics(SCENE)
+    joint = mujoco.mj_name2id(physics.model, mujoco.mjtObj.mjOBJ_JOINT, "y_head")
+    physics.model.jnt_stiffness[joint] *= 1e9
+    physics.set_drive("y", 1.0)
+    with pytest.raises(PhysicsDivergence) as info:
+        physics.step(physics.substeps(0.01))
+    exc, d = info.value, physics.data
+    assert exc.axis == "y" and exc.time == physics.time == pytest.approx(0.01)
+    dofs = physics.axis_dofs("y")
+    worst = np.max(np.abs(np.concatenate((d.qvel[dofs], d.qacc[dofs]))))
+    assert np.isfinite(worst) and worst > 1e10
+    assert str(exc) == (
+        "physics diverged at t = 0.0100 s on axis y (badqacc, badqpos, badqvel; largest "
+        f"velocity or acceleration of that axis: {worst:.3g})"
+    )
+
+
+def test_a_non_finite_state_on_every_axis_names_them_all():
+    # A NaN velocity on X's carriage spreads through the coupled scene to every axis in one
+    # step: no single axis to blame, each named, the warnings MuJoCo counted with them.
+    from gantry_sim.rig.physics import PhysicsDivergence
+
+    physics = GantryPhysics(SCENE)
+    physics.step(10)
+    physics.data.qvel[physics.axis_dofs("x")[0]] = math.nan
+    with pytest.raises(PhysicsDivergence) as info:
+        physics.step(1)
+    exc = info.value
+    assert str(exc) == (
+        "physics diverged at t = 0.0110 s on axes x, y, z (badqacc, badqvel; each a "
+        "non-finite state)"
+    )
+    assert exc.axis in AXES and exc.time == physics.time

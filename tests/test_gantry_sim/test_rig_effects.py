@@ -505,3 +505,25 @@ def test_on_the_servo_drives_sliding_friction_follows_the_stribeck_curve(servo_p
     # The carriage went from rest (the breakaway level F_c + F_s) to well above v_s (F_c).
     assert levels[0] == pytest.approx(fc + fs, rel=1e-12)
     assert levels[-1] == pytest.approx(fc, rel=1e-3)
+
+
+def test_each_carriages_friction_is_its_own_while_all_slide(physics):
+    # Every axis with its Coulomb friction, X and Y sliding at once (opposite ways) and Z
+    # held: friction_force reports each carriage's own friction-loss row, -coulomb sign(v) on
+    # a sliding carriage, not the other carriages' rows nor the other constraints'.
+    rigs = {a: AxisRig(coulomb_n=carriage_friction(a)[0]) for a in AXES}
+    for a in AXES:
+        physics.set_axis_rig(a, rigs[a])
+    physics.reset()
+    physics.set_drive("x", 0.5)
+    physics.set_drive("y", -0.5)
+    physics.step(100)
+    for a in HORIZONTAL:
+        v = physics.carriage_velocity(a)
+        assert abs(v) > 1e-3
+        expected = -rigs[a].coulomb_n * math.copysign(1.0, v)
+        assert physics.friction_force(a) == pytest.approx(expected, rel=1e-9), a
+    assert abs(physics.friction_force("z")) <= rigs["z"].coulomb_n * (1 + 1e-9)
+    for a in AXES:
+        physics.set_axis_rig(a, IDEAL[a])
+    physics.reset()

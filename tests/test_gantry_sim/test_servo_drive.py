@@ -15,7 +15,16 @@ from gantry_sim.identification.linearize import axis_frequency_response
 from gantry_sim.rig.axis_models import AXIS_MODELS
 from gantry_sim.rig.mjcf import AXES, SCENE, SERVO_SCENE
 from gantry_sim.rig.physics import GantryPhysics
-from gantry_sim.rig.servo import DAC_LSB, DRIVES, ServoDrive, ThermalLimit, quantize
+from gantry_sim.rig.servo import (
+    DAC_LSB,
+    DRIVE_UNITS,
+    DRIVES,
+    ServoDrive,
+    ThermalLimit,
+    combine_stats,
+    drive_figures,
+    quantize,
+)
 
 FREQS = np.geomspace(0.5, 40.0, 40)
 
@@ -131,15 +140,116 @@ def test_thermal_limit_folds_back_at_its_closed_form_time():
         while not limit.folded:
             limit.update(force, dt)
             t += dt
+            assert t < 2 * want, f"no fold-back at {force} N after twice its closed-form time"
         assert t == pytest.approx(want, abs=2 * dt)
         assert limit.limit == 300.0
         # Cooling at no force: heat falls at F_c^2 per second, released at 90 % of the budget.
-        cool = 0.0
+        cool, want_cool = 0.0, 0.1 * drive.thermal_capacity / 300.0**2
         while limit.folded:
             limit.update(0.0, dt)
             cool += dt
-        assert cool == pytest.approx(0.1 * drive.thermal_capacity / 300.0**2, abs=2 * dt)
+            assert cool < 2 * want_cool, "no release after twice the closed-form cooling time"
+        assert cool == pytest.approx(want_cool, abs=2 * dt)
         assert limit.limit == 1000.0
+
+
+def test_the_heat_is_the_integral_above_the_continuous_rating_however_small():
+    # E = integral of (F^2 - F_c^2) dt: 1 N above a 300 N rating for 1 ms is 0.601 N^2 s,
+    # well under 1 N^2 s, and it is kept (the heat is floored at 0, nowhere else).
+    drive = ServoDrive("test", 1000.0, 300.0, 1.0, 100.0)
+    limit = ThermalLimit(drive)
+    limit.update(301.0, 1e-3)
+    assert limit.heat == pytest.approx((301.0**2 - 300.0**2) * 1e-3, rel=1e-12)
+    assert limit.use == pytest.approx(0.601 / ((1000.0**2 - 300.0**2) * 1.0), rel=1e-12)
+    assert not limit.folded and limit.limit == 1000.0
+
+
+def test_the_heat_accounted_without_fold_back_follows_the_same_integral_and_never_folds():
+    # accumulate: the heat of the force limit turned off; the same E = integral of
+    # (F^2 - F_c^2) dt, never below 0, and never a fold-back whatever the heat.
+    drive = ServoDrive("test", 1000.0, 300.0, 1.0, 100.0)
+    fc2 = 300.0**2
+    limit = ThermalLimit(drive)
+    limit.accumulate(301.0, 1e-3)  # a small heat, kept
+    assert limit.heat == pytest.approx((301.0**2 - fc2) * 1e-3, rel=1e-12)
+    limit.reset()
+    limit.accumulate(1000.0, 0.5)  # 455,000 N^2 s: half the budget of 910,000 N^2 s
+    assert limit.heat == pytest.approx((1000.0**2 - fc2) * 0.5, rel=1e-12)
+    limit.accumulate(1000.0, 1.5)  # twice the budget: still no fold-back
+    assert limit.heat == pytest.approx((1000.0**2 - fc2) * 2.0, rel=1e-12)
+    assert limit.heat > limit.capacity
+    assert limit.folded is False and limit.limit == 1000.0
+    limit.accumulate(0.0, 2.0)  # cooling at F_c^2 per second
+    assert limit.heat == pytest.approx((1000.0**2 - fc2) * 2.0 - 2.0 * fc2, rel=1e-12)
+    limit.accumulate(0.0, 100.0)  # cooled far past cold: floored at 0
+    assert limit.heat == 0.0 and limit.use == 0.0
+
+
+def test_the_fold_back_comes_on_reaching_the_budget_and_releases_on_reaching_its_level():
+    # Exact binary figures: F_p = 3 N, F_c = 1 N, t_p = 1 s: a budget of 8 N^2 s, released
+    # at half of it (4 N^2 s). At 3 N for 1 s the heat reaches the budget exactly: folded.
+    # At no force it falls at F_c^2 = 1 N^2/s: after 4 s exactly at the release level,
+    # which releases ("until E falls back to release of that budget").
+    limit = ThermalLimit(ServoDrive("test", 3.0, 1.0, 1.0, 1.0), release=0.5)
+    assert limit.update(3.0, 1.0) == 1.0
+    assert limit.heat == 8.0 and limit.folded is True
+    assert limit.update(0.0, 3.0) == 1.0  # 5 N^2 s: still above the release level
+    assert limit.folded is True
+    assert limit.update(0.0, 1.0) == 3.0
+    assert limit.heat == 4.0 and limit.folded is False and limit.limit == 3.0
+
+
+def test_a_budget_under_one_newton_squared_second_still_folds_back():
+    # F_p = 1 N, F_c = 0.5 N, t_p = 1 s: a budget of 0.75 N^2 s (a small rating a sweep may
+    # set); at the peak force it is used up after exactly 1 s.
+    limit = ThermalLimit(ServoDrive("test", 1.0, 0.5, 1.0, 1.0))
+    assert limit.capacity == 0.75
+    assert limit.update(1.0, 0.5) == 1.0 and not limit.folded
+    assert limit.update(1.0, 0.5) == 0.5 and limit.folded
+
+
+def test_windows_of_drive_statistics_combine_into_those_of_the_whole_run():
+    # (steps, sum of F^2, peak |F|, steps at the limit, peak I2t use) per window: counts and
+    # sums add, peaks are the larger; small peaks (under 1) stay as they are.
+    w1 = {"x": (10, 2.5, 0.4, 3, 0.2), "y": (10, 1.0, 0.3, 0, 0.1)}
+    w2 = {"x": (30, 4.0, 0.7, 5, 0.05), "y": (30, 2.0, 0.2, 1, 0.3)}
+    out = combine_stats([w1, w2])
+    assert out == {"x": (40, 6.5, 0.7, 8, 0.2), "y": (40, 3.0, 0.3, 1, 0.3)}
+    assert combine_stats([w1]) == w1
+    assert combine_stats([]) == {}
+
+
+def test_the_drive_figures_are_the_statistics_over_the_ratings():
+    # 100 steps, sum F^2 = 100 * 30^2 (RMS 30 N), peak 45 N, 25 steps at the limit, I2t use
+    # 0.4; ratings 120 N peak, 60 N continuous, 15 N/A.
+    ratings = {"x": ServoDrive("test", 120.0, 60.0, 1.0, 15.0)}
+    stats = {"x": (100, 100 * 30.0**2, 45.0, 25, 0.4)}
+    events = {"force_limit": {"x": 3}, "fold_back": {"x": 1}}
+    fig = drive_figures(stats, events, ratings)["x"]
+    assert set(fig) == set(DRIVE_UNITS)  # every figure a run reports, named as documented
+    assert fig["peak_force_n"] == 45.0
+    assert fig["rms_force_n"] == pytest.approx(30.0, rel=1e-15)
+    assert fig["at_limit_fraction"] == 0.25
+    assert fig["continuous_use"] == pytest.approx(0.5, rel=1e-15)
+    assert fig["thermal_peak_use"] == 0.4
+    assert fig["peak_rating_n"] == 120.0 and fig["continuous_rating_n"] == 60.0
+    assert fig["peak_current_a"] == 3.0  # 45 N at 15 N/A
+    assert fig["force_limit_events"] == 3 and fig["fold_back_events"] == 1
+    # Without ratings, the default drives'; an axis without events has none of them.
+    d = DRIVES["y"]
+    default = drive_figures({"y": (4, 4 * 20.0**2, 20.0, 0, 0.0)}, {"force_limit": {"x": 2}})
+    fig = default["y"]
+    assert fig["peak_rating_n"] == d.peak_force_n
+    assert fig["continuous_rating_n"] == d.continuous_force_n
+    assert fig["continuous_use"] == pytest.approx(20.0 / d.continuous_force_n, rel=1e-15)
+    assert fig["peak_current_a"] == pytest.approx(20.0 / d.force_constant_n_per_a, rel=1e-15)
+    assert fig["force_limit_events"] == 0 and fig["fold_back_events"] == 0
+    only_fold_backs = drive_figures(stats, {"fold_back": {"x": 2}}, ratings)["x"]
+    assert only_fold_backs["force_limit_events"] == 0 and only_fold_backs["fold_back_events"] == 2
+    # No steps (a run stopped at once): no force, nothing at the limit; no events asked for.
+    empty = drive_figures({"x": (0, 0.0, 0.0, 0, 0.0)}, None, ratings)["x"]
+    assert empty["rms_force_n"] == 0.0 and empty["at_limit_fraction"] == 0.0
+    assert "force_limit_events" not in empty and "fold_back_events" not in empty
 
 
 def test_below_the_continuous_rating_the_limit_never_folds_back():
@@ -628,3 +738,23 @@ def test_a_fold_back_is_an_event_of_the_summary_and_comes_after_the_budget(tmp_p
     assert fold["time_s"] < 2.0
     cycles = [json.loads(line) for line in (out / "cycles.jsonl").read_text().splitlines()]
     assert cycles[1]["drives"]["x"]["peak_force_n"] <= DRIVES["x"].continuous_force_n * (1 + 1e-9)
+
+
+def test_each_drive_feeds_its_named_actuators_and_reports_its_units():
+    # The ideal-damper drive's input is its one actuator <axis>_drive, whose command gain is a
+    # force per volt; the servo drive's feeds <axis>_drive and <axis>_drive_i, whose command
+    # gain is the velocity constant Kvc. The other parameters' units are the drives' alike.
+    for scene, names, gain_unit in (
+        (SCENE, ("{a}_drive",), "N/V"),
+        (SERVO_SCENE, ("{a}_drive", "{a}_drive_i"), "(m/s)/V"),
+    ):
+        ph = GantryPhysics(scene)
+        for a in AXES:
+            ids = tuple(
+                mujoco.mj_name2id(ph.model, mujoco.mjtObj.mjOBJ_ACTUATOR, n.format(a=a))
+                for n in names
+            )
+            assert ph.actuator_indices(a) == ids, (scene, a)
+            assert ph.rig_parameter_unit(f"{a}.drive_gain") == gain_unit
+            assert ph.rig_parameter_unit(f"{a}.mass") == "kg"
+            assert ph.rig_parameter_unit(f"{a}.damping") == "N s/m"

@@ -1148,6 +1148,57 @@ def test_placed_every_part_allows_the_parts_still_on_their_way():
     assert not placed_every_part({**row(10, 10, 9, 0), "status": "error"})
 
 
+def test_a_row_carries_the_figures_and_the_wall_time_it_is_given(tmp_path):
+    from gantry_sim.sweep.results import case_row
+
+    spec = load_sweep(_spec(tmp_path, SMALL))
+    case = spec.case(1)
+    figures = {name: 0.5 for name in (*FIGURES, *COUNTS)}
+    figures |= {"peak_force_n_x": 812.5, "continuous_use_z": 0.25, "kind_y": "pid"}
+    row = case_row(spec, case, "ok", figures, 1.25, "")
+    assert row["case"] == 1 and row["status"] == "ok" and row["message"] == ""
+    assert row["wall_time_s"] == 1.25
+    assert row["peak_force_n_x"] == 812.5 and row["continuous_use_z"] == 0.25
+    assert row["kind_y"] == "pid"
+    assert all(row[name] == 0.5 for name in (*FIGURES, *COUNTS))
+    assert {k: row[k] for k in case.values} == case.values
+    assert {k: row[k] for k in case.draws} == case.draws
+    # A case that is not ok has no figures: empty cells, named still.
+    failed = case_row(spec, case, "error", {}, 0.5, "boom")
+    assert all(failed[name] is None for name in (*FIGURES, *COUNTS))
+    assert failed["wall_time_s"] == 0.5 and failed["message"] == "boom"
+
+
+@pytest.mark.parametrize("bad", ["inf", "-inf", "nan", " 1.5", "1.5 ", "1_000.0"])
+def test_a_figure_must_be_a_plain_finite_number_to_be_resumed(tmp_path, bad):
+    # check_results: "figures that are not numbers (an ok case's)": finite, written as repr
+    # writes them (no spaces, no digit separators, which float() would read).
+    from gantry_sim.sweep.results import case_row, cell, check_results, columns
+
+    spec = load_sweep(_spec(tmp_path, SMALL))
+    header = columns(spec)
+    figures = {name: 1.0 for name in FIGURES} | dict.fromkeys(COUNTS, 3)
+    row = case_row(spec, spec.case(0), "ok", figures, 0.75, "")
+    path = tmp_path / "results.csv"
+
+    def write(**cells):
+        values = [cells.get(c, cell(row.get(c))) for c in header]
+        with open(path, "w", newline="") as f:
+            csv.writer(f, lineterminator="\n").writerows([header, values])
+
+    write()
+    check_results(spec, path)  # the row as written: accepted
+    write(rms_error_x="1.5e-06")
+    check_results(spec, path)
+    write(rms_error_x=bad)
+    with pytest.raises(ValueError, match="rms_error_x") as info:
+        check_results(spec, path)
+    assert repr(bad) in str(info.value) and "is not a finite number" in str(info.value)
+    write(wall_time_s=bad)
+    with pytest.raises(ValueError, match="wall_time_s"):
+        check_results(spec, path)
+
+
 def _signal_after(monkeypatch, owner, name, sig, when):
     """``owner.name`` sends ``sig`` to this process right after doing its work, the first
     time ``when(self)`` holds: a signal at a chosen moment of the sweep, deterministically."""
