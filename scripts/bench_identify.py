@@ -25,7 +25,8 @@ def main() -> None:
     for axis, err in r["fit_error"].items():
         poles, zeros = r["orders"][axis]
         print(
-            f"  {axis}: {poles} poles, {zeros} zeros; fit error {err['max_db']:.3f} dB, "
+            f"  {axis}: {poles} poles, {zeros} zero{'' if zeros == 1 else 's'}; fit error "
+            f"{err['max_db']:.3f} dB, "
             f"{err['max_deg']:.3f} deg (max)"
         )
 
