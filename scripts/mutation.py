@@ -1,0 +1,120 @@
+"""Mutation testing of one module against its own test files, with mutmut 3 (a tool of the
+developers', not a dependency: ``python -m pip install mutmut``).
+
+Usage: python scripts/mutation.py MODULE [--tests FILE ...] [--children N] [--keep DIR]
+
+MODULE is a path such as ``gantry_sim/rig/servo.py``; its own test files are
+:data:`OWN_TESTS`' (or ``--tests``). The checkout is copied to a scratch directory (``--keep``
+keeps it there, and a second call with the same ``--keep`` resumes the run), the module's
+``[tool.mutmut]`` section is added to the copy's pyproject.toml, ``mutmut run`` mutates it and
+runs the test files against each mutant, and the counts are printed: killed, survived,
+timeout, suspicious, no tests. ``mutmut show NAME`` in the copy shows a survivor.
+
+The settings that work for this project: ``process_isolation = "forkserver"`` (with mutmut's
+default fork, a test that starts a process pool, as a sweep does, fails in the forked child
+with "No child processes" and is counted as a kill); ``source_paths`` both packages, so that
+the C extensions built in place and the package data are copied; ``also_copy`` what the
+tests read beside the packages (models/, examples/, docs/). mutmut 3 does not mutate a
+decorated function, nor module-level constants, and a module-scoped fixture's work is
+credited to the first test that uses it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+T = "tests/test_gantry_sim/"
+OWN_TESTS = {
+    "gantry_sim/rig/servo.py": [T + "test_servo_drive.py"],
+    "gantry_sim/rig/belt.py": [
+        T + "test_belt.py",
+        T + "test_belt_tracker.py",
+        T + "test_belt_controller.py",
+    ],
+    "gantry_sim/sweep/results.py": [T + "test_sweep.py", T + "test_sweep_resume.py"],
+    "gantry_sim/runs/analysis.py": [T + "test_analyze.py"],
+    "gantry_sim/rig/physics.py": [
+        T + "test_native_physics.py",
+        T + "test_servo_drive.py",
+        T + "test_rig_effects.py",
+        T + "test_model.py",
+        T + "test_pick_and_place.py",
+    ],
+}
+ALSO_COPY = ["models", "examples", "docs", "scripts", "README.md", "CHANGELOG.md", "mkdocs.yml"]
+IGNORE = shutil.ignore_patterns(".git", "mutants*", "site", "runs", "__pycache__", "*.egg-info")
+
+
+def _config(module: str, tests: list[str]) -> str:
+    def toml_list(items):
+        return "[" + ", ".join(f'"{i}"' for i in items) + "]"
+
+    return "\n".join(
+        [
+            "",
+            "[tool.mutmut]",
+            'source_paths = ["gantry_sim", "controllers"]',
+            f"only_mutate = {toml_list([module])}",
+            f"also_copy = {toml_list([p for p in ALSO_COPY if (ROOT / p).exists()])}",
+            'pytest_add_cli_args = ["-m", "not slow", "-p", "no:cacheprovider", "-x", "-q"]',
+            f"pytest_add_cli_args_test_selection = {toml_list(tests)}",
+            'process_isolation = "forkserver"',
+            "",
+        ]
+    )
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("module", help="the module to mutate, e.g. gantry_sim/rig/servo.py")
+    parser.add_argument("--tests", nargs="+", help="its own test files (default: OWN_TESTS)")
+    parser.add_argument("--children", type=int, default=1, help="mutants tested at once")
+    parser.add_argument("--keep", type=Path, help="the scratch copy's directory (kept)")
+    args = parser.parse_args()
+    if shutil.which("mutmut") is None:
+        print("mutation.py: mutmut is not installed: python -m pip install mutmut", file=sys.stderr)
+        return 2
+    if not (ROOT / args.module).is_file():
+        print(f"mutation.py: {args.module} is not a file of the checkout", file=sys.stderr)
+        return 2
+    tests = args.tests or OWN_TESTS.get(args.module)
+    if not tests:
+        print(
+            f"mutation.py: no own test files known for {args.module}: give --tests",
+            file=sys.stderr,
+        )
+        return 2
+    work = args.keep or Path(tempfile.mkdtemp(prefix="gantry-mutation-"))
+    copy = work / "repo"
+    if not copy.exists():
+        shutil.copytree(ROOT, copy, ignore=IGNORE)
+        with open(copy / "pyproject.toml", "a", encoding="utf-8") as f:
+            f.write(_config(args.module, tests))
+    run = subprocess.run(["mutmut", "run", "--max-children", str(args.children)], cwd=copy)
+    if run.returncode not in (0, 1):
+        return run.returncode
+    results = subprocess.run(
+        ["mutmut", "results", "--all", "true"], cwd=copy, capture_output=True, text=True
+    )
+    counts: dict[str, int] = {}
+    for line in results.stdout.splitlines():
+        if ":" in line:
+            status = line.rsplit(":", 1)[1].strip()
+            counts[status] = counts.get(status, 0) + 1
+    total = sum(counts.values())
+    print(
+        f"{args.module}: {total} mutants; "
+        + ", ".join(f"{k} {v}" for k, v in sorted(counts.items()))
+    )
+    print(f"the copy, for mutmut show NAME: {copy}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
