@@ -138,6 +138,13 @@ def test_the_analysis_guides_prose_on_x_is_what_analyze_measures(analysis):
     shares = [100 * item["noise_share"] for item in x["harmonics"]]
     assert _agrees(share.group(1), sum(shares))
     assert float(share.group(2)) <= min(shares) and max(shares) <= float(share.group(3))
+    band = re.search(
+        rf"On `pick-and-place` X, Y and Z read ({NUMBER}), ({NUMBER}) and ({NUMBER})\.", text
+    )
+    assert band
+    for i, axis in enumerate("xyz"):
+        margin = analysis["axes"][axis]["robust_stability"]["error_band_margin"]
+        assert _agrees(band.group(1 + i), margin), axis
 
 
 def _baselines_rows(labels=None) -> tuple[dict, list[str]]:

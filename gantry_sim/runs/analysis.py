@@ -194,9 +194,14 @@ def analyse_loop_report(
     samples_per_cycle: int | None = None,
     excitation: np.ndarray | None = None,
     cycle_period: float | None = None,
+    error_band: dict | None = None,
 ) -> AxisAnalysis:
     """The analysis of ``controller`` around its design model ``plant`` (a DiscretePlant)
     and, if given, around ``mjcf`` (a state space (A, B, C) at the control period).
+
+    ``error_band`` is an identified model's (its model file's ``provenance.error_band``: at
+    each test frequency a bound on |G_true / G_model - 1|): the small-gain test against it,
+    min 1 / (bound |T|), is reported as ``robust_stability.error_band_margin``.
 
     ``excitation`` is one cycle of the reference (for the learning factor's dominant pole,
     :func:`controllers.analysis.harmonic_analysis`); ``samples_per_cycle`` the task's cycle,
@@ -310,7 +315,29 @@ def analyse_loop_report(
             "peak_t_hz": float(freq[i]),
             "definition": "no second model of the plant: only uniform_tolerance, 1 / max |T|",
         }
+    if error_band is not None:
+        report["robust_stability"].update(_band_margin(plant, controller, error_band))
     return AxisAnalysis(axis, report, freq, shapes, harmonic_hz, bands)
+
+
+def _band_margin(plant, controller, band: dict) -> dict:
+    """The small-gain test of the loop against an identified model's error band: the
+    multiplicative error Delta bounded by ``band["relative"]`` at ``band["freq_hz"]``, the
+    loop is stable for every plant within it where |Delta T| < 1 (at those frequencies)."""
+    f = np.asarray(band["freq_hz"], dtype=float)
+    bound = np.asarray(band["relative"], dtype=float)
+    nyquist = 0.5 / float(controller.dt)
+    keep = (f > 0) & (f < nyquist)
+    t = np.abs(loop_shapes(plant, controller, f[keep]).T)
+    product = bound[keep] * t
+    i = int(np.argmax(product))
+    return {
+        "error_band_margin": float(1.0 / product[i]) if product[i] > 0 else None,
+        "error_band_margin_hz": float(f[keep][i]) if product[i] > 0 else None,
+        "error_band_definition": "min over the identification's test frequencies of "
+        "1 / (bound |T|), bound the model file's error band on |G_true / G_model - 1| "
+        "(null: a band of 0, no bound)",
+    }
 
 
 def analyse_loop_mjcf(mjcf, controller) -> float:
@@ -412,6 +439,13 @@ def _loop_scenario(scenario: LoopScenario, source, axis, controllers, period):
     return head, [result]
 
 
+def _identified_band(axis: str) -> dict | None:
+    """The shipped identified model's error band (None in a model file without one)."""
+    from ..identification.store import load_identified
+
+    return load_identified(axis)[1].get("provenance", {}).get("error_band")
+
+
 def _gantry(scenario: Scenario, source, axis, controllers, period):
     from ..design.kinds import design_model
     from ..identification.linearize import axis_control_model
@@ -443,6 +477,7 @@ def _gantry(scenario: Scenario, source, axis, controllers, period):
             samples_per_cycle=task.samples_per_cycle,
             excitation=references[a],
             cycle_period=period,
+            error_band=_identified_band(a) if model == "identified" else None,
         )
         result.report = {
             "kind": kind,

@@ -642,3 +642,32 @@ def test_a_gantry_axis_without_an_internal_model_is_analysed_at_the_tasks_cycle(
     rig = load_scenario("pick-and-place").rig
     radius = _mjcf_radius(SERVO_SCENE, rig, "z", build_controller("pid", "z"))
     assert rep["margins_mjcf"]["spectral_radius"] == pytest.approx(radius, rel=1e-12)
+
+
+def test_the_error_band_margin_is_the_small_gain_test_against_the_band():
+    """A band of 5 % at a few frequencies: the margin is 1 / (0.05 max |T|) over them, T
+    from a second computation of L (independent_margins.py); a band of 0 bounds nothing
+    (null in the JSON document)."""
+    plant, controller = design_model("y"), build_controller("nmss", "y")
+    f = np.array([0.7, 3.1, 12.0, 31.0, 45.0])
+    band = {"freq_hz": f.tolist(), "relative": [0.05] * f.size}
+    report = analyse_loop_report("y", controller, plant, error_band=band).report
+    L = loop_response(plant, controller)(2 * np.pi * f * DT)
+    t = np.abs(L / (1 + L))
+    rs = report["robust_stability"]
+    assert rs["error_band_margin"] == pytest.approx(1 / (0.05 * t.max()), rel=1e-9)
+    assert rs["error_band_margin_hz"] == f[np.argmax(t)]
+    zero = {"freq_hz": f.tolist(), "relative": [0.0] * f.size}
+    rs0 = analyse_loop_report("y", controller, plant, error_band=zero).report["robust_stability"]
+    assert rs0["error_band_margin"] is None and rs0["error_band_margin_hz"] is None
+
+
+def test_analyze_reads_the_identified_models_error_band(ideal_analysis):
+    """The gantry's axes are designed from the identified models, whose files carry an error
+    band: every axis reports the margin against it (above 1: the band's plants are all
+    stable with the loop)."""
+    _, results = ideal_analysis
+    for r in results:
+        rs = r.report["robust_stability"]
+        assert r.report["design_model"] == "identified"
+        assert rs["error_band_margin"] > 1, r.axis
