@@ -292,7 +292,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--axis",
         choices=("x", "y", "z", "all"),
         default="all",
-        help="the axis to identify, or all three in turn",
+        help="the axis to identify, or all three (tested at once)",
     )
     p.add_argument(
         "--out",

@@ -122,6 +122,10 @@ def test_reproduce_all_writes_metrics_figures_and_recordings(tmp_path):
             assert_drawn(tmp_path / name)
         else:  # a recording rerun reads, of the loop's error and command
             paths = recorded_paths(tmp_path / name)
-            assert {"/axes/plant/error", "/axes/plant/input/command"} <= paths, (name, paths)
+            axes = {p.split("/")[2] for p in paths if p.startswith("/axes/")}
+            assert any({f"/axes/{a}/error", f"/axes/{a}/input/command"} <= paths for a in axes), (
+                name,
+                paths,
+            )
     cs2 = json.loads((tmp_path / "case-study-2" / "metrics.json").read_text())
     assert cs2["noise_free"]["nmss"]["peak_sample"] == 301
