@@ -80,7 +80,23 @@ def main(args: argparse.Namespace) -> int:
             "runs the ideal-damper drives (its figures: "
             f"{', '.join(figure_names(spec))})",
         )
-    from ..sweep.run import SweepDirectory, SweepDirectoryError, run_sweep
+    from ..sweep.run import (
+        LOCK,
+        RESULTS,
+        STATUS,
+        SUMMARY,
+        SweepDirectory,
+        SweepDirectoryError,
+        run_sweep,
+    )
+
+    spec_path, out_path = Path(args.spec).resolve(), Path(args.out).resolve()
+    if spec_path.parent == out_path and spec_path.name in (SUMMARY, RESULTS, STATUS, LOCK):
+        return fail(
+            "sweep",
+            f"the spec {args.spec} lies in --out {args.out} under the name of a file the sweep "
+            f"writes ({spec_path.name}): rename it or choose another --out",
+        )
 
     if args.scheduler is None:
         cores = _cores()

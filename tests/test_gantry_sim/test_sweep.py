@@ -1501,3 +1501,16 @@ def test_a_full_disk_at_the_start_leaves_a_sweep_that_can_be_started_again(
     code, _, err = _sweep(capsys, path, out, "--workers", "2")  # the disk has room again
     assert code == 0, err
     assert read_status_state(out) == "complete" and len(_rows(out)) == 2
+
+
+@pytest.mark.parametrize("name", ["sweep.json", "results.csv", "status.json"])
+def test_a_spec_named_as_a_file_the_sweep_writes_in_its_own_out_is_refused(name, tmp_path, capsys):
+    """The spec would be read as the sweep's own file (and then overwritten): refused with
+    the name, before anything runs, and the spec kept as it was."""
+    spec = tmp_path / name
+    text = (ROOT / "examples" / "sweeps" / "robustness-small.toml").read_text()
+    spec.write_text(text)
+    assert main(["sweep", str(spec), "--out", str(tmp_path), "--no-plots"]) == 2
+    err = capsys.readouterr().err
+    assert f"the spec {spec} lies in --out {tmp_path}" in err and f"({name})" in err
+    assert spec.read_text() == text and sorted(p.name for p in tmp_path.iterdir()) == [name]
