@@ -86,3 +86,133 @@ def test_bad_internal_models_are_refused(kwargs, needle):
 def test_a_d_root_off_the_unit_circle_is_refused():
     with pytest.raises(ModelError, match="unit circle"):
         InternalModel.from_polynomial([1.0, -0.9])
+
+
+# --- from_polynomial: the rules of its docstring -------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "d",
+    [[1.0], [2.0, -2.0], [1.0, float("nan")], [1.0, -1.0, float("inf")]],
+    ids=["no-mode", "leading-not-1", "nan", "inf"],
+)
+def test_from_polynomial_refuses_coefficients_that_are_not_1_d1_dnd(d):
+    # Documented: D's coefficients are [1, d1, ..., dnd], finite. [2, -2] has the root z = 1
+    # of a valid DC model, so only the leading-coefficient rule refuses it.
+    with pytest.raises(ModelError, match=r"D must be finite coefficients \[1, d1, \.\.\., dnd\]"):
+        InternalModel.from_polynomial(d)
+
+
+def test_from_polynomial_names_the_root_off_the_unit_circle():
+    # D = 1 - 0.25 q^-1 has its one root at z = 0.25.
+    with pytest.raises(ModelError, match="unit circle") as info:
+        InternalModel.from_polynomial([1.0, -0.25])
+    assert "(0.25+0j)" in str(info.value)
+
+
+def test_from_polynomial_refuses_a_repeated_root_at_one():
+    # (1 - q^-1)^2: the DC mode twice, not a simple root.
+    with pytest.raises(ModelError, match="repeated root at z = 1"):
+        InternalModel.from_polynomial([1.0, -2.0, 1.0])
+
+
+def test_from_polynomial_refuses_the_nyquist_root_by_name():
+    # 1 + q^-1 has its root at z = -1.
+    with pytest.raises(ModelError, match=r"root at z = -1 \(Nyquist\)"):
+        InternalModel.from_polynomial([1.0, 1.0])
+
+
+@pytest.mark.parametrize("w", [0.3, 2.5, 3.0])
+def test_from_polynomial_of_one_frequency_has_no_dc_and_keeps_the_realization(w):
+    # 1 - 2 cos(w) q^-1 + q^-2: one mode at w, no DC; w near pi (2.5, 3.0) is still a
+    # frequency, only z = -1 itself is Nyquist.
+    d = [1.0, -2.0 * math.cos(w), 1.0]
+    model = InternalModel.from_polynomial(d, realization="modal")
+    assert model.dc is False
+    assert model.frequencies == pytest.approx((w,), abs=1e-9)
+    assert model.realization == "modal"
+    A, C = model.matrices()
+    c, s = math.cos(w), math.sin(w)
+    np.testing.assert_allclose(A, [[c, -s], [s, c]], atol=1e-9)
+    np.testing.assert_array_equal(C, [[1.0, 0.0]])
+
+
+def test_check_roots_names_the_largest_of_the_off_circle_eigenvalues():
+    # The companion form of 20 harmonics is documented to fail (reference README sec. 2);
+    # the message names three of the offending eigenvalues, the largest in modulus,
+    # rounded to 6 decimals.
+    comp = InternalModel(period=200, harmonics=tuple(range(1, 21)))
+    A, _ = comp.matrices()
+    eig = np.linalg.eigvals(A)
+    largest = eig[np.argsort(-np.abs(eig), kind="stable")][:3]
+    with pytest.raises(ModelError, match="too ill-conditioned") as info:
+        comp.check_roots()
+    text = str(info.value)
+    shown = text[text.index("e.g. [") + len("e.g. [") : text.index("]")]
+    named = [complex(z.strip()) for z in shown.split(", ")]
+    assert len(named) == 3
+    key = lambda z: (round(abs(z), 5), round(z.imag, 5))  # noqa: E731
+    for got, want in zip(sorted(named, key=key), sorted(largest, key=key), strict=True):
+        assert abs(got - want) < 1e-6
+
+
+# --- __post_init__: the parameter rules and the normalized fields --------------------------
+
+
+def test_fields_are_normalized_to_hashable_ints_tuples_and_bools():
+    # A frozen dataclass a user hashes and compares: lists, float periods and truthy dc
+    # give the same model as the canonical spelling.
+    loose = InternalModel(period=200.0, harmonics=[1.0, 3], dc=1, frequencies=[0.25])
+    canon = InternalModel(period=200, harmonics=(1, 3), dc=True, frequencies=(0.25,))
+    assert loose == canon
+    assert hash(loose) == hash(canon)
+    assert type(loose.period) is int
+    assert loose.harmonics == (1, 3) and all(type(h) is int for h in loose.harmonics)
+    assert loose.frequencies == (0.25,)
+    assert loose.dc is True
+    assert InternalModel(dc=0, frequencies=np.array([0.25])).dc is False
+
+
+@pytest.mark.parametrize(
+    "kwargs,needle",
+    [
+        ({"period": 10, "harmonics": (1.5,)}, "harmonics must be whole numbers"),
+        ({"period": 10, "harmonics": (True,)}, "harmonics must be whole numbers"),
+        ({"period": 10.5, "harmonics": (1,)}, "period must be a whole number of samples"),
+        ({"period": True, "dc": True}, "period must be a whole number of samples"),
+        ({"period": 9, "harmonics": (5,)}, "1 <= h < N/2 = 4.5 "),
+        ({"period": 10, "harmonics": (5,)}, "1 <= h < N/2 = 5 "),
+        ({"dc": False, "frequencies": (0.0,)}, "must lie in (0, pi)"),
+        ({"frequencies": (4.0,)}, "dc=True, and pi or above is at or past Nyquist"),
+    ],
+)
+def test_more_bad_internal_models_are_refused_with_the_rule(kwargs, needle):
+    with pytest.raises(ModelError) as info:
+        InternalModel(**kwargs)
+    assert needle in str(info.value)
+
+
+def test_the_smallest_periods_are_accepted():
+    # Documented: period N >= 2, harmonics 1 <= h < N/2. N = 2 (DC only) and N = 3 with h = 1
+    # are the smallest legal models.
+    assert InternalModel(period=2, dc=True).order == 1
+    three = InternalModel(period=3, harmonics=(1,), dc=False)
+    assert three.omegas == pytest.approx((2 * math.pi / 3,))
+
+
+def test_a_model_without_modes_is_refused_with_the_rule():
+    with pytest.raises(ModelError, match=r"^the internal model has no mode: set dc, harmonics"):
+        InternalModel(dc=False)
+
+
+@pytest.mark.parametrize(
+    "dc,order,what",
+    [(True, 1 + 2 * 151, "(DC and 151 frequencies)"), (False, 2 * 151, "(151 frequencies)")],
+)
+def test_an_internal_model_over_the_order_limit_names_its_modes(dc, order, what):
+    # 150 harmonics and one further frequency: 151 frequencies, order 2 * 151 (+ 1 with DC),
+    # above MAX_MODEL_ORDER = 2 * 150 + 1 when DC is in, and (302) above it without.
+    with pytest.raises(ModelError) as info:
+        InternalModel(period=400, harmonics=tuple(range(1, 151)), frequencies=(0.001,), dc=dc)
+    text = str(info.value)
+    assert f"the internal model has order {order} {what};" in text

@@ -88,3 +88,64 @@ def test_bad_plants_are_refused_with_the_value_and_the_rule(kwargs, needle):
         DiscretePlant(**kwargs)
     assert needle in str(info.value)
     assert isinstance(info.value, ValueError)
+
+
+# --- from_control: the documented conversion rules -----------------------------------------
+
+
+def test_from_control_normalizes_by_the_leading_denominator_coefficient():
+    import control
+
+    # 2 / (2 z - 1) = 1 z^-1 / (1 - 0.5 z^-1): a_i = D_i / D_0, b = N / D_0.
+    plant = DiscretePlant.from_control(control.tf([2.0], [2.0, -1.0], 0.1))
+    assert plant.a == pytest.approx((-0.5,))
+    assert plant.b == pytest.approx((1.0,))
+    assert plant.input_delay == 0
+
+
+def test_from_control_zero_threshold_is_relative_to_the_largest_coefficient():
+    import control
+
+    # N = 1e-8 z^2 + 1000 z - 500: the head 1e-8 is below 1e-10 * 1000, so zero; the plant
+    # is strictly proper with b = (1000, -500) / D_0.
+    big = control.tf([1e-8, 1000.0, -500.0], [1.0, -0.5, 0.1], 1.0)
+    plant = DiscretePlant.from_control(big)
+    assert plant.b == pytest.approx((1000.0, -500.0))
+    # N = 1e-12 z + 1e-3: the head is 1e-9 of the largest, above the threshold: a real
+    # (tiny) direct feedthrough, refused.
+    small = control.tf([1e-12, 1e-3], [1.0, -0.5], 1.0)
+    with pytest.raises(ModelError, match="direct feedthrough"):
+        DiscretePlant.from_control(small)
+
+
+def test_from_control_refuses_an_unspecified_timebase():
+    import control
+
+    sys = control.tf([1.0], [1.0, -0.5], None)  # dt = None: neither continuous nor discrete
+    for dt in (None, 0.1):
+        with pytest.raises(ModelError, match=r"timebase is unspecified \(dt = None\)"):
+            DiscretePlant.from_control(sys, dt)
+
+
+def test_from_control_messages_state_the_rule():
+    import control
+
+    with pytest.raises(ModelError, match=r"^a continuous-time system needs dt \(s\)"):
+        DiscretePlant.from_control(control.tf([1.0], [1.0, 1.0]))
+    with pytest.raises(ModelError, match=r"unspecified \(dt = True\); pass dt$"):
+        DiscretePlant.from_control(control.tf([1.0], [1.0, -0.5], True))
+    with pytest.raises(ModelError, match=r"^the numerator is zero: the plant has no input$"):
+        DiscretePlant.from_control(control.tf([0.0], [1.0, -0.5], 1.0))
+    # (z - 0.5) / (z - 0.2): numerator and denominator both of degree 1.
+    with pytest.raises(ModelError, match=r"numerator of degree 1, denominator of degree 1\)$"):
+        DiscretePlant.from_control(control.tf([1.0, -0.5], [1.0, -0.2], 1.0))
+
+
+def test_plant_fields_are_normalized_to_float_dt_and_int_delay():
+    # Documented types: dt a float of seconds, input_delay whole samples (an int).
+    plant = DiscretePlant(a=[-0.5], b=[1.0], dt=1, input_delay=2.0)
+    assert type(plant.dt) is float and plant.dt == 1.0
+    assert type(plant.input_delay) is int and plant.input_delay == 2
+    assert plant.delayed_b == (0.0, 0.0, 1.0)
+    with pytest.raises(ModelError, match=r"^dt must be a number of seconds; got dt = 'soon'"):
+        DiscretePlant(a=[-0.5], b=[1.0], dt="soon")
