@@ -852,18 +852,33 @@ def bench_against(python: str, *, repeats: int = 5, cycles: int | None = None) -
     }
 
 
-def bench_all(against: str | None = None) -> dict:
+def bench_all(against: str | None = None, *, quick: bool = False) -> dict:
     """Every benchmark of the project, with the keys of ``gantry-sim bench``'s bench.json;
     ``against``: the Python of another version to time beside this one (first, so that a
-    failure there costs no other benchmark)."""
-    compared = {} if against is None else {"against": bench_against(against)}
-    controllers = bench_controllers()
-    gantry = bench_gantry()
-    effects = bench_effects()
-    recording = bench_recording()
+    failure there costs no other benchmark); ``quick``: each benchmark once, its runs 4 s
+    long (figures that show it runs, too noisy to quote)."""
+    if quick:
+        sizes = {
+            "controllers": {"steps": 2000, "loop_steps": 1000, "repeats": 1},
+            "gantry": {"duration": 4.0, "repeats": 1, "sleep": False},
+            "effects": {"duration": 4.0, "repeats": 1},
+            "recording": {"duration": 4.0, "repeats": 1},
+            "startup": {"repeats": 1},
+            "sweep": {"cycles": 1, "samples": 2, "repeats": 1},
+            "against": {"repeats": 1, "cycles": 1},
+        }
+    else:
+        sizes = {}
+    compared = (
+        {} if against is None else {"against": bench_against(against, **sizes.get("against", {}))}
+    )
+    controllers = bench_controllers(**sizes.get("controllers", {}))
+    gantry = bench_gantry(**sizes.get("gantry", {}))
+    effects = bench_effects(**sizes.get("effects", {}))
+    recording = bench_recording(**sizes.get("recording", {}))
     identify = bench_identify()
-    startup = bench_startup()
-    sweep = bench_sweep()
+    startup = bench_startup(**sizes.get("startup", {}))
+    sweep = bench_sweep(**sizes.get("sweep", {}))
     return {
         **compared,
         "controller_step_us": controllers["controller_step_us"],

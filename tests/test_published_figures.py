@@ -9,6 +9,7 @@ without re-measuring, or a change that moves a published figure, fails here."""
 from __future__ import annotations
 
 import json
+import os
 import re
 from decimal import Decimal
 from pathlib import Path
@@ -173,9 +174,14 @@ def test_the_baselines_pages_rows_for_zpetc_are_what_the_study_measures():
 
 
 @pytest.mark.slow
+@pytest.mark.skipif(
+    os.environ.get("GANTRY_FULL_STUDIES") != "1",
+    reason="the whole baselines study (about 60 s): GANTRY_FULL_STUDIES=1 runs it",
+)
 def test_the_baselines_pages_tables_and_the_readme_are_what_the_study_measures():
-    """The whole study (about 50 s): every row of the page's two tables, and the README's
-    last-cycle figures of the NMSS and the PID with ZPETC."""
+    """The whole study (about 60 s; outside the default run, which checks two of its
+    baselines above, with ``GANTRY_FULL_STUDIES=1``): every row of the page's two tables,
+    and the README's last-cycle figures of the NMSS and the PID with ZPETC."""
     page = (ROOT / "docs" / "explanation" / "baselines.md").read_text().splitlines()
     metrics, rows = _baselines_rows()
     assert len(rows) == 30

@@ -57,7 +57,7 @@ def main(args: argparse.Namespace) -> int:
         return fail("bench", problem)
     against = None if args.against is None else shutil.which(str(Path(args.against).absolute()))
     t0 = time.perf_counter()
-    results = bench_all(against or args.against)
+    results = bench_all(against or args.against, quick=getattr(args, "quick", False))
     results["wall_time_s"] = time.perf_counter() - t0
     path = write_json(results, Path(args.out) / "bench.json")
     print(

@@ -389,6 +389,12 @@ def build_parser() -> argparse.ArgumentParser:
         "this one's, in interleaved rounds: their real-time factors and ratio (default: this "
         "version alone)",
     )
+    p.add_argument(
+        "--quick",
+        action="store_true",
+        help="every benchmark once and short (runs of 4 s, one repeat): figures too noisy to "
+        "quote, that show the benchmarks run (default: the full benchmarks, about 3 minutes)",
+    )
 
     p = command(
         "sweep",

@@ -124,8 +124,9 @@ def test_reproduce_case_study_2_writes_the_papers_peaks(tmp_path):
 
 @pytest.mark.slow
 def test_bench_writes_every_figure(tmp_path):
-    # The figures themselves are machine-dependent; here only that they are all measured.
-    assert main(["bench", "--out", str(tmp_path)]) == 0
+    # The figures themselves are machine-dependent; here only that they are all measured
+    # (--quick: each benchmark once and short; the full bench takes about 3 minutes).
+    assert main(["bench", "--quick", "--out", str(tmp_path)]) == 0
     bench = json.loads((tmp_path / "bench.json").read_text())
     for key in (
         "case_study_2_speedup_vs_python_control",

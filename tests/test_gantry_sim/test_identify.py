@@ -205,14 +205,18 @@ def test_model_files_round_trip_with_provenance(identified, tmp_path):
 
 
 @pytest.fixture(scope="module")
-def identified_as_shipped(physics):
+def identified_as_shipped(identified):
     """The identification at the orders the shipped models record (``gantry-sim identify
-    --order x=7,3 --order y=3,1 --order z=3,1``)."""
-    orders = {}
+    --order x=7,3 --order y=3,1 --order z=3,1``): the same tests, fitted at those orders."""
+    out = {}
     for a in AXES:
         recorded = load_identified(a)[1]["provenance"]["orders"]
-        orders[a] = (recorded["poles"], recorded["zeros"])
-    return identify_axes(AXES, orders=orders, physics=physics)
+        frf = identified[a].frf
+        model = fit_transfer_function(
+            frf.freq_hz, frf.response, poles=recorded["poles"], zeros=recorded["zeros"]
+        )
+        out[a] = dataclasses.replace(identified[a], model=model, plant=discretize(model, 0.01))
+    return out
 
 
 @pytest.mark.parametrize("axis", AXES)
