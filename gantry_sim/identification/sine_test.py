@@ -358,6 +358,7 @@ def identify_axes(
     dt: float = CONTROL_DT,
     physics: GantryPhysics | None = None,
     rig: dict[str, AxisRig] | None = None,
+    compare: bool = True,
 ) -> dict[str, IdentifiedAxis]:
     """Sine-stream tests of ``axes``, all at once (:func:`estimate_frequency_responses`), on
     the rig with ``rig``'s effects (default the rig's); each axis's fit and its ZOH.
@@ -365,18 +366,25 @@ def identify_axes(
     ``orders`` = (poles, zeros), one pole at the origin, for every axis, or a dict of them by
     axis (an axis it leaves out, or maps to None, is chosen); by default each axis's order is
     the one its data supports (:func:`gantry_sim.identification.fit.select_order`, with the
-    points' standard deviations from the test)."""
+    points' standard deviations from the test). With an order given, ``compare`` also makes
+    and records the criterion's choice (``provenance.orders.selection``; None without)."""
     physics = physics or GantryPhysics()
     tests = {a: (tests or {}).get(a) or default_test(physics, a) for a in axes}
     rigs = dict(servo_rig() if physics.servo else RIG) | dict(rig or {})
     by_axis = orders if isinstance(orders, dict) else dict.fromkeys(axes, orders)
     frfs = estimate_frequency_responses(axes, tests, physics, rigs)
-    return {a: _identified(a, frfs[a], tests[a], by_axis.get(a), dt, physics, rigs) for a in axes}
+    return {
+        a: _identified(a, frfs[a], tests[a], by_axis.get(a), dt, physics, rigs, compare)
+        for a in axes
+    }
 
 
-def _identified(axis, frf, test, orders, dt, physics, rigs) -> IdentifiedAxis:
-    # The criterion's choice is made and recorded even when the order is given.
-    selection = select_order(frf.freq_hz, frf.response, sample_rate=frf.sample_rate, std=frf.std)
+def _identified(axis, frf, test, orders, dt, physics, rigs, compare) -> IdentifiedAxis:
+    selection = None
+    if orders is None or compare:
+        selection = select_order(
+            frf.freq_hz, frf.response, sample_rate=frf.sample_rate, std=frf.std
+        )
     if orders is None:
         poles, zeros, model = selection.poles, selection.zeros, selection.model
     else:
@@ -398,7 +406,7 @@ def _identified(axis, frf, test, orders, dt, physics, rigs) -> IdentifiedAxis:
             "zeros": zeros,
             "integrator": True,
             "given": orders is not None,
-            "selection": selection.as_dict(),
+            "selection": None if selection is None else selection.as_dict(),
         },
         "fit_error": {
             "max_db": model.max_error_db,

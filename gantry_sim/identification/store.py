@@ -15,7 +15,7 @@ import numpy as np
 
 from controllers import DiscretePlant
 
-__all__ = ["IDENTIFIED_DIR", "load_identified", "save_identified"]
+__all__ = ["IDENTIFIED_DIR", "load_identified", "save_identified", "shipped_orders"]
 
 IDENTIFIED_DIR = Path(__file__).with_name("identified")
 
@@ -72,3 +72,13 @@ def load_identified(axis: str, directory: Path = IDENTIFIED_DIR) -> tuple[Discre
     except (KeyError, TypeError, ValueError) as exc:
         raise ValueError(f"{path}: not a valid identified model: {exc}") from exc
     return plant, doc
+
+
+def shipped_orders(directory: Path = IDENTIFIED_DIR) -> dict[str, tuple[int, int]]:
+    """Each axis's (poles, zeros) as its model file records them: the orders the shipped
+    models were fitted at, for a re-identification that is to give models like them."""
+    out = {}
+    for axis in ("x", "y", "z"):
+        orders = load_identified(axis, directory)[1]["provenance"]["orders"]
+        out[axis] = (int(orders["poles"]), int(orders["zeros"]))
+    return out

@@ -30,8 +30,8 @@ from controllers.threads import single_threaded
 
 from ..design.kinds import build_controller, build_plugin, is_builtin
 from ..drives import DEFAULT_DRIVE
-from ..identification.sine_test import identify_axis
-from ..identification.store import save_identified
+from ..identification.sine_test import identify_axes
+from ..identification.store import save_identified, shipped_orders
 from ..output.rundir import SignalInterrupt
 from ..rig.env import DriveInputError, GantryEnv
 from ..rig.mjcf import AXES
@@ -137,9 +137,14 @@ class CaseRunner:
         plan = replace(base, scenario=scenario, seed=case.run_seed)
         if spec.design == "reidentified":
             with tempfile.TemporaryDirectory(prefix="gantry-sweep-") as tmp:
+                # On the servo drives, at the shipped models' orders (the models the nominal
+                # designs come from); on the ideal-damper drives, the orders their data support.
+                orders = shipped_orders() if ph.servo else None
+                found = identify_axes(
+                    AXES, orders=orders, physics=ph, rig=scenario.rig, compare=False
+                )
                 for a in AXES:
-                    ident = identify_axis(a, physics=ph, rig=scenario.rig)
-                    save_identified(ident, Path(tmp) / a)
+                    save_identified(found[a], Path(tmp) / a)
                 env = self._env(plan, ph, directory=Path(tmp))
         else:
             env = self._env(plan, ph)

@@ -336,3 +336,19 @@ def test_a_given_order_is_fitted_and_said(tmp_path, capsys):
     assert doc["provenance"]["orders"]["given"] is True
     assert doc["provenance"]["orders"]["selection"]["chosen"] == [3, 1]
     assert not (tmp_path / "x").exists()
+
+
+def test_the_shipped_orders_are_those_of_the_shipped_models():
+    """What a re-identified sweep fits at on the servo drives: each model file's own numbers
+    of continuous poles and zeros."""
+    from gantry_sim.identification.store import shipped_orders
+
+    for axis, (poles, zeros) in shipped_orders().items():
+        doc = load_identified(axis)[1]
+        assert (poles, zeros) == (len(doc["continuous"]["poles"]), len(doc["continuous"]["zeros"]))
+
+
+def test_a_given_order_without_comparison_skips_the_criterion(identified, physics):
+    found = identify_axes(("z",), orders=(3, 1), physics=physics, compare=False)["z"]
+    assert found.selection is None and found.provenance["orders"]["selection"] is None
+    assert found.model.poles.size == 3 and found.model.zeros.size == 1
