@@ -224,19 +224,22 @@ def test_the_ripple_follows_a_moving_carriage_step_by_step(physics, axis):
     kf, kv = _servo(physics, axis)
     ph = _only(physics, axis, rig)
     ph.set_drive(axis, 0.08 * kv / kf)  # about 0.08 m/s: 32 mm, more than a pitch, in 0.4 s
+    _assert_the_ripple_follows_the_carriage(ph, axis, rig, 400)
+
+
+def _assert_the_ripple_follows_the_carriage(ph, axis, rig, steps):
+    """Step by step, the ripple force is the sine of the position at the step's start; the
+    carriage crossed more than a pitch (the ripple took both signs, near its amplitude); the
+    other axes have none."""
     seen = []
-    for _ in range(400):
+    for _ in range(steps):
         q = ph.carriage_position(axis)
         ph.step(1)
         expected = rig.ripple_n * math.sin(2 * math.pi * q / rig.ripple_pitch_m)
         assert ph.ripple_force(axis) == pytest.approx(expected, rel=1e-12, abs=1e-12)
         seen.append(ph.ripple_force(axis))
-    # The carriage crossed more than a pitch: the ripple took both signs, near its amplitude.
     assert max(seen) > 0.9 * rig.ripple_n and min(seen) < -0.9 * rig.ripple_n
-    # The other axes have none.
-    for a in AXES:
-        if a != axis:
-            assert ph.ripple_force(a) == 0.0
+    assert all(ph.ripple_force(a) == 0.0 for a in AXES if a != axis)
 
 
 def test_no_ripple_force_when_the_ripple_is_off(physics):
@@ -474,15 +477,7 @@ def test_on_the_servo_drives_the_ripple_is_the_sine_of_the_position_step_by_step
     rig = RIG[axis]
     ph = _only(servo_physics, axis, rig)
     ph.set_drive(axis, 2.0)  # the loop drives the carriage across more than a pitch
-    seen = []
-    for _ in range(800):
-        q = ph.carriage_position(axis)
-        ph.step(1)
-        expected = rig.ripple_n * math.sin(2 * math.pi * q / rig.ripple_pitch_m)
-        assert ph.ripple_force(axis) == pytest.approx(expected, rel=1e-12, abs=1e-12)
-        seen.append(ph.ripple_force(axis))
-    assert max(seen) > 0.9 * rig.ripple_n and min(seen) < -0.9 * rig.ripple_n
-    assert all(ph.ripple_force(a) == 0.0 for a in AXES if a != axis)
+    _assert_the_ripple_follows_the_carriage(ph, axis, rig, 800)
 
 
 @pytest.mark.parametrize("axis", HORIZONTAL)
