@@ -59,6 +59,8 @@ ORDER_RULE = (
 _MAX_ITERATIONS = 60
 # Relative Riccati residual a doubling solution must reach.
 _RESIDUAL_TOL = 1e-8
+# Newton steps that refine a doubling solution short of it: each squares its error.
+_NEWTON_STEPS = 3
 
 
 def check_order(order: int, what: str, *, limit: int = MAX_ORDER) -> None:
@@ -88,8 +90,11 @@ def solve_dare_doubling(
         G_{k+1} = G_k + A_k W_k^-1 G_k A_k'
         H_{k+1} = H_k + A_k' H_k W_k^-1 A_k
 
-    H_k converges quadratically to X (A_k to 0 as (A - B K)^(2^k)). The result is checked:
-    the relative residual of the equation below 1e-8 and the closed loop A - B K stable.
+    H_k converges quadratically to X (A_k to 0 as (A - B K)^(2^k)). When Q is large against
+    B R^-1 B', W_k is ill-conditioned and H_k's relative error about cond(W_k) times the
+    machine epsilon; up to three Newton (Hewer) steps then refine it, each a Stein equation
+    summed by squared Smith iterations. The result is checked: the relative residual of the
+    equation below 1e-8 and the closed loop A - B K stable.
 
     Parameters
     ----------
@@ -147,10 +152,21 @@ def solve_dare_doubling(
             f"({n} states) did not converge in {_MAX_ITERATIONS} iterations"
         )
     X = H
-    K = solve(B.T @ X @ B + R, B.T @ X @ A)
-    residual = A.T @ X @ A - (A.T @ X @ B) @ K + Q - X
-    scale = max(np.linalg.norm(X), np.linalg.norm(Q), np.finfo(float).tiny)
-    relative = float(np.linalg.norm(residual) / scale)
+    K, relative = _gain_and_residual(A, B, Q, R, X)
+    for _ in range(_NEWTON_STEPS):
+        if relative <= _RESIDUAL_TOL:
+            break
+        # W_k is as ill-conditioned as Q is large against B R^-1 B' (cheap control), and
+        # the doubling's X then carries about cond(W) eps of relative error. A Newton step
+        # (Hewer's) in correction form removes it: with the closed loop F = A - B K, the
+        # correction D = F' D F + residual(X), summed by squared Smith iterations.
+        F = A - B @ K
+        with np.errstate(all="ignore"):
+            D = _stein_by_doubling(F, _residual(A, B, Q, X, K))
+        if D is None:
+            break
+        X = X + 0.5 * (D + D.T)
+        K, relative = _gain_and_residual(A, B, Q, R, X)
     if not relative <= _RESIDUAL_TOL:
         raise DesignError(
             f"LQR design failed for {what}: the doubling solution of the Riccati equation "
@@ -164,6 +180,36 @@ def solve_dare_doubling(
             f"({n} states) is not stabilizing (closed-loop spectral radius {radius:.6g} >= 1)"
         )
     return X, K, poles
+
+
+def _residual(A, B, Q, X, K):
+    """X's Riccati residual A'XA - A'XB K + Q - X, for K = (R + B'XB)^-1 B'XA."""
+    return A.T @ X @ A - (A.T @ X @ B) @ K + Q - X
+
+
+def _gain_and_residual(A, B, Q, R, X):
+    """K = (R + B'XB)^-1 B'XA and X's relative Riccati residual."""
+    from scipy.linalg import solve
+
+    K = solve(B.T @ X @ B + R, B.T @ X @ A)
+    scale = max(np.linalg.norm(X), np.linalg.norm(Q), np.finfo(float).tiny)
+    return K, float(np.linalg.norm(_residual(A, B, Q, X, K)) / scale)
+
+
+def _stein_by_doubling(F, M):
+    """D = sum_k (F')^k M F^k, the solution of D = F'DF + M for a stable F, by squared
+    Smith iterations (F^(2^k) -> 0); None when they do not converge."""
+    D = np.array(M, dtype=float)
+    Fk = np.array(F, dtype=float)
+    for _ in range(_MAX_ITERATIONS):
+        step = Fk.T @ D @ Fk
+        D = D + step
+        Fk = Fk @ Fk
+        if not np.all(np.isfinite(D)):
+            return None
+        if np.linalg.norm(step, 1) <= 1e-16 * np.linalg.norm(D, 1):
+            return D
+    return None
 
 
 def suspect_modes(A: np.ndarray, B: np.ndarray, *, loose: float = 1e-6) -> np.ndarray:

@@ -104,3 +104,23 @@ def test_check_order_refuses_only_orders_above_the_limit():
     check_order(MAX_ORDER, "the pair")
     with pytest.raises(DesignError, match=r"^the pair has 6 states; a design takes at most 5 "):
         check_order(6, "the pair", limit=5)
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_doubling_solves_cheap_control_as_scipy_does(seed):
+    # Q = 1e8 I against R = 1: I + G H is ill-conditioned (about 1e8), and the doubling's
+    # X alone misses the 1e-8 residual (each of these 12 pairs did before the Newton
+    # refinement). Refined, it is scipy's QZ solution within 1e-6 relative.
+    from scipy.linalg import solve_discrete_are
+
+    rng = np.random.default_rng(seed)
+    n = 6
+    A = rng.normal(size=(n, n)) / np.sqrt(n) * 1.3
+    B = rng.normal(size=(n, 1))
+    Q, R = 1e8 * np.eye(n), np.eye(1)
+    X, K, poles = solve_dare_doubling(A, B, Q, R)
+    P = solve_discrete_are(A, B, Q, R)
+    assert np.linalg.norm(X - P) <= 1e-6 * np.linalg.norm(P)
+    K_scipy = np.linalg.solve(B.T @ P @ B + R, B.T @ P @ A)
+    assert np.linalg.norm(K - K_scipy) <= 1e-6 * np.linalg.norm(K_scipy)
+    assert np.max(np.abs(poles)) < 1.0
