@@ -12,12 +12,6 @@ The names below import on first use, so that ``import gantry_sim`` (and ``gantry
 from __future__ import annotations
 
 import importlib
-from importlib.metadata import PackageNotFoundError, version
-
-try:
-    __version__ = version("gantry-rc")
-except PackageNotFoundError:  # a checkout that is not installed
-    __version__ = "0+unknown"
 
 _EXPORTS = {
     "GantryEnv": "gantry_sim.rig.env",
@@ -38,7 +32,23 @@ _EXPORTS = {
 __all__ = ["__version__", *sorted(_EXPORTS)]
 
 
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("gantry-rc")
+    except PackageNotFoundError:  # a checkout that is not installed
+        return "0+unknown"
+
+
 def __getattr__(name: str):
+    # The version, too, is read on first use: the metadata's import and the search of the
+    # installed distributions would otherwise come before the command line's first signal
+    # handlers (gantry_sim.interrupts), in the window where a signal ends in a traceback.
+    if name == "__version__":
+        value = _version()
+        globals()[name] = value
+        return value
     if name in _EXPORTS:
         value = getattr(importlib.import_module(_EXPORTS[name]), name)
         globals()[name] = value
@@ -47,4 +57,4 @@ def __getattr__(name: str):
 
 
 def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(_EXPORTS))
+    return sorted(set(globals()) | set(_EXPORTS) | {"__version__"})

@@ -8,7 +8,6 @@ importing anything heavy: the command line imports it before MuJoCo or numpy.
 from __future__ import annotations
 
 import signal
-import threading
 
 __all__ = ["EARLY_SIGNALS", "SignalInterrupt", "console_entry", "record_early_signals"]
 
@@ -31,11 +30,12 @@ def record_early_signals() -> None:
     """Until :func:`gantry_sim.cli.main` installs its handlers, record SIGINT and SIGTERM
     instead of dying of them (or printing a KeyboardInterrupt's traceback) in the imports; a
     signal the process ignores stays ignored. Only the ``gantry-sim`` command calls this."""
-    if threading.current_thread() is not threading.main_thread():
-        return
     for s in (signal.SIGINT, signal.SIGTERM):
         if signal.getsignal(s) is not signal.SIG_IGN:
-            signal.signal(s, _record)
+            try:
+                signal.signal(s, _record)
+            except ValueError:  # not the main thread: handlers are the main thread's
+                return
 
 
 def console_entry() -> None:

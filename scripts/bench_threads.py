@@ -30,13 +30,13 @@ def _free(scipy: bool):
 def _designs() -> None:
     for axis in AXES:
         plant = design_model(axis)
-        nmss_controller(plant, default_internal_model(), weights=axis_weights(plant))
+        nmss_controller(plant, default_internal_model(), weights=axis_weights(plant, axis))
 
 
 def _large() -> None:
     plant = design_model("x")
     model = InternalModel(period=1000, harmonics=tuple(range(1, 51)), realization="modal")
-    nmss_controller(plant, model, weights=axis_weights(plant))
+    nmss_controller(plant, model, weights=axis_weights(plant, "x"))
 
 
 def _time(fn) -> float:

@@ -309,8 +309,8 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="[AXIS=]auto|P,Z",
         help="the fit's order: auto (the default: the order the held-out frequencies support, "
         "gantry_sim.identification.fit.select_order) or P poles (one at the origin) and Z "
-        "zeros; for every axis, or one axis with AXIS= (repeat for each; the shipped models: "
-        "x=7,3 y=3,1 z=3,1)",
+        "zeros; for every axis, or one axis with AXIS= (repeat for each; the shipped models are "
+        "the criterion's: x=5,4 y=5,4 z=3,1)",
     )
     p.add_argument(
         "--drive",

@@ -38,6 +38,7 @@ import math
 import signal
 import sys
 import warnings
+from collections.abc import Sequence
 from importlib.metadata import entry_points
 from numbers import Real
 from pathlib import Path
@@ -64,7 +65,7 @@ from ..identification.store import IDENTIFIED_DIR, load_identified
 from ..interrupts import SignalInterrupt
 from ..rig.axis_models import reference_plant
 from ..rig.mjcf import AXES, drive_range
-from ..rig.task import TaskSpec
+from ..rig.task import DEFAULT_HARMONICS, TaskSpec
 from .cache import cached_minimal_controller, cached_nmss_controller
 from .names import (
     ENTRY_POINT_GROUP,
@@ -91,6 +92,7 @@ __all__ = [
     "as_controller",
     "axis_nmss_controller",
     "axis_weights",
+    "observer_state_weight",
     "build_controller",
     "build_model_controller",
     "build_plugin",
@@ -110,7 +112,7 @@ __all__ = [
     "switches_in_cold",
 ]
 
-DEFAULT_HARMONICS = 10  # harmonics of the cycle in the internal model, DC besides
+DEFAULT_HARMONIC_NUMBERS = tuple(range(1, DEFAULT_HARMONICS + 1))
 SAMPLES_PER_CYCLE = TaskSpec().samples_per_cycle  # the rig's 2 s cycle at 100 Hz: 200
 CONTROL_DT = TaskSpec().control_dt  # s: the rig's control period
 
@@ -125,37 +127,69 @@ def drive_limits(axis: str) -> Limits:
 # weights do not transfer: read in metres they give a loop of spectral radius 0.9992 on the
 # X axis; read in millimetres (past errors weighted 1e6 per m^2) they make the Y loop lose its
 # robustness near the Nyquist frequency and amplify the 10 um sensor noise about tenfold.
-# These weigh past errors by 1e3 per m^2 and the observer's measurement by 1e-4: per-cycle
-# RMS errors of about 8, 21 and 17 um on X, Y, Z in pick-and-place with 10 um sensor noise
-# (tests/test_gantry_sim/test_pick_and_place.py).
+# These weigh past errors by 1e3 per m^2. The disturbance observer weighs its measurement by
+# an axis's own weight r and each harmonic h of its internal model by h^-p (DC and the first
+# harmonic by 1): X and Z r = 1e-4, p = 0 (every mode alike); Y r = 3e-4, p = 3. Y's
+# identified model holds its 37 Hz flexible mode, and with X's weights its loop keeps a
+# modulus margin of only 0.21 there (noise gain 3.2). Learning the higher harmonics more
+# slowly, as a repetitive controller's Q filter does, keeps 0.39 (noise gain 1.4) and a
+# first cycle as fast as before; a larger r alone (1e-2: 0.41) slows the first cycles until
+# parts are missed (models/README.md gives the measurements).
 ERROR_WEIGHT = 1e3
-OBSERVER_MEASUREMENT_WEIGHT = 1e-4
+OBSERVER_WEIGHTS = {"x": (1e-4, 0.0), "y": (3e-4, 3.0), "z": (1e-4, 0.0)}  # axis: (r, p)
 
 
-def axis_weights(plant: DiscretePlant) -> Weights:
-    """LQR weights for an axis: ``ERROR_WEIGHT`` on each past error, 1 on past inputs and on
-    the command, identity and ``OBSERVER_MEASUREMENT_WEIGHT`` for the observer."""
+def _observer_weights(axis: str) -> tuple[float, float]:
+    if axis not in OBSERVER_WEIGHTS:
+        raise ValueError(f"axis {axis!r} is unknown; known: {', '.join(AXES)}")
+    return OBSERVER_WEIGHTS[axis]
+
+
+def observer_state_weight(axis: str, harmonics: Sequence[int], dc: bool = True):
+    """The disturbance observer's state weight for ``axis`` and a modal internal model of
+    ``harmonics`` (DC first when ``dc``): 1 (the identity) when the axis's roll-off p is 0,
+    else the diagonal of 1 for DC and h^-p for each of harmonic h's two states."""
+    p = _observer_weights(axis)[1]
+    if p == 0.0:
+        return 1.0
+    diagonal = [1.0] * bool(dc) + [float(h) ** -p for h in harmonics for _ in (0, 1)]
+    return np.diag(diagonal)
+
+
+def axis_weights(
+    plant: DiscretePlant, axis: str, harmonics: Sequence[int] = DEFAULT_HARMONIC_NUMBERS
+) -> Weights:
+    """LQR weights for ``axis``'s model and an internal model of DC and ``harmonics``
+    (modal): ``ERROR_WEIGHT`` on each past error, 1 on past inputs and on the command; the
+    observer's :func:`observer_state_weight` and the axis's measurement weight
+    (``OBSERVER_WEIGHTS``)."""
     n, m = plant.n, len(plant.delayed_b)
     q = np.diag(np.concatenate((np.full(n, ERROR_WEIGHT), np.ones(m - 1))))
     return Weights(
         state_weight=q,
         input_weight=1.0,
-        observer_state_weight=1.0,
-        observer_input_weight=OBSERVER_MEASUREMENT_WEIGHT,
+        observer_state_weight=observer_state_weight(axis, harmonics),
+        observer_input_weight=_observer_weights(axis)[0],
     )
 
 
-def minimal_weights(plant: DiscretePlant) -> Weights:
+def minimal_weights(
+    plant: DiscretePlant, axis: str, harmonics: Sequence[int] = DEFAULT_HARMONIC_NUMBERS
+) -> Weights:
     """Weights of the minimal-realization design with the same meaning as :func:`axis_weights`:
     ``ERROR_WEIGHT`` on the output (Q = q C_p' C_p, plus 1e-12 I for definiteness), 1 on the
-    command, and the observer as in :func:`axis_weights`."""
+    command, and the observer as in :func:`axis_weights` (its plant states weighed by 1)."""
     _, _, C = plant.canonical_matrices()
     q = ERROR_WEIGHT * (C.T @ C) + 1e-12 * np.eye(C.shape[1])
+    # The minimal observer's state: the plant's, weighed by 1, then the internal model's.
+    shaped = observer_state_weight(axis, harmonics)
+    if not np.isscalar(shaped):
+        shaped = np.diag(np.concatenate((np.ones(C.shape[1]), np.diag(shaped))))
     return Weights(
         state_weight=q,
         input_weight=1.0,
-        observer_state_weight=1.0,
-        observer_input_weight=OBSERVER_MEASUREMENT_WEIGHT,
+        observer_state_weight=shaped,
+        observer_input_weight=_observer_weights(axis)[0],
     )
 
 
@@ -169,15 +203,21 @@ def default_internal_model(
 
 
 def axis_nmss_controller(
-    plant: DiscretePlant, *, limits: Limits, harmonics: int = DEFAULT_HARMONICS, **options
+    plant: DiscretePlant,
+    axis: str,
+    *,
+    limits: Limits,
+    harmonics: int = DEFAULT_HARMONICS,
+    **options,
 ):
-    """The gantry's NMSS repetitive controller for an axis model: DC and ``harmonics``
-    harmonics of the cycle (modal), :func:`axis_weights`, the drive's ``limits``; read from
-    the design cache (:mod:`gantry_sim.design.cache`) when it holds it."""
+    """The gantry's NMSS repetitive controller for ``axis``'s model ``plant``: DC and
+    ``harmonics`` harmonics of the cycle (modal), :func:`axis_weights`, the drive's
+    ``limits``; read from the design cache (:mod:`gantry_sim.design.cache`) when it holds
+    it."""
     return cached_nmss_controller(
         plant,
         default_internal_model(harmonics),
-        weights=axis_weights(plant),
+        weights=axis_weights(plant, axis, range(1, harmonics + 1)),
         limits=limits,
         **options,
     )
@@ -185,7 +225,9 @@ def axis_nmss_controller(
 
 def reference_nmss_controller(axis: str, **options):
     """An NMSS repetitive controller for ``axis`` designed from its reference model."""
-    return axis_nmss_controller(reference_plant(axis), limits=drive_limits(axis), **options)
+    return axis_nmss_controller(
+        reference_plant(axis), axis, limits=drive_limits(axis), **options
+    )
 
 
 @single_threaded(scipy=False)
@@ -193,7 +235,7 @@ def default_controllers(**options) -> dict[str, Controller]:
     """One NMSS repetitive controller per axis, from the identified models (the default):
     the controllers never see the simulator's parameters."""
     return {
-        a: _for_axis(axis_nmss_controller(design_model(a), limits=drive_limits(a), **options), a)
+        a: _for_axis(axis_nmss_controller(design_model(a), a, limits=drive_limits(a), **options), a)
         for a in AXES
     }
 
@@ -218,7 +260,7 @@ PERIOD_MODES = ("fixed", "belt")  # an NMSS's internal model: the task's period,
 MAX_BELT_HARMONICS = 20
 
 
-def _nmss(plant, limits, variant, options):
+def _nmss(axis, plant, limits, variant, options):
     if options.pop("period", "fixed") == "belt":
         h = options.get("harmonics", DEFAULT_HARMONICS)
         if h > MAX_BELT_HARMONICS:
@@ -227,23 +269,25 @@ def _nmss(plant, limits, variant, options):
                 f"{MAX_BELT_HARMONICS} harmonics (it is re-designed at each new period); "
                 f"got {h}"
             )
+        harmonics = tuple(range(1, options.pop("harmonics", DEFAULT_HARMONICS) + 1))
         return VariablePeriodNMSS(
             plant,
             float(SAMPLES_PER_CYCLE),
-            tuple(range(1, options.pop("harmonics", DEFAULT_HARMONICS) + 1)),
-            weights=axis_weights(plant),
+            harmonics,
+            weights=axis_weights(plant, axis, harmonics),
             variant=variant,
             limits=limits,
             **options,
         )
-    return axis_nmss_controller(plant, limits=limits, variant=variant, **options)
+    return axis_nmss_controller(plant, axis, limits=limits, variant=variant, **options)
 
 
-def _minimal(plant, limits, options):
+def _minimal(axis, plant, limits, options):
+    harmonics = options.pop("harmonics", DEFAULT_HARMONICS)
     return cached_minimal_controller(
         plant,
-        default_internal_model(options.pop("harmonics", DEFAULT_HARMONICS)),
-        weights=minimal_weights(plant),
+        default_internal_model(harmonics),
+        weights=minimal_weights(plant, axis, range(1, harmonics + 1)),
         limits=limits,
         **options,
     )
@@ -252,7 +296,7 @@ def _minimal(plant, limits, options):
 PLUGIN_Q_CUTOFF_HZ = 10.0  # the plug-in RC's Q: 20 harmonics of the 2 s cycle
 
 
-def _plugin(plant, limits, options):
+def _plugin(axis, plant, limits, options):
     inner = pid_for(plant, limits=limits)
     return ReferenceRepetitiveController(
         inner,
@@ -270,18 +314,23 @@ DEFAULT_FEEDFORWARD = {"pid-ff": "zpetc"}
 _PID_OPTIONS = {"kp", "ki", "kd", "derivative_filter", "tracking_gain"}
 
 
-# Each kind: (builder(plant, limits, options), the options it takes, which are whole numbers).
+# Each kind: (builder(axis, plant, limits, options), the options it takes, which are whole
+# numbers).
 KINDS = {
-    "nmss": (lambda p, lim, o: _nmss(p, lim, "exact", o), {"harmonics", "period"}, {"harmonics"}),
-    "nmss-paper": (lambda p, lim, o: _nmss(p, lim, "paper", o), {"harmonics"}, {"harmonics"}),
-    "minimal": (_minimal, {"harmonics"}, {"harmonics"}),
-    "pid": (
-        lambda p, lim, o: pid_for(p, limits=lim, **o),
-        {"kp", "ki", "kd", "derivative_filter", "tracking_gain"},
-        set(),
+    "nmss": (
+        lambda a, p, lim, o: _nmss(a, p, lim, "exact", o),
+        {"harmonics", "period"},
+        {"harmonics"},
     ),
+    "nmss-paper": (
+        lambda a, p, lim, o: _nmss(a, p, lim, "paper", o),
+        {"harmonics"},
+        {"harmonics"},
+    ),
+    "minimal": (_minimal, {"harmonics"}, {"harmonics"}),
+    "pid": (lambda a, p, lim, o: pid_for(p, limits=lim, **o), _PID_OPTIONS, set()),
     "plugin-rc": (_plugin, {"gain", "lead", "period", "cutoff_hz"}, {"lead", "period"}),
-    "pid-ff": (lambda p, lim, o: pid_for(p, limits=lim, **o), _PID_OPTIONS, set()),
+    "pid-ff": (lambda a, p, lim, o: pid_for(p, limits=lim, **o), _PID_OPTIONS, set()),
 }
 if tuple(KINDS) != KIND_NAMES:
     raise RuntimeError(f"KINDS {tuple(KINDS)} must be named in design.names: {KIND_NAMES}")
@@ -371,7 +420,7 @@ def build_controller(
     plant = design_model(axis, model, directory=directory)
     options = dict(options)
     feedforward = options.pop(FEEDFORWARD_OPTION, DEFAULT_FEEDFORWARD.get(kind, "none"))
-    made = KINDS[kind][0](plant, drive_limits(axis), options)
+    made = KINDS[kind][0](axis, plant, drive_limits(axis), options)
     if feedforward != "none":
         made = FeedforwardController(made, make_feedforward(feedforward, plant))
     return _for_axis(made, axis)

@@ -30,7 +30,7 @@ from ..rig.axis_models import zoh
 from ..rig.axis_rig import RIG, AxisRig, servo_rig
 from ..rig.effects import DEFAULT_NOISE_STD
 from ..rig.physics import AXES, GantryPhysics
-from ..rig.task import CONTROL_DT
+from ..rig.task import CONTROL_DT, DEFAULT_HARMONICS, TaskSpec
 from .fit import FittedModel, OrderChoice, fit_transfer_function, select_order
 
 __all__ = [
@@ -43,15 +43,34 @@ __all__ = [
     "estimate_frequency_response",
     "estimate_frequency_responses",
     "identify_axes",
+    "sine_test_frequencies",
     "identify_axis",
 ]
+
+
+# The top of the test band, Hz: 0.8 of the control's Nyquist frequency, over the loops'
+# crossovers and the band the ZPETC feedforward inverts the model in.
+TOP_TEST_HZ = 40.0
+TEST_POINTS = 30
+
+
+def sine_test_frequencies(
+    points: int = TEST_POINTS, harmonics: int = DEFAULT_HARMONICS, top_hz: float = TOP_TEST_HZ
+) -> tuple[float, ...]:
+    """The sine tests' frequencies, Hz: each harmonic of the task's cycle the internal model
+    holds (0.5 to 5 Hz of the 2 s cycle), where the learning factor is set, then geometric
+    steps from there up to ``top_hz``, ``points`` in all."""
+    cycle = TaskSpec().cycle_period
+    low = np.arange(1, harmonics + 1) / cycle
+    high = np.geomspace(low[-1], top_hz, points - harmonics + 1)[1:]
+    return tuple(float(f) for f in np.concatenate((low, high)).round(6))
 
 
 @dataclass(frozen=True)
 class SineTest:
     """A stream of sine tests on one axis."""
 
-    freq_hz: tuple[float, ...] = tuple(np.geomspace(0.5, 40.0, 30).round(6))
+    freq_hz: tuple[float, ...] = sine_test_frequencies()
     max_travel: float = 10e-3  # m, position amplitude at most (from the velocity constant)
     max_drive: float = 2.0  # V
     settle_periods: float = 3.0

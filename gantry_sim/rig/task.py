@@ -17,6 +17,7 @@ import numpy as np
 
 __all__ = [
     "CONTROL_DT",
+    "DEFAULT_HARMONICS",
     "TaskCounts",
     "TaskError",
     "TaskEvent",
@@ -27,6 +28,9 @@ __all__ = [
 ]
 
 CONTROL_DT = 0.01  # s: the rig's control period, 100 Hz (paper sec. 4.1)
+# The harmonics of the cycle the axes' controllers hold in their internal model, DC besides:
+# 0.5 to 5 Hz of the 2 s cycle (the sine tests measure each of them).
+DEFAULT_HARMONICS = 10
 
 
 def duration_samples(duration: float, dt: float) -> int:

@@ -70,6 +70,14 @@ def test_a_signal_during_the_start_ends_in_one_line(tmp_path, signame, code, del
 
     out = tmp_path / "run"
     argv = [sys.executable, "-m", "gantry_sim", "run", "pick-and-place", "--cycles", "1"]
+    # The delay counts from the end of the interpreter's own start-up (the site module's
+    # imports), which no code of the project's can answer for: measured here, on this
+    # machine's load, the slowest of three.
+    startup = 0.0
+    for _ in range(3):
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-c", "pass"], check=True)
+        startup = max(startup, time.perf_counter() - t0)
     proc = subprocess.Popen(
         [*argv, "--out", str(out)],
         stdout=subprocess.PIPE,
@@ -77,7 +85,7 @@ def test_a_signal_during_the_start_ends_in_one_line(tmp_path, signame, code, del
         text=True,
         env={k: v for k, v in os.environ.items() if not k.startswith("GANTRY_")},
     )
-    time.sleep(delay)
+    time.sleep(startup + delay)
     proc.send_signal(getattr(signal, signame))
     _, err = proc.communicate(timeout=60)
     if proc.returncode == 0:  # it finished before the signal: nothing to check

@@ -141,7 +141,7 @@ def _key(**changes):
     inputs = dict(
         plant=plant,
         internal_model=default_internal_model(),
-        weights=axis_weights(plant),
+        weights=axis_weights(plant, "y"),
         variant="exact",
         limits=drive_limits("y"),
         on_nonfinite="raise",
@@ -165,7 +165,7 @@ def _nudged_plant(plant: DiscretePlant) -> DiscretePlant:
 
 
 def _heavier_weight(plant: DiscretePlant) -> Weights:
-    w = axis_weights(plant)
+    w = axis_weights(plant, "y")
     q = np.array(w.state_weight, dtype=float)
     q[0, 0] *= 2.0
     return dataclasses.replace(w, state_weight=q)
@@ -175,7 +175,7 @@ def test_the_key_is_a_function_of_the_inputs_values():
     plant = design_model("y")
     equal = DiscretePlant(a=list(plant.a), b=list(plant.b), dt=plant.dt)
     assert _key() == _key()
-    assert _key(plant=equal, weights=axis_weights(plant)) == _key()
+    assert _key(plant=equal, weights=axis_weights(plant, "y")) == _key()
 
 
 @pytest.mark.parametrize(
@@ -199,7 +199,7 @@ def test_the_key_changes_with_any_input(change):
         "model coefficient": {"plant": _nudged_plant(plant)},
         "weight": {"weights": _heavier_weight(plant)},
         "observer weight": {
-            "weights": dataclasses.replace(axis_weights(plant), observer_input_weight=2e-4)
+            "weights": dataclasses.replace(axis_weights(plant, "y"), observer_input_weight=2e-4)
         },
         "harmonics": {"internal_model": default_internal_model(9)},
         "realization": {
@@ -264,9 +264,9 @@ def test_the_key_changes_with_the_versions(what, monkeypatch):
 def test_a_changed_model_coefficient_is_designed_afresh(cache_dir, designs):
     plant = design_model("z")
     im = default_internal_model()
-    first = build_model_controller("nmss", plant, im, weights=axis_weights(plant))
+    first = build_model_controller("nmss", plant, im, weights=axis_weights(plant, "z"))
     nudged = _nudged_plant(plant)
-    second = build_model_controller("nmss", nudged, im, weights=axis_weights(nudged))
+    second = build_model_controller("nmss", nudged, im, weights=axis_weights(nudged, "z"))
     assert designs["nmss"] == 2
     assert len(_entries(cache_dir)) == 2
     assert second.design.plant == nudged

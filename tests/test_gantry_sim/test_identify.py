@@ -206,8 +206,8 @@ def test_model_files_round_trip_with_provenance(identified, tmp_path):
 
 @pytest.fixture(scope="module")
 def identified_as_shipped(identified):
-    """The identification at the orders the shipped models record (``gantry-sim identify
-    --order x=7,3 --order y=3,1 --order z=3,1``): the same tests, fitted at those orders."""
+    """The identification at the orders the shipped models record (the criterion's choice,
+    ``gantry-sim identify``: x=5,4 y=5,4 z=3,1): the same tests, fitted at those orders."""
     out = {}
     for a in AXES:
         recorded = load_identified(a)[1]["provenance"]["orders"]
@@ -352,3 +352,74 @@ def test_a_given_order_without_comparison_skips_the_criterion(identified, physic
     found = identify_axes(("z",), orders=(3, 1), physics=physics, compare=False)["z"]
     assert found.selection is None and found.provenance["orders"]["selection"] is None
     assert found.model.poles.size == 3 and found.model.zeros.size == 1
+
+
+def test_the_test_frequencies_hold_each_harmonic_the_internal_model_holds():
+    # The learning factor is set at the internal model's harmonics (DC and h / T, T the 2 s
+    # cycle): the sine tests measure the axis at each of them, then up to 40 Hz.
+    from gantry_sim.design.kinds import default_internal_model
+    from gantry_sim.identification.sine_test import SineTest
+
+    f = np.asarray(SineTest().freq_hz)
+    im = default_internal_model()
+    harmonics = np.asarray(im.harmonics) / (im.period * 0.01)
+    np.testing.assert_allclose(harmonics, np.arange(1, 11) * 0.5)
+    assert np.all(np.isin(np.round(harmonics, 6), f))
+    assert f.size == 30 and f[-1] == 40.0 and np.all(np.diff(f) > 0)
+
+
+def _min_distance_from_critical_point(plant, controller) -> float:
+    from ..test_controllers.independent_margins import loop_response
+
+    theta = (np.arange(20_000) + 0.5) * np.pi / 20_000
+    L = loop_response(plant, controller)(theta)
+    return float(np.min(np.abs(1 + L[np.isfinite(L)])))
+
+
+def test_y_observer_weights_keep_the_nmss_off_the_critical_point():
+    # Y's shipped model holds its 37 Hz flexible mode; with X's and Z's observer weights
+    # (r = 1e-4, every mode alike) the NMSS designed from it comes within 0.25 of -1 there;
+    # with Y's own (r = 3e-4, harmonic h weighed by h^-3) it keeps above 0.38: min |1 + L|
+    # by the tests' own evaluation of L on the design model.
+    from gantry_sim.design.kinds import (
+        build_controller,
+        build_model_controller,
+        default_internal_model,
+        design_model,
+    )
+    from gantry_sim.design.kinds import axis_weights as weights_of
+
+    plant = design_model("y")
+    y = weights_of(plant, "y")
+    np.testing.assert_allclose(
+        np.diag(y.observer_state_weight),
+        [1.0] + [h**-3.0 for h in range(1, 11) for _ in (0, 1)],
+        rtol=1e-15,
+    )
+    shipped = _min_distance_from_critical_point(plant, build_controller("nmss", "y"))
+    as_x = dataclasses.replace(
+        y, observer_state_weight=1.0, observer_input_weight=weights_of(plant, "x").observer_input_weight
+    )
+    at_x_weights = _min_distance_from_critical_point(
+        plant, build_model_controller("nmss", plant, default_internal_model(), weights=as_x)
+    )
+    assert shipped > 0.38 and at_x_weights < 0.25
+    # The minimal design's observer holds the plant's states first, weighed by 1.
+    from gantry_sim.design.kinds import minimal_weights
+
+    r = plant.canonical_matrices()[0].shape[0]
+    np.testing.assert_array_equal(
+        np.diag(minimal_weights(plant, "y").observer_state_weight),
+        np.concatenate((np.ones(r), np.diag(y.observer_state_weight))),
+    )
+
+
+@pytest.mark.parametrize("axis", AXES)
+def test_each_axis_nmss_keeps_a_modulus_margin_above_035_on_the_mjcf(axis):
+    # The design requirement the observer weights were chosen for, on the MJCF's
+    # linearization of each axis (the loop as run builds it, `gantry-sim analyze`): Y 0.38,
+    # X 0.67, Z 0.82 (0.20 on Y with X's observer weights).
+    from gantry_sim.runs.analysis import analyse_source
+
+    _, (analysis,) = analyse_source("pick-and-place", axis=axis)
+    assert analysis.report["margins_mjcf"]["modulus_margin"] >= 0.35
