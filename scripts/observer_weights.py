@@ -31,7 +31,10 @@ from gantry_sim.rig.run import run_gantry
 from gantry_sim.rig.task import TaskSpec
 from gantry_sim.runs.analysis import analyse_loop_report
 
-CANDIDATES = ((1e-4, 0.0), (1e-2, 0.0), (1e-3, 2.0), OBSERVER_WEIGHTS["y"])
+# X's and Z's weights, a larger measurement weight alone, a steeper roll-off, and Y's own.
+CANDIDATES = tuple(
+    dict.fromkeys(((1e-4, 0.0), (1e-2, 0.0), (3e-4, 3.0), (1e-3, 2.0), OBSERVER_WEIGHTS["y"]))
+)
 CYCLES = 10
 
 

@@ -129,14 +129,14 @@ def drive_limits(axis: str) -> Limits:
 # robustness near the Nyquist frequency and amplify the 10 um sensor noise about tenfold.
 # These weigh past errors by 1e3 per m^2. The disturbance observer weighs its measurement by
 # an axis's own weight r and each harmonic h of its internal model by h^-p (DC and the first
-# harmonic by 1): X and Z r = 1e-4, p = 0 (every mode alike); Y r = 3e-4, p = 3. Y's
+# harmonic by 1): X and Z r = 1e-4, p = 0 (every mode alike); Y r = 1e-3, p = 2. Y's
 # identified model holds its 37 Hz flexible mode, and with X's weights its loop keeps a
-# modulus margin of only 0.21 there (noise gain 3.2). Learning the higher harmonics more
-# slowly, as a repetitive controller's Q filter does, keeps 0.39 (noise gain 1.4) and a
-# first cycle as fast as before; a larger r alone (1e-2: 0.41) slows the first cycles until
-# parts are missed (models/README.md gives the measurements).
+# modulus margin of only 0.25 there (noise gain 2.6). Learning the higher harmonics more
+# slowly, as a repetitive controller's Q filter does, keeps 0.41 (noise gain 1.4) with a
+# first cycle of 3 mm; a larger r alone (1e-2: 0.43) slows the first cycle to 7.6 mm
+# (python scripts/observer_weights.py; models/README.md gives the table).
 ERROR_WEIGHT = 1e3
-OBSERVER_WEIGHTS = {"x": (1e-4, 0.0), "y": (3e-4, 3.0), "z": (1e-4, 0.0)}  # axis: (r, p)
+OBSERVER_WEIGHTS = {"x": (1e-4, 0.0), "y": (1e-3, 2.0), "z": (1e-4, 0.0)}  # axis: (r, p)
 
 
 def _observer_weights(axis: str) -> tuple[float, float]:

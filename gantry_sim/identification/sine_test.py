@@ -49,20 +49,23 @@ __all__ = [
 
 
 # The top of the test band, Hz: 0.8 of the control's Nyquist frequency, over the loops'
-# crossovers and the band the ZPETC feedforward inverts the model in.
+# crossovers and the axes' flexible modes.
 TOP_TEST_HZ = 40.0
-TEST_POINTS = 30
+TEST_POINTS = 33
 
 
 def sine_test_frequencies(
     points: int = TEST_POINTS, harmonics: int = DEFAULT_HARMONICS, top_hz: float = TOP_TEST_HZ
 ) -> tuple[float, ...]:
-    """The sine tests' frequencies, Hz: each harmonic of the task's cycle the internal model
-    holds (0.5 to 5 Hz of the 2 s cycle), where the learning factor is set, then geometric
-    steps from there up to ``top_hz``, ``points`` in all."""
+    """The sine tests' frequencies, Hz: the band of the internal model's harmonics of the
+    task's cycle (0.5 to 5 Hz of the 2 s cycle) on a grid of half their spacing, each
+    harmonic and the midpoints between them, then geometric steps up to ``top_hz``,
+    ``points`` in all. The task's references have all but 1.3e-5 of their power in that band
+    (Z's; X's and Y's all of it): the ZPETC feedforward inverts the model there, and the
+    learning factor is set at its harmonics."""
     cycle = TaskSpec().cycle_period
-    low = np.arange(1, harmonics + 1) / cycle
-    high = np.geomspace(low[-1], top_hz, points - harmonics + 1)[1:]
+    low = np.arange(2, 2 * harmonics + 1) / (2 * cycle)
+    high = np.geomspace(low[-1], top_hz, points - low.size + 1)[1:]
     return tuple(float(f) for f in np.concatenate((low, high)).round(6))
 
 

@@ -360,12 +360,21 @@ def test_the_test_frequencies_hold_each_harmonic_the_internal_model_holds():
     from gantry_sim.design.kinds import default_internal_model
     from gantry_sim.identification.sine_test import SineTest
 
+    from gantry_sim.rig.task import TaskSpec
+
     f = np.asarray(SineTest().freq_hz)
     im = default_internal_model()
     harmonics = np.asarray(im.harmonics) / (im.period * 0.01)
     np.testing.assert_allclose(harmonics, np.arange(1, 11) * 0.5)
     assert np.all(np.isin(np.round(harmonics, 6), f))
-    assert f.size == 30 and f[-1] == 40.0 and np.all(np.diff(f) > 0)
+    # Their band, 0.5 to 5 Hz, on a grid of half their spacing: the midpoints too.
+    np.testing.assert_array_equal(f[f <= 5.0], np.arange(2, 21) / 4)
+    assert f.size == 33 and f[-1] == 40.0 and np.all(np.diff(f) > 0)
+    # The band holds the references' power (the ZPETC's band): all but 1.3e-5 of it on Z.
+    for axis, r in TaskSpec().references().items():
+        power = np.abs(np.fft.rfft(r - r.mean())) ** 2
+        within = power[np.fft.rfftfreq(r.size, 0.01) <= 5.0].sum() / power.sum()
+        assert within > 1 - 2e-5, axis
 
 
 def _min_distance_from_critical_point(plant, controller) -> float:
@@ -378,8 +387,8 @@ def _min_distance_from_critical_point(plant, controller) -> float:
 
 def test_y_observer_weights_keep_the_nmss_off_the_critical_point():
     # Y's shipped model holds its 37 Hz flexible mode; with X's and Z's observer weights
-    # (r = 1e-4, every mode alike) the NMSS designed from it comes within 0.25 of -1 there;
-    # with Y's own (r = 3e-4, harmonic h weighed by h^-3) it keeps above 0.38: min |1 + L|
+    # (r = 1e-4, every mode alike) the NMSS designed from it comes within 0.27 of -1 there;
+    # with Y's own (r = 1e-3, harmonic h weighed by h^-2) it keeps above 0.38: min |1 + L|
     # by the tests' own evaluation of L on the design model.
     from gantry_sim.design.kinds import (
         build_controller,
@@ -393,7 +402,7 @@ def test_y_observer_weights_keep_the_nmss_off_the_critical_point():
     y = weights_of(plant, "y")
     np.testing.assert_allclose(
         np.diag(y.observer_state_weight),
-        [1.0] + [h**-3.0 for h in range(1, 11) for _ in (0, 1)],
+        [1.0] + [h**-2.0 for h in range(1, 11) for _ in (0, 1)],
         rtol=1e-15,
     )
     shipped = _min_distance_from_critical_point(plant, build_controller("nmss", "y"))
@@ -403,7 +412,7 @@ def test_y_observer_weights_keep_the_nmss_off_the_critical_point():
     at_x_weights = _min_distance_from_critical_point(
         plant, build_model_controller("nmss", plant, default_internal_model(), weights=as_x)
     )
-    assert shipped > 0.38 and at_x_weights < 0.25
+    assert shipped > 0.38 and at_x_weights < 0.27
     # The minimal design's observer holds the plant's states first, weighed by 1.
     from gantry_sim.design.kinds import minimal_weights
 
@@ -417,8 +426,8 @@ def test_y_observer_weights_keep_the_nmss_off_the_critical_point():
 @pytest.mark.parametrize("axis", AXES)
 def test_each_axis_nmss_keeps_a_modulus_margin_above_035_on_the_mjcf(axis):
     # The design requirement the observer weights were chosen for, on the MJCF's
-    # linearization of each axis (the loop as run builds it, `gantry-sim analyze`): Y 0.38,
-    # X 0.67, Z 0.82 (0.20 on Y with X's observer weights).
+    # linearization of each axis (the loop as run builds it, `gantry-sim analyze`): Y 0.39,
+    # X 0.67, Z 0.82.
     from gantry_sim.runs.analysis import analyse_source
 
     _, (analysis,) = analyse_source("pick-and-place", axis=axis)
