@@ -164,13 +164,24 @@ def _baselines_rows(labels=None) -> tuple[dict, list[str]]:
 
 
 def test_the_baselines_pages_rows_for_zpetc_are_what_the_study_measures():
-    """Two of the study's baselines (the NMSS and the PID, each with ZPETC), run as the study
-    runs them: their rows of both tables on the page are what the study prints."""
+    """Three of the study's baselines (the NMSS and the PID, each with ZPETC, and the PID with
+    the ZPETC of the published models), run as the study runs them: their rows of both
+    tables on the page are what the study prints. And the identification's purpose (issue
+    32): the PID with the identified models' ZPETC tracks Y within 2 times what it does with
+    the published Y model's, noise off and on."""
     page = (ROOT / "docs" / "explanation" / "baselines.md").read_text().splitlines()
-    _, rows = _baselines_rows({"nmss + zpetc", "pid-ff (zpetc)"})
-    assert len(rows) == 6
+    metrics, rows = _baselines_rows(
+        {"nmss + zpetc", "pid-ff (zpetc)", "pid-ff (zpetc), published models"}
+    )
+    assert len(rows) == 9
     for row in rows:
         assert row in page, row
+    for noise in (0.0, 10e-6):
+        by = {r["controller"]: r for r in metrics["rows"] if r["noise_std_m"] == noise}
+        identified = by["pid-ff (zpetc)"]["last_cycle_rms_y"]
+        published = by["pid-ff (zpetc), published models"]["last_cycle_rms_y"]
+        assert by["pid-ff (zpetc), published models"]["model"] == "reference"
+        assert identified <= 2 * published, (noise, identified, published)
 
 
 @pytest.mark.slow
@@ -184,7 +195,7 @@ def test_the_baselines_pages_tables_and_the_readme_are_what_the_study_measures()
     and the README's last-cycle figures of the NMSS and the PID with ZPETC."""
     page = (ROOT / "docs" / "explanation" / "baselines.md").read_text().splitlines()
     metrics, rows = _baselines_rows()
-    assert len(rows) == 30
+    assert len(rows) == 33
     for row in rows:
         assert row in page, row
     readme = _prose(ROOT / "README.md")

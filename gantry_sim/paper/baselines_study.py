@@ -47,7 +47,8 @@ __all__ = [
     "write_baselines",
 ]
 
-# (label, kind, options): each the same on every axis.
+# (label, kind, options): each the same on every axis; options are the kind's, and "model"
+# the models it is designed from (build_controller's; default the identified ones).
 BASELINES = (
     ("nmss", "nmss", {}),
     ("nmss + velocity ff", "nmss", {"feedforward": "velocity"}),
@@ -57,6 +58,9 @@ BASELINES = (
     ("pid", "pid", {}),
     ("pid + velocity ff", "pid", {"feedforward": "velocity"}),
     ("pid-ff (zpetc)", "pid-ff", {}),
+    # The same PID and ZPETC designed from the rig's published models instead of the
+    # identified ones: what the identification leaves of the feedforward's error.
+    ("pid-ff (zpetc), published models", "pid-ff", {"model": "reference"}),
     ("plugin-rc", "plugin-rc", {}),
     ("plugin-rc + zpetc", "plugin-rc", {"feedforward": "zpetc"}),
 )
@@ -128,6 +132,7 @@ def _row(label, kind, options, run, n, force, wall) -> dict:
         "controller": label,
         "kind": kind,
         "feedforward": options.get("feedforward", "zpetc" if kind == "pid-ff" else "none"),
+        "model": options.get("model", "identified"),
         "wall_time_s": wall,
         "parts_arrived": run.counts.arrived,
         "parts_placed": run.counts.placed,
@@ -224,7 +229,7 @@ def baselines_study(
         "step_scenario": "belt-speed-step",
         "cycles": cycles,
         "seed": seed,
-        "drives": "today's (no servo-drive model)",
+        "drives": sc.drive,
         "settle_factor": SETTLE_FACTOR,
         "step_window_s": WINDOW_S,
         "step_at_s": at,

@@ -157,21 +157,30 @@ def _ratios(error, h):
 
 
 @pytest.mark.parametrize(
-    ("axis", "case"),
-    [("x", "at the floor"), ("y", "at the floor"), ("z", "bounded")],
+    ("axis", "h", "case"),
+    [
+        ("x", 1, "at the floor"),
+        ("x", 3, "at the floor"),
+        ("y", 1, "faster"),
+        ("y", 3, "held"),
+        ("z", 1, "bounded"),
+        ("z", 3, "bounded"),
+    ],
 )
-@pytest.mark.parametrize("h", [1, 3])
-def test_learning_factor_is_the_runs(axis, case, h, ideal_analysis, ideal_run_errors):
+def test_learning_factor_is_the_runs(axis, h, case, ideal_analysis, ideal_run_errors):
     """The predicted fraction of the harmonic's error left per cycle against the ratio of
     its Fourier coefficient of the error in successive cycles of the run.
 
-    Bounded (Z): from cycle 2 to 6 the ratio holds between 0.20 and 0.23 (a slow real pole of
+    Bounded (Z): from cycle 2 to 6 the ratio holds between 0.20 and 0.24 (a slow real pole of
     the loop, not the notch's own, dominates every harmonic), and the prediction, 0.266, is
     an upper bound within 1.35 times of it: the run learns a little faster than predicted.
-    At the floor (X, Y): the decay reaches the beating of several poles of similar size
-    within two cycles, ratios of 0.01 to 0.06 that do not settle; the prediction must be at
-    or below that floor. Cycles 1 to 6 only: after them the coefficients are at the run's
-    rounding (1e-11 m)."""
+    Held (Y's harmonic 3, whose notch's own pole dominates): from cycle 2 to 6 the ratio
+    holds within 10 % of the prediction, 0.23. Faster (Y's harmonic 1, weighed most by Y's
+    observer): the run's ratios, 0.06 to 0.12 from cycle 1 to 5, lie below the prediction of
+    the dominant pole, 0.23. At the floor (X): the decay reaches the beating of several poles
+    of similar size within two cycles, ratios of 0.01 to 0.06 that do not settle; the
+    prediction must be at or below that floor. Cycles 1 to 6 only: after them the
+    coefficients are at the run's rounding (1e-11 m)."""
     _, results = ideal_analysis
     report = {r.axis: r.report for r in results}[axis]
     predicted = next(i for i in report["harmonics"] if i["h"] == h)["learning_factor"]
@@ -179,6 +188,10 @@ def test_learning_factor_is_the_runs(axis, case, h, ideal_analysis, ideal_run_er
     if case == "bounded":
         held = ratios[1:5]  # cycle 2 -> 3 ... cycle 5 -> 6
         assert np.max(held) <= predicted <= 1.35 * np.min(held), (predicted, ratios)
+    elif case == "held":
+        np.testing.assert_allclose(ratios[1:5], predicted, rtol=0.1)
+    elif case == "faster":
+        assert np.max(ratios[:4]) < predicted, (predicted, ratios)
     else:
         floor = ratios[1:6]
         assert predicted <= np.max(floor), (predicted, floor)
