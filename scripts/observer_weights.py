@@ -12,8 +12,6 @@ from __future__ import annotations
 
 import dataclasses
 
-import numpy as np
-
 from gantry_sim.design.kinds import (
     OBSERVER_WEIGHTS,
     axis_weights,
@@ -22,6 +20,7 @@ from gantry_sim.design.kinds import (
     default_internal_model,
     design_model,
     drive_limits,
+    observer_state_weight,
 )
 from gantry_sim.identification.linearize import axis_control_model
 from gantry_sim.rig.effects import DEFAULT_NOISE_STD
@@ -41,15 +40,12 @@ CYCLES = 10
 def _y_controller(r: float, p: float):
     plant = design_model("y")
     im = default_internal_model()
-    diagonal = [1.0] + [float(h) ** -p for h in im.harmonics for _ in (0, 1)]
     weights = dataclasses.replace(
         axis_weights(plant, "y"),
-        observer_state_weight=1.0 if p == 0.0 else np.diag(diagonal),
+        observer_state_weight=observer_state_weight(p, im.harmonics),
         observer_input_weight=r,
     )
-    return build_model_controller(
-        "nmss", plant, im, weights=weights, limits=drive_limits("y")
-    )
+    return build_model_controller("nmss", plant, im, weights=weights, limits=drive_limits("y"))
 
 
 def main() -> None:

@@ -92,7 +92,6 @@ __all__ = [
     "as_controller",
     "axis_nmss_controller",
     "axis_weights",
-    "observer_state_weight",
     "build_controller",
     "build_model_controller",
     "build_plugin",
@@ -104,6 +103,7 @@ __all__ = [
     "is_builtin",
     "kind_options",
     "minimal_weights",
+    "observer_state_weight",
     "pid_for",
     "plugin_files",
     "reference_nmss_controller",
@@ -145,14 +145,13 @@ def _observer_weights(axis: str) -> tuple[float, float]:
     return OBSERVER_WEIGHTS[axis]
 
 
-def observer_state_weight(axis: str, harmonics: Sequence[int], dc: bool = True):
-    """The disturbance observer's state weight for ``axis`` and a modal internal model of
-    ``harmonics`` (DC first when ``dc``): 1 (the identity) when the axis's roll-off p is 0,
+def observer_state_weight(rolloff: float, harmonics: Sequence[int], dc: bool = True):
+    """The disturbance observer's state weight for a modal internal model of ``harmonics``
+    (DC first when ``dc``) and a roll-off p = ``rolloff``: 1 (the identity) when p is 0,
     else the diagonal of 1 for DC and h^-p for each of harmonic h's two states."""
-    p = _observer_weights(axis)[1]
-    if p == 0.0:
+    if rolloff == 0.0:
         return 1.0
-    diagonal = [1.0] * bool(dc) + [float(h) ** -p for h in harmonics for _ in (0, 1)]
+    diagonal = [1.0] * bool(dc) + [float(h) ** -rolloff for h in harmonics for _ in (0, 1)]
     return np.diag(diagonal)
 
 
@@ -168,7 +167,7 @@ def axis_weights(
     return Weights(
         state_weight=q,
         input_weight=1.0,
-        observer_state_weight=observer_state_weight(axis, harmonics),
+        observer_state_weight=observer_state_weight(_observer_weights(axis)[1], harmonics),
         observer_input_weight=_observer_weights(axis)[0],
     )
 
@@ -182,7 +181,7 @@ def minimal_weights(
     _, _, C = plant.canonical_matrices()
     q = ERROR_WEIGHT * (C.T @ C) + 1e-12 * np.eye(C.shape[1])
     # The minimal observer's state: the plant's, weighed by 1, then the internal model's.
-    shaped = observer_state_weight(axis, harmonics)
+    shaped = observer_state_weight(_observer_weights(axis)[1], harmonics)
     if not np.isscalar(shaped):
         shaped = np.diag(np.concatenate((np.ones(C.shape[1]), np.diag(shaped))))
     return Weights(
@@ -225,9 +224,7 @@ def axis_nmss_controller(
 
 def reference_nmss_controller(axis: str, **options):
     """An NMSS repetitive controller for ``axis`` designed from its reference model."""
-    return axis_nmss_controller(
-        reference_plant(axis), axis, limits=drive_limits(axis), **options
-    )
+    return axis_nmss_controller(reference_plant(axis), axis, limits=drive_limits(axis), **options)
 
 
 @single_threaded(scipy=False)

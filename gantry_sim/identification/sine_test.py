@@ -43,8 +43,8 @@ __all__ = [
     "estimate_frequency_response",
     "estimate_frequency_responses",
     "identify_axes",
-    "sine_test_frequencies",
     "identify_axis",
+    "sine_test_frequencies",
 ]
 
 

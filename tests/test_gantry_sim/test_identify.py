@@ -359,7 +359,6 @@ def test_the_test_frequencies_hold_each_harmonic_the_internal_model_holds():
     # cycle): the sine tests measure the axis at each of them, then up to 40 Hz.
     from gantry_sim.design.kinds import default_internal_model
     from gantry_sim.identification.sine_test import SineTest
-
     from gantry_sim.rig.task import TaskSpec
 
     f = np.asarray(SineTest().freq_hz)
@@ -390,13 +389,13 @@ def test_y_observer_weights_keep_the_nmss_off_the_critical_point():
     # (r = 1e-4, every mode alike) the NMSS designed from it comes within 0.27 of -1 there;
     # with Y's own (r = 1e-3, harmonic h weighed by h^-2) it keeps above 0.38: min |1 + L|
     # by the tests' own evaluation of L on the design model.
+    from gantry_sim.design.kinds import axis_weights as weights_of
     from gantry_sim.design.kinds import (
         build_controller,
         build_model_controller,
         default_internal_model,
         design_model,
     )
-    from gantry_sim.design.kinds import axis_weights as weights_of
 
     plant = design_model("y")
     y = weights_of(plant, "y")
@@ -407,7 +406,9 @@ def test_y_observer_weights_keep_the_nmss_off_the_critical_point():
     )
     shipped = _min_distance_from_critical_point(plant, build_controller("nmss", "y"))
     as_x = dataclasses.replace(
-        y, observer_state_weight=1.0, observer_input_weight=weights_of(plant, "x").observer_input_weight
+        y,
+        observer_state_weight=1.0,
+        observer_input_weight=weights_of(plant, "x").observer_input_weight,
     )
     at_x_weights = _min_distance_from_critical_point(
         plant, build_model_controller("nmss", plant, default_internal_model(), weights=as_x)
