@@ -48,7 +48,16 @@ OWN_TESTS = {
     ],
 }
 ALSO_COPY = ["models", "examples", "docs", "scripts", "README.md", "CHANGELOG.md", "mkdocs.yml"]
-IGNORE = shutil.ignore_patterns(".git", "mutants*", "site", "runs", "__pycache__", "*.egg-info")
+_IGNORED = shutil.ignore_patterns(".git", "mutants*", "__pycache__", "*.egg-info")
+_TOP_LEVEL = {"site", "runs"}  # the checkout's own outputs; gantry_sim/runs is a package
+
+
+def _ignore(directory: str, names: list[str]) -> set[str]:
+    """What the copy leaves out: the patterns at every depth, the outputs at the top only."""
+    skipped = set(_IGNORED(directory, names))
+    if Path(directory).resolve() == ROOT:
+        skipped |= _TOP_LEVEL & set(names)
+    return skipped
 
 
 def _config(module: str, tests: list[str]) -> str:
@@ -93,7 +102,7 @@ def main() -> int:
     work = args.keep or Path(tempfile.mkdtemp(prefix="gantry-mutation-"))
     copy = work / "repo"
     if not copy.exists():
-        shutil.copytree(ROOT, copy, ignore=IGNORE)
+        shutil.copytree(ROOT, copy, ignore=_ignore)
         with open(copy / "pyproject.toml", "a", encoding="utf-8") as f:
             f.write(_config(args.module, tests))
     run = subprocess.run(["mutmut", "run", "--max-children", str(args.children)], cwd=copy)

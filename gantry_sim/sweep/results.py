@@ -146,7 +146,12 @@ def cell(value) -> str:
 
 def _line(values) -> bytes:
     out = io.StringIO()
-    csv.writer(out, lineterminator="\n").writerow(values)
+    # The writer quotes a cell that holds its line terminator "\n", the delimiter or a quote,
+    # but not a lone "\r", which a reader takes for the end of a row: a row with one is
+    # written with every cell quoted, and reads back as written.
+    lone_cr = any(isinstance(v, str) and "\r" in v for v in values)
+    quoting = csv.QUOTE_ALL if lone_cr else csv.QUOTE_MINIMAL
+    csv.writer(out, lineterminator="\n", quoting=quoting).writerow(values)
     return out.getvalue().encode("utf-8")
 
 

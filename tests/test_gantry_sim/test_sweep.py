@@ -7,7 +7,9 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import io
 import json
+import math
 import os
 import signal
 import socket
@@ -1199,6 +1201,234 @@ def test_a_figure_must_be_a_plain_finite_number_to_be_resumed(tmp_path, bad):
         check_results(spec, path)
 
 
+# --- results.csv read back, checked and written; sweep.json's statistics -------------------
+
+
+def test_read_results_keeps_every_whole_row_of_a_damaged_file(tmp_path):
+    # read_results: a torn last line and rows of the wrong width are dropped, a case seen
+    # twice keeps its first row; every other whole row is kept, wherever the bad ones are.
+    path = tmp_path / "results.csv"
+    path.write_bytes(
+        b"case,status,message\n"
+        b"0,ok,first\n"
+        b"1,ok\n"  # too few cells
+        b"2,ok\rstray,two\n"  # cut in two by a stray carriage return: neither part is a row
+        b"x,ok,not a case\n"
+        b"3,ok,three\n"
+        b"0,error,seen twice\n"
+        b'4,ok,"across\r\nlines"\n'  # a quoted cell keeps its line break as written
+        b"5,ok,five\n"
+        b"6,ok,torn \xc3"  # torn in its last cell, inside a two-byte character
+    )
+    header, rows = read_results(path)
+    assert header == ["case", "status", "message"]
+    assert rows == [
+        {"case": "0", "status": "ok", "message": "first"},
+        {"case": "3", "status": "ok", "message": "three"},
+        {"case": "4", "status": "ok", "message": "across\r\nlines"},
+        {"case": "5", "status": "ok", "message": "five"},
+    ]
+    assert read_results(tmp_path / "missing.csv") == (None, [])
+
+
+def test_check_results_accepts_what_a_sweep_writes_and_names_the_first_bad_line(tmp_path):
+    # check_results' rules, each against a file written with the csv module: the rows of a
+    # case that is not ok (no figures, a wall time of 0), a drive figure left empty, a grid
+    # value with a line break in it, a torn last line; and the first bad line named.
+    from gantry_sim.sweep.results import case_row, cell, check_results, columns
+
+    text = SMALL.replace(
+        '"axes.x.controller" = ["nmss", "pid"]',
+        '"scenario.description" = ["across\\r\\nlines", "plain"]',
+    )
+    spec = load_sweep(_spec(tmp_path, text))
+    header = columns(spec)
+    figures = {name: 1.0 for name in (*FIGURES, *DRIVE_FIGURES)} | dict.fromkeys(COUNTS, 3)
+    ok = case_row(spec, spec.case(0), "ok", figures, 0.75, "")
+    error = case_row(spec, spec.case(1), "error", {}, 0.0, "")  # its last cell empty
+    torn = case_row(spec, spec.case(2), "ok", figures, 0.5, "")
+    path = tmp_path / "results.csv"
+
+    def line(row, **cells):
+        out = io.StringIO()
+        values = [cells.get(c, cell(row.get(c))) for c in header]
+        csv.writer(out, lineterminator="\n").writerow(values)
+        return out.getvalue()
+
+    def write(*lines, head=None):
+        head = ",".join(header) if head is None else head
+        path.write_bytes((head + "\n" + "".join(lines)).encode("utf-8"))
+
+    def refused(needle):
+        with pytest.raises(ValueError) as info:
+            check_results(spec, path)
+        assert needle in str(info.value), str(info.value)
+        return str(info.value)
+
+    assert spec.case(0).values == {"scenario.description": "across\r\nlines"}
+    write(line(ok), line(error), line(torn)[:20])
+    check_results(spec, path)
+    write(line(ok, peak_force_n_x=""))  # a drive figure that was not finite
+    check_results(spec, path)
+    write(line(ok, peak_force_n_x="", continuous_use_z="lots"))
+    refused("line 2: continuous_use_z = 'lots' is not a finite number")
+    write(line(ok), line(error, status="banana"), line(torn)[:20])
+    refused("line 3: status 'banana'")
+    write(line(ok), line(error, rms_error_x="1.0"))
+    refused("line 3: rms_error_x = '1.0'; a case that is not ok has no figures")
+    write(line(ok, wall_time_s="-0.5"))
+    refused("wall_time_s = '-0.5' is not a number >= 0")
+    # another seed's draw: the message gives the spec's own value for the case
+    drawn = spec.case(0).draws["x.drive_gain"]
+    write(line(ok, **{"x.drive_gain": repr(drawn * 1.01)}))
+    message = refused(f"is not case 0's {repr(drawn)!r}")
+    assert message.endswith(" (the row is not of this sweep: another spec or seed)")
+    write(head="a,b")
+    assert refused("line 1: the header 'a,b'").endswith(f"{','.join(header)!r}")
+    write(line(ok).replace(",ok,", ",o\rk,", 1))  # a stray carriage return splits the row
+    refused("line 2: ")
+    path.write_bytes(b"\xff\xfe" + ",".join(header).encode())
+    assert refused("is not UTF-8 text").startswith(str(path))
+
+
+def test_a_results_file_writes_one_line_per_row_and_reads_them_back(tmp_path):
+    # Cells as results.py's docstring gives them: empty for None and non-finite floats,
+    # true/false, exact floats (repr), JSON for a table; a row is one line of the csv
+    # dialect (quoted where it holds a comma or a quote); the file in case order once done.
+    from gantry_sim.sweep.results import ResultsFile
+
+    header = ("case", "status", "rms_error_x", "parts_placed", "flag", "value", "message")
+    path = tmp_path / "results.csv"
+    f = ResultsFile(path, header, resume=True)  # nothing to resume: a new file
+    head = b"case,status,rms_error_x,parts_placed,flag,value,message\n"
+    assert path.read_bytes() == head and f.rows == [] and f.done == set()
+    third = 0.1 + 0.2
+    f.append(
+        dict(
+            case=2,
+            status="ok",
+            rms_error_x=third,
+            parts_placed=3,
+            flag=True,
+            value={"b": 1, "a": [0.5]},
+            message="",
+        )
+    )
+    f.append(dict(case=0, status="error", rms_error_x=None, flag=False, message='boom, "x"'))
+    f.append(
+        dict(
+            case=1,
+            status="diverged",
+            rms_error_x=math.nan,
+            value=-math.inf,
+            parts_placed=0,
+            message="x",
+        )
+    )
+    lines = [
+        b'2,ok,0.30000000000000004,3,true,"{""a"":[0.5],""b"":1}",\n',
+        b'0,error,,,false,,"boom, ""x"""\n',
+        b"1,diverged,,0,,,x\n",
+    ]
+    assert path.read_bytes() == head + b"".join(lines)
+    assert f.done == {0, 1, 2}
+    fd = f._fd
+    with open(path, newline="") as g:
+        assert float(next(csv.DictReader(g))["rms_error_x"]) == third  # exactly
+    f.finish()
+    assert path.read_bytes() == head + lines[1] + lines[2] + lines[0]
+    assert [r["case"] for r in f.rows] == ["0", "1", "2"]
+    with pytest.raises(OSError):  # finish closed the file it appended to
+        os.fstat(fd)
+    f.close()  # twice: nothing
+    # Resumed: its rows read back and the file rewritten as it was; appends go on.
+    again = ResultsFile(path, header, resume=True)
+    assert again.done == {0, 1, 2} and again.rows == f.rows
+    assert path.read_bytes() == head + lines[1] + lines[2] + lines[0]
+    again.append(dict(case=3, status="failed", message="died"))
+    again.close()
+    assert path.read_bytes().endswith(b"\n3,failed,,,,,died\n")
+    # Not resumed: a new file, its header alone.
+    fresh = ResultsFile(path, header, resume=False)
+    assert path.read_bytes() == head
+    os.close(fresh._fd)  # its descriptor gone already: closing it raises nothing
+    fresh.close()
+    # Resumed before it is complete: its whole rows in the order they were appended (only a
+    # complete sweep is put in case order), the torn last line gone.
+    path.write_bytes(head + lines[0] + lines[1] + b"1,diverg")
+    partial = ResultsFile(path, header, resume=True)
+    partial.close()
+    assert path.read_bytes() == head + lines[0] + lines[1]
+    assert [r["case"] for r in partial.rows] == ["2", "0"]
+    # Another sweep's columns are refused, naming both.
+    path.write_text("a,b\n1,2\n")
+    with pytest.raises(ValueError) as info:
+        ResultsFile(path, header, resume=True)
+    assert str(info.value) == (
+        f"{path} has the columns a, b, not this sweep's case, status, rms_error_x, "
+        "parts_placed, flag, value, message"
+    )
+    assert path.read_text() == "a,b\n1,2\n"  # untouched
+
+
+def test_the_statistics_of_a_grid_point_are_those_of_its_ok_cases(tmp_path):
+    # Per grid point (case i is sample i % samples of point i // samples): its values, the
+    # cases done by status, the median, 90th percentile (linear between order statistics,
+    # numpy's default: 1 + 0.9 (3 - 1) = 2.8 of 1 and 3) and maximum of each figure over its
+    # ok cases with a finite value, and the fraction of its cases done that placed every
+    # part; a point without a case done has none.
+    from gantry_sim.sweep.results import columns, figure_names, statistics
+
+    spec = load_sweep(_spec(tmp_path, SMALL.replace("samples = 2", "samples = 3")))
+    empty = dict.fromkeys(columns(spec), "")
+
+    def row(case, status, **cells):
+        return {**empty, "case": str(case), "status": status, **cells}
+
+    counts = dict(zip(COUNTS, ("1", "1", "0", "0"), strict=True))  # placed every part
+    rows = [
+        row(0, "ok", rms_error_x="1.0", max_abs_error_x="2.5", **counts),
+        row(
+            1,
+            "ok",
+            rms_error_x="3.0",
+            max_abs_error_x="inf",
+            parts_arrived="2",
+            parts_picked="2",
+            parts_placed="0",
+            parts_missed="0",
+        ),
+        row(2, "error", rms_error_x="100.0", message="boom"),
+        row(5, "diverged"),
+        {"case": "4", "status": "ok"},  # a row without the figures' cells has none of them
+    ]
+    p0, p1 = statistics(spec, rows)
+    assert p0["point"] == 0 and p1["point"] == 1
+    assert p0["values"] == {"axes.x.controller": "nmss"}
+    assert p1["values"] == {"axes.x.controller": "pid"}
+    assert p0["cases"] == p1["cases"] == 3
+    assert p0["done"] == 3 and p1["done"] == 2
+    assert p0["status"] == {"ok": 2, "error": 1, "diverged": 0, "failed": 0}
+    assert p1["status"] == {"ok": 1, "error": 0, "diverged": 1, "failed": 0}
+    assert p0["placed_every_part"] == pytest.approx(1 / 3) and p1["placed_every_part"] == 0.0
+    assert list(p0["figures"]) == list(figure_names(spec))
+    assert p0["figures"]["rms_error_x"] == {"median": 2.0, "p90": pytest.approx(2.8), "max": 3.0}
+    assert p0["figures"]["max_abs_error_x"] == {"median": 2.5, "p90": 2.5, "max": 2.5}
+    assert p0["figures"]["parts_arrived"] == {
+        "median": 1.5,
+        "p90": pytest.approx(1.9),
+        "max": 2.0,
+    }
+    assert p0["figures"]["rms_error_y"] is None  # no ok case has it
+    assert all(v is None for v in p1["figures"].values())
+    # A point none of whose cases is done yet.
+    (only,) = statistics(
+        load_sweep(_spec(tmp_path, '[sweep]\nscenario = "pick-and-place"\ncycles = 1\n')), []
+    )
+    assert only["done"] == 0 and only["placed_every_part"] is None
+    assert only["status"] == dict.fromkeys(("ok", "error", "diverged", "failed"), 0)
+
+
 def _signal_after(monkeypatch, owner, name, sig, when):
     """``owner.name`` sends ``sig`` to this process right after doing its work, the first
     time ``when(self)`` holds: a signal at a chosen moment of the sweep, deterministically."""
@@ -1514,3 +1744,27 @@ def test_a_spec_named_as_a_file_the_sweep_writes_in_its_own_out_is_refused(name,
     err = capsys.readouterr().err
     assert f"the spec {spec} lies in --out {tmp_path}" in err and f"({name})" in err
     assert spec.read_text() == text and sorted(p.name for p in tmp_path.iterdir()) == [name]
+
+
+def test_a_cell_with_a_carriage_return_reads_back_as_written(tmp_path):
+    # A grid string may hold a lone "\r" (a scenario's description): the csv writer does not
+    # quote it on its own, and a reader would end the row there, so that --resume refused the
+    # sweep's own file. Its row is written quoted and is read back whole, as the csv module
+    # reads it.
+    from gantry_sim.sweep.results import ResultsFile, read_results
+
+    header = ("case", "status", "scenario.description")
+    path = tmp_path / "results.csv"
+    f = ResultsFile(path, header, resume=True)
+    f.append({"case": 0, "status": "ok", "scenario.description": "one\rtwo"})
+    f.append({"case": 1, "status": "ok", "scenario.description": "plain"})
+    f.finish()
+    f.close()
+    with open(path, newline="") as g:
+        rows = list(csv.DictReader(g))
+    assert [r["scenario.description"] for r in rows] == ["one\rtwo", "plain"]
+    _, back = read_results(path)
+    assert [r["scenario.description"] for r in back] == ["one\rtwo", "plain"]
+    again = ResultsFile(path, header, resume=True)  # as --resume reopens it
+    assert again.done == {0, 1}
+    again.close()
