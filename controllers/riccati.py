@@ -59,8 +59,9 @@ ORDER_RULE = (
 _MAX_ITERATIONS = 60
 # Relative Riccati residual a doubling solution must reach.
 _RESIDUAL_TOL = 1e-8
-# Newton steps that refine a doubling solution short of it: each squares its error.
-_NEWTON_STEPS = 3
+# Newton steps that may refine a doubling solution short of it (near the solution each
+# squares its error; from further off, 5 to 6 were needed on random pairs at Q = 1e12 I).
+_NEWTON_STEPS = 12
 
 
 def check_order(order: int, what: str, *, limit: int = MAX_ORDER) -> None:
@@ -92,9 +93,9 @@ def solve_dare_doubling(
 
     H_k converges quadratically to X (A_k to 0 as (A - B K)^(2^k)). When Q is large against
     B R^-1 B', W_k is ill-conditioned and H_k's relative error about cond(W_k) times the
-    machine epsilon; up to three Newton (Hewer) steps then refine it, each a Stein equation
-    summed by squared Smith iterations. The result is checked: the relative residual of the
-    equation below 1e-8 and the closed loop A - B K stable.
+    machine epsilon; Newton (Hewer) steps then refine it while its residual falls, each a
+    Stein equation summed by squared Smith iterations. The result is checked: the relative
+    residual of the equation below 1e-8 and the closed loop A - B K stable.
 
     Parameters
     ----------
@@ -153,24 +154,33 @@ def solve_dare_doubling(
         )
     X = H
     K, relative = _gain_and_residual(A, B, Q, R, X)
+    # W_k is as ill-conditioned as Q is large against B R^-1 B' (cheap control), and the
+    # doubling's X then carries about cond(W) eps of relative error. Newton (Hewer) steps in
+    # correction form remove it: with the closed loop F = A - B K, the correction
+    # D = F' D F + residual(X), summed by squared Smith iterations. They go on while the
+    # residual falls, and the best X is kept.
+    best = (relative, X, K)
+    unstable = False
     for _ in range(_NEWTON_STEPS):
-        if relative <= _RESIDUAL_TOL:
+        if best[0] <= _RESIDUAL_TOL:
             break
-        # W_k is as ill-conditioned as Q is large against B R^-1 B' (cheap control), and
-        # the doubling's X then carries about cond(W) eps of relative error. A Newton step
-        # (Hewer's) in correction form removes it: with the closed loop F = A - B K, the
-        # correction D = F' D F + residual(X), summed by squared Smith iterations.
-        F = A - B @ K
+        _, X, K = best
         with np.errstate(all="ignore"):
-            D = _stein_by_doubling(F, _residual(A, B, Q, X, K))
-        if D is None:
+            D = _stein_by_doubling(A - B @ K, _residual(A, B, Q, X, K))
+            if D is None:  # the closed loop of this X is not stable: no correction sums
+                unstable = True
+                break
+            X = X + 0.5 * (D + D.T)
+            K, relative = _gain_and_residual(A, B, Q, R, X)
+        if not relative < best[0]:
             break
-        X = X + 0.5 * (D + D.T)
-        K, relative = _gain_and_residual(A, B, Q, R, X)
+        best = (relative, X, K)
+    relative, X, K = best
     if not relative <= _RESIDUAL_TOL:
+        cause = "; its closed loop is not stable, so no Newton step refines it" if unstable else ""
         raise DesignError(
             f"LQR design failed for {what}: the doubling solution of the Riccati equation "
-            f"({n} states) has a relative residual {relative:.3g} above {_RESIDUAL_TOL:g}"
+            f"({n} states) has a relative residual {relative:.3g} above {_RESIDUAL_TOL:g}" + cause
         )
     poles = eigvals(A - B @ K)
     radius = float(np.max(np.abs(poles)))

@@ -31,9 +31,8 @@ from gantry_sim.rig.task import TaskSpec
 from gantry_sim.runs.analysis import analyse_loop_report
 
 # X's and Z's weights, a larger measurement weight alone, a steeper roll-off, and Y's own.
-CANDIDATES = tuple(
-    dict.fromkeys(((1e-4, 0.0), (1e-2, 0.0), (3e-4, 3.0), (1e-3, 2.0), OBSERVER_WEIGHTS["y"]))
-)
+SHIPPED = OBSERVER_WEIGHTS["identified"]["y"]
+CANDIDATES = tuple(dict.fromkeys(((1e-4, 0.0), (1e-2, 0.0), (3e-4, 3.0), (1e-3, 2.0), SHIPPED)))
 CYCLES = 10
 
 
@@ -77,7 +76,7 @@ def main() -> None:
             if noise == 0.0:
                 missed = run.counts.missed
         m = report["margins"]
-        shipped = " (shipped)" if (r, p) == OBSERVER_WEIGHTS["y"] else ""
+        shipped = " (shipped)" if (r, p) == SHIPPED else ""
         rolloff = "flat" if p == 0.0 else f"h^-{p:g}"
         mantissa, exponent = f"{r:.0e}".split("e")
         print(

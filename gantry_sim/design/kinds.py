@@ -85,6 +85,7 @@ __all__ = [
     "KINDS",
     "MODELS",
     "MODEL_KINDS",
+    "OBSERVER_WEIGHTS",
     "ColdSwitchWarning",
     "PluginController",
     "PluginError",
@@ -129,20 +130,24 @@ def drive_limits(axis: str) -> Limits:
 # robustness near the Nyquist frequency and amplify the 10 um sensor noise about tenfold.
 # These weigh past errors by 1e3 per m^2. The disturbance observer weighs its measurement by
 # an axis's own weight r and each harmonic h of its internal model by h^-p (DC and the first
-# harmonic by 1): X and Z r = 1e-4, p = 0 (every mode alike); Y r = 1e-3, p = 2. Y's
-# identified model holds its 37 Hz flexible mode, and with X's weights its loop keeps a
-# modulus margin of only 0.25 there (noise gain 2.6). Learning the higher harmonics more
-# slowly, as a repetitive controller's Q filter does, keeps 0.41 (noise gain 1.4) with a
-# first cycle of 3 mm; a larger r alone (1e-2: 0.43) slows the first cycle to 7.6 mm
-# (python scripts/observer_weights.py; models/README.md gives the table).
+# harmonic by 1): X and Z r = 1e-4, p = 0 (every mode alike); Y's identified model, which
+# holds its 37 Hz flexible mode, r = 1e-3, p = 2: learning the higher harmonics more slowly,
+# as a repetitive controller's Q filter does, keeps the loop off the critical point there
+# (models/README.md gives the trade, measured by python scripts/observer_weights.py).
 ERROR_WEIGHT = 1e3
-OBSERVER_WEIGHTS = {"x": (1e-4, 0.0), "y": (1e-3, 2.0), "z": (1e-4, 0.0)}  # axis: (r, p)
+# model -> axis -> (r, p). The rig's published models keep X's weights on every axis.
+OBSERVER_WEIGHTS = {
+    "identified": {"x": (1e-4, 0.0), "y": (1e-3, 2.0), "z": (1e-4, 0.0)},
+    "reference": {"x": (1e-4, 0.0), "y": (1e-4, 0.0), "z": (1e-4, 0.0)},
+}
 
 
-def _observer_weights(axis: str) -> tuple[float, float]:
-    if axis not in OBSERVER_WEIGHTS:
+def _observer_weights(axis: str, model: str) -> tuple[float, float]:
+    if model not in OBSERVER_WEIGHTS:
+        raise ValueError(f"model {model!r} is unknown; known: {', '.join(OBSERVER_WEIGHTS)}")
+    if axis not in OBSERVER_WEIGHTS[model]:
         raise ValueError(f"axis {axis!r} is unknown; known: {', '.join(AXES)}")
-    return OBSERVER_WEIGHTS[axis]
+    return OBSERVER_WEIGHTS[model][axis]
 
 
 def observer_state_weight(rolloff: float, harmonics: Sequence[int], dc: bool = True):
@@ -156,24 +161,33 @@ def observer_state_weight(rolloff: float, harmonics: Sequence[int], dc: bool = T
 
 
 def axis_weights(
-    plant: DiscretePlant, axis: str, harmonics: Sequence[int] = DEFAULT_HARMONIC_NUMBERS
+    plant: DiscretePlant,
+    axis: str,
+    harmonics: Sequence[int] = DEFAULT_HARMONIC_NUMBERS,
+    *,
+    model: str = "identified",
 ) -> Weights:
-    """LQR weights for ``axis``'s model and an internal model of DC and ``harmonics``
-    (modal): ``ERROR_WEIGHT`` on each past error, 1 on past inputs and on the command; the
-    observer's :func:`observer_state_weight` and the axis's measurement weight
-    (``OBSERVER_WEIGHTS``)."""
+    """LQR weights for ``axis``'s ``model`` (``identified`` or ``reference``) and an internal
+    model of DC and ``harmonics`` (modal): ``ERROR_WEIGHT`` on each past error, 1 on past
+    inputs and on the command; the observer's :func:`observer_state_weight` and measurement
+    weight, the axis's for that model (``OBSERVER_WEIGHTS``)."""
+    r, rolloff = _observer_weights(axis, model)
     n, m = plant.n, len(plant.delayed_b)
     q = np.diag(np.concatenate((np.full(n, ERROR_WEIGHT), np.ones(m - 1))))
     return Weights(
         state_weight=q,
         input_weight=1.0,
-        observer_state_weight=observer_state_weight(_observer_weights(axis)[1], harmonics),
-        observer_input_weight=_observer_weights(axis)[0],
+        observer_state_weight=observer_state_weight(rolloff, harmonics),
+        observer_input_weight=r,
     )
 
 
 def minimal_weights(
-    plant: DiscretePlant, axis: str, harmonics: Sequence[int] = DEFAULT_HARMONIC_NUMBERS
+    plant: DiscretePlant,
+    axis: str,
+    harmonics: Sequence[int] = DEFAULT_HARMONIC_NUMBERS,
+    *,
+    model: str = "identified",
 ) -> Weights:
     """Weights of the minimal-realization design with the same meaning as :func:`axis_weights`:
     ``ERROR_WEIGHT`` on the output (Q = q C_p' C_p, plus 1e-12 I for definiteness), 1 on the
@@ -181,14 +195,15 @@ def minimal_weights(
     _, _, C = plant.canonical_matrices()
     q = ERROR_WEIGHT * (C.T @ C) + 1e-12 * np.eye(C.shape[1])
     # The minimal observer's state: the plant's, weighed by 1, then the internal model's.
-    shaped = observer_state_weight(_observer_weights(axis)[1], harmonics)
+    r, rolloff = _observer_weights(axis, model)
+    shaped = observer_state_weight(rolloff, harmonics)
     if not np.isscalar(shaped):
         shaped = np.diag(np.concatenate((np.ones(C.shape[1]), np.diag(shaped))))
     return Weights(
         state_weight=q,
         input_weight=1.0,
         observer_state_weight=shaped,
-        observer_input_weight=_observer_weights(axis)[0],
+        observer_input_weight=r,
     )
 
 
@@ -207,6 +222,7 @@ def axis_nmss_controller(
     *,
     limits: Limits,
     harmonics: int = DEFAULT_HARMONICS,
+    model: str = "identified",
     **options,
 ):
     """The gantry's NMSS repetitive controller for ``axis``'s model ``plant``: DC and
@@ -216,7 +232,7 @@ def axis_nmss_controller(
     return cached_nmss_controller(
         plant,
         default_internal_model(harmonics),
-        weights=axis_weights(plant, axis, range(1, harmonics + 1)),
+        weights=axis_weights(plant, axis, range(1, harmonics + 1), model=model),
         limits=limits,
         **options,
     )
@@ -224,7 +240,9 @@ def axis_nmss_controller(
 
 def reference_nmss_controller(axis: str, **options):
     """An NMSS repetitive controller for ``axis`` designed from its reference model."""
-    return axis_nmss_controller(reference_plant(axis), axis, limits=drive_limits(axis), **options)
+    return axis_nmss_controller(
+        reference_plant(axis), axis, limits=drive_limits(axis), model="reference", **options
+    )
 
 
 @single_threaded(scipy=False)
@@ -257,7 +275,7 @@ PERIOD_MODES = ("fixed", "belt")  # an NMSS's internal model: the task's period,
 MAX_BELT_HARMONICS = 20
 
 
-def _nmss(axis, plant, limits, variant, options):
+def _nmss(axis, model, plant, limits, variant, options):
     if options.pop("period", "fixed") == "belt":
         h = options.get("harmonics", DEFAULT_HARMONICS)
         if h > MAX_BELT_HARMONICS:
@@ -271,20 +289,20 @@ def _nmss(axis, plant, limits, variant, options):
             plant,
             float(SAMPLES_PER_CYCLE),
             harmonics,
-            weights=axis_weights(plant, axis, harmonics),
+            weights=axis_weights(plant, axis, harmonics, model=model),
             variant=variant,
             limits=limits,
             **options,
         )
-    return axis_nmss_controller(plant, axis, limits=limits, variant=variant, **options)
+    return axis_nmss_controller(plant, axis, limits=limits, variant=variant, model=model, **options)
 
 
-def _minimal(axis, plant, limits, options):
+def _minimal(axis, model, plant, limits, options):
     harmonics = options.pop("harmonics", DEFAULT_HARMONICS)
     return cached_minimal_controller(
         plant,
         default_internal_model(harmonics),
-        weights=minimal_weights(plant, axis, range(1, harmonics + 1)),
+        weights=minimal_weights(plant, axis, range(1, harmonics + 1), model=model),
         limits=limits,
         **options,
     )
@@ -293,7 +311,7 @@ def _minimal(axis, plant, limits, options):
 PLUGIN_Q_CUTOFF_HZ = 10.0  # the plug-in RC's Q: 20 harmonics of the 2 s cycle
 
 
-def _plugin(axis, plant, limits, options):
+def _plugin(axis, model, plant, limits, options):
     inner = pid_for(plant, limits=limits)
     return ReferenceRepetitiveController(
         inner,
@@ -311,23 +329,23 @@ DEFAULT_FEEDFORWARD = {"pid-ff": "zpetc"}
 _PID_OPTIONS = {"kp", "ki", "kd", "derivative_filter", "tracking_gain"}
 
 
-# Each kind: (builder(axis, plant, limits, options), the options it takes, which are whole
-# numbers).
+# Each kind: (builder(axis, model, plant, limits, options), the options it takes, which are
+# whole numbers).
 KINDS = {
     "nmss": (
-        lambda a, p, lim, o: _nmss(a, p, lim, "exact", o),
+        lambda a, m, p, lim, o: _nmss(a, m, p, lim, "exact", o),
         {"harmonics", "period"},
         {"harmonics"},
     ),
     "nmss-paper": (
-        lambda a, p, lim, o: _nmss(a, p, lim, "paper", o),
+        lambda a, m, p, lim, o: _nmss(a, m, p, lim, "paper", o),
         {"harmonics"},
         {"harmonics"},
     ),
     "minimal": (_minimal, {"harmonics"}, {"harmonics"}),
-    "pid": (lambda a, p, lim, o: pid_for(p, limits=lim, **o), _PID_OPTIONS, set()),
+    "pid": (lambda a, m, p, lim, o: pid_for(p, limits=lim, **o), _PID_OPTIONS, set()),
     "plugin-rc": (_plugin, {"gain", "lead", "period", "cutoff_hz"}, {"lead", "period"}),
-    "pid-ff": (lambda a, p, lim, o: pid_for(p, limits=lim, **o), _PID_OPTIONS, set()),
+    "pid-ff": (lambda a, m, p, lim, o: pid_for(p, limits=lim, **o), _PID_OPTIONS, set()),
 }
 if tuple(KINDS) != KIND_NAMES:
     raise RuntimeError(f"KINDS {tuple(KINDS)} must be named in design.names: {KIND_NAMES}")
@@ -417,7 +435,7 @@ def build_controller(
     plant = design_model(axis, model, directory=directory)
     options = dict(options)
     feedforward = options.pop(FEEDFORWARD_OPTION, DEFAULT_FEEDFORWARD.get(kind, "none"))
-    made = KINDS[kind][0](axis, plant, drive_limits(axis), options)
+    made = KINDS[kind][0](axis, model, plant, drive_limits(axis), options)
     if feedforward != "none":
         made = FeedforwardController(made, make_feedforward(feedforward, plant))
     return _for_axis(made, axis)

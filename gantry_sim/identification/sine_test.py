@@ -57,14 +57,23 @@ TEST_POINTS = 33
 def sine_test_frequencies(
     points: int = TEST_POINTS, harmonics: int = DEFAULT_HARMONICS, top_hz: float = TOP_TEST_HZ
 ) -> tuple[float, ...]:
-    """The sine tests' frequencies, Hz: the band of the internal model's harmonics of the
-    task's cycle (0.5 to 5 Hz of the 2 s cycle) on a grid of half their spacing, each
-    harmonic and the midpoints between them, then geometric steps up to ``top_hz``,
-    ``points`` in all. The task's references have all but 1.3e-5 of their power in that band
-    (Z's; X's and Y's all of it): the ZPETC feedforward inverts the model there, and the
-    learning factor is set at its harmonics."""
+    """The sine tests' frequencies, Hz: the band of the internal model's ``harmonics``
+    harmonics of the task's cycle (by default 0.5 to 5 Hz of the 2 s cycle) on a grid of half
+    their spacing, each harmonic and the midpoints between them, then geometric steps up to
+    ``top_hz``, ``points`` in all. The task's references have all but 1.3e-5 of their power
+    in the default band (Z's; X's and Y's all of it): the ZPETC feedforward inverts the model
+    there, and the learning factor is set at its harmonics.
+
+    Raises ValueError when ``points`` leaves no step above the band or ``top_hz`` is not
+    above it."""
     cycle = TaskSpec().cycle_period
     low = np.arange(2, 2 * harmonics + 1) / (2 * cycle)
+    if not points > low.size or not top_hz > low[-1]:
+        raise ValueError(
+            f"sine tests of {points} points up to {top_hz} Hz: the band of {harmonics} "
+            f"harmonics takes {low.size} points up to {low[-1]:g} Hz, and at least one must lie "
+            "above it"
+        )
     high = np.geomspace(low[-1], top_hz, points - low.size + 1)[1:]
     return tuple(float(f) for f in np.concatenate((low, high)).round(6))
 
