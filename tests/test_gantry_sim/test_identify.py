@@ -328,11 +328,11 @@ def test_orders_that_contradict_each_other_exit_2(orders, needle, tmp_path, caps
 def test_a_given_order_is_fitted_and_said(tmp_path, capsys):
     from gantry_sim.cli import main
 
-    argv = ["identify", "--axis", "z", "--order", "z=4,2", "--order", "7,3", "--out", str(tmp_path)]
+    argv = ["identify", "--axis", "z", "--order", "z=3,2", "--order", "7,3", "--out", str(tmp_path)]
     assert main(argv) == 0
-    assert "4 poles and 2 zeros (given; the criterion chooses 3 and 1)" in capsys.readouterr().out
+    assert "3 poles and 2 zeros (given; the criterion chooses 3 and 1)" in capsys.readouterr().out
     doc = json.loads((tmp_path / "z" / "model.json").read_text())
-    assert len(doc["continuous"]["poles"]) == 4 and len(doc["continuous"]["zeros"]) == 2
+    assert len(doc["continuous"]["poles"]) == 3 and len(doc["continuous"]["zeros"]) == 2
     assert doc["provenance"]["orders"]["given"] is True
     assert doc["provenance"]["orders"]["selection"]["chosen"] == [3, 1]
     assert not (tmp_path / "x").exists()
