@@ -236,3 +236,165 @@ def test_designing_a_controller_imports_neither_python_control_nor_scipy_signal(
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
+
+
+@pytest.mark.parametrize(
+    "Q,needle",
+    [
+        # Entries within dlqr's own test's reach but asymmetric beyond 1e-10 relative, and an
+        # asymmetry of 1e-9 next to a zero (beyond 1e-12 absolute).
+        (np.diag([5.0] * 5) + np.outer(np.eye(5)[0], np.eye(5)[1]) * 1.0, "must be symmetric"),
+        (None, "must be symmetric"),
+        (np.full((5, 5), np.nan), "state weight Q must be finite; got [[nan"),
+    ],
+)
+def test_asymmetric_or_non_finite_weights_are_refused_by_the_weight_check(Q, needle):
+    if Q is None:
+        Q = np.eye(5)
+        Q[0, 1] = 1e-9
+    else:
+        Q = Q.copy()
+        Q[1, 0] = Q[0, 1] * (1 + 1e-7)
+    with pytest.raises(DesignError) as info:
+        design_nmss(CS2, CS2_DC, weights=Weights(state_weight=Q))
+    text = str(info.value)
+    assert needle in text
+    assert "LQR design failed" not in text  # the weight check's refusal, not dlqr's
+    if "symmetric" in needle:
+        assert text.startswith("state weight Q must be symmetric; got [[")
+
+
+def test_semidefinite_weight_tolerance_scales_with_the_largest_entry():
+    # Refused when the smallest eigenvalue is below -1e-12 max(1, max |Q_ij|).
+    from controllers.design import _weight_matrix
+
+    big = np.diag([1e4, -1e-9, 1.0])  # -1e-9 > -1e-8: rounding of a semidefinite matrix
+    np.testing.assert_array_equal(_weight_matrix("Q", big, 3, definite=False), big)
+    with pytest.raises(DesignError, match="Q must be positive semidefinite"):
+        _weight_matrix("Q", np.diag([1e4, -2e-8, 1.0]), 3, definite=False)
+    with pytest.raises(DesignError, match="Q must be positive semidefinite"):
+        _weight_matrix("Q", np.diag([1.0, -1.5e-12, 1.0]), 3, definite=False)
+
+
+def _smallest_pbh(A, B, lam):
+    n = A.shape[0]
+    return np.linalg.svd(np.hstack((A - lam * np.eye(n), B)), compute_uv=False)[n - 1]
+
+
+@pytest.mark.parametrize(
+    "A,B,lam,window,refused",
+    [
+        # Entries below 1: the threshold is 1e-9 (the scale's floor of 1).
+        (np.full((2, 2), 0.6), [[0.5 + 1.2e-9], [-0.5]], 1.2, (0.6e-9, 1e-9), True),
+        (np.full((2, 2), 0.6), [[0.5 + 2.1e-9], [-0.5]], 1.2, (1e-9, 2e-9), False),
+        # The scale is the largest entry of A, or of B: 10 here, so 1e-8.
+        (np.diag([10.0, 0.5]), [[5e-9], [1.0]], 10.0, (1e-9, 1e-8), True),
+        (np.diag([1.5, 0.5]), [[5e-8], [10.0]], 1.5, (1e-9, 1e-8), True),
+    ],
+)
+def test_stabilizability_threshold_is_relative_to_the_largest_entry(A, B, lam, window, refused):
+    # PBH: refused when the smallest singular value of [A - lam I, B] is below
+    # 1e-9 max(1, max |A_ij|, max |B_ij|).
+    from controllers.design import _check_stabilizable
+
+    A, B = np.asarray(A), np.asarray(B)
+    assert window[0] < _smallest_pbh(A, B, lam) < window[1]
+    if refused:
+        with pytest.raises(DesignError, match="the pair is not stabilizable"):
+            _check_stabilizable(A, B, "the pair")
+    else:
+        _check_stabilizable(A, B, "the pair")
+
+
+def test_stabilizability_checks_the_modes_on_and_outside_the_unit_circle_only():
+    from controllers.design import _check_stabilizable
+
+    # An unreached mode at z = 1 exactly (an internal model's DC) is refused ...
+    with pytest.raises(DesignError, match=r"mode at z = \(1\+0j\) \(\|z\| = 1 >= 1\)"):
+        _check_stabilizable(np.diag([1.0, 0.5]), np.array([[0.0], [1.0]]), "the pair")
+    # ... an unreached stable one is not.
+    _check_stabilizable(np.diag([2.0, 0.5]), np.array([[1.0], [0.0]]), "the pair")
+    # The mode is named to 6 decimals.
+    with pytest.raises(
+        DesignError, match=r"the mode at z = \(1\.234568\+0j\) \(\|z\| = 1\.23457 >= 1\)"
+    ):
+        _check_stabilizable(np.diag([1.2345678, 0.5]), np.array([[0.0], [1.0]]), "the pair")
+
+
+def test_stabilizability_of_a_large_pair_finds_an_unreached_mode():
+    # Above the doubling threshold (70 rotations, 140 states) the suspect modes are tested.
+    from controllers.design import _check_stabilizable
+    from controllers.riccati import DOUBLING_THRESHOLD
+
+    omegas = [2 * np.pi * h / 400 for h in range(1, 71)]
+    A = np.zeros((140, 140))
+    for i, w in enumerate(omegas):
+        A[2 * i : 2 * i + 2, 2 * i : 2 * i + 2] = [[np.cos(w), -np.sin(w)], [np.sin(w), np.cos(w)]]
+    assert A.shape[0] > DOUBLING_THRESHOLD
+    B = np.ones((140, 1))
+    _check_stabilizable(A, B, "the rotations")
+    B[20:22] = 0.0  # the 11th rotation, at z = exp(+-j 2 pi 11 / 400), is not reached
+    with pytest.raises(DesignError, match=r"the rotations is not stabilizable: the mode at z = "):
+        _check_stabilizable(A, B, "the rotations")
+
+
+def test_exact_measurement_row_of_the_dc_model_is_the_numerator_at_one():
+    # A_d = 1: M = sum_i b_i = B(1) = 1 - 0.4 + 0.03 = 0.63, so H = 0.63 C_d and
+    # L = b1 K_ob / 0.63.
+    d = design_nmss(CS2, CS2_DC, variant="exact")
+    np.testing.assert_allclose(d.measurement_row, 0.63 * d.C_d, rtol=1e-12)
+    np.testing.assert_allclose(d.implemented_gain, 1.0 * d.observer_gain / 0.63, rtol=1e-12)
+
+
+@pytest.mark.parametrize(
+    "sizes,largest,expected",
+    [
+        ([1, 2, 2, 1, 3], 8, [(0, 1), (1, 3), (3, 5), (5, 6), (6, 9)]),
+        ([2, 9], 8, None),  # a block larger than allowed
+        ([2, 9], 9, [(0, 2), (2, 11)]),
+        ([3], 2, None),
+    ],
+)
+def test_diagonal_blocks_of_a_block_diagonal_matrix(sizes, largest, expected):
+    # Blocks with only some entries nonzero: each block's first row reaches its last column
+    # only, its last row its first column only (the extent is found from either side), and a
+    # 1x1 block is zero.
+    from controllers.design import _diagonal_blocks
+
+    n = sum(sizes)
+    A = np.zeros((n, n))
+    start = 0
+    for s in sizes:
+        if s > 1:
+            A[start, start + s - 1] = 1.0
+            A[start + s - 1, start] = -2.0
+        start += s
+    assert _diagonal_blocks(A, largest) == expected
+    # The same from one side only: the first row's reach, or the last column's.
+    upper = np.triu(A)
+    assert _diagonal_blocks(upper, largest) == expected
+    assert _diagonal_blocks(np.tril(A), largest) == expected
+
+
+def test_diagonal_blocks_default_to_at_most_eight():
+    from controllers.design import _diagonal_blocks
+
+    assert _diagonal_blocks(np.ones((8, 8))) == [(0, 8)]
+    assert _diagonal_blocks(np.ones((9, 9))) is None
+
+
+def test_numerator_on_blocks_is_the_whole_numerator_and_its_condition():
+    # Block by block, against the whole M = sum_i b_i A_d^(1-i) and numpy's 2-norm condition.
+    from controllers.design import _diagonal_blocks, _numerator_on_blocks, _numerator_on_history
+
+    A_d, _ = TEN_HARMONICS.matrices()
+    blocks = _diagonal_blocks(A_d)
+    assert blocks is not None and len(blocks) == 11
+    for plant in (CS1_MM, CS2, DiscretePlant(a=CS2.a, b=CS2.b, dt=1.0, input_delay=2)):
+        M, cond = _numerator_on_blocks(plant, A_d, blocks)
+        whole = _numerator_on_history(plant, A_d)
+        np.testing.assert_allclose(M, whole, rtol=1e-12, atol=1e-14)
+        assert cond == pytest.approx(np.linalg.cond(whole), rel=1e-9)
+    # B(z) = 1 - z^-1 vanishes at DC: M's DC block is 0, the condition infinite.
+    M, cond = _numerator_on_blocks(DiscretePlant(a=[-0.5], b=[1.0, -1.0], dt=1.0), A_d, blocks)
+    assert M[0, 0] == 0.0 and cond == np.inf

@@ -262,3 +262,220 @@ def test_feedforward_inverts_a_plant_without_integrator_from_a_non_zero_start(ki
     for k in range(first, 60):
         y = 0.5 * y + u[k]
         assert y == pytest.approx(r[k + 1], rel=1e-12)
+
+
+def test_zpetc_options_and_edge_cases_follow_the_cancel_radius_rule():
+    # 0 < cancel_radius <= 1: 0 is refused, 1 accepted; a zero exactly at the radius is kept
+    # (only |z| < cancel_radius is cancelled).
+    with pytest.raises(
+        ConfigurationError, match=r"cancel_radius must be a number in \(0, 1\]; got 0"
+    ):
+        zpetc_design(MP, cancel_radius=0)
+    assert zpetc_design(MP, cancel_radius=1.0).kept_zeros == ()
+    at = DiscretePlant(a=[-0.5], b=[1.0, -0.5], dt=0.01)  # its zero: z = 0.5
+    assert zpetc_design(at, cancel_radius=0.5).kept_zeros == (0.5 + 0j,)
+    assert zpetc_design(at, cancel_radius=0.51).cancelled_zeros == (0.5 + 0j,)
+    # The generator passes its radius on: NMP's zero at 0.5 is kept with a radius of 0.4.
+    ff = ZPETCFeedforward(NMP, cancel_radius=0.4)
+    assert sorted(round(z.real, 12) for z in ff.design.kept_zeros) == [-1.5, 0.5]
+    assert ff.preview == 2 + 2
+    # A constant numerator has no zeros at all.
+    d = zpetc_design(_first_order())
+    assert d.cancelled_zeros == () and d.kept_zeros == () and d.uncancelled == (1.0,)
+    assert d.dt == 0.01
+
+
+def test_zpetc_of_a_first_order_numerator_with_its_zero_outside():
+    # B = 1 + 2 q^-1 (zero at -2), kept: B_u = B, B_a = b1 = 1, s = 1, preview 2; then
+    # G F = B_u(q^-1) B_u(q) / B_u(1)^2 = (2 q^-1 + 5 + 2 q) / 9, unity at DC.
+    plant = DiscretePlant(a=[-0.5], b=[1.0, 2.0], dt=0.01)
+    d = zpetc_design(plant)
+    assert d.kept_zeros == pytest.approx((-2.0 + 0j,)) and d.denominator == (1.0,)
+    assert d.preview == 2
+    w = np.linspace(1e-3, np.pi, 50)
+    product = plant.frequency_response(w) * d.frequency_response(w)
+    np.testing.assert_allclose(product, (5 + 4 * np.cos(w)) / 9, atol=1e-12)
+
+
+def test_zpetc_starts_at_rest_on_a_non_zero_reference():
+    # Without integrator G(1) = B(1) / A(1) = 2.5 / 0.5: at rest on r0 the feedforward is
+    # r0 A(1) / B(1) = 0.2 r0 from the first step, with no jump.
+    plant = DiscretePlant(a=[-0.5], b=[2.0, 0.5], dt=0.01)
+    ff = ZPETCFeedforward(plant)
+    u = [ff.step([3.0] * (ff.preview + 1)) for _ in range(5)]
+    np.testing.assert_allclose(u, 0.6, rtol=1e-12)
+
+
+def test_feedforward_memory_stays_bounded():
+    # The filter keeps a fixed history, however long it runs.
+    for ff in (ZPETCFeedforward(NMP), ZPETCFeedforward(MP)):
+        ff.step([0.0] * (ff.preview + 1))
+        sizes = tuple(len(x) for x in ff.state())
+        for k in range(50):
+            ff.step([0.01 * k] * (ff.preview + 1))
+        assert tuple(len(x) for x in ff.state()) == sizes
+        ff.load(ff.state())  # and after a restore
+        for k in range(50):
+            ff.step([0.01 * k] * (ff.preview + 1))
+        assert tuple(len(x) for x in ff.state()) == sizes
+
+
+def test_velocity_feedforward_first_step_holds_the_past_at_the_first_reference():
+    # r(-1) = r(0): with the first-order plant's c = (0.5, T, T^2 / 2), u(0) = 0.5 r0 +
+    # (r1 - r0) / 2 + (r1 - r0) / 2 = r1 - 0.5 r0, the exact inverse from rest.
+    ff = VelocityFeedforward(_first_order())
+    assert ff.step([0.2, 0.5]) == pytest.approx(0.5 - 0.1, rel=1e-12)
+
+
+def test_low_frequency_inverse_counts_the_input_delay_as_lead():
+    # y(k+1+1) = 0.5 y(k+1) + u(k): 1 / G(e^{sT}) = e^{2sT} - 0.5 e^{sT}
+    # = 0.5 + 1.5 T s + 1.75 T^2 s^2 + ...
+    plant = DiscretePlant(a=[-0.5], b=[1.0], dt=0.01, input_delay=1)
+    np.testing.assert_allclose(low_frequency_inverse(plant), [0.5, 0.015, 1.75e-4], rtol=1e-12)
+
+
+def test_bad_feedforward_inputs_name_the_value_and_the_rule():
+    from controllers import NonFiniteMeasurementError
+    from controllers.feedforward import make_feedforward
+
+    with pytest.raises(
+        NonFiniteMeasurementError,
+        match=r"^zpetc feedforward: non-finite reference nan in its preview; "
+        r"its state is unchanged$",
+    ):
+        ZPETCFeedforward(MP).step([0.0, float("nan")])
+    with pytest.raises(
+        ConfigurationError, match=r"feedforward 'spline' is unknown; known: none, velocity, zpetc"
+    ):
+        make_feedforward("spline", MP)
+
+    class HalfLimits:
+        _lo = -1.0
+
+    with pytest.raises(
+        ConfigurationError,
+        match=r"needs a built-in feedback controller \(a LinearController or the plug-in RC\); "
+        r"got a HalfLimits",
+    ):
+        FeedforwardController(HalfLimits(), VelocityFeedforward(MP))
+
+
+def _previews(r, p):
+    rr = np.concatenate((r, np.full(p, r[-1])))
+    return [rr[k : k + p + 1].tolist() for k in range(r.size)]
+
+
+def test_feedforward_controller_adds_the_generator_to_the_feedback():
+    # Unsaturated: the command, u~ and applied are the feedback's plus u_ff(k) of the same
+    # generator fed the same previews; the rest is the feedback's.
+    c = FeedforwardController(_pid(), ZPETCFeedforward(MP))
+    assert c.feedforward_command == 0.0 and c.internals == c.inner.internals  # at rest
+    alone = ZPETCFeedforward(MP)
+    r = _smooth_reference(100)
+    y = 1e-4 * np.sin(np.arange(r.size) / 5)
+    for k, future in enumerate(_previews(r, 1)):
+        c.set_preview(future)
+        ua = c.step(y[k], r[k])
+        uff = alone.step(future)
+        i, f = c.inner.internals, c.internals
+        assert c.feedforward_command == pytest.approx(uff, abs=1e-15)
+        assert ua == f.applied == pytest.approx(i.applied + uff, abs=1e-12)
+        assert f.command == pytest.approx(i.command + uff, abs=1e-12)
+        assert f.u_tilde == pytest.approx(i.u_tilde + uff, abs=1e-12)
+        assert f.error == i.error == pytest.approx(y[k] - r[k], abs=1e-15)
+        assert (f.disturbance_estimate, f.saturated, f.fault, f.predicted_error) == (
+            i.disturbance_estimate,
+            i.saturated,
+            i.fault,
+            i.predicted_error,
+        )
+    c.reset()
+    assert c.feedforward_command == 0.0 and c.internals == c.inner.internals
+
+
+def test_feedforward_controller_holds_the_reference_without_a_matching_preview():
+    # No preview, or one that does not start at the step's reference: r(k) held over it.
+    for given in (None, [0.5, 0.7]):
+        c = FeedforwardController(_pid(), ZPETCFeedforward(MP))
+        alone = ZPETCFeedforward(MP)
+        for k in range(5):
+            if given is not None:
+                c.set_preview(given)
+            c.step(0.0, 0.1 * k)
+            assert c.feedforward_command == pytest.approx(alone.step([0.1 * k] * 2), abs=1e-15)
+    # A matching preview is used, and only for one step.
+    c = FeedforwardController(_pid(), ZPETCFeedforward(MP))
+    alone = ZPETCFeedforward(MP)
+    c.set_preview([0.0, 0.3])
+    c.step(0.0, 0.0)
+    assert c.feedforward_command == pytest.approx(alone.step([0.0, 0.3]), abs=1e-15)
+    c.step(0.0, 0.3)
+    assert c.feedforward_command == pytest.approx(alone.step([0.3, 0.3]), abs=1e-15)
+
+
+def test_feedforward_controller_tracks_with_the_feedbacks_share_of_the_applied_command():
+    # Another controller drives the actuator with u_act: the feedback tracks u_act - u_ff(k),
+    # so it ends in the state of a bare feedback tracked with that share.
+    c = FeedforwardController(_pid(), ZPETCFeedforward(MP))
+    bare, alone = _pid(), ZPETCFeedforward(MP)
+    for k in range(20):
+        y, r, ua = 1e-4 * k, 1e-3 * k, 0.5 * math.sin(k / 3)
+        c.set_preview([r, r + 1e-3])
+        c.track(y, r, ua)
+        uff = alone.step([r, r + 1e-3])
+        bare.track(y, r, ua - uff)
+        assert c.feedforward_command == pytest.approx(uff, abs=1e-15)
+        assert c.internals.applied == pytest.approx(ua, abs=1e-12)
+    assert c.inner.state == pytest.approx(bare.state, abs=1e-12)
+    assert c.step(2e-3, 2e-2) - c.feedforward_command == pytest.approx(
+        bare.step(2e-3, 2e-2), abs=1e-12
+    )
+
+
+@pytest.mark.parametrize("make", [lambda: ZPETCFeedforward(NMP), lambda: VelocityFeedforward(MP)])
+def test_feedforward_controller_snapshot_restores_feedback_and_generator(make):
+    c = FeedforwardController(_pid(), make())
+    p = c.preview
+    r = _smooth_reference(60)
+    previews = _previews(r, p)
+    fresh = c.snapshot()  # before the first step: the generator not started
+
+    def run(ks):
+        out = []
+        for k in ks:
+            c.set_preview(previews[k])
+            out.append((c.step(1e-4 * k, r[k]), c.feedforward_command, tuple(c.internals)))
+        return out
+
+    first = run(range(30))
+    middle = c.snapshot()
+    rest = run(range(30, 60))
+    c.restore(middle)
+    assert c.feedforward_command == first[-1][1] and tuple(c.internals) == first[-1][2]
+    assert run(range(30, 60)) == rest
+    c.restore(fresh)
+    assert run(range(30)) == first
+
+
+def test_feedforward_controller_refuses_a_foreign_snapshot():
+    a = FeedforwardController(_pid(), ZPETCFeedforward(MP))
+    b = FeedforwardController(_pid(), ZPETCFeedforward(MP))
+    with pytest.raises(ConfigurationError, match=r"snapshot of 'Feedforward#[0-9a-f]+' cannot be"):
+        a.restore(b.snapshot())
+    with pytest.raises(ConfigurationError, match=r"snapshot of 'tuple' cannot be restored"):
+        a.restore((1, 2))
+    with pytest.raises(ConfigurationError, match="cannot be restored into this controller"):
+        a.restore(a.inner.snapshot())
+
+
+def test_feedforward_controller_passes_the_feedbacks_attributes_and_period_on():
+    inner = _pid()
+    inner.set_period = lambda samples: None  # a variable-period feedback's hook
+    c = FeedforwardController(inner, VelocityFeedforward(MP))
+    assert c.set_period is inner.set_period
+    assert c.gains == inner.gains and c.kernel_spec is inner.kernel_spec
+    assert c.dt == 0.01 and c.limits == Limits(-10, 10) and c.on_nonfinite == "raise"
+    assert not hasattr(FeedforwardController(_pid(), VelocityFeedforward(MP)), "set_period")
+    # Half-built (no inner yet, as during unpickling): a plain AttributeError, no recursion.
+    with pytest.raises(AttributeError, match="inner"):
+        getattr(FeedforwardController.__new__(FeedforwardController), "gains")  # noqa: B009

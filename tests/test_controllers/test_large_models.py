@@ -349,3 +349,143 @@ def test_a_model_file_over_the_limit_is_refused_at_reading(tmp_path):
     text = str(info.value)
     assert str(path) in text and "internal_model" in text
     assert f"at most {MAX_HARMONICS} harmonics" in text
+
+
+class _StateSpace:
+    """A stand-in controller of given (A, B, C, D): all LargeController reads of one."""
+
+    def __init__(self, A, B, C, D):
+        self.matrices = (A, B, C, D)
+        self.state_size = A.shape[0]
+
+    def state_space(self):
+        return self.matrices
+
+
+def _block(rng, n, radius):
+    """A dense n x n block with spectral radius ``radius`` (one strongly connected part)."""
+    M = rng.normal(size=(n, n))
+    return M * (radius / np.max(np.abs(np.linalg.eigvals(M))))
+
+
+def _layered(sizes, feeds, seed=1):
+    """A block lower-triangular A of dense blocks of ``sizes``; ``feeds``: (j, i) pairs, block
+    j feeding block i (j < i); B, C dense, D = 0.3."""
+    rng = np.random.default_rng(seed)
+    starts = np.concatenate(([0], np.cumsum(sizes)))
+    n = int(starts[-1])
+    A = np.zeros((n, n))
+    for k, size in enumerate(sizes):
+        s = slice(starts[k], starts[k + 1])
+        A[s, s] = _block(rng, size, 0.9)
+    for j, i in feeds:
+        A[starts[i] : starts[i + 1], starts[j] : starts[j + 1]] = 0.3 * rng.normal(
+            size=(sizes[i], sizes[j])
+        )
+    return _StateSpace(A, rng.normal(size=(n, 1)), rng.normal(size=(1, n)), np.array([[0.3]]))
+
+
+def _direct(controller, z):
+    A, B, C, D = controller.state_space()
+    eye = np.eye(A.shape[0])
+    return np.array([(C @ np.linalg.solve(zk * eye - A, B))[0, 0] + D[0, 0] for zk in z])
+
+
+# Blocks: a diagonalized one of 20 states feeding later ones (its coordinates are needed), a
+# direct one of 5 and one of 2 (levels 1, 2), one state fed from two levels, a terminal
+# diagonalized block of 24 fed by the first and by the single state; and a variant ending
+# with a direct block of 3 states.
+LAYERED = {
+    "diagonalized-last": ([20, 5, 2, 1, 24], [(0, 1), (1, 2), (0, 3), (2, 3), (3, 4), (0, 4)]),
+    "direct-last": ([20, 2, 1, 3], [(0, 1), (1, 2), (0, 2), (2, 3), (0, 3)]),
+}
+
+
+@pytest.mark.parametrize("name", sorted(LAYERED))
+def test_large_controller_of_any_block_structure_matches_a_direct_solve(name):
+    from controllers.large_loop import LargeController
+
+    sizes, feeds = LAYERED[name]
+    c = _layered(sizes, feeds)
+    fast = LargeController(c)
+    assert fast.size == sum(sizes)
+    rng = np.random.default_rng(4)
+    z = np.concatenate(
+        (
+            np.exp(1j * rng.uniform(0, math.pi, 50)),
+            rng.uniform(-2, 2, 10) + 1j * rng.normal(size=10),
+        )
+    )
+    np.testing.assert_allclose(fast(z), _direct(c, z), rtol=1e-9)
+    # Its poles are the eigenvalues of A, each once.
+    A = c.state_space()[0]
+    np.testing.assert_allclose(
+        np.sort_complex(np.round(fast.poles, 9)),
+        np.sort_complex(np.round(np.linalg.eigvals(A), 9)),
+        atol=1e-8,
+    )
+    assert fast.verified()
+
+
+def test_large_controller_verification_catches_a_wrong_response():
+    # The fast evaluation off by 1e-6 of its value: a direct solve disagrees beyond 1e-8.
+    from controllers.large_loop import LargeController
+
+    c = _layered(*LAYERED["diagonalized-last"])
+    fast = LargeController(c)
+    assert fast.verified()
+    A, B, C, D = c.state_space()
+    fast.d += 1e-6 * np.max(np.abs(_direct(c, np.exp(1j * np.linspace(0.1, 3.0, 20)))))
+    assert not fast.verified()
+    assert fast.verified(tol=1e-3)
+    # Where |C| < 1 the tolerance is 1e-8 absolute: an error of 1.5e-8 fails it, through the
+    # loop response's verification (the same default tolerance) too.
+    quiet = _StateSpace(A, B, 1e-3 * C, D)  # |C(z)| = 0.3 + O(1e-2)
+    loop = LargeLoopResponse(DiscretePlant(a=[-0.5], b=[1.0], dt=0.01), quiet)
+    assert loop.verified()
+    loop.controller.d += 1.5e-8
+    assert not loop.verified() and not loop.controller.verified()
+    assert loop.verified(tol=1e-7)
+
+
+def test_large_controller_at_its_own_pole_is_infinite_without_a_warning():
+    # A real pole of a one-state block (z = 0.5 here): C(z) is not finite there, quietly.
+    import warnings
+
+    from controllers.large_loop import LargeController
+
+    c = _layered(*LAYERED["direct-last"])
+    A = c.state_space()[0]
+    pole = A[22, 22]  # the one-state block
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        value = LargeController(c)(np.array([pole]))
+    assert not np.isfinite(value[0])
+
+
+def test_large_loop_response_reports_the_controller_size_and_is_quiet_at_a_plant_pole():
+    import warnings
+
+    c = _layered(*LAYERED["diagonalized-last"])
+    plant = DiscretePlant(a=[-1.0], b=[0.001], dt=0.01)  # a pole at z = 1: G(1) is infinite
+    loop = LargeLoopResponse(plant, c)
+    assert loop.size == 52
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        at_dc = loop(np.array([0.0]))
+    assert not np.isfinite(at_dc[0])
+    w = np.array([3.0, 30.0])
+    expected = -_direct(c, np.exp(1j * w * plant.dt)) * plant.frequency_response(w * plant.dt)
+    np.testing.assert_allclose(loop(w), expected, rtol=1e-9)
+    assert loop.verified()
+
+
+def test_a_controller_is_large_above_sixty_four_states():
+    from controllers.large_loop import LARGE_LOOP, is_large
+
+    class Sized:
+        def __init__(self, n):
+            self.state_size = n
+
+    assert LARGE_LOOP == 64
+    assert not is_large(Sized(64)) and is_large(Sized(65))
