@@ -113,7 +113,7 @@ __all__ = [
     "switches_in_cold",
 ]
 
-DEFAULT_HARMONIC_NUMBERS = tuple(range(1, DEFAULT_HARMONICS + 1))
+DEFAULT_HARMONIC_NUMBERS = tuple(range(1, DEFAULT_HARMONICS + 1))  # default_internal_model's
 SAMPLES_PER_CYCLE = TaskSpec().samples_per_cycle  # the rig's 2 s cycle at 100 Hz: 200
 CONTROL_DT = TaskSpec().control_dt  # s: the rig's control period
 
@@ -229,10 +229,11 @@ def axis_nmss_controller(
     ``harmonics`` harmonics of the cycle (modal), :func:`axis_weights`, the drive's
     ``limits``; read from the design cache (:mod:`gantry_sim.design.cache`) when it holds
     it."""
+    internal_model = default_internal_model(harmonics)
     return cached_nmss_controller(
         plant,
-        default_internal_model(harmonics),
-        weights=axis_weights(plant, axis, range(1, harmonics + 1), model=model),
+        internal_model,
+        weights=axis_weights(plant, axis, internal_model.harmonics, model=model),
         limits=limits,
         **options,
     )
@@ -284,7 +285,7 @@ def _nmss(axis, model, plant, limits, variant, options):
                 f"{MAX_BELT_HARMONICS} harmonics (it is re-designed at each new period); "
                 f"got {h}"
             )
-        harmonics = tuple(range(1, options.pop("harmonics", DEFAULT_HARMONICS) + 1))
+        harmonics = default_internal_model(options.pop("harmonics", DEFAULT_HARMONICS)).harmonics
         return VariablePeriodNMSS(
             plant,
             float(SAMPLES_PER_CYCLE),
@@ -298,11 +299,11 @@ def _nmss(axis, model, plant, limits, variant, options):
 
 
 def _minimal(axis, model, plant, limits, options):
-    harmonics = options.pop("harmonics", DEFAULT_HARMONICS)
+    internal_model = default_internal_model(options.pop("harmonics", DEFAULT_HARMONICS))
     return cached_minimal_controller(
         plant,
-        default_internal_model(harmonics),
-        weights=minimal_weights(plant, axis, range(1, harmonics + 1), model=model),
+        internal_model,
+        weights=minimal_weights(plant, axis, internal_model.harmonics, model=model),
         limits=limits,
         **options,
     )

@@ -77,8 +77,10 @@ def load_identified(axis: str, directory: Path = IDENTIFIED_DIR) -> tuple[Discre
 def shipped_orders(directory: Path = IDENTIFIED_DIR) -> dict[str, tuple[int, int]]:
     """Each axis's (poles, zeros) as its model file records them: the orders the shipped
     models were fitted at, for a re-identification that is to give models like them."""
+    from ..rig.mjcf import AXES
+
     out = {}
-    for axis in ("x", "y", "z"):
+    for axis in AXES:
         orders = load_identified(axis, directory)[1]["provenance"]["orders"]
         out[axis] = (int(orders["poles"]), int(orders["zeros"]))
     return out
