@@ -22,6 +22,11 @@ def main() -> None:
         f" {lo:.2f} to {hi:.2f} s); sine tests {r['sine_tests_s']:.2f} s, order selection "
         f"{r['order_selection_s']:.2f} s"
     )
+    lo, hi = r["one_thread_over_threads_spread"]
+    print(
+        f"  the sine tests in one thread take {r['one_thread_over_threads']:.2f} times as long "
+        f"as in {r['threads']} ({lo:.2f} to {hi:.2f})"
+    )
     for axis, err in r["fit_error"].items():
         poles, zeros = r["orders"][axis]
         print(

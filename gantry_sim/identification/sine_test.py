@@ -9,8 +9,11 @@ keep the travel and the drive within bounds. The three axes are tested at once (
 prismatic joints: no axis's drive moves another). Without physics-rate forces the tests run
 in multi-threaded ``mujoco.rollout`` calls; with force ripple or Stribeck friction on (forces
 updated at every physics step, :mod:`gantry_sim.rig.axis_rig`), they are stepped one by one
-(:meth:`GantryPhysics.open_loop`). The axes carry the rig's effects as in the runs: friction,
-ripple, and each reading rounded to the encoder's resolution before the sensor noise is added.
+(:meth:`GantryPhysics.open_loop`), in as many threads as :func:`stream_threads` gives, each on
+a copy of the physics (:meth:`GantryPhysics.copy`): every run starts from the ``home``
+keyframe, so the readings are the same bits whatever the number of threads. The axes carry
+the rig's effects as in the runs: friction, ripple, and each reading rounded to the
+encoder's resolution before the sensor noise is added.
 Each axis's fit, and its order, are :mod:`gantry_sim.identification.fit`'s.
 """
 
@@ -18,6 +21,7 @@ from __future__ import annotations
 
 import datetime
 import os
+import threading
 from dataclasses import asdict, dataclass, field, replace
 
 import mujoco
@@ -45,6 +49,7 @@ __all__ = [
     "identify_axes",
     "identify_axis",
     "sine_test_frequencies",
+    "stream_threads",
 ]
 
 
@@ -150,17 +155,17 @@ def _chunks(lengths: np.ndarray) -> list[np.ndarray]:
     return groups
 
 
-def _rollout(physics: GantryPhysics, controls: np.ndarray, lengths=None) -> np.ndarray:
+def _rollout(physics: GantryPhysics, controls: np.ndarray, lengths=None, threads: int = 1):
     """Sensor data of open-loop runs from home: controls (nbatch, nstep, nu), run i's first
     ``lengths[i]`` steps (all by default); each run's reading at step k is the state before
     that step's integration (zeros past its length)."""
     if physics.has_rate_forces:
-        return _stepped(physics, controls, lengths)
+        return _stepped(physics, controls, lengths, threads)
     nbatch, nstep, _ = controls.shape
     lengths = np.full(nbatch, nstep) if lengths is None else np.asarray(lengths, dtype=int)
     state0 = _initial_state(physics)
     out = np.zeros((nbatch, nstep, physics.model.nsensordata))
-    nthread = max(1, min(os.cpu_count() or 1, nbatch))
+    nthread = max(1, min(threads, nbatch))
     datas = [mujoco.MjData(physics.model) for _ in range(nthread)]
     for group in _chunks(lengths):
         n = int(lengths[group].max())
@@ -171,14 +176,69 @@ def _rollout(physics: GantryPhysics, controls: np.ndarray, lengths=None) -> np.n
     return out
 
 
-def _stepped(physics: GantryPhysics, controls: np.ndarray, lengths) -> np.ndarray:
-    """As :func:`_rollout`, stepping each run in turn (the physics-rate forces need it)."""
+# At most this many threads step a stream's runs: each needs its own copy of the physics, and
+# the stream's longest run bounds the time beyond a few.
+MAX_TEST_THREADS = 8
+
+
+def stream_threads(threads: int | None = None) -> int:
+    """The threads a sine-test stream is stepped in: ``threads`` (an int >= 1), or by default
+    the CPUs this process may run on, at most :data:`MAX_TEST_THREADS`."""
+    if threads is None:
+        try:
+            available = len(os.sched_getaffinity(0))
+        except AttributeError:  # not on Linux
+            available = os.cpu_count() or 1
+        return max(1, min(available, MAX_TEST_THREADS))
+    if isinstance(threads, bool) or not isinstance(threads, int):
+        raise TypeError(f"threads must be an int >= 1 or None; got {threads!r}")
+    if threads < 1:
+        raise ValueError(f"threads must be at least 1; got {threads}")
+    return threads
+
+
+def _stepped(physics: GantryPhysics, controls: np.ndarray, lengths, threads: int = 1) -> np.ndarray:
+    """As :func:`_rollout`, stepping each run from ``home`` (the physics-rate forces need it):
+    the runs shared out, longest first, among ``threads`` threads, each with a physics of its
+    own (this one and copies of it). A run that fails does not stop the others; the failure of
+    the first run in order is raised, as one thread stepping them in order would."""
     nbatch, nstep, _ = controls.shape
+    lengths = np.full(nbatch, nstep) if lengths is None else np.asarray(lengths, dtype=int)
     out = np.zeros((nbatch, nstep, physics.model.nsensordata))
-    for i in range(nbatch):
-        n = nstep if lengths is None else int(lengths[i])
-        physics.reset()
-        out[i, :n] = physics.open_loop(controls[i, :n])
+    if physics.physics_backend != "native":  # the Python physics holds the GIL: one thread
+        threads = 1
+    threads = min(threads, nbatch)
+    queue = iter(np.argsort(-lengths, kind="stable").tolist())
+    take = threading.Lock()
+    failures: dict[int, BaseException] = {}
+    stop = threading.Event()
+
+    def work(ph: GantryPhysics) -> None:
+        while not stop.is_set():
+            with take:
+                i = next(queue, None)
+            if i is None:
+                return
+            try:
+                ph.reset()
+                out[i, : lengths[i]] = ph.open_loop(controls[i, : lengths[i]])
+            except Exception as exc:  # raised below, in run order
+                failures[i] = exc
+
+    helpers = [
+        threading.Thread(target=work, args=(physics.copy(),), daemon=True)
+        for _ in range(threads - 1)
+    ]
+    for t in helpers:
+        t.start()
+    try:
+        work(physics)  # this thread steps too: an interrupt reaches it between runs
+    finally:
+        stop.set()
+        for t in helpers:
+            t.join()
+    if failures:
+        raise failures[min(failures)]
     return out
 
 
@@ -187,13 +247,15 @@ def estimate_frequency_response(
     test: SineTest | None = None,
     physics: GantryPhysics | None = None,
     rig: dict[str, AxisRig] | None = None,
+    *,
+    threads: int | None = None,
 ) -> FrequencyResponse:
     """Sine-stream estimate of ``axis``'s response from drive (V) to measured position (m),
     on the rig with ``rig``'s effects on every axis (default the rig's own,
     :data:`gantry_sim.rig.axis_rig.RIG`), the other axes held at zero drive. ``test``
-    defaults to :func:`default_test`'s."""
+    defaults to :func:`default_test`'s; ``threads`` as :func:`estimate_frequency_responses`'."""
     tests = None if test is None else {axis: test}
-    return estimate_frequency_responses((axis,), tests, physics, rig)[axis]
+    return estimate_frequency_responses((axis,), tests, physics, rig, threads=threads)[axis]
 
 
 def estimate_frequency_responses(
@@ -201,13 +263,17 @@ def estimate_frequency_responses(
     tests: dict[str, SineTest] | None = None,
     physics: GantryPhysics | None = None,
     rig: dict[str, AxisRig] | None = None,
+    *,
+    threads: int | None = None,
 ) -> dict[str, FrequencyResponse]:
     """:func:`estimate_frequency_response` of each of ``axes``, all driven at once: each run
     of the stream drives every one of them at its frequency, with its own amplitude. The
     gantry's axes are orthogonal prismatic joints, whose mass matrix is diagonal: no axis's
     drive moves another (the MJCF's linearization couples them by exactly 0), so the three
     tests take the time of one. ``tests`` (default :func:`default_test`'s) must share their
-    frequencies and durations."""
+    frequencies and durations. The stream's runs are stepped in ``threads`` threads (default
+    :func:`stream_threads`'), with the same bits whatever their number."""
+    threads = stream_threads(threads)
     axes = tuple(axes)
     for axis in axes:
         if axis not in AXES:
@@ -217,7 +283,7 @@ def estimate_frequency_responses(
     if physics is None:
         physics = GantryPhysics()
         tests = {a: (tests or {}).get(a) or default_test(physics, a) for a in axes}
-        return _estimate(axes, tests, physics, rig)
+        return _estimate(axes, tests, physics, rig, threads)
     tests = {a: (tests or {}).get(a) or default_test(physics, a) for a in axes}
     # The caller's physics: its own rig's effects are given back afterwards.
     m = physics.model
@@ -229,7 +295,7 @@ def estimate_frequency_responses(
         physics.data.qfrc_applied.copy(),
     )
     try:
-        return _estimate(axes, tests, physics, rig)
+        return _estimate(axes, tests, physics, rig, threads)
     finally:
         loss, damping, rigs, items, qfrc = saved
         m.dof_frictionloss[:] = loss
@@ -243,7 +309,7 @@ def estimate_frequency_responses(
 _TIMING = ("freq_hz", "settle_periods", "settle_min_s", "measure_periods", "measure_min_s")
 
 
-def _estimate(axes, tests, physics, rig) -> dict[str, FrequencyResponse]:
+def _estimate(axes, tests, physics, rig, threads) -> dict[str, FrequencyResponse]:
     first = tests[axes[0]]
     for a in axes[1:]:
         if any(getattr(tests[a], k) != getattr(first, k) for k in _TIMING):
@@ -285,7 +351,7 @@ def _estimate(axes, tests, physics, rig) -> dict[str, FrequencyResponse]:
             wave = amp[a][i] * np.cos(w[i] * t[: n_total[i]])
             for u in inputs[a]:
                 controls[i, : n_total[i], u] = wave
-    sensors = _rollout(physics, controls, n_total)
+    sensors = _rollout(physics, controls, n_total, threads)
     out = {}
     for a in axes:
         out[a] = _response(
@@ -374,11 +440,14 @@ def identify_axis(
     dt: float = CONTROL_DT,
     physics: GantryPhysics | None = None,
     rig: dict[str, AxisRig] | None = None,
+    threads: int | None = None,
 ) -> IdentifiedAxis:
     """Sine-stream test of ``axis`` on the rig with ``rig``'s effects (default the rig's),
     fit and ZOH: :func:`identify_axes` of one axis."""
     tests = None if test is None else {axis: test}
-    return identify_axes((axis,), tests=tests, orders=orders, dt=dt, physics=physics, rig=rig)[axis]
+    return identify_axes(
+        (axis,), tests=tests, orders=orders, dt=dt, physics=physics, rig=rig, threads=threads
+    )[axis]
 
 
 def identify_axes(
@@ -390,6 +459,7 @@ def identify_axes(
     physics: GantryPhysics | None = None,
     rig: dict[str, AxisRig] | None = None,
     compare: bool = True,
+    threads: int | None = None,
 ) -> dict[str, IdentifiedAxis]:
     """Sine-stream tests of ``axes``, all at once (:func:`estimate_frequency_responses`), on
     the rig with ``rig``'s effects (default the rig's); each axis's fit and its ZOH.
@@ -398,12 +468,13 @@ def identify_axes(
     axis (an axis it leaves out, or maps to None, is chosen); by default each axis's order is
     the one its data supports (:func:`gantry_sim.identification.fit.select_order`, with the
     points' standard deviations from the test). With an order given, ``compare`` also makes
-    and records the criterion's choice (``provenance.orders.selection``; None without)."""
+    and records the criterion's choice (``provenance.orders.selection``; None without).
+    ``threads``: the sine tests' (:func:`estimate_frequency_responses`)."""
     physics = physics or GantryPhysics()
     tests = {a: (tests or {}).get(a) or default_test(physics, a) for a in axes}
     rigs = dict(servo_rig() if physics.servo else RIG) | dict(rig or {})
     by_axis = orders if isinstance(orders, dict) else dict.fromkeys(axes, orders)
-    frfs = estimate_frequency_responses(axes, tests, physics, rigs)
+    frfs = estimate_frequency_responses(axes, tests, physics, rigs, threads=threads)
     return {
         a: _identified(a, frfs[a], tests[a], by_axis.get(a), dt, physics, rigs, compare)
         for a in axes

@@ -2,7 +2,9 @@
  * the same order, as its Python reference (GantryPhysics._step_python), so that both give the
  * same bits.
  *
- * A Stepper runs n physics steps in one call. Before each step it sets the rig's physics-rate
+ * A Stepper runs n physics steps in one call (step), or a frequency-response test's open-loop
+ * sequence (open_loop: a row of drive inputs per step, the sensors read before each step and
+ * recomputed after it with MuJoCo's mj_kinematics, mj_tendon and mj_sensorPos). Before each step it sets the rig's physics-rate
  * forces (the force ripple into qfrc_applied, the Stribeck level into dof_frictionloss); it
  * calls MuJoCo's own mj_step; after each step it does the servo drives' work: the force
  * statistics, the force-limit flags, the anti-windup clamp of the integral actuator's
@@ -104,6 +106,11 @@ typedef struct {
     RateItem rate[MAX_RATE];
     Drive drive[MAX_DRIVES];
     int limited;
+    /* open_loop's read-out after each step (mj_kinematics, mj_tendon, mj_sensorPos), the
+     * drive inputs it sets and the sensor readings it takes (set_open_loop; NULL: none) */
+    mj_step_fn readout[3];
+    double *ctrl, *sensordata;
+    Py_ssize_t nu, nsensor;
     PyObject *keep; /* the objects whose memory the pointers are into */
 } Stepper;
 
@@ -242,28 +249,24 @@ fail:
     return NULL;
 }
 
-/* step(n, h): n physics steps of h seconds (the model's timestep, for the I^2 t). Returns
- * True if a drive's force limit changed (folded back or released) in them. */
-static PyObject *Stepper_step(Stepper *self, PyObject *args) {
-    Py_ssize_t n;
-    double h;
-    if (!PyArg_ParseTuple(args, "nd", &n, &h)) return NULL;
-    if (self->step == NULL) {
-        PyErr_SetString(PyExc_RuntimeError, "the Stepper is not initialized");
-        return NULL;
-    }
-    if (self->busy) {
-        PyErr_SetString(PyExc_RuntimeError, "the Stepper is stepping already (in another thread)");
-        return NULL;
-    }
+/* What a run of steps ended in. */
+enum { RUN_OK, RUN_DOMAIN, RUN_MUJOCO };
+
+/* n physics steps of h seconds, called with the GIL released. With controls (n rows of nu)
+ * and out (n rows of nsensor), each step k first copies the sensor readings to out's row k
+ * and controls' row k to the drive inputs, clears the force-limit flags (as a call of
+ * step(1, h) does), and after the step recomputes the position sensors (open_loop). *changed
+ * is set if a drive's force limit changed; *done counts the steps completed. */
+static int run(Stepper *self, Py_ssize_t n, double h, const double *controls, double *out,
+               int *changed_out, Py_ssize_t *done) {
     double *qpos = self->qpos, *qvel = self->qvel, *qfrc = self->qfrc, *loss = self->loss;
     double *force = self->force, *frcrange = self->frcrange, *act = self->act;
     double *state = self->state;
     const int limited = self->limited;
+    const Py_ssize_t nu = self->nu, ns = self->nsensor;
     volatile int changed = 0, domain = 0, failed = 0;
+    volatile Py_ssize_t k = 0;
     for (Py_ssize_t j = 0; j < self->ndrive; j++) state[j * S_COLUMNS + S_FLAG] = 0.0;
-    self->busy = 1;
-    Py_BEGIN_ALLOW_THREADS
     jmp_buf jump;
     jmp_buf *outer = tl_jump;
     log_fn previous = NULL;
@@ -276,7 +279,12 @@ static PyObject *Stepper_step(Stepper *self, PyObject *args) {
     if (setjmp(jump) != 0) {
         failed = 1;
     } else {
-    for (Py_ssize_t k = 0; k < n && !domain; k++) {
+    for (; k < n && !domain; k++) {
+        if (controls != NULL) {
+            memcpy(out + k * ns, self->sensordata, (size_t)ns * sizeof(double));
+            memcpy(self->ctrl, controls + k * nu, (size_t)nu * sizeof(double));
+            for (Py_ssize_t j = 0; j < self->ndrive; j++) state[j * S_COLUMNS + S_FLAG] = 0.0;
+        }
         for (Py_ssize_t r = 0; r < self->nrate; r++) {
             const RateItem *it = &self->rate[r];
             if (it->ripple != 0.0) {
@@ -334,6 +342,9 @@ static PyObject *Stepper_step(Stepper *self, PyObject *args) {
             double use = heat / dv->capacity;
             if (use > s[S_USE]) s[S_USE] = use;
         }
+        if (controls != NULL) {
+            for (int r = 0; r < 3; r++) self->readout[r](self->m, self->d);
+        }
     }
     }
     tl_jump = outer;
@@ -341,17 +352,125 @@ static PyObject *Stepper_step(Stepper *self, PyObject *args) {
         self->set_log(previous);
         tl_previous = NULL;
     }
-    Py_END_ALLOW_THREADS
-    self->busy = 0;
-    if (failed) {
+    *changed_out = changed;
+    *done = k;
+    return failed ? RUN_MUJOCO : domain ? RUN_DOMAIN : RUN_OK;
+}
+
+static int ready(Stepper *self) {
+    if (self->step == NULL) {
+        PyErr_SetString(PyExc_RuntimeError, "the Stepper is not initialized");
+        return 0;
+    }
+    if (self->busy) {
+        PyErr_SetString(PyExc_RuntimeError, "the Stepper is stepping already (in another thread)");
+        return 0;
+    }
+    return 1;
+}
+
+static PyObject *ended(int status) {
+    if (status == RUN_MUJOCO) {
         PyErr_Format(MuJoCoError, "%s", tl_message);
         return NULL;
     }
-    if (domain) {
+    if (status == RUN_DOMAIN) {
         PyErr_SetString(PyExc_ValueError, "math domain error");
         return NULL;
     }
+    return Py_None; /* borrowed: the caller makes its own result */
+}
+
+/* step(n, h): n physics steps of h seconds (the model's timestep, for the I^2 t). Returns
+ * True if a drive's force limit changed (folded back or released) in them. */
+static PyObject *Stepper_step(Stepper *self, PyObject *args) {
+    Py_ssize_t n, done;
+    double h;
+    int changed, status;
+    if (!PyArg_ParseTuple(args, "nd", &n, &h)) return NULL;
+    if (!ready(self)) return NULL;
+    self->busy = 1;
+    Py_BEGIN_ALLOW_THREADS
+    status = run(self, n, h, NULL, NULL, &changed, &done);
+    Py_END_ALLOW_THREADS
+    self->busy = 0;
+    if (ended(status) == NULL) return NULL;
     return PyBool_FromLong(changed);
+}
+
+/* set_open_loop(readout, ctrl, nu, sensordata, nsensor): what open_loop needs besides
+ * step's: the addresses of mj_kinematics, mj_tendon and mj_sensorPos, of the drive inputs
+ * (nu float64) and of the sensor readings (nsensor float64). */
+static PyObject *Stepper_set_open_loop(Stepper *self, PyObject *args) {
+    PyObject *fns, *ctrl, *sensordata;
+    Py_ssize_t nu, ns;
+    if (!PyArg_ParseTuple(args, "OOnOn", &fns, &ctrl, &nu, &sensordata, &ns)) return NULL;
+    if (!ready(self)) return NULL;
+    if (nu < 0 || ns < 0) {
+        PyErr_Format(PyExc_ValueError, "nu and nsensor must be >= 0; got %zd and %zd", nu, ns);
+        return NULL;
+    }
+    PyObject *f = PySequence_Fast(fns, "readout must be a sequence");
+    if (!f) return NULL;
+    if (PySequence_Fast_GET_SIZE(f) != 3) {
+        PyErr_SetString(PyExc_ValueError,
+                        "readout has 3 addresses (mj_kinematics, mj_tendon, mj_sensorPos)");
+        Py_DECREF(f);
+        return NULL;
+    }
+    void *p[3];
+    for (int r = 0; r < 3; r++) {
+        p[r] = address(PySequence_Fast_GET_ITEM(f, r), "a readout function");
+        if (p[r] == NULL) { Py_DECREF(f); return NULL; }
+    }
+    Py_DECREF(f);
+    void *c = nu ? address(ctrl, "ctrl") : NULL;
+    if (nu && c == NULL) return NULL;
+    void *sd = ns ? address(sensordata, "sensordata") : NULL;
+    if (ns && sd == NULL) return NULL;
+    for (int r = 0; r < 3; r++) self->readout[r] = (mj_step_fn)p[r];
+    self->ctrl = c;
+    self->sensordata = sd;
+    self->nu = nu;
+    self->nsensor = ns;
+    Py_RETURN_NONE;
+}
+
+/* open_loop(controls, out, h): one physics step of h seconds per row of controls (steps, nu
+ * float64, C order), its readings before each step into out (steps, nsensor), the position
+ * sensors recomputed after each: what GantryPhysics.open_loop's Python loop does with step(1,
+ * h), in one call with the GIL released. Returns the steps completed. */
+static PyObject *Stepper_open_loop(Stepper *self, PyObject *args) {
+    Py_buffer controls, out;
+    double h;
+    if (!PyArg_ParseTuple(args, "y*w*d", &controls, &out, &h)) return NULL;
+    PyObject *result = NULL;
+    if (!ready(self)) goto done;
+    if (self->readout[0] == NULL) {
+        PyErr_SetString(PyExc_RuntimeError, "the Stepper's open loop is not set (set_open_loop)");
+        goto done;
+    }
+    Py_ssize_t row = self->nu * (Py_ssize_t)sizeof(double);
+    Py_ssize_t n = row ? controls.len / row : 0;
+    if (row == 0 || controls.len != n * row ||
+        out.len != n * self->nsensor * (Py_ssize_t)sizeof(double)) {
+        PyErr_Format(PyExc_ValueError,
+                     "controls must hold whole rows of %zd float64 and out %zd float64 per row; "
+                     "got %zd and %zd bytes", self->nu, self->nsensor, controls.len, out.len);
+        goto done;
+    }
+    Py_ssize_t steps;
+    int changed, status;
+    self->busy = 1;
+    Py_BEGIN_ALLOW_THREADS
+    status = run(self, n, h, (const double *)controls.buf, (double *)out.buf, &changed, &steps);
+    Py_END_ALLOW_THREADS
+    self->busy = 0;
+    if (ended(status) != NULL) result = PyLong_FromSsize_t(steps);
+done:
+    PyBuffer_Release(&controls);
+    PyBuffer_Release(&out);
+    return result;
 }
 
 static int Stepper_init(Stepper *self, PyObject *args, PyObject *kwds) {
@@ -407,6 +526,9 @@ static int Stepper_init(Stepper *self, PyObject *args, PyObject *kwds) {
     self->get_log = (get_log_fn)handlers[1];
     self->nrate = self->ndrive = 0;
     self->limited = 1;
+    for (int r = 0; r < 3; r++) self->readout[r] = NULL; /* set_open_loop again */
+    self->ctrl = self->sensordata = NULL;
+    self->nu = self->nsensor = 0;
     self->step = (mj_step_fn)p[0];
     return 0;
 }
@@ -433,6 +555,10 @@ static PyMethodDef Stepper_methods[] = {
      "configure(rate, drives, limited): the rig's physics-rate forces and the servo drives."},
     {"step", (PyCFunction)Stepper_step, METH_VARARGS,
      "step(n, h) -> bool: n physics steps; True if a drive's force limit changed."},
+    {"set_open_loop", (PyCFunction)Stepper_set_open_loop, METH_VARARGS,
+     "set_open_loop(readout, ctrl, nu, sensordata, nsensor): what open_loop reads and writes."},
+    {"open_loop", (PyCFunction)Stepper_open_loop, METH_VARARGS,
+     "open_loop(controls, out, h) -> int: a step per row of controls, readings into out."},
     {NULL, NULL, 0, NULL},
 };
 

@@ -87,6 +87,9 @@ def physics_backend() -> str:
 
 _ADDRESS: dict[str, int] = {}
 _HANDLERS: dict[str, tuple] = {}
+_READOUT: dict[str, tuple] = {}
+# What an open-loop sequence recomputes after each step, as GantryPhysics.open_loop does
+_READOUT_SYMBOLS = ("mj_kinematics", "mj_tendon", "mj_sensorPos")
 # MuJoCo's thread-local log handler, which its own bindings install to catch mju_error: the
 # stepper installs one for each call, so that an error in mj_step raises instead of ending the
 # process (absent from a library: no catch, as before)
@@ -142,6 +145,9 @@ def mj_step_address(expected_version: str | None = None) -> int:
             handlers.append(ctypes.cast(getattr(lib, name), ctypes.c_void_p).value)
         except AttributeError:
             handlers.append(None)
+    _READOUT[expected] = tuple(
+        ctypes.cast(getattr(lib, name), ctypes.c_void_p).value for name in _READOUT_SYMBOLS
+    )
     _ADDRESS[expected] = address
     _HANDLERS[expected] = tuple(handlers) if all(handlers) else (None, None)
     return address
@@ -151,6 +157,8 @@ def stepper(model: mujoco.MjModel, data: mujoco.MjData, state, keep: tuple):
     """A ``_cphysics.Stepper`` for ``model`` and ``data``: its drives' state in ``state`` (a
     C-contiguous float64 array, one row of ``STATE_COLUMNS`` per drive), ``keep`` the
     objects it must keep alive besides the arrays it writes."""
+    import mujoco
+
     arrays = {
         "qpos": data.qpos,
         "qvel": data.qvel,
@@ -161,7 +169,7 @@ def stepper(model: mujoco.MjModel, data: mujoco.MjData, state, keep: tuple):
         "act": data.act,
         "state": state,
     }
-    for name, a in arrays.items():
+    for name, a in (arrays | {"ctrl": data.ctrl, "sensordata": data.sensordata}).items():
         if a.dtype != "float64" or not a.flags["C_CONTIGUOUS"]:
             raise NativePhysicsError(f"{name} must be a C-contiguous float64 array; got {a.dtype}")
     addresses = {name: (a.ctypes.data if a.size else 0) for name, a in arrays.items()}
@@ -174,7 +182,7 @@ def stepper(model: mujoco.MjModel, data: mujoco.MjData, state, keep: tuple):
         data.act.size,
         state.shape[0],
     )
-    return _cphysics.Stepper(
+    out = _cphysics.Stepper(
         mj_step=mj_step_address(),
         model=model._address,
         data=data._address,
@@ -184,3 +192,13 @@ def stepper(model: mujoco.MjModel, data: mujoco.MjData, state, keep: tuple):
         get_log_handler=get_log,
         **addresses,
     )
+    # open_loop's drive inputs and readings: views into data, which the stepper keeps alive
+    ctrl, readings = data.ctrl, data.sensordata
+    out.set_open_loop(
+        _READOUT[mujoco.mj_versionString()],
+        ctrl.ctypes.data if ctrl.size else 0,
+        ctrl.size,
+        readings.ctypes.data if readings.size else 0,
+        readings.size,
+    )
+    return out

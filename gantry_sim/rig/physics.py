@@ -438,6 +438,27 @@ class GantryPhysics:
             )
         return round(n)
 
+    def copy(self) -> GantryPhysics:
+        """A new physics of this one's scene and physics step, with what this class's methods
+        set copied: the rig parameters (:meth:`set_rig_parameter`), the axes' rig effects
+        (:meth:`set_axis_rig`) and the drive effects (:meth:`set_drive_effects`); at the
+        ``home`` keyframe (:meth:`reset`). It shares no memory with this one, so that the two
+        may step in threads of their own (the native physics releases the GIL in
+        :meth:`open_loop`). Values written into ``model`` directly are not copied."""
+        new = GantryPhysics.__new__(type(self))
+        GantryPhysics.__init__(new, self.path, timestep=self.timestep if self._step_given else None)
+        if "_rig_parameter_sites" in self.__dict__:  # else every parameter is nominal
+            for name in self.rig_parameters:
+                values = self.rig_parameter(name)
+                if not np.array_equal(values, self.nominal_rig_parameter(name)):
+                    new.set_rig_parameter(name, values)
+        for axis, rig in self._axis_rigs.items():
+            new.set_axis_rig(axis, rig)
+        if self._servo:
+            new.set_drive_effects(**self.drive_effects)
+        new.reset()
+        return new
+
     def home_data(self) -> mujoco.MjData:
         """A new ``MjData`` of the model at the ``home`` keyframe, forwarded (for analyses
         that must leave this physics's own state alone)."""
@@ -498,7 +519,9 @@ class GantryPhysics:
         physics step, from the current state; returns the sensor readings before each step
         (n, nsensordata). The same bits as setting ``data.ctrl`` and calling ``step(1)`` n
         times, with the per-call work done once (a frequency-response test steps 10^5
-        times): the physics' divergence is checked at the end."""
+        times): the physics' divergence is checked at the end. The native physics runs the
+        whole sequence in one call into C that releases the GIL, so that physics of their own
+        (:meth:`copy`) step sequences in threads at once."""
         controls = np.asarray(controls, dtype=float)
         m, d = self.model, self.data
         if controls.ndim != 2 or controls.shape[1] != m.nu:
@@ -510,17 +533,9 @@ class GantryPhysics:
                 d.ctrl[:] = row
                 self.step(1)
             return out
-        step, h = self._stepper.step, m.opt.timestep
-        kinematics, tendon, sensors = mujoco.mj_kinematics, mujoco.mj_tendon, mujoco.mj_sensorPos
-        ctrl, reading = d.ctrl, d.sensordata
+        # In C, the GIL released: the same operations, one call for the whole sequence.
         try:
-            for k in range(controls.shape[0]):
-                out[k] = reading
-                ctrl[:] = controls[k]
-                step(1, h)
-                kinematics(m, d)
-                tendon(m, d)
-                sensors(m, d)
+            self._stepper.open_loop(np.ascontiguousarray(controls), out, m.opt.timestep)
         except (mujoco.FatalError, native.MuJoCoError) as exc:
             raise PhysicsDivergence(
                 f"MuJoCo stopped the physics at t = {self.time:.4f} s: {exc}", None, self.time

@@ -140,8 +140,9 @@ class CaseRunner:
                 # On the servo drives, at the shipped models' orders (the models the nominal
                 # designs come from); on the ideal-damper drives, the orders their data support.
                 orders = shipped_orders() if ph.servo else None
+                # One thread: the sweep runs a case per CPU already (the same bits anyway).
                 found = identify_axes(
-                    AXES, orders=orders, physics=ph, rig=scenario.rig, compare=False
+                    AXES, orders=orders, physics=ph, rig=scenario.rig, compare=False, threads=1
                 )
                 for a in AXES:
                     save_identified(found[a], Path(tmp) / a)

@@ -8,14 +8,17 @@ import pytest
 
 from controllers import DiscretePlant
 from gantry_sim.design.kinds import default_controllers
+from gantry_sim.identification import sine_test
 from gantry_sim.identification.fit import fit_transfer_function
 from gantry_sim.identification.linearize import axis_frequency_response
 from gantry_sim.identification.sine_test import (
+    MAX_TEST_THREADS,
     default_test,
     discretize,
     estimate_frequency_response,
     estimate_frequency_responses,
     identify_axes,
+    stream_threads,
 )
 from gantry_sim.identification.store import load_identified, save_identified
 from gantry_sim.paper.case_studies import CASE_STUDY_1_A, CASE_STUDY_1_B_MM
@@ -433,3 +436,67 @@ def test_each_axis_nmss_keeps_a_modulus_margin_above_035_on_the_mjcf(axis):
 
     _, (analysis,) = analyse_source("pick-and-place", axis=axis)
     assert analysis.report["margins_mjcf"]["modulus_margin"] >= 0.35
+
+
+def test_the_sine_tests_give_the_same_bits_in_any_number_of_threads():
+    """The stream's runs stepped in 1, 2 or 3 threads (each on a copy of the physics) give
+    the same responses, standard deviations and amplitudes bit for bit, on a rig whose
+    parameters were changed (the copies must carry them) with the rig's effects on."""
+    ph = GantryPhysics()
+    ph.scale_rig_parameter("y.mass", 1.2)
+    ph.set_rig_parameter("x.peak_force", 900.0)
+    freq = (0.5, 1.0, 3.0, 9.0, 27.0)
+    tests = {a: dataclasses.replace(default_test(ph, a), freq_hz=freq) for a in AXES}
+    runs = [estimate_frequency_responses(AXES, tests, ph, threads=n) for n in (1, 2, 3)]
+    for a in AXES:
+        first = runs[0][a]
+        for other in runs[1:]:
+            for field in ("response", "std", "amplitude_v"):
+                assert getattr(other[a], field).tobytes() == getattr(first, field).tobytes()
+    nominal = estimate_frequency_responses(AXES, tests, GantryPhysics(), threads=1)
+    assert not np.array_equal(nominal["y"].response, runs[0]["y"].response)  # Y's mass counts
+
+
+class _FailingPhysics(GantryPhysics):
+    """A physics whose open loop fails on the runs of the given lengths (steps)."""
+
+    failing: frozenset = frozenset()
+
+    def open_loop(self, controls):
+        if len(controls) in self.failing:
+            raise ValueError(f"run of {len(controls)} steps")
+        return super().open_loop(controls)
+
+
+@pytest.mark.parametrize("threads", [1, 2, 3])
+def test_a_failing_run_raises_the_first_failure_in_run_order(threads):
+    """Whatever the number of threads, the failure raised is that of the first failing run
+    in the stream's order (the one a single thread stepping them in order meets first), and
+    the physics is left usable."""
+    ph = _FailingPhysics()
+    for a, r in servo_rig().items():
+        ph.set_axis_rig(a, r)
+    lengths = np.array([300, 500, 400, 200, 600])
+    controls = np.zeros((lengths.size, lengths.max(), ph.model.nu))
+    _FailingPhysics.failing = frozenset({400, 600})  # runs 2 and 4
+    try:
+        with pytest.raises(ValueError, match="run of 400 steps"):
+            sine_test._stepped(ph, controls, lengths, threads)
+    finally:
+        _FailingPhysics.failing = frozenset()
+    controls[:, :, :] = 0.5
+    fresh = GantryPhysics()
+    for a, r in servo_rig().items():
+        fresh.set_axis_rig(a, r)
+    again = sine_test._stepped(ph, controls, lengths, threads)
+    assert again.tobytes() == sine_test._stepped(fresh, controls, lengths, 1).tobytes()
+
+
+@pytest.mark.parametrize(
+    ("value", "error", "needle"),
+    [(0, ValueError, "at least 1"), (True, TypeError, "int >= 1"), (2.0, TypeError, "int >= 1")],
+)
+def test_the_threads_must_be_a_whole_number_from_one(value, error, needle):
+    with pytest.raises(error, match=needle):
+        stream_threads(value)
+    assert 1 <= stream_threads() <= MAX_TEST_THREADS

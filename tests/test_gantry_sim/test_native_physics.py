@@ -303,3 +303,68 @@ def test_an_open_loop_sequence_is_step_by_step_to_the_bit(monkeypatch, backend):
     assert results[0] == results[1]
     stats = json.loads(results[0][2])
     assert stats["y"][3] > 0  # steps at Y's force limit (300 N), as the test meant
+
+
+def test_the_open_loop_call_refuses_what_it_cannot_step():
+    """The C open loop checks its buffers against the drive inputs and readings it was given
+    (set_open_loop), and a re-initialized stepper refuses it until set again: no read or
+    write outside the arrays."""
+    ph = GantryPhysics()
+    stepper, nu, ns = ph._stepper, ph.model.nu, ph.model.nsensordata
+    h = ph.model.opt.timestep
+    with pytest.raises(ValueError, match=f"whole rows of {nu} float64"):
+        stepper.open_loop(np.zeros(nu + 1), np.zeros(ns), h)  # not whole rows
+    with pytest.raises(ValueError, match=f"{ns} float64 per row"):
+        stepper.open_loop(np.zeros((2, nu)), np.zeros((1, ns)), h)  # out too short
+    with pytest.raises(TypeError):
+        stepper.open_loop(np.zeros((2, nu)), b"\0" * (16 * ns), h)  # out read-only
+    with pytest.raises(ValueError, match="readout has 3 addresses"):
+        stepper.set_open_loop((1, 2), 1, nu, 1, ns)
+    with pytest.raises(TypeError, match="address"):
+        stepper.set_open_loop((1, 2, "x"), 1, nu, 1, ns)
+    with pytest.raises(ValueError, match=">= 0"):
+        stepper.set_open_loop((1, 2, 3), 1, -1, 1, ns)
+    assert stepper.open_loop(np.zeros((3, nu)), np.zeros((3, ns)), h) == 3  # still set
+    fresh = native._cphysics.Stepper.__new__(native._cphysics.Stepper)
+    with pytest.raises(RuntimeError, match="not initialized"):
+        fresh.open_loop(np.zeros((1, nu)), np.zeros((1, ns)), h)
+
+
+def _configured(ph: GantryPhysics) -> GantryPhysics:
+    """A rig far from the MJCF's: masses, a flexible mode's stiffness, a drive's ratings and
+    velocity loop changed, the rig's ripple and Stribeck friction on, the DAC off."""
+    ph.scale_rig_parameter("x.mass", 1.3)
+    ph.scale_rig_parameter("y.stiffness", 0.7)
+    ph.set_rig_parameter("y.peak_force", 250.0)
+    ph.scale_rig_parameter("z.velocity_kv", 0.8)
+    for a, r in servo_rig().items():
+        ph.set_axis_rig(a, r)
+    ph.set_drive_effects(force_limit=True, dac=False)
+    return ph
+
+
+def test_a_copy_steps_as_the_original_and_apart_from_it():
+    """GantryPhysics.copy (what runs in threads side by side): from home, the copy's open
+    loop gives the original's readings, state and drive statistics bit for bit, on a rig
+    whose parameters and effects were all changed; stepping the copy leaves the original's
+    state alone."""
+    ph = _configured(GantryPhysics())
+    twin = ph.copy()
+    assert twin.model is not ph.model and twin.data is not ph.data
+    for name in ph.rig_parameters:
+        assert twin.rig_parameter(name).tobytes() == ph.rig_parameter(name).tobytes(), name
+    n = 800
+    controls = np.zeros((n, ph.model.nu))
+    for k, a in enumerate(AXES):
+        wave = 2.0 * np.sin(np.arange(n) * 0.02 * (k + 1))
+        for u in ph.actuator_indices(a):
+            controls[:, u] = wave
+    controls[300:360, list(ph.actuator_indices("y"))] = 10.0  # into Y's lowered force limit
+    ph.reset()
+    before = _state(ph)
+    readings = twin.open_loop(controls)
+    assert _state(ph) == before  # the copy stepped, the original did not move
+    assert ph.open_loop(controls).tobytes() == readings.tobytes()
+    assert _state(ph) == _state(twin)
+    assert ph.take_drive_stats() == twin.take_drive_stats()
+    assert twin.drive_effects == ph.drive_effects == {"force_limit": True, "dac": False}
