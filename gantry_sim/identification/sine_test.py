@@ -285,25 +285,8 @@ def estimate_frequency_responses(
         tests = {a: (tests or {}).get(a) or default_test(physics, a) for a in axes}
         return _estimate(axes, tests, physics, rig, threads)
     tests = {a: (tests or {}).get(a) or default_test(physics, a) for a in axes}
-    # The caller's physics: its own rig's effects are given back afterwards.
-    m = physics.model
-    saved = (
-        m.dof_frictionloss.copy(),
-        m.dof_damping.copy(),
-        dict(physics._axis_rigs),
-        physics._rate_items,
-        physics.data.qfrc_applied.copy(),
-    )
-    try:
+    with physics.rig_effects_kept():  # the caller's physics: its own rig's effects kept
         return _estimate(axes, tests, physics, rig, threads)
-    finally:
-        loss, damping, rigs, items, qfrc = saved
-        m.dof_frictionloss[:] = loss
-        m.dof_damping[:] = damping
-        physics._axis_rigs.clear()
-        physics._axis_rigs.update(rigs)
-        physics._rate_items = items
-        physics.data.qfrc_applied[:] = qfrc
 
 
 _TIMING = ("freq_hz", "settle_periods", "settle_min_s", "measure_periods", "measure_min_s")

@@ -6,8 +6,10 @@ dm_control's suites give their ``Physics`` named accessors.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import operator
+from collections.abc import Iterator
 from dataclasses import replace
 from pathlib import Path
 from typing import ClassVar
@@ -680,6 +682,32 @@ class GantryPhysics:
         self._rate_items = tuple(items)
         self.data.qfrc_applied[dof] = 0.0
         self._configure_native()
+
+    @contextlib.contextmanager
+    def rig_effects_kept(self) -> Iterator[GantryPhysics]:
+        """A block in which the axes' rig effects may be changed (:meth:`set_axis_rig`, as a
+        frequency-response test on another rig does): on leaving it, whatever happened
+        inside, they are back as they were, the joints' friction and damping, the
+        physics-rate forces (in the native stepper too) and the applied forces."""
+        m = self.model
+        saved = (
+            m.dof_frictionloss.copy(),
+            m.dof_damping.copy(),
+            dict(self._axis_rigs),
+            self._rate_items,
+            self.data.qfrc_applied.copy(),
+        )
+        try:
+            yield self
+        finally:
+            loss, damping, rigs, items, qfrc = saved
+            m.dof_frictionloss[:] = loss
+            m.dof_damping[:] = damping
+            self._axis_rigs.clear()
+            self._axis_rigs.update(rigs)
+            self._rate_items = items
+            self.data.qfrc_applied[:] = qfrc
+            self._configure_native()
 
     @property
     def has_rate_forces(self) -> bool:

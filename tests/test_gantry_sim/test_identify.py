@@ -500,3 +500,27 @@ def test_the_threads_must_be_a_whole_number_from_one(value, error, needle):
     with pytest.raises(error, match=needle):
         stream_threads(value)
     assert 1 <= stream_threads() <= MAX_TEST_THREADS
+
+
+def test_a_callers_physics_steps_as_before_after_tests_on_another_rig():
+    """Sine tests on the rig's effects, run on a caller's physics set to the ideal rig, give
+    it back as it was: from the same state, it steps as a physics that was never tested, at
+    once and without a reset (the native stepper's physics-rate forces restored too)."""
+    import mujoco
+
+    untested, tested = GantryPhysics(), GantryPhysics()
+    for a in AXES:
+        untested.set_axis_rig(a, IDEAL[a])
+        tested.set_axis_rig(a, IDEAL[a])
+    tests = {a: dataclasses.replace(default_test(tested, a), freq_hz=(2.0, 5.0)) for a in AXES}
+    estimate_frequency_responses(AXES, tests, tested, dict(servo_rig()), threads=1)
+    spec = mujoco.mjtState.mjSTATE_INTEGRATION
+    state = np.zeros(mujoco.mj_stateSize(untested.model, spec))
+    untested.data.ctrl[:] = 0.7
+    untested.step(50)
+    mujoco.mj_getState(untested.model, untested.data, state, spec)
+    mujoco.mj_setState(tested.model, tested.data, state, spec)
+    untested.step(200)
+    tested.step(200)
+    assert tested.data.qpos.tobytes() == untested.data.qpos.tobytes()
+    assert tested.model.dof_frictionloss.tobytes() == untested.model.dof_frictionloss.tobytes()
