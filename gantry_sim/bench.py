@@ -25,6 +25,7 @@ from controllers import (
 )
 from controllers.kernel import KERNELS_VARIABLE, kernel_backend
 
+from .design.names import DEFAULT_MODEL
 from .paper.case_studies import (
     CASE_STUDY_2_LIMITS,
     CASE_STUDY_2_PLANT,
@@ -539,7 +540,7 @@ def bench_recording(*, duration: float = 60.0, repeats: int = 5) -> dict:
     controllers = default_controllers()
 
     def describe(axis, kind):
-        return describe_controller(controllers[axis], kind=kind, model="identified")
+        return describe_controller(controllers[axis], kind=kind, model=DEFAULT_MODEL)
 
     t0 = time.perf_counter()
     for a in controllers:  # the margins, once per design (cached by the documents)

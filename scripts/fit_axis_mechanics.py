@@ -6,7 +6,7 @@ drive's delay), carrying a small tree of bodies on slide joints with stiffness a
 along the same direction. The measured position is that of one body (the sum of the joint
 positions on its path). This script fits masses, stiffnesses, dampings and servo gains so
 that the continuous response from drive volts to measured metres matches the reference model
-(reference README sec. 2 for X, sec. 3 for Y and Z), and prints the figures that
+(the rig's X model, the student project's Y and Z: models/README.md), and prints the figures that
 models/gantry.xml uses. Usage: python scripts/fit_axis_mechanics.py [x|y|z]
 
 The servo drives (models/gantry-servo.xml, gantry_sim.rig.servo) replace the servo's
@@ -41,7 +41,7 @@ def c(re, im):
     return [complex(re, im), complex(re, -im)]
 
 
-# Reference models (reference README secs. 2, 3), m per V.
+# Reference models (models/README.md, "Where the numbers come from"), m per V.
 X = dict(
     zeros=[-113.43, *c(-15.14, 145.17)],
     poles=[0.0, *c(-30.78, 101.49), *c(-113.95, 208.53), *c(-233.04, 748.27)],

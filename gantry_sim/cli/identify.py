@@ -46,17 +46,11 @@ def main(args: argparse.Namespace) -> int:
         problem = check_out_dir(Path(args.out), "the identified models")  # before any test runs
     if problem is not None:
         return fail("identify", problem)
-    rig = None
-    servo = getattr(args, "drive", DEFAULT_DRIVE) == "servo"
-    if servo:
-        from ..rig.axis_rig import servo_rig
-        from ..rig.mjcf import SERVO_SCENE
+    from ..rig.axis_rig import drive_rig
+    from ..rig.mjcf import drive_scene
 
-        physics, rig = GantryPhysics(SERVO_SCENE), servo_rig()
-    else:
-        from ..rig.mjcf import SCENE
-
-        physics = GantryPhysics(SCENE)  # the ideal-damper drives
+    drive = getattr(args, "drive", DEFAULT_DRIVE)
+    physics, rig = GantryPhysics(drive_scene(drive)), drive_rig(drive)
     progress = sys.stderr.isatty()
     if progress:
         print(

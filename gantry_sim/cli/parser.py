@@ -9,7 +9,7 @@ import re
 from .. import __version__
 from ..config.builtin import DESIGN_DIR, SCENARIO_DIR, builtin_names
 from ..design.names import ENTRY_POINT_GROUP, IMPORT_PATH_FORM, KIND_NAMES, MODEL_KIND_NAMES
-from ..drives import DEFAULT_DRIVE, DRIVE_KINDS
+from ..drives import DEFAULT_DRIVE, DRIVE_KINDS, drives_text
 
 __all__ = ["build_parser"]
 
@@ -316,9 +316,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--drive",
         choices=DRIVE_KINDS,
         default=DEFAULT_DRIVE,
-        help="the axes' drives: the servo amplifiers of gantry-servo.xml (the default) with "
-        "their rig's effects, or the earlier ideal-damper velocity servos of gantry.xml "
-        "(models/README.md)",
+        help=f"the axes' drives, with their rig's effects: {drives_text()} (models/README.md)",
     )
 
     p = command("reproduce", "reproduce a case study of the paper")

@@ -12,6 +12,7 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
+from ..design.names import DEFAULT_MODEL
 from .common import (
     EXIT_BAD_INPUT,
     EXIT_FAULT,
@@ -276,7 +277,7 @@ def _describer(plan, env):
 
     def describe(axis: str, kind: str) -> str:
         return describe_controller(
-            designs[(axis, kind)], kind=kind, model=models.get(axis, "identified")
+            designs[(axis, kind)], kind=kind, model=models.get(axis, DEFAULT_MODEL)
         )
 
     return describe

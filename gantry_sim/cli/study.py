@@ -19,6 +19,7 @@ STUDY_CYCLES = {"rig-effects": 30, "baselines": 10}  # --cycles' default per stu
 
 def main(args: argparse.Namespace) -> int:
     from ..paper.rig_studies import write_study
+    from ..rig.mjcf import AXES
     from ..rig.run import GantryRunError
 
     out = Path(args.out)
@@ -50,7 +51,7 @@ def main(args: argparse.Namespace) -> int:
         print((out / f"{args.study}.md").read_text(), end="")
     for row in metrics["rows"] if args.study in ("rig-effects", "belt-speed") else ():
         if args.study == "rig-effects":
-            last = "/".join(f"{row[f'last_cycle_rms_{a}'] * 1e6:.3g}" for a in "xyz")
+            last = "/".join(f"{row[f'last_cycle_rms_{a}'] * 1e6:.3g}" for a in AXES)
             force = "/".join(f"{d['peak_force_n']:.0f}" for d in row["drives"].values())
             print(
                 f"  {row['kind']:9s} {row['plant']:11s} noise {row['noise_std_m'] * 1e6:g} um: "
@@ -60,7 +61,7 @@ def main(args: argparse.Namespace) -> int:
                 f"peak force {force} N, placed {row['parts_placed']}"
             )
         else:
-            rms = ", ".join(f"{a} {row[f'steady_rms_{a}'] * 1e6:.1f} um" for a in "xyz")
+            rms = ", ".join(f"{a} {row[f'steady_rms_{a}'] * 1e6:.1f} um" for a in AXES)
             print(
                 f"  {row['scenario']:17s} {row['controller']:27s} steady RMS {rms}; parts placed "
                 f"{row['parts_placed']}, missed {row['parts_missed']}"

@@ -6,6 +6,11 @@ key without a description and a description without a key.
 
 from __future__ import annotations
 
+from ..drives import drives_text
+
+# The drive kinds, from their catalogue (the reference's Markdown: each name quoted in code)
+_DRIVES = drives_text('`"')
+
 __all__ = ["DESCRIPTIONS"]
 
 _DISTURBANCE = {
@@ -72,9 +77,9 @@ SCENARIO = {
     "scenario.seed": "The seed of the sensor noise (numpy's default_rng): the same seed, the "
     "same bits.",
     "noise": "The position sensors' electrical noise, added after the encoder.",
-    "noise.std": "Standard deviation of each position sensor's white noise, m: by default 0 "
-    "on the servo drives (the encoder's count is the measurement), the paper's 0.01 mm on the "
-    "ideal-damper drives.",
+    "noise.std": "Standard deviation of each position sensor's white noise, m: by default "
+    "the drives' own (`rig.drive`; on the servo drives none, the encoder's count being the "
+    "measurement).",
     "task": "The pick-and-place cycle (gantry_sim.rig.task.TaskSpec; defaults are the rig's).",
     "task.conveyor_speed": "The belt's nominal speed, m/s (0.0575).",
     "task.cycle_period": "The task's cycle, s (2.0).",
@@ -119,10 +124,7 @@ SCENARIO = {
     "rig": "The whole rig's effects.",
     "rig.ideal": "`true`: no friction, ripple or encoder resolution on any axis (the models' "
     "linear plant within the drives' force limit and DAC, which stay).",
-    "rig.drive": '`"servo"` (default: gantry-servo.xml, force-limited PI velocity loops, a '
-    "16-bit DAC, an I2t fold-back; `[noise] std` defaults to 0, the encoder's count alone) or "
-    '`"ideal-damper"` (gantry.xml\'s earlier velocity servos, no force limit; `[noise] std` '
-    "defaults to the paper's 10 um; models/README.md).",
+    "rig.drive": f"The axes' drives: {_DRIVES} (models/README.md).",
     "belt": "The conveyor's speed over time; its nominal speed is `task.conveyor_speed`.",
     "belt.kind": '`"constant"`, `"step"` (by `change` at `at_s`), `"ramp"` (by `change` '
     'over `duration_s` from `at_s`) or `"wobble"` (+-`change`, period `period_s`).',

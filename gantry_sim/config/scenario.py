@@ -61,7 +61,7 @@ from ..design.kinds import (
     kind_options,
 )
 from ..design.names import plugin_rule
-from ..rig.axis_rig import IDEAL, RIG, RIG_FIELDS, servo_rig
+from ..rig.axis_rig import IDEAL, RIG_FIELDS, drive_rig
 from ..rig.belt import BELT_KEYS, BELT_KINDS, SPEED_WINDOW_S, BeltProfile
 from ..rig.effects import SERVO_NOISE_STD, default_noise_std
 from ..rig.mjcf import AXES
@@ -101,6 +101,7 @@ __all__ = [
     "LoopScenario",
     "Scenario",
     "ScenarioError",
+    "cycles_problem",
     "load_scenario",
     "scenario_from_document",
 ]
@@ -166,7 +167,7 @@ class Scenario:
     disturbances: dict = field(default_factory=dict)
     switches: tuple[tuple[str, float, str], ...] = ()
     payload: tuple[float, float] | None = None  # (time s, mass kg) added to the gripper
-    rig: dict = field(default_factory=lambda: dict(servo_rig()))  # axis -> AxisRig
+    rig: dict = field(default_factory=lambda: dict(drive_rig(DEFAULT_DRIVE)))  # axis -> AxisRig
     belt: BeltProfile = field(default_factory=BeltProfile)
     drive: str = DEFAULT_DRIVE  # "servo" (gantry-servo.xml) or "ideal-damper" (gantry.xml)
 
@@ -524,6 +525,18 @@ def _check_belt_period(axis, kind, params, harmonics, task, belt) -> None:
         )
 
 
+def cycles_problem(cycles: int | None, task: TaskSpec) -> str | None:
+    """What is wrong with a run of ``cycles`` cycles of ``task`` (None: nothing, or no cycles
+    given): more than :data:`MAX_RUN_SAMPLES` control periods in all."""
+    n = task.samples_per_cycle
+    if cycles is None or cycles * n <= MAX_RUN_SAMPLES:
+        return None
+    return (
+        f"must be at most {MAX_RUN_SAMPLES // n} (a run of at most {MAX_RUN_SAMPLES} samples "
+        f"of {n} a cycle); got {cycles}"
+    )
+
+
 def _gantry(path: Path, doc: dict, data: dict | None = None) -> Scenario:
     """The scenario of the checked document ``doc``; ``data`` is the document as read (its
     keys as given, before the defaults), for the rules on which keys go together."""
@@ -532,13 +545,9 @@ def _gantry(path: Path, doc: dict, data: dict | None = None) -> Scenario:
     cycles, duration = sc.get("cycles"), sc.get("duration_s")
     if cycles is None and duration is None:
         cycles = 30
-    n = task.samples_per_cycle
-    if cycles is not None and cycles * n > MAX_RUN_SAMPLES:
-        _fail(
-            "scenario.cycles",
-            f"must be at most {MAX_RUN_SAMPLES // n} (a run of at most {MAX_RUN_SAMPLES} "
-            f"samples of {n} a cycle); got {cycles}",
-        )
+    problem = cycles_problem(cycles, task)
+    if problem is not None:
+        _fail("scenario.cycles", problem)
     if duration is not None and not (
         1 <= duration_samples(duration, task.control_dt) <= MAX_RUN_SAMPLES
     ):
@@ -566,10 +575,10 @@ def _gantry(path: Path, doc: dict, data: dict | None = None) -> Scenario:
             disturbances[axis] = _disturbance(body["disturbance"], f"axes.{axis}.disturbance")
     payload = doc.get("payload")
     drive = doc["rig"]["drive"]
-    base = IDEAL if doc["rig"]["ideal"] else servo_rig() if drive == "servo" else RIG
+    base = IDEAL if doc["rig"]["ideal"] else drive_rig(drive)
     noise_std = doc["noise"]["std"]
     if "std" not in (data or {}).get("noise", {}):
-        noise_std = default_noise_std(drive == "servo")  # the drives' own sensors
+        noise_std = default_noise_std(drive)  # the drives' own sensors
     rig = dict(base)
     for axis, body in doc["axes"].items():
         if "rig" in body:

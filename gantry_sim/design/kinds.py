@@ -68,6 +68,7 @@ from ..rig.mjcf import AXES, drive_range
 from ..rig.task import DEFAULT_HARMONICS, TaskSpec
 from .cache import cached_minimal_controller, cached_nmss_controller
 from .names import (
+    DEFAULT_MODEL,
     ENTRY_POINT_GROUP,
     IMPORT_PATH_FORM,
     KIND_NAMES,
@@ -165,7 +166,7 @@ def axis_weights(
     axis: str,
     harmonics: Sequence[int] = DEFAULT_HARMONIC_NUMBERS,
     *,
-    model: str = "identified",
+    model: str = DEFAULT_MODEL,
 ) -> Weights:
     """LQR weights for ``axis``'s ``model`` (``identified`` or ``reference``) and an internal
     model of DC and ``harmonics`` (modal): ``ERROR_WEIGHT`` on each past error, 1 on past
@@ -187,7 +188,7 @@ def minimal_weights(
     axis: str,
     harmonics: Sequence[int] = DEFAULT_HARMONIC_NUMBERS,
     *,
-    model: str = "identified",
+    model: str = DEFAULT_MODEL,
 ) -> Weights:
     """Weights of the minimal-realization design with the same meaning as :func:`axis_weights`:
     ``ERROR_WEIGHT`` on the output (Q = q C_p' C_p, plus 1e-12 I for definiteness), 1 on the
@@ -222,7 +223,7 @@ def axis_nmss_controller(
     *,
     limits: Limits,
     harmonics: int = DEFAULT_HARMONICS,
-    model: str = "identified",
+    model: str = DEFAULT_MODEL,
     **options,
 ):
     """The gantry's NMSS repetitive controller for ``axis``'s model ``plant``: DC and
@@ -393,10 +394,10 @@ def kind_options(kind: str) -> tuple[set[str], set[str]]:
     return KINDS[kind][1] | {FEEDFORWARD_OPTION}, KINDS[kind][2]
 
 
-def design_model(axis: str, model: str = "identified", *, directory=None) -> DiscretePlant:
+def design_model(axis: str, model: str = DEFAULT_MODEL, *, directory=None) -> DiscretePlant:
     """The model an axis's controllers are designed from: ``identified`` (the default, the
     shipped identified model) or ``reference`` (the rig's published model)."""
-    if model == "identified":
+    if model == DEFAULT_MODEL:
         plant, _ = load_identified(axis, directory or IDENTIFIED_DIR)
         return plant
     if model == "reference":
@@ -406,7 +407,7 @@ def design_model(axis: str, model: str = "identified", *, directory=None) -> Dis
 
 @single_threaded(scipy=False)
 def build_controller(
-    kind: str, axis: str, *, model: str = "identified", directory=None, **options
+    kind: str, axis: str, *, model: str = DEFAULT_MODEL, directory=None, **options
 ) -> Controller:
     """A controller of ``kind`` for ``axis``, designed from the axis's ``identified`` model
     (:mod:`gantry_sim.identification.store`, the default) or its ``reference`` model (the
@@ -617,7 +618,7 @@ def build_plugin(
     kind: str,
     axis: str,
     *,
-    model: str = "identified",
+    model: str = DEFAULT_MODEL,
     directory=None,
     params: dict | None = None,
 ) -> Controller:

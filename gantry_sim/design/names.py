@@ -8,6 +8,7 @@ from __future__ import annotations
 import re
 
 __all__ = [
+    "DEFAULT_MODEL",
     "ENTRY_POINT_GROUP",
     "IMPORT_PATH_FORM",
     "KIND_NAMES",
@@ -24,8 +25,10 @@ KIND_NAMES = ("nmss", "nmss-paper", "minimal", "pid", "plugin-rc", "pid-ff")
 # Kinds for a model of eq. (1) with its own internal model and weights (a model file, a
 # transfer-function scenario): the paper's two designs, and the NMSS one's literal realization.
 MODEL_KIND_NAMES = ("nmss", "nmss-paper", "minimal")
-# What an axis's controller is designed from.
-MODELS = ("identified", "reference")
+# What an axis's controller is designed from: the model identified on the simulated drives
+# (the default) or the rig's published model.
+DEFAULT_MODEL = "identified"
+MODELS = (DEFAULT_MODEL, "reference")
 
 # Installed packages add controller kinds under this entry-point group: in their pyproject,
 # [project.entry-points."gantry_sim.controllers"] lead-lag = "package.module:factory".

@@ -31,7 +31,7 @@ from mujoco import rollout
 from controllers import DiscretePlant
 
 from ..rig.axis_models import zoh
-from ..rig.axis_rig import RIG, AxisRig, servo_rig
+from ..rig.axis_rig import AxisRig, drive_rig
 from ..rig.effects import DEFAULT_NOISE_STD
 from ..rig.physics import AXES, GantryPhysics
 from ..rig.task import CONTROL_DT, DEFAULT_HARMONICS, TaskSpec
@@ -300,7 +300,7 @@ def _estimate(axes, tests, physics, rig, threads) -> dict[str, FrequencyResponse
                 f"the tests of axes {', '.join(axes)} run at once: their {', '.join(_TIMING)} "
                 "must agree"
             )
-    rigs = dict(servo_rig() if physics.servo else RIG) | dict(rig or {})
+    rigs = dict(drive_rig(physics.drive)) | dict(rig or {})
     for a in AXES:
         physics.set_axis_rig(a, rigs[a])
     m = physics.model
@@ -455,7 +455,7 @@ def identify_axes(
     ``threads``: the sine tests' (:func:`estimate_frequency_responses`)."""
     physics = physics or GantryPhysics()
     tests = {a: (tests or {}).get(a) or default_test(physics, a) for a in axes}
-    rigs = dict(servo_rig() if physics.servo else RIG) | dict(rig or {})
+    rigs = dict(drive_rig(physics.drive)) | dict(rig or {})
     by_axis = orders if isinstance(orders, dict) else dict.fromkeys(axes, orders)
     frfs = estimate_frequency_responses(axes, tests, physics, rigs, threads=threads)
     return {

@@ -29,6 +29,7 @@ import numpy as np
 
 from ..config.scenario import load_scenario
 from ..design.kinds import build_controller
+from ..design.names import DEFAULT_MODEL
 from ..output import figures
 from ..output.summary import write_json
 from ..rig.effects import Effect
@@ -132,7 +133,7 @@ def _row(label, kind, options, run, n, force, wall) -> dict:
         "controller": label,
         "kind": kind,
         "feedforward": options.get("feedforward", "zpetc" if kind == "pid-ff" else "none"),
-        "model": options.get("model", "identified"),
+        "model": options.get("model", DEFAULT_MODEL),
         "wall_time_s": wall,
         "parts_arrived": run.counts.arrived,
         "parts_placed": run.counts.placed,

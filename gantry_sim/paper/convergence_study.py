@@ -29,6 +29,8 @@ import numpy as np
 
 from ..config.scenario import load_scenario
 from ..design.kinds import build_controller
+from ..design.names import DEFAULT_MODEL
+from ..drives import drive_kind
 from ..identification.linearize import axis_frequency_response
 from ..output.rundir import atomic_write_bytes
 from ..output.summary import axis_stats, write_json
@@ -83,14 +85,14 @@ def _run_at(step: float, scenario: str, cycles: int, seed: int) -> dict:
     run, not of its events."""
     sc = load_scenario(scenario)
     plain = not (sc.disturbances or sc.payload or sc.params or sc.harmonics or sc.switches)
-    if sc.drive != "servo" or sc.belt.varies or not plain:
+    if not drive_kind(sc.drive).servo or sc.belt.varies or not plain:
         raise ValueError(
             f"scenario {scenario!r}: the convergence study runs a plain scenario on the servo "
             "drives (a steady belt; no disturbances, payload change, switches, harmonics or "
             "controller params)"
         )
     controllers = {
-        a: build_controller(sc.controllers[a], a, model=sc.models.get(a, "identified"))
+        a: build_controller(sc.controllers[a], a, model=sc.models.get(a, DEFAULT_MODEL))
         for a in AXES
     }
     physics = GantryPhysics(SERVO_SCENE, timestep=step)

@@ -37,7 +37,7 @@ PAPER_NOISE_MM = 0.01  # paper sec. 4.4: output noise standard deviation 0.01 (m
 def rig_trajectories() -> dict[str, np.ndarray]:
     """One 2 s cycle of the rig's X, Y, Z reference trajectories (m), 200 samples.
 
-    Source: the rig's trajectories (reference README sec. 4), from a student project on the
+    Source: the rig's trajectories (models/README.md), from a student project on the
     same rig; shipped as ``gantry_sim/data/rig_reference_trajectories_100Hz.csv``.
     """
     data = np.loadtxt(RIG_TRAJECTORIES, delimiter=",", skiprows=1)

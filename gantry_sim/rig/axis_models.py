@@ -1,6 +1,7 @@
 """The rig's published axis models, and their zero-order-hold discretization.
 
-The reference models (reference README secs. 2-3) are continuous transfer functions from the
+The reference models (the rig's X model and the student project's Y and Z models:
+models/README.md, "Where the numbers come from") are continuous transfer functions from the
 drive input (V) to the measured position (m); the MJCF's mechanics are fitted to them
 (models/README.md). Discretized by zero-order hold at the control period they give the plant
 of eq. (1). The controllers of :mod:`gantry_sim.design` are designed from them, or from the
@@ -55,13 +56,13 @@ def _scaled(zeros, poles, velocity_constant, delay) -> AxisModel:
 
 
 AXIS_MODELS = {
-    # G_x: the model behind the paper's discrete coefficients (reference README sec. 2).
+    # G_x: the model behind the paper's discrete coefficients (the rig's X model, models/README.md).
     "x": AxisModel(
         zeros=(-113.43, *_pair(-15.14, 145.17)),
         poles=(0.0, *_pair(-30.78, 101.49), *_pair(-113.95, 208.53), *_pair(-233.04, 748.27)),
         gain=1.3077e7,
     ),
-    # Y and Z: shapes from reference README sec. 3, gains not published; velocity constants
+    # Y and Z: shapes from the student project on the rig (models/README.md), gains not published; velocity constants
     # chosen so that the rig's trajectories use well under half of the +-10 V drive.
     "y": _scaled(
         (-148.20, *_pair(-49.24, 526.52), *_pair(-42.06, 87.01)),

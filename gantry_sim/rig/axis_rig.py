@@ -34,9 +34,10 @@ import numbers
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, fields
 
+from ..drives import drive_kind
 from .mjcf import AXES, GANTRY, SERVO_GANTRY
 
-__all__ = ["IDEAL", "RIG", "RIG_FIELDS", "AxisRig", "carriage_friction", "servo_rig"]
+__all__ = ["IDEAL", "RIG", "RIG_FIELDS", "AxisRig", "carriage_friction", "drive_rig", "servo_rig"]
 
 
 @functools.cache
@@ -161,3 +162,9 @@ IDEAL: dict[str, AxisRig] = {a: AxisRig() for a in AXES}  # none: the models' li
 def servo_rig() -> dict[str, AxisRig]:
     """The rig's effects with the servo drives (read from gantry-servo.xml on first use)."""
     return _rig(SERVO_GANTRY, _SERVO_STRIBECK)
+
+
+def drive_rig(drive: str) -> dict[str, AxisRig]:
+    """The rig's effects with drive kind ``drive``: :func:`servo_rig` on the servo drives,
+    :data:`RIG` on the ideal-damper drives (:data:`gantry_sim.drives.DRIVE_CATALOGUE`)."""
+    return servo_rig() if drive_kind(drive).servo else RIG

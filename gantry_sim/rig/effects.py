@@ -29,6 +29,7 @@ import numpy as np
 
 from controllers import Controller
 
+from ..drives import drive_kind
 from .mjcf import AXES
 
 if TYPE_CHECKING:
@@ -46,18 +47,17 @@ __all__ = [
     "default_noise_std",
 ]
 
-# m: the position sensors' electrical noise on the ideal-damper drives, the paper's 0.01 mm
-# (its case study); the scenarios' pick-and-place-noisy adds it on the servo drives.
-DEFAULT_NOISE_STD = 10e-6
-# m: on the servo drives (the default) none: the measurement is the encoder's count alone
-# (models/README.md, "The servo drives").
-SERVO_NOISE_STD = 0.0
+# m: the position sensors' default noise on each kind of drive (gantry_sim.drives): the
+# paper's 0.01 mm on the ideal-damper drives (the scenarios' pick-and-place-noisy adds it on
+# the servo drives), none on the servo drives (the encoder's count alone).
+DEFAULT_NOISE_STD = drive_kind("ideal-damper").noise_std_m
+SERVO_NOISE_STD = drive_kind("servo").noise_std_m
 
 
-def default_noise_std(servo: bool) -> float:
-    """The position sensors' default noise (m) on the servo drives (``servo``) or on the
-    ideal-damper drives."""
-    return SERVO_NOISE_STD if servo else DEFAULT_NOISE_STD
+def default_noise_std(drive: str) -> float:
+    """The position sensors' default noise (m) with drive kind ``drive``
+    (:data:`gantry_sim.drives.DRIVE_CATALOGUE`)."""
+    return drive_kind(drive).noise_std_m
 
 
 class Effect:

@@ -9,10 +9,10 @@ period and returns what happened in it. Each period k (time t = k dt):
 1. the effects' ``begin_period`` hooks (payload changes, controller switches);
 2. per axis, in :data:`gantry_sim.rig.mjcf.AXES` order: the reference r(k) of the task's
    cycle, the position sensor read and passed through the effects' ``measure`` hooks (noise),
-   the axis's controller stepped (a controller with reference feedforward,
-   :class:`controllers.feedforward.FeedforwardController`, first given the reference's
-   preview r(k) .. r(k + p) from the task's plan: the cycle's samples ahead, or the
-   belt-following cam at the belt's extrapolated phase), its applied command plus the
+   the axis's controller stepped (a controller with reference feedforward, first given the
+   reference's preview r(k) .. r(k + p) from the task's plan: the cycle's samples ahead, or
+   the belt-following cam at the belt's extrapolated phase; :func:`takes_preview` says
+   which controllers have one), its applied command plus the
    effects' ``drive`` volts set
    as the drive input (held for the period; MuJoCo clamps it to the actuator's ctrlrange);
 3. the effects' ``end_period`` hooks, with the period's sample;
@@ -35,7 +35,7 @@ import numpy as np
 from controllers import Controller
 from controllers.feedforward import FeedforwardController
 
-from .axis_rig import RIG, AxisRig, servo_rig
+from .axis_rig import AxisRig, drive_rig
 from .belt import Belt, BeltProfile
 from .effects import Effect, SensorNoise, SwitchRecord, default_noise_std
 from .mjcf import AXES
@@ -49,6 +49,7 @@ __all__ = [
     "GantryEnv",
     "RigEvent",
     "Sample",
+    "takes_preview",
 ]
 
 # The controllers following the belt are given its period every 10 control periods (0.1 s):
@@ -58,6 +59,22 @@ __all__ = [
 PERIOD_UPDATE_PERIODS = 10
 
 _new = tuple.__new__
+
+
+def takes_preview(controller: object) -> bool:
+    """Whether the environment gives ``controller`` the reference's preview before each of
+    its steps: a :class:`controllers.feedforward.FeedforwardController` (or a subclass), or
+    any controller with a ``set_preview(future)`` method and an int ``preview`` p, which then
+    receives r(k) .. r(k + p) (a wrapper of a feedforward controller passes it on)."""
+    if isinstance(controller, FeedforwardController):
+        return True
+    preview = getattr(controller, "preview", None)
+    return (
+        callable(getattr(controller, "set_preview", None))
+        and isinstance(preview, int)
+        and not isinstance(preview, bool)
+        and preview >= 0
+    )
 
 
 class AxisSample(NamedTuple):
@@ -212,7 +229,7 @@ class GantryEnv:
                 raise ValueError(f"reference of axis {a!r} must be {N} finite samples (one cycle)")
             refs[a] = r.tolist()
         self.physics = physics or GantryPhysics()
-        rigs = dict(servo_rig() if self.physics.servo else RIG)  # the drives' own rig
+        rigs = dict(drive_rig(self.physics.drive))  # the drives' own rig
         if rig is not None and not isinstance(rig, Mapping):
             raise TypeError(f"rig must be a mapping of axis name to AxisRig; got {rig!r}")
         for a, r in (rig or {}).items():
@@ -245,7 +262,7 @@ class GantryEnv:
         self._initial = dict(controllers)
         self._references = refs
         if noise_std is None:  # the drives' own sensors: the encoder's count on the servo's
-            noise_std = default_noise_std(self.physics.servo)
+            noise_std = default_noise_std(self.physics.drive)
         self._noise = SensorNoise(noise_std)  # applied first, inline in the loop (its measure)
         self.effects: tuple[Effect, ...] = (self._noise, *effects)
         self._dt, self._N = task.control_dt, task.samples_per_cycle
@@ -275,8 +292,7 @@ class GantryEnv:
         self._tracked_previews = tuple(
             (AXES.index(e.axis), e.controller)
             for e in effects
-            if getattr(e, "controller", None).__class__ is FeedforwardController
-            and getattr(e, "axis", None) in AXES
+            if takes_preview(getattr(e, "controller", None)) and getattr(e, "axis", None) in AXES
         )
         self._seed = seed
         self.reset(seed)
@@ -313,6 +329,7 @@ class GantryEnv:
         self.physics.set_belt_speed(self.belt_profile.speed(0.0))
         self._runner = TaskRunner(self.task, self.physics, belt)
         self._controllers = [self._initial[a] for a in AXES]
+        self._takes_preview: dict[int, bool] = {}  # id(controller) -> takes_preview(...)
         for c in self._controllers:
             c.reset()
         self._switches: list[SwitchRecord] = []
@@ -348,6 +365,7 @@ class GantryEnv:
             phase = k % self._N
             set_drive = ph.set_drive
             controllers = self._controllers
+            wants = self._takes_preview
             last = self._last
             noise, std = self._noise.row(k), self._noise.std  # the sensors' noise this period
             now = self._follow_belt(k, t) if self._follows_belt else None
@@ -364,7 +382,10 @@ class GantryEnv:
                 for m in measure:
                     y = m(j, k, y)
                 c = controllers[j]
-                if c.__class__ is FeedforwardController:
+                previewed = wants.get(id(c))
+                if previewed is None:  # a controller seen first: asked once (it stays alive)
+                    previewed = wants[id(c)] = takes_preview(c)
+                if previewed:
                     c.set_preview(self._preview(j, phase, c.preview, r))
                 i = c.advance(y, r)
                 d = drive(t) if drive is not None else 0.0

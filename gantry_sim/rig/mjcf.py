@@ -13,16 +13,34 @@ import importlib.resources
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
-__all__ = ["AXES", "GANTRY", "MODEL_DIR", "SCENE", "SERVO_GANTRY", "SERVO_SCENE", "drive_range"]
+from ..drives import drive_kind
+
+__all__ = [
+    "AXES",
+    "GANTRY",
+    "MODEL_DIR",
+    "SCENE",
+    "SERVO_GANTRY",
+    "SERVO_SCENE",
+    "drive_range",
+    "drive_scene",
+]
 
 MODEL_DIR = Path(str(importlib.resources.files("gantry_sim.mjcf")))
-SCENE = MODEL_DIR / "scene.xml"  # the gantry (gantry.xml) with floor, light and keyframe
+
+
+def drive_scene(drive: str) -> Path:
+    """The MJCF scene (the gantry with floor, light and ``home`` keyframe) whose axes have
+    drive kind ``drive`` (:data:`gantry_sim.drives.DRIVE_CATALOGUE`)."""
+    return MODEL_DIR / drive_kind(drive).scene
+
+
+# The default servo drives ([rig] drive = "servo", gantry_sim.rig.servo): each axis driven by a
+# force-limited PI velocity loop. SCENE and GANTRY have the ideal-damper drives.
+SERVO_SCENE = drive_scene("servo")
+SCENE = drive_scene("ideal-damper")
+SERVO_GANTRY = MODEL_DIR / "gantry-servo.xml"  # the gantry alone, as the scenes include it
 GANTRY = MODEL_DIR / "gantry.xml"
-# The default servo drives ([rig] drive = "servo", gantry_sim.rig.servo): the same rig with each
-# axis driven by a force-limited PI velocity loop, its mechanics fitted anew. SCENE and
-# GANTRY are the earlier ideal-damper drives ([rig] drive = "ideal-damper").
-SERVO_SCENE = MODEL_DIR / "scene-servo.xml"
-SERVO_GANTRY = MODEL_DIR / "gantry-servo.xml"
 _DRIVE_SUFFIX = "_drive"
 
 

@@ -17,8 +17,9 @@ from typing import ClassVar
 import mujoco
 import numpy as np
 
+from ..drives import DRIVE_CATALOGUE
 from . import native
-from .mjcf import AXES, MODEL_DIR, SCENE, SERVO_SCENE
+from .mjcf import AXES, MODEL_DIR, SCENE, SERVO_SCENE, drive_scene
 from .servo import DEFAULT_DRIVE, DRIVES, ThermalLimit, quantize
 
 __all__ = [
@@ -85,7 +86,7 @@ class GantryPhysics:
 
     def __init__(self, path: str | Path | None = None, *, timestep: float | None = None) -> None:
         if path is None:  # the default drives' scene (gantry_sim.rig.servo.DEFAULT_DRIVE)
-            path = SERVO_SCENE if DEFAULT_DRIVE == "servo" else SCENE
+            path = drive_scene(DEFAULT_DRIVE)
         if timestep is not None:
             if not isinstance(timestep, float) or not math.isfinite(timestep):
                 raise ValueError(f"timestep must be a finite float (s); got {timestep!r}")
@@ -123,8 +124,9 @@ class GantryPhysics:
         self._axis_dofs = {a: [] for a in AXES}
         for j in range(m.njnt):
             jname = mujoco.mj_id2name(m, obj.mjOBJ_JOINT, j) or ""
-            if jname[:2] in ("x_", "y_", "z_"):
-                self._axis_dofs[jname[0]].append(int(m.jnt_dofadr[j]))
+            axis, sep, _ = jname.partition("_")
+            if sep and axis in self._axis_dofs:  # an axis's joint: <axis>_carriage, <axis>_...
+                self._axis_dofs[axis].append(int(m.jnt_dofadr[j]))
         self.parts = []
         while name(m, obj.mjOBJ_BODY, f"part_{len(self.parts)}") >= 0:
             i = len(self.parts)
@@ -244,6 +246,14 @@ class GantryPhysics:
     def servo(self) -> bool:
         """Are the axes driven by servo amplifiers (force-limited PI velocity loops)?"""
         return bool(self._servo)
+
+    @property
+    def drive(self) -> str:
+        """The scene's kind of drive, as a scenario's ``[rig] drive`` names it
+        (:data:`gantry_sim.drives.DRIVE_CATALOGUE`): ``"servo"`` where the axes have servo
+        drives, else ``"ideal-damper"``."""
+        servo = bool(self._servo)
+        return next(d.name for d in DRIVE_CATALOGUE.values() if d.servo == servo)
 
     def set_drive_effects(self, *, force_limit: bool = True, dac: bool = True) -> None:
         """Turn the servo drives' nonlinear parts on or off, for a study of each effect

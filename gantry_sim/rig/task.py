@@ -15,6 +15,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .mjcf import AXES
+
 __all__ = [
     "CONTROL_DT",
     "DEFAULT_HARMONICS",
@@ -63,7 +65,8 @@ class TaskSpec:
     """A pick-and-place cycle. Positions are axis coordinates (m) relative to home.
 
     Defaults are the rig's: conveyor 0.0575 m/s, pick 28.75 mm along X and 150 mm across
-    (Y), 10 mm lift, 2 s cycle (reference README sec. 4).
+    (Y), 10 mm lift, 2 s cycle (the rig's trajectories, from the student project of
+    models/README.md).
     """
 
     conveyor_speed: float = 0.0575
@@ -249,7 +252,7 @@ class TaskRunner:
         self._home = ph.gripper_position()
         arrival_x = ph.arrival_position()[0] - self._home[0]
         spec = self.spec
-        travel = {a: ph.travel(a) for a in ("x", "y", "z")}
+        travel = {a: ph.travel(a) for a in AXES}
         for name, axis, value in (
             ("pick_x", "x", spec.pick_x),
             ("pick_y", "y", spec.pick_y),

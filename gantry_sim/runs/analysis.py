@@ -47,7 +47,7 @@ from ..config.model_file import ModelFileError, load_model_file
 from ..config.scenario import LoopScenario, Scenario, ScenarioError, load_scenario
 from ..config.schema import SchemaError, read_document
 from ..design.kinds import DEFAULT_HARMONICS, MODEL_KINDS, build_model_controller
-from ..rig.mjcf import AXES
+from ..rig.mjcf import AXES, drive_scene
 from .gantry import _controller, plan_gantry
 from .overrides import parse_controller
 
@@ -449,7 +449,6 @@ def _identified_band(axis: str) -> dict | None:
 def _gantry(scenario: Scenario, source, axis, controllers, period):
     from ..design.kinds import design_model
     from ..identification.linearize import axis_control_model
-    from ..rig.mjcf import SCENE, SERVO_SCENE
     from ..rig.physics import GantryPhysics
 
     if axis not in ("all", *AXES):
@@ -457,7 +456,7 @@ def _gantry(scenario: Scenario, source, axis, controllers, period):
     plan = plan_gantry(scenario, controllers=controllers)
     task = scenario.task
     axes = AXES if axis == "all" else (axis,)
-    physics = GantryPhysics(SERVO_SCENE if scenario.drive == "servo" else SCENE)
+    physics = GantryPhysics(drive_scene(scenario.drive))
     for a in AXES:
         physics.set_axis_rig(a, scenario.rig[a])
     references = task.references()

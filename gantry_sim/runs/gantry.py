@@ -29,14 +29,15 @@ from ..design.kinds import (
     shadowed_plugin,
     switches_in_cold,
 )
+from ..design.names import DEFAULT_MODEL
 from ..output.rundir import signals_deferred
 from ..output.stream import SeriesWriter, StreamedAxis, read_figures
 from ..output.summary import axis_figures, axis_stats, finite_or_none, run_facts
 from ..rig.belt import speed_changes
 from ..rig.effects import InputDisturbance, PayloadChange, Switch, SwitchRecord
 from ..rig.env import PERIOD_UPDATE_PERIODS, GantryEnv
-from ..rig.mjcf import AXES
-from ..rig.physics import SCENE, SERVO_SCENE, GantryPhysics
+from ..rig.mjcf import AXES, drive_scene
+from ..rig.physics import GantryPhysics
 from ..rig.run import (
     RUN_FAULTS,
     AxisSeries,
@@ -251,7 +252,7 @@ def controller_settings(plan: GantryPlan, axis: str, kind: str, role="start") ->
             options["feedforward"] = plan.feedforward[axis]  # AXIS=KIND+FEEDFORWARD
         elif isinstance(role, tuple) and role[1] in plan.switch_feedforward:
             options["feedforward"] = plan.switch_feedforward[role[1]]
-    return sc.models.get(axis, "identified"), options
+    return sc.models.get(axis, DEFAULT_MODEL), options
 
 
 def feedforward_of(plan: GantryPlan, axis: str, kind: str, role="start") -> str | None:
@@ -315,13 +316,12 @@ def build_env(
         name = f"{driving[axis]} -> {kind}"
         effects.append(Switch(axis, at, design(axis, kind, ("switch", i)), name=name))
         driving[axis] = kind
-    servo = sc.drive == "servo"
     if physics is None:
-        physics = GantryPhysics(SERVO_SCENE if servo else SCENE)
-    elif physics.servo != servo:
+        physics = GantryPhysics(drive_scene(sc.drive))
+    elif physics.drive != sc.drive:
         raise ValueError(
             f"the scenario's drive is {sc.drive!r} but the physics given "
-            f"({physics.path.name}) has {'servo' if physics.servo else 'ideal-damper'} drives"
+            f"({physics.path.name}) has {physics.drive} drives"
         )
     return GantryEnv(
         controllers,

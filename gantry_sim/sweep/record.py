@@ -10,6 +10,7 @@ import shutil
 import time
 from pathlib import Path
 
+from ..design.names import DEFAULT_MODEL
 from ..output.rundir import RECEIVED, RunDirectory
 from ..rig.effects import Switch
 from .results import DRIVE_FIGURES
@@ -81,7 +82,7 @@ def record_cases(spec, cases: list[tuple[int, float]], figure: str, out: Path, *
                 c = designs.get((axis, kind))
                 if c is None:
                     return f"{kind} (switched in)"
-                return describe_controller(c, kind=kind, model=models.get(axis, "identified"))
+                return describe_controller(c, kind=kind, model=models.get(axis, DEFAULT_MODEL))
 
             recording = RecordingWriter(
                 rrd,

@@ -32,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..drives import DEFAULT_DRIVE
+from ..drives import DEFAULT_DRIVE, drive_kind
 from ..output.rundir import atomic_write_bytes
 from ..rig.mjcf import AXES
 
@@ -84,7 +84,7 @@ DRIVE_UNITS = {
 
 def servo_sweep(spec) -> bool:
     """Does the sweep run the servo drives (its scenario's [rig] drive)?"""
-    return getattr(spec.point_scenario(0), "drive", DEFAULT_DRIVE) == "servo"
+    return drive_kind(getattr(spec.point_scenario(0), "drive", DEFAULT_DRIVE)).servo
 
 
 # What drove each axis at the end of the case's run (after its switches): the kind and its

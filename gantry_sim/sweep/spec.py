@@ -50,8 +50,8 @@ from scipy.special import ndtr, ndtri
 from ..config.builtin import SCENARIO_DIR, resolve
 from ..config.scenario import (
     GANTRY_SCENARIO,
-    MAX_RUN_SAMPLES,
     Scenario,
+    cycles_problem,
     scenario_from_document,
 )
 from ..config.schema import (
@@ -72,8 +72,8 @@ from ..config.schema import (
     read_document,
     show,
 )
-from ..drives import DEFAULT_DRIVE
-from ..rig.mjcf import AXES
+from ..drives import DEFAULT_DRIVE, drive_kind
+from ..rig.mjcf import AXES, drive_scene
 from ..rig.physics import GantryPhysics
 
 __all__ = [
@@ -132,7 +132,7 @@ class Parameter:
 
     def unit_on(self, drive: str) -> str:
         """Its unit on the drives ``drive`` (a scenario's ``[rig] drive``)."""
-        if drive == "ideal-damper" and self.damper_unit is not None:
+        if not drive_kind(drive).servo and self.damper_unit is not None:
             return self.damper_unit
         return self.unit
 
@@ -826,12 +826,10 @@ def _check(spec: SweepSpec, path: Path) -> None:
             scenario = spec.point_scenario(point)
         except (SchemaError, ValueError) as exc:
             raise SweepError(f"{path}: {this}: {exc}") from None
-        n = scenario.task.samples_per_cycle
-        if spec.cycles is not None and spec.cycles * n > MAX_RUN_SAMPLES:
+        problem = cycles_problem(spec.cycles, scenario.task)
+        if problem is not None:
             raise SweepError(
-                f"{path}: sweep.cycles must be at most {MAX_RUN_SAMPLES // n} (a run of at most "
-                f"{MAX_RUN_SAMPLES} samples, {n} a cycle in scenario {spec.scenario_name}{at}); "
-                f"got {spec.cycles}"
+                f"{path}: sweep.cycles {problem} (in scenario {spec.scenario_name}{at})"
             )
         try:
             plan_gantry(scenario, cycles=spec.cycles)
@@ -841,7 +839,7 @@ def _check(spec: SweepSpec, path: Path) -> None:
         for name, dist in spec.parameters:
             where = key_path(("monte_carlo", "parameters", name))
             p = PARAMETERS[name]
-            if p.servo_only and drive != "servo":
+            if p.servo_only and not drive_kind(drive).servo:
                 raise SweepError(
                     f"{path}: {where} exists only on the servo drives ([rig] drive = "
                     f'"servo"), and scenario {spec.scenario_name}{at} has [rig] drive = '
@@ -891,7 +889,7 @@ def _check_on_model(path, spec: SweepSpec, drive: str, at: str) -> None:
         if name not in PHYSICS_PARAMETERS:
             continue
         axis, _, what = name.partition(".")
-        loop = drive == "servo" and what in GantryPhysics.SERVO_LOOP_PARAMETERS
+        loop = drive_kind(drive).servo and what in GantryPhysics.SERVO_LOOP_PARAMETERS
         groups.setdefault((axis, "loop") if loop else (name,), []).append((name, dist))
     ph = _nominal_physics(drive).physics
     try:
@@ -940,10 +938,9 @@ class _Rig:
 
 @functools.cache
 def _nominal_physics(drive: str = DEFAULT_DRIVE) -> _Rig:
-    from ..rig.physics import SCENE, SERVO_SCENE
 
     # the model the workers compile for a scenario on these drives (about 40 ms)
-    ph = GantryPhysics(SERVO_SCENE if drive == "servo" else SCENE)
+    ph = GantryPhysics(drive_scene(drive))
     rig = {name: ph.nominal_rig_parameter(name).tolist() for name in ph.rig_parameters}
     arrival_x = float(ph.arrival_position()[0] - ph.gripper_position()[0])
     return _Rig(rig, arrival_x, ph)

@@ -29,13 +29,14 @@ from controllers import NonFiniteCommandError, NonFiniteMeasurementError
 from controllers.threads import single_threaded
 
 from ..design.kinds import build_controller, build_plugin, is_builtin
+from ..design.names import DEFAULT_MODEL
 from ..drives import DEFAULT_DRIVE
 from ..identification.sine_test import identify_axes
 from ..identification.store import save_identified, shipped_orders
 from ..output.rundir import SignalInterrupt
 from ..rig.env import DriveInputError, GantryEnv
-from ..rig.mjcf import AXES
-from ..rig.physics import SCENE, SERVO_SCENE, GantryPhysics, PhysicsDivergence
+from ..rig.mjcf import AXES, drive_scene
+from ..rig.physics import GantryPhysics, PhysicsDivergence
 from ..rig.run import RUN_FAULTS, fault_message, rms_by_task_cycle, series_of
 from ..rig.servo import drive_figures
 from ..runs.gantry import (
@@ -80,8 +81,8 @@ class CaseRunner:
         self.spec = spec
         # The scenario's drives: the servo's MJCF for a servo scenario (the sweep's points
         # share its [rig] drive).
-        servo = getattr(spec.point_scenario(0), "drive", DEFAULT_DRIVE) == "servo"
-        self.physics = GantryPhysics(SERVO_SCENE if servo else SCENE)
+        drive = getattr(spec.point_scenario(0), "drive", DEFAULT_DRIVE)
+        self.physics = GantryPhysics(drive_scene(drive))
         self._points: dict[int, GantryPlan] = {}
         self._designs: dict[tuple, object] = {}  # controller or the exception its design raised
 
@@ -98,7 +99,7 @@ class CaseRunner:
         ``gantry-sim run`` builds it), designed once per distinct setting and role."""
         model, options = controller_settings(plan, axis, kind, role)
         if directory is not None:  # designed from this case's re-identified models
-            return self._design(kind, axis, "identified", options, directory)
+            return self._design(kind, axis, DEFAULT_MODEL, options, directory)
         key = (axis, kind, model, tuple(sorted((k, repr(v)) for k, v in options.items())), role)
         made = self._designs.get(key)
         if made is None:

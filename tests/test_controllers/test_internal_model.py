@@ -48,7 +48,7 @@ def test_modal_stays_well_conditioned_at_twenty_harmonics():
     A, _ = modal.matrices()
     _, vecs = np.linalg.eig(A)
     assert np.linalg.cond(vecs) < 10.0
-    # The companion form of the same D is the fragile one (reference README sec. 2).
+    # The companion form of the same D is the fragile one (docs/explanation/departures.md).
     comp = InternalModel(period=200, harmonics=tuple(range(1, 21)))
     A_c, _ = comp.matrices()
     _, vecs_c = np.linalg.eig(A_c)
@@ -138,7 +138,7 @@ def test_from_polynomial_of_one_frequency_has_no_dc_and_keeps_the_realization(w)
 
 
 def test_check_roots_names_the_largest_of_the_off_circle_eigenvalues():
-    # The companion form of 20 harmonics is documented to fail (reference README sec. 2);
+    # The companion form of 20 harmonics is documented to fail (docs/explanation/departures.md);
     # the message names three of the offending eigenvalues, the largest in modulus,
     # rounded to 6 decimals.
     comp = InternalModel(period=200, harmonics=tuple(range(1, 21)))

@@ -549,7 +549,7 @@ def test_a_loop_scenario_learns_under_its_reference_and_takes_its_overrides():
     """Case study 1 (the X axis in mm, D with the 2 s fundamental, N = 200, tracking one
     cycle of the task): the harmonic's learning factor is the one under the task's
     reference; --controller x=nmss-paper analyses the literal realization, which the
-    reference README gives as unstable with a spectral radius of about 1.194 (analysed, not
+    project measures as unstable with a spectral radius of about 1.194 (analysed, not
     refused); --controller x=pid is not a model kind; --period sets the cycle analysed."""
     from gantry_sim.runs.overrides import OverrideError
 

@@ -73,7 +73,7 @@ def test_params_set_the_gains(controllers):
 
 
 def test_model_reference_designs_from_the_rigs_published_model(controllers):
-    # The design's plant is G_x (gantry_sim.rig.axis_models, from the reference README)
+    # The design's plant is G_x (gantry_sim.rig.axis_models, from models/README.md)
     # discretized by zero-order hold at 10 ms: here by scipy.signal, a second implementation
     # of the ZOH, compared at 0.5 to 20 Hz.
     plant = controllers["x"].design.plant
