@@ -111,7 +111,6 @@ __all__ = [
     "reference_nmss_controller",
     "resolve_factory",
     "shadowed_plugin",
-    "switches_in_cold",
 ]
 
 DEFAULT_HARMONIC_NUMBERS = tuple(range(1, DEFAULT_HARMONICS + 1))  # default_internal_model's
@@ -495,8 +494,6 @@ _INTERFACE = (
 )
 _REQUIRED = ("dt", "limits", "reset", "step", "internals")
 _METHODS = ("reset", "step")
-# Plug-in kinds whose controllers lack track(): their switches start them cold.
-_COLD: set[str] = set()
 
 
 def is_builtin(kind: str) -> bool:
@@ -682,16 +679,7 @@ def as_controller(obj, *, kind: str, axis: str, dt: float = CONTROL_DT) -> Contr
         raise PluginError(
             f"{who} whose limits is a {type(obj.limits).__name__}, not a controllers.Limits"
         )
-    wrapped = PluginController(obj, kind=kind, axis=axis)
-    if not wrapped.tracks:
-        _COLD.add(kind)
-    return wrapped
-
-
-def switches_in_cold(kind: str) -> bool:
-    """Whether a switch to ``kind`` starts it cold: a plug-in whose controllers, as built so
-    far in this process, lack ``track()``."""
-    return kind in _COLD
+    return PluginController(obj, kind=kind, axis=axis)
 
 
 class PluginController(Controller):

@@ -62,8 +62,9 @@ AXIS_MODELS = {
         poles=(0.0, *_pair(-30.78, 101.49), *_pair(-113.95, 208.53), *_pair(-233.04, 748.27)),
         gain=1.3077e7,
     ),
-    # Y and Z: shapes from the student project on the rig (models/README.md), gains not published; velocity constants
-    # chosen so that the rig's trajectories use well under half of the +-10 V drive.
+    # Y and Z: shapes from the student project on the rig (models/README.md), gains not
+    # published; velocity constants chosen so that the rig's trajectories use well under half
+    # of the +-10 V drive.
     "y": _scaled(
         (-148.20, *_pair(-49.24, 526.52), *_pair(-42.06, 87.01)),
         (0.0, *_pair(-78.54, 533.34), *_pair(-213.42, 151.47), *_pair(-43.31, 87.19)),

@@ -180,6 +180,10 @@ class SwitchRecord:
     time: float
     name: str
     command_jump: float  # |u_act(k) - u_act(k-1)| at the switch, V
+    # Did the incoming controller track the loop until its turn? False for a Switch with
+    # bumpless=False, and for a controller that cannot track (``tracks`` False: a plug-in
+    # without track()), which starts cold.
+    bumpless: bool = True
 
 
 @dataclass(eq=False)
@@ -219,7 +223,8 @@ class Switch(Effect):
         s = sample.axes[self.axis]
         if self._switched_at == k:
             jump = abs(s.applied - self._last_applied) if k else abs(s.applied)
-            env.record_switch(SwitchRecord(self.axis, sample.time, self.name, jump))
+            tracked = self.bumpless and getattr(self.controller, "tracks", True) is not False
+            env.record_switch(SwitchRecord(self.axis, sample.time, self.name, jump, tracked))
         elif self._switched_at is None and self.bumpless:
             # The incoming controller follows the loop until its turn.
             self.controller.track(s.measurement, s.reference, s.applied)

@@ -27,7 +27,6 @@ from ..design.kinds import (
     is_builtin,
     resolve_factory,
     shadowed_plugin,
-    switches_in_cold,
 )
 from ..design.names import DEFAULT_MODEL
 from ..output.rundir import signals_deferred
@@ -699,8 +698,8 @@ def gantry_summary(plan: GantryPlan, result: GantryResult, *, wall_s: float) -> 
                 # switches happen in the plan's order)
                 **as_run[i + 1][r.axis],
                 "command_jump": r.command_jump,
-                # false: a plug-in without track() switched in cold
-                "bumpless": not switches_in_cold(as_run[i + 1][r.axis]["kind"]),
+                # false: switched in cold (a plug-in without track())
+                "bumpless": r.bumpless,
             }
             for i, r in enumerate(result.switches)
         ],

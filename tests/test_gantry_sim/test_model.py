@@ -19,8 +19,9 @@ def physics():
 
 @pytest.mark.parametrize("axis", ["x", "y", "z"])
 def test_axis_matches_its_reference_model(physics, axis):
-    # Issue 3: within 1 dB and 5 degrees from 0.5 to 40 Hz (X: G_x, the rig's X model of models/README.md;
-    # Y, Z: the shapes of sec. 3 with the velocity constants of gantry_sim/axes.py).
+    # Within 1 dB and 5 degrees from 0.5 to 40 Hz (X: G_x, the rig's X model of
+    # models/README.md; Y, Z: the student project's shapes with the velocity constants of
+    # gantry_sim/rig/axis_models.py).
     got = axis_frequency_response(axis, FREQS, physics)
     want = AXIS_MODELS[axis].response(FREQS)
     ratio = got / want

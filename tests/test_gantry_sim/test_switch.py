@@ -26,10 +26,11 @@ def test_switch_is_bumpless(kind):
     # The bound: a quarter of the largest sample-to-sample change of the command in the run
     # before the switch (after the first cycle), about 0.08 V here.
     normal = np.max(np.abs(np.diff(applied[200:1100])))
-    assert record.command_jump < 0.25 * normal
-    # The same switch to a controller that starts cold jumps by about 0.7 V.
-    cold = _run(kind, bumpless=False).switches[0].command_jump
-    assert cold > 50 * record.command_jump and cold > normal
+    assert record.command_jump < 0.25 * normal and record.bumpless
+    # The same switch to a controller that starts cold jumps by about 0.7 V, and says so.
+    (cold,) = _run(kind, bumpless=False).switches
+    assert cold.command_jump > 50 * record.command_jump and cold.command_jump > normal
+    assert not cold.bumpless
     assert run.counts.picked == 7
 
 
