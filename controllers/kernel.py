@@ -51,17 +51,20 @@ except ImportError:  # pragma: no cover - a build without a C compiler
     _ckernel = None
 
 __all__ = [
+    "OPCODES",
     "Clip",
     "Difference",
     "Grouped",
     "KernelSpec",
     "Linear",
+    "LoweredStep",
     "Subtracted",
     "compile_loop",
     "compile_plant",
     "compile_step",
     "kernel_backend",
     "linear_expression",
+    "lower_step",
 ]
 
 Terms = tuple[tuple[float, str], ...]
@@ -331,18 +334,54 @@ def kernel_backend() -> str:
 # compiled as Python only.
 _RESERVED = frozenset({"e", "lo", "hi", "s", "fault", "Internals"})
 
-# Operation codes of a flattened kernel (controllers/_ckernel.c).
-_OP = {Linear: 0, Subtracted: 1, Difference: 3, Clip: 4}
-_NEGATED = 2
+
+@dataclass(frozen=True)
+class LoweredStep:
+    """A controller step (a :class:`KernelSpec`) as one instruction list over registers: what
+    the C extension interprets and what :mod:`controllers.export` writes as C, the same sums
+    term for term as the Python source of :func:`compile_step`.
+
+    Registers 0 .. nstate - 1 hold the state, then ``e``, ``lo`` and ``hi``, then each row's
+    target and each intermediate sum. ``code`` is a sequence of rows, each an operation
+    (:data:`OPCODES`) and its target register, then: for a sum (linear, negated), its count of
+    terms and their registers (the coefficients, in order, in ``coef``); for a subtraction,
+    the base register before the sum; for a difference, the left and right registers; for a
+    clip, the value's, the lower bound's and the upper bound's.
+
+    Attributes
+    ----------
+    nstate, nreg : the state's length and the registers in all.
+    code, coef : the rows, and the sums' coefficients in the order the rows read them.
+    signals : the registers of e, lo, hi, u, ua, ut, mu and the predicted error.
+    following : the register of each next-state entry.
+    checked : the registers the finite check adds to u (the next state's new entries).
+    """
+
+    nstate: int
+    nreg: int
+    code: tuple[int, ...]
+    coef: tuple[float, ...]
+    signals: tuple[int, ...]
+    following: tuple[int, ...]
+    checked: tuple[int, ...]
 
 
-def _program(spec: KernelSpec, internals_type: type, python: Callable):
-    """``spec`` flattened into the C extension's registers and rows, the same sums term for
-    term as the source :func:`compile_step` writes; None when the source would use a name
-    before assigning it (the Python kernel then fails the same way at run time), names a
-    state or a row like an argument, the state list or a generated name (the source rebinds
-    them), or has a coefficient that is not finite. Inputs that are not floats, or a state
-    that is not a list of floats, are handed to ``python``, the Python kernel."""
+# The operations of a LoweredStep's rows (controllers/_ckernel.c has the same numbers).
+OPCODES = {"linear": 0, "subtracted": 1, "negated": 2, "difference": 3, "clip": 4}
+_OP = {
+    Linear: OPCODES["linear"],
+    Subtracted: OPCODES["subtracted"],
+    Difference: OPCODES["difference"],
+    Clip: OPCODES["clip"],
+}
+_NEGATED = OPCODES["negated"]
+
+
+def lower_step(spec: KernelSpec) -> LoweredStep | None:
+    """``spec`` flattened into registers and rows (:class:`LoweredStep`); None when the
+    source would use a name before assigning it (the Python kernel then fails the same way
+    at run time), names a state or a row like an argument, the state list or a generated name
+    (the source rebinds them), or has a coefficient that is not finite."""
     names = [*spec.state, *spec.assigned]
     if any(
         n in _RESERVED or n.startswith("_") or not n.isidentifier() or keyword.iskeyword(n)
@@ -430,14 +469,32 @@ def _program(spec: KernelSpec, internals_type: type, python: Callable):
     if pred is None:
         return None
     signals = (reg["e"], reg["lo"], reg["hi"], reg["u"], reg["ua"], reg["ut"], reg["mu"], pred)
-    program = _ckernel.Program(
+    return LoweredStep(
         len(spec.state),
         size[0],
-        code,
-        coef,
+        tuple(code),
+        tuple(coef),
         signals,
-        following,
-        checked,
+        tuple(following),
+        tuple(checked),
+    )
+
+
+def _program(spec: KernelSpec, internals_type: type, python: Callable):
+    """``spec`` lowered (:func:`lower_step`) into the C extension's program; None where it
+    cannot be lowered. Inputs that are not floats, or a state that is not a list of floats,
+    are handed to ``python``, the Python kernel."""
+    lowered = lower_step(spec)
+    if lowered is None:
+        return None
+    program = _ckernel.Program(
+        lowered.nstate,
+        lowered.nreg,
+        list(lowered.code),
+        list(lowered.coef),
+        lowered.signals,
+        list(lowered.following),
+        list(lowered.checked),
         internals_type,
         _refuse_nonfinite,
         python,

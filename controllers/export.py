@@ -1,0 +1,399 @@
+"""Designed controllers as standalone C99 that a drive's firmware, a PLC's C block or a
+real-time PC compiles: the bits of the Python controller, from the same instruction list.
+
+:func:`export_c` writes a controller as a header and a source. The header declares a state
+struct of fixed size, an init function and a step function; the source has the design's
+numbers as ``const`` data (each a C99 hexadecimal literal, the double itself) and no heap,
+no global that is not ``const`` and no dependency beyond the C standard library (``math.h``
+for ``isfinite``).
+
+The step is the controller's step. The feedback part is its kernel lowered once
+(:func:`controllers.kernel.lower_step`, the program the C kernels interpret): the same sums,
+term for term and in the same order, the saturation, anti-windup, observer and internal
+model included. Around it, as :class:`controllers.base.LinearController` runs it with
+``on_nonfinite="hold"``: a non-finite measurement, or a step that would make the command or
+the state non-finite, holds the last applied command, advances the state with the model's
+prediction of the error, and sets ``fault``. A controller with reference feedforward
+(:class:`controllers.feedforward.FeedforwardController`, ZPETC or velocity) takes the
+reference's preview r(k) .. r(k + p) and keeps the generator's memory in the state; a
+non-finite preview leaves the whole state as it was, holds the last command and sets
+``fault`` (the Python controller raises there).
+
+Compile it as the project's own C is compiled, one IEEE operation per operation written:
+``-ffp-contract=off`` (no fused multiply-adds; GCC's default for ISO C, not for GNU C) and
+no fast math (the source refuses ``__FAST_MATH__``). Then, for the same inputs, each step's
+command and state are the Python controller's to the bit
+(``tests/test_controllers/test_export.py`` compiles and compares them).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import re
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+
+from .base import LinearController
+from .errors import ConfigurationError
+from .feedforward import FeedforwardController, VelocityFeedforward, ZPETCFeedforward
+from .kernel import OPCODES, LoweredStep, lower_step
+
+__all__ = ["CExport", "ExportError", "export_c"]
+
+_IDENTIFIER = re.compile(r"[A-Za-z_][A-Za-z0-9_]{0,62}\Z")
+_OPS = {v: k for k, v in OPCODES.items()}
+
+
+class ExportError(ConfigurationError):
+    """A controller that cannot be written as C, with the reason."""
+
+
+@dataclass(frozen=True)
+class CExport:
+    """A controller written as C: ``name.h`` and ``name.c``.
+
+    Attributes
+    ----------
+    name : the C prefix of every name it declares, and the files' stem.
+    header, source : the files' text.
+    preview : p, the reference samples ahead its step takes (0: the reference alone).
+    """
+
+    name: str
+    header: str
+    source: str
+    preview: int
+
+    def write(self, directory: str | Path) -> tuple[Path, Path]:
+        """Write ``name.h`` and ``name.c`` into ``directory`` (made if missing); returns
+        their paths."""
+        out = Path(directory)
+        out.mkdir(parents=True, exist_ok=True)
+        header, source = out / f"{self.name}.h", out / f"{self.name}.c"
+        header.write_text(self.header, encoding="utf-8")
+        source.write_text(self.source, encoding="utf-8")
+        return header, source
+
+
+def _c(x: float) -> str:
+    """The double ``x`` as a C99 literal with its exact bits."""
+    x = float(x)
+    if not math.isfinite(x):
+        return "INFINITY" if x > 0 else "-INFINITY" if x < 0 else "NAN"
+    return x.hex()
+
+
+def _term(c: float, reg: int) -> str:
+    if c == 1.0:
+        return f"r[{reg}]"
+    if c == -1.0:
+        return f"-r[{reg}]"
+    return f"{_c(c)} * r[{reg}]"
+
+
+class _Reader:
+    """Walks a LoweredStep's code and coefficients as the C interpreter does."""
+
+    def __init__(self, lowered: LoweredStep) -> None:
+        self.code, self.coef = lowered.code, lowered.coef
+        self.pc = self.pk = 0
+
+    def next(self) -> int:
+        self.pc += 1
+        return self.code[self.pc - 1]
+
+    def sum(self) -> str:
+        n = self.next()
+        if n == 0:
+            return "0.0"
+        parts = []
+        for _ in range(n):
+            reg = self.next()
+            parts.append(_term(self.coef[self.pk], reg))
+            self.pk += 1
+        return " + ".join(parts)  # left to right, as the interpreter's acc += ...
+
+
+def _rows(lowered: LoweredStep) -> list[str]:
+    """The rows as C statements on the register array r."""
+    out = []
+    rd = _Reader(lowered)
+    while rd.pc < len(lowered.code):
+        op, t = _OPS[rd.next()], rd.next()
+        if op == "linear":
+            out.append(f"r[{t}] = {rd.sum()};")
+        elif op == "subtracted":
+            base = rd.next()
+            out.append(f"r[{t}] = r[{base}] - ({rd.sum()});")
+        elif op == "negated":
+            out.append(f"r[{t}] = -({rd.sum()});")
+        elif op == "difference":
+            left, right = rd.next(), rd.next()
+            out.append(f"r[{t}] = r[{left}] - r[{right}];")
+        else:
+            x, lo, hi = rd.next(), rd.next(), rd.next()
+            out.append(
+                f"r[{t}] = r[{x}] < r[{lo}] ? r[{lo}] : r[{x}] > r[{hi}] ? r[{hi}] : r[{x}];"
+            )
+    return out
+
+
+def _feedback(controller) -> LinearController:
+    inner = controller.inner if isinstance(controller, FeedforwardController) else controller
+    if not isinstance(inner, LinearController) or "step" in inner.__dict__:
+        raise ExportError(
+            f"a {type(inner).__name__} cannot be written as C: only controllers whose step is "
+            "a compiled kernel (controllers.base.LinearController: the NMSS, minimal and PID "
+            "kinds), with or without ZPETC or velocity feedforward, can"
+        )
+    return inner
+
+
+def _comment(lines: list[str]) -> str:
+    body = []
+    for line in lines:
+        body.append((" * " + line.replace("*/", "* /")).rstrip())
+    return "/*\n" + "\n".join(body) + "\n */\n"
+
+
+def export_c(controller, name: str, *, design: Mapping[str, object] | None = None) -> CExport:
+    """``controller`` as standalone C99 (see the module's notes).
+
+    Parameters
+    ----------
+    controller : LinearController or FeedforwardController
+        A designed controller: its kernel (the NMSS, minimal or PID kinds), alone or with
+        ZPETC or velocity feedforward.
+    name : str
+        The C identifier that prefixes every declared name (``NAME_state``, ``NAME_init``,
+        ``NAME_step``) and names the files.
+    design : mapping, optional
+        What the controller was designed from (model, weights, harmonics, period, limits,
+        margins), written line by line into the files' comment block.
+
+    Raises
+    ------
+    ExportError
+        For a controller of another class, a name that is not a C identifier, or a kernel
+        that cannot be lowered.
+    """
+    if not isinstance(name, str) or not _IDENTIFIER.match(name):
+        raise ExportError(
+            f"the name must be a C identifier of at most 63 characters (a letter or _, then "
+            f"letters, digits or _); got {name!r}"
+        )
+    inner = _feedback(controller)
+    lowered = lower_step(inner.kernel_spec)
+    if lowered is None:
+        raise ExportError(f"the kernel of this {type(inner).__name__} cannot be lowered")
+    ff = controller.feedforward if isinstance(controller, FeedforwardController) else None
+    if ff is not None and not isinstance(ff, ZPETCFeedforward | VelocityFeedforward):
+        raise ExportError(f"feedforward {type(ff).__name__} cannot be written as C")
+    preview = 0 if ff is None else ff.preview
+    limits = controller.limits
+    held = limits.clip(0.0)
+    e_reg, lo_reg, hi_reg, u, ua, ut, mu, pred = lowered.signals
+    n, N = lowered.nstate, name
+
+    # -- the header --------------------------------------------------------------------
+    fields = [
+        f"    double s[{max(n, 1)}];  /* the feedback's state: past errors, commands, estimates */"
+    ]
+    fields += [
+        "    /* the feedback's last step (controllers.Internals) */",
+        "    double e, u, applied, ut, mu, pred;",
+        "    int saturated, fault;",
+    ]
+    if ff is not None:
+        fields += [
+            "    /* the whole controller's last step: the feedback's and the feedforward's */",
+            "    double out_u, out_applied, out_ut, uff;",
+            "    int out_saturated, out_fault;",
+            "    int ff_started;  /* the feedforward has taken its first preview */",
+        ]
+        if isinstance(ff, ZPETCFeedforward):
+            fields += [
+                f"    double ff_s[{ff._size}];  /* the planned reference, oldest first */",
+                f"    double ff_u[{max(len(ff._den) - 1, 1)}];  /* its past outputs */",
+            ]
+        else:
+            fields += ["    double ff_s[2];  /* s(k - 1), s(k) */"]
+    if ff is None:
+        step_decl = f"double {N}_step({N}_state *st, double measurement, double reference)"
+        step_doc = [
+            "One sample: the measurement y(k) and the reference r(k) in, the applied command",
+            "u_act(k) out (also in st->applied).",
+        ]
+    else:
+        step_decl = (
+            f"double {N}_step({N}_state *st, double measurement, "
+            f"const double preview[{N.upper()}_PREVIEW + 1])"
+        )
+        step_doc = [
+            "One sample: the measurement y(k) and the reference's preview r(k) .. r(k + p)",
+            "in, the applied command u_act(k) out (also in st->out_applied).",
+        ]
+    stamp = hashlib.sha256()
+    for part in (repr(lowered), repr(limits), repr(preview), repr(getattr(ff, "_num", ()))):
+        stamp.update(part.encode())
+    for part in (repr(getattr(ff, "_den", ())), repr(getattr(ff, "coefficients", ()))):
+        stamp.update(part.encode())
+    about = [
+        f"{N}: a controller designed with gantry-rc, as standalone C99.",
+        "",
+        *(f"{k}: {v}" for k, v in (design or {}).items()),
+        f"limits: {limits.lower!r} .. {limits.upper!r} (applied command)",
+        f"sample period: {controller.dt!r} s",
+        f"feedforward: {'none' if ff is None else ff.kind} (preview {preview})",
+        f"design hash (sha256 of the numbers below): {stamp.hexdigest()}",
+        "",
+        "Compile with -ffp-contract=off and without fast math: each step then gives the",
+        "Python controller's bits. No heap, no writable global, only the C standard library.",
+    ]
+    guard = f"{N.upper()}_H"
+    header = "".join(
+        [
+            _comment(about),
+            f"#ifndef {guard}\n#define {guard}\n\n",
+            f"#define {N.upper()}_PREVIEW {preview}\n\n" if ff is not None else "",
+            "typedef struct {\n",
+            "\n".join(fields),
+            f"\n}} {N}_state;\n\n",
+            "/* The state at rest: every past value zero, the command at rest. */\n",
+            f"void {N}_init({N}_state *st);\n\n",
+            "/* " + " ".join(step_doc) + " */\n",
+            f"{step_decl};\n\n",
+            f"#endif /* {guard} */\n",
+        ]
+    )
+
+    # -- the source --------------------------------------------------------------------
+    rows = "\n".join(f"    {r}" for r in _rows(lowered))
+    z = " + ".join(f"r[{x}]" for x in (u, *lowered.checked))
+    nonfinite = " || ".join(f"!isfinite(r[{x}])" for x in (u, *lowered.following))
+    write_state = "\n".join(f"    s[{i}] = r[{x}];" for i, x in enumerate(lowered.following))
+    src = [
+        _comment(about),
+        f'#include "{N}.h"\n\n#include <math.h>\n\n',
+        "#if defined(__FAST_MATH__)\n",
+        f'#error "{N}.c must be compiled without fast math: its bits are IEEE double\'s"\n',
+        "#endif\n\n",
+        f"static const double {N}_lower = {_c(limits.lower)};\n",
+        f"static const double {N}_upper = {_c(limits.upper)};\n\n",
+        "/* The feedback's kernel: the state s advanced in place, or left as it was (0 returned)\n"
+        " * when the command or the next state would not be finite. */\n",
+        f"static int {N}_kernel({N}_state *st, double e, double lo, double hi, int fault)\n{{\n",
+        f"    double r[{lowered.nreg}] = {{0.0}};\n",
+        f"    double *s = st->s;\n    for (int i = 0; i < {n}; i++)\n        r[i] = s[i];\n"
+        if n
+        else "",
+        f"    r[{e_reg}] = e;\n    r[{lo_reg}] = lo;\n    r[{hi_reg}] = hi;\n",
+        rows + "\n",
+        f"    double z = {z};\n",
+        f"    if (!(z - z == 0.0) && ({nonfinite}))\n        return 0;\n",
+        write_state + "\n" if n else "",
+        f"    st->e = e;\n    st->u = r[{u}];\n    st->applied = r[{ua}];\n",
+        f"    st->ut = r[{ut}];\n    st->mu = r[{mu}];\n    st->pred = r[{pred}];\n",
+        f"    st->saturated = r[{ua}] != r[{u}];\n    st->fault = fault;\n",
+        "    return 1;\n}\n\n",
+        "/* The feedback's step within [lo, hi]; a non-finite value holds its last command. */\n",
+        f"static double {N}_feedback({N}_state *st, double measurement, double reference,\n"
+        f"                           double lo, double hi)\n{{\n",
+        "    double e = measurement - reference;\n",
+        f"    if (e - e == 0.0 && {N}_kernel(st, e, lo, hi, 0))\n        return st->applied;\n",
+        "    double held = st->applied, pred = st->pred, mu = st->mu;\n",
+        f"    if (!{N}_kernel(st, pred, held, held, 1)) {{\n",
+        "        st->e = pred;\n        st->u = st->applied = st->ut = held;\n",
+        "        st->mu = mu;\n        st->pred = pred;\n",
+        "        st->saturated = 0;\n        st->fault = 1;\n    }\n",
+        "    return st->applied;\n}\n\n",
+        f"void {N}_init({N}_state *st)\n{{\n",
+        f"    for (int i = 0; i < {max(n, 1)}; i++)\n        st->s[i] = 0.0;\n",
+        "    st->e = st->mu = st->pred = 0.0;\n",
+        f"    st->u = st->applied = st->ut = {_c(held)};\n",
+        "    st->saturated = st->fault = 0;\n",
+    ]
+    if ff is None:
+        src += [
+            "}\n\n",
+            f"{step_decl}\n{{\n",
+            f"    return {N}_feedback(st, measurement, reference, {N}_lower, {N}_upper);\n}}\n",
+        ]
+    else:
+        src += [
+            f"    st->out_u = st->out_applied = st->out_ut = {_c(held)};\n",
+            "    st->uff = 0.0;\n    st->out_saturated = st->out_fault = 0;\n",
+            "    st->ff_started = 0;\n",
+            "}\n\n",
+            *_feedforward(N, ff),
+            f"{step_decl}\n{{\n",
+            f"    for (int j = 0; j <= {preview}; j++) {{\n",
+            "        if (!isfinite(preview[j])) {  /* refused: the state as it was */\n",
+            "            st->out_fault = 1;\n            return st->out_applied;\n",
+            "        }\n    }\n",
+            f"    double uff = {N}_offset(st, preview);\n",
+            f"    {N}_feedback(st, measurement, preview[0], {N}_lower - uff, {N}_upper - uff);\n",
+            "    double a = st->applied + uff;\n",
+            f"    st->out_applied = a < {N}_lower ? {N}_lower : a > {N}_upper ? {N}_upper : a;\n",
+            "    st->out_u = st->u + uff;\n    st->out_ut = st->ut + uff;\n    st->uff = uff;\n",
+            "    st->out_saturated = st->saturated;\n    st->out_fault = st->fault;\n",
+            "    return st->out_applied;\n}\n",
+        ]
+    return CExport(N, header, "".join(src), preview)
+
+
+def _feedforward(N: str, ff) -> list[str]:
+    """The generator's step as C: ``N_offset(st, preview)``, its memory in the state."""
+    if isinstance(ff, VelocityFeedforward):
+        c0, c1, c2 = (_c(c) for c in ff.coefficients)
+        T = _c(ff.dt)
+        return [
+            f"static double {N}_offset({N}_state *st, const double *future)\n{{\n",
+            "    double rm, r0;\n",
+            "    if (!st->ff_started) {\n        rm = r0 = future[0];\n",
+            "        st->ff_started = 1;\n",
+            "    } else {\n        rm = st->ff_s[0];\n        r0 = st->ff_s[1];\n    }\n",
+            "    double r1 = future[1];\n    st->ff_s[0] = r0;\n    st->ff_s[1] = r1;\n",
+            f"    const double T = {T};\n",
+            f"    return {c0} * r0 + {c1} * (r1 - rm) / (2.0 * T)"
+            f" + {c2} * (r1 - 2.0 * r0 + rm) / (T * T);\n}}\n\n",
+        ]
+    num, den, p, size = ff._num, ff._den, ff.preview, ff._size
+    nu = len(den) - 1
+    # the rest level's ratio as the Python generator sums it (Python's own float sum)
+    total_num, total_den = sum(num), sum(den)
+    taps = "\n".join(f"    w += {_c(c)} * st->ff_s[{size - 1 - j}];" for j, c in enumerate(num))
+    back = "\n".join(f"    w -= {_c(den[i])} * st->ff_u[{nu - i}];" for i in range(1, nu + 1))
+    start = [
+        "    if (!st->ff_started) {\n",
+        "        double r0 = future[0];\n",
+        f"        double u0 = r0 * {_c(total_num)} / {_c(total_den)};\n",
+        f"        for (int i = 0; i < {size - p - 1}; i++)\n            st->ff_s[i] = r0;\n",
+        f"        for (int j = 0; j <= {p}; j++)\n",
+        f"            st->ff_s[{size - p - 1} + j] = future[j];\n",
+        f"        for (int i = 0; i < {nu}; i++)\n            st->ff_u[i] = u0;\n" if nu else "",
+        "        st->ff_started = 1;\n    } else {\n",
+        f"        for (int i = 0; i < {size - 1}; i++)\n",
+        "            st->ff_s[i] = st->ff_s[i + 1];\n",
+        f"        st->ff_s[{size - 1}] = future[{p}];\n    }}\n",
+    ]
+    shift = (
+        [
+            f"    for (int i = 0; i < {nu - 1}; i++)\n        st->ff_u[i] = st->ff_u[i + 1];\n",
+            f"    st->ff_u[{nu - 1}] = u;\n",
+        ]
+        if nu
+        else []
+    )
+    return [
+        f"static double {N}_offset({N}_state *st, const double *future)\n{{\n",
+        *start,
+        "    double w = 0.0;\n",
+        taps + "\n",
+        back + ("\n" if back else ""),
+        f"    double u = w / {_c(den[0])};\n",
+        *shift,
+        "    return u;\n}\n\n",
+    ]
