@@ -40,7 +40,7 @@ from .errors import ConfigurationError
 from .feedforward import FeedforwardController, VelocityFeedforward, ZPETCFeedforward
 from .kernel import OPCODES, LoweredStep, lower_step
 
-__all__ = ["CExport", "ExportError", "export_c"]
+__all__ = ["CExport", "ExportError", "check_exportable", "export_c"]
 
 _IDENTIFIER = re.compile(r"[A-Za-z_][A-Za-z0-9_]{0,62}\Z")
 _OPS = {v: k for k, v in OPCODES.items()}
@@ -140,7 +140,10 @@ def _rows(lowered: LoweredStep) -> list[str]:
     return out
 
 
-def _feedback(controller) -> LinearController:
+def check_exportable(controller) -> LinearController:
+    """The feedback part of ``controller`` if :func:`export_c` can write it, else
+    :class:`ExportError` naming why: only a compiled kernel with a fixed design (the NMSS,
+    minimal and PID kinds), alone or with ZPETC or velocity feedforward."""
     inner = controller.inner if isinstance(controller, FeedforwardController) else controller
     if not isinstance(inner, LinearController) or "step" in inner.__dict__:
         raise ExportError(
@@ -148,6 +151,15 @@ def _feedback(controller) -> LinearController:
             "a compiled kernel (controllers.base.LinearController: the NMSS, minimal and PID "
             "kinds), with or without ZPETC or velocity feedforward, can"
         )
+    if hasattr(inner, "set_period"):
+        raise ExportError(
+            f"a {type(inner).__name__} follows the task's period at run time (it re-designs "
+            "its internal model when the belt's speed changes), which a C step of fixed "
+            "numbers cannot do (a scenario whose belt runs steady exports its fixed design)"
+        )
+    ff = controller.feedforward if isinstance(controller, FeedforwardController) else None
+    if ff is not None and not isinstance(ff, ZPETCFeedforward | VelocityFeedforward):
+        raise ExportError(f"feedforward {type(ff).__name__} cannot be written as C")
     return inner
 
 
@@ -184,13 +196,11 @@ def export_c(controller, name: str, *, design: Mapping[str, object] | None = Non
             f"the name must be a C identifier of at most 63 characters (a letter or _, then "
             f"letters, digits or _); got {name!r}"
         )
-    inner = _feedback(controller)
+    inner = check_exportable(controller)
     lowered = lower_step(inner.kernel_spec)
     if lowered is None:
         raise ExportError(f"the kernel of this {type(inner).__name__} cannot be lowered")
     ff = controller.feedforward if isinstance(controller, FeedforwardController) else None
-    if ff is not None and not isinstance(ff, ZPETCFeedforward | VelocityFeedforward):
-        raise ExportError(f"feedforward {type(ff).__name__} cannot be written as C")
     preview = 0 if ff is None else ff.preview
     limits = controller.limits
     held = limits.clip(0.0)

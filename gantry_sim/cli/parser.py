@@ -287,6 +287,39 @@ def build_parser() -> argparse.ArgumentParser:
         help="write analysis.json only (default: the figures too, with matplotlib)",
     )
 
+    p = command(
+        "export",
+        "each axis's designed controller as standalone C99 (a state struct, init and step; "
+        "the Python controller's bits): DIR/gantry_AXIS.h and .c, and DIR/export.json",
+    )
+    p.add_argument(
+        "source",
+        metavar="SCENARIO|MODEL",
+        help="scenario or model file, or a built-in one, as for analyze",
+    )
+    p.add_argument(
+        "--axis",
+        choices=("x", "y", "z", "all"),
+        default="all",
+        help="the gantry axis to export, or all three (a model file's loop: all)",
+    )
+    p.add_argument(
+        "--controller",
+        action="append",
+        default=[],
+        metavar="AXIS=KIND",
+        help="controller of an axis, repeatable, as for run (a model file's loop: plant=KIND); "
+        "the kinds whose step is a compiled kernel (nmss, nmss-paper, minimal, pid, pid-ff), "
+        "with or without +zpetc or +velocity feedforward, can be exported",
+    )
+    p.add_argument(
+        "--out",
+        required=True,
+        type=_path,
+        metavar="DIR",
+        help="output directory for the C files; required",
+    )
+
     p = command("identify", "frequency-response tests and model fit of the simulated axes")
     p.add_argument(
         "--axis",

@@ -48,7 +48,7 @@ from ..config.scenario import LoopScenario, Scenario, ScenarioError, load_scenar
 from ..config.schema import SchemaError, read_document
 from ..design.kinds import DEFAULT_HARMONICS, MODEL_KINDS, build_model_controller
 from ..rig.mjcf import AXES, drive_scene
-from .gantry import _controller, plan_gantry
+from .gantry import design_controller, plan_gantry
 from .overrides import parse_controller
 
 __all__ = [
@@ -62,6 +62,7 @@ __all__ = [
     "analyse_loop_report",
     "analyse_source",
     "frequency_grid",
+    "source_kind",
 ]
 
 # The keys of each loop's report that gantry-sim design prints too.
@@ -350,7 +351,7 @@ def analyse_loop_mjcf(mjcf, controller) -> float:
 # --- Sources: a gantry scenario, a transfer-function scenario, a model file -----------------
 
 
-def _source_kind(source: str) -> str:
+def source_kind(source: str) -> str:
     """``"scenario"`` or ``"model"``: a built-in name says which (a scenario first); a file
     with a [scenario] table is a scenario, any other a model file."""
     if source in builtin_names(SCENARIO_DIR):
@@ -383,7 +384,7 @@ def analyse_source(
 
     Raises :class:`AnalysisError` (or the loaders' ScenarioError, ModelFileError,
     ValueError) naming the bad value and the rule."""
-    kind = _source_kind(source)
+    kind = source_kind(source)
     if kind == "scenario":
         scenario = load_scenario(source)
         if isinstance(scenario, LoopScenario):
@@ -464,7 +465,7 @@ def _gantry(scenario: Scenario, source, axis, controllers, period):
     for a in axes:
         kind = plan.kinds[a]
         t0 = time.perf_counter()
-        controller = _controller(plan, a, kind)
+        controller = design_controller(plan, a, kind)
         model = scenario.models.get(a, "identified")
         plant = design_model(a, model)
         mjcf = axis_control_model(a, task.control_dt, physics)

@@ -57,6 +57,7 @@ __all__ = [
     "GantryResult",
     "build_env",
     "controller_settings",
+    "design_controller",
     "empty_result",
     "gantry_summary",
     "plan_gantry",
@@ -279,7 +280,7 @@ def controllers_as_run(plan: GantryPlan) -> list[dict[str, dict]]:
     return out
 
 
-def _controller(plan: GantryPlan, axis: str, kind: str, role="start"):
+def design_controller(plan: GantryPlan, axis: str, kind: str, role="start"):
     """A controller of ``kind`` for ``axis`` with the scenario's settings for that axis
     (:func:`controller_settings`)."""
     model, options = controller_settings(plan, axis, kind, role)
@@ -304,7 +305,7 @@ def build_env(
     if design is None:
 
         def design(axis, kind, role):
-            return _controller(plan, axis, kind, role)
+            return design_controller(plan, axis, kind, role)
 
     controllers = {a: design(a, k, "start") for a, k in plan.kinds.items()}
     effects: list = [InputDisturbance(a, f) for a, f in sc.disturbances.items()]

@@ -1,0 +1,77 @@
+"""``gantry-sim export``: each axis's controller as the scenario designs it, written as C
+that compiles alone and steps with the Python controller's bits; what cannot be exported is
+refused by axis and kind, with nothing written."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from controllers.export import CExport
+from gantry_sim.cli import main
+from gantry_sim.config.scenario import load_scenario
+from gantry_sim.runs.gantry import design_controller, plan_gantry
+from tests.test_controllers.test_export import _c_run, _compiled, needs_cc
+
+
+@needs_cc
+def test_the_exported_axes_step_as_the_scenarios_controllers(tmp_path, capsys):
+    out = tmp_path / "c"
+    code = main(["export", "pick-and-place", "--controller", "x=nmss+zpetc", "--out", str(out)])
+    assert code == 0, capsys.readouterr().err
+    listing = json.loads((out / "export.json").read_text())
+    assert set(listing["controllers"]) == {"gantry_x", "gantry_y", "gantry_z"}
+    assert listing["controllers"]["gantry_x"]["preview"] > 0
+    plan = plan_gantry(load_scenario("pick-and-place"), controllers=["x=nmss+zpetc"])
+    for axis in ("x", "z"):
+        name = f"gantry_{axis}"
+        files = listing["controllers"][name]
+        export = CExport(
+            name,
+            (out / files["header"]).read_text(),
+            (out / files["source"]).read_text(),
+            files["preview"],
+        )
+        assert "designed from: the axis's identified model" in export.header
+        assert "margins on the design model" in export.header
+        lib = _compiled(export, tmp_path / axis)
+        controller = design_controller(plan, axis, plan.kinds[axis])
+        controller.on_nonfinite = "hold"
+        if hasattr(controller, "inner"):
+            controller.inner.on_nonfinite = "hold"
+        n, p = 400, export.preview
+        t = np.arange(n + p) * 0.01
+        reference = 0.02 * (1 - np.cos(2 * np.pi * t / 2.0))
+        y = reference[:n] + np.random.default_rng(3).normal(0.0, 2e-5, n)
+        y[120] = math.nan
+        expected = []
+        for k in range(n):
+            if p:
+                controller.set_preview(reference[k : k + p + 1].tolist())
+            expected.append(controller.step(float(y[k]), float(reference[k])))
+        r_arg = reference[:n] if p == 0 else np.array([reference[k : k + p + 1] for k in range(n)])
+        inner = getattr(controller, "inner", controller)
+        applied, state, _ = _c_run(lib, y, r_arg.ravel(), n, len(inner.state))
+        assert applied.tobytes() == np.array(expected).tobytes(), axis
+        assert state[: len(inner.state)].tobytes() == np.array(inner.state).tobytes()
+
+
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        (["pick-and-place", "--controller", "y=plugin-rc"], "axis y (plugin-rc): a Reference"),
+        (["belt-speed-step"], "follows the task's period at run time"),
+        (["case-study-2", "--axis", "x"], "has one loop"),
+        (["case-study-1-mm", "--axis", "y"], "a model file has one loop"),
+        (["nosuch"], "no such file, built-in scenario or built-in model"),
+    ],
+)
+def test_what_cannot_be_exported_exits_2_and_writes_nothing(args, needle, tmp_path, capsys):
+    out = tmp_path / "c"
+    assert main(["export", *args, "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert needle in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
+    assert not list(out.glob("*.c")) and not (out / "export.json").exists()
