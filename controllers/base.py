@@ -249,7 +249,7 @@ class LinearController(Controller):
             _check_scalar(measurement, reference, None)
             raise
         if type(e) is not float:
-            _check_scalar(measurement, reference, e)
+            e = _checked_error(measurement, reference, e)
         if e - e == 0.0:  # the kernel itself, as step runs it, without step's call
             try:
                 self._internals = out = self._kernel(self._s, e, self._lo, self._hi, False)
@@ -266,7 +266,7 @@ class LinearController(Controller):
             _check_scalar(measurement, reference, None)
             raise
         if type(e) is not float:  # the one check on the usual path
-            _check_scalar(measurement, reference, e)
+            e = _checked_error(measurement, reference, e)
         if e - e == 0.0:  # finite (inf - inf and NaN - NaN are NaN); cheaper than isfinite
             try:
                 self._internals = out = self._kernel(self._s, e, self._lo, self._hi, False)
@@ -297,7 +297,7 @@ class LinearController(Controller):
                 f"track: the applied command must be finite; got {applied}; the controller "
                 "state is unchanged"
             )
-        e = measurement - reference
+        e, applied = _double(measurement - reference), _double(applied)
         if math.isfinite(e):
             try:
                 # Pinning the limits to the applied command drives the memory with it.
@@ -412,6 +412,26 @@ class LinearController(Controller):
             else:
                 B_u[:, 0] = s
         return A_s, B_e, B_u, C, D
+
+
+def _double(e):
+    """A numpy float64 as a float, the same double (any other value as it is): the C kernels
+    take floats, so that a measurement read from a numpy array steps in C with the same bits
+    (it ran the Python kernel, several times slower)."""
+    return float(e) if type(e) is np.float64 else e
+
+
+_DOUBLES = frozenset({float, np.float64})
+
+
+def _checked_error(measurement, reference, e):
+    """The error ``e`` = measurement - reference of a step whose inputs are not both floats:
+    a float where both are floats or numpy float64s (the same double), else as it is, once
+    :func:`_check_scalar` has taken the inputs."""
+    if type(measurement) in _DOUBLES and type(reference) in _DOUBLES:
+        return float(e)
+    _check_scalar(measurement, reference, e)
+    return _double(e)
 
 
 def _check_scalar(measurement, reference, e) -> None:

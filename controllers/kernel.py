@@ -528,7 +528,7 @@ def compile_step(spec: KernelSpec, internals_type: type, label: str) -> tuple[st
     Where the C extension ``controllers._ckernel`` is built (:func:`kernel_backend`), the
     function returned runs the same rows in C, term for term in the source's order, with the
     source's bits (a NaN's sign aside, which CPython's own arithmetic does not fix either);
-    the source is still compiled and returned, and runs for inputs that are not floats.
+    the source is returned, and compiled when inputs that are not floats first need it.
     """
     lines = ["def kernel(s, e, lo, hi, fault):"]
     if spec.state:
@@ -557,12 +557,20 @@ def compile_step(spec: KernelSpec, internals_type: type, label: str) -> tuple[st
         "_refuse_nonfinite": _refuse_nonfinite,
         "Internals": internals_type,
     }
-    python = _compile(source, "kernel", label, namespace)
     if kernel_backend() == "c" and _tuple_new_builds(internals_type):
+        compiled: list[Callable] = []
+
+        def python(s, e, lo, hi, fault):
+            # The Python kernel, for the inputs the C step hands on (not floats): compiled on
+            # first use, not with every design (two thirds of a design's kernel cost).
+            if not compiled:
+                compiled.append(_compile(source, "kernel", label, namespace))
+            return compiled[0](s, e, lo, hi, fault)
+
         step = _program(spec, internals_type, python)
         if step is not None:
             return source, step
-    return source, python
+    return source, _compile(source, "kernel", label, namespace)
 
 
 def compile_plant(spec: KernelSpec, lo: float, hi: float, label: str) -> tuple[str, Callable]:
