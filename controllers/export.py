@@ -76,6 +76,42 @@ class CExport:
         source.write_text(self.source, encoding="utf-8")
         return header, source
 
+    @property
+    def driver(self) -> str:
+        """A test driver's C source (``name_driver.c``, a program of its own, compiled with
+        ``name.c``): it reads lines ``measurement,r(k)[,r(k + 1), ..., r(k + p)]`` from
+        standard input, steps the controller once a line from rest, and prints each applied
+        command with 17 significant digits (the double itself). Lines that do not start
+        with a number (a CSV header) are skipped; a line with too few columns is an error."""
+        n, p = self.name, self.preview
+        call = "pv[0]" if p == 0 else "pv"
+        return "".join(
+            [
+                f"/* {n}_driver: measurement,r(k)"
+                + ("" if p == 0 else ",r(k+1)" if p == 1 else f",r(k+1),...,r(k+{p})")
+                + " lines in, applied commands out.\n"
+                f" * cc -std=c99 -O2 -ffp-contract=off {n}.c {n}_driver.c -o {n}_driver */\n",
+                f'#include "{n}.h"\n\n#include <stdio.h>\n#include <stdlib.h>\n\n',
+                "int main(void)\n{\n",
+                f"    {n}_state st;\n    {n}_init(&st);\n",
+                "    static char line[1 << 16];\n    long number = 0;\n",
+                "    while (fgets(line, sizeof line, stdin) != NULL) {\n",
+                "        number++;\n        char *at = line, *end;\n",
+                "        double y = strtod(at, &end);\n",
+                "        if (end == at)\n            continue; /* a header, or an empty line */\n",
+                f"        double pv[{p + 1}];\n",
+                f"        for (int j = 0; j <= {p}; j++) {{\n",
+                "            at = end;\n",
+                "            if (*at != ',') {\n",
+                '                fprintf(stderr, "line %ld: needs %d references\\n", number, '
+                f"{p + 1});\n",
+                "                return 2;\n            }\n",
+                "            pv[j] = strtod(at + 1, &end);\n        }\n",
+                f'        printf("%.17g\\n", {n}_step(&st, y, {call}));\n',
+                "    }\n    return 0;\n}\n",
+            ]
+        )
+
 
 def _c(x: float) -> str:
     """The double ``x`` as a C99 literal with its exact bits."""

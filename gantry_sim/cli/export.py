@@ -1,7 +1,8 @@
 """``gantry-sim export SCENARIO|MODEL --axis AXIS --out DIR``: each axis's designed
 controller as standalone C99 (:mod:`controllers.export`), for a drive's firmware, a PLC or a
 real-time PC: ``DIR/gantry_<axis>.h`` and ``.c`` (a model file's loop: ``gantry_plant``), each
-with the design in its comment block, and ``DIR/export.json`` listing them."""
+with the design in its comment block, a test driver ``DIR/gantry_<axis>_driver.c`` that
+steps it over a CSV of measurements and references, and ``DIR/export.json`` listing them."""
 
 from __future__ import annotations
 
@@ -186,9 +187,12 @@ def main(args: argparse.Namespace) -> int:
     try:
         for export in exports:
             header, source = export.write(out)
+            driver = out / f"{export.name}_driver.c"
+            driver.write_text(export.driver, encoding="utf-8")
             written[export.name] = {
                 "header": header.name,
                 "source": source.name,
+                "driver": driver.name,
                 "preview": export.preview,
             }
         (out / "export.json").write_text(

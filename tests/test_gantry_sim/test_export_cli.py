@@ -75,3 +75,39 @@ def test_what_cannot_be_exported_exits_2_and_writes_nothing(args, needle, tmp_pa
     err = capsys.readouterr().err
     assert needle in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
     assert not list(out.glob("*.c")) and not (out / "export.json").exists()
+
+
+@needs_cc
+@pytest.mark.slow
+def test_the_exported_drivers_replay_a_default_run_to_the_bit(tmp_path):
+    """Each axis's exported controller, compiled with its driver and fed the measurements
+    and references of a default pick-and-place run (30 cycles, every axis), prints the
+    commands the run applied, bit for bit."""
+    import subprocess
+
+    from gantry_sim.design.kinds import default_controllers
+    from gantry_sim.rig.mjcf import AXES
+    from gantry_sim.rig.run import run_gantry
+    from tests.test_controllers.test_export import CC
+
+    run = run_gantry(default_controllers(), cycles=30, seed=0)
+    out = tmp_path / "c"
+    assert main(["export", "pick-and-place", "--out", str(out)]) == 0
+    flags = ["-std=c99", "-O2", "-ffp-contract=off", "-Wall", "-Wextra", "-Werror", "-pedantic"]
+    for axis in AXES:
+        name = f"gantry_{axis}"
+        exe = out / f"{name}_driver"
+        built = subprocess.run(
+            [CC, *flags, f"{name}.c", f"{name}_driver.c", "-o", str(exe)],
+            cwd=out,
+            capture_output=True,
+            text=True,
+        )
+        assert built.returncode == 0, built.stderr
+        series = run.axes[axis]
+        pairs = zip(series.measurement.tolist(), series.reference.tolist(), strict=True)
+        rows = "measurement,reference\n" + "".join(f"{y!r},{r!r}\n" for y, r in pairs)
+        done = subprocess.run([str(exe)], input=rows, capture_output=True, text=True, check=True)
+        printed = np.array([float(v) for v in done.stdout.split()])
+        assert printed.size == 30 * 200
+        assert printed.tobytes() == series.applied.tobytes(), axis
