@@ -48,6 +48,7 @@ nav:
       - Bringing your own controller: tutorials/plugin.md
       - A robustness sweep: tutorials/sweep.md
       - The steppable environment from Python: tutorials/environment.md
+      - Exporting a controller to C for a real drive: tutorials/export.md
   - Guides:
       - Runs: guides/runs.md
       - Designing, identifying, reproducing: guides/commands.md
