@@ -38,12 +38,11 @@ from pathlib import Path
 from .base import LinearController
 from .errors import ConfigurationError
 from .feedforward import FeedforwardController, VelocityFeedforward, ZPETCFeedforward
-from .kernel import OPCODES, LoweredStep, lower_step
+from .kernel import LoweredStep, lower_step, lowered_rows
 
 __all__ = ["CExport", "ExportError", "check_exportable", "export_c"]
 
 _IDENTIFIER = re.compile(r"[A-Za-z_][A-Za-z0-9_]{0,62}\Z")
-_OPS = {v: k for k, v in OPCODES.items()}
 
 
 class ExportError(ConfigurationError):
@@ -129,47 +128,27 @@ def _term(c: float, reg: int) -> str:
     return f"{_c(c)} * r[{reg}]"
 
 
-class _Reader:
-    """Walks a LoweredStep's code and coefficients as the C interpreter does."""
-
-    def __init__(self, lowered: LoweredStep) -> None:
-        self.code, self.coef = lowered.code, lowered.coef
-        self.pc = self.pk = 0
-
-    def next(self) -> int:
-        self.pc += 1
-        return self.code[self.pc - 1]
-
-    def sum(self) -> str:
-        n = self.next()
-        if n == 0:
-            return "0.0"
-        parts = []
-        for _ in range(n):
-            reg = self.next()
-            parts.append(_term(self.coef[self.pk], reg))
-            self.pk += 1
-        return " + ".join(parts)  # left to right, as the interpreter's acc += ...
+def _sum(regs, coefs) -> str:
+    """A lowered sum as C: left to right, as the interpreter's acc += ... (0.0 for none)."""
+    if not regs:
+        return "0.0"
+    return " + ".join(_term(c, r) for c, r in zip(coefs, regs, strict=True))
 
 
 def _rows(lowered: LoweredStep) -> list[str]:
     """The rows as C statements on the register array r."""
     out = []
-    rd = _Reader(lowered)
-    while rd.pc < len(lowered.code):
-        op, t = _OPS[rd.next()], rd.next()
+    for op, t, args in lowered_rows(lowered):
         if op == "linear":
-            out.append(f"r[{t}] = {rd.sum()};")
+            out.append(f"r[{t}] = {_sum(*args[0])};")
         elif op == "subtracted":
-            base = rd.next()
-            out.append(f"r[{t}] = r[{base}] - ({rd.sum()});")
+            out.append(f"r[{t}] = r[{args[0]}] - ({_sum(*args[1])});")
         elif op == "negated":
-            out.append(f"r[{t}] = -({rd.sum()});")
+            out.append(f"r[{t}] = -({_sum(*args[0])});")
         elif op == "difference":
-            left, right = rd.next(), rd.next()
-            out.append(f"r[{t}] = r[{left}] - r[{right}];")
+            out.append(f"r[{t}] = r[{args[0]}] - r[{args[1]}];")
         else:
-            x, lo, hi = rd.next(), rd.next(), rd.next()
+            x, lo, hi = args
             out.append(
                 f"r[{t}] = r[{x}] < r[{lo}] ? r[{lo}] : r[{x}] > r[{hi}] ? r[{hi}] : r[{x}];"
             )

@@ -40,7 +40,7 @@ import linecache
 import math
 import os
 import weakref
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 
 from .errors import NonFiniteCommandError
@@ -355,6 +355,8 @@ class LoweredStep:
     signals : the registers of e, lo, hi, u, ua, ut, mu and the predicted error.
     following : the register of each next-state entry.
     checked : the registers the finite check adds to u (the next state's new entries).
+    names : each register's name in the spec (the state's, ``e``, ``lo``, ``hi``, the rows'
+        targets), or ``""`` for an intermediate sum.
     """
 
     nstate: int
@@ -364,6 +366,12 @@ class LoweredStep:
     signals: tuple[int, ...]
     following: tuple[int, ...]
     checked: tuple[int, ...]
+    names: tuple[str, ...] = ()  # each register's name in the spec ("" for a sum's own)
+
+    def name(self, reg: int) -> str:
+        """Register ``reg``'s name in the Python source: the spec's, or ``_t<reg>``."""
+        given = self.names[reg] if reg < len(self.names) else ""
+        return given or f"_t{reg}"
 
 
 # The operations of a LoweredStep's rows (controllers/_ckernel.c has the same numbers).
@@ -469,6 +477,9 @@ def lower_step(spec: KernelSpec) -> LoweredStep | None:
     if pred is None:
         return None
     signals = (reg["e"], reg["lo"], reg["hi"], reg["u"], reg["ua"], reg["ut"], reg["mu"], pred)
+    names = [""] * size[0]
+    for name, r in reg.items():
+        names[r] = name
     return LoweredStep(
         len(spec.state),
         size[0],
@@ -477,16 +488,84 @@ def lower_step(spec: KernelSpec) -> LoweredStep | None:
         signals,
         tuple(following),
         tuple(checked),
+        tuple(names),
     )
 
 
-def _program(spec: KernelSpec, internals_type: type, python: Callable):
-    """``spec`` lowered (:func:`lower_step`) into the C extension's program; None where it
-    cannot be lowered. Inputs that are not floats, or a state that is not a list of floats,
-    are handed to ``python``, the Python kernel."""
-    lowered = lower_step(spec)
-    if lowered is None:
-        return None
+def _python_terms(lowered: LoweredStep, regs: Sequence[int], coefs: Sequence[float]) -> str:
+    """A lowered sum as Python source: the terms as :func:`linear_expression` writes them."""
+    return linear_expression((c, lowered.name(r)) for c, r in zip(coefs, regs, strict=True))
+
+
+def lowered_rows(lowered: LoweredStep):
+    """The rows of ``lowered`` decoded, in order: ``(operation, target, operands)`` with
+    ``operands`` the base, left, right, value, lo and hi registers as the operation takes
+    them and, for a sum, ``(registers, coefficients)``."""
+    code, coef = lowered.code, lowered.coef
+    pc = pk = 0
+    ops = {v: k for k, v in OPCODES.items()}
+
+    def summed():
+        nonlocal pc, pk
+        n = code[pc]
+        regs, coefs = code[pc + 1 : pc + 1 + n], coef[pk : pk + n]
+        pc, pk = pc + 1 + n, pk + n
+        return regs, coefs
+
+    while pc < len(code):
+        op, t = ops[code[pc]], code[pc + 1]
+        pc += 2
+        if op in ("linear", "negated"):
+            yield op, t, (summed(),)
+        elif op == "subtracted":
+            base = code[pc]
+            pc += 1
+            yield op, t, (base, summed())
+        elif op == "difference":
+            yield op, t, (code[pc], code[pc + 1])
+            pc += 2
+        else:
+            yield op, t, (code[pc], code[pc + 1], code[pc + 2])
+            pc += 3
+
+
+def lowered_source(lowered: LoweredStep) -> str:
+    """The Python kernel of ``lowered``, ``kernel(s, e, lo, hi, fault)``: the source
+    :func:`compile_step` compiles, written from the same instruction list as the C
+    interpreter's program and the exported C (:mod:`controllers.export`)."""
+    n = lowered.name
+    lines = ["def kernel(s, e, lo, hi, fault):"]
+    if lowered.nstate:
+        lines.append(f"    {', '.join(n(i) for i in range(lowered.nstate))}, = s")
+    for op, t, args in lowered_rows(lowered):
+        if op == "linear":
+            expr = _python_terms(lowered, *args[0])
+        elif op == "negated":
+            expr = f"-({_python_terms(lowered, *args[0])})"
+        elif op == "subtracted":
+            expr = f"{n(args[0])} - ({_python_terms(lowered, *args[1])})"
+        elif op == "difference":
+            expr = f"{n(args[0])} - {n(args[1])}"
+        else:
+            x, lo, hi = (n(r) for r in args)
+            expr = f"{lo} if {x} < {lo} else ({hi} if {x} > {hi} else {x})"
+        lines.append(f"    {n(t)} = {expr}")
+    e, _, _, u, ua, ut, mu, pred = (n(r) for r in lowered.signals)
+    following = _tuple(n(r) for r in lowered.following)
+    lines += [
+        f"    _z = {' + '.join([u, *(n(r) for r in lowered.checked)])}",
+        "    if _z - _z != 0.0:",
+        f"        _refuse_nonfinite({u}, {following})",
+        f"    s[:] = {following}",
+        f"    return _new(Internals, ({e}, {u}, {ua}, {ut}, {mu}, {ua} != {u}, fault, {pred}))",
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def _program(lowered: LoweredStep, internals_type: type, python: Callable):
+    """``lowered`` (:func:`lower_step`) as the C extension's program. Inputs that are not
+    floats, or a state that is not a list of floats, are handed to ``python``, the Python
+    kernel."""
     program = _ckernel.Program(
         lowered.nstate,
         lowered.nreg,
@@ -530,6 +609,18 @@ def compile_step(spec: KernelSpec, internals_type: type, label: str) -> tuple[st
     source's bits (a NaN's sign aside, which CPython's own arithmetic does not fix either);
     the source is returned, and compiled when inputs that are not floats first need it.
     """
+    lowered = lower_step(spec)
+    if lowered is not None:  # one lowering: the Python source, the C program, the export
+        return _kernels(lowered, lowered_source(lowered), internals_type, label)
+    # A spec that cannot be lowered (a name used before it is assigned, a coefficient that
+    # is not finite...): its rows as written, which fail at run time as Python does.
+    source = rows_source(spec)
+    return source, _compile(source, "kernel", label, _namespace(internals_type))
+
+
+def rows_source(spec: KernelSpec) -> str:
+    """The Python kernel of ``spec`` written from its rows as they are, without lowering: the
+    source :func:`compile_step` compiles for a spec :func:`lower_step` refuses."""
     lines = ["def kernel(s, e, lo, hi, fault):"]
     if spec.state:
         lines.append(f"    {', '.join(spec.state)}, = s")
@@ -551,25 +642,33 @@ def compile_step(spec: KernelSpec, internals_type: type, label: str) -> tuple[st
         f"    s[:] = {following}",
         f"    return _new(Internals, {_SIGNALS.format(pred=_render(spec.prediction))})",
     ]
-    source = "\n".join(lines) + "\n"
-    namespace = {
+    return "\n".join(lines) + "\n"
+
+
+def _namespace(internals_type: type) -> dict:
+    return {
         "_new": tuple.__new__,
         "_refuse_nonfinite": _refuse_nonfinite,
         "Internals": internals_type,
     }
+
+
+def _kernels(lowered: LoweredStep, source: str, internals_type: type, label: str):
+    """The kernel of ``lowered``: the C program where the extension runs (the Python source
+    compiled on first use, for the inputs that are not floats it hands on), else the source
+    compiled."""
+    namespace = _namespace(internals_type)
     if kernel_backend() == "c" and _tuple_new_builds(internals_type):
         compiled: list[Callable] = []
 
         def python(s, e, lo, hi, fault):
-            # The Python kernel, for the inputs the C step hands on (not floats): compiled on
-            # first use, not with every design (two thirds of a design's kernel cost).
+            # compiled on first use, not with every design (two thirds of a design's kernel
+            # cost)
             if not compiled:
                 compiled.append(_compile(source, "kernel", label, namespace))
             return compiled[0](s, e, lo, hi, fault)
 
-        step = _program(spec, internals_type, python)
-        if step is not None:
-            return source, step
+        return source, _program(lowered, internals_type, python)
     return source, _compile(source, "kernel", label, namespace)
 
 

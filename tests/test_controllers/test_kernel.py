@@ -1,8 +1,10 @@
+import dataclasses
 import gc
 import linecache
 import math
 import traceback
 
+import numpy as np
 import pytest
 
 from controllers import (
@@ -74,12 +76,15 @@ def test_spec_renders_the_step():
         "    mu = 0.0\n"
         "    u = ut\n"
         f"    {SATURATION}\n"
-        "    _n0 = (0.5*x + ua)\n"
-        "    _z = u + _n0\n"
+        # the next state and the prediction: sums of their own, registers 8 and 9 (after
+        # x, e, lo, hi and the rows' four)
+        "    _t8 = 0.5*x + ua\n"
+        "    _t9 = 3.0*x\n"
+        "    _z = u + _t8\n"
         "    if _z - _z != 0.0:\n"
-        "        _refuse_nonfinite(u, (_n0,))\n"
-        "    s[:] = (_n0,)\n"
-        "    return _new(Internals, (e, u, ua, ut, mu, ua != u, fault, 3.0*x))\n"
+        "        _refuse_nonfinite(u, (_t8,))\n"
+        "    s[:] = (_t8,)\n"
+        "    return _new(Internals, (e, u, ua, ut, mu, ua != u, fault, _t9))\n"
     )
     s = [1.0]
     assert kernel(s, 0.0, -1.5, 1.5, False) == (0.0, -2.0, -1.5, -2.0, 0.0, True, False, 3.0)
@@ -194,3 +199,111 @@ def test_without_the_c_extension_the_python_kernels_run():
     backend, kind, command = out.stdout.split()
     assert (backend, kind) == ("python", "function")
     assert float(command) == PIDController(kp=2.0, ki=1.0, dt=0.01).step(0.5, 1.0)
+
+
+def _evaluated(spec, s, e, lo, hi):
+    """The spec's rows evaluated one by one here, each sum left to right in the spec's own
+    order of terms (zero coefficients left out), not through the lowering: the next state
+    and the signals (u, ua, ut, mu, prediction)."""
+    env = dict(zip(spec.state, s, strict=True)) | {"e": e, "lo": lo, "hi": hi}
+
+    def total(pairs):
+        kept = [(c, n) for c, n in pairs if c != 0.0]
+        values = [env[n] if c == 1.0 else -env[n] if c == -1.0 else c * env[n] for c, n in kept]
+        acc = values[0] if values else 0.0
+        for v in values[1:]:
+            acc = acc + v
+        return acc
+
+    def expression(x):
+        if isinstance(x, str):
+            return env[x]
+        return total(x.terms if isinstance(x, Grouped) else x)
+
+    for row in spec.rows:
+        if isinstance(row, Linear):
+            env[row.target] = total(row.terms)
+        elif isinstance(row, Subtracted):
+            summed = total(row.terms)
+            env[row.target] = -summed if row.base is None else env[row.base] - summed
+        elif isinstance(row, Difference):
+            env[row.target] = env[row.left] - env[row.right]
+        else:
+            x, low, high = env[row.value], env[row.lo], env[row.hi]
+            env[row.target] = low if x < low else (high if x > high else x)
+    following = [expression(x) for x in spec.next_state]
+    signals = [env[k] for k in ("u", "ua", "ut", "mu")] + [expression(spec.prediction)]
+    return following, signals
+
+
+def _designed_specs():
+    from controllers import minimal_controller
+
+    from .cases import CS1_D, CS1_M
+
+    return [
+        nmss_controller(CS1_M, CS1_D, limits=Limits(-10.0, 10.0)).kernel_spec,
+        minimal_controller(CS2, CS2_DC, limits=CS2_LIMITS).kernel_spec,
+        PIDController(kp=2.0, ki=0.5, kd=0.1, dt=0.01).kernel_spec,
+    ]
+
+
+def _agrees(spec, rng) -> bool:
+    _, kernel = compile_step(spec, tuple, "independent check")
+    for _ in range(40):
+        s = rng.normal(0.0, 1.0, len(spec.state)).tolist()
+        e = float(rng.normal(0.0, 1.0))
+        want_next, want = _evaluated(spec, s, e, -0.5, 0.5)
+        out = kernel(s, e, -0.5, 0.5, False)
+        got = [out[1], out[2], out[3], out[4], out[7]]
+        if np.array(got).tobytes() != np.array(want).tobytes():
+            return False
+        if np.array(s).tobytes() != np.array(want_next).tobytes():
+            return False
+    return True
+
+
+@pytest.mark.parametrize("backend", ["c", "python"])
+def test_the_kernels_sum_each_row_in_the_specs_order(monkeypatch, backend):
+    """The compiled kernels (C and Python, both from the one lowering) against the spec's
+    rows evaluated here term by term: the same bits, on designed controllers."""
+    monkeypatch.setenv(KERNELS_VARIABLE, backend)
+    rng = np.random.default_rng(7)
+    for spec in _designed_specs():
+        assert _agrees(spec, rng)
+
+
+@pytest.mark.parametrize("backend", ["c", "python"])
+def test_a_sum_reordered_in_the_lowering_is_caught(monkeypatch, backend):
+    """The check above catches a lowering that sums one row in another order: the longest
+    sum's terms reversed in kernel.lower_step make the kernels disagree with the spec."""
+    from controllers import kernel as kernel_module
+
+    monkeypatch.setenv(KERNELS_VARIABLE, backend)
+    honest = kernel_module.lower_step
+
+    def reordered(spec):
+        lowered = honest(spec)
+        rows = list(kernel_module.lowered_rows(lowered))
+        longest = max(
+            (r for r in rows if r[0] in ("linear", "negated")), key=lambda r: len(r[2][0][0])
+        )
+        code, coef, pc, pk = list(lowered.code), list(lowered.coef), 0, 0
+        for op, t, args in rows:
+            pc += 2
+            if op in ("linear", "negated", "subtracted"):
+                if op == "subtracted":
+                    pc += 1
+                regs, coefs = args[-1]
+                if (op, t, args) == longest:
+                    code[pc + 1 : pc + 1 + len(regs)] = regs[::-1]
+                    coef[pk : pk + len(coefs)] = coefs[::-1]
+                pc, pk = pc + 1 + len(regs), pk + len(coefs)
+            else:
+                pc += 2 if op == "difference" else 3
+        return dataclasses.replace(lowered, code=tuple(code), coef=tuple(coef))
+
+    spec = _designed_specs()[0]  # the NMSS: sums of many terms
+    assert _agrees(spec, np.random.default_rng(7))
+    monkeypatch.setattr(kernel_module, "lower_step", reordered)
+    assert not _agrees(spec, np.random.default_rng(7))
