@@ -72,8 +72,12 @@ def _numpy_step(controller: LinearController) -> Callable[[float], float]:
     return step
 
 
-def _per_step_us(controller, steps: int, repeats: int) -> tuple[float, float | None]:
+def _per_step_us(
+    controller, steps: int, repeats: int, *, numpy: bool = False
+) -> tuple[float, float | None]:
     errors = (1e-4 * np.random.default_rng(0).standard_normal(steps)).tolist()
+    if numpy:  # measurements as read from a numpy array: numpy float64 scalars
+        errors = list(np.array(errors))
     step = controller.step
 
     def ours():
@@ -176,6 +180,12 @@ def bench_controllers(*, steps: int = 20000, loop_steps: int = 10000, repeats: i
     ours, baseline = {}, {}
     for name, controller in controllers.items():
         ours[name], baseline[name] = _per_step_us(controller, steps, repeats)
+    # The NMSS's step with numpy float64 measurements against floats, in the same run.
+    x_nmss = "nmss gantry x (identified model)"
+    numpy_ratios = []
+    for _ in range(repeats):
+        as_numpy = _per_step_us(controllers[x_nmss], steps, 1, numpy=True)[0]
+        numpy_ratios.append(as_numpy / _per_step_us(controllers[x_nmss], steps, 1)[0])
     # The same gantry controllers with the generated Python kernels instead of the C
     # extension's (controllers.kernel.kernel_backend), timed the same way.
     python_kernels = {}
@@ -206,6 +216,8 @@ def bench_controllers(*, steps: int = 20000, loop_steps: int = 10000, repeats: i
         "kernels": kernel_backend(),
         "python_kernel_step_us": python_kernels,
         "numpy_step_us": baseline,
+        "numpy_float64_over_float_step": float(np.median(numpy_ratios)),
+        "numpy_float64_over_float_step_spread": [min(numpy_ratios), max(numpy_ratios)],
         "case_study_2_loop_steps": loop_steps,
         "case_study_2_loop_s": loop_s,
         "case_study_2_input_output_response_s": ioresp_s,
@@ -897,6 +909,8 @@ def bench_all(against: str | None = None, *, quick: bool = False) -> dict:
         "controller_step_us": controllers["controller_step_us"],
         "kernels": controllers["kernels"],
         "python_kernel_step_us": controllers["python_kernel_step_us"],
+        "numpy_float64_over_float_step": controllers["numpy_float64_over_float_step"],
+        "numpy_float64_over_float_step_spread": controllers["numpy_float64_over_float_step_spread"],
         "case_study_2_speedup_vs_python_control": controllers[
             "case_study_2_speedup_vs_python_control"
         ],

@@ -68,6 +68,11 @@ def main(args: argparse.Namespace) -> int:
         "the same with the Python kernels (us): "
         + ", ".join(f"{k} {v:.2f}" for k, v in results["python_kernel_step_us"].items())
     )
+    lo, hi = results["numpy_float64_over_float_step_spread"]
+    print(
+        "the gantry NMSS's step with numpy float64 measurements / with floats: "
+        f"{results['numpy_float64_over_float_step']:.2f} ({lo:.2f} to {hi:.2f})"
+    )
     speedup = results["case_study_2_speedup_vs_python_control"]
     print(f"case study 2 loop vs python-control: {speedup:.0f}x")
     print(

@@ -139,6 +139,7 @@ def test_bench_writes_every_figure(tmp_path):
         "identify_all_wall_s",
         "sweep_cases_per_s",
         "sweep_two_worker_speedup",
+        "numpy_float64_over_float_step",
     ):
         assert bench[key] > 0
     assert set(bench["effects_cost_us_per_period"]) == {
