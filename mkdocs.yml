@@ -36,6 +36,9 @@ markdown_extensions:
   - pymdownx.superfences
   - pymdownx.arithmatex:
       generic: true
+extra_javascript:
+  - javascripts/mathjax-config.js
+  - assets/mathjax/tex-chtml.js
 exclude_docs: |
   hooks.py
 nav:

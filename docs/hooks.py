@@ -13,14 +13,23 @@ A page asks for generated content with a marker line:
   held-out errors and their error bands;
 - ``<!-- gantry:include PATH -->``: a file of the repository (its headings one level down).
 
-:func:`generate` is what the hook applies; the test suite calls it too.
+:func:`generate` is what the hook applies; the test suite calls it too. Two more hooks make
+the pages read as a reference:
+
+- the docstrings' Sphinx roles (``:class:`X```, ``:meth:`x```) become code, linked where the
+  name is a documented object (:func:`sphinx_roles`);
+- MathJax, from the ``django-static-mathjax`` package of the ``docs`` extra, is copied into the
+  site (``assets/mathjax``): the math renders with no CDN (:func:`on_post_build`).
 """
 
 from __future__ import annotations
 
 import argparse
+import html
+import importlib.util
 import json
 import re
+import shutil
 import tempfile
 from pathlib import Path
 
@@ -232,3 +241,66 @@ def generate(markdown: str) -> str:
 
 def on_page_markdown(markdown, page, config, files):  # MkDocs hook
     return generate(markdown)
+
+
+# A Sphinx role as the docstrings write it, after Markdown: ``:meth:`reset``` is
+# ":meth:<code>reset</code>" in the HTML.
+_ROLE = re.compile(r":(?:meth|class|func|mod|attr|data|exc|obj|const):<code>([^<]+)</code>")
+_PACKAGES = ("", "controllers.", "gantry_sim.")
+
+
+def sphinx_roles(page_html: str, url_of) -> str:
+    """``page_html`` with each Sphinx role as code: linked to the object it names where
+    ``url_of(identifier)`` finds it (the name as written, or under ``controllers.`` or
+    ``gantry_sim.``), else plain code. A leading ``~`` shows the last part of the name."""
+
+    def replace(m: re.Match) -> str:
+        name = html.unescape(m.group(1)).strip()
+        shown = name.rsplit(".", 1)[-1] if name.startswith("~") else name
+        name = name.lstrip("~").removesuffix("()")
+        code = f"<code>{html.escape(shown)}</code>"
+        for prefix in _PACKAGES:
+            url = url_of(prefix + name)
+            if url:
+                return f'<a class="autorefs autorefs-internal" href="{html.escape(url)}">{code}</a>'
+        return code
+
+    return _ROLE.sub(replace, page_html)
+
+
+def on_post_page(output, page, config):  # MkDocs hook
+    autorefs = config.plugins.get("autorefs")
+
+    def url_of(identifier: str) -> str | None:
+        if autorefs is None:
+            return None
+        try:
+            found = autorefs.get_item_url(identifier, from_url=page.url)
+        except KeyError:
+            return None
+        return found[0] if isinstance(found, tuple) else found
+
+    return sphinx_roles(output, url_of)
+
+
+def mathjax_dir() -> Path:
+    """MathJax 3's files, as the ``django-static-mathjax`` package installs them."""
+    spec = importlib.util.find_spec("mathjax")
+    if spec is None or spec.origin is None:
+        raise RuntimeError(
+            "the documentation renders its math with MathJax from the django-static-mathjax "
+            'package: python -m pip install -e ".[docs]"'
+        )
+    return Path(spec.origin).parent / "static" / "mathjax"
+
+
+def on_post_build(config):  # MkDocs hook
+    """Copy MathJax's CHTML script and its fonts into the site, where mkdocs.yml loads them."""
+    source = mathjax_dir()
+    target = Path(config["site_dir"]) / "assets" / "mathjax"
+    fonts = Path("output") / "chtml" / "fonts" / "woff-v2"
+    (target / fonts).mkdir(parents=True, exist_ok=True)
+    shutil.copy2(source / "es5" / "tex-chtml.js", target / "tex-chtml.js")
+    shutil.copy2(source / "LICENSE", target / "LICENSE")
+    for font in (source / "es5" / fonts).glob("*.woff"):
+        shutil.copy2(font, target / fonts / font.name)

@@ -162,3 +162,86 @@ def test_the_readme_is_short_and_holds_the_three_commands():
         assert command in text
     for link in re.findall(r"\]\((docs/[^)#]+)", text):
         assert (ROOT / link).exists(), link
+
+
+@pytest.fixture(scope="module")
+def site(tmp_path_factory):
+    """The site as `mkdocs build --strict` builds it (the docs extra installed)."""
+    if importlib.util.find_spec("mkdocs") is None:
+        pytest.skip('the site needs the docs extra: python -m pip install -e ".[docs]"')
+    out = tmp_path_factory.mktemp("site")
+    done = subprocess.run(
+        [sys.executable, "-m", "mkdocs", "build", "--strict", "-q", "-d", str(out)],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        env={**os.environ, "NO_MKDOCS_2_WARNING": "1"},
+        timeout=600,
+    )
+    assert done.returncode == 0, done.stderr[-3000:]
+    return out
+
+
+_TAG = re.compile(r"<[^>]+>")
+_ARITHMATEX = re.compile(r'<(span|div) class="arithmatex">.*?</\1>', re.DOTALL)
+
+
+def _text(page_html: str) -> str:
+    """The page's visible text: scripts, styles and the math MathJax typesets left out."""
+    body = re.sub(r"<(script|style)\b.*?</\1>", "", page_html, flags=re.DOTALL)
+    return _TAG.sub(" ", _ARITHMATEX.sub(" ", body))
+
+
+@pytest.mark.slow
+def test_the_built_pages_hold_no_raw_markup(site):
+    """No page shows a Sphinx role, a reST double backquote or math outside the spans
+    MathJax typesets; the math's pages load MathJax from the site itself (no CDN)."""
+    pages = sorted(site.rglob("*.html"))
+    assert len(pages) >= 30
+    role = re.compile(r":(meth|class|func|mod|attr|data|exc|obj):`?\w")
+    math_pages = 0
+    for page in pages:
+        raw = page.read_text(encoding="utf-8")
+        text = _text(raw)
+        where = page.relative_to(site)
+        assert not role.search(text), f"{where}: a Sphinx role: {role.search(text).group()}"
+        assert "``" not in text, f"{where}: a reST double backquote"
+        assert "\\[" not in text and "\\(" not in text, f"{where}: math outside arithmatex"
+        if 'class="arithmatex"' in raw:
+            math_pages += 1
+            assert "assets/mathjax/tex-chtml.js" in raw, f"{where}: math without MathJax"
+    assert math_pages >= 1
+    assert (site / "assets" / "mathjax" / "tex-chtml.js").stat().st_size > 100_000
+    fonts = list((site / "assets" / "mathjax" / "output" / "chtml" / "fonts").rglob("*.woff"))
+    assert len(fonts) >= 20
+    assert not re.search(r"<script[^>]+src=\"https?://", "".join(p.read_text() for p in pages))
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(shutil.which("chromium") is None, reason="no headless Chromium")
+def test_the_math_renders_in_a_browser_offline(site, tmp_path):
+    """The NMSS page in headless Chromium, from the files alone: MathJax typesets its
+    equations (no source text of them is left)."""
+    done = subprocess.run(
+        [
+            "chromium",
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--disable-quic",
+            "--no-first-run",
+            "--disable-background-networking",
+            "--disable-component-update",
+            "--disable-sync",
+            f"--user-data-dir={tmp_path / 'profile'}",
+            "--virtual-time-budget=15000",
+            "--dump-dom",
+            (site / "explanation" / "nmss" / "index.html").as_uri(),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    dom = done.stdout
+    assert dom.count("<mjx-container") >= 10, done.stderr[-2000:]
+    assert "\\[y(k+1)" not in dom

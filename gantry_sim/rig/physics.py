@@ -70,7 +70,8 @@ class GantryPhysics:
 
     Parameters
     ----------
-    path : path of the MJCF scene (default: the default drives' packaged ``scene-servo.xml``;
+    path : str or Path, optional
+        The MJCF scene (default: the default drives' packaged ``scene-servo.xml``;
         ``scene.xml`` has the ideal-damper drives; see :mod:`gantry_sim.rig.mjcf`). A scene
         whose axes have servo drives (an ``<axis>_drive_i`` actuator beside
         ``<axis>_drive``: ``scene-servo.xml``, :mod:`gantry_sim.rig.servo`) is stepped with
@@ -79,7 +80,8 @@ class GantryPhysics:
         ripple and Stribeck forces) runs in C where the extension is built
         (:mod:`gantry_sim.rig.native`, ``physics_backend``), else in this class's Python
         loop, the reference, with the same bits; ``GANTRY_PHYSICS=python`` selects it.
-    timestep : the physics step (s) instead of the MJCF's (``scene-servo.xml``: 0.5 ms), for
+    timestep : float, optional
+        The physics step (s) instead of the MJCF's (``scene-servo.xml``: 0.5 ms), for
         a study of the figures' convergence: at least :data:`MIN_TIMESTEP`; the control
         period must be a whole number of steps (:meth:`substeps`).
     """
