@@ -183,6 +183,19 @@ def main(args: argparse.Namespace) -> int:
         ValueError,
     ) as exc:
         return fail("export", str(exc))
+    from ..output.rundir import same_file
+
+    source = Path(args.source)
+    outputs = [out / "export.json"]
+    for export in exports:
+        outputs += [out / f"{export.name}{end}" for end in (".h", ".c", "_driver.c")]
+    for path in outputs:
+        if source.exists() and same_file(source, path):
+            return fail(
+                "export",
+                f"{args.source} is the export's output {path.name} in --out {out}: it would "
+                "be overwritten; give another --out",
+            )
     written = {}
     try:
         for export in exports:

@@ -67,6 +67,7 @@ def test_the_exported_axes_step_as_the_scenarios_controllers(tmp_path, capsys):
         (["case-study-2", "--axis", "x"], "has one loop"),
         (["case-study-1-mm", "--axis", "y"], "a model file has one loop"),
         (["nosuch"], "no such file, built-in scenario or built-in model"),
+        (["pick-and-place", "--controller", "x=bogus"], "bogus"),
     ],
 )
 def test_what_cannot_be_exported_exits_2_and_writes_nothing(args, needle, tmp_path, capsys):
@@ -79,21 +80,28 @@ def test_what_cannot_be_exported_exits_2_and_writes_nothing(args, needle, tmp_pa
 
 @needs_cc
 @pytest.mark.slow
-def test_the_exported_drivers_replay_a_default_run_to_the_bit(tmp_path):
-    """Each axis's exported controller, compiled with its driver and fed the measurements
-    and references of a default pick-and-place run (30 cycles, every axis), prints the
-    commands the run applied, bit for bit."""
+@pytest.mark.parametrize("kind", ["nmss", "nmss-paper", "minimal", "pid", "pid-ff", "nmss+zpetc"])
+def test_the_exported_drivers_replay_a_pick_and_place_run_to_the_bit(kind, tmp_path):
+    """Each exportable kind on every axis: the controllers exported, compiled with their
+    drivers and fed the measurements and references (with the preview the run gave, where the
+    kind has feedforward) of a pick-and-place run of 30 cycles, print the commands the run
+    applied, bit for bit."""
     import subprocess
 
-    from gantry_sim.design.kinds import default_controllers
     from gantry_sim.rig.mjcf import AXES
     from gantry_sim.rig.run import run_gantry
     from tests.test_controllers.test_export import CC
 
-    run = run_gantry(default_controllers(), cycles=30, seed=0)
+    chosen = [f"{a}={kind}" for a in AXES]
+    plan = plan_gantry(load_scenario("pick-and-place"), controllers=chosen)
+    controllers = {a: design_controller(plan, a, plan.kinds[a]) for a in AXES}
+    run = run_gantry(controllers, cycles=30, seed=0)
     out = tmp_path / "c"
-    assert main(["export", "pick-and-place", "--out", str(out)]) == 0
+    args = ["export", "pick-and-place", "--out", str(out)]
+    assert main(args + [x for c in chosen for x in ("--controller", c)]) == 0
+    listing = json.loads((out / "export.json").read_text())["controllers"]
     flags = ["-std=c99", "-O2", "-ffp-contract=off", "-Wall", "-Wextra", "-Werror", "-pedantic"]
+    n_cycle = 200
     for axis in AXES:
         name = f"gantry_{axis}"
         exe = out / f"{name}_driver"
@@ -105,9 +113,18 @@ def test_the_exported_drivers_replay_a_default_run_to_the_bit(tmp_path):
         )
         assert built.returncode == 0, built.stderr
         series = run.axes[axis]
-        pairs = zip(series.measurement.tolist(), series.reference.tolist(), strict=True)
-        rows = "measurement,reference\n" + "".join(f"{y!r},{r!r}\n" for y, r in pairs)
+        y, r = series.measurement.tolist(), series.reference.tolist()
+        p = listing[name]["preview"]
+
+        # the preview the run gave: the periodic task's samples ahead (a steady belt)
+        def ahead(k, j, r=r):
+            return r[k + j] if k + j < len(r) else r[k + j - n_cycle]
+
+        rows = "".join(
+            ",".join(repr(v) for v in (y[k], *(ahead(k, j) for j in range(p + 1)))) + "\n"
+            for k in range(len(y))
+        )
         done = subprocess.run([str(exe)], input=rows, capture_output=True, text=True, check=True)
         printed = np.array([float(v) for v in done.stdout.split()])
-        assert printed.size == 30 * 200
-        assert printed.tobytes() == series.applied.tobytes(), axis
+        assert printed.size == 30 * n_cycle
+        assert printed.tobytes() == series.applied.tobytes(), (kind, axis)
