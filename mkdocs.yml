@@ -36,6 +36,8 @@ markdown_extensions:
   - pymdownx.superfences
   - pymdownx.arithmatex:
       generic: true
+extra_css:
+  - stylesheets/extra.css
 extra_javascript:
   - javascripts/mathjax-config.js
   - assets/mathjax/tex-chtml.js

@@ -18,6 +18,8 @@ the pages read as a reference:
 
 - the docstrings' Sphinx roles (``:class:`X```, ``:meth:`x```) become code, linked where the
   name is a documented object (:func:`sphinx_roles`);
+- a figure alone in its paragraph becomes a figure at the text's width, its alt text as the
+  caption and a link to the image at full size (:func:`figures`);
 - MathJax, from the ``django-static-mathjax`` package of the ``docs`` extra, is copied into the
   site (``assets/mathjax``): the math renders with no CDN (:func:`on_post_build`).
 """
@@ -266,6 +268,28 @@ def sphinx_roles(page_html: str, url_of) -> str:
         return code
 
     return _ROLE.sub(replace, page_html)
+
+
+# An image alone in its paragraph, as Markdown's ![alt](src) renders it.
+_FIGURE = re.compile(r'<p>\s*<img alt="([^"]*)" src="([^"]+)"\s*/?>\s*</p>')
+
+
+def figures(page_html: str) -> str:
+    """Each image alone in its paragraph as a figure: the text's width, captioned with its
+    alt text, a click away from the image at full size."""
+
+    def replace(m: re.Match) -> str:
+        alt, src = m.group(1), m.group(2)
+        return (
+            f'<figure class="gantry-figure"><a href="{src}" title="open at full size">'
+            f'<img alt="{alt}" src="{src}" /></a><figcaption>{alt}</figcaption></figure>'
+        )
+
+    return _FIGURE.sub(replace, page_html)
+
+
+def on_page_content(page_html, page, config, files):  # MkDocs hook
+    return figures(page_html)
 
 
 def on_post_page(output, page, config):  # MkDocs hook

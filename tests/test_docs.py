@@ -217,12 +217,9 @@ def test_the_built_pages_hold_no_raw_markup(site):
     assert not re.search(r"<script[^>]+src=\"https?://", "".join(p.read_text() for p in pages))
 
 
-@pytest.mark.slow
-@pytest.mark.skipif(shutil.which("chromium") is None, reason="no headless Chromium")
-def test_the_math_renders_in_a_browser_offline(site, tmp_path):
-    """The NMSS page in headless Chromium, from the files alone: MathJax typesets its
-    equations (no source text of them is left)."""
-    done = subprocess.run(
+def _rendered(page: Path, profile: Path) -> subprocess.CompletedProcess:
+    """``page`` opened in headless Chromium from the file alone, its DOM after the scripts."""
+    return subprocess.run(
         [
             "chromium",
             "--headless",
@@ -233,15 +230,40 @@ def test_the_math_renders_in_a_browser_offline(site, tmp_path):
             "--disable-background-networking",
             "--disable-component-update",
             "--disable-sync",
-            f"--user-data-dir={tmp_path / 'profile'}",
+            f"--user-data-dir={profile}",
             "--virtual-time-budget=15000",
             "--dump-dom",
-            (site / "explanation" / "nmss" / "index.html").as_uri(),
+            page.as_uri(),
         ],
         capture_output=True,
         text=True,
         timeout=120,
     )
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(shutil.which("chromium") is None, reason="no headless Chromium")
+def test_the_math_renders_in_a_browser_offline(site, tmp_path):
+    """The NMSS page in headless Chromium, from the files alone: MathJax typesets its
+    equations (no source text of them is left)."""
+    done = _rendered(site / "explanation" / "nmss" / "index.html", tmp_path / "profile")
     dom = done.stdout
     assert dom.count("<mjx-container") >= 10, done.stderr[-2000:]
     assert "\\[y(k+1)" not in dom
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(shutil.which("chromium") is None, reason="no headless Chromium")
+@pytest.mark.parametrize("page", ["explanation/baselines", "reference/configuration"])
+def test_every_table_scrolls_inside_its_frame_rather_than_being_cut(site, tmp_path, page):
+    """The widest tables' pages in headless Chromium: each table sits in the theme's scroll
+    frame (a table wider than the text scrolls there instead of being cut at the right)."""
+    dom = _rendered(site / page / "index.html", tmp_path / "profile").stdout
+    tables = dom.count("<table")
+    assert tables >= 1
+    wrapped = len(
+        re.findall(r'class="md-typeset__scrollwrap"><div class="md-typeset__table"><table', dom)
+    )
+    assert wrapped == tables, (
+        f"{page}: {tables - wrapped} of {tables} tables outside a scroll frame"
+    )
