@@ -91,27 +91,17 @@ def _gantry(scenario, axes, controllers) -> list[tuple[str, object, dict]]:
 
 def _loop(scenario, axis: str, controllers) -> list[tuple[str, object, dict]]:
     """A transfer-function scenario's loop (the paper's case studies)."""
-    from controllers import Limits
     from controllers.export import check_exportable
 
-    from ..design.kinds import MODEL_KINDS, build_model_controller
     from ..runs.analysis import AnalysisError
-    from ..runs.overrides import parse_controller
+    from ..runs.transfer_function import loop_controller, loop_kind
 
     if axis not in ("all", scenario.axis):
         raise AnalysisError(
             f"--axis {axis}: scenario {scenario.name} has one loop, {scenario.axis!r}"
         )
-    kind = scenario.kind
-    for item in controllers:
-        _, kind = parse_controller(item, (scenario.axis,), MODEL_KINDS)
-    controller = build_model_controller(
-        kind,
-        scenario.plant,
-        scenario.internal_model,
-        weights=scenario.weights,
-        limits=Limits(*scenario.limits),
-    )
+    kind = loop_kind(scenario, controllers)
+    controller = loop_controller(scenario, kind)
     check_exportable(controller)
     design = {"scenario": scenario.name, "kind": kind, **_design(controller, scenario.plant)}
     return [(f"gantry_{scenario.axis}", controller, design)]

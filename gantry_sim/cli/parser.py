@@ -93,6 +93,9 @@ def _period(text: str) -> float:
     return value
 
 
+# The gantry's axes as the MJCF names them (gantry_sim.rig.mjcf.AXES): spelled here because
+# the parser imports neither MuJoCo nor the rig (--help's start-up); a test checks they agree.
+AXIS_NAMES = ("x", "y", "z")
 MAX_FIT_POLES = 12  # --order P,Z: at most this many poles
 
 
@@ -100,7 +103,7 @@ def _order(text: str) -> tuple[str | None, str | tuple[int, int]]:
     # [AXIS=]auto or [AXIS=]P,Z: P poles (one at the origin) and Z < P zeros, ASCII digits.
     shown = repr(text) if len(text) <= 40 else f"{text[:40]!r}... ({len(text)} characters)"
     axis, _, value = text.rpartition("=")
-    if axis and axis not in ("x", "y", "z"):
+    if axis and axis not in AXIS_NAMES:
         raise argparse.ArgumentTypeError(f"names an axis that is not x, y or z; got {shown}")
     if value == "auto":
         return axis or None, value
@@ -134,11 +137,39 @@ def _debug(p: argparse.ArgumentParser) -> None:
     )
 
 
+def _source_arguments(p: argparse.ArgumentParser, verb: str, kinds: str) -> None:
+    """The SCENARIO|MODEL, --axis and --controller arguments of a command that takes a
+    scenario or a model file (analyze, export); ``kinds``: what --controller takes for a
+    model file's loop."""
+    p.add_argument(
+        "source",
+        metavar="SCENARIO|MODEL",
+        help="scenario file or built-in scenario ("
+        + ", ".join(builtin_names(SCENARIO_DIR))
+        + "), or model file or built-in model ("
+        + ", ".join(builtin_names(DESIGN_DIR))
+        + "); a built-in name is a scenario first, a file with a [scenario] table a scenario",
+    )
+    p.add_argument(
+        "--axis",
+        choices=(*AXIS_NAMES, "all"),
+        default="all",
+        help=f"the gantry axis to {verb}, or all three (a model file's loop: all)",
+    )
+    p.add_argument(
+        "--controller",
+        action="append",
+        default=[],
+        metavar="AXIS=KIND",
+        help=f"controller of an axis, repeatable, as for run (a model file's loop: {kinds})",
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="gantry-sim",
         description="Repetitive control of a gantry robot: run, design, identify, reproduce "
-        "the paper, benchmark.",
+        "the paper, export controllers as C, benchmark.",
         epilog=EPILOG,
     )
     parser.add_argument("--version", action="version", version=f"gantry-sim {__version__}")
@@ -242,29 +273,11 @@ def build_parser() -> argparse.ArgumentParser:
         "linearization, margins, each harmonic's notch and learning factor, the noise gain, "
         "robust stability; DIR/analysis.json and one figure per quantity",
     )
-    p.add_argument(
-        "source",
-        metavar="SCENARIO|MODEL",
-        help="scenario file or built-in scenario ("
-        + ", ".join(builtin_names(SCENARIO_DIR))
-        + "), or model file or built-in model ("
-        + ", ".join(builtin_names(DESIGN_DIR))
-        + "); a built-in name is a scenario first, a file with a [scenario] table a scenario",
-    )
-    p.add_argument(
-        "--axis",
-        choices=("x", "y", "z", "all"),
-        default="all",
-        help="the gantry axis to analyse, or all three (a model file's loop: all)",
-    )
-    p.add_argument(
-        "--controller",
-        action="append",
-        default=[],
-        metavar="AXIS=KIND",
-        help="controller of an axis, repeatable, as for run (a model file's loop: "
+    _source_arguments(
+        p,
+        "analyse",
         "plant=KIND, KIND one of " + ", ".join(MODEL_KIND_NAMES) + "; default: the "
-        "scenario's, or nmss)",
+        "scenario's, or nmss",
     )
     p.add_argument(
         "--out",
@@ -292,25 +305,12 @@ def build_parser() -> argparse.ArgumentParser:
         "each axis's designed controller as standalone C99 (a state struct, init and step; "
         "the Python controller's bits): DIR/gantry_AXIS.h and .c, and DIR/export.json",
     )
-    p.add_argument(
-        "source",
-        metavar="SCENARIO|MODEL",
-        help="scenario or model file, or a built-in one, as for analyze",
-    )
-    p.add_argument(
-        "--axis",
-        choices=("x", "y", "z", "all"),
-        default="all",
-        help="the gantry axis to export, or all three (a model file's loop: all)",
-    )
-    p.add_argument(
-        "--controller",
-        action="append",
-        default=[],
-        metavar="AXIS=KIND",
-        help="controller of an axis, repeatable, as for run (a model file's loop: plant=KIND); "
-        "the kinds whose step is a compiled kernel (nmss, nmss-paper, minimal, pid, pid-ff), "
-        "with or without +zpetc or +velocity feedforward, can be exported",
+    _source_arguments(
+        p,
+        "export",
+        "plant=KIND; default: the scenario's, or nmss; the kinds whose step is a compiled "
+        "kernel, nmss, nmss-paper, minimal, pid and pid-ff, with or without +zpetc or "
+        "+velocity feedforward, can be exported",
     )
     p.add_argument(
         "--out",
@@ -323,7 +323,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = command("identify", "frequency-response tests and model fit of the simulated axes")
     p.add_argument(
         "--axis",
-        choices=("x", "y", "z", "all"),
+        choices=(*AXIS_NAMES, "all"),
         default="all",
         help="the axis to identify, or all three (tested at once)",
     )

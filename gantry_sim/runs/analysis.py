@@ -29,7 +29,6 @@ from pathlib import Path
 
 import numpy as np
 
-from controllers import Limits
 from controllers.analysis import (
     analyse_loop,
     band_powers,
@@ -414,17 +413,10 @@ def _loop_scenario(scenario: LoopScenario, source, axis, controllers, period):
         raise AnalysisError(
             f"--axis {axis}: scenario {scenario.name} has one loop, {scenario.axis!r}"
         )
-    kind = scenario.kind
-    for item in controllers:
-        _, kind = parse_controller(item, (scenario.axis,), MODEL_KINDS)
-    controller = build_model_controller(
-        kind,
-        scenario.plant,
-        scenario.internal_model,
-        weights=scenario.weights,
-        limits=Limits(*scenario.limits),
-        allow_unstable=True,
-    )
+    from .transfer_function import loop_controller, loop_kind
+
+    kind = loop_kind(scenario, controllers)
+    controller = loop_controller(scenario, kind, allow_unstable=True)
     reference = np.atleast_1d(np.asarray(scenario.reference, dtype=float))
     excitation = reference if reference.size > 1 else None
     result = analyse_loop_report(

@@ -38,25 +38,39 @@ class LoopOutcome:
     loop_s: float
 
 
+def loop_kind(scenario: LoopScenario, controllers: Sequence[str] = ()) -> str:
+    """The kind a transfer-function scenario's loop runs: the scenario's, or the one the last
+    ``AXIS=KIND`` override names (ValueError naming a bad one)."""
+    kind = scenario.kind
+    for item in controllers:
+        _, kind = parse_controller(item, (scenario.axis,), MODEL_KINDS)
+    return kind
+
+
+def loop_controller(scenario: LoopScenario, kind: str, *, allow_unstable: bool = False):
+    """A controller of ``kind`` for the scenario's loop: designed from its plant, internal
+    model and weights, within its limits."""
+    return build_model_controller(
+        kind,
+        scenario.plant,
+        scenario.internal_model,
+        weights=scenario.weights,
+        limits=Limits(*scenario.limits),
+        allow_unstable=allow_unstable,
+    )
+
+
 def run_transfer_function(
     scenario: LoopScenario, *, seed: int | None = None, controllers: Sequence[str] = ()
 ) -> LoopOutcome:
     """Design the scenario's controller (or the kind an ``AXIS=KIND`` override names) and run
     the loop. Raises ValueError on a bad override and controllers' errors on a design that
     cannot be built; a loop that stops on a fault returns its part (``stopped`` says why)."""
-    kind = scenario.kind
-    for item in controllers:
-        _, kind = parse_controller(item, (scenario.axis,), MODEL_KINDS)
+    kind = loop_kind(scenario, controllers)
     if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int) or seed < 0):
         raise OverrideError(f"seed must be a whole number >= 0; got {seed!r}")
     t0 = time.perf_counter()
-    controller = build_model_controller(
-        kind,
-        scenario.plant,
-        scenario.internal_model,
-        weights=scenario.weights,
-        limits=Limits(*scenario.limits),
-    )
+    controller = loop_controller(scenario, kind)
     n = scenario.steps
     reference = scenario.reference
     if isinstance(reference, np.ndarray):

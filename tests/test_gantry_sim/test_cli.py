@@ -202,6 +202,7 @@ def test_every_argument_has_help_and_every_option_its_default(capsys):
         "run",
         "design",
         "analyze",
+        "export",
         "identify",
         "reproduce",
         "study",
@@ -242,3 +243,11 @@ def test_run_help_names_the_plugin_forms(capsys):
     text = " ".join(capsys.readouterr().out.split())
     assert "package.module:factory" in text and "gantry_sim.controllers" in text
     assert "(default: runs/latest)" in text and "(default: the scenario's)" in text
+
+
+def test_the_parsers_axes_are_the_mjcfs():
+    """The parser spells the axes (it imports no MuJoCo); they are the MJCF's, in order."""
+    from gantry_sim.cli.parser import AXIS_NAMES
+    from gantry_sim.rig.mjcf import AXES
+
+    assert AXIS_NAMES == AXES
