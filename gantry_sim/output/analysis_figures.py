@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .figures import _plt, available
+from .figures import available, pyplot
 
 __all__ = [
     "available",
@@ -33,7 +33,7 @@ def _db(x):
 
 
 def _columns(n: int, rows: int = 1, height: float = 3.2):
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(rows, n, figsize=(4.6 * n, height * rows), squeeze=False)
     return plt, fig, ax
 

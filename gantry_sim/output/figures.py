@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["available", "figure_2", "figure_3", "figure_4"]
+__all__ = ["available", "figure_2", "figure_3", "figure_4", "pyplot"]
 
 
 def available() -> bool:
@@ -18,7 +18,8 @@ def available() -> bool:
     return True
 
 
-def _plt():
+def pyplot():
+    """matplotlib's pyplot on the Agg backend (files only: no display is needed)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -29,7 +30,7 @@ def _plt():
 
 def figure_2(result, dt: float, path: Path, *, units: str = "mm") -> Path:
     """Fig. 2: X-axis tracking with measurement noise: output and reference; error r - y."""
-    plt = _plt()
+    plt = pyplot()
     t = np.arange(result.output.size) * dt
     fig, (a, b) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
     a.plot(t, result.reference, "k--", lw=1, label="reference r")
@@ -47,7 +48,7 @@ def figure_2(result, dt: float, path: Path, *, units: str = "mm") -> Path:
 
 
 def _compare(series: dict, span: slice, path: Path, title: str) -> Path:
-    plt = _plt()
+    plt = pyplot()
     fig, (a, b) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
     styles = {"nmss": ("r", "-", "(1) non-minimal (NMSS)"), "minimal": ("k", "-.", "(2) minimal")}
     for name, result in series.items():

@@ -292,7 +292,7 @@ def table(metrics: dict) -> str:
 
 
 def _figure(metrics: dict, path: Path) -> Path:
-    plt = figures._plt()
+    plt = figures.pyplot()
     rows = [r for r in metrics["rows"] if r["noise_std_m"]]
     fig, axes = plt.subplots(1, 3, figsize=(14, 4.4), sharey=True)
     for ax, a in zip(axes, AXES, strict=True):

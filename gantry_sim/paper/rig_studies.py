@@ -218,7 +218,7 @@ def belt_speed_study(*, seed: int = 0, scenarios=("belt-speed-step", "belt-speed
 def _figure_rig_effects(metrics: dict, path: Path) -> Path:
     """Per axis, the last cycle's RMS error of each kind on each plant: the encoder's count
     alone (solid), with the 10 um noise (dashed)."""
-    plt = figures._plt()
+    plt = figures.pyplot()
     rows = metrics["rows"]
     plants = list(dict.fromkeys(r["plant"] for r in rows))
     kinds = list(dict.fromkeys(r["kind"] for r in rows))
@@ -260,7 +260,7 @@ def _figure_rig_effects(metrics: dict, path: Path) -> Path:
 
 
 def _figure_belt(metrics: dict, series: dict, path: Path) -> Path:
-    plt = figures._plt()
+    plt = figures.pyplot()
     names = sorted({k[0] for k in series})
     fig, axes = plt.subplots(len(names), 1, figsize=(10, 3.3 * len(names)), squeeze=False)
     for ax, name in zip(axes[:, 0], names, strict=True):
