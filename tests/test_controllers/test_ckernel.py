@@ -354,8 +354,9 @@ def test_a_malformed_program_is_refused():
             )
 
 
-@pytest.mark.parametrize("name", ["fault", "s", "_n0", "lambda", "Internals"])
+@pytest.mark.parametrize("name", ["fault", "s", "_n0", "lambda", "Internals", "t.x"])
 def test_specs_that_use_the_sources_own_names_stay_python(name, monkeypatch):
+    # ("t.x" is no name but compiles, as an attribute's assignment: it fails when it runs.)
     from controllers.kernel import Clip, KernelSpec, Linear
 
     rows = (
@@ -373,6 +374,9 @@ def test_specs_that_use_the_sources_own_names_stay_python(name, monkeypatch):
         return
     _, kernel = compile_step(spec, Internals, "named")
     assert type(kernel).__name__ == "function"
+    if name == "t.x":
+        with pytest.raises(NameError, match="'t'"):
+            kernel([0.0], 1.0, -1.0, 1.0, False)
 
 
 def test_a_coefficient_that_is_not_finite_stays_python(monkeypatch):
@@ -405,3 +409,51 @@ def test_an_internals_type_tuple_new_cannot_build_fails_as_in_python(monkeypatch
         kernel([0.25], 1.0, -10.0, 10.0, False)
     _, named = compile_step(spec, Internals, "named")  # a NamedTuple still runs in C
     assert (type(named).__name__ != "function") == (kernel_backend() == "c")
+
+
+@pytest.mark.parametrize(
+    "where", ["next state", "prediction", "difference", "subtracted base", "clip"]
+)
+def test_a_spec_that_uses_a_name_before_assigning_it_stays_python(where, monkeypatch):
+    # The Python kernel fails at its first step (NameError, or inf is not defined): the spec
+    # is not flattened for C, whose registers would hold some value for the missing name.
+    from controllers.kernel import Clip, Difference, KernelSpec, Linear, Subtracted
+
+    rows = [Linear("ut", [(2.0, "e")]), Linear("mu", []), Linear("u", [(1.0, "ut")])]
+    rows.append(Clip("ua", "u", "lo", "hi"))
+    next_state, prediction, missing = ("x",), (), "nowhere"
+    if where == "next state":
+        next_state, missing = ([(1.0, "x"), (math.inf, "e")],), "inf"
+    elif where == "prediction":
+        prediction = [(1.0, "x"), (1.0, "nowhere")]
+    elif where == "difference":
+        rows[2] = Difference("u", "ut", "nowhere")
+    elif where == "subtracted base":
+        rows[2] = Subtracted("u", [(1.0, "ut")], base="nowhere")
+    else:
+        rows[3] = Clip("ua", "u", "lo", "nowhere")
+    spec = KernelSpec(state=("x",), rows=rows, next_state=next_state, prediction=prediction)
+    monkeypatch.setenv(KERNELS_VARIABLE, "c")
+    _, kernel = compile_step(spec, Internals, "missing")
+    assert type(kernel).__name__ == "function"
+    with pytest.raises(NameError, match=missing):
+        kernel([0.5], 0.25, -1.0, 1.0, False)
+
+
+@pytest.mark.parametrize("backend", ["c", "python"])
+def test_a_next_state_that_names_a_row_is_checked(monkeypatch, backend):
+    # x' = t, a row's own result (not a state shifted along): it enters the finiteness check,
+    # so t = 1e308 x overflowing is refused with the state unchanged, on both kernels.
+    from controllers.kernel import Clip, KernelSpec, Linear
+
+    rows = (Linear("t", [(1e308, "x")]), Linear("ut", [(1.0, "e")]), Linear("mu", []))
+    rows += (Linear("u", [(1.0, "ut")]), Clip("ua", "u", "lo", "hi"))
+    spec = KernelSpec(state=("x",), rows=rows, next_state=("t",))
+    monkeypatch.setenv(KERNELS_VARIABLE, backend)
+    _, kernel = compile_step(spec, Internals, "named next state")
+    s = [1e-300]
+    assert kernel(s, 0.5, -1.0, 1.0, False).command == 0.5 and s == [1e-300 * 1e308]
+    s = [10.0]
+    with pytest.raises(NonFiniteCommandError, match=r"entries \[0\]"):
+        kernel(s, 0.5, -1.0, 1.0, False)
+    assert s == [10.0]

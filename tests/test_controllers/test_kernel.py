@@ -149,7 +149,8 @@ def test_each_kernel_has_its_own_file_name(python_kernels):
 def test_traceback_through_the_plant_and_the_fused_loop_shows_the_generated_line():
     sim = PlantSimulator(CS2, limits=Limits(-1.0, 1.0))
     # (advance() itself refuses a non-finite input before the kernel: call the kernel.)
-    _, text = _raised(lambda: sim._advance(list(sim._s), "x", 0.0))
+    exc, text = _raised(lambda: sim._advance(list(sim._s), "x", 0.0))
+    assert traceback.extract_tb(exc.__traceback__)[-1].filename.startswith("<PlantSimulator ")
     assert "    u = lo if u < lo else (hi if u > hi else u)\n" in text
     c = nmss_controller(CS2, CS2_DC, limits=CS2_LIMITS)
     plant = PlantSimulator(CS2).spec
@@ -307,3 +308,209 @@ def test_a_sum_reordered_in_the_lowering_is_caught(monkeypatch, backend):
     assert _agrees(spec, np.random.default_rng(7))
     monkeypatch.setattr(kernel_module, "lower_step", reordered)
     assert not _agrees(spec, np.random.default_rng(7))
+
+
+def test_rows_and_specs_are_values_whatever_iterables_built_them():
+    # The documented storage: terms a tuple of (float, str), the spec's fields tuples, a sum
+    # given as a list normalized as one given as a tuple: equal specs, and hashable.
+    assert Linear("y", [(2, "a")]).terms == ((2.0, "a"),)
+    assert type(Linear("y", [(2, "a")]).terms[0][0]) is float
+    assert Grouped([(1, "x")]).terms == ((1.0, "x"),)
+    assert Subtracted("t", [(3, "x")]).terms == ((3.0, "x"),)
+    rows = [Linear("ut", [(-2, "x")]), Linear("mu", []), Linear("u", [(1, "ut")])]
+    built = KernelSpec(
+        state=["x", "z"],
+        rows=[*rows, Clip("ua", "u", "lo", "hi")],
+        next_state=[Grouped([(1, "x")]), [(0.5, "x"), (1, "ua")]],
+        prediction=[(3, "x")],
+    )
+    rows = (Linear("ut", ((-2.0, "x"),)), Linear("mu", ()), Linear("u", ((1.0, "ut"),)))
+    canonical = KernelSpec(
+        state=("x", "z"),
+        rows=(*rows, Clip("ua", "u", "lo", "hi")),
+        next_state=(Grouped(((1.0, "x"),)), ((0.5, "x"), (1.0, "ua"))),
+        prediction=((3.0, "x"),),
+    )
+    assert built == canonical
+    assert hash(built) == hash(canonical)
+    assert built.state == ("x", "z") and built.assigned == ("ut", "mu", "u", "ua")
+
+
+def test_renaming_keeps_the_names_not_in_the_map():
+    names = {"a": "P_a", "b": "P_b"}
+    assert Linear("t", [(2.0, "a"), (1.0, "c")]).renamed(names) == Linear(
+        "t", [(2.0, "P_a"), (1.0, "c")]
+    )
+    assert Subtracted("a", [(0.5, "b"), (1.0, "c")], base="b").renamed(names) == Subtracted(
+        "P_a", [(0.5, "P_b"), (1.0, "c")], base="P_b"
+    )
+    assert Subtracted("t", [(0.5, "c")], base="c").renamed(names) == Subtracted(
+        "t", [(0.5, "c")], base="c"
+    )
+    assert Subtracted("t", [(0.5, "a")]).renamed(names).source() == "t = -(0.5*P_a)"
+    assert Difference("a", "b", "c").renamed(names) == Difference("P_a", "P_b", "c")
+    assert Difference("c", "a", "b").renamed(names) == Difference("c", "P_a", "P_b")
+
+
+def test_the_spec_names_both_lengths_when_they_differ():
+    with pytest.raises(ValueError, match=r"^kernel has 1 states but 2 next-state expressions$"):
+        KernelSpec(state=("a",), rows=(), next_state=("a", "a"))
+
+
+def _overflow_spec():
+    # u = c e (c = 1e308: a finite coefficient), x' = x * 1e308 + e: either may overflow alone.
+    rows = (Linear("ut", [(1e308, "e")]), Linear("mu", []), Linear("u", [(1.0, "ut")]))
+    return KernelSpec(
+        state=("x",),
+        rows=(*rows, Clip("ua", "u", "lo", "hi")),
+        next_state=([(1e308, "x"), (1.0, "e")],),
+    )
+
+
+@pytest.mark.parametrize("backend", ["c", "python"])
+def test_a_step_is_refused_when_the_command_or_the_state_alone_is_not_finite(backend, monkeypatch):
+    monkeypatch.setenv(KERNELS_VARIABLE, backend)
+    _, kernel = compile_step(_overflow_spec(), tuple, "overflow")
+    s = [10.0]  # a finite command u = 1e308 * 1e-8, a next state 1e309 + 1e-8: inf
+    with pytest.raises(NonFiniteCommandError, match=r"u = 1e\+300 or next state .*entries \[0\]"):
+        kernel(s, 1e-8, -math.inf, math.inf, False)
+    assert s == [10.0]
+    s = [0.0]  # the command 1e308 * 10 = inf, the next state 0 * 1e308 + 10 finite
+    with pytest.raises(NonFiniteCommandError, match=r"u = inf or next state .*entries \[\]"):
+        kernel(s, 10.0, -math.inf, math.inf, False)
+    assert s == [0.0]
+    assert kernel(s, 1e-308, -math.inf, math.inf, False)[1] == 1e-308 * 1e308  # both finite
+    assert s == [1e-308]
+
+
+def test_a_long_backend_value_is_shown_cut(monkeypatch):
+    from controllers.kernel import kernel_backend
+
+    monkeypatch.setenv(KERNELS_VARIABLE, "x" * 40)
+    with pytest.raises(ValueError) as info:
+        kernel_backend()
+    assert str(info.value) == (
+        f"{KERNELS_VARIABLE}={'x' * 40!r} is not a kernel backend; use one of c, python"
+    )
+    monkeypatch.setenv(KERNELS_VARIABLE, "y" * 41)
+    with pytest.raises(ValueError) as info:
+        kernel_backend()
+    assert str(info.value).startswith(f"{KERNELS_VARIABLE}={'y' * 40!r}... (41 characters) is")
+
+
+def test_dropping_a_kernel_after_linecache_was_cleared_reports_nothing(monkeypatch):
+    # linecache.clearcache() (as tools that reload sources call it) drops the kernels' lines;
+    # the kernels' own clean-up must then find nothing to remove, quietly.
+    import sys
+
+    reported = []
+    monkeypatch.setattr(sys, "unraisablehook", reported.append)
+    c = PIDController(kp=1.0, ki=2.0, dt=0.01)
+    plant = PlantSimulator(CS2)  # a plant's update has its entry too
+    linecache.clearcache()
+    del c, plant
+    gc.collect()
+    assert reported == []
+
+
+def _stepped_loop(cspec, pspec, rs, ms, vs, lo, hi, plo, phi):
+    """The closed loop run by the two step kernels in turn (compile_step, compile_plant)."""
+    from controllers import Internals
+    from controllers.kernel import compile_plant
+
+    _, step = compile_step(cspec, Internals, "controller")
+    _, advance = compile_plant(pspec, plo, phi, "plant")
+    cs, ps = [0.0] * len(cspec.state), [0.0] * len(pspec.state)
+    cols, last = ([], [], [], [], []), None
+    for r, m, v in zip(rs, ms, vs, strict=True):
+        y = ps[0]
+        last = step(cs, y + v - r, lo, hi, False)
+        for col, x in zip(
+            cols,
+            (y, last.command, last.applied, last.u_tilde, last.disturbance_estimate),
+            strict=True,
+        ):
+            col.append(x)
+        if not math.isfinite(advance(ps, last.applied, m)):
+            break
+    return cols, last, cs, ps
+
+
+# A plant of every row kind, state entries of every expression kind, and two outputs kept.
+TEST_PLANT = KernelSpec(
+    state=("y0", "y1", "w", "z"),
+    rows=(
+        Linear("v0", [(1.0, "u"), (1.0, "mu")]),
+        Subtracted("g", [(-1.2, "y0"), (0.5, "y1")]),
+        Subtracted("h", [(0.25, "w")], base="g"),
+        Difference("k", "h", "z"),
+        Linear("y", [(1.0, "k"), (2.0, "v0"), (1.5, "z")]),
+    ),
+    next_state=("y", "y0", Grouped([(0.5, "w"), (0.25, "v0")]), [(0.9, "z"), (0.05, "y")]),
+)
+
+
+def test_the_fused_loop_is_the_two_step_kernels_in_turn():
+    c = nmss_controller(CS2, CS2_DC, limits=CS2_LIMITS)
+    rs = [math.sin(0.1 * k) for k in range(120)]
+    ms = [0.3 if 40 <= k < 80 else 0.0 for k in range(120)]
+    vs = [0.001 * math.cos(1.7 * k) for k in range(120)]
+    args = (rs, ms, vs, -2.5, 2.5, -0.8, 0.9)  # the plant's limits narrower than the command's
+    _, run = compile_loop(c.kernel_spec, TEST_PLANT, "closed loop")
+    cs, ps = [0.0] * c.state_size, [0.0] * len(TEST_PLANT.state)
+    columns, last = run(cs, ps, *args)
+    want, want_last, want_cs, want_ps = _stepped_loop(c.kernel_spec, TEST_PLANT, *args)
+    assert [list(col) for col in columns] == [list(col) for col in want]
+    assert len(columns[0]) == 120
+    assert max(columns[2]) > 0.9 and min(columns[2]) < -0.8  # the plant's limits clip
+    assert tuple(last) == tuple(want_last) and last[7] != 0.0  # its prediction too
+    assert cs == want_cs and ps == want_ps
+
+
+def test_the_fused_loop_stops_at_the_first_non_finite_output():
+    c = nmss_controller(CS2, CS2_DC, limits=CS2_LIMITS)
+    steps = 80
+    ms = [0.0] * 10 + [1e308] * (steps - 10)  # 2 v0 overflows: y = inf at sample 11
+    args = ([1.0] * steps, ms, [0.0] * steps, -2.5, 2.5, -1.0, 1.0)
+    _, run = compile_loop(c.kernel_spec, TEST_PLANT, "closed loop")
+    cs, ps = [0.0] * c.state_size, [0.0] * len(TEST_PLANT.state)
+    columns, last = run(cs, ps, *args)
+    want, want_last, want_cs, want_ps = _stepped_loop(c.kernel_spec, TEST_PLANT, *args)
+    assert len(want[0]) == 11  # y(11) = 2 (u + 1e308) + ... = inf: sample 10 is the last
+    assert [list(col) for col in columns] == [list(col) for col in want]
+    assert tuple(last) == tuple(want_last) and cs == want_cs
+    assert [repr(x) for x in ps] == [repr(x) for x in want_ps]  # inf or nan entries
+    assert not math.isfinite(ps[0])
+
+
+def _unlowered_spec():
+    # A row named with a leading underscore: not lowered (the generated source's own names
+    # start so), compiled from its rows as written. u = 2 e + 0.5 x, x' = 2 ua, y' = x.
+    rows = (Linear("_w", [(2.0, "e")]), Linear("ut", [(1.0, "_w"), (0.5, "x")]))
+    rows += (Linear("mu", []), Linear("u", [(1.0, "ut")]), Clip("ua", "u", "lo", "hi"))
+    return KernelSpec(state=("x", "y"), rows=rows, next_state=([(1.0, "ua"), (1.0, "ua")], "x"))
+
+
+@pytest.mark.parametrize("backend", ["c", "python"])
+def test_a_spec_compiled_from_its_rows_steps_and_refuses_as_documented(backend, monkeypatch):
+    monkeypatch.setenv(KERNELS_VARIABLE, backend)
+    _, kernel = compile_step(_unlowered_spec(), tuple, "rows kernel")
+    assert kernel.__code__.co_filename.startswith("<rows kernel ")
+    s = [1.0, 3.0]
+    out = kernel(s, 0.25, -0.5, 0.75, False)
+    assert out[1:3] == (2 * 0.25 + 0.5 * 1.0, 0.75) and s == [1.5, 1.0]
+    # x' = 2 ua overflows while u and the shifted y' = x are finite: refused, s unchanged.
+    s = [1.0, 3.0]
+    with pytest.raises(NonFiniteCommandError, match=r"entries \[0\]"):
+        kernel(s, 0.25, 1e308, 1e308, False)
+    assert s == [1.0, 3.0]
+
+
+def test_the_c_kernels_python_fallback_shows_the_controllers_file_name(monkeypatch):
+    # On the C kernels a limit that is not a number is handed to the Python kernel (compiled
+    # on first use): its traceback names the controller's kernel too.
+    monkeypatch.setenv(KERNELS_VARIABLE, "c")
+    c = nmss_controller(CS2, CS2_DC, limits=CS2_LIMITS)
+    exc, _ = _raised(lambda: c.kernel([0.0] * c.state_size, 0.1, "low", 1.0, False))
+    frame = traceback.extract_tb(exc.__traceback__)[-1]
+    assert frame.filename.startswith("<NMSSRepetitiveController kernel ")

@@ -7,6 +7,7 @@ bad value, or that saw a NaN measurement instead.
 """
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -79,8 +80,12 @@ def _same_future(a, b, steps=30):
 def test_an_overflowing_measurement_raises_and_leaves_the_state_alone(kind):
     c, twin = _pair(kind)
     before = c.snapshot().values
-    with pytest.raises(NonFiniteCommandError, match=r"measurement = 1e\+308.*overflows"):
+    with pytest.raises(NonFiniteCommandError, match=r"measurement = 1e\+308.*overflows") as info:
         c.step(1e308, 1.0)
+    if kind != "plugin":  # the hint at the policy, for the linear controllers
+        assert str(info.value).endswith(
+            "(configure on_nonfinite='hold' to hold the last command instead)"
+        )
     assert c.snapshot().values == before
     _same_future(c, twin)
 
@@ -103,8 +108,13 @@ def test_an_overflowing_measurement_is_held_like_a_missing_one(kind):
 def test_a_nan_reference_is_a_missing_measurement(kind):
     c, twin = _pair(kind)
     before = c.snapshot().values
-    with pytest.raises(NonFiniteMeasurementError, match="reference = nan"):
+    with pytest.raises(NonFiniteMeasurementError, match="reference = nan") as info:
         c.step(0.1, math.nan)
+    if kind != "plugin":
+        assert str(info.value).endswith(
+            "the controller state is unchanged "
+            "(configure on_nonfinite='hold' to hold the last command instead)"
+        )
     assert c.snapshot().values == before
     _same_future(c, twin)
     held, twin = _pair(kind, on_nonfinite="hold")
@@ -138,14 +148,18 @@ def test_hold_keeps_the_state_when_even_the_prediction_overflows():
     # The PID's prediction is its last error, 1.7e308: the step from it overflows (u = -2 e).
     assert c.step(math.nan, 0.0) == 2.0
     assert c.state == (0.0, 0.0, 0.0)
-    assert c.internals.fault and c.internals.applied == 2.0
+    # The prediction stood in for the error, the last command held (u~ = u + mu^, mu^ = 0).
+    assert c.internals == Internals(1.7e308, 2.0, 2.0, 2.0, 0.0, False, True, 1.7e308)
 
 
 @pytest.mark.parametrize("kind", sorted(BUILDERS))
 def test_track_replaces_an_overflowing_measurement_and_refuses_a_nan_command(kind):
     c, twin = _pair(kind)
     before = c.snapshot().values
-    with pytest.raises(NonFiniteCommandError, match="applied command must be finite"):
+    with pytest.raises(
+        NonFiniteCommandError,
+        match=r"applied command must be finite; got nan; the controller state is unchanged$",
+    ):
         c.track(0.1, 1.0, math.nan)
     assert c.snapshot().values == before
     c.track(1e308, 1.0, 0.5)
@@ -175,10 +189,11 @@ def _malformed_linear(c):
     good = c.snapshot()
     n = c.state_size
     v = good.values
+    owner = re.escape(f"{type(c).__name__}[{n}]#")  # the controller's kind and size named
     return [
-        (_pid().snapshot(), "cannot be restored into"),  # another controller's
-        (Snapshot("someone#1", v), "cannot be restored into"),
-        ((good.owner, v), "cannot be restored into"),  # not a Snapshot
+        (_pid().snapshot(), "snapshot of 'PIDController.* cannot be restored into"),
+        (Snapshot("someone#1", v), f"^snapshot of 'someone#1' cannot be restored into '{owner}"),
+        ((good.owner, v), "^snapshot of 'tuple' cannot be restored into"),  # not a Snapshot
         (Snapshot(good.owner, v[:-1]), f"tuple of {n} states and 8 internals"),
         (Snapshot(good.owner, (*v, 0.0)), f"tuple of {n} states and 8 internals"),
         (Snapshot(good.owner, list(v)), f"tuple of {n} states"),
@@ -309,3 +324,14 @@ def test_advance_goes_through_an_instances_own_step():
 
     c.step = counted
     assert c.advance(0.1, 1.0) == c.internals and calls == [0.1]
+
+
+def test_the_plugins_inner_controller_signals_no_fault_on_good_samples():
+    # The plug-in RC steps its inner controller aside and commits it: a good sample is no
+    # fault for the inner controller either; a missing one is the plug-in's own fault.
+    c = _plugin(on_nonfinite="hold")
+    for y in WARM:
+        c.step(float(y), 1.0)
+        assert not c.inner.internals.fault and not c.internals.fault
+    c.step(math.nan, 1.0)
+    assert c.internals.fault

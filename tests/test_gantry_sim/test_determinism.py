@@ -92,3 +92,76 @@ def test_single_threaded_keeps_results_and_exceptions():
     assert solve(a, np.array([3.0, 5.0])) == pytest.approx([0.8, 1.4], rel=1e-15)
     with pytest.raises(np.linalg.LinAlgError):
         solve(np.zeros((2, 2)), np.ones(2))
+
+
+LOADS = """
+import sys
+from controllers.threads import single_threaded
+import threadpoolctl
+
+@single_threaded(scipy=False)
+def loaded():
+    return "scipy.linalg" in sys.modules
+
+print(loaded())
+with single_threaded(scipy=False):
+    print("scipy.linalg" in sys.modules)
+{use}
+    print("scipy.linalg" in sys.modules,
+          {{p["num_threads"] for p in threadpoolctl.threadpool_info()}} == {{1}})
+{after}
+"""
+USES = {
+    "with": ("with single_threaded():", ""),
+    "with scipy=True": ("with single_threaded(scipy=True):", ""),
+    "decorator": ("@single_threaded\ndef limited():", "limited()"),
+}
+
+
+def _thread_counts():
+    import threadpoolctl
+
+    return {p["num_threads"] for p in threadpoolctl.threadpool_info()}
+
+
+def _inside(use):
+    """The pools' thread counts inside one use of single_threaded, in this process."""
+    if use == "decorator":
+        return single_threaded(_thread_counts)()
+    with single_threaded() if use == "with" else single_threaded(scipy=True):
+        return _thread_counts()
+
+
+@pytest.mark.parametrize("use", sorted(USES))
+def test_single_threaded_loads_scipy_first_unless_told_not_to(use):
+    # Here and in a fresh process: one thread inside; scipy=False leaves scipy unloaded (a
+    # run's loop needs numpy only), the default loads scipy.linalg first, so that its
+    # OpenBLAS is limited too.
+    pytest.importorskip("threadpoolctl")
+    assert _inside(use) == {1}
+    code = LOADS.format(use=USES[use][0], after=USES[use][1])
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True
+    ).stdout.split()
+    assert out == ["False", "False", "True", "True"]
+
+
+def test_one_single_threaded_object_can_be_entered_again_inside_itself():
+    threadpoolctl = pytest.importorskip("threadpoolctl")
+    import scipy.linalg  # noqa: F401
+
+    before = [p["num_threads"] for p in threadpoolctl.threadpool_info()]
+    limit = single_threaded()
+    with limit as outer:
+        with limit as inner:
+            assert inner is outer is limit
+        assert [p["num_threads"] for p in threadpoolctl.threadpool_info()] == [1] * len(before)
+    assert [p["num_threads"] for p in threadpoolctl.threadpool_info()] == before
+
+    @single_threaded(scipy=False)
+    def threads():
+        """Its docstring."""
+        return [p["num_threads"] for p in threadpoolctl.threadpool_info()]
+
+    assert threads() == [1] * len(before) and threads.__name__ == "threads"
+    assert [p["num_threads"] for p in threadpoolctl.threadpool_info()] == before
