@@ -248,8 +248,8 @@ class LinearController(Controller):
         except TypeError:  # a string, None, a list: named
             _check_scalar(measurement, reference, None)
             raise
-        if type(e) is not float:
-            e = _checked_error(measurement, reference, e)
+        if type(e) is not float or type(measurement) is not float or type(reference) is not float:
+            e = _checked_error(measurement, reference, e)  # a bool is refused, a float64 taken
         if e - e == 0.0:  # the kernel itself, as step runs it, without step's call
             try:
                 self._internals = out = self._kernel(self._s, e, self._lo, self._hi, False)
@@ -265,7 +265,8 @@ class LinearController(Controller):
         except TypeError:  # a string, None, a list: named
             _check_scalar(measurement, reference, None)
             raise
-        if type(e) is not float:  # the one check on the usual path
+        # the one check on the usual path: two floats (True - 0.5 is a float too)
+        if type(e) is not float or type(measurement) is not float or type(reference) is not float:
             e = _checked_error(measurement, reference, e)
         if e - e == 0.0:  # finite (inf - inf and NaN - NaN are NaN); cheaper than isfinite
             try:
@@ -316,8 +317,8 @@ class LinearController(Controller):
         try:
             self._internals = out = self._kernel(self._s, pred, lo, hi, True)
         except NonFiniteCommandError:
-            mu = last.disturbance_estimate
-            self._internals = out = Internals(pred, lo, lo, lo, mu, False, True, pred)
+            mu = last.disturbance_estimate  # u~ = u + mu^ (eq. (2)), as every step keeps it
+            self._internals = out = Internals(pred, lo, lo, lo + mu, mu, False, True, pred)
         return out
 
     @property

@@ -215,3 +215,38 @@ def test_to_control_is_the_state_space_as_a_python_control_system():
         commands.append(c.kernel(s, float(ek), -np.inf, np.inf, False).command)
     response = control.forced_response(system, T=np.arange(30) * c.dt, U=e)
     np.testing.assert_allclose(response.outputs, commands, rtol=1e-9, atol=1e-12)
+
+
+@pytest.mark.parametrize("method", ["step", "advance"])
+def test_a_bool_is_refused_beside_a_float(method):
+    """A bool measurement or reference is refused even where the difference is a float
+    (True - 0.5), the state unchanged."""
+    from controllers import nmss_controller
+
+    from .cases import CS2, CS2_DC, CS2_LIMITS
+
+    c = nmss_controller(CS2, CS2_DC, limits=CS2_LIMITS)
+    c.step(0.1, 0.0)
+    before = c.snapshot()
+    for args in ((True, 0.5), (0.5, False), (np.bool_(True), 0.5)):
+        with pytest.raises(TypeError, match="bool"):
+            getattr(c, method)(*args)
+    assert c.snapshot().values == before.values
+    assert c.step(1.0, 0.5) == c.internals.applied  # floats step as ever
+
+
+def test_the_held_step_keeps_u_tilde_the_command_plus_the_estimate():
+    """When even the model's prediction would overflow the state, the held step's signals
+    keep eq. (2)'s u~ = u + mu^ (the command held, the estimate as it was)."""
+    from controllers import nmss_controller
+
+    from .cases import CS2, CS2_DC, CS2_LIMITS
+
+    c = nmss_controller(CS2, CS2_DC, limits=CS2_LIMITS, on_nonfinite="hold")
+    for k in range(30):
+        c.step(0.3 * math.sin(0.2 * k), 1.0)
+    c.resume(c.state, c.internals._replace(predicted_error=1.7e308))
+    c.step(math.nan, 1.0)
+    i = c.internals
+    assert i.fault and i.disturbance_estimate != 0.0
+    assert i.u_tilde == i.command + i.disturbance_estimate
