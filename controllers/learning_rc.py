@@ -34,7 +34,12 @@ from collections import deque
 import numpy as np
 
 from .base import Controller, Internals, LinearController, Snapshot, _checked_internals
-from .errors import ConfigurationError, DesignError, NonFiniteMeasurementError
+from .errors import (
+    ConfigurationError,
+    DesignError,
+    NonFiniteCommandError,
+    NonFiniteMeasurementError,
+)
 from .feedforward import ZPETCFeedforward
 from .plant import DiscretePlant
 
@@ -279,6 +284,19 @@ class ReferenceRepetitiveController(Controller):
     def track(self, measurement: float, reference: float, applied: float) -> None:
         self._advance(measurement, reference, applied)
 
+    def _checkpoint(self) -> tuple:
+        """What one step's memory update changes: the oldest entries its appends drop, and
+        the learning filter's own state."""
+        return self._e[0], self._le[0], self._learn.state()
+
+    def _undo(self, checkpoint: tuple) -> None:
+        """The memories as they were at ``checkpoint``, before one step's update."""
+        e0, le0, learn = checkpoint
+        for memory, oldest in ((self._e, e0), (self._le, le0)):
+            memory.pop()
+            memory.appendleft(oldest)
+        self._learn.load(learn)
+
     def _advance(self, measurement, reference, applied) -> float:
         e = measurement - reference
         fault = not math.isfinite(e)
@@ -289,11 +307,29 @@ class ReferenceRepetitiveController(Controller):
                     f"reference = {float(reference)}; the controller state is unchanged"
                 )
             e = self._internals.error
+        mark = self._checkpoint()
         v, held = self._memory(e, False)
-        if applied is None:
-            self.inner.step(measurement, reference + v)
-        else:
-            self.inner.track(measurement, reference + v, applied)
+        if not fault and not (math.isfinite(v) and math.isfinite(self._le[-1])):
+            # A finite error so large that the learning filter overflows: nothing of it enters
+            # the memory. Refused as a non-finite step, or held as one: the last error learned.
+            self._undo(mark)
+            if self.on_nonfinite == "raise" and applied is None:
+                raise NonFiniteCommandError(
+                    f"the step with measurement = {float(measurement)}, reference = "
+                    f"{float(reference)} overflows the plug-in RC's memory; the controller "
+                    "state is unchanged"
+                )
+            fault, e = True, self._internals.error
+            mark = self._checkpoint()
+            v, held = self._memory(e, False)
+        try:
+            if applied is None:
+                self.inner.step(measurement, reference + v)
+            else:
+                self.inner.track(measurement, reference + v, applied)
+        except (NonFiniteCommandError, NonFiniteMeasurementError):
+            self._undo(mark)  # the inner refused the step: the memory as it was too
+            raise
         i = self.inner.internals
         self._v.append(held if i.saturated else v)
         self._internals = Internals(

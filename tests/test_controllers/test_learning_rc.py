@@ -385,3 +385,41 @@ def test_closed_loop_plant_has_no_trailing_zero_coefficients_and_keeps_a_weak_pl
     np.testing.assert_allclose(
         T.frequency_response(w), 2e-9 * z**3 / (1 - 0.5 * z + 2e-9 * z**3), rtol=1e-9
     )
+
+
+@pytest.mark.parametrize("policy", ["raise", "hold"])
+def test_an_overflowing_error_never_enters_the_memory(policy):
+    """A finite measurement so large that the learning filter overflows (1e308) leaves no
+    infinity in the plug-in RC's memory: refused with the state unchanged ("raise"), or held
+    as a fault ("hold"); either way the next steps are as without it."""
+    import math
+
+    from controllers import DiscretePlant, Limits, NonFiniteCommandError, PIDController
+    from controllers.learning_rc import ReferenceRepetitiveController
+
+    mp = DiscretePlant(a=(-1.6, 0.6), b=(2e-4, 1e-4), dt=0.01)
+
+    def made():
+        pid = PIDController(
+            kp=250.0, ki=1200.0, dt=0.01, limits=Limits(-10, 10), on_nonfinite=policy
+        )
+        c = ReferenceRepetitiveController(pid, mp, period=12, gain=0.6, q_filter=(1.0,))
+        for k in range(3):
+            c.step(0.01 * k, 0.0)
+        return c
+
+    c, clean = made(), made()
+    before = repr(c.snapshot().values)
+    if policy == "raise":
+        with pytest.raises(NonFiniteCommandError, match="state is unchanged"):
+            c.step(1e308, 0.0)
+        assert repr(c.snapshot().values) == before
+    else:
+        c.step(1e308, 0.0)
+        assert c.internals.fault
+        clean.step(math.nan, 0.0)  # a held step: the same as a non-finite measurement
+    assert all(math.isfinite(x) for x in (*c._le, *c._v, *c._e))
+    for k in range(200):
+        y = 0.001 * math.sin(0.1 * k)
+        assert c.step(y, 0.0) == clean.step(y, 0.0)
+        assert not c.internals.fault
