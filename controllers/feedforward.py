@@ -265,6 +265,25 @@ class ZPETCFeedforward(_Generator):
             None if self._u is None else tuple(self._u),
         )
 
+    def mark(self):
+        """What :meth:`undo` needs to take back the next step: the oldest sample and output
+        the step's appends drop (None before the first step)."""
+        if self._s is None:
+            return None
+        return self._s[0], (self._u[0] if self._u else None)
+
+    def undo(self, mark) -> None:
+        """Take back the one step made since :meth:`mark` returned ``mark``."""
+        if mark is None:
+            self.reset()
+            return
+        s0, u0 = mark
+        self._s.pop()
+        self._s.appendleft(s0)
+        if self._u.maxlen:
+            self._u.pop()
+            self._u.appendleft(u0)
+
     def load(self, state: tuple) -> None:
         s, u = state
         self._s = None if s is None else deque(s, maxlen=self._size)

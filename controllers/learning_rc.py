@@ -287,7 +287,7 @@ class ReferenceRepetitiveController(Controller):
     def _checkpoint(self) -> tuple:
         """What one step's memory update changes: the oldest entries its appends drop, and
         the learning filter's own state."""
-        return self._e[0], self._le[0], self._learn.state()
+        return self._e[0], self._le[0], self._learn.mark()
 
     def _undo(self, checkpoint: tuple) -> None:
         """The memories as they were at ``checkpoint``, before one step's update."""
@@ -295,7 +295,7 @@ class ReferenceRepetitiveController(Controller):
         for memory, oldest in ((self._e, e0), (self._le, le0)):
             memory.pop()
             memory.appendleft(oldest)
-        self._learn.load(learn)
+        self._learn.undo(learn)
 
     def _advance(self, measurement, reference, applied) -> float:
         e = measurement - reference

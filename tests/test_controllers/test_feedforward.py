@@ -479,3 +479,25 @@ def test_feedforward_controller_passes_the_feedbacks_attributes_and_period_on():
     # Half-built (no inner yet, as during unpickling): a plain AttributeError, no recursion.
     with pytest.raises(AttributeError, match="inner"):
         getattr(FeedforwardController.__new__(FeedforwardController), "gains")  # noqa: B009
+
+
+def test_a_zpetc_step_taken_back_leaves_the_filter_as_it_was():
+    """ZPETCFeedforward.undo takes back the step made since mark: the state as before it,
+    and the next steps as if it had not been made (also for the very first step)."""
+    ff, twin = ZPETCFeedforward(NMP), ZPETCFeedforward(NMP)
+    p = ff.preview
+    r = [0.01 * math.sin(0.3 * k) for k in range(40 + p)]
+    first = ff.mark()
+    ff.step(r[0 : p + 1])
+    ff.undo(first)
+    assert ff.state() == twin.state() == (None, None)
+    for k in range(20):
+        ff.step(r[k : k + p + 1])
+        twin.step(r[k : k + p + 1])
+    before = ff.state()
+    mark = ff.mark()
+    ff.step([1e3] * (p + 1))
+    ff.undo(mark)
+    assert ff.state() == before
+    for k in range(20, 40):
+        assert ff.step(r[k : k + p + 1]) == twin.step(r[k : k + p + 1])
