@@ -298,6 +298,8 @@ class LinearController(Controller):
                 f"track: the applied command must be finite; got {applied}; the controller "
                 "state is unchanged"
             )
+        if type(measurement) is not float or type(reference) is not float:
+            _check_scalar(measurement, reference, None)  # a bool is refused, as by step
         e, applied = _double(measurement - reference), _double(applied)
         if math.isfinite(e):
             try:

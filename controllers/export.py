@@ -272,6 +272,8 @@ def export_c(controller, name: str, *, design: Mapping[str, object] | None = Non
         f"limits: {limits.lower!r} .. {limits.upper!r} (applied command)",
         f"sample period: {controller.dt!r} s",
         f"feedforward: {'none' if ff is None else ff.kind} (preview {preview})",
+        "non-finite values: held (the last command kept, fault set), as on_nonfinite='hold';"
+        f" the Python controller's policy: {inner.on_nonfinite}",
         f"design hash (sha256 of the numbers below): {stamp.hexdigest()}",
         "",
         "Compile with -ffp-contract=off and without fast math: each step then gives the",

@@ -323,6 +323,14 @@ class VelocityFeedforward(_Generator):
     def state(self) -> tuple:
         return (self._s,)
 
+    def mark(self):
+        """What :meth:`undo` needs to take back the next step."""
+        return self._s
+
+    def undo(self, mark) -> None:
+        """Take back the one step made since :meth:`mark` returned ``mark``."""
+        self._s = mark
+
     def load(self, state: tuple) -> None:
         (s,) = state
         self._s = None if s is None else (float(s[0]), float(s[1]))
@@ -399,11 +407,19 @@ class FeedforwardController(Controller):
         return self.feedforward.step(future)
 
     def step(self, measurement: float, reference: float) -> float:
+        ff = self.feedforward
+        # a generator of one's own may not take its step back (mark and undo)
+        future, mark = self._future, (ff.mark() if hasattr(ff, "mark") else None)
         uff = self._offset(reference)
         inner = self.inner
         inner._lo, inner._hi = self._lo - uff, self._hi - uff
         try:
             inner.step(measurement, reference)
+        except Exception:  # the feedback refused the step: the generator as it was too
+            if hasattr(ff, "undo"):
+                ff.undo(mark)
+            self._future = future
+            raise
         finally:
             inner._lo, inner._hi = self._lo, self._hi
         return self._record(uff)

@@ -327,8 +327,8 @@ class ReferenceRepetitiveController(Controller):
                 self.inner.step(measurement, reference + v)
             else:
                 self.inner.track(measurement, reference + v, applied)
-        except (NonFiniteCommandError, NonFiniteMeasurementError):
-            self._undo(mark)  # the inner refused the step: the memory as it was too
+        except Exception:  # the inner refused the step (a type, a non-finite value): the memory
+            self._undo(mark)  # as it was too
             raise
         i = self.inner.internals
         self._v.append(held if i.saturated else v)

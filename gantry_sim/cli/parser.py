@@ -308,9 +308,10 @@ def build_parser() -> argparse.ArgumentParser:
     _source_arguments(
         p,
         "export",
-        "plant=KIND; default: the scenario's, or nmss; the kinds whose step is a compiled "
-        "kernel, nmss, nmss-paper, minimal, pid and pid-ff, with or without +zpetc or "
-        "+velocity feedforward, can be exported",
+        "plant=KIND, KIND one of " + ", ".join(MODEL_KIND_NAMES) + "; default: the "
+        "scenario's, or nmss; on a gantry axis the kinds whose step is a compiled kernel, "
+        "nmss, nmss-paper, minimal, pid and pid-ff, with or without +zpetc or +velocity "
+        "feedforward, can be exported",
     )
     p.add_argument(
         "--out",

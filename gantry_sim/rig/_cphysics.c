@@ -281,8 +281,8 @@ static int run(Stepper *self, Py_ssize_t n, double h, const double *controls, do
     } else {
     for (; k < n && !domain; k++) {
         if (controls != NULL) {
-            memcpy(out + k * ns, self->sensordata, (size_t)ns * sizeof(double));
-            memcpy(self->ctrl, controls + k * nu, (size_t)nu * sizeof(double));
+            if (ns) memcpy(out + k * ns, self->sensordata, (size_t)ns * sizeof(double));
+            if (nu) memcpy(self->ctrl, controls + k * nu, (size_t)nu * sizeof(double));
             for (Py_ssize_t j = 0; j < self->ndrive; j++) state[j * S_COLUMNS + S_FLAG] = 0.0;
         }
         for (Py_ssize_t r = 0; r < self->nrate; r++) {

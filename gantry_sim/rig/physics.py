@@ -458,7 +458,8 @@ class GantryPhysics:
         (:meth:`set_axis_rig`) and the drive effects (:meth:`set_drive_effects`); at the
         ``home`` keyframe (:meth:`reset`). It shares no memory with this one, so that the two
         may step in threads of their own (the native physics releases the GIL in
-        :meth:`open_loop`). Values written into ``model`` directly are not copied."""
+        :meth:`open_loop`). Values written into ``model`` directly are not copied, nor is a
+        subclass's own state (its class is kept; :meth:`GantryPhysics.__init__` builds it)."""
         new = GantryPhysics.__new__(type(self))
         GantryPhysics.__init__(new, self.path, timestep=self.timestep if self._step_given else None)
         if "_rig_parameter_sites" in self.__dict__:  # else every parameter is nominal

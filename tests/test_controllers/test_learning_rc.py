@@ -423,3 +423,42 @@ def test_an_overflowing_error_never_enters_the_memory(policy):
         y = 0.001 * math.sin(0.1 * k)
         assert c.step(y, 0.0) == clean.step(y, 0.0)
         assert not c.internals.fault
+
+
+def test_a_refused_step_leaves_the_memory_and_the_feedforward_as_they_were():
+    """A step the feedback refuses (a bool, a non-finite measurement under "raise") changes
+    nothing: not the plug-in RC's memory, not a feedforward generator's state."""
+    import math
+
+    from controllers import DiscretePlant, Limits, NonFiniteMeasurementError, PIDController
+    from controllers.learning_rc import ReferenceRepetitiveController
+
+    mp = DiscretePlant(a=(-1.6, 0.6), b=(2e-4, 1e-4), dt=0.01)
+    pid = PIDController(kp=250.0, ki=1200.0, dt=0.01, limits=Limits(-10, 10))
+    rc = ReferenceRepetitiveController(pid, mp, period=12, gain=0.6, q_filter=(1.0,))
+    for k in range(5):
+        rc.step(0.01 * k, 0.0)
+    before = repr(rc.snapshot().values)
+    with pytest.raises(TypeError, match="bool"):
+        rc.step(True, 0.0)
+    assert repr(rc.snapshot().values) == before
+    for generator in (ZPETCFeedforward(mp), VelocityFeedforward(mp)):
+        inner = PIDController(kp=40.0, ki=5.0, dt=0.01, limits=Limits(-10.0, 10.0))
+        c = FeedforwardController(inner, generator)
+        for k in range(5):
+            c.set_preview([0.001 * (k + j) for j in range(c.preview + 1)])
+            c.step(0.001 * k, 0.001 * k)
+        before = repr(c.snapshot().values)
+        for bad, error in ((math.nan, NonFiniteMeasurementError), (True, TypeError)):
+            c.set_preview([0.005] * (c.preview + 1))
+            with pytest.raises(error):
+                c.step(bad, 0.005)
+            assert repr(c.snapshot().values) == before, (type(generator).__name__, bad)
+
+
+def test_track_refuses_a_bool_as_step_does():
+    from controllers import Limits, PIDController
+
+    c = PIDController(kp=1.0, dt=0.01, limits=Limits(-1.0, 1.0))
+    with pytest.raises(TypeError, match="bool"):
+        c.track(True, 0.0, 0.0)
