@@ -238,22 +238,28 @@ def test_after_a_step_the_sensors_read_the_state_the_step_left(monkeypatch, back
         assert abs(ph.positions()[0]) > 0
 
 
-@pytest.mark.parametrize("path", [SCENE, SERVO_SCENE])
-@pytest.mark.parametrize("backend", BACKENDS)
-def test_a_mujoco_error_in_a_step_is_a_divergence_with_no_axis(monkeypatch, backend, path):
-    # test_native_physics.py's, in this process: an integrator MuJoCo does not know.
-    ph = _physics(monkeypatch, backend, path)
-    ph.step(4)
+def _assert_mujoco_error(ph, advance) -> None:
+    """``advance`` with an integrator MuJoCo does not know raises a PhysicsDivergence with no
+    axis, naming MuJoCo's message; the physics is then reset with the integrator restored."""
     good = ph.model.opt.integrator
     ph.model.opt.integrator = 99
     with pytest.raises(PhysicsDivergence) as info:
-        ph.step(3)
+        advance()
     exc = info.value
     assert exc.axis is None and exc.time == ph.time
     assert str(exc).startswith(f"MuJoCo stopped the physics at t = {ph.time:.4f} s: ")
     assert "invalid integrator" in str(exc)
     ph.model.opt.integrator = good
     ph.reset()
+
+
+@pytest.mark.parametrize("path", [SCENE, SERVO_SCENE])
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_a_mujoco_error_in_a_step_is_a_divergence_with_no_axis(monkeypatch, backend, path):
+    # test_native_physics.py's, in this process: an integrator MuJoCo does not know.
+    ph = _physics(monkeypatch, backend, path)
+    ph.step(4)
+    _assert_mujoco_error(ph, lambda: ph.step(3))
     ph.step(3)
     assert ph.time == pytest.approx(3 * ph.timestep)
 
@@ -323,16 +329,7 @@ def test_a_mujoco_error_in_an_open_loop_is_a_divergence(monkeypatch, backend):
     # An integrator MuJoCo does not know: mju_error inside mj_step, caught and raised as a
     # PhysicsDivergence with no axis, naming MuJoCo's message.
     ph = _physics(monkeypatch, backend)
-    good = ph.model.opt.integrator
-    ph.model.opt.integrator = 99
-    with pytest.raises(PhysicsDivergence) as info:
-        ph.open_loop(np.zeros((5, ph.model.nu)))
-    exc = info.value
-    assert exc.axis is None and exc.time == ph.time
-    assert str(exc).startswith(f"MuJoCo stopped the physics at t = {ph.time:.4f} s: ")
-    assert "invalid integrator" in str(exc)
-    ph.model.opt.integrator = good
-    ph.reset()
+    _assert_mujoco_error(ph, lambda: ph.open_loop(np.zeros((5, ph.model.nu))))
     assert ph.open_loop(np.zeros((5, ph.model.nu))).shape == (5, ph.model.nsensordata)
 
 
