@@ -329,7 +329,7 @@ class GantryEnv:
         self.physics.set_belt_speed(self.belt_profile.speed(0.0))
         self._runner = TaskRunner(self.task, self.physics, belt)
         self._controllers = [self._initial[a] for a in AXES]
-        self._takes_preview: dict[int, bool] = {}  # id(controller) -> takes_preview(...)
+        self._previewed = [takes_preview(c) for c in self._controllers]  # per axis
         for c in self._controllers:
             c.reset()
         self._switches: list[SwitchRecord] = []
@@ -365,7 +365,7 @@ class GantryEnv:
             phase = k % self._N
             set_drive = ph.set_drive
             controllers = self._controllers
-            wants = self._takes_preview
+            previewed = self._previewed
             last = self._last
             noise, std = self._noise.row(k), self._noise.std  # the sensors' noise this period
             now = self._follow_belt(k, t) if self._follows_belt else None
@@ -382,10 +382,7 @@ class GantryEnv:
                 for m in measure:
                     y = m(j, k, y)
                 c = controllers[j]
-                previewed = wants.get(id(c))
-                if previewed is None:  # a controller seen first: asked once (it stays alive)
-                    previewed = wants[id(c)] = takes_preview(c)
-                if previewed:
+                if previewed[j]:
                     c.set_preview(self._preview(j, phase, c.preview, r))
                 i = c.advance(y, r)
                 d = drive(t) if drive is not None else 0.0
@@ -536,7 +533,9 @@ class GantryEnv:
         self._check_controller(axis, controller, self.task)
         if self._follows_belt and hasattr(controller, "set_period"):
             controller.set_period(self._runner.belt_period_samples)
-        self._controllers[AXES.index(axis)] = controller
+        j = AXES.index(axis)
+        self._controllers[j] = controller
+        self._previewed[j] = takes_preview(controller)
 
     def record_switch(self, record: SwitchRecord) -> None:
         self._switches.append(record)
