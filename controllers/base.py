@@ -248,7 +248,7 @@ class LinearController(Controller):
         except TypeError:  # a string, None, a list: named
             _check_scalar(measurement, reference, None)
             raise
-        if type(e) is not float or type(measurement) is not float or type(reference) is not float:
+        if type(measurement) is not float or type(reference) is not float:
             e = _checked_error(measurement, reference, e)  # a bool is refused, a float64 taken
         if e - e == 0.0:  # the kernel itself, as step runs it, without step's call
             try:
@@ -266,7 +266,7 @@ class LinearController(Controller):
             _check_scalar(measurement, reference, None)
             raise
         # the one check on the usual path: two floats (True - 0.5 is a float too)
-        if type(e) is not float or type(measurement) is not float or type(reference) is not float:
+        if type(measurement) is not float or type(reference) is not float:
             e = _checked_error(measurement, reference, e)
         if e - e == 0.0:  # finite (inf - inf and NaN - NaN are NaN); cheaper than isfinite
             try:
