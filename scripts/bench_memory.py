@@ -1,7 +1,9 @@
 """Peak memory of streamed runs: a long pick-and-place run against a short one, with and
 without a recording, each `gantry-sim run` in its own process (peak RSS from wait4).
-Usage: python scripts/bench_memory.py [--short 30] [--long 3000] [--json FILE]
-Target (reliability issue): the long run's peak RSS within 50 MB of the short run's.
+Usage: python scripts/bench_memory.py [--short 30] [--long 3000] [--without-rrd] [--json FILE]
+Targets: without a recording, the long run's peak RSS within 5 MB of the short run's (the run
+engine's sinks hold a cycle at a time and the summary is computed as the run streams); with
+one, within 50 MB (rerun keeps an index entry per logged chunk).
 """
 
 import argparse
@@ -36,10 +38,11 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--short", type=int, default=30, help="cycles of the short run")
     parser.add_argument("--long", type=int, default=3000, help="cycles of the long run")
+    parser.add_argument("--without-rrd", action="store_true", help="only the runs without --rrd")
     parser.add_argument("--json", help="also write the figures to this file")
     args = parser.parse_args()
     out = {"short_cycles": args.short, "long_cycles": args.long}
-    for record in (False, True):
+    for record in (False,) if args.without_rrd else (False, True):
         label = "with --rrd" if record else "without --rrd"
         short, t_short, _ = peak_rss_mb(args.short, record)
         long, t_long, size = peak_rss_mb(args.long, record)

@@ -118,7 +118,8 @@ def _stream(args: argparse.Namespace, plan, rundir, t0: float) -> int:
     from controllers import ControllersError
 
     from ..design.kinds import PluginFault
-    from ..runs.gantry import build_env, empty_result, gantry_summary, stream_plan
+    from ..runs.gantry import build_env, empty_result, gantry_summary
+    from ..runs.streaming import stream_plan
 
     recording = None
     recorded: dict | None = None
@@ -170,7 +171,6 @@ def _stream(args: argparse.Namespace, plan, rundir, t0: float) -> int:
             recording=recording,
             progress=_progress if show else None,
             env=env,
-            read_back=False,
         )
     except OSError as exc:  # the series could not be written (a full disk)
         if recording is not None:
@@ -215,17 +215,15 @@ def _stream(args: argparse.Namespace, plan, rundir, t0: float) -> int:
 
 
 def _close_run(plan, result, rundir, recording, t0):
-    """Close the recording, read the figures back and write the summary and status: the
-    reason the run stopped, the exit code, the recording's entry, the summary and its path."""
-    from ..runs.gantry import gantry_summary, with_figures
+    """Close the recording and write the summary and status: the reason the run stopped, the
+    exit code, the recording's entry, the summary and its path."""
+    from ..runs.gantry import gantry_summary
 
     stopped = result.stopped
     recorded = None
     signame = signal_received()
     if stopped and signame:
-        stopped = (
-            f"interrupted by {signame} at t = {result.time.size * result.task.control_dt:.2f} s"
-        )
+        stopped = f"interrupted by {signame} at t = {result.samples * result.task.control_dt:.2f} s"
         result = replace(result, stopped=stopped)
     code = (EXIT_SIGNAL[signame] if signame else EXIT_FAULT) if stopped else 0
     if recording is not None:
@@ -240,10 +238,6 @@ def _close_run(plan, result, rundir, recording, t0):
             print(f"gantry-sim run: {exc}", file=sys.stderr)
             recorded = {"path": str(recording.partial), "verified": False, "error": str(exc)}
             code = code or EXIT_FAULT
-    try:
-        result = with_figures(result, rundir.path)
-    except OSError as exc:
-        result = replace(result, stopped=result.stopped or f"cannot read the series back: {exc}")
     summary = gantry_summary(plan, result, wall_s=time.perf_counter() - t0)
     summary["recording"] = recorded
     out = _finish(rundir, summary)

@@ -31,9 +31,6 @@ from .rundir import atomic_write_json
 
 __all__ = [
     "SeriesWriter",
-    "StreamedAxis",
-    "read_cycle_starts",
-    "read_figures",
     "read_series",
     "series_columns",
 ]
@@ -234,66 +231,3 @@ def read_series(directory: Path) -> tuple[np.ndarray, dict[str, AxisSeries]]:
             disturbance=np.asarray(c["disturbance"]),
         )
     return np.asarray(data[:, 0]), axes
-
-
-class StreamedAxis:
-    """What a run's summary needs of one axis, read back from ``series.f64`` block by block:
-    the whole tracking error (8 bytes a sample), the largest absolute command, the number of
-    saturated samples."""
-
-    def __init__(
-        self, error: np.ndarray, max_abs_command: float, saturated: int, cycle_starts=None
-    ) -> None:
-        self.error = error
-        self.max_abs_command = max_abs_command
-        self.saturated = saturated
-        self.cycle_starts = cycle_starts  # the task's cycles (None: every samples_per_cycle)
-
-
-def read_figures(directory: Path, *, block_rows: int = 8192) -> tuple[int, dict[str, StreamedAxis]]:
-    """The number of whole samples in a run directory's ``series.f64`` and, per axis, a
-    :class:`StreamedAxis`; reads ``block_rows`` rows at a time, so that memory holds the
-    errors and one block, not the whole file."""
-    directory = Path(directory)
-    header = json.loads((directory / "series.json").read_text(encoding="utf-8"))
-    cols = {name: j for j, name in enumerate(header["columns"])}
-    width = len(cols)
-    path = directory / "series.f64"
-    rows = path.stat().st_size // (8 * width)
-    errors = {a: np.empty(rows) for a in AXES}
-    peak = dict.fromkeys(AXES, 0.0)
-    saturated = dict.fromkeys(AXES, 0)
-    with open(path, "rb") as f:
-        done = 0
-        while done < rows:
-            n = min(block_rows, rows - done)
-            block = np.fromfile(f, dtype="<f8", count=n * width).reshape(n, width)
-            for a in AXES:
-                pos, ref = block[:, cols[f"{a}.position"]], block[:, cols[f"{a}.reference"]]
-                errors[a][done : done + n] = pos - ref
-                with np.errstate(invalid="ignore"):
-                    peak[a] = max(peak[a], float(np.max(np.abs(block[:, cols[f"{a}.command"]]))))
-                saturated[a] += int(np.count_nonzero(block[:, cols[f"{a}.saturated"]]))
-            done += n
-    starts = read_cycle_starts(directory)
-    return rows, {a: StreamedAxis(errors[a], peak[a], saturated[a], starts) for a in AXES}
-
-
-def read_cycle_starts(directory: Path) -> list[int] | None:
-    """The task's cycle starts of a run directory from ``cycles.jsonl`` (each complete
-    cycle's first sample, then the last one's end), or None for a file without them."""
-    path = Path(directory) / "cycles.jsonl"
-    if not path.exists():
-        return None
-    starts: list[int] = []
-    end = None
-    for line in path.read_text(encoding="utf-8").splitlines():
-        try:
-            c = json.loads(line)
-        except ValueError:  # a killed run's half line
-            break
-        if "start_sample" not in c:
-            return None
-        starts.append(int(c["start_sample"]))
-        end = int(c["start_sample"]) + int(c["samples"])
-    return [*starts, end] if end is not None else [0]

@@ -18,6 +18,7 @@ from .axis_rig import AxisRig
 from .belt import BeltProfile
 from .effects import Effect, InputDisturbance, PayloadChange, Switch
 from .effects import SwitchRecord as SwitchRecord
+from .engine import ArraySink, run_env
 from .env import AxisSample, DriveInputError, GantryEnv
 from .mjcf import AXES
 from .physics import GantryPhysics, PhysicsDivergence
@@ -231,60 +232,37 @@ def fault_message(exc: BaseException, t: float) -> str:
 def drive_env(
     env: GantryEnv, steps: int, *, progress: Callable[[int, int], None] | None = None
 ) -> GantryRun:
-    """Reset ``env`` and step it ``steps`` control periods, gathering the run's arrays.
+    """Reset ``env`` and step it ``steps`` control periods through the run engine
+    (:func:`gantry_sim.rig.engine.run_env`), gathering the run's arrays.
 
     ``progress(done, total)`` is called at the end of each cycle. A fault (a controller's,
     diverging physics, the task's) or an interrupt (KeyboardInterrupt) ends the run with
     ``GantryRunError``, whose ``partial`` holds the run up to it.
     """
-    if isinstance(steps, bool) or not isinstance(steps, int) or steps < 1:
-        raise ValueError(f"the run must last at least one control period; got {steps!r} samples")
+    sink = ArraySink(states=True)
     task = env.task
-    N = task.samples_per_cycle
-    ph = env.physics
-    qpos = memoryview(ph.qpos)  # a live view of the state
-    width = len(qpos)
-    states = np.empty((steps, width))  # the scene's pose at each sample, for recordings
-    flat = memoryview(states.reshape(-1))  # rows written as slices: twice as fast as states[k]
-    # Per axis, its samples: tuples of floats, which the garbage collector stops tracking (a
-    # list of each period's dict would keep it scanning them: about 10 % of a run).
-    rows: dict[str, list[AxisSample]] = {a: [] for a in AXES}
-    x, y, z = AXES
-    keep_x, keep_y, keep_z = (rows[a].append for a in AXES)
-    step = env.step
-    fault = None
-    stepping = False  # the fault came from a step (not from the reset)
-    k = 0
-    try:
-        env.reset()
-        stepping = True
-        for k in range(steps):
-            flat[k * width : (k + 1) * width] = qpos
-            axes = step().axes
-            keep_x(axes[x])
-            keep_y(axes[y])
-            keep_z(axes[z])
-            if progress is not None and (k + 1) % N == 0:
-                progress(k + 1, steps)
-    except RUN_FAULTS as exc:
-        fault = fault_message(exc, len(rows[x]) * task.control_dt)
-    if fault is not None and stepping and env.partial_sample is not None:
-        for a in AXES:  # the controllers completed the period that failed
-            rows[a].append(env.partial_sample.axes[a])
-    done = len(rows[x])
+    outcome = run_env(
+        env,
+        steps,
+        [sink],
+        progress=progress,
+        faults=RUN_FAULTS,
+        fault_text=fault_message,
+    )
+    done = outcome.samples
     run = GantryRun(
         time=np.arange(done) * task.control_dt,
-        axes={a: series_of(rows[a]) for a in AXES},
+        axes={a: series_of(sink.rows[a]) for a in AXES},
         events=env.events,
         counts=env.counts,
         task=task,
         switches=env.switches,
-        scene=Scene(ph, states[:done]),
+        scene=Scene(env.physics, sink.scene_states(env.physics.qpos.size)),
         rig_events=env.rig_events,
         cycle_starts=[k for k in env.cycle_starts if k <= done],
     )
-    if fault is not None:
-        raise GantryRunError(fault, run)
+    if outcome.stopped is not None:
+        raise GantryRunError(outcome.stopped, run)
     return run
 
 

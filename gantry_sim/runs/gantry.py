@@ -4,12 +4,10 @@ it, the run on the MuJoCo rig, and its summary."""
 
 from __future__ import annotations
 
-import bisect
 import dataclasses
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field, replace
-from pathlib import Path
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -29,19 +27,16 @@ from ..design.kinds import (
     shadowed_plugin,
 )
 from ..design.names import DEFAULT_MODEL
-from ..output.rundir import signals_deferred
-from ..output.stream import SeriesWriter, StreamedAxis, read_figures
-from ..output.summary import axis_figures, axis_stats, finite_or_none, run_facts
-from ..rig.belt import speed_changes
+from ..output.statistics import RunStatistics
+from ..output.summary import finite_or_none, run_facts
 from ..rig.effects import InputDisturbance, PayloadChange, Switch, SwitchRecord
-from ..rig.env import PERIOD_UPDATE_PERIODS, GantryEnv
+from ..rig.engine import ArraySink, run_env
+from ..rig.env import GantryEnv
 from ..rig.mjcf import AXES, drive_scene
 from ..rig.physics import GantryPhysics
 from ..rig.run import (
     RUN_FAULTS,
     AxisSeries,
-    GantryRunError,
-    drive_env,
     fault_message,
     series_of,
 )
@@ -50,30 +45,24 @@ from ..rig.task import TaskCounts, TaskSpec, duration_samples
 from .overrides import OverrideError, parse_controller, parse_switch
 
 if TYPE_CHECKING:  # rerun is imported only by a run that records
-    from ..output.recording import RecordingWriter
+    pass
 
 __all__ = [
     "GantryPlan",
     "GantryResult",
     "build_env",
     "controller_settings",
+    "controllers_as_run",
     "design_controller",
+    "drive_summary",
     "empty_result",
+    "finite_drives",
     "gantry_summary",
     "plan_gantry",
     "run_plan",
-    "stream_plan",
-    "with_figures",
 ]
 
 _HARMONIC_KINDS = ("nmss", "nmss-paper", "minimal")
-# Cycles logged to the recording at a time: rerun keeps an entry of about 1.5 kB per chunk
-# for the file's footer, and each entity takes a chunk each time; logging every cycle made a
-# 3000-cycle recording hold about 190 MB more than a 30-cycle one
-# (scripts/bench_memory.py). A killed run's recording lacks at most these last cycles (its
-# series and per-cycle files have them all).
-RECORDING_CYCLES = 25
-DESIGN_SETTLED_S = 1.0  # a belt-following design documented once it has held this long
 
 
 @dataclass(frozen=True)
@@ -337,11 +326,13 @@ def build_env(
 
 @dataclass(frozen=True)
 class GantryResult:
-    """What a run left: its series per axis (in memory or read back from its directory), its
-    length, the task's counts, the switches, why it stopped early (or None), and timings."""
+    """What a run left: its length (``samples``), per axis its figures (``figures``:
+    :class:`gantry_sim.output.statistics.RunStatistics`, computed as the run went) and, for a
+    run in memory, its series (``axes``; empty for a streamed run, whose series are on disk),
+    the task's counts, the switches, why it stopped early (or None), and timings."""
 
-    time: np.ndarray
-    axes: dict[str, AxisSeries]
+    samples: int
+    figures: dict[str, dict]
     counts: TaskCounts
     switches: list[SwitchRecord]
     task: TaskSpec
@@ -350,305 +341,72 @@ class GantryResult:
     loop_s: float  # the simulation
     end_stops: dict[str, int] = field(default_factory=lambda: dict.fromkeys(AXES, 0))
     drives: dict | None = None  # servo drives: each axis's motor force figures
-    # Where the task's cycles start (sample indices, GantryEnv.cycle_starts); None: every
-    # samples_per_cycle (a streamed result's figures carry their own, from cycles.jsonl)
+    # Where the task's cycles start (sample indices, GantryEnv.cycle_starts)
     cycle_starts: list[int] | None = None
+    axes: dict[str, AxisSeries] = field(default_factory=dict)  # a run in memory's series
+
+    @property
+    def time(self) -> np.ndarray:
+        """The sample times (s)."""
+        return np.arange(self.samples) * self.task.control_dt
 
 
-def _finite_drives(drives: dict) -> dict:
-    """The drives' figures with each number that is not finite as None (JSON null), as a
-    diverged run's axis figures are."""
+def finite_drives(drives: dict) -> dict:
+    """The drives' figures (:func:`gantry_sim.rig.servo.drive_figures`) with each number
+    that is not finite as None (JSON null), as a diverged run's axis figures are."""
     return {
         a: {k: finite_or_none(v) if isinstance(v, float) else v for k, v in fig.items()}
         for a, fig in drives.items()
     }
 
 
-def _drive_summary(env: GantryEnv, windows) -> dict | None:
+def drive_summary(env: GantryEnv, windows) -> dict | None:
     """The servo drives' figures of a run (None for the ideal-damper drives)."""
     if not env.physics.servo:
         return None
     events = {k: env.rig_event_counts(k) for k in ("force_limit", "fold_back")}
-    return _finite_drives(
-        drive_figures(combine_stats(windows), events, env.physics.drive_ratings())
-    )
+    return finite_drives(drive_figures(combine_stats(windows), events, env.physics.drive_ratings()))
 
 
 def run_plan(
     plan: GantryPlan, *, progress: Callable[[int, int], None] | None = None
 ) -> GantryResult:
-    """Design the plan's controllers, build its environment and run it in memory. A fault or
-    an interrupt during the run ends it early (``stopped`` says why)."""
+    """Design the plan's controllers, build its environment and run it in memory through the
+    run engine (:func:`gantry_sim.rig.engine.run_env`). A fault or an interrupt during the run
+    ends it early (``stopped`` says why)."""
     t0 = time.perf_counter()
     env = build_env(plan)
     t1 = time.perf_counter()
-    stopped = None
-    try:
-        run = drive_env(env, plan.steps, progress=progress)
-    except GantryRunError as exc:
-        run, stopped = exc.partial, str(exc)
-    hits = dict.fromkeys(AXES, 0)
-    for e in run.rig_events:
-        if e.kind == "end_stop":
-            hits[e.axis] += 1
-    return GantryResult(
-        run.time,
-        run.axes,
-        run.counts,
-        run.switches,
-        run.task,
-        stopped,
-        t1 - t0,
-        time.perf_counter() - t1,
-        hits,
-        _drive_summary(env, [env.physics.take_drive_stats()] if env.physics.servo else []),
-        run.cycle_starts or None,
+    arrays, stats = ArraySink(states=False), RunStatistics()
+    run = run_env(
+        env,
+        plan.steps,
+        [arrays, stats],
+        progress=progress,
+        faults=RUN_FAULTS,
+        fault_text=fault_message,
     )
-
-
-def stream_plan(
-    plan: GantryPlan,
-    directory: Path,
-    *,
-    recording: RecordingWriter | None = None,
-    progress: Callable[[int, int], None] | None = None,
-    env: GantryEnv | None = None,
-    read_back: bool = True,
-) -> GantryResult:
-    """Run the plan streaming to ``directory`` one cycle at a time (:mod:`gantry_sim.output.
-    stream`) and to ``recording`` :data:`RECORDING_CYCLES` cycles at a time, holding no more
-    than that in memory; the result's figures are read back from the directory. ``env`` is
-    the plan's environment if already built (:func:`build_env`); its set-up time then counts
-    as zero here. ``read_back=False`` leaves the figures to :func:`with_figures` (after the
-    recording is closed, so that the two do not hold memory at once)."""
-    t0 = time.perf_counter()
-    env = env or build_env(plan)
-    t1 = time.perf_counter()
-    task = env.task
-    N, dt, steps = task.samples_per_cycle, task.control_dt, plan.steps
-    writer = SeriesWriter(directory, samples_per_cycle=N, dt=dt)
-    ph = env.physics
-    qpos = ph.qpos
-    stopped = None
-    k = n_events = n_switches = n_rig = 0
-    as_run = controllers_as_run(plan)
-    switch_times = [at for _, at, _ in plan.switches]
-
-    def driving(t: float) -> dict:
-        """Each axis's kind and feedforward in a cycle that ends at ``t``: the last switch
-        before ``t`` counts (it drove the cycle's end)."""
-        return as_run[bisect.bisect_left(switch_times, t)]
-
-    held: list = []  # cycles not yet in the recording
-    servo = ph.servo
-    windows: list = []  # the servo drives' statistics, cycle by cycle
-    if recording is not None:
-        from ..output.recording import gantry_entries
-    belt_changes = list(speed_changes(plan.scenario.belt))  # events, when they come
-    designs = None
-    try:
-        try:
-            env.reset()
-        except RUN_FAULTS as exc:
-            stopped = fault_message(exc, 0.0)
-        if recording is not None and stopped is None:  # the designs as they start
-            recording.document_designs(0.0)
-            designs = _DesignUpdates(env, recording)
-        while k < steps and stopped is None:
-            n = min(N, steps - k)
-            rows: dict[str, list] = {a: [] for a in AXES}
-            keep = [rows[a].append for a in AXES]
-            states = np.empty((n, qpos.size)) if recording is not None else None
-            # the belt's measured speed at each sample, for the recording
-            speeds = np.empty(n) if recording is not None and env.belt is not None else None
-            step = env.step
-            try:
-                for i in range(n):
-                    if states is not None:
-                        states[i] = qpos
-                    if speeds is not None:
-                        speeds[i] = env.belt.measured_speed
-                    axes = step().axes
-                    for a, add in zip(AXES, keep, strict=True):
-                        add(axes[a])
-                    if designs is not None and (k + i) % PERIOD_UPDATE_PERIODS == 0:
-                        designs.check((k + i) * dt)
-            except RUN_FAULTS as exc:
-                stopped = fault_message(exc, (k + len(rows["x"])) * dt)
-                if env.partial_sample is not None:
-                    for a in AXES:
-                        rows[a].append(env.partial_sample.axes[a])
-                m = min(len(r) for r in rows.values())  # whole samples only (an interrupt
-                for r in rows.values():  # may come between two axes' appends)
-                    del r[m:]
-            # The chunk is written as a whole: a signal meanwhile waits for its end.
-            with signals_deferred():
-                m = len(rows["x"])
-                t = (k + np.arange(m)) * dt
-                events = env.events_since(n_events)
-                switches = env.switches_since(n_switches)
-                rig = env.rig_events_since(n_rig)
-                belt_events = [c for c in belt_changes if c.time < (k + m) * dt]
-                del belt_changes[: len(belt_events)]
-                starts = [s for s in env.cycle_starts if s > k]
-                n_events += len(events)
-                n_switches += len(switches)
-                n_rig += len(rig)
-                belt = env.belt
-                measured = (
-                    None
-                    if belt is None
-                    else {
-                        "speed_m_s": belt.measured_speed,
-                        "period_samples": env.cycle_period_samples,
-                    }
-                )
-                drives = None
-                if servo:
-                    window = ph.take_drive_stats()
-                    windows.append(window)
-                    drives = _finite_drives(drive_figures(window, ratings=ph.drive_ratings()))
-                if recording is not None and m:
-                    entries = gantry_entries(events, switches, rig, belt_events)
-                    speed = None
-                    if speeds is not None:
-                        v = speeds[:m]
-                        profile = plan.scenario.belt
-                        speed = {
-                            "speed": np.array([profile.speed(x) for x in t]),
-                            "measured_speed": v,
-                            "period": task.part_spacing / (v * dt),
-                        }
-                    end = None if drives is None else ((k + m) * dt, len(windows), drives)
-                    held.append((t, rows, entries, states[:m], speed, end))
-                writer.append(
-                    t,
-                    rows,
-                    sorted([*events, *belt_events, *switches, *rig], key=lambda e: e.time),
-                    env.counts,
-                    belt=measured,
-                    drives=drives,
-                    cycle_starts=starts,
-                    controllers=driving,
-                )
-                if held and (
-                    len(held) >= RECORDING_CYCLES or stopped is not None or k + m >= steps
-                ):
-                    _record(recording, held, ph, env.cycle_starts)
-                k += m
-            if progress is not None and m == N:
-                progress(k, steps)
-    except KeyboardInterrupt:
-        # Between two chunks (each on disk whole). After the last one the run is whole: the
-        # caller learns of the signal otherwise (gantry_sim.cli.common.signal_received).
-        if k < steps:
-            stopped = stopped or f"interrupted at t = {k * dt:.2f} s"
-    finally:
-        try:
-            with signals_deferred():
-                writer.close()
-                if recording is not None and held and stopped is not None:
-                    _record(recording, held, ph, env.cycle_starts)
-        except KeyboardInterrupt:
-            if k < steps:
-                stopped = stopped or f"interrupted at t = {k * dt:.2f} s"
-    t2 = time.perf_counter()
-    result = GantryResult(
-        np.arange(k) * dt,
-        {},
+    return GantryResult(
+        run.samples,
+        stats.figures(),
         env.counts,
         env.switches,
-        task,
-        stopped,
+        env.task,
+        run.stopped,
         t1 - t0,
-        t2 - t1,
+        run.loop_s,
         env.end_stop_hits(),
-        _drive_summary(env, windows),
-        [s for s in env.cycle_starts if s <= k],
+        drive_summary(env, [env.physics.take_drive_stats()] if env.physics.servo else []),
+        [s for s in env.cycle_starts if s <= run.samples],
+        {a: series_of(arrays.rows[a]) for a in AXES},
     )
-    return with_figures(result, directory) if read_back else result
-
-
-def with_figures(result: GantryResult, directory: Path) -> GantryResult:
-    """``result`` with its per-axis figures read back from the run's ``directory``
-    (:func:`gantry_sim.output.stream.read_figures`): what the summary needs."""
-    samples, axes = read_figures(directory)
-    return replace(result, time=np.arange(samples) * result.task.control_dt, axes=axes)
-
-
-def _record(recording: RecordingWriter, held: list, physics, cycle_starts) -> None:
-    """Log the held cycles to the recording as one chunk per entity, and forget them."""
-    t = np.concatenate([h[0] for h in held])
-    series = {a: series_of([s for h in held for s in h[1][a]]) for a in AXES}
-    entries = [e for h in held for e in h[2]]
-    states = np.concatenate([h[3] for h in held])
-    belt = None
-    if held[0][4] is not None:
-        belt = {key: np.concatenate([h[4][key] for h in held]) for key in held[0][4]}
-    recording.append(
-        t,
-        series,
-        entries=entries,
-        poses=physics.scene_poses(states),
-        cycle_starts=list(cycle_starts),
-        belt=belt,
-        drives=[h[5] for h in held if h[5] is not None],
-    )
-    held.clear()
-
-
-class _DesignUpdates:
-    """The recording's controller documents as a belt-following controller's design moves
-    with the belt's period (its grid point, ``grid_index``): the measured period jitters
-    by a grid step (0.1 %), so a document is written once the design has left the
-    documented one by more than a step and held within a step of where it went for
-    :data:`DESIGN_SETTLED_S`, stamped with the time it got there."""
-
-    def __init__(self, env: GantryEnv, recording: RecordingWriter) -> None:
-        self._env, self._recording = env, recording
-        self._documented: dict[str, tuple[int, int]] = {}  # axis -> (id(controller), grid)
-        self._anchor: dict[str, tuple[int, int, float]] = {}  # axis -> (id, grid, since)
-
-    def check(self, t: float) -> None:
-        for a, c in self._env.controllers.items():
-            g = getattr(c, "grid_index", None)
-            if g is None:
-                continue
-            doc = self._documented.get(a)
-            if doc is None or doc[0] != id(c):  # the start, or a switch: documented with it
-                self._documented[a] = (id(c), g)
-                self._anchor[a] = (id(c), g, t)
-                continue
-            _, g_a, since = self._anchor[a]
-            if abs(g - g_a) > 1:
-                self._anchor[a] = (id(c), g, t)
-            elif abs(g_a - doc[1]) > 1 and t - since >= DESIGN_SETTLED_S:
-                self._documented[a] = (id(c), g_a)
-                period = getattr(c, "period", None)
-                after = "after a new design for the belt's period" + (
-                    f", now {period:.5g} samples" if isinstance(period, float) else ""
-                )
-                self._recording.document_designs(since, [a], after=after)
-
-
-def _figures(series, samples_per_cycle: int, cycle_starts=None) -> dict:
-    if isinstance(series, StreamedAxis):
-        return axis_figures(
-            series.error,
-            series.max_abs_command,
-            series.saturated,
-            samples_per_cycle,
-            series.cycle_starts,
-        )
-    return axis_stats(series, samples_per_cycle, cycle_starts)
 
 
 def empty_result(plan: GantryPlan, stopped: str, *, setup_s: float = 0.0) -> GantryResult:
     """The result of a run that stopped before it simulated anything (``stopped`` says why)."""
-    empty = series_of([])
     return GantryResult(
-        np.array([]),
-        dict.fromkeys(AXES, empty),
+        0,
+        RunStatistics().figures(),
         TaskCounts(),
         [],
         plan.scenario.task,
@@ -663,14 +421,11 @@ def gantry_summary(plan: GantryPlan, result: GantryResult, *, wall_s: float) -> 
     ``units``, the unit of each figure (per-axis figures under ``units.axes``)."""
     c = result.counts
     task = result.task
-    sim = float(result.time.size * task.control_dt)
+    sim = float(result.samples * task.control_dt)
     as_run = controllers_as_run(plan)
     return {
         "scenario": plan.scenario.name,
-        "axes": {
-            a: _figures(s, task.samples_per_cycle, result.cycle_starts)
-            for a, s in result.axes.items()
-        },
+        "axes": dict(result.figures),
         "task": {
             "parts_arrived": c.arrived,
             "parts_picked": c.picked,

@@ -54,7 +54,8 @@ def record_cases(spec, cases: list[tuple[int, float]], figure: str, out: Path, *
     whether it reproduces the row's value)."""
     from ..design.kinds import drive_limits
     from ..output.recording import RecordingError, RecordingWriter, describe_controller
-    from ..runs.gantry import gantry_summary, stream_plan, with_figures
+    from ..runs.gantry import gantry_summary
+    from ..runs.streaming import stream_plan
 
     runner = CaseRunner(spec)
     entries = []
@@ -102,7 +103,7 @@ def record_cases(spec, cases: list[tuple[int, float]], figure: str, out: Path, *
                     figure: value,
                 }
             )
-            result = stream_plan(plan, rundir.path, recording=recording, env=env, read_back=False)
+            result = stream_plan(plan, rundir.path, recording=recording, env=env)
             # Stopped by a signal, or one came after the last cycle: no further case.
             interrupted = (result.stopped or "").startswith("interrupted") or bool(RECEIVED)
             try:
@@ -116,7 +117,6 @@ def record_cases(spec, cases: list[tuple[int, float]], figure: str, out: Path, *
                     "verified": False,
                     "error": str(exc),
                 }
-            result = with_figures(result, rundir.path)
             summary = gantry_summary(plan, result, wall_s=time.perf_counter() - t0)
             summary["recording"] = entry["recording"]
             summary["sweep_case"] = {

@@ -34,10 +34,12 @@ from ..drives import DEFAULT_DRIVE
 from ..identification.sine_test import identify_axes
 from ..identification.store import save_identified, shipped_orders
 from ..output.rundir import SignalInterrupt
+from ..output.statistics import RunStatistics
+from ..rig.engine import run_env
 from ..rig.env import DriveInputError, GantryEnv
 from ..rig.mjcf import AXES, drive_scene
 from ..rig.physics import GantryPhysics, PhysicsDivergence
-from ..rig.run import RUN_FAULTS, fault_message, rms_by_task_cycle, series_of
+from ..rig.run import RUN_FAULTS, fault_message
 from ..rig.servo import drive_figures
 from ..runs.gantry import (
     GantryPlan,
@@ -221,36 +223,23 @@ def _fault_text(exc: BaseException, t: float) -> str:
 
 
 def simulate(env: GantryEnv, steps: int) -> dict:
-    """Reset ``env``, step it ``steps`` control periods and return the case's figures (see
-    :data:`gantry_sim.sweep.results.FIGURES`) and the task's counts. A fault raises
-    :class:`CaseFault`."""
-    env.reset()
-    rows = {a: [] for a in AXES}
-    x, y, z = AXES
-    keep_x, keep_y, keep_z = (rows[a].append for a in AXES)
-    step = env.step
-    try:
-        for _ in range(steps):
-            axes = step().axes
-            keep_x(axes[x])
-            keep_y(axes[y])
-            keep_z(axes[z])
-    except Exception as exc:
-        status = "diverged" if isinstance(exc, DIVERGED) else "error"
-        raise CaseFault(status, _fault_text(exc, len(rows[x]) * env.task.control_dt)) from exc
-    starts = [k for k in env.cycle_starts if k <= steps]  # the task's cycles
+    """Reset ``env``, step it ``steps`` control periods through the run engine
+    (:func:`gantry_sim.rig.engine.run_env`, the figures computed as it goes) and return the
+    case's figures (see :data:`gantry_sim.sweep.results.FIGURES`) and the task's counts. A
+    fault raises :class:`CaseFault`; one in the environment's reset is raised as it is."""
+    stats = RunStatistics()
+    run = run_env(env, steps, [stats], faults=(Exception,), fault_text=_fault_text)
+    if run.fault is not None:
+        if run.reset_failed:
+            raise run.fault
+        status = "diverged" if isinstance(run.fault, DIVERGED) else "error"
+        raise CaseFault(status, run.stopped) from run.fault
     out: dict = {}
-    with np.errstate(over="ignore", invalid="ignore"):
-        for a in AXES:
-            s = series_of(rows[a])
-            e = s.error
-            by_cycle = rms_by_task_cycle(e, starts)
-            out[f"rms_error_{a}"] = (
-                float(by_cycle[-1]) if by_cycle.size else float(np.sqrt(np.mean(e**2)))
-            )
-            out[f"max_abs_error_{a}"] = float(np.max(np.abs(e)))
-            out[f"max_abs_command_{a}"] = float(np.max(np.abs(s.command)))
-            out[f"saturated_fraction_{a}"] = float(np.count_nonzero(s.saturated)) / e.size
+    for a, s in stats.axes.items():
+        out[f"rms_error_{a}"] = s.last_cycle_rms()
+        out[f"max_abs_error_{a}"] = s.max_abs_error
+        out[f"max_abs_command_{a}"] = s.max_abs_command
+        out[f"saturated_fraction_{a}"] = float(s.saturated) / s.samples
     c = env.counts
     out.update(
         parts_arrived=c.arrived, parts_picked=c.picked, parts_placed=c.placed, parts_missed=c.missed

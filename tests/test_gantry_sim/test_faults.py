@@ -14,7 +14,7 @@ import rerun.chunk as rc
 from gantry_sim.cli import main
 from gantry_sim.output.rundir import read_status
 from gantry_sim.output.stream import read_series
-from gantry_sim.runs.gantry import RECORDING_CYCLES
+from gantry_sim.runs.streaming import RECORDING_CYCLES
 
 RUN = (sys.executable, "-m", "gantry_sim", "run", "pick-and-place")
 N = 200  # samples per cycle

@@ -79,3 +79,21 @@ def test_one_module_imports_rerun_and_one_reads_mujoco_indices():
         if "mj_name2id" in p.read_text() or "mj_id2name" in p.read_text()
     )
     assert lookups == ["gantry_sim/rig/physics.py"]
+
+
+def test_one_loop_over_control_periods_the_run_engine():
+    """Every run steps its environment in the run engine (gantry_sim/rig/engine.py): the
+    command line's, a sweep's, the studies' and the benchmarks' (a second loop would be a
+    second place to keep a run's faults, signals and sinks right)."""
+    stepping = sorted(
+        str(p.relative_to(ROOT))
+        for p in (ROOT / "gantry_sim").rglob("*.py")
+        for node in ast.walk(ast.parse(p.read_text()))
+        if isinstance(node, ast.Attribute)
+        and node.attr == "step"
+        and (
+            (isinstance(node.value, ast.Name) and node.value.id.lstrip("_").endswith("env"))
+            or (isinstance(node.value, ast.Attribute) and node.value.attr.lstrip("_") == "env")
+        )
+    )
+    assert set(stepping) == {"gantry_sim/rig/engine.py"}, stepping
