@@ -473,9 +473,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--worst-by",
         metavar="FIGURE",
-        help="the results.csv column that ranks the cases for --record-worst (rms_error_x, "
-        "max_abs_error_y, parts_placed, ...: the highest value is the worst, the fewest parts "
-        "the worst); required with --record-worst",
+        help="the results.csv column that ranks the cases for --record-worst "
+        "(last_cycle_rms_error_x, max_abs_error_y, parts_placed, ...: the highest value is "
+        "the worst, the fewest parts the worst); required with --record-worst",
     )
     p.add_argument(
         "--no-plots",

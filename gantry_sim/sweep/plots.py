@@ -52,7 +52,7 @@ def write_plots(spec, rows: list[dict], directory: Path) -> list[Path]:
             fig = Figure(figsize=(12, 3.6), layout="constrained")
             axes = fig.subplots(1, len(AXES))
             for ax, a in zip(axes, AXES, strict=True):
-                v = _values(point_rows, f"rms_error_{a}")
+                v = _values(point_rows, f"last_cycle_rms_error_{a}")
                 if v:
                     ax.hist(v, bins=min(30, max(5, len(v) // 4)), color="tab:blue", alpha=0.8)
                 ax.set_xlabel(f"{a.upper()}: last-cycle RMS error (um)")
@@ -70,7 +70,9 @@ def write_plots(spec, rows: list[dict], directory: Path) -> list[Path]:
         axes = fig.subplots(len(AXES), 1)
         labels = [_tick(p, spec.point_values(p)) for p in by_point]
         for ax, a in zip(axes, AXES, strict=True):
-            data = [_values(by_point[p], f"rms_error_{a}") or [math.nan] for p in by_point]
+            data = [
+                _values(by_point[p], f"last_cycle_rms_error_{a}") or [math.nan] for p in by_point
+            ]
             ax.boxplot(data, tick_labels=labels)
             ax.set_yscale("log")
             ax.set_ylabel(f"{a.upper()} RMS (um)")

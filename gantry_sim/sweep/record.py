@@ -27,7 +27,7 @@ def _figure(summary: dict, figure: str) -> float | None:
     if figure in DRIVE_FIGURES:  # the motor force's: the summary's drives
         return (summary.get("drives") or {}).get(axis, {}).get(name)
     fig = summary["axes"][axis]
-    if name == "rms_error":
+    if name == "last_cycle_rms_error":
         by_cycle = fig.get("rms_error_by_cycle") or []
         return by_cycle[-1] if by_cycle else fig.get("rms_error")
     return fig.get(name)

@@ -4,7 +4,7 @@ statistics of ``sweep.json`` per grid point.
 Columns of ``results.csv``: ``case``, ``status`` (``ok``, ``error``, ``diverged``,
 ``failed``), one column per grid key and per Monte Carlo parameter (named as in the spec: the
 grid value, and the value drawn, a factor when the parameter is relative), then per axis
-:data:`FIGURES` (``rms_error_x`` is the RMS tracking error of the last cycle, m;
+:data:`FIGURES` (``last_cycle_rms_error_x`` is the RMS tracking error of the last cycle, m;
 ``max_abs_error_x`` the largest over the run, m; ``max_abs_command_x`` the largest command,
 V; ``saturated_fraction_x`` the fraction of samples the command saturated), the task's counts
 (``parts_arrived``, ``parts_picked``, ``parts_placed``, ``parts_missed``), on the servo drives
@@ -56,11 +56,11 @@ __all__ = [
 ]
 
 STATUSES = ("ok", "error", "diverged", "failed")
-_AXIS_FIGURES = ("rms_error", "max_abs_error", "max_abs_command", "saturated_fraction")
+_AXIS_FIGURES = ("last_cycle_rms_error", "max_abs_error", "max_abs_command", "saturated_fraction")
 FIGURES = tuple(f"{f}_{a}" for f in _AXIS_FIGURES for a in AXES)
 COUNTS = ("parts_arrived", "parts_picked", "parts_placed", "parts_missed")
 UNITS = {
-    **{f"rms_error_{a}": "m (RMS over the last cycle)" for a in AXES},
+    **{f"last_cycle_rms_error_{a}": "m (RMS over the last cycle)" for a in AXES},
     **{f"max_abs_error_{a}": "m" for a in AXES},
     **{f"max_abs_command_{a}": "V" for a in AXES},
     **{f"saturated_fraction_{a}": "1 (fraction of samples)" for a in AXES},

@@ -236,7 +236,7 @@ def simulate(env: GantryEnv, steps: int) -> dict:
         raise CaseFault(status, run.stopped) from run.fault
     out: dict = {}
     for a, s in stats.axes.items():
-        out[f"rms_error_{a}"] = s.last_cycle_rms()
+        out[f"last_cycle_rms_error_{a}"] = s.last_cycle_rms()
         out[f"max_abs_error_{a}"] = s.max_abs_error
         out[f"max_abs_command_{a}"] = s.max_abs_command
         out[f"saturated_fraction_{a}"] = float(s.saturated) / s.samples

@@ -609,7 +609,7 @@ def test_a_sweep_of_the_ratings_runs_and_its_rows_follow_them(tmp_path, capsys):
     assert float(nominal["continuous_use_x"]) == pytest.approx(
         float(nominal["rms_force_n_x"]) / DRIVES["x"].continuous_force_n, rel=1e-12
     )
-    assert rated["rms_error_x"] != nominal["rms_error_x"]
+    assert rated["last_cycle_rms_error_x"] != nominal["last_cycle_rms_error_x"]
 
 
 def test_the_velocity_loop_is_a_pi_on_the_moving_mass_below_the_first_mode(servo):

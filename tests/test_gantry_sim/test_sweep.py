@@ -499,7 +499,7 @@ def test_a_case_without_draws_is_the_run_gantry_sim_run_makes(tmp_path):
     summary = gantry_summary(plan, run_plan(plan), wall_s=0.0)
     for a in ("x", "y", "z"):
         fig = summary["axes"][a]
-        assert row[f"rms_error_{a}"] == fig["rms_error_by_cycle"][-1]
+        assert row[f"last_cycle_rms_error_{a}"] == fig["rms_error_by_cycle"][-1]
         assert row[f"max_abs_error_{a}"] == fig["max_abs_error"]
         assert row[f"max_abs_command_{a}"] == fig["max_abs_command"]
         assert row[f"saturated_fraction_{a}"] == fig["saturated_fraction"]
@@ -585,16 +585,16 @@ def test_a_sweep_writes_its_rows_and_statistics(tmp_path, capsys):
     assert {(r["kind_y"], r["kind_z"]) for r in rows} == {("nmss", "nmss")}
     assert {r["feedforward_y"] for r in rows} == {"none"}  # the NMSS's default
     assert all(r["status"] == "ok" and r["message"] == "" for r in rows)
-    assert all(float(r["rms_error_x"]) > 0 for r in rows)
+    assert all(float(r["last_cycle_rms_error_x"]) > 0 for r in rows)
     summary = json.loads((out / "sweep.json").read_text())
     assert summary["cases"] == 4 and summary["complete"] and summary["status"]["ok"] == 4
     assert summary["spec"]["sweep"]["scenario"] == "pick-and-place"
     p0, p1 = summary["points"]
     assert p0["values"] == {"axes.x.controller": "nmss"} and p1["done"] == 2
-    rms = [float(r["rms_error_x"]) for r in rows[:2]]
-    assert p0["figures"]["rms_error_x"]["median"] == pytest.approx(np.median(rms))
-    assert p0["figures"]["rms_error_x"]["max"] == max(rms)
-    assert p0["figures"]["rms_error_x"]["p90"] == pytest.approx(np.percentile(rms, 90))
+    rms = [float(r["last_cycle_rms_error_x"]) for r in rows[:2]]
+    assert p0["figures"]["last_cycle_rms_error_x"]["median"] == pytest.approx(np.median(rms))
+    assert p0["figures"]["last_cycle_rms_error_x"]["max"] == max(rms)
+    assert p0["figures"]["last_cycle_rms_error_x"]["p90"] == pytest.approx(np.percentile(rms, 90))
     # The motor force's statistics too (a servo sweep's figures).
     peaks = [float(r["peak_force_n_y"]) for r in rows[:2]]
     assert p0["figures"]["peak_force_n_y"]["max"] == max(peaks)
@@ -668,10 +668,10 @@ def test_a_case_that_raises_gets_its_row_and_the_sweep_goes_on(tmp_path, capsys,
         "at t = 0.49 s: plug-in controller 'step_fault:factory' on axis x: step() raised "
         "RuntimeError: the plug-in gave up" in rows[4]["message"]
     )
-    assert rows[0]["rms_error_x"] == "" and rows[2]["rms_error_x"] != ""
+    assert rows[0]["last_cycle_rms_error_x"] == "" and rows[2]["last_cycle_rms_error_x"] != ""
     summary = json.loads((out / "sweep.json").read_text())
     assert summary["status"] == {"ok": 2, "error": 4, "diverged": 0, "failed": 0}
-    assert summary["points"][0]["figures"]["rms_error_x"] is None
+    assert summary["points"][0]["figures"]["last_cycle_rms_error_x"] is None
 
 
 def test_a_worker_that_dies_is_replaced_and_its_case_retried_once_then_failed(
@@ -902,7 +902,10 @@ def test_scheduler_and_options_are_checked(tmp_path, capsys):
         (("--scheduler", "local:2", "--workers", "2"), "--workers sets the local process pool"),
         (("--record-worst", "2"), "--record-worst needs --worst-by"),
         (("--record-worst", "1", "--worst-by", "rms"), "--worst-by must be a figure"),
-        (("--worst-by", "rms_error_x"), "--worst-by ranks the cases --record-worst K records"),
+        (
+            ("--worst-by", "last_cycle_rms_error_x"),
+            "--worst-by ranks the cases --record-worst K records",
+        ),
         (("--workers", "100000"), "--workers must be at most 4 per core"),
     ):
         code, _, err = _sweep(capsys, path, tmp_path / "out", *args)
@@ -1046,11 +1049,19 @@ def test_the_worst_cases_are_recorded_and_reproduce_their_rows(tmp_path, capsys)
     path = _spec(tmp_path, SMALL)
     out = tmp_path / "out"
     code, _, err = _sweep(
-        capsys, path, out, "--workers", "2", "--record-worst", "2", "--worst-by", "rms_error_x"
+        capsys,
+        path,
+        out,
+        "--workers",
+        "2",
+        "--record-worst",
+        "2",
+        "--worst-by",
+        "last_cycle_rms_error_x",
     )
     assert code == 0, err
     rows = _rows(out)
-    worst = sorted(rows, key=lambda r: -float(r["rms_error_x"]))[:2]
+    worst = sorted(rows, key=lambda r: -float(r["last_cycle_rms_error_x"]))[:2]
     summary = json.loads((out / "sweep.json").read_text())
     entries = summary["worst"]["cases"]
     assert [e["case"] for e in entries] == [int(r["case"]) for r in worst]
@@ -1114,7 +1125,7 @@ def test_a_reidentified_design_identifies_each_perturbed_rig(tmp_path):
     from gantry_sim.sweep.worker import simulate
 
     figures = simulate(prepared.env, prepared.plan.steps)
-    assert 0 < figures["rms_error_x"] < 1e-2
+    assert 0 < figures["last_cycle_rms_error_x"] < 1e-2
 
 
 # --- what the review found ------------------------------------------------------------------
@@ -1190,10 +1201,10 @@ def test_a_figure_must_be_a_plain_finite_number_to_be_resumed(tmp_path, bad):
 
     write()
     check_results(spec, path)  # the row as written: accepted
-    write(rms_error_x="1.5e-06")
+    write(last_cycle_rms_error_x="1.5e-06")
     check_results(spec, path)
-    write(rms_error_x=bad)
-    with pytest.raises(ValueError, match="rms_error_x") as info:
+    write(last_cycle_rms_error_x=bad)
+    with pytest.raises(ValueError, match="last_cycle_rms_error_x") as info:
         check_results(spec, path)
     assert repr(bad) in str(info.value) and "is not a finite number" in str(info.value)
     write(wall_time_s=bad)
@@ -1274,8 +1285,8 @@ def test_check_results_accepts_what_a_sweep_writes_and_names_the_first_bad_line(
     refused("line 2: continuous_use_z = 'lots' is not a finite number")
     write(line(ok), line(error, status="banana"), line(torn)[:20])
     refused("line 3: status 'banana'")
-    write(line(ok), line(error, rms_error_x="1.0"))
-    refused("line 3: rms_error_x = '1.0'; a case that is not ok has no figures")
+    write(line(ok), line(error, last_cycle_rms_error_x="1.0"))
+    refused("line 3: last_cycle_rms_error_x = '1.0'; a case that is not ok has no figures")
     write(line(ok, wall_time_s="-0.5"))
     refused("wall_time_s = '-0.5' is not a number >= 0")
     # another seed's draw: the message gives the spec's own value for the case
@@ -1297,29 +1308,39 @@ def test_a_results_file_writes_one_line_per_row_and_reads_them_back(tmp_path):
     # dialect (quoted where it holds a comma or a quote); the file in case order once done.
     from gantry_sim.sweep.results import ResultsFile
 
-    header = ("case", "status", "rms_error_x", "parts_placed", "flag", "value", "message")
+    header = (
+        "case",
+        "status",
+        "last_cycle_rms_error_x",
+        "parts_placed",
+        "flag",
+        "value",
+        "message",
+    )
     path = tmp_path / "results.csv"
     f = ResultsFile(path, header, resume=True)  # nothing to resume: a new file
-    head = b"case,status,rms_error_x,parts_placed,flag,value,message\n"
+    head = b"case,status,last_cycle_rms_error_x,parts_placed,flag,value,message\n"
     assert path.read_bytes() == head and f.rows == [] and f.done == set()
     third = 0.1 + 0.2
     f.append(
         dict(
             case=2,
             status="ok",
-            rms_error_x=third,
+            last_cycle_rms_error_x=third,
             parts_placed=3,
             flag=True,
             value={"b": 1, "a": [0.5]},
             message="",
         )
     )
-    f.append(dict(case=0, status="error", rms_error_x=None, flag=False, message='boom, "x"'))
+    f.append(
+        dict(case=0, status="error", last_cycle_rms_error_x=None, flag=False, message='boom, "x"')
+    )
     f.append(
         dict(
             case=1,
             status="diverged",
-            rms_error_x=math.nan,
+            last_cycle_rms_error_x=math.nan,
             value=-math.inf,
             parts_placed=0,
             message="x",
@@ -1334,7 +1355,7 @@ def test_a_results_file_writes_one_line_per_row_and_reads_them_back(tmp_path):
     assert f.done == {0, 1, 2}
     fd = f._fd
     with open(path, newline="") as g:
-        assert float(next(csv.DictReader(g))["rms_error_x"]) == third  # exactly
+        assert float(next(csv.DictReader(g))["last_cycle_rms_error_x"]) == third  # exactly
     f.finish()
     assert path.read_bytes() == head + lines[1] + lines[2] + lines[0]
     assert [r["case"] for r in f.rows] == ["0", "1", "2"]
@@ -1365,7 +1386,7 @@ def test_a_results_file_writes_one_line_per_row_and_reads_them_back(tmp_path):
     with pytest.raises(ValueError) as info:
         ResultsFile(path, header, resume=True)
     assert str(info.value) == (
-        f"{path} has the columns a, b, not this sweep's case, status, rms_error_x, "
+        f"{path} has the columns a, b, not this sweep's case, status, last_cycle_rms_error_x, "
         "parts_placed, flag, value, message"
     )
     assert path.read_text() == "a,b\n1,2\n"  # untouched
@@ -1387,18 +1408,18 @@ def test_the_statistics_of_a_grid_point_are_those_of_its_ok_cases(tmp_path):
 
     counts = dict(zip(COUNTS, ("1", "1", "0", "0"), strict=True))  # placed every part
     rows = [
-        row(0, "ok", rms_error_x="1.0", max_abs_error_x="2.5", **counts),
+        row(0, "ok", last_cycle_rms_error_x="1.0", max_abs_error_x="2.5", **counts),
         row(
             1,
             "ok",
-            rms_error_x="3.0",
+            last_cycle_rms_error_x="3.0",
             max_abs_error_x="inf",
             parts_arrived="2",
             parts_picked="2",
             parts_placed="0",
             parts_missed="0",
         ),
-        row(2, "error", rms_error_x="100.0", message="boom"),
+        row(2, "error", last_cycle_rms_error_x="100.0", message="boom"),
         row(5, "diverged"),
         {"case": "4", "status": "ok"},  # a row without the figures' cells has none of them
     ]
@@ -1412,14 +1433,18 @@ def test_the_statistics_of_a_grid_point_are_those_of_its_ok_cases(tmp_path):
     assert p1["status"] == {"ok": 1, "error": 0, "diverged": 1, "failed": 0}
     assert p0["placed_every_part"] == pytest.approx(1 / 3) and p1["placed_every_part"] == 0.0
     assert list(p0["figures"]) == list(figure_names(spec))
-    assert p0["figures"]["rms_error_x"] == {"median": 2.0, "p90": pytest.approx(2.8), "max": 3.0}
+    assert p0["figures"]["last_cycle_rms_error_x"] == {
+        "median": 2.0,
+        "p90": pytest.approx(2.8),
+        "max": 3.0,
+    }
     assert p0["figures"]["max_abs_error_x"] == {"median": 2.5, "p90": 2.5, "max": 2.5}
     assert p0["figures"]["parts_arrived"] == {
         "median": 1.5,
         "p90": pytest.approx(1.9),
         "max": 2.0,
     }
-    assert p0["figures"]["rms_error_y"] is None  # no ok case has it
+    assert p0["figures"]["last_cycle_rms_error_y"] is None  # no ok case has it
     assert all(v is None for v in p1["figures"].values())
     # A point none of whose cases is done yet.
     (only,) = statistics(
@@ -1625,7 +1650,10 @@ def _other_seed(out):
             "line 6: case 0 has a row already",
         ),
         (_edit_csv("status", "banana"), "line 2: status 'banana' is not one of ok, error"),
-        (_edit_csv("rms_error_x", "notanumber"), "rms_error_x = 'notanumber' is not a finite"),
+        (
+            _edit_csv("last_cycle_rms_error_x", "notanumber"),
+            "last_cycle_rms_error_x = 'notanumber' is not a finite",
+        ),
         (_edit_csv("parts_placed", "1.5"), "parts_placed = '1.5' is not a whole number"),
         (_other_seed, "x.drive_gain = "),
         # the last case is 3: one past it is not a case
@@ -1675,7 +1703,7 @@ def test_an_interrupt_while_recording_the_worst_leaves_them_stopped(tmp_path, ca
     # The sweep's cases run in the workers; the recordings here: the first chunk sends it.
     sent = _signal_after(monkeypatch, SeriesWriter, "append", signal.SIGTERM, lambda w: True)
     argv = ["sweep", str(path), "--out", str(out), "--no-plots", "--workers", "2"]
-    code = main([*argv, "--record-worst", "2", "--worst-by", "rms_error_x"])
+    code = main([*argv, "--record-worst", "2", "--worst-by", "last_cycle_rms_error_x"])
     err = capsys.readouterr().err
     assert sent and code == 143, err
     assert "interrupted by SIGTERM while recording the worst cases" in err
@@ -1694,7 +1722,7 @@ def test_the_worst_directory_lists_only_the_last_recorded_cases(tmp_path, capsys
     path = _spec(tmp_path, SMALL.replace("samples = 2", "samples = 1"))
     out = tmp_path / "out"
     argv = ["sweep", str(path), "--out", str(out), "--no-plots", "--workers", "2"]
-    assert main([*argv, "--record-worst", "2", "--worst-by", "rms_error_x"]) == 0
+    assert main([*argv, "--record-worst", "2", "--worst-by", "last_cycle_rms_error_x"]) == 0
     first = {p.name for p in (out / "worst").iterdir()}
     assert len(first) == 4  # both cases, each a directory and a recording
     assert main([*argv, "--resume", "--record-worst", "1", "--worst-by", "parts_placed"]) == 0
