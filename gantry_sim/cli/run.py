@@ -9,10 +9,8 @@ import shutil
 import subprocess
 import sys
 import time
-from dataclasses import replace
 from pathlib import Path
 
-from ..design.names import DEFAULT_MODEL
 from .common import (
     EXIT_BAD_INPUT,
     EXIT_FAULT,
@@ -113,96 +111,43 @@ def _gantry(args: argparse.Namespace, scenario, t0: float) -> int:
 
 
 def _stream(args: argparse.Namespace, plan, rundir, t0: float) -> int:
-    """Build the plan's run and stream it into ``rundir``; every way it ends writes the
-    summary and the status."""
-    from controllers import ControllersError
+    """Run the plan into ``rundir`` (:func:`gantry_sim.runs.lifecycle.run_into_directory`,
+    which writes the summary and the status however the run ends) and say how it went."""
+    from ..runs.lifecycle import run_into_directory
 
-    from ..design.kinds import PluginFault
-    from ..runs.gantry import build_env, empty_result, gantry_summary
-    from ..runs.streaming import stream_plan
-
-    recording = None
-    recorded: dict | None = None
-    t_setup = time.perf_counter()
-    try:
-        env = build_env(plan)
-    except KeyboardInterrupt:
-        signame = signal_received() or "SIGINT"
-        result = empty_result(
-            plan,
-            f"interrupted by {signame} during the set-up",
-            setup_s=time.perf_counter() - t_setup,
-        )
-        summary = gantry_summary(plan, result, wall_s=time.perf_counter() - t0)
-        _finish(rundir, summary)
-        return fail("run", result.stopped, EXIT_SIGNAL[signame])
-    except (ControllersError, ValueError, FileNotFoundError) as exc:
-        message = f"{plan.scenario.name}: cannot build the run: {exc}"
-        result = empty_result(plan, message, setup_s=time.perf_counter() - t_setup)
-        _finish(rundir, gantry_summary(plan, result, wall_s=time.perf_counter() - t0))
-        # A plug-in's own code that failed (its reset) is a fault; the rest is bad input.
-        return fail("run", message, EXIT_FAULT if isinstance(exc, PluginFault) else EXIT_BAD_INPUT)
-    setup_s = time.perf_counter() - t_setup
-    if args.rrd:  # rerun is imported only by a run that records
-        from ..design.kinds import drive_limits
-        from ..output.recording import RecordingError, RecordingWriter
-
-        limits = drive_limits("x")
-        try:
-            N = plan.scenario.task.samples_per_cycle
-            recording = RecordingWriter(
-                args.rrd,
-                limits=(limits.lower, limits.upper),
-                samples_per_cycle=N,
-                scene=(env.physics.scene_bodies(), env.physics.scene_geometry()),
-                cycles=-(-plan.steps // N),  # colours from the first cycle to the last
-                kinds=dict(plan.kinds),
-                describe=_describer(plan, env),
-            )
-        except (RecordingError, OSError) as exc:
-            result = empty_result(plan, str(exc), setup_s=setup_s)
-            _finish(rundir, gantry_summary(plan, result, wall_s=time.perf_counter() - t0))
-            return fail("run", str(exc))
     show = sys.stderr.isatty()
-    try:
-        result = stream_plan(
-            plan,
-            rundir.path,
-            recording=recording,
-            progress=_progress if show else None,
-            env=env,
-        )
-    except OSError as exc:  # the series could not be written (a full disk)
-        if recording is not None:
-            recording.abandon()
-        message = f"cannot write the run's series into {rundir.path}: {exc}"
-        result = empty_result(plan, message, setup_s=setup_s)
-        _finish(rundir, gantry_summary(plan, result, wall_s=time.perf_counter() - t0))
-        return fail("run", message, EXIT_FAULT)
-    result = replace(result, setup_s=setup_s)
-    if show:
+    run = run_into_directory(
+        plan,
+        rundir,
+        t0=t0,
+        rrd=Path(args.rrd) if args.rrd else None,
+        progress=_progress if show else None,
+    )
+    if show and run.ran:
         print(file=sys.stderr)
-    closed = None
-    while closed is None:
-        try:
-            # The run's files are finished as a whole: a signal meanwhile waits for the end
-            # (and then only sets the exit code: the files tell the run as it was).
-            with signals_deferred():
-                closed = _close_run(plan, result, rundir, recording, t0)
-        except KeyboardInterrupt:
-            pass
-    stopped, code, recorded, summary, out = closed
-    signame = signal_received()
-    if signame:
-        code = EXIT_SIGNAL[signame]
-        if not stopped:
+    if run.summary_error is not None:
+        print(f"gantry-sim run: cannot write the summary: {run.summary_error}", file=sys.stderr)
+    recorded = run.recorded
+    if recorded and recorded["error"]:
+        print(f"gantry-sim run: {recorded['error']}", file=sys.stderr)
+    if not run.ran:  # it ended before its loop: its reason is the message
+        code = EXIT_BAD_INPUT if run.failure == "bad_input" else EXIT_FAULT
+        if run.failure == "signal":
+            code = EXIT_SIGNAL[run.signal or "SIGINT"]
+        return fail("run", run.stopped or "stopped before the run", code)
+    code = 0 if run.failure is None else EXIT_FAULT
+    if run.signal:
+        code = EXIT_SIGNAL[run.signal]
+        if not run.stopped:
             print(
-                f"gantry-sim run: {signame} received after the run's last cycle; its files "
+                f"gantry-sim run: {run.signal} received after the run's last cycle; its files "
                 "are complete",
                 file=sys.stderr,
             )
-    _viewer_and_stop(args, recorded, stopped)
-    c = result.counts
+    _viewer_and_stop(args, recorded, run.stopped)
+    c = run.result.counts
+    summary = run.summary
+    out = run.summary_path
     print(
         f"{args.scenario}: {summary['sim_time_s']:.2f} s simulated in "
         f"{summary['wall_time_s']:.2f} s; parts arrived {c.arrived}, picked {c.picked}, "
@@ -214,38 +159,6 @@ def _stream(args: argparse.Namespace, plan, rundir, t0: float) -> int:
     return code
 
 
-def _close_run(plan, result, rundir, recording, t0):
-    """Close the recording and write the summary and status: the reason the run stopped, the
-    exit code, the recording's entry, the summary and its path."""
-    from ..runs.gantry import gantry_summary
-
-    stopped = result.stopped
-    recorded = None
-    signame = signal_received()
-    if stopped and signame:
-        stopped = f"interrupted by {signame} at t = {result.samples * result.task.control_dt:.2f} s"
-        result = replace(result, stopped=stopped)
-    code = (EXIT_SIGNAL[signame] if signame else EXIT_FAULT) if stopped else 0
-    if recording is not None:
-        from ..output.recording import RecordingError  # rerun only for a run that records
-
-        try:
-            if result.drives:  # the servo drives' figures, for the run-summary document
-                recording.drive_summary(result.drives)
-            path = recording.close(stopped or "")
-            recorded = {"path": str(path), "verified": True, "error": None}
-        except RecordingError as exc:
-            print(f"gantry-sim run: {exc}", file=sys.stderr)
-            recorded = {"path": str(recording.partial), "verified": False, "error": str(exc)}
-            code = code or EXIT_FAULT
-    summary = gantry_summary(plan, result, wall_s=time.perf_counter() - t0)
-    summary["recording"] = recorded
-    out = _finish(rundir, summary)
-    if out is None:
-        code = code or EXIT_FAULT
-    return stopped, code, recorded, summary, out
-
-
 def _steady(summary: dict) -> str:
     """The console's steady RMS error per axis (um), when the run completed a cycle."""
     axes = summary.get("axes", {})
@@ -255,26 +168,6 @@ def _steady(summary: dict) -> str:
     return (
         "; steady RMS error " + ", ".join(f"{a} {v * 1e6:.3g}" for a, v in values.items()) + " um"
     )
-
-
-def _describer(plan, env):
-    """``describe(axis, kind)`` for the recording's per-axis design documents: the controller
-    that drives ``axis`` as ``kind``, from the start or after a switch."""
-    from ..output.recording import describe_controller
-    from ..rig.effects import Switch
-
-    designs = {(a, plan.kinds[a]): c for a, c in env.controllers.items()}
-    for e in env.effects:
-        if isinstance(e, Switch):
-            designs[(e.axis, e.name.split("->")[-1].strip())] = e.controller
-    models = plan.scenario.models
-
-    def describe(axis: str, kind: str) -> str:
-        return describe_controller(
-            designs[(axis, kind)], kind=kind, model=models.get(axis, DEFAULT_MODEL)
-        )
-
-    return describe
 
 
 def _viewer_and_stop(args: argparse.Namespace, recorded: dict | None, stopped: str | None):

@@ -190,13 +190,16 @@ class SwitchRecord:
 class Switch(Effect):
     """At ``time`` (s), ``axis`` hands over to ``controller``. Until then the incoming
     controller tracks the loop (its memory follows the applied command), so the handover is
-    bumpless; ``bumpless=False`` starts it cold instead, for comparison."""
+    bumpless; ``bumpless=False`` starts it cold instead, for comparison. ``name`` is what the
+    run's records call the switch (``"nmss -> pid"``), ``kind`` the controller kind switched in
+    (what a recording's design documents are looked up by)."""
 
     axis: str
     time: float
     controller: Controller
     name: str = ""
     bumpless: bool = True
+    kind: str = ""  # the kind switched in, as a run's plan names it ("" when not named)
     _switched_at: int | None = field(default=None, init=False, repr=False)
     _last_applied: float = field(default=0.0, init=False, repr=False)
 

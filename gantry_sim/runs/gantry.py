@@ -303,7 +303,7 @@ def build_env(
     driving = dict(plan.kinds)
     for i, (axis, at, kind) in enumerate(plan.switches):
         name = f"{driving[axis]} -> {kind}"
-        effects.append(Switch(axis, at, design(axis, kind, ("switch", i)), name=name))
+        effects.append(Switch(axis, at, design(axis, kind, ("switch", i)), name=name, kind=kind))
         driving[axis] = kind
     if physics is None:
         physics = GantryPhysics(drive_scene(sc.drive))

@@ -10,6 +10,7 @@ hovering a line names it, so that no legend covers the data."""
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 
 import numpy as np
 import rerun.blueprint as rrb
@@ -31,6 +32,7 @@ from .common import (
     STEADY_FROM_CYCLE,
     SUMMARY,
     TIMELINE,
+    axis_limits,
     axis_units,
     entity,
 )
@@ -132,7 +134,7 @@ def blueprint(
     *,
     with_scene: bool = True,
     cycle_period: float | None = None,
-    limits: tuple[float, float] = (-math.inf, math.inf),
+    limits: Mapping[str, tuple[float, float]] | tuple[float, float] = (-math.inf, math.inf),
     scaled: bool = True,
     active_tab: str | None = None,
     timeline: str = TIMELINE,
@@ -157,8 +159,12 @@ def blueprint(
     ``active_tab`` and ``timeline`` select the tab and the timeline shown on opening (the
     screenshots' variants)."""
     u = axis_units(scaled)
-    lo, hi = limits
-    lim = f"; drive limits {lo:g} to {hi:g} V" if np.isfinite(lo) or np.isfinite(hi) else ""
+    per_axis = axis_limits(axes, limits)
+
+    def lim(a: str) -> str:
+        lo, hi = per_axis[a]
+        return f"; drive limits {lo:g} to {hi:g} V" if np.isfinite(lo) or np.isfinite(hi) else ""
+
     marks = [f"/{MARKERS}/**"]
     columns, learning, per_cycle, docs = [], [], [], []
     if steady_from_s is None and cycle_period:
@@ -207,7 +213,7 @@ def blueprint(
             shares.append(2.0)
         views.append(
             _ts(  # the estimate mu^ is in V at the drive, as the command: one view for both
-                f"{a}: u blue, u_act orange, estimate mu^ green (V{lim})",
+                f"{a}: u blue, u_act orange, estimate mu^ green (V{lim(a)})",
                 [f"/axes/{a}/input/**", f"/{entity(a, 'disturbance_estimate')}", *own],
                 span=duration,
                 **y(a, "input"),

@@ -3,12 +3,27 @@ the text log's :class:`Entry`."""
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import NamedTuple
 
 import numpy as np
 import rerun as rr
 
 APPLICATION_ID = "gantry-sim"
+
+
+def axis_limits(axes, limits) -> dict[str, tuple[float, float]]:
+    """Per axis its drive limits (V): ``limits`` maps each axis to its ``(lower, upper)``,
+    or is one pair for all of them. Raises ValueError naming an axis without limits."""
+    if isinstance(limits, Mapping):
+        missing = [a for a in axes if a not in limits]
+        if missing:
+            raise ValueError(f"drive limits are missing for the axes {', '.join(missing)}")
+        return {a: (float(limits[a][0]), float(limits[a][1])) for a in axes}
+    lo, hi = limits
+    return dict.fromkeys(axes, (float(lo), float(hi)))
+
+
 TIMELINE = "time"
 PHASE = "phase"  # the time within the task's cycle (s)
 CYCLE = "cycle"  # the task's cycle number (1-based): the per-cycle RMS and peak

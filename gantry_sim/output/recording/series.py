@@ -36,7 +36,7 @@ class SeriesLog:
     """The axes' and the belt's series of one recording (``scaled``: a gantry's, in mm, um
     and V; else a plant's own units)."""
 
-    def __init__(self, rec, axes, limits: tuple[float, float], scaled: bool) -> None:
+    def __init__(self, rec, axes, limits: dict[str, tuple[float, float]], scaled: bool) -> None:
         self._rec = rec
         self.axes = tuple(axes)
         self.limits = limits
@@ -65,7 +65,7 @@ class SeriesLog:
                     width,
                     **options,
                 )
-            lo, hi = self.limits
+            lo, hi = self.limits[a]
             if np.isfinite(lo) or np.isfinite(hi):
                 rec.log(
                     entity(a, DRIVE_LIMITS),

@@ -32,6 +32,7 @@ from .common import (
     TIMELINE,
     Entry,
     as_entry,
+    axis_limits,
     axis_units,
     entity,
     marker,
@@ -69,7 +70,8 @@ class RecordingWriter:
     ----------
     path : the ``.rrd`` file to write (through ``path.rrd.partial``).
     axes : the axes recorded (gantry axes, or a transfer-function plant's one axis).
-    limits : the drive limits (V), logged once (static) and named in the command views.
+    limits : the drive limits (V), per axis (axis -> (lower, upper)) or one pair for every
+        axis, logged once (static) and named in the command views.
     samples_per_cycle : for the phase timeline and the per-cycle series, if the run has cycles
         (the task's nominal cycle: the cycles are cut where :meth:`append`'s ``cycle_starts``
         say, else every ``samples_per_cycle`` samples).
@@ -91,7 +93,7 @@ class RecordingWriter:
         path: str | Path,
         *,
         axes=AXES,
-        limits: tuple[float, float],
+        limits: Mapping[str, tuple[float, float]] | tuple[float, float],
         samples_per_cycle: int | None = None,
         scene: tuple[list[str], list[dict]] | None = None,
         cycles: int | None = None,
@@ -102,7 +104,7 @@ class RecordingWriter:
         self.path = Path(path)
         self.partial = partial_path(self.path)
         self.axes = tuple(axes)
-        self.limits = limits
+        self.limits = axis_limits(self.axes, limits)
         self.samples_per_cycle = samples_per_cycle
         self.cycles = cycles or 30
         self._kinds = dict(kinds) if kinds else None
