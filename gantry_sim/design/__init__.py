@@ -1,6 +1,8 @@
-"""The controllers of the gantry's axes: weights, internal model and controller kinds
-(:mod:`.kinds`), designed from the identified or the reference axis models; their names
-(:mod:`.names`); the cache of their designs (:mod:`.cache`). Names import on first use."""
+"""The controllers of the gantry's axes: the catalogue of the controller kinds and design
+models (:mod:`.catalogue`), the weights and internal model they are designed with and the
+models they are designed from (:mod:`.defaults`), the kinds built (:mod:`.kinds`), plug-in
+kinds named (:mod:`.names`) and loaded (:mod:`.plugins`), and the cache of their designs
+(:mod:`.cache`). Names import on first use."""
 
 from __future__ import annotations
 
@@ -26,7 +28,7 @@ _KINDS = (
     "reference_nmss_controller",
 )
 _EXPORTS = {name: "gantry_sim.design.kinds" for name in _KINDS} | {
-    name: "gantry_sim.design.names" for name in ("KIND_NAMES", "MODEL_KIND_NAMES", "MODELS")
+    name: "gantry_sim.design.catalogue" for name in ("KIND_NAMES", "MODEL_KIND_NAMES", "MODELS")
 }
 
 __all__ = sorted(_EXPORTS)
