@@ -8,7 +8,15 @@ import re
 
 from .. import __version__
 from ..config.builtin import DESIGN_DIR, SCENARIO_DIR, builtin_names
-from ..design.names import ENTRY_POINT_GROUP, IMPORT_PATH_FORM, KIND_NAMES, MODEL_KIND_NAMES
+from ..design.catalogue import (
+    COMPILED_KIND_NAMES,
+    DEFAULT_KIND,
+    FEEDFORWARD_NAMES,
+    KIND_NAMES,
+    MODEL_KIND_NAMES,
+    joined,
+)
+from ..design.names import ENTRY_POINT_GROUP, IMPORT_PATH_FORM
 from ..drives import DEFAULT_DRIVE, DRIVE_KINDS, drives_text
 
 __all__ = ["build_parser"]
@@ -222,8 +230,8 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="AXIS=KIND[+FEEDFORWARD]",
         help="controller of an axis, repeatable; KIND one of "
         + ", ".join(KIND_NAMES)
-        + " (a built-in kind may take +none, +velocity or +zpetc: its reference feedforward, "
-        "e.g. x=nmss+zpetc)"
+        + f" (a built-in kind may take {joined(f'+{n}' for n in FEEDFORWARD_NAMES)}: its "
+        f"reference feedforward, e.g. x={DEFAULT_KIND}+zpetc)"
         + f", or a plug-in: an import path {IMPORT_PATH_FORM} or the name of a kind an "
         f"installed package registers under the entry-point group {ENTRY_POINT_GROUP}; for a "
         "transfer-function scenario one of "
@@ -277,7 +285,7 @@ def build_parser() -> argparse.ArgumentParser:
         p,
         "analyse",
         "plant=KIND, KIND one of " + ", ".join(MODEL_KIND_NAMES) + "; default: the "
-        "scenario's, or nmss",
+        f"scenario's, or {DEFAULT_KIND}",
     )
     p.add_argument(
         "--out",
@@ -309,9 +317,10 @@ def build_parser() -> argparse.ArgumentParser:
         p,
         "export",
         "plant=KIND, KIND one of " + ", ".join(MODEL_KIND_NAMES) + "; default: the "
-        "scenario's, or nmss; on a gantry axis the kinds whose step is a compiled kernel, "
-        "nmss, nmss-paper, minimal, pid and pid-ff, with or without +zpetc or +velocity "
-        "feedforward, can be exported",
+        f"scenario's, or {DEFAULT_KIND}; on a gantry axis the kinds whose step is a compiled "
+        f"kernel, {joined(COMPILED_KIND_NAMES, 'and')}, with or without "
+        f"{joined((f'+{n}' for n in FEEDFORWARD_NAMES if n != 'none'), 'or')} feedforward, "
+        "can be exported",
     )
     p.add_argument(
         "--out",

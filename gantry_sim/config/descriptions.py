@@ -6,10 +6,23 @@ key without a description and a description without a key.
 
 from __future__ import annotations
 
+from ..design.catalogue import (
+    CATALOGUE,
+    DEFAULT_KIND,
+    HARMONICS_OPTION,
+    joined,
+    kinds_taking,
+    kinds_text,
+    models_text,
+    options_text,
+    quoted,
+)
+from ..design.names import IMPORT_PATH_FORM
 from ..drives import drives_text
 
 # The drive kinds, from their catalogue (the reference's Markdown: each name quoted in code)
-_DRIVES = drives_text('`"')
+_STRING = '`"'  # a string value in the reference's Markdown: "name" in code
+_DRIVES = drives_text(_STRING)
 
 __all__ = ["DESCRIPTIONS"]
 
@@ -92,8 +105,8 @@ SCENARIO = {
     "task.capture_radius": "How near the gripper must come to a part to take it, m (0.004).",
     "axes": "Each axis's controller, model, rig effects and disturbance.",
     _AXIS: "One axis: x along the conveyor, y across it, z vertical.",
-    f"{_AXIS}.controller": "Its controller kind: `nmss` (default), `nmss-paper`, `minimal`, "
-    "`pid`, `plugin-rc`, an installed plug-in's name or `module:factory`.",
+    f"{_AXIS}.controller": f"Its controller kind: {kinds_text()}, an installed plug-in's "
+    f"name or an import path `{IMPORT_PATH_FORM}`.",
     f"{_AXIS}.rig": "Its effects (defaults: the rig's, models/README.md); with `[rig] ideal "
     "= true` none.",
     f"{_AXIS}.rig.coulomb_n": "Coulomb friction of the carriage, N (MuJoCo frictionloss).",
@@ -104,13 +117,10 @@ SCENARIO = {
     f"{_AXIS}.rig.ripple_pitch_m": "The ripple's period in the carriage's position, m.",
     f"{_AXIS}.rig.encoder_resolution_m": "The encoder's count, m: each reading is rounded to "
     "it before the noise (0: no rounding).",
-    f"{_AXIS}.model": 'What its controller is designed from: `"identified"` (default, the '
-    'shipped identified model) or `"reference"` (the rig\'s published model).',
-    f"{_AXIS}.harmonics": "For `nmss`, `nmss-paper` and `minimal`: the harmonics of the cycle "
-    "in the internal model, with DC (default 10).",
-    f"{_AXIS}.params": "Options of the kind: `harmonics` (nmss, nmss-paper, minimal); `kp`, "
-    "`ki`, `kd`, `derivative_filter`, `tracking_gain` (pid); `gain`, `lead`, `period` "
-    '(plugin-rc); `period = "fixed" | "belt"` (nmss); a plug-in\'s own.',
+    f"{_AXIS}.model": f"What its controller is designed from: {models_text(_STRING)}.",
+    f"{_AXIS}.harmonics": f"For {joined(quoted(kinds_taking(HARMONICS_OPTION)), 'and')}: the "
+    "harmonics of the cycle in the internal model, with DC (default 10).",
+    f"{_AXIS}.params": f"Options of the kind: {options_text()}; a plug-in's own.",
     f"{_AXIS}.disturbance": _DISTURBANCE[""],
     **_under(f"{_AXIS}.disturbance", {k: v for k, v in _DISTURBANCE.items() if k}),
     "switch": "Controller switches: each hands an axis over to another kind at a time, "
@@ -150,8 +160,12 @@ LOOP_SCENARIO = {
     "noise.std": "Standard deviation of the white noise added to the output, in the output's unit.",
     **_under("plant", _PLANT),
     "controller": "The controller of the loop.",
-    "controller.kind": '`"nmss"` (exact realization), `"nmss-paper"` (literal) or '
-    '`"minimal"` (sec. 5.1).',
+    "controller.kind": joined(
+        f'`"{k.name}"` ({"default: " if k.name == DEFAULT_KIND else ""}{k.summary})'
+        for k in CATALOGUE.values()
+        if k.model
+    )
+    + ".",
     "controller.lower": "The actuator's lower limit, in the input's unit.",
     "controller.upper": "The actuator's upper limit, in the input's unit.",
     **_under("controller.internal_model", _INTERNAL_MODEL),

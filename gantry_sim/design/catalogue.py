@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 
 __all__ = [
     "CATALOGUE",
+    "COMPILED_KIND_NAMES",
     "DEFAULT_FEEDFORWARD",
     "DEFAULT_KIND",
     "DEFAULT_MODEL",
@@ -67,6 +68,8 @@ class ControllerKind:
         of :data:`FEEDFORWARD_NAMES`.
     model : may a model file or a transfer-function scenario use it (a model of eq. (1) with
         its own internal model and weights)?
+    compiled : is its step a compiled kernel (:mod:`controllers.kernel`), which
+        ``gantry-sim export`` writes as C?
     builder : ``builder(axis, model, plant, limits, options)`` designs it (``options`` a
         dict it may consume); None in this catalogue, attached by
         :mod:`gantry_sim.design.kinds` (its ``KINDS``).
@@ -79,6 +82,7 @@ class ControllerKind:
     choices: Mapping[str, tuple[str, ...]] = field(default_factory=dict)
     default_feedforward: str = "none"
     model: bool = False
+    compiled: bool = True
     builder: Callable | None = None
 
     @property
@@ -110,7 +114,7 @@ CATALOGUE: dict[str, ControllerKind] = {
         ),
         ControllerKind(
             "minimal",
-            "the minimal-realization observer repetitive controller (paper sec. 5.1)",
+            "the minimal-realization observer repetitive controller of the paper's sec. 5.1",
             (HARMONICS_OPTION,),
             _HARMONICS,
             model=True,
@@ -124,6 +128,7 @@ CATALOGUE: dict[str, ControllerKind] = {
             "reference through a ZPETC learning filter, with a low-pass Q",
             ("gain", "lead", "period", "cutoff_hz"),
             frozenset({"lead", "period"}),
+            compiled=False,
         ),
         ControllerKind(
             "pid-ff",
@@ -138,6 +143,8 @@ KIND_NAMES: tuple[str, ...] = tuple(CATALOGUE)
 # Kinds for a model of eq. (1) with its own internal model and weights (a model file, a
 # transfer-function scenario): the paper's two designs, and the NMSS one's literal realization.
 MODEL_KIND_NAMES: tuple[str, ...] = tuple(k.name for k in CATALOGUE.values() if k.model)
+# Kinds whose step is a compiled kernel: those gantry-sim export writes as C.
+COMPILED_KIND_NAMES: tuple[str, ...] = tuple(k.name for k in CATALOGUE.values() if k.compiled)
 DEFAULT_FEEDFORWARD: dict[str, str] = {k.name: k.default_feedforward for k in CATALOGUE.values()}
 
 # What an axis's controller is designed from, and what that is: the model identified on the

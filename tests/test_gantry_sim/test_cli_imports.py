@@ -75,3 +75,43 @@ def test_a_run_without_a_recording_imports_neither_control_matplotlib_nor_rerun(
         ["run", "pick-and-place", "--cycles", "1", "--out", str(tmp_path / "rec"), *rrd]
     )
     assert code == 0 and loaded["rerun"]
+
+
+def _modules_after(statement: str) -> list[str]:
+    """The modules a fresh interpreter holds after ``statement``."""
+    code = f"import json, sys\n{statement}\nprint(json.dumps(sorted(sys.modules)))"
+    proc = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=300, cwd=ROOT
+    )
+    assert proc.returncode == 0, proc.stderr
+    return json.loads(proc.stdout.splitlines()[-1])
+
+
+# The design stack: the controllers' designs run through scipy, the kinds' builders, the
+# design cache and the plug-ins' loader.
+DESIGN_STACK = (
+    "scipy",
+    "gantry_sim.design.kinds",
+    "gantry_sim.design.cache",
+    "gantry_sim.design.plugins",
+)
+
+
+def test_reading_a_scenario_imports_no_design_stack():
+    # controllers.design stays: the package controllers imports it whole, and a [design]
+    # table is read into its Weights.
+    loaded = _modules_after(
+        "import gantry_sim.config.scenario, gantry_sim.config.descriptions\n"
+        "from gantry_sim.config.scenario import load_scenario\n"
+        "load_scenario('pick-and-place'); load_scenario('case-study-1')"
+    )
+    assert not [m for m in loaded if m.startswith(DESIGN_STACK)], loaded
+
+
+def test_the_catalogue_of_kinds_and_the_descriptions_import_nothing_of_the_controllers():
+    loaded = _modules_after(
+        "import gantry_sim.design.catalogue, gantry_sim.design.names\n"
+        "import gantry_sim.config.descriptions, gantry_sim.cli.parser"
+    )
+    heavy = [m for m in loaded if m.startswith(("numpy", "controllers", "mujoco", *DESIGN_STACK))]
+    assert not heavy, heavy
