@@ -149,11 +149,11 @@ DEFAULT_FEEDFORWARD: dict[str, str] = {k.name: k.default_feedforward for k in CA
 
 # What an axis's controller is designed from, and what that is: the model identified on the
 # simulated drives (the default) or the rig's published model.
+DEFAULT_MODEL = "identified"
 DESIGN_MODELS: dict[str, str] = {
-    "identified": "the shipped model identified on the simulated drives",
+    DEFAULT_MODEL: "the shipped model identified on the simulated drives",
     "reference": "the rig's published model",
 }
-DEFAULT_MODEL = "identified"
 MODELS: tuple[str, ...] = tuple(DESIGN_MODELS)
 
 
