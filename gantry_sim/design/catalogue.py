@@ -1,10 +1,12 @@
 """The catalogue of the built-in controller kinds and of the design models, importable without
 designing anything (the command line's help, the configuration schema and the descriptions
-of its keys read it): for each kind its name, what it is, the options it takes and which of
-them are whole numbers, its default reference feedforward, and whether a model file may use
-it. Everything that lists the kinds or their options is derived from these records; the
+of its keys read it): for each kind (:class:`ControllerKind`) its name, what it is, the
+options it takes, which of them are whole numbers and which take one of a few names, its
+default reference feedforward, whether a model file may use it and whether its step is a
+compiled kernel. Everything that lists the kinds or their options is derived from these
+records (:func:`options_text`, :func:`kinds_text`, :func:`models_text` for prose); the
 builders are attached by name in :mod:`gantry_sim.design.kinds`, which checks at import that
-every record has one. Imports nothing beyond the standard library.
+every record has one and none is left over. Imports nothing beyond the standard library.
 """
 
 from __future__ import annotations
