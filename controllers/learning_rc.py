@@ -266,7 +266,7 @@ class ReferenceRepetitiveController(Controller):
         self._e = deque([0.0] * (p + 1), maxlen=p + 1)  # e(k-p) .. e(k)
         self._internals = self.inner.internals
 
-    def _memory(self, e: float, saturating: bool) -> tuple[float, float]:
+    def _memory(self, e: float) -> tuple[float, float]:
         """(v(k) used now, v(k) stored): the memory from the filtered errors up to e(k)."""
         E = self._e
         E.append(e)
@@ -308,7 +308,7 @@ class ReferenceRepetitiveController(Controller):
                 )
             e = self._internals.error
         mark = self._checkpoint()
-        v, held = self._memory(e, False)
+        v, held = self._memory(e)
         if not fault and not (math.isfinite(v) and math.isfinite(self._le[-1])):
             # A finite error so large that the learning filter overflows: nothing of it enters
             # the memory. Refused as a non-finite step, or held as one: the last error learned.
@@ -321,7 +321,7 @@ class ReferenceRepetitiveController(Controller):
                 )
             fault, e = True, self._internals.error
             mark = self._checkpoint()
-            v, held = self._memory(e, False)
+            v, held = self._memory(e)
         try:
             if applied is None:
                 self.inner.step(measurement, reference + v)

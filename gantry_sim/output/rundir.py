@@ -129,16 +129,6 @@ def atomic_write_json(path: Path, data: dict) -> Path:
     return atomic_write_bytes(path, text.encode("utf-8"))
 
 
-def _pid_alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
-
-
 def read_status(directory: Path) -> dict | None:
     """The directory's ``status.json``, with ``state`` ``killed`` when it says ``running`` but
     no live process holds the directory; None when there is none."""

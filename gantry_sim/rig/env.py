@@ -260,7 +260,6 @@ class GantryEnv:
         self._follows_belt = belt.varies
         self._substeps = self.physics.substeps(task.control_dt)
         self._initial = dict(controllers)
-        self._references = refs
         if noise_std is None:  # the drives' own sensors: the encoder's count on the servo's
             noise_std = default_noise_std(self.physics.drive)
         self._noise = SensorNoise(noise_std)  # applied first, inline in the loop (its measure)

@@ -73,7 +73,6 @@ DESIGN = "design"
 MARKERS = "markers"
 CYCLE_MARKER = f"{MARKERS}/cycle_start"
 BELT_MARKER = f"{MARKERS}/belt"  # /markers/belt_NN: a change of the belt's speed
-BELT = "belt"  # belt/speed, belt/measured_speed (mm/s), belt/period (samples)
 BELT_SERIES = {
     "speed": ("belt/speed", "belt speed (mm/s)", (150, 150, 150, 255), 2.0),
     "measured_speed": (
