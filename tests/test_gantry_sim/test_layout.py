@@ -72,10 +72,11 @@ def test_one_module_imports_rerun_and_one_reads_mujoco_indices():
         if any(n.split(".")[0] == "rerun" for n in _imports(p))
     )
     assert rerun and all(p.startswith("gantry_sim/output/recording/") for p in rerun), rerun
-    # MuJoCo indices (name lookups) are made in the physics module alone.
+    # MuJoCo indices (name lookups) are made in the physics package alone (its modules are
+    # the parts of GantryPhysics).
     lookups = sorted(
         str(p.relative_to(ROOT))
         for p in (ROOT / "gantry_sim").rglob("*.py")
         if "mj_name2id" in p.read_text() or "mj_id2name" in p.read_text()
     )
-    assert lookups == ["gantry_sim/rig/physics.py"]
+    assert lookups and all(p.startswith("gantry_sim/rig/physics/") for p in lookups), lookups

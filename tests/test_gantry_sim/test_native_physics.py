@@ -17,10 +17,10 @@ import pytest
 
 from gantry_sim.design.kinds import build_controller
 from gantry_sim.rig import native
-from gantry_sim.rig import physics as physics_module
 from gantry_sim.rig.axis_rig import RIG, servo_rig
 from gantry_sim.rig.mjcf import AXES, SCENE, SERVO_SCENE
 from gantry_sim.rig.physics import GantryPhysics
+from gantry_sim.rig.physics import drives as servo_drives_module
 from gantry_sim.rig.run import run_gantry
 
 pytestmark = pytest.mark.skipif(
@@ -82,8 +82,10 @@ def test_under_stress_the_backends_agree_bit_for_bit(monkeypatch):
     is reached and the drives fold back and release thousands of times; the two backends'
     states, limit flags, fold-backs and statistics stay bit for bit the same at every
     period."""
-    short = {a: dataclasses.replace(d, peak_time_s=0.02) for a, d in physics_module.DRIVES.items()}
-    monkeypatch.setattr(physics_module, "DRIVES", short)
+    short = {
+        a: dataclasses.replace(d, peak_time_s=0.02) for a, d in servo_drives_module.DRIVES.items()
+    }
+    monkeypatch.setattr(servo_drives_module, "DRIVES", short)
     both = [_physics(monkeypatch, b) for b in ("native", "python")]
     rig = servo_rig()
     for ph in both:  # with the rig's force ripple and Stribeck level

@@ -625,10 +625,11 @@ def test_a_servo_parameter_must_leave_each_gain_of_the_drive_finite_and_nonzero(
         ("z.drive_gain", math.nan, "> 0"),
         ("y.velocity_kv", 0.0, "> 0"),
         ("x.peak_force", -1.0, "> 0"),
-        ("y.stiffness", -1.0, ">= 0"),
+        ("y.stiffness", -1.0, "> 0"),
+        ("x.stiffness", 0.0, "> 0"),  # no rest position: the frame would drift on its damper
         ("z.damping", -1e-9, ">= 0"),
         ("x.velocity_ki", -1.0, ">= 0"),
-        ("x.stiffness", math.nan, ">= 0"),
+        ("x.stiffness", math.nan, "> 0"),
     ],
 )
 def test_a_rig_parameter_out_of_its_range_is_refused_naming_its_rule(name, value, rule):
@@ -640,8 +641,8 @@ def test_a_rig_parameter_out_of_its_range_is_refused_naming_its_rule(name, value
     np.testing.assert_array_equal(ph.rig_parameter(name), before)
 
 
-@pytest.mark.parametrize("name", ["x.stiffness", "y.damping", "z.stiffness", "z.velocity_ki"])
-def test_a_stiffness_a_damping_or_an_integral_gain_may_be_zero(name):
+@pytest.mark.parametrize("name", ["y.damping", "x.damping", "z.velocity_ki"])
+def test_a_damping_or_an_integral_gain_may_be_zero(name):
     ph = GantryPhysics(SERVO_SCENE)
     ph.set_rig_parameter(name, 0.0)
     assert not ph.rig_parameter(name).any() and ph.rig_parameter(name).size >= 1
