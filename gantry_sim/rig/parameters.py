@@ -21,6 +21,8 @@ from .mjcf import AXES
 __all__ = [
     "MAX_RATING_N",
     "MIN_RATING_N",
+    "NON_NEGATIVE",
+    "POSITIVE",
     "RIG_PARAMETERS",
     "RIG_PARAMETER_CATALOGUE",
     "SERVO_LOOP_PARAMETERS",
@@ -61,8 +63,9 @@ class Domain:
         return bool(np.all(np.isfinite(values)) and np.all(above))
 
 
-POSITIVE = Domain()  # > 0
-NON_NEGATIVE = Domain(exclusive=False)  # >= 0
+# The two domains of the catalogue (and of the sweep's own parameters): > 0 and >= 0.
+POSITIVE = Domain()
+NON_NEGATIVE = Domain(exclusive=False)
 
 
 @dataclass(frozen=True)
