@@ -39,13 +39,17 @@ OWN_TESTS = {
     ],
     "gantry_sim/sweep/results.py": [T + "test_sweep.py", T + "test_sweep_resume.py"],
     "gantry_sim/runs/analysis.py": [T + "test_analyze.py"],
-    "gantry_sim/rig/physics.py": [
-        T + "test_native_physics.py",
-        T + "test_servo_drive.py",
-        T + "test_rig_effects.py",
-        T + "test_model.py",
-        T + "test_pick_and_place.py",
-    ],
+    # the physics package's parts (GantryPhysics), each with the physics' tests
+    **{
+        f"gantry_sim/rig/physics/{part}.py": [
+            T + "test_native_physics.py",
+            T + "test_servo_drive.py",
+            T + "test_rig_effects.py",
+            T + "test_model.py",
+            T + "test_pick_and_place.py",
+        ]
+        for part in ("core", "drives", "effects", "rig_parameters", "scene")
+    },
 }
 ALSO_COPY = ["models", "examples", "docs", "scripts", "README.md", "CHANGELOG.md", "mkdocs.yml"]
 _IGNORED = shutil.ignore_patterns(".git", "mutants*", "__pycache__", "*.egg-info")

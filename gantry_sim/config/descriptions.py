@@ -7,9 +7,17 @@ key without a description and a description without a key.
 from __future__ import annotations
 
 from ..drives import drives_text
+from ..rig.parameters import RIG_PARAMETER_CATALOGUE
 
 # The drive kinds, from their catalogue (the reference's Markdown: each name quoted in code)
 _DRIVES = drives_text('`"')
+
+
+def _rig_parameters(servo_only: bool) -> str:
+    """The rig parameters of the catalogue on either drives or on the servo drives only, as
+    the reference names them (X's, in code)."""
+    return ", ".join(f"`x.{p.name}`" for p in RIG_PARAMETER_CATALOGUE if p.servo_only == servo_only)
+
 
 __all__ = ["DESCRIPTIONS"]
 
@@ -192,10 +200,13 @@ SWEEP = {
     "is run.",
     "monte_carlo": "Random rigs for each grid point.",
     "monte_carlo.samples": "How many rigs each grid point runs.",
-    "monte_carlo.parameters": "Each perturbed parameter (`x.mass`, `x.drive_gain`, "
-    "`x.stiffness`, `x.damping`, `x.friction`, `x.ripple` for each axis, and on the servo "
-    "drives only `x.velocity_kv`, `x.velocity_ki`, `x.peak_force`, `x.continuous_force`; "
-    "`payload.mass_kg`, `belt.speed`, `noise.std`) and its distribution: `uniform` (`low`, "
+    # The rig's from its catalogue; the sweep's own (gantry_sim.sweep.parameters, a layer
+    # above) named here, checked against the sweep's PARAMETERS by the test suite.
+    "monte_carlo.parameters": "Each perturbed parameter ("
+    + _rig_parameters(servo_only=False)
+    + ", `x.friction`, `x.ripple` for each axis, and on the servo drives only "
+    + _rig_parameters(servo_only=True)
+    + "; `payload.mass_kg`, `belt.speed`, `noise.std`) and its distribution: `uniform` (`low`, "
     "`high`), `normal` "
     "(`mean`, `std`, optionally `low`, `high`), `lognormal` (`median`, `sigma`) or `choice` "
     "(`values`); `relative = true` makes a draw a factor of the nominal value.",
