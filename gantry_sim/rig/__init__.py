@@ -1,7 +1,8 @@
 """The simulated rig: the MJCF gantry and its facts (:mod:`.mjcf`, :mod:`.physics`, the one
-module that knows MuJoCo indices), the rig's published axis models (:mod:`.axis_models`), the
-pick-and-place task (:mod:`.task`), the steppable environment (:mod:`.env`) and the effects it
-composes (:mod:`.effects`), and batch runs over it (:mod:`.run`)."""
+package that knows MuJoCo indices, and the rig parameters' catalogue, :mod:`.parameters`),
+the rig's published axis models (:mod:`.axis_models`), the pick-and-place task
+(:mod:`.task`), the steppable environment (:mod:`.env`) and the effects it composes
+(:mod:`.effects`), and batch runs over it (:mod:`.run`)."""
 
 from .effects import (
     DEFAULT_NOISE_STD,

@@ -1,11 +1,12 @@
 """Robustness sweeps: ``gantry-sim sweep SWEEP.toml``, a grid of scenario settings times
 Monte Carlo rigs, run on every core or on a Dask cluster.
 
-The spec (:mod:`.spec`), the cases run in worker processes that reuse the compiled model and
-the controllers (:mod:`.worker`), the backends (:mod:`.backends`: a local process pool, Dask),
-the sweep's directory, results and statistics (:mod:`.run`, :mod:`.results`), the plots
-(:mod:`.plots`) and the worst cases re-run with a recording (:mod:`.record`). Names import
-on first use.
+The spec (:mod:`.spec`; its parameters, distributions, grid and checks in :mod:`.parameters`,
+:mod:`.distributions`, :mod:`.grid`, :mod:`.checks`), the cases run in worker processes that
+reuse the compiled model and the controllers (:mod:`.worker`), the backends
+(:mod:`.backends`: a local process pool, Dask), the sweep's directory, results and
+statistics (:mod:`.run`, :mod:`.results`), the plots (:mod:`.plots`) and the worst cases
+re-run with a recording (:mod:`.record`). Names import on first use.
 """
 
 from __future__ import annotations

@@ -23,7 +23,10 @@ value when relative, finite numbers in the parameter's domain, and set on the co
 which must take them; a belt the task can pick from; the servo drives' own parameters,
 ``x.velocity_kv``, ``x.velocity_ki``, ``x.peak_force``, ``x.continuous_force``, only in a
 scenario on the servo drives). Every error names the file, the key path and the rule
-(:class:`SweepError`).
+(:class:`SweepError`). The parameters are :mod:`.parameters`'s (the rig's from its
+catalogue, :mod:`gantry_sim.rig.parameters`), their distributions :mod:`.distributions`'s,
+the grid's keys :mod:`.grid`'s and the checks that need the scenario :mod:`.checks`'s; this
+module reads the spec, makes its cases and gives every one of those names.
 
 Cases: grid points in the order of the cartesian product (the first grid key varies
 slowest), each with ``samples`` Monte Carlo samples; case ``i`` is sample ``i % samples`` of
