@@ -46,6 +46,11 @@ class PhysicsDivergence(RuntimeError):
 class GantryPhysics(ServoDrives, AxisEffects, RigParameters, SceneAccess):
     """A compiled gantry scene with named access to axes, parts and the gripper.
 
+    Its methods come in parts, a module each of :mod:`gantry_sim.rig.physics`: this core
+    (the model, the step, the axes), the servo drives (:class:`.drives.ServoDrives`), the
+    rig's effects (:class:`.effects.AxisEffects`), the rig parameters
+    (:class:`.rig_parameters.RigParameters`) and the scene (:class:`.scene.SceneAccess`).
+
     Parameters
     ----------
     path : str or Path, optional
