@@ -305,3 +305,12 @@ def test_a_non_finite_state_on_every_axis_names_them_all():
         "non-finite state)"
     )
     assert exc.axis in AXES and exc.time == physics.time
+
+
+def test_a_divergence_on_several_axes_blames_the_first_in_axis_order():
+    # The documented rule (PhysicsDivergence): with Y and Z both non-finite, the axis is Y.
+    physics = GantryPhysics(SCENE)
+    for a in ("y", "z"):
+        physics.data.qvel[physics.axis_dofs(a)] = math.nan
+    exc = physics._divergence(physics._warning_counts())
+    assert exc.axis == "y" and "on axes y, z" in str(exc)

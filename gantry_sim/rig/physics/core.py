@@ -35,7 +35,9 @@ MIN_TIMESTEP = 1e-6
 
 class PhysicsDivergence(RuntimeError):
     """The physics diverged (MuJoCo bad qacc/qpos/qvel or a non-finite state), or MuJoCo
-    stopped it with an error (``axis`` None)."""
+    stopped it with an error (``axis`` None). ``axis``: the axis whose state is not finite,
+    the first in :data:`AXES` order when several are (the message names them all), else the
+    one with the largest velocity or acceleration; ``time``: the physics' time (s)."""
 
     def __init__(self, message: str, axis: str | None, time: float) -> None:
         super().__init__(message)
