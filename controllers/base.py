@@ -178,7 +178,9 @@ class LinearController(Controller):
         self._size = len(spec.state)
         self.dt = dt
         self.limits = limits
-        self._lo, self._hi = limits.lower, limits.upper
+        # The bounds the step saturates its command to now (V): the limits, which a feedforward
+        # wrapper (controllers.feedforward.FeedforwardController) shifts by its share.
+        self.saturation_lower, self.saturation_upper = limits.lower, limits.upper
         self.on_nonfinite = on_nonfinite
         self.reset()
 
@@ -225,10 +227,10 @@ class LinearController(Controller):
             ) from None
         if n != self._size:
             raise ConfigurationError(f"state must hold {self._size} values; got {n}")
-        s = _finite_numbers("state", state)
+        s = finite_numbers("state", state)
         if not isinstance(internals, Internals):
             raise ConfigurationError(f"internals must be an Internals; got {internals!r}")
-        self._s, self._internals = s, _checked_internals(tuple(internals))
+        self._s, self._internals = s, checked_internals(tuple(internals))
 
     def reset(self) -> None:
         self._s = [0.0] * self._size
@@ -252,7 +254,9 @@ class LinearController(Controller):
             e = _checked_error(measurement, reference, e)  # a bool is refused, a float64 taken
         if e - e == 0.0:  # the kernel itself, as step runs it, without step's call
             try:
-                self._internals = out = self._kernel(self._s, e, self._lo, self._hi, False)
+                self._internals = out = self._kernel(
+                    self._s, e, self.saturation_lower, self.saturation_upper, False
+                )
                 return out
             except NonFiniteCommandError:
                 pass  # state unchanged: step raises or holds, by the policy
@@ -270,7 +274,9 @@ class LinearController(Controller):
             e = _checked_error(measurement, reference, e)
         if e - e == 0.0:  # finite (inf - inf and NaN - NaN are NaN); cheaper than isfinite
             try:
-                self._internals = out = self._kernel(self._s, e, self._lo, self._hi, False)
+                self._internals = out = self._kernel(
+                    self._s, e, self.saturation_lower, self.saturation_upper, False
+                )
                 return out[2]
             except NonFiniteCommandError as exc:
                 if self.on_nonfinite == "raise":
@@ -346,7 +352,7 @@ class LinearController(Controller):
                 f"snapshot values must be a tuple of {n} states and {len(Internals._fields)} "
                 f"internals; got {values!r}"
             )
-        return _finite_numbers("snapshot state", values[:n]), _checked_internals(values[n:])
+        return finite_numbers("snapshot state", values[:n]), checked_internals(values[n:])
 
     def _owner(self) -> str:
         return f"{type(self).__name__}[{self._size}]#{id(self):x}"
@@ -373,7 +379,7 @@ class LinearController(Controller):
         transfer function is L = -C(z) G(z), the closed loop from r to y is
         ``control.feedback(L, 1)`` (see :func:`controllers.analysis.loop_to_control`).
         """
-        return _state_space_system(self.state_space(), self.dt)
+        return state_space_system(self.state_space(), self.dt)
 
     def state_space(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """The unsaturated controller as x_c(k+1) = A x_c + B e, u(k) = C x_c + D e.
@@ -459,12 +465,12 @@ def _finite_number(name: str, x) -> float:
     return x
 
 
-def _finite_numbers(name: str, values) -> list[float]:
+def finite_numbers(name: str, values) -> list[float]:
     """``values`` as a list of floats, each checked by :func:`_finite_number`."""
     return [_finite_number(f"{name}[{i}]", x) for i, x in enumerate(values)]
 
 
-def _checked_internals(values: tuple) -> Internals:
+def checked_internals(values: tuple) -> Internals:
     """An :class:`Internals` from its 8 values: finite numbers and the two bool flags."""
     fields = Internals._fields
     if len(values) != len(fields):
@@ -480,7 +486,7 @@ def _checked_internals(values: tuple) -> Internals:
     return Internals(*out)
 
 
-def _state_space_system(matrices, dt: float):
+def state_space_system(matrices, dt: float):
     """A python-control ``StateSpace`` from e to u with these (A, B, C, D), sample time dt."""
     import control
 

@@ -240,8 +240,9 @@ def export_c(controller, name: str, *, design: Mapping[str, object] | None = Non
         ]
         if isinstance(ff, ZPETCFeedforward):
             fields += [
-                f"    double ff_s[{ff._size}];  /* the planned reference, oldest first */",
-                f"    double ff_u[{max(len(ff._den) - 1, 1)}];  /* its past outputs */",
+                f"    double ff_s[{ff.memory_size}];  /* the planned reference, oldest first */",
+                f"    double ff_u[{max(len(ff.design.denominator) - 1, 1)}];"
+                "  /* its past outputs */",
             ]
         else:
             fields += ["    double ff_s[2];  /* s(k - 1), s(k) */"]
@@ -261,9 +262,12 @@ def export_c(controller, name: str, *, design: Mapping[str, object] | None = Non
             "in, the applied command u_act(k) out (also in st->out_applied).",
         ]
     stamp = hashlib.sha256()
-    for part in (repr(lowered), repr(limits), repr(preview), repr(getattr(ff, "_num", ()))):
+    zpetc = getattr(ff, "design", None)  # a ZPETC feedforward's filter
+    numerator = getattr(zpetc, "numerator", ())
+    denominator = getattr(zpetc, "denominator", ())
+    for part in (repr(lowered), repr(limits), repr(preview), repr(numerator)):
         stamp.update(part.encode())
-    for part in (repr(getattr(ff, "_den", ())), repr(getattr(ff, "coefficients", ()))):
+    for part in (repr(denominator), repr(getattr(ff, "coefficients", ()))):
         stamp.update(part.encode())
     about = [
         f"{N}: a controller designed with gantry-rc, as standalone C99.",
@@ -387,7 +391,8 @@ def _feedforward(N: str, ff) -> list[str]:
             f"    return {c0} * r0 + {c1} * (r1 - rm) / (2.0 * T)"
             f" + {c2} * (r1 - 2.0 * r0 + rm) / (T * T);\n}}\n\n",
         ]
-    num, den, p, size = ff._num, ff._den, ff.preview, ff._size
+    num, den = ff.design.numerator, ff.design.denominator
+    p, size = ff.preview, ff.memory_size
     nu = len(den) - 1
     # the rest level's ratio as the Python generator sums it (Python's own float sum)
     total_num, total_den = sum(num), sum(den)

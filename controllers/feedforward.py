@@ -40,7 +40,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .base import Controller, Internals, Snapshot, _checked_internals
+from .base import Controller, Internals, Snapshot, checked_internals
 from .errors import ConfigurationError, NonFiniteMeasurementError
 from .plant import DiscretePlant
 
@@ -224,7 +224,8 @@ class ZPETCFeedforward(_Generator):
         self.preview = self.design.preview
         self._num = self.design.numerator
         self._den = self.design.denominator
-        self._size = max(len(self._num), self.preview + 1)
+        # the planned references it keeps: its numerator's length, and at least its preview
+        self.memory_size = max(len(self._num), self.preview + 1)
         self.reset()
 
     def reset(self) -> None:
@@ -244,7 +245,7 @@ class ZPETCFeedforward(_Generator):
         if self._s is None:
             r0 = float(future[0])
             u0 = r0 * sum(num) / sum(den)
-            size = self._size
+            size = self.memory_size
             self._s = deque([r0] * (size - p - 1) + [float(x) for x in future], maxlen=size)
             self._u = deque([u0] * (len(den) - 1), maxlen=len(den) - 1)
         else:
@@ -286,7 +287,7 @@ class ZPETCFeedforward(_Generator):
 
     def load(self, state: tuple) -> None:
         s, u = state
-        self._s = None if s is None else deque(s, maxlen=self._size)
+        self._s = None if s is None else deque(s, maxlen=self.memory_size)
         self._u = None if u is None else deque(u, maxlen=len(self._den) - 1)
 
 
@@ -368,7 +369,7 @@ class FeedforwardController(Controller):
     """
 
     def __init__(self, inner: Controller, feedforward) -> None:
-        if not (hasattr(inner, "_lo") and hasattr(inner, "_hi")):
+        if not (hasattr(inner, "saturation_lower") and hasattr(inner, "saturation_upper")):
             raise ConfigurationError(
                 f"feedforward needs a built-in feedback controller (a LinearController or the "
                 f"plug-in RC); got a {type(inner).__name__}"
@@ -377,7 +378,10 @@ class FeedforwardController(Controller):
         self.feedforward = feedforward
         self.preview = feedforward.preview
         self.dt, self.limits, self.on_nonfinite = inner.dt, inner.limits, inner.on_nonfinite
-        self._lo, self._hi = inner._lo, inner._hi
+        self.saturation_lower, self.saturation_upper = (
+            inner.saturation_lower,
+            inner.saturation_upper,
+        )
         if hasattr(inner, "set_period"):
             self.set_period = inner.set_period
         self.reset()
@@ -412,7 +416,10 @@ class FeedforwardController(Controller):
         future, mark = self._future, (ff.mark() if hasattr(ff, "mark") else None)
         uff = self._offset(reference)
         inner = self.inner
-        inner._lo, inner._hi = self._lo - uff, self._hi - uff
+        inner.saturation_lower, inner.saturation_upper = (
+            self.saturation_lower - uff,
+            self.saturation_upper - uff,
+        )
         try:
             inner.step(measurement, reference)
         except Exception:  # the feedback refused the step: the generator as it was too
@@ -421,7 +428,10 @@ class FeedforwardController(Controller):
             self._future = future
             raise
         finally:
-            inner._lo, inner._hi = self._lo, self._hi
+            inner.saturation_lower, inner.saturation_upper = (
+                self.saturation_lower,
+                self.saturation_upper,
+            )
         return self._record(uff)
 
     def track(self, measurement: float, reference: float, applied: float) -> None:
@@ -464,7 +474,7 @@ class FeedforwardController(Controller):
             got = snapshot.owner if isinstance(snapshot, Snapshot) else type(snapshot).__name__
             raise ConfigurationError(f"snapshot of {got!r} cannot be restored into this controller")
         inner, ff, uff, internals = snapshot.values
-        internals = _checked_internals(internals)
+        internals = checked_internals(internals)
         self.inner.restore(inner)
         self.feedforward.load(ff)
         self._uff, self._internals = float(uff), internals

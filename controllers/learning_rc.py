@@ -33,7 +33,7 @@ from collections import deque
 
 import numpy as np
 
-from .base import Controller, Internals, LinearController, Snapshot, _checked_internals
+from .base import Controller, Internals, LinearController, Snapshot, checked_internals
 from .errors import (
     ConfigurationError,
     DesignError,
@@ -242,20 +242,20 @@ class ReferenceRepetitiveController(Controller):
 
     # the limits the step saturates to: the inner's (a feedforward wrapper shifts them)
     @property
-    def _lo(self) -> float:
-        return self.inner._lo
+    def saturation_lower(self) -> float:
+        return self.inner.saturation_lower
 
-    @_lo.setter
-    def _lo(self, value: float) -> None:
-        self.inner._lo = value
+    @saturation_lower.setter
+    def saturation_lower(self, value: float) -> None:
+        self.inner.saturation_lower = value
 
     @property
-    def _hi(self) -> float:
-        return self.inner._hi
+    def saturation_upper(self) -> float:
+        return self.inner.saturation_upper
 
-    @_hi.setter
-    def _hi(self, value: float) -> None:
-        self.inner._hi = value
+    @saturation_upper.setter
+    def saturation_upper(self, value: float) -> None:
+        self.inner.saturation_upper = value
 
     def reset(self) -> None:
         self.inner.reset()
@@ -364,7 +364,7 @@ class ReferenceRepetitiveController(Controller):
             got = snapshot.owner if isinstance(snapshot, Snapshot) else type(snapshot).__name__
             raise ConfigurationError(f"snapshot of {got!r} cannot be restored into this controller")
         inner, v, le, e, learn, internals = snapshot.values
-        internals = _checked_internals(internals)
+        internals = checked_internals(internals)
         self.inner.restore(inner)
         self._v = deque(v, maxlen=self._v.maxlen)
         self._le = deque(le, maxlen=self._le.maxlen)

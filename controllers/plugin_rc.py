@@ -30,9 +30,9 @@ from .base import (
     Limits,
     LinearController,
     Snapshot,
-    _checked_internals,
-    _finite_numbers,
-    _state_space_system,
+    checked_internals,
+    finite_numbers,
+    state_space_system,
 )
 from .errors import ConfigurationError, NonFiniteCommandError, NonFiniteMeasurementError
 
@@ -216,10 +216,10 @@ class PlugInRepetitiveController(Controller):
                 raise ConfigurationError(
                     f"plug-in RC snapshot {name} must be a tuple of {size} numbers; got {values!r}"
                 )
-            memories.append(_finite_numbers(f"snapshot {name}", values))
+            memories.append(finite_numbers(f"snapshot {name}", values))
         if not isinstance(internals, tuple):
             raise ConfigurationError(f"snapshot internals must be a tuple; got {internals!r}")
-        internals = _checked_internals(internals)
+        internals = checked_internals(internals)
         self.inner._load(*inner_state)
         self._v = deque(memories[0], maxlen=self._v.maxlen)
         self._e = deque(memories[1], maxlen=self._e.maxlen)
@@ -261,4 +261,4 @@ class PlugInRepetitiveController(Controller):
     def to_control(self):
         """The unsaturated controller as a discrete python-control ``StateSpace`` from e to u,
         with the sign convention of :meth:`controllers.base.LinearController.to_control`."""
-        return _state_space_system(self.state_space(), self.dt)
+        return state_space_system(self.state_space(), self.dt)

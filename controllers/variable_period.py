@@ -269,7 +269,7 @@ class VariablePeriodNMSS(LinearController):
         self._nd = first.design.A_d.shape[0]
         self.dt = first.dt
         self.limits = first.limits
-        self._lo, self._hi = first.limits.lower, first.limits.upper
+        self.saturation_lower, self.saturation_upper = first.limits.lower, first.limits.upper
         self.on_nonfinite = first.on_nonfinite
         self.reset()
 

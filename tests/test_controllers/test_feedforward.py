@@ -350,7 +350,7 @@ def test_bad_feedforward_inputs_name_the_value_and_the_rule():
         make_feedforward("spline", MP)
 
     class HalfLimits:
-        _lo = -1.0
+        saturation_lower = -1.0
 
     with pytest.raises(
         ConfigurationError,

@@ -172,9 +172,9 @@ def test_reference_rc_snapshot_restores_its_memories():
 def test_reference_rc_inside_a_feedforward_saturates_the_sum():
     # The feedforward wrapper shifts the limits the step saturates to: those of the inner PID.
     c = ReferenceRepetitiveController(_pid(), MP, period=12, gain=0.6, q_filter=(1.0,))
-    assert (c._lo, c._hi) == (-10.0, 10.0)
-    c._lo, c._hi = -3.0, 4.0
-    assert (c.inner._lo, c.inner._hi) == (-3.0, 4.0)
+    assert (c.saturation_lower, c.saturation_upper) == (-10.0, 10.0)
+    c.saturation_lower, c.saturation_upper = -3.0, 4.0
+    assert (c.inner.saturation_lower, c.inner.saturation_upper) == (-3.0, 4.0)
     f = FeedforwardController(
         ReferenceRepetitiveController(_pid(), MP, period=12, gain=0.6, q_filter=(1.0,)),
         VelocityFeedforward(MP),

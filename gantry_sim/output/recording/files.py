@@ -13,15 +13,15 @@ FLUSH_TIMEOUT_S = 15.0  # a flush that takes longer stops the recording (its wri
 # Set once a recording's writer failed (a full disk) in this process: rerun's own shutdown
 # may then wait on its dead file writer, so the command line ends the process without it
 # (gantry_sim.cli.entry), once every file of the run is closed.
-_WRITER_FAILED: list[bool] = []
+WRITER_FAILURES: list[bool] = []
 
 
 def writer_failed() -> bool:
-    """Whether a recording's writer failed in this process (see :data:`_WRITER_FAILED`)."""
-    return bool(_WRITER_FAILED)
+    """Whether a recording's writer failed in this process (see :data:`WRITER_FAILURES`)."""
+    return bool(WRITER_FAILURES)
 
 
-def _disconnect(rec) -> bool:
+def disconnect(rec) -> bool:
     """``rec.disconnect()``, given at most :data:`FLUSH_TIMEOUT_S`: after its file writer
     died (a full disk) a disconnect was seen to wait for ever. Returns whether it finished."""
     done = threading.Event()
@@ -45,7 +45,7 @@ class RecordingError(OSError):
     """A recording could not be written, closed or verified; it stays at its partial path."""
 
 
-def _verify(path: Path) -> None:
+def verify_recording(path: Path) -> None:
     """Read the file back: a full disk can leave a short file without any error on writing."""
     import rerun.chunk
 

@@ -48,12 +48,12 @@ from .documents import (
     resolve_margins,
 )
 from .files import (
-    _WRITER_FAILED,
     FLUSH_TIMEOUT_S,
+    WRITER_FAILURES,
     RecordingError,
-    _disconnect,
-    _verify,
+    disconnect,
     partial_path,
+    verify_recording,
 )
 from .scene import SceneLog
 from .series import SeriesLog
@@ -214,7 +214,7 @@ class RecordingWriter:
                 self._drives(drives)
         except Exception as exc:  # rerun reports a failed file writer as RuntimeError
             self.error = f"{type(exc).__name__}: {exc}"
-            _WRITER_FAILED.append(True)
+            WRITER_FAILURES.append(True)
             self.abandon()
 
     def _send_blueprint(self, *, final: bool = False) -> None:
@@ -395,12 +395,12 @@ class RecordingWriter:
             if note:
                 self._rec.log(EVENTS, rr.TextLog(note, level="WARN"), static=True)
             self._rec.flush(timeout_sec=FLUSH_TIMEOUT_S)
-            if not _disconnect(self._rec):
+            if not disconnect(self._rec):
                 raise OSError(f"its writer did not stop within {FLUSH_TIMEOUT_S:g} s")
-            _verify(self.partial)
+            verify_recording(self.partial)
             os.replace(self.partial, self.path)
         except Exception as exc:  # rerun reports a full disk as its own error type
-            _WRITER_FAILED.append(True)
+            WRITER_FAILURES.append(True)
             raise RecordingError(
                 f"cannot write the recording {self.path} (kept as {self.partial.name}): {exc}"
             ) from exc
@@ -410,7 +410,7 @@ class RecordingWriter:
 
     def abandon(self) -> None:
         """Stop writing, leaving what was flushed at the partial path."""
-        _disconnect(self._rec)
+        disconnect(self._rec)
         self._release()
 
     def _release(self) -> None:
