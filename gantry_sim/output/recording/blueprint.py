@@ -78,16 +78,22 @@ def tick_range(low: float, high: float) -> tuple[float, float]:
         step *= 10
 
 
-def readable_range(low: float, high: float) -> tuple[float, float] | None:
+def readable_range(low: float, high: float, most: int | None = None) -> tuple[float, float] | None:
     """A y range around [low, high] (which holds 0, where the markers are) on which rerun's
     powers-of-10 ticks label three values at least, or None when its own range does: data
     whose span holds fewer than three multiples of its power of ten (0 to 10 mm, +-60 um)
-    get the next multiples, and 5 % of margin so that no label sits on an edge."""
+    get the next multiples, and 5 % of margin so that no label sits on an edge. ``most``: the
+    labels a short view has room for; a span holding more multiples than that (+-50 um: 9
+    multiples of 10) is labelled by rerun at the next power of ten only (0 alone), so it
+    gets three multiples of that one (+-100 um)."""
     if not (math.isfinite(low) and math.isfinite(high)) or high <= low:
         return None
     s = 10 ** math.floor(math.log10(high - low))
     a, b = math.ceil(low / s), math.floor(high / s)
-    if b - a + 1 >= 3:
+    if most is not None and b - a + 1 > most:
+        s *= 10
+        a, b = math.ceil(low / s), math.floor(high / s)
+    elif b - a + 1 >= 3:
         return None
     while b - a + 1 < 3:
         if low - (a - 1) * s <= (b + 1) * s - high:
@@ -97,6 +103,17 @@ def readable_range(low: float, high: float) -> tuple[float, float] | None:
     lo, hi = min(low, a * s), max(high, b * s)
     pad = 0.05 * (hi - lo)
     return lo - pad, hi + pad
+
+
+STEADY_LABELS = 5  # the tick labels the steady error's view (about 100 px at 1080p) shows
+
+
+def padded_range(low: float, high: float) -> tuple[float, float] | None:
+    """[low, high] with 5 % of margin on each side (None when it is empty or not finite)."""
+    if not (math.isfinite(low) and math.isfinite(high)) or high <= low:
+        return None
+    pad = 0.05 * (high - low)
+    return low - pad, high + pad
 
 
 VIEW_FIELDS = {  # the series each view of an axis shows (for its extent)
@@ -110,10 +127,17 @@ def _y_range(r) -> dict:
     return {} if r is None else {"axis_y": rrb.ScalarAxis(range=r, zoom_lock=False)}
 
 
-def _events() -> rrb.TextLogView:  # a view appears once in a blueprint: one per tab
+# The levels of the events that change a run's course (belt speed changes, controller
+# switches, end stops, drive limits, missed parts), which the axes tab lists; the parts'
+# routine arrivals, picks and places (INFO) are in the 3D tab's log and on the markers.
+NOTABLE_LEVELS = ("CRITICAL", "ERROR", "WARN")
+
+
+def _events(notable: bool = False) -> rrb.TextLogView:  # a view appears once: one per tab
     return rrb.TextLogView(
         origin=f"/{EVENTS}",
-        name="events",
+        name="events: belt, switches, limits, missed parts" if notable else "events",
+        rows=rrb.TextLogRows(filter_by_log_level=list(NOTABLE_LEVELS)) if notable else None,
         columns=rrb.TextLogColumns(
             timeline_columns=[
                 rrb.encodings.TimelineColumn(TIMELINE, visible=False),  # in the text
@@ -172,6 +196,8 @@ def blueprint(
 
     def y(a: str, view: str) -> dict:
         e = (extents or {}).get((a, view))
+        if e and view == "steady":  # always its own range: rerun's would fit the transient
+            return _y_range(readable_range(*e, most=STEADY_LABELS) or padded_range(*e))
         return _y_range(readable_range(*e) if e else None)
 
     for a in axes:
@@ -280,10 +306,10 @@ def blueprint(
                 **_y_range((belt_ranges or {}).get("period")),
             ),
         ]
-    bottom.append(_events())
+    bottom.append(_events(notable=True))
     lower = rrb.Horizontal(*bottom, column_shares=[2, 2, 3][-len(bottom) :])
     tabs = [
-        rrb.Vertical(rrb.Horizontal(*columns), lower, row_shares=[6, 1.1], name="axes"),
+        rrb.Vertical(rrb.Horizontal(*columns), lower, row_shares=[6, 1.5], name="axes"),
         rrb.Horizontal(*learning, name=LEARNING_TAB),
         rrb.Horizontal(
             *per_cycle,

@@ -9,6 +9,8 @@ task follows the belt), given to :meth:`CycleLog.append` as sample indices."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import rerun as rr
 
@@ -219,13 +221,20 @@ class CycleLog:
         self.closed += len(bounds)
 
     def extents(self) -> dict:
-        """Per axis the per-cycle figures' range from cycle :data:`STEADY_FROM_CYCLE` on (with
-        0), and the error's from that cycle on: the views' y ranges."""
+        """Per axis the views' y ranges: the per-cycle figures' from cycle
+        :data:`STEADY_FROM_CYCLE` on (with 0), and the steady error's: +- the largest peak of the
+        last :data:`STEADY_CYCLES` complete cycles from that cycle on, so that the steady band
+        fills the view (the learning transient at the start of cycle 3 may leave it, the
+        whole-error view above shows it), or the error's whole range from that cycle on before
+        such a cycle is complete."""
         out = dict(self.steady_extents)
         k = STEADY_FROM_CYCLE - 1
         for a in self.axes:
             if len(self.peak[a]) > k:
                 merge_extent(out, (a, "per_cycle"), self.peak[a][k:] + self.rms[a][k:])
+                last = [p for p in self.peak[a][k:][-STEADY_CYCLES:] if math.isfinite(p)]
+                if last and max(last) > 0:
+                    out[(a, "steady")] = (-max(last), max(last))
         return out
 
     def figures(self) -> dict:
