@@ -14,7 +14,29 @@ def bench_against(python: str, *, repeats: int = 5, cycles: int | None = None) -
     interpreter ``python`` imports (another version installed in another environment, for
     example the commit before, ``pip install`` of a worktree of it), in ``repeats``
     interleaved rounds on the same machine. The ratio this / that is per round, then its
-    median and range."""
+    median and range.
+
+    Parameters
+    ----------
+    python : str
+        The other version's interpreter (run without this process's PYTHONPATH).
+    repeats : int
+        Interleaved rounds.
+    cycles : int, optional
+        Cycles of each run (default: the scenario's).
+
+    Returns
+    -------
+    dict
+        ``this_realtime_factor``, ``other_realtime_factor`` and ``ratio``, each
+        ``{"median", "min", "max"}``; the ``gantry_sim`` each ``imports`` and every
+        factor (``realtime_factors``).
+
+    Raises
+    ------
+    subprocess.CalledProcessError
+        If either interpreter cannot import ``gantry_sim`` or its run fails.
+    """
     import json
     import os
     import subprocess

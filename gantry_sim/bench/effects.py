@@ -13,8 +13,23 @@ def bench_effects(*, duration: float = 30.0, repeats: int = 5) -> dict:
     """The cost of each of the rig's effects: the pick-and-place run (three NMSS controllers)
     on the ideal plant, with each effect of the default drives' rig
     (:func:`gantry_sim.rig.axis_rig.servo_rig`) alone, and with all of them, interleaved in
-    each repeat. ``cost_us_per_period`` is the median over repeats of (run - ideal run) per
-    control period; ``realtime_factor`` the median real-time factor of each."""
+    each repeat.
+
+    Parameters
+    ----------
+    duration : float
+        Simulated time of each run, s.
+    repeats : int
+        Repeats of the runs.
+
+    Returns
+    -------
+    dict
+        ``cost_us_per_period[effect]``: the median over repeats of (run - ideal run) per
+        control period, microseconds, with ``cost_spread_us_per_period`` (min, max);
+        ``realtime_factor[variant]``: the median real-time factor of each run (``ideal``,
+        each effect alone, ``all``).
+    """
     import dataclasses
 
     from ..design.kinds import reference_nmss_controller

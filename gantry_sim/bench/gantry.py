@@ -38,15 +38,31 @@ def bench_gantry(*, duration: float = 60.0, repeats: int = 7, sleep: bool = True
     ratios are medians over repeats of per-repeat ratios, so that the machine's drifts do not
     fall between them, with their spread (min, max) over the repeats.
 
-    Top-level keys are the default drives' (servo): ``gantry_realtime_factor``,
-    ``gantry_overhead_ratio`` = bare / run (issue 3's figure), ``gantry_replay_ratio`` =
-    replay / run (the loop's own cost), ``bare_inputs_ratio`` = inputs / run (the run against
-    its bare ``mj_step`` loop with the same inputs), ``task_physics_ratio`` = bare / replay, with
-    ``*_range`` spreads. ``drives[kind]`` holds each drive's ``gantry_realtime_factor``,
-    ``replay_realtime_factor``, ``gantry_replay_ratio``, ``loop_us_per_period`` and their
-    ranges; ``ideal_damper_realtime_factor`` and ``ideal_damper_replay_ratio`` repeat the
-    ideal dampers' beside the servo's. ``sleep=False`` times everything with the models'
-    sleeping disabled, for comparison.
+    Parameters
+    ----------
+    duration : float
+        Simulated time of each loop, s.
+    repeats : int
+        Repeats of the loops.
+    sleep : bool
+        False: every loop with the models' sleeping disabled, for comparison.
+
+    Returns
+    -------
+    dict
+        Top-level keys are the default drives' (servo): ``gantry_realtime_factor``,
+        ``gantry_overhead_ratio`` = bare / run (issue 3's figure), ``gantry_replay_ratio`` =
+        replay / run (the loop's own cost), ``bare_inputs_ratio`` = inputs / run (the run
+        against its bare ``mj_step`` loop with the same inputs), ``task_physics_ratio`` = bare
+        / replay, with ``*_range`` spreads. ``drives[kind]`` holds each drive's
+        ``gantry_realtime_factor``, ``replay_realtime_factor``, ``gantry_replay_ratio``,
+        ``loop_us_per_period`` and their ranges; ``ideal_damper_realtime_factor`` and
+        ``ideal_damper_replay_ratio`` repeat the ideal dampers' beside the servo's.
+
+    Raises
+    ------
+    RuntimeError
+        If ``GantryPhysics()`` is not the servo drives, or ``GantryPhysics(SCENE)`` is.
     """
     import mujoco
 

@@ -13,8 +13,22 @@ def bench_identify(*, repeats: int = 1) -> dict:
     """Wall time of a full three-axis identification as ``gantry-sim identify`` makes it (the
     three axes' sine tests at once, each axis's order chosen, its fit and discretization),
     its median and spread over ``repeats``, split into the tests and the fits; and the tests
-    stepped in one thread against the default threads (:func:`stream_threads`), as the
-    median of each repeat's ratio."""
+    stepped in one thread against the default threads
+    (:func:`gantry_sim.identification.sine_test.stream_threads`), as the median of each
+    repeat's ratio.
+
+    Parameters
+    ----------
+    repeats : int
+        Repeats of the identification.
+
+    Returns
+    -------
+    dict
+        ``identify_all_wall_s`` with its spread, ``sine_tests_s``, ``order_selection_s``
+        (medians, s), ``threads``, ``one_thread_over_threads`` with its spread, and each
+        axis's identified ``orders`` (poles, zeros) and ``fit_error``.
+    """
     from ..identification.fit import select_order
     from ..identification.sine_test import (
         estimate_frequency_responses,

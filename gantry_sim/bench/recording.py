@@ -21,6 +21,19 @@ def bench_recording(*, duration: float = 60.0, repeats: int = 5) -> dict:
     and reported as its median with its spread (min, max) over the repeats. The first
     repeat computes the designs' margins (``margins_s``); later ones reuse them, as the
     documents of a run's switches and belt updates reuse a design's.
+
+    Parameters
+    ----------
+    duration : float
+        Simulated time of each run, s.
+    repeats : int
+        Repeats of the run and its recording.
+
+    Returns
+    -------
+    dict
+        ``run_s`` and ``recording_write_s`` (medians, s), ``recording_overhead_ratio`` with
+        its ``_min`` and ``_max``, ``margins_s`` and ``recording_bytes``.
     """
     import tempfile
     from pathlib import Path

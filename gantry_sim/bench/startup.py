@@ -52,7 +52,27 @@ def bench_startup(*, repeats: int = 5) -> dict:
     one as before are per round, then their medians and ranges. Each command's CPU time
     (user and system, ``*_cpu_s``) is measured too: on a machine shared with other work it
     is nearer what the wall time is on an idle one. Issue targets: at most 0.3 s for
-    ``--help`` and 1.0 s for the run."""
+    ``--help`` and 1.0 s for the run.
+
+    Parameters
+    ----------
+    repeats : int
+        Interleaved rounds (after one run that warms the cache).
+
+    Returns
+    -------
+    dict
+        ``python_s``, ``help_s``, ``one_cycle_run_s`` (warm), ``one_cycle_run_no_cache_s``,
+        ``one_cycle_run_cold_cache_s`` and ``one_cycle_run_before_s`` (medians, s), each with
+        its ``*_range_s`` and ``*_cpu_s``; ``warm_over_no_cache_ratio`` and
+        ``warm_over_before_ratio``; the ``command`` timed and every time (``times_s``,
+        ``cpu_s``).
+
+    Raises
+    ------
+    subprocess.CalledProcessError
+        If a command fails.
+    """
     import shutil
     import subprocess
     import sys

@@ -15,10 +15,22 @@ __all__ = ["bench_all"]
 
 
 def bench_all(against: str | None = None, *, quick: bool = False) -> dict:
-    """Every benchmark of the project, with the keys of ``gantry-sim bench``'s bench.json;
-    ``against``: the Python of another version to time beside this one (first, so that a
-    failure there costs no other benchmark); ``quick``: each benchmark once, its runs 4 s
-    long (figures that show it runs, too noisy to quote)."""
+    """Every benchmark of the project, with the keys of ``gantry-sim bench``'s bench.json.
+
+    Parameters
+    ----------
+    against : str, optional
+        The Python of another version to time beside this one (:func:`bench_against`),
+        first, so that a failure there costs no other benchmark.
+    quick : bool
+        Each benchmark once, its runs 4 s long: figures that show it runs, too noisy to quote.
+
+    Returns
+    -------
+    dict
+        The headline figures of each benchmark (``against`` first, if timed), the start-up
+        benchmark's whole, and every benchmark's whole under ``details``.
+    """
     if quick:
         sizes = {
             "controllers": {"steps": 2000, "loop_steps": 1000, "repeats": 1},

@@ -72,6 +72,27 @@ def bench_sweep(*, cycles: int = 2, samples: int = 4, repeats: int = 3) -> dict:
     from the machine in each repeat on the same cases, run directly in two processes at
     once (:func:`_two_process_ceiling`; below 2 when the two cores are not free, or not
     two), the most the pool's speed-up could reach.
+
+    Parameters
+    ----------
+    cycles : int
+        Pick-and-place cycles a case.
+    samples : int
+        Random rigs a controller (the sweep has ``4 * samples`` cases).
+    repeats : int
+        Repeats of the sweep with 1, then 2 workers.
+
+    Returns
+    -------
+    dict
+        ``one_worker_cases_per_s``, ``two_workers_cases_per_s``, ``two_worker_speedup``,
+        ``worker_overhead_ratio``, ``sweep_overhead_ratio`` and ``two_process_ceiling``, each
+        ``{"median", "min", "max"}`` over the repeats; ``per_repeat`` and the wall times.
+
+    Raises
+    ------
+    RuntimeError
+        If a case of the sweep is not ok.
     """
     import tempfile
     from pathlib import Path
