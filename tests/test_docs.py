@@ -267,3 +267,15 @@ def test_every_table_scrolls_inside_its_frame_rather_than_being_cut(site, tmp_pa
     assert wrapped == tables, (
         f"{page}: {tables - wrapped} of {tables} tables outside a scroll frame"
     )
+
+
+def test_the_python_guides_plug_in_rc_example_runs_and_learns():
+    """The guide's plug-in RC example (docs/guides/python.md), run as written: the memory
+    learns the periodic disturbance (the last period's RMS error under 1e-4, where the PID
+    alone leaves 1.7e-3), and the loop analysis takes the controller."""
+    page = ROOT / "docs" / "guides" / "python.md"
+    [code] = [c for kind, c in _blocks(page) if "PlugInRepetitiveController" in c]
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    rms, gain_margin_db = (float(x) for x in done.stdout.split())
+    assert rms < 1e-4 and gain_margin_db > 6.0
