@@ -25,7 +25,6 @@ One module per concern:
 
 # Each ``_x as _x``: a private helper re-exported for the tests, which check it on its own.
 from .harmonics import HarmonicAnalysis, harmonic_analysis
-from .harmonics import _refined as _refined
 from .loop import (
     SIGN_CONVENTIONS,
     ClosedLoop,
@@ -37,11 +36,7 @@ from .loop import (
     loop_to_control,
     plant_response,
 )
-from .loop import _parts_agree as _parts_agree
-from .loop import _responses_from_parts as _responses_from_parts
 from .margins import LoopMargins, modulus_margin, stability_margins
-from .margins import _bisect as _bisect
-from .margins import _segments as _segments
 from .noise import band_power, band_powers, noise_gain
 from .robust import RobustStability, multiplicative_error, robust_stability
 from .shapes import LoopShapes, loop_shapes

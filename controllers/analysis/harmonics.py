@@ -12,7 +12,7 @@ import numpy as np
 
 from ..plant import DiscretePlant
 from ..threads import single_threaded
-from .loop import Analysable, _resolvent, closed_loop
+from .loop import Analysable, closed_loop, resolvent
 
 __all__ = ["HarmonicAnalysis", "harmonic_analysis"]
 
@@ -188,7 +188,7 @@ def harmonic_analysis(
         # at k = 0 is the sinusoidal steady state Re (e^{j h w0} I - A)^-1 B_r (the same as
         # transient_start's, one solve instead of N steps).
         z = np.exp(1j * np.array(harmonics, dtype=float) * w0)
-        starts = -_resolvent(A, B_r[:, None], z)[:, :, 0].real.T
+        starts = -resolvent(A, B_r[:, None], z)[:, :, 0].real.T
     # The candidates for the dominant pole: each slow pole and its conjugate, with what the
     # weights w_i(h) need of them (C v_i, u_i^H v_i, u_i).
     cands = []

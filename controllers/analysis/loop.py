@@ -177,7 +177,7 @@ class ClosedLoop:
         """:meth:`responses` from the closed loop's resolvent (a dense solve at each
         frequency)."""
         omega = np.asarray(omega, dtype=float)
-        X = _resolvent(self.A, np.hstack((self.B_n, self.B_i)), np.exp(1j * omega))
+        X = resolvent(self.A, np.hstack((self.B_n, self.B_i)), np.exp(1j * omega))
         Xn, Xi = X[:, :, 0], X[:, :, 1]
         S = Xn @ self.C_y[0] + 1.0
         return {
@@ -267,7 +267,7 @@ def _parts_agree(loop: ClosedLoop, controller: LargeController, plant, tol: floa
     return True
 
 
-def _resolvent(A: np.ndarray, B: np.ndarray, z: np.ndarray, chunk: int = 256) -> np.ndarray:
+def resolvent(A: np.ndarray, B: np.ndarray, z: np.ndarray, chunk: int = 256) -> np.ndarray:
     """(z I - A)^-1 B for each z: shape (len(z), n, k). A z at an eigenvalue of A gives inf."""
     n = A.shape[0]
     eye = np.eye(n)
@@ -304,7 +304,7 @@ def plant_response(plant: PlantModel, omega: np.ndarray) -> np.ndarray:
     if isinstance(plant, DiscretePlant):
         return plant.frequency_response(omega)
     A, B, C = _plant_matrices(plant)
-    return _resolvent(A, B, np.exp(1j * np.asarray(omega, dtype=float)))[:, :, 0] @ C[0]
+    return resolvent(A, B, np.exp(1j * np.asarray(omega, dtype=float)))[:, :, 0] @ C[0]
 
 
 def controller_response(controller: Analysable, omega: np.ndarray) -> np.ndarray:
@@ -330,5 +330,5 @@ def controller_response(controller: Analysable, omega: np.ndarray) -> np.ndarray
             return fast(z)
     A, B, C, D = controller.state_space()
     with np.errstate(invalid="ignore", over="ignore"):
-        X = _resolvent(A, B, z)[:, :, 0]
+        X = resolvent(A, B, z)[:, :, 0]
         return X @ C[0] + D[0, 0]

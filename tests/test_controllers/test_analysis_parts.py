@@ -14,13 +14,12 @@ from controllers.analysis import (
     HarmonicAnalysis,
     LoopShapes,
     RobustStability,
-    _bisect,
-    _parts_agree,
-    _responses_from_parts,
     closed_loop,
     multiplicative_error,
     robust_stability,
 )
+from controllers.analysis.loop import _parts_agree, _responses_from_parts
+from controllers.analysis.margins import _bisect
 from controllers.large_loop import LargeController
 
 from .cases import CS1_MM, CS2, CS2_DC
@@ -151,7 +150,7 @@ def test_the_refined_eigenpair_has_both_eigenvectors():
     # off, the eigenvalue to rounding, unit right and left eigenvectors (A v = p v,
     # u^H A = p u^H); from the exact eigenvalue of a triangular matrix (M exactly singular)
     # the same.
-    from controllers.analysis import _refined
+    from controllers.analysis.harmonics import _refined
 
     rng = np.random.default_rng(3)
     lam = np.array([0.9, -0.5, 0.3 + 0.4j, 0.3 - 0.4j, 0.1, -0.8j, 0.8j, 0.6])
@@ -229,7 +228,7 @@ def test_a_large_controllers_closed_loop_is_evaluated_from_its_parts():
 
 
 def test_segments_split_the_band_at_the_poles_on_the_unit_circle():
-    from controllers.analysis import _segments
+    from controllers.analysis.margins import _segments
 
     poles = np.array([np.exp(0.5j), np.exp(-0.5j), 1.0, 0.5, np.exp(2.0j) * (1 - 1e-9)])
     segments = _segments(poles, 256)

@@ -270,7 +270,7 @@ def test_the_noise_bands_of_a_loop_at_the_limits_add_up_to_its_noise_gain():
 def test_closed_loop_parts_at_an_infinite_controller_response_are_the_limits():
     # Where C(z) is infinite (a pole of the internal model exactly on the grid), S = PS = 0,
     # T = 1 and CS = -1 / G (the limits of C S as C grows), not NaN.
-    from controllers.analysis import _responses_from_parts
+    from controllers.analysis.loop import _responses_from_parts
 
     w = np.array([0.3, 0.5])
     G = CS1.frequency_response(w)
@@ -286,7 +286,7 @@ def test_closed_loop_parts_at_an_infinite_controller_response_are_the_limits():
 def test_the_refined_eigenpair_is_the_matrix_s_own():
     # A non-normal matrix of known eigenvalues, V diag(lambda) V^-1: the refinement from an
     # estimate 1e-9 off returns the eigenvalue to rounding, with right and left eigenvectors.
-    from controllers.analysis import _refined
+    from controllers.analysis.harmonics import _refined
 
     rng = np.random.default_rng(11)
     n = 60

@@ -488,7 +488,7 @@ def test_the_period_must_exceed_twice_the_highest_harmonic():
     with pytest.raises(AnalysisError, match=r"--period 2 must exceed twice the highest harmonic"):
         analyse_loop_report("x", pid, plant, cycle_period=2.0)
     # the rule itself, at its bounds (the analysis at a 3-sample cycle takes seconds)
-    from gantry_sim.runs.analysis import _checked_period
+    from gantry_sim.runs.analysis.report import _checked_period
 
     assert _checked_period(3, []) == 3.0 and _checked_period(2.001, [1]) == 2.001
     assert _checked_period(20.001, range(1, 11)) == 20.001

@@ -98,3 +98,38 @@ def test_one_loop_over_control_periods_the_run_engine():
         )
     )
     assert set(stepping) == {"gantry_sim/rig/engine.py"}, stepping
+
+
+# "About 500 lines at most": a module a newcomer can hold, of one concern.
+MAX_MODULE_LINES = 520
+
+
+def _product_modules():
+    for package in ("gantry_sim", "controllers"):
+        yield from (ROOT / package).rglob("*.py")
+
+
+def test_no_product_module_is_over_about_500_lines():
+    long = sorted(
+        f"{p.relative_to(ROOT)}: {n} lines"
+        for p in _product_modules()
+        if (n := len(p.read_text().splitlines())) > MAX_MODULE_LINES
+    )
+    assert not long, "\n".join(long)
+
+
+def test_no_private_name_is_imported_from_another_module():
+    """A name two modules share is public where it is defined (the C extensions, private
+    modules of their package, aside)."""
+    private = []
+    for p in _product_modules():
+        for node in ast.walk(ast.parse(p.read_text())):
+            if isinstance(node, ast.ImportFrom) and node.module != "__future__":
+                private += [
+                    f"{p.relative_to(ROOT)}: {node.module}.{a.name}"
+                    for a in node.names
+                    if a.name.startswith("_")
+                    and not a.name.startswith("__")
+                    and a.name not in ("_ckernel", "_cphysics")
+                ]
+    assert not private, "\n".join(sorted(private))

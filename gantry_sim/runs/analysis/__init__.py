@@ -35,7 +35,6 @@ from .report import (
     analyse_loop_report,
     frequency_grid,
 )
-from .report import _checked_period as _checked_period  # re-exported for the tests
 from .sources import LOADER_ERRORS, analyse_source, source_kind
 
 __all__ = [
