@@ -184,6 +184,8 @@ class SwitchRecord:
     # bumpless=False, and for a controller that cannot track (``tracks`` False: a plug-in
     # without track()), which starts cold.
     bumpless: bool = True
+    # The controller kind switched in (Switch.kind; "" when the switch names none)
+    kind: str = ""
 
 
 @dataclass(eq=False)
@@ -227,7 +229,9 @@ class Switch(Effect):
         if self._switched_at == k:
             jump = abs(s.applied - self._last_applied) if k else abs(s.applied)
             tracked = self.bumpless and getattr(self.controller, "tracks", True) is not False
-            env.record_switch(SwitchRecord(self.axis, sample.time, self.name, jump, tracked))
+            env.record_switch(
+                SwitchRecord(self.axis, sample.time, self.name, jump, tracked, self.kind)
+            )
         elif self._switched_at is None and self.bumpless:
             # The incoming controller follows the loop until its turn.
             self.controller.track(s.measurement, s.reference, s.applied)

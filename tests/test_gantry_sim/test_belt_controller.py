@@ -198,7 +198,9 @@ def test_a_second_reset_runs_the_same_run(tmp_path):
         env.reset()
         return [env.step().axes["x"].applied for _ in range(900)]
 
-    switch = Switch("x", 5.0, build_controller("nmss", "x", period="belt"), name="nmss -> nmss")
+    switch = Switch(
+        "x", 5.0, build_controller("nmss", "x", period="belt"), name="nmss -> nmss", kind="nmss"
+    )
     env = GantryEnv(
         _controllers("belt"), belt=BeltProfile("step", change=0.05, at_s=1.0), effects=[switch]
     )

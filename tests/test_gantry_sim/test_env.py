@@ -25,7 +25,7 @@ def _effects():
     return sc, [
         *(InputDisturbance(a, f) for a, f in sc.disturbances.items()),
         PayloadChange(3.0, 0.05),
-        Switch("x", 2.5, build_controller("pid", "x"), name="nmss -> pid"),
+        Switch("x", 2.5, build_controller("pid", "x"), name="nmss -> pid", kind="pid"),
     ]
 
 

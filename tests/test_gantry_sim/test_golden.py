@@ -199,7 +199,9 @@ def _runs():
             default_controllers(),
             cycles=7,
             seed=3,
-            switches=[Switch("x", 11.0, build_controller("pid", "x"), name="nmss -> pid")],
+            switches=[
+                Switch("x", 11.0, build_controller("pid", "x"), name="nmss -> pid", kind="pid")
+            ],
             rig=pick.rig,
         ),
     }

@@ -100,7 +100,7 @@ def run():
         default_controllers(),
         cycles=CYCLES,
         seed=3,
-        switches=[Switch("x", SWITCH_S, pid, name="nmss -> pid")],
+        switches=[Switch("x", SWITCH_S, pid, name="nmss -> pid", kind="pid")],
     )
 
 

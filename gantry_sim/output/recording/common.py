@@ -165,7 +165,8 @@ def axis_units(scaled: bool) -> dict[str, str]:
 class Entry(NamedTuple):
     """A text log entry: its time (s), its text, its level, and what it reports (``kind``:
     a task event's kind with its ``part`` (the part's number, 1 for the first to arrive),
-    ``"switch"`` with its ``axis``, ``change`` ("nmss -> pid") and command ``jump`` (V),
+    ``"switch"`` with its ``axis``, ``change`` ("nmss -> pid"), command ``jump`` (V) and the
+    kind ``switched_in`` ("pid"),
     ``"end_stop"`` with its ``axis``, ``"belt"`` (a change of the belt's speed, ``change``
     its description), or ``""``)."""
 
@@ -177,6 +178,7 @@ class Entry(NamedTuple):
     axis: str | None = None
     change: str | None = None
     jump: float | None = None
+    switched_in: str | None = None
 
 
 def as_entry(item) -> Entry:

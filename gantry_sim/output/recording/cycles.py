@@ -114,10 +114,13 @@ class CycleLog:
                 within.append(new)
         return " -> ".join([kind, *within]) if kind else ""
 
-    def switch(self, axis: str, k: int, t: float, change: str, jump: float | None) -> None:
-        """Mark a controller switch of ``axis`` at sample ``k`` (time ``t``) on the per-cycle
-        views, and name the cycle it falls in with it."""
-        new = (change or "").split("->")[-1].strip()
+    def switch(
+        self, axis: str, k: int, t: float, change: str, jump: float | None, kind: str = ""
+    ) -> None:
+        """Mark a controller switch of ``axis`` at sample ``k`` (time ``t``; ``change``, e.g.
+        "nmss -> pid", to ``kind``) on the per-cycle views, and name the cycle it falls in
+        with the kind."""
+        new = kind or ""
         if not self._kinds and not new:
             return
         self._switches[axis].append((k, new))

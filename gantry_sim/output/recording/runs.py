@@ -46,6 +46,7 @@ def gantry_entries(events, switches, rig_events=(), belt_events=()) -> list[Entr
             axis=s.axis,
             change=s.name,
             jump=s.command_jump,
+            switched_in=s.kind or None,
         )
         for s in switches
     ]

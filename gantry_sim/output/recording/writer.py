@@ -282,7 +282,7 @@ class RecordingWriter:
             for e in entries:  # the cycles are named with the switches they hold
                 if e.kind == "switch" and e.axis is not None and self._dt:
                     k = round(e.time / self._dt)
-                    self._cycles.switch(e.axis, k, e.time, e.change, e.jump)
+                    self._cycles.switch(e.axis, k, e.time, e.change, e.jump, e.switched_in or "?")
             self._cycles.append(self._k, t, errors, self._dt)
         self._entries(entries)
         self._k += n
@@ -355,7 +355,7 @@ class RecordingWriter:
         path = entity(e.axis, f"{MARKERS}/switch_{self._switches:02d}")
         name = f"switch {e.change} at {e.time:.2f} s, jump {e.jump:.3g} V"
         self._marker_at(path, name, SWITCH_MAGENTA, "Asterisk", e.time)
-        new = (e.change or "").split("->")[-1].strip() or "?"
+        new = e.switched_in or "?"  # a switch that names no kind
         if self._kinds is not None:
             self._kinds[e.axis] = new
         after = f"after the switch {e.change} (command jump {e.jump:.4g} V)"
