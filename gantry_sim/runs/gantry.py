@@ -8,7 +8,7 @@ import dataclasses
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
@@ -50,6 +50,7 @@ if TYPE_CHECKING:  # rerun is imported only by a run that records
 __all__ = [
     "GantryPlan",
     "GantryResult",
+    "PlannedSwitch",
     "build_env",
     "controller_settings",
     "controllers_as_run",
@@ -65,6 +66,26 @@ __all__ = [
 _HARMONIC_KINDS = ("nmss", "nmss-paper", "minimal")
 
 
+class PlannedSwitch(NamedTuple):
+    """A controller switch a run's plan holds: ``axis`` hands over at ``at_s`` (s) to a
+    controller of ``kind``."""
+
+    axis: str
+    at_s: float
+    kind: str
+
+
+class _Candidate(NamedTuple):
+    """A switch while the plan is made: given on the command line (else in the file), with
+    the feedforward given for its kind (or None)."""
+
+    axis: str
+    at_s: float
+    kind: str
+    given: bool
+    feedforward: str | None
+
+
 @dataclass(frozen=True)
 class GantryPlan:
     """What a gantry run will do: the scenario with the overrides applied."""
@@ -74,7 +95,7 @@ class GantryPlan:
     duration_s: float | None
     seed: int
     kinds: dict[str, str]  # axis -> the kind that drives it from the start
-    switches: tuple[tuple[str, float, str], ...]  # (axis, time s, kind), in time order
+    switches: tuple[PlannedSwitch, ...]  # in time order
     notes: tuple[str, ...] = ()  # what the overrides made moot (said at the run's start)
     # axis -> feedforward given on the command line (AXIS=KIND+FEEDFORWARD) for its kind
     feedforward: dict[str, str] = field(default_factory=dict)
@@ -134,7 +155,7 @@ def plan_gantry(
                 )
             feedforward[axis] = ff
     # (axis, time, kind, given on the command line, feedforward given), in time order
-    planned = [(a, float(at), k, False, None) for a, at, k in scenario.switches]
+    planned = [_Candidate(a, float(at), k, False, None) for a, at, k in scenario.switches]
     for item in switches:
         head, at_sign, when = item.rpartition("@")
         text, ff = _feedforward_suffix(head, item) if at_sign else (item, None)
@@ -144,11 +165,11 @@ def plan_gantry(
                 f"{item!r}: feedforward is an option of the built-in kinds; {kind!r} is a "
                 "plug-in (its factory reads its own params)"
             )
-        planned.append((axis, at, kind, True, ff))
-    for kind in {*kinds.values(), *(s[2] for s in planned)}:
+        planned.append(_Candidate(axis, at, kind, True, ff))
+    for kind in {*kinds.values(), *(s.kind for s in planned)}:
         if not is_builtin(kind):
             resolve_factory(kind)  # a module that cannot be imported is bad input (PluginError)
-    planned.sort(key=lambda s: s[1])
+    planned.sort(key=lambda s: s.at_s)
     task = scenario.task
     overridden = cycles is not None
     if cycles is None:
@@ -161,7 +182,7 @@ def plan_gantry(
         length_s = cycles * task.cycle_period
     notes: list[str] = [
         note
-        for kind in sorted({*kinds.values(), *(s[2] for s in planned)})
+        for kind in sorted({*kinds.values(), *(s.kind for s in planned)})
         if (note := shadowed_plugin(kind)) is not None
     ]
 
@@ -183,9 +204,9 @@ def plan_gantry(
                     f"two switches of one axis in one control period ({task.control_dt} s) "
                     "conflict"
                 )
-    kept = [entry for entry in planned if entry[1] < length_s]
-    inside = tuple((a, at, k) for a, at, k, *_ in kept)
-    switch_feedforward = {i: entry[4] for i, entry in enumerate(kept) if entry[4] is not None}
+    kept = [entry for entry in planned if entry.at_s < length_s]
+    inside = tuple(PlannedSwitch(e.axis, e.at_s, e.kind) for e in kept)
+    switch_feedforward = {i: e.feedforward for i, e in enumerate(kept) if e.feedforward is not None}
     if scenario.payload is not None and scenario.payload[0] >= length_s:
         outside("the payload change", scenario.payload[0], given=False)
     for axis, d in scenario.disturbances.items():
@@ -223,13 +244,16 @@ def _feedforward_suffix(item: str, given: str | None = None) -> tuple[str, str |
     return head, ff
 
 
-def controller_settings(plan: GantryPlan, axis: str, kind: str, role="start") -> tuple[str, dict]:
+def controller_settings(
+    plan: GantryPlan, axis: str, kind: str, switch: int | None = None
+) -> tuple[str, dict]:
     """The design model and options of a ``kind`` controller for ``axis`` under the plan's
     scenario: its ``params`` when the kind is the scenario's own for the axis (a plug-in's
     factory gets them as they are); for a built-in kind the axis's harmonics, for ``nmss``
     under a belt whose speed varies ``period = "belt"`` unless the params say, and the
-    feedforward given with the kind (``AXIS=KIND+FEEDFORWARD``; for ``role`` ``("switch",
-    i)``, the plan's i-th switch, ``AXIS=KIND+FEEDFORWARD@SECONDS``)."""
+    feedforward given with the kind (``AXIS=KIND+FEEDFORWARD``; for the controller the plan's
+    ``switch``-th switch brings in, ``AXIS=KIND+FEEDFORWARD@SECONDS``; ``switch`` None: the
+    one driving the axis from the start)."""
     sc = plan.scenario
     options = dict(sc.params.get(axis, {})) if kind == sc.controllers[axis] else {}
     if is_builtin(kind):
@@ -237,20 +261,21 @@ def controller_settings(plan: GantryPlan, axis: str, kind: str, role="start") ->
             options["harmonics"] = sc.harmonics[axis]
         if kind == "nmss" and sc.belt.varies:
             options.setdefault("period", "belt")  # the internal model follows the belt
-        if role == "start" and axis in plan.feedforward and kind == plan.kinds[axis]:
+        if switch is None and axis in plan.feedforward and kind == plan.kinds[axis]:
             options["feedforward"] = plan.feedforward[axis]  # AXIS=KIND+FEEDFORWARD
-        elif isinstance(role, tuple) and role[1] in plan.switch_feedforward:
-            options["feedforward"] = plan.switch_feedforward[role[1]]
+        elif switch is not None and switch in plan.switch_feedforward:
+            options["feedforward"] = plan.switch_feedforward[switch]
     return sc.models.get(axis, DEFAULT_MODEL), options
 
 
-def feedforward_of(plan: GantryPlan, axis: str, kind: str, role="start") -> str | None:
+def feedforward_of(plan: GantryPlan, axis: str, kind: str, switch: int | None = None) -> str | None:
     """The feedforward a built-in ``kind`` runs with on ``axis`` under the plan (``none``,
-    ``velocity`` or ``zpetc``: its option, else the kind's default), as the controller of
-    ``role`` (:func:`controller_settings`); None for a plug-in, whose feedforward is its own."""
+    ``velocity`` or ``zpetc``: its option, else the kind's default), as the controller from
+    the start or of the plan's ``switch``-th switch (:func:`controller_settings`); None for a
+    plug-in, whose feedforward is its own."""
     if not is_builtin(kind):
         return None
-    _, options = controller_settings(plan, axis, kind, role)
+    _, options = controller_settings(plan, axis, kind, switch)
     return options.get(FEEDFORWARD_OPTION, DEFAULT_FEEDFORWARD.get(kind, "none"))
 
 
@@ -263,16 +288,16 @@ def controllers_as_run(plan: GantryPlan) -> list[dict[str, dict]]:
     for i, (axis, _, kind) in enumerate(plan.switches):
         now = {
             **now,
-            axis: {"kind": kind, "feedforward": feedforward_of(plan, axis, kind, ("switch", i))},
+            axis: {"kind": kind, "feedforward": feedforward_of(plan, axis, kind, i)},
         }
         out.append(now)
     return out
 
 
-def design_controller(plan: GantryPlan, axis: str, kind: str, role="start"):
-    """A controller of ``kind`` for ``axis`` with the scenario's settings for that axis
-    (:func:`controller_settings`)."""
-    model, options = controller_settings(plan, axis, kind, role)
+def design_controller(plan: GantryPlan, axis: str, kind: str, switch: int | None = None):
+    """A controller of ``kind`` for ``axis`` with the scenario's settings for that axis, from
+    the start or for the plan's ``switch``-th switch (:func:`controller_settings`)."""
+    model, options = controller_settings(plan, axis, kind, switch)
     if not is_builtin(kind):
         return build_plugin(kind, axis, model=model, params=options)
     return build_controller(kind, axis, model=model, **options)
@@ -286,24 +311,24 @@ def build_env(
 ) -> GantryEnv:
     """The environment of the plan: its controllers designed, its effects composed.
 
-    ``design(axis, kind, role)`` gives each controller (default: designed afresh with the
-    scenario's settings, :func:`controller_settings`); ``role`` is ``"start"`` for the one
-    driving the axis from the start, ``("switch", i)`` for the one the plan's i-th switch
-    brings in. ``physics`` is the compiled model to use (default a new one)."""
+    ``design(axis, kind, switch)`` gives each controller (default: designed afresh with the
+    scenario's settings, :func:`controller_settings`); ``switch`` is None for the one
+    driving the axis from the start, i for the one the plan's i-th switch brings in.
+    ``physics`` is the compiled model to use (default a new one)."""
     sc = plan.scenario
     if design is None:
 
-        def design(axis, kind, role):
-            return design_controller(plan, axis, kind, role)
+        def design(axis, kind, switch):
+            return design_controller(plan, axis, kind, switch)
 
-    controllers = {a: design(a, k, "start") for a, k in plan.kinds.items()}
+    controllers = {a: design(a, k, None) for a, k in plan.kinds.items()}
     effects: list = [InputDisturbance(a, f) for a, f in sc.disturbances.items()]
     if sc.payload is not None:
         effects.append(PayloadChange(*sc.payload))
     driving = dict(plan.kinds)
     for i, (axis, at, kind) in enumerate(plan.switches):
         name = f"{driving[axis]} -> {kind}"
-        effects.append(Switch(axis, at, design(axis, kind, ("switch", i)), name=name, kind=kind))
+        effects.append(Switch(axis, at, design(axis, kind, i), name=name, kind=kind))
         driving[axis] = kind
     if physics is None:
         physics = GantryPhysics(drive_scene(sc.drive))

@@ -96,13 +96,15 @@ class CaseRunner:
             self._points[point] = plan
         return plan
 
-    def _controller(self, plan: GantryPlan, axis: str, kind: str, role, directory=None):
+    def _controller(
+        self, plan: GantryPlan, axis: str, kind: str, switch: int | None, directory=None
+    ):
         """The controller of ``kind`` for ``axis`` with the scenario's settings (as
-        ``gantry-sim run`` builds it), designed once per distinct setting and role."""
-        model, options = controller_settings(plan, axis, kind, role)
+        ``gantry-sim run`` builds it), designed once per distinct setting and switch."""
+        model, options = controller_settings(plan, axis, kind, switch)
         if directory is not None:  # designed from this case's re-identified models
             return self._design(kind, axis, DEFAULT_MODEL, options, directory)
-        key = (axis, kind, model, tuple(sorted((k, repr(v)) for k, v in options.items())), role)
+        key = (axis, kind, model, tuple(sorted((k, repr(v)) for k, v in options.items())), switch)
         made = self._designs.get(key)
         if made is None:
             try:
@@ -155,8 +157,8 @@ class CaseRunner:
         return PreparedCase(index, plan, env, case.draws, case.values)
 
     def _env(self, plan: GantryPlan, physics: GantryPhysics, directory=None) -> GantryEnv:
-        def design(axis, kind, role):
-            return self._controller(plan, axis, kind, role, directory)
+        def design(axis, kind, switch):
+            return self._controller(plan, axis, kind, switch, directory)
 
         return build_env(plan, design=design, physics=physics)
 

@@ -160,7 +160,7 @@ def _gantry(scenario: Scenario, source, axis, controllers, period):
         "samples_per_cycle": task.samples_per_cycle,
         "control_dt_s": task.control_dt,
         "switches_not_analysed": [
-            {"axis": s[0], "at_s": s[1], "kind": s[2]} for s in plan.switches
+            {"axis": s.axis, "at_s": s.at_s, "kind": s.kind} for s in plan.switches
         ],
     }
     return head, out
