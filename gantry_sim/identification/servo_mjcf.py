@@ -29,6 +29,8 @@ __all__ = [
     "write_servo",
 ]
 
+# The servo scene's comments: its header (before <mujoco>), its physics step's note, the note on
+# the drive lines and the one on the actuators (each comment's text, between <!-- and -->).
 SERVO_HEADER = """
   The gantry of gantry.xml with servo drives (the default, [rig] drive = "servo"): each axis a
   servo amplifier in velocity mode, a PI velocity loop whose force is clamped to the motor's
