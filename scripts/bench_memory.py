@@ -42,6 +42,9 @@ def main() -> None:
     parser.add_argument("--json", help="also write the figures to this file")
     args = parser.parse_args()
     out = {"short_cycles": args.short, "long_cycles": args.long}
+    # A first run designs the controllers into the design cache: the runs measured then both
+    # load them (a design afresh imports the design stack and would count in one run alone).
+    peak_rss_mb(1, False)
     for record in (False,) if args.without_rrd else (False, True):
         label = "with --rrd" if record else "without --rrd"
         short, t_short, _ = peak_rss_mb(args.short, record)
