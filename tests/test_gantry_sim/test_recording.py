@@ -366,3 +366,30 @@ def test_a_loop_recording_is_in_the_plants_units(tmp_path, run):
     _, v = rows.scalars(entity("plant", SERIES["error"]))
     np.testing.assert_array_equal(np.concatenate(v), s.error)
     assert rows.names(entity("plant", SERIES["error"]))[0].endswith("(plant units)")
+
+
+def test_a_servo_run_shows_each_axis_motor_force_against_its_ratings(tmp_path):
+    """The per-cycle tab plots each axis's motor force per cycle (peak, RMS) with its drive's
+    peak and continuous ratings (gantry_sim.rig.servo.DRIVES), as the run's cycles.jsonl has
+    them."""
+    import json
+
+    from gantry_sim.cli import main
+    from gantry_sim.rig.servo import DRIVES
+
+    out, rrd = tmp_path / "out", tmp_path / "run.rrd"
+    assert (
+        main(["run", "pick-and-place", "--cycles", "2", "--out", str(out), "--rrd", str(rrd)]) == 0
+    )
+    names = _view_names(rrd)
+    rows = Rows(rrd)
+    cycles = [json.loads(line) for line in (out / "cycles.jsonl").read_text().splitlines()]
+    for a in "xyz":
+        assert f"{a}: motor force (N) by cycle: peak red, RMS blue, ratings grey" in names
+        _, peak = rows.scalars(f"axes/{a}/drive/peak_force")
+        _, rating = rows.scalars(f"axes/{a}/drive/peak_rating")
+        _, continuous = rows.scalars(f"axes/{a}/drive/continuous_rating")
+        assert [p[0] for p in peak] == [c["drives"][a]["peak_force_n"] for c in cycles]
+        assert {r[0] for r in rating} == {DRIVES[a].peak_force_n}
+        assert {r[0] for r in continuous} == {DRIVES[a].continuous_force_n}
+        assert rows.names(f"axes/{a}/drive/peak_rating") == ["peak rating (N)"]

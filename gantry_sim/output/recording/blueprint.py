@@ -22,8 +22,10 @@ from .common import (
     BY_CYCLE,
     CYCLE,
     DESIGN,
+    DRIVE,
     ERROR_BY_CYCLE,
     EVENTS,
+    FORCE_STYLE,
     LEARNING_TAB,
     MARKERS,
     PER_CYCLE_TAB,
@@ -165,6 +167,7 @@ def blueprint(
     duration: float | None = None,
     steady_from_s: float | None = None,
     with_belt: bool = False,
+    with_drives: bool = False,
     belt_ranges: dict | None = None,
     extents: dict | None = None,
 ) -> rrb.Blueprint:
@@ -172,7 +175,8 @@ def blueprint(
     error from cycle :data:`STEADY_FROM_CYCLE` on, command, applied and disturbance estimate;
     with ``with_belt`` the belt's speed and the cycle's period; the event log),
     ``learning across cycles`` (the error against the phase), ``per-cycle RMS and peak``
-    (um, whole run and from cycle 3 on; the run summary), ``gantry 3D`` (with the event log)
+    (um, whole run and from cycle 3 on; with ``with_drives`` each axis's motor force per cycle
+    against its drive's ratings; the run summary), ``gantry 3D`` (with the event log)
     and ``controllers`` (each axis's design document). ``duration``: the run's length (s),
     what every time-series view opens on; ``steady_from_s``: where cycle 3 starts (default
     two cycle periods); ``belt_ranges``: the belt views' y ranges (``speed``, ``period``:
@@ -275,6 +279,14 @@ def blueprint(
         if steady:
             lo, hi = steady
             scale = _y_range(readable_range(lo, hi) or (lo - 0.05 * hi, 1.05 * hi))
+        force = []
+        if with_drives:  # the servo drives' motor force against their ratings
+            force.append(
+                _ts(
+                    f"{a}: motor force (N) by cycle: peak red, RMS blue, ratings grey",
+                    [f"/axes/{a}/{DRIVE}/{name}" for name in FORCE_STYLE],
+                )
+            )
         per_cycle.append(
             rrb.Vertical(
                 _ts(f"{a}: per-cycle RMS blue and peak |error| red ({u['error']})", rms),
@@ -283,6 +295,7 @@ def blueprint(
                     rms,
                     **scale,
                 ),
+                *force,
                 name=f"axis {a}",
             )
         )

@@ -68,6 +68,15 @@ DRIVE_SERIES = {
     "rms_force_n": "rms_force",
     "at_limit_fraction": "at_limit",
     "continuous_use": "continuous_use",
+    "peak_rating_n": "peak_rating",
+    "continuous_rating_n": "continuous_rating",
+}
+# The motor force view's series (per cycle, N): name, colour, width.
+FORCE_STYLE = {
+    "peak_force": ("peak |F| (N)", (214, 39, 40, 255), 2.0),
+    "rms_force": ("RMS F (N)", (31, 119, 180, 255), 2.0),
+    "peak_rating": ("peak rating (N)", (150, 150, 150, 255), 1.0),
+    "continuous_rating": ("continuous rating (N)", (100, 100, 100, 255), 1.0),
 }
 DESIGN = "design"
 MARKERS = "markers"

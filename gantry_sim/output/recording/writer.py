@@ -24,6 +24,7 @@ from .common import (
     DRIVE,
     DRIVE_SERIES,
     EVENTS,
+    FORCE_STYLE,
     MARKERS,
     PART_LEVELS,
     SCALE,
@@ -36,6 +37,7 @@ from .common import (
     axis_units,
     entity,
     marker,
+    style,
 )
 from .cycles import CycleLog
 from .documents import (
@@ -145,6 +147,7 @@ class RecordingWriter:
         self._parts: dict[str, int] = {}  # task events by kind
         self._switch_texts: list[str] = []
         self._drive_run: dict = {}  # the run's motor force figures (drive_summary)
+        self._force_styled: set[str] = set()  # axes whose motor force series are styled
         self._switches = 0
         self._belts = 0
         self._docs_started = False
@@ -239,6 +242,7 @@ class RecordingWriter:
                 duration=duration,
                 steady_from_s=steady,
                 with_belt=self._series.belt_styled,
+                with_drives=bool(self._force_styled),
                 belt_ranges=self._belt_ranges(),
                 extents={
                     **self._series.extents,
@@ -298,6 +302,10 @@ class RecordingWriter:
         for a in self.axes:
             if not all(a in d for _, _, d in drives):
                 continue
+            if a not in self._force_styled:
+                self._force_styled.add(a)
+                for name, (label, color, width) in FORCE_STYLE.items():
+                    style(self._rec, entity(a, f"{DRIVE}/{name}"), label, color, width)
             for key, name in DRIVE_SERIES.items():
                 self._rec.send_columns(
                     entity(a, f"{DRIVE}/{name}"),
