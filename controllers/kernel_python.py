@@ -1,0 +1,226 @@
+"""The Python source of kernels, and its compile.
+
+Each kernel is written once as Python source with the coefficients inlined and every zero
+term left out, then compiled (the technique the standard library's ``dataclasses`` uses for
+``__init__``): a controller's step from its lowering (:func:`lowered_source`) or, for a spec
+that cannot be lowered, from its rows as written (:func:`rows_source`); a plant's update
+(:func:`compile_plant`); a controller and a plant fused into one closed-loop run
+(:func:`compile_loop`). Every source is registered with :mod:`linecache` under a unique file
+name (such as ``<NMSSRepetitiveController kernel 3>``, :func:`compile_source`), so a
+traceback through a kernel shows the generated line; the entry is dropped when the compiled
+function is.
+"""
+
+from __future__ import annotations
+
+import itertools
+import linecache
+import math
+import weakref
+from collections.abc import Callable, Sequence
+
+from .errors import NonFiniteCommandError
+from .kernel_lowering import LoweredStep, lowered_rows
+from .kernel_rows import (
+    Clip,
+    KernelSpec,
+    Linear,
+    linear_expression,
+    renamed_expression,
+    rendered,
+    tuple_source,
+)
+
+__all__ = [
+    "SIGNALS",
+    "compile_loop",
+    "compile_plant",
+    "compile_source",
+    "lowered_source",
+    "refuse_nonfinite",
+    "rows_source",
+    "step_namespace",
+]
+
+# The Internals a controller's step returns, from the names every controller's rows define:
+# the command u, the applied command ua, the disturbance estimate mu, the intermediate
+# control ut (u~ = u + mu); ``{pred}`` is the prediction's source.
+SIGNALS = "(e, u, ua, ut, mu, ua != u, fault, {pred})"
+
+# Numbers the generated sources, so that each has its own linecache entry.
+_serial = itertools.count(1)
+
+
+def compile_source(source: str, name: str, label: str, namespace: dict) -> Callable:
+    """The function ``name`` that ``source`` defines, compiled as ``<label N>``.
+
+    Parameters
+    ----------
+    source : str
+        Python source defining ``name``.
+    name : str
+        The function returned.
+    label : str
+        The file name's label: a traceback through the function shows ``<label N>`` and
+        the generated line (:mod:`linecache` holds the source until the function is freed).
+    namespace : dict
+        The function's globals (``name`` is taken out of it after the compile).
+    """
+    filename = f"<{label} {next(_serial)}>"
+    linecache.cache[filename] = (len(source), None, source.splitlines(True), filename)
+    exec(compile(source, filename, "exec"), namespace)
+    function = namespace.pop(name)  # no cycle through its own globals: freed by refcount
+    weakref.finalize(function, linecache.cache.pop, filename, None).atexit = False
+    return function
+
+
+def refuse_nonfinite(u: float, state: tuple[float, ...]) -> None:
+    """Raise :class:`NonFiniteCommandError` unless ``u`` and every entry of ``state`` are
+    finite. Called by a kernel when the sum of its command and next state is not finite: the
+    entries are finite if only the sum overflowed."""
+    if math.isfinite(u) and all(map(math.isfinite, state)):
+        return
+    bad = [i for i, x in enumerate(state) if not math.isfinite(x)]
+    raise NonFiniteCommandError(
+        f"non-finite command u = {u} or next state (non-finite entries {bad}); the state is "
+        "unchanged"
+    )
+
+
+def _python_terms(lowered: LoweredStep, regs: Sequence[int], coefs: Sequence[float]) -> str:
+    """A lowered sum as Python source: the terms as :func:`linear_expression` writes them."""
+    return linear_expression((c, lowered.name(r)) for c, r in zip(coefs, regs, strict=True))
+
+
+def lowered_source(lowered: LoweredStep) -> str:
+    """The Python kernel of ``lowered``, ``kernel(s, e, lo, hi, fault)``: the source
+    :func:`controllers.kernel.compile_step` compiles, written from the same instruction list
+    as the C interpreter's program and the exported C (:mod:`controllers.export`)."""
+    n = lowered.name
+    lines = ["def kernel(s, e, lo, hi, fault):"]
+    if lowered.nstate:
+        lines.append(f"    {', '.join(n(i) for i in range(lowered.nstate))}, = s")
+    for op, t, args in lowered_rows(lowered):
+        if op == "linear":
+            expr = _python_terms(lowered, *args[0])
+        elif op == "negated":
+            expr = f"-({_python_terms(lowered, *args[0])})"
+        elif op == "subtracted":
+            expr = f"{n(args[0])} - ({_python_terms(lowered, *args[1])})"
+        elif op == "difference":
+            expr = f"{n(args[0])} - {n(args[1])}"
+        else:
+            x, lo, hi = (n(r) for r in args)
+            expr = f"{lo} if {x} < {lo} else ({hi} if {x} > {hi} else {x})"
+        lines.append(f"    {n(t)} = {expr}")
+    e, _, _, u, ua, ut, mu, pred = (n(r) for r in lowered.signals)
+    following = tuple_source(n(r) for r in lowered.following)
+    lines += [
+        f"    _z = {' + '.join([u, *(n(r) for r in lowered.checked)])}",
+        "    if _z - _z != 0.0:",
+        f"        _refuse_nonfinite({u}, {following})",
+        f"    s[:] = {following}",
+        f"    return _new(Internals, ({e}, {u}, {ua}, {ut}, {mu}, {ua} != {u}, fault, {pred}))",
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def rows_source(spec: KernelSpec) -> str:
+    """The Python kernel of ``spec`` written from its rows as they are, without lowering: the
+    source :func:`controllers.kernel.compile_step` compiles for a spec
+    :func:`~controllers.kernel_lowering.lower_step` refuses."""
+    lines = ["def kernel(s, e, lo, hi, fault):"]
+    if spec.state:
+        lines.append(f"    {', '.join(spec.state)}, = s")
+    lines += [f"    {row.source()}" for row in spec.rows]
+    shifted = set(spec.state) - set(spec.assigned)
+    entries, new = [], []
+    for i, x in enumerate(spec.next_state):
+        if not isinstance(x, str):
+            lines.append(f"    _n{i} = {rendered(x)}")
+            x = f"_n{i}"
+        entries.append(x)
+        if x not in shifted:
+            new.append(x)
+    following = tuple_source(entries)
+    lines += [
+        f"    _z = {' + '.join(['u', *new])}",
+        "    if _z - _z != 0.0:",
+        f"        _refuse_nonfinite(u, {following})",
+        f"    s[:] = {following}",
+        f"    return _new(Internals, {SIGNALS.format(pred=rendered(spec.prediction))})",
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def step_namespace(internals_type: type) -> dict:
+    """The globals of a controller step's source: ``_new`` (``tuple.__new__``), which builds
+    its ``Internals`` result of type ``internals_type``, and ``_refuse_nonfinite``."""
+    return {
+        "_new": tuple.__new__,
+        "_refuse_nonfinite": refuse_nonfinite,
+        "Internals": internals_type,
+    }
+
+
+def compile_plant(spec: KernelSpec, lo: float, hi: float, label: str) -> tuple[str, Callable]:
+    """``advance(s, u, mu) -> y``: one plant sample, input clipped to [lo, hi]."""
+    lines = ["def advance(s, u, mu):", f"    {Clip('u', 'u', 'lo', 'hi').source()}"]
+    if spec.state:
+        lines.append(f"    {', '.join(spec.state)}, = s")
+    lines += [f"    {row.source()}" for row in spec.rows]
+    lines.append(f"    s[:] = {tuple_source(spec.next_state)}")
+    lines.append("    return y")
+    source = "\n".join(lines) + "\n"
+    return source, compile_source(source, "advance", label, {"lo": lo, "hi": hi})
+
+
+def compile_loop(controller: KernelSpec, plant: KernelSpec, label: str) -> tuple[str, Callable]:
+    """A closed loop of a controller kernel and a plant kernel, fused into one function.
+
+    ``run(cs, ps, rs, ms, vs, lo, hi, plo, phi) -> (columns, last)``: from controller state
+    list ``cs`` and plant state list ``ps`` (both updated in place), for each sample k it
+    measures y(k) + vs[k], steps the controller with reference rs[k] and limits lo/hi,
+    applies its command (clipped to plo/phi) plus disturbance ms[k] to the plant.
+    ``columns`` holds the lists y, u, ua, ut, mu per sample and ``last`` the signals of the
+    last sample; the run stops early if y becomes non-finite.
+    The arithmetic is the same, term for term, as calling the two step kernels in turn.
+    """
+    ren = {name: f"P_{name}" for name in (*plant.state, *plant.assigned, "y", "u", "mu")}
+    pstate = tuple(ren[n] for n in plant.state)
+    prows = [row.renamed(ren) for row in plant.rows]
+    pnext = [renamed_expression(x, ren) for x in plant.next_state]
+    measured = ren[plant.state[0]]
+    lines = ["def run(cs, ps, rs, ms, vs, lo, hi, plo, phi):", "    fault = False"]
+    if controller.state:
+        lines.append(f"    {', '.join(controller.state)}, = cs")
+    lines.append(f"    {', '.join(pstate)}, = ps")
+    cols = ("y", "u", "ua", "ut", "mu")
+    lines += [f"    c_{c} = []" for c in cols]
+    lines += [f"    keep_{c} = c_{c}.append" for c in cols]
+    lines += [
+        "    last = None",
+        "    for r, m, v in zip(rs, ms, vs):",
+        f"        e = {measured} + v - r",
+    ]
+    lines += [f"        {row.source()}" for row in controller.rows]
+    lines.append(f"        keep_y({measured})")
+    lines += [f"        keep_{c}({c})" for c in cols[1:]]
+    if controller.state:
+        lines.append(
+            f"        {', '.join(controller.state)}, = {tuple_source(controller.next_state)}"
+        )
+    lines.append(f"        {Clip(ren['u'], 'ua', 'plo', 'phi').source()}")
+    lines.append(f"        {Linear(ren['mu'], [(1.0, 'm')]).source()}")
+    lines += [f"        {row.source()}" for row in prows]
+    lines.append(f"        {', '.join(pstate)}, = {tuple_source(pnext)}")
+    lines.append(f"        if {ren['y']} - {ren['y']} != 0.0:")
+    lines.append("            break")
+    lines.append("    if c_u:")
+    lines.append(f"        last = {SIGNALS.format(pred=rendered(controller.prediction))}")
+    if controller.state:
+        lines.append(f"    cs[:] = {tuple_source(controller.state)}")
+    lines.append(f"    ps[:] = {tuple_source(pstate)}")
+    lines.append(f"    return ({', '.join('c_' + c for c in cols)}), last")
+    source = "\n".join(lines) + "\n"
+    return source, compile_source(source, "run", label, {})
