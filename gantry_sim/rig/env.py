@@ -20,26 +20,36 @@ period and returns what happened in it. Each period k (time t = k dt):
 
 Anything that drives the gantry one sample at a time (a viewer, a learning agent, a
 hardware-in-the-loop bridge, a test) steps the environment; :func:`gantry_sim.rig.run.
-run_gantry` is the batch driver over it.
+run_gantry` is the batch driver over it. What a step returns and raises is in
+:mod:`gantry_sim.rig.samples`; the checks of the environment's arguments and the composition
+of its effects' hooks, in :mod:`gantry_sim.rig.env_setup`.
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping, Sequence
 from math import remainder
-from typing import NamedTuple
 
 import numpy as np
 
 from controllers import Controller
-from controllers.feedforward import FeedforwardController
 
-from .axis_rig import AxisRig, drive_rig
+from .axis_rig import AxisRig
 from .belt import Belt, BeltProfile
 from .effects import Effect, SensorNoise, SwitchRecord, default_noise_std
+from .env_setup import (
+    Lane,
+    axis_rigs,
+    check_controller,
+    check_controllers,
+    checked_belt,
+    cycle_references,
+    effect_hooks,
+    takes_preview,
+)
 from .mjcf import AXES
 from .physics import GantryPhysics
+from .samples import AxisSample, DriveInputError, RigEvent, Sample
 from .task import TaskCounts, TaskEvent, TaskRunner, TaskSpec
 
 __all__ = [
@@ -59,83 +69,6 @@ __all__ = [
 PERIOD_UPDATE_PERIODS = 10
 
 _new = tuple.__new__
-
-
-def takes_preview(controller: object) -> bool:
-    """Whether the environment gives ``controller`` the reference's preview before each of
-    its steps: a :class:`controllers.feedforward.FeedforwardController` (or a subclass), or
-    any controller with a ``set_preview(future)`` method and an int ``preview`` p, which then
-    receives r(k) .. r(k + p) (a wrapper of a feedforward controller passes it on)."""
-    if isinstance(controller, FeedforwardController):
-        return True
-    preview = getattr(controller, "preview", None)
-    return (
-        callable(getattr(controller, "set_preview", None))
-        and isinstance(preview, int)
-        and not isinstance(preview, bool)
-        and preview >= 0
-    )
-
-
-class AxisSample(NamedTuple):
-    """One axis in one control period.
-
-    ``position`` is the true (noise-free) position the sensor read before the effects,
-    ``measurement`` what the controller was given; ``disturbance`` the volts the effects added
-    to the drive input, which received ``applied + disturbance``. The remaining fields are the
-    controller's :class:`controllers.Internals` of the period (``controller_error`` is its
-    e(k), the model's prediction when it held its command on a fault).
-    """
-
-    reference: float  # m
-    measurement: float  # m
-    position: float  # m
-    disturbance: float  # V
-    controller_error: float  # m
-    command: float  # V, before saturation
-    applied: float  # V, sent to the drive
-    u_tilde: float  # V
-    disturbance_estimate: float  # V at the drive
-    saturated: bool
-    fault: bool
-    predicted_error: float  # m
-
-    @property
-    def error(self) -> float:
-        """Tracking error: true position - reference (m)."""
-        return self.position - self.reference
-
-
-class DriveInputError(RuntimeError):
-    """A non-finite drive input (the controller's command plus the effects' volts) reached
-    the environment, whose axis's controller is set to raise on non-finite values."""
-
-    def __init__(self, message: str, axis: str, time: float) -> None:
-        super().__init__(message)
-        self.axis = axis
-        self.time = time
-
-
-class RigEvent(NamedTuple):
-    """An event of the rig itself: ``kind`` ``"end_stop"`` when ``axis``'s carriage reached
-    an end stop of its travel at ``time`` (s); with servo drives, ``"force_limit"`` when its
-    motor force reached its limit, ``"fold_back"`` when the I^2 t fold-back lowered that
-    limit to the continuous rating."""
-
-    time: float
-    kind: str
-    axis: str
-
-
-class Sample(NamedTuple):
-    """What :meth:`GantryEnv.step` returns: period ``index``, its ``time`` (s), each axis's
-    :class:`AxisSample` by name, and the events of the period (after its physics): the
-    task's (:class:`gantry_sim.rig.task.TaskEvent`) and the rig's (:class:`RigEvent`)."""
-
-    index: int
-    time: float
-    axes: dict[str, AxisSample]
-    events: tuple[TaskEvent, ...]
 
 
 class GantryEnv:
@@ -200,58 +133,11 @@ class GantryEnv:
     ) -> None:
         if not isinstance(task, TaskSpec):
             raise TypeError(f"task must be a TaskSpec; got {type(task).__name__}")
-        if set(controllers) != set(AXES):
-            raise ValueError(
-                f"controllers must be given for axes {AXES}; got {sorted(controllers)}"
-            )
-        seen: dict[int, str] = {}
-        for axis in AXES:
-            c = controllers[axis]
-            if id(c) in seen:
-                raise ValueError(
-                    f"axes {seen[id(c)]} and {axis} are given the same controller instance "
-                    f"({type(c).__name__}); each axis needs its own (a controller holds one "
-                    "loop's state)"
-                )
-            seen[id(c)] = axis
-        for axis, c in controllers.items():
-            self._check_controller(axis, c, task)
-        for e in effects:
-            if not isinstance(e, Effect):
-                raise TypeError(f"effects must be gantry_sim.rig.effects.Effect; got {e!r}")
-            if hasattr(e, "controller"):
-                self._check_controller(getattr(e, "axis", "?"), e.controller, task)
-        N = task.samples_per_cycle
-        refs = {a: r.tolist() for a, r in task.references().items()}
-        for a, r in (references or {}).items():
-            r = np.asarray(r, dtype=float)
-            if a not in AXES or r.shape != (N,) or not np.all(np.isfinite(r)):
-                raise ValueError(f"reference of axis {a!r} must be {N} finite samples (one cycle)")
-            refs[a] = r.tolist()
+        check_controllers(controllers, effects, task)
+        refs = cycle_references(task, references)
         self.physics = physics or GantryPhysics()
-        rigs = dict(drive_rig(self.physics.drive))  # the drives' own rig
-        if rig is not None and not isinstance(rig, Mapping):
-            raise TypeError(f"rig must be a mapping of axis name to AxisRig; got {rig!r}")
-        for a, r in (rig or {}).items():
-            if a not in AXES:
-                raise ValueError(f"rig of unknown axis {a!r}; known: {', '.join(AXES)}")
-            if not isinstance(r, AxisRig):
-                raise TypeError(f"the rig of axis {a} must be an AxisRig; got {type(r).__name__}")
-            rigs[a] = r
-        if belt is None:
-            belt = BeltProfile(speed_m_s=task.conveyor_speed)
-        if not isinstance(belt, BeltProfile):
-            raise TypeError(f"belt must be a BeltProfile; got {type(belt).__name__}")
-        if not math.isclose(belt.speed_m_s, task.conveyor_speed, rel_tol=1e-12):
-            raise ValueError(
-                f"the belt's nominal speed {belt.speed_m_s} m/s must be the task's "
-                f"conveyor_speed {task.conveyor_speed} m/s"
-            )
-        if references and belt.varies:
-            raise ValueError(
-                "references cannot be given with a belt whose speed varies: the task then "
-                "follows the belt, its references the cycle's at the belt's phase"
-            )
+        rigs = axis_rigs(self.physics.drive, rig)
+        belt = checked_belt(belt, task, references)
         self.task = task
         self.rig = rigs
         self.belt_profile = belt
@@ -265,19 +151,10 @@ class GantryEnv:
         self._noise = SensorNoise(noise_std)  # applied first, inline in the loop (its measure)
         self.effects: tuple[Effect, ...] = (self._noise, *effects)
         self._dt, self._N = task.control_dt, task.samples_per_cycle
-        hooks = [(e, e.hooks()) for e in self.effects]
-        self._resets = [e.reset for e, h in hooks if "reset" in h]
-        self._begin = [e.begin_period for e, h in hooks if "begin_period" in h]
-        self._end = [e.end_period for e, h in hooks if "end_period" in h]
-        measure = [e.measure for e, h in hooks[1:] if "measure" in h]  # after the noise
-        drives = {
-            a: [e.drive for e, h in hooks if "drive" in h and getattr(e, "axis", a) == a]
-            for a in AXES
-        }
-        # Per axis, in the loop's order: number, name, reference cycle, encoder resolution,
-        # measurement and drive hooks.
+        hooks = effect_hooks(self.effects)
+        self._resets, self._begin, self._end = hooks.resets, hooks.begin, hooks.end
         self._lanes = [
-            (j, a, refs[a], rigs[a].encoder_resolution_m, tuple(measure), _summed(a, drives[a]))
+            Lane(j, a, refs[a], rigs[a].encoder_resolution_m, hooks.measure, hooks.drives[a])
             for j, a in enumerate(AXES)
         ]
         # Every controller that follows the belt's period: those driving and those the
@@ -295,24 +172,6 @@ class GantryEnv:
         )
         self._seed = seed
         self.reset(seed)
-
-    @staticmethod
-    def _check_controller(axis: str, c: object, task: TaskSpec) -> None:
-        if not isinstance(c, Controller):
-            raise TypeError(
-                f"the {axis} controller must be a controllers.Controller; got {type(c).__name__}"
-            )
-        if abs(c.dt - task.control_dt) > 1e-12:
-            raise ValueError(
-                f"the {axis} controller is designed for {c.dt} s but the task runs at "
-                f"{task.control_dt} s"
-            )
-        designed = c.__dict__.get("designed_for_axis") if hasattr(c, "__dict__") else None
-        if isinstance(designed, str) and axis in AXES and designed != axis:
-            raise ValueError(
-                f"the {axis} controller was designed for axis {designed} (its model and "
-                f"limits); design one for axis {axis}"
-            )
 
     # -- a run ----------------------------------------------------------------------------
     def reset(self, seed: int | None = None) -> None:
@@ -387,7 +246,7 @@ class GantryEnv:
                 d = drive(t) if drive is not None else 0.0
                 u = i.applied + d
                 if u - u != 0.0:  # NaN or infinite: it must not reach the drive
-                    s = self._nonfinite_drive(j, a, c, t, u, (r, y, true, d, *i))
+                    s = self._nonfinite_drive(j, c, t, u, _new(AxisSample, (r, y, true, d, *i)))
                     u = s.applied + s.disturbance
                 else:
                     s = _new(AxisSample, (r, y, true, d, *i))
@@ -427,7 +286,7 @@ class GantryEnv:
         cycle's samples ahead, or the belt-following cam at the belt's extrapolated phase."""
         if self._follows_belt:
             return [p[j] for p in self._runner.reference_preview(samples)]
-        ref, N = self._lanes[j][2], self._N
+        ref, N = self._lanes[j].reference, self._N
         return [r, *(ref[(phase + i) % N] for i in range(1, samples + 1))]
 
     def _follow_belt(self, k: int, t: float) -> tuple[float, float, float]:
@@ -485,20 +344,23 @@ class GantryEnv:
         self._at_limit, self._folded = limits, folded
         return new
 
-    def _nonfinite_drive(self, j, axis, controller, t, u, values) -> AxisSample:
-        """A non-finite drive input for ``axis``: raise (the controller's policy ``raise``) or
-        hold the last drive input and flag the sample's fault (``hold``)."""
+    def _nonfinite_drive(
+        self, j: int, controller: Controller, t: float, u: float, sample: AxisSample
+    ) -> AxisSample:
+        """A non-finite drive input ``u`` for axis ``j``, whose period gave ``sample``: raise
+        (the controller's policy ``raise``) or hold the last drive input and flag the
+        sample's fault (``hold``)."""
+        axis = AXES[j]
         if getattr(controller, "on_nonfinite", "raise") != "hold":
             raise DriveInputError(
                 f"non-finite drive input {u} on axis {axis} at t = {t:.2f} s (applied command "
-                f"{values[6]}, effects' volts {values[3]}); it was not applied",
+                f"{sample.applied}, effects' volts {sample.disturbance}); it was not applied",
                 axis,
                 t,
             )
         held = self._last[j]
         applied, d = (held.applied, held.disturbance) if held is not None else (0.0, 0.0)
-        r, y, true, _, e, cmd, _, ut, mu, sat, _, pred = values
-        return _new(AxisSample, (r, y, true, d, e, cmd, applied, ut, mu, sat, True, pred))
+        return sample._replace(disturbance=d, applied=applied, fault=True)
 
     # -- what effects and drivers read and change --------------------------------------------
     @property
@@ -529,7 +391,7 @@ class GantryEnv:
         """Hand ``axis`` over to ``controller`` from the coming period on."""
         if axis not in AXES:
             raise ValueError(f"axis {axis!r} is unknown; known: {', '.join(AXES)}")
-        self._check_controller(axis, controller, self.task)
+        check_controller(axis, controller, self.task)
         if self._follows_belt and hasattr(controller, "set_period"):
             controller.set_period(self._runner.belt_period_samples)
         j = AXES.index(axis)
@@ -590,13 +452,3 @@ class GantryEnv:
     def counts(self) -> TaskCounts:
         """Parts arrived, picked, placed and missed so far."""
         return self._runner.counts
-
-
-def _summed(axis: str, drives: list):
-    """One function of time for an axis's drive hooks: None, the hook itself, or their sum."""
-    if not drives:
-        return None
-    if len(drives) == 1:
-        (drive,) = drives
-        return lambda t: drive(axis, t)
-    return lambda t: sum(d(axis, t) for d in drives)
