@@ -65,9 +65,10 @@ class RigEvent(NamedTuple):
 
 
 class Sample(NamedTuple):
-    """What :meth:`GantryEnv.step` returns: period ``index``, its ``time`` (s), each axis's
-    :class:`AxisSample` by name, and the events of the period (after its physics): the
-    task's (:class:`gantry_sim.rig.task.TaskEvent`) and the rig's (:class:`RigEvent`)."""
+    """What :meth:`gantry_sim.rig.env.GantryEnv.step` returns: period ``index``, its ``time``
+    (s), each axis's :class:`AxisSample` by name, and the events of the period (after its
+    physics): the task's (:class:`gantry_sim.rig.task.TaskEvent`) and the rig's
+    (:class:`RigEvent`)."""
 
     index: int
     time: float
