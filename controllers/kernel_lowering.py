@@ -62,7 +62,7 @@ class SignalRegisters(NamedTuple):
 class LoweredStep:
     """A controller step (a :class:`KernelSpec`) as one instruction list over registers: what
     the C extension interprets and what :mod:`controllers.export` writes as C, the same sums
-    term for term as the Python source of :func:`compile_step`.
+    term for term as the Python source of :func:`controllers.kernel.compile_step`.
 
     Registers 0 .. nstate - 1 hold the state, then ``e``, ``lo`` and ``hi``, then each row's
     target and each intermediate sum. ``code`` is a sequence of rows, each an operation
