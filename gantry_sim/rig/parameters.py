@@ -14,8 +14,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import numpy as np
-
 from .mjcf import AXES
 
 __all__ = [
@@ -57,8 +55,10 @@ class Domain:
             return False
         return value > self.minimum if self.exclusive else value >= self.minimum
 
-    def admits_all(self, values: np.ndarray) -> bool:
-        """Is every one of ``values`` (an array) a finite number in the domain?"""
+    def admits_all(self, values) -> bool:
+        """Is every one of ``values`` (a numpy array) a finite number in the domain?"""
+        import numpy as np  # the catalogue itself loads without numpy (the command line's help)
+
         above = values > self.minimum if self.exclusive else values >= self.minimum
         return bool(np.all(np.isfinite(values)) and np.all(above))
 
