@@ -13,7 +13,7 @@ import numpy as np
 from ..output.statistics import RunStatistics
 from ..output.summary import finite_or_none, run_facts
 from ..rig.effects import InputDisturbance, PayloadChange, Switch, SwitchRecord
-from ..rig.engine import ArraySink, run_env
+from ..rig.engine import ArraySink, EngineRun, run_env
 from ..rig.env import GantryEnv
 from ..rig.mjcf import AXES, drive_scene
 from ..rig.physics import GantryPhysics
@@ -44,6 +44,7 @@ __all__ = [
     "finite_drives",
     "gantry_summary",
     "plan_gantry",
+    "result_of",
     "run_plan",
 ]
 
@@ -138,6 +139,34 @@ def drive_summary(env: GantryEnv, windows) -> dict | None:
     return finite_drives(drive_figures(combine_stats(windows), events, env.physics.drive_ratings()))
 
 
+def result_of(
+    env: GantryEnv,
+    run: EngineRun,
+    stats: RunStatistics,
+    *,
+    setup_s: float,
+    windows: list,
+    axes: dict[str, AxisSeries] | None = None,
+) -> GantryResult:
+    """The result of a run through the run engine on ``env``: its figures from ``stats``, the
+    servo drives' from their statistics ``windows`` (:func:`drive_summary`), the task's
+    counts, switches and cycles, and ``axes`` for a run in memory."""
+    return GantryResult(
+        run.samples,
+        stats.figures(),
+        env.counts,
+        env.switches,
+        env.task,
+        run.stopped,
+        setup_s,
+        run.loop_s,
+        env.end_stop_hits(),
+        drive_summary(env, windows),
+        [s for s in env.cycle_starts if s <= run.samples],
+        axes or {},
+    )
+
+
 def run_plan(
     plan: GantryPlan, *, progress: Callable[[int, int], None] | None = None
 ) -> GantryResult:
@@ -156,19 +185,13 @@ def run_plan(
         faults=RUN_FAULTS,
         fault_text=fault_message,
     )
-    return GantryResult(
-        run.samples,
-        stats.figures(),
-        env.counts,
-        env.switches,
-        env.task,
-        run.stopped,
-        t1 - t0,
-        run.loop_s,
-        env.end_stop_hits(),
-        drive_summary(env, [env.physics.take_drive_stats()] if env.physics.servo else []),
-        [s for s in env.cycle_starts if s <= run.samples],
-        {a: series_of(arrays.rows[a]) for a in AXES},
+    return result_of(
+        env,
+        run,
+        stats,
+        setup_s=t1 - t0,
+        windows=[env.physics.take_drive_stats()] if env.physics.servo else [],
+        axes={a: series_of(arrays.rows[a]) for a in AXES},
     )
 
 

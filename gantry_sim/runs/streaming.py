@@ -27,8 +27,8 @@ from .gantry import (
     GantryResult,
     build_env,
     controllers_as_run,
-    drive_summary,
     finite_drives,
+    result_of,
 )
 
 if TYPE_CHECKING:  # rerun is imported only by a run that records
@@ -265,17 +265,5 @@ def stream_plan(
         fault_text=fault_message,
         deliver=signals_deferred,
     )
-    k = run.samples
-    return GantryResult(
-        k,
-        stats.figures(),
-        env.counts,
-        env.switches,
-        env.task,
-        run.stopped,
-        t1 - t0,
-        run.loop_s,
-        env.end_stop_hits(),
-        drive_summary(env, [drives.total] if drives.total else []),
-        [s for s in env.cycle_starts if s <= k],
-    )
+    windows = [drives.total] if drives.total else []
+    return result_of(env, run, stats, setup_s=t1 - t0, windows=windows)
