@@ -220,7 +220,8 @@ def _summary(tmp_path: Path, *args) -> dict:
 
 
 def _assert_same(got, want, where: str = "summary") -> None:
-    """``got`` equals ``want``: exactly, but for the LAPACK figures (ANALYSIS_KEYS)."""
+    """``got`` equals ``want``: floats within FIGURE_RTOL, the LAPACK figures (ANALYSIS_KEYS)
+    within ANALYSIS_RTOL, everything else exactly."""
     if isinstance(want, dict):
         assert isinstance(got, dict) and sorted(got) == sorted(want), (
             f"{where}: keys {sorted(got) if isinstance(got, dict) else got} != {sorted(want)}"
@@ -241,6 +242,9 @@ def _assert_same(got, want, where: str = "summary") -> None:
         assert isinstance(got, list) and len(got) == len(want), f"{where}: {got} != {want}"
         for i, (g, w) in enumerate(zip(got, want, strict=True)):
             _assert_same(g, w, f"{where}[{i}]")
+    elif isinstance(want, float):  # a numpy reduction (RMS, peak) or a time
+        assert isinstance(got, float), f"{where}: {got!r} is not a float"
+        assert got == pytest.approx(want, rel=FIGURE_RTOL, abs=0), f"{where}: {got!r} != {want!r}"
     else:
         assert got == want, f"{where}: {got!r} != {want!r}"
 

@@ -210,11 +210,11 @@ class RecordingWriter:
         if self.error is not None:
             return
         try:
+            if drives:  # first: the blueprint the first chunk sends has the force views
+                self._drives(drives)
             self._append(
                 np.asarray(t, dtype=float), series_by_axis, entries, poses, cycle_starts, belt
             )
-            if drives:
-                self._drives(drives)
         except Exception as exc:  # rerun reports a failed file writer as RuntimeError
             self.error = f"{type(exc).__name__}: {exc}"
             WRITER_FAILURES.append(True)
