@@ -38,7 +38,11 @@ OWN_TESTS = {
         T + "test_belt_controller.py",
     ],
     "gantry_sim/sweep/results.py": [T + "test_sweep.py", T + "test_sweep_resume.py"],
-    "gantry_sim/runs/analysis.py": [T + "test_analyze.py"],
+    # the loop analysis package's modules, each with the analysis command's tests
+    **{
+        f"gantry_sim/runs/analysis/{part}.py": [T + "test_analyze.py"]
+        for part in ("report", "sources", "document")
+    },
     # the physics package's parts (GantryPhysics), each with the physics' tests
     **{
         f"gantry_sim/rig/physics/{part}.py": [
@@ -47,6 +51,7 @@ OWN_TESTS = {
             T + "test_rig_effects.py",
             T + "test_model.py",
             T + "test_pick_and_place.py",
+            T + "test_physics_mutants.py",
         ]
         for part in ("core", "drives", "effects", "rig_parameters", "scene")
     },

@@ -357,6 +357,8 @@ def test_a_plugin_without_a_linear_model_exits_2(tmp_path, capsys, monkeypatch):
     assert code == 2
     err = capsys.readouterr().err
     assert "axis x: the controller (PluginController) has no linear model" in err, err
+    # the rule: a linear model, state_space(), to analyse
+    assert err.rstrip().endswith("has no linear model (state_space()) to analyse"), err
 
 
 def test_at_another_belt_speed_the_fixed_notches_are_shallow_and_the_following_deep(tmp_path):
@@ -411,6 +413,9 @@ def test_at_another_belt_speed_the_fixed_notches_are_shallow_and_the_following_d
         assert item["notch_db"] == pytest.approx(db(s), abs=1e-6)
     for a, b in zip(fixed["harmonics"], belt["harmonics"], strict=True):
         assert b["notch_db"] < a["notch_db"] - 30, (a["h"], a["notch_db"], b["notch_db"])
+    # 194.17 samples is not a whole number: each learning factor is the notch's own pole's
+    for item in fixed["harmonics"]:
+        assert item["learning_basis"].startswith("the notch's own pole"), item
 
 
 @pytest.mark.parametrize(
@@ -565,6 +570,11 @@ def test_a_loop_scenario_learns_under_its_reference_and_takes_its_overrides():
     assert paper.report["kind"] == "nmss-paper"
     assert not paper.report["stable"]
     assert paper.report["spectral_radius"] == pytest.approx(1.194, abs=1e-3)
+    # an unstable loop has no finite noise gain (the H2 norm of T is infinite): none, and
+    # no share of it
+    assert paper.report["noise_gain"]["rms_gain"] is None
+    assert all(i["noise_share"] is None for i in paper.report["harmonics"])
+    assert loop.axis == rep["axis"] == "x"  # the scenario's loop, by its name
     _, (minimal,) = analyse_source("case-study-1", controllers=["x=minimal"])
     assert minimal.report["controller"] == "MinimalObserverRepetitiveController"
     with pytest.raises(OverrideError, match="unknown kind 'pid'"):
@@ -575,6 +585,11 @@ def test_a_loop_scenario_learns_under_its_reference_and_takes_its_overrides():
     assert other.report["period_samples"] == 201.0
     assert other.report["internal_model_period_samples"] == 200.0
     assert not other.report["harmonics"][0]["notch_exact"]  # 200 is not 201
+    # the task's reference is one cycle of 200 samples, not of 201: not an excitation of
+    # that cycle, so the learning factor is the harmonic's alone
+    assert other.report["harmonics"][0]["learning_basis"] == (
+        "the dominant pole under a reference of the harmonic alone"
+    )
 
 
 def test_an_unknown_gantry_axis_is_refused_naming_the_axes():
@@ -633,6 +648,10 @@ def test_a_gantry_axis_is_analysed_around_its_scenarios_scene_and_model(tmp_path
     servo = _mjcf_radius(SERVO_SCENE, scenario.rig, "z", controller)
     assert abs(damper - servo) > 1e-4  # the two scenes are told apart
     assert rep["margins_mjcf"]["spectral_radius"] == pytest.approx(damper, rel=1e-12)
+    # |S| at a harmonic the internal model holds exactly is 0: null, as notch_db (on either
+    # model of the plant)
+    assert all(i["notch_exact"] for i in rep["harmonics"])
+    assert all(i["notch_db_mjcf"] is None for i in rep["harmonics"])
     assert all(
         i["learning_basis"] == "the dominant pole under the task's reference"
         for i in rep["harmonics"]
@@ -684,3 +703,142 @@ def test_analyze_reads_the_identified_models_error_band(ideal_analysis):
         rs = r.report["robust_stability"]
         assert r.report["design_model"] == "identified"
         assert rs["error_band_margin"] > 1, r.axis
+
+
+# --- One loop's report against a second computation of L (independent_margins.py) ----------
+
+
+def _dense(plant, controller, gain=1.0, n=200_000):
+    """L of the loop around ``gain`` times the plant at n midpoints of (0, pi), rad/sample."""
+    theta = (np.arange(n) + 0.5) * math.pi / n
+    return theta, gain * loop_response(plant, controller)(theta)
+
+
+def test_a_loop_without_a_second_model_reports_its_cycle_bands_shares_and_tolerance():
+    """The PID of X around its model at a 5-sample cycle (harmonics 1 and 2: 2 h < 5, 20 and
+    40 Hz at 10 ms): the harmonics and the grid around them, each harmonic's noise band
+    (h -+ 1/2) f0 cut at the Nyquist frequency and its share of the noise power, the noise
+    gain by Parseval's theorem ((1/pi) integral of |T|^2 over [0, pi] is its square), the
+    modulus margin 1 / max |S|, and, with no second model of the plant, only the uniform
+    tolerance 1 / max |T| on the grid; all from L computed apart from the analysis."""
+    from gantry_sim.runs.analysis import LOW_HZ
+
+    plant, pid = design_model("x"), build_controller("pid", "x")
+    r = analyse_loop_report("x", pid, plant, cycle_period=5.0)
+    rep, f0, nyquist = r.report, 1 / (5 * DT), 0.5 / DT
+    assert r.axis == rep["axis"] == "x" and rep["controller"] == "PIDController"
+    assert rep["period_samples"] == 5.0 and rep["internal_model_period_samples"] is None
+    assert rep["cycle_hz"] == pytest.approx(f0, rel=1e-12)
+    assert [i["h"] for i in rep["harmonics"]] == [1, 2]
+    np.testing.assert_allclose(r.harmonic_hz, [f0, 2 * f0], rtol=1e-12)
+    assert r.freq_hz[0] == LOW_HZ and r.freq_hz[-1] == pytest.approx(nyquist, rel=1e-12)
+    for f in r.harmonic_hz:  # the grid holds each harmonic itself
+        assert np.min(np.abs(r.freq_hz - f)) < 1e-9 * f
+    bands = [((h - 0.5) * f0, min((h + 0.5) * f0, nyquist)) for h in (1, 2)]
+    np.testing.assert_allclose(r.bands, bands, rtol=1e-12)
+    theta, L = _dense(plant, pid)
+    T2 = np.abs(L / (1 + L)) ** 2
+    gain2 = np.sum(T2) / theta.size  # (1/pi) integral over [0, pi], midpoint rule
+    assert rep["noise_gain"]["rms_gain"] == pytest.approx(math.sqrt(gain2), rel=1e-6)
+    f = theta / (2 * math.pi * DT)
+    for item, (lo, hi) in zip(rep["harmonics"], bands, strict=True):
+        np.testing.assert_allclose(item["noise_band_hz"], [lo, hi], rtol=1e-12)
+        inside = (f >= lo) & (f <= hi)
+        assert item["noise_share"] == pytest.approx(
+            np.sum(T2[inside]) / theta.size / gain2, rel=1e-4
+        )
+        assert item["learning_basis"] == "the dominant pole under a reference of the harmonic alone"
+    S = np.abs(1 / (1 + L))
+    m = rep["margins"]
+    assert m["modulus_margin"] == pytest.approx(1 / S.max(), rel=1e-8)
+    assert m["modulus_margin_hz"] == pytest.approx(f[np.argmax(S)], abs=1e-3)
+    assert set(r.shapes) == {"model"}
+    grid_L = loop_response(plant, pid)(2 * math.pi * r.freq_hz * DT)
+    t = np.abs(grid_L / (1 + grid_L))
+    rs = rep["robust_stability"]
+    assert rs["uniform_tolerance"] == pytest.approx(1 / t.max(), rel=1e-9)
+    assert rs["peak_t_hz"] == r.freq_hz[np.argmax(t)]
+    for key in ("margin", "margin_hz", "max_relative_error", "max_relative_error_hz"):
+        assert rs[key] is None, key
+
+
+@pytest.mark.parametrize("k", [0.5, 5.0])
+def test_a_second_model_k_times_the_plant_is_reported_as_such(k):
+    """The second model (``mjcf``) given as k times X's model, the PID's gain margin being
+    12.7 dB (a factor of 4.33): at k = 0.5 the loop around it is stable, at k = 5 not. Its
+    figures follow from L_k = k L: the modulus margin min |1 + k L| on the grid, the noise
+    gain sqrt((1/pi) integral of |T_k|^2) (none when unstable), |S_k| at the harmonics, and
+    the multiplicative error Delta = k - 1 everywhere, so the robust-stability margin is
+    1 / (|k - 1| max |T|)."""
+    plant, pid = design_model("x"), build_controller("pid", "x")
+    A, B, C = plant.canonical_matrices()
+    # the task's cycle: harmonics from 0.5 Hz, where |S_k| < 1, to 5 Hz
+    r = analyse_loop_report("x", pid, plant, mjcf=(A, k * B, C), cycle_period=float(N))
+    rep = r.report
+    assert 10 ** (rep["margins"]["gain_margin_db"] / 20) == pytest.approx(4.33, abs=0.01)
+    assert set(r.shapes) == {"model", "mjcf"}
+    L = k * loop_response(plant, pid)(2 * math.pi * r.freq_hz * DT)
+    mm = rep["margins_mjcf"]
+    assert mm["modulus_margin"] == pytest.approx(np.min(np.abs(1 + L)), rel=1e-9)
+    assert mm["modulus_margin_hz"] == r.freq_hz[np.argmin(np.abs(1 + L))]
+    stable = k < 4.33
+    assert mm["stable"] is stable and (mm["spectral_radius"] < 1) is stable
+    assert 0 < mm["spectral_radius"] < 2
+    _, Ld = _dense(plant, pid, k)
+    if stable:
+        gain = math.sqrt(np.mean(np.abs(Ld / (1 + Ld)) ** 2))
+        assert rep["noise_gain"]["rms_gain_mjcf"] == pytest.approx(gain, rel=1e-6)
+    else:
+        assert rep["noise_gain"]["rms_gain_mjcf"] is None
+    assert len(rep["harmonics"]) == 10
+    for item in rep["harmonics"]:
+        Lh = k * loop_response(plant, pid)(2 * math.pi * item["frequency_hz"] * DT)[0]
+        assert item["notch_db_mjcf"] == pytest.approx(db(abs(1 / (1 + Lh))), abs=1e-6)
+    assert rep["harmonics"][0]["notch_db_mjcf"] < -3  # below the crossover, |S_k| < 1
+    t = np.abs(L / k / (1 + L / k))
+    rs = rep["robust_stability"]
+    assert rs["max_relative_error"] == pytest.approx(abs(k - 1), rel=1e-9)
+    assert rs["margin"] == pytest.approx(1 / (abs(k - 1) * t.max()), rel=1e-9)
+    assert rs["uniform_tolerance"] == pytest.approx(1 / t.max(), rel=1e-9)
+
+
+def test_the_document_names_each_figures_models_grid_and_conventions():
+    """analysis.json (analysis_document): each loop's report by its name; each figure's file
+    (none when not drawn), quantity, convention e = y - r, L = -C G, and source: computed by
+    controllers.analysis around the design model and, where the loop has a second model
+    (a gantry axis), the MJCF linearization; the grid from LOW_HZ to the Nyquist frequency,
+    GRID_POINTS logarithmic plus NOTCH_POINTS around each harmonic (frequency_grid)."""
+    from gantry_sim.runs.analysis import (
+        FIGURES,
+        GRID_POINTS,
+        NOTCH_POINTS,
+        AxisAnalysis,
+        analysis_document,
+        frequency_grid,
+    )
+
+    def loops(*models):
+        return [AxisAnalysis(a, {"axis": a}, np.array([]), dict.fromkeys(models)) for a in AXES]
+
+    head = {"source": "s", "source_kind": "gantry scenario"}
+    gantry = analysis_document(head, loops("model", "mjcf"), figures={"S": "sensitivity_S.png"})
+    model = analysis_document(head, loops("model"), figures={})
+    assert gantry["source"] == "s" and gantry["source_kind"] == "gantry scenario"
+    assert gantry["axes"] == {a: {"axis": a} for a in AXES}
+    assert set(gantry["figures"]) == set(FIGURES)
+    for name, fig in gantry["figures"].items():
+        assert fig["file"] == ("sensitivity_S.png" if name == "S" else None)
+        assert fig["quantity"] == FIGURES[name][1]
+        assert "e = y - r" in fig["convention"] and "L = -C G" in fig["convention"]
+        assert fig["source"].startswith("controllers.analysis ")
+        assert fig["source"].endswith("around the design model and the MJCF linearization")
+        alone = model["figures"][name]["source"]
+        assert alone.endswith("around the design model") and "MJCF" not in alone
+    assert "S = 1 / (1 + L)" in gantry["figures"]["S"]["quantity"]
+    assert gantry["conventions"]["error"].startswith("e = y - r")
+    assert gantry["conventions"]["loop"].startswith("L = -C G")
+    grid = gantry["grid"]
+    assert grid["low_hz"] == frequency_grid(DT)[0]
+    assert grid["high_hz"].startswith("the Nyquist frequency, 1 / (2 dt)")
+    assert frequency_grid(DT)[-1] == pytest.approx(0.5 / DT)
+    assert grid["points"].startswith(f"{GRID_POINTS} logarithmic, plus {NOTCH_POINTS} within")

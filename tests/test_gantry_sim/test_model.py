@@ -146,3 +146,28 @@ def test_scene_geometry_lists_every_box_and_cylinder_as_the_model_has_it():
         assert entry["body"] == mujoco.mj_id2name(m, obj.mjOBJ_BODY, int(m.geom_bodyid[g]))
         for key in ("size", "pos", "quat", "rgba"):
             np.testing.assert_array_equal(entry[key], getattr(m, f"geom_{key}")[g])
+
+
+def test_each_axis_has_the_dofs_of_every_joint_named_after_it():
+    # axis_dofs: the axis's joints, its carriage and the flexible bodies it carries, are the
+    # joints named <axis>_... in the MJCF (y_absorber_a and y_absorber_b too).
+    ph = GantryPhysics()
+    m, joint = ph.model, mujoco.mjtObj.mjOBJ_JOINT
+    names = [mujoco.mj_id2name(m, joint, j) for j in range(m.njnt)]
+    for a in ("x", "y", "z"):
+        expected = [int(m.jnt_dofadr[j]) for j, n in enumerate(names) if n.startswith(f"{a}_")]
+        assert ph.axis_dofs(a) == expected, a
+    for n in ("y_absorber_a", "y_absorber_b"):
+        assert int(m.jnt_dofadr[names.index(n)]) in ph.axis_dofs("y")
+
+
+def test_the_scene_bodies_are_those_with_geometry_but_the_world():
+    # scene_bodies: the moving bodies that carry geometry, so never the world (body 0), whose
+    # geoms (the floor) do not move; in these scenes every other body carries a geom.
+    ph = GantryPhysics()
+    m, body = ph.model, mujoco.mjtObj.mjOBJ_BODY
+    with_geoms = sorted({int(b) for b in m.geom_bodyid} - {0})
+    assert ph.scene_bodies() == [mujoco.mj_id2name(m, body, b) for b in with_geoms]
+    assert "world" not in ph.scene_bodies()
+    pos, _ = ph.scene_poses(ph.qpos.copy()[None, :])
+    assert pos.shape == (1, len(with_geoms), 3)
