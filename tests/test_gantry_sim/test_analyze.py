@@ -492,6 +492,10 @@ def test_the_period_must_exceed_twice_the_highest_harmonic():
     pid = build_controller("pid", "x")
     with pytest.raises(AnalysisError, match=r"--period 2 must exceed twice the highest harmonic"):
         analyse_loop_report("x", pid, plant, cycle_period=2.0)
+    # on the gantry's task (10 harmonics analysed at its 200-sample cycle) too: a 15-sample
+    # cycle holds harmonics 1 to 7 (2 h < 15), which are those analysed
+    short = analyse_loop_report("x", pid, plant, samples_per_cycle=200, cycle_period=15.0)
+    assert [h["h"] for h in short.report["harmonics"]] == list(range(1, 8))
     # the rule itself, at its bounds (the analysis at a 3-sample cycle takes seconds)
     from gantry_sim.runs.analysis.report import _checked_period
 

@@ -104,6 +104,18 @@ def _cycle(controller, samples_per_cycle: int | None, cycle_period: float | None
     return float(period), h, (None if own is None else float(own))
 
 
+def _own_harmonics(controller) -> list[int]:
+    """The harmonics a controller embeds (a variable-period NMSS's, an internal model's), or
+    the first harmonic alone for one without (a PID, whose analysed harmonics are those a
+    cycle of the given period holds)."""
+    if hasattr(controller, "set_period"):
+        return list(controller.harmonics)
+    model = getattr(getattr(controller, "design", None), "internal_model", None)
+    if model is not None and model.harmonics:
+        return list(model.harmonics)
+    return [1]
+
+
 def _checked_period(value, harmonics) -> float:
     """``value`` as the cycle's period in samples, or AnalysisError naming it and the rule."""
     lowest = 2 * max(harmonics, default=1)
@@ -146,8 +158,8 @@ def analyse_loop_report(
             "(state_space()) to analyse"
         )
     dt = float(controller.dt)
-    if cycle_period is not None:
-        _checked_period(cycle_period, _cycle(controller, samples_per_cycle, None)[1])
+    if cycle_period is not None:  # the bound: the controller's own harmonics, else the first
+        _checked_period(cycle_period, _own_harmonics(controller))
     period, harmonics, own_period = _cycle(controller, samples_per_cycle, cycle_period)
     f0 = None if period is None else 1.0 / (period * dt)
     harmonic_hz = [h * f0 for h in harmonics] if f0 else []
