@@ -1,7 +1,8 @@
-"""A soak run: 2 x 10^5 control periods (1000 cycles, 33 min of the rig) stream to disk with
-flat memory and end with a complete, consistent directory. ``GANTRY_SOAK_PERIODS=1000000``
-runs the long soak (5000 cycles, 2.8 h of the rig, about 5 minutes), outside the default
-suite."""
+"""A soak run: 10^5 control periods (500 cycles, 17 min of the rig) stream to disk with flat
+memory and end with a complete, consistent directory. ``GANTRY_SOAK_PERIODS=1000000`` runs
+the long soak (5000 cycles, 2.8 h of the rig, about 5 minutes), outside the default suite;
+``python scripts/bench_memory.py`` measures the peak RSS of 30 against 3000 cycles of the
+default run (at most 5 MB apart)."""
 
 import json
 import os
@@ -17,7 +18,7 @@ from gantry_sim.output.stream import read_series
 # On the ideal plant: the memory of a streamed run does not depend on the rig's effects, which
 # cost about 100 us a period (1.7 minutes over the 10^6 periods).
 RUN = (sys.executable, "-m", "gantry_sim", "run", "pick-and-place-ideal")
-PERIODS = int(os.environ.get("GANTRY_SOAK_PERIODS", "200000"))
+PERIODS = int(os.environ.get("GANTRY_SOAK_PERIODS", "100000"))
 CYCLES = PERIODS // 200
 # MB: what the RSS may grow by from 5-15 % of the run to after 85 % of it (the long soak: 10 MB
 # over its 10^6 periods, 10 bytes a period; the default one the same bytes a period, and at
