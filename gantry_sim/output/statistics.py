@@ -141,7 +141,7 @@ class RunStatistics(Sink):
         if not n:
             return
         for a in AXES:
-            rows = np.array(chunk.samples[a], dtype=float).reshape(n, len(_FIELDS))
+            rows = chunk.arrays[a]
             self.axes[a].add(
                 rows[:, _POSITION] - rows[:, _REFERENCE], rows[:, _COMMAND], rows[:, _SATURATED]
             )

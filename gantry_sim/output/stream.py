@@ -85,7 +85,8 @@ class SeriesWriter:
         cycle_starts=None,
         controllers=None,
     ) -> None:
-        """Append one chunk: its sample times, each axis's samples, the task's events and
+        """Append one chunk: its sample times, each axis's samples (AxisSample tuples, or their
+        (samples, fields) float array), the task's events and
         switches of the chunk (objects with ``time``), the task's counts at its end, when
         the task follows the belt its measured speed (m/s) and the cycle's period (samples)
         at the chunk's end; with servo drives, each axis's motor force figures of the chunk
@@ -99,7 +100,7 @@ class SeriesWriter:
         block[:, 0] = time
         j = 1
         for a in AXES:
-            rows = np.array(axes[a], dtype=float).reshape(n, len(FIELDS))
+            rows = np.asarray(axes[a], dtype=float).reshape(n, len(FIELDS))
             block[:, j : j + len(FIELDS)] = rows
             j += len(FIELDS)
         self._series.write(block.astype("<f8", copy=False).tobytes())

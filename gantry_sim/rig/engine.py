@@ -15,6 +15,7 @@ last chunk, and every sink is closed; :class:`EngineRun` says why the run stoppe
 from __future__ import annotations
 
 import contextlib
+import functools
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
@@ -54,6 +55,17 @@ class Chunk:
     counts: TaskCounts
     drive_stats: dict | None
     last: bool
+
+    @functools.cached_property
+    def arrays(self) -> dict[str, np.ndarray]:
+        """Per axis its samples as one (size, fields) float array, in
+        :class:`gantry_sim.rig.env.AxisSample`'s field order: made once, for every sink that
+        reads the chunk as numbers."""
+        width = len(AxisSample._fields)
+        return {
+            a: np.array(rows, dtype=float).reshape(len(rows), width)
+            for a, rows in self.samples.items()
+        }
 
     @property
     def size(self) -> int:

@@ -103,7 +103,7 @@ class _Series(Sink):
             }
         self._writer.append(
             t,
-            chunk.samples,
+            chunk.arrays,
             sorted(
                 [*chunk.events, *belt, *chunk.switches, *chunk.rig_events], key=lambda e: e.time
             ),
