@@ -277,7 +277,7 @@ class LinearController(Controller):
                 self._internals = out = self._kernel(
                     self._s, e, self.saturation_lower, self.saturation_upper, False
                 )
-                return out[2]
+                return out.applied
             except NonFiniteCommandError as exc:
                 if self.on_nonfinite == "raise":
                     raise NonFiniteCommandError(
@@ -292,7 +292,7 @@ class LinearController(Controller):
                 "(configure on_nonfinite='hold' to hold the last command instead)"
             )
         held = self._internals.applied
-        return self._predicted(held, held)[2]
+        return self._predicted(held, held).applied
 
     def track(self, measurement: float, reference: float, applied: float) -> None:
         """Advance one sample with ``applied`` driving the actuator (see
@@ -413,7 +413,7 @@ class LinearController(Controller):
                 e = 1.0
             else:
                 lo = hi = 1.0  # zero state and error, u_act = 1
-            u = self._kernel(s, e, lo, hi, False)[1]
+            u = self._kernel(s, e, lo, hi, False).command
             if j < n:
                 A_s[:, j], C[0, j] = s, u
             elif j == n:

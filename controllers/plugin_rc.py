@@ -159,11 +159,11 @@ class PlugInRepetitiveController(Controller):
         v = self._memory(self._v, self._e, e)
         if applied is None:
             s, out = self.inner._step_aside(e, *self._inner_limits)
-            ua = self._internals.applied if fault else self.limits.clip(out[1] + v)
+            ua = self._internals.applied if fault else self.limits.clip(out.command + v)
         else:
             s, out = self.inner._step_aside(e, applied - v, applied - v)
             ua = applied
-        u_fb = out[1]  # the inner feedback, unsaturated
+        u_fb = out.command  # the inner feedback, unsaturated
         u = u_fb + v
         w = ua - u_fb if ua != u else v  # anti-windup: remember what was applied
         z = u + w
@@ -250,7 +250,7 @@ class PlugInRepetitiveController(Controller):
             s, V = x[:n_inner], x[n_inner : n_inner + size]
             E, e = [0.0, *x[n_inner + size : n]], x[n]  # E[0] leaves the window unread
             v = self._memory(V, E, e)
-            u = self.inner.kernel(s, e, -math.inf, math.inf, False)[1] + v
+            u = self.inner.kernel(s, e, -math.inf, math.inf, False).command + v
             new = [*s, *V[1:], v, *E[2:], e]
             if j < n:
                 A[:, j], C[0, j] = new, u

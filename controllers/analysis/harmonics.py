@@ -197,10 +197,10 @@ def harmonic_analysis(
         if abs(p.imag) >= 1e-12:
             cands.append((p.conj(), v.conj(), u.conj()))
     if cands:
-        Q = np.array([c[0] for c in cands])
-        CV = np.array([cl.C_y[0] @ c[1] for c in cands])
-        UV = np.array([c[2].conj() @ c[1] for c in cands])
-        UH = np.array([c[2].conj() for c in cands])
+        Q = np.array([p for p, _, _ in cands])
+        CV = np.array([cl.C_y[0] @ v for _, v, _ in cands])
+        UV = np.array([u.conj() @ v for _, v, u in cands])
+        UH = np.array([u.conj() for _, _, u in cands])
         decay = np.abs(Q) ** (from_cycle * period)
 
     def S_of(w):

@@ -41,7 +41,7 @@ def _python_control_loop(controller: LinearController, steps: int) -> Callable[[
         return np.array(s)
 
     def output(t, x, u, params):
-        return np.array([kernel(list(x), u[0] - u[1], lo, hi, False)[2]])
+        return np.array([kernel(list(x), u[0] - u[1], lo, hi, False).applied])
 
     ctrl = ct.nlsys(
         update, output, inputs=["y", "r"], outputs=["u"], states=controller.state_size, dt=1

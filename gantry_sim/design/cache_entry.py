@@ -294,7 +294,7 @@ def prune(
                     entries.append((last, info.st_mtime, e.name, info.st_size, e.path))
     except OSError:
         return removed
-    total = sum(entry[3] for entry in entries)
+    total = sum(size for _, _, _, size, _ in entries)
     if total <= max_bytes and len(entries) <= max_entries:
         return removed
     entries.sort()  # the one just written last, then the oldest first (ties by name)

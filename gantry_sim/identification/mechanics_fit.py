@@ -132,7 +132,8 @@ def _best_of(axis: Axis, starts, residual, bounds, w, G, band) -> tuple[np.ndarr
             best = (max(db, ph / 5), sol.x, db, ph)
     if best is None:
         raise RuntimeError("no start of the fit converged")
-    return best[1], best[2], best[3]
+    _, theta, db, ph = best
+    return theta, db, ph
 
 
 def _grid():

@@ -81,6 +81,7 @@ def shipped_orders(directory: Path = IDENTIFIED_DIR) -> dict[str, tuple[int, int
 
     out = {}
     for axis in AXES:
-        orders = load_identified(axis, directory)[1]["provenance"]["orders"]
+        _, doc = load_identified(axis, directory)
+        orders = doc["provenance"]["orders"]
         out[axis] = (int(orders["poles"]), int(orders["zeros"]))
     return out

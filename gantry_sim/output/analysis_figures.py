@@ -105,7 +105,8 @@ def response_figure(results, quantity: str, path: Path, unit: str = "") -> Path:
             lo, hi = ax.get_ylim()
             ax.set_ylim(max(lo, hi - 100.0), hi)
         if quantity == "L":  # |L| is infinite at the internal model's frequencies
-            ax.set_ylim(ax.get_ylim()[0], min(ax.get_ylim()[1], 100))
+            lo, hi = ax.get_ylim()
+            ax.set_ylim(lo, min(hi, 100))
             axes[1, j].set_ylim(-185, 185)
             axes[1, j].set_yticks([-180, -90, 0, 90, 180])
         ax.legend(fontsize=7, loc="best")

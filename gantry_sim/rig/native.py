@@ -31,9 +31,13 @@ except ImportError:  # no C compiler at install: the Python reference steps the 
     _cphysics = None
 
 __all__ = [
+    "AT_LIMIT_COLUMN",
+    "FOLDED_COLUMN",
+    "HEAT_COLUMN",
     "PHYSICS_BACKENDS",
     "PHYSICS_VARIABLE",
     "STATE_COLUMNS",
+    "STATS_COLUMNS",
     "MuJoCoError",
     "NativePhysicsError",
     "mj_step_address",
@@ -46,6 +50,8 @@ PHYSICS_BACKENDS = ("native", "python")
 # (1.0 or 0.0), then its statistics (steps, sum of F^2, peak |F|, steps at the limit, peak I^2 t
 # use) and whether the last call reached the force limit.
 STATE_COLUMNS = 8
+HEAT_COLUMN, FOLDED_COLUMN, AT_LIMIT_COLUMN = 0, 1, 7
+STATS_COLUMNS = slice(2, 7)  # the columns of a DriveWindow (gantry_sim.rig.servo)
 if _cphysics is not None and _cphysics.STATE_COLUMNS != STATE_COLUMNS:
     raise ImportError(
         f"gantry_sim.rig._cphysics has {_cphysics.STATE_COLUMNS} state columns, this module "

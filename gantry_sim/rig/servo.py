@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 from ..drives import DEFAULT_DRIVE, DRIVE_KINDS
 
@@ -30,6 +31,7 @@ __all__ = [
     "DEFAULT_DRIVE",
     "DRIVES",
     "DRIVE_KINDS",
+    "DriveWindow",
     "ServoDrive",
     "ThermalLimit",
     "combine_stats",
@@ -157,22 +159,36 @@ class ThermalLimit:
         return self.limit
 
 
-def combine_stats(windows) -> dict[str, tuple]:
+class DriveWindow(NamedTuple):
+    """A servo drive's statistics over a window of physics steps
+    (``GantryPhysics.take_drive_stats``)."""
+
+    steps: int  # physics steps in the window
+    force_squared: float  # sum of F^2 over them (N^2)
+    peak_force: float  # peak |F| (N)
+    steps_at_limit: int  # steps with |F| at the force limit
+    peak_use: float  # peak share of the I^2 t budget (1: folded back)
+
+
+def combine_stats(windows) -> dict[str, DriveWindow]:
     """The statistics of consecutive windows (``GantryPhysics.take_drive_stats``) as one."""
-    out: dict[str, list] = {}
+    out: dict[str, DriveWindow] = {}
+    empty = DriveWindow(0, 0.0, 0.0, 0, 0.0)
     for w in windows:
-        for a, (n, f2, peak, at, use) in w.items():
-            o = out.setdefault(a, [0, 0.0, 0.0, 0, 0.0])
-            o[0] += n
-            o[1] += f2
-            o[2] = max(o[2], peak)
-            o[3] += at
-            o[4] = max(o[4], use)
-    return {a: tuple(o) for a, o in out.items()}
+        for a, new in w.items():
+            new, o = DriveWindow(*new), out.get(a, empty)
+            out[a] = DriveWindow(
+                o.steps + new.steps,
+                o.force_squared + new.force_squared,
+                max(o.peak_force, new.peak_force),
+                o.steps_at_limit + new.steps_at_limit,
+                max(o.peak_use, new.peak_use),
+            )
+    return out
 
 
 def drive_figures(
-    stats: dict[str, tuple],
+    stats: dict[str, DriveWindow],
     events: dict[str, dict[str, int]] | None = None,
     ratings: dict[str, ServoDrive] | None = None,
 ):

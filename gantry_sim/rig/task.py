@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
@@ -169,6 +170,15 @@ def _quintic_coefficients(t0: float, t1: float, p0, p1) -> tuple[float, ...]:
     return (x0, v0, a0 / 2.0, c3, c4, c5)
 
 
+class ProfilePiece(NamedTuple):
+    """One polynomial piece of :class:`CycleProfile`'s reference of an axis."""
+
+    start: float  # the piece's first time into the cycle (s)
+    end: float  # its last (s)
+    origin: float  # the time its polynomial's s = t - origin counts from (s)
+    coefficients: tuple[float, ...]  # c0..c5 of the polynomial in s (m, m/s, ...)
+
+
 class CycleProfile:
     """The task's one-cycle references at any time into the cycle: the same pieces as
     :meth:`TaskSpec.references`, for a cycle that follows the belt (its phase need not fall
@@ -198,7 +208,7 @@ class CycleProfile:
             z.append((lo, mid, lo, _quintic_coefficients(lo, mid, rest, top)))
             z.append((mid, hi, mid, _quintic_coefficients(mid, hi, top, rest)))
         z.insert(2, (t1, t2, t1, (0.0,) * 6))
-        self._pieces = (tuple(x), tuple(y), tuple(z))
+        self._pieces = tuple(tuple(ProfilePiece(*p) for p in axis) for axis in (x, y, z))
 
     def __call__(self, tau: float) -> tuple[float, float, float]:
         """(x, y, z) references (m) at ``tau`` s into the cycle, 0 <= tau <= period."""
@@ -206,13 +216,14 @@ class CycleProfile:
         for pieces in self._pieces:
             piece = pieces[-1]
             for p in pieces:
-                if tau <= p[1]:
+                if tau <= p.end:
                     piece = p
                     break
-            s = tau - piece[2]
-            c0, c1, c2, c3, c4, c5 = piece[3]
+            s = tau - piece.origin
+            c0, c1, c2, c3, c4, c5 = piece.coefficients
             out.append(c0 + s * (c1 + s * (c2 + s * (c3 + s * (c4 + s * c5)))))
-        return (out[0], out[1], out[2])
+        x, y, z = out
+        return (x, y, z)
 
 
 @dataclass(frozen=True)

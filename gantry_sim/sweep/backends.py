@@ -31,6 +31,7 @@ from collections import deque
 from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
+from typing import NamedTuple
 
 from ..output.rundir import SignalInterrupt
 from .results import case_row
@@ -51,6 +52,14 @@ __all__ = [
 CONNECT_TIMEOUT_S = 6  # a scheduler that cannot be reached is reported within 10 s
 
 OnResult = Callable[[dict, dict], None]
+
+
+class Attempt(NamedTuple):
+    """A case waiting for a worker of the local pool."""
+
+    case: int  # its index
+    attempt: int  # 1, or 2 once retried after its worker died
+    died_on: int | None  # the slot whose worker died on it (retried on another), or None
 
 
 class BackendError(RuntimeError):
@@ -123,12 +132,12 @@ class ProcessPool:
         n = min(self.workers, max(1, len(todo)))
         self._slots = [self._executor() for _ in range(n)]
         self._procs = [None] * n
-        queue = deque((i, 1, None) for i in todo)  # (case, attempt, the slot it died on)
+        queue = deque(Attempt(i, 1, None) for i in todo)
         running: dict = {}  # future -> (slot, case, attempt)
         idle = list(range(n))
         while queue or running:
             for slot in list(idle):
-                item = next((q for q in queue if n == 1 or q[2] != slot), None)
+                item = next((q for q in queue if n == 1 or q.died_on != slot), None)
                 if item is None:
                     continue
                 queue.remove(item)
@@ -156,7 +165,7 @@ class ProcessPool:
                     code = self._replace(slot)
                     died = f"the worker process running it died ({_exit_text(code)})"
                     if attempt == 1:
-                        queue.appendleft((i, 2, slot))
+                        queue.appendleft(Attempt(i, 2, slot))
                     else:
                         on_result(failed_row(self.spec, i, f"{died}, twice"), _no_timings())
                     continue
@@ -223,7 +232,7 @@ def _exit_text(code: int | None) -> str:
     return f"exit code {code}"
 
 
-_ADDRESS = re.compile(r"tcp://(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9._-]+):([0-9]{1,5})")
+_ADDRESS = re.compile(r"tcp://(?P<host>\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9._-]+):(?P<port>[0-9]{1,5})")
 SCHEDULER_RULE = "tcp://HOST:PORT (a running Dask scheduler) or local:N (N local workers)"
 
 
@@ -236,10 +245,10 @@ def parse_scheduler(text: str) -> tuple[str | None, int | None]:
             raise ValueError(f"--scheduler local:N needs N, a whole number >= 1; got {text!r}")
         return None, int(n)
     match = _ADDRESS.fullmatch(text)
-    if match is None or not 1 <= int(match[2]) <= 65535:
+    if match is None or not 1 <= int(match["port"]) <= 65535:
         why = ""
         if match is not None:
-            why = f" (PORT {match[2]} is not in 1..65535)"
+            why = f" (PORT {match['port']} is not in 1..65535)"
         elif text.startswith("tcp://"):
             why = " (HOST and PORT missing)" if text == "tcp://" else " (HOST:PORT malformed)"
         raise ValueError(f"--scheduler must be {SCHEDULER_RULE}; got {text!r}{why}")

@@ -133,3 +133,50 @@ def test_no_private_name_is_imported_from_another_module():
                     and a.name not in ("_ckernel", "_cphysics")
                 ]
     assert not private, "\n".join(sorted(private))
+
+
+# Positional reads the rule allows, each with its reason: (module, expression) -> why.
+POSITIONAL_READS = {
+    ("gantry_sim/bench/sweep.py", "walls[2]"): "a dict keyed by the number of workers",
+}
+
+
+def _positional_reads(path: Path) -> list[str]:
+    """``path``'s reads of a tuple's field by its position: the third item or a later one of
+    anything (``x[2]``), or any but the first of a call's result (``f()[1]``). A pair's two
+    items, a sequence's first and array shapes (``.shape[1]``) read by position are idiom."""
+    out = []
+    for node in ast.walk(ast.parse(path.read_text())):
+        if not (isinstance(node, ast.Subscript) and isinstance(node.ctx, ast.Load)):
+            continue
+        index = node.slice
+        if not (isinstance(index, ast.Constant) and type(index.value) is int):
+            continue
+        value = node.value
+        if isinstance(value, ast.Attribute) and value.attr in ("shape", "parents"):
+            continue
+        if index.value >= 2 or (isinstance(value, ast.Call) and index.value >= 1):
+            out.append(ast.unparse(node))
+    return out
+
+
+def test_no_positional_tuple_is_read_by_index():
+    """Records that cross functions are named (a NamedTuple or a dataclass), not tuples whose
+    fields are read by position (``stats[a][4]``, ``kernel(...)[2]``)."""
+    found = [
+        f"{p.relative_to(ROOT)}: {expr}"
+        for p in _product_modules()
+        for expr in _positional_reads(p)
+        if (str(p.relative_to(ROOT)), expr) not in POSITIONAL_READS
+    ]
+    assert not found, "\n".join(sorted(set(found)))
+
+
+def test_the_positional_read_check_finds_what_it_names(tmp_path):
+    """The rule above, on a module that breaks it and one that keeps it."""
+    bad = tmp_path / "bad.py"
+    bad.write_text("def f(s, g):\n    return s[4] + g()[1] + s.shape[1] + s[0] + s[1]\n")
+    assert _positional_reads(bad) == ["s[4]", "g()[1]"]
+    good = tmp_path / "good.py"
+    good.write_text("def f(s, g):\n    lo, hi = s\n    return g().applied + s.shape[2] + s[-1]\n")
+    assert _positional_reads(good) == []

@@ -94,9 +94,10 @@ def frame_boxes(carriage: dict, position, travel: tuple[float, float] | None) ->
     cx, cy, cz = (float(v) for v in np.asarray(position) + np.asarray(carriage["pos"]))
     lo, hi = travel if travel is not None else (-0.3, 0.3)
     rail = (0.5 * (hi - lo) + hx + 0.03, 0.012, 0.01)
+    rail_half_height = rail[-1]
     rail_x = cx + 0.5 * (lo + hi)
-    rail_z = cz - hz - rail[2]
-    leg_h = 0.5 * (rail_z - rail[2])
+    rail_z = cz - hz - rail_half_height
+    leg_h = 0.5 * (rail_z - rail_half_height)
     centers, halves = [], []
     for y in (cy - hy, cy + hy):
         centers.append((rail_x, y, rail_z))

@@ -29,6 +29,7 @@ from .common import (
     PART_LEVELS,
     SCALE,
     STEADY_CYCLES,
+    STEADY_FROM_CYCLE,
     SWITCH_MAGENTA,
     TIMELINE,
     Entry,
@@ -230,8 +231,8 @@ class RecordingWriter:
         else:
             duration = self.cycles * period if period else None
         steady = None
-        if self._cycles is not None and len(self._cycles.starts) >= 3 and dt:
-            steady = self._cycles.starts[2] * dt
+        if self._cycles is not None and len(self._cycles.starts) >= STEADY_FROM_CYCLE and dt:
+            steady = self._cycles.starts[STEADY_FROM_CYCLE - 1] * dt
         self._rec.send_blueprint(
             blueprint(
                 self.axes,

@@ -18,7 +18,8 @@ import mujoco
 
 from ...drives import DRIVE_CATALOGUE
 from ..mjcf import AXES
-from ..servo import DRIVES, ThermalLimit
+from ..native import AT_LIMIT_COLUMN, FOLDED_COLUMN, HEAT_COLUMN, STATS_COLUMNS
+from ..servo import DRIVES, DriveWindow, ThermalLimit
 
 __all__ = [
     "UNLIMITED_FORCE_N",
@@ -31,6 +32,25 @@ __all__ = [
 
 # N: the servo drives' force range with their force limit off (set_drive_effects)
 UNLIMITED_FORCE_N = 1e12
+
+
+class DriveAccumulator:
+    """A servo drive's statistics as the Python reference's steps add to them (the fields of
+    :class:`gantry_sim.rig.servo.DriveWindow`, mutable)."""
+
+    __slots__ = ("force_squared", "peak_force", "peak_use", "steps", "steps_at_limit")
+
+    def __init__(self) -> None:
+        self.steps, self.force_squared, self.peak_force = 0, 0.0, 0.0
+        self.steps_at_limit, self.peak_use = 0, 0.0
+
+    def take(self) -> DriveWindow:
+        """The statistics so far; the window starts anew."""
+        out = DriveWindow(
+            self.steps, self.force_squared, self.peak_force, self.steps_at_limit, self.peak_use
+        )
+        self.__init__()
+        return out
 
 
 class ServoAxis(NamedTuple):
@@ -166,8 +186,7 @@ class ServoDrives:
 
     def _reset_drive_stats(self) -> None:
         n = len(self._servo)
-        # per axis: steps, sum of F^2, peak |F|, steps at the force limit, peak I^2 t use
-        self._stats = [[0, 0.0, 0.0, 0, 0.0] for _ in range(n)]
+        self._stats = [DriveAccumulator() for _ in range(n)]
         self._folded = (False,) * n  # folded_back(): each ThermalLimit's, after reset
         self._limit_flags = (False,) * n  # at the force limit in the last step() call
         for s in self._servo:
@@ -222,7 +241,7 @@ class ServoDrives:
         without servo drives."""
         return {s.axis: s.thermal.drive for s in self._servo}
 
-    def take_drive_stats(self) -> dict[str, tuple]:
+    def take_drive_stats(self) -> dict[str, DriveWindow]:
         """Per axis, since the last reset or the last call: (physics steps, sum of F^2
         (N^2), peak |F| (N), steps at the force limit, peak share of the I^2 t budget); the
         window starts anew (:func:`gantry_sim.rig.servo.drive_figures` sums windows). Empty
@@ -230,14 +249,11 @@ class ServoDrives:
         if self._stepper is not None:
             out = {}
             for s, row in zip(self._servo, self._drive_state.tolist(), strict=False):
-                n, f2, peak, at, use = row[2:7]
-                out[s.axis] = (int(n), f2, peak, int(at), use)
-            self._drive_state[:, 2:7] = 0.0
+                n, f2, peak, at, use = row[STATS_COLUMNS]
+                out[s.axis] = DriveWindow(int(n), f2, peak, int(at), use)
+            self._drive_state[:, STATS_COLUMNS] = 0.0
             return out
-        out = {s.axis: tuple(st) for s, st in zip(self._servo, self._stats, strict=True)}
-        for s in self._stats:
-            s[:] = [0, 0.0, 0.0, 0, 0.0]
-        return out
+        return {s.axis: st.take() for s, st in zip(self._servo, self._stats, strict=True)}
 
     def at_force_limits(self) -> tuple[bool, ...]:
         """Per axis: was its motor force at its limit in a step of the last :meth:`step`?"""
@@ -278,13 +294,13 @@ class ServoDrives:
                 f = float(force[p] + force[i])
                 limit = thermal.limit if limited else math.inf
                 f2 = f * f
-                s[0] += 1
-                s[1] += f2
+                s.steps += 1
+                s.force_squared += f2
                 a = abs(f)
-                if a > s[2]:
-                    s[2] = a
+                if a > s.peak_force:
+                    s.peak_force = a
                 if a >= limit * (1.0 - 1e-9):
-                    s[3] += 1
+                    s.steps_at_limit += 1
                     flags[j] = True
                     # Anti-windup: at the limit, the integral part's own force
                     # ki (Kvc integral(u) - q) is held within the limit, as a servo
@@ -306,8 +322,8 @@ class ServoDrives:
                 else:  # no fold-back: the heat is still accounted for
                     thermal.accumulate(f, h)
                 use = thermal.heat / thermal.capacity
-                if use > s[4]:
-                    s[4] = use
+                if use > s.peak_use:
+                    s.peak_use = use
         self._limit_flags = tuple(flags)
         if folded:
             self._folded = tuple([t.folded for t in self._thermals])
@@ -324,8 +340,8 @@ class ServoDrives:
         """The servo drives' flags and fold-back, from the native stepper's state."""
         if self._servo:
             rows = self._drive_state.tolist()
-            self._limit_flags = tuple([r[7] != 0.0 for r in rows[: len(self._servo)]])
+            self._limit_flags = tuple([r[AT_LIMIT_COLUMN] != 0.0 for r in rows[: len(self._servo)]])
             for t, r in zip(self._thermals, rows, strict=False):
-                t.heat = r[0]
-                t.folded = r[1] != 0.0
+                t.heat = r[HEAT_COLUMN]
+                t.folded = r[FOLDED_COLUMN] != 0.0
             self._folded = tuple([t.folded for t in self._thermals])

@@ -202,7 +202,7 @@ class RigParameters:
         array, ids, column = self._rig_site(name)
         nominal = self._rig_nominal[name]
         v = np.broadcast_to(np.asarray(values, dtype=float), nominal.shape).copy()
-        what = name.partition(".")[2]
+        _, _, what = name.partition(".")
         record = rig_parameter_record(name)
         if not record.domain.admits_all(v):
             raise ValueError(

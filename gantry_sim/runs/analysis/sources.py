@@ -112,7 +112,8 @@ def _identified_band(axis: str) -> dict | None:
     """The shipped identified model's error band (None in a model file without one)."""
     from ...identification.store import load_identified
 
-    return load_identified(axis)[1].get("provenance", {}).get("error_band")
+    _, doc = load_identified(axis)
+    return doc.get("provenance", {}).get("error_band")
 
 
 def _gantry(scenario: Scenario, source, axis, controllers, period):
