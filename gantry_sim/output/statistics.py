@@ -21,6 +21,7 @@ error and command and the number of saturated samples. The figures:
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
@@ -29,7 +30,7 @@ from ..rig.env import AxisSample
 from ..rig.mjcf import AXES
 from .summary import STEADY_CYCLES, finite_or_none
 
-__all__ = ["AxisStatistics", "RunStatistics"]
+__all__ = ["AxisStatistics", "CycleFigures", "RunStatistics"]
 
 _FIELDS = AxisSample._fields
 _POSITION = _FIELDS.index("position")
@@ -53,6 +54,15 @@ def _rms(squares: list[float], samples: int) -> float:
     if not all(map(math.isfinite, squares)):
         return math.nan if any(map(math.isnan, squares)) else math.inf
     return math.sqrt(math.fsum(squares) / samples)
+
+
+class CycleFigures(NamedTuple):
+    """A complete cycle's figures (a line of ``cycles.jsonl``)."""
+
+    start: int  # its first sample (of the run)
+    end: int  # the next cycle's first sample
+    rms_error: dict[str, float]  # per axis, the RMS tracking error over the cycle (m)
+    max_abs_error: dict[str, float]  # per axis, the largest absolute error in it (m)
 
 
 class AxisStatistics:
@@ -83,15 +93,19 @@ class AxisStatistics:
             self._open = [np.concatenate(self._open)] if self._open else [np.empty(0)]
         return self._open[0]
 
-    def close_cycle(self, length: int) -> None:
-        """The open cycle's first ``length`` samples are a complete cycle."""
+    def close_cycle(self, length: int) -> tuple[float, float]:
+        """The open cycle's first ``length`` (>= 1) samples are a complete cycle: its RMS and
+        its largest absolute error (m)."""
         e = self._open_error()
         cycle, rest = e[:length], e[length:]
         with np.errstate(over="ignore", invalid="ignore"):
-            self.by_cycle.append(float(np.sqrt(np.mean(cycle**2))))
+            rms = float(np.sqrt(np.mean(cycle**2)))
             self._squares.append(float(np.sum(cycle**2)))
+            peak = float(np.max(np.abs(cycle)))
+        self.by_cycle.append(rms)
         self._lengths.append(length)
         self._open = [rest]
+        return rms, peak
 
     def figures(self) -> dict:
         """The summary's figures of the axis
@@ -135,9 +149,11 @@ class RunStatistics(Sink):
     def __init__(self) -> None:
         self.axes = {a: AxisStatistics() for a in AXES}
         self._start = 0  # the open cycle's first sample
+        self.closed: list[CycleFigures] = []  # the cycles the last chunk completed
 
     def chunk(self, chunk: Chunk) -> None:
         n = chunk.size
+        self.closed = []
         if not n:
             return
         for a in AXES:
@@ -147,8 +163,10 @@ class RunStatistics(Sink):
             )
         for end in chunk.cycle_starts:
             if self._start < end <= chunk.end:
-                for s in self.axes.values():
-                    s.close_cycle(end - self._start)
+                rms, peak = {}, {}
+                for a, s in self.axes.items():
+                    rms[a], peak[a] = s.close_cycle(end - self._start)
+                self.closed.append(CycleFigures(self._start, end, rms, peak))
                 self._start = end
 
     def figures(self) -> dict[str, dict]:

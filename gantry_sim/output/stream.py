@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import json
 import os
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -28,6 +29,7 @@ from ..rig.env import AxisSample
 from ..rig.mjcf import AXES
 from ..rig.run import AxisSeries
 from .rundir import atomic_write_json
+from .statistics import CycleFigures
 
 __all__ = [
     "SeriesWriter",
@@ -45,7 +47,8 @@ def series_columns() -> list[str]:
 
 class SeriesWriter:
     """Appends a run's chunks to ``series.f64``, ``events.jsonl`` and ``cycles.jsonl`` in
-    ``directory``. ``samples_per_cycle`` sets what a cycle is for the per-cycle file."""
+    ``directory``. ``samples_per_cycle`` (the task's nominal cycle) and ``dt`` (the control
+    period, s) are written to ``series.json``."""
 
     def __init__(self, directory: Path, *, samples_per_cycle: int, dt: float) -> None:
         self.directory = Path(directory)
@@ -70,8 +73,6 @@ class SeriesWriter:
         self.samples = 0
         self.cycles = 0
         self._dt = dt
-        self._start = 0  # the open cycle's first sample
-        self._open: list[np.ndarray] = []  # its errors so far, (samples, axes) blocks
 
     def append(
         self,
@@ -80,20 +81,19 @@ class SeriesWriter:
         events,
         counts,
         *,
+        cycles: Sequence[CycleFigures] = (),
         belt: dict | None = None,
         drives: dict | None = None,
-        cycle_starts=None,
         controllers=None,
     ) -> None:
         """Append one chunk: its sample times, each axis's samples (AxisSample tuples, or their
-        (samples, fields) float array), the task's events and
-        switches of the chunk (objects with ``time``), the task's counts at its end, when
-        the task follows the belt its measured speed (m/s) and the cycle's period (samples)
-        at the chunk's end; with servo drives, each axis's motor force figures of the chunk
-        (:func:`gantry_sim.rig.servo.drive_figures`); and the task's ``cycle_starts`` known at
-        its end (sample indices of the run; a start at the samples so far closes the last
-        cycle; None: every ``samples_per_cycle`` samples); ``controllers(t)``, what drives
-        each axis in a cycle that ends at ``t`` s (axis -> its ``kind`` and ``feedforward``),
+        (samples, fields) float array), the task's events and switches of the chunk (objects
+        with ``time``), the task's counts at its end, and the cycles it completed (their
+        figures, :class:`gantry_sim.output.statistics.CycleFigures`); when the task follows
+        the belt its measured speed (m/s) and the cycle's period (samples) at the chunk's
+        end; with servo drives, each axis's motor force figures of the chunk
+        (:func:`gantry_sim.rig.servo.drive_figures`); ``controllers(t)``, what drives each
+        axis in a cycle that ends at ``t`` s (axis -> its ``kind`` and ``feedforward``),
         written with each cycle."""
         n = time.size
         block = np.empty((n, len(self.columns)))
@@ -109,32 +109,16 @@ class SeriesWriter:
             self._events.write(json.dumps(_event(e)) + "\n")
         self._events.flush()
         self.samples += n
-        N = self.samples_per_cycle
-        if cycle_starts is None:
-            cycle_starts = range(N, self.samples + 1, N)
-        self._open.append(
-            np.column_stack(
-                [block[:, _col(a, "position")] - block[:, _col(a, "reference")] for a in AXES]
-            )
-        )
-        ends = [int(s) for s in cycle_starts if self._start < s <= self.samples]
-        if not ends:
-            return
-        err = np.concatenate(self._open)  # the open cycle's errors: from self._start on
-        base = self._start
-        for end in ends:
-            e = err[self._start - base : end - base]
+        for c in cycles:
             self.cycles += 1
             line = {
                 "cycle": self.cycles,
-                "start_sample": self._start,
-                "start_s": self._start * self._dt,
-                "end_s": end * self._dt,
-                "samples": end - self._start,
-                "rms_error_m": {
-                    a: float(np.sqrt(np.mean(e[:, i] ** 2))) for i, a in enumerate(AXES)
-                },
-                "max_abs_error_m": {a: float(np.max(np.abs(e[:, i]))) for i, a in enumerate(AXES)},
+                "start_sample": c.start,
+                "start_s": c.start * self._dt,
+                "end_s": c.end * self._dt,
+                "samples": c.end - c.start,
+                "rms_error_m": c.rms_error,
+                "max_abs_error_m": c.max_abs_error,
                 "parts": {
                     "arrived": counts.arrived,
                     "picked": counts.picked,
@@ -147,11 +131,10 @@ class SeriesWriter:
             if drives is not None:
                 line["drives"] = drives
             if controllers is not None:
-                line["controllers"] = controllers(end * self._dt)
+                line["controllers"] = controllers(c.end * self._dt)
             self._cycles.write(json.dumps(line) + "\n")
-            self._start = end
-        self._cycles.flush()
-        self._open = [err[self._start - base :]]
+        if cycles:
+            self._cycles.flush()
 
     def close(self) -> None:
         for f in (self._series, self._events, self._cycles):
@@ -175,10 +158,6 @@ _UNITS = {
     "fault": "1",
     "predicted_error": "m",
 }
-
-
-def _col(axis: str, field: str) -> int:
-    return 1 + AXES.index(axis) * len(FIELDS) + FIELDS.index(field)
 
 
 def _event(e) -> dict:

@@ -68,7 +68,8 @@ class _Drives(Sink):
 
 class _Series(Sink):
     """``series.f64``, ``events.jsonl`` and ``cycles.jsonl`` (:class:`SeriesWriter`), with the
-    belt's speed changes as they come and what drove each axis in each cycle."""
+    belt's speed changes as they come and what drove each axis in each cycle. Its
+    ``statistics`` (the summary's figures) give each completed cycle's line."""
 
     def __init__(self, plan: GantryPlan, env: GantryEnv, directory: Path, drives: _Drives):
         task = env.task
@@ -76,6 +77,7 @@ class _Series(Sink):
             directory, samples_per_cycle=task.samples_per_cycle, dt=task.control_dt
         )
         self._env, self._drives, self._dt = env, drives, task.control_dt
+        self.statistics = RunStatistics()
         self.belt_changes = list(speed_changes(plan.scenario.belt))  # events, when they come
         self.chunk_belt_changes: list = []  # the last chunk's
         as_run = controllers_as_run(plan)
@@ -89,6 +91,7 @@ class _Series(Sink):
         self._driving = driving
 
     def chunk(self, chunk: Chunk) -> None:
+        self.statistics.chunk(chunk)
         m = chunk.size
         t = (chunk.start + np.arange(m)) * self._dt
         belt = [c for c in self.belt_changes if c.time < chunk.end * self._dt]
@@ -110,7 +113,7 @@ class _Series(Sink):
             chunk.counts,
             belt=measured,
             drives=self._drives.last if chunk.drive_stats is not None else None,
-            cycle_starts=chunk.cycle_starts,
+            cycles=self.statistics.closed,
             controllers=self._driving,
         )
 
@@ -252,8 +255,7 @@ def stream_plan(
     t1 = time.perf_counter()
     drives = _Drives(env)
     series = _Series(plan, env, directory, drives)
-    stats = RunStatistics()
-    sinks: list[Sink] = [drives, series, stats]
+    sinks: list[Sink] = [drives, series]
     if recording is not None:
         sinks.append(_Recording(plan, env, recording, series, drives))
     run = run_env(
@@ -266,4 +268,4 @@ def stream_plan(
         deliver=signals_deferred,
     )
     windows = [drives.total] if drives.total else []
-    return result_of(env, run, stats, setup_s=t1 - t0, windows=windows)
+    return result_of(env, run, series.statistics, setup_s=t1 - t0, windows=windows)
