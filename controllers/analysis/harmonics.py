@@ -116,10 +116,9 @@ def harmonic_analysis(
 
     Parameters
     ----------
-    plant : DiscretePlant or tuple of ndarray
-        The plant, as for :func:`closed_loop`.
-    controller : LinearController or PlugInRepetitiveController
-        The controller.
+    plant, controller
+        The loop's plant (a DiscretePlant or its matrices) and controller (a LinearController
+        or PlugInRepetitiveController), as for :func:`closed_loop`.
     period : float
         N, samples per cycle (need not be whole without ``excitation``).
     harmonics : sequence of int

@@ -24,10 +24,9 @@ def noise_gain(plant: PlantModel, controller: Analysable) -> float:
 
     Parameters
     ----------
-    plant : DiscretePlant or tuple of ndarray
-        The plant, as for :func:`closed_loop`.
-    controller : LinearController or PlugInRepetitiveController
-        The controller.
+    plant, controller
+        The loop's plant (a DiscretePlant or its matrices) and controller (a LinearController
+        or PlugInRepetitiveController), as for :func:`closed_loop`.
 
     Returns
     -------
@@ -61,10 +60,9 @@ def band_power(
 
     Parameters
     ----------
-    plant : DiscretePlant or tuple of ndarray
-        The plant, as for :func:`closed_loop`.
-    controller : LinearController or PlugInRepetitiveController
-        The controller.
+    plant, controller
+        The loop's plant (a DiscretePlant or its matrices) and controller (a LinearController
+        or PlugInRepetitiveController), as for :func:`closed_loop`.
     lo, hi : float
         The band, rad/sample, 0 <= lo < hi <= pi.
     points : int

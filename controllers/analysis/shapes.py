@@ -53,10 +53,9 @@ def loop_shapes(plant: PlantModel, controller: Analysable, freq_hz: np.ndarray) 
 
     Parameters
     ----------
-    plant : DiscretePlant or tuple of ndarray
-        The plant, as for :func:`closed_loop`.
-    controller : LinearController or PlugInRepetitiveController
-        The controller.
+    plant, controller
+        The loop's plant (a DiscretePlant or its matrices) and controller (a LinearController
+        or PlugInRepetitiveController), as for :func:`closed_loop`.
     freq_hz : array_like
         Frequencies, Hz, from 0 to the Nyquist frequency 1 / (2 dt).
 

@@ -9,7 +9,7 @@ import numpy as np
 __all__ = ["bench_identify"]
 
 
-def bench_identify(*, repeats: int = 1) -> dict:
+def bench_identify(*, repeats: int = 1, split: bool = True) -> dict:
     """Wall time of a full three-axis identification as ``gantry-sim identify`` makes it (the
     three axes' sine tests at once, each axis's order chosen, its fit and discretization),
     its median and spread over ``repeats``, split into the tests and the fits; and the tests
@@ -21,6 +21,9 @@ def bench_identify(*, repeats: int = 1) -> dict:
     ----------
     repeats : int
         Repeats of the identification.
+    split : bool
+        Also time the tests, the fits and the tests in one thread apart (False: the
+        identification alone, and those figures None).
 
     Returns
     -------
@@ -45,6 +48,8 @@ def bench_identify(*, repeats: int = 1) -> dict:
         t0 = time.perf_counter()
         results = identify_axes(AXES, physics=physics)
         walls.append(time.perf_counter() - t0)
+        if not split:
+            continue
         t0 = time.perf_counter()
         frfs = estimate_frequency_responses(AXES, physics=physics)
         tests.append(time.perf_counter() - t0)
@@ -58,11 +63,11 @@ def bench_identify(*, repeats: int = 1) -> dict:
     return {
         "identify_all_wall_s": float(np.median(walls)),
         "identify_all_wall_spread_s": [min(walls), max(walls)],
-        "sine_tests_s": float(np.median(tests)),
-        "order_selection_s": float(np.median(fits)),
+        "sine_tests_s": float(np.median(tests)) if split else None,
+        "order_selection_s": float(np.median(fits)) if split else None,
         "threads": stream_threads(),
-        "one_thread_over_threads": float(np.median(ratios)),
-        "one_thread_over_threads_spread": [min(ratios), max(ratios)],
+        "one_thread_over_threads": float(np.median(ratios)) if split else None,
+        "one_thread_over_threads_spread": [min(ratios), max(ratios)] if split else None,
         "repeats": repeats,
         "orders": {
             a: [r.provenance["orders"]["poles"], r.provenance["orders"]["zeros"]]

@@ -23,7 +23,8 @@ def bench_all(against: str | None = None, *, quick: bool = False) -> dict:
         The Python of another version to time beside this one (:func:`bench_against`),
         first, so that a failure there costs no other benchmark.
     quick : bool
-        Each benchmark once, its runs 4 s long: figures that show it runs, too noisy to quote.
+        Each benchmark once, its runs 4 s long, the identification not split into its parts:
+        figures that show it runs, too noisy to quote.
 
     Returns
     -------
@@ -38,6 +39,7 @@ def bench_all(against: str | None = None, *, quick: bool = False) -> dict:
             "effects": {"duration": 4.0, "repeats": 1},
             "recording": {"duration": 4.0, "repeats": 1},
             "startup": {"repeats": 1},
+            "identify": {"split": False},
             "sweep": {"cycles": 1, "samples": 2, "repeats": 1},
             "against": {"repeats": 1, "cycles": 1},
         }
@@ -50,7 +52,7 @@ def bench_all(against: str | None = None, *, quick: bool = False) -> dict:
     gantry = bench_gantry(**sizes.get("gantry", {}))
     effects = bench_effects(**sizes.get("effects", {}))
     recording = bench_recording(**sizes.get("recording", {}))
-    identify = bench_identify()
+    identify = bench_identify(**sizes.get("identify", {}))
     startup = bench_startup(**sizes.get("startup", {}))
     sweep = bench_sweep(**sizes.get("sweep", {}))
     return {

@@ -22,37 +22,9 @@ quantities this analysis adds.
 - :mod:`.document`: ``analysis.json`` and the figures (:func:`write_analysis`).
 """
 
-from .document import CONVENTIONS, FIGURES, analysis_document, write_analysis
-from .report import (
-    ANALYSIS_KEYS,
-    GRID_POINTS,
-    LOW_HZ,
-    NOTCH_POINTS,
-    NOTCH_SPAN,
-    AnalysisError,
-    AxisAnalysis,
-    analyse_loop_mjcf,
-    analyse_loop_report,
-    frequency_grid,
-)
-from .sources import LOADER_ERRORS, analyse_source, source_kind
+from . import document, report, sources
+from .document import *  # noqa: F403
+from .report import *  # noqa: F403
+from .sources import *  # noqa: F403
 
-__all__ = [
-    "ANALYSIS_KEYS",
-    "CONVENTIONS",
-    "FIGURES",
-    "GRID_POINTS",
-    "LOADER_ERRORS",
-    "LOW_HZ",
-    "NOTCH_POINTS",
-    "NOTCH_SPAN",
-    "AnalysisError",
-    "AxisAnalysis",
-    "analyse_loop_mjcf",
-    "analyse_loop_report",
-    "analyse_source",
-    "analysis_document",
-    "frequency_grid",
-    "source_kind",
-    "write_analysis",
-]
+__all__ = [*report.__all__, *sources.__all__, *document.__all__]
