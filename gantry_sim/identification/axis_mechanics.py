@@ -30,6 +30,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ..rig.axis_models import AXIS_MODELS
+from ..rig.servo import Z_ROTOR_INERTIA_KG_M2, Z_SCREW_LEAD_M
 
 __all__ = [
     "SERVO_ARMATURE",
@@ -114,9 +115,12 @@ TOPOLOGY: dict[str, Topology] = {
 # --- The servo drives' bounds (models/gantry-servo.xml) -----------------------------------------
 
 # Z's carriage carries its motor's rotor inertia reflected through the ball screw,
-# J (2 pi / lead)^2 (gantry_sim.rig.servo: Yaskawa SGM7J-01A, 0.0395e-4 kg m^2, 5 mm lead):
-# 6.24 kg, in kg along each axis.
-SERVO_ARMATURE = {"x": 0.0, "y": 0.0, "z": 0.0395e-4 * (2 * math.pi / 0.005) ** 2}
+# J (2 pi / lead)^2 (the motor and screw of gantry_sim.rig.servo): 6.24 kg, in kg along each axis.
+SERVO_ARMATURE = {
+    "x": 0.0,
+    "y": 0.0,
+    "z": Z_ROTOR_INERTIA_KG_M2 * (2 * math.pi / Z_SCREW_LEAD_M) ** 2,
+}
 SERVO_BANDWIDTH_HZ = 300.0  # kv / moving mass <= 2 pi this, Hz
 # What the servo scene's physics step resolves. The velocity loop's time constant over the
 # carriage alone (plus Z's rotor), m_c / kv, is at least SERVO_LOOP_TAU_S: two physics steps,

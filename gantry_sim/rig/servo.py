@@ -31,6 +31,9 @@ __all__ = [
     "DEFAULT_DRIVE",
     "DRIVES",
     "DRIVE_KINDS",
+    "Z_ROTOR_INERTIA_KG_M2",
+    "Z_SCREW_EFFICIENCY",
+    "Z_SCREW_LEAD_M",
     "DriveWindow",
     "ServoDrive",
     "ThermalLimit",
@@ -84,9 +87,13 @@ class ServoDrive:
         return force_n / self.force_constant_n_per_a
 
 
-# Z: a 100 W AC servo motor (Yaskawa SGM7J-01A: 0.318 N m rated, 1.11 N m peak, 0.413 N m/A)
-# on a 5 mm lead ball screw of 90 % efficiency: F = 2 pi eta T / lead.
-_SCREW = 2 * math.pi * 0.9 / 0.005  # N per N m
+# Z: a 100 W AC servo motor (Yaskawa SGM7J-01A: 0.318 N m rated, 1.11 N m peak, 0.413 N m/A,
+# rotor inertia 0.0395e-4 kg m^2) on a 5 mm lead ball screw of 90 % efficiency:
+# F = 2 pi eta T / lead.
+Z_ROTOR_INERTIA_KG_M2 = 0.0395e-4
+Z_SCREW_LEAD_M = 0.005
+Z_SCREW_EFFICIENCY = 0.9
+_SCREW = 2 * math.pi * Z_SCREW_EFFICIENCY / Z_SCREW_LEAD_M  # N per N m
 DRIVES: dict[str, ServoDrive] = {
     "x": ServoDrive("iron-core linear motor", 1000.0, 300.0, 1.0, 100.0),
     "y": ServoDrive("iron-core linear motor", 300.0, 100.0, 1.0, 50.0),
