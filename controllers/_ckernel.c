@@ -14,6 +14,8 @@
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
 #include <float.h>
+#include <limits.h>
+#include <math.h>
 
 #if defined(__FAST_MATH__)
 #error "controllers/_ckernel.c must be built without fast math: its bits are CPython's"
@@ -74,6 +76,11 @@ int_array(PyObject *seq, int **out, Py_ssize_t *n, const char *what)
         long v = PyLong_AsLong(PySequence_Fast_GET_ITEM(fast, i));
         if (v == -1 && PyErr_Occurred()) {
             Py_DECREF(fast);
+            return -1;
+        }
+        if (v < INT_MIN || v > INT_MAX) { /* never wrapped into a valid-looking index */
+            Py_DECREF(fast);
+            PyErr_Format(PyExc_ValueError, "%s: %ld is out of bounds", what, v);
             return -1;
         }
         (*out)[i] = (int)v;
@@ -466,6 +473,473 @@ static PyTypeObject ProgramType = {
     .tp_new = PyType_GenericNew,
 };
 
+/* ---- The plug-in RC's period memory (controllers.period_memory) ---------------------
+ *
+ * A PeriodMemory is the memory of controllers.learning_rc.ReferenceRepetitiveController:
+ * the errors' preview E, the learning filter L (a ZPETC: its planned sequence S and its past
+ * outputs U), the filtered errors Le and the period memory V, each a ring buffer of fixed
+ * length, always full, as the Python reference (controllers.period_memory) keeps them in
+ * deques. Its learn(e, refuse) is that reference's, operation for operation in the same
+ * order:
+ *
+ *     E.append(e); S.append(e) (or, at the first step, S and U filled at rest on E[0]);
+ *     w = 0.0; w += num[j] * S[-1 - j] ...; w -= den[i] * U[-i] ...; le = w / den[0];
+ *     U.append(le); Le.append(le);
+ *     held = learned = 0.0;  held += q_t * V[-vback_t]; learned -= q_t * kr * Le[-1 - leback_t];
+ *     v = held + learned
+ *
+ * and its commit(saturated) appends held if saturated else v to V. */
+
+typedef struct {
+    double *buf;
+    Py_ssize_t n, start; /* buf[start] is the oldest entry */
+} Ring;
+
+/* r[-1 - t], for 0 <= t < n (checked at construction). */
+static inline double
+ring_back(const Ring *r, Py_ssize_t t)
+{
+    Py_ssize_t i = r->start + r->n - 1 - t;
+    if (i >= r->n)
+        i -= r->n;
+    return r->buf[i];
+}
+
+/* Append x, dropping the oldest entry, which is returned (0.0 for a ring of no entries). */
+static inline double
+ring_push(Ring *r, double x)
+{
+    if (r->n == 0)
+        return 0.0;
+    double old = r->buf[r->start];
+    r->buf[r->start] = x;
+    r->start = r->start + 1 == r->n ? 0 : r->start + 1;
+    return old;
+}
+
+/* Take back the last push, whose dropped entry was `old`. */
+static inline void
+ring_pop(Ring *r, double old)
+{
+    if (r->n == 0)
+        return;
+    r->start = r->start == 0 ? r->n - 1 : r->start - 1;
+    r->buf[r->start] = old;
+}
+
+static int
+ring_new(Ring *r, Py_ssize_t n)
+{
+    r->n = n;
+    r->start = 0;
+    r->buf = PyMem_Calloc((size_t)(n > 0 ? n : 1), sizeof(double));
+    if (r->buf == NULL) {
+        PyErr_NoMemory();
+        return -1;
+    }
+    return 0;
+}
+
+static void
+ring_clear(Ring *r)
+{
+    for (Py_ssize_t i = 0; i < r->n; i++)
+        r->buf[i] = 0.0;
+    r->start = 0;
+}
+
+/* The ring's entries, oldest first, as a tuple of floats. */
+static PyObject *
+ring_tuple(const Ring *r)
+{
+    PyObject *t = PyTuple_New(r->n);
+    if (t == NULL)
+        return NULL;
+    for (Py_ssize_t i = 0; i < r->n; i++) {
+        PyObject *x = PyFloat_FromDouble(ring_back(r, r->n - 1 - i));
+        if (x == NULL) {
+            Py_DECREF(t);
+            return NULL;
+        }
+        PyTuple_SET_ITEM(t, i, x);
+    }
+    return t;
+}
+
+/* The entries of `seq` (exactly r->n numbers, oldest first) into `out` (r->n doubles). */
+static int
+ring_read(const Ring *r, PyObject *seq, double *out, const char *what)
+{
+    PyObject *fast = PySequence_Fast(seq, what);
+    if (fast == NULL)
+        return -1;
+    if (PySequence_Fast_GET_SIZE(fast) != r->n) {
+        PyErr_Format(PyExc_ValueError, "%s must hold %zd values; got %zd", what, r->n,
+                     PySequence_Fast_GET_SIZE(fast));
+        Py_DECREF(fast);
+        return -1;
+    }
+    for (Py_ssize_t i = 0; i < r->n; i++) {
+        out[i] = PyFloat_AsDouble(PySequence_Fast_GET_ITEM(fast, i));
+        if (out[i] == -1.0 && PyErr_Occurred()) {
+            Py_DECREF(fast);
+            return -1;
+        }
+    }
+    Py_DECREF(fast);
+    return 0;
+}
+
+typedef struct {
+    PyObject_HEAD
+    Ring v, le, e, s, u;
+    double *num, *den, *q;
+    int *vback, *leback;
+    Py_ssize_t nnum, nden, ntap, preview;
+    double kr, sum_num, sum_den;
+    int started;
+    /* the learn not yet committed: what undo() needs, and what commit() appends */
+    int pending, was_started;
+    double e0, s0, u0, le0, v_new, held;
+    int ready; /* set once __init__ has validated and stored everything */
+} Memory;
+
+static void
+Memory_dealloc(Memory *self)
+{
+    Ring *rings[5] = {&self->v, &self->le, &self->e, &self->s, &self->u};
+    for (int i = 0; i < 5; i++)
+        PyMem_Free(rings[i]->buf);
+    PyMem_Free(self->num);
+    PyMem_Free(self->den);
+    PyMem_Free(self->q);
+    PyMem_Free(self->vback);
+    PyMem_Free(self->leback);
+    Py_TYPE(self)->tp_free((PyObject *)self);
+}
+
+static int
+double_array(PyObject *seq, double **out, Py_ssize_t *n, const char *what)
+{
+    PyObject *fast = PySequence_Fast(seq, what);
+    if (fast == NULL)
+        return -1;
+    *n = PySequence_Fast_GET_SIZE(fast);
+    *out = PyMem_Malloc(sizeof(double) * (*n > 0 ? *n : 1));
+    if (*out == NULL) {
+        Py_DECREF(fast);
+        PyErr_NoMemory();
+        return -1;
+    }
+    for (Py_ssize_t i = 0; i < *n; i++) {
+        (*out)[i] = PyFloat_AsDouble(PySequence_Fast_GET_ITEM(fast, i));
+        if ((*out)[i] == -1.0 && PyErr_Occurred()) {
+            Py_DECREF(fast);
+            return -1;
+        }
+    }
+    Py_DECREF(fast);
+    return 0;
+}
+
+#define MEMORY_LIMIT 10000000 /* entries of one ring at most */
+
+static int
+Memory_init(Memory *self, PyObject *args, PyObject *kwds)
+{
+    PyObject *num, *den, *q, *vback, *leback;
+    Py_ssize_t preview, nv, nle, ntap2, ntap3;
+    double sum_num, sum_den, kr;
+    if (!PyArg_ParseTuple(args, "OOddnOOOdnn", &num, &den, &sum_num, &sum_den, &preview, &q,
+                          &vback, &leback, &kr, &nv, &nle))
+        return -1;
+    if (self->ready || self->num != NULL) {
+        PyErr_SetString(PyExc_RuntimeError, "a PeriodMemory is initialized once");
+        return -1;
+    }
+    if (double_array(num, &self->num, &self->nnum, "num must be a sequence") < 0 ||
+        double_array(den, &self->den, &self->nden, "den must be a sequence") < 0 ||
+        double_array(q, &self->q, &self->ntap, "q must be a sequence") < 0 ||
+        int_array(vback, &self->vback, &ntap2, "vback must be a sequence") < 0 ||
+        int_array(leback, &self->leback, &ntap3, "leback must be a sequence") < 0)
+        return -1;
+    int bad = self->nnum < 1 || self->nden < 1 || self->nnum > MEMORY_LIMIT ||
+              self->nden > MEMORY_LIMIT || self->den[0] == 0.0 || preview < 0 ||
+              preview >= MEMORY_LIMIT || self->ntap < 1 || ntap2 != self->ntap ||
+              ntap3 != self->ntap || nv < 1 || nv > MEMORY_LIMIT || nle < 1 ||
+              nle > MEMORY_LIMIT;
+    for (Py_ssize_t t = 0; !bad && t < self->ntap; t++)
+        bad = self->vback[t] < 1 || self->vback[t] > nv || self->leback[t] < 0 ||
+              self->leback[t] >= nle;
+    if (bad) {
+        PyErr_SetString(PyExc_ValueError,
+                        "a malformed period memory (a length, a tap's reach or the learning "
+                        "filter's leading coefficient out of bounds)");
+        return -1;
+    }
+    Py_ssize_t ns = self->nnum > preview + 1 ? self->nnum : preview + 1;
+    if (ring_new(&self->v, nv) < 0 || ring_new(&self->le, nle) < 0 ||
+        ring_new(&self->e, preview + 1) < 0 || ring_new(&self->s, ns) < 0 ||
+        ring_new(&self->u, self->nden - 1) < 0)
+        return -1;
+    self->preview = preview;
+    self->sum_num = sum_num;
+    self->sum_den = sum_den;
+    self->kr = kr;
+    self->started = self->pending = 0;
+    self->ready = 1;
+    return 0;
+}
+
+static int
+memory_ready(Memory *self)
+{
+    if (self->ready)
+        return 1;
+    PyErr_SetString(PyExc_RuntimeError,
+                    "the PeriodMemory was not initialized (or its __init__ failed)");
+    return 0;
+}
+
+/* Take back the learn not yet committed. */
+static void
+memory_undo(Memory *self)
+{
+    ring_pop(&self->le, self->le0);
+    ring_pop(&self->u, self->u0);
+    if (self->was_started)
+        ring_pop(&self->s, self->s0);
+    else
+        self->started = 0;
+    ring_pop(&self->e, self->e0);
+    self->pending = 0;
+}
+
+static PyObject *
+Memory_learn(Memory *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    if (nargs != 2) {
+        PyErr_Format(PyExc_TypeError, "learn(e, refuse) takes 2 arguments (%zd given)", nargs);
+        return NULL;
+    }
+    if (!memory_ready(self))
+        return NULL;
+    double e = PyFloat_AsDouble(args[0]);
+    if (e == -1.0 && PyErr_Occurred())
+        return NULL;
+    int refuse = PyObject_IsTrue(args[1]);
+    if (refuse < 0)
+        return NULL;
+    if (self->pending) /* a step that neither committed nor undid: it never happened */
+        memory_undo(self);
+    Ring *S = &self->s, *U = &self->u, *E = &self->e;
+    Py_ssize_t p = self->preview;
+    self->e0 = ring_push(E, e);
+    self->was_started = self->started;
+    if (!self->started) { /* the filter at rest on E[0], its sequence E preceded by it */
+        double r0 = ring_back(E, p);
+        double u0 = r0 * self->sum_num / self->sum_den;
+        Py_ssize_t rest = S->n - p - 1;
+        for (Py_ssize_t i = 0; i < rest; i++)
+            S->buf[i] = r0;
+        for (Py_ssize_t j = 0; j <= p; j++)
+            S->buf[rest + j] = ring_back(E, p - j);
+        S->start = 0;
+        for (Py_ssize_t i = 0; i < U->n; i++)
+            U->buf[i] = u0;
+        U->start = 0;
+        self->started = 1;
+    }
+    else
+        self->s0 = ring_push(S, e);
+    double w = 0.0;
+    for (Py_ssize_t j = 0; j < self->nnum; j++)
+        w += self->num[j] * ring_back(S, j);
+    for (Py_ssize_t i = 1; i < self->nden; i++)
+        w -= self->den[i] * ring_back(U, i - 1);
+    double le = w / self->den[0];
+    self->u0 = ring_push(U, le);
+    self->le0 = ring_push(&self->le, le);
+    double held = 0.0, learned = 0.0, kr = self->kr;
+    for (Py_ssize_t t = 0; t < self->ntap; t++) {
+        double qt = self->q[t];
+        held += qt * ring_back(&self->v, self->vback[t] - 1);
+        learned -= qt * kr * ring_back(&self->le, self->leback[t]);
+    }
+    double v = held + learned;
+    self->pending = 1;
+    self->v_new = v;
+    self->held = held;
+    if (refuse && !(isfinite(v) && isfinite(le))) {
+        memory_undo(self);
+        Py_RETURN_NONE;
+    }
+    return PyFloat_FromDouble(v);
+}
+
+static PyObject *
+Memory_undo(Memory *self, PyObject *unused)
+{
+    if (!memory_ready(self))
+        return NULL;
+    if (!self->pending) {
+        PyErr_SetString(PyExc_RuntimeError, "undo() takes back a learn() not yet committed");
+        return NULL;
+    }
+    memory_undo(self);
+    Py_RETURN_NONE;
+}
+
+static PyObject *
+Memory_commit(Memory *self, PyObject *saturated)
+{
+    if (!memory_ready(self))
+        return NULL;
+    if (!self->pending) {
+        PyErr_SetString(PyExc_RuntimeError, "commit() follows a learn()");
+        return NULL;
+    }
+    int sat = PyObject_IsTrue(saturated);
+    if (sat < 0)
+        return NULL;
+    ring_push(&self->v, sat ? self->held : self->v_new);
+    self->pending = 0;
+    Py_RETURN_NONE;
+}
+
+static PyObject *
+Memory_reset(Memory *self, PyObject *unused)
+{
+    if (!memory_ready(self))
+        return NULL;
+    Ring *rings[5] = {&self->v, &self->le, &self->e, &self->s, &self->u};
+    for (int i = 0; i < 5; i++)
+        ring_clear(rings[i]);
+    self->started = self->pending = 0;
+    Py_RETURN_NONE;
+}
+
+static PyObject *
+Memory_state(Memory *self, PyObject *unused)
+{
+    if (!memory_ready(self))
+        return NULL;
+    PyObject *s = NULL, *u = NULL;
+    if (self->started) {
+        s = ring_tuple(&self->s);
+        u = s == NULL ? NULL : ring_tuple(&self->u);
+    }
+    else {
+        s = Py_None;
+        u = Py_None;
+        Py_INCREF(s);
+        Py_INCREF(u);
+    }
+    PyObject *filter = u == NULL ? NULL : PyTuple_Pack(2, s, u);
+    Py_XDECREF(s);
+    Py_XDECREF(u);
+    if (filter == NULL)
+        return NULL;
+    PyObject *v = ring_tuple(&self->v);
+    PyObject *le = v == NULL ? NULL : ring_tuple(&self->le);
+    PyObject *e = le == NULL ? NULL : ring_tuple(&self->e);
+    PyObject *out = e == NULL ? NULL : PyTuple_Pack(4, v, le, e, filter);
+    Py_XDECREF(v);
+    Py_XDECREF(le);
+    Py_XDECREF(e);
+    Py_DECREF(filter);
+    return out;
+}
+
+static PyObject *
+Memory_load(Memory *self, PyObject *args)
+{
+    PyObject *v, *le, *e, *s, *u;
+    if (!PyArg_ParseTuple(args, "OOOOO", &v, &le, &e, &s, &u))
+        return NULL;
+    if (!memory_ready(self))
+        return NULL;
+    if ((s == Py_None) != (u == Py_None)) {
+        PyErr_SetString(PyExc_ValueError, "the learning filter's S and U are both None or neither");
+        return NULL;
+    }
+    /* every entry read aside first: a refused load leaves the memory as it was */
+    Ring *rings[5] = {&self->v, &self->le, &self->e, &self->s, &self->u};
+    PyObject *given[5] = {v, le, e, s, u};
+    const char *what[5] = {"V", "Le", "E", "S", "U"};
+    double *read[5] = {NULL, NULL, NULL, NULL, NULL};
+    int nrings = s == Py_None ? 3 : 5, failed = 0;
+    for (int i = 0; i < nrings && !failed; i++) {
+        read[i] = PyMem_Malloc(sizeof(double) * (rings[i]->n > 0 ? rings[i]->n : 1));
+        if (read[i] == NULL) {
+            PyErr_NoMemory();
+            failed = 1;
+        }
+        else if (ring_read(rings[i], given[i], read[i], what[i]) < 0)
+            failed = 1;
+    }
+    if (!failed) {
+        for (int i = 0; i < nrings; i++) {
+            double *old = rings[i]->buf;
+            rings[i]->buf = read[i];
+            rings[i]->start = 0;
+            read[i] = old;
+        }
+        if (nrings == 3) {
+            ring_clear(&self->s);
+            ring_clear(&self->u);
+        }
+        self->started = nrings == 5;
+        self->pending = 0;
+    }
+    for (int i = 0; i < 5; i++)
+        PyMem_Free(read[i]);
+    if (failed)
+        return NULL;
+    Py_RETURN_NONE;
+}
+
+static PyObject *
+Memory_last(Memory *self, void *closure)
+{
+    if (!memory_ready(self))
+        return NULL;
+    return PyFloat_FromDouble(ring_back(&self->v, 0));
+}
+
+static PyMethodDef Memory_methods[] = {
+    {"learn", (PyCFunction)(void (*)(void))Memory_learn, METH_FASTCALL,
+     "learn(e, refuse) -> v: this step's shift of the reference, the memory advanced by e; "
+     "None (the memory as it was) when refuse is true and v or the filtered error is not "
+     "finite."},
+    {"undo", (PyCFunction)Memory_undo, METH_NOARGS, "undo(): take back the last learn()."},
+    {"commit", (PyCFunction)Memory_commit, METH_O,
+     "commit(saturated): append the last learn()'s held memory if saturated, else its v."},
+    {"reset", (PyCFunction)Memory_reset, METH_NOARGS, "reset(): every entry zero, at rest."},
+    {"state", (PyCFunction)Memory_state, METH_NOARGS,
+     "state() -> (V, Le, E, (S, U)): the entries, oldest first (S, U None before a step)."},
+    {"load", (PyCFunction)Memory_load, METH_VARARGS,
+     "load(V, Le, E, S, U): the entries as state() gives them."},
+    {NULL, NULL, 0, NULL},
+};
+
+static PyGetSetDef Memory_getset[] = {
+    {"last", (getter)Memory_last, NULL, "V[-1], the last entry committed.", NULL},
+    {NULL, NULL, NULL, NULL, NULL},
+};
+
+static PyTypeObject MemoryType = {
+    PyVarObject_HEAD_INIT(NULL, 0).tp_name = "controllers._ckernel.PeriodMemory",
+    .tp_basicsize = sizeof(Memory),
+    .tp_dealloc = (destructor)Memory_dealloc,
+    .tp_flags = Py_TPFLAGS_DEFAULT,
+    .tp_doc = "The plug-in RC's period memory and learning filter (controllers.period_memory).",
+    .tp_methods = Memory_methods,
+    .tp_getset = Memory_getset,
+    .tp_init = (initproc)Memory_init,
+    .tp_new = PyType_GenericNew,
+};
+
 static struct PyModuleDef module = {
     PyModuleDef_HEAD_INIT, "_ckernel",
     "The controllers' step kernels in C, with the Python kernels' bits.", -1, NULL,
@@ -474,7 +948,7 @@ static struct PyModuleDef module = {
 PyMODINIT_FUNC
 PyInit__ckernel(void)
 {
-    if (PyType_Ready(&ProgramType) < 0)
+    if (PyType_Ready(&ProgramType) < 0 || PyType_Ready(&MemoryType) < 0)
         return NULL;
     PyObject *m = PyModule_Create(&module);
     if (m == NULL)
@@ -482,6 +956,12 @@ PyInit__ckernel(void)
     Py_INCREF(&ProgramType);
     if (PyModule_AddObject(m, "Program", (PyObject *)&ProgramType) < 0) {
         Py_DECREF(&ProgramType);
+        Py_DECREF(m);
+        return NULL;
+    }
+    Py_INCREF(&MemoryType);
+    if (PyModule_AddObject(m, "PeriodMemory", (PyObject *)&MemoryType) < 0) {
+        Py_DECREF(&MemoryType);
         Py_DECREF(m);
         return NULL;
     }

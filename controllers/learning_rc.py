@@ -29,7 +29,6 @@ the inner PID's back-calculation handles the saturation of its own loop.
 from __future__ import annotations
 
 import math
-from collections import deque
 
 import numpy as np
 
@@ -41,6 +40,7 @@ from .errors import (
     NonFiniteMeasurementError,
 )
 from .feedforward import ZPETCFeedforward
+from .period_memory import checked_memory_state, memory_sizes, memory_taps, period_memory
 from .plant import DiscretePlant
 
 __all__ = [
@@ -51,6 +51,8 @@ __all__ = [
     "learning_gain",
     "lowpass_q",
 ]
+
+_new = tuple.__new__  # builds a step's Internals (a NamedTuple) without its Python __new__
 
 TARGET_LEARNING_FACTOR = 0.5  # per cycle, at each harmonic up to Q's cut-off
 
@@ -231,13 +233,10 @@ class ReferenceRepetitiveController(Controller):
                 "would diverge); choose a smaller gain"
             )
         self.dt, self.limits, self.on_nonfinite = inner.dt, inner.limits, inner.on_nonfinite
-        self._half, self._p = half, p
-        N = self.period
-        # (q_i, v back, Le back): v(k) += q_i [v(k-N+i-h) - kr Le(k-N+i-h+m)]; Le(k-p-t) is
-        # _le[-1-t] once this step's filtered error is in.
-        self._taps = tuple(
-            (qi, N - i + half, N - i + half - self.lead - p) for i, qi in enumerate(q)
-        )
+        # v(k) += q_i [v(k-N+i-h) - kr Le(k-N+i-h+m)], Le(k-p) being this step's filtered error
+        taps = memory_taps(q, self.period, self.lead, p)
+        self._sizes = memory_sizes(self._learn, taps, self.period)
+        self._memory = period_memory(self._learn, taps, self.gain, self.period)
         self.reset()
 
     # the limits the step saturates to: the inner's (a feedforward wrapper shifts them)
@@ -259,43 +258,33 @@ class ReferenceRepetitiveController(Controller):
 
     def reset(self) -> None:
         self.inner.reset()
-        self._learn.reset()
-        N, h, p = self.period, self._half, self._p
-        self._v = deque([0.0] * (N + h), maxlen=N + h)  # v(k-1) last
-        self._le = deque([0.0] * (N + h + 1), maxlen=N + h + 1)  # Le(k-p) last, after a step
-        self._e = deque([0.0] * (p + 1), maxlen=p + 1)  # e(k-p) .. e(k)
+        self._memory.reset()
         self._internals = self.inner.internals
 
-    def _memory(self, e: float) -> tuple[float, float]:
-        """(v(k) used now, v(k) stored): the memory from the filtered errors up to e(k)."""
-        E = self._e
-        E.append(e)
-        self._le.append(self._learn.step(E))
-        V, LE, kr = self._v, self._le, self.gain
-        held = learned = 0.0
-        for qi, back, j in self._taps:
-            held += qi * V[-back]
-            learned -= qi * kr * LE[-1 - j]
-        return held + learned, held
-
     def step(self, measurement: float, reference: float) -> float:
+        if type(measurement) is float and type(reference) is float:
+            e = measurement - reference
+            if e - e == 0.0:  # finite: the usual step, without _advance's checks
+                memory = self._memory
+                v = memory.learn(e, True)
+                if v is not None:
+                    inner = self.inner
+                    try:
+                        inner.step(measurement, reference + v)
+                    except Exception:  # the inner refused the step: the memory as it was too
+                        memory.undo()
+                        raise
+                    i = inner.internals
+                    memory.commit(i.saturated)
+                    self._internals = _new(
+                        Internals,
+                        (e, i.command, i.applied, i.u_tilde, 0.0, i.saturated, i.fault, e),
+                    )
+                    return i.applied
         return self._advance(measurement, reference, None)
 
     def track(self, measurement: float, reference: float, applied: float) -> None:
         self._advance(measurement, reference, applied)
-
-    def _checkpoint(self) -> tuple:
-        """What one step's memory update changes: the oldest entries its appends drop, and
-        the learning filter's own state."""
-        return self._e[0], self._le[0], self._learn.mark()
-
-    def _undo(self, checkpoint: tuple) -> None:
-        """The memories as they were at ``checkpoint``, before one step's update."""
-        e0, le0, learn = checkpoint
-        for memory, oldest in ((self._e, e0), (self._le, le0)):
-            memory.pop()
-            memory.appendleft(oldest)
-        self._learn.undo(learn)
 
     def _advance(self, measurement, reference, applied) -> float:
         e = measurement - reference
@@ -307,12 +296,11 @@ class ReferenceRepetitiveController(Controller):
                     f"reference = {float(reference)}; the controller state is unchanged"
                 )
             e = self._internals.error
-        mark = self._checkpoint()
-        v, held = self._memory(e)
-        if not fault and not (math.isfinite(v) and math.isfinite(self._le[-1])):
+        memory = self._memory
+        v = memory.learn(e, not fault)
+        if v is None:
             # A finite error so large that the learning filter overflows: nothing of it enters
             # the memory. Refused as a non-finite step, or held as one: the last error learned.
-            self._undo(mark)
             if self.on_nonfinite == "raise" and applied is None:
                 raise NonFiniteCommandError(
                     f"the step with measurement = {float(measurement)}, reference = "
@@ -320,18 +308,17 @@ class ReferenceRepetitiveController(Controller):
                     "state is unchanged"
                 )
             fault, e = True, self._internals.error
-            mark = self._checkpoint()
-            v, held = self._memory(e)
+            v = memory.learn(e, False)
         try:
             if applied is None:
                 self.inner.step(measurement, reference + v)
             else:
                 self.inner.track(measurement, reference + v, applied)
         except Exception:  # the inner refused the step (a type, a non-finite value): the memory
-            self._undo(mark)  # as it was too
+            memory.undo()  # as it was too
             raise
         i = self.inner.internals
-        self._v.append(held if i.saturated else v)
+        memory.commit(i.saturated)
         self._internals = Internals(
             e, i.command, i.applied, i.u_tilde, 0.0, i.saturated, fault or i.fault, e
         )
@@ -344,30 +331,21 @@ class ReferenceRepetitiveController(Controller):
     @property
     def learned_reference(self) -> float:
         """v(k-1), the memory's last shift of the reference (m)."""
-        return self._v[-1]
+        return self._memory.last
 
     def snapshot(self) -> Snapshot:
         return Snapshot(
             f"ReferenceRC#{id(self):x}",
-            (
-                self.inner.snapshot(),
-                tuple(self._v),
-                tuple(self._le),
-                tuple(self._e),
-                self._learn.state(),
-                tuple(self._internals),
-            ),
+            (self.inner.snapshot(), *self._memory.state(), tuple(self._internals)),
         )
 
     def restore(self, snapshot: Snapshot) -> None:
         if not isinstance(snapshot, Snapshot) or snapshot.owner != f"ReferenceRC#{id(self):x}":
             got = snapshot.owner if isinstance(snapshot, Snapshot) else type(snapshot).__name__
             raise ConfigurationError(f"snapshot of {got!r} cannot be restored into this controller")
-        inner, v, le, e, learn, internals = snapshot.values
+        inner, *memory, internals = snapshot.values
         internals = checked_internals(internals)
+        memory = checked_memory_state(memory, self._sizes)
         self.inner.restore(inner)
-        self._v = deque(v, maxlen=self._v.maxlen)
-        self._le = deque(le, maxlen=self._le.maxlen)
-        self._e = deque(e, maxlen=self._e.maxlen)
-        self._learn.load(learn)
+        self._memory.load(*memory)
         self._internals = internals

@@ -418,7 +418,8 @@ def test_an_overflowing_error_never_enters_the_memory(policy):
         c.step(1e308, 0.0)
         assert c.internals.fault
         clean.step(math.nan, 0.0)  # a held step: the same as a non-finite measurement
-    assert all(math.isfinite(x) for x in (*c._le, *c._v, *c._e))
+    _, v, le, e, _, _ = c.snapshot().values
+    assert all(math.isfinite(x) for x in (*le, *v, *e))
     for k in range(200):
         y = 0.001 * math.sin(0.1 * k)
         assert c.step(y, 0.0) == clean.step(y, 0.0)
