@@ -189,13 +189,17 @@ def memory_sizes(learn: ZPETCFeedforward, taps: MemoryTaps, period: int) -> Memo
 
 def checked_memory_state(state, sizes: MemorySizes) -> tuple:
     """``state`` (as a memory's ``state()`` gives it) as (V, Le, E, S, U), each a tuple of
-    finite floats of its length in ``sizes`` (S and U None together: the learning filter
-    before its first step).
+    floats of its length in ``sizes`` (S and U None together: the learning filter before its
+    first step).
+
+    The entries need not be finite: a step held on a fault (``on_nonfinite="hold"``) learns
+    the last error without the finite check, and what a filter that overflowed then keeps is
+    part of the state a snapshot gives back.
 
     Raises
     ------
     ConfigurationError
-        When a part is missing, of another length, or not finite numbers.
+        When a part is missing, of another length, or not numbers.
     """
     try:
         v, le, e, (s, u) = state
@@ -214,9 +218,9 @@ def checked_memory_state(state, sizes: MemorySizes) -> tuple:
             raise ConfigurationError(
                 f"the memory's {name} must hold numbers; got {values!r}"
             ) from None
-        if len(values) != size or not all(map(math.isfinite, values)):
+        if len(values) != size:
             raise ConfigurationError(
-                f"the memory's {name} must hold {size} finite numbers; got {values!r}"
+                f"the memory's {name} must hold {size} numbers; got {len(values)}"
             )
         out.append(values)
     return (*out, None, None) if s is None else tuple(out)

@@ -1,0 +1,279 @@
+"""The plug-in RC's period memory in C (controllers/_ckernel.c's PeriodMemory) gives the
+Python reference's bits (controllers.period_memory.PeriodMemory): two plug-in RCs, one
+built on either backend, are stepped side by side through saturation, tracking, non-finite
+inputs (held and refused), overflows, snapshots, restores and resets, and every signal and
+every memory entry must be the same double. The C type itself refuses what it cannot run."""
+
+import math
+import struct
+
+import numpy as np
+import pytest
+
+from controllers import (
+    ConfigurationError,
+    DiscretePlant,
+    Limits,
+    NonFiniteCommandError,
+    NonFiniteMeasurementError,
+    PIDController,
+)
+from controllers.feedforward import ZPETCFeedforward
+from controllers.kernel import KERNELS_VARIABLE, c_extension
+from controllers.learning_rc import ReferenceRepetitiveController, closed_loop_plant, lowpass_q
+from controllers.period_memory import PeriodMemory, memory_taps, period_memory
+
+pytestmark = pytest.mark.skipif(
+    c_extension is None, reason="the C extension controllers._ckernel is not built"
+)
+
+MP = DiscretePlant(a=(-1.6, 0.6), b=(2e-4, 1e-4), dt=0.01)
+NMP = DiscretePlant(a=(-1.8, 0.8), b=(0.01, 0.01, -0.0075), dt=0.01, input_delay=1)
+
+
+def _rc(policy, plant=MP, period=40, lead=1, q=None):
+    pid = PIDController(kp=250.0, ki=1200.0, dt=0.01, limits=Limits(-3, 3), on_nonfinite=policy)
+    q = lowpass_q(10.0, 0.01, half=5) if q is None else q
+    return ReferenceRepetitiveController(pid, plant, period=period, gain=0.6, lead=lead, q_filter=q)
+
+
+def _both(monkeypatch, *args, **kw):
+    """The same plug-in RC with the C memory (and kernels) and with the Python ones."""
+    monkeypatch.setenv(KERNELS_VARIABLE, "c")
+    c = _rc(*args, **kw)
+    monkeypatch.setenv(KERNELS_VARIABLE, "python")
+    py = _rc(*args, **kw)
+    monkeypatch.delenv(KERNELS_VARIABLE)
+    assert isinstance(c._memory, c_extension.PeriodMemory)
+    assert isinstance(py._memory, PeriodMemory)
+    return c, py
+
+
+def _bits(x):
+    """Every float in ``x`` (nested tuples, a Snapshot's values) as its 8 bytes."""
+    if isinstance(x, float | np.floating):
+        return struct.pack("<d", float(x))
+    if isinstance(x, tuple | list):
+        return tuple(_bits(v) for v in x)
+    if hasattr(x, "values"):  # a Snapshot: its owner differs, its numbers must not
+        return _bits(x.values)
+    return x
+
+
+def _same(c, py):
+    assert _bits(tuple(c.internals)) == _bits(tuple(py.internals))
+    assert _bits(c.learned_reference) == _bits(py.learned_reference)
+    assert _bits(c.snapshot()) == _bits(py.snapshot())
+
+
+def _outcome(controller, call):
+    try:
+        return ("ok", _bits(call(controller)))
+    except Exception as exc:  # the same refusal on both sides is the check
+        return (type(exc).__name__,)
+
+
+@pytest.mark.parametrize("plant", [MP, NMP], ids=["minimum-phase", "kept zero"])
+@pytest.mark.parametrize("policy", ["raise", "hold"])
+def test_c_and_python_memories_give_the_same_bits_over_a_long_run(plant, policy, monkeypatch):
+    c, py = _both(monkeypatch, policy, plant)
+    _same(c, py)
+    rng = np.random.default_rng(4)
+    n = 1600
+    r = 0.02 * np.sin(2 * np.pi * np.arange(n) / 40)
+    y = r + 0.002 * rng.standard_normal(n)
+    y[300:320] += 0.5  # a step the PID saturates on: the memory keeps its Q-filtered part
+    saturated = 0
+    taken = None
+    for k in range(n):
+        yk, rk = float(y[k]), float(r[k])
+        if k % 97 == 13:
+            yk = math.nan  # a non-finite measurement: held, or refused
+        elif k % 211 == 50:
+            yk = 1e308  # a finite one on which the learning filter overflows
+        elif k % 53 == 7:
+            yk = -0.0 if k % 2 else 0.0  # signed zeros, e = -0.0 among them
+            rk = 0.0
+        if k % 150 == 75:
+            call = (lambda y_, r_: lambda x: x.track(y_, r_, 1.5))(yk, rk)
+        elif k % 61 == 5:
+            call = (lambda y_, r_: lambda x: x.step(np.float64(y_), r_))(yk, rk)
+        else:
+            call = (lambda y_, r_: lambda x: x.step(y_, r_))(yk, rk)
+        assert _outcome(c, call) == _outcome(py, call), k
+        _same(c, py)
+        saturated += c.internals.saturated
+        if k == 700:
+            taken = (c.snapshot(), py.snapshot(), k)
+    assert saturated > 10  # the anti-windup choice was made both ways
+    # back to a snapshot, then on: the same steps again, on both
+    c.restore(taken[0])
+    py.restore(taken[1])
+    _same(c, py)
+    for k in range(taken[2] + 1, taken[2] + 400):
+        assert c.step(float(y[k]), float(r[k])) == py.step(float(y[k]), float(r[k]))
+        _same(c, py)
+    c.reset()
+    py.reset()
+    _same(c, py)
+    for k in range(300):
+        c.step(float(y[k]), float(r[k]))
+        py.step(float(y[k]), float(r[k]))
+        _same(c, py)
+
+
+@pytest.mark.parametrize("backend", ["c", "python"])
+def test_a_refused_step_leaves_the_plug_in_rc_as_it_was(backend, monkeypatch):
+    monkeypatch.setenv(KERNELS_VARIABLE, backend)
+    rc = _rc("raise")
+    for k in range(60):
+        rc.step(0.01 * math.sin(0.3 * k), 0.0)
+    before = _bits(rc.snapshot())
+    internals = tuple(rc.internals)
+    for bad, error in (
+        (math.nan, NonFiniteMeasurementError),
+        (math.inf, NonFiniteMeasurementError),
+        (1e308, NonFiniteCommandError),
+        (True, TypeError),
+        ("0.1", TypeError),
+    ):
+        with pytest.raises(error):
+            rc.step(bad, 0.0)
+        assert _bits(rc.snapshot()) == before and tuple(rc.internals) == internals, bad
+    with pytest.raises(NonFiniteCommandError):  # tracking a non-finite command
+        rc.track(0.0, 0.0, math.inf)
+    assert _bits(rc.snapshot()) == before
+
+
+@pytest.mark.parametrize("backend", ["c", "python"])
+def test_a_malformed_memory_snapshot_is_refused_and_changes_nothing(backend, monkeypatch):
+    monkeypatch.setenv(KERNELS_VARIABLE, backend)
+    rc = _rc("raise")
+    for k in range(30):
+        rc.step(0.01 * k, 0.0)
+    good = rc.snapshot()
+    inner, v, le, e, (s, u), internals = good.values
+    before = _bits(rc.snapshot())
+    for values in (
+        (inner, v[1:], le, e, (s, u), internals),  # V one entry short
+        (inner, v, le, (*e[:-1], "0.1x"), (s, u), internals),
+        (inner, v, le, e, (None, u), internals),
+        (inner, v, le, e, (s, ("x",) * len(u)), internals),
+        (inner, v, le, e, internals),
+    ):
+        bad = type(good)(good.owner, values)
+        with pytest.raises(ConfigurationError):
+            rc.restore(bad)
+        assert _bits(rc.snapshot()) == before
+    rest = type(good)(good.owner, (inner, v, le, e, (None, None), internals))
+    rc.restore(rest)  # the learning filter before its first step: taken
+    assert rc.snapshot().values[4] == (None, None)
+
+
+def _learn():
+    return ZPETCFeedforward(closed_loop_plant(MP, _rc("raise").inner))
+
+
+def _memory_args(**changed):
+    learn = _learn()
+    taps = memory_taps((0.25, 0.5, 0.25), 12, 0, learn.preview)
+    args = {
+        "num": list(learn.design.numerator),
+        "den": list(learn.design.denominator),
+        "sum_num": sum(learn.design.numerator),
+        "sum_den": sum(learn.design.denominator),
+        "preview": learn.preview,
+        "q": list(taps.q),
+        "vback": list(taps.vback),
+        "leback": list(taps.leback),
+        "kr": 0.6,
+        "nv": 13,
+        "nle": 14,
+    }
+    args.update(changed)
+    return tuple(args.values())
+
+
+def test_the_c_memory_is_the_one_period_memory_builds():
+    learn = _learn()
+    taps = memory_taps((0.25, 0.5, 0.25), 12, 0, learn.preview)
+    memory = period_memory(learn, taps, 0.6, 12)
+    assert type(memory) is c_extension.PeriodMemory
+    assert c_extension.PeriodMemory(*_memory_args()).state() == memory.state()
+
+
+def test_an_uninitialized_or_malformed_c_memory_raises_instead_of_crashing():
+    Memory = c_extension.PeriodMemory
+    blank = Memory.__new__(Memory)
+    for call in (
+        lambda m: m.learn(0.1, True),
+        lambda m: m.undo(),
+        lambda m: m.commit(False),
+        lambda m: m.reset(),
+        lambda m: m.state(),
+        lambda m: m.load((), (), (), None, None),
+        lambda m: m.last,
+    ):
+        with pytest.raises(RuntimeError, match="not initialized"):
+            call(blank)
+    for changed in (
+        {"vback": [0, 1, 2]},  # V[-0]: not a past entry
+        {"vback": [14, 13, 12]},  # beyond V's 13 entries
+        {"leback": [14, 1, 2]},  # beyond Le's 14
+        {"leback": [-1, 1, 2]},
+        {"leback": [2**40, 1, 2]},  # not an int: refused, not wrapped
+        {"vback": [1, 2]},  # a tap without its reach
+        {"den": [0.0, 1.0]},  # L's leading coefficient, the divisor
+        {"num": []},
+        {"nv": 0},
+        {"preview": -1},
+    ):
+        with pytest.raises(ValueError):
+            Memory(*_memory_args(**changed))
+    half = Memory.__new__(Memory)
+    with pytest.raises(ValueError):
+        half.__init__(*_memory_args(vback=[0, 1, 2]))
+    with pytest.raises(RuntimeError):  # its __init__ failed: it stays unusable
+        half.learn(0.1, True)
+    with pytest.raises(RuntimeError, match="initialized once"):
+        half.__init__(*_memory_args())
+    memory = Memory(*_memory_args())
+    with pytest.raises(RuntimeError, match="initialized once"):
+        memory.__init__(*_memory_args())
+    with pytest.raises(TypeError):
+        memory.learn("0.1", True)
+    with pytest.raises(TypeError):
+        memory.learn(0.1)
+
+
+@pytest.mark.parametrize("kind", ["c", "python"])
+def test_commit_and_undo_follow_a_learn(kind, monkeypatch):
+    monkeypatch.setenv(KERNELS_VARIABLE, kind)
+    learn = _learn()
+    memory = period_memory(learn, memory_taps((0.25, 0.5, 0.25), 12, 0, learn.preview), 0.6, 12)
+    rest = memory.state()
+    for call in (memory.undo, lambda: memory.commit(False)):
+        with pytest.raises(RuntimeError):
+            call()
+    assert memory.learn(0.01, True) is not None
+    memory.undo()
+    assert memory.state() == rest  # the filter at rest again, before its first step
+    v = memory.learn(0.01, True)
+    memory.commit(False)
+    assert memory.last == v
+    after = memory.state()
+    memory.learn(0.02, True)
+    memory.learn(0.02, True)  # a learn neither committed nor undone never happened
+    memory.undo()
+    assert memory.state() == after
+    assert memory.learn(1e308, True) is None and memory.state() == after  # the filter overflows
+    assert memory.learn(1e308, False) is not None  # taken when asked to (a held step's)
+    memory.undo()
+    assert memory.state() == after
+    if kind == "c":  # its own check of what it loads (the controller checks first)
+        v, le, e, (f, u) = after
+        with pytest.raises(ValueError, match="must hold"):
+            memory.load(v, le[1:], e, f, u)
+        with pytest.raises(ValueError, match="both None"):
+            memory.load(v, le, e, None, u)
+        assert memory.state() == after
