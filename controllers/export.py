@@ -37,8 +37,10 @@ from pathlib import Path
 
 from .base import LinearController
 from .errors import ConfigurationError
+from .export_memory import memory_design, memory_fields, memory_functions, memory_init
 from .feedforward import FeedforwardController, VelocityFeedforward, ZPETCFeedforward
 from .kernel import LoweredStep, lower_step, lowered_rows
+from .learning_rc import ReferenceRepetitiveController
 
 __all__ = ["CExport", "ExportError", "check_exportable", "export_c"]
 
@@ -158,13 +160,17 @@ def _rows(lowered: LoweredStep) -> list[str]:
 def check_exportable(controller) -> LinearController:
     """The feedback part of ``controller`` if :func:`export_c` can write it, else
     :class:`ExportError` naming why: only a compiled kernel with a fixed design (the NMSS,
-    minimal and PID kinds), alone or with ZPETC or velocity feedforward."""
+    minimal and PID kinds) or the plug-in RC around one, alone or with ZPETC or velocity
+    feedforward. For the plug-in RC its inner kernel is returned."""
     inner = controller.inner if isinstance(controller, FeedforwardController) else controller
+    if isinstance(inner, ReferenceRepetitiveController):
+        inner = inner.inner
     if not isinstance(inner, LinearController) or "step" in inner.__dict__:
         raise ExportError(
             f"a {type(inner).__name__} cannot be written as C: only controllers whose step is "
             "a compiled kernel (controllers.base.LinearController: the NMSS, minimal and PID "
-            "kinds), with or without ZPETC or velocity feedforward, can"
+            "kinds) or the plug-in RC around one, with or without ZPETC or velocity "
+            "feedforward, can"
         )
     if hasattr(inner, "set_period"):
         raise ExportError(
@@ -190,9 +196,10 @@ def export_c(controller, name: str, *, design: Mapping[str, object] | None = Non
 
     Parameters
     ----------
-    controller : LinearController or FeedforwardController
-        A designed controller: its kernel (the NMSS, minimal or PID kinds), alone or with
-        ZPETC or velocity feedforward.
+    controller : LinearController, ReferenceRepetitiveController or FeedforwardController
+        A designed controller: its kernel (the NMSS, minimal or PID kinds) or the plug-in RC
+        around one (its period memory written by :mod:`controllers.export_memory`), alone or
+        with ZPETC or velocity feedforward.
     name : str
         The C identifier that prefixes every declared name (``NAME_state``, ``NAME_init``,
         ``NAME_step``) and names the files.
@@ -216,6 +223,8 @@ def export_c(controller, name: str, *, design: Mapping[str, object] | None = Non
     if lowered is None:
         raise ExportError(f"the kernel of this {type(inner).__name__} cannot be lowered")
     ff = controller.feedforward if isinstance(controller, FeedforwardController) else None
+    outer = controller.inner if ff is not None else controller
+    rc = outer if isinstance(outer, ReferenceRepetitiveController) else None
     preview = 0 if ff is None else ff.preview
     limits = controller.limits
     held = limits.clip(0.0)
@@ -231,6 +240,8 @@ def export_c(controller, name: str, *, design: Mapping[str, object] | None = Non
         "    double e, u, applied, ut, mu, pred;",
         "    int saturated, fault;",
     ]
+    if rc is not None:
+        fields += memory_fields(rc)
     if ff is not None:
         fields += [
             "    /* the whole controller's last step: the feedback's and the feedforward's */",
@@ -267,7 +278,8 @@ def export_c(controller, name: str, *, design: Mapping[str, object] | None = Non
     denominator = getattr(zpetc, "denominator", ())
     for part in (repr(lowered), repr(limits), repr(preview), repr(numerator)):
         stamp.update(part.encode())
-    for part in (repr(denominator), repr(getattr(ff, "coefficients", ()))):
+    rc_lines = [] if rc is None else memory_design(rc)
+    for part in (repr(denominator), repr(getattr(ff, "coefficients", ())), *rc_lines):
         stamp.update(part.encode())
     about = [
         f"{N}: a controller designed with gantry-rc, as standalone C99.",
@@ -276,6 +288,7 @@ def export_c(controller, name: str, *, design: Mapping[str, object] | None = Non
         f"limits: {limits.lower!r} .. {limits.upper!r} (applied command)",
         f"sample period: {controller.dt!r} s",
         f"feedforward: {'none' if ff is None else ff.kind} (preview {preview})",
+        *rc_lines,
         "non-finite values: held (the last command kept, fault set), as on_nonfinite='hold';"
         f" the Python controller's policy: {inner.on_nonfinite}",
         f"design hash (sha256 of the numbers below): {stamp.hexdigest()}",
@@ -345,12 +358,17 @@ def export_c(controller, name: str, *, design: Mapping[str, object] | None = Non
         "    st->e = st->mu = st->pred = 0.0;\n",
         f"    st->u = st->applied = st->ut = {_c(held)};\n",
         "    st->saturated = st->fault = 0;\n",
+        *([] if rc is None else memory_init(rc)),
     ]
+    # the feedback the step calls: the kernel's, or the plug-in RC's around it
+    feedback = f"{N}_feedback" if rc is None else f"{N}_rc"
+    rc_source = [] if rc is None else memory_functions(N, rc)
     if ff is None:
         src += [
             "}\n\n",
+            *rc_source,
             f"{step_decl}\n{{\n",
-            f"    return {N}_feedback(st, measurement, reference, {N}_lower, {N}_upper);\n}}\n",
+            f"    return {feedback}(st, measurement, reference, {N}_lower, {N}_upper);\n}}\n",
         ]
     else:
         src += [
@@ -358,6 +376,7 @@ def export_c(controller, name: str, *, design: Mapping[str, object] | None = Non
             "    st->uff = 0.0;\n    st->out_saturated = st->out_fault = 0;\n",
             "    st->ff_started = 0;\n",
             "}\n\n",
+            *rc_source,
             *_feedforward(N, ff),
             f"{step_decl}\n{{\n",
             f"    for (int j = 0; j <= {preview}; j++) {{\n",
@@ -365,7 +384,7 @@ def export_c(controller, name: str, *, design: Mapping[str, object] | None = Non
             "            st->out_fault = 1;\n            return st->out_applied;\n",
             "        }\n    }\n",
             f"    double uff = {N}_offset(st, preview);\n",
-            f"    {N}_feedback(st, measurement, preview[0], {N}_lower - uff, {N}_upper - uff);\n",
+            f"    {feedback}(st, measurement, preview[0], {N}_lower - uff, {N}_upper - uff);\n",
             "    double a = st->applied + uff;\n",
             f"    st->out_applied = a < {N}_lower ? {N}_lower : a > {N}_upper ? {N}_upper : a;\n",
             "    st->out_u = st->u + uff;\n    st->out_ut = st->ut + uff;\n    st->uff = uff;\n",

@@ -207,8 +207,9 @@ class ReferenceRepetitiveController(Controller):
             )
         self.inner = inner
         self.closed_loop = closed_loop_plant(plant, inner)
-        self._learn = ZPETCFeedforward(self.closed_loop)
-        p, half = self._learn.preview, len(q) // 2
+        #: L, the ZPETC of the closed loop on the errors (its state is the period memory's)
+        self.learning_filter = ZPETCFeedforward(self.closed_loop)
+        p, half = self.learning_filter.preview, len(q) // 2
         if isinstance(lead, bool) or int(lead) != lead or lead < 0 or half + lead + p > period:
             raise ConfigurationError(
                 f"plug-in RC lead must be a whole number in [0, {period - half - p}] (the period "
@@ -235,8 +236,8 @@ class ReferenceRepetitiveController(Controller):
         self.dt, self.limits, self.on_nonfinite = inner.dt, inner.limits, inner.on_nonfinite
         # v(k) += q_i [v(k-N+i-h) - kr Le(k-N+i-h+m)], Le(k-p) being this step's filtered error
         taps = memory_taps(q, self.period, self.lead, p)
-        self._sizes = memory_sizes(self._learn, taps, self.period)
-        self._memory = period_memory(self._learn, taps, self.gain, self.period)
+        self._sizes = memory_sizes(self.learning_filter, taps, self.period)
+        self._memory = period_memory(self.learning_filter, taps, self.gain, self.period)
         self.reset()
 
     # the limits the step saturates to: the inner's (a feedforward wrapper shifts them)

@@ -40,6 +40,7 @@ def _design(controller, plant) -> dict:
     """What the comment block says of the design: the plant, the internal model, the
     weights and the implemented loop's margins on the design model."""
     from controllers import stability_margins
+    from controllers.learning_rc import ReferenceRepetitiveController
 
     design = getattr(controller, "design", None)
     out = _plant_lines(plant)
@@ -53,10 +54,17 @@ def _design(controller, plant) -> dict:
         out["weights"] = ", ".join(
             f"{f.name} {_weight(getattr(weights, f.name))}" for f in dataclasses.fields(weights)
         )
-    margins = stability_margins(plant, controller).as_dict()
-    out["margins on the design model"] = ", ".join(
-        f"{k} {'none' if v is None else f'{v:.4g}'}" for k, v in margins.items()
-    )
+    memory = controller.inner if hasattr(controller, "feedforward") else controller
+    if isinstance(memory, ReferenceRepetitiveController):  # the margins of its inner loop
+        out["plug-in RC ||Q(1 - kr L T)||_inf on the design model"] = (
+            f"{memory.peak_learning_factor:.4g}"
+        )
+        margins = stability_margins(plant, memory.inner).as_dict()
+        label = "margins on the design model (the inner PID's loop)"
+    else:
+        margins = stability_margins(plant, controller).as_dict()
+        label = "margins on the design model"
+    out[label] = ", ".join(f"{k} {'none' if v is None else f'{v:.4g}'}" for k, v in margins.items())
     return out
 
 

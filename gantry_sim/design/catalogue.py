@@ -130,7 +130,6 @@ CATALOGUE: dict[str, ControllerKind] = {
             "reference through a ZPETC learning filter, with a low-pass Q",
             ("gain", "lead", "period", "cutoff_hz"),
             frozenset({"lead", "period"}),
-            compiled=False,
         ),
         ControllerKind(
             "pid-ff",

@@ -2,7 +2,8 @@
 Python reference's bits (controllers.period_memory.PeriodMemory): two plug-in RCs, one
 built on either backend, are stepped side by side through saturation, tracking, non-finite
 inputs (held and refused), overflows, snapshots, restores and resets, and every signal and
-every memory entry must be the same double. The C type itself refuses what it cannot run."""
+every memory entry must be the same double. The C type itself refuses what it cannot run,
+and the plug-in RC exported as C (controllers.export_memory) steps with the same bits."""
 
 import math
 import struct
@@ -18,10 +19,13 @@ from controllers import (
     NonFiniteMeasurementError,
     PIDController,
 )
-from controllers.feedforward import ZPETCFeedforward
+from controllers.export import export_c
+from controllers.feedforward import FeedforwardController, ZPETCFeedforward
 from controllers.kernel import KERNELS_VARIABLE, c_extension
 from controllers.learning_rc import ReferenceRepetitiveController, closed_loop_plant, lowpass_q
 from controllers.period_memory import PeriodMemory, memory_taps, period_memory
+
+from .test_export import _c_run, _compiled, needs_cc
 
 pytestmark = pytest.mark.skipif(
     c_extension is None, reason="the C extension controllers._ckernel is not built"
@@ -277,3 +281,33 @@ def test_commit_and_undo_follow_a_learn(kind, monkeypatch):
         with pytest.raises(ValueError, match="both None"):
             memory.load(v, le, e, None, u)
         assert memory.state() == after
+
+
+@needs_cc
+@pytest.mark.parametrize("plant", [MP, NMP], ids=["minimum-phase", "kept zero"])
+@pytest.mark.parametrize("feedforward", [False, True], ids=["alone", "zpetc"])
+def test_the_exported_plug_in_rc_steps_as_the_python_one_to_the_bit(plant, feedforward, tmp_path):
+    """Through saturation, non-finite measurements and an overflowing one, held as
+    ``on_nonfinite="hold"`` holds them; alone and inside ZPETC feedforward."""
+    controller = _rc("hold", plant)
+    if feedforward:
+        controller = FeedforwardController(controller, ZPETCFeedforward(plant))
+    export = export_c(controller, "rc")
+    assert "plug-in RC: period 40 samples" in export.header
+    lib = _compiled(export, tmp_path)
+    n, p = 1200, export.preview
+    reference = 0.02 * np.sin(2 * np.pi * np.arange(n + p) / 40)
+    y = reference[:n] + 0.002 * np.random.default_rng(1).standard_normal(n)
+    y[300:320] += 0.5
+    y[[97, 500, 501]] = [math.nan, math.inf, math.nan]
+    y[800] = 1e308
+    expected = []
+    for k in range(n):
+        if p:
+            controller.set_preview(reference[k : k + p + 1].tolist())
+        expected.append(controller.step(float(y[k]), float(reference[k])))
+    r_arg = reference[:n] if p == 0 else np.array([reference[k : k + p + 1] for k in range(n)])
+    rc = controller.inner if feedforward else controller
+    applied, state, _ = _c_run(lib, y, r_arg.ravel(), n, len(rc.inner.state))
+    assert applied.tobytes() == np.array(expected).tobytes()
+    assert state.tobytes() == np.array(rc.inner.state).tobytes()

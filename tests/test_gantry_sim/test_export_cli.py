@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -15,6 +16,8 @@ from gantry_sim.cli import main
 from gantry_sim.config.scenario import load_scenario
 from gantry_sim.runs.gantry import design_controller, plan_gantry
 from tests.test_controllers.test_export import _c_run, _compiled, needs_cc
+
+EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 
 
 @needs_cc
@@ -62,7 +65,10 @@ def test_the_exported_axes_step_as_the_scenarios_controllers(tmp_path, capsys):
 @pytest.mark.parametrize(
     ("args", "needle"),
     [
-        (["pick-and-place", "--controller", "y=plugin-rc"], "axis y (plugin-rc): a Reference"),
+        (
+            ["pick-and-place", "--controller", "y=lead_lag:factory"],
+            "axis y (lead_lag:factory): a PluginController cannot be written as C",
+        ),
         (["belt-speed-step"], "follows the task's period at run time"),
         (["case-study-2", "--axis", "x"], "has one loop"),
         (["case-study-1-mm", "--axis", "y"], "a model file has one loop"),
@@ -70,7 +76,10 @@ def test_the_exported_axes_step_as_the_scenarios_controllers(tmp_path, capsys):
         (["pick-and-place", "--controller", "x=bogus"], "bogus"),
     ],
 )
-def test_what_cannot_be_exported_exits_2_and_writes_nothing(args, needle, tmp_path, capsys):
+def test_what_cannot_be_exported_exits_2_and_writes_nothing(
+    args, needle, tmp_path, capsys, monkeypatch
+):
+    monkeypatch.syspath_prepend(str(EXAMPLES))  # the lead-lag plug-in's module
     out = tmp_path / "c"
     assert main(["export", *args, "--out", str(out)]) == 2
     err = capsys.readouterr().err
@@ -80,7 +89,19 @@ def test_what_cannot_be_exported_exits_2_and_writes_nothing(args, needle, tmp_pa
 
 @needs_cc
 @pytest.mark.slow
-@pytest.mark.parametrize("kind", ["nmss", "nmss-paper", "minimal", "pid", "pid-ff", "nmss+zpetc"])
+@pytest.mark.parametrize(
+    "kind",
+    [
+        "nmss",
+        "nmss-paper",
+        "minimal",
+        "pid",
+        "pid-ff",
+        "nmss+zpetc",
+        "plugin-rc",
+        "plugin-rc+zpetc",
+    ],
+)
 def test_the_exported_drivers_replay_a_pick_and_place_run_to_the_bit(kind, tmp_path):
     """Each exportable kind on every axis: the controllers exported, compiled with their
     drivers and fed the measurements and references (with the preview the run gave, where the
