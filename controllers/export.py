@@ -142,13 +142,17 @@ def _rows(lowered: LoweredStep) -> list[str]:
     out = []
     for op, t, args in lowered_rows(lowered):
         if op == "linear":
-            out.append(f"r[{t}] = {_sum(*args[0])};")
+            (total,) = args
+            out.append(f"r[{t}] = {_sum(*total)};")
         elif op == "subtracted":
-            out.append(f"r[{t}] = r[{args[0]}] - ({_sum(*args[1])});")
+            base, total = args
+            out.append(f"r[{t}] = r[{base}] - ({_sum(*total)});")
         elif op == "negated":
-            out.append(f"r[{t}] = -({_sum(*args[0])});")
+            (total,) = args
+            out.append(f"r[{t}] = -({_sum(*total)});")
         elif op == "difference":
-            out.append(f"r[{t}] = r[{args[0]}] - r[{args[1]}];")
+            left, right = args
+            out.append(f"r[{t}] = r[{left}] - r[{right}];")
         else:
             x, lo, hi = args
             out.append(

@@ -82,6 +82,7 @@ __all__ = [
     "SignalRegisters",
     "Subtracted",
     "Terms",
+    "c_extension",
     "compile_loop",
     "compile_plant",
     "compile_source",
@@ -94,13 +95,6 @@ __all__ = [
     "refuse_nonfinite",
     "rows_source",
 ]
-
-# The names this module had before its pieces moved out, for code that reached them here:
-# the C extension (None where it was not built), the compile and the finite check the
-# generated sources call (tests/test_gantry_sim/test_golden.py recompiles with them).
-_ckernel = c_extension
-_compile = compile_source
-_refuse_nonfinite = refuse_nonfinite
 
 
 def compile_step(spec: KernelSpec, internals_type: type, label: str) -> tuple[str, Callable]:

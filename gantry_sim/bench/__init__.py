@@ -4,7 +4,7 @@ Run them all with ``gantry-sim bench`` (:func:`bench_all`), or one by one with
 ``python scripts/bench_*.py``. Per-step timings take the best of several repeats, the usual way
 to reduce the noise of a shared machine; the gantry's and the recording's ratios are medians of
 per-repeat ratios of loops timed back to back, so that the machine's drifts do not fall between
-them. One module a benchmark (:mod:`.controllers`, :mod:`.gantry` with the physics replays of
+them. One module a benchmark (:mod:`.controller_steps`, :mod:`.gantry` with the physics replays of
 :mod:`.replay`, :mod:`.effects`, :mod:`.identify`, :mod:`.recording`, :mod:`.sweep`,
 :mod:`.startup`, :mod:`.against`), all of them at once in :mod:`.suite`, what they share in
 :mod:`.common`. Every run they time is made by the run engine
@@ -12,7 +12,7 @@ them. One module a benchmark (:mod:`.controllers`, :mod:`.gantry` with the physi
 """
 
 from .against import bench_against
-from .controllers import bench_controllers
+from .controller_steps import bench_controllers
 from .effects import bench_effects
 from .gantry import GANTRY_DRIVES, bench_gantry
 from .identify import bench_identify

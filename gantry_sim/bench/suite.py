@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from .against import bench_against
-from .controllers import bench_controllers
+from .controller_steps import bench_controllers
 from .effects import bench_effects
 from .gantry import bench_gantry
 from .identify import bench_identify

@@ -31,7 +31,7 @@ from .cases import CS2, CS2_DC, CS2_LIMITS
 from .test_variable_period import variable
 
 pytestmark = pytest.mark.skipif(
-    kernel_module._ckernel is None, reason="the C extension controllers._ckernel is not built"
+    kernel_module.c_extension is None, reason="the C extension controllers._ckernel is not built"
 )
 
 X_AXIS = CS2  # a second-order plant with a delay: the NMSS's histories are long enough

@@ -120,18 +120,18 @@ class KernelPins:
 
     def step(self, spec, internals_type, label):
         source, step = kernel_module.compile_step(spec, internals_type, label)
-        namespace = {
-            "_new": tuple.__new__,
-            "_refuse_nonfinite": kernel_module._refuse_nonfinite,
-            "Internals": internals_type,
-        }
+        namespace = kernel_module.step_namespace(internals_type)
         return self._pinned(
-            source, step, lambda s: kernel_module._compile(s, "kernel", label, dict(namespace))
+            source,
+            step,
+            lambda s: kernel_module.compile_source(s, "kernel", label, dict(namespace)),
         )
 
     def loop(self, controller, plant, label):
         source, run = kernel_module.compile_loop(controller, plant, label)
-        return self._pinned(source, run, lambda s: kernel_module._compile(s, "run", label, {}))
+        return self._pinned(
+            source, run, lambda s: kernel_module.compile_source(s, "run", label, {})
+        )
 
     def check(self) -> None:
         for source, distance in self.unmatched:
