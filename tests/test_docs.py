@@ -4,6 +4,7 @@ description, and every page the navigation names exists."""
 
 from __future__ import annotations
 
+import html
 import importlib.util
 import os
 import re
@@ -215,6 +216,80 @@ def test_the_built_pages_hold_no_raw_markup(site):
     fonts = list((site / "assets" / "mathjax" / "output" / "chtml" / "fonts").rglob("*.woff"))
     assert len(fonts) >= 20
     assert not re.search(r"<script[^>]+src=\"https?://", "".join(p.read_text() for p in pages))
+
+
+# Math written as ASCII in a page's prose, where MathJax would typeset it: a power
+# ("x^2", "q^-1", "0.9934^200"), a subscript ("F_c", "K_ob"), an absolute value or norm
+# ("|S|", "|Delta T|"), a Greek letter or a root spelt out, "pi" as a word, "<=", ">=",
+# "+-" and "I2t".
+_ASCII_MATH = re.compile(
+    r"\^"
+    r"|\b[A-Za-z]{1,3}_\{?[A-Za-z0-9]"
+    r"|\|[^|\s][^|]{0,30}\|"
+    r"|\b(?:Delta|omega|sigma|mu|epsilon|lambda|sqrt)\b"
+    r"|\bpi\b"
+    r"|<=|>="
+    r"|\+-"
+    r"|\bI2t\b"
+)
+# Pages whose prose is not the pages' own Markdown: their text is the code's (the
+# docstrings, which help() and the terminal show as written; the schema's descriptions and
+# rules) or a file of the repository included as it is.
+_ASCII_MATH_EXEMPT = {
+    "reference/api/index.html": "the docstrings, as help() shows them",
+    "reference/configuration/index.html": "the schema's descriptions and rules",
+    "explanation/rig/index.html": "models/README.md, included as it is",
+    "explanation/performance/index.html": "not converted yet",
+    "reference/layout/index.html": "not converted yet",
+}
+
+
+def _prose(page_html: str) -> str:
+    """The article's text outside code, preformatted blocks and the math MathJax typesets."""
+    found = re.search(r"<article\b.*?</article>", page_html, re.DOTALL)
+    body = found.group() if found else page_html
+    body = re.sub(r"<(script|style|pre|code)\b.*?</\1>", " ", body, flags=re.DOTALL)
+    return html.unescape(_TAG.sub(" ", _ARITHMATEX.sub(" ", body)))
+
+
+def _ascii_math(text: str) -> list[str]:
+    """Each piece of ASCII math in ``text``, with a little of its sentence around it."""
+    return [
+        " ".join(text[max(0, m.start() - 30) : m.end() + 30].split())
+        for m in _ASCII_MATH.finditer(text)
+    ]
+
+
+def test_ascii_math_is_found_in_prose_and_not_in_code_or_typeset_math():
+    page = (
+        "<article><p>set to F_c + F_s exp(-(v/v_s)^2), F_r sin(2 pi q / pitch), |S| at h f0,"
+        " min 1/|Delta T|, |u| &lt;= 1, +-10 V, an I2t fold-back</p>"
+        '<p><code>harmonics = [1] # 1 &lt;= h</code> <span class="arithmatex">\\(|S|^2\\)'
+        "</span></p><pre><code>x_y = a ^ b</code></pre>"
+        "<p>the peak error, X/Y/Z, 2 to 4 %, e = y - r, x.mass x1.2</p></article>"
+    )
+    found = [m.group() for m in _ASCII_MATH.finditer(_prose(page))]
+    assert found == [
+        "F_c", "F_s", "v_s", "^", "F_r", "pi", "|S|", "|Delta T|", "|u|", "<=", "+-", "I2t"
+    ]
+
+
+@pytest.mark.slow
+def test_the_built_pages_prose_holds_no_ascii_math(site):
+    """The pages' own prose writes its math for MathJax (``$...$``), so that it is typeset:
+    no power, subscript, absolute value, Greek letter or inequality in ASCII outside code
+    and the typeset math. The exempt pages' text is still as it was written."""
+    found = {}
+    for page in sorted(site.rglob("*.html")):
+        where = page.relative_to(site).as_posix()
+        left = _ascii_math(_prose(page.read_text(encoding="utf-8")))
+        if where in _ASCII_MATH_EXEMPT:
+            assert left, f"{where} has no ASCII math left: take it out of _ASCII_MATH_EXEMPT"
+        elif left:
+            found[where] = left
+    assert not found, "ASCII math in the prose:\n" + "\n".join(
+        f"{where}: {piece}" for where, pieces in found.items() for piece in pieces
+    )
 
 
 def _rendered(page: Path, profile: Path) -> subprocess.CompletedProcess:
