@@ -269,9 +269,7 @@ def test_ascii_math_is_found_in_prose_and_not_in_code_or_typeset_math():
         "<p>the peak error, X/Y/Z, 2 to 4 %, e = y - r, x.mass x1.2</p></article>"
     )
     found = [m.group() for m in _ASCII_MATH.finditer(_prose(page))]
-    assert found == [
-        "F_c", "F_s", "v_s", "^", "F_r", "pi", "|S|", "|Delta T|", "|u|", "<=", "+-", "I2t"
-    ]
+    assert found == "F_c,F_s,v_s,^,F_r,pi,|S|,|Delta T|,|u|,<=,+-,I2t".split(",")
 
 
 @pytest.mark.slow
@@ -318,13 +316,21 @@ def _rendered(page: Path, profile: Path) -> subprocess.CompletedProcess:
 
 @pytest.mark.slow
 @pytest.mark.skipif(shutil.which("chromium") is None, reason="no headless Chromium")
-def test_the_math_renders_in_a_browser_offline(site, tmp_path):
-    """The NMSS page in headless Chromium, from the files alone: MathJax typesets its
-    equations (no source text of them is left)."""
-    done = _rendered(site / "explanation" / "nmss" / "index.html", tmp_path / "profile")
+@pytest.mark.parametrize(
+    "page", ["explanation/nmss", "explanation/departures", "guides/analysis", "guides/sweeps"]
+)
+def test_the_math_renders_in_a_browser_offline(site, tmp_path, page):
+    """Pages with the most math (display equations, math in lists and in tables) in
+    headless Chromium, from the files alone: MathJax typesets every one of their equations,
+    and no source text of them is left."""
+    source = (site / page / "index.html").read_text(encoding="utf-8")
+    done = _rendered(site / page / "index.html", tmp_path / "profile")
     dom = done.stdout
-    assert dom.count("<mjx-container") >= 10, done.stderr[-2000:]
-    assert "\\[y(k+1)" not in dom
+    equations = source.count('class="arithmatex"')
+    assert equations >= 10
+    assert dom.count("<mjx-container") == equations, done.stderr[-2000:]
+    text = _TAG.sub(" ", re.sub(r"<(mjx-container|script|style)\b.*?</\1>", "", dom, flags=re.S))
+    assert "\\(" not in text and "\\[" not in text, f"{page}: math left as source"
 
 
 @pytest.mark.slow
