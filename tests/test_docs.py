@@ -239,8 +239,6 @@ _ASCII_MATH_EXEMPT = {
     "reference/api/index.html": "the docstrings, as help() shows them",
     "reference/configuration/index.html": "the schema's descriptions and rules",
     "explanation/rig/index.html": "models/README.md, included as it is",
-    "explanation/performance/index.html": "not converted yet",
-    "reference/layout/index.html": "not converted yet",
 }
 
 
