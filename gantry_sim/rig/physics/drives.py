@@ -41,6 +41,10 @@ class DriveAccumulator:
     __slots__ = ("force_squared", "peak_force", "peak_use", "steps", "steps_at_limit")
 
     def __init__(self) -> None:
+        self.clear()
+
+    def clear(self) -> None:
+        """A new window: nothing accounted for."""
         self.steps, self.force_squared, self.peak_force = 0, 0.0, 0.0
         self.steps_at_limit, self.peak_use = 0, 0.0
 
@@ -49,7 +53,7 @@ class DriveAccumulator:
         out = DriveWindow(
             self.steps, self.force_squared, self.peak_force, self.steps_at_limit, self.peak_use
         )
-        self.__init__()
+        self.clear()
         return out
 
 
