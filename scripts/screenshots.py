@@ -1,9 +1,13 @@
 """Screenshots of real recordings in the real rerun viewer, for the README.
 
 Runs ``gantry-sim run`` with a recording for each scenario of :data:`SCENARIOS` (its default
-length), then opens each recording in the viewer that rerun-sdk installs once per tab, each
-time with a blueprint that opens that tab (and timeline), and saves what the viewer drew to
-``docs/screenshots/NAME.png``, with ``NAME.json`` beside it: the scenario, its length, and
+length), then opens each recording in the viewer that rerun-sdk installs once per tab and
+saves what the viewer drew to ``docs/screenshots/NAME.png``. The default tab is the
+recording opened alone, as ``rerun FILE.rrd`` opens it (with the blueprint the recording
+sends); each other tab is the recording with a variant of that same blueprint which only
+opens that tab and its timeline
+(:func:`gantry_sim.output.recording.opened.save_variant`), what a user sees on clicking
+the tab and choosing the timeline. Beside each image, ``NAME.json``: the scenario, its length, and
 its run's figures (:func:`gantry_sim.output.summary.summary_figures`, and their digest),
 which ``tests/test_screenshots.py`` checks against a fresh run of the scenario, so that a
 screenshot of a run that is no longer the default fails the tests.
@@ -38,14 +42,9 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
-
-from gantry_sim.output.recording import APPLICATION_ID, CYCLE, PHASE, SCALE, TIMELINE, blueprint
-from gantry_sim.output.recording.blueprint import VIEW_FIELDS, tick_range
-from gantry_sim.output.recording.cycles import merge_extent
-from gantry_sim.output.stream import read_series
+from gantry_sim.output.recording import CYCLE, PHASE, TIMELINE
+from gantry_sim.output.recording.opened import save_variant
 from gantry_sim.output.summary import summary_digest, summary_figures
-from gantry_sim.rig.mjcf import drive_range
 
 ROOT = Path(__file__).resolve().parent.parent
 SCENARIOS = ("pick-and-place", "belt-speed-step")
@@ -103,56 +102,8 @@ def _record(work: Path, scenario: str) -> tuple[Path, Path]:
     return rrd, out
 
 
-def _extents(run: Path, cycles: list[dict]) -> dict:
-    """The axes' views' data ranges, as the recording's writer gathers them (in mm, um, V)."""
-    _, axes = read_series(run)
-    steady = cycles[2]["start_sample"] if len(cycles) > 2 else None
-    out: dict = {}
-    for a, s in axes.items():
-        for view, fields in VIEW_FIELDS.items():
-            for field in fields:
-                merge_extent(out, (a, view), np.asarray(getattr(s, field)) * SCALE[field])
-        if steady is not None:
-            merge_extent(out, (a, "steady"), np.asarray(s.error)[steady:] * SCALE["error"])
-            figures = [
-                c[k][a] * SCALE["error"]
-                for c in cycles[2:]
-                for k in ("rms_error_m", "max_abs_error_m")
-            ]
-            merge_extent(out, (a, "per_cycle"), figures)
-    return out
-
-
-def _blueprint_args(run: Path) -> dict:
-    """What the recording's own blueprint was made with: the run's length, where cycle 3
-    starts, whether the task followed the belt, the views' data ranges."""
-    summary = json.loads((run / "summary.json").read_text())
-    cycles = [json.loads(line) for line in (run / "cycles.jsonl").read_text().splitlines()]
-    belt = {}
-    if summary["belt"]["task_follows_belt"]:
-        v = summary["belt"]["speed_m_s"] * 1e3
-        lengths = [c["samples"] for c in cycles]
-        period = [c["belt"]["period_samples"] for c in cycles if "belt" in c]
-        belt = {
-            "belt_ranges": {
-                "speed": tick_range(
-                    v * min(1, 1 + summary["belt"]["change"]),
-                    v * max(1, 1 + summary["belt"]["change"]),
-                ),
-                "period": tick_range(min(lengths + period), max(lengths + period)),
-            }
-        }
-    return {
-        **belt,
-        "extents": _extents(run, cycles),
-        "duration": summary["sim_time_s"],
-        "steady_from_s": cycles[2]["start_s"] if len(cycles) > 2 else None,
-        "with_belt": bool(summary["belt"]["task_follows_belt"]),
-        "cycle_period": cycles[0]["samples"] * 0.01 if cycles else None,
-    }
-
-
-def _shoot(rrd: Path, rbl: Path, raw: Path, env: dict) -> None:
+def _shoot(rrd: Path, rbl: Path | None, raw: Path, env: dict) -> None:
+    """The viewer's capture of ``rrd`` (with the blueprint ``rbl``, or the recording's own)."""
     viewer = shutil.which("rerun") or str(Path(sys.executable).with_name("rerun"))
     subprocess.run(
         [
@@ -166,7 +117,7 @@ def _shoot(rrd: Path, rbl: Path, raw: Path, env: dict) -> None:
             "--screenshot-to",
             str(raw),
             str(rrd),
-            str(rbl),
+            *([str(rbl)] if rbl is not None else []),
         ],
         env=env,
         check=True,
@@ -202,18 +153,13 @@ def main(argv: list[str] | None = None) -> int:
                 "summary_digest": summary_digest(summary),
                 "summary_figures": summary_figures(summary),
             }
-            made = _blueprint_args(run)
             for view in args.only or VIEWS:
                 tab, timeline = VIEWS[view]
                 name = image_name(scenario, view)
-                rbl = work / f"{name}.rbl"
-                blueprint(
-                    with_scene=True,
-                    limits=drive_range("x"),
-                    active_tab=tab,
-                    timeline=timeline,
-                    **made,
-                ).save(APPLICATION_ID, str(rbl))
+                rbl = None  # the default tab: the recording alone, as a user opens it
+                if view != "default":
+                    rbl = work / f"{name}.rbl"
+                    save_variant(rrd, rbl, active_tab=tab, timeline=timeline)
                 raw = work / f"{name}-raw.png"
                 _shoot(rrd, rbl, raw, env)
                 out = args.out / f"{name}.png"

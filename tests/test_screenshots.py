@@ -6,11 +6,15 @@ makes the images stale and this test fail until ``python scripts/screenshots.py`
 again."""
 
 import json
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
+import rerun.chunk as rc
 
 from gantry_sim.config.scenario import load_scenario
+from gantry_sim.output.recording.opened import opened_blueprint, save_variant
 from gantry_sim.output.summary import summary_digest, summary_figures
 from gantry_sim.runs.gantry import gantry_summary, plan_gantry, run_plan
 
@@ -99,3 +103,50 @@ def test_the_screenshots_show_the_current_default_run(scenario):
                 f"{image.name}: made from another run of {scenario} than its default now "
                 f"({'; '.join(moved[:3])}): run python scripts/screenshots.py"
             )
+
+
+# The default runs as a user opens their recordings: their length (s), the belt's step (s).
+OPENS_ON = {"pick-and-place": (60.0, None), "belt-speed-step": (80.0, 20.0)}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("scenario", sorted(OPENS_ON))
+def test_a_recording_opens_on_the_whole_run_on_every_time_series_view(scenario, tmp_path):
+    """``rerun FILE.rrd`` alone: the axes tab, on the time timeline, each of its time-series
+    views from 0 to the run's end on one time axis (the rows aligned), each row with the
+    markers (the belt's step among them), a visible time range only within the run."""
+    rrd = tmp_path / f"{scenario}.rrd"
+    out = tmp_path / scenario
+    command = [sys.executable, "-m", "gantry_sim", "run", scenario, "--rrd", str(rrd)]
+    subprocess.run([*command, "--out", str(out)], check=True, capture_output=True)
+    duration, step = OPENS_ON[scenario]
+    opened = opened_blueprint(rrd)
+    assert (opened.active_tab, opened.timeline) == ("axes", "time")
+    series = [v for v in opened.views if v.tab == "axes" and v.kind == "TimeSeries"]
+    assert len(series) >= 12, [v.name for v in series]
+    for v in series:
+        assert v.view_range == (0.0, duration), f"{v.name}: opens on {v.view_range}"
+        for timeline, start, end in v.time_ranges:
+            assert timeline == "time" and 0.0 <= (start or 0.0) < duration, v.name
+            assert end is None or end >= duration, v.name
+        if not v.name.startswith(("belt speed", "cycle period")):  # the belt's own rows
+            assert "/markers/**" in v.contents, f"{v.name}: no markers"
+    if step is not None:
+        belt = [
+            chunk
+            for chunk in rc.RrdReader(str(rrd)).stream().to_chunks()
+            if chunk.entity_path.startswith("/markers/belt_")
+        ]
+        times = [
+            t / 1e9
+            for c in belt
+            if "time" in c.to_record_batch().schema.names
+            for t in c.to_record_batch().column("time").cast("int64").to_pylist()
+        ]
+        assert times == [step]
+    # another tab's variant changes the tab and the timeline, nothing else
+    variant = tmp_path / "learning.rbl"
+    save_variant(rrd, variant, active_tab="learning across cycles", timeline="phase")
+    changed = opened_blueprint(variant)
+    assert (changed.active_tab, changed.timeline) == ("learning across cycles", "phase")
+    assert changed.views == opened.views

@@ -228,8 +228,12 @@ def test_the_run_summary_gives_last_cycle_and_steady_rms_in_um(recording, run):
     e = run.axes["z"].error.reshape(CYCLES, N) * 1e6
     last = np.sqrt(np.mean(e[-1] ** 2))
     steady = np.sqrt(np.mean(e[-CYCLES:] ** 2))  # fewer than 5 cycles: all of them
-    row = next(line for line in text.splitlines() if line.startswith("| z |"))
-    assert f"| {last:.3g} | {steady:.3g} |" in row
+    # one row per figure, a column per axis: x, y, z
+    table = [line.split("|") for line in text.splitlines() if line.startswith("|")]
+    rows = {cells[1].strip(): cells[2:-1] for cells in table}
+    assert [c.strip() for c in rows["error (um)"]] == ["x", "y", "z"]
+    assert rows["last-cycle RMS"][2].strip() == f"{last:.3g}"
+    assert rows["steady RMS"][2].strip() == f"{steady:.3g}"
     assert f"complete cycles**: {CYCLES}" in text
     assert "placed" in text and "axis x: nmss -> pid at 5.00 s" in text
 
@@ -266,6 +270,12 @@ def test_each_axis_has_its_design_document_updated_at_each_switch(recording):
     assert f"kp = {gains['kp']:.4g} V/m" in second and f"ki = {gains['ki']:.4g} V/(m s)" in second
     assert "DC and harmonics 1, 2, 3" in first and "period 200 samples" in first
     assert "gain margin" in first and "phase margin" in first and "delay margin" in first
+    # every gain with its units, every margin with its meaning
+    assert "**state feedback gain K** (u = -K x): [" in first and "] V/m on e(k)" in first
+    assert "] V/V on u~(k-1)" in first and "**observer gain K_ob**" in first
+    for line in first.splitlines():
+        if line.startswith(("**gain margin**", "**phase margin**", "**delay margin**")):
+            assert "destabilise" in line, line
     y_times = [x for b in recording.chunks[entity("y", DESIGN)] for x in _seconds(b.column("time"))]
     assert set(y_times) == {0.0}
 
@@ -322,10 +332,11 @@ def test_the_blueprint_names_units_and_has_the_tabs(tmp_path, run):
             "position (mm): reference r grey, measured y blue",
             "tracking error e = y - r (um)",
             "error (um) from cycle 3 on",
-            "u blue, u_act orange, estimate mu^ green (V; drive limits -10 to 10 V)",
+            "u blue line, u_act orange band, estimate mu^ green (V; drive limits -10 to 10 V)",
             "error (um) against the phase (s), from cycle 3 on",
             "per-cycle RMS blue and peak |error| red (um)",
-            "per-cycle RMS and peak (um) from cycle 3 on",
+            "per-cycle RMS and peak (um) from cycle 3 on, on the last cycles' scale",
+            "peak |u| by cycle blue, drive limit grey (V)",
         ):
             assert f"{axis}: {view}" in names, view
 
@@ -393,3 +404,17 @@ def test_a_servo_run_shows_each_axis_motor_force_against_its_ratings(tmp_path):
         assert {r[0] for r in rating} == {DRIVES[a].peak_force_n}
         assert {r[0] for r in continuous} == {DRIVES[a].continuous_force_n}
         assert rows.names(f"axes/{a}/drive/peak_rating") == ["peak rating (N)"]
+        # each cycle's peak |u| against the drive limit, on the per-cycle tab
+        assert f"{a}: peak |u| by cycle blue, drive limit grey (V)" in names
+        _, peak_u = rows.scalars(f"axes/{a}/command_by_cycle/peak")
+        _, limit = rows.scalars(f"axes/{a}/command_by_cycle/limit")
+        assert len(peak_u) == len(cycles) and all(0 < p[0] <= 10.0 for p in peak_u)
+        assert {x[0] for x in limit} == {10.0}
+    # the drives' ratings, on the controllers tab
+    assert "drives: limits and ratings" in names
+    (drives,) = rows.flat("drives", "TextDocument:text", static=True)
+    for a in "xyz":
+        assert f"| {a} | -10 to 10 | {DRIVES[a].peak_force_n:.4g} | " in drives
+    # the run summary: one row per figure, the motor force's among them
+    (summary,) = rows.flat("run_summary", "TextDocument:text", static=True)
+    assert "| motor force | x | y | z |" in summary and "| fold-backs | 0 | 0 | 0 |" in summary

@@ -118,6 +118,15 @@ def test_the_belt_is_plotted_and_its_step_marked(belt_run):
     assert step["time_s"] == 20.0 and step["speed_to_m_s"] == pytest.approx(0.0575 * 1.03)
 
 
+def test_the_cycles_at_the_belt_step_are_logged_by_phase(belt_run):
+    """The learning tab shows the step's effect: the cycle it falls in (the 11th, from 20 s)
+    and the next one have their error on the phase timeline, beside cycle_logged's."""
+    _, chunks = belt_run
+    prefix = "axes/x/error_by_cycle/cycle_"
+    logged = {int(p[len(prefix) :]) for p in chunks if p.startswith(prefix)}
+    assert logged == {1, 2, 3, 4, 5, 10, 11, 12}
+
+
 def test_events_name_parts_by_number(belt_run):
     run, chunks = belt_run
     events = [json.loads(line) for line in (run / "events.jsonl").read_text().splitlines()]

@@ -1,11 +1,13 @@
 """The recording's blueprint: its tabs and views.
 
-Every time-series view opens on the whole run: rerun 0.41 ignores a view's ``view_range``
-under ``TimeAxis(link="LinkToGlobal")`` and shows the shared range, about 60 s around the
-time cursor, so each view's time axis is independent, set to the run's span. The price:
-zooming one view does not zoom the others (a view's zoom is reset by double-clicking it).
-Legends are hidden: each view's title names its series, their colours and units, and
-hovering a line names it, so that no legend covers the data."""
+Every time-series view of the ``axes`` tab opens on the whole run, from 0 to its end, the
+rows aligned (the view from cycle 3 on too: its data start there, its axis at 0): rerun
+0.41 ignores a view's ``view_range`` under ``TimeAxis(link="LinkToGlobal")`` and shows the
+shared range, about 60 s around the time cursor, so each view's time axis is independent,
+set to the run's span. The price: zooming one view does not zoom the others (a view's zoom
+is reset by double-clicking it). Legends are hidden, but on the learning tab (which colour
+is which cycle): each view's title names its series, their colours and units, and hovering
+a line names it, so that no legend covers the data."""
 
 from __future__ import annotations
 
@@ -20,9 +22,11 @@ from ...rig.mjcf import AXES
 from .common import (
     BELT_SERIES,
     BY_CYCLE,
+    COMMAND_BY_CYCLE,
     CYCLE,
     DESIGN,
     DRIVE,
+    DRIVES_DOC,
     ERROR_BY_CYCLE,
     EVENTS,
     FORCE_STYLE,
@@ -40,14 +44,21 @@ from .common import (
 )
 from .cycles import CYCLE_LENGTH
 
-LOGGED_CYCLES = "cycles 1-5, then every 5th"  # common.cycle_logged (every 50th past 100)
+# common.cycle_logged (every 50th past 100), and CycleLog.log_around's (a belt step's)
+LOGGED_CYCLES = "cycles 1-5, every 5th, those at a belt step"
 
 
 def _ts(
-    name: str, contents: list[str], *, span: float | None = None, start: float = 0.0, **options
+    name: str,
+    contents: list[str],
+    *,
+    span: float | None = None,
+    start: float = 0.0,
+    legend: bool = False,
+    **options,
 ):
-    """A time-series view, its legend hidden, its time axis from ``start`` to ``span`` s
-    (``span`` None: rerun's default, the data's range)."""
+    """A time-series view, its legend hidden (``legend``: shown at the top right), its time
+    axis from ``start`` to ``span`` s (``span`` None: rerun's default, the data's range)."""
     axis = (
         rrb.TimeAxis(
             link="Independent",
@@ -63,7 +74,9 @@ def _ts(
         contents=contents,
         name=name,
         axis_x=axis,
-        plot_legend=rrb.PlotLegend(visible=False),
+        plot_legend=rrb.PlotLegend("RightTop", visible=True)
+        if legend
+        else rrb.PlotLegend(visible=False),
         **options,
     )
 
@@ -168,6 +181,7 @@ def blueprint(
     steady_from_s: float | None = None,
     with_belt: bool = False,
     with_drives: bool = False,
+    command_limits: Mapping[str, float | None] | None = None,
     belt_ranges: dict | None = None,
     extents: dict | None = None,
 ) -> rrb.Blueprint:
@@ -176,8 +190,10 @@ def blueprint(
     with ``with_belt`` the belt's speed and the cycle's period; the event log),
     ``learning across cycles`` (the error against the phase), ``per-cycle RMS and peak``
     (um, whole run and from cycle 3 on; with ``with_drives`` each axis's motor force per cycle
-    against its drive's ratings; the run summary), ``gantry 3D`` (with the event log)
-    and ``controllers`` (each axis's design document). ``duration``: the run's length (s),
+    against its drive's ratings; with ``command_limits`` (axis -> the drive limit |u| V, or
+    None) each cycle's peak |u| against it; the run summary), ``gantry 3D`` (with the event
+    log) and ``controllers`` (each axis's design document; with ``with_drives`` the drives'
+    ratings). ``duration``: the run's length (s),
     what every time-series view opens on; ``steady_from_s``: where cycle 3 starts (default
     two cycle periods); ``belt_ranges``: the belt views' y ranges (``speed``, ``period``:
     (low, high), :func:`tick_range`); ``extents``: ``(axis, view) -> (low, high)`` of the
@@ -231,11 +247,10 @@ def blueprint(
                 end=TimeRangeBoundary.infinite(),
             )
             views.append(
-                _ts(
+                _ts(  # its axis from 0, as the rows above: the same times at the same place
                     f"{a}: error ({u['error']}) from cycle {STEADY_FROM_CYCLE} on",
                     error,
                     span=duration,
-                    start=steady_from_s,
                     time_ranges=ranges,
                     **y(a, "steady"),
                 )
@@ -243,7 +258,7 @@ def blueprint(
             shares.append(2.0)
         views.append(
             _ts(  # the estimate mu^ is in V at the drive, as the command: one view for both
-                f"{a}: u blue, u_act orange, estimate mu^ green (V{lim(a)})",
+                f"{a}: u blue line, u_act orange band, estimate mu^ green (V{lim(a)})",
                 [f"/axes/{a}/input/**", f"/{entity(a, 'disturbance_estimate')}", *own],
                 span=duration,
                 **y(a, "input"),
@@ -257,8 +272,9 @@ def blueprint(
         learning.append(
             rrb.Vertical(
                 _ts(
-                    f"{a}: error ({u['error']}) by phase (s), {LOGGED_CYCLES}, dark to yellow",
+                    f"{a}: error ({u['error']}) by phase (s; timeline phase), {LOGGED_CYCLES}",
                     [f"{by_cycle}/**"],
+                    legend=True,
                     **phase,
                 ),
                 _ts(
@@ -266,6 +282,7 @@ def blueprint(
                     f"{STEADY_FROM_CYCLE} on",
                     [f"{by_cycle}/**"]
                     + [f"- {by_cycle}/cycle_{c:03d}" for c in range(1, STEADY_FROM_CYCLE)],
+                    legend=True,
                     **phase,
                 ),
                 name=f"axis {a}",
@@ -287,11 +304,21 @@ def blueprint(
                     [f"/axes/{a}/{DRIVE}/{name}" for name in FORCE_STYLE],
                 )
             )
+        limit = (command_limits or {}).get(a)
+        if limit:  # each cycle's peak |u| against the drive limit, from 0 to the limit
+            force.append(
+                _ts(
+                    f"{a}: peak |u| by cycle blue, drive limit grey (V)",
+                    [f"/axes/{a}/{COMMAND_BY_CYCLE}/**"],
+                    **_y_range(padded_range(0.0, limit)),
+                )
+            )
         per_cycle.append(
             rrb.Vertical(
                 _ts(f"{a}: per-cycle RMS blue and peak |error| red ({u['error']})", rms),
                 _ts(
-                    f"{a}: per-cycle RMS and peak ({u['error']}) from cycle {STEADY_FROM_CYCLE} on",
+                    f"{a}: per-cycle RMS and peak ({u['error']}) from cycle {STEADY_FROM_CYCLE} "
+                    "on, on the last cycles' scale",
                     rms,
                     **scale,
                 ),
@@ -327,7 +354,7 @@ def blueprint(
         rrb.Horizontal(
             *per_cycle,
             rrb.TextDocumentView(origin=f"/{SUMMARY}", name="run summary"),
-            column_shares=[3] * len(per_cycle) + [2],
+            column_shares=[3] * len(per_cycle) + [2.2],
             name=PER_CYCLE_TAB,
         ),
     ]
@@ -349,7 +376,17 @@ def blueprint(
                 name="gantry 3D",
             )
         )
-    tabs.append(rrb.Horizontal(*docs, name="controllers"))
+    if with_drives:  # the drives' ratings under the controllers
+        tabs.append(
+            rrb.Vertical(
+                rrb.Horizontal(*docs),
+                rrb.TextDocumentView(origin=f"/{DRIVES_DOC}", name="drives: limits and ratings"),
+                row_shares=[5, 1.3],
+                name="controllers",
+            )
+        )
+    else:
+        tabs.append(rrb.Horizontal(*docs, name="controllers"))
     names = [t.name for t in tabs]
     return rrb.Blueprint(
         rrb.Tabs(*tabs, active_tab=names.index(active_tab) if active_tab else 0),

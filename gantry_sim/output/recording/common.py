@@ -78,7 +78,15 @@ FORCE_STYLE = {
     "peak_rating": ("peak rating (N)", (150, 150, 150, 255), 1.0),
     "continuous_rating": ("continuous rating (N)", (100, 100, 100, 255), 1.0),
 }
+# per task cycle, at its end: command_by_cycle/peak, the peak |u| (V), and
+# command_by_cycle/limit, the drive limit it is held against (the larger |limit|, V)
+COMMAND_BY_CYCLE = "command_by_cycle"
+COMMAND_STYLE = {  # name: (label, colour, width)
+    "peak": ("peak |u| (V)", (20, 90, 200, 255), 2.0),
+    "limit": ("drive limit |u| max (V)", (150, 150, 150, 255), 1.0),
+}
 DESIGN = "design"
+DRIVES_DOC = "drives"  # the servo drives' ratings and command limits, a document
 MARKERS = "markers"
 CYCLE_MARKER = f"{MARKERS}/cycle_start"
 BELT_MARKER = f"{MARKERS}/belt"  # /markers/belt_NN: a change of the belt's speed
@@ -114,8 +122,10 @@ STYLE = {  # (colour RGBA, width): the measured line is drawn over a thin refere
     "reference": ((170, 170, 170, 255), 1.0),
     "measurement": ((31, 119, 180, 255), 2.0),
     "error": ((214, 39, 40, 255), 1.2),
-    "command": ((20, 90, 200, 255), 1.2),
-    "applied": ((255, 170, 90, 255), 4.0),  # a wide light-orange step under the command
+    # u drawn over u_act (rerun draws input/command after input/applied): a blue line inside
+    # a wide light-orange band, so that both read where they agree and where the limits cut
+    "command": ((20, 90, 200, 255), 2.0),
+    "applied": ((255, 170, 90, 255), 6.0),
     "disturbance_estimate": ((44, 160, 44, 255), 1.2),
 }
 MARKER_GREY = (120, 120, 120, 255)

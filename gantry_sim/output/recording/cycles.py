@@ -18,6 +18,8 @@ from .common import (
     BY_CYCLE,
     BY_CYCLE_PEAK,
     BY_CYCLE_RMS,
+    COMMAND_BY_CYCLE,
+    COMMAND_STYLE,
     CYCLE,
     CYCLE_MARKER,
     MARKER_GREY,
@@ -56,9 +58,21 @@ class CycleLog:
     ``samples_per_cycle``: the task's nominal cycle (the clock's cycles when no starts are
     given); ``cycles``: the planned number (the colours go from the first to it); ``unit``:
     the error's unit in the names; ``kinds``: each axis's controller kind at the start (the
-    cycle series are named with the controller that drove them), or None."""
+    cycle series are named with the controller that drove them), or None; ``limits``: each
+    axis's drive limits (V), which each cycle's peak |u| is logged against (None: no command
+    figures)."""
 
-    def __init__(self, rec, axes, *, samples_per_cycle: int, cycles: int, unit: str, kinds=None):
+    def __init__(
+        self,
+        rec,
+        axes,
+        *,
+        samples_per_cycle: int,
+        cycles: int,
+        unit: str,
+        kinds=None,
+        limits: dict[str, tuple[float, float]] | None = None,
+    ):
         self._rec = rec
         self.axes = tuple(axes)
         self.N = int(samples_per_cycle)
@@ -66,6 +80,13 @@ class CycleLog:
         self.unit = unit
         self.starts: list[int] = [0]
         self._buf = {a: np.array([]) for a in self.axes}  # error since the open cycle's start
+        self._ubuf = {a: np.array([]) for a in self.axes}  # |u| since the open cycle's start
+        self._limit = {
+            a: max(abs(lo), abs(hi))
+            for a, (lo, hi) in (limits or {}).items()
+            if np.isfinite(lo) and np.isfinite(hi)
+        }
+        self.extra: set[int] = set()  # cycles logged besides cycle_logged's (a belt step's)
         self.closed = 0  # complete cycles so far
         self.rms: dict[str, list[float]] = {a: [] for a in self.axes}  # per complete cycle
         self.peak: dict[str, list[float]] = {a: [] for a in self.axes}
@@ -90,6 +111,20 @@ class CycleLog:
                     ),
                     static=True,
                 )
+            if a in self._limit:
+                for name, (label, color, width) in COMMAND_STYLE.items():
+                    style(rec, entity(a, f"{COMMAND_BY_CYCLE}/{name}"), label, color, width)
+
+    def logged(self, cycle: int) -> bool:
+        """Whether cycle ``cycle`` (1-based) has its own error series on the phase timeline:
+        :func:`cycle_logged`'s, and those :meth:`log_around` added."""
+        return cycle_logged(cycle) or cycle in self.extra
+
+    def log_around(self, k: int) -> None:
+        """Log the cycle of sample ``k`` and the next one too (a belt step's: its effect and
+        the learning after it), from the starts known so far."""
+        c = self.cycle_at(k)
+        self.extra.update((c, c + 1))
 
     def cycle_at(self, k: int) -> int:
         """The (1-based) cycle of sample ``k``, from the starts known so far."""
@@ -152,9 +187,12 @@ class CycleLog:
             if self.starts[-1] < s <= end:
                 self.starts.append(int(s))
 
-    def append(self, k0: int, t: np.ndarray, errors: dict, dt: float = 0.0) -> None:
+    def append(
+        self, k0: int, t: np.ndarray, errors: dict, dt: float = 0.0, commands: dict | None = None
+    ) -> None:
         """One chunk of samples ``k0 ..`` at times ``t`` (its starts given first,
-        :meth:`add_starts`): per axis its error (in the logged unit)."""
+        :meth:`add_starts`): per axis its error (in the logged unit) and, with ``commands``,
+        its command u (V)."""
         n = t.size
         end = k0 + n
         S = np.asarray(self.starts)
@@ -177,7 +215,7 @@ class CycleLog:
                 merge_extent(self.steady_extents, (a, "steady"), error[steady])
             for rows in pieces:
                 c = int(cycle[rows[0]])
-                if not cycle_logged(c):
+                if not self.logged(c):
                     continue
                 if (a, c) not in self._styled:
                     self._styled.add((a, c))
@@ -187,15 +225,18 @@ class CycleLog:
                     indexes=[rr.TimeColumn(PHASE, duration=phase[rows])],
                     columns=rr.Scalars.columns(scalars=error[rows]),
                 )
-        self._close(k0, end, errors, dt)
+        self._close(k0, end, errors, dt, commands or {})
 
-    def _close(self, k0: int, end: int, errors: dict, dt: float) -> None:
+    def _close(self, k0: int, end: int, errors: dict, dt: float, commands: dict) -> None:
         """The RMS, peak and length of each cycle completed by the chunk, at its end."""
         S = self.starts
         bounds = [(S[i], S[i + 1]) for i in range(self.closed, len(S) - 1) if S[i + 1] <= end]
         base = S[self.closed]  # the buffers' first sample
         for a, error in errors.items():
             self._buf[a] = np.concatenate((self._buf[a], error))
+        for a, u in commands.items():
+            if a in self._limit:
+                self._ubuf[a] = np.concatenate((self._ubuf[a], np.abs(np.asarray(u, float))))
         if not bounds:
             return
         first = self.closed + 1
@@ -216,6 +257,19 @@ class CycleLog:
                 self._rec.send_columns(
                     entity(a, path), indexes=index, columns=rr.Scalars.columns(scalars=values)
                 )
+            u = self._ubuf[a]
+            if a in self._limit and u.size >= ends[-1] - base:
+                figures = {
+                    "peak": [float(np.max(u[s - base : e - base], initial=0.0)) for s, e in bounds],
+                    "limit": [self._limit[a]] * len(bounds),
+                }
+                for name, values in figures.items():
+                    self._rec.send_columns(
+                        entity(a, f"{COMMAND_BY_CYCLE}/{name}"),
+                        indexes=index,
+                        columns=rr.Scalars.columns(scalars=values),
+                    )
+                self._ubuf[a] = u[ends[-1] - base :]
         lengths = [e - s for s, e in bounds]
         self.lengths += lengths
         self._rec.send_columns(
@@ -224,21 +278,25 @@ class CycleLog:
         self.closed += len(bounds)
 
     def extents(self) -> dict:
-        """Per axis the views' y ranges: the per-cycle figures' from cycle
-        :data:`STEADY_FROM_CYCLE` on (with 0), and the steady error's: +- the largest peak of the
-        last :data:`STEADY_CYCLES` complete cycles from that cycle on, so that the steady band
-        fills the view (the learning transient at the start of cycle 3 may leave it, the
-        whole-error view above shows it), or the error's whole range from that cycle on before
-        such a cycle is complete."""
+        """Per axis the views' y ranges, each on the steady level, so that it fills the view
+        (what leaves it, the learning transient at the start of cycle 3 or a belt step's,
+        the whole-run view above it shows): the per-cycle figures' (``per_cycle``), from 0
+        to the largest peak of the last :data:`STEADY_CYCLES` complete cycles from cycle
+        :data:`STEADY_FROM_CYCLE` on; the steady error's (``steady``), +- that peak, or the
+        error's whole range from that cycle on before such a cycle is complete."""
         out = dict(self.steady_extents)
         k = STEADY_FROM_CYCLE - 1
         for a in self.axes:
             if len(self.peak[a]) > k:
-                merge_extent(out, (a, "per_cycle"), self.peak[a][k:] + self.rms[a][k:])
                 last = [p for p in self.peak[a][k:][-STEADY_CYCLES:] if math.isfinite(p)]
                 if last and max(last) > 0:
                     out[(a, "steady")] = (-max(last), max(last))
+                    out[(a, "per_cycle")] = (0.0, max(last))
         return out
+
+    def command_limit(self, axis: str) -> float | None:
+        """The drive limit ``axis``'s per-cycle peak |u| is held against (V), or None."""
+        return self._limit.get(axis)
 
     def figures(self) -> dict:
         """Per axis the last complete cycle's RMS, the steady RMS (over the last

@@ -13,7 +13,7 @@ import rerun as rr
 from controllers import LinearController, PlugInRepetitiveController
 from controllers.feedforward import FeedforwardController
 
-from .common import CASE, DESIGN, SUMMARY, TIMELINE, entity
+from .common import CASE, DESIGN, DRIVES_DOC, SUMMARY, TIMELINE, entity
 
 # The units of a PID's gains (controllers.PIDController.gains: on the position error in m,
 # to the command in V), by name; the back-calculation's tracking gain is a plain number.
@@ -96,12 +96,46 @@ def _margin_lines(plant, controller) -> list[str]:
         return "none (infinite)" if x is None else f"{x:.{digits}g} {unit}"
 
     return [
-        f"**gain margin**: {f(m.gain_margin_db, 'dB')} at {f(m.phase_crossover_hz, 'Hz')}",
-        f"**phase margin**: {f(m.phase_margin_deg, 'deg')} at {f(m.gain_crossover_hz, 'Hz')}",
-        f"**delay margin**: {f(m.delay_margin_s, 's')}",
+        f"**gain margin**: {f(m.gain_margin_db, 'dB')} at {f(m.phase_crossover_hz, 'Hz')}: "
+        + margin_meaning("gain", m.gain_margin_db),
+        f"**phase margin**: {f(m.phase_margin_deg, 'deg')} at {f(m.gain_crossover_hz, 'Hz')}: "
+        + margin_meaning("phase", m.phase_margin_deg),
+        f"**delay margin**: {f(m.delay_margin_s, 's')}: "
+        + margin_meaning("delay", m.delay_margin_s),
         f"**sensitivity peak**: {f(m.sensitivity_peak_db, 'dB')} at "
-        f"{f(m.sensitivity_peak_hz, 'Hz')}",
+        f"{f(m.sensitivity_peak_hz, 'Hz')}: "
+        + margin_meaning("sensitivity", m.sensitivity_peak_db),
     ]
+
+
+def margin_meaning(kind: str, value: float | None) -> str:
+    """One line on what a margin of the loop L = -C G says (the conventions of
+    :class:`controllers.LoopMargins`). ``kind``: ``"gain"`` (dB), ``"phase"`` (deg),
+    ``"delay"`` (s) or ``"sensitivity"`` (the sensitivity peak, dB); ``value`` None: the
+    figure does not exist (no crossover)."""
+    if kind == "gain":
+        if value is None:
+            return "no phase crossover: no change of the loop's gain alone destabilises it"
+        if value < 0:
+            return (
+                f"negative: the loop is conditionally stable, and lowering its gain by "
+                f"{-value:.3g} dB would destabilise it"
+            )
+        return f"raising the loop's gain by {value:.3g} dB would destabilise it"
+    if kind == "phase":
+        if value is None:
+            return "no gain crossover (|L| = 1): no phase lag alone destabilises the loop"
+        return "the extra phase lag at the gain crossover that would destabilise the loop"
+    if kind == "delay":
+        if value is None:
+            return "no gain crossover: no extra delay destabilises the loop"
+        return "the extra loop delay that would destabilise it"
+    if value is None:
+        return "1 + L vanishes on the unit circle: the loop is at its stability limit"
+    return (
+        f"the most an output disturbance is amplified (x {10 ** (value / 20):.3g}); "
+        f"1/peak = {10 ** (-value / 20):.3g} is the modulus margin, the distance from L to -1"
+    )
 
 
 def _token(key: int) -> str:
@@ -168,6 +202,31 @@ def has_pending_margins(text: str) -> bool:
     return "<!-- margins " in text
 
 
+def _gain_lines(design) -> list[str]:
+    """The state feedback and observer gains of an observer-based design with their units:
+    the NMSS's K on its state [e(k) .. e(k-n+1) (m), u~(k-1) .. (V)] and its K_ob (from the
+    error, m, to the disturbance states, V); the minimal realization's K_p (on the canonical
+    states, V) and its observer gain L (from the error, m, to the states, V)."""
+    K = getattr(design, "state_feedback_gain", None)
+    L = getattr(design, "observer_gain", None)
+    lines = []
+    if K is not None:
+        k = np.asarray(K, dtype=float).ravel()
+        plant = getattr(design, "plant", None)
+        if hasattr(design, "A_m") and plant is not None:  # the NMSS: u = -K x
+            n = len(plant.a)
+            parts = [f"[{_fmt(k[:n])}] V/m on e(k) .. e(k-{n - 1})"]
+            if k.size > n:
+                parts.append(f"[{_fmt(k[n:])}] V/V on u~(k-1) .. u~(k-{k.size - n})")
+            lines.append("**state feedback gain K** (u = -K x): " + "; ".join(parts))
+        else:
+            lines.append(f"**state feedback gain K_p** (u = -K_p x_p^): [{_fmt(k)}] V/V")
+    if L is not None:
+        label = "observer gain K_ob" if hasattr(design, "A_m") else "observer gain L"
+        lines.append(f"**{label}** (error to the states' update): [{_fmt(np.ravel(L))}] V/m")
+    return lines
+
+
 def describe_controller(controller, *, kind: str = "", model: str = "", margins=True) -> str:
     """A markdown description of ``controller`` (any of the project's kinds): its kind, its
     design (gains with their units, poles, the implemented loop's spectral radius and its
@@ -204,10 +263,9 @@ def describe_controller(controller, *, kind: str = "", model: str = "", margins=
             v = getattr(design, name, None)
             if v is not None:
                 lines.append(f"**{label}**: {_value(v)}")
+        lines += _gain_lines(design)
         for name, label in (
-            ("state_feedback_gain", "state feedback gain K"),
             ("state_feedback_poles", "state feedback poles"),
-            ("observer_gain", "observer gain K_ob"),
             ("observer_poles", "observer poles"),
         ):
             v = getattr(design, name, None)
@@ -277,20 +335,12 @@ def summary_text(figures: Mapping) -> str:
         f"**complete cycles**: {figures.get('cycles', 0)}"
         + (f"; stopped: {stopped}" if stopped else "")
     )
-    lines += [
-        "",
-        "| axis | last-cycle RMS (um) | steady RMS (um) | peak abs error (um) |",
-        "|---|---|---|---|",
-    ]
+    axes = figures.get("axes", {})
 
-    def um(x) -> str:
+    def um(x, key: str = "") -> str:
         return "-" if x is None else f"{x:.3g}"
 
-    for axis, f in figures.get("axes", {}).items():
-        lines.append(
-            f"| {axis} | {um(f.get('last_cycle_rms_um'))} | {um(f.get('steady_rms_um'))} | "
-            f"{um(f.get('peak_um'))} |"
-        )
+    lines += ["", *_table("error (um)", axes, SUMMARY_ERROR_ROWS, um)]
     n = figures.get("steady_cycles")
     if n:
         lines += ["", f"steady RMS: over the last {n} complete cycles"]
@@ -302,20 +352,77 @@ def summary_text(figures: Mapping) -> str:
     lines += [f"- {s}" for s in switches]
     drives = figures.get("drives")
     if drives:
-        lines += [
-            "",
-            "| axis | peak force (N) | RMS force (N) | at the force limit | continuous rating use "
-            "| force-limit events | fold-backs |",
-            "|---|---|---|---|---|---|---|",
-        ]
-        for axis, f in drives.items():
-            lines.append(
-                f"| {axis} | {f['peak_force_n']:.4g} of {f['peak_rating_n']:.4g} | "
-                f"{f['rms_force_n']:.4g} | {100 * f['at_limit_fraction']:.3g} % of steps | "
-                f"{100 * f['continuous_use']:.3g} % | {f['force_limit_events']} | "
-                f"{f['fold_back_events']} |"
-            )
+        lines += ["", *_table("motor force", drives, SUMMARY_DRIVE_ROWS, _drive_figure)]
     return "\n".join(lines)
+
+
+# The run summary's tables, one row per figure and a column per axis (narrow enough for
+# the per-cycle tab's column at 1920 px): (row label, key of the axis's figures).
+SUMMARY_ERROR_ROWS = (
+    ("last-cycle RMS", "last_cycle_rms_um"),
+    ("steady RMS", "steady_rms_um"),
+    ("peak abs", "peak_um"),
+)
+SUMMARY_DRIVE_ROWS = (
+    ("peak (N)", "peak_force_n"),
+    ("peak rating (N)", "peak_rating_n"),
+    ("RMS (N)", "rms_force_n"),
+    ("cont. rating (N)", "continuous_rating_n"),
+    ("cont. use (%)", "continuous_use"),
+    ("at limit (% steps)", "at_limit_fraction"),
+    ("limit events", "force_limit_events"),
+    ("fold-backs", "fold_back_events"),
+)
+
+
+def _drive_figure(x, key: str = "") -> str:
+    if x is None:
+        return "-"
+    if key in ("continuous_use", "at_limit_fraction"):
+        return f"{100 * x:.3g}"
+    return str(x) if isinstance(x, int) else f"{x:.4g}"
+
+
+def _table(title: str, by_axis: Mapping, rows, fmt) -> list[str]:
+    """A markdown table of ``by_axis`` (axis -> figures): a row per ``rows`` entry (label,
+    key), a column per axis, each value through ``fmt(value, key)``."""
+    axes = list(by_axis)
+    out = [f"| {title} | " + " | ".join(axes) + " |", "|---" * (len(axes) + 1) + "|"]
+    for label, key in rows:
+        cells = [fmt(by_axis[a].get(key), key) for a in axes]
+        out.append(f"| {label} | " + " | ".join(cells) + " |")
+    return out
+
+
+def ratings_text(figures: Mapping, limits: Mapping[str, tuple[float, float]]) -> str:
+    """The drives' document: per axis its command limits (V) and its drive's peak and
+    continuous force ratings (N). ``figures``: axis -> a chunk's motor force figures (with
+    ``peak_rating_n`` and ``continuous_rating_n``); ``limits``: axis -> (lower, upper) V."""
+    axes = [a for a in limits if a in figures]
+    rows = [
+        "# drives",
+        "",
+        "| axis | command limits (V) | peak rating (N) | continuous rating (N) |",
+        "|---|---|---|---|",
+    ]
+    for a in axes:
+        lo, hi = limits[a]
+        f = figures[a]
+        rows.append(
+            f"| {a} | {lo:g} to {hi:g} | {f['peak_rating_n']:.4g} | "
+            f"{f['continuous_rating_n']:.4g} |"
+        )
+    rows += [
+        "",
+        "The drive clips the command u to its limits (u_act); its motor force is held to the "
+        "peak rating, and folded back to the continuous one once the I2t budget is spent.",
+    ]
+    return "\n".join(rows)
+
+
+def log_ratings(rec, figures: Mapping, limits: Mapping[str, tuple[float, float]]) -> None:
+    """Log the drives' document (:func:`ratings_text`), static."""
+    log_document(rec, DRIVES_DOC, None, ratings_text(figures, limits))
 
 
 def log_summary(rec, figures: Mapping) -> None:

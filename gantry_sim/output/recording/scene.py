@@ -15,6 +15,11 @@ from ...rig.mjcf import GANTRY
 from .common import FRAME, SCENE, SCENE_EVERY
 
 LABELS = {"x_carriage": "X carriage", "y_carriage": "Y carriage", "z_carriage": "Z carriage"}
+# Where a carriage's label sits, from its first box's centre (m, in the body's frame), where
+# not at that centre: the Y carriage rides on the middle of the X carriage's bridge, so both
+# labels there would overlap and the viewer would hide one. X's goes to the bridge's end
+# nearer the default camera, Y's above its carriage.
+LABEL_OFFSETS = {"x_carriage": (0.0, -0.22, 0.03), "y_carriage": (0.0, 0.0, 0.06)}
 TRIAD_M = 0.12  # the triad's arrows' length
 
 
@@ -162,8 +167,23 @@ class SceneLog:
                 continue
             if is_hidden(body):
                 continue
-            for sub, shape in shapes(geoms, LABELS.get(body)):
+            offset = LABEL_OFFSETS.get(body)
+            box_label = None if offset is not None else LABELS.get(body)
+            for sub, shape in shapes(geoms, box_label):
                 rec.log(f"{SCENE}/{body}/{sub}", shape, static=True)
+            boxes = [g for g in geoms if g["kind"] == "box"]
+            if offset is not None and boxes and body in LABELS:
+                rec.log(
+                    f"{SCENE}/{body}/label",
+                    rr.Points3D(
+                        [np.asarray(boxes[0]["pos"], float) + offset],
+                        labels=[LABELS[body]],
+                        radii=0.004,
+                        colors=[_colors(boxes[:1])[0]],
+                        show_labels=True,
+                    ),
+                    static=True,
+                )
 
     def poses(self, k0: int, t: np.ndarray, pos: np.ndarray, quat: np.ndarray) -> None:
         """The bodies' poses every :data:`SCENE_EVERY`-th sample (of the whole run, ``k0`` the

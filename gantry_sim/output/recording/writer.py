@@ -46,6 +46,7 @@ from .documents import (
     log_case,
     log_design,
     log_document,
+    log_ratings,
     log_summary,
     resolve_margins,
 )
@@ -135,6 +136,7 @@ class RecordingWriter:
                 cycles=self.cycles,
                 unit=self._units["error"],
                 kinds=self._kinds,
+                limits=self.limits,
             )
             if samples_per_cycle
             else None
@@ -148,6 +150,7 @@ class RecordingWriter:
         self._switch_texts: list[str] = []
         self._drive_run: dict = {}  # the run's motor force figures (drive_summary)
         self._force_styled: set[str] = set()  # axes whose motor force series are styled
+        self._ratings_logged = False  # the drives' document (their ratings), once
         self._switches = 0
         self._belts = 0
         self._docs_started = False
@@ -243,6 +246,11 @@ class RecordingWriter:
                 steady_from_s=steady,
                 with_belt=self._series.belt_styled,
                 with_drives=bool(self._force_styled),
+                command_limits=(
+                    {a: self._cycles.command_limit(a) for a in self.axes}
+                    if self._cycles is not None
+                    else None
+                ),
                 belt_ranges=self._belt_ranges(),
                 extents={
                     **self._series.extents,
@@ -287,7 +295,11 @@ class RecordingWriter:
                 if e.kind == "switch" and e.axis is not None and self._dt:
                     k = round(e.time / self._dt)
                     self._cycles.switch(e.axis, k, e.time, e.change, e.jump, e.switched_in or "?")
-            self._cycles.append(self._k, t, errors, self._dt)
+                elif e.kind == "belt" and self._dt:  # the step's cycle and the next logged
+                    self._cycles.log_around(round(e.time / self._dt))
+            commands = {a: getattr(s, "command", None) for a, s in series_by_axis.items()}
+            commands = {a: u for a, u in commands.items() if u is not None}
+            self._cycles.append(self._k, t, errors, self._dt, commands)
         self._entries(entries)
         self._k += n
         rec.flush(timeout_sec=FLUSH_TIMEOUT_S)
@@ -303,6 +315,8 @@ class RecordingWriter:
             if not all(a in d for _, _, d in drives):
                 continue
             if a not in self._force_styled:
+                if not self._force_styled:  # the blueprint gains the force views
+                    self._blueprint_sent = False
                 self._force_styled.add(a)
                 for name, (label, color, width) in FORCE_STYLE.items():
                     style(self._rec, entity(a, f"{DRIVE}/{name}"), label, color, width)
@@ -312,6 +326,11 @@ class RecordingWriter:
                     indexes=index,
                     columns=rr.Scalars.columns(scalars=[float(d[a][key]) for _, _, d in drives]),
                 )
+
+        if not self._ratings_logged:
+            self._ratings_logged = True
+            _, _, first = drives[0]
+            log_ratings(self._rec, {a: first[a] for a in self.axes if a in first}, self.limits)
 
     def drive_summary(self, figures: Mapping) -> None:
         """The run's motor force figures per axis (``summary.json``'s ``drives``), for the
