@@ -125,7 +125,7 @@ def test_a_recording_opens_on_the_whole_run_on_every_time_series_view(scenario, 
     series = [v for v in opened.views if v.tab == "axes" and v.kind == "TimeSeries"]
     assert len(series) >= 12, [v.name for v in series]
     for v in series:
-        assert v.view_range == (0.0, duration), f"{v.name}: opens on {v.view_range}"
+        assert v.view_range == pytest.approx((0.0, duration), abs=1e-6), v.name
         for timeline, start, end in v.time_ranges:
             assert timeline == "time" and 0.0 <= (start or 0.0) < duration, v.name
             assert end is None or end >= duration, v.name

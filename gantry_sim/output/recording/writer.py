@@ -229,7 +229,7 @@ class RecordingWriter:
         N, dt = self.samples_per_cycle, self._dt
         period = N * dt if N and dt else None
         if final and self._k:
-            duration = self._k * dt
+            duration = round(self._k * dt, 6)  # 8000 samples of 0.01 s: 80 s, not 79.999999999
         else:
             duration = self.cycles * period if period else None
         steady = None
