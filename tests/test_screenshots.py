@@ -3,7 +3,8 @@ its source beside it (NAME.json, written by scripts/screenshots.py: the scenario
 run's figures), and a fresh run of that scenario at its default length gives the same
 figures (to 1e-7 relative, on any x86-64 CPU). A change that alters what a default run does
 makes the images stale and this test fail until ``python scripts/screenshots.py`` is run
-again."""
+again. The default recordings, opened as ``rerun FILE.rrd`` opens them (the blueprint the file
+carries, read back), show the whole run on every time-series view of the axes tab."""
 
 import json
 import subprocess

@@ -335,7 +335,7 @@ def test_the_blueprint_names_units_and_has_the_tabs(tmp_path, run):
             "u blue line, u_act orange band, estimate mu^ green (V; drive limits -10 to 10 V)",
             "error (um) against the phase (s), from cycle 3 on",
             "per-cycle RMS blue and peak |error| red (um)",
-            "per-cycle RMS and peak (um) from cycle 3 on, on the last cycles' scale",
+            "RMS and peak (um), the last cycles' scale",
             "peak |u| by cycle blue, drive limit grey (V)",
         ):
             assert f"{axis}: {view}" in names, view
@@ -418,3 +418,14 @@ def test_a_servo_run_shows_each_axis_motor_force_against_its_ratings(tmp_path):
     # the run summary: one row per figure, the motor force's among them
     (summary,) = rows.flat("run_summary", "TextDocument:text", static=True)
     assert "| motor force | x | y | z |" in summary and "| fold-backs | 0 | 0 | 0 |" in summary
+
+
+def test_the_steady_view_is_scaled_for_three_labelled_ticks_or_more():
+    """+-1 or +-2 powers of ten (rerun labels four steps at most on the short view): the
+    steady band within, its peaks clipped to 80 % at most."""
+    from gantry_sim.output.recording.blueprint import steady_range
+
+    for peak, half in ((8.0, 10.0), (20.4, 20.0), (25.0, 20.0), (30.0, 100.0), (120.0, 100.0)):
+        lo, hi = steady_range(-peak, peak)
+        assert (lo, hi) == pytest.approx((-1.05 * half, 1.05 * half)), peak
+    assert steady_range(0.0, 0.0) is None

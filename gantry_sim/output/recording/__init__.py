@@ -14,7 +14,8 @@ One module per concern: :mod:`.common` (timelines, entity paths, units, names),
 :mod:`.blueprint` (tabs and views), :mod:`.writer` (the chunks), :mod:`.files` (the file
 and its check), :mod:`.series` (each axis's and the belt's series), :mod:`.scene` (the rig
 in 3D), :mod:`.documents` (controller, run-summary and sweep-case documents),
-:mod:`.cycles` (the per-cycle views), :mod:`.runs` (whole runs at once).
+:mod:`.cycles` (the per-cycle views), :mod:`.runs` (whole runs at once), :mod:`.opened`
+(the blueprint a recording opens with, read back from the file).
 
 What is logged, per axis ``a`` (entity paths below ``axes/a``; a gantry's positions logged in
 mm and its errors in um, :data:`SCALE`; commands in V):
@@ -28,9 +29,12 @@ mm and its errors in um, :data:`SCALE`; commands in V):
 - ``drive_limits``: the drive's limits, static, once;
 - ``error_by_cycle/cycle_NNN`` (um): task cycle NNN's error on the ``phase`` timeline,
   coloured from the first cycle (dark violet) to the last (yellow), named with the
-  controller that drove it, for the cycles :func:`cycle_logged` picks; ``by_cycle/rms`` and
-  ``by_cycle/peak``: each task cycle's RMS and peak |error| (um) at the cycle's end, on the
-  ``time`` and ``cycle`` timelines; ``by_cycle/switch_NN``: a controller switch there;
+  controller that drove it, for the cycles :func:`cycle_logged` picks and those at a belt
+  step (the step's and the next); ``by_cycle/rms`` and ``by_cycle/peak``: each task cycle's
+  RMS and peak |error| (um) at the cycle's end, on the ``time`` and ``cycle`` timelines;
+  ``by_cycle/switch_NN``: a controller switch there; ``command_by_cycle/peak`` and
+  ``command_by_cycle/limit``: each cycle's peak |u| and the drive limit (V), as those;
+  on servo drives ``drive/...``: each cycle's motor force figures and the ratings (N);
 - ``design``: a markdown document of the controller driving the axis, logged when each
   design takes effect (the start, a switch, a belt-following design's new period);
 - ``/markers/cycle_start``, ``/markers/belt_NN`` and ``axes/a/markers/switch_NN``: points at
@@ -41,7 +45,8 @@ mm and its errors in um, :data:`SCALE`; commands in V):
   cycle's period from the belt, samples);
 - ``/events``: the text log (task events naming parts by number, belt speed changes,
   switches, end stops); ``/run_summary``: at close, per axis the last cycle's and the steady
-  RMS error (um), the parts, the switches; ``/sweep_case``: a sweep case's index and values;
+  RMS error (um), the parts, the switches, the motor force figures; ``/drives``: the drives'
+  command limits and force ratings; ``/sweep_case``: a sweep case's index and values;
 - ``/scene``: the rig in 3D (:mod:`.scene`).
 """
 
@@ -81,6 +86,7 @@ from .common import (
 from .cycles import CYCLE_LENGTH
 from .documents import case_text, describe_controller, summary_text
 from .files import RecordingError, partial_path, writer_failed
+from .opened import Opened, OpenedView, opened_blueprint, save_variant
 from .runs import gantry_entries, write_loop_recording, write_recording
 from .scene import frame_boxes
 from .writer import RecordingWriter
@@ -113,6 +119,8 @@ __all__ = [
     "TIMELINE",
     "UNITS",
     "Entry",
+    "Opened",
+    "OpenedView",
     "RecordingError",
     "RecordingWriter",
     "blueprint",
@@ -124,7 +132,9 @@ __all__ = [
     "entity",
     "frame_boxes",
     "gantry_entries",
+    "opened_blueprint",
     "partial_path",
+    "save_variant",
     "summary_text",
     "write_loop_recording",
     "write_recording",

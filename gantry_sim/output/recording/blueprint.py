@@ -48,6 +48,9 @@ from .cycles import CYCLE_LENGTH
 LOGGED_CYCLES = "cycles 1-5, every 5th, those at a belt step"
 
 
+LEGEND_ROOM = 1.4  # the learning views' phase axis, in cycle periods: the legend beyond 1
+
+
 def _ts(
     name: str,
     contents: list[str],
@@ -93,22 +96,16 @@ def tick_range(low: float, high: float) -> tuple[float, float]:
         step *= 10
 
 
-def readable_range(low: float, high: float, most: int | None = None) -> tuple[float, float] | None:
+def readable_range(low: float, high: float) -> tuple[float, float] | None:
     """A y range around [low, high] (which holds 0, where the markers are) on which rerun's
     powers-of-10 ticks label three values at least, or None when its own range does: data
     whose span holds fewer than three multiples of its power of ten (0 to 10 mm, +-60 um)
-    get the next multiples, and 5 % of margin so that no label sits on an edge. ``most``: the
-    labels a short view has room for; a span holding more multiples than that (+-50 um: 9
-    multiples of 10) is labelled by rerun at the next power of ten only (0 alone), so it
-    gets three multiples of that one (+-100 um)."""
+    get the next multiples, and 5 % of margin so that no label sits on an edge."""
     if not (math.isfinite(low) and math.isfinite(high)) or high <= low:
         return None
     s = 10 ** math.floor(math.log10(high - low))
     a, b = math.ceil(low / s), math.floor(high / s)
-    if most is not None and b - a + 1 > most:
-        s *= 10
-        a, b = math.ceil(low / s), math.floor(high / s)
-    elif b - a + 1 >= 3:
+    if b - a + 1 >= 3:
         return None
     while b - a + 1 < 3:
         if low - (a - 1) * s <= (b + 1) * s - high:
@@ -120,7 +117,26 @@ def readable_range(low: float, high: float, most: int | None = None) -> tuple[fl
     return lo - pad, hi + pad
 
 
-STEADY_LABELS = 5  # the tick labels the steady error's view (about 100 px at 1080p) shows
+# The steady band may leave the steady view by this much of its peak (its peaks clipped)
+# for a scale of +-2 steps instead of +-1 of the next power of ten.
+STEADY_CLIP = 0.8
+
+
+def steady_range(low: float, high: float) -> tuple[float, float] | None:
+    """The steady error's y range around [low, high]: +-s or +-2 s (s a power of ten), the
+    smallest at or above :data:`STEADY_CLIP` of the larger |bound|, with 5 % of margin. On
+    the short steady view (about 125 px at 1080p) rerun labels its powers-of-10 ticks only
+    some 30 px apart or more: four steps at most, so +-2.5 steps (+-25 um) would be
+    labelled at the next power of ten alone (0); +-2 or +-1 steps label five or three values
+    (-20 to 20 um, -100 to 100 um). None when the bounds are not finite or both 0."""
+    if not (math.isfinite(low) and math.isfinite(high)):
+        return None
+    peak = max(abs(low), abs(high))
+    if peak <= 0:
+        return None
+    s = 10 ** math.floor(math.log10(peak))  # peak in [s, 10 s)
+    half = next(m * p for p in (s, 10 * s) for m in (1, 2) if m * p >= STEADY_CLIP * peak)
+    return -1.05 * half, 1.05 * half
 
 
 def padded_range(low: float, high: float) -> tuple[float, float] | None:
@@ -217,7 +233,7 @@ def blueprint(
     def y(a: str, view: str) -> dict:
         e = (extents or {}).get((a, view))
         if e and view == "steady":  # always its own range: rerun's would fit the transient
-            return _y_range(readable_range(*e, most=STEADY_LABELS) or padded_range(*e))
+            return _y_range(steady_range(*e))
         return _y_range(readable_range(*e) if e else None)
 
     for a in axes:
@@ -267,8 +283,9 @@ def blueprint(
         shares.append(2.0)
         columns.append(rrb.Vertical(*views, row_shares=shares, name=f"axis {a}"))
         by_cycle = f"/{entity(a, ERROR_BY_CYCLE)}"
-        # the phase axis a little wider than the cycle: 0, 1 and 2 s labelled
-        phase = {"span": cycle_period + 0.05, "start": -0.05} if cycle_period else {}
+        # the phase axis wider than the cycle (0, 1 and 2 s labelled): the legend at its right
+        # end, past the cycle's end, covers no data
+        phase = {"span": cycle_period * LEGEND_ROOM, "start": -0.05} if cycle_period else {}
         learning.append(
             rrb.Vertical(
                 _ts(
@@ -317,8 +334,7 @@ def blueprint(
             rrb.Vertical(
                 _ts(f"{a}: per-cycle RMS blue and peak |error| red ({u['error']})", rms),
                 _ts(
-                    f"{a}: per-cycle RMS and peak ({u['error']}) from cycle {STEADY_FROM_CYCLE} "
-                    "on, on the last cycles' scale",
+                    f"{a}: RMS and peak ({u['error']}), the last cycles' scale",
                     rms,
                     **scale,
                 ),
@@ -381,7 +397,7 @@ def blueprint(
             rrb.Vertical(
                 rrb.Horizontal(*docs),
                 rrb.TextDocumentView(origin=f"/{DRIVES_DOC}", name="drives: limits and ratings"),
-                row_shares=[5, 1.3],
+                row_shares=[5, 1.2],
                 name="controllers",
             )
         )

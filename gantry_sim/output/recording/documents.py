@@ -400,7 +400,8 @@ def ratings_text(figures: Mapping, limits: Mapping[str, tuple[float, float]]) ->
     ``peak_rating_n`` and ``continuous_rating_n``); ``limits``: axis -> (lower, upper) V."""
     axes = [a for a in limits if a in figures]
     rows = [
-        "# drives",
+        "The drive clips the command u to its limits (u_act); the motor force is held to the "
+        "peak rating, and folded back to the continuous one once the I2t budget is spent.",
         "",
         "| axis | command limits (V) | peak rating (N) | continuous rating (N) |",
         "|---|---|---|---|",
@@ -412,11 +413,6 @@ def ratings_text(figures: Mapping, limits: Mapping[str, tuple[float, float]]) ->
             f"| {a} | {lo:g} to {hi:g} | {f['peak_rating_n']:.4g} | "
             f"{f['continuous_rating_n']:.4g} |"
         )
-    rows += [
-        "",
-        "The drive clips the command u to its limits (u_act); its motor force is held to the "
-        "peak rating, and folded back to the continuous one once the I2t budget is spent.",
-    ]
     return "\n".join(rows)
 
 

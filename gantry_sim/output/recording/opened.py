@@ -3,7 +3,7 @@
 opens another tab (:func:`save_variant`, for the screenshots of the other tabs).
 
 A blueprint is a store of its own in the file (one per ``send_blueprint``; the viewer makes
-the last one active): one entity per container (``/container/UUID``) and view
+the last one sent active): one entity per container (``/container/UUID``) and view
 (``/view/UUID``, its properties below it: ``TimeAxis``, ``VisibleTimeRanges``,
 ``ViewContents``), the viewport (``/viewport``, naming the root container) and the panels
 (``/time_panel``)."""
@@ -14,6 +14,7 @@ import uuid
 from pathlib import Path
 from typing import NamedTuple
 
+import pyarrow as pa
 import rerun as rr
 import rerun.blueprint.archetypes as rrba
 import rerun.chunk as rc
@@ -56,12 +57,26 @@ def _seconds(ns) -> float | None:
     return None if ns is None else ns / 1e9
 
 
+def _sent_at(reader, store) -> int:
+    """When the blueprint ``store`` was sent: its chunks' latest ``log_time`` (ns)."""
+    latest = 0
+    for chunk in reader.stream(store=store):
+        batch = chunk.to_record_batch()
+        if "log_time" in batch.schema.names:
+            times = batch.column("log_time").cast(pa.int64()).to_pylist()
+            latest = max([latest, *(t for t in times if t is not None)])
+    return latest
+
+
 def _store(path: Path):
+    """The file's reader and the blueprint the viewer makes active: each send_blueprint is a
+    store of its own, and the viewer takes the last one sent (``blueprints()`` lists them in
+    no such order)."""
     reader = rc.RrdReader(str(path))
     stores = reader.blueprints()
     if not stores:
         raise ValueError(f"{path} carries no blueprint")
-    return reader, stores[-1]  # each send_blueprint is a store: the viewer takes the last
+    return reader, max(stores, key=lambda store: _sent_at(reader, store))
 
 
 def _entities(path: Path) -> dict[str, dict]:
