@@ -228,12 +228,8 @@ def test_the_run_summary_gives_last_cycle_and_steady_rms_in_um(recording, run):
     e = run.axes["z"].error.reshape(CYCLES, N) * 1e6
     last = np.sqrt(np.mean(e[-1] ** 2))
     steady = np.sqrt(np.mean(e[-CYCLES:] ** 2))  # fewer than 5 cycles: all of them
-    # one row per figure, a column per axis: x, y, z
-    table = [line.split("|") for line in text.splitlines() if line.startswith("|")]
-    rows = {cells[1].strip(): cells[2:-1] for cells in table}
-    assert [c.strip() for c in rows["error (um)"]] == ["x", "y", "z"]
-    assert rows["last-cycle RMS"][2].strip() == f"{last:.3g}"
-    assert rows["steady RMS"][2].strip() == f"{steady:.3g}"
+    row = next(line for line in text.splitlines() if line.startswith("| z |"))
+    assert row.startswith(f"| z | {last:.3g} | {steady:.3g} | ")
     assert f"complete cycles**: {CYCLES}" in text
     assert "placed" in text and "axis x: nmss -> pid at 5.00 s" in text
 
@@ -332,7 +328,7 @@ def test_the_blueprint_names_units_and_has_the_tabs(tmp_path, run):
             "position (mm): reference r grey, measured y blue",
             "tracking error e = y - r (um)",
             "error (um) from cycle 3 on",
-            "u blue line, u_act orange band, estimate mu^ green (V; drive limits -10 to 10 V)",
+            "u blue, u_act orange, estimate mu^ green (V; drive limits -10 to 10 V)",
             "error (um) against the phase (s), from cycle 3 on",
             "per-cycle RMS blue and peak |error| red (um)",
             "RMS and peak (um), the last cycles' scale",
@@ -415,9 +411,11 @@ def test_a_servo_run_shows_each_axis_motor_force_against_its_ratings(tmp_path):
     (drives,) = rows.flat("drives", "TextDocument:text", static=True)
     for a in "xyz":
         assert f"| {a} | -10 to 10 | {DRIVES[a].peak_force_n:.4g} | " in drives
-    # the run summary: one row per figure, the motor force's among them
+    # the run summary: the motor force in two tables of four columns (they fit 1920 px)
     (summary,) = rows.flat("run_summary", "TextDocument:text", static=True)
-    assert "| motor force | x | y | z |" in summary and "| fold-backs | 0 | 0 | 0 |" in summary
+    assert "| axis | peak (N) | RMS (N) | at the limit |" in summary
+    assert "| axis | continuous use | limit events | fold-backs |" in summary
+    assert " of 1000 | " in summary and " % of steps |" in summary
 
 
 def test_the_steady_view_is_scaled_for_three_labelled_ticks_or_more():

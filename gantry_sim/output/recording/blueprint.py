@@ -274,7 +274,7 @@ def blueprint(
             shares.append(2.0)
         views.append(
             _ts(  # the estimate mu^ is in V at the drive, as the command: one view for both
-                f"{a}: u blue line, u_act orange band, estimate mu^ green (V{lim(a)})",
+                f"{a}: u blue, u_act orange, estimate mu^ green (V{lim(a)})",
                 [f"/axes/{a}/input/**", f"/{entity(a, 'disturbance_estimate')}", *own],
                 span=duration,
                 **y(a, "input"),

@@ -335,12 +335,7 @@ def summary_text(figures: Mapping) -> str:
         f"**complete cycles**: {figures.get('cycles', 0)}"
         + (f"; stopped: {stopped}" if stopped else "")
     )
-    axes = figures.get("axes", {})
-
-    def um(x, key: str = "") -> str:
-        return "-" if x is None else f"{x:.3g}"
-
-    lines += ["", *_table("error (um)", axes, SUMMARY_ERROR_ROWS, um)]
+    lines += ["", "**error** (um):", "", *_table(figures.get("axes", {}), SUMMARY_ERROR_COLUMNS)]
     n = figures.get("steady_cycles")
     if n:
         lines += ["", f"steady RMS: over the last {n} complete cycles"]
@@ -352,45 +347,53 @@ def summary_text(figures: Mapping) -> str:
     lines += [f"- {s}" for s in switches]
     drives = figures.get("drives")
     if drives:
-        lines += ["", *_table("motor force", drives, SUMMARY_DRIVE_ROWS, _drive_figure)]
+        lines += ["", "**motor force**:", ""]
+        lines += [*_table(drives, SUMMARY_FORCE_COLUMNS), "", *_table(drives, SUMMARY_USE_COLUMNS)]
     return "\n".join(lines)
 
 
-# The run summary's tables, one row per figure and a column per axis (narrow enough for
-# the per-cycle tab's column at 1920 px): (row label, key of the axis's figures).
-SUMMARY_ERROR_ROWS = (
-    ("last-cycle RMS", "last_cycle_rms_um"),
-    ("steady RMS", "steady_rms_um"),
-    ("peak abs", "peak_um"),
-)
-SUMMARY_DRIVE_ROWS = (
-    ("peak (N)", "peak_force_n"),
-    ("peak rating (N)", "peak_rating_n"),
-    ("RMS (N)", "rms_force_n"),
-    ("cont. rating (N)", "continuous_rating_n"),
-    ("cont. use (%)", "continuous_use"),
-    ("at limit (% steps)", "at_limit_fraction"),
-    ("limit events", "force_limit_events"),
-    ("fold-backs", "fold_back_events"),
-)
-
-
-def _drive_figure(x, key: str = "") -> str:
+def _um(x) -> str:
+    """An error in um: 3 digits, without an exponent (4030, not 4.03e+03)."""
     if x is None:
         return "-"
-    if key in ("continuous_use", "at_limit_fraction"):
-        return f"{100 * x:.3g}"
-    return str(x) if isinstance(x, int) else f"{x:.4g}"
+    return f"{x:.0f}" if abs(x) >= 1000 else f"{x:.3g}"
 
 
-def _table(title: str, by_axis: Mapping, rows, fmt) -> list[str]:
-    """A markdown table of ``by_axis`` (axis -> figures): a row per ``rows`` entry (label,
-    key), a column per axis, each value through ``fmt(value, key)``."""
-    axes = list(by_axis)
-    out = [f"| {title} | " + " | ".join(axes) + " |", "|---" * (len(axes) + 1) + "|"]
-    for label, key in rows:
-        cells = [fmt(by_axis[a].get(key), key) for a in axes]
-        out.append(f"| {label} | " + " | ".join(cells) + " |")
+def _percent(x) -> str:
+    return "-" if x is None else f"{100 * x:.3g} %"
+
+
+# The run summary's tables, a row per axis and four short columns each, so that they fit
+# the per-cycle tab's column at 1920 px: (header, the cell from the axis's figures).
+SUMMARY_ERROR_COLUMNS = (
+    ("last-cycle RMS", lambda f: _um(f.get("last_cycle_rms_um"))),
+    ("steady RMS", lambda f: _um(f.get("steady_rms_um"))),
+    ("peak", lambda f: _um(f.get("peak_um"))),
+)
+SUMMARY_FORCE_COLUMNS = (  # summary.json's drives (gantry_sim.rig.servo.drive_figures)
+    ("peak (N)", lambda f: f"{f['peak_force_n']:.4g} of {f['peak_rating_n']:.4g}"),
+    ("RMS (N)", lambda f: f"{f['rms_force_n']:.4g}"),
+    ("at the limit", lambda f: f"{_percent(f['at_limit_fraction'])} of steps"),
+)
+SUMMARY_USE_COLUMNS = (
+    (
+        "continuous use",
+        lambda f: f"{_percent(f['continuous_use'])} of {f['continuous_rating_n']:.4g} N",
+    ),
+    ("limit events", lambda f: str(f["force_limit_events"])),
+    ("fold-backs", lambda f: str(f["fold_back_events"])),
+)
+
+
+def _table(by_axis: Mapping, columns) -> list[str]:
+    """A markdown table of ``by_axis`` (axis -> its figures): a row per axis, a column per
+    ``columns`` entry (header, the cell made from the axis's figures)."""
+    out = [
+        "| axis | " + " | ".join(h for h, _ in columns) + " |",
+        "|---" * (len(columns) + 1) + "|",
+    ]
+    for axis, f in by_axis.items():
+        out.append(f"| {axis} | " + " | ".join(cell(f) for _, cell in columns) + " |")
     return out
 
 
