@@ -353,7 +353,7 @@ def summary_text(figures: Mapping) -> str:
 
 
 def _um(x) -> str:
-    """An error in um: 3 digits, without an exponent (4030, not 4.03e+03)."""
+    """An error in um: 3 digits, or whole um from 1000 on (4027, not 4.03e+03)."""
     if x is None:
         return "-"
     return f"{x:.0f}" if abs(x) >= 1000 else f"{x:.3g}"
