@@ -229,7 +229,7 @@ def test_the_run_summary_gives_last_cycle_and_steady_rms_in_um(recording, run):
     last = np.sqrt(np.mean(e[-1] ** 2))
     steady = np.sqrt(np.mean(e[-CYCLES:] ** 2))  # fewer than 5 cycles: all of them
     row = next(line for line in text.splitlines() if line.startswith("| z |"))
-    assert f"| {last:.3g} | {steady:.3g} |" in row
+    assert row.startswith(f"| z | {last:.3g} | {steady:.3g} | ")
     assert f"complete cycles**: {CYCLES}" in text
     assert "placed" in text and "axis x: nmss -> pid at 5.00 s" in text
 
@@ -266,6 +266,12 @@ def test_each_axis_has_its_design_document_updated_at_each_switch(recording):
     assert f"kp = {gains['kp']:.4g} V/m" in second and f"ki = {gains['ki']:.4g} V/(m s)" in second
     assert "DC and harmonics 1, 2, 3" in first and "period 200 samples" in first
     assert "gain margin" in first and "phase margin" in first and "delay margin" in first
+    # every gain with its units, every margin with its meaning
+    assert "**state feedback gain K** (u = -K x): [" in first and "] V/m on e(k)" in first
+    assert "] V/V on u~(k-1)" in first and "**observer gain K_ob**" in first
+    for line in first.splitlines():
+        if line.startswith(("**gain margin**", "**phase margin**", "**delay margin**")):
+            assert "destabilise" in line, line
     y_times = [x for b in recording.chunks[entity("y", DESIGN)] for x in _seconds(b.column("time"))]
     assert set(y_times) == {0.0}
 
@@ -325,7 +331,8 @@ def test_the_blueprint_names_units_and_has_the_tabs(tmp_path, run):
             "u blue, u_act orange, estimate mu^ green (V; drive limits -10 to 10 V)",
             "error (um) against the phase (s), from cycle 3 on",
             "per-cycle RMS blue and peak |error| red (um)",
-            "per-cycle RMS and peak (um) from cycle 3 on",
+            "RMS and peak (um), the last cycles' scale",
+            "peak |u| by cycle blue, drive limit grey (V)",
         ):
             assert f"{axis}: {view}" in names, view
 
@@ -393,3 +400,30 @@ def test_a_servo_run_shows_each_axis_motor_force_against_its_ratings(tmp_path):
         assert {r[0] for r in rating} == {DRIVES[a].peak_force_n}
         assert {r[0] for r in continuous} == {DRIVES[a].continuous_force_n}
         assert rows.names(f"axes/{a}/drive/peak_rating") == ["peak rating (N)"]
+        # each cycle's peak |u| against the drive limit, on the per-cycle tab
+        assert f"{a}: peak |u| by cycle blue, drive limit grey (V)" in names
+        _, peak_u = rows.scalars(f"axes/{a}/command_by_cycle/peak")
+        _, limit = rows.scalars(f"axes/{a}/command_by_cycle/limit")
+        assert len(peak_u) == len(cycles) and all(0 < p[0] <= 10.0 for p in peak_u)
+        assert {x[0] for x in limit} == {10.0}
+    # the drives' ratings, on the controllers tab
+    assert "drives: limits and ratings" in names
+    (drives,) = rows.flat("drives", "TextDocument:text", static=True)
+    for a in "xyz":
+        assert f"| {a} | -10 to 10 | {DRIVES[a].peak_force_n:.4g} | " in drives
+    # the run summary: the motor force in two tables of four columns (they fit 1920 px)
+    (summary,) = rows.flat("run_summary", "TextDocument:text", static=True)
+    assert "| axis | peak (N) | RMS (N) | at the limit |" in summary
+    assert "| axis | continuous use | limit events | fold-backs |" in summary
+    assert " of 1000 | " in summary and " % of steps |" in summary
+
+
+def test_the_steady_view_is_scaled_for_three_labelled_ticks_or_more():
+    """+-1 or +-2 powers of ten (rerun labels four steps at most on the short view): the
+    steady band within, its peaks clipped to 80 % at most."""
+    from gantry_sim.output.recording.blueprint import steady_range
+
+    for peak, half in ((8.0, 10.0), (20.4, 20.0), (25.0, 20.0), (30.0, 100.0), (120.0, 100.0)):
+        lo, hi = steady_range(-peak, peak)
+        assert (lo, hi) == pytest.approx((-1.05 * half, 1.05 * half)), peak
+    assert steady_range(0.0, 0.0) is None

@@ -1,11 +1,13 @@
 """The recording's blueprint: its tabs and views.
 
-Every time-series view opens on the whole run: rerun 0.41 ignores a view's ``view_range``
-under ``TimeAxis(link="LinkToGlobal")`` and shows the shared range, about 60 s around the
-time cursor, so each view's time axis is independent, set to the run's span. The price:
-zooming one view does not zoom the others (a view's zoom is reset by double-clicking it).
-Legends are hidden: each view's title names its series, their colours and units, and
-hovering a line names it, so that no legend covers the data."""
+Every time-series view of the ``axes`` tab opens on the whole run, from 0 to its end, the
+rows aligned (the view from cycle 3 on too: its data start there, its axis at 0): rerun
+0.41 ignores a view's ``view_range`` under ``TimeAxis(link="LinkToGlobal")`` and shows the
+shared range, about 60 s around the time cursor, so each view's time axis is independent,
+set to the run's span. The price: zooming one view does not zoom the others (a view's zoom
+is reset by double-clicking it). Legends are hidden, but on the learning tab (which colour
+is which cycle): each view's title names its series, their colours and units, and hovering
+a line names it, so that no legend covers the data."""
 
 from __future__ import annotations
 
@@ -20,9 +22,11 @@ from ...rig.mjcf import AXES
 from .common import (
     BELT_SERIES,
     BY_CYCLE,
+    COMMAND_BY_CYCLE,
     CYCLE,
     DESIGN,
     DRIVE,
+    DRIVES_DOC,
     ERROR_BY_CYCLE,
     EVENTS,
     FORCE_STYLE,
@@ -40,14 +44,24 @@ from .common import (
 )
 from .cycles import CYCLE_LENGTH
 
-LOGGED_CYCLES = "cycles 1-5, then every 5th"  # common.cycle_logged (every 50th past 100)
+# common.cycle_logged (every 50th past 100), and CycleLog.log_around's (a belt step's)
+LOGGED_CYCLES = "cycles 1-5, every 5th, those at a belt step"
+
+
+LEGEND_ROOM = 1.4  # the learning views' phase axis, in cycle periods: the legend beyond 1
 
 
 def _ts(
-    name: str, contents: list[str], *, span: float | None = None, start: float = 0.0, **options
+    name: str,
+    contents: list[str],
+    *,
+    span: float | None = None,
+    start: float = 0.0,
+    legend: bool = False,
+    **options,
 ):
-    """A time-series view, its legend hidden, its time axis from ``start`` to ``span`` s
-    (``span`` None: rerun's default, the data's range)."""
+    """A time-series view, its legend hidden (``legend``: shown at the top right), its time
+    axis from ``start`` to ``span`` s (``span`` None: rerun's default, the data's range)."""
     axis = (
         rrb.TimeAxis(
             link="Independent",
@@ -63,7 +77,9 @@ def _ts(
         contents=contents,
         name=name,
         axis_x=axis,
-        plot_legend=rrb.PlotLegend(visible=False),
+        plot_legend=rrb.PlotLegend("RightTop", visible=True)
+        if legend
+        else rrb.PlotLegend(visible=False),
         **options,
     )
 
@@ -80,22 +96,16 @@ def tick_range(low: float, high: float) -> tuple[float, float]:
         step *= 10
 
 
-def readable_range(low: float, high: float, most: int | None = None) -> tuple[float, float] | None:
+def readable_range(low: float, high: float) -> tuple[float, float] | None:
     """A y range around [low, high] (which holds 0, where the markers are) on which rerun's
     powers-of-10 ticks label three values at least, or None when its own range does: data
     whose span holds fewer than three multiples of its power of ten (0 to 10 mm, +-60 um)
-    get the next multiples, and 5 % of margin so that no label sits on an edge. ``most``: the
-    labels a short view has room for; a span holding more multiples than that (+-50 um: 9
-    multiples of 10) is labelled by rerun at the next power of ten only (0 alone), so it
-    gets three multiples of that one (+-100 um)."""
+    get the next multiples, and 5 % of margin so that no label sits on an edge."""
     if not (math.isfinite(low) and math.isfinite(high)) or high <= low:
         return None
     s = 10 ** math.floor(math.log10(high - low))
     a, b = math.ceil(low / s), math.floor(high / s)
-    if most is not None and b - a + 1 > most:
-        s *= 10
-        a, b = math.ceil(low / s), math.floor(high / s)
-    elif b - a + 1 >= 3:
+    if b - a + 1 >= 3:
         return None
     while b - a + 1 < 3:
         if low - (a - 1) * s <= (b + 1) * s - high:
@@ -107,7 +117,26 @@ def readable_range(low: float, high: float, most: int | None = None) -> tuple[fl
     return lo - pad, hi + pad
 
 
-STEADY_LABELS = 5  # the tick labels the steady error's view (about 100 px at 1080p) shows
+# The steady band may leave the steady view by this much of its peak (its peaks clipped)
+# for a scale of +-2 steps instead of +-1 of the next power of ten.
+STEADY_CLIP = 0.8
+
+
+def steady_range(low: float, high: float) -> tuple[float, float] | None:
+    """The steady error's y range around [low, high]: +-s or +-2 s (s a power of ten), the
+    smallest at or above :data:`STEADY_CLIP` of the larger |bound|, with 5 % of margin. On
+    the short steady view (about 125 px at 1080p) rerun labels its powers-of-10 ticks only
+    some 30 px apart or more: four steps at most, so +-2.5 steps (+-25 um) would be
+    labelled at the next power of ten alone (0); +-2 or +-1 steps label five or three values
+    (-20 to 20 um, -100 to 100 um). None when the bounds are not finite or both 0."""
+    if not (math.isfinite(low) and math.isfinite(high)):
+        return None
+    peak = max(abs(low), abs(high))
+    if peak <= 0:
+        return None
+    s = 10 ** math.floor(math.log10(peak))  # peak in [s, 10 s)
+    half = next(m * p for p in (s, 10 * s) for m in (1, 2) if m * p >= STEADY_CLIP * peak)
+    return -1.05 * half, 1.05 * half
 
 
 def padded_range(low: float, high: float) -> tuple[float, float] | None:
@@ -168,6 +197,7 @@ def blueprint(
     steady_from_s: float | None = None,
     with_belt: bool = False,
     with_drives: bool = False,
+    command_limits: Mapping[str, float | None] | None = None,
     belt_ranges: dict | None = None,
     extents: dict | None = None,
 ) -> rrb.Blueprint:
@@ -176,8 +206,10 @@ def blueprint(
     with ``with_belt`` the belt's speed and the cycle's period; the event log),
     ``learning across cycles`` (the error against the phase), ``per-cycle RMS and peak``
     (um, whole run and from cycle 3 on; with ``with_drives`` each axis's motor force per cycle
-    against its drive's ratings; the run summary), ``gantry 3D`` (with the event log)
-    and ``controllers`` (each axis's design document). ``duration``: the run's length (s),
+    against its drive's ratings; with ``command_limits`` (axis -> the drive limit |u| V, or
+    None) each cycle's peak |u| against it; the run summary), ``gantry 3D`` (with the event
+    log) and ``controllers`` (each axis's design document; with ``with_drives`` the drives'
+    ratings). ``duration``: the run's length (s),
     what every time-series view opens on; ``steady_from_s``: where cycle 3 starts (default
     two cycle periods); ``belt_ranges``: the belt views' y ranges (``speed``, ``period``:
     (low, high), :func:`tick_range`); ``extents``: ``(axis, view) -> (low, high)`` of the
@@ -201,7 +233,7 @@ def blueprint(
     def y(a: str, view: str) -> dict:
         e = (extents or {}).get((a, view))
         if e and view == "steady":  # always its own range: rerun's would fit the transient
-            return _y_range(readable_range(*e, most=STEADY_LABELS) or padded_range(*e))
+            return _y_range(steady_range(*e))
         return _y_range(readable_range(*e) if e else None)
 
     for a in axes:
@@ -231,11 +263,10 @@ def blueprint(
                 end=TimeRangeBoundary.infinite(),
             )
             views.append(
-                _ts(
+                _ts(  # its axis from 0, as the rows above: the same times at the same place
                     f"{a}: error ({u['error']}) from cycle {STEADY_FROM_CYCLE} on",
                     error,
                     span=duration,
-                    start=steady_from_s,
                     time_ranges=ranges,
                     **y(a, "steady"),
                 )
@@ -252,13 +283,15 @@ def blueprint(
         shares.append(2.0)
         columns.append(rrb.Vertical(*views, row_shares=shares, name=f"axis {a}"))
         by_cycle = f"/{entity(a, ERROR_BY_CYCLE)}"
-        # the phase axis a little wider than the cycle: 0, 1 and 2 s labelled
-        phase = {"span": cycle_period + 0.05, "start": -0.05} if cycle_period else {}
+        # the phase axis wider than the cycle (0, 1 and 2 s labelled): the legend at its right
+        # end, past the cycle's end, covers no data
+        phase = {"span": cycle_period * LEGEND_ROOM, "start": -0.05} if cycle_period else {}
         learning.append(
             rrb.Vertical(
                 _ts(
-                    f"{a}: error ({u['error']}) by phase (s), {LOGGED_CYCLES}, dark to yellow",
+                    f"{a}: error ({u['error']}) by phase (s; timeline phase), {LOGGED_CYCLES}",
                     [f"{by_cycle}/**"],
+                    legend=True,
                     **phase,
                 ),
                 _ts(
@@ -266,6 +299,7 @@ def blueprint(
                     f"{STEADY_FROM_CYCLE} on",
                     [f"{by_cycle}/**"]
                     + [f"- {by_cycle}/cycle_{c:03d}" for c in range(1, STEADY_FROM_CYCLE)],
+                    legend=True,
                     **phase,
                 ),
                 name=f"axis {a}",
@@ -287,11 +321,20 @@ def blueprint(
                     [f"/axes/{a}/{DRIVE}/{name}" for name in FORCE_STYLE],
                 )
             )
+        limit = (command_limits or {}).get(a)
+        if limit:  # each cycle's peak |u| against the drive limit, from 0 to the limit
+            force.append(
+                _ts(
+                    f"{a}: peak |u| by cycle blue, drive limit grey (V)",
+                    [f"/axes/{a}/{COMMAND_BY_CYCLE}/**"],
+                    **_y_range(padded_range(0.0, limit)),
+                )
+            )
         per_cycle.append(
             rrb.Vertical(
                 _ts(f"{a}: per-cycle RMS blue and peak |error| red ({u['error']})", rms),
                 _ts(
-                    f"{a}: per-cycle RMS and peak ({u['error']}) from cycle {STEADY_FROM_CYCLE} on",
+                    f"{a}: RMS and peak ({u['error']}), the last cycles' scale",
                     rms,
                     **scale,
                 ),
@@ -327,7 +370,7 @@ def blueprint(
         rrb.Horizontal(
             *per_cycle,
             rrb.TextDocumentView(origin=f"/{SUMMARY}", name="run summary"),
-            column_shares=[3] * len(per_cycle) + [2],
+            column_shares=[3] * len(per_cycle) + [2.2],
             name=PER_CYCLE_TAB,
         ),
     ]
@@ -349,7 +392,17 @@ def blueprint(
                 name="gantry 3D",
             )
         )
-    tabs.append(rrb.Horizontal(*docs, name="controllers"))
+    if with_drives:  # the drives' ratings under the controllers
+        tabs.append(
+            rrb.Vertical(
+                rrb.Horizontal(*docs),
+                rrb.TextDocumentView(origin=f"/{DRIVES_DOC}", name="drives: limits and ratings"),
+                row_shares=[5, 1.2],
+                name="controllers",
+            )
+        )
+    else:
+        tabs.append(rrb.Horizontal(*docs, name="controllers"))
     names = [t.name for t in tabs]
     return rrb.Blueprint(
         rrb.Tabs(*tabs, active_tab=names.index(active_tab) if active_tab else 0),
