@@ -248,7 +248,7 @@ class LinearController(Controller):
         try:
             e = measurement - reference
         except TypeError:  # a string, None, a list: named
-            _check_scalar(measurement, reference, None)
+            check_step_inputs(measurement, reference)
             raise
         if type(measurement) is not float or type(reference) is not float:
             e = _checked_error(measurement, reference, e)  # a bool is refused, a float64 taken
@@ -267,7 +267,7 @@ class LinearController(Controller):
         try:
             e = measurement - reference
         except TypeError:  # a string, None, a list: named
-            _check_scalar(measurement, reference, None)
+            check_step_inputs(measurement, reference)
             raise
         # the one check on the usual path: two floats (True - 0.5 is a float too)
         if type(measurement) is not float or type(reference) is not float:
@@ -305,7 +305,7 @@ class LinearController(Controller):
                 "state is unchanged"
             )
         if type(measurement) is not float or type(reference) is not float:
-            _check_scalar(measurement, reference, None)  # a bool is refused, as by step
+            check_step_inputs(measurement, reference)  # a bool is refused, as by step
         e, applied = _double(measurement - reference), _double(applied)
         if math.isfinite(e):
             try:
@@ -436,14 +436,14 @@ _DOUBLES = frozenset({float, np.float64})
 def _checked_error(measurement, reference, e):
     """The error ``e`` = measurement - reference of a step whose inputs are not both floats:
     a float where both are floats or numpy float64s (the same double), else as it is, once
-    :func:`_check_scalar` has taken the inputs."""
+    :func:`check_step_inputs` has taken the inputs."""
     if type(measurement) in _DOUBLES and type(reference) in _DOUBLES:
         return float(e)
-    _check_scalar(measurement, reference, e)
+    check_step_inputs(measurement, reference)
     return _double(e)
 
 
-def _check_scalar(measurement, reference, e) -> None:
+def check_step_inputs(measurement, reference) -> None:
     """Refuse a step whose measurement or reference is not one real number (an array, a
     string): TypeError naming both. A bool is refused too; an int or a numpy float is taken."""
     for name, x in (("measurement", measurement), ("reference", reference)):

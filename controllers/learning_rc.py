@@ -32,7 +32,14 @@ import math
 
 import numpy as np
 
-from .base import Controller, Internals, LinearController, Snapshot, checked_internals
+from .base import (
+    Controller,
+    Internals,
+    LinearController,
+    Snapshot,
+    check_step_inputs,
+    checked_internals,
+)
 from .errors import (
     ConfigurationError,
     DesignError,
@@ -288,6 +295,7 @@ class ReferenceRepetitiveController(Controller):
         self._advance(measurement, reference, applied)
 
     def _advance(self, measurement, reference, applied) -> float:
+        check_step_inputs(measurement, reference)
         e = measurement - reference
         fault = not math.isfinite(e)
         if fault:
@@ -344,7 +352,13 @@ class ReferenceRepetitiveController(Controller):
         if not isinstance(snapshot, Snapshot) or snapshot.owner != f"ReferenceRC#{id(self):x}":
             got = snapshot.owner if isinstance(snapshot, Snapshot) else type(snapshot).__name__
             raise ConfigurationError(f"snapshot of {got!r} cannot be restored into this controller")
-        inner, *memory, internals = snapshot.values
+        values = snapshot.values
+        if not isinstance(values, tuple) or len(values) < 3:
+            raise ConfigurationError(
+                "snapshot values must be a tuple of the inner controller's snapshot, the "
+                f"memory's parts and the internals; got {type(values).__name__}"
+            )
+        inner, *memory, internals = values
         internals = checked_internals(internals)
         memory = checked_memory_state(memory, self._sizes)
         self.inner.restore(inner)

@@ -463,3 +463,29 @@ def test_track_refuses_a_bool_as_step_does():
     c = PIDController(kp=1.0, dt=0.01, limits=Limits(-1.0, 1.0))
     with pytest.raises(TypeError, match="bool"):
         c.track(True, 0.0, 0.0)
+
+
+@pytest.mark.parametrize("bad", ["1", np.array([0.98]), None, True])
+@pytest.mark.parametrize("method", ["step", "track"])
+def test_reference_rc_refuses_a_step_of_no_real_number_as_its_inner_does(bad, method):
+    """A string, an array, None or a bool is refused with the linear controllers' TypeError,
+    naming the value, and nothing of it enters the memory."""
+    c = ReferenceRepetitiveController(_pid(), MP, period=12, gain=0.6, q_filter=(0.25, 0.5, 0.25))
+    for y, r in _samples(20):
+        c.step(y, r)
+    before = c.snapshot().values
+    args = (bad, 0.0) if method == "step" else (bad, 0.0, 0.0)
+    with pytest.raises(TypeError, match=r"a controller step takes real numbers; got measurement"):
+        getattr(c, method)(*args)
+    assert c.snapshot().values == before
+
+
+@pytest.mark.parametrize("values", [None, (), (1, 2), "values"])
+def test_reference_rc_refuses_a_snapshot_of_other_values_by_name(values):
+    from controllers import Snapshot
+
+    c = ReferenceRepetitiveController(_pid(), MP, period=12, gain=0.6, q_filter=(0.25, 0.5, 0.25))
+    before = c.snapshot()
+    with pytest.raises(ConfigurationError, match="snapshot values must be"):
+        c.restore(Snapshot(before.owner, values))
+    assert c.snapshot().values == before.values
