@@ -2,6 +2,7 @@
 units in every name, the limits once, the phase timeline and the per-cycle series, markers,
 the per-axis design documents, the 3D entities shown and hidden, the blueprint's views."""
 
+import math
 from collections import defaultdict
 
 import numpy as np
@@ -406,6 +407,19 @@ def test_a_servo_run_shows_each_axis_motor_force_against_its_ratings(tmp_path):
         _, limit = rows.scalars(f"axes/{a}/command_by_cycle/limit")
         assert len(peak_u) == len(cycles) and all(0 < p[0] <= 10.0 for p in peak_u)
         assert {x[0] for x in limit} == {10.0}
+    # on the axes tab too, under each axis's command: its peak and RMS force, the ratings
+    # in the title, over the run's time
+    from gantry_sim.output.recording.opened import opened_blueprint
+
+    axes_tab = {v.name: v for v in opened_blueprint(rrd).views if v.tab == "axes"}
+    for a in "xyz":
+        d = DRIVES[a]
+        view = axes_tab[
+            f"{a}: motor force by cycle (N; rated {d.peak_force_n:g} peak, "
+            f"{d.continuous_force_n:g} continuous): peak red, RMS blue"
+        ]
+        assert view.contents[:2] == (f"/axes/{a}/drive/peak_force", f"/axes/{a}/drive/rms_force")
+        assert view.view_range == (0.0, 4.0)
     # the drives' ratings, on the controllers tab
     assert "drives: limits and ratings" in names
     (drives,) = rows.flat("drives", "TextDocument:text", static=True)
@@ -416,6 +430,16 @@ def test_a_servo_run_shows_each_axis_motor_force_against_its_ratings(tmp_path):
     assert "| axis | peak (N) | RMS (N) | at the limit |" in summary
     assert "| axis | continuous use | limit events | fold-backs |" in summary
     assert " of 1000 | " in summary and " % of steps |" in summary
+
+
+def test_the_force_view_runs_from_0_to_a_round_value_above_the_peak():
+    """0 to 1 or 2 times a power of ten (rerun labels two steps on the short view), 5 % of
+    margin each side."""
+    from gantry_sim.output.recording.blueprint import force_range
+
+    for peak, top in ((111.3, 200.0), (32.6, 100.0), (11.8, 20.0), (200.0, 200.0), (9.0, 10.0)):
+        assert force_range(peak) == pytest.approx((-0.05 * top, 1.05 * top)), peak
+    assert force_range(0.0) is None and force_range(math.nan) is None
 
 
 def test_the_steady_view_is_scaled_for_three_labelled_ticks_or_more():

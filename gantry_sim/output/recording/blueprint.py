@@ -117,6 +117,17 @@ def readable_range(low: float, high: float) -> tuple[float, float] | None:
     return lo - pad, hi + pad
 
 
+def force_range(peak: float) -> tuple[float, float] | None:
+    """The motor force view's y range: 0 to the smallest 1 or 2 times a power of ten at or
+    above ``peak`` (N), with 5 % of margin; None without a positive finite peak. On the short
+    view (about 60 px at 1080p) rerun labels two steps of its powers-of-ten ticks at most."""
+    if not (math.isfinite(peak) and peak > 0):
+        return None
+    s = 10 ** math.floor(math.log10(peak))
+    top = next(m * s for m in (1, 2, 10) if m * s >= peak)
+    return -0.05 * top, 1.05 * top
+
+
 # The steady band may leave the steady view by this much of its peak (its peaks clipped)
 # for a scale of +-2 steps instead of +-1 of the next power of ten.
 STEADY_CLIP = 0.8
@@ -197,12 +208,15 @@ def blueprint(
     steady_from_s: float | None = None,
     with_belt: bool = False,
     with_drives: bool = False,
+    drive_ratings: Mapping[str, tuple[float, float]] | None = None,
     command_limits: Mapping[str, float | None] | None = None,
     belt_ranges: dict | None = None,
     extents: dict | None = None,
 ) -> rrb.Blueprint:
     """The recording's blueprint: tabs ``axes`` (the default: per axis position, error, the
-    error from cycle :data:`STEADY_FROM_CYCLE` on, command, applied and disturbance estimate;
+    error from cycle :data:`STEADY_FROM_CYCLE` on, command, applied and disturbance estimate,
+    and with ``with_drives`` the motor force by cycle, ``drive_ratings`` (axis -> peak and
+    continuous rating, N) in its title;
     with ``with_belt`` the belt's speed and the cycle's period; the event log),
     ``learning across cycles`` (the error against the phase), ``per-cycle RMS and peak``
     (um, whole run and from cycle 3 on; with ``with_drives`` each axis's motor force per cycle
@@ -234,6 +248,8 @@ def blueprint(
         e = (extents or {}).get((a, view))
         if e and view == "steady":  # always its own range: rerun's would fit the transient
             return _y_range(steady_range(*e))
+        if e and view == "force":  # from 0 to a round value (a short view: two labels)
+            return _y_range(force_range(e[1]))
         return _y_range(readable_range(*e) if e else None)
 
     for a in axes:
@@ -281,6 +297,18 @@ def blueprint(
             )
         )
         shares.append(2.0)
+        if with_drives:  # the motor force at each cycle's end, its scale the force's own
+            peak, continuous = (drive_ratings or {}).get(a, (None, None))
+            rated = f"; rated {peak:g} peak, {continuous:g} continuous" if peak else ""
+            views.append(
+                _ts(
+                    f"{a}: motor force by cycle (N{rated}): peak red, RMS blue",
+                    [f"/axes/{a}/{DRIVE}/peak_force", f"/axes/{a}/{DRIVE}/rms_force", *own],
+                    span=duration,
+                    **y(a, "force"),
+                )
+            )
+            shares.append(1.5)
         columns.append(rrb.Vertical(*views, row_shares=shares, name=f"axis {a}"))
         by_cycle = f"/{entity(a, ERROR_BY_CYCLE)}"
         # the phase axis wider than the cycle (0, 1 and 2 s labelled): the legend at its right

@@ -40,7 +40,7 @@ from .common import (
     marker,
     style,
 )
-from .cycles import CycleLog
+from .cycles import CycleLog, merge_extent
 from .documents import (
     deferring,
     has_pending_margins,
@@ -151,6 +151,8 @@ class RecordingWriter:
         self._switch_texts: list[str] = []
         self._drive_run: dict = {}  # the run's motor force figures (drive_summary)
         self._force_styled: set[str] = set()  # axes whose motor force series are styled
+        self._ratings: dict[str, tuple[float, float]] = {}  # axis -> (peak, continuous) N
+        self._force_extents: dict[tuple[str, str], tuple[float, float]] = {}  # (a, "force")
         self._ratings_logged = False  # the drives' document (their ratings), once
         self._switches = 0
         self._belts = 0
@@ -247,6 +249,7 @@ class RecordingWriter:
                 steady_from_s=steady,
                 with_belt=self._series.belt_styled,
                 with_drives=bool(self._force_styled),
+                drive_ratings=self._ratings,
                 command_limits=(
                     {a: self._cycles.command_limit(a) for a in self.axes}
                     if self._cycles is not None
@@ -255,6 +258,7 @@ class RecordingWriter:
                 belt_ranges=self._belt_ranges(),
                 extents={
                     **self._series.extents,
+                    **self._force_extents,
                     **(self._cycles.extents() if self._cycles is not None else {}),
                 },
             )
@@ -319,8 +323,13 @@ class RecordingWriter:
                 if not self._force_styled:  # the blueprint gains the force views
                     self._blueprint_sent = False
                 self._force_styled.add(a)
+                _, _, first = drives[0]
+                self._ratings[a] = (first[a]["peak_rating_n"], first[a]["continuous_rating_n"])
                 for name, (label, color, width) in FORCE_STYLE.items():
                     style(self._rec, entity(a, f"{DRIVE}/{name}"), label, color, width)
+            merge_extent(
+                self._force_extents, (a, "force"), [d[a]["peak_force_n"] for *_, d in drives]
+            )
             for key, name in DRIVE_SERIES.items():
                 self._rec.send_columns(
                     entity(a, f"{DRIVE}/{name}"),
