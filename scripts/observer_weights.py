@@ -77,7 +77,7 @@ def main() -> None:
                 missed = run.counts.missed
         m = report["margins"]
         shipped = " (shipped)" if (r, p) == SHIPPED else ""
-        rolloff = "flat" if p == 0.0 else f"h^-{p:g}"
+        rolloff = "flat" if p == 0.0 else f"$h^{{-{p:g}}}$"
         mantissa, exponent = f"{r:.0e}".split("e")
         print(
             f"| {mantissa}e{int(exponent)}, {rolloff}{shipped} | {m['modulus_margin']:.2f} at "
