@@ -234,11 +234,11 @@ _ASCII_MATH = re.compile(
 )
 # Pages whose prose is not the pages' own Markdown: their text is the code's (the
 # docstrings, which help() and the terminal show as written; the schema's descriptions and
-# rules) or a file of the repository included as it is.
+# rules). A file of the repository included as it is (models/README.md, the rig page) writes
+# its math as the pages do.
 _ASCII_MATH_EXEMPT = {
     "reference/api/index.html": "the docstrings, as help() shows them",
     "reference/configuration/index.html": "the schema's descriptions and rules",
-    "explanation/rig/index.html": "models/README.md, included as it is",
 }
 
 
