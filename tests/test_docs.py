@@ -315,7 +315,14 @@ def _rendered(page: Path, profile: Path) -> subprocess.CompletedProcess:
 @pytest.mark.slow
 @pytest.mark.skipif(shutil.which("chromium") is None, reason="no headless Chromium")
 @pytest.mark.parametrize(
-    "page", ["explanation/nmss", "explanation/departures", "guides/analysis", "guides/sweeps"]
+    "page",
+    [
+        "explanation/nmss",
+        "explanation/departures",
+        "guides/analysis",
+        "guides/sweeps",
+        "explanation/rig",
+    ],
 )
 def test_the_math_renders_in_a_browser_offline(site, tmp_path, page):
     """Pages with the most math (display equations, math in lists and in tables) in
