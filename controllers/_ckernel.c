@@ -89,6 +89,38 @@ int_array(PyObject *seq, int **out, Py_ssize_t *n, const char *what)
     return 0;
 }
 
+/* The n entries of the sequence `fast` (PySequence_Fast's) into out as doubles; -1, with
+ * Python's error set, when one is not a number. */
+static int
+fill_doubles(PyObject *fast, double *out, Py_ssize_t n)
+{
+    for (Py_ssize_t i = 0; i < n; i++) {
+        out[i] = PyFloat_AsDouble(PySequence_Fast_GET_ITEM(fast, i));
+        if (out[i] == -1.0 && PyErr_Occurred())
+            return -1;
+    }
+    return 0;
+}
+
+/* `seq`'s numbers into a new array *out of *n doubles (freed by the owner's dealloc). */
+static int
+double_array(PyObject *seq, double **out, Py_ssize_t *n, const char *what)
+{
+    PyObject *fast = PySequence_Fast(seq, what);
+    if (fast == NULL)
+        return -1;
+    *n = PySequence_Fast_GET_SIZE(fast);
+    *out = PyMem_Malloc(sizeof(double) * (*n > 0 ? *n : 1));
+    if (*out == NULL) {
+        Py_DECREF(fast);
+        PyErr_NoMemory();
+        return -1;
+    }
+    int status = fill_doubles(fast, *out, *n);
+    Py_DECREF(fast);
+    return status;
+}
+
 /* Every register index, operation and coefficient count of the program within bounds. */
 static int
 validate(Program *self, Py_ssize_t ncoef)
@@ -164,24 +196,8 @@ Program_init(Program *self, PyObject *args, PyObject *kwds)
         int_array(next, &self->next, &self->nnext, "next must be a sequence") < 0 ||
         int_array(fresh, &self->fresh, &self->nfresh, "fresh must be a sequence") < 0)
         return -1;
-    PyObject *fast = PySequence_Fast(coef, "coef must be a sequence");
-    if (fast == NULL)
+    if (double_array(coef, &self->coef, &ncoef, "coef must be a sequence") < 0)
         return -1;
-    ncoef = PySequence_Fast_GET_SIZE(fast);
-    self->coef = PyMem_Malloc(sizeof(double) * (ncoef > 0 ? ncoef : 1));
-    if (self->coef == NULL) {
-        Py_DECREF(fast);
-        PyErr_NoMemory();
-        return -1;
-    }
-    for (Py_ssize_t i = 0; i < ncoef; i++) {
-        self->coef[i] = PyFloat_AsDouble(PySequence_Fast_GET_ITEM(fast, i));
-        if (self->coef[i] == -1.0 && PyErr_Occurred()) {
-            Py_DECREF(fast);
-            return -1;
-        }
-    }
-    Py_DECREF(fast);
     self->e_reg = regs[0];
     self->lo_reg = regs[1];
     self->hi_reg = regs[2];
@@ -579,15 +595,9 @@ ring_read(const Ring *r, PyObject *seq, double *out, const char *what)
         Py_DECREF(fast);
         return -1;
     }
-    for (Py_ssize_t i = 0; i < r->n; i++) {
-        out[i] = PyFloat_AsDouble(PySequence_Fast_GET_ITEM(fast, i));
-        if (out[i] == -1.0 && PyErr_Occurred()) {
-            Py_DECREF(fast);
-            return -1;
-        }
-    }
+    int status = fill_doubles(fast, out, r->n);
     Py_DECREF(fast);
-    return 0;
+    return status;
 }
 
 typedef struct {
@@ -616,30 +626,6 @@ Memory_dealloc(Memory *self)
     PyMem_Free(self->vback);
     PyMem_Free(self->leback);
     Py_TYPE(self)->tp_free((PyObject *)self);
-}
-
-static int
-double_array(PyObject *seq, double **out, Py_ssize_t *n, const char *what)
-{
-    PyObject *fast = PySequence_Fast(seq, what);
-    if (fast == NULL)
-        return -1;
-    *n = PySequence_Fast_GET_SIZE(fast);
-    *out = PyMem_Malloc(sizeof(double) * (*n > 0 ? *n : 1));
-    if (*out == NULL) {
-        Py_DECREF(fast);
-        PyErr_NoMemory();
-        return -1;
-    }
-    for (Py_ssize_t i = 0; i < *n; i++) {
-        (*out)[i] = PyFloat_AsDouble(PySequence_Fast_GET_ITEM(fast, i));
-        if ((*out)[i] == -1.0 && PyErr_Occurred()) {
-            Py_DECREF(fast);
-            return -1;
-        }
-    }
-    Py_DECREF(fast);
-    return 0;
 }
 
 #define MEMORY_LIMIT 10000000 /* entries of one ring at most */

@@ -82,6 +82,24 @@ def _c_run(lib, y, r_arg, n, nstate):
     return applied, state, pred
 
 
+def _previewed_run(controller, y, reference, preview: int):
+    """The Python controller's commands over the measurements ``y``, with ``preview`` samples
+    of ``reference`` ahead set before each step, and the references as the exported driver
+    takes them (each sample's window when there is a preview)."""
+    n = len(y)
+    expected = []
+    for k in range(n):
+        if preview:
+            controller.set_preview(reference[k : k + preview + 1].tolist())
+        expected.append(controller.step(float(y[k]), float(reference[k])))
+    windows = (
+        reference[:n]
+        if preview == 0
+        else np.array([reference[k : k + preview + 1] for k in range(n)])
+    )
+    return np.array(expected), windows.ravel()
+
+
 def _designs():
     return {
         "nmss": lambda: nmss_controller(CS2, CS2_DC, limits=CS2_LIMITS, on_nonfinite="hold"),

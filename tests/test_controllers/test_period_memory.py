@@ -25,7 +25,7 @@ from controllers.kernel import KERNELS_VARIABLE, c_extension
 from controllers.learning_rc import ReferenceRepetitiveController, closed_loop_plant, lowpass_q
 from controllers.period_memory import PeriodMemory, memory_taps, period_memory
 
-from .test_export import _c_run, _compiled, needs_cc
+from .test_export import _c_run, _compiled, _previewed_run, needs_cc
 
 pytestmark = pytest.mark.skipif(
     c_extension is None, reason="the C extension controllers._ckernel is not built"
@@ -301,13 +301,8 @@ def test_the_exported_plug_in_rc_steps_as_the_python_one_to_the_bit(plant, feedf
     y[300:320] += 0.5
     y[[97, 500, 501]] = [math.nan, math.inf, math.nan]
     y[800] = 1e308
-    expected = []
-    for k in range(n):
-        if p:
-            controller.set_preview(reference[k : k + p + 1].tolist())
-        expected.append(controller.step(float(y[k]), float(reference[k])))
-    r_arg = reference[:n] if p == 0 else np.array([reference[k : k + p + 1] for k in range(n)])
+    expected, r_arg = _previewed_run(controller, y, reference, p)
     rc = controller.inner if feedforward else controller
-    applied, state, _ = _c_run(lib, y, r_arg.ravel(), n, len(rc.inner.state))
-    assert applied.tobytes() == np.array(expected).tobytes()
+    applied, state, _ = _c_run(lib, y, r_arg, n, len(rc.inner.state))
+    assert applied.tobytes() == expected.tobytes()
     assert state.tobytes() == np.array(rc.inner.state).tobytes()

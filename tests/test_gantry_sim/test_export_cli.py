@@ -15,7 +15,7 @@ from controllers.export import CExport
 from gantry_sim.cli import main
 from gantry_sim.config.scenario import load_scenario
 from gantry_sim.runs.gantry import design_controller, plan_gantry
-from tests.test_controllers.test_export import _c_run, _compiled, needs_cc
+from tests.test_controllers.test_export import _c_run, _compiled, _previewed_run, needs_cc
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 
@@ -50,15 +50,10 @@ def test_the_exported_axes_step_as_the_scenarios_controllers(tmp_path, capsys):
         reference = 0.02 * (1 - np.cos(2 * np.pi * t / 2.0))
         y = reference[:n] + np.random.default_rng(3).normal(0.0, 2e-5, n)
         y[120] = math.nan
-        expected = []
-        for k in range(n):
-            if p:
-                controller.set_preview(reference[k : k + p + 1].tolist())
-            expected.append(controller.step(float(y[k]), float(reference[k])))
-        r_arg = reference[:n] if p == 0 else np.array([reference[k : k + p + 1] for k in range(n)])
+        expected, r_arg = _previewed_run(controller, y, reference, p)
         inner = getattr(controller, "inner", controller)
-        applied, state, _ = _c_run(lib, y, r_arg.ravel(), n, len(inner.state))
-        assert applied.tobytes() == np.array(expected).tobytes(), axis
+        applied, state, _ = _c_run(lib, y, r_arg, n, len(inner.state))
+        assert applied.tobytes() == expected.tobytes(), axis
         assert state[: len(inner.state)].tobytes() == np.array(inner.state).tobytes()
 
 
