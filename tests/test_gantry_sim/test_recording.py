@@ -432,6 +432,18 @@ def test_a_servo_run_shows_each_axis_motor_force_against_its_ratings(tmp_path):
     assert " of 1000 | " in summary and " % of steps |" in summary
 
 
+def test_an_error_too_wide_for_its_steps_to_be_labelled_gets_three_of_the_next_power():
+    """+-4900 um holds 9.7 steps of 1000, more than rerun labels on the error view: it labels
+    steps of 10000, so the range is widened to -10000 .. 10000 (with 5 % of margin); a span
+    of 7.3 steps, or one with few multiples, is left to rerun or widened as before."""
+    from gantry_sim.output.recording.blueprint import ERROR_STEPS, readable_range
+
+    assert readable_range(-4900.0, 4800.0, most=ERROR_STEPS) == pytest.approx((-11000, 11000))
+    assert readable_range(-4900.0, 4800.0) is None  # 9 multiples of 1000: rerun's own range
+    assert readable_range(-3300.0, 4000.0, most=ERROR_STEPS) is None
+    assert readable_range(-60.0, 60.0, most=ERROR_STEPS) == pytest.approx((-110.0, 110.0))
+
+
 def test_the_force_view_runs_from_0_to_a_round_value_above_the_peak():
     """0 to 1 or 2 times a power of ten (rerun labels two steps on the short view), 5 % of
     margin each side."""

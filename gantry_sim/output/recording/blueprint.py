@@ -96,14 +96,19 @@ def tick_range(low: float, high: float) -> tuple[float, float]:
         step *= 10
 
 
-def readable_range(low: float, high: float) -> tuple[float, float] | None:
+def readable_range(low: float, high: float, most: float = math.inf) -> tuple[float, float] | None:
     """A y range around [low, high] (which holds 0, where the markers are) on which rerun's
     powers-of-10 ticks label three values at least, or None when its own range does: data
     whose span holds fewer than three multiples of its power of ten (0 to 10 mm, +-60 um)
-    get the next multiples, and 5 % of margin so that no label sits on an edge."""
+    get the next multiples, and 5 % of margin so that no label sits on an edge. rerun labels
+    a step only some 15 px apart: where the span holds more than ``most`` steps of its power
+    of ten (+-4900 um on a view of 140 px), it labels the next power's, and the range is
+    widened to three of those."""
     if not (math.isfinite(low) and math.isfinite(high)) or high <= low:
         return None
     s = 10 ** math.floor(math.log10(high - low))
+    if (high - low) / s > most:
+        s *= 10
     a, b = math.ceil(low / s), math.floor(high / s)
     if b - a + 1 >= 3:
         return None
@@ -115,6 +120,9 @@ def readable_range(low: float, high: float) -> tuple[float, float] | None:
     lo, hi = min(low, a * s), max(high, b * s)
     pad = 0.05 * (hi - lo)
     return lo - pad, hi + pad
+
+
+ERROR_STEPS = 8  # the steps of its power of ten rerun labels on the tracking error's view
 
 
 def force_range(peak: float) -> tuple[float, float] | None:
@@ -250,7 +258,10 @@ def blueprint(
             return _y_range(steady_range(*e))
         if e and view == "force":  # from 0 to a round value (a short view: two labels)
             return _y_range(force_range(e[1]))
-        return _y_range(readable_range(*e) if e else None)
+        # the tall error view (about 140 px at 1080p) labels 8 steps at most
+        return _y_range(
+            readable_range(*e, most=ERROR_STEPS if view == "error" else math.inf) if e else None
+        )
 
     for a in axes:
         own = [*marks, f"/axes/{a}/{MARKERS}/**"]
