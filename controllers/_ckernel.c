@@ -59,19 +59,31 @@ Program_dealloc(Program *self)
     Py_TYPE(self)->tp_free((PyObject *)self);
 }
 
-static int
-int_array(PyObject *seq, int **out, Py_ssize_t *n, const char *what)
+/* `seq` as a fast sequence of *n items, with a new array *out of as many entries of `size`
+ * bytes (at least one; freed by the owner's dealloc); NULL, with Python's error set, when
+ * `seq` is no sequence or the memory runs out. */
+static PyObject *
+fast_with_array(PyObject *seq, void **out, Py_ssize_t *n, size_t size, const char *what)
 {
     PyObject *fast = PySequence_Fast(seq, what);
     if (fast == NULL)
-        return -1;
+        return NULL;
     *n = PySequence_Fast_GET_SIZE(fast);
-    *out = PyMem_Malloc(sizeof(int) * (*n > 0 ? *n : 1));
+    *out = PyMem_Malloc(size * (size_t)(*n > 0 ? *n : 1));
     if (*out == NULL) {
         Py_DECREF(fast);
         PyErr_NoMemory();
-        return -1;
+        return NULL;
     }
+    return fast;
+}
+
+static int
+int_array(PyObject *seq, int **out, Py_ssize_t *n, const char *what)
+{
+    PyObject *fast = fast_with_array(seq, (void **)out, n, sizeof(int), what);
+    if (fast == NULL)
+        return -1;
     for (Py_ssize_t i = 0; i < *n; i++) {
         long v = PyLong_AsLong(PySequence_Fast_GET_ITEM(fast, i));
         if (v == -1 && PyErr_Occurred()) {
@@ -106,16 +118,9 @@ fill_doubles(PyObject *fast, double *out, Py_ssize_t n)
 static int
 double_array(PyObject *seq, double **out, Py_ssize_t *n, const char *what)
 {
-    PyObject *fast = PySequence_Fast(seq, what);
+    PyObject *fast = fast_with_array(seq, (void **)out, n, sizeof(double), what);
     if (fast == NULL)
         return -1;
-    *n = PySequence_Fast_GET_SIZE(fast);
-    *out = PyMem_Malloc(sizeof(double) * (*n > 0 ? *n : 1));
-    if (*out == NULL) {
-        Py_DECREF(fast);
-        PyErr_NoMemory();
-        return -1;
-    }
     int status = fill_doubles(fast, *out, *n);
     Py_DECREF(fast);
     return status;

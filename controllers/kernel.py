@@ -26,74 +26,22 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-from .kernel_c import (
-    KERNEL_BACKENDS,
-    KERNELS_VARIABLE,
-    c_extension,
-    c_program,
-    kernel_backend,
-    tuple_new_builds,
-)
-from .kernel_lowering import (
-    OPCODES,
-    LoweredRow,
-    LoweredStep,
-    LoweredSum,
-    SignalRegisters,
-    lower_step,
-    lowered_rows,
-)
-from .kernel_python import (
-    compile_loop,
-    compile_plant,
-    compile_source,
-    lowered_source,
-    refuse_nonfinite,
-    rows_source,
-    step_namespace,
-)
-from .kernel_rows import (
-    Clip,
-    Difference,
-    Expression,
-    Grouped,
-    KernelSpec,
-    Linear,
-    Row,
-    Subtracted,
-    Terms,
-    linear_expression,
-)
+from . import kernel_c, kernel_lowering, kernel_python, kernel_rows
+from .kernel_c import *  # noqa: F403  (every name of the pieces, importable from here)
+from .kernel_c import c_program, kernel_backend, tuple_new_builds
+from .kernel_lowering import *  # noqa: F403
+from .kernel_lowering import LoweredStep, lower_step
+from .kernel_python import *  # noqa: F403
+from .kernel_python import compile_source, lowered_source, rows_source, step_namespace
+from .kernel_rows import *  # noqa: F403
+from .kernel_rows import KernelSpec
 
 __all__ = [
-    "KERNELS_VARIABLE",
-    "KERNEL_BACKENDS",
-    "OPCODES",
-    "Clip",
-    "Difference",
-    "Expression",
-    "Grouped",
-    "KernelSpec",
-    "Linear",
-    "LoweredRow",
-    "LoweredStep",
-    "LoweredSum",
-    "Row",
-    "SignalRegisters",
-    "Subtracted",
-    "Terms",
-    "c_extension",
-    "compile_loop",
-    "compile_plant",
-    "compile_source",
     "compile_step",
-    "kernel_backend",
-    "linear_expression",
-    "lower_step",
-    "lowered_rows",
-    "lowered_source",
-    "refuse_nonfinite",
-    "rows_source",
+    *kernel_rows.__all__,
+    *kernel_lowering.__all__,
+    *kernel_python.__all__,
+    *kernel_c.__all__,
 ]
 
 

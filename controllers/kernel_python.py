@@ -114,15 +114,26 @@ def lowered_source(lowered: LoweredStep) -> str:
             expr = f"{lo} if {x} < {lo} else ({hi} if {x} > {hi} else {x})"
         lines.append(f"    {n(t)} = {expr}")
     e, _, _, u, ua, ut, mu, pred = (n(r) for r in lowered.signals)
-    following = tuple_source(n(r) for r in lowered.following)
-    lines += [
-        f"    _z = {' + '.join([u, *(n(r) for r in lowered.checked)])}",
+    lines += _epilogue(
+        u,
+        [n(r) for r in lowered.checked],
+        tuple_source(n(r) for r in lowered.following),
+        f"({e}, {u}, {ua}, {ut}, {mu}, {ua} != {u}, fault, {pred})",
+    )
+    return "\n".join(lines) + "\n"
+
+
+def _epilogue(u: str, checked: list[str], following: str, signals: str) -> list[str]:
+    """A step's last lines: the command ``u`` and the ``checked`` next-state entries summed
+    once (a non-finite one makes the sum non-finite: the step refused, its state left as it
+    was), the next state ``following`` stored, the ``signals`` returned as Internals."""
+    return [
+        f"    _z = {' + '.join([u, *checked])}",
         "    if _z - _z != 0.0:",
         f"        _refuse_nonfinite({u}, {following})",
         f"    s[:] = {following}",
-        f"    return _new(Internals, ({e}, {u}, {ua}, {ut}, {mu}, {ua} != {u}, fault, {pred}))",
+        f"    return _new(Internals, {signals})",
     ]
-    return "\n".join(lines) + "\n"
 
 
 def rows_source(spec: KernelSpec) -> str:
@@ -142,14 +153,9 @@ def rows_source(spec: KernelSpec) -> str:
         entries.append(x)
         if x not in shifted:
             new.append(x)
-    following = tuple_source(entries)
-    lines += [
-        f"    _z = {' + '.join(['u', *new])}",
-        "    if _z - _z != 0.0:",
-        f"        _refuse_nonfinite(u, {following})",
-        f"    s[:] = {following}",
-        f"    return _new(Internals, {SIGNALS.format(pred=rendered(spec.prediction))})",
-    ]
+    lines += _epilogue(
+        "u", new, tuple_source(entries), SIGNALS.format(pred=rendered(spec.prediction))
+    )
     return "\n".join(lines) + "\n"
 
 
