@@ -17,10 +17,8 @@ def bench_effects(*, duration: float = 30.0, repeats: int = 5) -> dict:
 
     Parameters
     ----------
-    duration : float
-        Simulated time of each run, s.
-    repeats : int
-        Repeats of the runs.
+    duration, repeats : float, int
+        Simulated time of each run (s), and how many times the runs are repeated.
 
     Returns
     -------

@@ -51,14 +51,8 @@ def bare_inputs_physics(run, physics) -> list:
     """:func:`replay_physics` with MuJoCo alone: each control period's drive inputs as the
     run applied them, then one ``mj_step(m, d, nstep=...)`` with no physics-rate work of the
     project's (no ripple, no Stribeck level, no drive statistics or fold-back), the task's
-    events as the run ran them. The bare physics loop a run is compared with.
-
-    Parameters
-    ----------
-    run : gantry_sim.rig.run.GantryRun
-        The run, as :func:`gantry_sim.rig.run.run_gantry` returned it.
-    physics : gantry_sim.rig.physics.GantryPhysics
-        The physics it ran on; it is reset before the replay.
+    events as the run ran them. The bare physics loop a run is compared with. ``run`` and
+    ``physics`` are :func:`replay_physics`'s.
 
     Returns
     -------

@@ -205,22 +205,7 @@ def fit_servo(name: str, seed: int = 0, trials: int = 30) -> FitResult:
     """Fit axis ``name``'s servo-drive figures (``models/servo-figures.json``) to its model,
     within the bounds of a physical axis (the module's docstring). The velocity constant Kvc
     is |s G(s)| at the grid's lowest frequency, 0.3 Hz (0.03 % above the DC value on X).
-
-    Parameters
-    ----------
-    name : str
-        The axis, ``"x"``, ``"y"`` or ``"z"``.
-    seed : int
-        The seed of the random starts.
-    trials : int
-        The number of random starts.
-
-    Raises
-    ------
-    KeyError
-        If ``name`` is not an axis.
-    RuntimeError
-        If no start converged.
+    The parameters and the errors are :func:`fit`'s.
     """
     spec = TOPOLOGY[name]
     w, band, weight = _grid()
