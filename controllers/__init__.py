@@ -11,8 +11,8 @@ model that follows a period set at run time (``VariablePeriodNMSS``), the
 closed-loop analysis of the loop as implemented (poles, margins), and a discrete plant
 simulator. Depends on numpy and scipy; python-control is imported only where it is the
 method (observer pole placement, the loop's frequency response for its margins) or the
-interface (``DiscretePlant.from_control`` and ``to_control``, ``to_control`` of a
-controller, ``loop_to_control``).
+interface (a plant's ``DiscretePlant.from_control`` and ``DiscretePlant.to_control``, a
+controller's ``to_control``, a loop's ``loop_to_control``).
 """
 
 from .analysis import (

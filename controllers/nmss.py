@@ -48,8 +48,8 @@ class NMSSRepetitiveController(LinearController):
         model's own prediction of the error in place of the missing sample, and flag ``fault``.
     anti_windup : bool
         Drive the observer and the data vector with the applied command u_act (the paper's
-        step 4). ``False`` drives them with the unsaturated command instead: the loop a
-        comparison without anti-windup needs.
+        step 4). ``False`` drives them with the unsaturated command instead, which is the
+        loop to compare with when measuring what the anti-windup does.
     """
 
     def __init__(

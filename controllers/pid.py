@@ -27,7 +27,9 @@ class PIDController(LinearController):
     Parameters
     ----------
     kp, ki, kd : float
-        Gains on the error (units of the command per unit of error, per second, times second).
+        The proportional, integral and derivative gains on the error: kp in units of the
+        command per unit of error, ki the same per second (on the error's integral), kd the
+        same times a second (on its rate).
     dt : float
         Sample time, s.
     derivative_filter : float

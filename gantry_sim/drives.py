@@ -88,9 +88,10 @@ def drives_text(quote: str = '"') -> str:
     parts = []
     for d in DRIVE_CATALOGUE.values():
         default = " (the default)" if d.name == DEFAULT_DRIVE else ""
-        noise = f"{d.noise_std_m * 1e6:g} um"
-        parts.append(
-            f"{quote}{d.name}{quote[::-1]}{default}: {d.summary}, the position sensors' "
-            f"default noise {noise}"
+        noise = (
+            f"the position sensors' default noise {d.noise_std_m * 1e6:g} um"
+            if d.noise_std_m
+            else "no position sensor noise by default"
         )
+        parts.append(f"{quote}{d.name}{quote[::-1]}{default}: {d.summary}, {noise}")
     return "; or ".join(parts)

@@ -443,7 +443,8 @@ def build_parser() -> argparse.ArgumentParser:
         "or on a Dask cluster",
     )
     p.add_argument(
-        "spec", help="sweep spec file (TOML: [sweep], [grid], [monte_carlo]; see the README)"
+        "spec",
+        help="sweep spec file (TOML: [sweep], [grid], [monte_carlo]; docs/guides/sweeps.md)",
     )
     p.add_argument(
         "--out",

@@ -6,6 +6,8 @@ key without a description and a description without a key.
 
 from __future__ import annotations
 
+from controllers.riccati import MAX_HARMONICS
+
 from ..design.catalogue import (
     CATALOGUE,
     DEFAULT_KIND,
@@ -39,7 +41,7 @@ _DISTURBANCE = {
     "{kind=step}.kind": '`"step"`: a constant from `start_s` on.',
     "{kind=step}.amplitude": "The step's size, V.",
     "{kind=step}.start_s": "When it starts, s.",
-    "{kind=square}.kind": '`"square"`: a square wave of +-`amplitude` from `start_s` on.',
+    "{kind=square}.kind": '`"square"`: a square wave of $\\pm$`amplitude` from `start_s` on.',
     "{kind=square}.amplitude": "Its amplitude, V.",
     "{kind=square}.period_s": "Its period, s.",
     "{kind=square}.start_s": "When it starts, s.",
@@ -51,23 +53,25 @@ _DISTURBANCE = {
 }
 
 _PLANT = {
-    "": "The discrete plant of the paper's eq. (1), y(k+1) = -a1 y(k) - ... + b1 u(k) + ...: "
+    "": "The discrete plant of the paper's eq. (1), "
+    "$y(k+1) = -a_1 y(k) - \\dots + b_1 u(k) + \\dots$: "
     "`a`, `b` and `dt`, or a model printed in the paper by name (`paper`).",
-    ".a": "The denominator's coefficients a1..an (without the leading 1).",
-    ".b": "The numerator's coefficients b1..bm; b1 must not be 0.",
+    ".a": "The denominator's coefficients $a_1 \\dots a_n$ (without the leading 1).",
+    ".b": "The numerator's coefficients $b_1 \\dots b_m$; $b_1$ must not be 0.",
     ".dt": "The sample time, s.",
-    ".input_delay": "Extra whole samples of input delay before b1.",
+    ".input_delay": "Extra whole samples of input delay before $b_1$.",
     ".paper": "A model printed in the paper, instead of `a`, `b` and `dt`: "
     '`"case-study-1"` (sec. 4.1, b in mm/V) or `"case-study-2"` (sec. 5).',
     ".b_scale": "With `paper` only: each coefficient of b times this (1e-3 turns mm/V into m/V).",
 }
 
 _INTERNAL_MODEL = {
-    "": "The periodic internal model D(q^-1) of the disturbance observer (eqs. (6)-(12)).",
+    "": "The periodic internal model $D(q^{-1})$ of the disturbance observer (eqs. (6)-(12)).",
     ".period": "Samples per period N (needed with `harmonics`).",
-    ".harmonics": "The harmonic numbers h embedded, each 1 <= h < N/2 (below Nyquist).",
-    ".dc": "Include the DC mode (1 - q^-1).",
-    ".frequencies": "Further modes, rad/sample, each in (0, pi).",
+    ".harmonics": "The harmonic numbers $h$ embedded, each $1 \\le h < N/2$ (below Nyquist); "
+    f"with `frequencies` at most {MAX_HARMONICS} modes, and DC (the design's limit).",
+    ".dc": "Include the DC mode $(1 - q^{-1})$.",
+    ".frequencies": "Further modes, rad/sample, each in $(0, \\pi)$.",
     ".realization": '`"companion"` (the paper\'s form (11)-(12)) or `"modal"` '
     "(block-diagonal rotations, well conditioned with many modes).",
 }
@@ -145,7 +149,7 @@ SCENARIO = {
     "rig.drive": f"The axes' drives: {_DRIVES} (models/README.md).",
     "belt": "The conveyor's speed over time; its nominal speed is `task.conveyor_speed`.",
     "belt.kind": '`"constant"`, `"step"` (by `change` at `at_s`), `"ramp"` (by `change` '
-    'over `duration_s` from `at_s`) or `"wobble"` (+-`change`, period `period_s`).',
+    'over `duration_s` from `at_s`) or `"wobble"` ($\\pm$`change`, period `period_s`).',
     "belt.change": "The relative change: the step's or ramp's size, the wobble's amplitude "
     "(-1 < change < 1).",
     "belt.at_s": "When the change starts, s.",

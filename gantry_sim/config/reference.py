@@ -11,6 +11,8 @@ refuses a key without one.
 
 from __future__ import annotations
 
+import html
+import re
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 
@@ -137,5 +139,17 @@ def markdown(table: Table, descriptions: Mapping[str, str]) -> str:
             key.rule,
             descriptions.get(key.path, ""),
         )
-        rows.append("| " + " | ".join(c.replace("|", "\\|") for c in cells) + " |")
+        rows.append("| " + " | ".join(_cell(c) for c in cells) + " |")
     return "\n".join(rows) + "\n"
+
+
+_CODE_WITH_PIPE = re.compile(r"`([^`]*\|[^`]*)`")
+
+
+def _cell(text: str) -> str:
+    """``text`` as a Markdown table cell: a pipe escaped, and a code span that holds one
+    written as HTML, its pipe an entity (in a code span the escape would show)."""
+    text = _CODE_WITH_PIPE.sub(
+        lambda m: "<code>" + html.escape(m.group(1)).replace("|", "&#124;") + "</code>", text
+    )
+    return text.replace("|", "\\|")
