@@ -6,8 +6,6 @@ key without a description and a description without a key.
 
 from __future__ import annotations
 
-from controllers.riccati import MAX_HARMONICS
-
 from ..design.catalogue import (
     CATALOGUE,
     DEFAULT_KIND,
@@ -69,7 +67,8 @@ _INTERNAL_MODEL = {
     "": "The periodic internal model $D(q^{-1})$ of the disturbance observer (eqs. (6)-(12)).",
     ".period": "Samples per period N (needed with `harmonics`).",
     ".harmonics": "The harmonic numbers $h$ embedded, each $1 \\le h < N/2$ (below Nyquist); "
-    f"with `frequencies` at most {MAX_HARMONICS} modes, and DC (the design's limit).",
+    "with `frequencies`, at most `controllers.riccati.MAX_HARMONICS` modes besides DC (the "
+    "design's limit: a larger internal model is refused, naming it).",
     ".dc": "Include the DC mode $(1 - q^{-1})$.",
     ".frequencies": "Further modes, rad/sample, each in $(0, \\pi)$.",
     ".realization": '`"companion"` (the paper\'s form (11)-(12)) or `"modal"` '
