@@ -14,10 +14,8 @@ from pathlib import Path
 import pytest
 import rerun.chunk as rc
 
-from gantry_sim.config.scenario import load_scenario
 from gantry_sim.output.recording.opened import opened_blueprint, save_variant
 from gantry_sim.output.summary import summary_digest, summary_figures
-from gantry_sim.runs.gantry import gantry_summary, plan_gantry, run_plan
 
 SHOTS = Path(__file__).resolve().parents[1] / "docs" / "screenshots"
 IMAGES = sorted(SHOTS.glob("*.png"))
@@ -86,16 +84,34 @@ def test_differences_tell_a_moved_figure_from_a_kernels_rounding():
     assert _differences(a, c) == [".task.placed: 29, now 28"]
 
 
+@pytest.fixture(scope="module")
+def recorded(tmp_path_factory):
+    """``recorded(scenario)``: the directory and the recording of the scenario's default run
+    made with ``gantry-sim run SCENARIO --rrd``, as a user makes it (once per scenario)."""
+    done = {}
+
+    def run(scenario: str) -> tuple[Path, Path]:
+        if scenario not in done:
+            base = tmp_path_factory.mktemp(scenario)
+            out, rrd = base / "out", base / f"{scenario}.rrd"
+            command = [sys.executable, "-m", "gantry_sim", "run", scenario, "--rrd", str(rrd)]
+            subprocess.run([*command, "--out", str(out)], check=True, capture_output=True)
+            done[scenario] = out, rrd
+        return done[scenario]
+
+    return run
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize(
     "scenario", sorted({_source(i)["scenario"] for i in IMAGES if _source(i)}) or ["none"]
 )
-def test_the_screenshots_show_the_current_default_run(scenario):
+def test_the_screenshots_show_the_current_default_run(scenario, recorded):
     assert scenario != "none", "no screenshot names its source"
-    plan = plan_gantry(load_scenario(scenario))
-    result = run_plan(plan)
-    assert result.stopped is None
-    figures = json.loads(json.dumps(summary_figures(gantry_summary(plan, result, wall_s=0.0))))
+    out, _ = recorded(scenario)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["complete"]
+    figures = summary_figures(summary)
     for image in IMAGES:
         source = _source(image)
         if source.get("scenario") == scenario:
@@ -112,14 +128,11 @@ OPENS_ON = {"pick-and-place": (60.0, None), "belt-speed-step": (80.0, 20.0)}
 
 @pytest.mark.slow
 @pytest.mark.parametrize("scenario", sorted(OPENS_ON))
-def test_a_recording_opens_on_the_whole_run_on_every_time_series_view(scenario, tmp_path):
+def test_a_recording_opens_on_the_whole_run_on_every_time_series_view(scenario, tmp_path, recorded):
     """``rerun FILE.rrd`` alone: the axes tab, on the time timeline, each of its time-series
     views from 0 to the run's end on one time axis (the rows aligned), each row with the
     markers (the belt's step among them), a visible time range only within the run."""
-    rrd = tmp_path / f"{scenario}.rrd"
-    out = tmp_path / scenario
-    command = [sys.executable, "-m", "gantry_sim", "run", scenario, "--rrd", str(rrd)]
-    subprocess.run([*command, "--out", str(out)], check=True, capture_output=True)
+    _, rrd = recorded(scenario)
     duration, step = OPENS_ON[scenario]
     opened = opened_blueprint(rrd)
     assert (opened.active_tab, opened.timeline) == ("axes", "time")
