@@ -83,8 +83,8 @@ def _flatten(value, prefix: str = ""):
 
 def _unit(units: dict, key: str) -> str:
     parts = key.split(".")
-    if parts[0] == "axes" and len(parts) >= 3:
-        parts = ["axes", parts[2]]
+    if parts[0] in ("axes", "rig") and len(parts) >= 3:  # per axis: the axis's own keys
+        parts = [parts[0], parts[2]]
     node = units
     for p in parts:
         if isinstance(node, dict) and p in node:
@@ -94,6 +94,11 @@ def _unit(units: dict, key: str) -> str:
         else:
             return ""
     return node if isinstance(node, str) else ""
+
+
+def _listed(reason: str) -> str:
+    """A candidate's reason as prose: its frequencies' list without brackets."""
+    return re.sub(r"\[([^\]]*)\] Hz", r"\1 Hz", reason)
 
 
 def outputs_reference() -> str:
@@ -186,7 +191,7 @@ def identified_models() -> str:
         out += [
             "The candidates, by held-out error (dB and degrees / 5, RMS), the supported ones:",
             "",
-            "| poles | zeros | coefficients | held-out RMS | held-out max | AIC | |",
+            "| poles | zeros | coefficients | held-out RMS | held-out max | AIC | note |",
             "| --- | --- | --- | --- | --- | --- | --- |",
         ]
         supported = [c for c in selection["candidates"] if c["supported"]]
@@ -205,9 +210,9 @@ def identified_models() -> str:
         refused = [c for c in selection["candidates"] if not c["supported"]]
         out += [
             "",
-            f"Not supported by the data ({len(refused)} of {len(selection['candidates'])}): "
-            + "; ".join(f"{c['poles']}/{c['zeros']}: {c['reason']}" for c in refused[:4])
-            + ("; ..." if len(refused) > 4 else "")
+            f"Not supported by the data ({len(refused)} of {len(selection['candidates'])}, "
+            "poles/zeros): "
+            + "; ".join(f"{c['poles']}/{c['zeros']}, {_listed(c['reason'])}" for c in refused)
             + ".",
             "",
         ]
