@@ -53,7 +53,7 @@ def test_sine_tests_agree_with_the_linearized_model(identified, physics, axis):
     assert frf.freq_hz.size >= 30 and frf.freq_hz[0] == 0.5 and frf.freq_hz[-1] == 40.0
     q = frf.response / axis_frequency_response(axis, frf.freq_hz, physics)
     # Z's 2 N Coulomb friction (servo_rig; the linearization has none) raises its measured
-    # response by up to 0.82 dB at 0.5 Hz and 0.23 dB at 40 Hz; without it the two agree
+    # response by up to 0.65 dB at 0.5 Hz and 0.16 dB at 40 Hz; without it the two agree
     # within 0.001 dB (measured with the noise off).
     assert np.max(np.abs(20 * np.log10(np.abs(q)))) < (1.0 if axis == "z" else 0.5)
     assert np.max(np.abs(np.angle(q, deg=True))) < 3.0
