@@ -1,7 +1,8 @@
 """Mutation testing of one module against its own test files, with mutmut 3 (a tool of the
 developers', not a dependency: ``python -m pip install mutmut``).
 
-Usage: python scripts/mutation.py MODULE [--tests FILE ...] [--children N] [--keep DIR]
+Usage: python scripts/mutation.py MODULE [--tests FILE ...] [--functions NAME ...]
+[--children N] [--keep DIR]
 
 MODULE is a path such as ``gantry_sim/rig/servo.py``; its own test files are
 :data:`OWN_TESTS`' (or ``--tests``). The checkout is copied to a scratch directory (``--keep``
@@ -9,6 +10,9 @@ keeps it there, and a second call with the same ``--keep`` resumes the run), the
 ``[tool.mutmut]`` section is added to the copy's pyproject.toml, ``mutmut run`` mutates it and
 runs the test files against each mutant, and the counts are printed: killed, survived,
 timeout, suspicious, no tests. ``mutmut show NAME`` in the copy shows a survivor.
+``--functions`` mutates only the functions (or methods) named, each a name or a glob of
+names (``servo_axes``, ``park``, ``_set_*``): the mutants of a module too large to test
+whole in one sitting; a second call with other names, and the same ``--keep``, adds theirs.
 
 The settings that work for this project: ``process_isolation = "forkserver"`` (with mutmut's
 default fork, a test that starts a process pool, as a sweep does, fails in the forked child
@@ -22,6 +26,7 @@ credited to the first test that uses it.
 from __future__ import annotations
 
 import argparse
+import fnmatch
 import shutil
 import subprocess
 import sys
@@ -55,6 +60,12 @@ OWN_TESTS = {
         ]
         for part in ("core", "drives", "effects", "rig_parameters", "scene")
     },
+    # the loop analysis's margins (stability_margins, its grid _segments, _bisect)
+    "controllers/analysis/margins.py": [
+        "tests/test_controllers/test_analysis_parts.py",
+        "tests/test_controllers/test_margins.py",
+        "tests/test_controllers/test_loop_shapes.py",
+    ],
 }
 ALSO_COPY = ["models", "examples", "docs", "scripts", "README.md", "CHANGELOG.md", "mkdocs.yml"]
 _IGNORED = shutil.ignore_patterns(".git", "mutants*", "__pycache__", "*.egg-info")
@@ -67,6 +78,13 @@ def _ignore(directory: str, names: list[str]) -> set[str]:
     if Path(directory).resolve() == ROOT:
         skipped |= _TOP_LEVEL & set(names)
     return skipped
+
+
+def _globs(module: str, functions: list[str]) -> list[str]:
+    """mutmut's names of the mutants of ``functions`` in ``module``: ``pkg.mod.x_NAME__mutmut_N``
+    for a function, ``pkg.mod.xǁClassǁNAME__mutmut_N`` for a method."""
+    prefix = module.removesuffix(".py").replace("/", ".")
+    return [f"{prefix}.x{owner}{name}__mutmut_*" for name in functions for owner in ("_", "*ǁ")]
 
 
 def _config(module: str, tests: list[str]) -> str:
@@ -92,6 +110,9 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("module", help="the module to mutate, e.g. gantry_sim/rig/servo.py")
     parser.add_argument("--tests", nargs="+", help="its own test files (default: OWN_TESTS)")
+    parser.add_argument(
+        "--functions", nargs="+", default=[], help="mutate only these functions (names, globs)"
+    )
     parser.add_argument("--children", type=int, default=1, help="mutants tested at once")
     parser.add_argument("--keep", type=Path, help="the scratch copy's directory (kept)")
     args = parser.parse_args()
@@ -114,7 +135,17 @@ def main() -> int:
         shutil.copytree(ROOT, copy, ignore=_ignore)
         with open(copy / "pyproject.toml", "a", encoding="utf-8") as f:
             f.write(_config(args.module, tests))
-    run = subprocess.run(["mutmut", "run", "--max-children", str(args.children)], cwd=copy)
+    globs = _globs(args.module, args.functions)
+    run = subprocess.run(
+        [
+            "mutmut",
+            "run",
+            "--max-children",
+            str(args.children),
+            *globs,
+        ],
+        cwd=copy,
+    )
     if run.returncode not in (0, 1):
         return run.returncode
     results = subprocess.run(
@@ -123,7 +154,9 @@ def main() -> int:
     counts: dict[str, int] = {}
     for line in results.stdout.splitlines():
         if ":" in line:
-            status = line.rsplit(":", 1)[1].strip()
+            name, status = (part.strip() for part in line.rsplit(":", 1))
+            if globs and not any(fnmatch.fnmatchcase(name, g) for g in globs):
+                continue  # another function's mutant, not tested in this call
             counts[status] = counts.get(status, 0) + 1
     total = sum(counts.values())
     print(

@@ -475,6 +475,41 @@ def test_a_model_sampled_slower_than_every_50_s_is_analysed(tmp_path, capsys):
     assert report["stable"] and report["margins"]["modulus_margin"] > 0
 
 
+def test_the_grid_is_logarithmic_with_a_linear_refinement_around_each_harmonic():
+    """frequency_grid's rule: GRID_POINTS logarithmically spaced from LOW_HZ to the Nyquist
+    frequency; with a harmonic, NOTCH_POINTS more evenly spaced over +-NOTCH_SPAN of it (the
+    harmonic among them), cut at the Nyquist frequency, and no other point."""
+    from gantry_sim.runs.analysis import (
+        GRID_POINTS,
+        LOW_HZ,
+        NOTCH_POINTS,
+        NOTCH_SPAN,
+        frequency_grid,
+    )
+
+    nyquist = 0.5 / DT
+    base = frequency_grid(DT)
+    assert base.size == GRID_POINTS
+    assert base[0] == LOW_HZ and base[-1] == pytest.approx(nyquist, rel=1e-12)
+    ratios = base[1:] / base[:-1]  # a constant ratio: (nyquist / low)^(1 / (points - 1))
+    np.testing.assert_allclose(ratios, (nyquist / LOW_HZ) ** (1 / (GRID_POINTS - 1)), rtol=1e-9)
+    for f, top in ((1.0, 1.0 + NOTCH_SPAN), (48.0, nyquist / 48.0)):  # the second cut
+        grid = frequency_grid(DT, [f])
+        span = (grid >= f * (1 - NOTCH_SPAN) - 1e-12) & (grid <= f * top + 1e-12)
+        outside = (base < f * (1 - NOTCH_SPAN)) | (base > f * top)
+        np.testing.assert_array_equal(grid[~span], base[outside])  # nothing added beyond
+        linear = np.linspace(f * (1 - NOTCH_SPAN), f * top, NOTCH_POINTS)
+        # within the span: the logarithmic points there, the linear ones and the harmonic
+        expected = np.unique(np.concatenate((base[~outside], linear, [f])))
+        np.testing.assert_allclose(grid[span], expected, rtol=1e-12)
+        assert f in grid
+    # a span reaching below LOW_HZ, or a harmonic past the Nyquist frequency, adds nothing
+    # outside [LOW_HZ, nyquist]
+    for f in (1.05 * LOW_HZ, 1.2 * nyquist):
+        grid = frequency_grid(DT, [f])
+        assert grid[0] == LOW_HZ and grid[-1] == pytest.approx(nyquist, rel=1e-12), f
+
+
 # --- The --period rule, the loop scenarios' controllers and the gantry's wiring -------------
 
 
@@ -507,6 +542,39 @@ def test_the_period_must_exceed_twice_the_highest_harmonic():
     for bad in (math.nan, math.inf, True, "200"):
         with pytest.raises(AnalysisError, match="must be a finite number of samples"):
             analyse_loop_report("x", nmss, plant, cycle_period=bad)
+
+
+def test_the_period_bound_of_a_variable_period_nmss_is_its_own_harmonics():
+    """A variable-period NMSS (the belt's) embeds harmonics 1..10 without an internal model
+    of a fixed period: --period must exceed 20 samples for it too, refused by the analysis
+    (naming the bound) before the controller is set to follow it; and a controller without
+    harmonics of its own (the PID) takes any cycle above 2 samples, 3.5 (one harmonic)
+    among them."""
+    from gantry_sim.runs.analysis import AnalysisError
+
+    belt, plant = build_controller("nmss", "x", period="belt"), design_model("x")
+    message = r"^--period 15 must exceed twice the highest harmonic \(20 samples\)$"
+    with pytest.raises(AnalysisError, match=message):
+        analyse_loop_report("x", belt, plant, cycle_period=15.0)
+    short = analyse_loop_report("x", build_controller("pid", "x"), plant, cycle_period=3.5)
+    assert short.report["period_samples"] == 3.5
+    assert [h["h"] for h in short.report["harmonics"]] == [1]  # 2 h < 3.5
+
+
+def test_a_plug_in_rcs_cycle_is_its_own_period():
+    """A plug-in repetitive controller has no internal model but a period of its own: its
+    cycle is that period, not the task's, with the harmonics that cycle holds (2 h < N), and
+    that period is the report's internal-model period; given a cycle, it is analysed there
+    with the first ten harmonics of it that fit; a PID, with no period of its own, at the
+    task's cycle."""
+    from controllers.plugin_rc import PlugInRepetitiveController
+    from gantry_sim.runs.analysis.report import _cycle
+
+    rc = PlugInRepetitiveController(build_controller("pid", "x"), period=20, gain=0.1)
+    assert _cycle(rc, N, None) == (20.0, list(range(1, 10)), 20.0)
+    assert _cycle(rc, N, 30.0) == (30.0, list(range(1, 11)), 20.0)
+    # a PID's harmonics are those of the task's cycle below the Nyquist frequency: 2 h < N
+    assert _cycle(build_controller("pid", "x"), 20, None) == (20.0, list(range(1, 10)), None)
 
 
 _WEIGHTED_DESIGN = (
@@ -696,6 +764,34 @@ def test_the_error_band_margin_is_the_small_gain_test_against_the_band():
     zero = {"freq_hz": f.tolist(), "relative": [0.0] * f.size}
     rs0 = analyse_loop_report("y", controller, plant, error_band=zero).report["robust_stability"]
     assert rs0["error_band_margin"] is None and rs0["error_band_margin_hz"] is None
+    definition = rs["error_band_definition"]
+    assert definition.startswith("min over the identification's test frequencies of ")
+    assert "1 / (bound |T|)" in definition and "|G_true / G_model - 1|" in definition
+    assert definition.endswith("(null: a band of 0, no bound)")
+
+
+def test_the_error_band_margin_takes_the_bands_frequencies_inside_zero_to_nyquist():
+    """The band's test frequencies strictly between 0 and the Nyquist frequency are those of
+    the small-gain test: a band far larger at 0 Hz, at the Nyquist frequency or above it
+    changes nothing, while one at a frequency below 1 Hz is taken; each margin is
+    1 / (bound |T|) at the frequency where that product is largest, T from a second
+    computation of L (independent_margins.py)."""
+    from gantry_sim.runs.analysis.report import _band_margin
+
+    plant, pid = design_model("x"), build_controller("pid", "x")
+    nyquist = 0.5 / DT
+    inside = np.array([0.3, 3.1, 12.0, 31.0])
+    bound = np.array([0.02, 0.05, 0.05, 0.05])
+    L = loop_response(plant, pid)(2 * np.pi * inside * DT)
+    product = bound * np.abs(L / (1 + L))
+    band = {"freq_hz": [0.0, *inside, nyquist, 2 * nyquist], "relative": [9.0, *bound, 9.0, 9.0]}
+    got = _band_margin(plant, pid, band)
+    assert got["error_band_margin"] == pytest.approx(1 / product.max(), rel=1e-9)
+    assert got["error_band_margin_hz"] == inside[np.argmax(product)]
+    low = {"freq_hz": inside.tolist(), "relative": [5.0, 0.05, 0.05, 0.05]}
+    got = _band_margin(plant, pid, low)  # the band at 0.3 Hz dominates now
+    assert got["error_band_margin_hz"] == 0.3
+    assert got["error_band_margin"] == pytest.approx(1 / (5.0 * product[0] / 0.02), rel=1e-9)
 
 
 def test_analyze_reads_the_identified_models_error_band(ideal_analysis):
