@@ -240,6 +240,58 @@ def test_segments_split_the_band_at_the_poles_on_the_unit_circle():
     assert len(far) == 1 and far[0].min() > 0 and far[0].max() < math.pi
 
 
+def _holds(th, points, tol=1e-12):
+    """Whether the grid ``th`` holds each of ``points`` (to ``tol``)."""
+    return bool(np.all(np.min(np.abs(th[:, None] - np.asarray(points)[None, :]), axis=0) < tol))
+
+
+def test_segments_hold_their_share_of_the_points_evenly_spaced_and_clustered_at_the_ends():
+    """The rule of _segments: a segment of width w holds max(32, round(points w / pi))
+    evenly spaced points inside it, and points towards each end down to 1e-7 w from it,
+    never the end itself."""
+    from controllers.analysis.margins import _segments
+
+    for points, n in ((1000, 1000), (10, 32)):  # no pole on the circle: (0, pi) whole
+        (th,) = _segments(np.array([0.5]), points)
+        even = np.arange(1, n + 1) * math.pi / (n + 1)
+        assert _holds(th, even), points
+        assert th.min() == pytest.approx(1e-7 * math.pi, rel=1e-9)
+        assert math.pi - th.max() == pytest.approx(1e-7 * math.pi, rel=1e-6)
+    lo, hi = 1.0, 2.5  # the poles at +-1 rad and 2.5 rad on the circle
+    poles = np.exp(1j * np.array([1.0, -1.0, 2.5]))
+    first, middle, last = _segments(poles, 600)
+    n = round(600 * (hi - lo) / math.pi)
+    assert _holds(middle, lo + (hi - lo) * np.arange(1, n + 1) / (n + 1))
+    assert middle.min() == pytest.approx(lo + 1e-7 * (hi - lo), rel=1e-12)
+    assert hi - middle.max() == pytest.approx(1e-7 * (hi - lo), rel=1e-6)
+    assert first.max() < 1.0 < middle.min() and middle.max() < 2.5 < last.min()
+
+
+def test_segments_cluster_around_a_pole_near_the_circle_and_not_one_farther():
+    """A pole within 0.1 of the unit circle (not on it) adds points at its angle -+ 1e-7 ..
+    0.05 rad, whatever the sign of its angle; one 0.1 or more away adds none, and a pole
+    within 1e-6 of the circle is on it (a cut); two poles on the circle closer than 1e-6
+    (a repeated pole, computed apart) leave no segment between them."""
+    from controllers.analysis.margins import _segments
+
+    (plain,) = _segments(np.array([0.0]), 256)
+    for pole in (0.95 * np.exp(1.2j), 0.95 * np.exp(-1.2j), (1 - 2e-6) * np.exp(1.2j)):
+        (th,) = _segments(np.array([pole]), 256)
+        around = 1.2 + np.concatenate((-np.geomspace(1e-7, 0.05, 24), np.geomspace(1e-7, 0.05, 24)))
+        assert _holds(th, around) and _holds(th, plain), pole
+        assert th.size == plain.size + around.size, pole
+    (far,) = _segments(np.array([0.89 * np.exp(1.2j), 1.11 * np.exp(2.0j)]), 256)
+    np.testing.assert_array_equal(far, plain)
+    on = _segments(np.array([(1 - 5e-7) * np.exp(1.2j), (1 + 5e-7) * np.exp(-2.0j)]), 256)
+    assert len(on) == 3
+    assert on[0].max() < 1.2 < on[1].min() and on[1].max() < 2.0 < on[2].min()
+    repeated = _segments(np.exp(1j * np.array([1.2, 1.2 + 1e-7])), 256)
+    assert len(repeated) == 2 and repeated[0].max() < 1.2 and repeated[1].min() > 1.2 + 1e-7
+    # a pole at z = -1 (the Nyquist frequency) and at z = 1 are the band's own ends
+    ends = _segments(np.array([1.0, -1.0]), 256)
+    np.testing.assert_array_equal(ends[0], plain)
+
+
 def test_a_state_space_plant_must_be_siso_with_a_square_a():
     from controllers.analysis import plant_response
 

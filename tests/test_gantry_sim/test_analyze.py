@@ -766,7 +766,8 @@ def test_the_error_band_margin_is_the_small_gain_test_against_the_band():
     assert rs0["error_band_margin"] is None and rs0["error_band_margin_hz"] is None
     definition = rs["error_band_definition"]
     assert definition.startswith("min over the identification's test frequencies of ")
-    assert "1 / (bound |T|)" in definition and "|G_true / G_model - 1|" in definition
+    assert "test frequencies of 1 / (bound |T|), bound " in definition
+    assert "|G_true / G_model - 1| (null" in definition
     assert definition.endswith("(null: a band of 0, no bound)")
 
 
