@@ -728,6 +728,8 @@ def test_a_gantry_axis_is_analysed_around_its_scenarios_scene_and_model(tmp_path
         i["learning_basis"] == "the dominant pole under the task's reference"
         for i in rep["harmonics"]
     )
+    # the reference model's file has no error band: no small-gain test against one
+    assert not any(k.startswith("error_band") for k in rep["robust_stability"])
 
 
 def test_a_gantry_axis_without_an_internal_model_is_analysed_at_the_tasks_cycle():
@@ -746,6 +748,18 @@ def test_a_gantry_axis_without_an_internal_model_is_analysed_at_the_tasks_cycle(
     rig = load_scenario("pick-and-place").rig
     radius = _mjcf_radius(SERVO_SCENE, rig, "z", build_controller("pid", "z"))
     assert rep["margins_mjcf"]["spectral_radius"] == pytest.approx(radius, rel=1e-12)
+    # designed from the identified model: tested against its file's error band, the margin
+    # 1 / max (bound |T|) over the band's frequencies, T from a second computation of L
+    from gantry_sim.identification.store import IDENTIFIED_DIR
+
+    doc = json.loads((IDENTIFIED_DIR / "z" / "model.json").read_text(encoding="utf-8"))
+    f, bound = (np.array(doc["provenance"]["error_band"][k]) for k in ("freq_hz", "relative"))
+    inside = (f > 0) & (f < 0.5 / DT)
+    L = loop_response(design_model("z"), build_controller("pid", "z"))(2 * np.pi * f * DT)
+    product = np.where(inside, bound * np.abs(L / (1 + L)), 0.0)
+    rs = rep["robust_stability"]
+    assert rs["error_band_margin"] == pytest.approx(1 / product.max(), rel=1e-9)
+    assert rs["error_band_margin_hz"] == f[np.argmax(product)]
 
 
 def test_the_error_band_margin_is_the_small_gain_test_against_the_band():
@@ -804,6 +818,23 @@ def test_analyze_reads_the_identified_models_error_band(ideal_analysis):
         rs = r.report["robust_stability"]
         assert r.report["design_model"] == "identified"
         assert rs["error_band_margin"] > 1, r.axis
+
+
+def test_the_identified_band_is_the_model_files_and_none_without_one(monkeypatch):
+    """The band a gantry axis is tested against is its shipped model file's
+    provenance.error_band (read here from the JSON file itself); a model file without a
+    provenance, or a provenance without a band, has none."""
+    import gantry_sim.identification.store as store
+    from gantry_sim.runs.analysis.sources import _identified_band
+
+    for a in AXES:
+        doc = json.loads((store.IDENTIFIED_DIR / a / "model.json").read_text(encoding="utf-8"))
+        band = doc["provenance"]["error_band"]
+        assert band["freq_hz"] and len(band["relative"]) == len(band["freq_hz"]), a
+        assert _identified_band(a) == band, a
+    for doc in ({}, {"provenance": {"orders": {"poles": 2, "zeros": 1}}}):
+        monkeypatch.setattr(store, "load_identified", lambda axis, doc=doc: (None, doc))
+        assert _identified_band("x") is None, doc
 
 
 # --- One loop's report against a second computation of L (independent_margins.py) ----------
