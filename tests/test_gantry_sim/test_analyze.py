@@ -298,12 +298,38 @@ def test_design_prints_the_keys_analyze_gives_a_model_file(tmp_path, capsys):
         assert printed[key] == doc["axes"]["plant"][key], key
 
 
+def test_a_model_files_loop_is_analysed_unstable_too_and_at_the_period_given():
+    """A model file's loop is analysed whatever its stability: the paper's NMSS of case
+    study 1 is unstable (the spectral radius of the loop built apart, 1.194), and reported
+    so rather than refused; --period sets the cycle analysed, the internal model keeping its
+    own."""
+    from controllers.analysis import analyse_loop
+    from gantry_sim.config.model_file import load_model_file
+    from gantry_sim.design.kinds import build_model_controller
+
+    _, (paper,) = analyse_source("case-study-1-mm", controllers=["plant=nmss-paper"])
+    model = load_model_file("case-study-1-mm")
+    apart = build_model_controller(
+        "nmss-paper", model.plant, model.internal_model, allow_unstable=True
+    )
+    radius = analyse_loop(model.plant, apart).spectral_radius
+    assert radius > 1 and not paper.report["stable"]
+    assert paper.report["spectral_radius"] == pytest.approx(radius, rel=1e-12)
+    _, (other,) = analyse_source("case-study-1-mm", period=31.0)
+    assert other.report["period_samples"] == 31.0
+    assert other.report["internal_model_period_samples"] == model.internal_model.period
+
+
 @pytest.mark.parametrize(
     ("argv", "message"),
     [
         (["nope"], "nope: no such file, built-in scenario or built-in model"),
         (["case-study-2", "--axis", "x"], "--axis x: scenario case-study-2 has one loop"),
-        (["case-study-1-mm", "--axis", "y"], "--axis y: a model file has one loop, 'plant'"),
+        (
+            ["case-study-1-mm", "--axis", "y"],
+            "--axis y: a model file has one loop, 'plant'; --axis x, y, z apply to gantry "
+            "scenarios\n",
+        ),
         (["pick-and-place", "--controller", "x=bogus"], "'x=bogus'"),
         (["pick-and-place", "--controller", "w=pid"], "'w=pid' must be AXIS=KIND"),
         (["case-study-1-mm", "--controller", "plant=pid"], "unknown kind 'pid'"),
@@ -314,6 +340,34 @@ def test_bad_input_exits_2_naming_the_value(argv, message, tmp_path, capsys):
     err = capsys.readouterr().err
     assert err.startswith("gantry-sim analyze: ") and message in err, err
     assert "Traceback" not in err
+
+
+def test_a_source_is_a_scenario_or_a_model_by_its_name_or_its_scenario_table(tmp_path):
+    """source_kind's rule: a built-in scenario's name is a scenario, a built-in model's a
+    model; a file with a [scenario] table is a scenario, any other TOML file a model, and one
+    that is not TOML a scenario (whose loader names the file's fault); a name that is neither
+    is refused, listing the built-in scenarios and models, each list joined by ", "."""
+    from gantry_sim.config.builtin import DESIGN_DIR, SCENARIO_DIR, builtin_names
+    from gantry_sim.runs.analysis import AnalysisError, source_kind
+
+    scenarios, models = builtin_names(SCENARIO_DIR), builtin_names(DESIGN_DIR)
+    assert scenarios and models
+    assert all(source_kind(name) == "scenario" for name in scenarios)
+    assert all(source_kind(name) == "model" for name in set(models) - set(scenarios))
+    files = {
+        "with.toml": ('[scenario]\ndescription = "d"\n', "scenario"),
+        "plant.toml": ("[plant]\na = [-0.9]\nb = [0.1]\ndt = 0.01\n", "model"),
+        "array.toml": ('scenario = "not a table"\n', "model"),
+        "bad.toml": ("[plant\n", "scenario"),
+    }
+    for name, (text, kind) in files.items():
+        (tmp_path / name).write_text(text)
+        assert source_kind(str(tmp_path / name)) == kind, name
+    with pytest.raises(AnalysisError) as info:
+        source_kind("nope")
+    message = str(info.value)
+    assert f"built-in scenarios: {', '.join(scenarios)}; " in message
+    assert message.endswith(f"built-in models: {', '.join(models)}")
 
 
 def test_a_bad_scenario_file_exits_2_naming_the_key(tmp_path, capsys):
