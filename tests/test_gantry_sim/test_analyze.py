@@ -301,13 +301,17 @@ def test_design_prints_the_keys_analyze_gives_a_model_file(tmp_path, capsys):
 def test_a_model_files_loop_is_analysed_unstable_too_and_at_the_period_given():
     """A model file's loop is analysed whatever its stability: the paper's NMSS of case
     study 1 is unstable (the spectral radius of the loop built apart, 1.194), and reported
-    so rather than refused; --period sets the cycle analysed, the internal model keeping its
-    own."""
+    so rather than refused, with the kind asked for; --period sets the cycle analysed, the
+    internal model keeping its own. The head names the model file by its path."""
     from controllers.analysis import analyse_loop
+    from gantry_sim.config.builtin import DESIGN_DIR
     from gantry_sim.config.model_file import load_model_file
     from gantry_sim.design.kinds import build_model_controller
 
-    _, (paper,) = analyse_source("case-study-1-mm", controllers=["plant=nmss-paper"])
+    head, (paper,) = analyse_source("case-study-1-mm", controllers=["plant=nmss-paper"])
+    path = DESIGN_DIR / "case-study-1-mm.toml"
+    assert head == {"source": str(path), "source_kind": "model file"}
+    assert paper.report["kind"] == "nmss-paper"
     model = load_model_file("case-study-1-mm")
     apart = build_model_controller(
         "nmss-paper", model.plant, model.internal_model, allow_unstable=True
