@@ -289,6 +289,45 @@ def test_analyze_writes_the_document_and_the_figures(tmp_path, capsys):
     assert "z: nmss" in capsys.readouterr().out
 
 
+def test_write_analysis_draws_each_figure_of_figures_with_its_units(tmp_path, monkeypatch):
+    """write_analysis, with the drawing functions recorded instead of run: by default one
+    figure per entry of FIGURES into its file, the responses with their units (|G S| from an
+    input disturbance in V to the error in m: m/V; |C S| from sensor noise in m to the
+    command in V: V/m; L, S and T none), into a directory made with its parents; with
+    figures=False, or without matplotlib, none, and the document names no file."""
+    import gantry_sim.output.analysis_figures as af
+    from gantry_sim.runs.analysis import FIGURES, AxisAnalysis, write_analysis
+
+    drawn = []
+    monkeypatch.setattr(af, "available", lambda: True)
+    monkeypatch.setattr(
+        af, "response_figure", lambda r, name, path, unit="": drawn.append((name, path, unit))
+    )
+    for name in ("margins", "harmonics", "noise", "robust_stability"):
+        monkeypatch.setattr(
+            af, f"{name}_figure", lambda r, path, name=name: drawn.append((name, path, None))
+        )
+    results = [AxisAnalysis("x", {"axis": "x"}, np.array([]), {"model": None})]
+    head = {"source": "s", "source_kind": "model file"}
+    out = tmp_path / "a" / "b"
+    path, written = write_analysis(head, results, out)
+    assert path == out / "analysis.json" and path.is_file()
+    assert written == {name: file for name, (file, _) in FIGURES.items()}
+    units = {"L": "", "S": "", "T": "", "PS": "m/V", "CS": "V/m"}
+    assert sorted(drawn) == sorted(
+        (name, out / file, units.get(name)) for name, (file, _) in FIGURES.items()
+    )
+    doc = json.loads(path.read_text())
+    assert {name: fig["file"] for name, fig in doc["figures"].items()} == written
+    for figures, available in ((False, True), (True, False)):
+        drawn.clear()
+        monkeypatch.setattr(af, "available", lambda available=available: available)
+        path, written = write_analysis(head, results, tmp_path / "c", figures=figures)
+        assert written == {} and drawn == []
+        doc = json.loads(path.read_text())
+        assert all(fig["file"] is None for fig in doc["figures"].values())
+
+
 def test_design_prints_the_keys_analyze_gives_a_model_file(tmp_path, capsys):
     assert main(["design", "case-study-1-mm"]) == 0
     printed = json.loads(capsys.readouterr().out)
