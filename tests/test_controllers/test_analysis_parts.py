@@ -292,6 +292,23 @@ def test_segments_cluster_around_a_pole_near_the_circle_and_not_one_farther():
     np.testing.assert_array_equal(ends[0], plain)
 
 
+@pytest.mark.parametrize(("lo", "hi"), [(1.0, 2.0), (1.0, 1.01)])
+def test_segments_drop_points_within_a_billionth_of_their_width_of_an_end(lo, hi):
+    """A point that a pole near the circle puts within 1e-9 of the segment's width of its
+    end (a pole on the circle, where L is infinite) is dropped; one 1e-8 of the width away
+    is kept."""
+    from controllers.analysis.margins import _segments
+
+    width = hi - lo
+    for gap, kept in ((1e-3 * 1e-9 * width, False), (10 * 1e-9 * width, True)):
+        near = 0.95 * np.exp(1j * np.array([lo + 1e-7 + gap, hi - 1e-7 - gap]))
+        poles = np.concatenate((np.exp(1j * np.array([lo, hi])), near))
+        (_, middle, _) = _segments(poles, 256)
+        assert np.all((middle > lo) & (middle < hi))
+        close = np.abs(middle - lo) < 2 * gap, np.abs(middle - hi) < 2 * gap
+        assert bool(close[0].any()) is kept and bool(close[1].any()) is kept, (gap, kept)
+
+
 def test_a_state_space_plant_must_be_siso_with_a_square_a():
     from controllers.analysis import plant_response
 
