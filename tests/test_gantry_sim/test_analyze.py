@@ -1071,3 +1071,24 @@ def test_the_document_names_each_figures_models_grid_and_conventions():
     assert grid["high_hz"].startswith("the Nyquist frequency, 1 / (2 dt)")
     assert frequency_grid(DT)[-1] == pytest.approx(0.5 / DT)
     assert grid["points"].startswith(f"{GRID_POINTS} logarithmic, plus {NOTCH_POINTS} within")
+    for fig in gantry["figures"].values():  # the critical point of L = -C G
+        assert fig["convention"] == "e = y - r, L = -C G (critical point -1)"
+    # the units: frequencies in Hz; a name's suffix says its unit (_db dB, _deg deg, _s s),
+    # and a ratio (margins, factors, gains) is of unit 1
+    units = gantry["units"]
+    assert units["frequency"] == "Hz" and units["notch_db"] == "dB"
+    suffix = {"_db": "dB", "_deg": "deg", "_s": "s"}
+    assert set(units["margins"]) == {
+        "gain_margin_db",
+        "phase_margin_deg",
+        "delay_margin_s",
+        "sensitivity_peak_db",
+        "modulus_margin",
+    }
+    for name, unit in units["margins"].items():
+        end = [v for k, v in suffix.items() if name.endswith(k)]
+        assert unit == (end[0] if end else "1 (min |1 + L|)"), name
+    assert units["analysis_s"] == "s" and units["robust_stability"] == "1"
+    for name in ("notch_width", "learning_factor"):
+        assert units[name].startswith("1 ("), name
+    assert units["noise_gain"].startswith("m per m")
