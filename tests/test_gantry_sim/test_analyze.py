@@ -1089,6 +1089,6 @@ def test_the_document_names_each_figures_models_grid_and_conventions():
         end = [v for k, v in suffix.items() if name.endswith(k)]
         assert unit == (end[0] if end else "1 (min |1 + L|)"), name
     assert units["analysis_s"] == "s" and units["robust_stability"] == "1"
-    for name in ("notch_width", "learning_factor"):
-        assert units[name].startswith("1 ("), name
-    assert units["noise_gain"].startswith("m per m")
+    assert units["notch_width"] == "1 (relative period error)"  # as notch_width is defined
+    assert units["learning_factor"] == "1 (per cycle)"  # |p|^N: one cycle of N samples
+    assert units["noise_gain"] == "m per m (RMS true position per RMS sensor noise)"
