@@ -289,6 +289,45 @@ def test_analyze_writes_the_document_and_the_figures(tmp_path, capsys):
     assert "z: nmss" in capsys.readouterr().out
 
 
+def test_write_analysis_draws_each_figure_of_figures_with_its_units(tmp_path, monkeypatch):
+    """write_analysis, with the drawing functions recorded instead of run: by default one
+    figure per entry of FIGURES into its file, the responses with their units (|G S| from an
+    input disturbance in V to the error in m: m/V; |C S| from sensor noise in m to the
+    command in V: V/m; L, S and T none), into a directory made with its parents; with
+    figures=False, or without matplotlib, none, and the document names no file."""
+    import gantry_sim.output.analysis_figures as af
+    from gantry_sim.runs.analysis import FIGURES, AxisAnalysis, write_analysis
+
+    drawn = []
+    monkeypatch.setattr(af, "available", lambda: True)
+    monkeypatch.setattr(
+        af, "response_figure", lambda r, name, path, unit="": drawn.append((name, path, unit))
+    )
+    for name in ("margins", "harmonics", "noise", "robust_stability"):
+        monkeypatch.setattr(
+            af, f"{name}_figure", lambda r, path, name=name: drawn.append((name, path, None))
+        )
+    results = [AxisAnalysis("x", {"axis": "x"}, np.array([]), {"model": None})]
+    head = {"source": "s", "source_kind": "model file"}
+    out = tmp_path / "a" / "b"
+    path, written = write_analysis(head, results, out)
+    assert path == out / "analysis.json" and path.is_file()
+    assert written == {name: file for name, (file, _) in FIGURES.items()}
+    units = {"L": "", "S": "", "T": "", "PS": "m/V", "CS": "V/m"}
+    assert sorted(drawn) == sorted(
+        (name, out / file, units.get(name)) for name, (file, _) in FIGURES.items()
+    )
+    doc = json.loads(path.read_text())
+    assert {name: fig["file"] for name, fig in doc["figures"].items()} == written
+    for figures, available in ((False, True), (True, False)):
+        drawn.clear()
+        monkeypatch.setattr(af, "available", lambda available=available: available)
+        path, written = write_analysis(head, results, tmp_path / "c", figures=figures)
+        assert written == {} and drawn == []
+        doc = json.loads(path.read_text())
+        assert all(fig["file"] is None for fig in doc["figures"].values())
+
+
 def test_design_prints_the_keys_analyze_gives_a_model_file(tmp_path, capsys):
     assert main(["design", "case-study-1-mm"]) == 0
     printed = json.loads(capsys.readouterr().out)
@@ -298,12 +337,42 @@ def test_design_prints_the_keys_analyze_gives_a_model_file(tmp_path, capsys):
         assert printed[key] == doc["axes"]["plant"][key], key
 
 
+def test_a_model_files_loop_is_analysed_unstable_too_and_at_the_period_given():
+    """A model file's loop is analysed whatever its stability: the paper's NMSS of case
+    study 1 is unstable (the spectral radius of the loop built apart, 1.194), and reported
+    so rather than refused, with the kind asked for; --period sets the cycle analysed, the
+    internal model keeping its own. The head names the model file by its path."""
+    from controllers.analysis import analyse_loop
+    from gantry_sim.config.builtin import DESIGN_DIR
+    from gantry_sim.config.model_file import load_model_file
+    from gantry_sim.design.kinds import build_model_controller
+
+    head, (paper,) = analyse_source("case-study-1-mm", controllers=["plant=nmss-paper"])
+    path = DESIGN_DIR / "case-study-1-mm.toml"
+    assert head == {"source": str(path), "source_kind": "model file"}
+    assert paper.report["kind"] == "nmss-paper"
+    model = load_model_file("case-study-1-mm")
+    apart = build_model_controller(
+        "nmss-paper", model.plant, model.internal_model, allow_unstable=True
+    )
+    radius = analyse_loop(model.plant, apart).spectral_radius
+    assert radius > 1 and not paper.report["stable"]
+    assert paper.report["spectral_radius"] == pytest.approx(radius, rel=1e-12)
+    _, (other,) = analyse_source("case-study-1-mm", period=31.0)
+    assert other.report["period_samples"] == 31.0
+    assert other.report["internal_model_period_samples"] == model.internal_model.period
+
+
 @pytest.mark.parametrize(
     ("argv", "message"),
     [
         (["nope"], "nope: no such file, built-in scenario or built-in model"),
         (["case-study-2", "--axis", "x"], "--axis x: scenario case-study-2 has one loop"),
-        (["case-study-1-mm", "--axis", "y"], "--axis y: a model file has one loop, 'plant'"),
+        (
+            ["case-study-1-mm", "--axis", "y"],
+            "--axis y: a model file has one loop, 'plant'; --axis x, y, z apply to gantry "
+            "scenarios\n",
+        ),
         (["pick-and-place", "--controller", "x=bogus"], "'x=bogus'"),
         (["pick-and-place", "--controller", "w=pid"], "'w=pid' must be AXIS=KIND"),
         (["case-study-1-mm", "--controller", "plant=pid"], "unknown kind 'pid'"),
@@ -314,6 +383,34 @@ def test_bad_input_exits_2_naming_the_value(argv, message, tmp_path, capsys):
     err = capsys.readouterr().err
     assert err.startswith("gantry-sim analyze: ") and message in err, err
     assert "Traceback" not in err
+
+
+def test_a_source_is_a_scenario_or_a_model_by_its_name_or_its_scenario_table(tmp_path):
+    """source_kind's rule: a built-in scenario's name is a scenario, a built-in model's a
+    model; a file with a [scenario] table is a scenario, any other TOML file a model, and one
+    that is not TOML a scenario (whose loader names the file's fault); a name that is neither
+    is refused, listing the built-in scenarios and models, each list joined by ", "."""
+    from gantry_sim.config.builtin import DESIGN_DIR, SCENARIO_DIR, builtin_names
+    from gantry_sim.runs.analysis import AnalysisError, source_kind
+
+    scenarios, models = builtin_names(SCENARIO_DIR), builtin_names(DESIGN_DIR)
+    assert scenarios and models
+    assert all(source_kind(name) == "scenario" for name in scenarios)
+    assert all(source_kind(name) == "model" for name in set(models) - set(scenarios))
+    files = {
+        "with.toml": ('[scenario]\ndescription = "d"\n', "scenario"),
+        "plant.toml": ("[plant]\na = [-0.9]\nb = [0.1]\ndt = 0.01\n", "model"),
+        "array.toml": ('scenario = "not a table"\n', "model"),
+        "bad.toml": ("[plant\n", "scenario"),
+    }
+    for name, (text, kind) in files.items():
+        (tmp_path / name).write_text(text)
+        assert source_kind(str(tmp_path / name)) == kind, name
+    with pytest.raises(AnalysisError) as info:
+        source_kind("nope")
+    message = str(info.value)
+    assert f"built-in scenarios: {', '.join(scenarios)}; " in message
+    assert message.endswith(f"built-in models: {', '.join(models)}")
 
 
 def test_a_bad_scenario_file_exits_2_naming_the_key(tmp_path, capsys):
@@ -475,6 +572,41 @@ def test_a_model_sampled_slower_than_every_50_s_is_analysed(tmp_path, capsys):
     assert report["stable"] and report["margins"]["modulus_margin"] > 0
 
 
+def test_the_grid_is_logarithmic_with_a_linear_refinement_around_each_harmonic():
+    """frequency_grid's rule: GRID_POINTS logarithmically spaced from LOW_HZ to the Nyquist
+    frequency; with a harmonic, NOTCH_POINTS more evenly spaced over +-NOTCH_SPAN of it (the
+    harmonic among them), cut at the Nyquist frequency, and no other point."""
+    from gantry_sim.runs.analysis import (
+        GRID_POINTS,
+        LOW_HZ,
+        NOTCH_POINTS,
+        NOTCH_SPAN,
+        frequency_grid,
+    )
+
+    nyquist = 0.5 / DT
+    base = frequency_grid(DT)
+    assert base.size == GRID_POINTS
+    assert base[0] == LOW_HZ and base[-1] == pytest.approx(nyquist, rel=1e-12)
+    ratios = base[1:] / base[:-1]  # a constant ratio: (nyquist / low)^(1 / (points - 1))
+    np.testing.assert_allclose(ratios, (nyquist / LOW_HZ) ** (1 / (GRID_POINTS - 1)), rtol=1e-9)
+    for f, top in ((1.0, 1.0 + NOTCH_SPAN), (48.0, nyquist / 48.0)):  # the second cut
+        grid = frequency_grid(DT, [f])
+        span = (grid >= f * (1 - NOTCH_SPAN) - 1e-12) & (grid <= f * top + 1e-12)
+        outside = (base < f * (1 - NOTCH_SPAN)) | (base > f * top)
+        np.testing.assert_array_equal(grid[~span], base[outside])  # nothing added beyond
+        linear = np.linspace(f * (1 - NOTCH_SPAN), f * top, NOTCH_POINTS)
+        # within the span: the logarithmic points there, the linear ones and the harmonic
+        expected = np.unique(np.concatenate((base[~outside], linear, [f])))
+        np.testing.assert_allclose(grid[span], expected, rtol=1e-12)
+        assert f in grid
+    # a span reaching below LOW_HZ, or a harmonic past the Nyquist frequency, adds nothing
+    # outside [LOW_HZ, nyquist]
+    for f in (1.05 * LOW_HZ, 1.2 * nyquist):
+        grid = frequency_grid(DT, [f])
+        assert grid[0] == LOW_HZ and grid[-1] == pytest.approx(nyquist, rel=1e-12), f
+
+
 # --- The --period rule, the loop scenarios' controllers and the gantry's wiring -------------
 
 
@@ -507,6 +639,39 @@ def test_the_period_must_exceed_twice_the_highest_harmonic():
     for bad in (math.nan, math.inf, True, "200"):
         with pytest.raises(AnalysisError, match="must be a finite number of samples"):
             analyse_loop_report("x", nmss, plant, cycle_period=bad)
+
+
+def test_the_period_bound_of_a_variable_period_nmss_is_its_own_harmonics():
+    """A variable-period NMSS (the belt's) embeds harmonics 1..10 without an internal model
+    of a fixed period: --period must exceed 20 samples for it too, refused by the analysis
+    (naming the bound) before the controller is set to follow it; and a controller without
+    harmonics of its own (the PID) takes any cycle above 2 samples, 3.5 (one harmonic)
+    among them."""
+    from gantry_sim.runs.analysis import AnalysisError
+
+    belt, plant = build_controller("nmss", "x", period="belt"), design_model("x")
+    message = r"^--period 15 must exceed twice the highest harmonic \(20 samples\)$"
+    with pytest.raises(AnalysisError, match=message):
+        analyse_loop_report("x", belt, plant, cycle_period=15.0)
+    short = analyse_loop_report("x", build_controller("pid", "x"), plant, cycle_period=3.5)
+    assert short.report["period_samples"] == 3.5
+    assert [h["h"] for h in short.report["harmonics"]] == [1]  # 2 h < 3.5
+
+
+def test_a_plug_in_rcs_cycle_is_its_own_period():
+    """A plug-in repetitive controller has no internal model but a period of its own: its
+    cycle is that period, not the task's, with the harmonics that cycle holds (2 h < N), and
+    that period is the report's internal-model period; given a cycle, it is analysed there
+    with the first ten harmonics of it that fit; a PID, with no period of its own, at the
+    task's cycle."""
+    from controllers.plugin_rc import PlugInRepetitiveController
+    from gantry_sim.runs.analysis.report import _cycle
+
+    rc = PlugInRepetitiveController(build_controller("pid", "x"), period=20, gain=0.1)
+    assert _cycle(rc, N, None) == (20.0, list(range(1, 10)), 20.0)
+    assert _cycle(rc, N, 30.0) == (30.0, list(range(1, 11)), 20.0)
+    # a PID's harmonics are those of the task's cycle below the Nyquist frequency: 2 h < N
+    assert _cycle(build_controller("pid", "x"), 20, None) == (20.0, list(range(1, 10)), None)
 
 
 _WEIGHTED_DESIGN = (
@@ -660,6 +825,8 @@ def test_a_gantry_axis_is_analysed_around_its_scenarios_scene_and_model(tmp_path
         i["learning_basis"] == "the dominant pole under the task's reference"
         for i in rep["harmonics"]
     )
+    # the reference model's file has no error band: no small-gain test against one
+    assert not any(k.startswith("error_band") for k in rep["robust_stability"])
 
 
 def test_a_gantry_axis_without_an_internal_model_is_analysed_at_the_tasks_cycle():
@@ -678,6 +845,18 @@ def test_a_gantry_axis_without_an_internal_model_is_analysed_at_the_tasks_cycle(
     rig = load_scenario("pick-and-place").rig
     radius = _mjcf_radius(SERVO_SCENE, rig, "z", build_controller("pid", "z"))
     assert rep["margins_mjcf"]["spectral_radius"] == pytest.approx(radius, rel=1e-12)
+    # designed from the identified model: tested against its file's error band, the margin
+    # 1 / max (bound |T|) over the band's frequencies, T from a second computation of L
+    from gantry_sim.identification.store import IDENTIFIED_DIR
+
+    doc = json.loads((IDENTIFIED_DIR / "z" / "model.json").read_text(encoding="utf-8"))
+    f, bound = (np.array(doc["provenance"]["error_band"][k]) for k in ("freq_hz", "relative"))
+    inside = (f > 0) & (f < 0.5 / DT)
+    L = loop_response(design_model("z"), build_controller("pid", "z"))(2 * np.pi * f * DT)
+    product = np.where(inside, bound * np.abs(L / (1 + L)), 0.0)
+    rs = rep["robust_stability"]
+    assert rs["error_band_margin"] == pytest.approx(1 / product.max(), rel=1e-9)
+    assert rs["error_band_margin_hz"] == f[np.argmax(product)]
 
 
 def test_the_error_band_margin_is_the_small_gain_test_against_the_band():
@@ -696,6 +875,35 @@ def test_the_error_band_margin_is_the_small_gain_test_against_the_band():
     zero = {"freq_hz": f.tolist(), "relative": [0.0] * f.size}
     rs0 = analyse_loop_report("y", controller, plant, error_band=zero).report["robust_stability"]
     assert rs0["error_band_margin"] is None and rs0["error_band_margin_hz"] is None
+    definition = rs["error_band_definition"]
+    assert definition.startswith("min over the identification's test frequencies of ")
+    assert "test frequencies of 1 / (bound |T|), bound " in definition
+    assert "|G_true / G_model - 1| (null" in definition
+    assert definition.endswith("(null: a band of 0, no bound)")
+
+
+def test_the_error_band_margin_takes_the_bands_frequencies_inside_zero_to_nyquist():
+    """The band's test frequencies strictly between 0 and the Nyquist frequency are those of
+    the small-gain test: a band far larger at 0 Hz, at the Nyquist frequency or above it
+    changes nothing, while one at a frequency below 1 Hz is taken; each margin is
+    1 / (bound |T|) at the frequency where that product is largest, T from a second
+    computation of L (independent_margins.py)."""
+    from gantry_sim.runs.analysis.report import _band_margin
+
+    plant, pid = design_model("x"), build_controller("pid", "x")
+    nyquist = 0.5 / DT
+    inside = np.array([0.3, 3.1, 12.0, 31.0])
+    bound = np.array([0.02, 0.05, 0.05, 0.05])
+    L = loop_response(plant, pid)(2 * np.pi * inside * DT)
+    product = bound * np.abs(L / (1 + L))
+    band = {"freq_hz": [0.0, *inside, nyquist, 2 * nyquist], "relative": [9.0, *bound, 9.0, 9.0]}
+    got = _band_margin(plant, pid, band)
+    assert got["error_band_margin"] == pytest.approx(1 / product.max(), rel=1e-9)
+    assert got["error_band_margin_hz"] == inside[np.argmax(product)]
+    low = {"freq_hz": inside.tolist(), "relative": [5.0, 0.05, 0.05, 0.05]}
+    got = _band_margin(plant, pid, low)  # the band at 0.3 Hz dominates now
+    assert got["error_band_margin_hz"] == 0.3
+    assert got["error_band_margin"] == pytest.approx(1 / (5.0 * product[0] / 0.02), rel=1e-9)
 
 
 def test_analyze_reads_the_identified_models_error_band(ideal_analysis):
@@ -707,6 +915,23 @@ def test_analyze_reads_the_identified_models_error_band(ideal_analysis):
         rs = r.report["robust_stability"]
         assert r.report["design_model"] == "identified"
         assert rs["error_band_margin"] > 1, r.axis
+
+
+def test_the_identified_band_is_the_model_files_and_none_without_one(monkeypatch):
+    """The band a gantry axis is tested against is its shipped model file's
+    provenance.error_band (read here from the JSON file itself); a model file without a
+    provenance, or a provenance without a band, has none."""
+    import gantry_sim.identification.store as store
+    from gantry_sim.runs.analysis.sources import _identified_band
+
+    for a in AXES:
+        doc = json.loads((store.IDENTIFIED_DIR / a / "model.json").read_text(encoding="utf-8"))
+        band = doc["provenance"]["error_band"]
+        assert band["freq_hz"] and len(band["relative"]) == len(band["freq_hz"]), a
+        assert _identified_band(a) == band, a
+    for doc in ({}, {"provenance": {"orders": {"poles": 2, "zeros": 1}}}):
+        monkeypatch.setattr(store, "load_identified", lambda axis, doc=doc: (None, doc))
+        assert _identified_band("x") is None, doc
 
 
 # --- One loop's report against a second computation of L (independent_margins.py) ----------
@@ -846,3 +1071,24 @@ def test_the_document_names_each_figures_models_grid_and_conventions():
     assert grid["high_hz"].startswith("the Nyquist frequency, 1 / (2 dt)")
     assert frequency_grid(DT)[-1] == pytest.approx(0.5 / DT)
     assert grid["points"].startswith(f"{GRID_POINTS} logarithmic, plus {NOTCH_POINTS} within")
+    for fig in gantry["figures"].values():  # the critical point of L = -C G
+        assert fig["convention"] == "e = y - r, L = -C G (critical point -1)"
+    # the units: frequencies in Hz; a name's suffix says its unit (_db dB, _deg deg, _s s),
+    # and a ratio (margins, factors, gains) is of unit 1
+    units = gantry["units"]
+    assert units["frequency"] == "Hz" and units["notch_db"] == "dB"
+    suffix = {"_db": "dB", "_deg": "deg", "_s": "s"}
+    assert set(units["margins"]) == {
+        "gain_margin_db",
+        "phase_margin_deg",
+        "delay_margin_s",
+        "sensitivity_peak_db",
+        "modulus_margin",
+    }
+    for name, unit in units["margins"].items():
+        end = [v for k, v in suffix.items() if name.endswith(k)]
+        assert unit == (end[0] if end else "1 (min |1 + L|)"), name
+    assert units["analysis_s"] == "s" and units["robust_stability"] == "1"
+    assert units["notch_width"] == "1 (relative period error)"  # as notch_width is defined
+    assert units["learning_factor"] == "1 (per cycle)"  # |p|^N: one cycle of N samples
+    assert units["noise_gain"] == "m per m (RMS true position per RMS sensor noise)"
