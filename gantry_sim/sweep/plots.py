@@ -11,7 +11,7 @@ from matplotlib.figure import Figure  # no pyplot: no backend, no global state
 
 from ..rig.mjcf import AXES
 
-__all__ = ["write_plots"]
+__all__ = ["overview_figure", "write_plots"]
 
 UM = 1e6
 
@@ -66,19 +66,26 @@ def write_plots(spec, rows: list[dict], directory: Path) -> list[Path]:
             fig.savefig(path, dpi=90)
             written.append(path)
     if spec.n_points > 1:
-        fig = Figure(figsize=(max(6, 0.6 * spec.n_points + 2), 8), layout="constrained")
-        axes = fig.subplots(len(AXES), 1)
-        labels = [_tick(p, spec.point_values(p)) for p in by_point]
-        for ax, a in zip(axes, AXES, strict=True):
-            data = [
-                _values(by_point[p], f"last_cycle_rms_error_{a}") or [math.nan] for p in by_point
-            ]
-            ax.boxplot(data, tick_labels=labels)
-            ax.set_yscale("log")
-            ax.set_ylabel(f"{a.upper()} RMS (um)")
-        axes[-1].set_xlabel(", ".join(spec.grid_keys) + " (or the grid point: sweep.json)")
-        fig.suptitle("last-cycle RMS error per grid point", fontsize=10)
         path = directory / "overview.png"
-        fig.savefig(path, dpi=90)
+        overview_figure(spec, by_point).savefig(path, dpi=90)
         written.append(path)
     return written
+
+
+def overview_figure(spec, by_point: dict[int, list[dict]]) -> Figure:
+    """The box plots of each axis's last-cycle RMS error per grid point (``by_point``: each
+    point's rows), the points' labels under the last axis only, the figure wide enough for
+    them not to run into each other (about 0.08 in a character at 10 pt)."""
+    labels = [_tick(p, spec.point_values(p)) for p in by_point]
+    slot = max(0.6, 0.085 * max(map(len, labels)))  # in a grid point
+    fig = Figure(figsize=(max(6, slot * spec.n_points + 2), 8), layout="constrained")
+    axes = fig.subplots(len(AXES), 1)
+    for ax, a in zip(axes, AXES, strict=True):
+        data = [_values(by_point[p], f"last_cycle_rms_error_{a}") or [math.nan] for p in by_point]
+        ax.boxplot(data, tick_labels=labels)
+        ax.set_yscale("log")
+        ax.set_ylabel(f"{a.upper()} RMS (um)")
+        ax.tick_params(axis="x", labelbottom=ax is axes[-1])
+    axes[-1].set_xlabel(", ".join(spec.grid_keys) + " (or the grid point: sweep.json)")
+    fig.suptitle("last-cycle RMS error per grid point", fontsize=10)
+    return fig

@@ -8,6 +8,7 @@ from __future__ import annotations
 import contextlib
 import csv
 import io
+import itertools
 import json
 import math
 import os
@@ -1796,3 +1797,33 @@ def test_a_cell_with_a_carriage_return_reads_back_as_written(tmp_path):
     again = ResultsFile(path, header, resume=True)  # as --resume reopens it
     assert again.done == {0, 1}
     again.close()
+
+
+def test_the_overviews_grid_point_labels_do_not_run_into_each_other():
+    """Six grid points named by two values each (the robustness study's kinds and
+    feedforward): their labels under the box plots, drawn, overlap nowhere."""
+    from types import SimpleNamespace
+
+    pytest.importorskip("matplotlib")
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    from gantry_sim.sweep.plots import overview_figure
+
+    points = [(k, f) for k in ("nmss", "pid", "plugin-rc") for f in ("none", "zpetc")]
+    spec = SimpleNamespace(
+        n_points=len(points),
+        grid_keys=("axes.*.controller", "axes.*.params.feedforward"),
+        point_values=lambda p: dict(zip(("controller", "feedforward"), points[p], strict=True)),
+    )
+    row = {"status": "ok", **{f"last_cycle_rms_error_{a}": "1e-5" for a in "xyz"}}
+    fig = overview_figure(spec, {p: [row] for p in range(len(points))})
+    FigureCanvasAgg(fig).draw()
+    renderer = fig.canvas.get_renderer()
+    bottom = fig.axes[-1]
+    boxes = [t.get_window_extent(renderer) for t in bottom.get_xticklabels() if t.get_text()]
+    assert [t.get_text() for t in bottom.get_xticklabels()][:2] == ["nmss, none", "nmss, zpetc"]
+    assert len(boxes) == len(points)
+    for left, right in itertools.pairwise(boxes):
+        assert not left.overlaps(right), (left, right)
+    top = fig.axes[0].get_xaxis().get_major_ticks()
+    assert not any(t.label1.get_visible() for t in top)  # the labels under the last axis only
