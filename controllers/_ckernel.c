@@ -768,15 +768,23 @@ Memory_learn(Memory *self, PyObject *const *args, Py_ssize_t nargs)
     return PyFloat_FromDouble(v);
 }
 
+/* Initialized, with a learn not yet committed: 1; else 0, with RuntimeError `message`. */
+static int
+memory_pending(Memory *self, const char *message)
+{
+    if (!memory_ready(self))
+        return 0;
+    if (self->pending)
+        return 1;
+    PyErr_SetString(PyExc_RuntimeError, message);
+    return 0;
+}
+
 static PyObject *
 Memory_undo(Memory *self, PyObject *unused)
 {
-    if (!memory_ready(self))
+    if (!memory_pending(self, "undo() takes back a learn() not yet committed"))
         return NULL;
-    if (!self->pending) {
-        PyErr_SetString(PyExc_RuntimeError, "undo() takes back a learn() not yet committed");
-        return NULL;
-    }
     memory_undo(self);
     Py_RETURN_NONE;
 }
@@ -784,12 +792,8 @@ Memory_undo(Memory *self, PyObject *unused)
 static PyObject *
 Memory_commit(Memory *self, PyObject *saturated)
 {
-    if (!memory_ready(self))
+    if (!memory_pending(self, "commit() follows a learn()"))
         return NULL;
-    if (!self->pending) {
-        PyErr_SetString(PyExc_RuntimeError, "commit() follows a learn()");
-        return NULL;
-    }
     int sat = PyObject_IsTrue(saturated);
     if (sat < 0)
         return NULL;

@@ -29,7 +29,6 @@ command and state are the Python controller's to the bit
 from __future__ import annotations
 
 import hashlib
-import math
 import re
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -37,7 +36,13 @@ from pathlib import Path
 
 from .base import LinearController
 from .errors import ConfigurationError
-from .export_memory import memory_design, memory_fields, memory_functions, memory_init
+from .export_memory import (
+    c_double,
+    memory_design,
+    memory_fields,
+    memory_functions,
+    memory_init,
+)
 from .feedforward import FeedforwardController, VelocityFeedforward, ZPETCFeedforward
 from .kernel import LoweredStep, lower_step, lowered_rows
 from .learning_rc import ReferenceRepetitiveController
@@ -114,20 +119,12 @@ class CExport:
         )
 
 
-def _c(x: float) -> str:
-    """The double ``x`` as a C99 literal with its exact bits."""
-    x = float(x)
-    if not math.isfinite(x):
-        return "INFINITY" if x > 0 else "-INFINITY" if x < 0 else "NAN"
-    return x.hex()
-
-
 def _term(c: float, reg: int) -> str:
     if c == 1.0:
         return f"r[{reg}]"
     if c == -1.0:
         return f"-r[{reg}]"
-    return f"{_c(c)} * r[{reg}]"
+    return f"{c_double(c)} * r[{reg}]"
 
 
 def _sum(regs, coefs) -> str:
@@ -328,8 +325,8 @@ def export_c(controller, name: str, *, design: Mapping[str, object] | None = Non
         "#if defined(__FAST_MATH__)\n",
         f'#error "{N}.c must be compiled without fast math: its bits are IEEE double\'s"\n',
         "#endif\n\n",
-        f"static const double {N}_lower = {_c(limits.lower)};\n",
-        f"static const double {N}_upper = {_c(limits.upper)};\n\n",
+        f"static const double {N}_lower = {c_double(limits.lower)};\n",
+        f"static const double {N}_upper = {c_double(limits.upper)};\n\n",
         "/* The feedback's kernel: the state s advanced in place, or left as it was (0 returned)\n"
         " * when the command or the next state would not be finite. */\n",
         f"static int {N}_kernel({N}_state *st, double e, double lo, double hi, int fault)\n{{\n",
@@ -360,7 +357,7 @@ def export_c(controller, name: str, *, design: Mapping[str, object] | None = Non
         f"void {N}_init({N}_state *st)\n{{\n",
         f"    for (int i = 0; i < {max(n, 1)}; i++)\n        st->s[i] = 0.0;\n",
         "    st->e = st->mu = st->pred = 0.0;\n",
-        f"    st->u = st->applied = st->ut = {_c(held)};\n",
+        f"    st->u = st->applied = st->ut = {c_double(held)};\n",
         "    st->saturated = st->fault = 0;\n",
         *([] if rc is None else memory_init(rc)),
     ]
@@ -376,7 +373,7 @@ def export_c(controller, name: str, *, design: Mapping[str, object] | None = Non
         ]
     else:
         src += [
-            f"    st->out_u = st->out_applied = st->out_ut = {_c(held)};\n",
+            f"    st->out_u = st->out_applied = st->out_ut = {c_double(held)};\n",
             "    st->uff = 0.0;\n    st->out_saturated = st->out_fault = 0;\n",
             "    st->ff_started = 0;\n",
             "}\n\n",
@@ -401,8 +398,8 @@ def export_c(controller, name: str, *, design: Mapping[str, object] | None = Non
 def _feedforward(N: str, ff) -> list[str]:
     """The generator's step as C: ``N_offset(st, preview)``, its memory in the state."""
     if isinstance(ff, VelocityFeedforward):
-        c0, c1, c2 = (_c(c) for c in ff.coefficients)
-        T = _c(ff.dt)
+        c0, c1, c2 = (c_double(c) for c in ff.coefficients)
+        T = c_double(ff.dt)
         return [
             f"static double {N}_offset({N}_state *st, const double *future)\n{{\n",
             "    double rm, r0;\n",
@@ -419,12 +416,14 @@ def _feedforward(N: str, ff) -> list[str]:
     nu = len(den) - 1
     # the rest level's ratio as the Python generator sums it (Python's own float sum)
     total_num, total_den = sum(num), sum(den)
-    taps = "\n".join(f"    w += {_c(c)} * st->ff_s[{size - 1 - j}];" for j, c in enumerate(num))
-    back = "\n".join(f"    w -= {_c(den[i])} * st->ff_u[{nu - i}];" for i in range(1, nu + 1))
+    taps = "\n".join(
+        f"    w += {c_double(c)} * st->ff_s[{size - 1 - j}];" for j, c in enumerate(num)
+    )
+    back = "\n".join(f"    w -= {c_double(den[i])} * st->ff_u[{nu - i}];" for i in range(1, nu + 1))
     start = [
         "    if (!st->ff_started) {\n",
         "        double r0 = future[0];\n",
-        f"        double u0 = r0 * {_c(total_num)} / {_c(total_den)};\n",
+        f"        double u0 = r0 * {c_double(total_num)} / {c_double(total_den)};\n",
         f"        for (int i = 0; i < {size - p - 1}; i++)\n            st->ff_s[i] = r0;\n",
         f"        for (int j = 0; j <= {p}; j++)\n",
         f"            st->ff_s[{size - p - 1} + j] = future[j];\n",
@@ -448,7 +447,7 @@ def _feedforward(N: str, ff) -> list[str]:
         "    double w = 0.0;\n",
         taps + "\n",
         back + ("\n" if back else ""),
-        f"    double u = w / {_c(den[0])};\n",
+        f"    double u = w / {c_double(den[0])};\n",
         *shift,
         "    return u;\n}\n\n",
     ]

@@ -12,18 +12,24 @@ same order; a non-finite error, or one on which the learning filter overflows, i
 
 from __future__ import annotations
 
+import math
+
 from .period_memory import memory_sizes, memory_taps
 
-__all__ = ["memory_design", "memory_fields", "memory_functions", "memory_init"]
+__all__ = ["c_double", "memory_design", "memory_fields", "memory_functions", "memory_init"]
 
 
-def _c(x: float) -> str:
-    """The double ``x`` as a C99 hexadecimal literal with its exact bits (finite)."""
-    return float(x).hex()
+def c_double(x: float) -> str:
+    """The double ``x`` as a C99 literal with its exact bits: hexadecimal, or ``INFINITY``,
+    ``-INFINITY``, ``NAN`` (``math.h``) when it is not finite."""
+    x = float(x)
+    if not math.isfinite(x):
+        return "INFINITY" if x > 0 else "-INFINITY" if x < 0 else "NAN"
+    return x.hex()
 
 
 def _array(name: str, values, kind: str = "double") -> str:
-    body = ", ".join(_c(v) if kind == "double" else str(int(v)) for v in values)
+    body = ", ".join(c_double(v) if kind == "double" else str(int(v)) for v in values)
     return f"static const {kind} {name}[{max(len(values), 1)}] = {{{body or '0'}}};\n"
 
 
@@ -113,7 +119,7 @@ def memory_functions(N: str, rc) -> list[str]:
         "    int was_started = st->rc_started;\n",
         "    if (!st->rc_started) {  /* at rest on E[0], the sequence E preceded by it */\n",
         f"        double r0 = {N}_back(st->rc_e, {sizes.e}, st->rc_ie, {p});\n",
-        f"        double a = r0 * {_c(sum(num))} / {_c(sum(den))};\n",
+        f"        double a = r0 * {c_double(sum(num))} / {c_double(sum(den))};\n",
         f"        for (int i = 0; i < {rest}; i++)\n            st->rc_s[i] = r0;\n",
         f"        for (int j = 0; j <= {p}; j++)\n",
         f"            st->rc_s[{rest} + j] = {N}_back(st->rc_e, {sizes.e}, st->rc_ie, {p} - j);\n",
@@ -135,7 +141,7 @@ def memory_functions(N: str, rc) -> list[str]:
         f"    for (int t = 0; t < {len(taps.q)}; t++) {{\n",
         f"        double qt = {N}_rc_q[t];\n",
         f"        h += qt * {N}_back(st->rc_v, {sizes.v}, st->rc_iv, {N}_rc_vback[t] - 1);\n",
-        f"        learned -= qt * {_c(rc.gain)} * "
+        f"        learned -= qt * {c_double(rc.gain)} * "
         f"{N}_back(st->rc_le, {sizes.le}, st->rc_ile, {N}_rc_leback[t]);\n",
         "    }\n",
         "    *v = h + learned;\n    *held = h;\n",
