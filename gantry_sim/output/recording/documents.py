@@ -401,22 +401,23 @@ def ratings_text(figures: Mapping, limits: Mapping[str, tuple[float, float]]) ->
     """The drives' document: per axis its command limits (V) and its drive's peak and
     continuous force ratings (N). ``figures``: axis -> a chunk's motor force figures (with
     ``peak_rating_n`` and ``continuous_rating_n``); ``limits``: axis -> (lower, upper) V."""
-    axes = [a for a in limits if a in figures]
-    rows = [
-        "The drive clips the command u to its limits (u_act); the motor force is held to the "
-        "peak rating, and folded back to the continuous one once the I2t budget is spent.",
-        "",
-        "| axis | command limits (V) | peak rating (N) | continuous rating (N) |",
-        "|---|---|---|---|",
-    ]
-    for a in axes:
-        lo, hi = limits[a]
-        f = figures[a]
-        rows.append(
-            f"| {a} | {lo:g} to {hi:g} | {f['peak_rating_n']:.4g} | "
-            f"{f['continuous_rating_n']:.4g} |"
-        )
-    return "\n".join(rows)
+    by_axis = {a: {**figures[a], "limits": limits[a]} for a in limits if a in figures}
+    return "\n".join(
+        [
+            "The drive clips the command u to its limits (u_act); the motor force is held to "
+            "the peak rating, and folded back to the continuous one once the I2t budget is "
+            "spent.",
+            "",
+            *_table(by_axis, RATINGS_COLUMNS),
+        ]
+    )
+
+
+RATINGS_COLUMNS = (  # the drives' document
+    ("command limits (V)", lambda f: "{:g} to {:g}".format(*f["limits"])),
+    ("peak rating (N)", lambda f: f"{f['peak_rating_n']:.4g}"),
+    ("continuous rating (N)", lambda f: f"{f['continuous_rating_n']:.4g}"),
+)
 
 
 def log_ratings(rec, figures: Mapping, limits: Mapping[str, tuple[float, float]]) -> None:
