@@ -131,9 +131,15 @@ def force_range(peak: float) -> tuple[float, float] | None:
     view (about 60 px at 1080p) rerun labels two steps of its powers-of-ten ticks at most."""
     if not (math.isfinite(peak) and peak > 0):
         return None
-    s = 10 ** math.floor(math.log10(peak))
-    top = next(m * s for m in (1, 2, 10) if m * s >= peak)
+    top = one_or_two_powers(peak)
     return -0.05 * top, 1.05 * top
+
+
+def one_or_two_powers(x: float) -> float:
+    """The smallest 1 or 2 times a power of ten at or above ``x`` (> 0): a range's end that
+    rerun labels on a short view."""
+    k = math.floor(math.log10(x))
+    return next(m * 10.0**j for j in (k, k + 1) for m in (1, 2) if m * 10.0**j >= x)
 
 
 # The steady band may leave the steady view by this much of its peak (its peaks clipped)
@@ -153,8 +159,7 @@ def steady_range(low: float, high: float) -> tuple[float, float] | None:
     peak = max(abs(low), abs(high))
     if peak <= 0:
         return None
-    s = 10 ** math.floor(math.log10(peak))  # peak in [s, 10 s)
-    half = next(m * p for p in (s, 10 * s) for m in (1, 2) if m * p >= STEADY_CLIP * peak)
+    half = one_or_two_powers(STEADY_CLIP * peak)
     return -1.05 * half, 1.05 * half
 
 
