@@ -644,13 +644,19 @@ def test_the_default_physics_step_resolves_every_velocity_loop(servo):
     before = servo.data.qpos.copy()
     for a in AXES:
         margins = velocity_loop_margins(a, servo)
-        # a second computation: the last fall of |L| through 1 on a dense grid, and the
-        # phase margin and sensitivity peak read there
-        f = np.geomspace(1.0, 5000.0, 200001)
+        # a second computation: the last fall of |L| through 1 on a grid five times denser
+        # than the function's, then on a grid 2000 times finer across that fall (steps of
+        # 2e-7 relative), and the phase margin and sensitivity peak read there
+        f = np.geomspace(1.0, 5000.0, 20001)
         L = velocity_loop_response(a, f, servo)
         k = np.flatnonzero((np.abs(L[:-1]) >= 1) & (np.abs(L[1:]) < 1))[-1]
-        assert margins.crossover_hz == pytest.approx(f[k], rel=1e-4)
-        assert margins.phase_margin_deg == pytest.approx(180 + np.angle(L[k], deg=True), abs=0.01)
+        fine = np.geomspace(f[k], f[k + 1], 2001)
+        Lf = velocity_loop_response(a, fine, servo)
+        j = np.flatnonzero((np.abs(Lf[:-1]) >= 1) & (np.abs(Lf[1:]) < 1))[-1]
+        assert margins.crossover_hz == pytest.approx(fine[j], rel=1e-6)
+        assert margins.phase_margin_deg == pytest.approx(
+            180 + np.angle(Lf[j], deg=True), abs=0.01
+        )
         assert margins.sensitivity_peak_db == pytest.approx(
             np.max(-20 * np.log10(np.abs(1 + L))), abs=0.01
         )
