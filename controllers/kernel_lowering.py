@@ -26,15 +26,18 @@ from .kernel_rows import (
     Subtracted,
     Terms,
 )
+from .memory_rows import Accumulated, Product, Push, Quotient, Select, Tap
 
 __all__ = [
     "OPCODES",
     "LoweredRow",
     "LoweredStep",
     "LoweredSum",
+    "RowLowering",
     "SignalRegisters",
     "lower_step",
     "lowered_rows",
+    "register_names",
 ]
 
 # Names the generated source gives its own meaning: a spec that states or assigns one is
@@ -98,15 +101,156 @@ class LoweredStep:
         return given or f"_t{reg}"
 
 
-# The operations of a LoweredStep's rows (controllers/_ckernel.c has the same numbers).
-OPCODES = {"linear": 0, "subtracted": 1, "negated": 2, "difference": 3, "clip": 4}
+# The operations of a lowered row (controllers/_ckernel.c has the same numbers): those of a
+# controller's step, then those of a memory step (controllers.memory_rows).
+OPCODES = {
+    "linear": 0,
+    "subtracted": 1,
+    "negated": 2,
+    "difference": 3,
+    "clip": 4,
+    "tap": 5,
+    "push": 6,
+    "product": 7,
+    "quotient": 8,
+    "accumulated": 9,
+    "select": 10,
+}
 _OP = {
     Linear: OPCODES["linear"],
     Subtracted: OPCODES["subtracted"],
     Difference: OPCODES["difference"],
     Clip: OPCODES["clip"],
+    Tap: OPCODES["tap"],
+    Push: OPCODES["push"],
+    Product: OPCODES["product"],
+    Quotient: OPCODES["quotient"],
+    Accumulated: OPCODES["accumulated"],
+    Select: OPCODES["select"],
 }
 _NEGATED = OPCODES["negated"]
+
+
+class RowLowering:
+    """Rows being lowered: the registers assigned so far and the instruction list written,
+    the one lowering of :func:`lower_step` and of
+    :func:`controllers.memory_lowering.lower_memory`.
+
+    Parameters
+    ----------
+    inputs : iterable of str
+        The names of the first registers, 0, 1, ..., in order.
+    memories : iterable of (str, int)
+        The memories the rows may read and append to: each name and length, numbered in
+        order.
+
+    Attributes
+    ----------
+    registers : dict
+        Each name's register.
+    size : int
+        The registers allocated.
+    code, coef : list
+        The rows lowered so far, and their coefficients in the order the rows read them.
+    """
+
+    def __init__(self, inputs, memories=()):
+        self.registers: dict[str, int] = {}
+        for name in inputs:
+            self.registers.setdefault(name, len(self.registers))
+        self.size = len(self.registers)
+        self.memories = {name: (i, n) for i, (name, n) in enumerate(memories)}
+        self.code: list[int] = []
+        self.coef: list[float] = []
+
+    def target(self, name: str) -> int:
+        """The register of ``name``, allocated at its first assignment."""
+        if name not in self.registers:
+            self.registers[name] = self.fresh()
+        return self.registers[name]
+
+    def fresh(self) -> int:
+        """A new register of no name (an intermediate sum)."""
+        self.size += 1
+        return self.size - 1
+
+    def terms(self, pairs: Terms, keep_zeros: bool = False) -> bool:
+        """A sum's count of terms and their registers, its coefficients; False for a name not
+        yet assigned or a coefficient not finite. Zero terms are left out (as
+        :func:`~controllers.kernel_rows.linear_expression` drops them) unless
+        ``keep_zeros``."""
+        kept = [(c, name) for c, name in pairs if keep_zeros or c != 0.0]
+        if any(name not in self.registers or not math.isfinite(c) for c, name in kept):
+            return False  # a name not yet assigned, or written as inf or nan (undefined)
+        self.code.append(len(kept))
+        for c, name in kept:
+            self.code.append(self.registers[name])
+            self.coef.append(c)
+        return True
+
+    def read(self, *names: str) -> list[int] | None:
+        """The registers of ``names``, or None when one is not assigned yet."""
+        if any(n not in self.registers for n in names):
+            return None
+        return [self.registers[n] for n in names]
+
+    def row(self, row) -> bool:
+        """``row`` appended to the code; False when it cannot be lowered (a name read before
+        it is assigned, a coefficient not finite, a division by zero, a memory it does not
+        hold or reads beyond)."""
+        code, op = self.code, _OP[type(row)]
+        if isinstance(row, Linear | Subtracted):
+            at = len(code)
+            if isinstance(row, Linear):
+                code.extend((op, -1))
+            elif row.base is None:
+                code.extend((_NEGATED, -1))
+            else:
+                base = self.read(row.base)
+                if base is None:
+                    return False
+                code.extend((op, -1, *base))
+            if not self.terms(row.terms):
+                return False
+            code[at + 1] = self.target(row.target)
+            return True
+        if isinstance(row, Accumulated):
+            at = len(code)
+            code.extend((op, -1))
+            if not (self.terms(row.added, True) and self.terms(row.subtracted, True)):
+                return False
+            code[at + 1] = self.target(row.target)
+            return True
+        if isinstance(row, Tap | Push):
+            memory, size = self.memories.get(row.memory, (None, 0))
+            if isinstance(row, Tap):
+                if memory is None or not 0 <= row.back < size:
+                    return False
+                code.extend((op, self.target(row.target), memory, row.back))
+                return True
+            value = self.read(row.value)
+            if memory is None or size < 1 or value is None:
+                return False
+            code.extend((op, memory, *value))
+            return True
+        if isinstance(row, Product | Quotient):
+            c = row.factor if isinstance(row, Product) else row.divisor
+            value = self.read(row.value)
+            if value is None or not math.isfinite(c) or (isinstance(row, Quotient) and c == 0.0):
+                return False
+            code.extend((op, self.target(row.target), *value))
+            self.coef.append(c)
+            return True
+        fields = {
+            Difference: ("left", "right"),
+            Clip: ("value", "lo", "hi"),
+            Select: ("flag", "then", "otherwise"),
+        }[type(row)]
+        operands = self.read(*(getattr(row, f) for f in fields))
+        if operands is None:
+            return False
+        code.extend((op, self.target(row.target), *operands))
+        return True
 
 
 def lower_step(spec: KernelSpec) -> LoweredStep | None:
@@ -120,72 +264,21 @@ def lower_step(spec: KernelSpec) -> LoweredStep | None:
         for n in names
     ):
         return None
-    reg: dict[str, int] = {name: i for i, name in enumerate(spec.state)}
-    if len(reg) != len(spec.state):
+    if len(set(spec.state)) != len(spec.state):
         return None  # a state named twice: the source's own unpacking
-    for name in ("e", "lo", "hi"):
-        reg[name] = len(reg)
-    code: list[int] = []
-    coef: list[float] = []
-    size = [len(reg)]
-
-    def target(name: str) -> int:
-        if name not in reg:
-            reg[name] = size[0]
-            size[0] += 1
-        return reg[name]
-
-    def fresh() -> int:
-        size[0] += 1
-        return size[0] - 1
-
-    def terms(pairs: Terms) -> bool:
-        kept = [(c, name) for c, name in pairs if c != 0.0]  # as linear_expression drops them
-        if any(name not in reg or not math.isfinite(c) for c, name in kept):
-            return False  # a name not yet assigned, or written as inf or nan (undefined)
-        code.append(len(kept))
-        for c, name in kept:
-            code.append(reg[name])
-            coef.append(c)
-        return True
+    lowering = RowLowering((*spec.state, "e", "lo", "hi"))
+    reg, code = lowering.registers, lowering.code
 
     def expression(expr: Expression) -> int | None:
         if isinstance(expr, str):
             return reg.get(expr)
         pairs = expr.terms if isinstance(expr, Grouped) else expr
-        t = fresh()
+        t = lowering.fresh()
         code.extend((_OP[Linear], t))
-        return t if terms(pairs) else None
+        return t if lowering.terms(pairs) else None
 
-    for row in spec.rows:
-        if isinstance(row, Linear):
-            at = len(code)
-            code.extend((_OP[Linear], -1))
-            if not terms(row.terms):
-                return None
-            code[at + 1] = target(row.target)
-        elif isinstance(row, Subtracted):
-            at = len(code)
-            if row.base is None:
-                code.extend((_NEGATED, -1))
-            else:
-                if row.base not in reg:
-                    return None
-                code.extend((_OP[Subtracted], -1, reg[row.base]))
-            if not terms(row.terms):
-                return None
-            code[at + 1] = target(row.target)
-        elif isinstance(row, Difference):
-            if row.left not in reg or row.right not in reg:
-                return None
-            left, right = reg[row.left], reg[row.right]
-            code.extend((_OP[Difference], target(row.target), left, right))
-        else:
-            names = (row.value, row.lo, row.hi)
-            if any(n not in reg for n in names):
-                return None
-            value, lo, hi = (reg[n] for n in names)
-            code.extend((_OP[Clip], target(row.target), value, lo, hi))
+    if not all(lowering.row(row) for row in spec.rows):
+        return None
     if any(n not in reg for n in ("u", "ua", "ut", "mu")):
         return None
     shifted = set(spec.state) - set(spec.assigned)
@@ -201,19 +294,24 @@ def lower_step(spec: KernelSpec) -> LoweredStep | None:
     if pred is None:
         return None
     signals = SignalRegisters(*(reg[n] for n in ("e", "lo", "hi", "u", "ua", "ut", "mu")), pred)
-    names = [""] * size[0]
-    for name, r in reg.items():
-        names[r] = name
     return LoweredStep(
         len(spec.state),
-        size[0],
+        lowering.size,
         tuple(code),
-        tuple(coef),
+        tuple(lowering.coef),
         signals,
         tuple(following),
         tuple(checked),
-        tuple(names),
+        register_names(reg, lowering.size),
     )
+
+
+def register_names(registers: dict[str, int], size: int) -> tuple[str, ...]:
+    """Each of ``size`` registers' name in ``registers``, ``""`` for one of no name."""
+    names = [""] * size
+    for name, r in registers.items():
+        names[r] = name
+    return tuple(names)
 
 
 class LoweredSum(NamedTuple):
@@ -225,18 +323,22 @@ class LoweredSum(NamedTuple):
 
 
 class LoweredRow(NamedTuple):
-    """One row of a :class:`LoweredStep` decoded (:func:`lowered_rows`).
+    """One row of a :class:`LoweredStep` (or of a memory step's section) decoded
+    (:func:`lowered_rows`).
 
     Attributes
     ----------
     operation : str
         Its operation, a key of :data:`OPCODES`.
     target : int
-        The register it assigns.
+        The register it assigns; for ``push``, the memory it appends to.
     operands : tuple
         ``(sum,)`` for ``linear`` and ``negated``, ``(base, sum)`` for ``subtracted``,
-        ``(left, right)`` for ``difference``, ``(value, lo, hi)`` for ``clip``: registers,
-        and each sum a :class:`LoweredSum`.
+        ``(left, right)`` for ``difference``, ``(value, lo, hi)`` for ``clip``, ``(memory,
+        back)`` for ``tap``, ``(value,)`` for ``push``, ``(value, coefficient)`` for
+        ``product`` and ``quotient``, ``(added, subtracted)`` for ``accumulated``, ``(flag,
+        then, otherwise)`` for ``select``: registers, memories' numbers, and each sum a
+        :class:`LoweredSum`.
     """
 
     operation: str
@@ -244,11 +346,15 @@ class LoweredRow(NamedTuple):
     operands: tuple
 
 
-def lowered_rows(lowered: LoweredStep) -> Iterator[LoweredRow]:
-    """The rows of ``lowered`` decoded, in order, each a :class:`LoweredRow`: its operation
-    (a key of :data:`OPCODES`), its target register and its operands, the base, left, right,
-    value, lo and hi registers as the operation takes them and, for a sum, a
-    :class:`LoweredSum`."""
+# the operations' registers (or memory and reach) after the target, for those of no sum
+_FIXED = {"difference": 2, "clip": 3, "tap": 2, "push": 1, "select": 3}
+
+
+def lowered_rows(lowered) -> Iterator[LoweredRow]:
+    """The rows of ``lowered`` (a :class:`LoweredStep`, or anything with its ``code`` and
+    ``coef``) decoded, in order, each a :class:`LoweredRow`: its operation (a key of
+    :data:`OPCODES`), its target register and its operands as the operation takes them,
+    each sum a :class:`LoweredSum`."""
     code, coef = lowered.code, lowered.coef
     pc = pk = 0
     ops = {v: k for k, v in OPCODES.items()}
@@ -269,9 +375,13 @@ def lowered_rows(lowered: LoweredStep) -> Iterator[LoweredRow]:
             base = code[pc]
             pc += 1
             yield LoweredRow(op, t, (base, summed()))
-        elif op == "difference":
-            yield LoweredRow(op, t, (code[pc], code[pc + 1]))
-            pc += 2
+        elif op == "accumulated":
+            added = summed()
+            yield LoweredRow(op, t, (added, summed()))
+        elif op in ("product", "quotient"):
+            yield LoweredRow(op, t, (code[pc], coef[pk]))
+            pc, pk = pc + 1, pk + 1
         else:
-            yield LoweredRow(op, t, (code[pc], code[pc + 1], code[pc + 2]))
-            pc += 3
+            n = _FIXED[op]
+            yield LoweredRow(op, t, tuple(code[pc : pc + n]))
+            pc += n

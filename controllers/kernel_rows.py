@@ -35,6 +35,7 @@ __all__ = [
     "Subtracted",
     "Terms",
     "linear_expression",
+    "linear_terms",
     "renamed_expression",
     "rendered",
     "tuple_source",
@@ -44,8 +45,9 @@ __all__ = [
 Terms = tuple[tuple[float, str], ...]
 
 
-def _terms(pairs: Iterable[tuple[float, str]]) -> Terms:
-    """The (c, x) pairs as stored: a tuple of (float, str)."""
+def linear_terms(pairs: Iterable[tuple[float, str]]) -> Terms:
+    """The (c, x) pairs as stored: a tuple of (float, str) (the rows' sums, and those of
+    :mod:`controllers.memory_rows`)."""
     return tuple((float(c), name) for c, name in pairs)
 
 
@@ -89,7 +91,7 @@ class Linear:
     terms: Terms
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "terms", _terms(self.terms))
+        object.__setattr__(self, "terms", linear_terms(self.terms))
 
     def source(self) -> str:
         """The statement, without indentation."""
@@ -121,7 +123,7 @@ class Subtracted:
     base: str | None = None
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "terms", _terms(self.terms))
+        object.__setattr__(self, "terms", linear_terms(self.terms))
 
     def source(self) -> str:
         """The statement, without indentation."""
@@ -183,7 +185,7 @@ class Grouped:
     terms: Terms
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "terms", _terms(self.terms))
+        object.__setattr__(self, "terms", linear_terms(self.terms))
 
 
 Expression = str | Terms | Grouped
@@ -191,7 +193,7 @@ Expression = str | Terms | Grouped
 
 def _expression(value) -> Expression:
     """A name, a :class:`Grouped` sum, or any iterable of (c, x) pairs as a sum."""
-    return value if isinstance(value, str | Grouped) else _terms(value)
+    return value if isinstance(value, str | Grouped) else linear_terms(value)
 
 
 def rendered(expr: Expression) -> str:
