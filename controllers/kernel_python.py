@@ -20,7 +20,7 @@ import weakref
 from collections.abc import Callable, Sequence
 
 from .errors import NonFiniteCommandError
-from .kernel_lowering import LoweredStep, lowered_rows
+from .kernel_lowering import LoweredRow, LoweredStep, lowered_rows
 from .kernel_rows import (
     Clip,
     KernelSpec,
@@ -37,6 +37,8 @@ __all__ = [
     "compile_plant",
     "compile_source",
     "lowered_source",
+    "memory_source",
+    "python_row",
     "refuse_nonfinite",
     "rows_source",
     "step_namespace",
@@ -87,9 +89,48 @@ def refuse_nonfinite(u: float, state: tuple[float, ...]) -> None:
     )
 
 
-def _python_terms(lowered: LoweredStep, regs: Sequence[int], coefs: Sequence[float]) -> str:
+def _python_terms(name: Callable[[int], str], regs: Sequence[int], coefs: Sequence[float]) -> str:
     """A lowered sum as Python source: the terms as :func:`linear_expression` writes them."""
-    return linear_expression((c, lowered.name(r)) for c, r in zip(coefs, regs, strict=True))
+    return linear_expression((c, name(r)) for c, r in zip(coefs, regs, strict=True))
+
+
+def _accumulated(name: Callable[[int], str], added, subtracted) -> str:
+    """``0.0 + c*x ... - c*x ...``: every term a product, left to right."""
+    parts = ["0.0"]
+    for sign, (regs, coefs) in (("+", added), ("-", subtracted)):
+        parts += [f"{sign} {c!r}*{name(r)}" for c, r in zip(coefs, regs, strict=True)]
+    return " ".join(parts)
+
+
+def python_row(row: LoweredRow, name: Callable[[int], str], memory: Callable[[int], str]) -> str:
+    """A lowered row (:func:`~controllers.kernel_lowering.lowered_rows`) as a Python
+    statement: ``name(r)`` writes register r, ``memory(m)`` memory m (a deque, oldest entry
+    first; an append first hands its oldest entry to ``keep``)."""
+    op, t, args = row
+    if op == "push":
+        m = memory(t)
+        return f"keep({m}[0]); {m}.append({name(args[0])})"
+    if op == "linear":
+        expr = _python_terms(name, *args[0])
+    elif op == "negated":
+        expr = f"-({_python_terms(name, *args[0])})"
+    elif op == "subtracted":
+        expr = f"{name(args[0])} - ({_python_terms(name, *args[1])})"
+    elif op == "difference":
+        expr = f"{name(args[0])} - {name(args[1])}"
+    elif op == "clip":
+        x, lo, hi = (name(r) for r in args)
+        expr = f"{lo} if {x} < {lo} else ({hi} if {x} > {hi} else {x})"
+    elif op == "tap":
+        expr = f"{memory(args[0])}[{-1 - args[1]}]"
+    elif op in ("product", "quotient"):
+        expr = f"{name(args[0])} {'*' if op == 'product' else '/'} {args[1]!r}"
+    elif op == "accumulated":
+        expr = _accumulated(name, *args)
+    else:  # select
+        flag, then, otherwise = (name(r) for r in args)
+        expr = f"{then} if {flag} else {otherwise}"
+    return f"{name(t)} = {expr}"
 
 
 def lowered_source(lowered: LoweredStep) -> str:
@@ -100,19 +141,7 @@ def lowered_source(lowered: LoweredStep) -> str:
     lines = ["def kernel(s, e, lo, hi, fault):"]
     if lowered.nstate:
         lines.append(f"    {', '.join(n(i) for i in range(lowered.nstate))}, = s")
-    for op, t, args in lowered_rows(lowered):
-        if op == "linear":
-            expr = _python_terms(lowered, *args[0])
-        elif op == "negated":
-            expr = f"-({_python_terms(lowered, *args[0])})"
-        elif op == "subtracted":
-            expr = f"{n(args[0])} - ({_python_terms(lowered, *args[1])})"
-        elif op == "difference":
-            expr = f"{n(args[0])} - {n(args[1])}"
-        else:
-            x, lo, hi = (n(r) for r in args)
-            expr = f"{lo} if {x} < {lo} else ({hi} if {x} > {hi} else {x})"
-        lines.append(f"    {n(t)} = {expr}")
+    lines += [f"    {python_row(row, n, str)}" for row in lowered_rows(lowered)]
     e, _, _, u, ua, ut, mu, pred = (n(r) for r in lowered.signals)
     lines += _epilogue(
         u,
@@ -230,3 +259,20 @@ def compile_loop(controller: KernelSpec, plant: KernelSpec, label: str) -> tuple
     lines.append(f"    return ({', '.join('c_' + c for c in cols)}), last")
     source = "\n".join(lines) + "\n"
     return source, compile_source(source, "run", label, {})
+
+
+def memory_source(lowered) -> str:
+    """The Python functions of a lowered memory step
+    (:class:`~controllers.memory_lowering.LoweredMemory`), written from its instruction lists
+    as the C extension's ``PeriodMemory`` and the exported C run them: ``start``, ``steady``
+    and ``learn`` of ``(r, m, keep)`` and ``commit`` of ``(r, m)``, on the registers ``r`` (a
+    list), the memories ``m`` (a list of deques, each full) and ``keep``, which takes each
+    append's dropped entry."""
+    memories = ", ".join(f"m{i}" for i in range(len(lowered.sizes)))
+    lines = [f"# registers r[i]; memories {memories}: {', '.join(lowered.memories)}"]
+    for part in ("start", "steady", "learn", "commit"):
+        lines += [f"def {part}(r, m, keep=None):", f"    {memories}, = m"]
+        rows = lowered_rows(getattr(lowered, part))
+        lines += [f"    {python_row(row, lambda i: f'r[{i}]', 'm{}'.format)}" for row in rows]
+        lines.append("")
+    return "\n".join(lines)

@@ -23,15 +23,19 @@ from collections import deque
 from collections.abc import Sequence
 from typing import NamedTuple
 
+from . import memory_lowering
 from .errors import ConfigurationError
 from .feedforward import ZPETCFeedforward
 from .kernel_c import c_extension, kernel_backend
+from .kernel_python import memory_source
+from .memory_lowering import MemoryNumbers
 
 __all__ = [
     "MemorySizes",
     "MemoryTaps",
     "PeriodMemory",
     "checked_memory_state",
+    "memory_numbers",
     "memory_sizes",
     "memory_taps",
     "period_memory",
@@ -69,35 +73,83 @@ def memory_taps(q: Sequence[float], period: int, lead: int, preview: int) -> Mem
     )
 
 
+def memory_numbers(
+    learn: ZPETCFeedforward, taps: MemoryTaps, gain: float, period: int
+) -> MemoryNumbers:
+    """The numbers of the period memory of ``learn`` (L), ``taps`` (Q's, :func:`memory_taps`)
+    and the gain ``gain`` (kr) on a period of ``period`` samples, as the C extension's
+    ``PeriodMemory`` and :func:`~controllers.memory_lowering.memory_program` take them."""
+    sizes = memory_sizes(learn, taps, period)
+    num, den = learn.design.numerator, learn.design.denominator
+    return MemoryNumbers(
+        tuple(num),
+        tuple(den),
+        sum(num),  # the rest level's ratio, as ZPETCFeedforward sums it (Python's float sum)
+        sum(den),
+        learn.preview,
+        tuple(taps.q),
+        tuple(taps.vback),
+        tuple(taps.leback),
+        float(gain),
+        sizes.v,
+        sizes.le,
+    )
+
+
+def _forget(dropped: float) -> None:
+    """A commit's append is not taken back: its dropped entry is not kept."""
+
+
+def _double(x) -> float:
+    """``x`` as a float, as the C memory's ``PyFloat_AsDouble`` takes it (a string refused)."""
+    if type(x) is float:
+        return x
+    if isinstance(x, str | bytes | bytearray):
+        raise TypeError(f"must be a real number, not {type(x).__name__}")
+    return float(x)
+
+
 class PeriodMemory:
-    """The period memory in Python: the reference the C one gives the bits of.
+    """The period memory in Python: its lowered rows
+    (:func:`~controllers.memory_lowering.memory_program`) run as the Python source
+    :func:`~controllers.kernel_python.memory_source` writes, on deques, with the C memory's
+    bits.
 
     Parameters
     ----------
     learn : ZPETCFeedforward
-        The learning filter L, on the errors' preview e(k - p) .. e(k).
+        The learning filter L, on the errors' preview e(k - p) .. e(k) (its numbers only: its
+        own state is not used).
     taps : MemoryTaps
         Q's taps and their reach (:func:`memory_taps`).
     gain : float
         kr.
     period : int
         N; V holds N + h entries, Le N + h + 1.
+
+    Raises
+    ------
+    ValueError
+        For taps that would read outside the memories.
     """
 
     def __init__(self, learn: ZPETCFeedforward, taps: MemoryTaps, gain: float, period: int):
-        self._learn, self._taps, self._gain = learn, tuple(zip(*taps, strict=True)), gain
         self.sizes = memory_sizes(learn, taps, period)
-        self._pending: tuple | None = None
+        lowered = memory_lowering.memory_program(*memory_numbers(learn, taps, gain, period))
+        self._lowered = lowered
+        namespace: dict = {}
+        exec(compile(memory_source(lowered), "<period memory>", "exec"), namespace)
+        self._start, self._steady, self._learn, self._commit = (
+            namespace[part] for part in ("start", "steady", "learn", "commit")
+        )
+        self._r = [0.0] * lowered.nreg
+        self._dropped: list[float] = []
         self.reset()
 
     def reset(self) -> None:
         """Every entry zero, the learning filter at rest."""
-        nv, nle, ne, _, _ = self.sizes
-        self._v = deque([0.0] * nv, maxlen=nv)  # v(k - 1) last
-        self._le = deque([0.0] * nle, maxlen=nle)  # Le(k - p) last, after a learn
-        self._e = deque([0.0] * ne, maxlen=ne)  # e(k - p) .. e(k)
-        self._learn.reset()
-        self._pending = None
+        self._m = [deque([0.0] * n, maxlen=n) for n in self._lowered.sizes]
+        self._started = self._pending = False
 
     def learn(self, e: float, refuse: bool) -> float | None:
         """v(k), the memory advanced by the error ``e`` = e(k) (to be committed or undone).
@@ -105,61 +157,65 @@ class PeriodMemory:
         With ``refuse`` true, a v(k) or a filtered error that is not finite takes the learn
         back and returns None: nothing of the error enters the memory.
         """
-        if self._pending is not None:  # a step that neither committed nor undid
+        e = _double(e)
+        if self._pending:  # a step that neither committed nor undid
             self.undo()
-        E = self._e
-        mark = (E[0], self._le[0], self._learn.mark())
-        E.append(e)
-        self._le.append(self._learn.step(E))
-        V, LE, kr = self._v, self._le, self._gain
-        held = learned = 0.0
-        for qi, back, j in self._taps:
-            held += qi * V[-back]
-            learned -= qi * kr * LE[-1 - j]
-        v = held + learned
-        self._pending = (mark, v, held)
-        if refuse and not (math.isfinite(v) and math.isfinite(LE[-1])):
+        lowered, r, m = self._lowered, self._r, self._m
+        self._dropped = dropped = []
+        r[lowered.e] = e
+        self._was_started = self._started
+        (self._steady if self._started else self._start)(r, m, dropped.append)
+        self._started = True
+        self._learn(r, m, dropped.append)
+        self._pending = True
+        if refuse and not all(math.isfinite(r[i]) for i in lowered.checked):
             self.undo()
             return None
-        return v
+        return r[lowered.result]
 
     def undo(self) -> None:
         """Take back the last :meth:`learn`, not yet committed."""
-        if self._pending is None:
+        if not self._pending:
             raise RuntimeError("undo() takes back a learn() not yet committed")
-        (e0, le0, learn), _, _ = self._pending
-        for memory, oldest in ((self._e, e0), (self._le, le0)):
-            memory.pop()
-            memory.appendleft(oldest)
-        self._learn.undo(learn)
-        self._pending = None
+        lowered = self._lowered
+        first = lowered.steady if self._was_started else lowered.start
+        pushes = first.pushes + lowered.learn.pushes
+        for memory, oldest in zip(reversed(pushes), reversed(self._dropped), strict=True):
+            self._m[memory].pop()
+            self._m[memory].appendleft(oldest)
+        self._started, self._pending = self._was_started, False
 
     def commit(self, saturated: bool) -> None:
         """Append to V the last :meth:`learn`'s v(k), or, while the inner loop saturates
         (``saturated``), its Q-filtered memory alone (the anti-windup)."""
-        if self._pending is None:
+        if not self._pending:
             raise RuntimeError("commit() follows a learn()")
-        _, v, held = self._pending
-        self._v.append(held if saturated else v)
-        self._pending = None
+        self._r[self._lowered.saturated] = 1.0 if saturated else 0.0
+        self._commit(self._r, self._m, _forget)
+        self._pending = False
 
     @property
     def last(self) -> float:
         """V[-1], the last entry committed: v(k - 1)."""
-        return self._v[-1]
+        return self._m[0][-1]
 
     def state(self) -> tuple:
-        """(V, Le, E, (S, U)): the entries, oldest first; S and U are the learning filter's
-        (:meth:`ZPETCFeedforward.state`), None before its first step."""
-        return tuple(self._v), tuple(self._le), tuple(self._e), self._learn.state()
+        """(V, Le, E, (S, U)): the entries, oldest first; S and U are the learning filter's,
+        None before its first step."""
+        parts = [tuple(m) for m in self._m]
+        kept = len(parts) - self._lowered.started
+        filled = parts[kept:] if self._started else [None] * (len(parts) - kept)
+        return (*parts[:kept], tuple(filled))
 
     def load(self, v, le, e, s, u) -> None:
         """The entries as :meth:`state` gives them (checked by :func:`checked_memory_state`)."""
-        nv, nle, ne, _, _ = self.sizes
-        self._v, self._le = deque(v, maxlen=nv), deque(le, maxlen=nle)
-        self._e = deque(e, maxlen=ne)
-        self._learn.load((s, u))
-        self._pending = None
+        self._started = s is not None
+        given = (v, le, e, s, u) if self._started else (v, le, e, None, None)
+        self._m = [
+            deque([0.0] * n if x is None else x, maxlen=n)
+            for x, n in zip(given, self._lowered.sizes, strict=True)
+        ]
+        self._pending = False
 
 
 class MemorySizes(NamedTuple):
@@ -248,18 +304,4 @@ def period_memory(learn: ZPETCFeedforward, taps: MemoryTaps, gain: float, period
     """
     if kernel_backend() != "c":
         return PeriodMemory(learn, taps, gain, period)
-    sizes = memory_sizes(learn, taps, period)
-    num, den = learn.design.numerator, learn.design.denominator
-    return c_extension.PeriodMemory(
-        list(num),
-        list(den),
-        sum(num),  # the rest level's ratio, as ZPETCFeedforward sums it (Python's float sum)
-        sum(den),
-        learn.preview,
-        list(taps.q),
-        list(taps.vback),
-        list(taps.leback),
-        float(gain),
-        sizes.v,
-        sizes.le,
-    )
+    return c_extension.PeriodMemory(*memory_numbers(learn, taps, gain, period))
