@@ -30,6 +30,13 @@ enum {
     OP_NEGATED = 2,     /* target n (reg)*n: target = -(sum) */
     OP_DIFFERENCE = 3,  /* target left right */
     OP_CLIP = 4,        /* target value lo hi */
+    /* the memory steps' (controllers.memory_rows), run by a PeriodMemory only */
+    OP_TAP = 5,         /* target memory back: target = memory[-1 - back] */
+    OP_PUSH = 6,        /* memory value: append, the oldest entry dropped (kept for undo) */
+    OP_PRODUCT = 7,     /* target value, one coefficient: target = value * c */
+    OP_QUOTIENT = 8,    /* target value, one coefficient: target = value / c */
+    OP_ACCUMULATED = 9, /* target n (reg)*n m (reg)*m: 0.0, += c*x n times, -= c*x m times */
+    OP_SELECT = 10,     /* target flag then otherwise */
 };
 
 typedef struct {
@@ -126,11 +133,77 @@ double_array(PyObject *seq, double **out, Py_ssize_t *n, const char *what)
     return status;
 }
 
+/* Every register index, operation, memory and coefficient count of the code within bounds:
+ * operations up to max_op, registers below nreg, memories below nring (sizes[m] entries
+ * each: a tap's reach below it, an append to one of at least one entry), exactly ncoef
+ * coefficients read. The appends are counted into *npush. */
+static int
+validate_code(const int *c, Py_ssize_t ncode, Py_ssize_t nreg, Py_ssize_t ncoef, int max_op,
+              const Py_ssize_t *sizes, Py_ssize_t nring, Py_ssize_t *npush)
+{
+#define REG(r) ((r) >= 0 && (r) < nreg)
+#define MEM(m) ((m) >= 0 && (m) < nring)
+    const int *end = c + ncode;
+    Py_ssize_t used = 0, pushes = 0;
+    while (c < end) {
+        if (end - c < 2)
+            return -1;
+        int op = *c++, t = *c++;
+        if (op < OP_LINEAR || op > max_op)
+            return -1;
+        if (op == OP_PUSH) {
+            if (!MEM(t) || sizes[t] < 1 || end - c < 1 || !REG(*c))
+                return -1;
+            c++;
+            pushes++;
+            continue;
+        }
+        if (!REG(t))
+            return -1;
+        if (op == OP_TAP) {
+            if (end - c < 2 || !MEM(c[0]) || c[1] < 0 || c[1] >= sizes[c[0]])
+                return -1;
+            c += 2;
+            continue;
+        }
+        int fixed = op == OP_SUBTRACTED ? 1
+                    : op == OP_DIFFERENCE ? 2
+                    : op == OP_CLIP || op == OP_SELECT ? 3
+                    : op == OP_PRODUCT || op == OP_QUOTIENT ? 1
+                    : 0;
+        if (end - c < fixed)
+            return -1;
+        for (int i = 0; i < fixed; i++, c++)
+            if (!REG(*c))
+                return -1;
+        if (op == OP_PRODUCT || op == OP_QUOTIENT)
+            used++;
+        int sums = op == OP_LINEAR || op == OP_SUBTRACTED || op == OP_NEGATED ? 1
+                   : op == OP_ACCUMULATED ? 2
+                   : 0;
+        for (int k = 0; k < sums; k++) {
+            if (c >= end || *c < 0 || end - c - 1 < *c)
+                return -1;
+            int n = *c++;
+            for (int i = 0; i < n; i++, c++)
+                if (!REG(*c))
+                    return -1;
+            used += n;
+        }
+    }
+    if (used != ncoef)
+        return -1;
+    *npush = pushes;
+    return 0;
+#undef MEM
+#undef REG
+}
+
 /* Every register index, operation and coefficient count of the program within bounds. */
 static int
 validate(Program *self, Py_ssize_t ncoef)
 {
-    Py_ssize_t nreg = self->nreg, used = 0;
+    Py_ssize_t nreg = self->nreg, npush;
 #define REG(r) ((r) >= 0 && (r) < nreg)
     /* Each bound alone first, so that no sum below can overflow. */
     if (self->nstate < 0 || self->nstate > 1000000 || nreg < 0 || nreg > 1000000)
@@ -148,30 +221,7 @@ validate(Program *self, Py_ssize_t ncoef)
     for (Py_ssize_t i = 0; i < self->nfresh; i++)
         if (!REG(self->fresh[i]))
             goto bad;
-    const int *c = self->code, *end = self->code + self->ncode;
-    while (c < end) {
-        if (end - c < 2)
-            goto bad;
-        int op = *c++, t = *c++;
-        if (!REG(t))
-            goto bad;
-        int fixed = op == OP_SUBTRACTED ? 1 : op == OP_DIFFERENCE ? 2 : op == OP_CLIP ? 3 : 0;
-        if (op < OP_LINEAR || op > OP_CLIP || end - c < fixed)
-            goto bad;
-        for (int i = 0; i < fixed; i++, c++)
-            if (!REG(*c))
-                goto bad;
-        if (op == OP_LINEAR || op == OP_SUBTRACTED || op == OP_NEGATED) {
-            if (c >= end || *c < 0 || end - c - 1 < *c)
-                goto bad;
-            int n = *c++;
-            for (int i = 0; i < n; i++, c++)
-                if (!REG(*c))
-                    goto bad;
-            used += n;
-        }
-    }
-    if (used != ncoef)
+    if (validate_code(self->code, self->ncode, nreg, ncoef, OP_CLIP, NULL, 0, &npush) < 0)
         goto bad;
     return 0;
 #undef REG
@@ -497,19 +547,14 @@ static PyTypeObject ProgramType = {
 /* ---- The plug-in RC's period memory (controllers.period_memory) ---------------------
  *
  * A PeriodMemory is the memory of controllers.learning_rc.ReferenceRepetitiveController:
- * the errors' preview E, the learning filter L (a ZPETC: its planned sequence S and its past
- * outputs U), the filtered errors Le and the period memory V, each a ring buffer of fixed
- * length, always full, as the Python reference (controllers.period_memory) keeps them in
- * deques. Its learn(e, refuse) is that reference's, operation for operation in the same
- * order:
- *
- *     E.append(e); S.append(e) (or, at the first step, S and U filled at rest on E[0]);
- *     w = 0.0; w += num[j] * S[-1 - j] ...; w -= den[i] * U[-i] ...; le = w / den[0];
- *     U.append(le); Le.append(le);
- *     held = learned = 0.0;  held += q_t * V[-vback_t]; learned -= q_t * kr * Le[-1 - leback_t];
- *     v = held + learned
- *
- * and its commit(saturated) appends held if saturated else v to V. */
+ * ring buffers of fixed length, always full (the memory V, the filtered errors Le, the
+ * errors' preview E, the learning filter's sequence S and past outputs U), and the program
+ * that steps them. The program is not written here: the constructor takes the memory's
+ * numbers and has controllers.memory_lowering.memory_program lower its rows (the same
+ * instruction lists the Python reference and the exported C are written from), then checks
+ * every register, memory and reach of it. Its learn(e, refuse) runs the section start (the
+ * first learn after a reset) or steady, then learn, keeping each append's dropped entry to
+ * take it back; its commit(saturated) runs the section commit. */
 
 typedef struct {
     double *buf;
@@ -605,78 +650,190 @@ ring_read(const Ring *r, PyObject *seq, double *out, const char *what)
     return status;
 }
 
+/* One section of a memory step (controllers.memory_lowering.LoweredSection). */
+typedef struct {
+    int *code;
+    double *coef;
+    Py_ssize_t ncode, ncoef, npush;
+} Section;
+
+enum { SEC_START, SEC_STEADY, SEC_LEARN, SEC_COMMIT, NSECTIONS };
+static const char *const section_names[NSECTIONS] = {"start", "steady", "learn", "commit"};
+
 typedef struct {
     PyObject_HEAD
-    Ring v, le, e, s, u;
-    double *num, *den, *q;
-    int *vback, *leback;
-    Py_ssize_t nnum, nden, ntap, preview;
-    double kr, sum_num, sum_den;
-    int started;
-    /* the learn not yet committed: what undo() needs, and what commit() appends */
-    int pending, was_started;
-    double e0, s0, u0, le0, v_new, held;
+    Ring *rings;
+    Py_ssize_t nring, nstarted; /* the last nstarted rings are filled by the start */
+    double *reg;
+    Py_ssize_t nreg;
+    Section sec[NSECTIONS];
+    int e_reg, sat_reg, result_reg;
+    int *checked;
+    Py_ssize_t nchecked;
+    /* the learn not yet committed: each append's ring and dropped entry, for undo() */
+    double *dropped;
+    int *dropped_ring;
+    Py_ssize_t ndropped;
+    int started, pending, was_started;
+    int tried; /* __init__ was called: a second call is refused */
     int ready; /* set once __init__ has validated and stored everything */
 } Memory;
 
 static void
 Memory_dealloc(Memory *self)
 {
-    Ring *rings[5] = {&self->v, &self->le, &self->e, &self->s, &self->u};
-    for (int i = 0; i < 5; i++)
-        PyMem_Free(rings[i]->buf);
-    PyMem_Free(self->num);
-    PyMem_Free(self->den);
-    PyMem_Free(self->q);
-    PyMem_Free(self->vback);
-    PyMem_Free(self->leback);
+    for (Py_ssize_t i = 0; self->rings != NULL && i < self->nring; i++)
+        PyMem_Free(self->rings[i].buf);
+    PyMem_Free(self->rings);
+    PyMem_Free(self->reg);
+    for (int i = 0; i < NSECTIONS; i++) {
+        PyMem_Free(self->sec[i].code);
+        PyMem_Free(self->sec[i].coef);
+    }
+    PyMem_Free(self->checked);
+    PyMem_Free(self->dropped);
+    PyMem_Free(self->dropped_ring);
     Py_TYPE(self)->tp_free((PyObject *)self);
 }
 
 #define MEMORY_LIMIT 10000000 /* entries of one ring at most */
 
+/* The int attribute `name` of obj into *out; -1 with Python's error set otherwise. */
+static int
+int_attribute(PyObject *obj, const char *name, Py_ssize_t *out)
+{
+    PyObject *x = PyObject_GetAttrString(obj, name);
+    if (x == NULL)
+        return -1;
+    *out = PyLong_AsSsize_t(x);
+    Py_DECREF(x);
+    return *out == -1 && PyErr_Occurred() ? -1 : 0;
+}
+
+/* The int sequence attribute `name` of obj as a new array (freed by the owner). */
+static int
+int_array_attribute(PyObject *obj, const char *name, int **out, Py_ssize_t *n)
+{
+    PyObject *x = PyObject_GetAttrString(obj, name);
+    if (x == NULL)
+        return -1;
+    int status = int_array(x, out, n, name);
+    Py_DECREF(x);
+    return status;
+}
+
+/* Section `which` of the lowered memory into self->sec[which]. */
+static int
+read_section(Memory *self, PyObject *lowered, int which)
+{
+    PyObject *sec = PyObject_GetAttrString(lowered, section_names[which]);
+    if (sec == NULL)
+        return -1;
+    Section *s = &self->sec[which];
+    int status = int_array_attribute(sec, "code", &s->code, &s->ncode);
+    if (status == 0) {
+        PyObject *coef = PyObject_GetAttrString(sec, "coef");
+        status = coef == NULL ? -1 : double_array(coef, &s->coef, &s->ncoef, "coef");
+        Py_XDECREF(coef);
+    }
+    Py_DECREF(sec);
+    return status;
+}
+
+/* The lowered memory's registers, memories and sections into self: 0, or -1 with Python's
+ * error set (ValueError for one out of bounds). */
+static int
+read_lowered(Memory *self, PyObject *lowered)
+{
+    Py_ssize_t nreg, nstarted, e, sat, result, nsizes;
+    int *sizes = NULL;
+    if (int_attribute(lowered, "nreg", &nreg) < 0 || int_attribute(lowered, "e", &e) < 0 ||
+        int_attribute(lowered, "saturated", &sat) < 0 ||
+        int_attribute(lowered, "result", &result) < 0 ||
+        int_attribute(lowered, "started", &nstarted) < 0 ||
+        int_array_attribute(lowered, "checked", &self->checked, &self->nchecked) < 0 ||
+        int_array_attribute(lowered, "sizes", &sizes, &nsizes) < 0) {
+        PyMem_Free(sizes);
+        return -1;
+    }
+    for (int i = 0; i < NSECTIONS; i++)
+        if (read_section(self, lowered, i) < 0) {
+            PyMem_Free(sizes);
+            return -1;
+        }
+#define REG(r) ((r) >= 0 && (r) < nreg)
+    int bad = nreg < 2 || nreg > 1000000 || !REG(e) || !REG(sat) || !REG(result) ||
+              nsizes < 1 || nsizes > 64 || nstarted < 0 || nstarted > nsizes;
+    for (Py_ssize_t i = 0; !bad && i < self->nchecked; i++)
+        bad = !REG(self->checked[i]);
+#undef REG
+    Py_ssize_t lengths[64];
+    for (Py_ssize_t i = 0; !bad && i < nsizes; i++) {
+        lengths[i] = sizes[i];
+        bad = sizes[i] < 0 || sizes[i] > MEMORY_LIMIT;
+    }
+    PyMem_Free(sizes);
+    bad = bad || lengths[0] < 1; /* V's newest entry is `last` */
+    for (int i = 0; !bad && i < NSECTIONS; i++)
+        bad = validate_code(self->sec[i].code, self->sec[i].ncode, nreg, self->sec[i].ncoef,
+                            OP_SELECT, lengths, nsizes, &self->sec[i].npush) < 0;
+    if (bad) {
+        PyErr_SetString(PyExc_ValueError,
+                        "a malformed period memory (a register, a memory's length, a tap's "
+                        "reach or a coefficient count out of bounds)");
+        return -1;
+    }
+    self->rings = PyMem_Calloc((size_t)nsizes, sizeof(Ring));
+    if (self->rings == NULL) {
+        PyErr_NoMemory();
+        return -1;
+    }
+    self->nring = nsizes;
+    for (Py_ssize_t i = 0; i < nsizes; i++)
+        if (ring_new(&self->rings[i], lengths[i]) < 0)
+            return -1;
+    Py_ssize_t first = self->sec[SEC_START].npush > self->sec[SEC_STEADY].npush
+                           ? self->sec[SEC_START].npush
+                           : self->sec[SEC_STEADY].npush;
+    Py_ssize_t most = first + self->sec[SEC_LEARN].npush;
+    self->reg = PyMem_Calloc((size_t)nreg, sizeof(double));
+    self->dropped = PyMem_Calloc((size_t)(most > 0 ? most : 1), sizeof(double));
+    self->dropped_ring = PyMem_Calloc((size_t)(most > 0 ? most : 1), sizeof(int));
+    if (self->reg == NULL || self->dropped == NULL || self->dropped_ring == NULL) {
+        PyErr_NoMemory();
+        return -1;
+    }
+    self->nreg = nreg;
+    self->nstarted = nstarted;
+    self->e_reg = (int)e;
+    self->sat_reg = (int)sat;
+    self->result_reg = (int)result;
+    return 0;
+}
+
 static int
 Memory_init(Memory *self, PyObject *args, PyObject *kwds)
 {
-    PyObject *num, *den, *q, *vback, *leback;
-    Py_ssize_t preview, nv, nle, ntap2, ntap3;
-    double sum_num, sum_den, kr;
-    if (!PyArg_ParseTuple(args, "OOddnOOOdnn", &num, &den, &sum_num, &sum_den, &preview, &q,
-                          &vback, &leback, &kr, &nv, &nle))
-        return -1;
-    if (self->ready || self->num != NULL) {
+    if (self->tried) {
         PyErr_SetString(PyExc_RuntimeError, "a PeriodMemory is initialized once");
         return -1;
     }
-    if (double_array(num, &self->num, &self->nnum, "num must be a sequence") < 0 ||
-        double_array(den, &self->den, &self->nden, "den must be a sequence") < 0 ||
-        double_array(q, &self->q, &self->ntap, "q must be a sequence") < 0 ||
-        int_array(vback, &self->vback, &ntap2, "vback must be a sequence") < 0 ||
-        int_array(leback, &self->leback, &ntap3, "leback must be a sequence") < 0)
+    self->tried = 1;
+    PyObject *module = PyImport_ImportModule("controllers.memory_lowering");
+    if (module == NULL)
         return -1;
-    int bad = self->nnum < 1 || self->nden < 1 || self->nnum > MEMORY_LIMIT ||
-              self->nden > MEMORY_LIMIT || self->den[0] == 0.0 || preview < 0 ||
-              preview >= MEMORY_LIMIT || self->ntap < 1 || ntap2 != self->ntap ||
-              ntap3 != self->ntap || nv < 1 || nv > MEMORY_LIMIT || nle < 1 ||
-              nle > MEMORY_LIMIT;
-    for (Py_ssize_t t = 0; !bad && t < self->ntap; t++)
-        bad = self->vback[t] < 1 || self->vback[t] > nv || self->leback[t] < 0 ||
-              self->leback[t] >= nle;
-    if (bad) {
-        PyErr_SetString(PyExc_ValueError,
-                        "a malformed period memory (a length, a tap's reach or the learning "
-                        "filter's leading coefficient out of bounds)");
+    PyObject *lower = PyObject_GetAttrString(module, "memory_program");
+    Py_DECREF(module);
+    if (lower == NULL)
         return -1;
-    }
-    Py_ssize_t ns = self->nnum > preview + 1 ? self->nnum : preview + 1;
-    if (ring_new(&self->v, nv) < 0 || ring_new(&self->le, nle) < 0 ||
-        ring_new(&self->e, preview + 1) < 0 || ring_new(&self->s, ns) < 0 ||
-        ring_new(&self->u, self->nden - 1) < 0)
+    PyObject *lowered = PyObject_Call(lower, args, kwds);
+    Py_DECREF(lower);
+    if (lowered == NULL)
         return -1;
-    self->preview = preview;
-    self->sum_num = sum_num;
-    self->sum_den = sum_den;
-    self->kr = kr;
+    int status = read_lowered(self, lowered);
+    Py_DECREF(lowered);
+    if (status < 0)
+        return -1;
     self->started = self->pending = 0;
     self->ready = 1;
     return 0;
@@ -692,17 +849,85 @@ memory_ready(Memory *self)
     return 0;
 }
 
-/* Take back the learn not yet committed. */
+/* Run section `which` on the registers and rings; with `keep`, each append's dropped entry
+ * is kept for undo() (the capacity counted at init). */
+static void
+memory_run(Memory *self, int which, int keep)
+{
+    const Section *sec = &self->sec[which];
+    const int *pc = sec->code, *end = sec->code + sec->ncode;
+    const double *pk = sec->coef;
+    double *reg = self->reg;
+    Ring *rings = self->rings;
+    while (pc < end) {
+        int op = *pc++, t = *pc++;
+        switch (op) {
+        case OP_LINEAR:
+            reg[t] = sum(&pc, &pk, reg);
+            break;
+        case OP_SUBTRACTED: {
+            double b = reg[*pc++];
+            reg[t] = b - sum(&pc, &pk, reg);
+            break;
+        }
+        case OP_NEGATED:
+            reg[t] = -sum(&pc, &pk, reg);
+            break;
+        case OP_DIFFERENCE:
+            reg[t] = reg[pc[0]] - reg[pc[1]];
+            pc += 2;
+            break;
+        case OP_CLIP: {
+            double x = reg[pc[0]], lo = reg[pc[1]], hi = reg[pc[2]];
+            reg[t] = x < lo ? lo : (x > hi ? hi : x);
+            pc += 3;
+            break;
+        }
+        case OP_TAP:
+            reg[t] = ring_back(&rings[pc[0]], pc[1]);
+            pc += 2;
+            break;
+        case OP_PUSH: {
+            double old = ring_push(&rings[t], reg[*pc++]);
+            if (keep) {
+                self->dropped[self->ndropped] = old;
+                self->dropped_ring[self->ndropped++] = t;
+            }
+            break;
+        }
+        case OP_PRODUCT:
+            reg[t] = reg[*pc++] * *pk++;
+            break;
+        case OP_QUOTIENT:
+            reg[t] = reg[*pc++] / *pk++;
+            break;
+        case OP_ACCUMULATED: {
+            double acc = 0.0;
+            int n = *pc++;
+            for (int i = 0; i < n; i++)
+                acc += *pk++ * reg[*pc++];
+            n = *pc++;
+            for (int i = 0; i < n; i++)
+                acc -= *pk++ * reg[*pc++];
+            reg[t] = acc;
+            break;
+        }
+        default: /* OP_SELECT, checked at init */
+            reg[t] = reg[pc[0]] != 0.0 ? reg[pc[1]] : reg[pc[2]];
+            pc += 3;
+            break;
+        }
+    }
+}
+
+/* Take back the learn not yet committed: its appends in reverse. */
 static void
 memory_undo(Memory *self)
 {
-    ring_pop(&self->le, self->le0);
-    ring_pop(&self->u, self->u0);
-    if (self->was_started)
-        ring_pop(&self->s, self->s0);
-    else
-        self->started = 0;
-    ring_pop(&self->e, self->e0);
+    for (Py_ssize_t i = self->ndropped - 1; i >= 0; i--)
+        ring_pop(&self->rings[self->dropped_ring[i]], self->dropped[i]);
+    self->ndropped = 0;
+    self->started = self->was_started;
     self->pending = 0;
 }
 
@@ -723,49 +948,22 @@ Memory_learn(Memory *self, PyObject *const *args, Py_ssize_t nargs)
         return NULL;
     if (self->pending) /* a step that neither committed nor undid: it never happened */
         memory_undo(self);
-    Ring *S = &self->s, *U = &self->u, *E = &self->e;
-    Py_ssize_t p = self->preview;
-    self->e0 = ring_push(E, e);
+    self->reg[self->e_reg] = e;
+    self->ndropped = 0;
     self->was_started = self->started;
-    if (!self->started) { /* the filter at rest on E[0], its sequence E preceded by it */
-        double r0 = ring_back(E, p);
-        double u0 = r0 * self->sum_num / self->sum_den;
-        Py_ssize_t rest = S->n - p - 1;
-        for (Py_ssize_t i = 0; i < rest; i++)
-            S->buf[i] = r0;
-        for (Py_ssize_t j = 0; j <= p; j++)
-            S->buf[rest + j] = ring_back(E, p - j);
-        S->start = 0;
-        for (Py_ssize_t i = 0; i < U->n; i++)
-            U->buf[i] = u0;
-        U->start = 0;
-        self->started = 1;
-    }
-    else
-        self->s0 = ring_push(S, e);
-    double w = 0.0;
-    for (Py_ssize_t j = 0; j < self->nnum; j++)
-        w += self->num[j] * ring_back(S, j);
-    for (Py_ssize_t i = 1; i < self->nden; i++)
-        w -= self->den[i] * ring_back(U, i - 1);
-    double le = w / self->den[0];
-    self->u0 = ring_push(U, le);
-    self->le0 = ring_push(&self->le, le);
-    double held = 0.0, learned = 0.0, kr = self->kr;
-    for (Py_ssize_t t = 0; t < self->ntap; t++) {
-        double qt = self->q[t];
-        held += qt * ring_back(&self->v, self->vback[t] - 1);
-        learned -= qt * kr * ring_back(&self->le, self->leback[t]);
-    }
-    double v = held + learned;
+    memory_run(self, self->started ? SEC_STEADY : SEC_START, 1);
+    self->started = 1;
+    memory_run(self, SEC_LEARN, 1);
     self->pending = 1;
-    self->v_new = v;
-    self->held = held;
-    if (refuse && !(isfinite(v) && isfinite(le))) {
-        memory_undo(self);
-        Py_RETURN_NONE;
+    if (refuse) {
+        for (Py_ssize_t i = 0; i < self->nchecked; i++) {
+            if (!isfinite(self->reg[self->checked[i]])) {
+                memory_undo(self);
+                Py_RETURN_NONE;
+            }
+        }
     }
-    return PyFloat_FromDouble(v);
+    return PyFloat_FromDouble(self->reg[self->result_reg]);
 }
 
 /* Initialized, with a learn not yet committed: 1; else 0, with RuntimeError `message`. */
@@ -797,7 +995,8 @@ Memory_commit(Memory *self, PyObject *saturated)
     int sat = PyObject_IsTrue(saturated);
     if (sat < 0)
         return NULL;
-    ring_push(&self->v, sat ? self->held : self->v_new);
+    self->reg[self->sat_reg] = sat ? 1.0 : 0.0;
+    memory_run(self, SEC_COMMIT, 0);
     self->pending = 0;
     Py_RETURN_NONE;
 }
@@ -807,11 +1006,25 @@ Memory_reset(Memory *self, PyObject *unused)
 {
     if (!memory_ready(self))
         return NULL;
-    Ring *rings[5] = {&self->v, &self->le, &self->e, &self->s, &self->u};
-    for (int i = 0; i < 5; i++)
-        ring_clear(rings[i]);
+    for (Py_ssize_t i = 0; i < self->nring; i++)
+        ring_clear(&self->rings[i]);
     self->started = self->pending = 0;
     Py_RETURN_NONE;
+}
+
+/* Rings first .. first + n - 1 as a tuple of tuples of floats, oldest entry first. */
+static PyObject *
+rings_tuple(Memory *self, Py_ssize_t first, Py_ssize_t n)
+{
+    PyObject *t = PyTuple_New(n);
+    for (Py_ssize_t i = 0; t != NULL && i < n; i++) {
+        PyObject *x = ring_tuple(&self->rings[first + i]);
+        if (x == NULL)
+            Py_CLEAR(t);
+        else
+            PyTuple_SET_ITEM(t, i, x);
+    }
+    return t;
 }
 
 static PyObject *
@@ -819,76 +1032,84 @@ Memory_state(Memory *self, PyObject *unused)
 {
     if (!memory_ready(self))
         return NULL;
-    PyObject *s = NULL, *u = NULL;
-    if (self->started) {
-        s = ring_tuple(&self->s);
-        u = s == NULL ? NULL : ring_tuple(&self->u);
-    }
+    Py_ssize_t kept = self->nring - self->nstarted;
+    PyObject *filled;
+    if (self->started)
+        filled = rings_tuple(self, kept, self->nstarted);
     else {
-        s = Py_None;
-        u = Py_None;
-        Py_INCREF(s);
-        Py_INCREF(u);
+        filled = PyTuple_New(self->nstarted);
+        for (Py_ssize_t i = 0; filled != NULL && i < self->nstarted; i++) {
+            Py_INCREF(Py_None);
+            PyTuple_SET_ITEM(filled, i, Py_None);
+        }
     }
-    PyObject *filter = u == NULL ? NULL : PyTuple_Pack(2, s, u);
-    Py_XDECREF(s);
-    Py_XDECREF(u);
-    if (filter == NULL)
+    PyObject *out = filled == NULL ? NULL : PyTuple_New(kept + 1);
+    for (Py_ssize_t i = 0; out != NULL && i < kept; i++) {
+        PyObject *x = ring_tuple(&self->rings[i]);
+        if (x == NULL)
+            Py_CLEAR(out);
+        else
+            PyTuple_SET_ITEM(out, i, x);
+    }
+    if (out == NULL) {
+        Py_XDECREF(filled);
         return NULL;
-    PyObject *v = ring_tuple(&self->v);
-    PyObject *le = v == NULL ? NULL : ring_tuple(&self->le);
-    PyObject *e = le == NULL ? NULL : ring_tuple(&self->e);
-    PyObject *out = e == NULL ? NULL : PyTuple_Pack(4, v, le, e, filter);
-    Py_XDECREF(v);
-    Py_XDECREF(le);
-    Py_XDECREF(e);
-    Py_DECREF(filter);
+    }
+    PyTuple_SET_ITEM(out, kept, filled);
     return out;
 }
 
 static PyObject *
 Memory_load(Memory *self, PyObject *args)
 {
-    PyObject *v, *le, *e, *s, *u;
-    if (!PyArg_ParseTuple(args, "OOOOO", &v, &le, &e, &s, &u))
-        return NULL;
     if (!memory_ready(self))
         return NULL;
-    if ((s == Py_None) != (u == Py_None)) {
+    Py_ssize_t n = self->nring, kept = n - self->nstarted;
+    if (PyTuple_GET_SIZE(args) != n) {
+        PyErr_Format(PyExc_TypeError, "load() takes %zd memories (%zd given)", n,
+                     PyTuple_GET_SIZE(args));
+        return NULL;
+    }
+    int nones = 0;
+    for (Py_ssize_t i = kept; i < n; i++)
+        nones += PyTuple_GET_ITEM(args, i) == Py_None;
+    if (nones != 0 && nones != self->nstarted) {
         PyErr_SetString(PyExc_ValueError, "the learning filter's S and U are both None or neither");
         return NULL;
     }
     /* every entry read aside first: a refused load leaves the memory as it was */
-    Ring *rings[5] = {&self->v, &self->le, &self->e, &self->s, &self->u};
-    PyObject *given[5] = {v, le, e, s, u};
-    const char *what[5] = {"V", "Le", "E", "S", "U"};
-    double *read[5] = {NULL, NULL, NULL, NULL, NULL};
-    int nrings = s == Py_None ? 3 : 5, failed = 0;
-    for (int i = 0; i < nrings && !failed; i++) {
-        read[i] = PyMem_Malloc(sizeof(double) * (rings[i]->n > 0 ? rings[i]->n : 1));
+    static const char *const what[5] = {"V", "Le", "E", "S", "U"};
+    Py_ssize_t nread = nones ? kept : n;
+    double **read = PyMem_Calloc((size_t)n, sizeof(double *));
+    int failed = read == NULL;
+    if (failed)
+        PyErr_NoMemory();
+    for (Py_ssize_t i = 0; i < nread && !failed; i++) {
+        Ring *r = &self->rings[i];
+        read[i] = PyMem_Malloc(sizeof(double) * (size_t)(r->n > 0 ? r->n : 1));
         if (read[i] == NULL) {
             PyErr_NoMemory();
             failed = 1;
         }
-        else if (ring_read(rings[i], given[i], read[i], what[i]) < 0)
+        else if (ring_read(r, PyTuple_GET_ITEM(args, i), read[i], i < 5 ? what[i] : "a memory") <
+                 0)
             failed = 1;
     }
     if (!failed) {
-        for (int i = 0; i < nrings; i++) {
-            double *old = rings[i]->buf;
-            rings[i]->buf = read[i];
-            rings[i]->start = 0;
+        for (Py_ssize_t i = 0; i < nread; i++) {
+            double *old = self->rings[i].buf;
+            self->rings[i].buf = read[i];
+            self->rings[i].start = 0;
             read[i] = old;
         }
-        if (nrings == 3) {
-            ring_clear(&self->s);
-            ring_clear(&self->u);
-        }
-        self->started = nrings == 5;
+        for (Py_ssize_t i = nread; i < n; i++)
+            ring_clear(&self->rings[i]);
+        self->started = nones == 0;
         self->pending = 0;
     }
-    for (int i = 0; i < 5; i++)
+    for (Py_ssize_t i = 0; read != NULL && i < n; i++)
         PyMem_Free(read[i]);
+    PyMem_Free(read);
     if (failed)
         return NULL;
     Py_RETURN_NONE;
@@ -899,7 +1120,7 @@ Memory_last(Memory *self, void *closure)
 {
     if (!memory_ready(self))
         return NULL;
-    return PyFloat_FromDouble(ring_back(&self->v, 0));
+    return PyFloat_FromDouble(ring_back(&self->rings[0], 0));
 }
 
 static PyMethodDef Memory_methods[] = {
@@ -928,7 +1149,9 @@ static PyTypeObject MemoryType = {
     .tp_basicsize = sizeof(Memory),
     .tp_dealloc = (destructor)Memory_dealloc,
     .tp_flags = Py_TPFLAGS_DEFAULT,
-    .tp_doc = "The plug-in RC's period memory and learning filter (controllers.period_memory).",
+    .tp_doc = "The plug-in RC's period memory and learning filter (controllers.period_memory): "
+              "PeriodMemory(num, den, sum_num, sum_den, preview, q, vback, leback, kr, nv, nle), "
+              "its program lowered by controllers.memory_lowering.memory_program.",
     .tp_methods = Memory_methods,
     .tp_getset = Memory_getset,
     .tp_init = (initproc)Memory_init,
