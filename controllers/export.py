@@ -36,13 +36,8 @@ from pathlib import Path
 
 from .base import LinearController
 from .errors import ConfigurationError
-from .export_memory import (
-    c_double,
-    memory_design,
-    memory_fields,
-    memory_functions,
-    memory_init,
-)
+from .export_memory import memory_design, memory_fields, memory_functions, memory_init
+from .export_rows import c_double, c_row
 from .feedforward import FeedforwardController, VelocityFeedforward, ZPETCFeedforward
 from .kernel import LoweredStep, lower_step, lowered_rows
 from .learning_rc import ReferenceRepetitiveController
@@ -119,43 +114,9 @@ class CExport:
         )
 
 
-def _term(c: float, reg: int) -> str:
-    if c == 1.0:
-        return f"r[{reg}]"
-    if c == -1.0:
-        return f"-r[{reg}]"
-    return f"{c_double(c)} * r[{reg}]"
-
-
-def _sum(regs, coefs) -> str:
-    """A lowered sum as C: left to right, as the interpreter's acc += ... (0.0 for none)."""
-    if not regs:
-        return "0.0"
-    return " + ".join(_term(c, r) for c, r in zip(coefs, regs, strict=True))
-
-
 def _rows(lowered: LoweredStep) -> list[str]:
     """The rows as C statements on the register array r."""
-    out = []
-    for op, t, args in lowered_rows(lowered):
-        if op == "linear":
-            (total,) = args
-            out.append(f"r[{t}] = {_sum(*total)};")
-        elif op == "subtracted":
-            base, total = args
-            out.append(f"r[{t}] = r[{base}] - ({_sum(*total)});")
-        elif op == "negated":
-            (total,) = args
-            out.append(f"r[{t}] = -({_sum(*total)});")
-        elif op == "difference":
-            left, right = args
-            out.append(f"r[{t}] = r[{left}] - r[{right}];")
-        else:
-            x, lo, hi = args
-            out.append(
-                f"r[{t}] = r[{x}] < r[{lo}] ? r[{lo}] : r[{x}] > r[{hi}] ? r[{hi}] : r[{x}];"
-            )
-    return out
+    return [c_row(row, None, None) for row in lowered_rows(lowered)]
 
 
 def check_exportable(controller) -> LinearController:
