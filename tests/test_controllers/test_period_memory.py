@@ -5,6 +5,7 @@ inputs (held and refused), overflows, snapshots, restores and resets, and every 
 every memory entry must be the same double. The C type itself refuses what it cannot run,
 and the plug-in RC exported as C (controllers.export_memory) steps with the same bits."""
 
+import dataclasses
 import math
 import struct
 
@@ -18,10 +19,18 @@ from controllers import (
     NonFiniteCommandError,
     NonFiniteMeasurementError,
     PIDController,
+    memory_lowering,
 )
 from controllers.export import export_c
 from controllers.feedforward import FeedforwardController, ZPETCFeedforward
-from controllers.kernel import KERNELS_VARIABLE, c_extension
+from controllers.kernel import (
+    KERNELS_VARIABLE,
+    OPCODES,
+    LoweredRow,
+    LoweredSum,
+    c_extension,
+    lowered_rows,
+)
 from controllers.learning_rc import ReferenceRepetitiveController, closed_loop_plant, lowpass_q
 from controllers.period_memory import PeriodMemory, memory_taps, period_memory
 
@@ -306,3 +315,69 @@ def test_the_exported_plug_in_rc_steps_as_the_python_one_to_the_bit(plant, feedf
     applied, state, _ = _c_run(lib, y, r_arg, n, len(rc.inner.state))
     assert applied.tobytes() == expected.tobytes()
     assert state.tobytes() == np.array(rc.inner.state).tobytes()
+
+
+def _encoded(rows):
+    """Decoded rows of a memory section (lowered_rows) encoded again: its code and coef."""
+    code, coef = [], []
+    for op, t, args in rows:
+        code += [OPCODES[op], t]
+        if op in ("linear", "accumulated"):
+            for regs, coefs in args:
+                code += [len(regs), *regs]
+                coef += coefs
+        elif op in ("product", "quotient"):
+            code.append(args[0])
+            coef.append(args[1])
+        else:
+            code += args
+    return tuple(code), tuple(coef)
+
+
+@needs_cc
+def test_a_sum_reordered_in_the_memory_s_lowering_changes_all_three_together(monkeypatch, tmp_path):
+    """The Python memory, the C extension's and the exported C are written from one lowering
+    (memory_lowering.memory_program): the longest sum of the learn's rows (the Q-weighted
+    reads of V) summed in reverse changes the bits of all three, and they still agree."""
+    honest = memory_lowering.memory_program
+
+    def reordered(*numbers):
+        lowered = honest(*numbers)
+        rows = list(lowered_rows(lowered.learn))
+        assert _encoded(rows) == lowered.learn[:2]
+        longest = max(
+            (i for i, r in enumerate(rows) if r.operation == "accumulated"),
+            key=lambda i: len(rows[i].operands[0].registers),
+        )
+        op, t, (added, subtracted) = rows[longest]
+        assert len(added.registers) == 11  # Q's taps
+        rows[longest] = LoweredRow(
+            op, t, (LoweredSum(added.registers[::-1], added.coefficients[::-1]), subtracted)
+        )
+        code, coef = _encoded(rows)
+        return dataclasses.replace(lowered, learn=lowered.learn._replace(code=code, coef=coef))
+
+    n = 1200
+    reference = 0.02 * np.sin(2 * np.pi * np.arange(n) / 40)
+    y = reference + 0.002 * np.random.default_rng(5).standard_normal(n)
+    y[300:320] += 0.5
+
+    def applied(where):
+        out = []
+        for backend in ("c", "python"):
+            monkeypatch.setenv(KERNELS_VARIABLE, backend)
+            controller = _rc("hold")
+            assert isinstance(controller._memory, (c_extension.PeriodMemory, PeriodMemory))
+            out.append(_previewed_run(controller, y, reference, 0)[0].tobytes())
+        monkeypatch.delenv(KERNELS_VARIABLE)
+        (tmp_path / where).mkdir()
+        lib = _compiled(export_c(_rc("hold"), "rc"), tmp_path / where)
+        out.append(_c_run(lib, y, reference, n, 3)[0].tobytes())
+        return out
+
+    before = applied("honest")
+    monkeypatch.setattr(memory_lowering, "memory_program", reordered)
+    after = applied("reordered")
+    assert before[0] == before[1] == before[2]
+    assert after[0] == after[1] == after[2]
+    assert after[0] != before[0]
