@@ -18,6 +18,10 @@ work. The pieces, one module each:
 - :mod:`controllers.kernel_c`: the C extension's program and the choice of backend
   (:func:`kernel_backend`, :data:`KERNELS_VARIABLE`).
 
+The plug-in RC's period memory is lowered the same way (:class:`RowLowering`), from the rows
+of :mod:`controllers.memory_rows` (ring-buffer reads and appends) that
+:mod:`controllers.memory_lowering` writes.
+
 This module holds :func:`compile_step`, which joins them, and keeps every name of the
 pieces importable from here.
 """

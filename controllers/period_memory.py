@@ -12,8 +12,11 @@ takes the learn back when the inner loop refuses the step.
 
 :class:`PeriodMemory` is the reference, in Python with deques. Where the C extension is built
 (:func:`controllers.kernel.kernel_backend`), the memory is ``controllers._ckernel.PeriodMemory``
-instead: ring buffers of the same lengths, the same IEEE operations in the same order, the
-same bits (tests/test_controllers/test_period_memory.py steps both side by side).
+instead: ring buffers of the same lengths. Neither writes the memory's arithmetic: both run
+the one lowering of its rows (:func:`controllers.memory_lowering.memory_program`), which the
+exported C (:mod:`controllers.export_memory`) is written from too, so the three do the same
+IEEE operations in the same order and give the same bits
+(tests/test_controllers/test_period_memory.py steps them side by side).
 """
 
 from __future__ import annotations
