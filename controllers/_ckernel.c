@@ -1078,7 +1078,6 @@ Memory_load(Memory *self, PyObject *args)
         return NULL;
     }
     /* every entry read aside first: a refused load leaves the memory as it was */
-    static const char *const what[5] = {"V", "Le", "E", "S", "U"};
     Py_ssize_t nread = nones ? kept : n;
     double **read = PyMem_Calloc((size_t)n, sizeof(double *));
     int failed = read == NULL;
@@ -1091,8 +1090,7 @@ Memory_load(Memory *self, PyObject *args)
             PyErr_NoMemory();
             failed = 1;
         }
-        else if (ring_read(r, PyTuple_GET_ITEM(args, i), read[i], i < 5 ? what[i] : "a memory") <
-                 0)
+        else if (ring_read(r, PyTuple_GET_ITEM(args, i), read[i], "each memory") < 0)
             failed = 1;
     }
     if (!failed) {

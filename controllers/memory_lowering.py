@@ -152,12 +152,13 @@ class LoweredMemory:
     over registers, what the Python reference, the C extension's ``PeriodMemory`` and the
     exported C run.
 
-    Registers 0 and 1 hold the inputs ``e`` and ``saturated``; the registers keep their
-    values from a learn to its commit.
+    The registers keep their values from a learn to its commit.
 
     Attributes
     ----------
     nreg : the registers in all.
+    e, saturated : the registers of the inputs, the error and the saturation flag (1.0 or
+        0.0).
     sizes : each memory's length (:data:`MEMORY_NAMES`).
     started : how many of the memories, the last ones, the start section fills.
     start, steady, learn, commit : the sections (:class:`LoweredSection`).
@@ -168,6 +169,8 @@ class LoweredMemory:
     """
 
     nreg: int
+    e: int
+    saturated: int
     sizes: tuple[int, ...]
     started: int
     start: LoweredSection
@@ -178,10 +181,6 @@ class LoweredMemory:
     checked: tuple[int, ...]
     names: tuple[str, ...]
     memories: tuple[str, ...]
-
-    # the inputs' registers
-    e = 0
-    saturated = 1
 
     @property
     def undo_size(self) -> int:
@@ -225,6 +224,8 @@ def lower_memory(spec: MemorySpec) -> LoweredMemory:
         raise ValueError("the memory step's result or checked names are not assigned")
     return LoweredMemory(
         lowering.size,
+        inputs["e"],
+        inputs["saturated"],
         tuple(n for _, n in spec.memories),
         spec.started,
         start,

@@ -381,3 +381,45 @@ def test_a_sum_reordered_in_the_memory_s_lowering_changes_all_three_together(mon
     assert before[0] == before[1] == before[2]
     assert after[0] == after[1] == after[2]
     assert after[0] != before[0]
+
+
+def test_the_c_memory_refuses_a_malformed_program_instead_of_crashing(monkeypatch):
+    """The C type checks every register, memory, reach, operation and coefficient count of
+    the program it is given, whatever built it."""
+    honest = memory_lowering.memory_program
+    args = _memory_args()
+    good = honest(*args)
+
+    def learn_rows(lowered, change):
+        rows = [change(row) for row in lowered_rows(lowered.learn)]
+        code, coef = _encoded(rows)
+        return dataclasses.replace(lowered, learn=lowered.learn._replace(code=code, coef=coef))
+
+    def tap_beyond(row):  # a read one entry past its memory
+        if row.operation != "tap":
+            return row
+        memory, _ = row.operands
+        return row._replace(operands=(memory, good.sizes[memory]))
+
+    def pushed_to(memory):
+        return lambda row: row._replace(target=memory) if row.operation == "push" else row
+
+    section = good.learn
+    for change in (
+        lambda m: dataclasses.replace(m, nreg=1),
+        lambda m: dataclasses.replace(m, result=m.nreg),
+        lambda m: dataclasses.replace(m, checked=(-1,)),
+        lambda m: dataclasses.replace(m, sizes=(0, *m.sizes[1:])),  # V of no entry
+        lambda m: dataclasses.replace(m, sizes=(*m.sizes, -1)),
+        lambda m: dataclasses.replace(m, started=len(m.sizes) + 1),
+        lambda m: dataclasses.replace(m, learn=section._replace(code=section.code[:-1])),
+        lambda m: dataclasses.replace(m, learn=section._replace(coef=section.coef[:-1])),
+        lambda m: dataclasses.replace(m, learn=section._replace(code=(11, 0, *section.code))),
+        lambda m: learn_rows(m, tap_beyond),
+        lambda m: learn_rows(m, pushed_to(len(m.sizes))),  # a memory it does not have
+    ):
+        monkeypatch.setattr(memory_lowering, "memory_program", lambda *a, c=change: c(honest(*a)))
+        with pytest.raises(ValueError):
+            c_extension.PeriodMemory(*args)
+    monkeypatch.setattr(memory_lowering, "memory_program", honest)
+    assert c_extension.PeriodMemory(*args).state() is not None
