@@ -31,7 +31,7 @@ enum {
     OP_DIFFERENCE = 3,  /* target left right */
     OP_CLIP = 4,        /* target value lo hi */
     /* the memory steps' (controllers.memory_rows), run by a PeriodMemory only */
-    OP_TAP = 5,         /* target memory back: target = memory[-1 - back] */
+    OP_TAP = 5,         /* n (target memory back)*n: each target = memory[-1 - back] */
     OP_PUSH = 6,        /* memory value: append, the oldest entry dropped (kept for undo) */
     OP_PRODUCT = 7,     /* target value, one coefficient: target = value * c */
     OP_QUOTIENT = 8,    /* target value, one coefficient: target = value / c */
@@ -151,6 +151,14 @@ validate_code(const int *c, Py_ssize_t ncode, Py_ssize_t nreg, Py_ssize_t ncoef,
         int op = *c++, t = *c++;
         if (op < OP_LINEAR || op > max_op)
             return -1;
+        if (op == OP_TAP) { /* t reads: each a target, a memory and a reach */
+            if (t < 1 || (end - c) / 3 < t)
+                return -1;
+            for (int i = 0; i < t; i++, c += 3)
+                if (!REG(c[0]) || !MEM(c[1]) || c[2] < 0 || c[2] >= sizes[c[1]])
+                    return -1;
+            continue;
+        }
         if (op == OP_PUSH) {
             if (!MEM(t) || sizes[t] < 1 || end - c < 1 || !REG(*c))
                 return -1;
@@ -160,12 +168,6 @@ validate_code(const int *c, Py_ssize_t ncode, Py_ssize_t nreg, Py_ssize_t ncoef,
         }
         if (!REG(t))
             return -1;
-        if (op == OP_TAP) {
-            if (end - c < 2 || !MEM(c[0]) || c[1] < 0 || c[1] >= sizes[c[0]])
-                return -1;
-            c += 2;
-            continue;
-        }
         int fixed = op == OP_SUBTRACTED ? 1
                     : op == OP_DIFFERENCE ? 2
                     : op == OP_CLIP || op == OP_SELECT ? 3
@@ -883,9 +885,9 @@ memory_run(Memory *self, int which, int keep)
             pc += 3;
             break;
         }
-        case OP_TAP:
-            reg[t] = ring_back(&rings[pc[0]], pc[1]);
-            pc += 2;
+        case OP_TAP: /* t reads */
+            for (int i = 0; i < t; i++, pc += 3)
+                reg[pc[0]] = ring_back(&rings[pc[1]], pc[2]);
             break;
         case OP_PUSH: {
             double old = ring_push(&rings[t], reg[*pc++]);

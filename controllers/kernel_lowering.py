@@ -72,7 +72,10 @@ class LoweredStep:
     (:data:`OPCODES`) and its target register, then: for a sum (linear, negated), its count of
     terms and their registers (the coefficients, in order, in ``coef``); for a subtraction,
     the base register before the sum; for a difference, the left and right registers; for a
-    clip, the value's, the lower bound's and the upper bound's.
+    clip, the value's, the lower bound's and the upper bound's. (A memory step's rows:
+    :class:`~controllers.memory_lowering.LoweredMemory`; its reads of memories in a row are
+    one instruction, the operation, their count, then each read's target, memory and
+    reach.)
 
     Attributes
     ----------
@@ -160,8 +163,13 @@ class RowLowering:
             self.registers.setdefault(name, len(self.registers))
         self.size = len(self.registers)
         self.memories = {name: (i, n) for i, (name, n) in enumerate(memories)}
+        self.begin()
+
+    def begin(self) -> None:
+        """A new instruction list (``code`` and ``coef`` empty), the registers kept."""
         self.code: list[int] = []
         self.coef: list[float] = []
+        self._taps: int | None = None  # where the count of the reads just written is
 
     def target(self, name: str) -> int:
         """The register of ``name``, allocated at its first assignment."""
@@ -199,6 +207,7 @@ class RowLowering:
         it is assigned, a coefficient not finite, a division by zero, a memory it does not
         hold or reads beyond)."""
         code, op = self.code, _OP[type(row)]
+        taps, self._taps = self._taps, None
         if isinstance(row, Linear | Subtracted):
             at = len(code)
             if isinstance(row, Linear):
@@ -226,7 +235,12 @@ class RowLowering:
             if isinstance(row, Tap):
                 if memory is None or not 0 <= row.back < size:
                     return False
-                code.extend((op, self.target(row.target), memory, row.back))
+                if taps is None:  # reads in a row are one instruction: op, count, triples
+                    taps = len(code) + 1
+                    code.extend((op, 0))
+                code[taps] += 1
+                code.extend((self.target(row.target), memory, row.back))
+                self._taps = taps
                 return True
             value = self.read(row.value)
             if memory is None or size < 1 or value is None:
@@ -347,7 +361,7 @@ class LoweredRow(NamedTuple):
 
 
 # the operations' registers (or memory and reach) after the target, for those of no sum
-_FIXED = {"difference": 2, "clip": 3, "tap": 2, "push": 1, "select": 3}
+_FIXED = {"difference": 2, "clip": 3, "push": 1, "select": 3}
 
 
 def lowered_rows(lowered) -> Iterator[LoweredRow]:
@@ -381,6 +395,10 @@ def lowered_rows(lowered) -> Iterator[LoweredRow]:
         elif op in ("product", "quotient"):
             yield LoweredRow(op, t, (code[pc], coef[pk]))
             pc, pk = pc + 1, pk + 1
+        elif op == "tap":  # t reads, each its target, memory and reach
+            for i in range(pc, pc + 3 * t, 3):
+                yield LoweredRow(op, code[i], (code[i + 1], code[i + 2]))
+            pc += 3 * t
         else:
             n = _FIXED[op]
             yield LoweredRow(op, t, tuple(code[pc : pc + n]))

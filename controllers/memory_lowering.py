@@ -205,7 +205,7 @@ def lower_memory(spec: MemorySpec) -> LoweredMemory:
     inputs = dict(lowering.registers)
 
     def section(rows, name: str) -> LoweredSection:
-        lowering.code, lowering.coef = [], []
+        lowering.begin()
         for row in rows:
             if not lowering.row(row):
                 raise ValueError(f"the memory step's {name} cannot be lowered at {row!r}")

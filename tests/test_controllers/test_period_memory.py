@@ -319,8 +319,16 @@ def test_the_exported_plug_in_rc_steps_as_the_python_one_to_the_bit(plant, feedf
 
 def _encoded(rows):
     """Decoded rows of a memory section (lowered_rows) encoded again: its code and coef."""
-    code, coef = [], []
+    code, coef, taps = [], [], None
     for op, t, args in rows:
+        if op == "tap":  # reads in a row: one instruction, their count and triples
+            if taps is None:
+                taps = len(code) + 1
+                code += [OPCODES[op], 0]
+            code[taps] += 1
+            code += [t, *args]
+            continue
+        taps = None
         code += [OPCODES[op], t]
         if op in ("linear", "accumulated"):
             for regs, coefs in args:
