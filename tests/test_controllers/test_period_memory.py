@@ -207,7 +207,8 @@ def _memory_args(**changed):
     return tuple(args.values())
 
 
-def test_the_c_memory_is_the_one_period_memory_builds():
+def test_the_c_memory_is_the_one_period_memory_builds(monkeypatch):
+    monkeypatch.delenv("GANTRY_KERNELS", raising=False)  # the default backend: C where built
     learn = _learn()
     taps = memory_taps((0.25, 0.5, 0.25), 12, 0, learn.preview)
     memory = period_memory(learn, taps, 0.6, 12)
