@@ -5,7 +5,7 @@ The Python kernel's source (:func:`controllers.kernel_python.lowered_source`), t
 extension's program (:mod:`controllers.kernel_c`) and the exported C
 (:mod:`controllers.export`) are all written from it, so that they sum the same terms in the
 same order. The operations' numbers (:data:`OPCODES`) are the C interpreter's
-(``controllers/_ckernel.c``; tests/test_controllers/test_export.py reads them there).
+(``controllers/_ckernel.h``; tests/test_controllers/test_export.py reads them there).
 """
 
 from __future__ import annotations
@@ -104,7 +104,7 @@ class LoweredStep:
         return given or f"_t{reg}"
 
 
-# The operations of a lowered row (controllers/_ckernel.c has the same numbers): those of a
+# The operations of a lowered row (controllers/_ckernel.h has the same numbers): those of a
 # controller's step, then those of a memory step (controllers.memory_rows).
 OPCODES = {
     "linear": 0,

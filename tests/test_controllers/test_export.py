@@ -192,11 +192,11 @@ def test_what_cannot_be_written_as_c_is_refused_by_name():
 
 
 def test_the_c_kernels_opcodes_are_the_lowering_s():
-    """The C interpreter's opcodes are the lowering's (OPCODES): read from its source."""
+    """The C interpreter's opcodes are the lowering's (OPCODES): read from its header."""
     from pathlib import Path
 
     from controllers.kernel import OPCODES
 
-    source = (Path(__file__).parents[2] / "controllers" / "_ckernel.c").read_text()
+    source = (Path(__file__).parents[2] / "controllers" / "_ckernel.h").read_text()
     found = {m[0].lower(): int(m[1]) for m in re.findall(r"OP_(\w+) = (\d+)", source)}
     assert found == OPCODES

@@ -1,4 +1,4 @@
-"""The plug-in RC's period memory in C (controllers/_ckernel.c's PeriodMemory) gives the
+"""The plug-in RC's period memory in C (controllers/_ckernel_memory.c's PeriodMemory) gives the
 Python reference's bits (controllers.period_memory.PeriodMemory): two plug-in RCs, one
 built on either backend, are stepped side by side through saturation, tracking, non-finite
 inputs (held and refused), overflows, snapshots, restores and resets, and every signal and
