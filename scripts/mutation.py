@@ -98,7 +98,9 @@ def _config(module: str, tests: list[str]) -> str:
             'source_paths = ["gantry_sim", "controllers"]',
             f"only_mutate = {toml_list([module])}",
             f"also_copy = {toml_list([p for p in ALSO_COPY if (ROOT / p).exists()])}",
-            'pytest_add_cli_args = ["-m", "not slow", "-p", "no:cacheprovider", "-x", "-q", "-n", "0"]',
+            # "-n 0": the tests in mutmut's own process (the suite's addopts ask for workers)
+            'pytest_add_cli_args = ["-m", "not slow", "-p", "no:cacheprovider", "-x", "-q", '
+            '"-n", "0"]',
             f"pytest_add_cli_args_test_selection = {toml_list(tests)}",
             'process_isolation = "forkserver"',
             "",
