@@ -654,9 +654,7 @@ def test_the_default_physics_step_resolves_every_velocity_loop(servo):
         Lf = velocity_loop_response(a, fine, servo)
         j = np.flatnonzero((np.abs(Lf[:-1]) >= 1) & (np.abs(Lf[1:]) < 1))[-1]
         assert margins.crossover_hz == pytest.approx(fine[j], rel=1e-6)
-        assert margins.phase_margin_deg == pytest.approx(
-            180 + np.angle(Lf[j], deg=True), abs=0.01
-        )
+        assert margins.phase_margin_deg == pytest.approx(180 + np.angle(Lf[j], deg=True), abs=0.01)
         assert margins.sensitivity_peak_db == pytest.approx(
             np.max(-20 * np.log10(np.abs(1 + L))), abs=0.01
         )
