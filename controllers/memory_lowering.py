@@ -20,13 +20,25 @@ from typing import NamedTuple
 
 from .kernel_lowering import RowLowering, lowered_rows, register_names
 from .kernel_rows import Linear
-from .memory_rows import Accumulated, MemorySpec, Product, Push, Quotient, Select, Tap
+from .memory_rows import (
+    Accumulated,
+    MemoryRow,
+    MemorySpec,
+    Product,
+    Push,
+    Quotient,
+    Select,
+    Tap,
+)
 
 __all__ = [
     "MEMORY_NAMES",
+    "FilterNumbers",
+    "FilterRows",
     "LoweredMemory",
     "LoweredSection",
     "MemoryNumbers",
+    "filter_rows",
     "lower_memory",
     "memory_program",
     "memory_spec",
@@ -73,6 +85,88 @@ class MemoryNumbers(NamedTuple):
     nle: int
 
 
+class FilterNumbers(NamedTuple):
+    """A ZPETC filter's numbers, as :func:`filter_rows` takes them.
+
+    Attributes
+    ----------
+    num, den : sequence of float
+        The numerator and denominator (of q^0, q^-1, ...).
+    sum_num, sum_den : float
+        Their sums as Python's float ``sum`` gives them: rest's ratio.
+    """
+
+    num: Sequence[float]
+    den: Sequence[float]
+    sum_num: float
+    sum_den: float
+
+
+class FilterRows(NamedTuple):
+    """The rows of a ZPETC filter N(q^-1) / D(q^-1) on a planned sequence S, its past
+    outputs in U (:class:`~controllers.feedforward.ZPETCFeedforward`): ``start``, at rest on
+    the sequence's first sample, the whole sequence entering S; ``steady``, its newest
+    sample entering S; ``learn``, the filter's output from S and U, appended to U."""
+
+    start: tuple[MemoryRow, ...]
+    steady: tuple[MemoryRow, ...]
+    learn: tuple[MemoryRow, ...]
+
+
+def filter_rows(numbers, sequence, newest, output, s_memory, u_memory) -> FilterRows:
+    """The ZPETC filter of ``numbers`` (its ``num``, ``den``, ``sum_num``, ``sum_den``, as
+    :class:`MemoryNumbers`) as rows: at its first step S is the ``sequence`` (the names of
+    p + 1 samples, oldest first) preceded by its first sample at rest, and U the output at
+    rest, r0 sum_num / sum_den; at a later step the name ``newest`` enters S. Its output,
+    the name ``output``, is w / D_0 with w = sum_j N_j S[-1 - j] - sum_i D_i U[-i], summed
+    in that order (the loop ``w = 0.0; w += ...``).
+
+    Parameters
+    ----------
+    numbers : FilterNumbers or MemoryNumbers
+        The filter: its ``num``, ``den``, ``sum_num`` and ``sum_den``.
+    sequence : sequence of str
+        The names of the samples that enter S at the first step, oldest first.
+    newest : str
+        The name of the sample that enters S at a later step.
+    output : str
+        The name of the filter's output.
+    s_memory, u_memory : (str, int)
+        S's and U's names and lengths (S at least p + 1 and the numerator's length, U the
+        denominator's order).
+
+    Raises
+    ------
+    ValueError
+        For a filter of no coefficients, or an empty ``sequence``.
+    """
+    num = tuple(float(c) for c in numbers.num)
+    den = tuple(float(c) for c in numbers.den)
+    if not (num and den and sequence):
+        raise ValueError("a ZPETC filter needs a numerator, a denominator and a sequence")
+    (S, ns), (U, nu) = s_memory, u_memory
+    first = sequence[0]
+    start = [
+        Product("scaled", first, numbers.sum_num),
+        Quotient("rest", "scaled", numbers.sum_den),
+        *(Push(S, first) for _ in range(ns - len(sequence))),
+        *(Push(S, x) for x in sequence),
+        *(Push(U, "rest") for _ in range(nu)),
+    ]
+    learn = [Tap(f"s{j}", S, j) for j in range(len(num))]
+    learn += [Tap(f"u{i}", U, i - 1) for i in range(1, nu + 1)]
+    learn += [
+        Accumulated(
+            "w",
+            [(c, f"s{j}") for j, c in enumerate(num)],
+            [(den[i], f"u{i}") for i in range(1, nu + 1)],
+        ),
+        Quotient(output, "w", den[0]),
+        *([Push(U, output)] if nu else []),
+    ]
+    return FilterRows(tuple(start), (Push(S, newest),), tuple(learn))
+
+
 def memory_spec(numbers: MemoryNumbers) -> MemorySpec:
     """The period memory of ``numbers`` as rows: a learn takes e(k) into E, runs the
     learning filter on E into Le (at its first step at rest on E's oldest entry, its sequence
@@ -83,38 +177,23 @@ def memory_spec(numbers: MemoryNumbers) -> MemorySpec:
     Raises
     ------
     ValueError
-        For a learning filter of no coefficients, or taps of unequal counts.
+        For a learning filter of no coefficients or a negative preview, or taps of unequal
+        counts.
     """
     num = tuple(float(c) for c in numbers.num)
     den = tuple(float(c) for c in numbers.den)
     if not num or not den:
         raise ValueError("the learning filter needs a numerator and a denominator")
     p, kr = int(numbers.preview), float(numbers.kr)
+    if p < 0:
+        raise ValueError(f"the learning filter's preview is a count of samples; got {p}")
     taps = list(zip(numbers.q, numbers.vback, numbers.leback, strict=True))
     ns, nu = max(len(num), p + 1), len(den) - 1
     V, Le, E, S, U = MEMORY_NAMES
-    start = [
-        Push(E, "e"),
-        Tap("r0", E, p),
-        Product("scaled", "r0", numbers.sum_num),
-        Quotient("rest", "scaled", numbers.sum_den),
-        *(Push(S, "r0") for _ in range(ns - p - 1)),
-    ]
-    for j in range(p + 1):
-        start += [Tap(f"e{j}", E, p - j), Push(S, f"e{j}")]
-    start += [Push(U, "rest") for _ in range(nu)]
-    learn = [Tap(f"s{j}", S, j) for j in range(len(num))]
-    learn += [Tap(f"u{i}", U, i - 1) for i in range(1, nu + 1)]
-    learn += [
-        Accumulated(
-            "w",
-            [(c, f"s{j}") for j, c in enumerate(num)],
-            [(den[i], f"u{i}") for i in range(1, nu + 1)],
-        ),
-        Quotient("le", "w", den[0]),
-        *([Push(U, "le")] if nu else []),
-        Push(Le, "le"),
-    ]
+    samples = [f"e{j}" for j in range(p + 1)]  # E oldest first: e(k - p) .. e(k)
+    lfilter = filter_rows(numbers, samples, "e", "le", (S, ns), (U, nu))
+    start = [Push(E, "e"), *(Tap(x, E, p - j) for j, x in enumerate(samples)), *lfilter.start]
+    learn = [*lfilter.learn, Push(Le, "le")]
     for t, (_, vback, leback) in enumerate(taps):
         learn += [Tap(f"v{t}", V, int(vback) - 1), Tap(f"l{t}", Le, int(leback))]
     learn += [
@@ -127,7 +206,7 @@ def memory_spec(numbers: MemoryNumbers) -> MemorySpec:
         memories=tuple(zip(MEMORY_NAMES, sizes, strict=True)),
         started=2,
         start=start,
-        steady=[Push(E, "e"), Push(S, "e")],
+        steady=[Push(E, "e"), *lfilter.steady],
         learn=learn,
         commit=[Select("kept", "saturated", "held", "v"), Push(V, "kept")],
         result="v",
@@ -157,8 +236,8 @@ class LoweredMemory:
     Attributes
     ----------
     nreg : the registers in all.
-    e, saturated : the registers of the inputs, the error and the saturation flag (1.0 or
-        0.0).
+    inputs : the inputs' names (:class:`~controllers.memory_rows.MemorySpec`), the first
+        registers in order.
     sizes : each memory's length (:data:`MEMORY_NAMES`).
     started : how many of the memories, the last ones, the start section fills.
     start, steady, learn, commit : the sections (:class:`LoweredSection`).
@@ -169,8 +248,7 @@ class LoweredMemory:
     """
 
     nreg: int
-    e: int
-    saturated: int
+    inputs: tuple[str, ...]
     sizes: tuple[int, ...]
     started: int
     start: LoweredSection
@@ -181,6 +259,16 @@ class LoweredMemory:
     checked: tuple[int, ...]
     names: tuple[str, ...]
     memories: tuple[str, ...]
+
+    @property
+    def e(self) -> int:
+        """The period memory's register of the error e(k)."""
+        return self.inputs.index("e")
+
+    @property
+    def saturated(self) -> int:
+        """The period memory's register of the saturation flag (1.0 or 0.0)."""
+        return self.inputs.index("saturated")
 
     @property
     def undo_size(self) -> int:
@@ -195,13 +283,15 @@ def lower_memory(spec: MemorySpec) -> LoweredMemory:
     Raises
     ------
     ValueError
-        When a row reads a name not assigned before it (in its section, or in ``learn`` for
-        ``commit``), has a coefficient that is not finite, divides by zero, or reads or
-        appends to a memory beyond its length.
+        For inputs named twice, or when a row reads a name not assigned before it (in its
+        section, or in ``learn`` for ``commit``), has a coefficient that is not finite,
+        divides by zero, or reads or appends to a memory beyond its length.
     """
     if spec.started > len(spec.memories):
         raise ValueError("a memory step fills more memories than it has")
-    lowering = RowLowering(("e", "saturated"), spec.memories)
+    if len(set(spec.inputs)) != len(spec.inputs):
+        raise ValueError(f"a memory step's inputs are named twice: {spec.inputs!r}")
+    lowering = RowLowering(spec.inputs, spec.memories)
     inputs = dict(lowering.registers)
 
     def section(rows, name: str) -> LoweredSection:
@@ -224,8 +314,7 @@ def lower_memory(spec: MemorySpec) -> LoweredMemory:
         raise ValueError("the memory step's result or checked names are not assigned")
     return LoweredMemory(
         lowering.size,
-        inputs["e"],
-        inputs["saturated"],
+        spec.inputs,
         tuple(n for _, n in spec.memories),
         spec.started,
         start,

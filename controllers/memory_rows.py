@@ -129,7 +129,8 @@ class MemorySpec:
     """One step of memories as structured rows: a learn, taken back or committed.
 
     A learn runs ``start`` (the first learn after a reset: what rest needs) or ``steady``
-    (every later learn), then ``learn``, from the input ``e``; its result is the name
+    (every later learn), then ``learn``, from the inputs (the period memory's: the error
+    ``e``, then ``saturated``, which only its commit reads); its result is the name
     ``result``, and with a refusal asked for, a name of ``checked`` that is not finite takes
     the learn back (every append undone, in reverse). A commit then runs ``commit``, from the
     input ``saturated`` (1.0 or 0.0) and the learn's names. The names a ``start`` or
@@ -149,6 +150,9 @@ class MemorySpec:
         The learn's value.
     checked : tuple of str
         The names a refusing learn needs finite.
+    inputs : tuple of str
+        The names the caller sets before a section runs, in order (their registers are
+        the first ones: 0, 1, ...).
     """
 
     memories: tuple[tuple[str, int], ...]
@@ -159,9 +163,11 @@ class MemorySpec:
     commit: tuple[MemoryRow, ...]
     result: str
     checked: tuple[str, ...]
+    inputs: tuple[str, ...] = ("e", "saturated")
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "memories", tuple((str(m), int(n)) for m, n in self.memories))
         for part in ("start", "steady", "learn", "commit"):
             object.__setattr__(self, part, _rows(getattr(self, part)))
         object.__setattr__(self, "checked", tuple(self.checked))
+        object.__setattr__(self, "inputs", tuple(str(n) for n in self.inputs))
