@@ -40,8 +40,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import feedforward_lowering
 from .base import Controller, Internals, Snapshot, checked_internals
 from .errors import ConfigurationError, NonFiniteMeasurementError
+from .kernel_python import memory_source
+from .memory_lowering import LoweredMemory
 from .plant import DiscretePlant
 
 __all__ = [
@@ -179,10 +182,23 @@ def low_frequency_inverse(plant: DiscretePlant, order: int = 2) -> tuple[float, 
 
 
 class _Generator:
-    """Common part of the feedforward generators: a past-reference memory and a reset."""
+    """Common part of the feedforward generators: their lowered step
+    (:mod:`controllers.feedforward_lowering`) run as the Python source
+    :func:`~controllers.kernel_python.memory_source` writes, on deques."""
 
     preview: int
     kind: str
+
+    def _compile(self, lowered: LoweredMemory) -> None:
+        namespace: dict = {}
+        exec(compile(memory_source(lowered), f"<{self.kind} feedforward>", "exec"), namespace)
+        self._lowered = lowered
+        self._start, self._steady, self._learn = (
+            namespace[p] for p in ("start", "steady", "learn")
+        )
+        self._r = [0.0] * lowered.nreg
+        self._undone = lowered.steady.pushes + lowered.learn.pushes
+        self.reset()
 
     def _check(self, future: Sequence[float]) -> None:
         if len(future) != self.preview + 1:
@@ -197,6 +213,82 @@ class _Generator:
                     "state is unchanged"
                 )
 
+    def reset(self) -> None:
+        """Forget the past: the next step starts the generator at rest on its first
+        reference."""
+        self._m = [deque([0.0] * n, maxlen=n) for n in self._lowered.sizes]
+        self._started = False
+        self._steps = 0
+        self._dropped: list[float] = []
+
+    def step(self, future: Sequence[float]) -> float:
+        """u_ff(k) from ``future`` = [r(k), ..., r(k + preview)]; advances one sample.
+
+        At the first step the planned sequence is the whole preview, preceded by r(k) at
+        rest (and the ZPETC's past feedforward that of rest on r(k), the filter's steady
+        state), so that a loop starting at rest starts without a jump; from then on only
+        ``future[preview]`` enters.
+
+        Raises
+        ------
+        ConfigurationError
+            For a preview of another length.
+        NonFiniteMeasurementError
+            For a preview that is not finite (the state unchanged).
+        """
+        self._check(future)
+        r, m = self._r, self._m
+        r[: self.preview + 1] = [float(x) for x in future]
+        dropped: list[float] = []
+        keep = dropped.append
+        (self._steady if self._started else self._start)(r, m, keep)
+        self._started = True
+        self._learn(r, m, keep)
+        self._dropped = dropped
+        self._steps += 1
+        return r[self._lowered.result]
+
+    def state(self) -> tuple:
+        """The memories' entries, oldest first, each a tuple (None before the first step)."""
+        kept = len(self._m) - self._lowered.started
+        return tuple(tuple(x) if i < kept or self._started else None for i, x in enumerate(self._m))
+
+    def mark(self):
+        """What :meth:`undo` needs to take back the next step (None before the first)."""
+        return self._steps if self._started else None
+
+    def undo(self, mark) -> None:
+        """Take back the one step made since :meth:`mark` returned ``mark``.
+
+        Raises
+        ------
+        RuntimeError
+            When not exactly one step was made since.
+        """
+        if mark is None:
+            self.reset()
+            return
+        if mark != self._steps - 1:
+            raise RuntimeError("undo() takes back the one step made since mark()")
+        for memory, oldest in zip(reversed(self._undone), reversed(self._dropped), strict=True):
+            self._m[memory].pop()
+            self._m[memory].appendleft(oldest)
+        self._steps, self._dropped = mark, []
+
+    def load(self, state: tuple) -> None:
+        """The memories as :meth:`state` gives them."""
+        parts = tuple(state)
+        if len(parts) != len(self._m):
+            raise ConfigurationError(
+                f"a {self.kind} feedforward's state has {len(self._m)} parts; got {len(parts)}"
+            )
+        sizes = self._lowered.sizes
+        self._started = parts[-1] is not None
+        self._m = [
+            deque([0.0] * n if x is None else map(float, x), maxlen=n)
+            for x, n in zip(parts, sizes, strict=True)
+        ]
+
 
 class ZPETCFeedforward(_Generator):
     """u_ff(k) of :func:`zpetc_design` from the reference's preview, one sample a step.
@@ -208,6 +300,10 @@ class ZPETCFeedforward(_Generator):
     left is the plan's own error p samples ahead, not that error integrated by the axis (a
     filter that re-read the revised samples with its other coefficients would feed the
     integrating axis a bias of N_0 times each revision).
+
+    Its step is the rows of :func:`controllers.feedforward_lowering.zpetc_spec`, lowered; its
+    state is (S, U): the planned sequence (``memory_size`` entries, its numerator's length
+    and at least its preview + 1) and the past outputs (the denominator's order).
 
     Parameters
     ----------
@@ -222,80 +318,22 @@ class ZPETCFeedforward(_Generator):
     def __init__(self, plant: DiscretePlant, *, cancel_radius: float = DEFAULT_CANCEL_RADIUS):
         self.design = zpetc_design(plant, cancel_radius=cancel_radius)
         self.preview = self.design.preview
-        self._num = self.design.numerator
-        self._den = self.design.denominator
-        # the planned references it keeps: its numerator's length, and at least its preview
-        self.memory_size = max(len(self._num), self.preview + 1)
-        self.reset()
-
-    def reset(self) -> None:
-        """Forget the past: the next step starts the filter at rest on its first reference."""
-        self._s: deque[float] | None = None
-        self._u: deque[float] | None = None
-
-    def step(self, future: Sequence[float]) -> float:
-        """u_ff(k) from ``future`` = [r(k), ..., r(k + preview)]; advances one sample.
-
-        At the first step the sequence is the whole preview, preceded by r(k) at rest, and the
-        past feedforward that of rest on r(k) (the filter's steady state), so that a loop
-        starting at rest starts without a jump; from then on only ``future[preview]`` enters.
-        """
-        self._check(future)
-        p, num, den = self.preview, self._num, self._den
-        if self._s is None:
-            r0 = float(future[0])
-            u0 = r0 * sum(num) / sum(den)
-            size = self.memory_size
-            self._s = deque([r0] * (size - p - 1) + [float(x) for x in future], maxlen=size)
-            self._u = deque([u0] * (len(den) - 1), maxlen=len(den) - 1)
-        else:
-            self._s.append(float(future[p]))
-        S, U = self._s, self._u
-        w = 0.0
-        for j, c in enumerate(num):
-            w += c * S[-1 - j]  # s(k + p - j)
-        for i in range(1, len(den)):
-            w -= den[i] * U[-i]
-        u = w / den[0]
-        U.append(u)
-        return u
-
-    def state(self) -> tuple:
-        return (
-            None if self._s is None else tuple(self._s),
-            None if self._u is None else tuple(self._u),
+        design = self.design
+        lowered = feedforward_lowering.zpetc_program(
+            design.numerator, design.denominator, design.preview
         )
-
-    def mark(self):
-        """What :meth:`undo` needs to take back the next step: the oldest sample and output
-        the step's appends drop (None before the first step)."""
-        if self._s is None:
-            return None
-        return self._s[0], (self._u[0] if self._u else None)
-
-    def undo(self, mark) -> None:
-        """Take back the one step made since :meth:`mark` returned ``mark``."""
-        if mark is None:
-            self.reset()
-            return
-        s0, u0 = mark
-        self._s.pop()
-        self._s.appendleft(s0)
-        if self._u.maxlen:
-            self._u.pop()
-            self._u.appendleft(u0)
-
-    def load(self, state: tuple) -> None:
-        s, u = state
-        self._s = None if s is None else deque(s, maxlen=self.memory_size)
-        self._u = None if u is None else deque(u, maxlen=len(self._den) - 1)
+        self.memory_size = lowered.sizes[0]
+        self._compile(lowered)
 
 
 class VelocityFeedforward(_Generator):
     """u_ff(k) = c0 s(k) + c1 s'(k) + c2 s''(k), the coefficients from
     :func:`low_frequency_inverse`, the derivatives by central differences on the planned
     sequence s (one sample of preview: s(k + 1) enters at step k, as in
-    :class:`ZPETCFeedforward`)."""
+    :class:`ZPETCFeedforward`).
+
+    Its step is the rows of :func:`controllers.feedforward_lowering.velocity_spec`, lowered;
+    its state is ((s(k - 1), s(k)),) before the step."""
 
     kind = "velocity"
     preview = 1
@@ -303,38 +341,7 @@ class VelocityFeedforward(_Generator):
     def __init__(self, plant: DiscretePlant) -> None:
         self.coefficients = low_frequency_inverse(plant, 2)
         self.dt = plant.dt
-        self.reset()
-
-    def reset(self) -> None:
-        self._s: tuple[float, float] | None = None  # s(k - 1), s(k) before the step
-
-    def step(self, future: Sequence[float]) -> float:
-        """u_ff(k) from ``future`` = [r(k), r(k + 1)]; advances one sample."""
-        self._check(future)
-        if self._s is None:
-            rm = r0 = float(future[0])
-        else:
-            rm, r0 = self._s
-        r1 = float(future[1])
-        self._s = (r0, r1)
-        T = self.dt
-        c0, c1, c2 = self.coefficients
-        return c0 * r0 + c1 * (r1 - rm) / (2 * T) + c2 * (r1 - 2 * r0 + rm) / (T * T)
-
-    def state(self) -> tuple:
-        return (self._s,)
-
-    def mark(self):
-        """What :meth:`undo` needs to take back the next step."""
-        return self._s
-
-    def undo(self, mark) -> None:
-        """Take back the one step made since :meth:`mark` returned ``mark``."""
-        self._s = mark
-
-    def load(self, state: tuple) -> None:
-        (s,) = state
-        self._s = None if s is None else (float(s[0]), float(s[1]))
+        self._compile(feedforward_lowering.velocity_program(self.coefficients, self.dt))
 
 
 def make_feedforward(kind: str, plant: DiscretePlant):
