@@ -36,7 +36,14 @@ from pathlib import Path
 
 from .base import LinearController
 from .errors import ConfigurationError
-from .export_memory import memory_design, memory_fields, memory_functions, memory_init
+from .export_feedforward import feedforward_fields, feedforward_function, feedforward_init
+from .export_memory import (
+    memory_design,
+    memory_fields,
+    memory_functions,
+    memory_init,
+    ring_functions,
+)
 from .export_rows import c_double, c_row
 from .feedforward import FeedforwardController, VelocityFeedforward, ZPETCFeedforward
 from .kernel import LoweredStep, lower_step, lowered_rows
@@ -209,16 +216,8 @@ def export_c(controller, name: str, *, design: Mapping[str, object] | None = Non
             "    /* the whole controller's last step: the feedback's and the feedforward's */",
             "    double out_u, out_applied, out_ut, uff;",
             "    int out_saturated, out_fault;",
-            "    int ff_started;  /* the feedforward has taken its first preview */",
         ]
-        if isinstance(ff, ZPETCFeedforward):
-            fields += [
-                f"    double ff_s[{ff.memory_size}];  /* the planned reference, oldest first */",
-                f"    double ff_u[{max(len(ff.design.denominator) - 1, 1)}];"
-                "  /* its past outputs */",
-            ]
-        else:
-            fields += ["    double ff_s[2];  /* s(k - 1), s(k) */"]
+        fields += feedforward_fields(ff)
     if ff is None:
         step_decl = f"double {N}_step({N}_state *st, double measurement, double reference)"
         step_doc = [
@@ -325,6 +324,8 @@ def export_c(controller, name: str, *, design: Mapping[str, object] | None = Non
     # the feedback the step calls: the kernel's, or the plug-in RC's around it
     feedback = f"{N}_feedback" if rc is None else f"{N}_rc"
     rc_source = [] if rc is None else memory_functions(N, rc)
+    if rc is not None or ff is not None:  # the memories' ring buffers (N_pop: the RC's undo)
+        rc_source = [*ring_functions(N, pop=rc is not None), *rc_source]
     if ff is None:
         src += [
             "}\n\n",
@@ -336,10 +337,10 @@ def export_c(controller, name: str, *, design: Mapping[str, object] | None = Non
         src += [
             f"    st->out_u = st->out_applied = st->out_ut = {c_double(held)};\n",
             "    st->uff = 0.0;\n    st->out_saturated = st->out_fault = 0;\n",
-            "    st->ff_started = 0;\n",
+            *feedforward_init(ff),
             "}\n\n",
             *rc_source,
-            *_feedforward(N, ff),
+            *feedforward_function(N, ff),
             f"{step_decl}\n{{\n",
             f"    for (int j = 0; j <= {preview}; j++) {{\n",
             "        if (!isfinite(preview[j])) {  /* refused: the state as it was */\n",
@@ -354,61 +355,3 @@ def export_c(controller, name: str, *, design: Mapping[str, object] | None = Non
             "    return st->out_applied;\n}\n",
         ]
     return CExport(N, header, "".join(src), preview)
-
-
-def _feedforward(N: str, ff) -> list[str]:
-    """The generator's step as C: ``N_offset(st, preview)``, its memory in the state."""
-    if isinstance(ff, VelocityFeedforward):
-        c0, c1, c2 = (c_double(c) for c in ff.coefficients)
-        T = c_double(ff.dt)
-        return [
-            f"static double {N}_offset({N}_state *st, const double *future)\n{{\n",
-            "    double rm, r0;\n",
-            "    if (!st->ff_started) {\n        rm = r0 = future[0];\n",
-            "        st->ff_started = 1;\n",
-            "    } else {\n        rm = st->ff_s[0];\n        r0 = st->ff_s[1];\n    }\n",
-            "    double r1 = future[1];\n    st->ff_s[0] = r0;\n    st->ff_s[1] = r1;\n",
-            f"    const double T = {T};\n",
-            f"    return {c0} * r0 + {c1} * (r1 - rm) / (2.0 * T)"
-            f" + {c2} * (r1 - 2.0 * r0 + rm) / (T * T);\n}}\n\n",
-        ]
-    num, den = ff.design.numerator, ff.design.denominator
-    p, size = ff.preview, ff.memory_size
-    nu = len(den) - 1
-    # the rest level's ratio as the Python generator sums it (Python's own float sum)
-    total_num, total_den = sum(num), sum(den)
-    taps = "\n".join(
-        f"    w += {c_double(c)} * st->ff_s[{size - 1 - j}];" for j, c in enumerate(num)
-    )
-    back = "\n".join(f"    w -= {c_double(den[i])} * st->ff_u[{nu - i}];" for i in range(1, nu + 1))
-    start = [
-        "    if (!st->ff_started) {\n",
-        "        double r0 = future[0];\n",
-        f"        double u0 = r0 * {c_double(total_num)} / {c_double(total_den)};\n",
-        f"        for (int i = 0; i < {size - p - 1}; i++)\n            st->ff_s[i] = r0;\n",
-        f"        for (int j = 0; j <= {p}; j++)\n",
-        f"            st->ff_s[{size - p - 1} + j] = future[j];\n",
-        f"        for (int i = 0; i < {nu}; i++)\n            st->ff_u[i] = u0;\n" if nu else "",
-        "        st->ff_started = 1;\n    } else {\n",
-        f"        for (int i = 0; i < {size - 1}; i++)\n",
-        "            st->ff_s[i] = st->ff_s[i + 1];\n",
-        f"        st->ff_s[{size - 1}] = future[{p}];\n    }}\n",
-    ]
-    shift = (
-        [
-            f"    for (int i = 0; i < {nu - 1}; i++)\n        st->ff_u[i] = st->ff_u[i + 1];\n",
-            f"    st->ff_u[{nu - 1}] = u;\n",
-        ]
-        if nu
-        else []
-    )
-    return [
-        f"static double {N}_offset({N}_state *st, const double *future)\n{{\n",
-        *start,
-        "    double w = 0.0;\n",
-        taps + "\n",
-        back + ("\n" if back else ""),
-        f"    double u = w / {c_double(den[0])};\n",
-        *shift,
-        "    return u;\n}\n\n",
-    ]

@@ -19,7 +19,15 @@ from .kernel_lowering import lowered_rows
 from .memory_lowering import LoweredMemory
 from .period_memory import memory_numbers, memory_taps
 
-__all__ = ["c_double", "memory_design", "memory_fields", "memory_functions", "memory_init"]
+__all__ = [
+    "MemoryWriter",
+    "c_double",
+    "memory_design",
+    "memory_fields",
+    "memory_functions",
+    "memory_init",
+    "ring_functions",
+]
 
 
 def _lowered(rc) -> LoweredMemory:
@@ -42,18 +50,11 @@ def memory_design(rc) -> list[str]:
     ]
 
 
-def _field(name: str) -> str:
-    return f"rc_{name.lower()}"
-
-
 def memory_fields(rc) -> list[str]:
     """The memory's fields of the state struct."""
-    lowered = _lowered(rc)
     out = ["    /* the plug-in RC's memory: ring buffers, each full, rc_i* its oldest entry */"]
-    for name, n in zip(lowered.memories, lowered.sizes, strict=True):
-        out.append(f"    double {_field(name)}[{max(n, 1)}];  /* {name} */")
+    out += MemoryWriter("", _lowered(rc), "rc").fields()
     out += [
-        f"    int {', '.join('rc_i' + name.lower() for name in lowered.memories)};",
         "    int rc_started;  /* the learning filter has taken its first error */",
         "    double rc_error;  /* the plug-in RC's last error e(k) */",
     ]
@@ -62,26 +63,71 @@ def memory_fields(rc) -> list[str]:
 
 def memory_init(rc) -> list[str]:
     """The memory at rest, as statements of the init function."""
-    lowered = _lowered(rc)
-    out = []
-    for name, n in zip(lowered.memories, lowered.sizes, strict=True):
-        out.append(
-            f"    for (int i = 0; i < {max(n, 1)}; i++)\n        st->{_field(name)}[i] = 0.0;\n"
-        )
-    starts = " = ".join(f"st->rc_i{name.lower()}" for name in lowered.memories)
-    out += [f"    {starts} = 0;\n", "    st->rc_started = 0;\n    st->rc_error = 0.0;\n"]
+    out = MemoryWriter("", _lowered(rc), "rc").init()
+    return [*out, "    st->rc_started = 0;\n    st->rc_error = 0.0;\n"]
+
+
+def ring_functions(N: str, pop: bool = True) -> list[str]:
+    """The ring buffers' helpers ``N_back`` and ``N_push`` (and ``N_pop``, with ``pop``),
+    as the C of :class:`MemoryWriter`'s statements calls them."""
+    out = [
+        "/* r[-1 - t] of a ring buffer of n entries whose oldest is b[start] */\n",
+        f"static double {N}_back(const double *b, int n, int start, int t)\n{{\n",
+        "    int i = start + n - 1 - t;\n    return b[i >= n ? i - n : i];\n}\n\n",
+        "/* append x, dropping the oldest entry, which is returned */\n",
+        f"static double {N}_push(double *b, int n, int *start, double x)\n{{\n",
+        "    double old = b[*start];\n    b[*start] = x;\n",
+        "    *start = *start + 1 == n ? 0 : *start + 1;\n    return old;\n}\n\n",
+    ]
+    if pop:
+        out += [
+            "/* take back the last append, whose dropped entry was old */\n",
+            f"static void {N}_pop(double *b, int n, int *start, double old)\n{{\n",
+            "    *start = *start == 0 ? n - 1 : *start - 1;\n    b[*start] = old;\n}\n\n",
+        ]
     return out
 
 
-class _Writer:
-    """The statements of a memory's sections, each append's dropped entry numbered."""
+class MemoryWriter:
+    """A lowered memory step's memories and sections as C: each memory a ring buffer of the
+    state struct (``st->PREFIX_name``, its oldest entry at ``st->PREFIX_iname``), each row
+    one statement, each append's dropped entry numbered.
 
-    def __init__(self, N: str, lowered: LoweredMemory):
-        self.N, self.lowered = N, lowered
+    Parameters
+    ----------
+    N : str
+        The C prefix of the ring helpers (:func:`ring_functions`).
+    lowered : LoweredMemory
+        The step.
+    prefix : str
+        The prefix of its fields in the state struct.
+    """
+
+    def __init__(self, N: str, lowered: LoweredMemory, prefix: str):
+        self.N, self.lowered, self.prefix = N, lowered, prefix
 
     def ring(self, m: int) -> tuple[str, int, str]:
-        name = self.lowered.memories[m]
-        return f"st->{_field(name)}", self.lowered.sizes[m], f"st->rc_i{name.lower()}"
+        """Memory m's buffer, length and index of its oldest entry, as C."""
+        name, p = self.lowered.memories[m].lower(), self.prefix
+        return f"st->{p}_{name}", self.lowered.sizes[m], f"st->{p}_i{name}"
+
+    def fields(self) -> list[str]:
+        """The memories' fields of the state struct."""
+        lowered, p = self.lowered, self.prefix
+        out = [
+            f"    double {p}_{name.lower()}[{max(n, 1)}];  /* {name} */"
+            for name, n in zip(lowered.memories, lowered.sizes, strict=True)
+        ]
+        return [*out, f"    int {', '.join(f'{p}_i{name.lower()}' for name in lowered.memories)};"]
+
+    def init(self) -> list[str]:
+        """The memories at rest (every entry zero), as statements of the init function."""
+        out = []
+        for m in range(len(self.lowered.sizes)):
+            buf, n, start = self.ring(m)
+            out.append(f"    for (int i = 0; i < {max(n, 1)}; i++)\n        {buf}[i] = 0.0;\n")
+            out.append(f"    {start} = 0;\n")
+        return out
 
     def tap(self, m: int, back: int) -> str:
         buf, n, start = self.ring(m)
@@ -113,21 +159,10 @@ class _Writer:
 
 def memory_functions(N: str, rc) -> list[str]:
     """``N_rc(st, measurement, reference, lo, hi)``: the plug-in RC's step around the
-    feedback's ``N_feedback``, with the memory's helpers before it."""
+    feedback's ``N_feedback``, with its learn ``N_learn`` before it (the ring helpers,
+    :func:`ring_functions`, before both)."""
     lowered = _lowered(rc)
-    w = _Writer(N, lowered)
-    ring = [
-        "/* r[-1 - t] of a ring buffer of n entries whose oldest is b[start] */\n",
-        f"static double {N}_back(const double *b, int n, int start, int t)\n{{\n",
-        "    int i = start + n - 1 - t;\n    return b[i >= n ? i - n : i];\n}\n\n",
-        "/* append x, dropping the oldest entry, which is returned */\n",
-        f"static double {N}_push(double *b, int n, int *start, double x)\n{{\n",
-        "    double old = b[*start];\n    b[*start] = x;\n",
-        "    *start = *start + 1 == n ? 0 : *start + 1;\n    return old;\n}\n\n",
-        "/* take back the last append, whose dropped entry was old */\n",
-        f"static void {N}_pop(double *b, int n, int *start, double old)\n{{\n",
-        "    *start = *start == 0 ? n - 1 : *start - 1;\n    b[*start] = old;\n}\n\n",
-    ]
+    w = MemoryWriter(N, lowered, "rc")
     first = max(len(lowered.start.pushes), len(lowered.steady.pushes))
     finite = " && ".join(f"isfinite(r[{c}])" for c in lowered.checked) or "1"
     learn_fn = [
@@ -174,4 +209,4 @@ def memory_functions(N: str, rc) -> list[str]:
         "    st->fault = fault || st->fault;  /* the plug-in RC's own */\n",
         "    return st->applied;\n}\n\n",
     ]
-    return ring + learn_fn + step
+    return learn_fn + step

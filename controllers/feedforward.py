@@ -318,12 +318,18 @@ class ZPETCFeedforward(_Generator):
     def __init__(self, plant: DiscretePlant, *, cancel_radius: float = DEFAULT_CANCEL_RADIUS):
         self.design = zpetc_design(plant, cancel_radius=cancel_radius)
         self.preview = self.design.preview
-        design = self.design
-        lowered = feedforward_lowering.zpetc_program(
-            design.numerator, design.denominator, design.preview
-        )
+        lowered = self.program()
         self.memory_size = lowered.sizes[0]
         self._compile(lowered)
+
+    def program(self) -> LoweredMemory:
+        """The generator's step lowered
+        (:func:`controllers.feedforward_lowering.zpetc_program`): what its Python step runs
+        and the exported C (:mod:`controllers.export_feedforward`) is written from."""
+        design = self.design
+        return feedforward_lowering.zpetc_program(
+            design.numerator, design.denominator, design.preview
+        )
 
 
 class VelocityFeedforward(_Generator):
@@ -341,7 +347,13 @@ class VelocityFeedforward(_Generator):
     def __init__(self, plant: DiscretePlant) -> None:
         self.coefficients = low_frequency_inverse(plant, 2)
         self.dt = plant.dt
-        self._compile(feedforward_lowering.velocity_program(self.coefficients, self.dt))
+        self._compile(self.program())
+
+    def program(self) -> LoweredMemory:
+        """The generator's step lowered
+        (:func:`controllers.feedforward_lowering.velocity_program`): what its Python step
+        runs and the exported C (:mod:`controllers.export_feedforward`) is written from."""
+        return feedforward_lowering.velocity_program(self.coefficients, self.dt)
 
 
 def make_feedforward(kind: str, plant: DiscretePlant):
