@@ -19,6 +19,7 @@ from controllers import (
     NonFiniteCommandError,
     NonFiniteMeasurementError,
     PIDController,
+    feedforward_lowering,
     memory_lowering,
 )
 from controllers.export import export_c
@@ -389,6 +390,52 @@ def test_a_sum_reordered_in_the_memory_s_lowering_changes_all_three_together(mon
     after = applied("reordered")
     assert before[0] == before[1] == before[2]
     assert after[0] == after[1] == after[2]
+    assert after[0] != before[0]
+
+
+@needs_cc
+def test_a_sum_reordered_in_the_zpetc_generator_s_lowering_changes_both_together(
+    monkeypatch, tmp_path
+):
+    """The ZPETC generator's Python step and the exported C's N_offset are written from one
+    lowering (feedforward_lowering.zpetc_program): its filter's sum over the planned
+    sequence summed in reverse changes the bits of both, and they still agree."""
+    honest = feedforward_lowering.zpetc_program
+
+    def reordered(*numbers):
+        lowered = honest(*numbers)
+        rows = list(lowered_rows(lowered.learn))
+        assert _encoded(rows) == lowered.learn[:2]
+        (at,) = (i for i, r in enumerate(rows) if r.operation == "accumulated")
+        op, t, (added, subtracted) = rows[at]
+        assert len(added.registers) == 3  # the numerator's taps
+        rows[at] = LoweredRow(
+            op, t, (LoweredSum(added.registers[::-1], added.coefficients[::-1]), subtracted)
+        )
+        code, coef = _encoded(rows)
+        return dataclasses.replace(lowered, learn=lowered.learn._replace(code=code, coef=coef))
+
+    n, p = 600, ZPETCFeedforward(MP).preview
+    t = np.arange(n + p) * 0.01
+    reference = 0.02 * (1 - np.cos(2 * np.pi * t / 2.0)) + 0.01 * np.sin(2 * np.pi * t / 0.3)
+    y = reference[:n] + 1e-4 * np.random.default_rng(7).standard_normal(n)
+
+    def controller():
+        pid = PIDController(kp=40.0, ki=5.0, dt=0.01, limits=Limits(-10, 10), on_nonfinite="hold")
+        return FeedforwardController(pid, ZPETCFeedforward(MP))
+
+    def applied(where):
+        python, windows = _previewed_run(controller(), y, reference, p)
+        (tmp_path / where).mkdir()
+        lib = _compiled(export_c(controller(), "ff"), tmp_path / where)
+        nstate = len(controller().inner.state)
+        return python.tobytes(), _c_run(lib, y, windows, n, nstate)[0].tobytes()
+
+    before = applied("honest")
+    monkeypatch.setattr(feedforward_lowering, "zpetc_program", reordered)
+    after = applied("reordered")
+    assert before[0] == before[1]
+    assert after[0] == after[1]
     assert after[0] != before[0]
 
 
