@@ -43,7 +43,7 @@ import numpy as np
 from . import feedforward_lowering
 from .base import Controller, Internals, Snapshot, checked_internals
 from .errors import ConfigurationError, NonFiniteMeasurementError
-from .kernel_python import memory_source
+from .kernel_python import generator_source
 from .memory_lowering import LoweredMemory
 from .plant import DiscretePlant
 
@@ -184,19 +184,16 @@ def low_frequency_inverse(plant: DiscretePlant, order: int = 2) -> tuple[float, 
 class _Generator:
     """Common part of the feedforward generators: their lowered step
     (:mod:`controllers.feedforward_lowering`) run as the Python source
-    :func:`~controllers.kernel_python.memory_source` writes, on deques."""
+    :func:`~controllers.kernel_python.generator_source` writes, on deques."""
 
     preview: int
     kind: str
 
     def _compile(self, lowered: LoweredMemory) -> None:
         namespace: dict = {}
-        exec(compile(memory_source(lowered), f"<{self.kind} feedforward>", "exec"), namespace)
+        exec(compile(generator_source(lowered), f"<{self.kind} feedforward>", "exec"), namespace)
         self._lowered = lowered
-        self._start, self._steady, self._learn = (
-            namespace[p] for p in ("start", "steady", "learn")
-        )
-        self._r = [0.0] * lowered.nreg
+        self._first, self._later = namespace["first"], namespace["later"]
         self._undone = lowered.steady.pushes + lowered.learn.pushes
         self.reset()
 
@@ -206,12 +203,12 @@ class _Generator:
                 f"{self.kind} feedforward needs r(k) .. r(k + {self.preview}), "
                 f"{self.preview + 1} samples; got {len(future)}"
             )
-        for x in future:
-            if not math.isfinite(x):
-                raise NonFiniteMeasurementError(
-                    f"{self.kind} feedforward: non-finite reference {x} in its preview; its "
-                    "state is unchanged"
-                )
+        if not all(map(math.isfinite, future)):
+            x = next(x for x in future if not math.isfinite(x))
+            raise NonFiniteMeasurementError(
+                f"{self.kind} feedforward: non-finite reference {x} in its preview; its "
+                "state is unchanged"
+            )
 
     def reset(self) -> None:
         """Forget the past: the next step starts the generator at rest on its first
@@ -237,16 +234,12 @@ class _Generator:
             For a preview that is not finite (the state unchanged).
         """
         self._check(future)
-        r, m = self._r, self._m
-        r[: self.preview + 1] = [float(x) for x in future]
         dropped: list[float] = []
-        keep = dropped.append
-        (self._steady if self._started else self._start)(r, m, keep)
-        self._started = True
-        self._learn(r, m, keep)
-        self._dropped = dropped
+        advance = self._later if self._started else self._first
+        u = advance(self._m, dropped.append, *map(float, future))
+        self._started, self._dropped = True, dropped
         self._steps += 1
-        return r[self._lowered.result]
+        return u
 
     def state(self) -> tuple:
         """The memories' entries, oldest first, each a tuple (None before the first step)."""

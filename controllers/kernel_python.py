@@ -36,6 +36,7 @@ __all__ = [
     "compile_loop",
     "compile_plant",
     "compile_source",
+    "generator_source",
     "lowered_source",
     "memory_source",
     "python_row",
@@ -275,4 +276,23 @@ def memory_source(lowered) -> str:
         rows = lowered_rows(getattr(lowered, part))
         lines += [f"    {python_row(row, lambda i: f'r[{i}]', 'm{}'.format)}" for row in rows]
         lines.append("")
+    return "\n".join(lines)
+
+
+def generator_source(lowered) -> str:
+    """The Python functions of a feedforward generator's lowered step
+    (:mod:`controllers.feedforward_lowering`), written from the instruction lists the exported
+    C is written from: ``first`` (the start section, then learn) and ``later`` (the steady
+    section, then learn), each of ``(m, keep, r0, ..., rp)``, with the memories ``m`` (a list
+    of deques, each full), ``keep`` (which takes each append's dropped entry) and the inputs,
+    returning the result. The registers are the functions' locals ``r0``, ``r1``, ..."""
+    memories = ", ".join(f"m{i}" for i in range(len(lowered.sizes)))
+    inputs = ", ".join(f"r{i}" for i in range(len(lowered.inputs)))
+    lines = [f"# memories {memories}: {', '.join(lowered.memories)}"]
+    for name, first in (("first", lowered.start), ("later", lowered.steady)):
+        lines += [f"def {name}(m, keep, {inputs}):", f"    {memories}, = m"]
+        for section in (first, lowered.learn):
+            rows = lowered_rows(section)
+            lines += [f"    {python_row(row, 'r{}'.format, 'm{}'.format)}" for row in rows]
+        lines += [f"    return r{lowered.result}", ""]
     return "\n".join(lines)
