@@ -501,3 +501,32 @@ def test_a_zpetc_step_taken_back_leaves_the_filter_as_it_was():
     assert ff.state() == before
     for k in range(20, 40):
         assert ff.step(r[k : k + p + 1]) == twin.step(r[k : k + p + 1])
+
+
+@pytest.mark.parametrize("make", [ZPETCFeedforward, VelocityFeedforward])
+def test_a_generator_s_step_refused_undone_or_reloaded_leaves_its_state_as_it_was(make):
+    """A non-finite preview is refused with the state unchanged; a step taken back by undo,
+    and a state loaded from state(), continue as the twin that never left them."""
+    from controllers import NonFiniteMeasurementError
+
+    ff, twin = make(MP), make(MP)
+    p = ff.preview
+    r = [0.01 * math.sin(0.2 * k) for k in range(60 + p)]
+    for k in range(30):
+        assert ff.step(r[k : k + p + 1]) == twin.step(r[k : k + p + 1])
+    before = ff.state()
+    with pytest.raises(NonFiniteMeasurementError):
+        ff.step([math.nan] * (p + 1))
+    assert ff.state() == before
+    mark = ff.mark()
+    ff.step([1.0] * (p + 1))
+    ff.undo(mark)
+    assert ff.state() == before
+    with pytest.raises(RuntimeError):
+        ff.undo(mark)  # the one step is taken back already
+    fresh = make(MP)
+    fresh.load(ff.state())
+    assert fresh.state() == before
+    for k in range(30, 60):
+        u = twin.step(r[k : k + p + 1])
+        assert ff.step(r[k : k + p + 1]) == u == fresh.step(r[k : k + p + 1])
