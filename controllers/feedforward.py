@@ -43,7 +43,7 @@ import numpy as np
 from . import feedforward_lowering
 from .base import Controller, Internals, Snapshot, checked_internals
 from .errors import ConfigurationError, NonFiniteMeasurementError
-from .kernel_python import generator_source
+from .kernel_python import compile_functions, generator_source
 from .memory_lowering import LoweredMemory
 from .plant import DiscretePlant
 
@@ -190,10 +190,10 @@ class _Generator:
     kind: str
 
     def _compile(self, lowered: LoweredMemory) -> None:
-        namespace: dict = {}
-        exec(compile(generator_source(lowered), f"<{self.kind} feedforward>", "exec"), namespace)
         self._lowered = lowered
-        self._first, self._later = namespace["first"], namespace["later"]
+        self._first, self._later = compile_functions(
+            generator_source(lowered), ("first", "later"), f"{self.kind} feedforward", {}
+        )
         self._undone = lowered.steady.pushes + lowered.learn.pushes
         self.reset()
 

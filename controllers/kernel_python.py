@@ -33,6 +33,7 @@ from .kernel_rows import (
 
 __all__ = [
     "SIGNALS",
+    "compile_functions",
     "compile_loop",
     "compile_plant",
     "compile_source",
@@ -69,12 +70,22 @@ def compile_source(source: str, name: str, label: str, namespace: dict) -> Calla
     namespace : dict
         The function's globals (``name`` is taken out of it after the compile).
     """
+    (function,) = compile_functions(source, (name,), label, namespace)
+    return function
+
+
+def compile_functions(
+    source: str, names: Sequence[str], label: str, namespace: dict
+) -> tuple[Callable, ...]:
+    """The functions ``names`` that ``source`` defines, in that order, compiled as
+    :func:`compile_source` compiles one (:mod:`linecache` holds the source until the first
+    of them is freed)."""
     filename = f"<{label} {next(_serial)}>"
     linecache.cache[filename] = (len(source), None, source.splitlines(True), filename)
     exec(compile(source, filename, "exec"), namespace)
-    function = namespace.pop(name)  # no cycle through its own globals: freed by refcount
-    weakref.finalize(function, linecache.cache.pop, filename, None).atexit = False
-    return function
+    functions = tuple(namespace.pop(name) for name in names)  # freed by refcount, no cycle
+    weakref.finalize(functions[0], linecache.cache.pop, filename, None).atexit = False
+    return functions
 
 
 def refuse_nonfinite(u: float, state: tuple[float, ...]) -> None:

@@ -30,7 +30,7 @@ from . import memory_lowering
 from .errors import ConfigurationError
 from .feedforward import ZPETCFeedforward
 from .kernel_c import c_extension, kernel_backend
-from .kernel_python import memory_source
+from .kernel_python import compile_functions, memory_source
 from .memory_lowering import MemoryNumbers
 
 __all__ = [
@@ -140,10 +140,8 @@ class PeriodMemory:
         self.sizes = memory_sizes(learn, taps, period)
         lowered = memory_lowering.memory_program(*memory_numbers(learn, taps, gain, period))
         self._lowered = lowered
-        namespace: dict = {}
-        exec(compile(memory_source(lowered), "<period memory>", "exec"), namespace)
-        self._start, self._steady, self._learn, self._commit = (
-            namespace[part] for part in ("start", "steady", "learn", "commit")
+        self._start, self._steady, self._learn, self._commit = compile_functions(
+            memory_source(lowered), ("start", "steady", "learn", "commit"), "period memory", {}
         )
         self._r = [0.0] * lowered.nreg
         self._dropped: list[float] = []
