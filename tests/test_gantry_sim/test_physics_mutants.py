@@ -428,6 +428,28 @@ def test_a_part_placed_at_arrival_sits_there_moving_at_its_speed_until_parked():
         assert m.body_gravcomp[body] == 1.0
 
 
+def test_placing_or_parking_a_part_touches_its_own_free_joint_only():
+    # A free joint has 7 positions (position, quaternion) and 6 velocities (MuJoCo's rule):
+    # placing or parking part i writes those of part_<i>_free and leaves every other part's
+    # state, and the axes', as they were, the next part's first velocity too.
+    ph = GantryPhysics(SCENE)
+    m = ph.model
+    assert len(ph.parts) > 1
+    for i in range(len(ph.parts)):
+        joint = _id(m, OBJ.mjOBJ_JOINT, f"part_{i}_free")
+        q, v = int(m.jnt_qposadr[joint]), int(m.jnt_dofadr[joint])
+        own_q, own_v = np.arange(q, q + 7), np.arange(v, v + 6)
+        for move in (ph.park, ph.place_at_arrival):
+            ph.data.qvel[:] = 0.25
+            qpos = ph.data.qpos.copy()
+            move(i)
+            np.testing.assert_array_equal(ph.data.qvel[own_v], 0.0)
+            np.testing.assert_array_equal(np.delete(ph.data.qvel, own_v), 0.25, err_msg=str(i))
+            np.testing.assert_array_equal(
+                np.delete(ph.data.qpos, own_q), np.delete(qpos, own_q), err_msg=str(i)
+            )
+
+
 def test_a_grasp_welds_the_part_and_a_release_frees_it():
     ph = GantryPhysics(SCENE)
     weld = _id(ph.model, OBJ.mjOBJ_EQUALITY, "grasp_1")
@@ -446,10 +468,15 @@ def test_a_grasp_welds_the_part_and_a_release_frees_it():
 # --- the servo scene's checks ---------------------------------------------------------------
 
 
-def _servo_scene(tmp_path, old: str, new: str):
+def _servo_scene(tmp_path, old: str, new: str, *more: str):
+    """The servo scene with its gantry's text ``old`` replaced by ``new`` (and each further
+    pair of ``more`` likewise), in ``tmp_path``."""
     text = (MODEL_DIR / "gantry-servo.xml").read_text()
-    assert text.count(old) == 1, old
-    (tmp_path / "gantry-servo.xml").write_text(text.replace(old, new))
+    edits = (old, new, *more)
+    for before, after in zip(edits[::2], edits[1::2], strict=True):
+        assert text.count(before) == 1, before
+        text = text.replace(before, after)
+    (tmp_path / "gantry-servo.xml").write_text(text)
     scene = tmp_path / "scene-servo.xml"
     scene.write_text(SERVO_SCENE.read_text())
     return scene
@@ -478,6 +505,11 @@ def _servo_scene(tmp_path, old: str, new: str):
             'name="x_drive_line" actuatorfrclimited="false"',
             "x",
         ),
+        (  # the last actuator, on Z's tendon, misnamed: Z has no integral part
+            '<general name="z_drive_i" tendon="z_drive_line"',
+            '<general name="z_drive_j" tendon="z_drive_line"',
+            "z",
+        ),
     ],
 )
 def test_a_servo_drive_must_be_its_two_actuators_on_one_force_limited_tendon(
@@ -504,6 +536,38 @@ def test_a_servo_drive_tendons_force_range_must_be_its_peak_rating(tmp_path, frc
     with pytest.raises(ValueError, match=f"^{re.escape(message)}$"):
         GantryPhysics(scene)
     assert GantryPhysics(_servo_scene(tmp_path, old, old)).servo  # the shipped range: taken
+
+
+def test_a_servo_drives_integral_part_may_be_the_scenes_first_actuator(tmp_path):
+    # Actuator id 0 is an actuator like any other: X's integral part first of all is still
+    # X's servo drive, which drives as the shipped scene's; with the other axes' integral
+    # parts absent, the scene is refused naming Y, not taken for the ideal-damper drives.
+    lines = (MODEL_DIR / "gantry-servo.xml").read_text().splitlines()
+    p_line, i_line = (
+        next(line for line in lines if f'<general name="{n}"' in line)
+        for n in ("x_drive", "x_drive_i")
+    )
+    first = (p_line + "\n" + i_line, i_line + "\n" + p_line)
+    ph = GantryPhysics(_servo_scene(tmp_path, *first))
+    shipped = GantryPhysics(SERVO_SCENE)
+    assert ph.servo and ph.actuator_indices("x") == (1, 0)
+    assert shipped.actuator_indices("x") == (0, 1)
+    for physics in (ph, shipped):
+        physics.set_drive("x", 2.0)
+        physics.step(20)
+    np.testing.assert_allclose(ph.positions(), shipped.positions(), rtol=1e-9, atol=1e-15)
+    assert ph.motor_force("x") == pytest.approx(shipped.motor_force("x"), rel=1e-9)
+    alone = tmp_path / "alone"
+    alone.mkdir()
+    edits = [*first]
+    for a in ("y", "z"):
+        edits += [f'<general name="{a}_drive_i"', f'<general name="{a}_drive_j"']
+    message = (
+        "scene-servo.xml: the servo drive of axis y must be the actuators y_drive and "
+        "y_drive_i on one force-limited tendon"
+    )
+    with pytest.raises(ValueError, match=f"^{re.escape(message)}$"):
+        GantryPhysics(_servo_scene(alone, *edits))
 
 
 # --- divergences the axes did not cause alone ------------------------------------------------
