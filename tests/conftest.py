@@ -1,7 +1,8 @@
 """Test configuration: property-based tests are derandomized and keep no example database, so
 that every run, here or in CI, tests the same examples; the design cache
-(:mod:`gantry_sim.design.cache`) is a temporary directory of the session, so the suite never
-reads or writes the user's cache (the variable is inherited by the commands tests start)."""
+(:mod:`gantry_sim.design.cache`) is a temporary directory of the session, shared by the
+session's workers (pytest-xdist), so the suite never reads or writes the user's cache (the
+variable is inherited by the commands tests start)."""
 
 import os
 import shutil
@@ -18,9 +19,16 @@ settings.register_profile(
 )
 settings.load_profile("project")
 
-_DESIGN_CACHE = tempfile.mkdtemp(prefix="gantry-rc-tests-design-cache-")
-os.environ["GANTRY_CACHE_DIR"] = _DESIGN_CACHE
+# The session's cache: made by the main process, which the workers it starts inherit it from
+# (the cache is safe for concurrent writers: tests/test_gantry_sim/test_design_cache.py).
+_SHARED = "GANTRY_TESTS_DESIGN_CACHE"
+_WORKER = bool(os.environ.get("PYTEST_XDIST_WORKER")) and bool(os.environ.get(_SHARED))
+_DESIGN_CACHE = (
+    os.environ[_SHARED] if _WORKER else tempfile.mkdtemp(prefix="gantry-rc-tests-design-cache-")
+)
+os.environ[_SHARED] = os.environ["GANTRY_CACHE_DIR"] = _DESIGN_CACHE
 
 
 def pytest_unconfigure(config):
-    shutil.rmtree(_DESIGN_CACHE, ignore_errors=True)
+    if not _WORKER:
+        shutil.rmtree(_DESIGN_CACHE, ignore_errors=True)
