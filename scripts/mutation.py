@@ -66,6 +66,15 @@ OWN_TESTS = {
         "tests/test_controllers/test_margins.py",
         "tests/test_controllers/test_loop_shapes.py",
     ],
+    # the period memory's and the feedforward generators' lowering, each with the tests of
+    # both (the feedforward generators' steps are memory steps too)
+    **{
+        f"controllers/{part}.py": [
+            "tests/test_controllers/test_period_memory.py",
+            "tests/test_controllers/test_feedforward.py",
+        ]
+        for part in ("memory_rows", "memory_lowering", "feedforward_lowering")
+    },
 }
 ALSO_COPY = ["models", "examples", "docs", "scripts", "README.md", "CHANGELOG.md", "mkdocs.yml"]
 _IGNORED = shutil.ignore_patterns(".git", "mutants*", "__pycache__", "*.egg-info")
