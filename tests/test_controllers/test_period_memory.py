@@ -33,6 +33,7 @@ from controllers.kernel import (
     lowered_rows,
 )
 from controllers.learning_rc import ReferenceRepetitiveController, closed_loop_plant, lowpass_q
+from controllers.memory_rows import Accumulated, MemorySpec, Product, Push, Quotient
 from controllers.period_memory import PeriodMemory, memory_taps, period_memory
 
 from .test_export import _c_run, _compiled, _previewed_run, needs_cc
@@ -479,3 +480,37 @@ def test_the_c_memory_refuses_a_malformed_program_instead_of_crashing(monkeypatc
             c_extension.PeriodMemory(*args)
     monkeypatch.setattr(memory_lowering, "memory_program", honest)
     assert c_extension.PeriodMemory(*args).state() is not None
+
+
+def test_memory_rows_store_their_numbers_as_floats_and_their_lists_as_tuples():
+    """The rows' documented types (memory_rows): a factor or divisor is a float, an
+    accumulated sum's terms are (float, str) tuples, and a spec's memories, checked names and
+    inputs are tuples of (str, int) and str, whatever sequences and numbers built them; so a
+    spec built from lists is equal to, and hashes as, the one built from tuples."""
+    for row, value in (
+        (Product("t", "x", np.int64(3)), "factor"),
+        (Quotient("t", "x", 2), "divisor"),
+    ):
+        assert type(getattr(row, value)) is float
+    terms = Accumulated("w", [[np.int64(2), "a"]], [[3, "b"]])
+    assert (terms.added, terms.subtracted) == (((2.0, "a"),), ((3.0, "b"),))
+    assert all(type(c) is float for c, _ in terms.added + terms.subtracted)
+
+    def spec(seq):
+        return MemorySpec(
+            memories=seq([seq([np.str_("S"), np.int64(2)])]),
+            started=1,
+            start=seq([Push("S", "e")]),
+            steady=seq([]),
+            learn=seq([Product("v", "e", 2.0)]),
+            commit=seq([]),
+            result="v",
+            checked=seq(["v"]),
+            inputs=seq([np.str_("e"), "saturated"]),
+        )
+
+    listed, tupled = spec(list), spec(tuple)
+    assert listed == tupled and hash(listed) == hash(tupled)
+    assert listed.memories == (("S", 2),) and type(listed.memories[0][1]) is int
+    assert type(listed.memories[0][0]) is str and type(listed.inputs[0]) is str
+    assert (listed.checked, listed.inputs) == (("v",), ("e", "saturated"))
