@@ -514,3 +514,41 @@ def test_memory_rows_store_their_numbers_as_floats_and_their_lists_as_tuples():
     assert listed.memories == (("S", 2),) and type(listed.memories[0][1]) is int
     assert type(listed.memories[0][0]) is str and type(listed.inputs[0]) is str
     assert (listed.checked, listed.inputs) == (("v",), ("e", "saturated"))
+
+
+@pytest.mark.parametrize(
+    "num, den, preview",
+    [((2.0,), (1.0,), 0), ((1.0,), (1.0, -0.5), 2), ((0.5, 0.25, 0.125, 0.0625), (1.0,), 1)],
+    ids=["no preview", "preview beyond the numerator", "numerator beyond the preview"],
+)
+def test_the_memory_s_lengths_and_appends_follow_the_learning_filter(num, den, preview):
+    """memory_spec's layout: E holds the p + 1 errors the filter previews, S max(len(N),
+    p + 1) planned samples, U the denominator's order of past outputs; the start appends e(k)
+    to E and fills S and U whole, a learn appends to U (if it has entries) and to Le once."""
+    nv, nle, ns, nu = 3, 4, max(len(num), preview + 1), len(den) - 1
+    lowered = memory_lowering.memory_program(
+        num, den, sum(num), sum(den), preview, (1.0,), (1,), (0,), 0.5, nv, nle
+    )
+    assert lowered.memories == memory_lowering.MEMORY_NAMES
+    assert lowered.sizes == (nv, nle, preview + 1, ns, nu)
+    V, Le, E, S, U = range(5)
+    assert sorted(lowered.start.pushes) == [E] + [S] * ns + [U] * nu
+    assert lowered.steady.pushes == (E, S)
+    assert sorted(lowered.learn.pushes) == [Le] + [U] * nu
+    assert lowered.commit.pushes == (V,)
+
+
+def test_the_memory_s_numbers_are_refused_with_the_rule_they_break():
+    """memory_spec names the rule: a learning filter of numerator and denominator, a preview
+    that is a count of samples."""
+    args = dict(num=[1.0], den=[1.0], sum_num=1.0, sum_den=1.0, preview=0, q=[1.0])
+    args.update(vback=[1], leback=[0], kr=0.5, nv=3, nle=4)
+    for changed in ({"num": []}, {"den": []}):
+        numbers = memory_lowering.MemoryNumbers(**{**args, **changed})
+        with pytest.raises(ValueError, match="the learning filter needs a numerator and a denom"):
+            memory_lowering.memory_spec(numbers)
+    numbers = memory_lowering.MemoryNumbers(**{**args, "preview": -1})
+    with pytest.raises(
+        ValueError, match="the learning filter's preview is a count of samples; got -1"
+    ):
+        memory_lowering.memory_spec(numbers)
