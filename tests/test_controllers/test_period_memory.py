@@ -552,3 +552,14 @@ def test_the_memory_s_numbers_are_refused_with_the_rule_they_break():
         ValueError, match="the learning filter's preview is a count of samples; got -1"
     ):
         memory_lowering.memory_spec(numbers)
+
+
+def test_a_zpetc_filter_of_no_coefficients_or_no_sequence_is_refused():
+    """filter_rows refuses, with its rule, a numerator, a denominator or a sequence left
+    empty (the ZPETC generator's spec checks no more than this)."""
+    for num, den, sequence in (((), (1.0,), ("r0",)), ((1.0,), (), ("r0",)), ((1.0,), (1.0,), ())):
+        numbers = memory_lowering.FilterNumbers(num, den, sum(num), sum(den))
+        with pytest.raises(ValueError, match="a ZPETC filter needs a numerator, a denominator"):
+            memory_lowering.filter_rows(numbers, sequence, "r0", "u", ("S", 1), ("U", 0))
+    with pytest.raises(ValueError, match="a ZPETC filter needs a numerator, a denominator"):
+        feedforward_lowering.zpetc_program((), (1.0,), 0)
