@@ -563,3 +563,25 @@ def test_a_zpetc_filter_of_no_coefficients_or_no_sequence_is_refused():
             memory_lowering.filter_rows(numbers, sequence, "r0", "u", ("S", 1), ("U", 0))
     with pytest.raises(ValueError, match="a ZPETC filter needs a numerator, a denominator"):
         feedforward_lowering.zpetc_program((), (1.0,), 0)
+
+
+def test_a_memory_step_that_cannot_be_lowered_is_refused_with_its_reason():
+    """lower_memory's refusals (its Raises): more memories filled than held, an input named
+    twice, a row reading a name not assigned before it (the section and the row named)."""
+
+    def spec(**changed):
+        fields = dict(memories=(("S", 1),), started=1, start=(Push("S", "e"),), steady=())
+        fields.update(learn=(Product("v", "e", 2.0),), commit=(), result="v", checked=())
+        return MemorySpec(**{**fields, **changed})
+
+    assert memory_lowering.lower_memory(spec()).sizes == (1,)
+    for changed, reason in (
+        ({"started": 2}, "a memory step fills more memories than it has"),
+        ({"inputs": ("e", "e")}, r"a memory step's inputs are named twice: \('e', 'e'\)"),
+        (
+            {"learn": (Product("v", "x", 2.0),)},
+            r"the memory step's learn cannot be lowered at Product\(target='v', value='x'",
+        ),
+    ):
+        with pytest.raises(ValueError, match=reason):
+            memory_lowering.lower_memory(spec(**changed))
