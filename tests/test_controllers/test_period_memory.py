@@ -567,7 +567,8 @@ def test_a_zpetc_filter_of_no_coefficients_or_no_sequence_is_refused():
 
 def test_a_memory_step_that_cannot_be_lowered_is_refused_with_its_reason():
     """lower_memory's refusals (its Raises): more memories filled than held, an input named
-    twice, a row reading a name not assigned before it (the section and the row named)."""
+    twice, a row reading a name not assigned before it (the section and the row named), in
+    its section or, for the commit, in the learn."""
 
     def spec(**changed):
         fields = dict(memories=(("S", 1),), started=1, start=(Push("S", "e"),), steady=())
@@ -578,10 +579,17 @@ def test_a_memory_step_that_cannot_be_lowered_is_refused_with_its_reason():
     for changed, reason in (
         ({"started": 2}, "a memory step fills more memories than it has"),
         ({"inputs": ("e", "e")}, r"a memory step's inputs are named twice: \('e', 'e'\)"),
-        (
-            {"learn": (Product("v", "x", 2.0),)},
-            r"the memory step's learn cannot be lowered at Product\(target='v', value='x'",
-        ),
     ):
         with pytest.raises(ValueError, match=reason):
             memory_lowering.lower_memory(spec(**changed))
+    for section in ("start", "steady", "learn", "commit"):
+        unread = {section: (Product("v", "x", 2.0),)}
+        reason = rf"the memory step's {section} cannot be lowered at Product\(target='v', value='x'"
+        with pytest.raises(ValueError, match=reason):
+            memory_lowering.lower_memory(spec(**unread))
+    assert memory_lowering.lower_memory(spec(commit=(Product("w", "v", 1.0),))).commit.code
+    # the start's and the steady's names are their own: a learn reads neither
+    for section in ("start", "steady"):
+        own = {section: (Product("x", "e", 2.0),), "learn": (Product("v", "x", 2.0),)}
+        with pytest.raises(ValueError, match="the memory step's learn cannot be lowered"):
+            memory_lowering.lower_memory(spec(**own))
