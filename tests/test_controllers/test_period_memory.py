@@ -565,10 +565,12 @@ def test_a_zpetc_filter_of_no_coefficients_or_no_sequence_is_refused():
         feedforward_lowering.zpetc_program((), (1.0,), 0)
 
 
-def test_a_memory_step_that_cannot_be_lowered_is_refused_with_its_reason():
-    """lower_memory's refusals (its Raises): more memories filled than held, an input named
-    twice, a row reading a name not assigned before it (the section and the row named), in
-    its section or, for the commit, in the learn."""
+def test_a_memory_step_s_registers_are_named_and_one_that_cannot_be_lowered_is_refused():
+    """lower_memory's registers (the inputs first; the result's and the checked names') and
+    its refusals (its Raises), each with its reason: more memories filled than held, an input
+    named twice, a result or checked name not assigned, a row reading a name not assigned
+    before it (the section and the row named), in its section or, for the commit, in the
+    learn."""
 
     def spec(**changed):
         fields = dict(memories=(("S", 1),), started=1, start=(Push("S", "e"),), steady=())
@@ -576,9 +578,17 @@ def test_a_memory_step_that_cannot_be_lowered_is_refused_with_its_reason():
         return MemorySpec(**{**fields, **changed})
 
     assert memory_lowering.lower_memory(spec()).sizes == (1,)
+    lowered = memory_lowering.lower_memory(
+        spec(learn=(Product("v", "e", 2.0), Product("w", "v", 2.0)), checked=("w", "e", "v"))
+    )
+    assert lowered.names[:2] == ("e", "saturated") and len(lowered.names) == lowered.nreg
+    named = [lowered.names[r] for r in (lowered.result, *lowered.checked)]
+    assert named == ["v", "w", "e", "v"]
     for changed, reason in (
         ({"started": 2}, "a memory step fills more memories than it has"),
         ({"inputs": ("e", "e")}, r"a memory step's inputs are named twice: \('e', 'e'\)"),
+        ({"result": "x"}, "the memory step's result or checked names are not assigned"),
+        ({"checked": ("v", "x")}, "the memory step's result or checked names are not assigned"),
     ):
         with pytest.raises(ValueError, match=reason):
             memory_lowering.lower_memory(spec(**changed))
