@@ -10,7 +10,13 @@ import numpy as np
 import pytest
 from scipy.signal import lfilter
 
-from controllers import ConfigurationError, DiscretePlant, Limits, PIDController
+from controllers import (
+    ConfigurationError,
+    DiscretePlant,
+    Limits,
+    PIDController,
+    feedforward_lowering,
+)
 from controllers.feedforward import (
     FeedforwardController,
     VelocityFeedforward,
@@ -325,6 +331,44 @@ def test_velocity_feedforward_first_step_holds_the_past_at_the_first_reference()
     # (r1 - r0) / 2 + (r1 - r0) / 2 = r1 - 0.5 r0, the exact inverse from rest.
     ff = VelocityFeedforward(_first_order())
     assert ff.step([0.2, 0.5]) == pytest.approx(0.5 - 0.1, rel=1e-12)
+
+
+def test_velocity_feedforward_state_is_the_last_two_planned_samples():
+    """Its documented state, ((s(k - 1), s(k)),) before a step: after the first step on the
+    preview (r0, r1), S = (r0, r1); after the next, on (r1', r2), (r1, r2)."""
+    lowered = feedforward_lowering.velocity_program((1.0, 0.1, 0.01), 0.01)
+    assert (lowered.memories, lowered.sizes) == (("S",), (2,))
+    ff = VelocityFeedforward(_first_order())
+    ff.step([0.2, 0.5])
+    assert ff.state() == ((0.2, 0.5),)
+    ff.step([0.4, 0.7])  # the plan revised: s(k) stays as it entered
+    assert ff.state() == ((0.5, 0.7),)
+
+
+@pytest.mark.parametrize(
+    "num, den, preview",
+    [((1.0, 0.5), (1.0, -0.5), 3), ((0.5, 0.25, 0.125, 0.0625, 0.03125), (1.0,), 1)],
+    ids=["preview beyond the numerator", "numerator beyond the preview"],
+)
+def test_zpetc_memories_are_the_planned_sequence_and_the_past_outputs(num, den, preview):
+    """ZPETCFeedforward's documented state (S, U): S its numerator's length and at least the
+    preview + 1 (the least that holds both), U the denominator's order; the first step's S is
+    the preview preceded by r(k) at rest."""
+    lowered = feedforward_lowering.zpetc_program(num, den, preview)
+    ns = max(len(num), preview + 1)
+    assert lowered.memories == ("S", "U")
+    assert lowered.sizes == (ns, len(den) - 1)
+    with pytest.raises(ValueError, match="a ZPETC's preview is a count of samples; got -1"):
+        feedforward_lowering.zpetc_program(num, den, -1)
+
+
+def test_zpetc_first_step_plans_the_preview_after_its_first_sample_at_rest():
+    """The planned sequence after the first step: the preview r(k) .. r(k + p), preceded by
+    r(k) as long as S has room (the numerator's length and at least p + 1)."""
+    ff = ZPETCFeedforward(MP)  # N = A: three coefficients, one sample of preview
+    assert (ff.preview, ff.memory_size) == (1, 3)
+    ff.step([0.1, 0.2])
+    assert ff.state()[0] == (0.1, 0.1, 0.2)
 
 
 def test_low_frequency_inverse_counts_the_input_delay_as_lead():
