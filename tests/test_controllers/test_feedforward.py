@@ -358,7 +358,7 @@ def test_zpetc_memories_are_the_planned_sequence_and_the_past_outputs(num, den, 
     ns = max(len(num), preview + 1)
     assert lowered.memories == ("S", "U")
     assert lowered.sizes == (ns, len(den) - 1)
-    with pytest.raises(ValueError, match="a ZPETC's preview is a count of samples; got -1"):
+    with pytest.raises(ValueError, match=r"^a ZPETC's preview is a count of samples; got -1$"):
         feedforward_lowering.zpetc_program(num, den, -1)
 
 

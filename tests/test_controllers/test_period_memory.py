@@ -545,11 +545,13 @@ def test_the_memory_s_numbers_are_refused_with_the_rule_they_break():
     args.update(vback=[1], leback=[0], kr=0.5, nv=3, nle=4)
     for changed in ({"num": []}, {"den": []}):
         numbers = memory_lowering.MemoryNumbers(**{**args, **changed})
-        with pytest.raises(ValueError, match="the learning filter needs a numerator and a denom"):
+        with pytest.raises(
+            ValueError, match=r"^the learning filter needs a numerator and a denominator$"
+        ):
             memory_lowering.memory_spec(numbers)
     numbers = memory_lowering.MemoryNumbers(**{**args, "preview": -1})
     with pytest.raises(
-        ValueError, match="the learning filter's preview is a count of samples; got -1"
+        ValueError, match=r"^the learning filter's preview is a count of samples; got -1$"
     ):
         memory_lowering.memory_spec(numbers)
 
@@ -559,9 +561,13 @@ def test_a_zpetc_filter_of_no_coefficients_or_no_sequence_is_refused():
     empty (the ZPETC generator's spec checks no more than this)."""
     for num, den, sequence in (((), (1.0,), ("r0",)), ((1.0,), (), ("r0",)), ((1.0,), (1.0,), ())):
         numbers = memory_lowering.FilterNumbers(num, den, sum(num), sum(den))
-        with pytest.raises(ValueError, match="a ZPETC filter needs a numerator, a denominator"):
+        with pytest.raises(
+            ValueError, match=r"^a ZPETC filter needs a numerator, a denominator and a sequence$"
+        ):
             memory_lowering.filter_rows(numbers, sequence, "r0", "u", ("S", 1), ("U", 0))
-    with pytest.raises(ValueError, match="a ZPETC filter needs a numerator, a denominator"):
+    with pytest.raises(
+        ValueError, match=r"^a ZPETC filter needs a numerator, a denominator and a sequence$"
+    ):
         feedforward_lowering.zpetc_program((), (1.0,), 0)
 
 
@@ -585,16 +591,18 @@ def test_a_memory_step_s_registers_are_named_and_one_that_cannot_be_lowered_is_r
     named = [lowered.names[r] for r in (lowered.result, *lowered.checked)]
     assert named == ["v", "w", "e", "v"]
     for changed, reason in (
-        ({"started": 2}, "a memory step fills more memories than it has"),
-        ({"inputs": ("e", "e")}, r"a memory step's inputs are named twice: \('e', 'e'\)"),
-        ({"result": "x"}, "the memory step's result or checked names are not assigned"),
-        ({"checked": ("v", "x")}, "the memory step's result or checked names are not assigned"),
+        ({"started": 2}, r"^a memory step fills more memories than it has$"),
+        ({"inputs": ("e", "e")}, r"^a memory step's inputs are named twice: \('e', 'e'\)$"),
+        ({"result": "x"}, r"^the memory step's result or checked names are not assigned$"),
+        ({"checked": ("v", "x")}, r"^the memory step's result or checked names are not assigned$"),
     ):
         with pytest.raises(ValueError, match=reason):
             memory_lowering.lower_memory(spec(**changed))
     for section in ("start", "steady", "learn", "commit"):
         unread = {section: (Product("v", "x", 2.0),)}
-        reason = rf"the memory step's {section} cannot be lowered at Product\(target='v', value='x'"
+        reason = (
+            rf"^the memory step's {section} cannot be lowered at Product\(target='v', value='x'"
+        )
         with pytest.raises(ValueError, match=reason):
             memory_lowering.lower_memory(spec(**unread))
     assert memory_lowering.lower_memory(spec(commit=(Product("w", "v", 1.0),))).commit.code
