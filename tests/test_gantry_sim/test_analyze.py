@@ -991,6 +991,50 @@ def test_a_loop_without_a_second_model_reports_its_cycle_bands_shares_and_tolera
         assert rs[key] is None, key
 
 
+def test_without_a_refined_sensitivity_peak_the_modulus_margin_is_the_grid_s(monkeypatch):
+    """Where the margins find no finite sensitivity peak to refine (1 + L vanishing at a grid
+    point), the modulus margin is the grid's min |1 + L| and its frequency, L from a second
+    computation (independent_margins.py)."""
+    import gantry_sim.runs.analysis.report as report_module
+
+    real = report_module.stability_margins
+
+    def without_peak(plant, controller):
+        margins = real(plant, controller)
+        return dataclasses.replace(margins, sensitivity_peak_db=None, sensitivity_peak_hz=None)
+
+    monkeypatch.setattr(report_module, "stability_margins", without_peak)
+    plant, pid = design_model("x"), build_controller("pid", "x")
+    r = analyse_loop_report("x", pid, plant, cycle_period=float(N))
+    L = loop_response(plant, pid)(2 * math.pi * r.freq_hz * DT)
+    m = r.report["margins"]
+    assert m["modulus_margin"] == pytest.approx(np.min(np.abs(1 + L)), rel=1e-9)
+    assert m["modulus_margin_hz"] == r.freq_hz[np.argmin(np.abs(1 + L))]
+
+
+def test_the_document_defines_its_noise_gain_and_robust_stability_as_the_guide_does():
+    """analysis.json names the formula of each figure beside it, as docs/guides/analysis.md
+    gives it: the noise gain the H2 norm of T (a discrete Lyapunov equation), the robust
+    stability min 1 / |Delta T| with Delta = (G_mjcf - G_model) / G_model, and 1 / max |T|;
+    without a second model, only the latter."""
+    plant, pid = design_model("x"), build_controller("pid", "x")
+    A, B, C = plant.canonical_matrices()
+    both = analyse_loop_report("x", pid, plant, mjcf=(A, B, C), cycle_period=float(N)).report
+    alone = analyse_loop_report("x", pid, plant, cycle_period=float(N)).report
+    for report in (both, alone):
+        assert report["noise_gain"]["definition"] == (
+            "H2 norm of T (discrete Lyapunov equation): RMS true-position motion "
+            "per RMS of white sensor noise"
+        )
+    assert both["robust_stability"]["definition"] == (
+        "margin: min over the grid of 1 / |Delta T|, Delta = (G_mjcf - G_model) / G_model; "
+        "uniform_tolerance: 1 / max |T|"
+    )
+    assert alone["robust_stability"]["definition"] == (
+        "no second model of the plant: only uniform_tolerance, 1 / max |T|"
+    )
+
+
 @pytest.mark.parametrize("k", [0.5, 5.0])
 def test_a_second_model_k_times_the_plant_is_reported_as_such(k):
     """The second model (``mjcf``) given as k times X's model, the PID's gain margin being
