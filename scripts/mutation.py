@@ -75,6 +75,18 @@ OWN_TESTS = {
         ]
         for part in ("memory_rows", "memory_lowering", "feedforward_lowering")
     },
+    # the Riccati solvers (doubling, suspect modes, the order limit) with their own contract
+    # tests; test_large_models' end-to-end designs call them too, at seconds per mutant
+    "controllers/riccati.py": ["tests/test_controllers/test_riccati.py"],
+    # the NMSS/DOB design (weights, stabilizability, the numerator on the history and blocks)
+    "controllers/design.py": [
+        "tests/test_controllers/test_design.py",
+        "tests/test_controllers/test_design_mutants.py",
+    ],
+    # the periodic modes D(q^-1): the parameter rules, the polynomial, both realizations
+    "controllers/internal_model.py": ["tests/test_controllers/test_internal_model.py"],
+    # the plant model: the coefficient rules, from_control, the realizations of eq. (1)
+    "controllers/plant.py": ["tests/test_controllers/test_plant.py"],
 }
 ALSO_COPY = ["models", "examples", "docs", "scripts", "README.md", "CHANGELOG.md", "mkdocs.yml"]
 _IGNORED = shutil.ignore_patterns(".git", "mutants*", "__pycache__", "*.egg-info")

@@ -149,3 +149,65 @@ def test_plant_fields_are_normalized_to_float_dt_and_int_delay():
     assert plant.delayed_b == (0.0, 0.0, 1.0)
     with pytest.raises(ModelError, match=r"^dt must be a number of seconds; got dt = 'soon'"):
         DiscretePlant(a=[-0.5], b=[1.0], dt="soon")
+
+
+def test_from_control_refuses_an_object_that_is_not_a_python_control_system():
+    with pytest.raises(
+        ModelError,
+        match=r"^from_control takes a python-control TransferFunction or StateSpace; got list$",
+    ):
+        DiscretePlant.from_control([1.0, -0.5])
+
+
+def test_from_control_refuses_a_mimo_system_naming_its_inputs_and_outputs():
+    import control
+
+    two_inputs = control.ss([[0.5]], [[1.0, 2.0]], [[1.0]], [[0.0, 0.0]], 0.1)
+    with pytest.raises(
+        ModelError,
+        match=r"^the plant must be SISO \(one input, one output\); got 2 inputs and 1 outputs$",
+    ):
+        DiscretePlant.from_control(two_inputs)
+    two_outputs = control.ss([[0.5]], [[1.0]], [[1.0], [2.0]], [[0.0], [0.0]], 0.1)
+    with pytest.raises(ModelError, match=r"got 1 inputs and 2 outputs$"):
+        DiscretePlant.from_control(two_outputs)
+
+
+def test_from_control_discretizes_a_continuous_system_by_zero_order_hold():
+    import control
+
+    # 1 / (s + 1) held over dt: (1 - e^-dt) / (z - e^-dt), so a1 = -e^-dt, b1 = 1 - e^-dt.
+    dt = 0.1
+    plant = DiscretePlant.from_control(control.tf([1.0], [1.0, 1.0]), dt)
+    assert plant.a == pytest.approx((-math.exp(-dt),), rel=1e-12)
+    assert plant.b == pytest.approx((1.0 - math.exp(-dt),), rel=1e-12)
+    assert plant.dt == dt and plant.input_delay == 0
+
+
+def test_from_control_takes_the_given_dt_when_it_agrees_or_the_system_has_none():
+    import control
+
+    sys = control.tf([1.0], [1.0, -0.5], 0.1)
+    # Within 1e-9 relative the given dt agrees; the system's own dt is kept.
+    assert DiscretePlant.from_control(sys, 0.1 * (1 + 1e-10)).dt == 0.1
+    with pytest.raises(
+        ModelError, match=r"^the system's sample time dt = 0.1 s disagrees with dt = 0.2 s$"
+    ):
+        DiscretePlant.from_control(sys, 0.2)
+    with pytest.raises(ModelError, match="disagrees"):
+        DiscretePlant.from_control(sys, 0.1 * (1 + 1e-8))
+    # dt = True (discrete, unspecified): the given dt, as a float.
+    plant = DiscretePlant.from_control(control.tf([1.0], [1.0, -0.5], True), 1)
+    assert type(plant.dt) is float and plant.dt == 1.0
+
+
+def test_from_control_drops_the_trailing_zeros_of_a_shared_factor_of_z():
+    import control
+
+    # z / (z^2 - 0.5 z) = 1 / (z - 0.5): a = (-0.5, 0) and b = (1, 0) lose their tails.
+    plant = DiscretePlant.from_control(control.tf([1.0, 0.0], [1.0, -0.5, 0.0], 1.0))
+    assert plant.a == (-0.5,) and plant.b == (1.0,) and plant.input_delay == 0
+    # (z + 0.5) / (z^2 (z - 0.5)) = z^-2 (1 + 0.5 z^-1) / (1 - 0.5 z^-1): the extra sample of
+    # relative degree is the input delay, and only a's zero tail is dropped.
+    delayed = DiscretePlant.from_control(control.tf([1.0, 0.5], [1.0, -0.5, 0.0, 0.0], 1.0))
+    assert delayed.a == (-0.5,) and delayed.b == (1.0, 0.5) and delayed.input_delay == 1

@@ -124,3 +124,92 @@ def test_doubling_solves_cheap_control_as_scipy_does(seed):
     K_scipy = np.linalg.solve(B.T @ P @ B + R, B.T @ P @ A)
     assert np.linalg.norm(K - K_scipy) <= 1e-6 * np.linalg.norm(K_scipy)
     assert np.max(np.abs(poles)) < 1.0
+
+
+def test_suspect_modes_take_the_modes_the_svd_test_takes_at_the_circle():
+    # design._check_stabilizable tests every mode with |lambda| >= 1 - 1e-9 by SVD; above the
+    # threshold the suspects must come from the same modes, the boundary one included.
+    edge = 1.0 - 1e-9
+    A = np.diag([edge, 0.5])
+    found = suspect_modes(A, np.array([[0.0], [1.0]]))
+    np.testing.assert_array_equal(found, [edge])
+
+
+def test_suspect_modes_reach_threshold_is_strict():
+    # Documented: a suspect when |w^H B| is *below* loose * scale. A = diag(2, 0.5) has the
+    # left eigenvector e1 at z = 2, so |w^H B| = B[0]; loose = 0.25 and scale 2 give the
+    # threshold 0.5 exactly.
+    A = np.diag([2.0, 0.5])
+    assert suspect_modes(A, np.array([[0.5], [1.0]]), loose=0.25).size == 0
+    np.testing.assert_array_equal(suspect_modes(A, np.array([[0.49], [1.0]]), loose=0.25), [2.0])
+
+
+def test_suspect_modes_conditioning_threshold_is_strict():
+    # Documented: a suspect when |w^H v| < loose. A diagonal A has |w^H v| = 1 exactly, so at
+    # loose = 1 no mode is ill-conditioned (nor unreached: |w^H B| = 2 = the scale; nor
+    # repeated: 2 and -2 are 4 apart, above 1 * 2).
+    A = np.diag([2.0, -2.0])
+    assert suspect_modes(A, np.array([[2.0], [2.0]]), loose=1.0).size == 0
+
+
+def test_suspect_modes_flag_ill_conditioned_eigenvalues_among_others():
+    # A bidiagonal block with eigenvalues 2, 2 + 1e-4, 2 + 2e-4 (ones above the diagonal) is
+    # nearly defective: each |w^H v| is about 1e-8, below loose, though the eigenvalues are
+    # 1e-4 apart (above loose * scale = 3e-6) and the input reaches them. The well-conditioned
+    # mode at 3 beside them is no suspect.
+    from scipy.linalg import eig
+
+    delta = 1e-4
+    A = np.diag([2.0, 2.0 + delta, 2.0 + 2 * delta, 3.0])
+    A[0, 1] = A[1, 2] = 1.0
+    B = np.ones((4, 1))
+    lam, vl, vr = eig(A, left=True, right=True)
+    conditioning = np.abs(np.sum(vl.conj() * vr, axis=0))
+    assert np.all(conditioning[np.abs(lam - 3.0) > 0.5] < 1e-6)  # the premise, by LAPACK
+    found = suspect_modes(A, B)
+    np.testing.assert_allclose(np.sort(found.real), [2.0, 2.0 + delta, 2.0 + 2 * delta])
+
+
+def test_suspect_modes_gap_within_the_tolerance_is_inclusive():
+    # Documented: a suspect when another eigenvalue lies *within* loose * scale. With
+    # loose = 0.25 and scale 4 (B's entries) the tolerance is 1 exactly, and the modes 2 and 3
+    # are exactly 1 apart: both are suspects (each is reached and well-conditioned).
+    A = np.diag([2.0, 3.0])
+    found = suspect_modes(A, np.array([[4.0], [4.0]]), loose=0.25)
+    np.testing.assert_array_equal(np.sort(found.real), [2.0, 3.0])
+
+
+def test_suspect_modes_find_two_nearly_equal_complex_pairs():
+    # Two rotation-like blocks with the eigenvalues 2 +- j and 2 + 1e-8 +- j: each mode has
+    # another 1e-8 away, so all four are suspects, though sorted by real part the close
+    # partners are not neighbours (2 + j, 2 - j, 2 + 1e-8 + j, 2 + 1e-8 - j).
+    d = 1e-8
+    A = np.zeros((4, 4))
+    A[:2, :2] = [[2.0, -1.0], [1.0, 2.0]]
+    A[2:, 2:] = [[2.0 + d, -1.0], [1.0, 2.0 + d]]
+    found = suspect_modes(A, np.ones((4, 1)))
+    assert found.size == 4
+    np.testing.assert_allclose(np.sort_complex(found), [2 - 1j, 2 + 1j, 2 + d - 1j, 2 + d + 1j])
+
+
+def test_doubling_solves_a_moderately_weighted_pair_as_scipy_does():
+    # Two inputs, a dense unstable A, a full Q and R of the size of B'XB: X, K = (R +
+    # B'XB)^-1 B'XA and the poles eig(A - B K) are scipy's QZ solution's within 1e-9.
+    from scipy.linalg import solve_discrete_are
+
+    rng = np.random.default_rng(3)
+    n = 8
+    A = rng.normal(size=(n, n)) / np.sqrt(n) * 1.3
+    assert np.max(np.abs(np.linalg.eigvals(A))) > 1.0
+    B = rng.normal(size=(n, 2))
+    M = rng.normal(size=(n, n))
+    Q = M @ M.T / n
+    R = np.array([[2.0, 0.3], [0.3, 1.0]])
+    X, K, poles = solve_dare_doubling(A, B, Q, R)
+    P = solve_discrete_are(A, B, Q, R)
+    assert np.linalg.norm(X - P) <= 1e-9 * np.linalg.norm(P)
+    K_scipy = np.linalg.solve(B.T @ P @ B + R, B.T @ P @ A)
+    assert np.linalg.norm(K - K_scipy) <= 1e-9 * np.linalg.norm(K_scipy)
+    np.testing.assert_allclose(
+        np.sort_complex(poles), np.sort_complex(np.linalg.eigvals(A - B @ K_scipy)), atol=1e-9
+    )
