@@ -79,10 +79,7 @@ OWN_TESTS = {
     # tests; test_large_models' end-to-end designs call them too, at seconds per mutant
     "controllers/riccati.py": ["tests/test_controllers/test_riccati.py"],
     # the NMSS/DOB design (weights, stabilizability, the numerator on the history and blocks)
-    "controllers/design.py": [
-        "tests/test_controllers/test_design.py",
-        "tests/test_controllers/test_design_mutants.py",
-    ],
+    "controllers/design.py": ["tests/test_controllers/test_design.py"],
     # the periodic modes D(q^-1): the parameter rules, the polynomial, both realizations
     "controllers/internal_model.py": ["tests/test_controllers/test_internal_model.py"],
     # the plant model: the coefficient rules, from_control, the realizations of eq. (1)
