@@ -192,19 +192,23 @@ def test_suspect_modes_find_two_nearly_equal_complex_pairs():
     np.testing.assert_allclose(np.sort_complex(found), [2 - 1j, 2 + 1j, 2 + d - 1j, 2 + d + 1j])
 
 
-def test_doubling_solves_a_moderately_weighted_pair_as_scipy_does():
-    # Two inputs, a dense unstable A, a full Q and R of the size of B'XB: X, K = (R +
-    # B'XB)^-1 B'XA and the poles eig(A - B K) are scipy's QZ solution's within 1e-9.
-    from scipy.linalg import solve_discrete_are
-
+def moderate_pair():
+    """Two inputs, a dense unstable A, a full Q and an R of the size of B'XB."""
     rng = np.random.default_rng(3)
     n = 8
     A = rng.normal(size=(n, n)) / np.sqrt(n) * 1.3
     assert np.max(np.abs(np.linalg.eigvals(A))) > 1.0
     B = rng.normal(size=(n, 2))
     M = rng.normal(size=(n, n))
-    Q = M @ M.T / n
-    R = np.array([[2.0, 0.3], [0.3, 1.0]])
+    return A, B, M @ M.T / n, np.array([[2.0, 0.3], [0.3, 1.0]])
+
+
+def test_doubling_solves_a_moderately_weighted_pair_as_scipy_does():
+    # X, K = (R + B'XB)^-1 B'XA and the poles eig(A - B K) are scipy's QZ solution's within
+    # 1e-9.
+    from scipy.linalg import solve_discrete_are
+
+    A, B, Q, R = moderate_pair()
     X, K, poles = solve_dare_doubling(A, B, Q, R)
     P = solve_discrete_are(A, B, Q, R)
     assert np.linalg.norm(X - P) <= 1e-9 * np.linalg.norm(P)
@@ -213,3 +217,48 @@ def test_doubling_solves_a_moderately_weighted_pair_as_scipy_does():
     np.testing.assert_allclose(
         np.sort_complex(poles), np.sort_complex(np.linalg.eigvals(A - B @ K_scipy)), atol=1e-9
     )
+
+
+def test_doubling_alone_solves_a_well_conditioned_pair(monkeypatch):
+    # Documented: the Newton steps refine the doubling's X only when Q is large against
+    # B R^-1 B' (W_k ill-conditioned); at moderate weights the iteration alone reaches the
+    # 1e-8 residual, in its dozen n x n products per step, and no Stein equation is summed.
+    import controllers.riccati as riccati
+
+    def no_newton_step(F, M):
+        raise AssertionError("a Newton step was taken")
+
+    monkeypatch.setattr(riccati, "_stein_by_doubling", no_newton_step)
+    A, B, Q, R = moderate_pair()
+    X, _, _ = solve_dare_doubling(A, B, Q, R)
+    K = np.linalg.solve(B.T @ X @ B + R, B.T @ X @ A)
+    residual = A.T @ X @ A - A.T @ X @ B @ K + Q - X
+    assert np.linalg.norm(residual) <= 1e-8 * np.linalg.norm(X)
+
+
+def test_doubling_of_a_scalar_pair_with_a_tiny_weight_is_the_closed_form():
+    # x = a^2 x - a^2 x^2 / (r + x) + q, i.e. x^2 + (r (1 - a^2) - q) x - q r = 0: at a = 2,
+    # r = 1, q = 1e-12 the stabilizing root is about 3, far above q, and the residual is
+    # relative to it (to q alone it would be above 1e-8 by rounding).
+    a, r, q = 2.0, 1.0, 1e-12
+    p = r * (1 - a * a) - q
+    x = (-p + np.sqrt(p * p + 4 * q * r)) / 2
+    X, K, poles = solve_dare_doubling(
+        np.array([[a]]), np.array([[1.0]]), q * np.eye(1), r * np.eye(1)
+    )
+    np.testing.assert_allclose(X, [[x]], rtol=1e-12)
+    np.testing.assert_allclose(K, [[a * x / (r + x)]], rtol=1e-12)
+    np.testing.assert_allclose(poles, [a - a * x / (r + x)], rtol=1e-12)
+
+
+def test_doubling_refusal_raises_no_numpy_warning():
+    # The unreached mode at z = 2 makes the iteration overflow; the caller gets the
+    # DesignError alone, not RuntimeWarnings about the overflow on the way.
+    import warnings
+
+    A = np.diag([2.0, 0.5])
+    B = np.array([[0.0], [1.0]])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(DesignError, match=r"\(2 states\) did not converge in 60 iterations$"):
+            solve_dare_doubling(A, B, np.eye(2), np.eye(1))
