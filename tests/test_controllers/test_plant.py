@@ -197,8 +197,8 @@ def test_from_control_takes_the_given_dt_when_it_agrees_or_the_system_has_none()
     with pytest.raises(ModelError, match="disagrees"):
         DiscretePlant.from_control(sys, 0.1 * (1 + 1e-8))
     # dt = True (discrete, unspecified): the given dt, as a float.
-    plant = DiscretePlant.from_control(control.tf([1.0], [1.0, -0.5], True), 1)
-    assert type(plant.dt) is float and plant.dt == 1.0
+    plant = DiscretePlant.from_control(control.tf([1.0], [1.0, -0.5], True), 0.25)
+    assert type(plant.dt) is float and plant.dt == 0.25
 
 
 def test_from_control_drops_the_trailing_zeros_of_a_shared_factor_of_z():
@@ -211,3 +211,31 @@ def test_from_control_drops_the_trailing_zeros_of_a_shared_factor_of_z():
     # relative degree is the input delay, and only a's zero tail is dropped.
     delayed = DiscretePlant.from_control(control.tf([1.0, 0.5], [1.0, -0.5, 0.0, 0.0], 1.0))
     assert delayed.a == (-0.5,) and delayed.b == (1.0, 0.5) and delayed.input_delay == 1
+
+
+def test_from_control_converts_a_state_space_system():
+    import control
+
+    # x(k+1) = 0.5 x + u, y = 2 x: G(z) = 2 / (z - 0.5), so a = (-0.5,) and b = (2,).
+    plant = DiscretePlant.from_control(control.ss([[0.5]], [[1.0]], [[2.0]], [[0.0]], 0.1))
+    assert plant.a == pytest.approx((-0.5,), abs=1e-14)
+    assert plant.b == pytest.approx((2.0,), abs=1e-14)
+    assert plant.dt == 0.1 and plant.input_delay == 0
+
+
+def test_from_control_names_an_improper_plant_and_a_feedthrough():
+    import control
+
+    # (z^2 + 1) / (z - 0.5): numerator of degree 2 above the denominator's 1.
+    with pytest.raises(
+        ModelError,
+        match=r"; got relative degree -1 \(improper: numerator of degree 2, denominator of "
+        r"degree 1\)$",
+    ):
+        DiscretePlant.from_control(control.tf([1.0, 0.0, 1.0], [1.0, -0.5], 1.0))
+    with pytest.raises(
+        ModelError,
+        match=r"^eq\. \(1\) needs a strictly proper plant \(y\(k\+1\) from u\(k\) at the latest\); "
+        r"got relative degree 0 \(direct feedthrough: ",
+    ):
+        DiscretePlant.from_control(control.tf([1.0, -0.5], [1.0, -0.2], 1.0))
