@@ -262,3 +262,62 @@ def test_doubling_refusal_raises_no_numpy_warning():
         warnings.simplefilter("error")
         with pytest.raises(DesignError, match=r"\(2 states\) did not converge in 60 iterations$"):
             solve_dare_doubling(A, B, np.eye(2), np.eye(1))
+
+
+def test_doubling_without_the_unreached_nor_weighted_mode_is_refused_as_a_design_error():
+    # The mode at 3 is neither reached by B nor weighted by Q: no stabilizing solution, and
+    # A_k and G overflow there while H stays finite (the slow mode 0.999 keeps the iteration
+    # going). The caller gets the documented DesignError, not scipy's complaint about
+    # non-finite numbers.
+    A = np.diag([2.0, 3.0, 0.999])
+    B = np.array([[1.0], [0.0], [1.0]])
+    Q = np.diag([0.0, 0.0, 1e-12])
+    with pytest.raises(DesignError, match=r"^LQR design failed for the pair: the doubling "):
+        solve_dare_doubling(A, B, Q, np.eye(1), what="the pair")
+
+
+def test_doubling_of_a_scalar_pair_with_a_small_solution_is_the_closed_form():
+    # a = 0.5, r = 1, q = 1e-6: x = 2 q r / (p + sqrt(p^2 + 4 q r)) with p = r (1 - a^2) - q
+    # (the cancellation-free root), about 1.3e-6; the iteration stops on a step relative to
+    # H, whatever H's size.
+    a, r, q = 0.5, 1.0, 1e-6
+    p = r * (1 - a * a) - q
+    x = 2 * q * r / (p + np.sqrt(p * p + 4 * q * r))
+    X, K, _ = solve_dare_doubling(np.array([[a]]), np.array([[1.0]]), q * np.eye(1), r * np.eye(1))
+    np.testing.assert_allclose(X, [[x]], rtol=1e-13)
+    np.testing.assert_allclose(K, [[a * x / (r + x)]], rtol=1e-13)
+
+
+def test_doubling_residual_refusal_names_the_residual_and_the_tolerance(monkeypatch):
+    # With the tolerance at 0 no X of this pair passes (its residual is rounding, above 0):
+    # the Newton steps go on while the residual falls and the best X is refused, naming
+    # its residual and the tolerance; its closed loop is stable, so no cause is added.
+    import controllers.riccati as riccati
+
+    monkeypatch.setattr(riccati, "_RESIDUAL_TOL", 0.0)
+    A, B, Q, R = moderate_pair()
+    with pytest.raises(
+        DesignError,
+        match=r"^LQR design failed for the pair: the doubling solution of the Riccati equation "
+        r"\(8 states\) has a relative residual [0-9.e+-]+ above 0$",
+    ):
+        solve_dare_doubling(A, B, Q, R, what="the pair")
+
+
+def test_doubling_residual_refusal_of_an_unstable_loop_says_no_newton_step_refines_it(
+    monkeypatch,
+):
+    # A Newton step's Stein sum diverges when the closed loop of X is unstable (here made to,
+    # as when a cheap-control X is too far off): the refusal then adds that cause.
+    import controllers.riccati as riccati
+
+    monkeypatch.setattr(riccati, "_RESIDUAL_TOL", 0.0)
+    monkeypatch.setattr(riccati, "_stein_by_doubling", lambda F, M: None)
+    A, B, Q, R = moderate_pair()
+    with pytest.raises(
+        DesignError,
+        match=r"^LQR design failed for the pair: the doubling solution of the Riccati "
+        r"equation \(8 states\) has a relative residual [0-9.e+-]+ above 0; its closed loop "
+        r"is not stable, so no Newton step refines it$",
+    ):
+        solve_dare_doubling(A, B, Q, R, what="the pair")
