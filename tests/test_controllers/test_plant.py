@@ -239,3 +239,25 @@ def test_from_control_names_an_improper_plant_and_a_feedthrough():
         r"got relative degree 0 \(direct feedthrough: ",
     ):
         DiscretePlant.from_control(control.tf([1.0, -0.5], [1.0, -0.2], 1.0))
+
+
+def test_plant_coefficients_are_normalized_to_tuples_of_floats():
+    # A frozen dataclass a user hashes and compares: a list of ints gives the canonical plant.
+    plant = DiscretePlant(a=[-1, 0.25], b=np.array([2, 1]), dt=0.1)
+    assert plant.a == (-1.0, 0.25) and all(type(v) is float for v in plant.a)
+    assert plant.b == (2.0, 1.0) and all(type(v) is float for v in plant.b)
+    assert plant == DiscretePlant(a=(-1.0, 0.25), b=(2.0, 1.0), dt=0.1)
+    assert hash(plant) == hash(DiscretePlant(a=(-1.0, 0.25), b=(2.0, 1.0), dt=0.1))
+
+
+def test_transfer_function_is_in_the_lowest_powers_of_z_with_the_plant_dt():
+    # b longer than a: G(z) = z^-1 (1 + 0.5 z^-1 + 0.2 z^-2) / (1 - 0.5 z^-1)
+    # = (z^2 + 0.5 z + 0.2) / (z^3 - 0.5 z^2): three poles, 0, 0 and 0.5, and two zeros.
+    plant = DiscretePlant(a=[-0.5], b=[1.0, 0.5, 0.2], dt=0.02)
+    tf = plant.transfer_function()
+    assert tf.dt == 0.02
+    np.testing.assert_allclose(np.sort(tf.poles().real), [0.0, 0.0, 0.5], atol=1e-7)
+    assert tf.zeros().size == 2
+    z = np.exp(1j * np.array([0.3, 1.1]))
+    expected = (z**2 + 0.5 * z + 0.2) / (z**3 - 0.5 * z**2)
+    np.testing.assert_allclose(tf(z), expected, rtol=1e-12)
