@@ -123,13 +123,15 @@ class InternalModel:
         """
         coeffs = np.asarray([float(c) for c in d])
         if coeffs.size < 2 or coeffs[0] != 1.0 or not np.all(np.isfinite(coeffs)):
-            raise ModelError(f"D must be finite coefficients [1, d1, ..., dnd]; got {list(coeffs)}")
+            raise ModelError(
+                f"D must be finite coefficients [1, d1, ..., dnd]; got {coeffs.tolist()}"
+            )
         roots = np.roots(coeffs)
         off = [r for r in roots if abs(abs(r) - 1.0) > _UNIT_CIRCLE_TOL]
         if off:
             raise ModelError(
                 f"every root of D must lie on the unit circle (|z| = 1 within {_UNIT_CIRCLE_TOL}); "
-                f"roots {[complex(np.round(r, 6)) for r in off]} of D = {list(coeffs)} do not"
+                f"roots {[complex(np.round(r, 6)) for r in off]} of D = {coeffs.tolist()} do not"
             )
         dc = False
         freqs: list[float] = []
@@ -137,11 +139,11 @@ class InternalModel:
             w = float(np.angle(r))
             if abs(w) < 1e-7:
                 if dc:
-                    raise ModelError(f"D = {list(coeffs)} has a repeated root at z = 1")
+                    raise ModelError(f"D = {coeffs.tolist()} has a repeated root at z = 1")
                 dc = True
             elif abs(abs(w) - math.pi) < 1e-7:
                 raise ModelError(
-                    f"D = {list(coeffs)} has a root at z = -1 (Nyquist), not supported"
+                    f"D = {coeffs.tolist()} has a root at z = -1 (Nyquist), not supported"
                 )
             elif w > 0:
                 freqs.append(w)

@@ -216,3 +216,80 @@ def test_an_internal_model_over_the_order_limit_names_its_modes(dc, order, what)
         InternalModel(period=400, harmonics=tuple(range(1, 151)), frequencies=(0.001,), dc=dc)
     text = str(info.value)
     assert f"the internal model has order {order} {what};" in text
+
+
+# --- the limits, the realizations' entries and the messages, exactly -----------------------
+
+
+def test_the_largest_internal_model_is_accepted():
+    # Documented: at most 150 harmonics with DC, order MAX_MODEL_ORDER = 301, is designed.
+    model = InternalModel(period=400, harmonics=tuple(range(1, 151)), dc=True)
+    assert model.order == 301
+
+
+def test_frequencies_are_the_same_mode_only_closer_than_1e_9():
+    # 1e-9 and 2e-9 rad/sample are exactly the float 1e-9 apart: two modes; closer is one.
+    assert InternalModel(dc=False, frequencies=(1e-9, 2e-9)).order == 4
+    with pytest.raises(ModelError, match="appears twice"):
+        InternalModel(dc=False, frequencies=(1e-9, 1.5e-9))
+
+
+def test_companion_a_d_without_dc_has_the_negated_coefficients_in_its_first_row():
+    # Eq. (11): D = 1 - 2 cos(w) q^-1 + q^-2 gives A_d = [[2 cos w, -1], [1, 0]], C_d = [1, 0].
+    w = 2 * math.pi / 8
+    A, C = InternalModel(period=8, harmonics=(1,), dc=False).matrices()
+    np.testing.assert_allclose(A, [[2 * math.cos(w), -1.0], [1.0, 0.0]], rtol=1e-15)
+    np.testing.assert_array_equal(C, [[1.0, 0.0]])
+
+
+def test_modal_realization_with_dc_reads_each_mode_once():
+    # The DC state first (a 1x1 block [1]), then a rotation per frequency; mu = C_d p is the
+    # DC state plus each rotation's first component.
+    w = 2 * math.pi / 8
+    A, C = InternalModel(period=8, harmonics=(1,), dc=True, realization="modal").matrices()
+    c, s = math.cos(w), math.sin(w)
+    np.testing.assert_allclose(A, [[1.0, 0, 0], [0, c, -s], [0, s, c]], rtol=1e-15)
+    np.testing.assert_array_equal(C, [[1.0, 1.0, 0.0]])
+
+
+def test_check_roots_tolerance_is_inclusive():
+    # Documented: the eigenvalues lie on the unit circle *within* tol. The DC model's one
+    # eigenvalue is 1 exactly, on the circle within 0.
+    eig = InternalModel(dc=True, realization="modal").check_roots(tol=0.0)
+    np.testing.assert_array_equal(eig, [1.0])
+
+
+def test_check_roots_message_states_the_count_the_tolerance_and_the_remedy():
+    comp = InternalModel(period=200, harmonics=tuple(range(1, 21)))
+    with pytest.raises(ModelError) as info:
+        comp.check_roots()
+    text = str(info.value)
+    assert text.startswith("the companion realization of D has ")
+    assert " of its 41 eigenvalues off the unit circle (tolerance 1e-06), e.g. [" in text
+    assert text.endswith(
+        "]: the companion form is too ill-conditioned for this many modes; use realization='modal'"
+    )
+    # The named eigenvalues are rounded to 6 decimals.
+    shown = text[text.index("e.g. [") + len("e.g. [") : text.index("]")]
+    for z in (complex(v.strip()) for v in shown.split(", ")):
+        assert round(z.real, 6) == z.real and round(z.imag, 6) == z.imag
+
+
+def test_from_polynomial_names_the_off_circle_root_to_6_decimals():
+    # D = 1 - 0.1234567891 q^-1 has its root at z = 0.1234567891, named as 0.123457.
+    with pytest.raises(ModelError) as info:
+        InternalModel.from_polynomial([1.0, -0.1234567891])
+    assert "roots [(0.123457+0j)] of D = [1.0, -0.1234567891] do not" in str(info.value)
+
+
+def test_from_polynomial_messages_show_d_as_plain_numbers():
+    # D is named by its coefficients as the user wrote them, not as numpy scalars'
+    # reprs (numpy 2 spells a float64 "np.float64(1.0)").
+    with pytest.raises(
+        ModelError, match=r"^D = \[1\.0, -2\.0, 1\.0\] has a repeated root at z = 1$"
+    ):
+        InternalModel.from_polynomial([1.0, -2.0, 1.0])
+    with pytest.raises(ModelError, match=r"^D = \[1\.0, 1\.0\] has a root at z = -1 \(Nyquist\)"):
+        InternalModel.from_polynomial([1, 1])
+    with pytest.raises(ModelError, match=r"dnd\]; got \[2\.0, -2\.0\]$"):
+        InternalModel.from_polynomial([2.0, -2.0])
