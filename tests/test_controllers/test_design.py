@@ -398,3 +398,54 @@ def test_numerator_on_blocks_is_the_whole_numerator_and_its_condition():
     # B(z) = 1 - z^-1 vanishes at DC: M's DC block is 0, the condition infinite.
     M, cond = _numerator_on_blocks(DiscretePlant(a=[-0.5], b=[1.0, -1.0], dt=1.0), A_d, blocks)
     assert M[0, 0] == 0.0 and cond == np.inf
+
+
+# --- the weight and stabilizability rules at their boundaries ------------------------------
+
+
+def test_semidefinite_weight_tolerance_is_inclusive():
+    # Refused only *below* -1e-12 max(1, max |Q_ij|): an eigenvalue of exactly -1e-12 (the
+    # scale 1) is rounding of a semidefinite weight, accepted.
+    from controllers.design import _weight_matrix
+
+    edge = np.diag([1.0, -1e-12, 1.0])
+    np.testing.assert_array_equal(_weight_matrix("Q", edge, 3, definite=False), edge)
+
+
+def test_stabilizability_threshold_is_strict():
+    # Refused when the smallest singular value is *below* 1e-9 * scale. [A - 2 I, B] with
+    # A = diag(2, 0.5), B = [2e-9, 0]' has orthogonal rows, singular values 1.5 and 2e-9:
+    # exactly 1e-9 times the scale 2, so the mode at 2 counts as moved by the input.
+    from controllers.design import _check_stabilizable
+
+    A = np.diag([2.0, 0.5])
+    B = np.array([[2e-9], [0.0]])
+    assert _smallest_pbh(A, B, 2.0) == 2e-9
+    _check_stabilizable(A, B, "the pair")
+
+
+def test_stabilizability_counts_a_mode_within_1e_9_of_the_circle():
+    # The modes tested are those with |lambda| >= 1 - 1e-9 (as the large path's suspects).
+    from controllers.design import _check_stabilizable
+
+    edge = 1.0 - 1e-9
+    with pytest.raises(DesignError, match=r"the pair is not stabilizable: the mode at z = "):
+        _check_stabilizable(np.diag([edge, 0.5]), np.array([[0.0], [1.0]]), "the pair")
+
+
+def test_stabilizability_takes_one_svd_per_mode_up_to_the_threshold(monkeypatch):
+    # Documented: up to DOUBLING_THRESHOLD states one SVD per mode on or outside the circle;
+    # the eigenvector test (suspect_modes) only above it.
+    import controllers.design as design
+    from controllers.riccati import DOUBLING_THRESHOLD
+    from controllers.threads import single_threaded
+
+    calls = []
+    real = design.suspect_modes
+    monkeypatch.setattr(design, "suspect_modes", lambda A, B: calls.append(A.shape) or real(A, B))
+    with single_threaded():  # a 129-state eigendecomposition, cheap on one thread
+        for n in (DOUBLING_THRESHOLD, DOUBLING_THRESHOLD + 1):
+            A = np.diag(np.full(n, 0.5))
+            A[0, 0] = 1.5  # one unstable mode, reached by the input
+            design._check_stabilizable(A, np.ones((n, 1)), "the pair")
+    assert calls == [(DOUBLING_THRESHOLD + 1, DOUBLING_THRESHOLD + 1)]
