@@ -321,3 +321,17 @@ def test_doubling_residual_refusal_of_an_unstable_loop_says_no_newton_step_refin
         r"is not stable, so no Newton step refines it$",
     ):
         solve_dare_doubling(A, B, Q, R, what="the pair")
+
+
+def test_doubling_with_a_tiny_weight_on_an_unstable_pair_is_scipys_solution():
+    # Q = 1e-12 I: stabilizing the unstable modes costs X of size about 1, far above Q; the
+    # residual check is relative to the larger of |X| and |Q| (relative to |Q| alone the
+    # rounding of X would fail it), and X is scipy's within 1e-9.
+    from scipy.linalg import solve_discrete_are
+
+    A, B, _, _ = moderate_pair()
+    Q, R = 1e-12 * np.eye(A.shape[0]), np.eye(2)
+    X, _, poles = solve_dare_doubling(A, B, Q, R)
+    P = solve_discrete_are(A, B, Q, R)
+    assert np.linalg.norm(X - P) <= 1e-9 * np.linalg.norm(P)
+    assert np.max(np.abs(poles)) < 1.0
