@@ -124,3 +124,214 @@ def test_doubling_solves_cheap_control_as_scipy_does(seed):
     K_scipy = np.linalg.solve(B.T @ P @ B + R, B.T @ P @ A)
     assert np.linalg.norm(K - K_scipy) <= 1e-6 * np.linalg.norm(K_scipy)
     assert np.max(np.abs(poles)) < 1.0
+
+
+def test_suspect_modes_take_the_modes_the_svd_test_takes_at_the_circle():
+    # design._check_stabilizable tests every mode with |lambda| >= 1 - 1e-9 by SVD; above the
+    # threshold the suspects must come from the same modes, the boundary one included.
+    edge = 1.0 - 1e-9
+    A = np.diag([edge, 0.5])
+    found = suspect_modes(A, np.array([[0.0], [1.0]]))
+    np.testing.assert_array_equal(found, [edge])
+
+
+def test_suspect_modes_reach_threshold_is_strict():
+    # Documented: a suspect when |w^H B| is *below* loose * scale. A = diag(2, 0.5) has the
+    # left eigenvector e1 at z = 2, so |w^H B| = B[0]; loose = 0.25 and scale 2 give the
+    # threshold 0.5 exactly.
+    A = np.diag([2.0, 0.5])
+    assert suspect_modes(A, np.array([[0.5], [1.0]]), loose=0.25).size == 0
+    np.testing.assert_array_equal(suspect_modes(A, np.array([[0.49], [1.0]]), loose=0.25), [2.0])
+
+
+def test_suspect_modes_conditioning_threshold_is_strict():
+    # Documented: a suspect when |w^H v| < loose. A diagonal A has |w^H v| = 1 exactly, so at
+    # loose = 1 no mode is ill-conditioned (nor unreached: |w^H B| = 2 = the scale; nor
+    # repeated: 2 and -2 are 4 apart, above 1 * 2).
+    A = np.diag([2.0, -2.0])
+    assert suspect_modes(A, np.array([[2.0], [2.0]]), loose=1.0).size == 0
+
+
+def test_suspect_modes_flag_ill_conditioned_eigenvalues_among_others():
+    # A bidiagonal block with eigenvalues 2, 2 + 1e-4, 2 + 2e-4 (ones above the diagonal) is
+    # nearly defective: each |w^H v| is about 1e-8, below loose, though the eigenvalues are
+    # 1e-4 apart (above loose * scale = 3e-6) and the input reaches them. The well-conditioned
+    # mode at 3 beside them is no suspect.
+    from scipy.linalg import eig
+
+    delta = 1e-4
+    A = np.diag([2.0, 2.0 + delta, 2.0 + 2 * delta, 3.0])
+    A[0, 1] = A[1, 2] = 1.0
+    B = np.ones((4, 1))
+    lam, vl, vr = eig(A, left=True, right=True)
+    conditioning = np.abs(np.sum(vl.conj() * vr, axis=0))
+    assert np.all(conditioning[np.abs(lam - 3.0) > 0.5] < 1e-6)  # the premise, by LAPACK
+    found = suspect_modes(A, B)
+    np.testing.assert_allclose(np.sort(found.real), [2.0, 2.0 + delta, 2.0 + 2 * delta])
+
+
+def test_suspect_modes_gap_within_the_tolerance_is_inclusive():
+    # Documented: a suspect when another eigenvalue lies *within* loose * scale. With
+    # loose = 0.25 and scale 4 (B's entries) the tolerance is 1 exactly, and the modes 2 and 3
+    # are exactly 1 apart: both are suspects (each is reached and well-conditioned).
+    A = np.diag([2.0, 3.0])
+    found = suspect_modes(A, np.array([[4.0], [4.0]]), loose=0.25)
+    np.testing.assert_array_equal(np.sort(found.real), [2.0, 3.0])
+
+
+def test_suspect_modes_find_two_nearly_equal_complex_pairs():
+    # Two rotation-like blocks with the eigenvalues 2 +- j and 2 + 1e-8 +- j: each mode has
+    # another 1e-8 away, so all four are suspects, though sorted by real part the close
+    # partners are not neighbours (2 + j, 2 - j, 2 + 1e-8 + j, 2 + 1e-8 - j).
+    d = 1e-8
+    A = np.zeros((4, 4))
+    A[:2, :2] = [[2.0, -1.0], [1.0, 2.0]]
+    A[2:, 2:] = [[2.0 + d, -1.0], [1.0, 2.0 + d]]
+    found = suspect_modes(A, np.ones((4, 1)))
+    assert found.size == 4
+    np.testing.assert_allclose(np.sort_complex(found), [2 - 1j, 2 + 1j, 2 + d - 1j, 2 + d + 1j])
+
+
+def moderate_pair():
+    """Two inputs, a dense unstable A, a full Q and an R of the size of B'XB."""
+    rng = np.random.default_rng(3)
+    n = 8
+    A = rng.normal(size=(n, n)) / np.sqrt(n) * 1.3
+    assert np.max(np.abs(np.linalg.eigvals(A))) > 1.0
+    B = rng.normal(size=(n, 2))
+    M = rng.normal(size=(n, n))
+    return A, B, M @ M.T / n, np.array([[2.0, 0.3], [0.3, 1.0]])
+
+
+def test_doubling_solves_a_moderately_weighted_pair_as_scipy_does():
+    # X, K = (R + B'XB)^-1 B'XA and the poles eig(A - B K) are scipy's QZ solution's within
+    # 1e-9.
+    from scipy.linalg import solve_discrete_are
+
+    A, B, Q, R = moderate_pair()
+    X, K, poles = solve_dare_doubling(A, B, Q, R)
+    P = solve_discrete_are(A, B, Q, R)
+    assert np.linalg.norm(X - P) <= 1e-9 * np.linalg.norm(P)
+    K_scipy = np.linalg.solve(B.T @ P @ B + R, B.T @ P @ A)
+    assert np.linalg.norm(K - K_scipy) <= 1e-9 * np.linalg.norm(K_scipy)
+    np.testing.assert_allclose(
+        np.sort_complex(poles), np.sort_complex(np.linalg.eigvals(A - B @ K_scipy)), atol=1e-9
+    )
+
+
+def test_doubling_alone_solves_a_well_conditioned_pair(monkeypatch):
+    # Documented: the Newton steps refine the doubling's X only when Q is large against
+    # B R^-1 B' (W_k ill-conditioned); at moderate weights the iteration alone reaches the
+    # 1e-8 residual, in its dozen n x n products per step, and no Stein equation is summed.
+    import controllers.riccati as riccati
+
+    def no_newton_step(F, M):
+        raise AssertionError("a Newton step was taken")
+
+    monkeypatch.setattr(riccati, "_stein_by_doubling", no_newton_step)
+    A, B, Q, R = moderate_pair()
+    X, _, _ = solve_dare_doubling(A, B, Q, R)
+    K = np.linalg.solve(B.T @ X @ B + R, B.T @ X @ A)
+    residual = A.T @ X @ A - A.T @ X @ B @ K + Q - X
+    assert np.linalg.norm(residual) <= 1e-8 * np.linalg.norm(X)
+
+
+def test_doubling_of_a_scalar_pair_with_a_tiny_weight_is_the_closed_form():
+    # x = a^2 x - a^2 x^2 / (r + x) + q, i.e. x^2 + (r (1 - a^2) - q) x - q r = 0: at a = 2,
+    # r = 1, q = 1e-12 the stabilizing root is about 3, far above q, and the residual is
+    # relative to it (to q alone it would be above 1e-8 by rounding).
+    a, r, q = 2.0, 1.0, 1e-12
+    p = r * (1 - a * a) - q
+    x = (-p + np.sqrt(p * p + 4 * q * r)) / 2
+    X, K, poles = solve_dare_doubling(
+        np.array([[a]]), np.array([[1.0]]), q * np.eye(1), r * np.eye(1)
+    )
+    np.testing.assert_allclose(X, [[x]], rtol=1e-12)
+    np.testing.assert_allclose(K, [[a * x / (r + x)]], rtol=1e-12)
+    np.testing.assert_allclose(poles, [a - a * x / (r + x)], rtol=1e-12)
+
+
+def test_doubling_refusal_raises_no_numpy_warning():
+    # The unreached mode at z = 2 makes the iteration overflow; the caller gets the
+    # DesignError alone, not RuntimeWarnings about the overflow on the way.
+    import warnings
+
+    A = np.diag([2.0, 0.5])
+    B = np.array([[0.0], [1.0]])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(DesignError, match=r"\(2 states\) did not converge in 60 iterations$"):
+            solve_dare_doubling(A, B, np.eye(2), np.eye(1))
+
+
+def test_doubling_without_the_unreached_nor_weighted_mode_is_refused_as_a_design_error():
+    # The mode at 3 is neither reached by B nor weighted by Q: no stabilizing solution, and
+    # A_k and G overflow there while H stays finite (the slow mode 0.999 keeps the iteration
+    # going). The caller gets the documented DesignError, not scipy's complaint about
+    # non-finite numbers.
+    A = np.diag([2.0, 3.0, 0.999])
+    B = np.array([[1.0], [0.0], [1.0]])
+    Q = np.diag([0.0, 0.0, 1e-12])
+    with pytest.raises(DesignError, match=r"^LQR design failed for the pair: the doubling "):
+        solve_dare_doubling(A, B, Q, np.eye(1), what="the pair")
+
+
+def test_doubling_of_a_scalar_pair_with_a_small_solution_is_the_closed_form():
+    # a = 0.5, r = 1, q = 1e-6: x = 2 q r / (p + sqrt(p^2 + 4 q r)) with p = r (1 - a^2) - q
+    # (the cancellation-free root), about 1.3e-6; the iteration stops on a step relative to
+    # H, whatever H's size.
+    a, r, q = 0.5, 1.0, 1e-6
+    p = r * (1 - a * a) - q
+    x = 2 * q * r / (p + np.sqrt(p * p + 4 * q * r))
+    X, K, _ = solve_dare_doubling(np.array([[a]]), np.array([[1.0]]), q * np.eye(1), r * np.eye(1))
+    np.testing.assert_allclose(X, [[x]], rtol=1e-13)
+    np.testing.assert_allclose(K, [[a * x / (r + x)]], rtol=1e-13)
+
+
+def test_doubling_residual_refusal_names_the_residual_and_the_tolerance(monkeypatch):
+    # With the tolerance at 0 no X of this pair passes (its residual is rounding, above 0):
+    # the Newton steps go on while the residual falls and the best X is refused, naming
+    # its residual and the tolerance; its closed loop is stable, so no cause is added.
+    import controllers.riccati as riccati
+
+    monkeypatch.setattr(riccati, "_RESIDUAL_TOL", 0.0)
+    A, B, Q, R = moderate_pair()
+    with pytest.raises(
+        DesignError,
+        match=r"^LQR design failed for the pair: the doubling solution of the Riccati equation "
+        r"\(8 states\) has a relative residual [0-9.e+-]+ above 0$",
+    ):
+        solve_dare_doubling(A, B, Q, R, what="the pair")
+
+
+def test_doubling_residual_refusal_of_an_unstable_loop_says_no_newton_step_refines_it(
+    monkeypatch,
+):
+    # A Newton step's Stein sum diverges when the closed loop of X is unstable (here made to,
+    # as when a cheap-control X is too far off): the refusal then adds that cause.
+    import controllers.riccati as riccati
+
+    monkeypatch.setattr(riccati, "_RESIDUAL_TOL", 0.0)
+    monkeypatch.setattr(riccati, "_stein_by_doubling", lambda F, M: None)
+    A, B, Q, R = moderate_pair()
+    with pytest.raises(
+        DesignError,
+        match=r"^LQR design failed for the pair: the doubling solution of the Riccati "
+        r"equation \(8 states\) has a relative residual [0-9.e+-]+ above 0; its closed loop "
+        r"is not stable, so no Newton step refines it$",
+    ):
+        solve_dare_doubling(A, B, Q, R, what="the pair")
+
+
+def test_doubling_with_a_tiny_weight_on_an_unstable_pair_is_scipys_solution():
+    # Q = 1e-12 I: stabilizing the unstable modes costs X of size about 1, far above Q; the
+    # residual check is relative to the larger of |X| and |Q| (relative to |Q| alone the
+    # rounding of X would fail it), and X is scipy's within 1e-9.
+    from scipy.linalg import solve_discrete_are
+
+    A, B, _, _ = moderate_pair()
+    Q, R = 1e-12 * np.eye(A.shape[0]), np.eye(2)
+    X, _, poles = solve_dare_doubling(A, B, Q, R)
+    P = solve_discrete_are(A, B, Q, R)
+    assert np.linalg.norm(X - P) <= 1e-9 * np.linalg.norm(P)
+    assert np.max(np.abs(poles)) < 1.0
