@@ -35,6 +35,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 T = "tests/test_gantry_sim/"
+C = "tests/test_controllers/"
 OWN_TESTS = {
     "gantry_sim/rig/servo.py": [T + "test_servo_drive.py"],
     "gantry_sim/rig/belt.py": [
@@ -75,6 +76,32 @@ OWN_TESTS = {
         ]
         for part in ("memory_rows", "memory_lowering", "feedforward_lowering")
     },
+    # the controllers built from a design (NMSS, minimal) and the PID: each with the tests
+    # of its own kind, the anti-windup's and the controllers' mutants' tests
+    "controllers/nmss.py": [
+        C + "test_nmss.py",
+        C + "test_anti_windup.py",
+        C + "test_controller_mutants.py",
+    ],
+    "controllers/minimal.py": [
+        C + "test_baselines.py",
+        C + "test_anti_windup.py",
+        C + "test_controller_mutants.py",
+    ],
+    "controllers/pid.py": [C + "test_baselines.py", C + "test_controller_mutants.py"],
+    # the factories (design, build, check the loop), with the tests of the two they build
+    "controllers/factory.py": [
+        C + "test_nmss.py",
+        C + "test_baselines.py",
+        C + "test_controller_mutants.py",
+    ],
+    # the feedforward generators and their controller
+    "controllers/feedforward.py": [C + "test_feedforward.py", C + "test_controller_mutants.py"],
+    # the large models' loop responses, with the large models' tests
+    "controllers/large_loop.py": [C + "test_large_models.py", C + "test_controller_mutants.py"],
+    # the kernels' sources and their compile, and the C kernels' program and backend
+    "controllers/kernel_python.py": [C + "test_kernel.py", C + "test_controller_mutants.py"],
+    "controllers/kernel_c.py": [C + "test_ckernel.py", C + "test_controller_mutants.py"],
 }
 ALSO_COPY = ["models", "examples", "docs", "scripts", "README.md", "CHANGELOG.md", "mkdocs.yml"]
 _IGNORED = shutil.ignore_patterns(".git", "mutants*", "__pycache__", "*.egg-info")

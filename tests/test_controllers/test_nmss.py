@@ -1,3 +1,4 @@
+import dataclasses
 import math
 
 import numpy as np
@@ -5,6 +6,7 @@ import pytest
 
 from controllers import (
     ConfigurationError,
+    DiscretePlant,
     InternalModel,
     Limits,
     NMSSRepetitiveController,
@@ -16,6 +18,11 @@ from controllers import (
 )
 
 from .cases import CS1_D, CS1_M, CS1_MM, CS2, CS2_DC, CS2_LIMITS
+
+# Numerators of one and two coefficients: no past intermediate control in the data vector,
+# and exactly one (the shortest histories the controller keeps).
+B1 = DiscretePlant(a=(-1.5, 0.7), b=(0.5,), dt=0.5)
+B2 = DiscretePlant(a=(-1.5, 0.7), b=(1.0, 0.5), dt=0.5)
 
 
 def paper_algorithm(design, errors, lo, hi):
@@ -47,11 +54,13 @@ def paper_algorithm(design, errors, lo, hi):
     return np.array(out)
 
 
-def exact_direct_form(design, errors, lo, hi):
+def exact_direct_form(design, errors, lo, hi, predictions=False):
     """The exact realization written the other way round: the observer in direct form.
 
     p^(k) = A_d p^(k-1) + L (z(k) - H p^(k-1)), z(k) = e(k) + sum a_i e(k-i) - sum b_i u(k-i),
-    and the data vector's past intermediate controls u_act(k-i) + C_d A_d^-i p^(k).
+    and the data vector's past intermediate controls u_act(k-i) + C_d A_d^-i p^(k). With
+    ``predictions``, each sample also gives the model's prediction of the next error: z(k+1)
+    predicted as H p^(k), e^(k+1) = H p^(k) - sum a_i e(k+1-i) + sum b_i u(k+1-i).
     """
     a, b = np.array(design.plant.a), np.array(design.plant.delayed_b)
     K = design.state_feedback_gain[0]
@@ -73,7 +82,10 @@ def exact_direct_form(design, errors, lo, hi):
         u = -K @ x_hat - mu
         ua = min(max(u, lo), hi)
         u_hist = np.concatenate(([ua], u_hist[:-1]))
-        out.append((u, ua, mu))
+        if predictions:
+            out.append((u, ua, mu, H @ p - a @ e_hist[:n] + b @ u_hist))
+        else:
+            out.append((u, ua, mu))
     return np.array(out)
 
 
@@ -87,7 +99,11 @@ def _run(controller, errors):
 
 
 @pytest.mark.parametrize("realization", ["companion", "modal"])
-@pytest.mark.parametrize("plant,model", [(CS2, CS2_DC), (CS1_MM, CS1_D)], ids=["cs2", "cs1"])
+@pytest.mark.parametrize(
+    "plant,model",
+    [(CS2, CS2_DC), (CS1_MM, CS1_D), (B1, CS2_DC), (B2, CS2_DC)],
+    ids=["cs2", "cs1", "b1", "b2"],
+)
 def test_paper_variant_is_the_printed_algorithm(plant, model, realization):
     model = InternalModel(
         period=model.period, harmonics=model.harmonics, dc=True, realization=realization
@@ -99,13 +115,59 @@ def test_paper_variant_is_the_printed_algorithm(plant, model, realization):
     np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-9)
 
 
-@pytest.mark.parametrize("plant,model", [(CS2, CS2_DC), (CS1_MM, CS1_D)], ids=["cs2", "cs1"])
+@pytest.mark.parametrize(
+    "plant,model",
+    [(CS2, CS2_DC), (CS1_MM, CS1_D), (B1, CS2_DC), (B2, CS2_DC)],
+    ids=["cs2", "cs1", "b1", "b2"],
+)
 def test_exact_variant_matches_its_direct_form(plant, model):
     design = design_nmss(plant, model, variant="exact")
     errors = np.random.default_rng(2).standard_normal(300)
     got = _run(NMSSRepetitiveController(design, limits=Limits(-1.0, 1.0)), errors)
     want = exact_direct_form(design, errors, -1.0, 1.0)
     np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-9)
+
+
+@pytest.mark.parametrize("plant,model", [(CS2, CS2_DC), (CS1_MM, CS1_D)], ids=["cs2", "cs1"])
+def test_exact_variant_predicts_the_next_error_from_its_observer(plant, model):
+    # The prediction a held step uses in place of a missing sample: the observer's z(k+1),
+    # H p^(k), less the known part of the model's equation, after every sample (saturated too).
+    design = design_nmss(plant, model, variant="exact")
+    c = NMSSRepetitiveController(design, limits=Limits(-1.0, 1.0))
+    errors = np.random.default_rng(6).standard_normal(200)
+    got = [c.advance(float(e), 0.0).predicted_error for e in errors]
+    want = exact_direct_form(design, errors, -1.0, 1.0, predictions=True)[:, 3]
+    assert np.std(want) > 0.1  # the errors move it: a wrong sign or scale shows
+    np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-9)
+
+
+def test_the_controller_reports_its_design_variant_and_sample_time():
+    design = design_nmss(CS1_MM, CS1_D, variant="paper")
+    c = NMSSRepetitiveController(design)
+    assert c.design is design and c.variant == "paper"
+    assert c.dt == 0.01 and c.anti_windup is True
+
+
+@pytest.mark.parametrize(
+    "plant,variant,field,change",
+    [
+        # K of n - 1 entries on a numerator of one coefficient: e(k-n+1)'s gain missing
+        (B1, "exact", "state_feedback_gain", lambda x: x[:, :-1]),
+        # K with one entry more than the data vector's past controls
+        (CS2, "exact", "state_feedback_gain", lambda x: np.hstack((x, [[0.5]]))),
+        # the disturbance output one entry short of the internal model's states
+        (CS2, "paper", "C_d", lambda x: x[:, :-1]),
+        # the observer's measurement row one entry short
+        (CS2, "exact", "measurement_row", lambda x: x[:, :-1]),
+    ],
+    ids=["K-short", "K-long", "C_d-short", "H-short"],
+)
+def test_a_design_whose_rows_miss_the_data_vector_is_refused(plant, variant, field, change):
+    # Refused when built, not truncated into a controller that ignores a state or a gain.
+    design = design_nmss(plant, InternalModel(period=10, harmonics=(1,), dc=True), variant=variant)
+    bad = dataclasses.replace(design, **{field: change(getattr(design, field))})
+    with pytest.raises(ValueError, match=r"zip\(\) argument 2 is (shorter|longer)"):
+        NMSSRepetitiveController(bad)
 
 
 def test_case_study_1_literal_loop_is_unstable_and_refused():
