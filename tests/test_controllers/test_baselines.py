@@ -224,3 +224,15 @@ def test_minimal_controller_refuses_a_disturbance_output_that_misses_the_model_s
     bad = dataclasses.replace(design, C_d=design.C_d[:, :-1])
     with pytest.raises(ValueError, match="zip"):
         MinimalObserverRepetitiveController(bad)
+
+
+def test_minimal_controller_refuses_a_gain_longer_than_the_observer_state():
+    # K_p must have one entry per plant state of the observer (A_F's first rows): a K_p with
+    # more entries than the whole observer state is refused, not cut to the states there are
+    # (here with no internal-model state left for C_d, so that only the gain is wrong).
+    design = design_minimal(CS2, CS2_DC)
+    size = design.A_F.shape[0]
+    K_p = np.ones((1, size + 1))
+    bad = dataclasses.replace(design, state_feedback_gain=K_p, C_d=np.zeros((1, 0)))
+    with pytest.raises(ValueError, match=r"zip\(\) argument 2 is shorter than argument 1"):
+        MinimalObserverRepetitiveController(bad)
