@@ -1,0 +1,79 @@
+"""What the mutation testing of the controllers' modules found untested (scripts/mutation.py):
+the feedforward generators' refusals and their controller's taking back of a refused step."""
+
+from __future__ import annotations
+
+import math
+import re
+
+import pytest
+
+from controllers import ConfigurationError, Limits, NonFiniteMeasurementError, PIDController
+from controllers.feedforward import FeedforwardController, VelocityFeedforward, ZPETCFeedforward
+
+from .test_feedforward import MP, NMP
+
+
+def _reference(n: int) -> list[float]:
+    return [0.01 * math.sin(0.25 * k) for k in range(n)]
+
+
+@pytest.mark.parametrize("make", [lambda: ZPETCFeedforward(NMP), lambda: VelocityFeedforward(MP)])
+def test_an_undo_after_more_than_one_step_is_refused_naming_the_rule(make):
+    # mark(), then two steps: undo(mark) would have to take back two; refused, state kept.
+    ff = make()
+    p = ff.preview
+    r = _reference(10 + p)
+    ff.step(r[0 : p + 1])
+    mark = ff.mark()
+    ff.step(r[1 : p + 2])
+    ff.step(r[2 : p + 3])
+    before = ff.state()
+    with pytest.raises(
+        RuntimeError, match=r"^undo\(\) takes back the one step made since mark\(\)$"
+    ):
+        ff.undo(mark)
+    assert ff.state() == before
+
+
+@pytest.mark.parametrize(
+    "make,parts,given",
+    [(lambda: ZPETCFeedforward(NMP), 2, 1), (lambda: VelocityFeedforward(MP), 1, 2)],
+    ids=["zpetc", "velocity"],
+)
+def test_a_generator_state_of_another_shape_is_refused_naming_both_counts(make, parts, given):
+    # A ZPETC's state is (S, U), a velocity feedforward's (s,): another count is refused.
+    ff = make()
+    kind = ff.kind
+    with pytest.raises(
+        ConfigurationError,
+        match="^" + re.escape(f"a {kind} feedforward's state has {parts} parts; got {given}") + "$",
+    ):
+        ff.load(((0.0,),) * given)
+
+
+@pytest.mark.parametrize("make", [lambda: ZPETCFeedforward(NMP), lambda: VelocityFeedforward(MP)])
+def test_a_step_the_feedback_refuses_is_taken_back_from_the_generator(make):
+    # The feedback raises on a non-finite measurement: the wrapper's generator is as it was
+    # before the refused step (its state, and the next steps' u_ff as a twin's that never
+    # saw it), so a caller that retries the sample gets the feedforward it would have had.
+    def pid():
+        return PIDController(kp=50.0, ki=10.0, dt=0.01, limits=Limits(-10.0, 10.0))
+
+    c, twin = FeedforwardController(pid(), make()), FeedforwardController(pid(), make())
+    p = c.preview
+    r = _reference(40 + p)
+    for k in range(20):
+        for ctrl in (c, twin):
+            ctrl.set_preview(r[k : k + p + 1])
+            ctrl.step(1e-4 * k, r[k])
+    before = c.feedforward.state()
+    c.set_preview(r[20 : p + 21])
+    with pytest.raises(NonFiniteMeasurementError):
+        c.step(math.nan, r[20])
+    assert c.feedforward.state() == before
+    for k in range(20, 40):
+        for ctrl in (c, twin):
+            ctrl.set_preview(r[k : k + p + 1])
+        assert c.step(1e-4 * k, r[k]) == twin.step(1e-4 * k, r[k])
+        assert c.feedforward_command == twin.feedforward_command
