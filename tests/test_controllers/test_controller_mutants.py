@@ -1,16 +1,25 @@
 """What the mutation testing of the controllers' modules found untested (scripts/mutation.py):
-the feedforward generators' refusals and their controller's taking back of a refused step."""
+the feedforward generators' refusals, sources and exact inverse, and their controller's
+taking back of a refused step."""
 
 from __future__ import annotations
 
+import linecache
 import math
 import re
 
 import pytest
 
 from controllers import ConfigurationError, Limits, NonFiniteMeasurementError, PIDController
-from controllers.feedforward import FeedforwardController, VelocityFeedforward, ZPETCFeedforward
+from controllers.feedforward import (
+    FeedforwardController,
+    VelocityFeedforward,
+    ZPETCFeedforward,
+    zpetc_design,
+)
+from controllers.kernel_python import generator_source
 
+from .cases import CS1_MM
 from .test_feedforward import MP, NMP
 
 
@@ -72,8 +81,32 @@ def test_a_step_the_feedback_refuses_is_taken_back_from_the_generator(make):
     with pytest.raises(NonFiniteMeasurementError):
         c.step(math.nan, r[20])
     assert c.feedforward.state() == before
-    for k in range(20, 40):
+    # The retry needs no new set_preview: the refused step's preview is kept for it.
+    twin.set_preview(r[20 : p + 21])
+    assert c.step(2e-3, r[20]) == twin.step(2e-3, r[20])
+    assert c.feedforward_command == twin.feedforward_command
+    for k in range(21, 40):
         for ctrl in (c, twin):
             ctrl.set_preview(r[k : k + p + 1])
         assert c.step(1e-4 * k, r[k]) == twin.step(1e-4 * k, r[k])
         assert c.feedforward_command == twin.feedforward_command
+
+
+def test_zpetc_of_a_plant_with_every_zero_cancelled_is_its_inverse_coefficient_for_coefficient():
+    # Case study 1's zeros are all inside 0.99 (the largest about 0.886): the filter is
+    # A(q^-1) / B(q^-1) with the model's own coefficients, not B rebuilt from its roots.
+    d = zpetc_design(CS1_MM)
+    assert d.kept_zeros == () and d.uncancelled == (1.0,) and d.preview == 1
+    assert d.denominator == CS1_MM.b
+    assert d.numerator == (1.0, *CS1_MM.a)
+
+
+@pytest.mark.parametrize("make", [lambda: ZPETCFeedforward(NMP), lambda: VelocityFeedforward(MP)])
+def test_a_generator_s_source_is_registered_under_its_kind(make):
+    # A traceback through a generator's step shows "<zpetc feedforward N>" (or velocity) and
+    # the generated line: its source is in linecache under that name while it lives.
+    before = set(linecache.cache)
+    ff = make()
+    (name,) = [k for k in set(linecache.cache) - before if k.startswith("<")]
+    assert re.fullmatch(rf"<{ff.kind} feedforward \d+>", name)
+    assert "".join(linecache.getlines(name)) == generator_source(ff.program())
