@@ -99,9 +99,23 @@ OWN_TESTS = {
     "controllers/feedforward.py": [C + "test_feedforward.py", C + "test_controller_mutants.py"],
     # the large models' loop responses, with the large models' tests
     "controllers/large_loop.py": [C + "test_large_models.py", C + "test_controller_mutants.py"],
-    # the kernels' sources and their compile, and the C kernels' program and backend
-    "controllers/kernel_python.py": [C + "test_kernel.py", C + "test_controller_mutants.py"],
-    "controllers/kernel_c.py": [C + "test_ckernel.py", C + "test_controller_mutants.py"],
+    # the kernels' Python sources and their compile: the kernels' tests, and those of the
+    # period memory's and the feedforward generators' sources (memory_source, generator_source)
+    "controllers/kernel_python.py": [
+        C + "test_kernel.py",
+        C + "test_ckernel.py",
+        C + "test_kernel_fuzz.py",
+        C + "test_period_memory.py",
+        C + "test_feedforward.py",
+        C + "test_controller_mutants.py",
+    ],
+    # the C kernels' program and the choice of backend (its refusal is in test_kernel.py)
+    "controllers/kernel_c.py": [
+        C + "test_ckernel.py",
+        C + "test_kernel.py",
+        C + "test_kernel_fuzz.py",
+        C + "test_controller_mutants.py",
+    ],
 }
 ALSO_COPY = ["models", "examples", "docs", "scripts", "README.md", "CHANGELOG.md", "mkdocs.yml"]
 _IGNORED = shutil.ignore_patterns(".git", "mutants*", "__pycache__", "*.egg-info")
