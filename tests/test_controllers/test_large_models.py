@@ -448,6 +448,24 @@ def test_large_controller_verification_catches_a_wrong_response():
     assert loop.verified(tol=1e-7)
 
 
+@pytest.mark.parametrize("band", [(0.0, 0.5), (2.75, math.pi)], ids=["low", "high"])
+def test_large_controller_verification_looks_at_both_ends_of_the_band(band):
+    # A fast evaluation wrong only at low frequencies (below 0.5 rad/sample, where a loop's
+    # crossover is) or only near Nyquist (above 2.75) fails the check, as one wrong
+    # everywhere does.
+    from controllers.large_loop import LargeController
+
+    class WrongInBand(LargeController):
+        def __call__(self, z):
+            value = super().__call__(z)
+            theta = np.abs(np.angle(np.atleast_1d(z)))
+            return np.where((band[0] <= theta) & (theta <= band[1]), value * (1 + 1e-6), value)
+
+    c = _layered(*LAYERED["direct-last"])
+    assert LargeController(c).verified()
+    assert not WrongInBand(c).verified()
+
+
 def test_large_controller_at_its_own_pole_is_infinite_without_a_warning():
     # A real pole of a one-state block (z = 0.5 here): C(z) is not finite there, quietly.
     import warnings
