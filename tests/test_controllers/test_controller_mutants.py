@@ -1,6 +1,6 @@
 """What the mutation testing of the controllers' modules found untested (scripts/mutation.py):
-the feedforward generators' refusals, sources and exact inverse, and their controller's
-taking back of a refused step."""
+the feedforward generators' refusals, sources and exact inverse, their controller's taking
+back of a refused step, and the kernels' refusal of a malformed lowered row."""
 
 from __future__ import annotations
 
@@ -17,7 +17,8 @@ from controllers.feedforward import (
     ZPETCFeedforward,
     zpetc_design,
 )
-from controllers.kernel_python import generator_source
+from controllers.kernel_lowering import LoweredRow, LoweredSum
+from controllers.kernel_python import generator_source, python_row
 
 from .cases import CS1_MM
 from .test_feedforward import MP, NMP
@@ -110,3 +111,26 @@ def test_a_generator_s_source_is_registered_under_its_kind(make):
     (name,) = [k for k in set(linecache.cache) - before if k.startswith("<")]
     assert re.fullmatch(rf"<{ff.kind} feedforward \d+>", name)
     assert "".join(linecache.getlines(name)) == generator_source(ff.program())
+
+
+def test_a_lowered_row_written_as_python_is_its_sums_term_for_term():
+    name = "r{}".format
+    row = LoweredRow("linear", 0, (LoweredSum((1, 2), (0.5, -0.25)),))
+    assert python_row(row, name, str) == "r0 = 0.5*r1 + -0.25*r2"  # repr of each coefficient
+    both = LoweredRow("accumulated", 3, (LoweredSum((1,), (2.0,)), LoweredSum((2,), (0.5,))))
+    assert python_row(both, name, str) == "r3 = 0.0 + 2.0*r1 - 0.5*r2"
+
+
+@pytest.mark.parametrize(
+    "row",
+    [
+        LoweredRow("linear", 0, (LoweredSum((1, 2), (0.5,)),)),
+        LoweredRow("accumulated", 0, (LoweredSum((1, 2), (0.5,)), LoweredSum((), ()))),
+        LoweredRow("accumulated", 0, (LoweredSum((), ()), LoweredSum((1,), (0.5, 0.25)))),
+    ],
+    ids=["linear", "accumulated-added", "accumulated-subtracted"],
+)
+def test_a_lowered_sum_whose_registers_and_coefficients_differ_in_number_is_refused(row):
+    # Refused, not written with a term left out (a register without its coefficient).
+    with pytest.raises(ValueError, match=r"zip\(\) argument 2 is (shorter|longer)"):
+        python_row(row, "r{}".format, str)
