@@ -75,6 +75,27 @@ OWN_TESTS = {
         ]
         for part in ("memory_rows", "memory_lowering", "feedforward_lowering")
     },
+    # the plug-in RC's period memory (the Python reference beside the C one)
+    "controllers/period_memory.py": ["tests/test_controllers/test_period_memory.py"],
+    # the kernels' row kinds and their lowering (RowLowering), with the kernels' tests in
+    # Python and in C, and the period memory's (whose rows are lowered by the same code)
+    **{
+        f"controllers/{part}.py": [
+            "tests/test_controllers/test_kernel.py",
+            "tests/test_controllers/test_ckernel.py",
+            "tests/test_controllers/test_period_memory.py",
+        ]
+        for part in ("kernel_lowering", "kernel_rows")
+    },
+    # the C export's parts, each with the export's tests and the exported plug-in RC's
+    **{
+        f"controllers/{part}.py": [
+            "tests/test_controllers/test_export.py",
+            "tests/test_controllers/test_export_mutants.py",
+            "tests/test_controllers/test_period_memory.py",
+        ]
+        for part in ("export_rows", "export_memory", "export_feedforward", "export")
+    },
 }
 ALSO_COPY = ["models", "examples", "docs", "scripts", "README.md", "CHANGELOG.md", "mkdocs.yml"]
 _IGNORED = shutil.ignore_patterns(".git", "mutants*", "__pycache__", "*.egg-info")
