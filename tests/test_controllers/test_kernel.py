@@ -26,6 +26,7 @@ from controllers.kernel import (
     compile_loop,
     compile_step,
 )
+from controllers.kernel_rows import renamed_expression, tuple_source
 
 from .cases import CS2, CS2_DC, CS2_LIMITS
 
@@ -350,6 +351,22 @@ def test_renaming_keeps_the_names_not_in_the_map():
     assert Subtracted("t", [(0.5, "a")]).renamed(names).source() == "t = -(0.5*P_a)"
     assert Difference("a", "b", "c").renamed(names) == Difference("P_a", "P_b", "c")
     assert Difference("c", "a", "b").renamed(names) == Difference("c", "P_a", "P_b")
+
+
+def test_an_expression_renamed_keeps_its_names_not_in_the_map_and_an_empty_tuple_is_written():
+    """renamed_expression renames a name, a Grouped sum and a sum as the rows do, a name not
+    in the map kept; tuple_source writes ``(a, b,)``, and ``()`` for no expression."""
+    names = {"a": "P_a"}
+    assert renamed_expression("a", names) == "P_a"
+    assert renamed_expression("c", names) == "c"
+    assert renamed_expression(Grouped([(2.0, "a"), (1.0, "c")]), names) == Grouped(
+        [(2.0, "P_a"), (1.0, "c")]
+    )
+    assert renamed_expression(((0.5, "c"), (1.0, "a")), names) == ((0.5, "c"), (1.0, "P_a"))
+    assert tuple_source([]) == "()"
+    assert tuple_source(["x", Grouped([(2.0, "y")]), ((1.0, "z"), (-1.0, "w"))]) == (
+        "(x, (2.0*y), z + -w,)"
+    )
 
 
 def test_the_spec_names_both_lengths_when_they_differ():
