@@ -34,7 +34,13 @@ from controllers.kernel import (
 )
 from controllers.learning_rc import ReferenceRepetitiveController, closed_loop_plant, lowpass_q
 from controllers.memory_rows import Accumulated, MemorySpec, Product, Push, Quotient
-from controllers.period_memory import PeriodMemory, memory_taps, period_memory
+from controllers.period_memory import (
+    MemorySizes,
+    PeriodMemory,
+    checked_memory_state,
+    memory_taps,
+    period_memory,
+)
 
 from .test_export import _c_run, _compiled, _previewed_run, needs_cc
 
@@ -268,8 +274,11 @@ def test_commit_and_undo_follow_a_learn(kind, monkeypatch):
     learn = _learn()
     memory = period_memory(learn, memory_taps((0.25, 0.5, 0.25), 12, 0, learn.preview), 0.6, 12)
     rest = memory.state()
-    for call in (memory.undo, lambda: memory.commit(False)):
-        with pytest.raises(RuntimeError):
+    for call, message in (
+        (memory.undo, r"^undo\(\) takes back a learn\(\) not yet committed$"),
+        (lambda: memory.commit(False), r"^commit\(\) follows a learn\(\)$"),
+    ):
+        with pytest.raises(RuntimeError, match=message):
             call()
     assert memory.learn(0.01, True) is not None
     memory.undo()
@@ -611,3 +620,50 @@ def test_a_memory_step_s_registers_are_named_and_one_that_cannot_be_lowered_is_r
         own = {section: (Product("x", "e", 2.0),), "learn": (Product("v", "x", 2.0),)}
         with pytest.raises(ValueError, match="the memory step's learn cannot be lowered"):
             memory_lowering.lower_memory(spec(**own))
+
+
+def test_a_memory_state_is_checked_part_by_part_and_refused_with_the_part_named():
+    """checked_memory_state (its Raises): the state's shape, S and U None together, and each
+    part's numbers and length, the part named as the docstrings name it (V, Le, E, S, U); a
+    good state comes back as tuples of floats, S and U None before the filter's first step."""
+    sizes = MemorySizes(v=3, le=4, e=2, s=2, u=1)
+    v, le, e, s, u = [1] * 3, (2.0,) * 4, (np.float64(3.0), 3), (4.0, 4.0), [5.0]
+    assert checked_memory_state((v, le, e, (s, u)), sizes) == (
+        (1.0,) * 3,
+        (2.0,) * 4,
+        (3.0, 3.0),
+        (4.0, 4.0),
+        (5.0,),
+    )
+    assert all(type(x) is float for x in checked_memory_state((v, le, e, (s, u)), sizes)[2])
+    assert checked_memory_state((v, le, e, (None, None)), sizes) == (
+        (1.0,) * 3,
+        (2.0,) * 4,
+        (3.0, 3.0),
+        None,
+        None,
+    )
+    for state in ((v, le, e), (v, le, e, (s,)), 3):
+        with pytest.raises(ConfigurationError) as caught:
+            checked_memory_state(state, sizes)
+        assert str(caught.value) == f"a period memory's state is (V, Le, E, (S, U)); got {state!r}"
+    for pair in ((None, u), (s, None)):
+        with pytest.raises(
+            ConfigurationError, match=r"^a period memory's S and U are both None or neither$"
+        ):
+            checked_memory_state((v, le, e, pair), sizes)
+    good = {"V": v, "Le": le, "E": e, "S": s, "U": u}
+    for name in good:
+        for bad, reason in (
+            (("x",) * len(good[name]), "must hold numbers; got ('x',"),
+            (5.0, "must hold numbers; got 5.0"),
+            ((1.0,) * (len(good[name]) + 1), f"must hold {len(good[name])} numbers; got "),
+        ):
+            parts = {**good, name: bad}
+            state = (parts["V"], parts["Le"], parts["E"], (parts["S"], parts["U"]))
+            with pytest.raises(ConfigurationError) as caught:
+                checked_memory_state(state, sizes)
+            assert str(caught.value).startswith(f"the memory's {name} {reason}"), caught.value
+    with pytest.raises(ConfigurationError) as caught:
+        checked_memory_state(([1.0] * 4, le, e, (s, u)), sizes)
+    assert str(caught.value) == "the memory's V must hold 3 numbers; got 4"
