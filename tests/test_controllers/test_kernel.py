@@ -25,6 +25,7 @@ from controllers.kernel import (
     Subtracted,
     compile_loop,
     compile_step,
+    lower_step,
 )
 from controllers.kernel_rows import renamed_expression, tuple_source
 
@@ -367,6 +368,22 @@ def test_an_expression_renamed_keeps_its_names_not_in_the_map_and_an_empty_tuple
     assert tuple_source(["x", Grouped([(2.0, "y")]), ((1.0, "z"), (-1.0, "w"))]) == (
         "(x, (2.0*y), z + -w,)"
     )
+
+
+def test_a_lowered_register_is_named_as_in_the_spec_or_by_its_number():
+    """LoweredStep.name: the spec's name of a register (its state, e, lo, hi, a row's
+    target), ``_t<reg>`` for an intermediate sum and for a register beyond the names kept (a
+    step built without them)."""
+    rows = (Linear("ut", [(2.0, "e"), (1.0, "x")]), Linear("mu", []), Linear("u", [(1.0, "ut")]))
+    spec = KernelSpec(
+        state=("x",), rows=(*rows, Clip("ua", "u", "lo", "hi")), next_state=([(0.5, "x")],)
+    )
+    lowered = lower_step(spec)
+    assert [lowered.name(r) for r in range(8)] == ["x", "e", "lo", "hi", "ut", "mu", "u", "ua"]
+    assert lowered.nreg == len(lowered.names) == 10  # the next state's and prediction's sums
+    assert lowered.name(8) == "_t8" and lowered.name(9) == "_t9"
+    bare = dataclasses.replace(lowered, names=lowered.names[:4])
+    assert [bare.name(r) for r in (3, 4, 5)] == ["hi", "_t4", "_t5"]
 
 
 def test_the_spec_names_both_lengths_when_they_differ():
