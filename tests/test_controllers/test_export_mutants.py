@@ -1,0 +1,265 @@
+"""The C export's promises beside the bits of the step (controllers.export): the test driver
+replays the Python controller and refuses a short line, the files are written where asked,
+the comment block names the design and cannot be closed by it, the design hash follows the
+numbers, and what cannot be written as C is refused with its reason."""
+
+from __future__ import annotations
+
+import re
+import subprocess
+
+import numpy as np
+import pytest
+
+from controllers import Limits, PIDController
+from controllers.base import LinearController
+from controllers.export import ExportError, check_exportable, export_c
+from controllers.feedforward import FeedforwardController, VelocityFeedforward, ZPETCFeedforward
+from controllers.kernel import Clip, KernelSpec, Linear
+from controllers.learning_rc import ReferenceRepetitiveController, lowpass_q
+
+from .test_export import CC, MP, needs_cc
+
+FLAGS = ["-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror", "-O2", "-ffp-contract=off"]
+
+
+def _pid(**changed):
+    args = dict(kp=40.0, ki=5.0, dt=0.01, limits=Limits(-10.0, 10.0), on_nonfinite="hold")
+    return PIDController(**{**args, **changed})
+
+
+def _rc(gain=0.6, inner=None):
+    """A plug-in RC around a PID on MP (test_period_memory's)."""
+    if inner is None:
+        inner = PIDController(kp=250.0, ki=1200.0, dt=0.01, limits=Limits(-3, 3))
+    q = lowpass_q(10.0, 0.01, half=5)
+    return ReferenceRepetitiveController(inner, MP, period=40, gain=gain, lead=1, q_filter=q)
+
+
+def _hash(export):
+    return re.search(
+        r"design hash \(sha256 of the numbers below\): ([0-9a-f]{64})\n", export.header
+    )[1]
+
+
+@needs_cc
+@pytest.mark.parametrize("generator", [None, "zpetc"])
+def test_the_driver_replays_the_python_controller_and_refuses_a_short_line(generator, tmp_path):
+    """CExport.driver, as its docstring says: lines ``measurement,r(k)[,...,r(k + p)]`` in,
+    a header and an empty line skipped, each applied command printed with 17 significant
+    digits (the Python controller's double), and a line with too few columns an error (exit
+    status 2) naming the line and the references it needs."""
+    controller = _pid()
+    if generator:
+        controller = FeedforwardController(controller, ZPETCFeedforward(MP))
+    export = export_c(controller, "axis")
+    p = export.preview
+    assert p == (0 if generator is None else controller.preview) and (generator is None or p > 0)
+    export.write(tmp_path)
+    (tmp_path / "axis_driver.c").write_text(export.driver, encoding="utf-8")
+    built = subprocess.run(
+        [CC, *FLAGS, "axis.c", "axis_driver.c", "-o", "axis_driver"],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+    )
+    assert built.returncode == 0, built.stderr
+    n = 40
+    reference = 0.02 * np.sin(np.arange(n + p) * 0.3)
+    y = reference[:n] + 1e-3 * np.cos(np.arange(n) * 1.7)
+    y[10] = 5.0  # far off: the command saturates
+    rows, expected = ["measurement,reference\n", "\n"], []
+    for k in range(n):
+        window = reference[k : k + p + 1].tolist()
+        if p:
+            controller.set_preview(window)
+        expected.append(controller.step(float(y[k]), window[0]))
+        rows.append(",".join(repr(float(v)) for v in (y[k], *window)) + "\n")
+    exe = str(tmp_path / "axis_driver")
+    done = subprocess.run([exe], input="".join(rows), capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    printed = [float(v) for v in done.stdout.split("\n")[:-1]]
+    assert np.array(printed).tobytes() == np.array(expected).tobytes()
+    assert len(done.stdout.splitlines()) == n
+    assert max(np.abs(printed)) == 10.0
+    # a line short of one reference, after two good lines (the header is line 1)
+    short = ",".join(["0.0"] * (p + 1)) + "\n"
+    lines = rows[0] + rows[2] + rows[3] + short
+    done = subprocess.run([exe], input=lines, capture_output=True, text=True)
+    assert done.returncode == 2
+    assert done.stderr == f"line 4: needs {p + 1} references\n"
+    assert len(done.stdout.splitlines()) == 2
+    # the driver's first comment line names the columns it reads
+    columns = {0: "", 1: ",r(k+1)"}.get(p, f",r(k+1),...,r(k+{p})")
+    assert export.driver.startswith(
+        f"/* axis_driver: measurement,r(k){columns} lines in, applied commands out.\n"
+        " * cc -std=c99 -O2 -ffp-contract=off axis.c axis_driver.c -o axis_driver */\n"
+    )
+
+
+def test_the_driver_names_each_column_of_a_longer_preview():
+    """A driver of preview 1 names r(k+1), one of more names r(k+1) .. r(k+p)."""
+
+    for p, columns in ((1, ",r(k+1)"), (3, ",r(k+1),...,r(k+3)")):
+        export = export_c(_pid(), "axis")
+        driver = type(export)(export.name, export.header, export.source, p).driver
+        assert driver.startswith(f"/* axis_driver: measurement,r(k){columns} lines in,")
+        assert f"double pv[{p + 1}];" in driver and f"j <= {p};" in driver
+        assert "axis_step(&st, y, pv)" in driver
+
+
+def test_the_files_are_written_into_a_directory_made_for_them(tmp_path):
+    """CExport.write makes the directory (and its parents) if missing, writes name.h and
+    name.c with the export's text, returns their paths, and writes them again in place."""
+    export = export_c(_pid(), "axis")
+    out = tmp_path / "a" / "b"
+    header, source = export.write(out)
+    assert (header, source) == (out / "axis.h", out / "axis.c")
+    assert header.read_text(encoding="utf-8") == export.header
+    assert source.read_text(encoding="utf-8") == export.source
+    assert export.write(str(out)) == (header, source)
+    assert sorted(p.name for p in out.iterdir()) == ["axis.c", "axis.h"]
+
+
+def test_the_comment_block_names_the_design_and_a_value_cannot_close_it():
+    """The files' comment block: the design's lines as given, the limits, the sample
+    period, the feedforward and its preview, the non-finite policy; a ``*/`` in a value is
+    written ``* /`` (the block stays one comment), and no line ends in a space."""
+    design = {"model": "MP */ int x;", "note": "", "weights": "Q = 1"}
+    for controller, ff in (
+        (_pid(on_nonfinite="raise"), "feedforward: none (preview 0)"),
+        (FeedforwardController(_pid(), VelocityFeedforward(MP)), "feedforward: velocity"),
+    ):
+        export = export_c(controller, "axis", design=design)
+        for text in (export.header, export.source):
+            block = text[: text.index(" */\n") + 4]
+            assert block.startswith("/*\n * axis: a controller designed with gantry-rc")
+            assert block.count("*/") == 1 and block.count("/*") == 1
+            lines = block.splitlines()
+            assert " * model: MP * / int x;" in lines and " * note:" in lines
+            assert " * weights: Q = 1" in lines and " *" in lines
+            assert " * limits: -10.0 .. 10.0 (applied command)" in lines
+            assert " * sample period: 0.01 s" in lines
+            assert any(line.startswith(" * " + ff) for line in lines)
+            policy = controller.on_nonfinite
+            assert lines[lines.index(" * sample period: 0.01 s") + 2].endswith(
+                f"as on_nonfinite='hold'; the Python controller's policy: {policy}"
+            )
+            assert not any(line.endswith(" ") for line in text.splitlines())
+    assert "#define AXIS_PREVIEW " + str(controller.preview) + "\n" in export.header
+    assert "PREVIEW" not in export_c(_pid(), "axis").header
+
+
+def test_the_design_hash_follows_the_numbers_not_the_words():
+    """The hash in the comment block is of the numbers: the same design gives the same hash,
+    the design's words do not change it, and each number does (the kernel's, the limits,
+    the feedforward's filter or coefficients, the plug-in RC's)."""
+    same = _hash(export_c(_pid(), "axis"))
+    assert _hash(export_c(_pid(), "other", design={"model": "MP"})) == same
+    assert len({same, _hash(export_c(_pid(kp=41.0), "axis"))}) == 2
+    assert len({same, _hash(export_c(_pid(limits=Limits(-9.0, 10.0)), "axis"))}) == 2
+    slow = MP.__class__(a=(-1.5, 0.5), b=MP.b, dt=0.01)  # ZPETC's numerator is A
+    strong = MP.__class__(a=MP.a, b=(4e-4, 2e-4), dt=0.01)  # its denominator B
+    for other, differs in ((slow, "numerator"), (strong, "denominator")):
+        zpetc = [ZPETCFeedforward(MP), ZPETCFeedforward(other)]
+        assert zpetc[0].preview == zpetc[1].preview
+        for part in ("numerator", "denominator"):
+            same_part = getattr(zpetc[0].design, part) == getattr(zpetc[1].design, part)
+            assert same_part == (part != differs)
+        hashes = {_hash(export_c(FeedforwardController(_pid(), ff), "axis")) for ff in zpetc}
+        assert len(hashes) == 2
+    velocity = [VelocityFeedforward(MP), VelocityFeedforward(slow)]
+    assert velocity[0].preview == velocity[1].preview
+    assert velocity[0].coefficients != velocity[1].coefficients
+    hashes = {_hash(export_c(FeedforwardController(_pid(), ff), "axis")) for ff in velocity}
+    assert len(hashes) == 2
+
+    assert len({_hash(export_c(_rc(0.5), "axis")), _hash(export_c(_rc(0.6), "axis"))}) == 2
+
+
+def test_the_plug_in_rc_s_numbers_are_named_in_the_comment_block():
+    """The plug-in RC's lines of the comment block: its period, gain, lead, Q's taps, and its
+    learning filter's numerator, denominator and preview."""
+    rc = _rc(0.5)
+    learn = rc.learning_filter
+    lines = export_c(rc, "axis").header.splitlines()
+    taps = tuple(float(x) for x in lowpass_q(10.0, 0.01, half=5))
+    assert f" * plug-in RC: period 40 samples, gain kr 0.5, lead 1, Q of 11 taps {taps!r}" in lines
+    assert (
+        " * plug-in RC learning filter (ZPETC of the closed loop): numerator "
+        f"{learn.design.numerator!r}, denominator {learn.design.denominator!r}, "
+        f"preview {learn.preview}"
+    ) in lines
+
+
+def test_names_of_63_characters_are_taken_and_others_refused_with_the_rule():
+    """A C identifier of at most 63 characters: a letter or _, then letters, digits or _."""
+    for good in ("x" * 63, "_a1", "A_9"):
+        assert export_c(_pid(), good).name == good
+    for bad in ("x" * 64, "a b", "é", "a\n"):
+        with pytest.raises(ExportError) as caught:
+            export_c(_pid(), bad)
+        assert str(caught.value) == (
+            "the name must be a C identifier of at most 63 characters (a letter or _, then "
+            f"letters, digits or _); got {bad!r}"
+        )
+
+
+class _Periodic(PIDController):
+    def set_period(self, period):  # as a variable-period controller follows its task
+        pass
+
+
+class _Raw(LinearController):
+    """A kernel of the rows given: its state named ``lo`` cannot be lowered (the source's own
+    name), and runs as Python."""
+
+    def __init__(self):
+        rows = (Linear("ut", [(2.0, "e")]), Linear("mu", []), Linear("u", [(1.0, "ut")]))
+        spec = KernelSpec(
+            state=("lo",), rows=(*rows, Clip("ua", "u", "lo", "hi")), next_state=("lo",)
+        )
+        self._install(spec, dt=0.01, limits=Limits(-1.0, 1.0), on_nonfinite="hold")
+
+
+class _Ahead:
+    """A generator that is neither ZPETC nor velocity feedforward."""
+
+    preview = 0
+
+    def reset(self):
+        pass
+
+
+def test_what_cannot_be_written_as_c_is_refused_with_its_reason():
+    """check_exportable's and export_c's refusals, each message whole: a step of its own, a
+    controller that follows its period, a feedforward of another kind, a kernel that cannot
+    be lowered; the plug-in RC's inner kernel is what is returned for it."""
+    stepped = _pid()
+    stepped.step = lambda y, r: 0.0  # a step of its own, not the compiled kernel
+    with pytest.raises(ExportError) as caught:
+        export_c(stepped, "axis")
+    assert str(caught.value) == (
+        "a PIDController cannot be written as C: only controllers whose step is a compiled "
+        "kernel (controllers.base.LinearController: the NMSS, minimal and PID kinds) or the "
+        "plug-in RC around one, with or without ZPETC or velocity feedforward, can"
+    )
+    with pytest.raises(ExportError) as caught:
+        export_c(FeedforwardController(_Periodic(kp=1.0, dt=0.01), ZPETCFeedforward(MP)), "a")
+    assert str(caught.value) == (
+        "a _Periodic follows the task's period at run time (it re-designs its internal model "
+        "when the belt's speed changes), which a C step of fixed numbers cannot do (a "
+        "scenario whose belt runs steady exports its fixed design)"
+    )
+    with pytest.raises(ExportError) as caught:
+        export_c(FeedforwardController(_pid(), _Ahead()), "axis")
+    assert str(caught.value) == "feedforward _Ahead cannot be written as C"
+    raw = _Raw()
+    assert check_exportable(raw) is raw
+    with pytest.raises(ExportError) as caught:
+        export_c(raw, "axis")
+    assert str(caught.value) == "the kernel of this _Raw cannot be lowered"
+    inner = PIDController(kp=250.0, ki=1200.0, dt=0.01, limits=Limits(-3, 3))
+    rc = _rc(inner=inner)
+    assert check_exportable(FeedforwardController(rc, VelocityFeedforward(MP))) is inner
+    assert check_exportable(rc) is inner
