@@ -667,3 +667,30 @@ def test_a_memory_state_is_checked_part_by_part_and_refused_with_the_part_named(
     with pytest.raises(ConfigurationError) as caught:
         checked_memory_state(([1.0] * 4, le, e, (s, u)), sizes)
     assert str(caught.value) == "the memory's V must hold 3 numbers; got 4"
+
+
+def test_the_python_memory_s_lengths_and_the_errors_it_takes_are_the_c_memory_s():
+    """PeriodMemory.sizes are the documented lengths (V N + h, Le N + h + 1, E p + 1, S the
+    filter's memory_size, U its denominator's order), its state's parts have them, and an
+    error e(k) enters it as a float, whatever real number gave it (as the C memory's
+    PyFloat_AsDouble takes it); a string is refused with its type named, the memory as it
+    was."""
+    learn = _learn()
+    taps = memory_taps((0.25, 0.5, 0.25), 12, 0, learn.preview)
+    memory = PeriodMemory(learn, taps, 0.6, 12)
+    sizes = (13, 14, learn.preview + 1, learn.memory_size, len(learn.design.denominator) - 1)
+    assert memory.sizes == MemorySizes(*sizes)
+    c = c_extension.PeriodMemory(*_memory_args())
+    for e in (1, np.float64(0.25), True, np.int64(-2), 0.5):
+        memory.learn(e, True)
+        memory.commit(False)
+        c.learn(e, True)
+        c.commit(False)
+    state = memory.state()
+    assert tuple(len(part) for part in (*state[:3], *state[3])) == sizes
+    assert all(type(x) is float for part in (*state[:3], *state[3]) for x in part)
+    assert _bits(state) == _bits(c.state())
+    for bad in ("0.1", b"0.1"):
+        with pytest.raises(TypeError, match=rf"^must be a real number, not {type(bad).__name__}$"):
+            memory.learn(bad, True)
+        assert _bits(memory.state()) == _bits(state)
