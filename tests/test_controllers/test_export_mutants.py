@@ -5,6 +5,7 @@ numbers, and what cannot be written as C is refused with its reason."""
 
 from __future__ import annotations
 
+import math
 import re
 import subprocess
 
@@ -14,11 +15,12 @@ import pytest
 from controllers import Limits, PIDController
 from controllers.base import LinearController
 from controllers.export import ExportError, check_exportable, export_c
+from controllers.export_rows import c_double
 from controllers.feedforward import FeedforwardController, VelocityFeedforward, ZPETCFeedforward
 from controllers.kernel import Clip, KernelSpec, Linear
 from controllers.learning_rc import ReferenceRepetitiveController, lowpass_q
 
-from .test_export import CC, MP, needs_cc
+from .test_export import CC, MP, _c_run, _compiled, needs_cc
 
 FLAGS = ["-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror", "-O2", "-ffp-contract=off"]
 
@@ -263,3 +265,36 @@ def test_what_cannot_be_written_as_c_is_refused_with_its_reason():
     rc = _rc(inner=inner)
     assert check_exportable(FeedforwardController(rc, VelocityFeedforward(MP))) is inner
     assert check_exportable(rc) is inner
+
+
+def test_a_double_is_written_with_its_bits_and_a_limit_that_is_not_finite_by_its_name():
+    """c_double: a finite double as its C99 hexadecimal literal (the same bits read back),
+    INFINITY, -INFINITY and NAN (math.h) for the others."""
+    for x in (0.1, -0.0, 1e-310, -1.5e300, 3):
+        assert float.fromhex(c_double(x)) == float(x)
+        assert math.copysign(1.0, float.fromhex(c_double(x))) == math.copysign(1.0, x)
+    assert (c_double(math.inf), c_double(-math.inf), c_double(math.nan)) == (
+        "INFINITY",
+        "-INFINITY",
+        "NAN",
+    )
+
+
+@needs_cc
+def test_a_controller_limited_on_one_side_only_steps_as_the_python_one(tmp_path):
+    """Limits that are not finite (the default's -inf .. inf, or one side) are exported as
+    math.h's infinities: the C step clips only at the finite side, as the Python step."""
+    controller = PIDController(kp=2.0, ki=0.5, dt=0.01, limits=Limits(upper=5.0))
+    export = export_c(controller, "half")
+    assert "static const double half_lower = -INFINITY;" in export.source
+    free = export_c(PIDController(kp=2.0, dt=0.01), "free").source
+    assert "free_upper = INFINITY;" in free and "free_lower = -INFINITY;" in free
+    lib = _compiled(export, tmp_path)
+    n = 60
+    y = 4.0 * np.sin(np.arange(n) * 0.4)
+    r = np.zeros(n)
+    expected = np.array([controller.step(float(y[k]), 0.0) for k in range(n)])
+    applied, state, _ = _c_run(lib, y, r, n, len(controller.state))
+    assert applied.tobytes() == expected.tobytes()
+    assert state.tobytes() == np.array(controller.state).tobytes()
+    assert expected.max() == 5.0 and expected.min() < -5.0  # clipped above, not below
