@@ -694,3 +694,44 @@ def test_the_python_memory_s_lengths_and_the_errors_it_takes_are_the_c_memory_s(
         with pytest.raises(TypeError, match=rf"^must be a real number, not {type(bad).__name__}$"):
             memory.learn(bad, True)
         assert _bits(memory.state()) == _bits(state)
+
+
+def test_memory_taps_reach_back_a_period_less_the_lead_and_the_preview():
+    """memory_taps' documented reach: tap i of Q (2h + 1 taps) reads V N - i + h back and Le
+    N - i + h - m - p back before its newest entry, its q_i as a float."""
+    taps = memory_taps([np.float64(0.5), 0.25, 0.125, 0.0625, 1], 20, 3, 2)
+    assert taps == ((0.5, 0.25, 0.125, 0.0625, 1.0), (22, 21, 20, 19, 18), (17, 16, 15, 14, 13))
+    assert all(type(q) is float for q in taps.q)
+    assert memory_taps((1.0,), 8, 0, 0) == ((1.0,), (8,), (8,))
+
+
+@pytest.mark.parametrize("kind", ["c", "python"])
+def test_the_memory_learns_v_from_q_the_gain_and_the_filtered_errors_of_a_period_ago(
+    kind, monkeypatch
+):
+    """The module's rule, computed here from its terms: v(k) = sum_i q_i [v(k - N + i - h) -
+    kr Le(k - N + m + i - h)], Le(j) the learning filter L on the errors (its output at step
+    j + p, from the preview e(j) .. e(j + p), as the ZPETC generator gives it), everything
+    before the first step zero; while saturated, V keeps the Q-filtered v part alone."""
+    monkeypatch.setenv(KERNELS_VARIABLE, kind)
+    learn = _learn()
+    p, N, m, kr = learn.preview, 12, 1, 0.6
+    q = (0.2, 0.5, 0.3)  # Q's taps need not be symmetric here: each has its own reach
+    h = len(q) // 2
+    memory = period_memory(learn, memory_taps(q, N, m, p), kr, N)
+    reference_filter = _learn()
+    rng = np.random.default_rng(3)
+    e = rng.standard_normal(70)
+    le, v = {}, {}
+    for k in range(len(e)):
+        window = [float(e[j]) if j >= 0 else 0.0 for j in range(k - p, k + 1)]
+        le[k - p] = reference_filter.step(window)
+        held = sum(q[i] * v.get(k - N + i - h, 0.0) for i in range(len(q)))
+        learned = sum(q[i] * kr * le.get(k - N + m + i - h, 0.0) for i in range(len(q)))
+        got = memory.learn(float(e[k]), True)
+        assert got == pytest.approx(held - learned, rel=1e-12, abs=1e-12), k
+        saturated = k % 7 == 3
+        memory.commit(saturated)
+        v[k] = held if saturated else got
+        assert memory.last == v[k]
+    assert any(abs(x) > 0.1 for x in v.values())  # the memory learned
