@@ -705,14 +705,16 @@ def test_memory_taps_reach_back_a_period_less_the_lead_and_the_preview():
     assert memory_taps((1.0,), 8, 0, 0) == ((1.0,), (8,), (8,))
 
 
+@pytest.mark.parametrize("errors", ["at rest", "loaded"])
 @pytest.mark.parametrize("kind", ["c", "python"])
 def test_the_memory_learns_v_from_q_the_gain_and_the_filtered_errors_of_a_period_ago(
-    kind, monkeypatch
+    kind, errors, monkeypatch
 ):
     """The module's rule, computed here from its terms: v(k) = sum_i q_i [v(k - N + i - h) -
     kr Le(k - N + m + i - h)], Le(j) the learning filter L on the errors (its output at step
     j + p, from the preview e(j) .. e(j + p), as the ZPETC generator gives it), everything
-    before the first step zero; while saturated, V keeps the Q-filtered v part alone."""
+    before the first step zero (or, loaded, the errors given: the filter starts at rest on
+    E's oldest); while saturated, V keeps the Q-filtered v part alone."""
     monkeypatch.setenv(KERNELS_VARIABLE, kind)
     learn = _learn()
     p, N, m, kr = learn.preview, 12, 1, 0.6
@@ -722,9 +724,13 @@ def test_the_memory_learns_v_from_q_the_gain_and_the_filtered_errors_of_a_period
     reference_filter = _learn()
     rng = np.random.default_rng(3)
     e = rng.standard_normal(70)
+    before = [0.0] * (p + 1)
+    if errors == "loaded":
+        before = rng.standard_normal(p + 1).tolist()
+        memory.load((0.0,) * (N + h), (0.0,) * (N + h + 1), tuple(before), None, None)
     le, v = {}, {}
     for k in range(len(e)):
-        window = [float(e[j]) if j >= 0 else 0.0 for j in range(k - p, k + 1)]
+        window = [float(e[j]) if j >= 0 else before[j] for j in range(k - p, k + 1)]
         le[k - p] = reference_filter.step(window)
         held = sum(q[i] * v.get(k - N + i - h, 0.0) for i in range(len(q)))
         learned = sum(q[i] * kr * le.get(k - N + m + i - h, 0.0) for i in range(len(q)))
