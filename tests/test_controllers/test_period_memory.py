@@ -7,6 +7,7 @@ and the plug-in RC exported as C (controllers.export_memory) steps with the same
 
 import dataclasses
 import math
+import re
 import struct
 
 import numpy as np
@@ -741,3 +742,23 @@ def test_the_memory_learns_v_from_q_the_gain_and_the_filtered_errors_of_a_period
         v[k] = held if saturated else got
         assert memory.last == v[k]
     assert any(abs(x) > 0.1 for x in v.values())  # the memory learned
+
+
+def test_the_python_memory_s_generated_functions_are_named_in_a_traceback():
+    """The Python memory's sections are generated source, each under a file name of its
+    own, ``<period memory N>``, whose lines linecache shows (as a kernel's are)."""
+    import linecache
+
+    learn = _learn()
+    taps = memory_taps((0.25, 0.5, 0.25), 12, 0, learn.preview)
+    first, second = PeriodMemory(learn, taps, 0.6, 12), PeriodMemory(learn, taps, 0.6, 12)
+    names = set()
+    for memory in (first, second):
+        functions = (memory._start, memory._steady, memory._learn, memory._commit)
+        (filename,) = {f.__code__.co_filename for f in functions}
+        assert re.fullmatch(r"<period memory \d+>", filename), filename
+        assert linecache.getline(filename, memory._learn.__code__.co_firstlineno).startswith(
+            "def learn("
+        )
+        names.add(filename)
+    assert len(names) == 2
