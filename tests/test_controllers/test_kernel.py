@@ -3,6 +3,7 @@ import gc
 import linecache
 import math
 import traceback
+import types
 
 import numpy as np
 import pytest
@@ -548,3 +549,88 @@ def test_the_c_kernels_python_fallback_shows_the_controllers_file_name(monkeypat
     exc, _ = _raised(lambda: c.kernel([0.0] * c.state_size, 0.1, "low", 1.0, False))
     frame = traceback.extract_tb(exc.__traceback__)[-1]
     assert frame.filename.startswith("<NMSSRepetitiveController kernel ")
+
+
+def test_rows_are_lowered_to_the_documented_instructions_and_refused_where_they_cannot_be():
+    """RowLowering (the one lowering of a kernel's and a memory step's rows): the inputs'
+    registers first (a name given twice once), each new target the next register and a
+    target assigned again its own; each row the instruction LoweredRow documents, reads in a
+    row one instruction (the operation, their count, then each read's target, memory and
+    reach), zero terms left out of a sum but kept in an accumulated one; and a row that
+    cannot be lowered refused: a name not yet assigned, a coefficient not finite, a division
+    by zero, a memory it does not hold or reads beyond, an append to a memory of no entry."""
+    from controllers.kernel_lowering import OPCODES, LoweredSum, RowLowering, lowered_rows
+    from controllers.memory_rows import Accumulated, Product, Push, Quotient, Select, Tap
+
+    memories = (("M", 3), ("Z", 0))
+    lowering = RowLowering(("e", "x", "e"), memories)
+    assert lowering.registers == {"e": 0, "x": 1} and lowering.size == 2
+    assert lowering.memories == {"M": (0, 3), "Z": (1, 0)}
+    rows = (
+        Tap("a", "M", 2),
+        Tap("b", "M", 0),
+        Push("M", "a"),
+        Tap("c", "M", 1),
+        Product("p", "c", 2.5),
+        Quotient("q", "p", -4.0),
+        Accumulated("w", [(0.0, "e"), (2.0, "x")], [(0.0, "q")]),
+        Linear("y", [(0.0, "e"), (3.0, "x")]),
+        Select("s", "x", "y", "w"),
+        Subtracted("d", [(1.0, "e")], base="s"),
+        Subtracted("n", [(2.0, "d")]),
+        Difference("f", "n", "d"),
+        Clip("g", "f", "e", "x"),
+        Linear("a", [(1.0, "g")]),  # assigned again: its own register
+    )
+    assert all(lowering.row(row) for row in rows)
+    assert lowering.size == 14 and lowering.registers["a"] == 2 and lowering.registers["g"] == 13
+    assert lowering.code[:8] == [OPCODES["tap"], 2, 2, 0, 2, 3, 0, 0]
+    sums = {
+        "w": (LoweredSum((0, 1), (0.0, 2.0)), LoweredSum((6,), (0.0,))),
+        "y": (LoweredSum((1,), (3.0,)),),
+    }
+    written = types.SimpleNamespace(code=tuple(lowering.code), coef=tuple(lowering.coef))
+    assert list(lowered_rows(written)) == [
+        ("tap", 2, (0, 2)),
+        ("tap", 3, (0, 0)),
+        ("push", 0, (2,)),
+        ("tap", 4, (0, 1)),
+        ("product", 5, (4, 2.5)),
+        ("quotient", 6, (5, -4.0)),
+        ("accumulated", 7, sums["w"]),
+        ("linear", 8, sums["y"]),
+        ("select", 9, (1, 8, 7)),
+        ("subtracted", 10, (9, LoweredSum((0,), (1.0,)))),
+        ("negated", 11, (LoweredSum((10,), (2.0,)),)),
+        ("difference", 12, (11, 10)),
+        ("clip", 13, (12, 0, 1)),
+        ("linear", 2, (LoweredSum((13,), (1.0,)),)),
+    ]
+    lowering.begin()  # a new instruction list, the registers kept
+    assert (lowering.code, lowering.coef, lowering.size) == ([], [], 14)
+    assert lowering.row(Tap("z", "M", 0)) and lowering.code == [OPCODES["tap"], 1, 14, 0, 0]
+    assert lowering.fresh() == 15 and lowering.size == 16
+    for refused in (
+        Tap("t", "M", 3),  # beyond M's 3 entries
+        Tap("t", "M", -1),
+        Tap("t", "Q", 0),  # no such memory
+        Push("Z", "e"),  # a memory of no entry
+        Push("Q", "e"),
+        Push("M", "u"),  # u not assigned
+        Product("t", "e", math.inf),
+        Product("t", "e", math.nan),
+        Product("t", "u", 2.0),
+        Quotient("t", "e", 0.0),
+        Quotient("t", "e", -0.0),
+        Quotient("t", "e", math.inf),
+        Accumulated("t", [(1.0, "e")], [(math.nan, "x")]),
+        Accumulated("t", [(1.0, "u")]),
+        Linear("t", [(math.inf, "e")]),
+        Linear("t", [(1.0, "e"), (1.0, "u")]),
+        Subtracted("t", [(1.0, "e")], base="u"),
+        Subtracted("t", [(1.0, "u")], base="e"),
+        Difference("t", "e", "u"),
+        Clip("t", "e", "u", "x"),
+        Select("t", "u", "e", "x"),
+    ):
+        assert not RowLowering(("e", "x"), memories).row(refused), refused
