@@ -298,3 +298,29 @@ def test_a_controller_limited_on_one_side_only_steps_as_the_python_one(tmp_path)
     assert applied.tobytes() == expected.tobytes()
     assert state.tobytes() == np.array(controller.state).tobytes()
     assert expected.max() == 5.0 and expected.min() < -5.0  # clipped above, not below
+
+
+class _Stateless(LinearController):
+    """u = 2 e within the limits: a kernel of no state."""
+
+    def __init__(self):
+        rows = (Linear("ut", [(2.0, "e")]), Linear("mu", []), Linear("u", [(1.0, "ut")]))
+        spec = KernelSpec(state=(), rows=(*rows, Clip("ua", "u", "lo", "hi")), next_state=())
+        self._install(spec, dt=0.01, limits=Limits(-1.0, 1.0), on_nonfinite="hold")
+
+
+@needs_cc
+def test_a_kernel_of_no_state_is_written_and_steps_as_the_python_one(tmp_path):
+    """A kernel with an empty state still has a state struct C accepts (-pedantic: no
+    array of zero length) and steps as the Python kernel, non-finite measurements held."""
+    controller = _Stateless()
+    assert controller.state == ()
+    export = export_c(controller, "bare")
+    assert "double s[1];" in export.header
+    lib = _compiled(export, tmp_path)
+    y = np.array([0.1, -0.3, 0.7, math.nan, -0.2, math.inf, 0.05])
+    expected = np.array([controller.step(float(v), 0.0) for v in y])
+    applied, _, pred = _c_run(lib, y, np.zeros(len(y)), len(y), 0)
+    assert not pred.any()  # the prediction of no term: 0.0 (KernelSpec's default)
+    assert applied.tobytes() == expected.tobytes()
+    assert list(expected[:3]) == [0.2, -0.6, 1.0] and expected[3] == expected[2]
