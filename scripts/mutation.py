@@ -63,28 +63,28 @@ OWN_TESTS = {
     },
     # the loop analysis's margins (stability_margins, its grid _segments, _bisect)
     "controllers/analysis/margins.py": [
-        "tests/test_controllers/test_analysis_parts.py",
-        "tests/test_controllers/test_margins.py",
-        "tests/test_controllers/test_loop_shapes.py",
+        C + "test_analysis_parts.py",
+        C + "test_margins.py",
+        C + "test_loop_shapes.py",
     ],
     # the period memory's and the feedforward generators' lowering, each with the tests of
     # both (the feedforward generators' steps are memory steps too)
     **{
         f"controllers/{part}.py": [
-            "tests/test_controllers/test_period_memory.py",
-            "tests/test_controllers/test_feedforward.py",
+            C + "test_period_memory.py",
+            C + "test_feedforward.py",
         ]
         for part in ("memory_rows", "memory_lowering", "feedforward_lowering")
     },
     # the Riccati solvers (doubling, suspect modes, the order limit) with their own contract
     # tests; test_large_models' end-to-end designs call them too, at seconds per mutant
-    "controllers/riccati.py": ["tests/test_controllers/test_riccati.py"],
+    "controllers/riccati.py": [C + "test_riccati.py"],
     # the NMSS/DOB design (weights, stabilizability, the numerator on the history and blocks)
-    "controllers/design.py": ["tests/test_controllers/test_design.py"],
+    "controllers/design.py": [C + "test_design.py"],
     # the periodic modes D(q^-1): the parameter rules, the polynomial, both realizations
-    "controllers/internal_model.py": ["tests/test_controllers/test_internal_model.py"],
+    "controllers/internal_model.py": [C + "test_internal_model.py"],
     # the plant model: the coefficient rules, from_control, the realizations of eq. (1)
-    "controllers/plant.py": ["tests/test_controllers/test_plant.py"],
+    "controllers/plant.py": [C + "test_plant.py"],
     # the controllers built from a design (NMSS, minimal) and the PID: each with the tests
     # of its own kind, the anti-windup's and the controllers' mutants' tests
     "controllers/nmss.py": [
@@ -125,6 +125,27 @@ OWN_TESTS = {
         C + "test_kernel_fuzz.py",
         C + "test_controller_mutants.py",
     ],
+    # the plug-in RC's period memory (the Python reference beside the C one)
+    "controllers/period_memory.py": [C + "test_period_memory.py"],
+    # the kernels' row kinds and their lowering (RowLowering), with the kernels' tests in
+    # Python and in C, and the period memory's (whose rows are lowered by the same code)
+    **{
+        f"controllers/{part}.py": [
+            C + "test_kernel.py",
+            C + "test_ckernel.py",
+            C + "test_period_memory.py",
+        ]
+        for part in ("kernel_lowering", "kernel_rows")
+    },
+    # the C export's parts, each with the export's tests and the exported plug-in RC's
+    **{
+        f"controllers/{part}.py": [
+            C + "test_export.py",
+            C + "test_export_mutants.py",
+            C + "test_period_memory.py",
+        ]
+        for part in ("export_rows", "export_memory", "export_feedforward", "export")
+    },
 }
 ALSO_COPY = ["models", "examples", "docs", "scripts", "README.md", "CHANGELOG.md", "mkdocs.yml"]
 _IGNORED = shutil.ignore_patterns(".git", "mutants*", "__pycache__", "*.egg-info")

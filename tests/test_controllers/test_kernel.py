@@ -3,6 +3,7 @@ import gc
 import linecache
 import math
 import traceback
+import types
 
 import numpy as np
 import pytest
@@ -25,7 +26,9 @@ from controllers.kernel import (
     Subtracted,
     compile_loop,
     compile_step,
+    lower_step,
 )
+from controllers.kernel_rows import renamed_expression, tuple_source
 
 from .cases import CS2, CS2_DC, CS2_LIMITS
 
@@ -352,6 +355,38 @@ def test_renaming_keeps_the_names_not_in_the_map():
     assert Difference("c", "a", "b").renamed(names) == Difference("c", "P_a", "P_b")
 
 
+def test_an_expression_renamed_keeps_its_names_not_in_the_map_and_an_empty_tuple_is_written():
+    """renamed_expression renames a name, a Grouped sum and a sum as the rows do, a name not
+    in the map kept; tuple_source writes ``(a, b,)``, and ``()`` for no expression."""
+    names = {"a": "P_a"}
+    assert renamed_expression("a", names) == "P_a"
+    assert renamed_expression("c", names) == "c"
+    assert renamed_expression(Grouped([(2.0, "a"), (1.0, "c")]), names) == Grouped(
+        [(2.0, "P_a"), (1.0, "c")]
+    )
+    assert renamed_expression(((0.5, "c"), (1.0, "a")), names) == ((0.5, "c"), (1.0, "P_a"))
+    assert tuple_source([]) == "()"
+    assert tuple_source(["x", Grouped([(2.0, "y")]), ((1.0, "z"), (-1.0, "w"))]) == (
+        "(x, (2.0*y), z + -w,)"
+    )
+
+
+def test_a_lowered_register_is_named_as_in_the_spec_or_by_its_number():
+    """LoweredStep.name: the spec's name of a register (its state, e, lo, hi, a row's
+    target), ``_t<reg>`` for an intermediate sum and for a register beyond the names kept (a
+    step built without them)."""
+    rows = (Linear("ut", [(2.0, "e"), (1.0, "x")]), Linear("mu", []), Linear("u", [(1.0, "ut")]))
+    spec = KernelSpec(
+        state=("x",), rows=(*rows, Clip("ua", "u", "lo", "hi")), next_state=([(0.5, "x")],)
+    )
+    lowered = lower_step(spec)
+    assert [lowered.name(r) for r in range(8)] == ["x", "e", "lo", "hi", "ut", "mu", "u", "ua"]
+    assert lowered.nreg == len(lowered.names) == 10  # the next state's and prediction's sums
+    assert lowered.name(8) == "_t8" and lowered.name(9) == "_t9"
+    bare = dataclasses.replace(lowered, names=lowered.names[:4])
+    assert [bare.name(r) for r in (3, 4, 5)] == ["hi", "_t4", "_t5"]
+
+
 def test_the_spec_names_both_lengths_when_they_differ():
     with pytest.raises(ValueError, match=r"^kernel has 1 states but 2 next-state expressions$"):
         KernelSpec(state=("a",), rows=(), next_state=("a", "a"))
@@ -514,3 +549,88 @@ def test_the_c_kernels_python_fallback_shows_the_controllers_file_name(monkeypat
     exc, _ = _raised(lambda: c.kernel([0.0] * c.state_size, 0.1, "low", 1.0, False))
     frame = traceback.extract_tb(exc.__traceback__)[-1]
     assert frame.filename.startswith("<NMSSRepetitiveController kernel ")
+
+
+def test_rows_are_lowered_to_the_documented_instructions_and_refused_where_they_cannot_be():
+    """RowLowering (the one lowering of a kernel's and a memory step's rows): the inputs'
+    registers first (a name given twice once), each new target the next register and a
+    target assigned again its own; each row the instruction LoweredRow documents, reads in a
+    row one instruction (the operation, their count, then each read's target, memory and
+    reach), zero terms left out of a sum but kept in an accumulated one; and a row that
+    cannot be lowered refused: a name not yet assigned, a coefficient not finite, a division
+    by zero, a memory it does not hold or reads beyond, an append to a memory of no entry."""
+    from controllers.kernel_lowering import OPCODES, LoweredSum, RowLowering, lowered_rows
+    from controllers.memory_rows import Accumulated, Product, Push, Quotient, Select, Tap
+
+    memories = (("M", 3), ("Z", 0))
+    lowering = RowLowering(("e", "x", "e"), memories)
+    assert lowering.registers == {"e": 0, "x": 1} and lowering.size == 2
+    assert lowering.memories == {"M": (0, 3), "Z": (1, 0)}
+    rows = (
+        Tap("a", "M", 2),
+        Tap("b", "M", 0),
+        Push("M", "a"),
+        Tap("c", "M", 1),
+        Product("p", "c", 2.5),
+        Quotient("q", "p", -4.0),
+        Accumulated("w", [(0.0, "e"), (2.0, "x")], [(0.0, "q")]),
+        Linear("y", [(0.0, "e"), (3.0, "x")]),
+        Select("s", "x", "y", "w"),
+        Subtracted("d", [(1.0, "e")], base="s"),
+        Subtracted("n", [(2.0, "d")]),
+        Difference("f", "n", "d"),
+        Clip("g", "f", "e", "x"),
+        Linear("a", [(1.0, "g")]),  # assigned again: its own register
+    )
+    assert all(lowering.row(row) for row in rows)
+    assert lowering.size == 14 and lowering.registers["a"] == 2 and lowering.registers["g"] == 13
+    assert lowering.code[:8] == [OPCODES["tap"], 2, 2, 0, 2, 3, 0, 0]
+    sums = {
+        "w": (LoweredSum((0, 1), (0.0, 2.0)), LoweredSum((6,), (0.0,))),
+        "y": (LoweredSum((1,), (3.0,)),),
+    }
+    written = types.SimpleNamespace(code=tuple(lowering.code), coef=tuple(lowering.coef))
+    assert list(lowered_rows(written)) == [
+        ("tap", 2, (0, 2)),
+        ("tap", 3, (0, 0)),
+        ("push", 0, (2,)),
+        ("tap", 4, (0, 1)),
+        ("product", 5, (4, 2.5)),
+        ("quotient", 6, (5, -4.0)),
+        ("accumulated", 7, sums["w"]),
+        ("linear", 8, sums["y"]),
+        ("select", 9, (1, 8, 7)),
+        ("subtracted", 10, (9, LoweredSum((0,), (1.0,)))),
+        ("negated", 11, (LoweredSum((10,), (2.0,)),)),
+        ("difference", 12, (11, 10)),
+        ("clip", 13, (12, 0, 1)),
+        ("linear", 2, (LoweredSum((13,), (1.0,)),)),
+    ]
+    lowering.begin()  # a new instruction list, the registers kept
+    assert (lowering.code, lowering.coef, lowering.size) == ([], [], 14)
+    assert lowering.row(Tap("z", "M", 0)) and lowering.code == [OPCODES["tap"], 1, 14, 0, 0]
+    assert lowering.fresh() == 15 and lowering.size == 16
+    for refused in (
+        Tap("t", "M", 3),  # beyond M's 3 entries
+        Tap("t", "M", -1),
+        Tap("t", "Q", 0),  # no such memory
+        Push("Z", "e"),  # a memory of no entry
+        Push("Q", "e"),
+        Push("M", "u"),  # u not assigned
+        Product("t", "e", math.inf),
+        Product("t", "e", math.nan),
+        Product("t", "u", 2.0),
+        Quotient("t", "e", 0.0),
+        Quotient("t", "e", -0.0),
+        Quotient("t", "e", math.inf),
+        Accumulated("t", [(1.0, "e")], [(math.nan, "x")]),
+        Accumulated("t", [(1.0, "u")]),
+        Linear("t", [(math.inf, "e")]),
+        Linear("t", [(1.0, "e"), (1.0, "u")]),
+        Subtracted("t", [(1.0, "e")], base="u"),
+        Subtracted("t", [(1.0, "u")], base="e"),
+        Difference("t", "e", "u"),
+        Clip("t", "e", "u", "x"),
+        Select("t", "u", "e", "x"),
+    ):
+        assert not RowLowering(("e", "x"), memories).row(refused), refused

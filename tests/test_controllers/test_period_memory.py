@@ -7,6 +7,7 @@ and the plug-in RC exported as C (controllers.export_memory) steps with the same
 
 import dataclasses
 import math
+import re
 import struct
 
 import numpy as np
@@ -34,7 +35,13 @@ from controllers.kernel import (
 )
 from controllers.learning_rc import ReferenceRepetitiveController, closed_loop_plant, lowpass_q
 from controllers.memory_rows import Accumulated, MemorySpec, Product, Push, Quotient
-from controllers.period_memory import PeriodMemory, memory_taps, period_memory
+from controllers.period_memory import (
+    MemorySizes,
+    PeriodMemory,
+    checked_memory_state,
+    memory_taps,
+    period_memory,
+)
 
 from .test_export import _c_run, _compiled, _previewed_run, needs_cc
 
@@ -268,8 +275,11 @@ def test_commit_and_undo_follow_a_learn(kind, monkeypatch):
     learn = _learn()
     memory = period_memory(learn, memory_taps((0.25, 0.5, 0.25), 12, 0, learn.preview), 0.6, 12)
     rest = memory.state()
-    for call in (memory.undo, lambda: memory.commit(False)):
-        with pytest.raises(RuntimeError):
+    for call, message in (
+        (memory.undo, r"^undo\(\) takes back a learn\(\) not yet committed$"),
+        (lambda: memory.commit(False), r"^commit\(\) follows a learn\(\)$"),
+    ):
+        with pytest.raises(RuntimeError, match=message):
             call()
     assert memory.learn(0.01, True) is not None
     memory.undo()
@@ -611,3 +621,144 @@ def test_a_memory_step_s_registers_are_named_and_one_that_cannot_be_lowered_is_r
         own = {section: (Product("x", "e", 2.0),), "learn": (Product("v", "x", 2.0),)}
         with pytest.raises(ValueError, match="the memory step's learn cannot be lowered"):
             memory_lowering.lower_memory(spec(**own))
+
+
+def test_a_memory_state_is_checked_part_by_part_and_refused_with_the_part_named():
+    """checked_memory_state (its Raises): the state's shape, S and U None together, and each
+    part's numbers and length, the part named as the docstrings name it (V, Le, E, S, U); a
+    good state comes back as tuples of floats, S and U None before the filter's first step."""
+    sizes = MemorySizes(v=3, le=4, e=2, s=2, u=1)
+    v, le, e, s, u = [1] * 3, (2.0,) * 4, (np.float64(3.0), 3), (4.0, 4.0), [5.0]
+    assert checked_memory_state((v, le, e, (s, u)), sizes) == (
+        (1.0,) * 3,
+        (2.0,) * 4,
+        (3.0, 3.0),
+        (4.0, 4.0),
+        (5.0,),
+    )
+    assert all(type(x) is float for x in checked_memory_state((v, le, e, (s, u)), sizes)[2])
+    assert checked_memory_state((v, le, e, (None, None)), sizes) == (
+        (1.0,) * 3,
+        (2.0,) * 4,
+        (3.0, 3.0),
+        None,
+        None,
+    )
+    for state in ((v, le, e), (v, le, e, (s,)), 3):
+        with pytest.raises(ConfigurationError) as caught:
+            checked_memory_state(state, sizes)
+        assert str(caught.value) == f"a period memory's state is (V, Le, E, (S, U)); got {state!r}"
+    for pair in ((None, u), (s, None)):
+        with pytest.raises(
+            ConfigurationError, match=r"^a period memory's S and U are both None or neither$"
+        ):
+            checked_memory_state((v, le, e, pair), sizes)
+    good = {"V": v, "Le": le, "E": e, "S": s, "U": u}
+    for name in good:
+        for bad, reason in (
+            (("x",) * len(good[name]), "must hold numbers; got ('x',"),
+            (5.0, "must hold numbers; got 5.0"),
+            ((1.0,) * (len(good[name]) + 1), f"must hold {len(good[name])} numbers; got "),
+        ):
+            parts = {**good, name: bad}
+            state = (parts["V"], parts["Le"], parts["E"], (parts["S"], parts["U"]))
+            with pytest.raises(ConfigurationError) as caught:
+                checked_memory_state(state, sizes)
+            assert str(caught.value).startswith(f"the memory's {name} {reason}"), caught.value
+    with pytest.raises(ConfigurationError) as caught:
+        checked_memory_state(([1.0] * 4, le, e, (s, u)), sizes)
+    assert str(caught.value) == "the memory's V must hold 3 numbers; got 4"
+
+
+def test_the_python_memory_s_lengths_and_the_errors_it_takes_are_the_c_memory_s():
+    """PeriodMemory.sizes are the documented lengths (V N + h, Le N + h + 1, E p + 1, S the
+    filter's memory_size, U its denominator's order), its state's parts have them, and an
+    error e(k) enters it as a float, whatever real number gave it (as the C memory's
+    PyFloat_AsDouble takes it); a string is refused with its type named, the memory as it
+    was."""
+    learn = _learn()
+    taps = memory_taps((0.25, 0.5, 0.25), 12, 0, learn.preview)
+    memory = PeriodMemory(learn, taps, 0.6, 12)
+    sizes = (13, 14, learn.preview + 1, learn.memory_size, len(learn.design.denominator) - 1)
+    assert memory.sizes == MemorySizes(*sizes)
+    c = c_extension.PeriodMemory(*_memory_args())
+    for e in (1, np.float64(0.25), True, np.int64(-2), 0.5):
+        memory.learn(e, True)
+        memory.commit(False)
+        c.learn(e, True)
+        c.commit(False)
+    state = memory.state()
+    assert tuple(len(part) for part in (*state[:3], *state[3])) == sizes
+    assert all(type(x) is float for part in (*state[:3], *state[3]) for x in part)
+    assert _bits(state) == _bits(c.state())
+    for bad in ("0.1", b"0.1"):
+        with pytest.raises(TypeError, match=rf"^must be a real number, not {type(bad).__name__}$"):
+            memory.learn(bad, True)
+        assert _bits(memory.state()) == _bits(state)
+
+
+def test_memory_taps_reach_back_a_period_less_the_lead_and_the_preview():
+    """memory_taps' documented reach: tap i of Q (2h + 1 taps) reads V N - i + h back and Le
+    N - i + h - m - p back before its newest entry, its q_i as a float."""
+    taps = memory_taps([np.float64(0.5), 0.25, 0.125, 0.0625, 1], 20, 3, 2)
+    assert taps == ((0.5, 0.25, 0.125, 0.0625, 1.0), (22, 21, 20, 19, 18), (17, 16, 15, 14, 13))
+    assert all(type(q) is float for q in taps.q)
+    assert memory_taps((1.0,), 8, 0, 0) == ((1.0,), (8,), (8,))
+
+
+@pytest.mark.parametrize("errors", ["at rest", "loaded"])
+@pytest.mark.parametrize("kind", ["c", "python"])
+def test_the_memory_learns_v_from_q_the_gain_and_the_filtered_errors_of_a_period_ago(
+    kind, errors, monkeypatch
+):
+    """The module's rule, computed here from its terms: v(k) = sum_i q_i [v(k - N + i - h) -
+    kr Le(k - N + m + i - h)], Le(j) the learning filter L on the errors (its output at step
+    j + p, from the preview e(j) .. e(j + p), as the ZPETC generator gives it), everything
+    before the first step zero (or, loaded, the errors given: the filter starts at rest on
+    E's oldest); while saturated, V keeps the Q-filtered v part alone."""
+    monkeypatch.setenv(KERNELS_VARIABLE, kind)
+    learn = _learn()
+    p, N, m, kr = learn.preview, 12, 1, 0.6
+    q = (0.2, 0.5, 0.3)  # Q's taps need not be symmetric here: each has its own reach
+    h = len(q) // 2
+    memory = period_memory(learn, memory_taps(q, N, m, p), kr, N)
+    reference_filter = _learn()
+    rng = np.random.default_rng(3)
+    e = rng.standard_normal(70)
+    before = [0.0] * (p + 1)
+    if errors == "loaded":
+        before = rng.standard_normal(p + 1).tolist()
+        memory.load((0.0,) * (N + h), (0.0,) * (N + h + 1), tuple(before), None, None)
+    le, v = {}, {}
+    for k in range(len(e)):
+        window = [float(e[j]) if j >= 0 else before[j] for j in range(k - p, k + 1)]
+        le[k - p] = reference_filter.step(window)
+        held = sum(q[i] * v.get(k - N + i - h, 0.0) for i in range(len(q)))
+        learned = sum(q[i] * kr * le.get(k - N + m + i - h, 0.0) for i in range(len(q)))
+        got = memory.learn(float(e[k]), True)
+        assert got == pytest.approx(held - learned, rel=1e-12, abs=1e-12), k
+        saturated = k % 7 == 3
+        memory.commit(saturated)
+        v[k] = held if saturated else got
+        assert memory.last == v[k]
+    assert any(abs(x) > 0.1 for x in v.values())  # the memory learned
+
+
+def test_the_python_memory_s_generated_functions_are_named_in_a_traceback():
+    """The Python memory's sections are generated source, each under a file name of its
+    own, ``<period memory N>``, whose lines linecache shows (as a kernel's are)."""
+    import linecache
+
+    learn = _learn()
+    taps = memory_taps((0.25, 0.5, 0.25), 12, 0, learn.preview)
+    first, second = PeriodMemory(learn, taps, 0.6, 12), PeriodMemory(learn, taps, 0.6, 12)
+    names = set()
+    for memory in (first, second):
+        functions = (memory._start, memory._steady, memory._learn, memory._commit)
+        (filename,) = {f.__code__.co_filename for f in functions}
+        assert re.fullmatch(r"<period memory \d+>", filename), filename
+        assert linecache.getline(filename, memory._learn.__code__.co_firstlineno).startswith(
+            "def learn("
+        )
+        names.add(filename)
+    assert len(names) == 2
