@@ -335,3 +335,27 @@ def test_doubling_with_a_tiny_weight_on_an_unstable_pair_is_scipys_solution():
     P = solve_discrete_are(A, B, Q, R)
     assert np.linalg.norm(X - P) <= 1e-9 * np.linalg.norm(P)
     assert np.max(np.abs(poles)) < 1.0
+
+
+def test_doubling_beyond_the_refinement_reach_solves_or_refuses_without_warnings():
+    # Q = 1e14 I against R = 1 is cheaper control than the Newton steps refine on every pair:
+    # the solver must return a checked solution or raise its DesignError, and say nothing
+    # else. (On this pair, with this machine's LAPACK, the doubling's X does not stabilize
+    # and the Newton step's Stein sum overflows: the refusal names that cause.)
+    import warnings
+
+    rng = np.random.default_rng(3)
+    n = 6
+    A = rng.normal(size=(n, n)) / np.sqrt(n) * 1.3
+    B = rng.normal(size=(n, 1))
+    Q, R = 1e14 * np.eye(n), np.eye(1)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        try:
+            X, K, poles = solve_dare_doubling(A, B, Q, R)
+        except DesignError as exc:
+            assert str(exc).startswith("LQR design failed for the plant: the doubling ")
+            return
+    residual = A.T @ X @ A - A.T @ X @ B @ K + Q - X
+    assert np.linalg.norm(residual) <= 1e-8 * np.linalg.norm(X)
+    assert np.max(np.abs(poles)) < 1.0
