@@ -324,3 +324,31 @@ def test_a_kernel_of_no_state_is_written_and_steps_as_the_python_one(tmp_path):
     assert not pred.any()  # the prediction of no term: 0.0 (KernelSpec's default)
     assert applied.tobytes() == expected.tobytes()
     assert list(expected[:3]) == [0.2, -0.6, 1.0] and expected[3] == expected[2]
+
+
+def test_the_files_are_utf_8_whatever_the_locale_s_encoding(tmp_path):
+    """CExport.write writes UTF-8 (what a C compiler reads) even where the locale's
+    encoding is ASCII: a design's text beyond ASCII is kept in both files' comment block."""
+    import os
+    import sys
+    from pathlib import Path
+
+    script = (
+        "import sys\n"
+        "from controllers import PIDController\n"
+        "from controllers.export import export_c\n"
+        "design = {'model': 'M\\u00fcller'}\n"
+        "export = export_c(PIDController(kp=1.0, dt=0.01), 'axis', design=design)\n"
+        "export.write(sys.argv[1])\n"
+    )
+    env = {**os.environ, "LC_ALL": "C", "PYTHONCOERCECLOCALE": "0", "PYTHONUTF8": "0"}
+    done = subprocess.run(
+        [sys.executable, "-c", script, str(tmp_path)],
+        cwd=Path(__file__).resolve().parents[2],
+        env=env,
+        capture_output=True,
+        text=True,
+    )
+    assert done.returncode == 0, done.stderr
+    for name in ("axis.h", "axis.c"):
+        assert " * model: M\u00fcller\n".encode() in (tmp_path / name).read_bytes()
