@@ -352,3 +352,19 @@ def test_the_files_are_utf_8_whatever_the_locale_s_encoding(tmp_path):
     assert done.returncode == 0, done.stderr
     for name in ("axis.h", "axis.c"):
         assert " * model: M\u00fcller\n".encode() in (tmp_path / name).read_bytes()
+
+
+@needs_cc
+@pytest.mark.parametrize("limits", [Limits(-10.0, 10.0), Limits(0.5, 10.0)], ids=["0", "0.5"])
+def test_a_non_finite_first_measurement_holds_the_command_at_rest(limits, tmp_path):
+    """Before its first step the exported controller is at rest, its command 0 clipped to
+    the limits: a first measurement that is not finite holds that command, as the Python
+    controller's ``on_nonfinite="hold"`` does."""
+    controller = _pid(limits=limits)
+    lib = _compiled(export_c(controller, "rest"), tmp_path)
+    y = np.array([math.nan, math.inf, 0.3, -0.2])
+    expected = np.array([controller.step(float(v), 0.0) for v in y])
+    applied, state, _ = _c_run(lib, y, np.zeros(len(y)), len(y), len(controller.state))
+    assert applied.tobytes() == expected.tobytes()
+    assert state.tobytes() == np.array(controller.state).tobytes()
+    assert list(expected[:2]) == [limits.clip(0.0)] * 2
