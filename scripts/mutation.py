@@ -20,7 +20,8 @@ with "No child processes" and is counted as a kill); ``source_paths`` both packa
 the C extensions built in place and the package data are copied; ``also_copy`` what the
 tests read beside the packages (models/, examples/, docs/). mutmut 3 does not mutate a
 decorated function, nor module-level constants, and a module-scoped fixture's work is
-credited to the first test that uses it.
+credited to the first test that uses it; a test that calls the module only in a subprocess is
+not credited at all (its mutants are then tested by hand).
 """
 
 from __future__ import annotations
