@@ -448,6 +448,24 @@ def test_large_controller_verification_catches_a_wrong_response():
     assert loop.verified(tol=1e-7)
 
 
+def test_a_block_of_sixteen_states_is_solved_directly_even_with_a_repeated_pole():
+    # The documented threshold: a level of at most 16 states is solved at each frequency, not
+    # diagonalized. A companion block of (z - 0.5)^16 (one strongly connected block, one
+    # Jordan block: no eigenvector basis) is then evaluated exactly.
+    from controllers.large_loop import LargeController
+
+    n = 16
+    A = np.zeros((n, n))
+    A[0, :] = -np.poly([0.5] * n)[1:]
+    A[1:, :-1] = np.eye(n - 1)
+    rng = np.random.default_rng(2)
+    c = _StateSpace(A, rng.normal(size=(n, 1)), rng.normal(size=(1, n)), np.array([[0.3]]))
+    fast = LargeController(c)
+    z = np.exp(1j * np.linspace(0.1, 3.0, 20))
+    np.testing.assert_allclose(fast(z), _direct(c, z), rtol=1e-9)
+    assert fast.verified()
+
+
 @pytest.mark.parametrize("band", [(0.0, 0.5), (2.75, math.pi)], ids=["low", "high"])
 def test_large_controller_verification_looks_at_both_ends_of_the_band(band):
     # A fast evaluation wrong only at low frequencies (below 0.5 rad/sample, where a loop's
