@@ -5,6 +5,7 @@ numbers, and what cannot be written as C is refused with its reason."""
 
 from __future__ import annotations
 
+import ctypes
 import math
 import re
 import subprocess
@@ -368,3 +369,109 @@ def test_a_non_finite_first_measurement_holds_the_command_at_rest(limits, tmp_pa
     assert applied.tobytes() == expected.tobytes()
     assert state.tobytes() == np.array(controller.state).tobytes()
     assert list(expected[:2]) == [limits.clip(0.0)] * 2
+
+
+def test_the_design_hash_follows_the_feedforward_s_preview():
+    """Two ZPETC generators of one filter whose previews differ (the second plant has one
+    more sample of input delay) are two designs: their hashes differ."""
+    delayed = MP.__class__(a=MP.a, b=MP.b, dt=MP.dt, input_delay=1)
+    zpetc = [ZPETCFeedforward(MP), ZPETCFeedforward(delayed)]
+    assert zpetc[1].preview == zpetc[0].preview + 1
+    for part in ("numerator", "denominator"):
+        assert getattr(zpetc[0].design, part) == getattr(zpetc[1].design, part)
+    hashes = {_hash(export_c(FeedforwardController(_pid(), ff), "axis")) for ff in zpetc}
+    assert len(hashes) == 2
+
+
+_TWO_AXES = """
+#include "ax.h"
+#include "ay.h"
+
+double both(double y, double r)
+{
+    ax_state sx;
+    ay_state sy;
+    ax_init(&sx);
+    ay_init(&sy);
+    return ax_step(&sx, y, r) + ay_step(&sy, y, r);
+}
+"""
+
+
+@needs_cc
+def test_two_exported_controllers_compile_in_one_file(tmp_path):
+    """A drive's firmware includes the headers of two axes' controllers in one source: each
+    header has a guard of its own (an include guard shared by both would hide the second)."""
+    for name in ("ax", "ay"):
+        export_c(_pid(), name).write(tmp_path)
+    (tmp_path / "both.c").write_text(_TWO_AXES, encoding="utf-8")
+    done = subprocess.run(
+        [CC, *FLAGS, "-c", "both.c", "-o", "both.o"], cwd=tmp_path, capture_output=True, text=True
+    )
+    assert done.returncode == 0, done.stderr
+
+
+@needs_cc
+def test_the_source_refuses_to_compile_with_fast_math(tmp_path):
+    """Fast math breaks the Python controller's bits (it reassociates sums and assumes no
+    NaN), so the source stops the compiler with a message naming the rule."""
+    export_c(_pid(), "axis").write(tmp_path)
+    done = subprocess.run(
+        [CC, *FLAGS, "-ffast-math", "-c", "axis.c", "-o", "axis.o"],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+    )
+    assert done.returncode != 0
+    assert "axis.c must be compiled without fast math: its bits are IEEE double's" in done.stderr
+    plain = subprocess.run(
+        [CC, *FLAGS, "-c", "axis.c", "-o", "axis.o"], cwd=tmp_path, capture_output=True, text=True
+    )
+    assert plain.returncode == 0, plain.stderr
+
+
+_POISONED = """
+#include "axis.h"
+#include <string.h>
+
+int run(int n, const double *y, const double *r, double *applied)
+{
+    axis_state st;
+    memset(&st, 0xff, sizeof st);  /* whatever the memory held before */
+    axis_init(&st);
+    for (int k = 0; k < n; k++)
+        applied[k] = axis_step(&st, y[k], r[k]);
+    return n;
+}
+"""
+
+
+@needs_cc
+@pytest.mark.parametrize("kind", ["pid", "plug-in rc"])
+def test_init_sets_the_whole_state_whatever_its_memory_held(kind, tmp_path):
+    """N_init puts every part of the state at rest, the plug-in RC's period memory included:
+    from a state whose bytes were all 0xff (NaNs and -1s), the exported controller steps as
+    the Python one from rest, to the bit, over two periods."""
+    controller = _pid() if kind == "pid" else _rc(0.6)
+    export = export_c(controller, "axis")
+    assert export.preview == 0
+    export.write(tmp_path)
+    (tmp_path / "driver.c").write_text(_POISONED, encoding="utf-8")
+    lib = tmp_path / "libaxis.so"
+    done = subprocess.run(
+        [CC, *FLAGS, "-shared", "-fPIC", "-o", str(lib), "axis.c", "driver.c"],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+    )
+    assert done.returncode == 0, done.stderr
+    n = 80
+    r = 0.02 * np.sin(np.arange(n) * 2 * math.pi / 40)
+    y = r + 1e-3 * np.cos(np.arange(n) * 1.7)
+    expected = [controller.step(float(y[k]), float(r[k])) for k in range(n)]
+    run = ctypes.CDLL(str(lib)).run
+    ptr = ctypes.POINTER(ctypes.c_double)
+    run.argtypes = [ctypes.c_int, ptr, ptr, ptr]
+    applied = np.zeros(n)
+    assert run(n, *(np.ascontiguousarray(a).ctypes.data_as(ptr) for a in (y, r, applied))) == n
+    assert applied.tobytes() == np.array(expected).tobytes()
