@@ -449,3 +449,111 @@ def test_stabilizability_takes_one_svd_per_mode_up_to_the_threshold(monkeypatch)
             A[0, 0] = 1.5  # one unstable mode, reached by the input
             design._check_stabilizable(A, np.ones((n, 1)), "the pair")
     assert calls == [(DOUBLING_THRESHOLD + 1, DOUBLING_THRESHOLD + 1)]
+
+
+# --- lqr_gain's contract: inputs, messages, the two solvers ---------------------------------
+
+
+def _scalar_lqr(a, b, q, r):
+    """The scalar DARE's positive root, b^2 p^2 + (r (1 - a^2) - q b^2) p - q r = 0, and its
+    gain k = a b p / (b^2 p + r)."""
+    c = r * (1.0 - a * a) - q * b * b
+    p = (-c + np.sqrt(c * c + 4.0 * b * b * q * r)) / (2.0 * b * b)
+    return a * b * p / (b * b * p + r)
+
+
+def test_lqr_gain_of_a_scalar_plant_given_as_fractions_is_the_closed_form():
+    # array_like of any numbers (here exact fractions, and integers) is designed on its float
+    # values, without a warning.
+    import warnings
+    from fractions import Fraction
+
+    k = _scalar_lqr(1.1, 2.0, 1.0, 0.5)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        K, poles = lqr_gain([[Fraction(11, 10)]], [[Fraction(2)]], 1, Fraction(1, 2))
+        K_int, _ = lqr_gain([[2]], [1], 1, 1)
+    np.testing.assert_allclose(K, [[k]], rtol=1e-12)
+    np.testing.assert_allclose(poles, [1.1 - 2.0 * k], rtol=1e-12)
+    np.testing.assert_allclose(K_int, [[_scalar_lqr(2.0, 1.0, 1.0, 1.0)]], rtol=1e-12)
+
+
+def test_lqr_gain_with_two_inputs_is_dlqrs_and_refuses_what_dlqr_refuses():
+    A = np.array([[1.0, 0.1, 0.0], [0.0, 0.9, 0.2], [0.3, 0.0, 1.05]])
+    B = np.array([[0.0, 1.0], [1.0, 0.0], [0.5, 0.5]])
+    R = np.array([[2.0, 0.3], [0.3, 1.0]])
+    K, poles = lqr_gain(A, B, 1.0, R)
+    _assert_gain(K, _dlqr_gain(A, B, 1.0, R))
+    np.testing.assert_allclose(_sorted(poles), _sorted(np.linalg.eigvals(A - B @ K)), atol=1e-12)
+    # dlqr's symmetry test refuses M - M' of epsilon or more, on R as on Q: so does lqr_gain.
+    eps = np.finfo(float).eps
+    R_off = R.copy()
+    R_off[0, 1] += 1e-13
+    with pytest.raises(DesignError, match=r"^LQR design failed for the plant: R must be a sym"):
+        lqr_gain(A, B, 1.0, R_off)
+    Q_eps = np.eye(3)
+    Q_eps[0, 1] = eps  # Q - Q' = eps exactly
+    import control
+
+    with pytest.raises(control.ControlArgument, match="Q must be a symmetric matrix"):
+        control.dlqr(A, B, Q_eps, R)
+    with pytest.raises(DesignError, match=r"^LQR design failed for the plant: Q must be a sym"):
+        lqr_gain(A, B, Q_eps, R)
+
+
+def test_lqr_gain_refusals_name_the_pair_and_the_weight():
+    # Each refusal names ``what`` ("the plant" by default) or the weight, as documented.
+    from controllers.riccati import MAX_ORDER
+
+    with pytest.raises(DesignError, match=rf"^the plant has {MAX_ORDER + 1} states; a design"):
+        lqr_gain(np.zeros((MAX_ORDER + 1, MAX_ORDER + 1)), np.ones(MAX_ORDER + 1), 1.0, 1.0)
+    A, B = np.diag([2.0, 0.5]), np.array([[0.0], [1.0]])
+    with pytest.raises(DesignError, match=r"^the plant is not stabilizable: the mode at z = "):
+        lqr_gain(A, B, 1.0, 1.0)
+    with pytest.raises(DesignError, match=r"^the pair is not stabilizable: the mode at z = "):
+        lqr_gain(A, B, 1.0, 1.0, what="the pair")
+    with pytest.raises(
+        DesignError, match=r"^input weight R must be positive definite; its smallest eigenvalue"
+    ):
+        lqr_gain(np.eye(2), np.eye(2), 1.0, np.diag([1.0, 0.0]))
+
+
+def test_lqr_gain_reports_scipys_failure_on_an_extreme_weight_without_warnings():
+    # Q = 1e308 I overflows scipy's solver: a DesignError with scipy's reason, and no numpy
+    # warning on the way.
+    import warnings
+
+    A, B = np.array([[1.0, 1.0], [0.0, 1.0]]), np.array([[0.5], [1.0]])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(DesignError, match=r"^LQR design failed for the plant: \w"):
+            lqr_gain(A, B, 1e308, 1.0)
+
+
+def test_lqr_gain_solves_by_doubling_above_the_threshold_only(monkeypatch):
+    # Documented: scipy up to DOUBLING_THRESHOLD states, structured doubling above it. A
+    # diagonal A with B = I decouples into scalar problems: the closed form, mode by mode.
+    import controllers.design as design
+    from controllers.riccati import DOUBLING_THRESHOLD
+    from controllers.threads import single_threaded
+
+    calls = []
+    real = design.solve_dare_doubling
+    monkeypatch.setattr(
+        design, "solve_dare_doubling", lambda *a, **k: calls.append(a[0].shape) or real(*a, **k)
+    )
+    with single_threaded():
+        for n in (DOUBLING_THRESHOLD, DOUBLING_THRESHOLD + 1):
+            a = np.linspace(-1.2, 1.2, n)
+            K, poles = lqr_gain(np.diag(a), np.eye(n), 1.0, 2.0)
+            k = _scalar_lqr(a, 1.0, 1.0, 2.0)
+            np.testing.assert_allclose(K, np.diag(k), rtol=1e-9, atol=1e-12)
+            np.testing.assert_allclose(np.sort(poles.real), np.sort(a - k), atol=1e-9)
+    assert calls == [(DOUBLING_THRESHOLD + 1, DOUBLING_THRESHOLD + 1)]
+    # The doubling's refusal names the pair: Q = 0 leaves the mode at z = 1 unobserved by the
+    # cost, so no stabilizing solution exists.
+    n = DOUBLING_THRESHOLD + 1
+    A = np.diag(np.linspace(-0.9, 0.9, n))
+    A[0, 0] = 1.0
+    with pytest.raises(DesignError, match=r"^LQR design failed for the pair: the doubling "):
+        lqr_gain(A, np.ones((n, 1)), 0.0, 1.0, what="the pair")
