@@ -557,3 +557,43 @@ def test_lqr_gain_solves_by_doubling_above_the_threshold_only(monkeypatch):
     A[0, 0] = 1.0
     with pytest.raises(DesignError, match=r"^LQR design failed for the pair: the doubling "):
         lqr_gain(A, np.ones((n, 1)), 0.0, 1.0, what="the pair")
+
+
+# --- observer_gain's contract ----------------------------------------------------------------
+
+
+def test_observer_gain_of_two_outputs_is_the_dual_closed_form():
+    # A diagonal, C = I: the dual LQR decouples into scalar problems, l_i = k(a_i, 1, 1, 0.1).
+    a = np.array([1.0, 0.5])
+    L, poles = observer_gain(np.diag(a), np.eye(2), Q=1.0, R=0.1)
+    l_i = _scalar_lqr(a, 1.0, 1.0, 0.1)
+    np.testing.assert_allclose(L, np.diag(l_i), rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(np.sort(poles.real), np.sort(a - l_i), atol=1e-12)
+
+
+def test_observer_pole_placement_on_fractions_is_the_closed_form():
+    # a - l c = 0.2 with a = 1, c = 1/2: l = 1.6, whatever numbers the matrices are given in.
+    from fractions import Fraction
+
+    L, poles = observer_gain([[Fraction(1)]], [[Fraction(1, 2)]], poles=[Fraction(1, 5)])
+    np.testing.assert_allclose(L, [[1.6]], rtol=1e-12)
+    np.testing.assert_allclose(poles, [0.2], atol=1e-12)
+
+
+def test_observer_gain_refusals_name_the_observer():
+    A, C = np.diag([2.0, 0.5]), np.array([[0.0, 1.0]])  # the mode at 2 is not seen
+    needle = r"^the observer \(dual pair: not detectable\) is not stabilizable: the mode at z = "
+    with pytest.raises(DesignError, match=needle):
+        observer_gain(A, C, Q=1.0, R=0.1)
+    with pytest.raises(DesignError, match=needle):
+        observer_gain(A, C, poles=[0.1, 0.2])
+    with pytest.raises(DesignError, match=r"^the observer: 2 observer poles are needed; got 1$"):
+        observer_gain(A, [[1.0, 1.0]], poles=[0.1])
+    # On the unit circle is not inside it; the poles are listed as the complex numbers read.
+    with pytest.raises(
+        DesignError,
+        match=r"^the observer: observer poles must lie inside the unit circle; got \[\(1\+0j\)",
+    ):
+        observer_gain(A, [[1.0, 1.0]], poles=[1.0, 0.5])
+    with pytest.raises(DesignError, match="must lie inside the unit circle"):
+        observer_gain(A, [[1.0, 1.0]], poles=[0.5, -1.5])
