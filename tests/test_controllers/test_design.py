@@ -597,3 +597,24 @@ def test_observer_gain_refusals_name_the_observer():
         observer_gain(A, [[1.0, 1.0]], poles=[1.0, 0.5])
     with pytest.raises(DesignError, match="must lie inside the unit circle"):
         observer_gain(A, [[1.0, 1.0]], poles=[0.5, -1.5])
+
+
+def test_minimal_design_matrices_poles_and_refusals_are_as_documented():
+    # A_F = [[A_p, B_p C_d], [0, A_d]], B_F = [B_p; 0], C_F = [C_p, 0] (eq. (18)); observer
+    # poles placed where asked; each refusal names the pair it concerns.
+    from controllers import ModelError
+
+    d = design_minimal(CS2, CS2_DC, observer_poles=[0.1, 0.2, 0.3, 0.4])
+    r = d.A_p.shape[0]
+    np.testing.assert_array_equal(d.B_F, np.vstack((d.B_p, np.zeros((1, 1)))))
+    np.testing.assert_array_equal(d.C_F, np.hstack((d.C_p, np.zeros((1, 1)))))
+    np.testing.assert_array_equal(d.A_F[:r, r:], d.B_p @ d.C_d)
+    np.testing.assert_allclose(np.sort(d.observer_poles.real), [0.1, 0.2, 0.3, 0.4], atol=1e-9)
+    with pytest.raises(
+        DesignError,
+        match=r"^the minimal-realization observer \(A_F, C_F\) \(dual pair: not detectable\)",
+    ):
+        design_minimal(DiscretePlant(a=[-0.5], b=[1.0, -1.0], dt=1.0), CS2_DC)
+    many = InternalModel(period=200, harmonics=tuple(range(1, 21)))
+    with pytest.raises(ModelError, match="use realization='modal'"):
+        design_minimal(CS1_MM, many)
