@@ -587,6 +587,11 @@ def test_observer_gain_refusals_name_the_observer():
         observer_gain(A, C, Q=1.0, R=0.1)
     with pytest.raises(DesignError, match=needle):
         observer_gain(A, C, poles=[0.1, 0.2])
+    from controllers.riccati import MAX_ORDER
+
+    big = MAX_ORDER + 1
+    with pytest.raises(DesignError, match=rf"^the observer has {big} states; a design takes"):
+        observer_gain(np.zeros((big, big)), np.ones(big), Q=1.0, R=0.1)
     with pytest.raises(DesignError, match=r"^the observer: 2 observer poles are needed; got 1$"):
         observer_gain(A, [[1.0, 1.0]], poles=[0.1])
     # On the unit circle is not inside it; the poles are listed as the complex numbers read.
