@@ -449,3 +449,177 @@ def test_stabilizability_takes_one_svd_per_mode_up_to_the_threshold(monkeypatch)
             A[0, 0] = 1.5  # one unstable mode, reached by the input
             design._check_stabilizable(A, np.ones((n, 1)), "the pair")
     assert calls == [(DOUBLING_THRESHOLD + 1, DOUBLING_THRESHOLD + 1)]
+
+
+# --- lqr_gain's contract: inputs, messages, the two solvers ---------------------------------
+
+
+def _scalar_lqr(a, b, q, r):
+    """The scalar DARE's positive root, b^2 p^2 + (r (1 - a^2) - q b^2) p - q r = 0, and its
+    gain k = a b p / (b^2 p + r)."""
+    c = r * (1.0 - a * a) - q * b * b
+    p = (-c + np.sqrt(c * c + 4.0 * b * b * q * r)) / (2.0 * b * b)
+    return a * b * p / (b * b * p + r)
+
+
+def test_lqr_gain_of_a_scalar_plant_given_as_fractions_is_the_closed_form():
+    # array_like of any numbers (here exact fractions, and integers) is designed on its float
+    # values, without a warning.
+    import warnings
+    from fractions import Fraction
+
+    k = _scalar_lqr(1.1, 2.0, 1.0, 0.5)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        K, poles = lqr_gain([[Fraction(11, 10)]], [[Fraction(2)]], 1, Fraction(1, 2))
+        K_int, _ = lqr_gain([[2]], [1], 1, 1)
+    np.testing.assert_allclose(K, [[k]], rtol=1e-12)
+    np.testing.assert_allclose(poles, [1.1 - 2.0 * k], rtol=1e-12)
+    np.testing.assert_allclose(K_int, [[_scalar_lqr(2.0, 1.0, 1.0, 1.0)]], rtol=1e-12)
+
+
+def test_lqr_gain_with_two_inputs_is_dlqrs_and_refuses_what_dlqr_refuses():
+    A = np.array([[1.0, 0.1, 0.0], [0.0, 0.9, 0.2], [0.3, 0.0, 1.05]])
+    B = np.array([[0.0, 1.0], [1.0, 0.0], [0.5, 0.5]])
+    R = np.array([[2.0, 0.3], [0.3, 1.0]])
+    K, poles = lqr_gain(A, B, 1.0, R)
+    _assert_gain(K, _dlqr_gain(A, B, 1.0, R))
+    np.testing.assert_allclose(_sorted(poles), _sorted(np.linalg.eigvals(A - B @ K)), atol=1e-12)
+    # dlqr's symmetry test refuses M - M' of epsilon or more, on R as on Q: so does lqr_gain.
+    eps = np.finfo(float).eps
+    R_off = R.copy()
+    R_off[0, 1] += 1e-13
+    with pytest.raises(DesignError, match=r"^LQR design failed for the plant: R must be a sym"):
+        lqr_gain(A, B, 1.0, R_off)
+    Q_eps = np.eye(3)
+    Q_eps[0, 1] = eps  # Q - Q' = eps exactly
+    import control
+
+    with pytest.raises(control.ControlArgument, match="Q must be a symmetric matrix"):
+        control.dlqr(A, B, Q_eps, R)
+    with pytest.raises(DesignError, match=r"^LQR design failed for the plant: Q must be a sym"):
+        lqr_gain(A, B, Q_eps, R)
+
+
+def test_lqr_gain_refusals_name_the_pair_and_the_weight():
+    # Each refusal names ``what`` ("the plant" by default) or the weight, as documented.
+    from controllers.riccati import MAX_ORDER
+
+    with pytest.raises(DesignError, match=rf"^the plant has {MAX_ORDER + 1} states; a design"):
+        lqr_gain(np.zeros((MAX_ORDER + 1, MAX_ORDER + 1)), np.ones(MAX_ORDER + 1), 1.0, 1.0)
+    A, B = np.diag([2.0, 0.5]), np.array([[0.0], [1.0]])
+    with pytest.raises(DesignError, match=r"^the plant is not stabilizable: the mode at z = "):
+        lqr_gain(A, B, 1.0, 1.0)
+    with pytest.raises(DesignError, match=r"^the pair is not stabilizable: the mode at z = "):
+        lqr_gain(A, B, 1.0, 1.0, what="the pair")
+    with pytest.raises(
+        DesignError, match=r"^input weight R must be positive definite; its smallest eigenvalue"
+    ):
+        lqr_gain(np.eye(2), np.eye(2), 1.0, np.diag([1.0, 0.0]))
+
+
+def test_lqr_gain_reports_scipys_failure_on_an_extreme_weight_without_warnings():
+    # Q = 1e308 I overflows scipy's solver: a DesignError with scipy's reason, and no numpy
+    # warning on the way.
+    import warnings
+
+    A, B = np.array([[1.0, 1.0], [0.0, 1.0]]), np.array([[0.5], [1.0]])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(DesignError, match=r"^LQR design failed for the plant: \w"):
+            lqr_gain(A, B, 1e308, 1.0)
+
+
+def test_lqr_gain_solves_by_doubling_above_the_threshold_only(monkeypatch):
+    # Documented: scipy up to DOUBLING_THRESHOLD states, structured doubling above it. A
+    # diagonal A with B = I decouples into scalar problems: the closed form, mode by mode.
+    import controllers.design as design
+    from controllers.riccati import DOUBLING_THRESHOLD
+    from controllers.threads import single_threaded
+
+    calls = []
+    real = design.solve_dare_doubling
+    monkeypatch.setattr(
+        design, "solve_dare_doubling", lambda *a, **k: calls.append(a[0].shape) or real(*a, **k)
+    )
+    with single_threaded():
+        for n in (DOUBLING_THRESHOLD, DOUBLING_THRESHOLD + 1):
+            a = np.linspace(-1.2, 1.2, n)
+            K, poles = lqr_gain(np.diag(a), np.eye(n), 1.0, 2.0)
+            k = _scalar_lqr(a, 1.0, 1.0, 2.0)
+            np.testing.assert_allclose(K, np.diag(k), rtol=1e-9, atol=1e-12)
+            np.testing.assert_allclose(np.sort(poles.real), np.sort(a - k), atol=1e-9)
+    assert calls == [(DOUBLING_THRESHOLD + 1, DOUBLING_THRESHOLD + 1)]
+    # The doubling's refusal names the pair: Q = 0 leaves the mode at z = 1 unobserved by the
+    # cost, so no stabilizing solution exists.
+    n = DOUBLING_THRESHOLD + 1
+    A = np.diag(np.linspace(-0.9, 0.9, n))
+    A[0, 0] = 1.0
+    with pytest.raises(DesignError, match=r"^LQR design failed for the pair: the doubling "):
+        lqr_gain(A, np.ones((n, 1)), 0.0, 1.0, what="the pair")
+
+
+# --- observer_gain's contract ----------------------------------------------------------------
+
+
+def test_observer_gain_of_two_outputs_is_the_dual_closed_form():
+    # A diagonal, C = I: the dual LQR decouples into scalar problems, l_i = k(a_i, 1, 1, 0.1).
+    a = np.array([1.0, 0.5])
+    L, poles = observer_gain(np.diag(a), np.eye(2), Q=1.0, R=0.1)
+    l_i = _scalar_lqr(a, 1.0, 1.0, 0.1)
+    np.testing.assert_allclose(L, np.diag(l_i), rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(np.sort(poles.real), np.sort(a - l_i), atol=1e-12)
+
+
+def test_observer_pole_placement_on_fractions_is_the_closed_form():
+    # a - l c = 0.2 with a = 1, c = 1/2: l = 1.6, whatever numbers the matrices are given in.
+    from fractions import Fraction
+
+    L, poles = observer_gain([[Fraction(1)]], [[Fraction(1, 2)]], poles=[Fraction(1, 5)])
+    np.testing.assert_allclose(L, [[1.6]], rtol=1e-12)
+    np.testing.assert_allclose(poles, [0.2], atol=1e-12)
+
+
+def test_observer_gain_refusals_name_the_observer():
+    A, C = np.diag([2.0, 0.5]), np.array([[0.0, 1.0]])  # the mode at 2 is not seen
+    needle = r"^the observer \(dual pair: not detectable\) is not stabilizable: the mode at z = "
+    with pytest.raises(DesignError, match=needle):
+        observer_gain(A, C, Q=1.0, R=0.1)
+    with pytest.raises(DesignError, match=needle):
+        observer_gain(A, C, poles=[0.1, 0.2])
+    from controllers.riccati import MAX_ORDER
+
+    big = MAX_ORDER + 1
+    with pytest.raises(DesignError, match=rf"^the observer has {big} states; a design takes"):
+        observer_gain(np.zeros((big, big)), np.ones(big), Q=1.0, R=0.1)
+    with pytest.raises(DesignError, match=r"^the observer: 2 observer poles are needed; got 1$"):
+        observer_gain(A, [[1.0, 1.0]], poles=[0.1])
+    # On the unit circle is not inside it; the poles are listed as the complex numbers read.
+    with pytest.raises(
+        DesignError,
+        match=r"^the observer: observer poles must lie inside the unit circle; got \[\(1\+0j\)",
+    ):
+        observer_gain(A, [[1.0, 1.0]], poles=[1.0, 0.5])
+    with pytest.raises(DesignError, match="must lie inside the unit circle"):
+        observer_gain(A, [[1.0, 1.0]], poles=[0.5, -1.5])
+
+
+def test_minimal_design_matrices_poles_and_refusals_are_as_documented():
+    # A_F = [[A_p, B_p C_d], [0, A_d]], B_F = [B_p; 0], C_F = [C_p, 0] (eq. (18)); observer
+    # poles placed where asked; each refusal names the pair it concerns.
+    from controllers import ModelError
+
+    d = design_minimal(CS2, CS2_DC, observer_poles=[0.1, 0.2, 0.3, 0.4])
+    r = d.A_p.shape[0]
+    np.testing.assert_array_equal(d.B_F, np.vstack((d.B_p, np.zeros((1, 1)))))
+    np.testing.assert_array_equal(d.C_F, np.hstack((d.C_p, np.zeros((1, 1)))))
+    np.testing.assert_array_equal(d.A_F[:r, r:], d.B_p @ d.C_d)
+    np.testing.assert_allclose(np.sort(d.observer_poles.real), [0.1, 0.2, 0.3, 0.4], atol=1e-9)
+    with pytest.raises(
+        DesignError,
+        match=r"^the minimal-realization observer \(A_F, C_F\) \(dual pair: not detectable\)",
+    ):
+        design_minimal(DiscretePlant(a=[-0.5], b=[1.0, -1.0], dt=1.0), CS2_DC)
+    many = InternalModel(period=200, harmonics=tuple(range(1, 21)))
+    with pytest.raises(ModelError, match="use realization='modal'"):
+        design_minimal(CS1_MM, many)
