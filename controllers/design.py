@@ -157,7 +157,15 @@ def lqr_gain(A, B, Q, R, *, what: str = "the plant") -> tuple[np.ndarray, np.nda
             K = solve(B.T @ P @ B + Rm, B.T @ P @ A + N.T)
     except (ValueError, np.linalg.LinAlgError) as exc:
         raise DesignError(f"LQR design failed for {what}: {exc}") from exc
-    return K, eigvals(A - B @ K)
+    poles = eigvals(A - B @ K)
+    radius = float(np.max(np.abs(poles)))
+    if not radius < 1.0:  # scipy's solution of a Q blind to a mode on the unit circle
+        raise DesignError(
+            f"LQR design failed for {what}: the Riccati equation has no stabilizing solution "
+            f"(closed-loop spectral radius {radius:.6g} >= 1: Q must see every mode on or "
+            "outside the unit circle)"
+        )
+    return K, poles
 
 
 @single_threaded

@@ -518,6 +518,28 @@ def test_lqr_gain_refusals_name_the_pair_and_the_weight():
         lqr_gain(np.eye(2), np.eye(2), 1.0, np.diag([1.0, 0.0]))
 
 
+def test_lqr_gain_refuses_a_riccati_solution_that_does_not_stabilize(monkeypatch):
+    """The docstring promises a DesignError when the Riccati equation has no stabilizing
+    solution. With Q = 0 and a mode at z = 1 there is none, and scipy returns one that is not
+    (here P = 0, K = 0, a pole at 1; how close to 1 depends on LAPACK's rounding). The check
+    is tested on a solution that leaves the unstable mode at 2: scipy's solver replaced by
+    one returning P = 0, a solution of the equation at Q = 0 that is not the stabilizing one."""
+    import scipy.linalg
+
+    A, B = np.diag([2.0, -0.9]), np.ones((2, 1))
+    monkeypatch.setattr(scipy.linalg, "solve_discrete_are", lambda A, B, Q, R, s: 0 * A)
+    with pytest.raises(DesignError) as caught:
+        lqr_gain(A, B, np.zeros((2, 2)), 1.0)
+    assert str(caught.value) == (
+        "LQR design failed for the plant: the Riccati equation has no stabilizing solution "
+        "(closed-loop spectral radius 2 >= 1: Q must see every mode on or outside the unit "
+        "circle)"
+    )
+    monkeypatch.undo()
+    _, poles = lqr_gain(A, B, 1.0, 1.0)
+    assert np.max(np.abs(poles)) < 1.0
+
+
 def test_lqr_gain_reports_scipys_failure_on_an_extreme_weight_without_warnings():
     # Q = 1e308 I overflows scipy's solver: a DesignError with scipy's reason, and no numpy
     # warning on the way.
