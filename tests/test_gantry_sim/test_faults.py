@@ -6,6 +6,7 @@ import signal
 import subprocess
 import sys
 import time
+import warnings
 
 import numpy as np
 import pytest
@@ -31,9 +32,12 @@ def _wait_for(predicate, timeout=60.0):
 
 def _recorded_rows(path) -> int:
     rows = 0
-    for chunk in rc.RrdReader(str(path)).stream().to_chunks():
-        if chunk.entity_path.lstrip("/") == "axes/x/error":
-            rows += chunk.to_record_batch().num_rows
+    with warnings.catch_warnings():
+        # a killed run's partial recording has no footer yet: rerun says so, and scans it
+        warnings.filterwarnings("ignore", message="RRD file has no footer")
+        for chunk in rc.RrdReader(str(path)).stream().to_chunks():
+            if chunk.entity_path.lstrip("/") == "axes/x/error":
+                rows += chunk.to_record_batch().num_rows
     return rows
 
 
