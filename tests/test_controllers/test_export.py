@@ -42,11 +42,11 @@ int run(int n, const double *y, const double *r, double *applied, double *state,
 """
 
 
-def _compiled(export, tmp_path):
+def _compiled(export, tmp_path, driver=_DRIVER):
     export.write(tmp_path)
     reference = "r[k]" if export.preview == 0 else f"r + k * {export.preview + 1}"
     (tmp_path / "driver.c").write_text(
-        _DRIVER.format(name=export.name, reference=reference), encoding="utf-8"
+        driver.format(name=export.name, reference=reference), encoding="utf-8"
     )
     lib = tmp_path / f"lib{export.name}.so"
     flags = ["-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror", "-O2", "-ffp-contract=off"]

@@ -5,7 +5,6 @@ numbers, and what cannot be written as C is refused with its reason."""
 
 from __future__ import annotations
 
-import ctypes
 import math
 import re
 import subprocess
@@ -21,7 +20,7 @@ from controllers.feedforward import FeedforwardController, VelocityFeedforward, 
 from controllers.kernel import Clip, KernelSpec, Linear
 from controllers.learning_rc import ReferenceRepetitiveController, lowpass_q
 
-from .test_export import CC, MP, _c_run, _compiled, needs_cc
+from .test_export import _DRIVER, CC, MP, _c_run, _compiled, needs_cc
 
 FLAGS = ["-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror", "-O2", "-ffp-contract=off"]
 
@@ -430,20 +429,12 @@ def test_the_source_refuses_to_compile_with_fast_math(tmp_path):
     assert plain.returncode == 0, plain.stderr
 
 
-_POISONED = """
-#include "axis.h"
-#include <string.h>
-
-int run(int n, const double *y, const double *r, double *applied)
-{
-    axis_state st;
-    memset(&st, 0xff, sizeof st);  /* whatever the memory held before */
-    axis_init(&st);
-    for (int k = 0; k < n; k++)
-        applied[k] = axis_step(&st, y[k], r[k]);
-    return n;
-}
-"""
+# test_export's driver, from a state whose every byte was 0xff (NaNs and -1s) before N_init
+_POISONED = _DRIVER.replace(
+    "    {name}_init(&st);\n",
+    "    memset(&st, 0xff, sizeof st);  /* whatever the memory held before */\n"
+    "    {name}_init(&st);\n",
+)
 
 
 @needs_cc
@@ -452,26 +443,15 @@ def test_init_sets_the_whole_state_whatever_its_memory_held(kind, tmp_path):
     """N_init puts every part of the state at rest, the plug-in RC's period memory included:
     from a state whose bytes were all 0xff (NaNs and -1s), the exported controller steps as
     the Python one from rest, to the bit, over two periods."""
+    assert _POISONED != _DRIVER
     controller = _pid() if kind == "pid" else _rc(0.6)
     export = export_c(controller, "axis")
     assert export.preview == 0
-    export.write(tmp_path)
-    (tmp_path / "driver.c").write_text(_POISONED, encoding="utf-8")
-    lib = tmp_path / "libaxis.so"
-    done = subprocess.run(
-        [CC, *FLAGS, "-shared", "-fPIC", "-o", str(lib), "axis.c", "driver.c"],
-        cwd=tmp_path,
-        capture_output=True,
-        text=True,
-    )
-    assert done.returncode == 0, done.stderr
+    lib = _compiled(export, tmp_path, driver=_POISONED)
     n = 80
     r = 0.02 * np.sin(np.arange(n) * 2 * math.pi / 40)
     y = r + 1e-3 * np.cos(np.arange(n) * 1.7)
+    nstate = len(controller.state if kind == "pid" else controller.inner.state)
     expected = [controller.step(float(y[k]), float(r[k])) for k in range(n)]
-    run = ctypes.CDLL(str(lib)).run
-    ptr = ctypes.POINTER(ctypes.c_double)
-    run.argtypes = [ctypes.c_int, ptr, ptr, ptr]
-    applied = np.zeros(n)
-    assert run(n, *(np.ascontiguousarray(a).ctypes.data_as(ptr) for a in (y, r, applied))) == n
+    applied, _, _ = _c_run(lib, y, r, n, nstate)
     assert applied.tobytes() == np.array(expected).tobytes()
